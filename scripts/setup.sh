@@ -1,0 +1,47 @@
+#!/usr/bin/env bash
+# Installs what is missing for xfer, then builds it: the Python environment
+# (exact pins in scripts/requirements.txt) and the release binary.
+#
+# The environment lives in a cache outside the clone, keyed by the hash of the
+# pins, so fresh clones on the same machine reuse it:
+#   ${XFER_CACHE:-$HOME/.cache/xfer}/venv-<hash>
+# and .venv in the repository is a symlink to it. Where the cache cannot be
+# written, .venv is a real directory inside the clone. A half-built
+# environment (no .complete marker) is thrown away and built again.
+#
+# Sourcing this file exports VIRTUAL_ENV and PATH so that cargo's build
+# scripts (torch-sys with LIBTORCH_USE_PYTORCH=1, pyo3) find the right Python.
+set -euo pipefail
+
+xfer_root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+req="$xfer_root/scripts/requirements.txt"
+python_base="${XFER_PYTHON:-python3.11}"
+command -v "$python_base" >/dev/null || python_base=python3
+
+pins_hash="$( (grep -v '^#' "$req"; "$python_base" -c 'import sys; print(sys.version)') | sha256sum | cut -c1-16)"
+cache="${XFER_CACHE:-$HOME/.cache/xfer}"
+venv="$cache/venv-$pins_hash"
+if ! mkdir -p "$cache" 2>/dev/null || [ ! -w "$cache" ]; then
+  venv="$xfer_root/.venv-local"
+fi
+
+if [ ! -f "$venv/.complete" ]; then
+  echo "xfer setup: installing the Python environment into $venv (about 5 GB, a few minutes)" >&2
+  rm -rf "$venv"
+  "$python_base" -m venv "$venv"
+  "$venv/bin/python" -m pip install --quiet --disable-pip-version-check -r "$req"
+  "$venv/bin/python" - <<'PY'
+import torch, libsumo, sumo  # noqa: F401  (fails loudly if the install is broken)
+assert torch.__version__.split("+")[0] == "2.13.0", torch.__version__
+PY
+  touch "$venv/.complete"
+fi
+
+# .venv in the clone always points at the environment in use.
+if [ "$(readlink "$xfer_root/.venv" 2>/dev/null || true)" != "$venv" ]; then
+  rm -rf "$xfer_root/.venv"
+  ln -s "$venv" "$xfer_root/.venv"
+fi
+
+export VIRTUAL_ENV="$xfer_root/.venv"
+export PATH="$VIRTUAL_ENV/bin:$PATH"

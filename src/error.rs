@@ -1,0 +1,45 @@
+//! The one top-level error: what failed, its cause chain, and the exit code.
+use std::error::Error as _;
+
+use crate::sim::params::ParamsError;
+use crate::sim::task::UnknownTask;
+use crate::sim::SimError;
+
+/// Everything a command can fail with.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    #[error("failed to read the task")]
+    Task(#[from] UnknownTask),
+    #[error("failed to set up the simulation")]
+    Params(#[from] ParamsError),
+    #[error("failed to simulate")]
+    Sim(#[from] SimError),
+    #[error("failed to write {path}")]
+    Write { path: std::path::PathBuf, source: std::io::Error },
+    #[error("failed to run `{command}`: it is not there yet\n  (hint: {hint})")]
+    NotYet { command: &'static str, hint: &'static str },
+}
+
+impl Error {
+    /// Process exit code: 2 for bad input, 3 for a command not built yet,
+    /// 1 for a failure while running.
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            Error::Task(_) | Error::Params(_) => 2,
+            Error::Sim(SimError::Params(_)) => 2,
+            Error::NotYet { .. } => 3,
+            Error::Sim(_) | Error::Write { .. } => 1,
+        }
+    }
+
+    /// The message with its cause chain, one cause per line.
+    pub fn report(&self) -> String {
+        let mut out = format!("error: {self}");
+        let mut cause = self.source();
+        while let Some(c) = cause {
+            out.push_str(&format!("\n  caused by: {}", c.to_string().replace('\n', "\n  ")));
+            cause = c.source();
+        }
+        out
+    }
+}

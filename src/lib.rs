@@ -1,0 +1,6 @@
+//! xfer: transfer experiments for reinforcement learning at unsignalled
+//! intersections (Isele & Cosgun 2017), from YAML spec to SQLite results.
+pub mod error;
+pub mod report;
+pub mod rng;
+pub mod sim;

@@ -1,0 +1,2 @@
+//! Reporting: statistics now; figures, transfer metrics and HTML later.
+pub mod stats;

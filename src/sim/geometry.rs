@@ -1,0 +1,156 @@
+//! Plane geometry for the intersection: the ego's local frame, polylines,
+//! and where the ego's path first meets a traffic lane (its conflict point).
+//!
+//! Angles follow SUMO: degrees clockwise from north (+y). In the ego frame
+//! the origin is the ego's front bumper at the stop line, +y is the ego's
+//! heading ("ahead") and +x is to its right.
+
+/// A point or vector in metres.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Vec2 {
+    pub x: f64,
+    pub y: f64,
+}
+
+impl Vec2 {
+    pub const fn new(x: f64, y: f64) -> Self {
+        Vec2 { x, y }
+    }
+    pub fn sub(self, o: Vec2) -> Vec2 {
+        Vec2::new(self.x - o.x, self.y - o.y)
+    }
+    pub fn add(self, o: Vec2) -> Vec2 {
+        Vec2::new(self.x + o.x, self.y + o.y)
+    }
+    pub fn scale(self, k: f64) -> Vec2 {
+        Vec2::new(self.x * k, self.y * k)
+    }
+    pub fn dot(self, o: Vec2) -> f64 {
+        self.x * o.x + self.y * o.y
+    }
+    pub fn norm(self) -> f64 {
+        self.dot(self).sqrt()
+    }
+    /// Unit vector of a SUMO angle (degrees clockwise from north).
+    pub fn from_angle_deg(angle: f64) -> Vec2 {
+        let r = angle.to_radians();
+        Vec2::new(r.sin(), r.cos())
+    }
+    /// SUMO angle of this vector.
+    pub fn angle_deg(self) -> f64 {
+        self.x.atan2(self.y).to_degrees()
+    }
+}
+
+/// Wraps an angle difference into (-180, 180].
+pub fn wrap_deg(a: f64) -> f64 {
+    let mut a = a % 360.0;
+    if a <= -180.0 {
+        a += 360.0;
+    } else if a > 180.0 {
+        a -= 360.0;
+    }
+    a
+}
+
+/// The ego's local frame: origin and heading in SUMO coordinates.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Frame {
+    pub origin: Vec2,
+    pub heading_deg: f64,
+}
+
+impl Frame {
+    /// A global point in ego coordinates (x right, y ahead).
+    pub fn to_local(&self, p: Vec2) -> Vec2 {
+        let d = p.sub(self.origin);
+        let f = Vec2::from_angle_deg(self.heading_deg);
+        let r = Vec2::new(f.y, -f.x);
+        Vec2::new(d.dot(r), d.dot(f))
+    }
+    /// A global SUMO angle relative to the ego heading, in (-180, 180].
+    pub fn to_local_angle(&self, angle_deg: f64) -> f64 {
+        wrap_deg(angle_deg - self.heading_deg)
+    }
+}
+
+/// Length of a polyline.
+pub fn length(line: &[Vec2]) -> f64 {
+    line.windows(2).map(|w| w[1].sub(w[0]).norm()).sum()
+}
+
+/// The point at arc length `s` along a polyline, clamped to its ends.
+pub fn point_at(line: &[Vec2], s: f64) -> Vec2 {
+    let mut left = s.max(0.0);
+    for w in line.windows(2) {
+        let seg = w[1].sub(w[0]);
+        let l = seg.norm();
+        if left <= l && l > 0.0 {
+            return w[0].add(seg.scale(left / l));
+        }
+        left -= l;
+    }
+    *line.last().expect("non-empty polyline")
+}
+
+/// Closest point of a polyline to `p`: (distance, the point, unit direction there).
+pub fn project(line: &[Vec2], p: Vec2) -> (f64, Vec2, Vec2) {
+    let mut best = (f64::INFINITY, line[0], Vec2::new(0.0, 1.0));
+    for w in line.windows(2) {
+        let seg = w[1].sub(w[0]);
+        let l2 = seg.dot(seg);
+        if l2 == 0.0 {
+            continue;
+        }
+        let t = (p.sub(w[0]).dot(seg) / l2).clamp(0.0, 1.0);
+        let q = w[0].add(seg.scale(t));
+        let d = p.sub(q).norm();
+        if d < best.0 {
+            best = (d, q, seg.scale(1.0 / l2.sqrt()));
+        }
+    }
+    best
+}
+
+/// The first point along `path` (sampled every `step` m) that comes within
+/// `half_width` of `lane`'s centre line, as (arc length on path, point on the
+/// lane, lane direction there). `None` when the path never meets the lane.
+pub fn first_contact(path: &[Vec2], lane: &[Vec2], half_width: f64, step: f64) -> Option<(f64, Vec2, Vec2)> {
+    let total = length(path);
+    let mut s = 0.0;
+    while s <= total {
+        let (d, q, dir) = project(lane, point_at(path, s));
+        if d < half_width {
+            return Some((s, q, dir));
+        }
+        s += step;
+    }
+    None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn frame_maps_ahead_to_plus_y_and_right_to_plus_x() {
+        let f = Frame { origin: Vec2::new(10.0, 5.0), heading_deg: 90.0 }; // facing east
+        let ahead = f.to_local(Vec2::new(15.0, 5.0));
+        assert!((ahead.x).abs() < 1e-9 && (ahead.y - 5.0).abs() < 1e-9, "{ahead:?}");
+        let right = f.to_local(Vec2::new(10.0, 2.0)); // south is right when facing east
+        assert!((right.x - 3.0).abs() < 1e-9 && right.y.abs() < 1e-9, "{right:?}");
+        assert_eq!(f.to_local_angle(0.0), -90.0);
+        assert_eq!(wrap_deg(270.0), -90.0);
+    }
+
+    #[test]
+    fn straight_path_crosses_a_lane_where_expected() {
+        let path = [Vec2::new(0.0, 0.0), Vec2::new(0.0, 20.0)];
+        let lane = [Vec2::new(-50.0, 8.0), Vec2::new(50.0, 8.0)];
+        let (s, q, dir) = first_contact(&path, &lane, 1.6, 0.1).unwrap();
+        assert!((s - 6.5).abs() < 0.11, "{s}");
+        assert!((q.y - 8.0).abs() < 1e-9 && q.x.abs() < 1e-9);
+        assert!((dir.x - 1.0).abs() < 1e-9);
+        assert!(first_contact(&path, &[Vec2::new(-50.0, 30.0), Vec2::new(50.0, 30.0)], 1.6, 0.1).is_none());
+    }
+}

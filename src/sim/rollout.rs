@@ -1,0 +1,85 @@
+//! Playing whole episodes with a policy and summarising their outcomes.
+use super::env::{Env, Outcome, SimError};
+use super::policy::Policy;
+use crate::report::stats::{wilson, Rate};
+use crate::rng::derive_seed;
+
+/// One finished episode.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Episode {
+    pub outcome: Outcome,
+    /// Decisions taken.
+    pub decisions: u32,
+    /// SUMO steps taken.
+    pub steps: u32,
+    /// Sum of rewards.
+    pub reward: f64,
+    /// Seconds from go to clear, on success.
+    pub time_to_cross: Option<f64>,
+}
+
+/// Plays one episode from `episode_seed` to its end.
+pub fn play(env: &mut dyn Env, policy: &mut dyn Policy, episode_seed: u64) -> Result<Episode, SimError> {
+    let mut obs = env.reset(episode_seed)?;
+    let (mut decisions, mut steps, mut reward) = (0u32, 0u32, 0.0);
+    loop {
+        let action = policy.act(&obs, env.scene(), env.layout());
+        let step = env.step(action)?;
+        decisions += 1;
+        steps += step.steps;
+        reward += step.reward;
+        obs = step.obs;
+        if let Some(outcome) = step.outcome {
+            return Ok(Episode { outcome, decisions, steps, reward, time_to_cross: env.time_to_cross() });
+        }
+    }
+}
+
+/// Outcome counts over many episodes.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Summary {
+    pub episodes: u64,
+    pub successes: u64,
+    pub collisions: u64,
+    pub timeouts: u64,
+    pub decisions: u64,
+    /// Crossing times of the successful episodes, s.
+    pub crossing_times: Vec<f64>,
+}
+
+impl Summary {
+    pub fn add(&mut self, e: &Episode) {
+        self.episodes += 1;
+        self.decisions += e.decisions as u64;
+        match e.outcome {
+            Outcome::Success => self.successes += 1,
+            Outcome::Collision => self.collisions += 1,
+            Outcome::Timeout => self.timeouts += 1,
+        }
+        self.crossing_times.extend(e.time_to_cross);
+    }
+    pub fn success(&self) -> Rate {
+        wilson(self.successes, self.episodes)
+    }
+    pub fn collision(&self) -> Rate {
+        wilson(self.collisions, self.episodes)
+    }
+    pub fn timeout(&self) -> Rate {
+        wilson(self.timeouts, self.episodes)
+    }
+    /// Mean time to cross over successful episodes, s.
+    pub fn mean_time_to_cross(&self) -> Option<f64> {
+        (!self.crossing_times.is_empty())
+            .then(|| self.crossing_times.iter().sum::<f64>() / self.crossing_times.len() as f64)
+    }
+}
+
+/// Plays episodes `0..episodes`; episode `i` draws its traffic from
+/// `derive_seed(seed, i)`, so every policy meets the same traffic.
+pub fn run(env: &mut dyn Env, policy: &mut dyn Policy, episodes: u64, seed: u64) -> Result<Summary, SimError> {
+    let mut summary = Summary::default();
+    for i in 0..episodes {
+        summary.add(&play(env, policy, derive_seed(seed, i))?);
+    }
+    Ok(summary)
+}
