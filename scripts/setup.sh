@@ -11,7 +11,9 @@
 #
 # Sourcing this file exports VIRTUAL_ENV and PATH so that cargo's build
 # scripts (torch-sys with LIBTORCH_USE_PYTORCH=1, pyo3) find the right Python.
-set -euo pipefail
+# Sourced, it leaves the caller's shell options alone; the wrappers that
+# source it run with `set -euo pipefail` themselves.
+if [ "${BASH_SOURCE[0]}" = "$0" ]; then set -euo pipefail; fi
 
 xfer_root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 req="$xfer_root/scripts/requirements.txt"

@@ -85,6 +85,11 @@ pub struct Conflict {
     pub direction: Vec2,
     /// Distance along the ego's path to that point, m.
     pub path_distance: f64,
+    /// Seconds from *go* until the ego's front enters this lane, on its fixed
+    /// acceleration profile.
+    pub ego_enter_time: f64,
+    /// Seconds from *go* until the ego's rear has cleared this lane.
+    pub ego_clear_time: f64,
 }
 
 /// A traffic lane's centre line, ego frame.

@@ -53,8 +53,12 @@ pub struct Intersection {
     clear_distance: f64,
     /// The ego's speed cap inside the junction (the turn's speed limit), m/s.
     junction_speed: f64,
-    /// Radius of the vehicle subscription around the junction, m.
+    /// Radius of the vehicle query around the junction, m.
     range: f64,
+    /// SUMO's clock when this environment took over the simulation, s.
+    start_time: f64,
+    /// Steps since then, across episodes (for SUMO's clock).
+    total_steps: u64,
     // Episode state.
     rng: Rng,
     cars: Vec<(String, f64)>,
@@ -67,6 +71,16 @@ pub struct Intersection {
     crossed_in: Option<f64>,
     scene: Scene,
     obs: Grid,
+}
+
+/// Seconds to drive `distance` from standstill at `accel` up to `cap`.
+pub fn time_to_travel(distance: f64, accel: f64, cap: f64) -> f64 {
+    let ramp = cap * cap / (2.0 * accel);
+    if distance <= ramp {
+        (2.0 * distance / accel).sqrt()
+    } else {
+        cap / accel + (distance - ramp) / cap
+    }
 }
 
 fn v2((x, y): (f64, f64)) -> Vec2 {
@@ -149,13 +163,19 @@ impl Intersection {
                     point,
                     direction,
                     path_distance,
+                    ego_enter_time: time_to_travel(path_distance, params.ego_accel, junction_speed),
+                    ego_clear_time: time_to_travel(
+                        path_distance + 2.0 * half + EGO_LENGTH,
+                        params.ego_accel,
+                        junction_speed,
+                    ),
                 })
             })
             .collect();
         conflicts.sort_by(|a, b| a.path_distance.total_cmp(&b.path_distance));
         let junction = sumo.junction_shape("C")?.into_iter().map(|p| frame.to_local(v2(p))).collect();
         let range = (HALF_WIDTH.powi(2) + AHEAD.max(BEHIND).powi(2)).sqrt() + stop.norm() + CAR_LENGTH;
-        sumo.subscribe_junction("C", range)?;
+        let start_time = sumo.time()?;
         let layout = Layout { ego_path, lanes: lane_shapes, conflicts, lane_width: params.lane_width, junction };
         Ok(Intersection {
             sumo,
@@ -169,6 +189,8 @@ impl Intersection {
             clear_distance: via_length + EGO_LENGTH + params.clear_margin,
             junction_speed,
             range,
+            start_time,
+            total_steps: 0,
             rng: Rng::new(0),
             cars: Vec::new(),
             next_car: 0,
@@ -197,6 +219,26 @@ impl Intersection {
     /// Radius of the vehicle subscription around the junction, m.
     pub fn range(&self) -> f64 {
         self.range
+    }
+
+    /// Puts a car at `pos` m along lane `index` of the eastbound (`we`) or
+    /// westbound (`ew`) stream, driving at a constant `speed` that ignores
+    /// other vehicles; it appears at the next step. For building exact
+    /// scenes, e.g. in tests.
+    pub fn place_car(&mut self, direction: &str, index: u32, pos: f64, speed: f64) -> Result<String, SimError> {
+        let route = if direction == "we" { "we" } else { "ew" };
+        let id = format!("placed{}", self.next_car);
+        self.next_car += 1;
+        self.sumo.add_vehicle(&id, route, "car", index, &format!("{pos:.3}"), &format!("{speed:.3}"))?;
+        self.sumo.set_speed_mode(&id, 0)?;
+        self.sumo.set_speed(&id, speed)?;
+        self.cars.push((id.clone(), 1.0));
+        Ok(id)
+    }
+
+    /// The stop line in SUMO coordinates: the origin of the ego frame.
+    pub fn frame(&self) -> Frame {
+        self.frame
     }
 
     fn add_car(&mut self, route: &str, lane: u32, pos: &str, factor: f64) -> Result<(), SimError> {
@@ -232,12 +274,15 @@ impl Intersection {
         }
         self.sumo.step()?;
         self.sim_steps += 1;
+        self.total_steps += 1;
         Ok(())
     }
 
     /// Reads the traffic in range into the scene and the observation grid.
     fn observe(&mut self) -> Result<(), SimError> {
-        let vehicles = self.sumo.junction_vehicles("C")?;
+        let dt = self.params.step_length;
+        let now = self.start_time + self.total_steps as f64 * dt;
+        let vehicles = self.sumo.vehicles_near("C", self.range, now - dt / 2.0, now + dt / 2.0)?;
         let cars: Vec<Car> = vehicles
             .into_iter()
             .filter(|v| v.id != EGO)

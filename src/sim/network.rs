@@ -46,18 +46,19 @@ pub fn sumo_home() -> PathBuf {
 }
 
 fn nodes_xml(p: &SimParams) -> String {
-    let l = p.road_length;
-    let a = EGO_ARM_LENGTH;
+    let (l, x, a) = (p.road_length, p.exit_length, EGO_ARM_LENGTH);
     format!(
         r#"<nodes>
     <node id="C" x="0" y="0" type="priority"/>
     <node id="W" x="{}" y="0" type="dead_end"/>
     <node id="E" x="{l}" y="0" type="dead_end"/>
+    <node id="Wx" x="{}" y="0" type="dead_end"/>
+    <node id="Ex" x="{x}" y="0" type="dead_end"/>
     <node id="S" x="0" y="{}" type="dead_end"/>
     <node id="N" x="0" y="{a}" type="dead_end"/>
 </nodes>
 "#,
-        -l, -a
+        -l, -x, -a
     )
 }
 
@@ -70,9 +71,9 @@ fn edges_xml(p: &SimParams, lanes: u32) -> String {
     [
         "<edges>".to_owned(),
         edge("we_in", "W", "C", lanes, 3),
-        edge("we_out", "C", "E", lanes, 3),
+        edge("we_out", "C", "Ex", lanes, 3),
         edge("ew_in", "E", "C", lanes, 3),
-        edge("ew_out", "C", "W", lanes, 3),
+        edge("ew_out", "C", "Wx", lanes, 3),
         edge("s_in", "S", "C", 1, 1),
         edge("sn_out", "C", "N", 1, 1),
         "</edges>\n".to_owned(),

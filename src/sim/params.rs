@@ -20,8 +20,12 @@ pub struct SimParams {
     pub lanes: Option<u32>,
     /// Lane width, m.
     pub lane_width: f64,
-    /// Length of each arm of the crossing road, m. Traffic is generated at its ends.
+    /// Length of each arm of the crossing road, m. Traffic enters at its
+    /// ends, just outside the observation grid's 100 m either side.
     pub road_length: f64,
+    /// How far past the junction traffic drives before it leaves, m.
+    /// Simulating cars that drive away costs SUMO time and tells the ego nothing.
+    pub exit_length: f64,
     /// IDM driver imperfection `sigma` of the traffic (SUMO's dawdling), 0..1.
     pub sigma: f64,
     /// Standard deviation of each car's desired-speed factor around 1.
@@ -59,7 +63,8 @@ impl Default for SimParams {
             arrival_probability: 0.2,
             lanes: None,
             lane_width: 3.2,
-            road_length: 200.0,
+            road_length: 110.0,
+            exit_length: 40.0,
             sigma: 0.5,
             speed_dev: 0.1,
             headway: 1.0,
@@ -78,7 +83,7 @@ impl Default for SimParams {
 
 /// One invalid parameter.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
-#[error("parameter `{field}` = {value}: {problem}\n  (hint: {hint})")]
+#[error("`{field}` = {value}: {problem} (hint: {hint})")]
 pub struct ParamError {
     pub field: &'static str,
     pub value: String,
@@ -160,7 +165,10 @@ impl SimParams {
             self.lane_width.to_string(), "must be between 2 and 6 m", "the default is 3.2");
         check(self.road_length.is_finite() && self.road_length >= 50.0 && self.road_length <= 2000.0,
             "road_length", self.road_length.to_string(), "must be between 50 and 2000 m",
-            "the default is 200, which covers the observation grid");
+            "the default is 110, just beyond the observation grid");
+        check(self.exit_length.is_finite() && self.exit_length >= 20.0 && self.exit_length <= self.road_length.max(20.0),
+            "exit_length", self.exit_length.to_string(), "must be between 20 m and road_length",
+            "the default is 40");
         check((0.0..=1.0).contains(&self.sigma), "sigma", self.sigma.to_string(),
             "must be in [0, 1]", "SUMO's driver imperfection; the default is 0.5");
         check(self.speed_dev.is_finite() && (0.0..=0.5).contains(&self.speed_dev), "speed_dev",

@@ -30,20 +30,28 @@ impl Policy for Random {
     }
 }
 
-/// Goes when every car approaching one of the ego's conflict points would
-/// need more than `threshold` seconds to reach it; otherwise waits one step.
+/// The time-to-collision baseline. For each conflict point of the ego's path
+/// and each car driving towards it in that lane, the car's time to reach the
+/// point is its distance over its speed, and it has passed the point once it
+/// has covered its own length and a lane width more. The ego, from
+/// standstill on its fixed profile, occupies that lane from `ego_enter_time`
+/// to `ego_clear_time`. The policy goes when every car either reaches the
+/// point more than `threshold` seconds after the ego has cleared it, or has
+/// passed it more than `threshold` seconds before the ego enters; otherwise
+/// it waits one step.
 pub struct Ttc {
-    /// Seconds; the default is `Ttc::DEFAULT_THRESHOLD`.
+    /// Safety margin, s; the default is `Ttc::DEFAULT_THRESHOLD`.
     pub threshold: f64,
 }
 
 impl Ttc {
-    /// Default threshold, s.
-    pub const DEFAULT_THRESHOLD: f64 = 4.0;
+    /// Default margin, s.
+    pub const DEFAULT_THRESHOLD: f64 = 0.25;
 
-    /// The smallest time for any car to reach any of the ego's conflict
-    /// points (0 for a car on one), or infinity when nothing approaches.
-    pub fn min_time_to_conflict(scene: &Scene, layout: &Layout) -> f64 {
+    /// The smallest safety margin over all cars and conflict points, s
+    /// (negative: the ego and a car would share a lane). Infinity when no
+    /// car approaches.
+    pub fn min_margin(scene: &Scene, layout: &Layout) -> f64 {
         let mut min = f64::INFINITY;
         for c in &layout.conflicts {
             let normal = (-c.direction.y, c.direction.x);
@@ -55,11 +63,14 @@ impl Ttc {
                     continue; // not in this lane, or not driving along it
                 }
                 let remaining = -d.dot(c.direction);
-                if remaining < -CAR_LENGTH {
-                    continue; // already past the conflict point
+                let past = remaining + CAR_LENGTH + layout.lane_width;
+                if past < 0.0 {
+                    continue; // already clear of the conflict point
                 }
-                let t = if remaining <= 0.0 { 0.0 } else { remaining / car.speed.max(0.1) };
-                min = min.min(t);
+                let v = car.speed.max(0.1);
+                let after = remaining / v - c.ego_clear_time;
+                let before = c.ego_enter_time - past / v;
+                min = min.min(after.max(before));
             }
         }
         min
@@ -68,7 +79,7 @@ impl Ttc {
 
 impl Policy for Ttc {
     fn act(&mut self, _: &Grid, scene: &Scene, layout: &Layout) -> Action {
-        if Ttc::min_time_to_conflict(scene, layout) > self.threshold {
+        if Ttc::min_margin(scene, layout) > self.threshold {
             Action::Go
         } else {
             Action::Wait(1)
@@ -87,7 +98,14 @@ mod tests {
         Layout {
             ego_path: vec![Vec2::new(0.0, 0.0), Vec2::new(0.0, 30.0)],
             lanes: vec![LaneShape { id: "we_in_0".into(), shape: vec![Vec2::new(-100.0, 5.0), Vec2::new(100.0, 5.0)] }],
-            conflicts: vec![Conflict { lane: 0, point: Vec2::new(0.0, 5.0), direction: Vec2::new(1.0, 0.0), path_distance: 2.0 }],
+            conflicts: vec![Conflict {
+                lane: 0,
+                point: Vec2::new(0.0, 5.0),
+                direction: Vec2::new(1.0, 0.0),
+                path_distance: 2.0,
+                ego_enter_time: 1.0,
+                ego_clear_time: 2.5,
+            }],
             lane_width: 3.2,
             junction: vec![],
         }
@@ -98,15 +116,20 @@ mod tests {
     }
 
     #[test]
-    fn ttc_is_distance_over_speed_and_ignores_cars_past_the_point() {
-        assert!((Ttc::min_time_to_conflict(&scene(-40.0, 20.0), &layout()) - 2.0).abs() < 1e-9);
-        assert_eq!(Ttc::min_time_to_conflict(&scene(20.0, 20.0), &layout()), f64::INFINITY);
-        assert_eq!(Ttc::min_time_to_conflict(&scene(2.0, 20.0), &layout()), 0.0);
+    fn margin_compares_the_car_with_the_ego_occupancy_window() {
+        // 40 m away at 20 m/s: arrives at 2 s while the ego clears at 2.5 s.
+        assert!((Ttc::min_margin(&scene(-40.0, 20.0), &layout()) - (2.0 - 2.5)).abs() < 1e-9);
+        // 200 m away: 10 s - 2.5 s.
+        assert!((Ttc::min_margin(&scene(-200.0, 20.0), &layout()) - 7.5).abs() < 1e-9);
+        // On the point: passes (5 + 3.2) m later, 0.41 s, before the ego enters at 1 s.
+        assert!((Ttc::min_margin(&scene(0.0, 20.0), &layout()) - (1.0 - 8.2 / 20.0)).abs() < 1e-9);
+        // Well past it: no threat.
+        assert_eq!(Ttc::min_margin(&scene(20.0, 20.0), &layout()), f64::INFINITY);
     }
 
     #[test]
     fn ttc_waits_for_a_close_car_and_goes_for_a_far_one() {
-        let mut p = Ttc { threshold: 4.0 };
+        let mut p = Ttc { threshold: 1.0 };
         let g = Grid::from_cars(&[], 20.0);
         assert_eq!(p.act(&g, &scene(-40.0, 20.0), &layout()), Action::Wait(1));
         assert_eq!(p.act(&g, &scene(-90.0, 20.0), &layout()), Action::Go);

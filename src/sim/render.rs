@@ -3,7 +3,7 @@
 use std::fmt::Write;
 
 use super::env::{Layout, Scene};
-use super::geometry::Vec2;
+use super::geometry::{point_at, Vec2};
 use super::observation::{AHEAD, BEHIND, COLS, HALF_WIDTH, ROWS};
 use super::traffic::CAR_LENGTH;
 
@@ -63,7 +63,7 @@ pub fn svg(title: &str, layout: &Layout, scene: &Scene, speed_limit: f64) -> Str
         let y = -BEHIND + r as f64 * ch;
         let _ = writeln!(s, r##"<polyline points="{}" stroke="#3366aa" stroke-opacity="0.18" stroke-width="0.6"/>"##, polyline(&[Vec2::new(-HALF_WIDTH, y), Vec2::new(HALF_WIDTH, y)]));
     }
-    let path: Vec<Vec2> = layout.ego_path.iter().copied().filter(|p| p.norm() < 60.0).collect();
+    let path: Vec<Vec2> = (0..=120).map(|i| point_at(&layout.ego_path, i as f64 * 0.5)).collect();
     let _ = writeln!(s, r##"<polyline points="{}" fill="none" stroke="#1f6fd6" stroke-width="2.5" stroke-dasharray="8 5"/>"##, polyline(&path));
     for c in &layout.conflicts {
         let (x, y) = px(c.point);

@@ -65,6 +65,7 @@ struct Funcs {
     remove: Py<PyAny>,
     lane_max_speed: Py<PyAny>,
     junction_shape: Py<PyAny>,
+    time: Py<PyAny>,
 }
 
 fn err(call: &'static str) -> impl Fn(PyErr) -> SumoError {
@@ -107,6 +108,7 @@ impl Sumo {
                 remove: get("vehicle_remove")?,
                 lane_max_speed: get("lane_getMaxSpeed")?,
                 junction_shape: get("junction_getShape")?,
+                time: get("simulation_getTime")?,
             })
         })
         .map_err(err("simulation.start"))?;
@@ -234,22 +236,22 @@ impl Sumo {
             .map_err(err("vehicle.getIDList"))
     }
 
-    /// Subscribes to position, speed and angle of every vehicle within
-    /// `range` metres of junction `junction`.
-    pub fn subscribe_junction(&mut self, junction: &str, range: f64) -> Result<(), SumoError> {
-        Python::attach(|py| {
+    /// Simulation time, s.
+    pub fn time(&mut self) -> Result<f64, SumoError> {
+        Python::attach(|py| self.f.time.call0(py)?.extract::<f64>(py)).map_err(err("simulation.getTime"))
+    }
+
+    /// Position, speed and angle of every vehicle within `range` metres of
+    /// `junction`, sorted by id. Uses a one-shot context subscription that
+    /// expires at `expires` (simulation seconds): libsumo answers it at once
+    /// and SUMO never evaluates it again, so steps without an observation
+    /// pay nothing for it.
+    pub fn vehicles_near(&mut self, junction: &str, range: f64, now: f64, expires: f64) -> Result<Vec<VehicleState>, SumoError> {
+        Python::attach(|py| -> PyResult<Vec<VehicleState>> {
             let vars = PyList::new(py, [VAR_POSITION, VAR_SPEED, VAR_ANGLE])?;
             self.f
                 .subscribe_context
-                .call1(py, (junction, CMD_GET_VEHICLE_VARIABLE, range, vars))
-                .map(drop)
-        })
-        .map_err(err("junction.subscribeContext"))
-    }
-
-    /// The vehicles of the junction subscription, sorted by id for determinism.
-    pub fn junction_vehicles(&mut self, junction: &str) -> Result<Vec<VehicleState>, SumoError> {
-        Python::attach(|py| -> PyResult<Vec<VehicleState>> {
+                .call1(py, (junction, CMD_GET_VEHICLE_VARIABLE, range, vars, now, expires))?;
             let res = self.f.context_results.call1(py, (junction,))?;
             let res = res.bind(py).cast::<PyDict>()?.clone();
             let mut out = Vec::with_capacity(res.len());
@@ -265,7 +267,7 @@ impl Sumo {
             out.sort_by(|a, b| a.id.cmp(&b.id));
             Ok(out)
         })
-        .map_err(err("junction.getContextSubscriptionResults"))
+        .map_err(err("junction.subscribeContext"))
     }
 
     /// A lane's centre line.

@@ -1,0 +1,60 @@
+//! The `xfer` binary: user-facing messages and exit codes.
+use std::process::Command;
+
+fn xfer(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_xfer")).args(args).output().unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn unknown_task_lists_the_valid_ones() {
+    let (code, _, err) = xfer(&["sim", "lefty", "--episodes", "1"]);
+    assert_eq!(code, 2);
+    insta::assert_snapshot!(err);
+}
+
+#[test]
+fn invalid_parameters_are_all_reported_with_a_nonzero_exit() {
+    let (code, _, err) = xfer(&[
+        "sim", "right", "--set", "arrival_probability=-0.1", "--set", "lanes=0", "--set", "step_length=0",
+    ]);
+    assert_eq!(code, 2);
+    insta::assert_snapshot!(err);
+}
+
+#[test]
+fn unknown_parameter_names_the_valid_keys() {
+    let (code, _, err) = xfer(&["sim", "right", "--set", "arrival=0.3"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("arrival_probability"), "{err}");
+}
+
+#[test]
+fn sim_prints_rates_with_wilson_intervals_and_time_to_cross() {
+    let (code, out, err) = xfer(&["sim", "forward", "--policy", "ttc", "--episodes", "20", "--seed", "3"]);
+    assert_eq!(code, 0, "{err}");
+    for needle in ["success", "collision", "timeout", "95% Wilson", "mean time to cross"] {
+        assert!(out.contains(needle), "{needle} missing from:\n{out}");
+    }
+}
+
+#[test]
+fn render_writes_an_svg_with_the_ego_and_traffic() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("left.svg");
+    let (code, _, err) = xfer(&["sim", "left", "--episodes", "0", "--render", path.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    let svg = std::fs::read_to_string(&path).unwrap();
+    assert!(svg.starts_with("<svg") && svg.contains("#1f6fd6") && svg.matches("<rect").count() >= 3);
+}
+
+#[test]
+fn run_says_plainly_that_it_is_not_there_yet() {
+    let (code, _, err) = xfer(&["run", "experiments/full.yaml"]);
+    assert_eq!(code, 3);
+    assert!(err.contains("not there yet"), "{err}");
+}
