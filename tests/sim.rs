@@ -60,14 +60,14 @@ fn blind_go_collides_often_and_ttc_beats_it_on_every_task() {
 fn a_placed_car_lands_in_the_expected_cell_with_the_expected_values() {
     let mut e = env(Task::Forward, &["arrival_probability=0", "warmup_steps=1"]);
     e.reset(derive_seed(0, 0)).unwrap();
-    // Eastbound lane 0 starts at x = -200 (SUMO coordinates) and its centre
-    // line is at y = -1.6. A car placed with its front 150 m along, at
+    // Eastbound lane 0 starts at x = -road_length (SUMO coordinates) and its centre
+    // line is at y = -1.6. A car placed with its front 50 m along, at
     // 10 m/s, is inserted at the end of the next step and has moved
     // 10 * 0.2 m one step later.
-    let lane_pos = 150.0;
+    let lane_pos = 50.0;
     e.place_car("we", 0, lane_pos, 10.0).unwrap();
     let step = e.step(Action::Wait(2)).unwrap();
-    let front = Vec2::new(-200.0 + lane_pos + 10.0 * 0.2, -1.6);
+    let front = Vec2::new(-e.params().road_length + lane_pos + 10.0 * 0.2, -1.6);
     let centre = front.sub(Vec2::new(2.5, 0.0));
     let local = e.frame().to_local(centre);
     let car = &e.scene().cars[0];
