@@ -1,6 +1,9 @@
 //! The one top-level error: what failed, its cause chain, and the exit code.
 use std::error::Error as _;
 
+use crate::overrides::OverrideError;
+use crate::rl::dqn::ConfigError;
+use crate::rl::train::TrainError;
 use crate::sim::params::ParamsError;
 use crate::sim::task::UnknownTask;
 use crate::sim::SimError;
@@ -14,6 +17,12 @@ pub enum Error {
     Params(#[from] ParamsError),
     #[error("failed to simulate")]
     Sim(#[from] SimError),
+    #[error("failed to read the DQN settings")]
+    Settings(#[from] OverrideError),
+    #[error("failed to read the DQN settings")]
+    Config(#[from] ConfigError),
+    #[error("failed to train or load a checkpoint")]
+    Train(#[from] TrainError),
     #[error("failed to write {path}")]
     Write { path: std::path::PathBuf, source: std::io::Error },
     #[error("failed to run `{command}`: it is not there yet\n  (hint: {hint})")]
@@ -25,7 +34,9 @@ impl Error {
     /// 1 for a failure while running.
     pub fn exit_code(&self) -> i32 {
         match self {
-            Error::Task(_) | Error::Params(_) => 2,
+            Error::Task(_) | Error::Params(_) | Error::Settings(_) | Error::Config(_) => 2,
+            Error::Train(TrainError::Config(_)) => 2,
+            Error::Train(_) => 1,
             Error::Sim(SimError::Params(_)) => 2,
             Error::NotYet { .. } => 3,
             Error::Sim(_) | Error::Write { .. } => 1,

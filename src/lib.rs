@@ -1,6 +1,9 @@
 //! xfer: transfer experiments for reinforcement learning at unsignalled
 //! intersections (Isele & Cosgun 2017), from YAML spec to SQLite results.
 pub mod error;
+pub mod overrides;
+pub mod progress;
 pub mod report;
+pub mod rl;
 pub mod rng;
 pub mod sim;

@@ -5,6 +5,9 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand, ValueEnum};
 
 use xfer::error::Error;
+use xfer::progress::TrainProgress;
+use xfer::rl::{self, dqn::DqnConfig, train::TrainRequest};
+use xfer::overrides;
 use xfer::report::stats::Rate;
 use xfer::rng::{derive_seed, Rng};
 use xfer::sim::policy::{Go, Policy, Random, Ttc};
@@ -48,6 +51,45 @@ enum Command {
         /// Draw the first decision of episode 0 to this SVG file.
         #[arg(long)]
         render: Option<PathBuf>,
+    },
+    /// Train a DQN on a task; repeating the command resumes it exactly.
+    Train {
+        /// right, left, left2, forward or challenge.
+        task: String,
+        #[arg(long)]
+        iterations: u64,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// The run's folder (checkpoints and curve.csv).
+        #[arg(long)]
+        out: PathBuf,
+        /// Start from this checkpoint's weights (fine-tuning).
+        #[arg(long)]
+        init: Option<PathBuf>,
+        #[arg(long, default_value_t = 1000)]
+        checkpoint_every: u64,
+        /// Evaluate for the learning curve every this many iterations (0: never).
+        #[arg(long, default_value_t = 1000)]
+        eval_every: u64,
+        #[arg(long, default_value_t = 100)]
+        eval_episodes: u64,
+        /// Override a simulation parameter (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Override a DQN setting, e.g. --dqn learning_rate=0.001 (repeatable).
+        #[arg(long = "dqn", value_name = "KEY=VALUE")]
+        dqn: Vec<String>,
+    },
+    /// Evaluate a checkpoint greedily on a task.
+    Eval {
+        checkpoint: PathBuf,
+        /// right, left, left2, forward or challenge.
+        task: String,
+        #[arg(long, default_value_t = 100)]
+        episodes: u64,
+        /// Evaluation seed; the same seed means the same traffic as `xfer sim --seed`.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
     },
     /// Run an experiment spec (not built yet).
     Run {
@@ -98,6 +140,11 @@ fn sim(
     };
     let summary = rollout::run(&mut env, policy.as_mut(), episodes, seed)?;
     println!("task {task}, {episodes} episodes, seed {seed}, rates with 95% Wilson intervals");
+    print_summary(&summary);
+    Ok(())
+}
+
+fn print_summary(summary: &rollout::Summary) {
     println!("  success    {}", pct(&summary.success()));
     println!("  collision  {}", pct(&summary.collision()));
     println!("  timeout    {}", pct(&summary.timeout()));
@@ -105,7 +152,57 @@ fn sim(
         Some(t) => println!("  mean time to cross  {t:.2} s over {} successes", summary.crossing_times.len()),
         None => println!("  mean time to cross  n/a (no successes)"),
     }
-    println!("  decisions per episode  {:.2}", summary.decisions as f64 / episodes as f64);
+    println!("  decisions per episode  {:.2}", summary.decisions as f64 / summary.episodes.max(1) as f64);
+}
+
+#[allow(clippy::too_many_arguments)]
+fn train(
+    task: &str,
+    iterations: u64,
+    seed: u64,
+    out: PathBuf,
+    init: Option<PathBuf>,
+    checkpoint_every: u64,
+    eval_every: u64,
+    eval_episodes: u64,
+    set: &[String],
+    dqn: &[String],
+) -> Result<(), Error> {
+    let task: Task = task.parse()?;
+    let sim = SimParams::default().with_overrides(set.iter().map(String::as_str))?;
+    sim.validate()?;
+    let config = DqnConfig { eval_every, eval_episodes, ..DqnConfig::default() };
+    let config = overrides::apply(config, dqn.iter().map(String::as_str))?;
+    config.validate()?;
+    let req = TrainRequest { task, sim: sim.clone(), config, seed, iterations, out, init, checkpoint_every };
+    let mut env = Intersection::new(task, sim)?;
+    let mut progress = TrainProgress::new(format!("{task} seed {seed}"), iterations);
+    let result = rl::train::train(&req, &mut env, |e| progress.show(&e));
+    progress.finish();
+    let t = result?;
+    println!("trained {task} for {} iterations ({} decisions); checkpoints in {}", t.iteration, t.decisions, req.out.display());
+    if let Some(p) = t.curve.last() {
+        let n = p.episodes.max(1) as f64;
+        println!("last evaluation (iteration {}): success {:.1}% over {} episodes", p.iteration, 100.0 * p.successes as f64 / n, p.episodes);
+    }
+    Ok(())
+}
+
+fn eval(checkpoint: PathBuf, task: &str, episodes: u64, seed: u64) -> Result<(), Error> {
+    let task: Task = task.parse()?;
+    let (t, hash) = rl::checkpoint::load(&checkpoint).map_err(rl::train::TrainError::from)?;
+    let mut env = Intersection::new(task, t.sim.clone())?;
+    let summary = rl::dqn::evaluate(&t.net, &mut env, episodes, seed)?;
+    println!(
+        "checkpoint {} ({} on {}, iteration {}, sha256 {}…)",
+        checkpoint.display(),
+        t.task,
+        t.seed,
+        t.iteration,
+        &hash[..12]
+    );
+    println!("greedy on {task}, {episodes} episodes, seed {seed}, rates with 95% Wilson intervals");
+    print_summary(&summary);
     Ok(())
 }
 
@@ -115,6 +212,10 @@ fn main() -> ExitCode {
         Command::Sim { task, policy, episodes, seed, ttc_threshold, set, render } => {
             sim(&task, policy, episodes, seed, ttc_threshold, &set, render)
         }
+        Command::Train { task, iterations, seed, out, init, checkpoint_every, eval_every, eval_episodes, set, dqn } => {
+            train(&task, iterations, seed, out, init, checkpoint_every, eval_every, eval_episodes, &set, &dqn)
+        }
+        Command::Eval { checkpoint, task, episodes, seed } => eval(checkpoint, &task, episodes, seed),
         Command::Run { .. } => Err(Error::NotYet {
             command: "xfer run",
             hint: "the orchestrator is still being built; `xfer sim TASK` runs the tasks today",

@@ -2,6 +2,8 @@
 //! and their validation. Specs and `xfer sim --set key=value` both land here.
 use serde::{Deserialize, Serialize};
 
+use crate::overrides::{self, OverrideError};
+
 /// Simulation parameters. Defaults follow Isele & Cosgun (2017).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -96,10 +98,8 @@ pub struct ParamError {
 pub enum ParamsError {
     #[error("invalid simulation parameters:\n{}", list(.0))]
     Invalid(Vec<ParamError>),
-    #[error("cannot apply `{0}`\n  (hint: write --set key=value, e.g. --set arrival_probability=0.3)")]
-    Malformed(String),
-    #[error("cannot set `{key}`: {message}\n  (hint: valid keys are {})", SimParams::keys().join(", "))]
-    Override { key: String, message: String },
+    #[error(transparent)]
+    Override(#[from] OverrideError),
 }
 
 fn list(errors: &[ParamError]) -> String {
@@ -107,37 +107,9 @@ fn list(errors: &[ParamError]) -> String {
 }
 
 impl SimParams {
-    /// The names of all parameters, as written in specs and `--set`.
-    pub fn keys() -> Vec<String> {
-        match serde_yaml::to_value(SimParams::default()) {
-            Ok(serde_yaml::Value::Mapping(m)) => {
-                m.keys().filter_map(|k| k.as_str().map(str::to_owned)).collect()
-            }
-            _ => Vec::new(),
-        }
-    }
-
     /// Applies `key=value` overrides; values are YAML scalars.
-    pub fn with_overrides<'a>(
-        mut self,
-        pairs: impl IntoIterator<Item = &'a str>,
-    ) -> Result<SimParams, ParamsError> {
-        for pair in pairs {
-            let (key, value) = pair
-                .split_once('=')
-                .ok_or_else(|| ParamsError::Malformed(pair.to_owned()))?;
-            let key = key.trim();
-            let mut map = match serde_yaml::to_value(&self) {
-                Ok(serde_yaml::Value::Mapping(m)) => m,
-                _ => unreachable!("SimParams serialises to a mapping"),
-            };
-            let parsed: serde_yaml::Value = serde_yaml::from_str(value)
-                .map_err(|e| ParamsError::Override { key: key.to_owned(), message: e.to_string() })?;
-            map.insert(serde_yaml::Value::String(key.to_owned()), parsed);
-            self = serde_yaml::from_value(serde_yaml::Value::Mapping(map))
-                .map_err(|e| ParamsError::Override { key: key.to_owned(), message: e.to_string() })?;
-        }
-        Ok(self)
+    pub fn with_overrides<'a>(self, pairs: impl IntoIterator<Item = &'a str>) -> Result<SimParams, ParamsError> {
+        Ok(overrides::apply(self, pairs)?)
     }
 
     /// Checks every parameter and reports all problems together.

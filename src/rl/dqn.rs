@@ -1,0 +1,349 @@
+//! The DQN of Isele & Cosgun (2017), Section 4.1, top to bottom.
+//!
+//! **One iteration** is: play one ε-greedy episode (ε = 0.05) on the
+//! training stream, compute the discounted return of every decision when the
+//! episode ends and store (observation, action, return) in the replay
+//! buffer, then take one RMSProp step on a uniform batch of 60 with loss
+//! `mean((Q(s, a) − G)²)`. There is no target network: the targets are the
+//! Monte-Carlo n-step returns, which need no bootstrapping. A decision that
+//! waits k steps is discounted by γ^k, so the return of decision i is
+//! `G_i = r_i + γ^{k_i} · G_{i+1}`, with `r_i` the reward summed over its steps.
+//! Every budget counts iterations, as the paper does.
+//!
+//! **Randomness.** Initial weights come from `seed` (torch's generator is
+//! used for nothing else). Exploration and replay sampling draw from two
+//! streams of xfer's own RNG derived from `seed`; training episode `e` draws
+//! its traffic from `derive_seed(derive_seed(seed, TRAIN_STREAM), e)`.
+//! Evaluation is greedy and plays the seeds `derive_seed(eval_seed, j)` —
+//! the same episodes as `xfer sim --seed eval_seed` — so it never touches the
+//! training streams and every model meets the same traffic.
+use std::collections::VecDeque;
+
+use serde::{Deserialize, Serialize};
+use tch::Kind;
+
+use super::network::QNetwork;
+use super::replay::{sparse, Replay, Transition};
+use super::rmsprop::RmsProp;
+use crate::rng::{derive_seed, Rng};
+use crate::sim::policy::Policy;
+use crate::sim::rollout::{self, Summary};
+use crate::sim::env::{Layout, Scene};
+use crate::sim::{Action, Env, Outcome, SimError, SimParams, Task};
+use crate::sim::observation::Grid;
+
+/// Label of the training-episode seed stream.
+pub const TRAIN_STREAM: u64 = 0x7472_6169_6e00_0001;
+/// Label of the exploration RNG stream.
+const EXPLORE_STREAM: u64 = 0x6578_706c_6f72_6501;
+/// Label of the replay-sampling RNG stream.
+const SAMPLE_STREAM: u64 = 0x7361_6d70_6c65_0001;
+/// Training outcomes kept for the "recent success rate".
+pub const RECENT: usize = 100;
+
+/// Hyperparameters. The paper gives batch 60, ε = 0.05 and RMSProp; the
+/// learning rate, γ and the replay size are ours.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DqnConfig {
+    /// RMSProp learning rate.
+    pub learning_rate: f64,
+    /// RMSProp smoothing constant of the squared-gradient average.
+    pub rms_alpha: f64,
+    /// RMSProp term added to the denominator.
+    pub rms_eps: f64,
+    /// Discount per SUMO step (0.2 s); a wait of k steps is discounted γ^k.
+    pub gamma: f64,
+    /// Decisions per gradient step (paper: 60).
+    pub batch_size: usize,
+    /// Exploration rate of the ε-greedy behaviour policy (paper: 0.05).
+    pub epsilon: f64,
+    /// Replay capacity, in decisions.
+    pub replay_capacity: usize,
+    /// Evaluate every this many iterations for the learning curve (0: never).
+    pub eval_every: u64,
+    /// Greedy episodes per evaluation.
+    pub eval_episodes: u64,
+    /// Seed of the evaluation episodes, shared by every model.
+    pub eval_seed: u64,
+    /// torch threads; results are bitwise reproducible for a fixed count.
+    pub threads: i32,
+}
+
+impl Default for DqnConfig {
+    fn default() -> Self {
+        DqnConfig {
+            learning_rate: 5e-4,
+            rms_alpha: 0.95,
+            rms_eps: 0.01,
+            gamma: 0.99,
+            batch_size: 60,
+            epsilon: 0.05,
+            replay_capacity: 100_000,
+            eval_every: 1000,
+            eval_episodes: 100,
+            eval_seed: 0,
+            threads: 1,
+        }
+    }
+}
+
+/// An invalid hyperparameter.
+#[derive(Debug, thiserror::Error)]
+#[error("invalid DQN setting `{field}` = {value}: {problem}")]
+pub struct ConfigError {
+    pub field: &'static str,
+    pub value: String,
+    pub problem: &'static str,
+}
+
+impl DqnConfig {
+    /// Checks the settings, reporting the first problem.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let bad = |field, value: String, problem| Err(ConfigError { field, value, problem });
+        if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
+            return bad("learning_rate", self.learning_rate.to_string(), "must be positive");
+        }
+        if !(self.gamma > 0.0 && self.gamma <= 1.0) {
+            return bad("gamma", self.gamma.to_string(), "must be in (0, 1]");
+        }
+        if !(0.0..=1.0).contains(&self.epsilon) {
+            return bad("epsilon", self.epsilon.to_string(), "must be in [0, 1]");
+        }
+        if self.batch_size == 0 {
+            return bad("batch_size", "0".into(), "must be at least 1");
+        }
+        if self.replay_capacity < self.batch_size {
+            return bad("replay_capacity", self.replay_capacity.to_string(), "must hold at least one batch");
+        }
+        if !(0.0..1.0).contains(&self.rms_alpha) || !(self.rms_eps > 0.0) {
+            return bad("rms_alpha", self.rms_alpha.to_string(), "rms_alpha must be in [0, 1) and rms_eps positive");
+        }
+        if self.threads < 1 {
+            return bad("threads", self.threads.to_string(), "must be at least 1");
+        }
+        Ok(())
+    }
+}
+
+/// One point of a learning curve: a greedy evaluation after `iteration` iterations.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CurvePoint {
+    pub iteration: u64,
+    pub episodes: u64,
+    pub successes: u64,
+    pub collisions: u64,
+    pub timeouts: u64,
+    /// Mean seconds to cross over the successes (NaN when there were none).
+    pub mean_time_to_cross: f64,
+}
+
+impl CurvePoint {
+    fn from_summary(iteration: u64, s: &Summary) -> CurvePoint {
+        CurvePoint {
+            iteration,
+            episodes: s.episodes,
+            successes: s.successes,
+            collisions: s.collisions,
+            timeouts: s.timeouts,
+            mean_time_to_cross: s.mean_time_to_cross().unwrap_or(f64::NAN),
+        }
+    }
+}
+
+/// The greedy policy of a network.
+pub struct Greedy<'a>(pub &'a QNetwork);
+
+impl Policy for Greedy<'_> {
+    fn act(&mut self, obs: &Grid, _: &Scene, _: &Layout) -> Action {
+        Action::ALL[self.0.greedy(obs)]
+    }
+}
+
+/// Plays `episodes` greedy episodes on the seeds of `eval_seed`.
+pub fn evaluate(net: &QNetwork, env: &mut dyn Env, episodes: u64, eval_seed: u64) -> Result<Summary, SimError> {
+    rollout::run(env, &mut Greedy(net), episodes, eval_seed)
+}
+
+/// Discounted returns of an episode's decisions: `(reward, steps)` in order.
+pub fn returns(decisions: &[(f64, u32)], gamma: f64) -> Vec<f64> {
+    let mut out = vec![0.0; decisions.len()];
+    let mut next = 0.0;
+    for (i, &(reward, steps)) in decisions.iter().enumerate().rev() {
+        next = reward + if i + 1 < decisions.len() { gamma.powi(steps as i32) * next } else { 0.0 };
+        out[i] = next;
+    }
+    out
+}
+
+/// Everything a training run is: identity, learner and counters. A
+/// checkpoint holds all of it.
+pub struct Trainer {
+    pub task: Task,
+    pub sim: SimParams,
+    pub config: DqnConfig,
+    pub seed: u64,
+    /// Content hash of the checkpoint the weights were initialised from.
+    pub init: Option<String>,
+    pub net: QNetwork,
+    pub opt: RmsProp,
+    pub replay: Replay,
+    pub explore: Rng,
+    pub sampler: Rng,
+    /// Iterations done.
+    pub iteration: u64,
+    /// Training episodes played (equals `iteration`).
+    pub episodes: u64,
+    /// Decisions taken in training.
+    pub decisions: u64,
+    /// Outcomes of the last `RECENT` training episodes.
+    pub recent: VecDeque<Outcome>,
+    pub curve: Vec<CurvePoint>,
+}
+
+impl std::fmt::Debug for Trainer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Trainer")
+            .field("task", &self.task)
+            .field("seed", &self.seed)
+            .field("iteration", &self.iteration)
+            .field("replay", &self.replay.len())
+            .finish_non_exhaustive()
+    }
+}
+
+impl Trainer {
+    /// A fresh run.
+    pub fn new(task: Task, sim: SimParams, config: DqnConfig, seed: u64) -> Trainer {
+        tch::set_num_threads(config.threads);
+        let net = QNetwork::new(seed);
+        let opt = RmsProp::new(&net.parameters(), config.learning_rate, config.rms_alpha, config.rms_eps);
+        Trainer {
+            task,
+            replay: Replay::new(config.replay_capacity),
+            explore: Rng::new(derive_seed(seed, EXPLORE_STREAM)),
+            sampler: Rng::new(derive_seed(seed, SAMPLE_STREAM)),
+            sim,
+            config,
+            seed,
+            init: None,
+            net,
+            opt,
+            iteration: 0,
+            episodes: 0,
+            decisions: 0,
+            recent: VecDeque::with_capacity(RECENT),
+            curve: Vec::new(),
+        }
+    }
+
+    /// Success rate over the recent training episodes.
+    pub fn recent_success(&self) -> Option<f64> {
+        (!self.recent.is_empty())
+            .then(|| self.recent.iter().filter(|o| **o == Outcome::Success).count() as f64 / self.recent.len() as f64)
+    }
+
+    fn behaviour_action(&mut self, obs: &Grid) -> usize {
+        if self.explore.bernoulli(self.config.epsilon) {
+            self.explore.below(Action::ALL.len() as u64) as usize
+        } else {
+            self.net.greedy(obs)
+        }
+    }
+
+    /// One iteration: an ε-greedy episode into the replay, then one gradient step.
+    pub fn iterate(&mut self, env: &mut dyn Env) -> Result<Outcome, SimError> {
+        let episode_seed = derive_seed(derive_seed(self.seed, TRAIN_STREAM), self.episodes);
+        let mut obs = env.reset(episode_seed)?;
+        let mut taken = Vec::new();
+        let mut rewards = Vec::new();
+        let outcome = loop {
+            let a = self.behaviour_action(&obs);
+            let step = env.step(Action::ALL[a])?;
+            taken.push((sparse(&obs), a as u8));
+            rewards.push((step.reward, step.steps));
+            obs = step.obs;
+            if let Some(o) = step.outcome {
+                break o;
+            }
+        };
+        for ((cells, action), g) in taken.into_iter().zip(returns(&rewards, self.config.gamma)) {
+            self.replay.push(Transition { cells, action, ret: g as f32 });
+        }
+        self.decisions += rewards.len() as u64;
+        self.episodes += 1;
+        if self.recent.len() == RECENT {
+            self.recent.pop_front();
+        }
+        self.recent.push_back(outcome);
+        if self.replay.len() >= self.config.batch_size {
+            self.gradient_step();
+        }
+        self.iteration += 1;
+        Ok(outcome)
+    }
+
+    /// One RMSProp step on a sampled batch; returns the loss.
+    pub fn gradient_step(&mut self) -> f64 {
+        let (obs, actions, targets) = self.replay.sample(&mut self.sampler, self.config.batch_size);
+        let q = self.net.forward(&obs).gather(1, &actions, false);
+        let loss = (q - targets).square().mean(Kind::Float);
+        loss.backward();
+        let mut params = self.net.parameters();
+        self.opt.step(&mut params);
+        loss.double_value(&[])
+    }
+
+    /// Evaluates greedily and appends the point to the learning curve.
+    pub fn record_curve_point(&mut self, env: &mut dyn Env) -> Result<CurvePoint, SimError> {
+        let s = evaluate(&self.net, env, self.config.eval_episodes, self.config.eval_seed)?;
+        let p = CurvePoint::from_summary(self.iteration, &s);
+        self.curve.push(p.clone());
+        Ok(p)
+    }
+
+    /// Copies weights from another run's checkpoint (fine-tuning). The
+    /// optimizer state and the replay buffer start empty: the source's
+    /// squared-gradient averages and its stored returns belong to another
+    /// task, and a fine-tuned run should be comparable to a scratch run that
+    /// differs only in its initial weights.
+    pub fn init_from(&mut self, weights: &[(String, Vec<i64>, Vec<f32>)], hash: String) -> Result<(), String> {
+        self.net.import(weights)?;
+        self.init = Some(hash);
+        Ok(())
+    }
+
+    /// Whether the weights, optimizer state and buffers are those of `t`.
+    pub fn same_state(&self, t: &Trainer) -> bool {
+        let sq = |x: &Trainer| -> Vec<Vec<f32>> {
+            x.opt.square_avg.iter().map(|s| Vec::try_from(&s.flatten(0, -1)).unwrap()).collect()
+        };
+        self.net.export() == t.net.export()
+            && sq(self) == sq(t)
+            && self.replay == t.replay
+            && self.explore == t.explore
+            && self.sampler == t.sampler
+            && (self.iteration, self.episodes, self.decisions) == (t.iteration, t.episodes, t.decisions)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn returns_discount_by_the_steps_each_decision_took() {
+        // wait 2 (-0.02), wait 8 (-0.08), go: 10 steps then success (-0.10 + 1).
+        let g = returns(&[(-0.02, 2), (-0.08, 8), (0.9, 10)], 0.9);
+        assert!((g[2] - 0.9).abs() < 1e-12);
+        assert!((g[1] - (-0.08 + 0.9f64.powi(8) * 0.9)).abs() < 1e-12);
+        assert!((g[0] - (-0.02 + 0.9f64.powi(2) * g[1])).abs() < 1e-12);
+    }
+
+    #[test]
+    fn defaults_validate_and_bad_values_are_named() {
+        DqnConfig::default().validate().unwrap();
+        let e = DqnConfig { gamma: 0.0, ..Default::default() }.validate().unwrap_err();
+        assert_eq!(e.field, "gamma");
+    }
+}

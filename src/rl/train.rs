@@ -1,0 +1,170 @@
+//! A training run on disk: resume from the newest checkpoint in the output
+//! folder, iterate to the budget, evaluate for the learning curve and write
+//! checkpoints along the way. Progress goes out as `TrainEvent`s.
+use std::path::{Path, PathBuf};
+
+use super::checkpoint::{self, CheckpointError};
+use super::dqn::{ConfigError, CurvePoint, DqnConfig, Trainer};
+use crate::sim::{Env, Outcome, SimError, SimParams, Task};
+
+/// What to train.
+#[derive(Clone, Debug)]
+pub struct TrainRequest {
+    pub task: Task,
+    pub sim: SimParams,
+    pub config: DqnConfig,
+    pub seed: u64,
+    /// The budget, in iterations.
+    pub iterations: u64,
+    /// The run's folder: checkpoints `iter-NNNNNNNNN.ckpt` and `curve.csv`.
+    pub out: PathBuf,
+    /// Initialise the weights from this checkpoint (fine-tuning).
+    pub init: Option<PathBuf>,
+    /// Write a checkpoint every this many iterations (and at the end).
+    pub checkpoint_every: u64,
+}
+
+/// Progress of a run, for whoever displays it.
+#[derive(Clone, Debug)]
+pub enum TrainEvent {
+    /// Continuing from a checkpoint at this iteration.
+    Resumed { iteration: u64 },
+    /// One iteration finished.
+    Iteration { iteration: u64, total: u64, outcome: Outcome, recent_success: Option<f64> },
+    /// A learning-curve evaluation finished.
+    Curve(CurvePoint),
+    /// A checkpoint was written.
+    Checkpoint { iteration: u64, path: PathBuf },
+}
+
+/// Errors of a training run.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    #[error("{dir} holds a different run: its checkpoint has {field} {found}, this command asks for {wanted}\n  (hint: use another --out folder, or repeat the original command to resume it)")]
+    Mismatch { dir: PathBuf, field: &'static str, found: String, wanted: String },
+    #[error("cannot initialise from {path}: {message}")]
+    Init { path: PathBuf, message: String },
+    #[error("cannot write {path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+}
+
+/// The checkpoint file for `iteration` in `dir`.
+pub fn checkpoint_path(dir: &Path, iteration: u64) -> PathBuf {
+    dir.join(format!("iter-{iteration:09}.ckpt"))
+}
+
+/// Checkpoints in `dir` by iteration, ascending.
+pub fn checkpoints(dir: &Path) -> Vec<(u64, PathBuf)> {
+    let mut out: Vec<(u64, PathBuf)> = std::fs::read_dir(dir)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|e| {
+            let name = e.file_name().to_string_lossy().into_owned();
+            let it = name.strip_prefix("iter-")?.strip_suffix(".ckpt")?.parse().ok()?;
+            Some((it, e.path()))
+        })
+        .collect();
+    out.sort();
+    out
+}
+
+fn check_same(dir: &Path, field: &'static str, found: String, wanted: String) -> Result<(), TrainError> {
+    if found == wanted {
+        Ok(())
+    } else {
+        Err(TrainError::Mismatch { dir: dir.to_owned(), field, found, wanted })
+    }
+}
+
+/// Writes the learning curve as CSV.
+pub fn write_curve(path: &Path, curve: &[CurvePoint]) -> Result<(), TrainError> {
+    let mut s = String::from("iteration,episodes,success_rate,collision_rate,timeout_rate,mean_time_to_cross_s\n");
+    for p in curve {
+        let n = p.episodes.max(1) as f64;
+        s.push_str(&format!(
+            "{},{},{:.4},{:.4},{:.4},{:.3}\n",
+            p.iteration,
+            p.episodes,
+            p.successes as f64 / n,
+            p.collisions as f64 / n,
+            p.timeouts as f64 / n,
+            p.mean_time_to_cross
+        ));
+    }
+    let tmp = path.with_extension("csv.tmp");
+    std::fs::write(&tmp, s).and_then(|_| std::fs::rename(&tmp, path)).map_err(|source| TrainError::Io { path: path.to_owned(), source })
+}
+
+/// Trains to `req.iterations`, resuming from the newest checkpoint at or
+/// below the budget. The weights at iteration N do not depend on where the
+/// run was stopped and resumed, nor on the evaluations in between.
+pub fn train(req: &TrainRequest, env: &mut dyn Env, mut on_event: impl FnMut(TrainEvent)) -> Result<Trainer, TrainError> {
+    req.config.validate()?;
+    let init = match &req.init {
+        Some(path) => {
+            let (source, hash) = checkpoint::load(path)?;
+            Some((source.net.export(), hash, path.clone()))
+        }
+        None => None,
+    };
+    let resume = checkpoints(&req.out).into_iter().filter(|(it, _)| *it <= req.iterations).next_back();
+    let mut t = match resume {
+        Some((_, path)) => {
+            let (t, _) = checkpoint::load(&path)?;
+            let dir = &req.out;
+            check_same(dir, "task", t.task.to_string(), req.task.to_string())?;
+            check_same(dir, "seed", t.seed.to_string(), req.seed.to_string())?;
+            check_same(dir, "simulation parameters", format!("{:?}", t.sim), format!("{:?}", req.sim))?;
+            check_same(dir, "DQN settings", format!("{:?}", t.config), format!("{:?}", req.config))?;
+            let wanted_init = init.as_ref().map(|i| i.1.clone()).unwrap_or_else(|| "none".into());
+            check_same(dir, "initial weights", t.init.clone().unwrap_or_else(|| "none".into()), wanted_init)?;
+            tch::set_num_threads(t.config.threads);
+            on_event(TrainEvent::Resumed { iteration: t.iteration });
+            t
+        }
+        None => {
+            let mut t = Trainer::new(req.task, req.sim.clone(), req.config.clone(), req.seed);
+            if let Some((weights, hash, path)) = &init {
+                t.init_from(weights, hash.clone()).map_err(|message| TrainError::Init { path: path.clone(), message })?;
+            }
+            t
+        }
+    };
+    let curve_path = req.out.join("curve.csv");
+    if t.iteration == 0 && t.config.eval_every > 0 && t.curve.is_empty() {
+        on_event(TrainEvent::Curve(t.record_curve_point(env)?));
+    }
+    while t.iteration < req.iterations {
+        let outcome = t.iterate(env)?;
+        on_event(TrainEvent::Iteration {
+            iteration: t.iteration,
+            total: req.iterations,
+            outcome,
+            recent_success: t.recent_success(),
+        });
+        if t.config.eval_every > 0 && t.iteration % t.config.eval_every == 0 {
+            on_event(TrainEvent::Curve(t.record_curve_point(env)?));
+        }
+        let every = req.checkpoint_every.max(1);
+        if t.iteration % every == 0 || t.iteration == req.iterations {
+            let path = checkpoint_path(&req.out, t.iteration);
+            checkpoint::save(&t, &path)?;
+            write_curve(&curve_path, &t.curve)?;
+            on_event(TrainEvent::Checkpoint { iteration: t.iteration, path });
+        }
+    }
+    if !checkpoint_path(&req.out, t.iteration).exists() {
+        let path = checkpoint_path(&req.out, t.iteration);
+        checkpoint::save(&t, &path)?;
+        write_curve(&curve_path, &t.curve)?;
+        on_event(TrainEvent::Checkpoint { iteration: t.iteration, path });
+    }
+    Ok(t)
+}

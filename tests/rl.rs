@@ -1,0 +1,127 @@
+//! The DQN on real SUMO and real libtorch, with tiny budgets.
+use std::path::Path;
+
+use xfer::rl::checkpoint::{self, CheckpointError};
+use xfer::rl::dqn::{evaluate, DqnConfig, Trainer};
+use xfer::rl::train::{self, TrainRequest};
+use xfer::rng::Rng;
+use xfer::sim::policy::Random;
+use xfer::sim::{rollout, Action, Intersection, SimParams, Task};
+
+fn request(dir: &Path, iterations: u64, eval_every: u64) -> TrainRequest {
+    TrainRequest {
+        task: Task::Right,
+        sim: SimParams::default(),
+        config: DqnConfig { eval_every, eval_episodes: 5, replay_capacity: 500, ..DqnConfig::default() },
+        seed: 11,
+        iterations,
+        out: dir.to_owned(),
+        init: None,
+        checkpoint_every: 10,
+    }
+}
+
+fn run(req: &TrainRequest) -> Trainer {
+    let mut env = Intersection::new(req.task, req.sim.clone()).unwrap();
+    train::train(req, &mut env, |_| {}).unwrap()
+}
+
+#[test]
+fn actions_map_to_the_five_q_outputs() {
+    assert_eq!(Action::ALL, [Action::Go, Action::Wait(1), Action::Wait(2), Action::Wait(4), Action::Wait(8)]);
+    for (i, a) in Action::ALL.iter().enumerate() {
+        assert_eq!(Action::from_index(i), Some(*a));
+        assert_eq!(a.index(), Some(i));
+    }
+    assert_eq!(Action::from_index(5), None);
+}
+
+#[test]
+fn resumed_training_equals_a_straight_run_bit_for_bit() {
+    let (a, b, c) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let straight = run(&request(a.path(), 40, 20));
+    // Stop at 20, then the same command to 40 resumes from the checkpoint.
+    run(&request(b.path(), 20, 20));
+    let resumed = run(&request(b.path(), 40, 20));
+    assert!(straight.same_state(&resumed), "resume diverged from the straight run");
+    assert_eq!(straight.curve, resumed.curve);
+    // Evaluations draw from streams of their own: a run without them ends the same.
+    let quiet = run(&request(c.path(), 40, 0));
+    assert_eq!(straight.net.export(), quiet.net.export(), "evaluation disturbed training");
+    assert!(straight.replay == quiet.replay && straight.sampler == quiet.sampler);
+    // The 20-iteration checkpoint of the 40-iteration run is the 20-iteration run.
+    let (at20, _) = checkpoint::load(&train::checkpoint_path(a.path(), 20)).unwrap();
+    let (short, _) = checkpoint::load(&train::checkpoint_path(b.path(), 20)).unwrap();
+    assert!(at20.same_state(&short));
+}
+
+#[test]
+fn corrupt_truncated_and_foreign_checkpoints_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let t = run(&request(dir.path(), 10, 0));
+    let good = train::checkpoint_path(dir.path(), 10);
+    let (loaded, _) = checkpoint::load(&good).unwrap();
+    assert!(loaded.same_state(&t));
+    let bytes = std::fs::read(&good).unwrap();
+
+    let corrupt = dir.path().join("corrupt.ckpt");
+    let mut flipped = bytes.clone();
+    let i = flipped.len() / 2;
+    flipped[i] ^= 0x40;
+    std::fs::write(&corrupt, &flipped).unwrap();
+    assert!(matches!(checkpoint::load(&corrupt), Err(CheckpointError::Corrupt { .. })));
+
+    let truncated = dir.path().join("truncated.ckpt");
+    std::fs::write(&truncated, &bytes[..bytes.len() - 100]).unwrap();
+    let e = checkpoint::load(&truncated).unwrap_err();
+    assert!(matches!(e, CheckpointError::Truncated { .. }), "{e}");
+    assert!(e.to_string().contains("truncated"), "{e}");
+
+    let foreign = dir.path().join("foreign.ckpt");
+    std::fs::write(&foreign, b"not a checkpoint at all").unwrap();
+    assert!(matches!(checkpoint::load(&foreign), Err(CheckpointError::NotACheckpoint { .. })));
+}
+
+#[test]
+fn init_really_starts_from_the_given_weights() {
+    let (src, dst) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let source = run(&request(src.path(), 10, 0));
+    let mut req = request(dst.path(), 0, 0);
+    req.task = Task::Left;
+    req.seed = 99;
+    req.init = Some(train::checkpoint_path(src.path(), 10));
+    let started = run(&req);
+    assert_eq!(started.net.export(), source.net.export());
+    assert_ne!(Trainer::new(Task::Left, SimParams::default(), req.config.clone(), 99).net.export(), source.net.export());
+    assert!(started.replay.is_empty(), "fine-tuning starts with an empty replay buffer");
+    assert!(started.init.is_some());
+}
+
+#[test]
+fn a_few_hundred_iterations_beat_a_random_policy_on_right() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut req = request(dir.path(), 300, 0);
+    req.config.replay_capacity = 100_000;
+    req.checkpoint_every = 300;
+    let t = run(&req);
+    let mut env = Intersection::new(Task::Right, SimParams::default()).unwrap();
+    let learned = evaluate(&t.net, &mut env, 200, 5).unwrap();
+    let random = rollout::run(&mut env, &mut Random { rng: Rng::new(1) }, 200, 5).unwrap();
+    assert!(
+        learned.successes > random.successes + 10,
+        "learned {:?} vs random {:?}",
+        learned.success(),
+        random.success()
+    );
+}
+
+#[test]
+fn a_different_run_in_the_same_folder_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    run(&request(dir.path(), 10, 0));
+    let mut other = request(dir.path(), 20, 0);
+    other.seed = 12;
+    let mut env = Intersection::new(Task::Right, SimParams::default()).unwrap();
+    let e = train::train(&other, &mut env, |_| {}).unwrap_err().to_string();
+    assert!(e.contains("different run") && e.contains("seed"), "{e}");
+}
