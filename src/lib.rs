@@ -7,3 +7,4 @@ pub mod report;
 pub mod rl;
 pub mod rng;
 pub mod sim;
+pub mod spec;

@@ -22,6 +22,17 @@ pub fn keys<T: Serialize>(value: &T) -> Vec<String> {
     }
 }
 
+/// Sets one key of `value` to a YAML value.
+pub fn set<T: Serialize + DeserializeOwned>(value: T, key: &str, new: serde_yaml::Value) -> Result<T, OverrideError> {
+    let invalid = |message: String, v: &T| OverrideError::Invalid { key: key.to_owned(), message, valid: keys(v).join(", ") };
+    let mut map = match serde_yaml::to_value(&value) {
+        Ok(serde_yaml::Value::Mapping(m)) => m,
+        _ => return Err(invalid("these settings are not a mapping".into(), &value)),
+    };
+    map.insert(serde_yaml::Value::String(key.to_owned()), new);
+    serde_yaml::from_value(serde_yaml::Value::Mapping(map)).map_err(|e| invalid(e.to_string(), &value))
+}
+
 /// Applies `KEY=VALUE` pairs to `value`, in order.
 pub fn apply<'a, T: Serialize + DeserializeOwned>(
     mut value: T,
@@ -30,18 +41,12 @@ pub fn apply<'a, T: Serialize + DeserializeOwned>(
     for pair in pairs {
         let (key, text) = pair.split_once('=').ok_or_else(|| OverrideError::Malformed(pair.to_owned()))?;
         let key = key.trim();
-        let invalid = |message: String, v: &T| OverrideError::Invalid {
+        let parsed: serde_yaml::Value = serde_yaml::from_str(text).map_err(|e| OverrideError::Invalid {
             key: key.to_owned(),
-            message,
-            valid: keys(v).join(", "),
-        };
-        let mut map = match serde_yaml::to_value(&value) {
-            Ok(serde_yaml::Value::Mapping(m)) => m,
-            _ => return Err(invalid("these settings are not a mapping".into(), &value)),
-        };
-        let parsed: serde_yaml::Value = serde_yaml::from_str(text).map_err(|e| invalid(e.to_string(), &value))?;
-        map.insert(serde_yaml::Value::String(key.to_owned()), parsed);
-        value = serde_yaml::from_value(serde_yaml::Value::Mapping(map)).map_err(|e| invalid(e.to_string(), &value))?;
+            message: e.to_string(),
+            valid: keys(&value).join(", "),
+        })?;
+        value = set(value, key, parsed)?;
     }
     Ok(value)
 }

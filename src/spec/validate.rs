@@ -1,0 +1,606 @@
+//! Reading a spec file: serde_yaml parses it, then every value is checked
+//! against the format below and *all* problems are collected, each with
+//! `file:line:col`, what is wrong and a hint. Nothing runs on an invalid spec.
+//!
+//! ```yaml
+//! tasks: [right, left, left2, forward, challenge]   # the task list `tasks` refers to
+//! seeds: [0, 1]                                      # every stage runs once per seed
+//! workers: 2                                         # optional; default one per core
+//! checkpoints: checkpoints                           # optional; where runs keep checkpoints
+//! defaults:
+//!   sim: { arrival_probability: 0.2 }                # any simulation parameter
+//!   dqn: { eval_every: 1000 }                        # any DQN setting
+//!   train: { checkpoint_every: 5000 }
+//!   evaluate: { episodes: 200, seed: 0 }
+//! stages:
+//!   scratch:
+//!     for_each: { task: tasks }                      # variable: `tasks` or a list of task names
+//!     train: { task: task, iterations: 25000 }       # task: a variable or a task name
+//!   finetune:
+//!     for_each: { source: tasks, target: tasks }
+//!     where: source != target                        # or ==
+//!     train: { task: target, iterations: 25000, init: "scratch[source]@10000" }
+//!   reverse:
+//!     for_each: { source: tasks, target: tasks }
+//!     where: source != target
+//!     evaluate: { model: "finetune[source,target]", task: source }
+//! ```
+//!
+//! A reference `stage[v1,v2]` names the train job of `stage` whose `for_each`
+//! variables take, in order, the values of this stage's `v1`, `v2`, for the
+//! same seed; `@N` picks its checkpoint at iteration N (a multiple of its
+//! `checkpoint_every`, or its last), default its last.
+use std::collections::{BTreeMap, HashMap};
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use petgraph::algo::kosaraju_scc;
+use petgraph::graph::DiGraph;
+use serde_yaml::{Mapping, Value};
+
+use super::hint::did_you_mean;
+use super::model::{EvaluateStage, Filter, Ref, Spec, Stage, StageJob, TaskExpr, TrainStage};
+use super::spans::{Location, Spans};
+use crate::overrides;
+use crate::rl::dqn::DqnConfig;
+use crate::sim::params::ParamsError;
+use crate::sim::{SimParams, Task};
+
+/// One problem in a spec file.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SpecError {
+    pub file: PathBuf,
+    pub at: Location,
+    pub message: String,
+    pub hint: Option<String>,
+}
+
+impl fmt::Display for SpecError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}:{}:{}: {}", self.file.display(), self.at.line, self.at.col, self.message)?;
+        if let Some(h) = &self.hint {
+            write!(f, "\n    (hint: {h})")?;
+        }
+        Ok(())
+    }
+}
+
+/// All problems of a spec file, in file order.
+#[derive(Debug, thiserror::Error)]
+pub struct SpecErrors(pub Vec<SpecError>);
+
+impl fmt::Display for SpecErrors {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let n = self.0.len();
+        write!(f, "invalid spec: {n} problem{}", if n == 1 { "" } else { "s" })?;
+        for e in &self.0 {
+            write!(f, "\n  {e}")?;
+        }
+        Ok(())
+    }
+}
+
+const TOP_KEYS: &[&str] = &["tasks", "seeds", "workers", "checkpoints", "defaults", "stages"];
+const DEFAULT_KEYS: &[&str] = &["sim", "dqn", "train", "evaluate"];
+const STAGE_KEYS: &[&str] = &["for_each", "where", "train", "evaluate"];
+const TRAIN_KEYS: &[&str] = &["task", "iterations", "init", "sim", "dqn", "checkpoint_every"];
+const TRAIN_DEFAULT_KEYS: &[&str] = &["checkpoint_every"];
+const EVALUATE_KEYS: &[&str] = &["model", "task", "sim", "episodes", "seed"];
+const EVALUATE_DEFAULT_KEYS: &[&str] = &["episodes", "seed"];
+
+struct Checker<'a> {
+    file: PathBuf,
+    spans: &'a Spans,
+    errors: Vec<SpecError>,
+}
+
+fn child(path: &str, key: &str) -> String {
+    if path.is_empty() { key.to_owned() } else { format!("{path}.{key}") }
+}
+
+fn key_str(k: &Value) -> String {
+    match k {
+        Value::String(s) => s.clone(),
+        other => serde_yaml::to_string(other).unwrap_or_default().trim().to_owned(),
+    }
+}
+
+impl Checker<'_> {
+    fn error(&mut self, at: Location, message: impl Into<String>, hint: Option<String>) {
+        self.errors.push(SpecError { file: self.file.clone(), at, message: message.into(), hint });
+    }
+    fn at_value(&mut self, path: &str, message: impl Into<String>, hint: Option<String>) {
+        let at = self.spans.value(path);
+        self.error(at, message, hint);
+    }
+    fn at_key(&mut self, path: &str, message: impl Into<String>, hint: Option<String>) {
+        let at = self.spans.key(path);
+        self.error(at, message, hint);
+    }
+
+    fn mapping<'v>(&mut self, v: &'v Value, path: &str, what: &str) -> Option<&'v Mapping> {
+        match v {
+            Value::Mapping(m) => Some(m),
+            Value::Null => None,
+            _ => {
+                self.at_value(path, format!("`{path}` must be a mapping of {what}"), None);
+                None
+            }
+        }
+    }
+
+    fn keys(&mut self, m: &Mapping, path: &str, allowed: &[&str]) {
+        for k in m.keys() {
+            let k = key_str(k);
+            if !allowed.contains(&k.as_str()) {
+                let hint = match did_you_mean(&k, allowed.iter().copied()) {
+                    Some(s) => format!("did you mean `{s}`? valid keys here: {}", allowed.join(", ")),
+                    None => format!("valid keys here: {}", allowed.join(", ")),
+                };
+                self.at_key(&child(path, &k), format!("unknown key `{k}`"), Some(hint));
+            }
+        }
+    }
+
+    fn uint(&mut self, v: &Value, path: &str, min: u64, max: u64) -> Option<u64> {
+        match v.as_u64() {
+            Some(n) if (min..=max).contains(&n) => Some(n),
+            Some(n) => {
+                self.at_value(path, format!("`{path}` = {n} is out of range"), Some(format!("use a whole number from {min} to {max}")));
+                None
+            }
+            None => {
+                self.at_value(path, format!("`{path}` must be a whole number, found {}", show(v)), Some(format!("use a whole number from {min} to {max}")));
+                None
+            }
+        }
+    }
+
+    fn task(&mut self, name: &str, path: &str) -> Option<Task> {
+        match name.parse::<Task>() {
+            Ok(t) => Some(t),
+            Err(_) => {
+                let names: Vec<&str> = Task::ALL.iter().map(|t| t.name()).collect();
+                let hint = match did_you_mean(name, names.iter().copied()) {
+                    Some(s) => format!("did you mean `{s}`? valid tasks are {}", Task::valid_names()),
+                    None => format!("valid tasks are {}", Task::valid_names()),
+                };
+                self.at_value(path, format!("unknown task `{name}`"), Some(hint));
+                None
+            }
+        }
+    }
+
+    /// Applies a mapping of settings on top of `base`, one key at a time, so
+    /// every bad key or value is reported at its own place.
+    fn settings<T: serde::Serialize + serde::de::DeserializeOwned + Clone>(&mut self, base: T, v: Option<&Value>, path: &str) -> T {
+        let Some(v) = v else { return base };
+        let Some(m) = self.mapping(v, path, "settings") else { return base };
+        let valid = overrides::keys(&base);
+        let mut out = base;
+        for (k, val) in m {
+            let k = key_str(k);
+            let p = child(path, &k);
+            if !valid.contains(&k) {
+                let hint = match did_you_mean(&k, valid.iter().map(String::as_str)) {
+                    Some(s) => format!("did you mean `{s}`? valid keys here: {}", valid.join(", ")),
+                    None => format!("valid keys here: {}", valid.join(", ")),
+                };
+                self.at_key(&p, format!("unknown key `{k}`"), Some(hint));
+                continue;
+            }
+            match overrides::set(out.clone(), &k, val.clone()) {
+                Ok(next) => out = next,
+                Err(overrides::OverrideError::Invalid { message, .. }) => {
+                    self.at_value(&p, format!("`{p}`: {message}"), None);
+                }
+                Err(e) => self.at_value(&p, e.to_string(), None),
+            }
+        }
+        out
+    }
+
+    /// Range errors of `sim`, reported for the fields `only` names (all when `None`).
+    fn sim_ranges(&mut self, sim: &SimParams, path: &str, only: Option<&Value>) {
+        if let Err(ParamsError::Invalid(list)) = sim.validate() {
+            for e in list {
+                if let Some(Value::Mapping(m)) = only {
+                    if !m.contains_key(e.field) {
+                        continue; // inherited from defaults, reported there
+                    }
+                } else if only.is_some() {
+                    continue;
+                }
+                let p = child(path, e.field);
+                self.at_value(&p, format!("`{p}` = {}: {}", e.value, e.problem), Some(e.hint.to_owned()));
+            }
+        }
+    }
+
+    fn dqn_ranges(&mut self, dqn: &DqnConfig, path: &str, only: Option<&Value>) {
+        if let Err(e) = dqn.validate() {
+            if let Some(m) = only {
+                if !m.as_mapping().is_some_and(|m| m.contains_key(e.field)) {
+                    return; // inherited from defaults, reported there
+                }
+            }
+            let p = child(path, e.field);
+            self.at_value(&p, format!("`{p}` = {}: {}", e.value, e.problem), None);
+        }
+    }
+
+    fn task_expr(&mut self, v: Option<&Value>, path: &str, vars: &[String]) -> Option<TaskExpr> {
+        let Some(v) = v else {
+            self.at_value(path, format!("`{path}` is missing"), Some("name a task, or a for_each variable such as `task`".into()));
+            return None;
+        };
+        let Some(s) = v.as_str() else {
+            self.at_value(path, format!("`{path}` must be a task name or a for_each variable"), None);
+            return None;
+        };
+        if vars.iter().any(|x| x == s) {
+            return Some(TaskExpr::Var(s.to_owned()));
+        }
+        if let Ok(t) = s.parse::<Task>() {
+            return Some(TaskExpr::Fixed(t));
+        }
+        let mut names: Vec<&str> = Task::ALL.iter().map(|t| t.name()).collect();
+        names.extend(vars.iter().map(String::as_str));
+        let hint = match did_you_mean(s, names.iter().copied()) {
+            Some(x) => format!("did you mean `{x}`? use a for_each variable ({}) or a task ({})", vars.join(", "), Task::valid_names()),
+            None => format!("use a for_each variable ({}) or a task ({})", vars.join(", "), Task::valid_names()),
+        };
+        self.at_value(path, format!("unknown task or variable `{s}`"), Some(hint));
+        None
+    }
+
+    fn reference(&mut self, v: Option<&Value>, path: &str) -> Option<Ref> {
+        let v = v?;
+        let Some(s) = v.as_str() else {
+            self.at_value(path, format!("`{path}` must be a reference like \"pretrain[source]\""), None);
+            return None;
+        };
+        match parse_ref(s) {
+            Some(r) => Some(r),
+            None => {
+                self.at_value(path, format!("cannot read the reference `{s}`"), Some("write stage[var] or stage[var1,var2], optionally @ITERATION, e.g. \"scratch[source]@10000\"".into()));
+                None
+            }
+        }
+    }
+}
+
+fn show(v: &Value) -> String {
+    serde_yaml::to_string(v).unwrap_or_default().trim().to_owned()
+}
+
+/// Parses `stage[v1,v2]@N`.
+pub fn parse_ref(s: &str) -> Option<Ref> {
+    let (body, iteration) = match s.split_once('@') {
+        Some((b, n)) => (b.trim(), Some(n.trim().parse::<u64>().ok()?)),
+        None => (s.trim(), None),
+    };
+    let (stage, rest) = body.split_once('[')?;
+    let vars_text = rest.strip_suffix(']')?;
+    let vars: Vec<String> = vars_text.split(',').map(|v| v.trim().to_owned()).filter(|v| !v.is_empty()).collect();
+    let stage = stage.trim();
+    if stage.is_empty() || vars.is_empty() {
+        return None;
+    }
+    Some(Ref { stage: stage.to_owned(), vars, iteration })
+}
+
+/// Parses `a != b` / `a == b`.
+fn parse_filter(s: &str) -> Option<Filter> {
+    let (op, equal) = if s.contains("!=") { ("!=", false) } else if s.contains("==") { ("==", true) } else { return None };
+    let (l, r) = s.split_once(op)?;
+    let (l, r) = (l.trim(), r.trim());
+    (!l.is_empty() && !r.is_empty()).then(|| Filter { left: l.to_owned(), right: r.to_owned(), equal })
+}
+
+/// Every binding of a stage's axes that passes its filters, as var → task.
+pub fn bindings(stage: &Stage) -> Vec<BTreeMap<String, Task>> {
+    let mut out: Vec<BTreeMap<String, Task>> = vec![BTreeMap::new()];
+    for (var, tasks) in &stage.axes {
+        out = out
+            .into_iter()
+            .flat_map(|b| {
+                tasks.iter().map(move |t| {
+                    let mut b = b.clone();
+                    b.insert(var.clone(), *t);
+                    b
+                })
+            })
+            .collect();
+    }
+    out.retain(|b| stage.filters.iter().all(|f| (b.get(&f.left) == b.get(&f.right)) == f.equal));
+    out
+}
+
+/// Reads and validates a spec file.
+pub fn load(path: &Path) -> Result<Spec, SpecErrors> {
+    match std::fs::read_to_string(path) {
+        Ok(text) => parse(&text, path),
+        Err(e) => Err(SpecErrors(vec![SpecError {
+            file: path.to_owned(),
+            at: Location { line: 1, col: 1 },
+            message: format!("cannot read the spec: {e}"),
+            hint: Some("check the path, e.g. experiments/full.yaml".into()),
+        }])),
+    }
+}
+
+/// Validates spec text; `file` is used in messages and to resolve paths.
+pub fn parse(text: &str, file: &Path) -> Result<Spec, SpecErrors> {
+    let root: Value = match serde_yaml::from_str(text) {
+        Ok(v) => v,
+        Err(e) => {
+            let at = e.location().map(|l| Location { line: l.line(), col: l.column() }).unwrap_or(Location { line: 1, col: 1 });
+            return Err(SpecErrors(vec![SpecError {
+                file: file.to_owned(),
+                at,
+                message: format!("not valid YAML: {e}"),
+                hint: None,
+            }]));
+        }
+    };
+    let spans = Spans::index(text);
+    let mut c = Checker { file: file.to_owned(), spans: &spans, errors: Vec::new() };
+    let empty = Mapping::new();
+    let top = c.mapping(&root, "", "tasks, seeds, defaults and stages").unwrap_or(&empty).clone();
+    c.keys(&top, "", TOP_KEYS);
+
+    let mut tasks = Vec::new();
+    match top.get("tasks") {
+        Some(Value::Sequence(items)) => {
+            for (i, v) in items.iter().enumerate() {
+                let p = format!("tasks.{i}");
+                match v.as_str() {
+                    Some(s) => tasks.extend(c.task(s, &p)),
+                    None => c.at_value(&p, "a task must be a name".to_string(), Some(format!("valid tasks are {}", Task::valid_names()))),
+                }
+            }
+        }
+        _ => c.at_value("tasks", "`tasks` must be a list of task names", Some(format!("e.g. tasks: [{}]", Task::valid_names()))),
+    }
+    let mut seeds = Vec::new();
+    match top.get("seeds") {
+        Some(Value::Sequence(items)) if !items.is_empty() => {
+            for (i, v) in items.iter().enumerate() {
+                seeds.extend(c.uint(v, &format!("seeds.{i}"), 0, u64::MAX));
+            }
+        }
+        None => seeds.push(0),
+        _ => c.at_value("seeds", "`seeds` must be a non-empty list of whole numbers", Some("e.g. seeds: [0, 1, 2]".into())),
+    }
+    let workers = top.get("workers").and_then(|v| c.uint(v, "workers", 1, 256)).map(|n| n as usize);
+    let checkpoints = match top.get("checkpoints") {
+        Some(Value::String(s)) => PathBuf::from(s),
+        Some(_) => {
+            c.at_value("checkpoints", "`checkpoints` must be a folder path", None);
+            PathBuf::from("checkpoints")
+        }
+        None => PathBuf::from("checkpoints"),
+    };
+
+    // Defaults.
+    let defaults = top.get("defaults").and_then(|v| c.mapping(v, "defaults", "sim, dqn, train and evaluate")).cloned().unwrap_or_default();
+    c.keys(&defaults, "defaults", DEFAULT_KEYS);
+    let sim_default = c.settings(SimParams::default(), defaults.get("sim"), "defaults.sim");
+    let dqn_default = c.settings(DqnConfig::default(), defaults.get("dqn"), "defaults.dqn");
+    c.sim_ranges(&sim_default, "defaults.sim", None);
+    c.dqn_ranges(&dqn_default, "defaults.dqn", None);
+    let train_default = defaults.get("train").and_then(|v| c.mapping(v, "defaults.train", "train settings")).cloned().unwrap_or_default();
+    c.keys(&train_default, "defaults.train", TRAIN_DEFAULT_KEYS);
+    let checkpoint_every_default = train_default.get("checkpoint_every").and_then(|v| c.uint(v, "defaults.train.checkpoint_every", 1, u64::MAX)).unwrap_or(5000);
+    let eval_default = defaults.get("evaluate").and_then(|v| c.mapping(v, "defaults.evaluate", "evaluate settings")).cloned().unwrap_or_default();
+    c.keys(&eval_default, "defaults.evaluate", EVALUATE_DEFAULT_KEYS);
+    let episodes_default = eval_default.get("episodes").and_then(|v| c.uint(v, "defaults.evaluate.episodes", 1, 1_000_000)).unwrap_or(200);
+    let eval_seed_default = eval_default.get("seed").and_then(|v| c.uint(v, "defaults.evaluate.seed", 0, u64::MAX)).unwrap_or(0);
+
+    // Stages.
+    let mut stages = Vec::new();
+    let stage_map = match top.get("stages") {
+        Some(v) => c.mapping(v, "stages", "named stages").cloned().unwrap_or_default(),
+        None => {
+            c.at_value("", "the spec has no `stages`", Some("add stages: with at least one train stage".into()));
+            Mapping::new()
+        }
+    };
+    for (name, body) in &stage_map {
+        let name = key_str(name);
+        let path = format!("stages.{name}");
+        let Some(body) = c.mapping(body, &path, "for_each, where and train or evaluate").cloned() else {
+            c.at_key(&path, format!("stage `{name}` is empty"), Some("give it a train: or evaluate: job".into()));
+            continue;
+        };
+        c.keys(&body, &path, STAGE_KEYS);
+        let mut axes = Vec::new();
+        if let Some(fe) = body.get("for_each") {
+            if let Some(m) = c.mapping(fe, &format!("{path}.for_each"), "variables").cloned() {
+                for (var, range) in &m {
+                    let var = key_str(var);
+                    let p = format!("{path}.for_each.{var}");
+                    if var == "seed" {
+                        c.at_key(&p, "`seed` is not a for_each variable: every stage runs once per seed in `seeds`", None);
+                        continue;
+                    }
+                    let list = match range {
+                        Value::String(s) if s == "tasks" => tasks.clone(),
+                        Value::Sequence(items) => items
+                            .iter()
+                            .enumerate()
+                            .filter_map(|(i, t)| match t.as_str() {
+                                Some(s) => c.task(s, &format!("{p}.{i}")),
+                                None => None,
+                            })
+                            .collect(),
+                        _ => {
+                            c.at_value(&p, format!("`{var}` must range over `tasks` or a list of task names"), None);
+                            Vec::new()
+                        }
+                    };
+                    axes.push((var, list));
+                }
+            }
+        }
+        let vars: Vec<String> = axes.iter().map(|(v, _)| v.clone()).collect();
+        let mut filters = Vec::new();
+        if let Some(w) = body.get("where") {
+            let p = format!("{path}.where");
+            match w.as_str().and_then(parse_filter) {
+                Some(f) => {
+                    for side in [&f.left, &f.right] {
+                        if !vars.contains(side) {
+                            c.at_value(&p, format!("`{side}` is not a for_each variable of this stage"), Some(format!("variables here: {}", vars.join(", "))));
+                        }
+                    }
+                    filters.push(f);
+                }
+                None => c.at_value(&p, "cannot read this condition", Some("write `a != b` or `a == b` over for_each variables".into())),
+            }
+        }
+        let job = match (body.get("train"), body.get("evaluate")) {
+            (Some(t), None) => {
+                let p = format!("{path}.train");
+                let m = c.mapping(t, &p, "train settings").cloned().unwrap_or_default();
+                c.keys(&m, &p, TRAIN_KEYS);
+                let task = c.task_expr(m.get("task"), &format!("{p}.task"), &vars);
+                let iterations = match m.get("iterations") {
+                    Some(v) => c.uint(v, &format!("{p}.iterations"), 1, 100_000_000),
+                    None => {
+                        c.at_value(&p, format!("`{p}.iterations` is missing"), Some("e.g. iterations: 25000".into()));
+                        None
+                    }
+                };
+                let init = c.reference(m.get("init"), &format!("{p}.init"));
+                let sim = c.settings(sim_default.clone(), m.get("sim"), &format!("{p}.sim"));
+                c.sim_ranges(&sim, &format!("{p}.sim"), Some(m.get("sim").unwrap_or(&Value::Null)));
+                let dqn = c.settings(dqn_default.clone(), m.get("dqn"), &format!("{p}.dqn"));
+                c.dqn_ranges(&dqn, &format!("{p}.dqn"), Some(m.get("dqn").unwrap_or(&Value::Null)));
+                let checkpoint_every = m.get("checkpoint_every").and_then(|v| c.uint(v, &format!("{p}.checkpoint_every"), 1, u64::MAX)).unwrap_or(checkpoint_every_default);
+                match (task, iterations) {
+                    (Some(task), Some(iterations)) => Some(StageJob::Train(TrainStage { task, iterations, init, sim, dqn, checkpoint_every })),
+                    _ => None,
+                }
+            }
+            (None, Some(e)) => {
+                let p = format!("{path}.evaluate");
+                let m = c.mapping(e, &p, "evaluate settings").cloned().unwrap_or_default();
+                c.keys(&m, &p, EVALUATE_KEYS);
+                let model = match m.get("model") {
+                    Some(v) => c.reference(Some(v), &format!("{p}.model")),
+                    None => {
+                        c.at_value(&p, format!("`{p}.model` is missing"), Some("name the trained model, e.g. model: \"scratch[source]\"".into()));
+                        None
+                    }
+                };
+                let task = c.task_expr(m.get("task"), &format!("{p}.task"), &vars);
+                let sim = c.settings(sim_default.clone(), m.get("sim"), &format!("{p}.sim"));
+                c.sim_ranges(&sim, &format!("{p}.sim"), Some(m.get("sim").unwrap_or(&Value::Null)));
+                let episodes = m.get("episodes").and_then(|v| c.uint(v, &format!("{p}.episodes"), 1, 1_000_000)).unwrap_or(episodes_default);
+                let seed = m.get("seed").and_then(|v| c.uint(v, &format!("{p}.seed"), 0, u64::MAX)).unwrap_or(eval_seed_default);
+                match (model, task) {
+                    (Some(model), Some(task)) => Some(StageJob::Evaluate(EvaluateStage { model, task, sim, episodes, seed })),
+                    _ => None,
+                }
+            }
+            (Some(_), Some(_)) => {
+                c.at_key(&path, format!("stage `{name}` has both train and evaluate"), Some("split it into two stages".into()));
+                None
+            }
+            (None, None) => {
+                c.at_key(&path, format!("stage `{name}` has neither train nor evaluate"), Some("add train: { task: task, iterations: 25000 } or evaluate: { model: ..., task: ... }".into()));
+                None
+            }
+        };
+        if let Some(job) = job {
+            stages.push(Stage { name, axes, filters, job });
+        }
+    }
+    let declared: Vec<String> = stage_map.keys().map(key_str).collect();
+    check_references(&mut c, &stages, &declared);
+    if c.errors.is_empty() {
+        Ok(Spec { file: file.to_owned(), tasks, seeds, workers, checkpoints, stages })
+    } else {
+        let mut errors = c.errors;
+        errors.sort_by_key(|e| e.at);
+        errors.dedup();
+        Err(SpecErrors(errors))
+    }
+}
+
+fn check_references(c: &mut Checker<'_>, stages: &[Stage], declared: &[String]) {
+    let index: HashMap<&str, usize> = stages.iter().enumerate().map(|(i, s)| (s.name.as_str(), i)).collect();
+    let mut graph = DiGraph::<usize, ()>::new();
+    let nodes: Vec<_> = (0..stages.len()).map(|i| graph.add_node(i)).collect();
+    for (i, stage) in stages.iter().enumerate() {
+        let (r, path) = match &stage.job {
+            StageJob::Train(t) => match &t.init {
+                Some(r) => (r, format!("stages.{}.train.init", stage.name)),
+                None => continue,
+            },
+            StageJob::Evaluate(e) => (&e.model, format!("stages.{}.evaluate.model", stage.name)),
+        };
+        let Some(&j) = index.get(r.stage.as_str()) else {
+            if declared.contains(&r.stage) {
+                continue; // the stage is there but invalid; its own errors say why
+            }
+            let hint = match did_you_mean(&r.stage, declared.iter().map(String::as_str)) {
+                Some(s) => format!("did you mean `{s}`? stages: {}", declared.join(", ")),
+                None => format!("stages: {}", declared.join(", ")),
+            };
+            c.at_value(&path, format!("no stage named `{}`", r.stage), Some(hint));
+            continue;
+        };
+        graph.add_edge(nodes[i], nodes[j], ());
+        let target = &stages[j];
+        let StageJob::Train(tt) = &target.job else {
+            c.at_value(&path, format!("`{}` is an evaluate stage; only train stages have models", r.stage), None);
+            continue;
+        };
+        if r.vars.len() != target.axes.len() {
+            c.at_value(
+                &path,
+                format!("`{}` has {} for_each variable(s), the reference gives {}", r.stage, target.axes.len(), r.vars.len()),
+                Some(format!("write {}[{}]", r.stage, target.axes.iter().map(|(v, _)| v.as_str()).collect::<Vec<_>>().join(","))),
+            );
+            continue;
+        }
+        let vars: Vec<&str> = stage.axes.iter().map(|(v, _)| v.as_str()).collect();
+        if let Some(bad) = r.vars.iter().find(|v| !vars.contains(&v.as_str())) {
+            c.at_value(&path, format!("`{bad}` is not a for_each variable of stage `{}`", stage.name), Some(format!("variables here: {}", vars.join(", "))));
+            continue;
+        }
+        if let Some(n) = r.iteration {
+            if n > tt.iterations || (n % tt.checkpoint_every != 0 && n != tt.iterations) {
+                c.at_value(
+                    &path,
+                    format!("`{}` has no checkpoint at iteration {n}", r.stage),
+                    Some(format!("it trains {} iterations with a checkpoint every {}", tt.iterations, tt.checkpoint_every)),
+                );
+                continue;
+            }
+        }
+        // Every binding here must find its job there.
+        let there = bindings(target);
+        for b in bindings(stage) {
+            let wanted: Vec<Task> = r.vars.iter().map(|v| b[v]).collect();
+            let found = there.iter().any(|tb| target.axes.iter().zip(&wanted).all(|((var, _), t)| tb[var] == *t));
+            if !found {
+                let shown: Vec<String> = target.axes.iter().zip(&wanted).map(|((v, _), t)| format!("{v}={t}")).collect();
+                c.at_value(&path, format!("`{}` has no job for {}", r.stage, shown.join(", ")), Some(format!("widen `{}`'s for_each, or narrow this stage's", r.stage)));
+                break;
+            }
+        }
+    }
+    for scc in kosaraju_scc(&graph) {
+        let cyclic = scc.len() > 1 || graph.contains_edge(scc[0], scc[0]);
+        if cyclic {
+            let mut names: Vec<&str> = scc.iter().map(|n| stages[graph[*n]].name.as_str()).collect();
+            names.sort();
+            let first = names[0];
+            c.at_key(&format!("stages.{first}"), format!("stages depend on each other in a cycle: {}", names.join(" → ")), Some("a stage can only use models of stages that do not depend on it".into()));
+        }
+    }
+}
