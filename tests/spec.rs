@@ -35,3 +35,41 @@ fn yaml_syntax_errors_point_at_the_line() {
     assert!(e.0[0].message.contains("not valid YAML"), "{e}");
     assert!(e.0[0].at.line >= 1);
 }
+
+#[test]
+fn the_full_plan_has_the_paper_shape_with_pretrains_served_by_scratch_runs() {
+    let s = spec::load(Path::new("experiments/full.yaml")).unwrap();
+    let plan = xfer::plan::Plan::build(&s);
+    // 5 scratch runs (the 10k pretrains are their prefixes) + 20 fine-tunes.
+    assert_eq!(plan.runs.len(), 25);
+    // 25 direct-copy evaluations + 20 reverse-transfer evaluations.
+    assert_eq!(plan.evals.len(), 45);
+    // 5 + 5 + 20 + 25 + 20 stage entries.
+    assert_eq!(plan.entries.len(), 75);
+    let pre: Vec<_> = plan.entries.iter().filter(|e| e.stage == "pretrain").collect();
+    let scratch: Vec<_> = plan.entries.iter().filter(|e| e.stage == "scratch").collect();
+    for (p, s) in pre.iter().zip(&scratch) {
+        assert_eq!(p.job, s.job, "pretrain is served by the scratch run");
+        assert_eq!((p.iteration, s.iteration), (Some(10_000), Some(25_000)));
+    }
+    let order = plan.order();
+    assert_eq!(order.len(), 70);
+    // Every fine-tune waits for its source's run.
+    let finetunes = plan.runs.iter().enumerate().filter(|(_, r)| r.spec.init.is_some()).count();
+    assert_eq!(finetunes, 20);
+    assert!(plan.dot().starts_with("digraph"));
+}
+
+#[test]
+fn identical_jobs_in_two_stages_are_one_job() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = dir.path().join("dup.yaml");
+    std::fs::write(
+        &f,
+        "tasks: [right, left]\nstages:\n  a:\n    for_each: { task: tasks }\n    train: { task: task, iterations: 100 }\n  b:\n    for_each: { t: [right] }\n    train: { task: t, iterations: 100 }\n",
+    )
+    .unwrap();
+    let plan = xfer::plan::Plan::build(&spec::load(&f).unwrap());
+    assert_eq!(plan.runs.len(), 2);
+    assert_eq!(plan.entries.len(), 3);
+}

@@ -1,0 +1,197 @@
+//! Expanding a spec into runs and evaluations, deduplicated by id, with the
+//! dependency DAG between them (petgraph), and the stage entries that map
+//! each `stage[bindings], seed` to its job.
+use std::collections::{BTreeMap, BTreeSet, HashMap};
+
+use petgraph::algo::toposort;
+use petgraph::graph::{DiGraph, NodeIndex};
+
+use super::job::{EvalSpec, JobId, ModelRef, RunSpec};
+use crate::sim::Task;
+use crate::spec::model::{Ref, Spec, StageJob, TaskExpr};
+use crate::spec::validate::bindings;
+
+/// A training run and the budget the plan needs from it.
+#[derive(Clone, Debug)]
+pub struct Run {
+    pub id: JobId,
+    pub spec: RunSpec,
+    /// The longest budget any stage asks of this run.
+    pub iterations: u64,
+    /// Checkpoint cadence (the finest any stage asks for).
+    pub checkpoint_every: u64,
+    /// Iterations whose checkpoints other jobs use.
+    pub needed: BTreeSet<u64>,
+}
+
+/// An evaluation job.
+#[derive(Clone, Debug)]
+pub struct Evaluation {
+    pub id: JobId,
+    pub spec: EvalSpec,
+}
+
+/// A unit of work in the DAG.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Unit {
+    Run(usize),
+    Eval(usize),
+}
+
+/// One expanded stage job: `stage[bindings]` for one seed, and what serves it.
+#[derive(Clone, Debug)]
+pub struct Entry {
+    pub stage: String,
+    /// `var=task` pairs, comma-separated, in axis order ("" when none).
+    pub bindings: String,
+    pub seed: u64,
+    pub job: JobId,
+    /// For train entries: the iteration of the run that answers it.
+    pub iteration: Option<u64>,
+}
+
+/// The whole plan.
+#[derive(Debug)]
+pub struct Plan {
+    pub runs: Vec<Run>,
+    pub evals: Vec<Evaluation>,
+    pub entries: Vec<Entry>,
+    pub graph: DiGraph<Unit, ()>,
+    nodes: HashMap<Unit, NodeIndex>,
+}
+
+fn task_of(expr: &TaskExpr, b: &BTreeMap<String, Task>) -> Task {
+    match expr {
+        TaskExpr::Fixed(t) => *t,
+        TaskExpr::Var(v) => b[v],
+    }
+}
+
+fn binding_text(axes: &[(String, Vec<Task>)], b: &BTreeMap<String, Task>) -> String {
+    axes.iter().map(|(v, _)| format!("{v}={}", b[v])).collect::<Vec<_>>().join(",")
+}
+
+impl Plan {
+    /// Expands a validated spec. References resolve because validation checked them.
+    pub fn build(spec: &Spec) -> Plan {
+        let mut runs: Vec<Run> = Vec::new();
+        let mut run_index: HashMap<JobId, usize> = HashMap::new();
+        let mut evals: Vec<Evaluation> = Vec::new();
+        let mut eval_index: HashMap<JobId, usize> = HashMap::new();
+        let mut entries = Vec::new();
+        // (stage, bindings, seed) → model served by that train entry.
+        let mut models: HashMap<(String, Vec<Task>, u64), ModelRef> = HashMap::new();
+        let mut edges: Vec<(Unit, JobId)> = Vec::new();
+
+        let resolve = |models: &HashMap<(String, Vec<Task>, u64), ModelRef>, r: &Ref, b: &BTreeMap<String, Task>, seed: u64| {
+            let key: Vec<Task> = r.vars.iter().map(|v| b[v]).collect();
+            let m = models.get(&(r.stage.clone(), key, seed)).expect("validated reference").clone();
+            ModelRef { run: m.run, iteration: r.iteration.unwrap_or(m.iteration) }
+        };
+
+        for &seed in &spec.seeds {
+            for stage in &spec.stages {
+                for b in bindings(stage) {
+                    let text = binding_text(&stage.axes, &b);
+                    let key: Vec<Task> = stage.axes.iter().map(|(v, _)| b[v]).collect();
+                    match &stage.job {
+                        StageJob::Train(t) => {
+                            let init = t.init.as_ref().map(|r| resolve(&models, r, &b, seed));
+                            let rs = RunSpec { task: task_of(&t.task, &b), sim: t.sim.clone(), dqn: t.dqn.clone(), seed, init: init.clone() };
+                            let id = rs.id();
+                            let i = *run_index.entry(id.clone()).or_insert_with(|| {
+                                runs.push(Run { id: id.clone(), spec: rs, iterations: 0, checkpoint_every: u64::MAX, needed: BTreeSet::new() });
+                                runs.len() - 1
+                            });
+                            let run = &mut runs[i];
+                            run.iterations = run.iterations.max(t.iterations);
+                            run.checkpoint_every = run.checkpoint_every.min(t.checkpoint_every);
+                            run.needed.insert(t.iterations);
+                            if let Some(m) = init {
+                                edges.push((Unit::Run(i), m.run.clone()));
+                                let j = run_index[&m.run];
+                                runs[j].needed.insert(m.iteration);
+                            }
+                            models.insert((stage.name.clone(), key, seed), ModelRef { run: id.clone(), iteration: t.iterations });
+                            entries.push(Entry { stage: stage.name.clone(), bindings: text, seed, job: id, iteration: Some(t.iterations) });
+                        }
+                        StageJob::Evaluate(e) => {
+                            let model = resolve(&models, &e.model, &b, seed);
+                            let j = run_index[&model.run];
+                            runs[j].needed.insert(model.iteration);
+                            let es = EvalSpec { model, task: task_of(&e.task, &b), sim: e.sim.clone(), episodes: e.episodes, seed: e.seed };
+                            let id = es.id();
+                            let i = *eval_index.entry(id.clone()).or_insert_with(|| {
+                                evals.push(Evaluation { id: id.clone(), spec: es.clone() });
+                                evals.len() - 1
+                            });
+                            edges.push((Unit::Eval(i), es.model.run.clone()));
+                            entries.push(Entry { stage: stage.name.clone(), bindings: text, seed, job: id, iteration: None });
+                        }
+                    }
+                }
+            }
+        }
+        let mut graph = DiGraph::new();
+        let mut nodes = HashMap::new();
+        for i in 0..runs.len() {
+            nodes.insert(Unit::Run(i), graph.add_node(Unit::Run(i)));
+        }
+        for i in 0..evals.len() {
+            nodes.insert(Unit::Eval(i), graph.add_node(Unit::Eval(i)));
+        }
+        let mut seen = BTreeSet::new();
+        for (unit, upstream) in edges {
+            let up = nodes[&Unit::Run(run_index[&upstream])];
+            if seen.insert((up, nodes[&unit])) {
+                graph.add_edge(up, nodes[&unit], ());
+            }
+        }
+        Plan { runs, evals, entries, graph, nodes }
+    }
+
+    /// The units in an order where every unit comes after what it needs.
+    pub fn order(&self) -> Vec<Unit> {
+        toposort(&self.graph, None).expect("the spec's stage graph is acyclic").into_iter().map(|n| self.graph[n]).collect()
+    }
+
+    /// What `unit` waits for.
+    pub fn upstream(&self, unit: Unit) -> Vec<Unit> {
+        self.graph
+            .neighbors_directed(self.nodes[&unit], petgraph::Direction::Incoming)
+            .map(|n| self.graph[n])
+            .collect()
+    }
+
+    pub fn unit_id(&self, unit: Unit) -> &JobId {
+        match unit {
+            Unit::Run(i) => &self.runs[i].id,
+            Unit::Eval(i) => &self.evals[i].id,
+        }
+    }
+
+    /// The plan as Graphviz `dot`.
+    pub fn dot(&self) -> String {
+        let mut s = String::from("digraph xfer {\n  rankdir=LR;\n");
+        for n in self.graph.node_indices() {
+            let label = match self.graph[n] {
+                Unit::Run(i) => {
+                    let r = &self.runs[i];
+                    format!("train {} seed {}\\n{} it\\n{}", r.spec.task, r.spec.seed, r.iterations, r.id)
+                }
+                Unit::Eval(i) => {
+                    let e = &self.evals[i];
+                    format!("eval on {}\\n{}", e.spec.task, e.id)
+                }
+            };
+            let shape = if matches!(self.graph[n], Unit::Run(_)) { "box" } else { "ellipse" };
+            s.push_str(&format!("  n{} [label=\"{label}\", shape={shape}];\n", n.index()));
+        }
+        for e in self.graph.edge_indices() {
+            let (a, b) = self.graph.edge_endpoints(e).expect("edge");
+            s.push_str(&format!("  n{} -> n{};\n", a.index(), b.index()));
+        }
+        s.push_str("}\n");
+        s
+    }
+}

@@ -1,0 +1,96 @@
+//! Jobs and their content-addressed ids. A training *run* is identified by
+//! everything that determines its weights (task, simulation parameters, DQN
+//! settings, seed, initial weights, format version) but not its budget:
+//! because training is exactly prefix-consistent, a 10k job and a 25k job of
+//! the same run are one run, and the 10k result is its 10k checkpoint.
+use sha2::{Digest, Sha256};
+
+use crate::rl::dqn::DqnConfig;
+use crate::sim::{SimParams, Task};
+
+/// Bumped whenever a change to xfer would change a job's results.
+pub const FORMAT_VERSION: u32 = 1;
+
+/// A content hash naming a run or an evaluation (16 hex digits).
+pub type JobId = String;
+
+fn hash(text: &str) -> JobId {
+    let d = Sha256::digest(text.as_bytes());
+    d[..8].iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// A run's checkpoint at an iteration: a model.
+#[derive(Clone, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct ModelRef {
+    pub run: JobId,
+    pub iteration: u64,
+}
+
+/// A training run: what determines its weights.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunSpec {
+    pub task: Task,
+    pub sim: SimParams,
+    pub dqn: DqnConfig,
+    pub seed: u64,
+    pub init: Option<ModelRef>,
+}
+
+impl RunSpec {
+    pub fn id(&self) -> JobId {
+        hash(&format!(
+            "xfer-run-v{FORMAT_VERSION}\ntask {}\nseed {}\ninit {:?}\nsim {}\ndqn {}",
+            self.task,
+            self.seed,
+            self.init,
+            serde_yaml::to_string(&self.sim).expect("sim params serialise"),
+            serde_yaml::to_string(&self.dqn).expect("dqn config serialises"),
+        ))
+    }
+}
+
+/// A greedy evaluation of a model on a task.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EvalSpec {
+    pub model: ModelRef,
+    pub task: Task,
+    pub sim: SimParams,
+    pub episodes: u64,
+    pub seed: u64,
+}
+
+impl EvalSpec {
+    pub fn id(&self) -> JobId {
+        hash(&format!(
+            "xfer-eval-v{FORMAT_VERSION}\nmodel {} {}\ntask {}\nepisodes {}\nseed {}\nsim {}",
+            self.model.run,
+            self.model.iteration,
+            self.task,
+            self.episodes,
+            self.seed,
+            serde_yaml::to_string(&self.sim).expect("sim params serialise"),
+        ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run(seed: u64) -> RunSpec {
+        RunSpec { task: Task::Left, sim: SimParams::default(), dqn: DqnConfig::default(), seed, init: None }
+    }
+
+    #[test]
+    fn ids_depend_on_every_input_and_nothing_else() {
+        assert_eq!(run(1).id(), run(1).id());
+        assert_ne!(run(1).id(), run(2).id());
+        let mut other = run(1);
+        other.sim.sigma = 0.4;
+        assert_ne!(run(1).id(), other.id());
+        let mut init = run(1);
+        init.init = Some(ModelRef { run: run(3).id(), iteration: 10 });
+        assert_ne!(run(1).id(), init.id());
+        assert_eq!(run(1).id().len(), 16);
+    }
+}
