@@ -21,7 +21,7 @@ printf '| task | DQN success | DQN collision | DQN timeout | TTC success | TTC c
 for task in right left left2 forward challenge; do
   dqn=$("$xfer" eval "$out/$task/iter-000025000.ckpt" "$task" --episodes 1000 --seed 0)
   ttc=$("$xfer" sim "$task" --policy ttc --episodes 1000 --seed 0)
-  rate() { echo "$1" | awk -v k="$2" '$1 == k { print $2, $3, $4 }'; }
+  rate() { echo "$1" | awk -v k="$2" '$1 == k { $1 = ""; sub(/^ +/, ""); sub(/ +\(.*$/, ""); gsub(/  +/, " "); print }'; }
   printf '| %s | %s | %s | %s | %s | %s | %s |\n' "$task" \
     "$(rate "$dqn" success)" "$(rate "$dqn" collision)" "$(rate "$dqn" timeout)" \
     "$(rate "$ttc" success)" "$(rate "$ttc" collision)" "$(rate "$ttc" timeout)"

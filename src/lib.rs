@@ -1,6 +1,7 @@
 //! xfer: transfer experiments for reinforcement learning at unsignalled
 //! intersections (Isele & Cosgun 2017), from YAML spec to SQLite results.
 pub mod error;
+pub mod exec;
 pub mod overrides;
 pub mod plan;
 pub mod progress;
@@ -9,3 +10,5 @@ pub mod rl;
 pub mod rng;
 pub mod sim;
 pub mod spec;
+pub mod store;
+pub mod sweep;

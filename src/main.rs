@@ -174,7 +174,18 @@ fn train(
     let config = DqnConfig { eval_every, eval_episodes, ..DqnConfig::default() };
     let config = overrides::apply(config, dqn.iter().map(String::as_str))?;
     config.validate()?;
-    let req = TrainRequest { task, sim: sim.clone(), config, seed, iterations, out, init, checkpoint_every };
+    let req = TrainRequest {
+        task,
+        sim: sim.clone(),
+        config,
+        seed,
+        iterations,
+        out,
+        init,
+        checkpoint_every,
+        extra_checkpoints: Default::default(),
+        stop: None,
+    };
     let mut env = Intersection::new(task, sim)?;
     let mut progress = TrainProgress::new(format!("{task} seed {seed}"), iterations);
     let result = rl::train::train(&req, &mut env, |e| progress.show(&e));

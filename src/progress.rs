@@ -75,7 +75,7 @@ impl TrainProgress {
                     p.episodes
                 ));
             }
-            TrainEvent::Checkpoint { iteration, path } => {
+            TrainEvent::Checkpoint { iteration, path, .. } => {
                 self.line(format!("checkpoint at {iteration}: {}", path.display()));
             }
         }

@@ -18,6 +18,8 @@ fn request(dir: &Path, iterations: u64, eval_every: u64) -> TrainRequest {
         out: dir.to_owned(),
         init: None,
         checkpoint_every: 10,
+        extra_checkpoints: Default::default(),
+        stop: None,
     }
 }
 

@@ -303,9 +303,22 @@ pub fn save(t: &Trainer, path: &Path) -> Result<String, CheckpointError> {
     Ok(hex(&hash))
 }
 
+/// Checks a checkpoint file's header, length and hash without decoding it;
+/// returns its content hash.
+pub fn verify(path: &Path) -> Result<String, CheckpointError> {
+    let bytes = std::fs::read(path).map_err(|source| CheckpointError::Read { path: path.to_owned(), source })?;
+    verified_body(path, &bytes).map(|(_, hash)| hash)
+}
+
 /// Reads and verifies a checkpoint; returns the run and its content hash.
 pub fn load(path: &Path) -> Result<(Trainer, String), CheckpointError> {
     let bytes = std::fs::read(path).map_err(|source| CheckpointError::Read { path: path.to_owned(), source })?;
+    let (body, hash) = verified_body(path, &bytes)?;
+    let t = decode(body).map_err(|what| CheckpointError::Malformed { path: path.to_owned(), what })?;
+    Ok((t, hash))
+}
+
+fn verified_body<'a>(path: &Path, bytes: &'a [u8]) -> Result<(&'a [u8], String), CheckpointError> {
     let p = || path.to_owned();
     if bytes.len() < 8 || &bytes[..8] != MAGIC {
         return Err(CheckpointError::NotACheckpoint { path: p() });
@@ -326,6 +339,5 @@ pub fn load(path: &Path) -> Result<(Trainer, String), CheckpointError> {
     if hash.as_slice() != &bytes[20..52] {
         return Err(CheckpointError::Corrupt { path: p() });
     }
-    let t = decode(body).map_err(|what| CheckpointError::Malformed { path: p(), what })?;
-    Ok((t, hex(&hash)))
+    Ok((body, hex(&hash)))
 }

@@ -1,7 +1,10 @@
 //! A training run on disk: resume from the newest checkpoint in the output
 //! folder, iterate to the budget, evaluate for the learning curve and write
 //! checkpoints along the way. Progress goes out as `TrainEvent`s.
+use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 
 use super::checkpoint::{self, CheckpointError};
 use super::dqn::{ConfigError, CurvePoint, DqnConfig, Trainer};
@@ -22,6 +25,10 @@ pub struct TrainRequest {
     pub init: Option<PathBuf>,
     /// Write a checkpoint every this many iterations (and at the end).
     pub checkpoint_every: u64,
+    /// Further iterations to checkpoint at (other jobs use those models).
+    pub extra_checkpoints: BTreeSet<u64>,
+    /// When set (e.g. by SIGINT), checkpoint at the current iteration and stop.
+    pub stop: Option<Arc<AtomicBool>>,
 }
 
 /// Progress of a run, for whoever displays it.
@@ -34,7 +41,7 @@ pub enum TrainEvent {
     /// A learning-curve evaluation finished.
     Curve(CurvePoint),
     /// A checkpoint was written.
-    Checkpoint { iteration: u64, path: PathBuf },
+    Checkpoint { iteration: u64, path: PathBuf, sha256: String },
 }
 
 /// Errors of a training run.
@@ -52,6 +59,8 @@ pub enum TrainError {
     Init { path: PathBuf, message: String },
     #[error("cannot write {path}: {source}")]
     Io { path: PathBuf, source: std::io::Error },
+    #[error("interrupted at iteration {iteration}, after writing its checkpoint")]
+    Interrupted { iteration: u64 },
 }
 
 /// The checkpoint file for `iteration` in `dir`.
@@ -141,6 +150,13 @@ pub fn train(req: &TrainRequest, env: &mut dyn Env, mut on_event: impl FnMut(Tra
     if t.iteration == 0 && t.config.eval_every > 0 && t.curve.is_empty() {
         on_event(TrainEvent::Curve(t.record_curve_point(env)?));
     }
+    let save = |t: &Trainer, on_event: &mut dyn FnMut(TrainEvent)| -> Result<(), TrainError> {
+        let path = checkpoint_path(&req.out, t.iteration);
+        let sha256 = checkpoint::save(t, &path)?;
+        write_curve(&curve_path, &t.curve)?;
+        on_event(TrainEvent::Checkpoint { iteration: t.iteration, path, sha256 });
+        Ok(())
+    };
     while t.iteration < req.iterations {
         let outcome = t.iterate(env)?;
         on_event(TrainEvent::Iteration {
@@ -153,18 +169,17 @@ pub fn train(req: &TrainRequest, env: &mut dyn Env, mut on_event: impl FnMut(Tra
             on_event(TrainEvent::Curve(t.record_curve_point(env)?));
         }
         let every = req.checkpoint_every.max(1);
-        if t.iteration % every == 0 || t.iteration == req.iterations {
-            let path = checkpoint_path(&req.out, t.iteration);
-            checkpoint::save(&t, &path)?;
-            write_curve(&curve_path, &t.curve)?;
-            on_event(TrainEvent::Checkpoint { iteration: t.iteration, path });
+        if t.iteration % every == 0 || t.iteration == req.iterations || req.extra_checkpoints.contains(&t.iteration) {
+            save(&t, &mut on_event)?;
+        } else if req.stop.as_ref().is_some_and(|s| s.load(Ordering::SeqCst)) {
+            save(&t, &mut on_event)?;
+        }
+        if req.stop.as_ref().is_some_and(|s| s.load(Ordering::SeqCst)) {
+            return Err(TrainError::Interrupted { iteration: t.iteration });
         }
     }
     if !checkpoint_path(&req.out, t.iteration).exists() {
-        let path = checkpoint_path(&req.out, t.iteration);
-        checkpoint::save(&t, &path)?;
-        write_curve(&curve_path, &t.curve)?;
-        on_event(TrainEvent::Checkpoint { iteration: t.iteration, path });
+        save(&t, &mut on_event)?;
     }
     Ok(t)
 }
