@@ -5,6 +5,8 @@ use crate::overrides::OverrideError;
 use crate::rl::dqn::ConfigError;
 use crate::rl::train::TrainError;
 use crate::sim::params::ParamsError;
+use crate::store::StoreError;
+use crate::sweep::SweepError;
 use crate::sim::task::UnknownTask;
 use crate::sim::SimError;
 
@@ -23,6 +25,10 @@ pub enum Error {
     Config(#[from] ConfigError),
     #[error("failed to train or load a checkpoint")]
     Train(#[from] TrainError),
+    #[error("failed to run the sweep")]
+    Sweep(#[from] SweepError),
+    #[error("failed to use the results database")]
+    Store(#[from] StoreError),
     #[error("failed to write {path}")]
     Write { path: std::path::PathBuf, source: std::io::Error },
     #[error("failed to run `{command}`: it is not there yet\n  (hint: {hint})")]
@@ -37,6 +43,10 @@ impl Error {
             Error::Task(_) | Error::Params(_) | Error::Settings(_) | Error::Config(_) => 2,
             Error::Train(TrainError::Config(_)) => 2,
             Error::Train(_) => 1,
+            Error::Sweep(SweepError::Spec(_)) => 2,
+            Error::Sweep(SweepError::Store(StoreError::Busy { .. })) | Error::Store(StoreError::Busy { .. }) => 4,
+            Error::Sweep(SweepError::Interrupted) => 130,
+            Error::Sweep(_) | Error::Store(_) => 1,
             Error::Sim(SimError::Params(_)) => 2,
             Error::NotYet { .. } => 3,
             Error::Sim(_) | Error::Write { .. } => 1,

@@ -5,7 +5,9 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand, ValueEnum};
 
 use xfer::error::Error;
-use xfer::progress::TrainProgress;
+use xfer::progress::{SweepProgress, TrainProgress};
+use xfer::store::Store;
+use xfer::sweep;
 use xfer::rl::{self, dqn::DqnConfig, train::TrainRequest};
 use xfer::overrides;
 use xfer::report::stats::Rate;
@@ -91,11 +93,44 @@ enum Command {
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
-    /// Run an experiment spec (not built yet).
+    /// Run an experiment spec; running it again carries on where it stopped.
     Run {
         /// The experiment YAML, e.g. experiments/full.yaml.
         file: PathBuf,
+        #[arg(long, default_value = "db/xfer.sqlite")]
+        db: PathBuf,
+        /// Parallel workers (default: the spec's, else one per core).
+        #[arg(long)]
+        workers: Option<usize>,
     },
+    /// Show what a spec expands to, what is done, and what would run and why.
+    Plan {
+        file: PathBuf,
+        #[arg(long, default_value = "db/xfer.sqlite")]
+        db: PathBuf,
+        /// Print the job graph in Graphviz dot instead.
+        #[arg(long)]
+        dot: bool,
+    },
+    /// Show the progress of each stage of a spec.
+    Status {
+        file: PathBuf,
+        #[arg(long, default_value = "db/xfer.sqlite")]
+        db: PathBuf,
+    },
+    /// Query the results with SQL (read-only).
+    Sql {
+        query: String,
+        #[arg(long, default_value = "db/xfer.sqlite")]
+        db: PathBuf,
+        #[arg(long, conflicts_with = "json")]
+        csv: bool,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Run one job from stdin (used by `xfer run`).
+    #[command(hide = true)]
+    Worker,
 }
 
 fn pct(r: &Rate) -> String {
@@ -217,6 +252,64 @@ fn eval(checkpoint: PathBuf, task: &str, episodes: u64, seed: u64) -> Result<(),
     Ok(())
 }
 
+fn run(file: &std::path::Path, db: &std::path::Path, workers: Option<usize>) -> Result<(), Error> {
+    let mut progress = SweepProgress::new();
+    let result = sweep::run(file, db, workers, |_, e, total| progress.show(e, total));
+    progress.finish();
+    let outcome = result?;
+    println!("sweep done: {} job(s) ran; results in {}", outcome.done.len(), db.display());
+    Ok(())
+}
+
+fn plan(file: &std::path::Path, db: &std::path::Path, dot: bool) -> Result<(), Error> {
+    let planned = sweep::prepare(file)?;
+    if dot {
+        print!("{}", planned.plan.dot());
+        return Ok(());
+    }
+    let store = if db.exists() { Some(Store::open_reader(db)?) } else { None };
+    let decisions = planned.decide(store.as_ref())?;
+    println!("{}: {} stage(s), {} train run(s), {} evaluation(s)", planned.spec_file, planned.spec.stages.len(), planned.plan.runs.len(), planned.plan.evals.len());
+    for stage in &planned.spec.stages {
+        let entries: Vec<_> = planned.plan.entries.iter().filter(|e| e.stage == stage.name).collect();
+        let jobs: std::collections::BTreeSet<_> = entries.iter().map(|e| &e.job).collect();
+        println!("  {:<12} {:>4} entries, {:>4} distinct jobs", stage.name, entries.len(), jobs.len());
+    }
+    let done = decisions.iter().filter(|(_, r)| r.is_none()).count();
+    println!("done: {done}");
+    println!("to run: {}", decisions.len() - done);
+    for (unit, reason) in &decisions {
+        if let Some(r) = reason {
+            println!("  {:<48} {} ({r})", planned.label(*unit), planned.plan.unit_id(*unit));
+        }
+    }
+    Ok(())
+}
+
+fn status(file: &std::path::Path, db: &std::path::Path) -> Result<(), Error> {
+    let planned = sweep::prepare(file)?;
+    let store = Store::open_reader(db)?;
+    let t = store.query(&format!(
+        "SELECT s.stage, COUNT(*) AS entries,
+                SUM(CASE WHEN j.status = 'done' AND (s.iteration IS NULL OR j.progress >= s.iteration) THEN 1 ELSE 0 END) AS done,
+                SUM(CASE WHEN j.status = 'running' THEN 1 ELSE 0 END) AS running,
+                SUM(CASE WHEN j.status = 'failed' THEN 1 ELSE 0 END) AS failed
+         FROM stage_jobs s JOIN jobs j ON j.id = s.job_id
+         WHERE s.spec_file = '{}' GROUP BY s.stage ORDER BY MIN(s.rowid)",
+        planned.spec_file.replace('\'', "''")
+    ))?;
+    print!("{}", xfer::store::db::render(&t, xfer::store::db::Format::Text));
+    Ok(())
+}
+
+fn sql(query: &str, db: &std::path::Path, csv: bool, json: bool) -> Result<(), Error> {
+    let store = Store::open_reader(db)?;
+    let t = store.query(query)?;
+    let format = if csv { xfer::store::db::Format::Csv } else if json { xfer::store::db::Format::Json } else { xfer::store::db::Format::Text };
+    print!("{}", xfer::store::db::render(&t, format));
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
@@ -227,10 +320,11 @@ fn main() -> ExitCode {
             train(&task, iterations, seed, out, init, checkpoint_every, eval_every, eval_episodes, &set, &dqn)
         }
         Command::Eval { checkpoint, task, episodes, seed } => eval(checkpoint, &task, episodes, seed),
-        Command::Run { .. } => Err(Error::NotYet {
-            command: "xfer run",
-            hint: "the orchestrator is still being built; `xfer sim TASK` runs the tasks today",
-        }),
+        Command::Run { file, db, workers } => run(&file, &db, workers),
+        Command::Plan { file, db, dot } => plan(&file, &db, dot),
+        Command::Status { file, db } => status(&file, &db),
+        Command::Sql { query, db, csv, json } => sql(&query, &db, csv, json),
+        Command::Worker => return ExitCode::from(xfer::exec::worker::main() as u8),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

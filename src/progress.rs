@@ -95,3 +95,115 @@ impl TrainProgress {
         }
     }
 }
+
+/// The display for a sweep: one bar for the whole sweep with an ETA and one
+/// line per running worker on a terminal; plain log lines otherwise.
+pub struct SweepProgress {
+    multi: Option<indicatif::MultiProgress>,
+    overall: Option<ProgressBar>,
+    workers: std::collections::HashMap<String, ProgressBar>,
+    labels: std::collections::HashMap<String, String>,
+    done: u64,
+    last_line: std::collections::HashMap<String, Instant>,
+}
+
+impl SweepProgress {
+    pub fn new() -> SweepProgress {
+        let tty = std::io::stderr().is_terminal();
+        let multi = tty.then(indicatif::MultiProgress::new);
+        SweepProgress { multi, overall: None, workers: Default::default(), labels: Default::default(), done: 0, last_line: Default::default() }
+    }
+
+    fn overall(&mut self, total: usize) -> Option<&ProgressBar> {
+        if self.overall.is_none() {
+            if let Some(m) = &self.multi {
+                let bar = m.add(ProgressBar::new(total as u64));
+                bar.set_style(ProgressStyle::with_template("sweep [{bar:30}] {pos}/{len} jobs  {elapsed} elapsed, ETA {eta}").expect("template").progress_chars("=> "));
+                self.overall = Some(bar);
+            }
+        }
+        self.overall.as_ref()
+    }
+
+    fn line(&self, text: String) {
+        match &self.multi {
+            Some(m) => {
+                let _ = m.println(text);
+            }
+            None => eprintln!("{text}"),
+        }
+    }
+
+    /// Shows one event of a sweep with `total` jobs to run.
+    pub fn show(&mut self, event: &crate::exec::JobEvent, total: usize) {
+        use crate::exec::JobEvent as E;
+        let _ = self.overall(total);
+        match event {
+            E::Started { job, worker, label } => {
+                self.labels.insert(job.clone(), label.clone());
+                if let Some(m) = &self.multi {
+                    let bar = m.add(ProgressBar::new_spinner());
+                    bar.set_style(ProgressStyle::with_template("  worker {prefix}: {msg}").expect("template"));
+                    bar.set_prefix(worker.to_string());
+                    bar.set_message(label.clone());
+                    self.workers.insert(job.clone(), bar);
+                } else {
+                    eprintln!("started  {label} (worker {worker})");
+                }
+            }
+            E::Progress { job, iteration, total: t, recent_success } => {
+                let label = self.labels.get(job).cloned().unwrap_or_default();
+                let rate = recent_success.map(|s| format!(", recent success {:.0}%", 100.0 * s)).unwrap_or_default();
+                let msg = format!("{label}: iteration {iteration}/{t}{rate}");
+                match self.workers.get(job) {
+                    Some(bar) => bar.set_message(msg),
+                    None => {
+                        let due = self.last_line.get(job).is_none_or(|t| t.elapsed() >= Duration::from_secs(10));
+                        if due {
+                            eprintln!("progress {msg}");
+                            self.last_line.insert(job.clone(), Instant::now());
+                        }
+                    }
+                }
+            }
+            E::Finished { job, seconds } => {
+                self.done += 1;
+                let label = self.labels.remove(job).unwrap_or_default();
+                if let Some(bar) = self.workers.remove(job) {
+                    bar.finish_and_clear();
+                }
+                if let Some(o) = &self.overall {
+                    o.set_position(self.done);
+                }
+                self.line(format!("done     {label} in {seconds:.1} s ({}/{total})", self.done));
+            }
+            E::Failed { job, error, .. } => {
+                let label = self.labels.remove(job).unwrap_or_default();
+                if let Some(bar) = self.workers.remove(job) {
+                    bar.finish_and_clear();
+                }
+                self.line(format!("FAILED   {label}: {error}"));
+            }
+            E::Interrupted { job } => {
+                let label = self.labels.remove(job).unwrap_or_default();
+                if let Some(bar) = self.workers.remove(job) {
+                    bar.finish_and_clear();
+                }
+                self.line(format!("stopped  {label} (checkpointed)"));
+            }
+            E::Curve { .. } | E::Checkpoint { .. } | E::Evaluated { .. } => {}
+        }
+    }
+
+    pub fn finish(&self) {
+        if let Some(o) = &self.overall {
+            o.finish_and_clear();
+        }
+    }
+}
+
+impl Default for SweepProgress {
+    fn default() -> Self {
+        SweepProgress::new()
+    }
+}

@@ -386,3 +386,61 @@ impl Store {
 fn indent(text: &str) -> String {
     text.lines().map(|l| format!("  {l}\n")).collect()
 }
+
+/// How `render` prints a table.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Format {
+    Text,
+    Csv,
+    Json,
+}
+
+fn csv_cell(s: &str) -> String {
+    if s.contains([',', '"', '\n']) { format!("\"{}\"", s.replace('"', "\"\"")) } else { s.to_owned() }
+}
+
+/// A query result as an aligned text table, CSV, or JSON (an array of objects).
+pub fn render(t: &Table, format: Format) -> String {
+    match format {
+        Format::Csv => {
+            let mut out = t.columns.iter().map(|c| csv_cell(c)).collect::<Vec<_>>().join(",") + "\n";
+            for r in &t.rows {
+                out += &(r.iter().map(|c| c.as_deref().map(csv_cell).unwrap_or_default()).collect::<Vec<_>>().join(",") + "\n");
+            }
+            out
+        }
+        Format::Json => {
+            let rows: Vec<serde_json::Value> = t
+                .rows
+                .iter()
+                .map(|r| {
+                    let obj = t.columns.iter().zip(r).map(|(c, v)| {
+                        let val = match v {
+                            None => serde_json::Value::Null,
+                            Some(s) => s.parse::<i64>().map(serde_json::Value::from).or_else(|_| s.parse::<f64>().map(serde_json::Value::from)).unwrap_or_else(|_| serde_json::Value::from(s.as_str())),
+                        };
+                        (c.clone(), val)
+                    });
+                    serde_json::Value::Object(obj.collect())
+                })
+                .collect();
+            serde_json::to_string_pretty(&rows).unwrap_or_default() + "\n"
+        }
+        Format::Text => {
+            if t.columns.is_empty() {
+                return "(no rows)\n".to_owned();
+            }
+            let cell = |c: &Option<String>| c.clone().unwrap_or_else(|| "NULL".into());
+            let widths: Vec<usize> = (0..t.columns.len())
+                .map(|i| t.rows.iter().map(|r| cell(&r[i]).chars().count()).chain([t.columns[i].chars().count()]).max().unwrap_or(0))
+                .collect();
+            let line = |cells: Vec<String>| cells.iter().zip(&widths).map(|(c, w)| format!("{c:<w$}")).collect::<Vec<_>>().join("  ").trim_end().to_owned() + "\n";
+            let mut out = line(t.columns.clone());
+            out += &line(widths.iter().map(|w| "-".repeat(*w)).collect());
+            for r in &t.rows {
+                out += &line(r.iter().map(cell).collect());
+            }
+            out
+        }
+    }
+}
