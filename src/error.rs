@@ -31,13 +31,11 @@ pub enum Error {
     Store(#[from] StoreError),
     #[error("failed to write {path}")]
     Write { path: std::path::PathBuf, source: std::io::Error },
-    #[error("failed to run `{command}`: it is not there yet\n  (hint: {hint})")]
-    NotYet { command: &'static str, hint: &'static str },
 }
 
 impl Error {
-    /// Process exit code: 2 for bad input, 3 for a command not built yet,
-    /// 1 for a failure while running.
+    /// Process exit code: 2 for bad input, 4 when another run holds the
+    /// database, 130 when interrupted, 1 for a failure while running.
     pub fn exit_code(&self) -> i32 {
         match self {
             Error::Task(_) | Error::Params(_) | Error::Settings(_) | Error::Config(_) => 2,
@@ -48,7 +46,6 @@ impl Error {
             Error::Sweep(SweepError::Interrupted) => 130,
             Error::Sweep(_) | Error::Store(_) => 1,
             Error::Sim(SimError::Params(_)) => 2,
-            Error::NotYet { .. } => 3,
             Error::Sim(_) | Error::Write { .. } => 1,
         }
     }

@@ -53,8 +53,15 @@ fn render_writes_an_svg_with_the_ego_and_traffic() {
 }
 
 #[test]
-fn run_says_plainly_that_it_is_not_there_yet() {
-    let (code, _, err) = xfer(&["run", "experiments/full.yaml"]);
-    assert_eq!(code, 3);
-    assert!(err.contains("not there yet"), "{err}");
+fn run_on_a_missing_spec_says_which_file() {
+    let (code, _, err) = xfer(&["run", "no/such/spec.yaml", "--db", "/nonexistent/x.sqlite"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("no/such/spec.yaml:1:1: cannot read the spec"), "{err}");
+}
+
+#[test]
+fn sql_without_a_database_gives_a_hint() {
+    let (code, _, err) = xfer(&["sql", "SELECT 1", "--db", "/nonexistent/x.sqlite"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("no database at /nonexistent/x.sqlite") && err.contains("xfer run"), "{err}");
 }

@@ -1,0 +1,164 @@
+//! `xfer run` end to end on the smoke spec: real workers, SUMO, libtorch and SQLite.
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output};
+use std::time::{Duration, Instant};
+
+fn xfer(dir: &Path) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_xfer"));
+    c.current_dir(dir);
+    c
+}
+
+fn workspace(spec: &str) -> (tempfile::TempDir, PathBuf) {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join(spec)).unwrap();
+    let file = dir.path().join("spec.yaml");
+    std::fs::write(&file, text).unwrap();
+    (dir, file)
+}
+
+fn run(dir: &Path, db: &str) -> Output {
+    xfer(dir).args(["run", "spec.yaml", "--db", db]).output().unwrap()
+}
+
+fn sql(dir: &Path, db: &str, q: &str) -> String {
+    let out = xfer(dir).args(["sql", q, "--db", db, "--csv"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8(out.stdout).unwrap()
+}
+
+/// Everything a sweep stores as results, in a canonical order.
+fn results(dir: &Path, db: &str) -> String {
+    [
+        "SELECT job_id, episodes, successes, collisions, timeouts, mean_time_to_cross FROM evaluations ORDER BY job_id",
+        "SELECT job_id, iteration, episodes, successes, collisions, timeouts FROM curve_points ORDER BY job_id, iteration",
+        "SELECT job_id, iteration, sha256 FROM checkpoints ORDER BY job_id, iteration",
+        "SELECT * FROM direct_copy ORDER BY source, target",
+        "SELECT * FROM reverse_transfer ORDER BY source, target",
+    ]
+    .iter()
+    .map(|q| sql(dir, db, q))
+    .collect::<Vec<_>>()
+    .join("\n")
+}
+
+fn wait_for(mut cond: impl FnMut() -> bool, limit: Duration) {
+    let start = Instant::now();
+    while !cond() {
+        assert!(start.elapsed() < limit, "timed out waiting");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+fn children(pid: u32) -> Vec<u32> {
+    let mut out = Vec::new();
+    for task in std::fs::read_dir(format!("/proc/{pid}/task")).into_iter().flatten().flatten() {
+        if let Ok(s) = std::fs::read_to_string(task.path().join("children")) {
+            out.extend(s.split_whitespace().filter_map(|p| p.parse::<u32>().ok()));
+        }
+    }
+    out
+}
+
+fn kill9(child: &mut Child) {
+    unsafe { libc::kill(child.id() as i32, libc::SIGKILL) };
+    let _ = child.wait();
+}
+
+#[test]
+fn smoke_sweep_runs_and_a_second_run_does_nothing() {
+    let (dir, _) = workspace("experiments/smoke.yaml");
+    let out = run(dir.path(), "db/x.sqlite");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("10 job(s) ran"));
+    let again = run(dir.path(), "db/x.sqlite");
+    assert!(again.status.success());
+    assert!(String::from_utf8_lossy(&again.stdout).contains("0 job(s) ran"), "{}", String::from_utf8_lossy(&again.stdout));
+    let direct = sql(dir.path(), "db/x.sqlite", "SELECT COUNT(*) FROM direct_copy");
+    assert_eq!(direct.lines().nth(1), Some("4"));
+    let attempts = sql(dir.path(), "db/x.sqlite", "SELECT COUNT(*) FROM attempts");
+    assert_eq!(attempts.lines().nth(1), Some("10"));
+}
+
+#[test]
+fn resume_after_kill_9_of_the_orchestrator_equals_an_uninterrupted_run() {
+    let (clean, _) = workspace("experiments/smoke.yaml");
+    assert!(run(clean.path(), "db/x.sqlite").status.success());
+
+    let (dir, _) = workspace("experiments/smoke.yaml");
+    let mut child = xfer(dir.path()).args(["run", "spec.yaml", "--db", "db/x.sqlite"]).stderr(std::process::Stdio::null()).spawn().unwrap();
+    // Kill it once some checkpoints exist, mid-sweep.
+    wait_for(|| std::fs::read_dir(dir.path().join("checkpoints/smoke")).map(|d| d.count() >= 2).unwrap_or(false), Duration::from_secs(60));
+    std::thread::sleep(Duration::from_millis(700));
+    kill9(&mut child);
+    let out = run(dir.path(), "db/x.sqlite");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(results(dir.path(), "db/x.sqlite"), results(clean.path(), "db/x.sqlite"));
+    let stale = sql(dir.path(), "db/x.sqlite", "SELECT COUNT(*) FROM attempts WHERE status = 'running'");
+    assert_eq!(stale.lines().nth(1), Some("0"));
+}
+
+#[test]
+fn a_crashed_worker_is_recorded_as_failed_and_independent_jobs_finish() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("spec.yaml"),
+        "tasks: [right, left]\nworkers: 2\ndefaults:\n  dqn: { eval_every: 0, replay_capacity: 2000 }\n  train: { checkpoint_every: 100 }\nstages:\n  scratch:\n    for_each: { task: tasks }\n    train: { task: task, iterations: 400 }\n",
+    )
+    .unwrap();
+    let mut child = xfer(dir.path()).args(["run", "spec.yaml", "--db", "x.sqlite"]).stderr(std::process::Stdio::piped()).spawn().unwrap();
+    let pid = child.id();
+    wait_for(|| children(pid).len() >= 2, Duration::from_secs(60));
+    std::thread::sleep(Duration::from_millis(300));
+    let victim = children(pid)[0];
+    unsafe { libc::kill(victim as i32, libc::SIGKILL) };
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(1), "{}", String::from_utf8_lossy(&out.stderr));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("1 job(s) failed") && err.contains("killed by a signal"), "{err}");
+    let states = sql(dir.path(), "x.sqlite", "SELECT status, COUNT(*) FROM jobs GROUP BY status ORDER BY status");
+    assert_eq!(states, "status,COUNT(*)\ndone,1\nfailed,1\n");
+    let attempt = sql(dir.path(), "x.sqlite", "SELECT error FROM attempts WHERE status = 'failed'");
+    assert!(attempt.contains("killed by a signal"), "{attempt}");
+}
+
+#[test]
+fn a_second_run_on_the_same_database_is_refused() {
+    let (dir, _) = workspace("experiments/smoke.yaml");
+    let mut first = xfer(dir.path()).args(["run", "spec.yaml", "--db", "db/x.sqlite"]).stderr(std::process::Stdio::null()).spawn().unwrap();
+    wait_for(|| dir.path().join("db/x.sqlite.lock").exists() && children(first.id()).len() >= 1, Duration::from_secs(60));
+    let second = run(dir.path(), "db/x.sqlite");
+    kill9(&mut first);
+    assert_eq!(second.status.code(), Some(4));
+    let err = String::from_utf8_lossy(&second.stderr);
+    assert!(err.contains("another `xfer run` is using"), "{err}");
+}
+
+#[test]
+fn editing_one_parameter_reruns_only_the_jobs_it_affects() {
+    let (dir, file) = workspace("experiments/smoke.yaml");
+    assert!(run(dir.path(), "db/x.sqlite").status.success());
+    let text = std::fs::read_to_string(&file).unwrap();
+    let edited = text.replace(
+        "train: { task: target, iterations: 60, init: \"pretrain[source]\" }",
+        "train: { task: target, iterations: 60, init: \"pretrain[source]\", dqn: { learning_rate: 0.001 } }",
+    );
+    assert_ne!(text, edited);
+    std::fs::write(&file, edited).unwrap();
+    let plan = xfer(dir.path()).args(["plan", "spec.yaml", "--db", "db/x.sqlite"]).output().unwrap();
+    let plan = String::from_utf8_lossy(&plan.stdout);
+    assert!(plan.contains("to run: 4"), "{plan}");
+    assert!(plan.contains("parameters changed"), "{plan}");
+    let out = run(dir.path(), "db/x.sqlite");
+    assert!(String::from_utf8_lossy(&out.stdout).contains("4 job(s) ran"), "{}", String::from_utf8_lossy(&out.stdout));
+}
+
+#[test]
+fn an_invalid_spec_runs_nothing_and_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::copy(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/bad.yaml"), dir.path().join("spec.yaml")).unwrap();
+    let out = run(dir.path(), "db/x.sqlite");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("spec.yaml:1:16: unknown task `lefty`"));
+    assert!(!dir.path().join("db").exists(), "nothing is written for an invalid spec");
+}
