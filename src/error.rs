@@ -6,7 +6,18 @@ use crate::rl::dqn::ConfigError;
 use crate::rl::train::TrainError;
 use crate::sim::params::ParamsError;
 use crate::store::StoreError;
+use crate::spec::SpecErrors;
 use crate::sweep::SweepError;
+
+impl From<SweepError> for Error {
+    /// Spec problems read as bad input, whatever step found them.
+    fn from(e: SweepError) -> Error {
+        match e {
+            SweepError::Spec(s) => Error::Spec(s),
+            other => Error::Sweep(other),
+        }
+    }
+}
 use crate::sim::task::UnknownTask;
 use crate::sim::SimError;
 
@@ -25,8 +36,10 @@ pub enum Error {
     Config(#[from] ConfigError),
     #[error("failed to train or load a checkpoint")]
     Train(#[from] TrainError),
+    #[error("failed to read the experiment spec")]
+    Spec(#[from] SpecErrors),
     #[error("failed to run the sweep")]
-    Sweep(#[from] SweepError),
+    Sweep(SweepError),
     #[error("failed to use the results database")]
     Store(#[from] StoreError),
     #[error("failed to write {path}")]
@@ -41,7 +54,7 @@ impl Error {
             Error::Task(_) | Error::Params(_) | Error::Settings(_) | Error::Config(_) => 2,
             Error::Train(TrainError::Config(_)) => 2,
             Error::Train(_) => 1,
-            Error::Sweep(SweepError::Spec(_)) => 2,
+            Error::Spec(_) | Error::Sweep(SweepError::Spec(_)) => 2,
             Error::Sweep(SweepError::Store(StoreError::Busy { .. })) | Error::Store(StoreError::Busy { .. }) => 4,
             Error::Sweep(SweepError::Interrupted) => 130,
             Error::Sweep(_) | Error::Store(_) => 1,
