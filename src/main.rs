@@ -273,7 +273,12 @@ fn plan(file: &std::path::Path, db: &std::path::Path, dot: bool) -> Result<(), E
     for stage in &planned.spec.stages {
         let entries: Vec<_> = planned.plan.entries.iter().filter(|e| e.stage == stage.name).collect();
         let jobs: std::collections::BTreeSet<_> = entries.iter().map(|e| &e.job).collect();
-        println!("  {:<12} {:>4} entries, {:>4} distinct jobs", stage.name, entries.len(), jobs.len());
+        let shared = jobs
+            .iter()
+            .filter(|j| planned.plan.entries.iter().any(|e| &&e.job == *j && e.stage != stage.name))
+            .count();
+        let note = if shared > 0 { format!(" ({shared} served by jobs of other stages)") } else { String::new() };
+        println!("  {:<12} {:>4} entries, {:>4} distinct jobs{note}", stage.name, entries.len(), jobs.len());
     }
     let done = decisions.iter().filter(|(_, r)| r.is_none()).count();
     println!("done: {done}");

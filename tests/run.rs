@@ -162,3 +162,28 @@ fn an_invalid_spec_runs_nothing_and_writes_nothing() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("spec.yaml:1:16: unknown task `lefty`"));
     assert!(!dir.path().join("db").exists(), "nothing is written for an invalid spec");
 }
+
+#[test]
+fn ctrl_c_checkpoints_and_the_rerun_finishes_identically() {
+    let spec = "tasks: [right, left]\nworkers: 2\ndefaults:\n  dqn: { eval_every: 100, eval_episodes: 5, replay_capacity: 2000 }\n  train: { checkpoint_every: 1000 }\nstages:\n  scratch:\n    for_each: { task: tasks }\n    train: { task: task, iterations: 600 }\n";
+    let (clean, stopped) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    for d in [&clean, &stopped] {
+        std::fs::write(d.path().join("spec.yaml"), spec).unwrap();
+    }
+    assert!(run(clean.path(), "x.sqlite").status.success());
+    let child = xfer(stopped.path()).args(["run", "spec.yaml", "--db", "x.sqlite"]).stderr(std::process::Stdio::piped()).spawn().unwrap();
+    let pid = child.id();
+    wait_for(|| children(pid).len() >= 2, Duration::from_secs(60));
+    std::thread::sleep(Duration::from_millis(1500));
+    unsafe { libc::kill(pid as i32, libc::SIGINT) };
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(130), "{}", String::from_utf8_lossy(&out.stderr));
+    // Both runs checkpointed where they stopped, before their 600-iteration budget.
+    let early = sql(stopped.path(), "x.sqlite", "SELECT COUNT(*) FROM checkpoints WHERE iteration < 600");
+    assert_eq!(early.lines().nth(1), Some("2"), "{early}");
+    assert!(run(stopped.path(), "x.sqlite").status.success());
+    let q = "SELECT job_id, iteration, sha256 FROM checkpoints WHERE iteration = 600 ORDER BY job_id";
+    assert_eq!(sql(stopped.path(), "x.sqlite", q), sql(clean.path(), "x.sqlite", q));
+    let curves = "SELECT job_id, iteration, successes, collisions FROM curve_points ORDER BY job_id, iteration";
+    assert_eq!(sql(stopped.path(), "x.sqlite", curves), sql(clean.path(), "x.sqlite", curves));
+}

@@ -19,6 +19,10 @@ fn hash(text: &str) -> JobId {
     d[..8].iter().map(|b| format!("{b:02x}")).collect()
 }
 
+fn indent(text: &str) -> String {
+    text.lines().map(|l| format!("  {l}\n")).collect()
+}
+
 /// A run's checkpoint at an iteration: a model.
 #[derive(Clone, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct ModelRef {
@@ -37,6 +41,15 @@ pub struct RunSpec {
 }
 
 impl RunSpec {
+    /// Every setting, as text for the store.
+    pub fn params_text(&self) -> String {
+        format!(
+            "sim:\n{}dqn:\n{}",
+            indent(&serde_yaml::to_string(&self.sim).unwrap_or_default()),
+            indent(&serde_yaml::to_string(&self.dqn).unwrap_or_default())
+        )
+    }
+
     pub fn id(&self) -> JobId {
         hash(&format!(
             "xfer-run-v{FORMAT_VERSION}\ntask {}\nseed {}\ninit {:?}\nsim {}\ndqn {}",
@@ -60,6 +73,11 @@ pub struct EvalSpec {
 }
 
 impl EvalSpec {
+    /// Every setting, as text for the store.
+    pub fn params_text(&self) -> String {
+        format!("sim:\n{}", indent(&serde_yaml::to_string(&self.sim).unwrap_or_default()))
+    }
+
     pub fn id(&self) -> JobId {
         hash(&format!(
             "xfer-eval-v{FORMAT_VERSION}\nmodel {} {}\ntask {}\nepisodes {}\nseed {}\nsim {}",

@@ -155,7 +155,7 @@ impl Store {
         self.rt.block_on(async {
             let mut tx = self.pool.begin().await?;
             for r in &plan.runs {
-                let params = format!("sim:\n{}dqn:\n{}", indent(&serde_yaml::to_string(&r.spec.sim).unwrap_or_default()), indent(&serde_yaml::to_string(&r.spec.dqn).unwrap_or_default()));
+                let params = r.spec.params_text();
                 sqlx::query(
                     "INSERT INTO jobs (id, kind, task, seed, iterations, init_job, init_iteration, params, status, updated_at)
                      VALUES (?1, 'train', ?2, ?3, ?4, ?5, ?6, ?7, 'pending', ?8)
@@ -173,7 +173,7 @@ impl Store {
                 .await?;
             }
             for e in &plan.evals {
-                let params = format!("sim:\n{}", indent(&serde_yaml::to_string(&e.spec.sim).unwrap_or_default()));
+                let params = e.spec.params_text();
                 let model_seed = plan.runs.iter().find(|r| r.id == e.spec.model.run).map(|r| r.spec.seed).unwrap_or(0);
                 sqlx::query(
                     "INSERT INTO jobs (id, kind, task, seed, model_job, model_iteration, episodes, eval_seed, params, status, updated_at)
@@ -381,10 +381,6 @@ impl Store {
         }
         Ok(table)
     }
-}
-
-fn indent(text: &str) -> String {
-    text.lines().map(|l| format!("  {l}\n")).collect()
 }
 
 /// How `render` prints a table.
