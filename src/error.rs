@@ -39,7 +39,7 @@ pub enum Error {
     #[error("failed to read the experiment spec")]
     Spec(#[from] SpecErrors),
     #[error("failed to run the sweep")]
-    Sweep(SweepError),
+    Sweep(#[source] SweepError),
     #[error("failed to use the results database")]
     Store(#[from] StoreError),
     #[error("failed to write {path}")]

@@ -1,0 +1,27 @@
+#!/usr/bin/env bash
+# Wall time of experiments/full.yaml, optionally with every budget divided by
+# SCALE (iterations, checkpoint and curve cadence), in a scratch folder.
+#   ./scripts/bench_full.sh          the real thing (hours on 2 cores)
+#   ./scripts/bench_full.sh 10       a tenth of every budget
+set -euo pipefail
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+scale="${1:-1}"
+source "$here/scripts/setup.sh"
+cargo build --release --quiet --manifest-path "$here/Cargo.toml" --bin xfer
+work="$(mktemp -d)"
+python3 - "$here/experiments/full.yaml" "$work/spec.yaml" "$scale" <<'PY'
+import re, sys
+text, scale = open(sys.argv[1]).read(), int(sys.argv[3])
+def shrink(m):
+    return f"{m.group(1)}{max(1, int(m.group(2)) // scale)}"
+text = re.sub(r"((?:iterations|checkpoint_every|eval_every): )(\d+)", shrink, text)
+open(sys.argv[2], "w").write(text)
+PY
+cd "$work"
+start=$(date +%s)
+"$here/target/release/xfer" run spec.yaml --db bench.sqlite > /dev/null 2> run.log
+end=$(date +%s)
+jobs=$("$here/target/release/xfer" sql "SELECT ROUND(SUM(finished_at - started_at)) FROM attempts WHERE status = 'done'" --db bench.sqlite --csv | tail -1)
+echo "| experiments/full.yaml at 1/$scale of every budget: wall time | $((end - start)) s |"
+echo "| sum of the jobs' own times | $jobs s |"
+rm -rf "$work"
