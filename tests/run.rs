@@ -78,6 +78,35 @@ fn smoke_sweep_runs_and_a_second_run_does_nothing() {
     assert_eq!(direct.lines().nth(1), Some("4"));
     let attempts = sql(dir.path(), "db/x.sqlite", "SELECT COUNT(*) FROM attempts");
     assert_eq!(attempts.lines().nth(1), Some("10"));
+    transfer_metrics_view_matches_the_library(dir.path(), "db/x.sqlite");
+}
+
+/// The SQL view and `report::metrics` agree on the stored curves.
+fn transfer_metrics_view_matches_the_library(dir: &Path, db: &str) {
+    let curves = sql(dir, db, "SELECT source, target, iteration, success_rate FROM finetune_curves ORDER BY source, target, iteration");
+    let mut by: std::collections::BTreeMap<(String, String), Vec<(u64, f64)>> = Default::default();
+    for line in curves.lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        by.entry((f[0].to_owned(), f[1].to_owned())).or_default().push((f[2].parse().unwrap(), f[3].parse().unwrap()));
+    }
+    let view = sql(dir, db, "SELECT source, target, jumpstart, asymptotic_gain, area_ratio, transfer_to_threshold, scratch_to_threshold FROM transfer_metrics ORDER BY source, target");
+    let rows: Vec<&str> = view.lines().skip(1).collect();
+    assert_eq!(rows.len(), 2, "{view}");
+    for row in rows {
+        let f: Vec<&str> = row.split(',').collect();
+        let ft = &by[&(f[0].to_owned(), f[1].to_owned())];
+        let sc = &by[&("scratch".to_owned(), f[1].to_owned())];
+        let m = xfer::report::metrics::transfer_metrics(ft, sc, 0.9, 1).unwrap();
+        let num = |s: &str| s.parse::<f64>().ok();
+        assert!((num(f[2]).unwrap() - m.jumpstart).abs() < 1e-9, "{row} vs {m:?}");
+        assert!((num(f[3]).unwrap() - m.asymptotic_gain).abs() < 1e-9, "{row} vs {m:?}");
+        match (num(f[4]), m.area_ratio) {
+            (Some(a), Some(b)) => assert!((a - b).abs() < 1e-9, "{row} vs {m:?}"),
+            (a, b) => assert_eq!(a.is_some(), b.is_some(), "{row} vs {m:?}"),
+        }
+        assert_eq!(f[5].parse::<u64>().ok(), m.transfer_to_threshold, "{row}");
+        assert_eq!(f[6].parse::<u64>().ok(), m.scratch_to_threshold, "{row}");
+    }
 }
 
 #[test]

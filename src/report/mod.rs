@@ -1,2 +1,4 @@
-//! Reporting: statistics now; figures, transfer metrics and HTML later.
+//! Reporting: statistics (Wilson intervals, bootstrap) and transfer
+//! metrics now; figures and the HTML report later.
+pub mod metrics;
 pub mod stats;
