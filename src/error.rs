@@ -2,6 +2,7 @@
 use std::error::Error as _;
 
 use crate::overrides::OverrideError;
+use crate::report::page::ReportError;
 use crate::rl::dqn::ConfigError;
 use crate::rl::train::TrainError;
 use crate::sim::params::ParamsError;
@@ -42,6 +43,8 @@ pub enum Error {
     Sweep(#[source] SweepError),
     #[error("failed to use the results database")]
     Store(#[from] StoreError),
+    #[error("failed to write the report")]
+    Report(#[from] ReportError),
     #[error("failed to write {path}")]
     Write { path: std::path::PathBuf, source: std::io::Error },
 }
@@ -57,7 +60,7 @@ impl Error {
             Error::Spec(_) | Error::Sweep(SweepError::Spec(_)) => 2,
             Error::Sweep(SweepError::Store(StoreError::Busy { .. })) | Error::Store(StoreError::Busy { .. }) => 4,
             Error::Sweep(SweepError::Interrupted) => 130,
-            Error::Sweep(_) | Error::Store(_) => 1,
+            Error::Sweep(_) | Error::Store(_) | Error::Report(_) => 1,
             Error::Sim(SimError::Params(_)) => 2,
             Error::Sim(_) | Error::Write { .. } => 1,
         }

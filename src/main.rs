@@ -128,6 +128,13 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Write the report: HTML page, Markdown summary and figures (SVG, PNG).
+    Report {
+        #[arg(long, default_value = "db/xfer.sqlite")]
+        db: PathBuf,
+        #[arg(long, default_value = "report")]
+        out: PathBuf,
+    },
     /// Run one job from stdin (used by `xfer run`).
     #[command(hide = true)]
     Worker,
@@ -315,6 +322,15 @@ fn sql(query: &str, db: &std::path::Path, csv: bool, json: bool) -> Result<(), E
     Ok(())
 }
 
+fn report(db: &std::path::Path, out: &std::path::Path) -> Result<(), Error> {
+    let w = xfer::report::page::write(db, out)?;
+    println!("wrote {} and {} ({} figure files)", w.html.display(), w.markdown.display(), w.figures.len());
+    for m in &w.missing {
+        println!("  not in this database: {m}");
+    }
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
@@ -329,6 +345,7 @@ fn main() -> ExitCode {
         Command::Plan { file, db, dot } => plan(&file, &db, dot),
         Command::Status { file, db } => status(&file, &db),
         Command::Sql { query, db, csv, json } => sql(&query, &db, csv, json),
+        Command::Report { db, out } => report(&db, &out),
         Command::Worker => return ExitCode::from(xfer::exec::worker::main() as u8),
     };
     match result {

@@ -79,6 +79,23 @@ fn smoke_sweep_runs_and_a_second_run_does_nothing() {
     let attempts = sql(dir.path(), "db/x.sqlite", "SELECT COUNT(*) FROM attempts");
     assert_eq!(attempts.lines().nth(1), Some("10"));
     transfer_metrics_view_matches_the_library(dir.path(), "db/x.sqlite");
+    report_is_written_from_the_database(dir.path(), "db/x.sqlite");
+}
+
+fn report_is_written_from_the_database(dir: &Path, db: &str) {
+    let out = xfer(dir).args(["report", "--db", db, "--out", "rep"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let html = std::fs::read_to_string(dir.join("rep/report.html")).unwrap();
+    for fig in ["direct_copy", "finetune_right", "finetune_left", "transfer_bars"] {
+        assert!(html.contains(&format!("<figure id=\"{fig}\">")), "{fig} missing from the page");
+        for ext in ["svg", "png"] {
+            let f = dir.join(format!("rep/{fig}.{ext}"));
+            assert!(std::fs::metadata(&f).map(|m| m.len() > 500).unwrap_or(false), "{} missing or empty", f.display());
+        }
+    }
+    let md = std::fs::read_to_string(dir.join("rep/report.md")).unwrap();
+    assert!(md.contains("One seed only") && md.contains("Findings of the paper, checked"), "{md}");
+    assert!(md.contains("right → left") && md.contains("left → right"), "{md}");
 }
 
 /// The SQL view and `report::metrics` agree on the stored curves.
@@ -215,4 +232,15 @@ fn ctrl_c_checkpoints_and_the_rerun_finishes_identically() {
     assert_eq!(sql(stopped.path(), "x.sqlite", q), sql(clean.path(), "x.sqlite", q));
     let curves = "SELECT job_id, iteration, successes, collisions FROM curve_points ORDER BY job_id, iteration";
     assert_eq!(sql(stopped.path(), "x.sqlite", curves), sql(clean.path(), "x.sqlite", curves));
+}
+
+#[test]
+fn report_on_an_empty_database_says_what_is_missing() {
+    let dir = tempfile::tempdir().unwrap();
+    drop(xfer::store::Store::open_writer(&dir.path().join("empty.sqlite")).unwrap());
+    let out = xfer(dir.path()).args(["report", "--db", "empty.sqlite", "--out", "rep"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("holds no results yet") && err.contains("xfer run"), "{err}");
+    assert!(!dir.path().join("rep").exists());
 }

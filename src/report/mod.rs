@@ -1,4 +1,6 @@
-//! Reporting: statistics (Wilson intervals, bootstrap) and transfer
-//! metrics now; figures and the HTML report later.
+//! Reporting: statistics (Wilson intervals, bootstrap), transfer metrics,
+//! the figures, and the HTML/Markdown report. It only reads the store.
+pub mod figures;
 pub mod metrics;
+pub mod page;
 pub mod stats;

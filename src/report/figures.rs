@@ -1,0 +1,135 @@
+//! The report's figures as SVG (and PNG through resvg): a heatmap, line
+//! charts and grouped bars, with axis labels, units, legends and task names.
+use std::fmt::Write;
+
+const W: f64 = 640.0;
+const H: f64 = 420.0;
+const LEFT: f64 = 80.0;
+const RIGHT: f64 = 170.0;
+const TOP: f64 = 50.0;
+const BOTTOM: f64 = 60.0;
+const COLOURS: [&str; 7] = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#111111"];
+
+fn esc(s: &str) -> String {
+    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+}
+
+fn open(title: &str) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, r#"<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{H}" viewBox="0 0 {W} {H}" font-family="DejaVu Sans, sans-serif" font-size="12">"#);
+    let _ = writeln!(s, r##"<rect width="100%" height="100%" fill="#ffffff"/>"##);
+    let _ = writeln!(s, r#"<text x="{}" y="26" font-size="15" text-anchor="middle">{}</text>"#, W / 2.0, esc(title));
+    s
+}
+
+fn axes(s: &mut String, x_label: &str, y_label: &str, x_max: f64, x_ticks: usize) {
+    let (x0, y0, x1, y1) = (LEFT, H - BOTTOM, W - RIGHT, TOP);
+    let _ = writeln!(s, r##"<rect x="{x0}" y="{y1}" width="{}" height="{}" fill="none" stroke="#333"/>"##, x1 - x0, y0 - y1);
+    for i in 0..=5 {
+        let v = i as f64 / 5.0;
+        let y = y0 - v * (y0 - y1);
+        let _ = writeln!(s, r##"<line x1="{x0}" y1="{y}" x2="{x1}" y2="{y}" stroke="#ddd"/><text x="{}" y="{}" text-anchor="end">{:.0}%</text>"##, x0 - 6.0, y + 4.0, v * 100.0);
+    }
+    for i in 0..=x_ticks {
+        let v = x_max * i as f64 / x_ticks.max(1) as f64;
+        let x = x0 + (x1 - x0) * i as f64 / x_ticks.max(1) as f64;
+        let _ = writeln!(s, r#"<text x="{x}" y="{}" text-anchor="middle">{}</text>"#, y0 + 18.0, v.round());
+    }
+    let _ = writeln!(s, r#"<text x="{}" y="{}" text-anchor="middle">{}</text>"#, (x0 + x1) / 2.0, H - 18.0, esc(x_label));
+    let _ = writeln!(s, r#"<text x="20" y="{}" text-anchor="middle" transform="rotate(-90 20 {})">{}</text>"#, (y0 + y1) / 2.0, (y0 + y1) / 2.0, esc(y_label));
+}
+
+fn legend(s: &mut String, names: &[String]) {
+    for (i, n) in names.iter().enumerate() {
+        let y = TOP + 10.0 + 20.0 * i as f64;
+        let x = W - RIGHT + 15.0;
+        let _ = writeln!(s, r#"<rect x="{x}" y="{}" width="14" height="10" fill="{}"/><text x="{}" y="{}">{}</text>"#, y - 9.0, COLOURS[i % COLOURS.len()], x + 20.0, y, esc(n));
+    }
+}
+
+/// A square heatmap of rates in [0, 1], rows = sources, columns = targets,
+/// the percentage written in every cell (`None`: missing, drawn grey).
+pub fn heatmap(title: &str, rows: &[String], cols: &[String], values: &[Vec<Option<f64>>], row_label: &str, col_label: &str) -> String {
+    let mut s = open(title);
+    let (x0, y0) = (LEFT + 40.0, TOP + 10.0);
+    let cell = ((W - x0 - 40.0) / cols.len().max(1) as f64).min((H - y0 - BOTTOM - 10.0) / rows.len().max(1) as f64);
+    for (i, r) in rows.iter().enumerate() {
+        let _ = writeln!(s, r#"<text x="{}" y="{}" text-anchor="end">{}</text>"#, x0 - 6.0, y0 + cell * (i as f64 + 0.55), esc(r));
+        for (j, _) in cols.iter().enumerate() {
+            let (x, y) = (x0 + cell * j as f64, y0 + cell * i as f64);
+            let (fill, text) = match values[i][j] {
+                Some(v) => {
+                    let g = (255.0 * v.clamp(0.0, 1.0)) as u8;
+                    (format!("rgb({},{},{})", 255 - g / 2, 120 + g / 2, 120 + g / 3), format!("{:.1}%", 100.0 * v))
+                }
+                None => ("#cccccc".to_owned(), "–".to_owned()),
+            };
+            let _ = writeln!(s, r##"<rect x="{x}" y="{y}" width="{cell}" height="{cell}" fill="{fill}" stroke="#fff"/><text x="{}" y="{}" text-anchor="middle">{text}</text>"##, x + cell / 2.0, y + cell / 2.0 + 4.0);
+        }
+    }
+    for (j, c) in cols.iter().enumerate() {
+        let _ = writeln!(s, r#"<text x="{}" y="{}" text-anchor="middle">{}</text>"#, x0 + cell * (j as f64 + 0.5), y0 + cell * rows.len() as f64 + 16.0, esc(c));
+    }
+    let _ = writeln!(s, r#"<text x="{}" y="{}" text-anchor="middle">{}</text>"#, x0 + cell * cols.len() as f64 / 2.0, y0 + cell * rows.len() as f64 + 36.0, esc(col_label));
+    let _ = writeln!(s, r#"<text x="24" y="{}" text-anchor="middle" transform="rotate(-90 24 {})">{}</text>"#, y0 + cell * rows.len() as f64 / 2.0, y0 + cell * rows.len() as f64 / 2.0, esc(row_label));
+    s.push_str("</svg>\n");
+    s
+}
+
+/// Success-rate curves against iterations, one line per series.
+pub fn curves(title: &str, series: &[(String, Vec<(u64, f64)>)]) -> String {
+    let mut s = open(title);
+    let x_max = series.iter().flat_map(|(_, p)| p.iter().map(|q| q.0)).max().unwrap_or(1).max(1) as f64;
+    axes(&mut s, "training iterations", "greedy success rate", x_max, 5);
+    let (x0, y0, x1, y1) = (LEFT, H - BOTTOM, W - RIGHT, TOP);
+    for (i, (_, pts)) in series.iter().enumerate() {
+        let path: Vec<String> = pts.iter().map(|(x, y)| format!("{:.1},{:.1}", x0 + (x1 - x0) * *x as f64 / x_max, y0 - (y0 - y1) * y)).collect();
+        let _ = writeln!(s, r#"<polyline points="{}" fill="none" stroke="{}" stroke-width="2"/>"#, path.join(" "), COLOURS[i % COLOURS.len()]);
+    }
+    legend(&mut s, &series.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>());
+    s.push_str("</svg>\n");
+    s
+}
+
+/// Grouped bars of rates per category, one bar per series, with optional
+/// error bars (low, high).
+pub fn bars(title: &str, categories: &[String], series: &[(String, Vec<Option<(f64, f64, f64)>>)]) -> String {
+    let mut s = open(title);
+    let (x0, y0, x1, y1) = (LEFT, H - BOTTOM, W - RIGHT, TOP);
+    let _ = writeln!(s, r##"<rect x="{x0}" y="{y1}" width="{}" height="{}" fill="none" stroke="#333"/>"##, x1 - x0, y0 - y1);
+    for i in 0..=5 {
+        let v = i as f64 / 5.0;
+        let y = y0 - v * (y0 - y1);
+        let _ = writeln!(s, r##"<line x1="{x0}" y1="{y}" x2="{x1}" y2="{y}" stroke="#ddd"/><text x="{}" y="{}" text-anchor="end">{:.0}%</text>"##, x0 - 6.0, y + 4.0, v * 100.0);
+    }
+    let group = (x1 - x0) / categories.len().max(1) as f64;
+    let bar = group * 0.8 / series.len().max(1) as f64;
+    for (c, name) in categories.iter().enumerate() {
+        let _ = writeln!(s, r#"<text x="{}" y="{}" text-anchor="middle">{}</text>"#, x0 + group * (c as f64 + 0.5), y0 + 18.0, esc(name));
+        for (k, (_, vals)) in series.iter().enumerate() {
+            let Some((v, lo, hi)) = vals[c] else { continue };
+            let x = x0 + group * c as f64 + group * 0.1 + bar * k as f64;
+            let y = y0 - (y0 - y1) * v;
+            let _ = writeln!(s, r#"<rect x="{x:.1}" y="{y:.1}" width="{:.1}" height="{:.1}" fill="{}"/>"#, bar * 0.9, y0 - y, COLOURS[k % COLOURS.len()]);
+            let cx = x + bar * 0.45;
+            let (ylo, yhi) = (y0 - (y0 - y1) * lo, y0 - (y0 - y1) * hi);
+            let _ = writeln!(s, r##"<line x1="{cx:.1}" y1="{ylo:.1}" x2="{cx:.1}" y2="{yhi:.1}" stroke="#000"/>"##);
+        }
+    }
+    let _ = writeln!(s, r#"<text x="{}" y="{}" text-anchor="middle">task</text>"#, (x0 + x1) / 2.0, H - 18.0);
+    let _ = writeln!(s, r#"<text x="20" y="{}" text-anchor="middle" transform="rotate(-90 20 {})">greedy success rate (95% interval)</text>"#, (y0 + y1) / 2.0, (y0 + y1) / 2.0);
+    legend(&mut s, &series.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>());
+    s.push_str("</svg>\n");
+    s
+}
+
+/// Renders SVG text to PNG bytes (system fonts for the text).
+pub fn png(svg: &str) -> Result<Vec<u8>, String> {
+    let mut opt = resvg::usvg::Options::default();
+    opt.fontdb_mut().load_system_fonts();
+    let tree = resvg::usvg::Tree::from_str(svg, &opt).map_err(|e| e.to_string())?;
+    let size = tree.size().to_int_size();
+    let mut pixmap = resvg::tiny_skia::Pixmap::new(size.width(), size.height()).ok_or("empty figure")?;
+    resvg::render(&tree, resvg::tiny_skia::Transform::default(), &mut pixmap.as_mut());
+    pixmap.encode_png().map_err(|e| e.to_string())
+}
