@@ -152,7 +152,7 @@ fn a_crashed_worker_is_recorded_as_failed_and_independent_jobs_finish() {
         "tasks: [right, left]\nworkers: 2\ndefaults:\n  dqn: { eval_every: 0, replay_capacity: 2000 }\n  train: { checkpoint_every: 100 }\nstages:\n  scratch:\n    for_each: { task: tasks }\n    train: { task: task, iterations: 400 }\n",
     )
     .unwrap();
-    let mut child = xfer(dir.path()).args(["run", "spec.yaml", "--db", "x.sqlite"]).stderr(std::process::Stdio::piped()).spawn().unwrap();
+    let child = xfer(dir.path()).args(["run", "spec.yaml", "--db", "x.sqlite"]).stderr(std::process::Stdio::piped()).spawn().unwrap();
     let pid = child.id();
     wait_for(|| children(pid).len() >= 2, Duration::from_secs(60));
     std::thread::sleep(Duration::from_millis(300));
