@@ -22,7 +22,8 @@ fn open(title: &str) -> String {
     s
 }
 
-fn axes(s: &mut String, x_label: &str, y_label: &str, x_max: f64, x_ticks: usize) {
+/// The plot frame and the 0–100% success-rate grid on the y axis.
+fn rate_frame(s: &mut String) {
     let (x0, y0, x1, y1) = (LEFT, H - BOTTOM, W - RIGHT, TOP);
     let _ = writeln!(s, r##"<rect x="{x0}" y="{y1}" width="{}" height="{}" fill="none" stroke="#333"/>"##, x1 - x0, y0 - y1);
     for i in 0..=5 {
@@ -30,6 +31,11 @@ fn axes(s: &mut String, x_label: &str, y_label: &str, x_max: f64, x_ticks: usize
         let y = y0 - v * (y0 - y1);
         let _ = writeln!(s, r##"<line x1="{x0}" y1="{y}" x2="{x1}" y2="{y}" stroke="#ddd"/><text x="{}" y="{}" text-anchor="end">{:.0}%</text>"##, x0 - 6.0, y + 4.0, v * 100.0);
     }
+}
+
+fn axes(s: &mut String, x_label: &str, y_label: &str, x_max: f64, x_ticks: usize) {
+    let (x0, y0, x1, y1) = (LEFT, H - BOTTOM, W - RIGHT, TOP);
+    rate_frame(s);
     for i in 0..=x_ticks {
         let v = x_max * i as f64 / x_ticks.max(1) as f64;
         let x = x0 + (x1 - x0) * i as f64 / x_ticks.max(1) as f64;
@@ -96,12 +102,7 @@ pub fn curves(title: &str, series: &[(String, Vec<(u64, f64)>)]) -> String {
 pub fn bars(title: &str, categories: &[String], series: &[(String, Vec<Option<(f64, f64, f64)>>)]) -> String {
     let mut s = open(title);
     let (x0, y0, x1, y1) = (LEFT, H - BOTTOM, W - RIGHT, TOP);
-    let _ = writeln!(s, r##"<rect x="{x0}" y="{y1}" width="{}" height="{}" fill="none" stroke="#333"/>"##, x1 - x0, y0 - y1);
-    for i in 0..=5 {
-        let v = i as f64 / 5.0;
-        let y = y0 - v * (y0 - y1);
-        let _ = writeln!(s, r##"<line x1="{x0}" y1="{y}" x2="{x1}" y2="{y}" stroke="#ddd"/><text x="{}" y="{}" text-anchor="end">{:.0}%</text>"##, x0 - 6.0, y + 4.0, v * 100.0);
-    }
+    rate_frame(&mut s);
     let group = (x1 - x0) / categories.len().max(1) as f64;
     let bar = group * 0.8 / series.len().max(1) as f64;
     for (c, name) in categories.iter().enumerate() {
