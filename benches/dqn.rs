@@ -12,7 +12,7 @@ use tch::nn::OptimizerConfig;
 use tch::{nn, Kind};
 use xfer::rl::dqn::{DqnConfig, Trainer};
 use xfer::rl::network::QNetwork;
-use xfer::sim::{Env, Intersection, SimParams, Task};
+use xfer::sim::{Env, Intersection, SimParams, SumoTask};
 
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
@@ -31,8 +31,8 @@ fn peak_rss_mb() -> f64 {
 
 /// Child mode: train `iterations` on right and print "it/s rss_mb".
 fn child(iterations: u64) {
-    let mut env = Intersection::new(Task::Right, SimParams::default()).unwrap();
-    let mut t = Trainer::new(Task::Right, SimParams::default(), DqnConfig::default(), 1);
+    let mut env = Intersection::new(SumoTask::Right, SimParams::default()).unwrap();
+    let mut t = Trainer::new(SumoTask::Right, SimParams::default(), DqnConfig::default(), 1);
     for _ in 0..200 {
         t.iterate(&mut env).unwrap();
     }
@@ -68,8 +68,8 @@ fn main() {
         return child(n.parse().unwrap());
     }
     tch::set_num_threads(1);
-    let mut env = Intersection::new(Task::Right, SimParams::default()).unwrap();
-    let mut t = Trainer::new(Task::Right, SimParams::default(), DqnConfig::default(), 1);
+    let mut env = Intersection::new(SumoTask::Right, SimParams::default()).unwrap();
+    let mut t = Trainer::new(SumoTask::Right, SimParams::default(), DqnConfig::default(), 1);
     while t.replay.len() < 5000 {
         t.iterate(&mut env).unwrap();
     }
@@ -113,7 +113,7 @@ fn main() {
     println!("| xfer / bare | {:.3} |", x / b);
     println!("| greedy decision (forward pass on one grid) | {:.1} µs |", median(greedy_us));
 
-    for task in Task::ALL {
+    for task in SumoTask::ALL {
         drop(env);
         env = Intersection::new(task, SimParams::default()).unwrap();
         let mut tt = Trainer::new(task, SimParams::default(), DqnConfig::default(), 1);

@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use xfer::rng::{derive_seed, Rng};
 use xfer::sim::policy::{Policy, Random};
-use xfer::sim::{Env, Intersection, SimParams, Task};
+use xfer::sim::{Env, Intersection, SimParams, SumoTask};
 
 fn percentile(sorted: &[f64], q: f64) -> f64 {
     sorted[((sorted.len() - 1) as f64 * q).round() as usize]
@@ -18,7 +18,7 @@ fn main() {
     let decisions_per_task: usize = std::env::var("XFER_BENCH_DECISIONS").ok().and_then(|s| s.parse().ok()).unwrap_or(20_000);
     println!("| task | decisions/s (incl. resets) | median µs/decision | p90 µs/decision | mean µs/decision | mean µs/reset | SUMO steps/s | cars in range (mean) |");
     println!("|---|---|---|---|---|---|---|---|");
-    for task in Task::ALL {
+    for task in SumoTask::ALL {
         let mut env = Intersection::new(task, SimParams::default()).unwrap();
         let mut policy = Random { rng: Rng::new(1) };
         let (mut decision_us, mut reset_us) = (Vec::new(), Vec::new());

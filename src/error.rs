@@ -19,14 +19,14 @@ impl From<SweepError> for Error {
         }
     }
 }
-use crate::sim::task::UnknownTask;
+use crate::sim::task::TaskError;
 use crate::sim::SimError;
 
 /// Everything a command can fail with.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
     #[error("failed to read the task")]
-    Task(#[from] UnknownTask),
+    Task(#[from] TaskError),
     #[error("failed to set up the simulation")]
     Params(#[from] ParamsError),
     #[error("failed to simulate")]
@@ -61,7 +61,8 @@ impl Error {
             Error::Sweep(SweepError::Store(StoreError::Busy { .. })) | Error::Store(StoreError::Busy { .. }) => 4,
             Error::Sweep(SweepError::Interrupted) => 130,
             Error::Sweep(_) | Error::Store(_) | Error::Report(_) => 1,
-            Error::Sim(SimError::Params(_)) => 2,
+            Error::Sim(SimError::Recording(crate::sim::recording::RecordingError::Write { .. })) => 1,
+            Error::Sim(SimError::Params(_) | SimError::Recording(_) | SimError::Replay(_)) => 2,
             Error::Sim(_) | Error::Write { .. } => 1,
         }
     }

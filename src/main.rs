@@ -13,7 +13,8 @@ use xfer::overrides;
 use xfer::report::stats::Rate;
 use xfer::rng::{derive_seed, Rng};
 use xfer::sim::policy::{Go, Policy, Random, Ttc};
-use xfer::sim::{render, rollout, Env, Intersection, SimParams, Task};
+use xfer::sim::record::{self, RecordOptions};
+use xfer::sim::{render, rollout, SimParams, SumoTask, Task};
 
 #[derive(Parser)]
 #[command(name = "xfer", version, about = "Transfer experiments for RL at unsignalled intersections")]
@@ -36,7 +37,7 @@ enum PolicyName {
 enum Command {
     /// Run a rule-based policy on a task and print outcome rates.
     Sim {
-        /// right, left, left2, forward or challenge.
+        /// right, left, left2, forward, challenge, or a recording's intersection .yaml file.
         task: String,
         #[arg(long, value_enum, default_value = "ttc")]
         policy: PolicyName,
@@ -56,7 +57,7 @@ enum Command {
     },
     /// Train a DQN on a task; repeating the command resumes it exactly.
     Train {
-        /// right, left, left2, forward or challenge.
+        /// right, left, left2, forward, challenge, or a recording's intersection .yaml file.
         task: String,
         #[arg(long)]
         iterations: u64,
@@ -85,13 +86,49 @@ enum Command {
     /// Evaluate a checkpoint greedily on a task.
     Eval {
         checkpoint: PathBuf,
-        /// right, left, left2, forward or challenge.
+        /// right, left, left2, forward, challenge, or a recording's intersection .yaml file.
         task: String,
         #[arg(long, default_value_t = 100)]
         episodes: u64,
         /// Evaluation seed; the same seed means the same traffic as `xfer sim --seed`.
         #[arg(long, default_value_t = 0)]
         seed: u64,
+    },
+    /// Write a SYNTHETIC recording (INTERACTION-format tracks and an
+    /// intersection file) from a SUMO run, with sensor noise, track dropouts
+    /// and position jitter.
+    Record {
+        /// The intersection file to write, e.g. recordings/mine/train.yaml (tracks go to train.csv next to it).
+        #[arg(long)]
+        out: PathBuf,
+        /// The SUMO task to record.
+        #[arg(long, default_value = "left")]
+        task: String,
+        #[arg(long, default_value_t = 60.0)]
+        seconds: f64,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Position jitter (standard deviation), m.
+        #[arg(long, default_value_t = RecordOptions::default().position_noise)]
+        position_noise: f64,
+        /// Noise on each velocity component (standard deviation), m/s.
+        #[arg(long, default_value_t = RecordOptions::default().speed_noise)]
+        speed_noise: f64,
+        /// Heading noise (standard deviation), rad.
+        #[arg(long, default_value_t = RecordOptions::default().heading_noise)]
+        heading_noise: f64,
+        /// Probability per track and frame that a dropout starts.
+        #[arg(long, default_value_t = RecordOptions::default().dropout_rate)]
+        dropout: f64,
+        /// Mean dropout length, frames.
+        #[arg(long, default_value_t = RecordOptions::default().dropout_frames)]
+        dropout_frames: f64,
+        /// Write no "safe to go" labels: replay then decides outcomes by geometry.
+        #[arg(long)]
+        no_labels: bool,
+        /// Override a simulation parameter of the SUMO run (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
     },
     /// Run an experiment spec; running it again carries on where it stopped.
     Run {
@@ -161,13 +198,16 @@ fn sim(
     set: &[String],
     render_to: Option<PathBuf>,
 ) -> Result<(), Error> {
-    let task: Task = task.parse()?;
+    let task = Task::from_cli(task)?;
     let params = SimParams::default().with_overrides(set.iter().map(String::as_str))?;
     params.validate()?;
-    let mut env = Intersection::new(task, params.clone())?;
+    let mut env = task.open(params.clone())?;
     if let Some(path) = render_to {
         env.reset(derive_seed(seed, 0))?;
-        let title = format!("{task}: {} lane(s) each way, seed {seed}, first decision", params.lanes.unwrap_or(task.default_lanes()));
+        let title = match task.sumo() {
+            Some(t) => format!("{task}: {} lane(s) each way, seed {seed}, first decision", params.lanes.unwrap_or(t.default_lanes())),
+            None => format!("recording {task}: seed {seed}, first decision"),
+        };
         let text = render::svg(&title, env.layout(), env.scene(), params.speed_limit);
         std::fs::write(&path, text).map_err(|source| Error::Write { path: path.clone(), source })?;
         println!("wrote {}", path.display());
@@ -180,7 +220,7 @@ fn sim(
         PolicyName::Go => Box::new(Go),
         PolicyName::Random => Box::new(Random { rng: Rng::new(derive_seed(seed, u64::MAX)) }),
     };
-    let summary = rollout::run(&mut env, policy.as_mut(), episodes, seed)?;
+    let summary = rollout::run(env.as_mut(), policy.as_mut(), episodes, seed)?;
     println!("task {task}, {episodes} episodes, seed {seed}, rates with 95% Wilson intervals");
     print_summary(&summary);
     Ok(())
@@ -210,14 +250,15 @@ fn train(
     set: &[String],
     dqn: &[String],
 ) -> Result<(), Error> {
-    let task: Task = task.parse()?;
+    let task = Task::from_cli(task)?;
     let sim = SimParams::default().with_overrides(set.iter().map(String::as_str))?;
     sim.validate()?;
     let config = DqnConfig { eval_every, eval_episodes, ..DqnConfig::default() };
     let config = overrides::apply(config, dqn.iter().map(String::as_str))?;
     config.validate()?;
     let req = TrainRequest {
-        task,
+        task: task.clone(),
+        curve_on: Vec::new(),
         sim: sim.clone(),
         config,
         seed,
@@ -228,9 +269,9 @@ fn train(
         extra_checkpoints: Default::default(),
         stop: None,
     };
-    let mut env = Intersection::new(task, sim)?;
+    let mut env = task.open(sim)?;
     let mut progress = TrainProgress::new(format!("{task} seed {seed}"), iterations);
-    let result = rl::train::train(&req, &mut env, |e| progress.show(&e));
+    let result = rl::train::train(&req, env.as_mut(), |e| progress.show(&e));
     progress.finish();
     let t = result?;
     println!("trained {task} for {} iterations ({} decisions); checkpoints in {}", t.iteration, t.decisions, req.out.display());
@@ -242,10 +283,10 @@ fn train(
 }
 
 fn eval(checkpoint: PathBuf, task: &str, episodes: u64, seed: u64) -> Result<(), Error> {
-    let task: Task = task.parse()?;
+    let task = Task::from_cli(task)?;
     let (t, hash) = rl::checkpoint::load(&checkpoint).map_err(rl::train::TrainError::from)?;
-    let mut env = Intersection::new(task, t.sim.clone())?;
-    let summary = rl::dqn::evaluate(&t.net, &mut env, episodes, seed)?;
+    let mut env = task.open(t.sim.clone())?;
+    let summary = rl::dqn::evaluate(&t.net, env.as_mut(), episodes, seed)?;
     println!(
         "checkpoint {} ({} on {}, iteration {}, sha256 {}…)",
         checkpoint.display(),
@@ -256,6 +297,18 @@ fn eval(checkpoint: PathBuf, task: &str, episodes: u64, seed: u64) -> Result<(),
     );
     println!("greedy on {task}, {episodes} episodes, seed {seed}, rates with 95% Wilson intervals");
     print_summary(&summary);
+    Ok(())
+}
+
+fn record_cmd(out: PathBuf, task: &str, opts: RecordOptions, set: &[String]) -> Result<(), Error> {
+    let task: SumoTask = task.parse().map_err(xfer::sim::task::TaskError::from)?;
+    let params = SimParams::default().with_overrides(set.iter().map(String::as_str))?;
+    let r = record::record(&RecordOptions { task, ..opts }, params, &out)?;
+    println!("wrote SYNTHETIC recording {} and {}", r.yaml.display(), r.csv.display());
+    println!("  {} tracks, {} rows ({} dropped by simulated dropouts)", r.tracks, r.rows, r.dropped_rows);
+    if let Some(f) = r.safe_fraction {
+        println!("  safe to go at {:.1}% of the labelled frames", 100.0 * f);
+    }
     Ok(())
 }
 
@@ -341,6 +394,10 @@ fn main() -> ExitCode {
             train(&task, iterations, seed, out, init, checkpoint_every, eval_every, eval_episodes, &set, &dqn)
         }
         Command::Eval { checkpoint, task, episodes, seed } => eval(checkpoint, &task, episodes, seed),
+        Command::Record { out, task, seconds, seed, position_noise, speed_noise, heading_noise, dropout, dropout_frames, no_labels, set } => {
+            let opts = RecordOptions { seconds, seed, position_noise, speed_noise, heading_noise, dropout_rate: dropout, dropout_frames, labels: !no_labels, ..RecordOptions::default() };
+            record_cmd(out, &task, opts, &set)
+        }
         Command::Run { file, db, workers } => run(&file, &db, workers),
         Command::Plan { file, db, dot } => plan(&file, &db, dot),
         Command::Status { file, db } => status(&file, &db),

@@ -14,7 +14,7 @@ use crate::plan::{Plan, Unit};
 use crate::rl::checkpoint;
 use crate::rl::train::checkpoint_path;
 use crate::spec::{self, Spec, SpecErrors};
-use crate::store::{Store, StoreError};
+use crate::store::{RecordingRow, Store, StoreError};
 
 /// Why a job runs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
@@ -143,7 +143,8 @@ impl Planned {
                 let init = r.spec.init.as_ref().map(|m| checkpoint_path(&self.run_dir(&m.run), m.iteration));
                 (
                     WorkerJob::Train {
-                        task: r.spec.task.name().to_owned(),
+                        task: r.spec.task.clone(),
+                        curve_on: r.spec.curve_on.clone(),
                         sim: r.spec.sim.clone(),
                         dqn: r.spec.dqn.clone(),
                         seed: r.spec.seed,
@@ -161,7 +162,7 @@ impl Planned {
                 (
                     WorkerJob::Evaluate {
                         checkpoint: checkpoint_path(&self.run_dir(&e.spec.model.run), e.spec.model.iteration),
-                        task: e.spec.task.name().to_owned(),
+                        task: e.spec.task.clone(),
                         sim: e.spec.sim.clone(),
                         episodes: e.spec.episodes,
                         seed: e.spec.seed,
@@ -180,7 +181,22 @@ pub fn run(file: &Path, db: &Path, workers: Option<usize>, mut on_event: impl Fn
     let planned = prepare(file)?;
     let mut store = Store::open_writer(db)?;
     let decisions = planned.decide(Some(&store))?;
-    store.record_plan(&planned.spec_file, &planned.plan)?;
+    let recordings: Vec<RecordingRow> = planned
+        .spec
+        .recordings
+        .iter()
+        .map(|(task, r)| RecordingRow {
+            sha256: r.sha256.clone(),
+            name: task.name().to_owned(),
+            file: r.file.display().to_string(),
+            synthetic: r.info.synthetic,
+            source: r.info.source.clone(),
+            tracks: r.tracks.len(),
+            rows: r.rows(),
+            duration_s: r.end - r.start,
+        })
+        .collect();
+    store.record_plan(&planned.spec_file, &recordings, &planned.plan)?;
     store.begin_sweep(&planned.spec_file, &planned.spec_sha256)?;
     let todo: HashSet<String> = decisions.iter().filter(|(_, r)| r.is_some()).map(|(u, _)| planned.plan.unit_id(*u).clone()).collect();
     let items: Vec<WorkItem> = decisions.iter().filter(|(_, r)| r.is_some()).map(|(u, _)| planned.work_item(*u, &todo)).collect();

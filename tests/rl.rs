@@ -6,11 +6,12 @@ use xfer::rl::dqn::{evaluate, DqnConfig, Trainer};
 use xfer::rl::train::{self, TrainRequest};
 use xfer::rng::Rng;
 use xfer::sim::policy::Random;
-use xfer::sim::{rollout, Action, Intersection, SimParams, Task};
+use xfer::sim::{rollout, Action, Intersection, SimParams, SumoTask, Task};
 
 fn request(dir: &Path, iterations: u64, eval_every: u64) -> TrainRequest {
     TrainRequest {
-        task: Task::Right,
+        task: Task::Sumo(SumoTask::Right),
+        curve_on: Vec::new(),
         sim: SimParams::default(),
         config: DqnConfig { eval_every, eval_episodes: 5, replay_capacity: 500, ..DqnConfig::default() },
         seed: 11,
@@ -24,8 +25,8 @@ fn request(dir: &Path, iterations: u64, eval_every: u64) -> TrainRequest {
 }
 
 fn run(req: &TrainRequest) -> Trainer {
-    let mut env = Intersection::new(req.task, req.sim.clone()).unwrap();
-    train::train(req, &mut env, |_| {}).unwrap()
+    let mut env = req.task.open(req.sim.clone()).unwrap();
+    train::train(req, env.as_mut(), |_| {}).unwrap()
 }
 
 #[test]
@@ -89,12 +90,12 @@ fn init_really_starts_from_the_given_weights() {
     let (src, dst) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
     let source = run(&request(src.path(), 10, 0));
     let mut req = request(dst.path(), 0, 0);
-    req.task = Task::Left;
+    req.task = Task::Sumo(SumoTask::Left);
     req.seed = 99;
     req.init = Some(train::checkpoint_path(src.path(), 10));
     let started = run(&req);
     assert_eq!(started.net.export(), source.net.export());
-    assert_ne!(Trainer::new(Task::Left, SimParams::default(), req.config.clone(), 99).net.export(), source.net.export());
+    assert_ne!(Trainer::new("left".into(), SimParams::default(), req.config.clone(), 99).net.export(), source.net.export());
     assert!(started.replay.is_empty(), "fine-tuning starts with an empty replay buffer");
     assert!(started.init.is_some());
 }
@@ -106,7 +107,7 @@ fn a_few_hundred_iterations_beat_a_random_policy_on_right() {
     req.config.replay_capacity = 100_000;
     req.checkpoint_every = 300;
     let t = run(&req);
-    let mut env = Intersection::new(Task::Right, SimParams::default()).unwrap();
+    let mut env = Intersection::new(SumoTask::Right, SimParams::default()).unwrap();
     let learned = evaluate(&t.net, &mut env, 200, 5).unwrap();
     let random = rollout::run(&mut env, &mut Random { rng: Rng::new(1) }, 200, 5).unwrap();
     assert!(
@@ -123,7 +124,7 @@ fn a_different_run_in_the_same_folder_is_refused() {
     run(&request(dir.path(), 10, 0));
     let mut other = request(dir.path(), 20, 0);
     other.seed = 12;
-    let mut env = Intersection::new(Task::Right, SimParams::default()).unwrap();
+    let mut env = Intersection::new(SumoTask::Right, SimParams::default()).unwrap();
     let e = train::train(&other, &mut env, |_| {}).unwrap_err().to_string();
     assert!(e.contains("different run") && e.contains("seed"), "{e}");
 }

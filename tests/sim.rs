@@ -2,9 +2,9 @@
 use xfer::rng::derive_seed;
 use xfer::sim::observation::{cell_of, Grid};
 use xfer::sim::policy::{Go, Ttc};
-use xfer::sim::{geometry::Vec2, rollout, Action, Env, Intersection, Outcome, SimParams, Task};
+use xfer::sim::{geometry::Vec2, rollout, Action, Env, Intersection, Outcome, SimParams, SumoTask};
 
-fn env(task: Task, overrides: &[&str]) -> Intersection {
+fn env(task: SumoTask, overrides: &[&str]) -> Intersection {
     let params = SimParams::default().with_overrides(overrides.iter().copied()).unwrap();
     Intersection::new(task, params).unwrap()
 }
@@ -25,7 +25,7 @@ fn trace(env: &mut Intersection, seed: u64) -> Vec<(Grid, f64, Option<Outcome>)>
 
 #[test]
 fn same_seed_gives_an_identical_episode_whatever_ran_before() {
-    let mut e = env(Task::Left2, &[]);
+    let mut e = env(SumoTask::Left2, &[]);
     let first = trace(&mut e, 42);
     let other = trace(&mut e, 7);
     let again = trace(&mut e, 42);
@@ -36,7 +36,7 @@ fn same_seed_gives_an_identical_episode_whatever_ran_before() {
 
 #[test]
 fn go_on_an_empty_road_succeeds_on_every_task() {
-    for task in Task::ALL {
+    for task in SumoTask::ALL {
         let mut e = env(task, &["arrival_probability=0"]);
         let summary = rollout::run(&mut e, &mut Go, 3, 1).unwrap();
         assert_eq!(summary.successes, 3, "{task}: {summary:?}");
@@ -47,7 +47,7 @@ fn go_on_an_empty_road_succeeds_on_every_task() {
 
 #[test]
 fn blind_go_collides_often_and_ttc_beats_it_on_every_task() {
-    for task in Task::ALL {
+    for task in SumoTask::ALL {
         let mut e = env(task, &[]);
         let go = rollout::run(&mut e, &mut Go, 150, 3).unwrap();
         let ttc = rollout::run(&mut e, &mut Ttc { threshold: Ttc::DEFAULT_THRESHOLD }, 150, 3).unwrap();
@@ -58,7 +58,7 @@ fn blind_go_collides_often_and_ttc_beats_it_on_every_task() {
 
 #[test]
 fn a_placed_car_lands_in_the_expected_cell_with_the_expected_values() {
-    let mut e = env(Task::Forward, &["arrival_probability=0", "warmup_steps=1"]);
+    let mut e = env(SumoTask::Forward, &["arrival_probability=0", "warmup_steps=1"]);
     e.reset(derive_seed(0, 0)).unwrap();
     // Eastbound lane 0 starts at x = -road_length (SUMO coordinates) and its centre
     // line is at y = -1.6. A car placed with its front 50 m along, at
@@ -83,7 +83,7 @@ fn a_placed_car_lands_in_the_expected_cell_with_the_expected_values() {
 
 #[test]
 fn waiting_past_the_cap_times_out_with_step_penalties() {
-    let mut e = env(Task::Right, &["max_steps=10"]);
+    let mut e = env(SumoTask::Right, &["max_steps=10"]);
     e.reset(5).unwrap();
     let a = e.step(Action::Wait(8)).unwrap();
     assert_eq!((a.steps, a.outcome), (8, None));

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use super::event::EvalResult;
 use crate::rl::dqn::DqnConfig;
-use crate::sim::SimParams;
+use crate::sim::{SimParams, Task};
 
 /// Exit code of a worker that stopped on SIGINT after checkpointing.
 pub const EXIT_INTERRUPTED: i32 = 130;
@@ -18,7 +18,9 @@ pub const EXIT_INTERRUPTED: i32 = 130;
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum WorkerJob {
     Train {
-        task: String,
+        task: Task,
+        /// Tasks the learning curve is evaluated on.
+        curve_on: Vec<Task>,
         sim: SimParams,
         dqn: DqnConfig,
         seed: u64,
@@ -33,7 +35,7 @@ pub enum WorkerJob {
     },
     Evaluate {
         checkpoint: PathBuf,
-        task: String,
+        task: Task,
         sim: SimParams,
         episodes: u64,
         seed: u64,
@@ -44,7 +46,7 @@ pub enum WorkerJob {
 #[serde(rename_all = "snake_case")]
 pub enum WorkerMessage {
     Progress { iteration: u64, total: u64, recent_success: Option<f64> },
-    Curve { iteration: u64, episodes: u64, successes: u64, collisions: u64, timeouts: u64, mean_time_to_cross: Option<f64> },
+    Curve { task: String, iteration: u64, episodes: u64, successes: u64, collisions: u64, timeouts: u64, mean_time_to_cross: Option<f64> },
     Checkpoint { iteration: u64, path: PathBuf, sha256: String },
     Evaluated(EvalResult),
 }

@@ -86,10 +86,11 @@ fn drive(item: WorkItem, worker: usize, exe: PathBuf, tx: Sender<Msg>, pids: Arc
             Ok(WorkerMessage::Progress { iteration, total, recent_success }) => {
                 event(JobEvent::Progress { job: id.clone(), iteration, total, recent_success })
             }
-            Ok(WorkerMessage::Curve { iteration, episodes, successes, collisions, timeouts, mean_time_to_cross }) => {
+            Ok(WorkerMessage::Curve { task, iteration, episodes, successes, collisions, timeouts, mean_time_to_cross }) => {
                 event(JobEvent::Curve {
                     job: id.clone(),
                     point: CurvePoint {
+                        task,
                         iteration,
                         episodes,
                         successes,

@@ -10,7 +10,6 @@ use super::protocol::{WorkerJob, WorkerMessage, EXIT_INTERRUPTED};
 use crate::rl::checkpoint;
 use crate::rl::dqn::evaluate;
 use crate::rl::train::{self, TrainError, TrainEvent, TrainRequest};
-use crate::sim::{Intersection, Task};
 
 fn send(msg: &WorkerMessage) {
     let mut out = std::io::stdout().lock();
@@ -42,17 +41,14 @@ pub fn main() -> i32 {
         Err(e) => return fail(format!("malformed job: {e}")),
     };
     match job {
-        WorkerJob::Train { task, sim, dqn, seed, iterations, checkpoint_every, needed, init, out } => {
-            let task: Task = match task.parse() {
-                Ok(t) => t,
-                Err(e) => return fail(e),
-            };
-            let mut env = match Intersection::new(task, sim.clone()) {
+        WorkerJob::Train { task, curve_on, sim, dqn, seed, iterations, checkpoint_every, needed, init, out } => {
+            let mut env = match task.open(sim.clone()) {
                 Ok(e) => e,
                 Err(e) => return fail(report(&e)),
             };
             let req = TrainRequest {
                 task,
+                curve_on,
                 sim,
                 config: dqn,
                 seed,
@@ -64,7 +60,7 @@ pub fn main() -> i32 {
                 stop: Some(stop),
             };
             let mut last_progress = std::time::Instant::now();
-            let result = train::train(&req, &mut env, |e| match e {
+            let result = train::train(&req, env.as_mut(), |e| match e {
                 TrainEvent::Iteration { iteration, total, recent_success, .. } => {
                     if last_progress.elapsed().as_millis() >= 200 || iteration == total {
                         last_progress = std::time::Instant::now();
@@ -72,6 +68,7 @@ pub fn main() -> i32 {
                     }
                 }
                 TrainEvent::Curve(p) => send(&WorkerMessage::Curve {
+                    task: p.task,
                     iteration: p.iteration,
                     episodes: p.episodes,
                     successes: p.successes,
@@ -91,19 +88,15 @@ pub fn main() -> i32 {
             }
         }
         WorkerJob::Evaluate { checkpoint, task, sim, episodes, seed } => {
-            let task: Task = match task.parse() {
-                Ok(t) => t,
-                Err(e) => return fail(e),
-            };
             let (trainer, _) = match checkpoint::load(&checkpoint) {
                 Ok(t) => t,
                 Err(e) => return fail(e),
             };
-            let mut env = match Intersection::new(task, sim) {
+            let mut env = match task.open(sim) {
                 Ok(e) => e,
                 Err(e) => return fail(report(&e)),
             };
-            match evaluate(&trainer.net, &mut env, episodes, seed) {
+            match evaluate(&trainer.net, env.as_mut(), episodes, seed) {
                 Ok(s) => {
                     let r = s.success();
                     send(&WorkerMessage::Evaluated(EvalResult {

@@ -8,8 +8,8 @@ use petgraph::graph::{DiGraph, NodeIndex};
 
 use super::job::{EvalSpec, JobId, ModelRef, RunSpec};
 use crate::sim::Task;
-use crate::spec::model::{Ref, Spec, StageJob, TaskExpr};
-use crate::spec::validate::bindings;
+use crate::spec::model::{Ref, Spec, StageJob};
+use crate::spec::validate::{bindings, resolve as task_of};
 
 /// A training run and the budget the plan needs from it.
 #[derive(Clone, Debug)]
@@ -60,13 +60,6 @@ pub struct Plan {
     nodes: HashMap<Unit, NodeIndex>,
 }
 
-fn task_of(expr: &TaskExpr, b: &BTreeMap<String, Task>) -> Task {
-    match expr {
-        TaskExpr::Fixed(t) => *t,
-        TaskExpr::Var(v) => b[v],
-    }
-}
-
 fn binding_text(axes: &[(String, Vec<Task>)], b: &BTreeMap<String, Task>) -> String {
     axes.iter().map(|(v, _)| format!("{v}={}", b[v])).collect::<Vec<_>>().join(",")
 }
@@ -84,7 +77,7 @@ impl Plan {
         let mut edges: Vec<(Unit, JobId)> = Vec::new();
 
         let resolve = |models: &HashMap<(String, Vec<Task>, u64), ModelRef>, r: &Ref, b: &BTreeMap<String, Task>, seed: u64| {
-            let key: Vec<Task> = r.vars.iter().map(|v| b[v]).collect();
+            let key: Vec<Task> = r.vars.iter().map(|v| b[v].clone()).collect();
             let m = models.get(&(r.stage.clone(), key, seed)).expect("validated reference").clone();
             ModelRef { run: m.run, iteration: r.iteration.unwrap_or(m.iteration) }
         };
@@ -93,11 +86,13 @@ impl Plan {
             for stage in &spec.stages {
                 for b in bindings(stage) {
                     let text = binding_text(&stage.axes, &b);
-                    let key: Vec<Task> = stage.axes.iter().map(|(v, _)| b[v]).collect();
+                    let key: Vec<Task> = stage.axes.iter().map(|(v, _)| b[v].clone()).collect();
                     match &stage.job {
                         StageJob::Train(t) => {
                             let init = t.init.as_ref().map(|r| resolve(&models, r, &b, seed));
-                            let rs = RunSpec { task: task_of(&t.task, &b), sim: t.sim.clone(), dqn: t.dqn.clone(), seed, init: init.clone() };
+                            let task = task_of(&t.task, &b);
+                            let curve_on = if t.curve_on.is_empty() { vec![task.clone()] } else { t.curve_on.iter().map(|e| task_of(e, &b)).collect() };
+                            let rs = RunSpec { task, curve_on, sim: t.sim.clone(), dqn: t.dqn.clone(), seed, init: init.clone() };
                             let id = rs.id();
                             let i = *run_index.entry(id.clone()).or_insert_with(|| {
                                 runs.push(Run { id: id.clone(), spec: rs, iterations: 0, checkpoint_every: u64::MAX, needed: BTreeSet::new() });

@@ -7,9 +7,11 @@ use sha2::{Digest, Sha256};
 
 use crate::rl::dqn::DqnConfig;
 use crate::sim::{SimParams, Task};
+#[cfg(test)]
+use crate::sim::SumoTask;
 
 /// Bumped whenever a change to xfer would change a job's results.
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 
 /// A content hash naming a run or an evaluation (16 hex digits).
 pub type JobId = String;
@@ -38,6 +40,8 @@ pub struct RunSpec {
     pub dqn: DqnConfig,
     pub seed: u64,
     pub init: Option<ModelRef>,
+    /// Tasks the learning curve is evaluated on.
+    pub curve_on: Vec<Task>,
 }
 
 impl RunSpec {
@@ -52,10 +56,11 @@ impl RunSpec {
 
     pub fn id(&self) -> JobId {
         hash(&format!(
-            "xfer-run-v{FORMAT_VERSION}\ntask {}\nseed {}\ninit {:?}\nsim {}\ndqn {}",
-            self.task,
+            "xfer-run-v{FORMAT_VERSION}\ntask {}\nseed {}\ninit {:?}\ncurve {}\nsim {}\ndqn {}",
+            self.task.key(),
             self.seed,
             self.init,
+            self.curve_on.iter().map(Task::key).collect::<Vec<_>>().join(" "),
             serde_yaml::to_string(&self.sim).expect("sim params serialise"),
             serde_yaml::to_string(&self.dqn).expect("dqn config serialises"),
         ))
@@ -83,7 +88,7 @@ impl EvalSpec {
             "xfer-eval-v{FORMAT_VERSION}\nmodel {} {}\ntask {}\nepisodes {}\nseed {}\nsim {}",
             self.model.run,
             self.model.iteration,
-            self.task,
+            self.task.key(),
             self.episodes,
             self.seed,
             serde_yaml::to_string(&self.sim).expect("sim params serialise"),
@@ -96,7 +101,8 @@ mod tests {
     use super::*;
 
     fn run(seed: u64) -> RunSpec {
-        RunSpec { task: Task::Left, sim: SimParams::default(), dqn: DqnConfig::default(), seed, init: None }
+        let task = Task::Sumo(SumoTask::Left);
+        RunSpec { curve_on: vec![task.clone()], task, sim: SimParams::default(), dqn: DqnConfig::default(), seed, init: None }
     }
 
     #[test]

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use super::figures;
 use super::metrics::{bootstrap_mean, transfer_metrics};
 use super::stats::wilson;
-use crate::sim::Task;
+use crate::sim::SumoTask;
 use crate::store::{Store, StoreError, Table};
 
 /// Report errors.
@@ -34,8 +34,8 @@ fn text(t: &Table, row: usize, col: &str) -> String {
 
 fn order(names: impl IntoIterator<Item = String>) -> Vec<String> {
     let set: BTreeSet<String> = names.into_iter().collect();
-    let mut v: Vec<String> = Task::ALL.iter().map(|t| t.name().to_owned()).filter(|n| set.contains(n)).collect();
-    v.extend(set.into_iter().filter(|n| n.parse::<Task>().is_err()));
+    let mut v: Vec<String> = SumoTask::ALL.iter().map(|t| t.name().to_owned()).filter(|n| set.contains(n)).collect();
+    v.extend(set.into_iter().filter(|n| n.parse::<SumoTask>().is_err()));
     v
 }
 

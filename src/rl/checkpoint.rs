@@ -18,11 +18,11 @@ use super::dqn::{CurvePoint, DqnConfig, Trainer};
 use super::replay::{Cell, Replay, Transition};
 use super::rmsprop::RmsProp;
 use crate::rng::Rng;
-use crate::sim::{Outcome, SimParams, Task};
+use crate::sim::{Outcome, SimParams};
 
 const MAGIC: &[u8; 8] = b"XFERCKPT";
 /// Format version; bump on any change to the body.
-pub const FORMAT: u32 = 1;
+pub const FORMAT: u32 = 2;
 const HEADER: usize = 8 + 4 + 8 + 32;
 
 /// What can go wrong with a checkpoint file.
@@ -171,7 +171,7 @@ fn outcome_code(o: Outcome) -> u8 {
 fn encode(t: &Trainer) -> Vec<u8> {
     let mut e = Enc::default();
     let meta = Meta {
-        task: t.task.name().to_owned(),
+        task: t.task.clone(),
         sim: t.sim.clone(),
         config: t.config.clone(),
         seed: t.seed,
@@ -210,6 +210,7 @@ fn encode(t: &Trainer) -> Vec<u8> {
     e.bytes(&t.recent.iter().map(|o| outcome_code(*o)).collect::<Vec<_>>());
     e.u64(t.curve.len() as u64);
     for p in &t.curve {
+        e.bytes(p.task.as_bytes());
         for v in [p.iteration, p.episodes, p.successes, p.collisions, p.timeouts] {
             e.u64(v);
         }
@@ -221,8 +222,7 @@ fn encode(t: &Trainer) -> Vec<u8> {
 fn decode(body: &[u8]) -> Result<Trainer, String> {
     let mut d = Dec { buf: body, at: 0 };
     let meta: Meta = serde_yaml::from_slice(d.bytes()?).map_err(|e| format!("metadata: {e}"))?;
-    let task: Task = meta.task.parse().map_err(|e: crate::sim::task::UnknownTask| e.to_string())?;
-    let mut t = Trainer::new(task, meta.sim, meta.config, meta.seed);
+    let mut t = Trainer::new(meta.task, meta.sim, meta.config, meta.seed);
     t.init = meta.init;
     t.iteration = meta.iteration;
     t.episodes = meta.episodes;
@@ -264,7 +264,9 @@ fn decode(body: &[u8]) -> Result<Trainer, String> {
         .collect::<Result<VecDeque<_>, _>>()?;
     let points = d.len("curve point")?;
     for _ in 0..points {
+        let task = String::from_utf8(d.bytes()?.to_vec()).map_err(|_| "curve task name is not UTF-8".to_string())?;
         t.curve.push(CurvePoint {
+            task,
             iteration: d.u64()?,
             episodes: d.u64()?,
             successes: d.u64()?,

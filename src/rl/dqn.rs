@@ -29,7 +29,7 @@ use crate::rng::{derive_seed, Rng};
 use crate::sim::policy::Policy;
 use crate::sim::rollout::{self, Summary};
 use crate::sim::env::{Layout, Scene};
-use crate::sim::{Action, Env, Outcome, SimError, SimParams, Task};
+use crate::sim::{Action, Env, Outcome, SimError, SimParams};
 use crate::sim::observation::Grid;
 
 /// Label of the training-episode seed stream.
@@ -126,9 +126,11 @@ impl DqnConfig {
     }
 }
 
-/// One point of a learning curve: a greedy evaluation after `iteration` iterations.
+/// One point of a learning curve: a greedy evaluation after `iteration`
+/// iterations, on the task named `task`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CurvePoint {
+    pub task: String,
     pub iteration: u64,
     pub episodes: u64,
     pub successes: u64,
@@ -139,8 +141,9 @@ pub struct CurvePoint {
 }
 
 impl CurvePoint {
-    fn from_summary(iteration: u64, s: &Summary) -> CurvePoint {
+    fn from_summary(task: &str, iteration: u64, s: &Summary) -> CurvePoint {
         CurvePoint {
+            task: task.to_owned(),
             iteration,
             episodes: s.episodes,
             successes: s.successes,
@@ -179,7 +182,8 @@ pub fn returns(decisions: &[(f64, u32)], gamma: f64) -> Vec<f64> {
 /// Everything a training run is: identity, learner and counters. A
 /// checkpoint holds all of it.
 pub struct Trainer {
-    pub task: Task,
+    /// The training task's key (`Task::key`).
+    pub task: String,
     pub sim: SimParams,
     pub config: DqnConfig,
     pub seed: u64,
@@ -214,7 +218,7 @@ impl std::fmt::Debug for Trainer {
 
 impl Trainer {
     /// A fresh run.
-    pub fn new(task: Task, sim: SimParams, config: DqnConfig, seed: u64) -> Trainer {
+    pub fn new(task: String, sim: SimParams, config: DqnConfig, seed: u64) -> Trainer {
         tch::set_num_threads(config.threads);
         let net = QNetwork::new(seed);
         let opt = RmsProp::new(&net.parameters(), config.learning_rate, config.rms_alpha, config.rms_eps);
@@ -294,10 +298,11 @@ impl Trainer {
         loss.double_value(&[])
     }
 
-    /// Evaluates greedily and appends the point to the learning curve.
-    pub fn record_curve_point(&mut self, env: &mut dyn Env) -> Result<CurvePoint, SimError> {
+    /// Evaluates greedily on `env` (the task named `task`) and appends the
+    /// point to the learning curve.
+    pub fn record_curve_point(&mut self, task: &str, env: &mut dyn Env) -> Result<CurvePoint, SimError> {
         let s = evaluate(&self.net, env, self.config.eval_episodes, self.config.eval_seed)?;
-        let p = CurvePoint::from_summary(self.iteration, &s);
+        let p = CurvePoint::from_summary(task, self.iteration, &s);
         self.curve.push(p.clone());
         Ok(p)
     }

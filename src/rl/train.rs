@@ -14,6 +14,9 @@ use crate::sim::{Env, Outcome, SimError, SimParams, Task};
 #[derive(Clone, Debug)]
 pub struct TrainRequest {
     pub task: Task,
+    /// Tasks the learning curve is evaluated on, in order (empty: the
+    /// training task). Other than the training task, only recordings.
+    pub curve_on: Vec<Task>,
     pub sim: SimParams,
     pub config: DqnConfig,
     pub seed: u64,
@@ -59,6 +62,8 @@ pub enum TrainError {
     Init { path: PathBuf, message: String },
     #[error("cannot write {path}: {source}")]
     Io { path: PathBuf, source: std::io::Error },
+    #[error("the learning curve of a `{task}` run cannot be evaluated on the SUMO task `{other}`\n  (hint: libsumo runs one simulation per process; evaluate it in an evaluate stage)")]
+    CurveTask { task: String, other: String },
     #[error("interrupted at iteration {iteration}, after writing its checkpoint")]
     Interrupted { iteration: u64 },
 }
@@ -94,11 +99,12 @@ fn check_same(dir: &Path, field: &'static str, found: String, wanted: String) ->
 
 /// Writes the learning curve as CSV.
 pub fn write_curve(path: &Path, curve: &[CurvePoint]) -> Result<(), TrainError> {
-    let mut s = String::from("iteration,episodes,success_rate,collision_rate,timeout_rate,mean_time_to_cross_s\n");
+    let mut s = String::from("task,iteration,episodes,success_rate,collision_rate,timeout_rate,mean_time_to_cross_s\n");
     for p in curve {
         let n = p.episodes.max(1) as f64;
         s.push_str(&format!(
-            "{},{},{:.4},{:.4},{:.4},{:.3}\n",
+            "{},{},{},{:.4},{:.4},{:.4},{:.3}\n",
+            p.task,
             p.iteration,
             p.episodes,
             p.successes as f64 / n,
@@ -128,7 +134,7 @@ pub fn train(req: &TrainRequest, env: &mut dyn Env, mut on_event: impl FnMut(Tra
         Some((_, path)) => {
             let (t, _) = checkpoint::load(&path)?;
             let dir = &req.out;
-            check_same(dir, "task", t.task.to_string(), req.task.to_string())?;
+            check_same(dir, "task", t.task.clone(), req.task.key())?;
             check_same(dir, "seed", t.seed.to_string(), req.seed.to_string())?;
             check_same(dir, "simulation parameters", format!("{:?}", t.sim), format!("{:?}", req.sim))?;
             check_same(dir, "DQN settings", format!("{:?}", t.config), format!("{:?}", req.config))?;
@@ -139,7 +145,7 @@ pub fn train(req: &TrainRequest, env: &mut dyn Env, mut on_event: impl FnMut(Tra
             t
         }
         None => {
-            let mut t = Trainer::new(req.task, req.sim.clone(), req.config.clone(), req.seed);
+            let mut t = Trainer::new(req.task.key(), req.sim.clone(), req.config.clone(), req.seed);
             if let Some((weights, hash, path)) = &init {
                 t.init_from(weights, hash.clone()).map_err(|message| TrainError::Init { path: path.clone(), message })?;
             }
@@ -147,8 +153,29 @@ pub fn train(req: &TrainRequest, env: &mut dyn Env, mut on_event: impl FnMut(Tra
         }
     };
     let curve_path = req.out.join("curve.csv");
+    let curve_on = if req.curve_on.is_empty() { std::slice::from_ref(&req.task) } else { &req.curve_on[..] };
+    let mut others: Vec<Option<Box<dyn Env>>> = Vec::new();
+    for task in curve_on {
+        if *task == req.task {
+            others.push(None);
+        } else if task.sumo().is_some() {
+            return Err(TrainError::CurveTask { task: req.task.to_string(), other: task.to_string() });
+        } else {
+            others.push(Some(task.open(req.sim.clone())?));
+        }
+    }
+    let mut record = |t: &mut Trainer, env: &mut dyn Env, on_event: &mut dyn FnMut(TrainEvent)| -> Result<(), TrainError> {
+        for (task, other) in curve_on.iter().zip(others.iter_mut()) {
+            let env: &mut dyn Env = match other {
+                Some(e) => e.as_mut(),
+                None => &mut *env,
+            };
+            on_event(TrainEvent::Curve(t.record_curve_point(task.name(), env)?));
+        }
+        Ok(())
+    };
     if t.iteration == 0 && t.config.eval_every > 0 && t.curve.is_empty() {
-        on_event(TrainEvent::Curve(t.record_curve_point(env)?));
+        record(&mut t, env, &mut on_event)?;
     }
     let save = |t: &Trainer, on_event: &mut dyn FnMut(TrainEvent)| -> Result<(), TrainError> {
         let path = checkpoint_path(&req.out, t.iteration);
@@ -166,7 +193,7 @@ pub fn train(req: &TrainRequest, env: &mut dyn Env, mut on_event: impl FnMut(Tra
             recent_success: t.recent_success(),
         });
         if t.config.eval_every > 0 && t.iteration % t.config.eval_every == 0 {
-            on_event(TrainEvent::Curve(t.record_curve_point(env)?));
+            record(&mut t, env, &mut on_event)?;
         }
         let every = req.checkpoint_every.max(1);
         if t.iteration % every == 0 || t.iteration == req.iterations || req.extra_checkpoints.contains(&t.iteration) {

@@ -1,5 +1,5 @@
-//! The environment contract every task implements (SUMO intersections now,
-//! recorded-track replay later): actions, outcomes, the `Step` at the
+//! The environment contract every task implements (SUMO intersections and
+//! recorded-track replay): actions, outcomes, the `Step` at the
 //! boundary, the ground-truth `Scene` that rule-based policies and the
 //! renderer read, and the error type of the simulation layer.
 use super::geometry::Vec2;
@@ -123,6 +123,10 @@ pub enum SimError {
     Network(#[from] NetworkError),
     #[error(transparent)]
     Params(#[from] ParamsError),
+    #[error(transparent)]
+    Recording(#[from] super::recording::RecordingError),
+    #[error(transparent)]
+    Replay(#[from] super::replay::ReplayError),
     #[error("step called on a finished episode\n  (hint: call reset first)")]
     EpisodeOver,
     #[error("cannot write {path}: {source}")]

@@ -72,6 +72,65 @@ impl Frame {
     pub fn to_local_angle(&self, angle_deg: f64) -> f64 {
         wrap_deg(angle_deg - self.heading_deg)
     }
+    /// An ego-frame point in global coordinates (the inverse of `to_local`).
+    pub fn to_world(&self, p: Vec2) -> Vec2 {
+        let f = Vec2::from_angle_deg(self.heading_deg);
+        let r = Vec2::new(f.y, -f.x);
+        self.origin.add(r.scale(p.x)).add(f.scale(p.y))
+    }
+    /// An ego-relative angle as a global SUMO angle, in (-180, 180].
+    pub fn to_world_angle(&self, angle_deg: f64) -> f64 {
+        wrap_deg(angle_deg + self.heading_deg)
+    }
+}
+
+/// A SUMO angle (degrees clockwise from north) from a mathematical yaw
+/// (radians counter-clockwise from +x, as in the INTERACTION dataset).
+pub fn sumo_angle_from_yaw(psi_rad: f64) -> f64 {
+    wrap_deg(90.0 - psi_rad.to_degrees())
+}
+
+/// The mathematical yaw in (-π, π] of a SUMO angle.
+pub fn yaw_from_sumo_angle(angle_deg: f64) -> f64 {
+    wrap_deg(90.0 - angle_deg).to_radians()
+}
+
+/// A vehicle's footprint: a rectangle around `centre`, long side along `heading_deg`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Footprint {
+    pub centre: Vec2,
+    pub heading_deg: f64,
+    pub length: f64,
+    pub width: f64,
+}
+
+impl Footprint {
+    /// Whether two footprints overlap (separating-axis test).
+    pub fn overlaps(&self, other: &Footprint) -> bool {
+        let axes = |f: &Footprint| {
+            let a = Vec2::from_angle_deg(f.heading_deg);
+            [a, Vec2::new(a.y, -a.x)]
+        };
+        let radius = |f: &Footprint, axis: Vec2| {
+            let [l, w] = axes(f);
+            (l.dot(axis)).abs() * f.length / 2.0 + (w.dot(axis)).abs() * f.width / 2.0
+        };
+        let d = other.centre.sub(self.centre);
+        axes(self).into_iter().chain(axes(other)).all(|axis| d.dot(axis).abs() <= radius(self, axis) + radius(other, axis))
+    }
+}
+
+/// Whether `p` lies inside the polygon `poly` (even-odd rule).
+pub fn inside(poly: &[Vec2], p: Vec2) -> bool {
+    let mut inside = false;
+    let n = poly.len();
+    for i in 0..n {
+        let (a, b) = (poly[i], poly[(i + n - 1) % n]);
+        if (a.y > p.y) != (b.y > p.y) && p.x < (b.x - a.x) * (p.y - a.y) / (b.y - a.y) + a.x {
+            inside = !inside;
+        }
+    }
+    inside
 }
 
 /// Length of a polyline.
@@ -141,6 +200,39 @@ mod tests {
         assert!((right.x - 3.0).abs() < 1e-9 && right.y.abs() < 1e-9, "{right:?}");
         assert_eq!(f.to_local_angle(0.0), -90.0);
         assert_eq!(wrap_deg(270.0), -90.0);
+    }
+
+    #[test]
+    fn world_and_local_frames_are_inverse() {
+        let f = Frame { origin: Vec2::new(10.0, 5.0), heading_deg: 37.0 };
+        let p = Vec2::new(-3.0, 8.5);
+        let back = f.to_local(f.to_world(p));
+        assert!(back.sub(p).norm() < 1e-9);
+        assert!((f.to_local_angle(f.to_world_angle(-120.0)) + 120.0).abs() < 1e-9);
+        assert!((sumo_angle_from_yaw(0.0) - 90.0).abs() < 1e-9); // +x is east
+        assert!((yaw_from_sumo_angle(sumo_angle_from_yaw(2.0)) - 2.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn footprints_overlap_only_when_touching() {
+        let a = Footprint { centre: Vec2::new(0.0, 0.0), heading_deg: 0.0, length: 5.0, width: 1.8 };
+        let side = |x: f64, h: f64| Footprint { centre: Vec2::new(x, 0.0), heading_deg: h, length: 5.0, width: 1.8 };
+        assert!(a.overlaps(&side(1.7, 0.0)));
+        assert!(!a.overlaps(&side(1.9, 0.0)));
+        // Crossing at right angles: half width + half length apart touch.
+        assert!(a.overlaps(&side(3.3, 90.0)));
+        assert!(!a.overlaps(&side(3.5, 90.0)));
+        // Diagonal: the rotated box's corner reaches 0.9 + (2.5+0.9)/sqrt2.
+        assert!(!a.overlaps(&side(3.4, 45.0)));
+        assert!(a.overlaps(&side(3.2, 45.0)));
+    }
+
+    #[test]
+    fn points_inside_a_polygon() {
+        let sq = [Vec2::new(0.0, 0.0), Vec2::new(4.0, 0.0), Vec2::new(4.0, 4.0), Vec2::new(0.0, 4.0)];
+        assert!(inside(&sq, Vec2::new(2.0, 2.0)));
+        assert!(!inside(&sq, Vec2::new(5.0, 2.0)));
+        assert!(!inside(&sq, Vec2::new(2.0, -0.1)));
     }
 
     #[test]

@@ -15,16 +15,16 @@ use super::network;
 use super::observation::{Car, Grid, AHEAD, BEHIND, HALF_WIDTH};
 use super::params::SimParams;
 use super::sumo::Sumo;
-use super::task::{Manoeuvre, Task};
+use super::task::{Manoeuvre, SumoTask};
 use super::traffic::{self, CAR_LENGTH};
 use crate::rng::Rng;
 
 /// The ego vehicle's id in SUMO.
 const EGO: &str = "ego";
 /// The ego's length, m (the `ego` vType).
-const EGO_LENGTH: f64 = 5.0;
+pub const EGO_LENGTH: f64 = 5.0;
 /// Half the ego's width, m (the `ego` vType).
-const EGO_HALF_WIDTH: f64 = 0.9;
+pub const EGO_HALF_WIDTH: f64 = 0.9;
 
 /// One traffic stream: a lane of one direction, and its route geometry.
 #[derive(Clone, Debug)]
@@ -40,7 +40,7 @@ struct Stream {
 /// A SUMO intersection task.
 pub struct Intersection {
     sumo: Sumo,
-    task: Task,
+    task: SumoTask,
     params: SimParams,
     frame: Frame,
     layout: Layout,
@@ -83,13 +83,36 @@ pub fn time_to_travel(distance: f64, accel: f64, cap: f64) -> f64 {
     }
 }
 
+/// Where the ego's path meets each lane, ordered along the path, with the
+/// times its fixed profile (accelerating at `accel` up to `turn_speed`)
+/// enters and clears each lane.
+pub fn conflicts(ego_path: &[Vec2], lanes: &[LaneShape], lane_width: f64, accel: f64, turn_speed: f64) -> Vec<Conflict> {
+    let half = lane_width / 2.0 + EGO_HALF_WIDTH;
+    let mut out: Vec<Conflict> = lanes
+        .iter()
+        .enumerate()
+        .filter_map(|(lane, l)| {
+            first_contact(ego_path, &l.shape, half, 0.25).map(|(path_distance, point, direction)| Conflict {
+                lane,
+                point,
+                direction,
+                path_distance,
+                ego_enter_time: time_to_travel(path_distance, accel, turn_speed),
+                ego_clear_time: time_to_travel(path_distance + 2.0 * half + EGO_LENGTH, accel, turn_speed),
+            })
+        })
+        .collect();
+    out.sort_by(|a, b| a.path_distance.total_cmp(&b.path_distance));
+    out
+}
+
 fn v2((x, y): (f64, f64)) -> Vec2 {
     Vec2::new(x, y)
 }
 
 impl Intersection {
     /// Builds the task's network and starts SUMO on it.
-    pub fn new(task: Task, params: SimParams) -> Result<Intersection, SimError> {
+    pub fn new(task: SumoTask, params: SimParams) -> Result<Intersection, SimError> {
         params.validate()?;
         let lanes = params.lanes.unwrap_or(task.default_lanes());
         let net = network::build(&params, lanes)?;
@@ -153,26 +176,7 @@ impl Intersection {
                 lane_shapes.push(LaneShape { id: lin, shape });
             }
         }
-        let half = params.lane_width / 2.0 + EGO_HALF_WIDTH;
-        let mut conflicts: Vec<Conflict> = lane_shapes
-            .iter()
-            .enumerate()
-            .filter_map(|(lane, l)| {
-                first_contact(&ego_path, &l.shape, half, 0.25).map(|(path_distance, point, direction)| Conflict {
-                    lane,
-                    point,
-                    direction,
-                    path_distance,
-                    ego_enter_time: time_to_travel(path_distance, params.ego_accel, junction_speed),
-                    ego_clear_time: time_to_travel(
-                        path_distance + 2.0 * half + EGO_LENGTH,
-                        params.ego_accel,
-                        junction_speed,
-                    ),
-                })
-            })
-            .collect();
-        conflicts.sort_by(|a, b| a.path_distance.total_cmp(&b.path_distance));
+        let conflicts = conflicts(&ego_path, &lane_shapes, params.lane_width, params.ego_accel, junction_speed);
         let junction = sumo.junction_shape("C")?.into_iter().map(|p| frame.to_local(v2(p))).collect();
         let range = (HALF_WIDTH.powi(2) + AHEAD.max(BEHIND).powi(2)).sqrt() + stop.norm() + CAR_LENGTH;
         let start_time = sumo.time()?;
@@ -207,7 +211,7 @@ impl Intersection {
     }
 
     /// The task this environment plays.
-    pub fn task(&self) -> Task {
+    pub fn task(&self) -> SumoTask {
         self.task
     }
 
@@ -234,6 +238,11 @@ impl Intersection {
         self.sumo.set_speed(&id, speed)?;
         self.cars.push((id.clone(), 1.0));
         Ok(id)
+    }
+
+    /// The ego's speed cap inside the junction, m/s.
+    pub fn junction_speed(&self) -> f64 {
+        self.junction_speed
     }
 
     /// The stop line in SUMO coordinates: the origin of the ego frame.
@@ -290,6 +299,7 @@ impl Intersection {
                 let dir = Vec2::from_angle_deg(v.angle_deg);
                 let centre = Vec2::new(v.x, v.y).sub(dir.scale(CAR_LENGTH / 2.0));
                 Car {
+                    id: v.id,
                     pos: self.frame.to_local(centre),
                     speed: v.speed,
                     heading_deg: self.frame.to_local_angle(v.angle_deg),

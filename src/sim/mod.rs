@@ -1,5 +1,6 @@
 //! Simulation: the `Env` contract, the five SUMO intersection tasks through
-//! pyo3 + libsumo, the observation grid, the TTC baseline, and rendering.
+//! pyo3 + libsumo, recorded intersections (format, replay, synthetic
+//! recording), the observation grid, the TTC baseline, and rendering.
 pub mod env;
 pub mod geometry;
 pub mod intersection;
@@ -8,6 +9,9 @@ pub mod observation;
 pub mod params;
 pub mod policy;
 pub mod python;
+pub mod record;
+pub mod recording;
+pub mod replay;
 pub mod render;
 pub mod rollout;
 pub mod sumo;
@@ -17,4 +21,4 @@ pub mod traffic;
 pub use env::{Action, Env, Outcome, SimError, Step};
 pub use intersection::Intersection;
 pub use params::SimParams;
-pub use task::Task;
+pub use task::{SumoTask, Task};

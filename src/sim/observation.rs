@@ -30,6 +30,8 @@ pub const AHEAD: f64 = 32.0;
 /// A traffic car in the ego frame.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Car {
+    /// The car's id in SUMO, or its track id in a recording.
+    pub id: String,
     /// Centre of the car, ego frame, m.
     pub pos: Vec2,
     /// Speed, m/s.
@@ -106,8 +108,8 @@ mod tests {
 
     #[test]
     fn nearer_car_wins_a_shared_cell() {
-        let far = Car { pos: Vec2::new(-95.0, 10.5), speed: 10.0, heading_deg: 90.0 };
-        let near = Car { pos: Vec2::new(-93.0, 10.5), speed: 20.0, heading_deg: 90.0 };
+        let far = Car { id: String::new(), pos: Vec2::new(-95.0, 10.5), speed: 10.0, heading_deg: 90.0 };
+        let near = Car { id: String::new(), pos: Vec2::new(-93.0, 10.5), speed: 20.0, heading_deg: 90.0 };
         let g = Grid::from_cars(&[far, near], 20.0);
         let (r, c) = cell_of(Vec2::new(-93.0, 10.5)).unwrap();
         assert_eq!(g.at(1, r, c), 1.0);

@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use crate::rl::dqn::DqnConfig;
+use crate::sim::recording::Recording;
 use crate::sim::{SimParams, Task};
 
 /// A task in a stage: a fixed one, or a `for_each` variable.
@@ -39,6 +40,8 @@ pub struct TrainStage {
     pub sim: SimParams,
     pub dqn: DqnConfig,
     pub checkpoint_every: u64,
+    /// Tasks the learning curve is evaluated on; empty means the training task.
+    pub curve_on: Vec<TaskExpr>,
 }
 
 /// What an evaluate stage does for each binding.
@@ -71,6 +74,8 @@ pub struct Stage {
 #[derive(Clone, Debug, PartialEq)]
 pub struct Spec {
     pub file: PathBuf,
+    /// The recordings the spec declares: each as a task, and as loaded.
+    pub recordings: Vec<(Task, Recording)>,
     pub tasks: Vec<Task>,
     pub seeds: Vec<u64>,
     /// Parallel workers; `None` means one per core.

@@ -3,7 +3,9 @@
 //! `file:line:col`, what is wrong and a hint. Nothing runs on an invalid spec.
 //!
 //! ```yaml
-//! tasks: [right, left, left2, forward, challenge]   # the task list `tasks` refers to
+//! recordings:                                        # optional: recorded intersections, usable as tasks
+//!   real_train: ../recordings/synthetic-left/train.yaml   # path relative to this file
+//! tasks: [right, left, left2, forward, challenge]   # the task list `tasks` refers to (optional)
 //! seeds: [0, 1]                                      # every stage runs once per seed
 //! workers: 2                                         # optional; default one per core
 //! checkpoints: checkpoints                           # optional; where runs keep checkpoints
@@ -20,6 +22,8 @@
 //!     for_each: { source: tasks, target: tasks }
 //!     where: source != target                        # or ==
 //!     train: { task: target, iterations: 25000, init: "scratch[source]@10000" }
+//!   real:
+//!     train: { task: real_train, iterations: 3000, curve_on: [real_train, real_test] }
 //!   reverse:
 //!     for_each: { source: tasks, target: tasks }
 //!     where: source != target
@@ -30,6 +34,11 @@
 //! variables take, in order, the values of this stage's `v1`, `v2`, for the
 //! same seed; `@N` picks its checkpoint at iteration N (a multiple of its
 //! `checkpoint_every`, or its last), default its last.
+//!
+//! `curve_on` lists the tasks the learning curve is evaluated on (default:
+//! the training task). Besides the training task it may name recordings
+//! only: libsumo runs one simulation per process, so evaluating another
+//! SUMO task belongs in an evaluate stage.
 use std::collections::{BTreeMap, HashMap};
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -44,7 +53,8 @@ use super::spans::{Location, Spans};
 use crate::overrides;
 use crate::rl::dqn::DqnConfig;
 use crate::sim::params::ParamsError;
-use crate::sim::{SimParams, Task};
+use crate::sim::recording::Recording;
+use crate::sim::{SimParams, SumoTask, Task};
 
 /// One problem in a spec file.
 #[derive(Clone, Debug, PartialEq)]
@@ -80,10 +90,10 @@ impl fmt::Display for SpecErrors {
     }
 }
 
-const TOP_KEYS: &[&str] = &["tasks", "seeds", "workers", "checkpoints", "defaults", "stages"];
+const TOP_KEYS: &[&str] = &["recordings", "tasks", "seeds", "workers", "checkpoints", "defaults", "stages"];
 const DEFAULT_KEYS: &[&str] = &["sim", "dqn", "train", "evaluate"];
 const STAGE_KEYS: &[&str] = &["for_each", "where", "train", "evaluate"];
-const TRAIN_KEYS: &[&str] = &["task", "iterations", "init", "sim", "dqn", "checkpoint_every"];
+const TRAIN_KEYS: &[&str] = &["task", "iterations", "init", "sim", "dqn", "checkpoint_every", "curve_on"];
 const TRAIN_DEFAULT_KEYS: &[&str] = &["checkpoint_every"];
 const EVALUATE_KEYS: &[&str] = &["model", "task", "sim", "episodes", "seed"];
 const EVALUATE_DEFAULT_KEYS: &[&str] = &["episodes", "seed"];
@@ -92,6 +102,9 @@ struct Checker<'a> {
     file: PathBuf,
     spans: &'a Spans,
     errors: Vec<SpecError>,
+    /// Recordings declared under `recordings`, by name.
+    recordings: BTreeMap<String, Task>,
+    loaded: Vec<(Task, Recording)>,
 }
 
 fn child(path: &str, key: &str) -> String {
@@ -156,19 +169,30 @@ impl Checker<'_> {
         }
     }
 
-    fn task(&mut self, name: &str, path: &str) -> Option<Task> {
-        match name.parse::<Task>() {
-            Ok(t) => Some(t),
-            Err(_) => {
-                let names: Vec<&str> = Task::ALL.iter().map(|t| t.name()).collect();
-                let hint = match did_you_mean(name, names.iter().copied()) {
-                    Some(s) => format!("did you mean `{s}`? valid tasks are {}", Task::valid_names()),
-                    None => format!("valid tasks are {}", Task::valid_names()),
-                };
-                self.at_value(path, format!("unknown task `{name}`"), Some(hint));
-                None
-            }
+    /// A task by name: one of the five, or a declared recording.
+    fn lookup(&self, name: &str) -> Option<Task> {
+        match name.parse::<SumoTask>() {
+            Ok(t) => Some(Task::Sumo(t)),
+            Err(_) => self.recordings.get(name).cloned(),
         }
+    }
+
+    /// Every valid task name, for hints.
+    fn task_names(&self) -> Vec<String> {
+        SumoTask::ALL.iter().map(|t| t.name().to_owned()).chain(self.recordings.keys().cloned()).collect()
+    }
+
+    fn task(&mut self, name: &str, path: &str) -> Option<Task> {
+        if let Some(t) = self.lookup(name) {
+            return Some(t);
+        }
+        let names = self.task_names();
+        let hint = match did_you_mean(name, names.iter().map(String::as_str)) {
+            Some(s) => format!("did you mean `{s}`? valid tasks are {}", names.join(", ")),
+            None => format!("valid tasks are {} (recordings are declared under `recordings:`)", names.join(", ")),
+        };
+        self.at_value(path, format!("unknown task `{name}`"), Some(hint));
+        None
     }
 
     /// Applies a mapping of settings on top of `base`, one key at a time, so
@@ -241,14 +265,15 @@ impl Checker<'_> {
         if vars.iter().any(|x| x == s) {
             return Some(TaskExpr::Var(s.to_owned()));
         }
-        if let Ok(t) = s.parse::<Task>() {
+        if let Some(t) = self.lookup(s) {
             return Some(TaskExpr::Fixed(t));
         }
-        let mut names: Vec<&str> = Task::ALL.iter().map(|t| t.name()).collect();
-        names.extend(vars.iter().map(String::as_str));
-        let hint = match did_you_mean(s, names.iter().copied()) {
-            Some(x) => format!("did you mean `{x}`? use a for_each variable ({}) or a task ({})", vars.join(", "), Task::valid_names()),
-            None => format!("use a for_each variable ({}) or a task ({})", vars.join(", "), Task::valid_names()),
+        let tasks = self.task_names().join(", ");
+        let mut names = self.task_names();
+        names.extend(vars.iter().cloned());
+        let hint = match did_you_mean(s, names.iter().map(String::as_str)) {
+            Some(x) => format!("did you mean `{x}`? use a for_each variable ({}) or a task ({tasks})", vars.join(", ")),
+            None => format!("use a for_each variable ({}) or a task ({tasks})", vars.join(", ")),
         };
         self.at_value(path, format!("unknown task or variable `{s}`"), Some(hint));
         None
@@ -307,7 +332,7 @@ pub fn bindings(stage: &Stage) -> Vec<BTreeMap<String, Task>> {
             .flat_map(|b| {
                 tasks.iter().map(move |t| {
                     let mut b = b.clone();
-                    b.insert(var.clone(), *t);
+                    b.insert(var.clone(), t.clone());
                     b
                 })
             })
@@ -345,10 +370,35 @@ pub fn parse(text: &str, file: &Path) -> Result<Spec, SpecErrors> {
         }
     };
     let spans = Spans::index(text);
-    let mut c = Checker { file: file.to_owned(), spans: &spans, errors: Vec::new() };
+    let mut c = Checker { file: file.to_owned(), spans: &spans, errors: Vec::new(), recordings: BTreeMap::new(), loaded: Vec::new() };
     let empty = Mapping::new();
     let top = c.mapping(&root, "", "tasks, seeds, defaults and stages").unwrap_or(&empty).clone();
     c.keys(&top, "", TOP_KEYS);
+
+    let base = file.parent().unwrap_or(Path::new("."));
+    if let Some(v) = top.get("recordings") {
+        for (name, path) in c.mapping(v, "recordings", "names to intersection files").cloned().unwrap_or_default() {
+            let name = key_str(&name);
+            let p = format!("recordings.{name}");
+            if name.parse::<SumoTask>().is_ok() || name.is_empty() || name.contains(['[', ']', ',', '@', ' ']) {
+                c.at_key(&p, format!("`{name}` cannot name a recording"), Some(format!("use a plain name that is not one of the SUMO tasks ({})", SumoTask::valid_names())));
+                continue;
+            }
+            let Some(rel) = path.as_str() else {
+                c.at_value(&p, format!("`{p}` must be the path of an intersection .yaml file"), None);
+                continue;
+            };
+            let file = base.join(rel);
+            let file = std::fs::canonicalize(&file).unwrap_or(file);
+            match Task::recording(&name, &file) {
+                Ok((task, recording)) => {
+                    c.recordings.insert(name, task.clone());
+                    c.loaded.push((task, recording));
+                }
+                Err(e) => c.at_value(&p, format!("recording `{name}` cannot be used: {}", e.to_string().replace('\n', "\n      ")), None),
+            }
+        }
+    }
 
     let mut tasks = Vec::new();
     match top.get("tasks") {
@@ -357,11 +407,12 @@ pub fn parse(text: &str, file: &Path) -> Result<Spec, SpecErrors> {
                 let p = format!("tasks.{i}");
                 match v.as_str() {
                     Some(s) => tasks.extend(c.task(s, &p)),
-                    None => c.at_value(&p, "a task must be a name".to_string(), Some(format!("valid tasks are {}", Task::valid_names()))),
+                    None => c.at_value(&p, "a task must be a name".to_string(), Some(format!("valid tasks are {}", c.task_names().join(", ")))),
                 }
             }
         }
-        _ => c.at_value("tasks", "`tasks` must be a list of task names", Some(format!("e.g. tasks: [{}]", Task::valid_names()))),
+        None => {}
+        _ => c.at_value("tasks", "`tasks` must be a list of task names", Some(format!("e.g. tasks: [{}]", SumoTask::valid_names()))),
     }
     let mut seeds = Vec::new();
     match top.get("seeds") {
@@ -426,6 +477,10 @@ pub fn parse(text: &str, file: &Path) -> Result<Spec, SpecErrors> {
                         continue;
                     }
                     let list = match range {
+                        Value::String(s) if s == "tasks" && tasks.is_empty() => {
+                            c.at_value(&p, format!("`{var}` ranges over `tasks`, but the spec lists no tasks"), Some("add e.g. tasks: [right, left] at the top".into()));
+                            Vec::new()
+                        }
                         Value::String(s) if s == "tasks" => tasks.clone(),
                         Value::Sequence(items) => items
                             .iter()
@@ -479,8 +534,18 @@ pub fn parse(text: &str, file: &Path) -> Result<Spec, SpecErrors> {
                 let dqn = c.settings(dqn_default.clone(), m.get("dqn"), &format!("{p}.dqn"));
                 c.dqn_ranges(&dqn, &format!("{p}.dqn"), Some(m.get("dqn").unwrap_or(&Value::Null)));
                 let checkpoint_every = m.get("checkpoint_every").and_then(|v| c.uint(v, &format!("{p}.checkpoint_every"), 1, u64::MAX)).unwrap_or(checkpoint_every_default);
+                let mut curve_on = Vec::new();
+                match m.get("curve_on") {
+                    None => {}
+                    Some(Value::Sequence(items)) if !items.is_empty() => {
+                        for i in 0..items.len() {
+                            curve_on.extend(c.task_expr(items.get(i), &format!("{p}.curve_on.{i}"), &vars));
+                        }
+                    }
+                    Some(_) => c.at_value(&format!("{p}.curve_on"), format!("`{p}.curve_on` must be a non-empty list of tasks"), Some("e.g. curve_on: [real_train, real_test]".into())),
+                }
                 match (task, iterations) {
-                    (Some(task), Some(iterations)) => Some(StageJob::Train(TrainStage { task, iterations, init, sim, dqn, checkpoint_every })),
+                    (Some(task), Some(iterations)) => Some(StageJob::Train(TrainStage { task, iterations, init, sim, dqn, checkpoint_every, curve_on })),
                     _ => None,
                 }
             }
@@ -515,18 +580,49 @@ pub fn parse(text: &str, file: &Path) -> Result<Spec, SpecErrors> {
             }
         };
         if let Some(job) = job {
-            stages.push(Stage { name, axes, filters, job });
+            let stage = Stage { name, axes, filters, job };
+            check_curve_tasks(&mut c, &stage);
+            stages.push(stage);
         }
     }
     let declared: Vec<String> = stage_map.keys().map(key_str).collect();
     check_references(&mut c, &stages, &declared);
     if c.errors.is_empty() {
-        Ok(Spec { file: file.to_owned(), tasks, seeds, workers, checkpoints, stages })
+        let recordings = c.loaded;
+        Ok(Spec { file: file.to_owned(), recordings, tasks, seeds, workers, checkpoints, stages })
     } else {
         let mut errors = c.errors;
         errors.sort_by_key(|e| e.at);
         errors.dedup();
         Err(SpecErrors(errors))
+    }
+}
+
+/// A learning curve can be evaluated in the training process only on the
+/// training task itself and on recordings.
+fn check_curve_tasks(c: &mut Checker<'_>, stage: &Stage) {
+    let StageJob::Train(t) = &stage.job else { return };
+    for b in bindings(stage) {
+        let own = resolve(&t.task, &b);
+        for (i, expr) in t.curve_on.iter().enumerate() {
+            let task = resolve(expr, &b);
+            if task.sumo().is_some() && task != own {
+                c.at_value(
+                    &format!("stages.{}.train.curve_on.{i}", stage.name),
+                    format!("the learning curve of a `{own}` run cannot be evaluated on the SUMO task `{task}`"),
+                    Some("libsumo runs one simulation per process: list the training task and recordings here, and evaluate other SUMO tasks in an evaluate stage".into()),
+                );
+                return;
+            }
+        }
+    }
+}
+
+/// The task an expression names under a binding.
+pub fn resolve(expr: &TaskExpr, b: &BTreeMap<String, Task>) -> Task {
+    match expr {
+        TaskExpr::Fixed(t) => t.clone(),
+        TaskExpr::Var(v) => b[v].clone(),
     }
 }
 
@@ -585,7 +681,7 @@ fn check_references(c: &mut Checker<'_>, stages: &[Stage], declared: &[String]) 
         // Every binding here must find its job there.
         let there = bindings(target);
         for b in bindings(stage) {
-            let wanted: Vec<Task> = r.vars.iter().map(|v| b[v]).collect();
+            let wanted: Vec<Task> = r.vars.iter().map(|v| b[v].clone()).collect();
             let found = there.iter().any(|tb| target.axes.iter().zip(&wanted).all(|((var, _), t)| tb[var] == *t));
             if !found {
                 let shown: Vec<String> = target.axes.iter().zip(&wanted).map(|((v, _), t)| format!("{v}={t}")).collect();

@@ -11,6 +11,20 @@ use sqlx::{Column, Row, ValueRef};
 
 use crate::exec::JobEvent;
 use crate::plan::{JobId, Plan};
+use crate::sim::Task;
+
+/// A recording a spec uses, as stored.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RecordingRow {
+    pub sha256: String,
+    pub name: String,
+    pub file: String,
+    pub synthetic: bool,
+    pub source: String,
+    pub tracks: usize,
+    pub rows: usize,
+    pub duration_s: f64,
+}
 
 /// Store errors.
 #[derive(Debug, thiserror::Error)]
@@ -149,16 +163,38 @@ impl Store {
         Ok(())
     }
 
-    /// Records every job and stage entry of the plan (new jobs as pending).
-    pub fn record_plan(&mut self, spec_file: &str, plan: &Plan) -> Result<(), StoreError> {
+    /// Records the recordings a spec uses, every job and stage entry of
+    /// the plan (new jobs as pending).
+    pub fn record_plan(&mut self, spec_file: &str, recordings: &[RecordingRow], plan: &Plan) -> Result<(), StoreError> {
         let t = now();
+        let sha = |task: &Task| match task {
+            Task::Recorded(r) => Some(r.sha256.clone()),
+            Task::Sumo(_) => None,
+        };
         self.rt.block_on(async {
             let mut tx = self.pool.begin().await?;
+            for r in recordings {
+                sqlx::query(
+                    "INSERT INTO recordings (sha256, name, file, synthetic, source, tracks, rows, duration_s)
+                     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)
+                     ON CONFLICT(sha256) DO UPDATE SET name = excluded.name, file = excluded.file",
+                )
+                .bind(&r.sha256)
+                .bind(&r.name)
+                .bind(&r.file)
+                .bind(r.synthetic)
+                .bind(&r.source)
+                .bind(r.tracks as i64)
+                .bind(r.rows as i64)
+                .bind(r.duration_s)
+                .execute(&mut *tx)
+                .await?;
+            }
             for r in &plan.runs {
                 let params = r.spec.params_text();
                 sqlx::query(
-                    "INSERT INTO jobs (id, kind, task, seed, iterations, init_job, init_iteration, params, status, updated_at)
-                     VALUES (?1, 'train', ?2, ?3, ?4, ?5, ?6, ?7, 'pending', ?8)
+                    "INSERT INTO jobs (id, kind, task, seed, iterations, init_job, init_iteration, params, status, updated_at, recording_sha256)
+                     VALUES (?1, 'train', ?2, ?3, ?4, ?5, ?6, ?7, 'pending', ?8, ?9)
                      ON CONFLICT(id) DO UPDATE SET iterations = excluded.iterations",
                 )
                 .bind(&r.id)
@@ -169,6 +205,7 @@ impl Store {
                 .bind(r.spec.init.as_ref().map(|m| m.iteration as i64))
                 .bind(params)
                 .bind(&t)
+                .bind(sha(&r.spec.task))
                 .execute(&mut *tx)
                 .await?;
             }
@@ -176,8 +213,8 @@ impl Store {
                 let params = e.spec.params_text();
                 let model_seed = plan.runs.iter().find(|r| r.id == e.spec.model.run).map(|r| r.spec.seed).unwrap_or(0);
                 sqlx::query(
-                    "INSERT INTO jobs (id, kind, task, seed, model_job, model_iteration, episodes, eval_seed, params, status, updated_at)
-                     VALUES (?1, 'evaluate', ?2, ?3, ?4, ?5, ?6, ?7, ?8, 'pending', ?9)
+                    "INSERT INTO jobs (id, kind, task, seed, model_job, model_iteration, episodes, eval_seed, params, status, updated_at, recording_sha256)
+                     VALUES (?1, 'evaluate', ?2, ?3, ?4, ?5, ?6, ?7, ?8, 'pending', ?9, ?10)
                      ON CONFLICT(id) DO NOTHING",
                 )
                 .bind(&e.id)
@@ -189,6 +226,7 @@ impl Store {
                 .bind(e.spec.seed as i64)
                 .bind(params)
                 .bind(&t)
+                .bind(sha(&e.spec.task))
                 .execute(&mut *tx)
                 .await?;
             }
@@ -270,10 +308,11 @@ impl Store {
             JobEvent::Curve { job, point } => {
                 self.rt.block_on(
                     sqlx::query(
-                        "INSERT OR REPLACE INTO curve_points (job_id, iteration, episodes, successes, collisions, timeouts, mean_time_to_cross)
-                         VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)",
+                        "INSERT OR REPLACE INTO curve_points (job_id, eval_task, iteration, episodes, successes, collisions, timeouts, mean_time_to_cross)
+                         VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)",
                     )
                     .bind(job)
+                    .bind(&point.task)
                     .bind(point.iteration as i64)
                     .bind(point.episodes as i64)
                     .bind(point.successes as i64)

@@ -2,4 +2,4 @@
 //! writer, the run lock and the read-only query path.
 pub mod db;
 
-pub use db::{JobState, Store, StoreError, Table};
+pub use db::{JobState, RecordingRow, Store, StoreError, Table};
