@@ -5,5 +5,12 @@ set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 source "$here/scripts/setup.sh"
 cd "$here"
+# The report test opens the HTML in Debian's headless Chromium.
+if ! command -v chromium >/dev/null 2>&1; then
+    echo "xfer: installing chromium for the report test (apt-get)" >&2
+    sudo_=""; [ "$(id -u)" = 0 ] || sudo_="sudo"
+    $sudo_ apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive $sudo_ apt-get install -y -qq chromium >/dev/null
+fi
 cargo build --release --bins --quiet
 cargo test --release "$@"

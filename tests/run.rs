@@ -3,6 +3,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output};
 use std::time::{Duration, Instant};
 
+mod common;
+
 fn xfer(dir: &Path) -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_xfer"));
     c.current_dir(dir);
@@ -93,6 +95,7 @@ fn report_is_written_from_the_database(dir: &Path, db: &str) {
             assert!(std::fs::metadata(&f).map(|m| m.len() > 500).unwrap_or(false), "{} missing or empty", f.display());
         }
     }
+    common::report_renders_in_headless_chromium(&dir.join("rep"), &["direct_copy", "finetune_right", "finetune_left", "transfer_bars"]);
     let md = std::fs::read_to_string(dir.join("rep/report.md")).unwrap();
     assert!(md.contains("One seed only") && md.contains("Findings of the paper, checked"), "{md}");
     assert!(md.contains("right → left") && md.contains("left → right"), "{md}");

@@ -7,6 +7,7 @@ use std::fmt::Write;
 use std::path::{Path, PathBuf};
 
 use super::figures;
+use super::sim_to_real;
 use super::metrics::{bootstrap_mean, transfer_metrics};
 use super::stats::wilson;
 use crate::sim::SumoTask;
@@ -168,7 +169,6 @@ pub fn write(db: &Path, out: &Path) -> Result<Written, ReportError> {
             figures::bars("Single-task, mean direct copy and mean reverse transfer", &tasks, &[("single-task".into(), single.clone()), ("direct copy".into(), copy.clone()), ("reverse transfer".into(), back.clone())]),
         ));
     }
-    missing.push("sim-to-real curves (recorded-track runs do not exist yet)".to_owned());
 
     // Transfer metrics per pair: per-seed metrics, bootstrap over seeds.
     let mut metrics: BTreeMap<(String, String), Vec<super::metrics::TransferMetrics>> = BTreeMap::new();
@@ -223,6 +223,14 @@ pub fn write(db: &Path, out: &Path) -> Result<Written, ReportError> {
         evidence: between.iter().map(|b| b.1.clone()).collect::<Vec<_>>().join("; "),
     });
 
+    let s2r = sim_to_real::build(&store)?;
+    match &s2r {
+        Some(x) => svgs.extend(x.figures.iter().cloned()),
+        None => missing.push("sim-to-real curves (train stages on a recording; see experiments/real.yaml)".to_owned()),
+    }
+    let s2r_md = s2r.as_ref().map(|x| x.markdown.clone()).unwrap_or_default();
+    findings.extend(s2r.map(|x| x.finding));
+
     // Markdown summary.
     let mut md = String::from("# xfer report\n\n");
     let _ = writeln!(md, "Database: `{}`. Seeds: {}.", db.display(), seeds.iter().cloned().collect::<Vec<_>>().join(", "));
@@ -271,6 +279,7 @@ pub fn write(db: &Path, out: &Path) -> Result<Written, ReportError> {
             thr(&|m| m.scratch_to_threshold)
         );
     }
+    md.push_str(&s2r_md);
     if !missing.is_empty() {
         md.push_str("\n## Not in this database\n\n");
         for m in &missing {

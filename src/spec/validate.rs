@@ -32,7 +32,7 @@
 //!
 //! A reference `stage[v1,v2]` names the train job of `stage` whose `for_each`
 //! variables take, in order, the values of this stage's `v1`, `v2`, for the
-//! same seed; `@N` picks its checkpoint at iteration N (a multiple of its
+//! same seed (a stage without `for_each` is referred to as plain `stage`); `@N` picks its checkpoint at iteration N (a multiple of its
 //! `checkpoint_every`, or its last), default its last.
 //!
 //! `curve_on` lists the tasks the learning curve is evaluated on (default:
@@ -288,7 +288,7 @@ impl Checker<'_> {
         match parse_ref(s) {
             Some(r) => Some(r),
             None => {
-                self.at_value(path, format!("cannot read the reference `{s}`"), Some("write stage[var] or stage[var1,var2], optionally @ITERATION, e.g. \"scratch[source]@10000\"".into()));
+                self.at_value(path, format!("cannot read the reference `{s}`"), Some("write stage[var] or stage[var1,var2] (or just stage, when it has no for_each), optionally @ITERATION, e.g. \"scratch[source]@10000\"".into()));
                 None
             }
         }
@@ -305,11 +305,18 @@ pub fn parse_ref(s: &str) -> Option<Ref> {
         Some((b, n)) => (b.trim(), Some(n.trim().parse::<u64>().ok()?)),
         None => (s.trim(), None),
     };
-    let (stage, rest) = body.split_once('[')?;
-    let vars_text = rest.strip_suffix(']')?;
-    let vars: Vec<String> = vars_text.split(',').map(|v| v.trim().to_owned()).filter(|v| !v.is_empty()).collect();
-    let stage = stage.trim();
-    if stage.is_empty() || vars.is_empty() {
+    let (stage, vars) = match body.split_once('[') {
+        Some((stage, rest)) => {
+            let vars: Vec<String> = rest.strip_suffix(']')?.split(',').map(|v| v.trim().to_owned()).filter(|v| !v.is_empty()).collect();
+            if vars.is_empty() {
+                return None;
+            }
+            (stage.trim(), vars)
+        }
+        // A stage without for_each variables is named alone.
+        None => (body, Vec::new()),
+    };
+    if stage.is_empty() || !stage.chars().all(|c| c.is_alphanumeric() || c == '_' || c == '-') {
         return None;
     }
     Some(Ref { stage: stage.to_owned(), vars, iteration })

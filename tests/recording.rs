@@ -1,0 +1,160 @@
+//! Recorded intersections end to end: `xfer record` on real SUMO, the
+//! shipped synthetic recordings replayed, bad files refused with file:line,
+//! and the sim-to-real experiment on real workers, libtorch and SQLite.
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+mod common;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn xfer(dir: &Path, args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_xfer")).current_dir(dir).args(args).output().unwrap();
+    (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned())
+}
+
+fn shipped(name: &str) -> String {
+    root().join("recordings/synthetic-left").join(name).display().to_string()
+}
+
+/// A copy of the shipped train recording with its CSV body replaced.
+fn with_tracks(dir: &Path, csv: &str) -> PathBuf {
+    let yaml = std::fs::read_to_string(shipped("train.yaml")).unwrap();
+    std::fs::write(dir.join("train.yaml"), yaml).unwrap();
+    std::fs::write(dir.join("train.csv"), csv).unwrap();
+    dir.join("train.yaml")
+}
+
+const HEADER: &str = "track_id,frame_id,timestamp_ms,agent_type,x,y,vx,vy,psi_rad,length,width\n";
+
+#[test]
+fn record_writes_a_labelled_synthetic_recording_deterministically() {
+    let dir = tempfile::tempdir().unwrap();
+    let (code, out, err) = xfer(dir.path(), &["record", "--out", "a/rec.yaml", "--seconds", "30", "--seed", "4"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("SYNTHETIC") && out.contains("tracks"), "{out}");
+    let yaml = std::fs::read_to_string(dir.path().join("a/rec.yaml")).unwrap();
+    assert!(yaml.starts_with("# SYNTHETIC RECORDING") && yaml.contains("synthetic: true") && yaml.contains("labels: [["), "{yaml}");
+    let csv = std::fs::read_to_string(dir.path().join("a/rec.csv")).unwrap();
+    assert!(csv.starts_with(HEADER.trim_end()), "{}", &csv[..100]);
+    // The same seed gives the same files; nothing temporary is left behind.
+    let (code, _, err) = xfer(dir.path(), &["record", "--out", "b/rec.yaml", "--seconds", "30", "--seed", "4"]);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(std::fs::read_to_string(dir.path().join("b/rec.csv")).unwrap(), csv);
+    assert_eq!(std::fs::read_dir(dir.path().join("a")).unwrap().count(), 2);
+    // Noise and dropouts are applied: the rows differ from a clean recording.
+    let (code, out, _) = xfer(dir.path(), &["record", "--out", "c/rec.yaml", "--seconds", "30", "--seed", "4", "--position-noise", "0", "--speed-noise", "0", "--heading-noise", "0", "--dropout", "0"]);
+    assert_eq!(code, 0);
+    assert!(out.contains("(0 dropped"), "{out}");
+    assert_ne!(std::fs::read_to_string(dir.path().join("c/rec.csv")).unwrap(), csv);
+    // Bad options are refused.
+    let (code, _, err) = xfer(dir.path(), &["record", "--out", "d/rec.yaml", "--dropout", "1.5"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("dropout") && err.contains("[0, 1)"), "{err}");
+}
+
+#[test]
+fn the_shipped_recordings_replay_like_a_task() {
+    let dir = tempfile::tempdir().unwrap();
+    for name in ["train.yaml", "test.yaml"] {
+        let yaml = std::fs::read_to_string(shipped(name)).unwrap();
+        assert!(yaml.contains("SYNTHETIC") && yaml.contains("synthetic: true"), "{name} must say it is synthetic");
+    }
+    let (code, ttc, err) = xfer(dir.path(), &["sim", &shipped("train.yaml"), "--policy", "ttc", "--episodes", "300"]);
+    assert_eq!(code, 0, "{err}");
+    let (_, go, _) = xfer(dir.path(), &["sim", &shipped("train.yaml"), "--policy", "go", "--episodes", "300"]);
+    let rate = |s: &str| -> f64 { s.lines().find(|l| l.contains("success")).unwrap().split('%').next().unwrap().split_whitespace().last().unwrap().parse().unwrap() };
+    assert!(rate(&ttc) > rate(&go) + 20.0, "TTC should beat blind go on the recording:\n{ttc}\n{go}");
+    let (_, again, _) = xfer(dir.path(), &["sim", &shipped("train.yaml"), "--policy", "ttc", "--episodes", "300"]);
+    assert_eq!(again, ttc, "same seed, same episodes");
+    let (code, _, err) = xfer(dir.path(), &["sim", &shipped("test.yaml"), "--episodes", "0", "--render", "scene.svg"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(std::fs::read_to_string(dir.path().join("scene.svg")).unwrap().contains("<svg"));
+}
+
+#[test]
+fn bad_tracks_are_refused_with_file_and_line() {
+    let row = |t: u64, ms: u64, x: &str| format!("{t},1,{ms},car,{x},1.6,-17,0,3.14,5,1.8\n");
+    let cases: Vec<(String, &str, &str)> = vec![
+        (String::new(), "empty", "train.csv:1:"),
+        ("track_id,frame_id,timestamp_ms,x,y\n1,1,100,0,0\n".into(), "missing columns `agent_type`, `vx`, `vy`, `psi_rad`, `length`, `width`", "train.csv:1:"),
+        (format!("{HEADER}{}{}", row(1, 100, "10"), row(1, 50, "9")), "time goes backwards", "train.csv:3:"),
+        (format!("{HEADER}{}{}", row(1, 100, "10"), row(2, 100, "NaN")), "`x` = `NaN` is not a finite number", "train.csv:3:"),
+        (format!("{HEADER}{}", row(1, 100, "5000")), "outside the map bounds", "train.csv:2:"),
+        (HEADER.to_owned(), "no rows", "train.csv:1:"),
+    ];
+    for (csv, message, at) in cases {
+        let dir = tempfile::tempdir().unwrap();
+        let yaml = with_tracks(dir.path(), &csv);
+        let (code, _, err) = xfer(dir.path(), &["sim", &yaml.display().to_string(), "--episodes", "1"]);
+        assert_eq!(code, 2, "{err}");
+        assert!(err.contains(message) && err.contains(at), "expected `{message}` at {at}:\n{err}");
+        assert!(err.contains("hint:"), "{err}");
+    }
+    // A broken intersection file points at its own line.
+    let dir = tempfile::tempdir().unwrap();
+    let yaml = with_tracks(dir.path(), &format!("{HEADER}{}", row(1, 100, "10")));
+    let text = std::fs::read_to_string(&yaml).unwrap().replace("turn_speed:", "turn_speed: -1\nunused:");
+    std::fs::write(&yaml, text).unwrap();
+    let (code, _, err) = xfer(dir.path(), &["sim", &yaml.display().to_string()]);
+    assert_eq!(code, 2);
+    assert!(err.contains("train.yaml:") && err.contains("unused"), "{err}");
+}
+
+/// The sim-to-real spec with tiny budgets, on the shipped recordings.
+fn tiny_real_spec(dir: &Path) {
+    let text = std::fs::read_to_string(root().join("experiments/real.yaml"))
+        .unwrap()
+        .replace("../recordings/", &format!("{}/recordings/", root().display()))
+        .replace("eval_every: 250, eval_episodes: 100", "eval_every: 20, eval_episodes: 20, replay_capacity: 2000")
+        .replace("checkpoint_every: 1000", "checkpoint_every: 20")
+        .replace("iterations: 10000", "iterations: 40")
+        .replace("iterations: 5000", "iterations: 60");
+    std::fs::write(dir.join("spec.yaml"), text).unwrap();
+}
+
+#[test]
+fn the_sim_to_real_experiment_stores_four_curves_and_reports_them() {
+    let dir = tempfile::tempdir().unwrap();
+    tiny_real_spec(dir.path());
+    let (code, _, err) = xfer(dir.path(), &["run", "spec.yaml", "--db", "real.sqlite"]);
+    assert_eq!(code, 0, "{err}");
+    let (code, out, err) = xfer(
+        dir.path(),
+        &["sql", "SELECT source, eval_task, COUNT(*) AS points FROM sim_to_real_curves GROUP BY source, eval_task ORDER BY source, eval_task", "--db", "real.sqlite", "--csv"],
+    );
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(out, "source,eval_task,points\nleft,real_test,4\nleft,real_train,4\nscratch,real_test,4\nscratch,real_train,4\n");
+    let (_, out, _) = xfer(dir.path(), &["sql", "SELECT name, synthetic, tracks FROM recordings ORDER BY name", "--db", "real.sqlite", "--csv"]);
+    assert!(out.starts_with("name,synthetic,tracks\nreal_test,1,") && out.contains("\nreal_train,1,"), "{out}");
+    // Running again does nothing.
+    let (code, out, err) = xfer(dir.path(), &["run", "spec.yaml", "--db", "real.sqlite"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("0 job(s) ran"), "{out}");
+    let (code, _, err) = xfer(dir.path(), &["report", "--db", "real.sqlite", "--out", "report"]);
+    assert_eq!(code, 0, "{err}");
+    let md = std::fs::read_to_string(dir.path().join("report/report.md")).unwrap();
+    assert!(md.contains("Sim-to-real") && md.contains("real_train") && md.contains("real_test") && md.contains("synthetic"), "{md}");
+    common::report_renders_in_headless_chromium(&dir.path().join("report"), &["sim_to_real_real_train", "finetune_real_train"]);
+    assert!(dir.path().join("report/sim_to_real_real_train.svg").exists() && dir.path().join("report/sim_to_real_real_train.png").exists());
+}
+
+#[test]
+fn a_spec_with_a_bad_recording_runs_nothing_and_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let rec = dir.path().join("rec");
+    std::fs::create_dir(&rec).unwrap();
+    let yaml = with_tracks(&rec, &format!("{HEADER}1,1,100,car,10,1.6,-17,0,3.14,5,1.8\n1,2,100,car,9,1.6,-17,0,3.14,5,1.8\n"));
+    let spec = format!(
+        "recordings:\n  mine: {}\nstages:\n  s:\n    train: {{ task: mine, iterations: 10 }}\n  t:\n    train: {{ task: minee, iterations: 10 }}\n",
+        yaml.display()
+    );
+    std::fs::write(dir.path().join("spec.yaml"), spec).unwrap();
+    let (code, _, err) = xfer(dir.path(), &["run", "spec.yaml", "--db", "x.sqlite"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("spec.yaml:2:9") && err.contains("train.csv:3:") && err.contains("time goes backwards"), "{err}");
+    assert!(!dir.path().join("x.sqlite").exists(), "nothing may be written for an invalid spec");
+    assert!(!dir.path().join("checkpoints").exists());
+}
