@@ -1,4 +1,5 @@
-//! Simulation cost per decision and SUMO steps per second, per task.
+//! Simulation cost per decision and simulated steps per second, per task:
+//! the five SUMO tasks and the two shipped (synthetic) recordings replayed.
 //!
 //! `cargo bench --bench sim` (through ./scripts/bench.sh, which sets up the
 //! environment). Plays episodes with the uniformly random policy (its mean
@@ -8,7 +9,7 @@ use std::time::Instant;
 
 use xfer::rng::{derive_seed, Rng};
 use xfer::sim::policy::{Policy, Random};
-use xfer::sim::{Env, Intersection, SimParams, SumoTask};
+use xfer::sim::{SimParams, Task};
 
 fn percentile(sorted: &[f64], q: f64) -> f64 {
     sorted[((sorted.len() - 1) as f64 * q).round() as usize]
@@ -16,10 +17,16 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
 
 fn main() {
     let decisions_per_task: usize = std::env::var("XFER_BENCH_DECISIONS").ok().and_then(|s| s.parse().ok()).unwrap_or(20_000);
-    println!("| task | decisions/s (incl. resets) | median µs/decision | p90 µs/decision | mean µs/decision | mean µs/reset | SUMO steps/s | cars in range (mean) |");
+    println!("| task | decisions/s (incl. resets) | median µs/decision | p90 µs/decision | mean µs/decision | mean µs/reset | steps/s | cars in range (mean) |");
     println!("|---|---|---|---|---|---|---|---|");
-    for task in SumoTask::ALL {
-        let mut env = Intersection::new(task, SimParams::default()).unwrap();
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut tasks = Task::all_sumo();
+    for name in ["train", "test"] {
+        let file = root.join(format!("recordings/synthetic-left/{name}.yaml"));
+        tasks.push(Task::recording(&format!("recording {name}"), &file).unwrap().0);
+    }
+    for task in tasks {
+        let mut env = task.open(SimParams::default()).unwrap();
         let mut policy = Random { rng: Rng::new(1) };
         let (mut decision_us, mut reset_us) = (Vec::new(), Vec::new());
         let (mut steps, mut cars, mut episode) = (0u64, 0usize, 0u64);
