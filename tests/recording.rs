@@ -158,3 +158,53 @@ fn a_spec_with_a_bad_recording_runs_nothing_and_writes_nothing() {
     assert!(!dir.path().join("x.sqlite").exists(), "nothing may be written for an invalid spec");
     assert!(!dir.path().join("checkpoints").exists());
 }
+
+#[test]
+fn training_on_a_recording_resumes_exactly_with_curves_on_train_and_test() {
+    use xfer::rl::dqn::DqnConfig;
+    use xfer::rl::train::{self, TrainRequest};
+    use xfer::sim::{SimParams, Task};
+    let open = |name: &str, file: &str| Task::recording(name, &root().join("recordings/synthetic-left").join(file)).unwrap().0;
+    let (on_train, on_test) = (open("real_train", "train.yaml"), open("real_test", "test.yaml"));
+    let req = |out: &Path, iterations| TrainRequest {
+        task: on_train.clone(),
+        curve_on: vec![on_train.clone(), on_test.clone()],
+        sim: SimParams::default(),
+        config: DqnConfig { eval_every: 10, eval_episodes: 10, replay_capacity: 500, ..DqnConfig::default() },
+        seed: 3,
+        iterations,
+        out: out.to_owned(),
+        init: None,
+        checkpoint_every: 10,
+        extra_checkpoints: Default::default(),
+        stop: None,
+    };
+    let run = |r: &TrainRequest| {
+        let mut env = r.task.open(r.sim.clone()).unwrap();
+        train::train(r, env.as_mut(), |_| {}).unwrap()
+    };
+    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let straight = run(&req(a.path(), 40));
+    run(&req(b.path(), 20));
+    let resumed = run(&req(b.path(), 40));
+    assert!(straight.same_state(&resumed), "a resumed run must equal a straight one");
+    let curve = std::fs::read_to_string(a.path().join("curve.csv")).unwrap();
+    assert_eq!(curve, std::fs::read_to_string(b.path().join("curve.csv")).unwrap());
+    // Points at 0, 10, …, 40, each on both recordings, in curve_on order.
+    let tasks: Vec<&str> = curve.lines().skip(1).map(|l| l.split(',').next().unwrap()).collect();
+    assert_eq!(tasks, ["real_train", "real_test"].repeat(5), "{curve}");
+}
+
+#[test]
+fn curves_cannot_be_evaluated_on_another_sumo_task_and_recordings_cannot_take_task_names() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = format!(
+        "recordings:\n  left: {}\nstages:\n  s:\n    train: {{ task: right, iterations: 10, curve_on: [right, forward] }}\n",
+        shipped("train.yaml")
+    );
+    std::fs::write(dir.path().join("spec.yaml"), spec).unwrap();
+    let (code, _, err) = xfer(dir.path(), &["plan", "spec.yaml"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("spec.yaml:2:3: `left` cannot name a recording"), "{err}");
+    assert!(err.contains("spec.yaml:5:61") && err.contains("cannot be evaluated on the SUMO task `forward`"), "{err}");
+}
