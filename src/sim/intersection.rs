@@ -313,11 +313,7 @@ impl Intersection {
 
     fn finish(&mut self, outcome: Outcome, reward: f64, steps: u32) -> Step {
         self.done = true;
-        let terminal = match outcome {
-            Outcome::Success => self.params.reward_success,
-            Outcome::Collision => self.params.reward_collision,
-            Outcome::Timeout => self.params.reward_timeout,
-        };
+        let terminal = self.params.terminal_reward(outcome);
         if outcome == Outcome::Success {
             let go = self.go_step.unwrap_or(self.step);
             self.crossed_in = Some((self.step - go) as f64 * self.params.step_length);

@@ -166,6 +166,15 @@ impl SimParams {
         if errors.is_empty() { Ok(()) } else { Err(ParamsError::Invalid(errors)) }
     }
 
+    /// The reward for how an episode ended.
+    pub fn terminal_reward(&self, outcome: super::env::Outcome) -> f64 {
+        match outcome {
+            super::env::Outcome::Success => self.reward_success,
+            super::env::Outcome::Collision => self.reward_collision,
+            super::env::Outcome::Timeout => self.reward_timeout,
+        }
+    }
+
     /// Probability that a lane emits a car in one SUMO step.
     pub fn arrival_per_step(&self) -> f64 {
         1.0 - (1.0 - self.arrival_probability).powf(self.step_length)

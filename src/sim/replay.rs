@@ -275,15 +275,10 @@ impl Replay {
 
     fn finish(&mut self, outcome: Outcome, reward: f64, steps: u32) -> Step {
         self.done = true;
-        let p = &self.params;
-        let terminal = match outcome {
-            Outcome::Success => p.reward_success,
-            Outcome::Collision => p.reward_collision,
-            Outcome::Timeout => p.reward_timeout,
-        };
+        let terminal = self.params.terminal_reward(outcome);
         if outcome == Outcome::Success {
             let go = self.go_step.unwrap_or(self.step);
-            self.crossed_in = Some((self.step - go) as f64 * p.step_length);
+            self.crossed_in = Some((self.step - go) as f64 * self.params.step_length);
         }
         Step { obs: self.obs.clone(), reward: reward + terminal, steps, outcome: Some(outcome) }
     }
