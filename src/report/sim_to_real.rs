@@ -33,11 +33,13 @@ fn get(t: &Table, row: usize, c: usize) -> String {
     t.rows[row].get(c).cloned().flatten().unwrap_or_default()
 }
 
-/// One curve: the points of one (source, train task, eval task, seed).
+/// One curve: (source, train task, eval task).
 type Key = (String, String, String);
+/// A curve's points per seed: (iteration, success rate, episodes, successes).
+type BySeed = BTreeMap<String, Vec<(u64, f64, u64, u64)>>;
 
 /// The other recordings a training recording's runs were evaluated on.
-fn tests_of(curves: &BTreeMap<Key, BTreeMap<String, Vec<(u64, f64, u64, u64)>>>, train: &str) -> String {
+fn tests_of(curves: &BTreeMap<Key, BySeed>, train: &str) -> String {
     let mut v: Vec<&str> = curves.keys().filter(|k| k.1 == train && k.2 != train).map(|k| k.2.as_str()).collect();
     v.dedup();
     v.join(", ")
@@ -55,8 +57,7 @@ pub fn build(store: &Store) -> Result<Option<SimToReal>, StoreError> {
     let recs = store.query("SELECT name, synthetic, source, tracks, rows, duration_s FROM recordings ORDER BY name")?;
     let (cs, ctr, cev, cseed, cit, crate_, cep, csucc) =
         (col(&t, "source"), col(&t, "train_task"), col(&t, "eval_task"), col(&t, "seed"), col(&t, "iteration"), col(&t, "success_rate"), col(&t, "episodes"), col(&t, "successes"));
-    // (source, train, eval) → seed → points (iteration, rate, episodes, successes).
-    let mut curves: BTreeMap<Key, BTreeMap<String, Vec<(u64, f64, u64, u64)>>> = BTreeMap::new();
+    let mut curves: BTreeMap<Key, BySeed> = BTreeMap::new();
     for r in 0..t.rows.len() {
         let key = (get(&t, r, cs), get(&t, r, ctr), get(&t, r, cev));
         let p = (

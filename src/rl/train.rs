@@ -129,7 +129,7 @@ pub fn train(req: &TrainRequest, env: &mut dyn Env, mut on_event: impl FnMut(Tra
         }
         None => None,
     };
-    let resume = checkpoints(&req.out).into_iter().filter(|(it, _)| *it <= req.iterations).next_back();
+    let resume = checkpoints(&req.out).into_iter().rfind(|(it, _)| *it <= req.iterations);
     let mut t = match resume {
         Some((_, path)) => {
             let (t, _) = checkpoint::load(&path)?;
@@ -196,12 +196,11 @@ pub fn train(req: &TrainRequest, env: &mut dyn Env, mut on_event: impl FnMut(Tra
             record(&mut t, env, &mut on_event)?;
         }
         let every = req.checkpoint_every.max(1);
-        if t.iteration % every == 0 || t.iteration == req.iterations || req.extra_checkpoints.contains(&t.iteration) {
-            save(&t, &mut on_event)?;
-        } else if req.stop.as_ref().is_some_and(|s| s.load(Ordering::SeqCst)) {
+        let stopping = req.stop.as_ref().is_some_and(|s| s.load(Ordering::SeqCst));
+        if t.iteration % every == 0 || t.iteration == req.iterations || req.extra_checkpoints.contains(&t.iteration) || stopping {
             save(&t, &mut on_event)?;
         }
-        if req.stop.as_ref().is_some_and(|s| s.load(Ordering::SeqCst)) {
+        if stopping {
             return Err(TrainError::Interrupted { iteration: t.iteration });
         }
     }
