@@ -49,6 +49,16 @@ fn record_writes_a_labelled_synthetic_recording_deterministically() {
     assert_eq!(code, 0);
     assert!(out.contains("(0 dropped"), "{out}");
     assert_ne!(std::fs::read_to_string(dir.path().join("c/rec.csv")).unwrap(), csv);
+    // Without labels, replay decides by geometry: blind go collides far more than TTC.
+    let (code, _, err) = xfer(dir.path(), &["record", "--out", "g/rec.yaml", "--seconds", "60", "--seed", "5", "--no-labels"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(!std::fs::read_to_string(dir.path().join("g/rec.yaml")).unwrap().contains("labels:"));
+    let rate = |policy: &str, what: &str| -> f64 {
+        let (code, out, err) = xfer(dir.path(), &["sim", "g/rec.yaml", "--policy", policy, "--episodes", "300"]);
+        assert_eq!(code, 0, "{err}");
+        out.lines().find(|l| l.contains(what)).unwrap().split('%').next().unwrap().split_whitespace().last().unwrap().parse().unwrap()
+    };
+    assert!(rate("go", "collision") > rate("ttc", "collision") + 20.0);
     // Bad options are refused.
     let (code, _, err) = xfer(dir.path(), &["record", "--out", "d/rec.yaml", "--dropout", "1.5"]);
     assert_eq!(code, 2);
