@@ -143,9 +143,12 @@ fn the_sim_to_real_experiment_stores_four_curves_and_reports_them() {
     let (code, out, err) = xfer(dir.path(), &["run", "spec.yaml", "--db", "real.sqlite"]);
     assert_eq!(code, 0, "{err}");
     assert!(out.contains("0 job(s) ran"), "{out}");
-    let (code, _, err) = xfer(dir.path(), &["report", "--db", "real.sqlite", "--out", "report"]);
+    let (code, out, err) = xfer(dir.path(), &["report", "--db", "real.sqlite", "--out", "report"]);
     assert_eq!(code, 0, "{err}");
+    // A partial database: the report says what it lacks.
+    assert!(out.contains("not in this database: direct-copy evaluations"), "{out}");
     let md = std::fs::read_to_string(dir.path().join("report/report.md")).unwrap();
+    assert!(md.contains("## Not in this database") && md.contains("reverse-transfer evaluations"), "{md}");
     assert!(md.contains("Sim-to-real") && md.contains("real_train") && md.contains("real_test") && md.contains("synthetic"), "{md}");
     common::report_renders_in_headless_chromium(&dir.path().join("report"), &["sim_to_real_real_train", "finetune_real_train"]);
     assert!(dir.path().join("report/sim_to_real_real_train.svg").exists() && dir.path().join("report/sim_to_real_real_train.png").exists());
