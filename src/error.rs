@@ -55,7 +55,7 @@ impl Error {
     pub fn exit_code(&self) -> i32 {
         match self {
             Error::Task(_) | Error::Params(_) | Error::Settings(_) | Error::Config(_) => 2,
-            Error::Train(TrainError::Config(_)) => 2,
+            Error::Train(TrainError::Config(_) | TrainError::CurveTask { .. }) => 2,
             Error::Train(_) => 1,
             Error::Spec(_) | Error::Sweep(SweepError::Spec(_)) => 2,
             Error::Sweep(SweepError::Store(StoreError::Busy { .. })) | Error::Store(StoreError::Busy { .. }) => 4,

@@ -76,6 +76,10 @@ enum Command {
         eval_every: u64,
         #[arg(long, default_value_t = 100)]
         eval_episodes: u64,
+        /// Evaluate the learning curve on this task (repeatable; default: the training task, which
+        /// must then be listed too to keep it). Other than the training task, recordings only.
+        #[arg(long = "curve-on", value_name = "TASK")]
+        curve_on: Vec<String>,
         /// Override a simulation parameter (repeatable).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
@@ -247,10 +251,12 @@ fn train(
     checkpoint_every: u64,
     eval_every: u64,
     eval_episodes: u64,
+    curve_on: &[String],
     set: &[String],
     dqn: &[String],
 ) -> Result<(), Error> {
     let task = Task::from_cli(task)?;
+    let curve_on = curve_on.iter().map(|t| Task::from_cli(t)).collect::<Result<Vec<_>, _>>()?;
     let sim = SimParams::default().with_overrides(set.iter().map(String::as_str))?;
     sim.validate()?;
     let config = DqnConfig { eval_every, eval_episodes, ..DqnConfig::default() };
@@ -258,7 +264,7 @@ fn train(
     config.validate()?;
     let req = TrainRequest {
         task: task.clone(),
-        curve_on: Vec::new(),
+        curve_on,
         sim: sim.clone(),
         config,
         seed,
@@ -275,9 +281,10 @@ fn train(
     progress.finish();
     let t = result?;
     println!("trained {task} for {} iterations ({} decisions); checkpoints in {}", t.iteration, t.decisions, req.out.display());
-    if let Some(p) = t.curve.last() {
+    let last = t.curve.last().map(|p| p.iteration);
+    for p in t.curve.iter().filter(|p| Some(p.iteration) == last) {
         let n = p.episodes.max(1) as f64;
-        println!("last evaluation (iteration {}): success {:.1}% over {} episodes", p.iteration, 100.0 * p.successes as f64 / n, p.episodes);
+        println!("last evaluation (iteration {}, on {}): success {:.1}% over {} episodes", p.iteration, p.task, 100.0 * p.successes as f64 / n, p.episodes);
     }
     Ok(())
 }
@@ -390,8 +397,8 @@ fn main() -> ExitCode {
         Command::Sim { task, policy, episodes, seed, ttc_threshold, set, render } => {
             sim(&task, policy, episodes, seed, ttc_threshold, &set, render)
         }
-        Command::Train { task, iterations, seed, out, init, checkpoint_every, eval_every, eval_episodes, set, dqn } => {
-            train(&task, iterations, seed, out, init, checkpoint_every, eval_every, eval_episodes, &set, &dqn)
+        Command::Train { task, iterations, seed, out, init, checkpoint_every, eval_every, eval_episodes, curve_on, set, dqn } => {
+            train(&task, iterations, seed, out, init, checkpoint_every, eval_every, eval_episodes, &curve_on, &set, &dqn)
         }
         Command::Eval { checkpoint, task, episodes, seed } => eval(checkpoint, &task, episodes, seed),
         Command::Record { out, task, seconds, seed, position_noise, speed_noise, heading_noise, dropout, dropout_frames, no_labels, set } => {

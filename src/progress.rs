@@ -67,8 +67,9 @@ impl TrainProgress {
             TrainEvent::Curve(p) => {
                 let n = p.episodes.max(1) as f64;
                 self.line(format!(
-                    "eval at {}: success {:.1}%, collision {:.1}%, timeout {:.1}% over {} episodes",
+                    "eval at {} on {}: success {:.1}%, collision {:.1}%, timeout {:.1}% over {} episodes",
                     p.iteration,
+                    p.task,
                     100.0 * p.successes as f64 / n,
                     100.0 * p.collisions as f64 / n,
                     100.0 * p.timeouts as f64 / n,

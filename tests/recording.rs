@@ -221,3 +221,19 @@ fn curves_cannot_be_evaluated_on_another_sumo_task_and_recordings_cannot_take_ta
     assert!(err.contains("spec.yaml:2:3: `left` cannot name a recording"), "{err}");
     assert!(err.contains("spec.yaml:5:61") && err.contains("cannot be evaluated on the SUMO task `forward`"), "{err}");
 }
+
+#[test]
+fn xfer_train_on_a_recording_evaluates_its_curve_on_train_and_test() {
+    let dir = tempfile::tempdir().unwrap();
+    let (train, test) = (shipped("train.yaml"), shipped("test.yaml"));
+    let args = ["train", &train, "--iterations", "20", "--out", "run", "--eval-every", "10", "--eval-episodes", "5", "--curve-on", &train, "--curve-on", &test, "--dqn", "replay_capacity=500"];
+    let (code, out, err) = xfer(dir.path(), &args);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("(iteration 20, on train)") && out.contains("(iteration 20, on test)"), "{out}");
+    let curve = std::fs::read_to_string(dir.path().join("run/curve.csv")).unwrap();
+    assert_eq!(curve.lines().count(), 1 + 3 * 2, "{curve}");
+    // Asking a run's curve for another SUMO task is refused before training.
+    let (code, _, err) = xfer(dir.path(), &["train", "left", "--iterations", "5", "--out", "run2", "--curve-on", "right"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("cannot be evaluated on the SUMO task `right`"), "{err}");
+}

@@ -32,6 +32,8 @@ const SUBSTEPS: u32 = 4;
 pub enum ReplayError {
     #[error("the recording {file} spans {span:.1} s, shorter than one episode ({needed:.1} s = max_steps × step_length)\n  (hint: use a longer recording, or lower `max_steps`)")]
     TooShort { file: std::path::PathBuf, span: f64, needed: f64 },
+    #[error("in the recording {file}, the ego path never enters the conflict zone\n  (hint: draw `conflict_zone` around the area the ego's path crosses)")]
+    NoConflict { file: std::path::PathBuf },
 }
 
 struct LocalTrack {
@@ -118,7 +120,9 @@ impl Replay {
         let total = length(&ego_path);
         let samples: Vec<f64> = (0..=(total * 20.0) as usize).map(|i| i as f64 / 20.0).collect();
         let in_zone: Vec<f64> = samples.iter().copied().filter(|s| inside(&zone, point_at(&ego_path, *s))).collect();
-        let (zone_entry, zone_exit) = (in_zone[0], in_zone[in_zone.len() - 1]);
+        let (Some(&zone_entry), Some(&zone_exit)) = (in_zone.first(), in_zone.last()) else {
+            return Err(SimError::Replay(ReplayError::NoConflict { file: recording.file.clone() }));
+        };
         let turn_speed = info.turn_speed.unwrap_or(params.ego_max_speed).min(params.ego_max_speed);
         let lanes: Vec<LaneShape> = info
             .lanes()
