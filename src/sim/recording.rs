@@ -308,6 +308,7 @@ pub fn parse_tracks(file: &Path, text: &str, info: &IntersectionFile) -> Result<
             more += 1;
         }
     };
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let mut lines = text.lines().enumerate().map(|(i, l)| (i + 1, l.trim_end_matches('\r')));
     let Some((_, header)) = lines.by_ref().find(|(_, l)| !l.trim().is_empty()) else {
         return Err(vec![Problem { file: file.to_owned(), line: 1, col: None, message: "the file is empty: no header and no rows".into() }]);
@@ -543,6 +544,12 @@ mod tests {
         assert_eq!(r.tracks.len(), 2);
         assert!((r.tracks[0].samples[0].heading_deg - 90.0).abs() < 1e-9);
         assert!((r.frame_interval - 0.1).abs() < 1e-12 && r.start == 0.1 && r.end == 0.2);
+    }
+
+    #[test]
+    fn windows_line_endings_and_a_byte_order_mark_are_accepted() {
+        let text = format!("\u{feff}{}", format!("{HEADER}1,1,100,car,-50,1.6,10,0,0,4.5,1.8\n").replace('\n', "\r\n"));
+        assert_eq!(parse_tracks(Path::new("t.csv"), &text, &info()).unwrap().len(), 1);
     }
 
     #[test]
