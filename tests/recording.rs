@@ -237,3 +237,35 @@ fn xfer_train_on_a_recording_evaluates_its_curve_on_train_and_test() {
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("cannot be evaluated on the SUMO task `right`"), "{err}");
 }
+
+#[test]
+fn editing_a_recording_changes_the_runs_that_use_it_and_only_those() {
+    let dir = tempfile::tempdir().unwrap();
+    let rec = dir.path().join("recordings/synthetic-left");
+    std::fs::create_dir_all(&rec).unwrap();
+    for f in ["train.yaml", "train.csv", "test.yaml", "test.csv"] {
+        std::fs::copy(root().join("recordings/synthetic-left").join(f), rec.join(f)).unwrap();
+    }
+    std::fs::create_dir(dir.path().join("experiments")).unwrap();
+    std::fs::copy(root().join("experiments/real.yaml"), dir.path().join("experiments/real.yaml")).unwrap();
+    let ids = || -> Vec<String> {
+        let (code, out, err) = xfer(dir.path(), &["plan", "experiments/real.yaml", "--db", "none.sqlite"]);
+        assert_eq!(code, 0, "{err}");
+        out.lines().filter(|l| l.contains("(new)")).map(|l| l.split_whitespace().rev().nth(1).unwrap().to_owned()).collect()
+    };
+    let before = ids();
+    assert_eq!(before.len(), 3);
+    // Renaming the recording's key keeps every id: runs are identified by content.
+    let spec = dir.path().join("experiments/real.yaml");
+    let text = std::fs::read_to_string(&spec).unwrap();
+    std::fs::write(&spec, text.replace("real_test", "held_out")).unwrap();
+    assert_eq!(ids(), before);
+    // Editing one value of the train tracks changes the two runs trained on it, not the pretrain.
+    let csv = std::fs::read_to_string(rec.join("train.csv")).unwrap();
+    let mut lines: Vec<String> = csv.lines().map(str::to_owned).collect();
+    lines[5] = lines[5].replacen(",car,", ",truck,", 1);
+    std::fs::write(rec.join("train.csv"), lines.join("\n") + "\n").unwrap();
+    let after = ids();
+    let kept: Vec<&String> = after.iter().filter(|id| before.contains(id)).collect();
+    assert_eq!(kept.len(), 1, "only the pretrain on SUMO keeps its id: {before:?} → {after:?}");
+}

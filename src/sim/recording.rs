@@ -547,6 +547,19 @@ mod tests {
     }
 
     #[test]
+    fn a_recording_changed_after_planning_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let yaml = dir.path().join("r.yaml");
+        let rows = parse("1,1,100,car,-50,1.6,10,0,0,4.5,1.8\n").unwrap();
+        write(&yaml, "", &IntersectionFile { tracks: "r.csv".into(), ..info() }, &rows).unwrap();
+        let planned = Recording::load(&yaml).unwrap();
+        assert_eq!(Recording::load_expecting(&yaml, &planned.sha256).unwrap(), planned);
+        std::fs::write(dir.path().join("r.csv"), format!("{HEADER}1,1,100,car,-49,1.6,10,0,0,4.5,1.8\n")).unwrap();
+        let e = Recording::load_expecting(&yaml, &planned.sha256).unwrap_err().to_string();
+        assert!(e.contains("changed since it was planned"), "{e}");
+    }
+
+    #[test]
     fn windows_line_endings_and_a_byte_order_mark_are_accepted() {
         let text = format!("\u{feff}{}", format!("{HEADER}1,1,100,car,-50,1.6,10,0,0,4.5,1.8\n").replace('\n', "\r\n"));
         assert_eq!(parse_tracks(Path::new("t.csv"), &text, &info()).unwrap().len(), 1);
