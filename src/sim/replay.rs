@@ -74,12 +74,28 @@ impl LocalTrack {
     }
 }
 
+/// For each second from `start`, the tracks whose span touches it, in track order.
+fn alive_index(tracks: &[LocalTrack], start: f64) -> Vec<Vec<usize>> {
+    let end = tracks.iter().map(|t| t.samples[t.samples.len() - 1].t).fold(start, f64::max);
+    let mut alive = vec![Vec::new(); (end - start) as usize + 1];
+    for (i, tr) in tracks.iter().enumerate() {
+        let (a, z) = (tr.samples[0].t - start, tr.samples[tr.samples.len() - 1].t - start);
+        for bucket in alive.iter_mut().take(z as usize + 1).skip(a as usize) {
+            bucket.push(i);
+        }
+    }
+    alive
+}
+
 /// A recorded intersection.
 pub struct Replay {
     name: String,
     params: SimParams,
     layout: Layout,
     tracks: Vec<LocalTrack>,
+    /// Which tracks are alive in each second of the recording (from `start`).
+    alive: Vec<Vec<usize>>,
+    start: f64,
     /// Longest gap between samples that still counts as seen, s.
     max_gap: f64,
     /// Ego path with a straight lead-in behind the stop line, and the offset of s = 0 on it.
@@ -137,7 +153,7 @@ impl Replay {
             lane_width: params.lane_width,
             junction: zone,
         };
-        let tracks = recording
+        let tracks: Vec<LocalTrack> = recording
             .tracks
             .iter()
             .map(|t| LocalTrack {
@@ -151,6 +167,7 @@ impl Replay {
                     .collect(),
             })
             .collect();
+        let alive = alive_index(&tracks, recording.start);
         let needed = params.max_steps as f64 * params.step_length;
         let span = recording.end - recording.start;
         if span < needed {
@@ -166,6 +183,8 @@ impl Replay {
         Ok(Replay {
             name: recording.name.clone(),
             tracks,
+            alive,
+            start: recording.start,
             max_gap: 1.5 * recording.frame_interval,
             body_path,
             lead_in,
@@ -202,11 +221,16 @@ impl Replay {
         self.window
     }
 
+    /// The tracks that may be alive at `t`.
+    fn near(&self, t: f64) -> impl Iterator<Item = &LocalTrack> {
+        let bucket = ((t - self.start).max(0.0) as usize).min(self.alive.len().saturating_sub(1));
+        self.alive.get(bucket).into_iter().flatten().map(|&i| &self.tracks[i])
+    }
+
     fn observe(&mut self) {
         let t = self.time();
         let cars: Vec<Car> = self
-            .tracks
-            .iter()
+            .near(t)
             .filter_map(|tr| {
                 tr.at(t, Some(self.max_gap)).map(|s| Car { id: tr.id.clone(), pos: s.pos, speed: s.speed, heading_deg: s.heading_deg })
             })
@@ -224,7 +248,7 @@ impl Replay {
 
     fn collides(&self, t: f64, s: f64) -> bool {
         let ego = self.ego_footprint(s);
-        self.tracks.iter().any(|tr| {
+        self.near(t).any(|tr| {
             tr.at(t, None).is_some_and(|x| {
                 let car = Footprint { centre: x.pos, heading_deg: x.heading_deg, length: tr.length, width: tr.width };
                 car.centre.sub(ego.centre).norm() < 12.0 && ego.overlaps(&car)
@@ -409,6 +433,30 @@ mod tests {
         assert!(tr.at(20.5, Some(r.max_gap)).is_none());
         assert!(tr.at(20.5, None).is_some());
         assert!(tr.at(19.85, Some(r.max_gap)).is_some());
+    }
+
+    #[test]
+    fn the_time_index_finds_exactly_the_tracks_alive() {
+        // Ten cars entering 2.3 s apart, each tracked for 7 s.
+        let base = recording(None);
+        let rows: Vec<Row> = (0..10u64)
+            .flat_map(|car| {
+                (0..70u64).map(move |f| {
+                    let ms = 2300 * car + 100 * f + 100;
+                    Row { track_id: car + 1, frame_id: ms / 100, timestamp_ms: ms, agent_type: "car".into(), x: -60.0 + f as f64, y: 0.0, vx: 10.0, vy: 0.0, psi_rad: 0.0, length: 4.5, width: 1.8 }
+                })
+            })
+            .collect();
+        let rec = Recording::from_rows("t".into(), "t.yaml".into(), "x".into(), base.info.clone(), &rows);
+        let r = Replay::new(&rec, SimParams { max_steps: 20, ..SimParams::default() }).unwrap();
+        assert_eq!(r.tracks.len(), 10);
+        for i in 0..300 {
+            let t = i as f64 * 0.0937;
+            let all: Vec<&str> = r.tracks.iter().filter(|tr| tr.at(t, None).is_some()).map(|tr| tr.id.as_str()).collect();
+            let near: Vec<&str> = r.near(t).filter(|tr| tr.at(t, None).is_some()).map(|tr| tr.id.as_str()).collect();
+            assert_eq!(all, near, "at {t}");
+            assert!(r.near(t).count() <= 5, "the index should narrow the search");
+        }
     }
 
     #[test]
