@@ -248,16 +248,21 @@ pub fn write(db: &Path, out: &Path) -> Result<Written, ReportError> {
         };
         let _ = writeln!(md, "- {} — {verdict}. {}", f.claim, f.evidence);
     }
-    md.push_str("\n## Per task\n\n| task | single-task | mean direct copy | mean reverse transfer |\n|---|---|---|---|\n");
     let show = |v: &Option<(f64, f64, f64)>| v.map(|(m, lo, hi)| format!("{} [{}, {}]", pct(m), pct(lo), pct(hi))).unwrap_or_else(|| "–".into());
-    for (i, t) in tasks.iter().enumerate() {
-        let _ = writeln!(md, "| {t} | {} | {} | {} |", show(&single[i]), show(&copy[i]), show(&back[i]));
+    let with_data: Vec<usize> = (0..tasks.len()).filter(|&i| single[i].is_some() || copy[i].is_some() || back[i].is_some()).collect();
+    if !with_data.is_empty() {
+        md.push_str("\n## Per task\n\n| task | single-task | mean direct copy | mean reverse transfer |\n|---|---|---|---|\n");
+        for i in with_data {
+            let _ = writeln!(md, "| {} | {} | {} | {} |", tasks[i], show(&single[i]), show(&copy[i]), show(&back[i]));
+        }
     }
     md.push_str("\n## Transfer metrics (Taylor & Stone 2009)\n\n| source → target | seeds | jumpstart | asymptotic gain | area ratio | iterations to 90%: fine-tuned / scratch |\n|---|---|---|---|---|---|\n");
     for ((s, t), ms) in &metrics {
-        let b = |f: &dyn Fn(&super::metrics::TransferMetrics) -> Option<f64>, scale: f64| {
+        let b = |f: &dyn Fn(&super::metrics::TransferMetrics) -> Option<f64>, scale: f64, digits: usize| {
             let v: Vec<f64> = ms.iter().filter_map(f).collect();
-            bootstrap_mean(&v, 2000, 3).map(|(m, lo, hi)| format!("{:+.1} [{:+.1}, {:+.1}]", scale * m, scale * lo, scale * hi)).unwrap_or_else(|| "–".into())
+            bootstrap_mean(&v, 2000, 3)
+                .map(|(m, lo, hi)| format!("{:+.digits$} [{:+.digits$}, {:+.digits$}]", scale * m, scale * lo, scale * hi))
+                .unwrap_or_else(|| "–".into())
         };
         // Iterations to 90%: the mean over the seeds that got there, and how many did.
         let thr = |f: &dyn Fn(&super::metrics::TransferMetrics) -> Option<u64>| {
@@ -272,9 +277,9 @@ pub fn write(db: &Path, out: &Path) -> Result<Written, ReportError> {
             md,
             "| {s} → {t} | {} | {} pts | {} pts | {} | {} / {} |",
             ms.len(),
-            b(&|m| Some(m.jumpstart), 100.0),
-            b(&|m| Some(m.asymptotic_gain), 100.0),
-            b(&|m| m.area_ratio, 1.0),
+            b(&|m| Some(m.jumpstart), 100.0, 1),
+            b(&|m| Some(m.asymptotic_gain), 100.0, 1),
+            b(&|m| m.area_ratio, 1.0, 3),
             thr(&|m| m.transfer_to_threshold),
             thr(&|m| m.scratch_to_threshold)
         );
