@@ -239,7 +239,7 @@ fn xfer_train_on_a_recording_evaluates_its_curve_on_train_and_test() {
 }
 
 #[test]
-fn editing_a_recording_changes_the_runs_that_use_it_and_only_those() {
+fn editing_or_renaming_a_recording_changes_the_runs_that_use_it_and_only_those() {
     let dir = tempfile::tempdir().unwrap();
     let rec = dir.path().join("recordings/synthetic-left");
     std::fs::create_dir_all(&rec).unwrap();
@@ -255,10 +255,13 @@ fn editing_a_recording_changes_the_runs_that_use_it_and_only_those() {
     };
     let before = ids();
     assert_eq!(before.len(), 3);
-    // Renaming the recording's key keeps every id: runs are identified by content.
+    // Renaming the test recording changes the two runs whose curves use it, not the pretrain.
     let spec = dir.path().join("experiments/real.yaml");
     let text = std::fs::read_to_string(&spec).unwrap();
     std::fs::write(&spec, text.replace("real_test", "held_out")).unwrap();
+    let renamed = ids();
+    assert_eq!(renamed.iter().filter(|id| before.contains(id)).count(), 1, "{before:?} → {renamed:?}");
+    std::fs::write(&spec, text).unwrap();
     assert_eq!(ids(), before);
     // Editing one value of the train tracks changes the two runs trained on it, not the pretrain.
     let csv = std::fs::read_to_string(rec.join("train.csv")).unwrap();

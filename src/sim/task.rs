@@ -145,12 +145,13 @@ impl Task {
     }
 
     /// What identifies the task in run ids and checkpoints: the SUMO task's
-    /// name, or the recording's content hash (renaming a recording keeps its
-    /// results; editing it does not).
+    /// name, or the recording's name and content hash. Both matter: the
+    /// store and the reports show the name, so a renamed recording is a new
+    /// task, and an edited one is too.
     pub fn key(&self) -> String {
         match self {
             Task::Sumo(t) => t.name().to_owned(),
-            Task::Recorded(r) => format!("recording:{}", r.sha256),
+            Task::Recorded(r) => format!("recording:{}:{}", r.name, r.sha256),
         }
     }
 
