@@ -1,5 +1,10 @@
-# The paper's protocol (Isele & Cosgun 2017), on all five tasks.
+# The paper's protocol (Isele & Cosgun 2017), on all five tasks, and its
+# sim-to-real arm on the shipped recordings (SYNTHETIC: made by `xfer record`
+# from SUMO; point `recordings:` at your own).
 #   ./xfer run experiments/full.yaml
+recordings:
+  real_train: ../recordings/synthetic-left/train.yaml
+  real_test: ../recordings/synthetic-left/test.yaml
 tasks: [right, left, left2, forward, challenge]
 seeds: [0]
 defaults:
@@ -30,3 +35,11 @@ stages:
     for_each: { source: tasks, target: tasks }
     where: source != target
     evaluate: { model: "finetune[source,target]", task: source }
+  # Sim-to-real (Fig. 5): the 10k `left` net fine-tuned on the train
+  # recording, against training there from scratch; both curves on the train
+  # and the test recording.
+  real_finetune:
+    for_each: { source: [left] }
+    train: { task: real_train, iterations: 5000, init: "pretrain[source]", curve_on: [real_train, real_test], dqn: { eval_every: 250 } }
+  real_scratch:
+    train: { task: real_train, iterations: 5000, curve_on: [real_train, real_test], dqn: { eval_every: 250 } }

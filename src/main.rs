@@ -345,7 +345,8 @@ fn plan(file: &std::path::Path, db: &std::path::Path, dot: bool) -> Result<(), E
             .filter(|j| planned.plan.entries.iter().any(|e| &&e.job == *j && e.stage != stage.name))
             .count();
         let note = if shared > 0 { format!(" ({shared} served by jobs of other stages)") } else { String::new() };
-        println!("  {:<12} {:>4} entries, {:>4} distinct jobs{note}", stage.name, entries.len(), jobs.len());
+        let width = planned.spec.stages.iter().map(|s| s.name.len()).max().unwrap_or(0).max(12);
+        println!("  {:<width$} {:>4} entries, {:>4} distinct jobs{note}", stage.name, entries.len(), jobs.len());
     }
     let done = decisions.iter().filter(|(_, r)| r.is_none()).count();
     println!("done: {done}");

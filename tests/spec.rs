@@ -9,9 +9,9 @@ fn errors(file: &str) -> String {
 
 #[test]
 fn the_shipped_experiments_are_valid() {
-    for f in ["experiments/full.yaml", "experiments/smoke.yaml"] {
+    for (f, stages) in [("experiments/full.yaml", 7), ("experiments/smoke.yaml", 5), ("experiments/real.yaml", 3)] {
         let s = spec::load(Path::new(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
-        assert_eq!(s.stages.len(), 5);
+        assert_eq!(s.stages.len(), stages, "{f}");
     }
 }
 
@@ -40,12 +40,13 @@ fn yaml_syntax_errors_point_at_the_line() {
 fn the_full_plan_has_the_paper_shape_with_pretrains_served_by_scratch_runs() {
     let s = spec::load(Path::new("experiments/full.yaml")).unwrap();
     let plan = xfer::plan::Plan::build(&s);
-    // 5 scratch runs (the 10k pretrains are their prefixes) + 20 fine-tunes.
-    assert_eq!(plan.runs.len(), 25);
+    // 5 scratch runs (the 10k pretrains are their prefixes) + 20 fine-tunes,
+    // and the sim-to-real fine-tune and scratch run on the train recording.
+    assert_eq!(plan.runs.len(), 27);
     // 25 direct-copy evaluations + 20 reverse-transfer evaluations.
     assert_eq!(plan.evals.len(), 45);
-    // 5 + 5 + 20 + 25 + 20 stage entries.
-    assert_eq!(plan.entries.len(), 75);
+    // 5 + 5 + 20 + 25 + 20 + 1 + 1 stage entries.
+    assert_eq!(plan.entries.len(), 77);
     let pre: Vec<_> = plan.entries.iter().filter(|e| e.stage == "pretrain").collect();
     let scratch: Vec<_> = plan.entries.iter().filter(|e| e.stage == "scratch").collect();
     for (p, s) in pre.iter().zip(&scratch) {
@@ -53,10 +54,13 @@ fn the_full_plan_has_the_paper_shape_with_pretrains_served_by_scratch_runs() {
         assert_eq!((p.iteration, s.iteration), (Some(10_000), Some(25_000)));
     }
     let order = plan.order();
-    assert_eq!(order.len(), 70);
-    // Every fine-tune waits for its source's run.
+    assert_eq!(order.len(), 72);
+    // Every fine-tune waits for its source's run; the sim-to-real one starts from left's 10k checkpoint.
     let finetunes = plan.runs.iter().enumerate().filter(|(_, r)| r.spec.init.is_some()).count();
-    assert_eq!(finetunes, 20);
+    assert_eq!(finetunes, 21);
+    let real = plan.runs.iter().find(|r| r.spec.task.name() == "real_train" && r.spec.init.is_some()).unwrap();
+    let left = plan.entries.iter().find(|e| e.stage == "pretrain" && e.bindings == "task=left").unwrap();
+    assert_eq!(real.spec.init.as_ref().map(|m| (&m.run, m.iteration)), Some((&left.job, 10_000)));
     assert!(plan.dot().starts_with("digraph"));
 }
 
