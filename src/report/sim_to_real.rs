@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 use std::fmt::Write;
 
 use super::figures;
-use super::metrics::to_threshold;
+use super::metrics::{bootstrap_mean, to_threshold};
 use super::page::Finding;
 use super::stats::wilson;
 use crate::store::{Store, StoreError, Table};
@@ -35,6 +35,8 @@ fn get(t: &Table, row: usize, c: usize) -> String {
 
 /// One curve: (source, train task, eval task).
 type Key = (String, String, String);
+/// Mean iterations to 90% over the seeds that got there, and "k of n seeds".
+type ToNinety = (Option<f64>, String);
 /// A curve's points per seed: (iteration, success rate, episodes, successes).
 type BySeed = BTreeMap<String, Vec<(u64, f64, u64, u64)>>;
 
@@ -84,10 +86,10 @@ pub fn build(store: &Store) -> Result<Option<SimToReal>, StoreError> {
     if !synthetic.is_empty() {
         let _ = writeln!(md, "\nThe recordings {} are synthetic, not real-world data: these numbers check the pipeline, they do not reproduce the paper's real-world result.", synthetic.join(", "));
     }
-    md.push_str("\n| trained on | network | evaluated on | iterations to 90% (seeds reaching it) | plateau: last 3 evaluations [95% Wilson] |\n|---|---|---|---|---|\n");
+    md.push_str("\n| trained on | network | evaluated on | iterations to 90%: mean over the seeds reaching it [95% bootstrap] | plateau: last 3 evaluations [95% Wilson] |\n|---|---|---|---|---|\n");
 
     let mut figs = Vec::new();
-    let mut speedups: Vec<(String, Option<f64>, Option<f64>)> = Vec::new();
+    let mut speedups: Vec<(String, ToNinety, ToNinety)> = Vec::new();
     let trains: Vec<String> = {
         let mut v: Vec<String> = curves.keys().map(|k| k.1.clone()).collect();
         v.dedup();
@@ -95,7 +97,8 @@ pub fn build(store: &Store) -> Result<Option<SimToReal>, StoreError> {
     };
     for train in &trains {
         let mut series = Vec::new();
-        let mut to90: BTreeMap<String, Option<f64>> = BTreeMap::new();
+        // Per network, on the train recording.
+        let mut to90: BTreeMap<String, ToNinety> = BTreeMap::new();
         for ((source, tr, eval), seeds) in curves.iter().filter(|(k, _)| &k.1 == train) {
             // Mean curve over seeds.
             let mut by_it: BTreeMap<u64, Vec<f64>> = BTreeMap::new();
@@ -112,7 +115,7 @@ pub fn build(store: &Store) -> Result<Option<SimToReal>, StoreError> {
             let reached: Vec<u64> = seeds.values().filter_map(|pts| to_threshold(&pts.iter().map(|p| (p.0, p.1)).collect::<Vec<_>>(), THRESHOLD)).collect();
             let iters = (!reached.is_empty()).then(|| reached.iter().sum::<u64>() as f64 / reached.len() as f64);
             if eval == tr {
-                to90.insert(source.clone(), iters);
+                to90.insert(source.clone(), (iters, format!("{} of {} seeds", reached.len(), seeds.len())));
             }
             let (mut k, mut n) = (0, 0);
             for pts in seeds.values() {
@@ -125,16 +128,25 @@ pub fn build(store: &Store) -> Result<Option<SimToReal>, StoreError> {
             let _ = writeln!(
                 md,
                 "| {tr} | {network} | {eval} ({role}) | {} | {:.1}% [{:.1}, {:.1}] |",
-                iters.map(|v| format!("{v:.0} ({} of {})", reached.len(), seeds.len())).unwrap_or_else(|| format!("never (0 of {})", seeds.len())),
+                match iters {
+                    // With several seeds reaching it: a 95% bootstrap interval over those seeds.
+                    Some(v) if reached.len() > 1 => {
+                        let r: Vec<f64> = reached.iter().map(|&x| x as f64).collect();
+                        let (_, lo, hi) = bootstrap_mean(&r, 2000, 5).unwrap_or((v, v, v));
+                        format!("{v:.0} [{lo:.0}, {hi:.0}] ({} of {})", reached.len(), seeds.len())
+                    }
+                    Some(v) => format!("{v:.0} ({} of {})", reached.len(), seeds.len()),
+                    None => format!("never (0 of {})", seeds.len()),
+                },
                 100.0 * w.estimate,
                 100.0 * w.low,
                 100.0 * w.high
             );
         }
-        let scratch = to90.get("scratch").copied().flatten();
+        let scratch = to90.get("scratch").cloned().unwrap_or((None, "no scratch run".into()));
         for (source, v) in &to90 {
             if source != "scratch" {
-                speedups.push((format!("{source} → {train}"), *v, scratch));
+                speedups.push((format!("{source} → {train}"), v.clone(), scratch.clone()));
             }
         }
         figs.push((
@@ -146,10 +158,10 @@ pub fn build(store: &Store) -> Result<Option<SimToReal>, StoreError> {
     // The paper: pretraining roughly halves the iterations to 90% on the train recording.
     let checks: Vec<(bool, String)> = speedups
         .iter()
-        .map(|(pair, ft, sc)| match (ft, sc) {
-            (Some(f), Some(s)) => (*f < *s, format!("{pair}: {f:.0} vs {s:.0} iterations from scratch ({:.2}×)", f / s)),
-            (Some(f), None) => (true, format!("{pair}: {f:.0} iterations; scratch never reached 90%")),
-            (None, Some(s)) => (false, format!("{pair}: never reached 90%; scratch took {s:.0}")),
+        .map(|(pair, (ft, fn_), (sc, sn))| match (ft, sc) {
+            (Some(f), Some(s)) => (*f < *s, format!("{pair}: {f:.0} ({fn_}) vs {s:.0} ({sn}) iterations from scratch ({:.2}×)", f / s)),
+            (Some(f), None) => (true, format!("{pair}: {f:.0} iterations ({fn_}); scratch never reached 90% ({sn})")),
+            (None, Some(s)) => (false, format!("{pair}: never reached 90% ({fn_}); scratch took {s:.0} ({sn})")),
             (None, None) => (false, format!("{pair}: neither reached 90%")),
         })
         .collect();
