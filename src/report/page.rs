@@ -93,14 +93,17 @@ pub fn write(db: &Path, out: &Path) -> Result<Written, ReportError> {
             bootstrap_mean(&rates, 2000, 1).unwrap_or((f64::NAN, f64::NAN, f64::NAN))
         }
     };
+    // Tasks with learning curves (fine-tuning figures) and tasks of the direct-copy matrix: a
+    // recording trained on without direct-copy evaluations has no row or column there.
     let tasks = order(dc.keys().flat_map(|(s, t)| [s.clone(), t.clone()]).chain((0..curves.rows.len()).map(|r| text(&curves, r, "target"))));
+    let dc_tasks = order(dc.keys().flat_map(|(s, t)| [s.clone(), t.clone()]));
     let mut missing = Vec::new();
     let mut figures_written = Vec::new();
     let mut svgs: Vec<(String, String, String)> = Vec::new(); // (name, title, svg)
 
     if !dc.is_empty() {
-        let values: Vec<Vec<Option<f64>>> = tasks.iter().map(|s| tasks.iter().map(|t| dc.get(&(s.clone(), t.clone())).map(|v| summarise(v).0)).collect()).collect();
-        svgs.push(("direct_copy".into(), "Direct copy".into(), figures::heatmap("Direct copy: greedy success of the net trained on the row task", &tasks, &tasks, &values, "trained on (source)", "evaluated on (target)")));
+        let values: Vec<Vec<Option<f64>>> = dc_tasks.iter().map(|s| dc_tasks.iter().map(|t| dc.get(&(s.clone(), t.clone())).map(|v| summarise(v).0)).collect()).collect();
+        svgs.push(("direct_copy".into(), "Direct copy".into(), figures::heatmap("Direct copy: greedy success of the net trained on the row task", &dc_tasks, &dc_tasks, &values, "trained on (source)", "evaluated on (target)")));
     } else {
         missing.push("direct-copy evaluations (a stage evaluating scratch models)".to_owned());
     }
@@ -150,6 +153,8 @@ pub fn write(db: &Path, out: &Path) -> Result<Written, ReportError> {
         let w = wilson(k, n);
         (w.estimate, w.low, w.high)
     });
+    // From here on, `tasks` are the tasks of the transfer matrix.
+    let tasks = order(dc_tasks.iter().cloned().chain(rv.keys().cloned()));
     let single: Vec<Option<(f64, f64, f64)>> = tasks.iter().map(|t| dc.get(&(t.clone(), t.clone())).map(|v| summarise(v))).collect();
     let copy: Vec<Option<(f64, f64, f64)>> = tasks
         .iter()
