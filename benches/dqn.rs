@@ -32,7 +32,7 @@ fn peak_rss_mb() -> f64 {
 /// Child mode: train `iterations` on right and print "it/s rss_mb".
 fn child(iterations: u64) {
     let mut env = Intersection::new(SumoTask::Right, SimParams::default()).unwrap();
-    let mut t = Trainer::new(SumoTask::Right, SimParams::default(), DqnConfig::default(), 1);
+    let mut t = Trainer::new(xfer::sim::Task::Sumo(SumoTask::Right).key(), SimParams::default(), DqnConfig::default(), 1);
     for _ in 0..200 {
         t.iterate(&mut env).unwrap();
     }
@@ -69,7 +69,7 @@ fn main() {
     }
     tch::set_num_threads(1);
     let mut env = Intersection::new(SumoTask::Right, SimParams::default()).unwrap();
-    let mut t = Trainer::new(SumoTask::Right, SimParams::default(), DqnConfig::default(), 1);
+    let mut t = Trainer::new(xfer::sim::Task::Sumo(SumoTask::Right).key(), SimParams::default(), DqnConfig::default(), 1);
     while t.replay.len() < 5000 {
         t.iterate(&mut env).unwrap();
     }
@@ -116,7 +116,7 @@ fn main() {
     for task in SumoTask::ALL {
         drop(env);
         env = Intersection::new(task, SimParams::default()).unwrap();
-        let mut tt = Trainer::new(task, SimParams::default(), DqnConfig::default(), 1);
+        let mut tt = Trainer::new(xfer::sim::Task::Sumo(task).key(), SimParams::default(), DqnConfig::default(), 1);
         for _ in 0..300 {
             tt.iterate(&mut env).unwrap();
         }

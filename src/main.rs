@@ -176,9 +176,12 @@ enum Command {
         #[arg(long, default_value = "report")]
         out: PathBuf,
     },
-    /// Run one job from stdin (used by `xfer run`).
+    /// Run one job from its job file, checkpoints/<job id>/job.json (what
+    /// `xfer run` does in each worker process; also by hand, or on a cluster).
     #[command(hide = true)]
-    Worker,
+    Worker {
+        file: PathBuf,
+    },
 }
 
 fn pct(r: &Rate) -> String {
@@ -321,7 +324,11 @@ fn record_cmd(out: PathBuf, task: &str, opts: RecordOptions, set: &[String]) -> 
 
 fn run(file: &std::path::Path, db: &std::path::Path, workers: Option<usize>) -> Result<(), Error> {
     let mut progress = SweepProgress::new();
-    let result = sweep::run(file, db, workers, |_, e, total| progress.show(e, total));
+    let result = sweep::run(file, db, workers, |_, o| match o {
+        sweep::Observed::Planned(jobs) => progress.plan(jobs),
+        sweep::Observed::Reconciled(r) => progress.reconciled(r),
+        sweep::Observed::Job(e) => progress.show(e),
+    });
     progress.finish();
     let outcome = result?;
     println!("sweep done: {} job(s) ran; results in {}", outcome.done.len(), db.display());
@@ -334,8 +341,8 @@ fn plan(file: &std::path::Path, db: &std::path::Path, dot: bool) -> Result<(), E
         print!("{}", planned.plan.dot());
         return Ok(());
     }
-    let store = if db.exists() { Some(Store::open_reader(db)?) } else { None };
-    let decisions = planned.decide(store.as_ref())?;
+    let store = sweep::open_reconciled(&planned, db)?;
+    let decisions = planned.decide(store.as_ref().map(|(s, _)| s))?;
     println!("{}: {} stage(s), {} train run(s), {} evaluation(s)", planned.spec_file, planned.spec.stages.len(), planned.plan.runs.len(), planned.plan.evals.len());
     for stage in &planned.spec.stages {
         let entries: Vec<_> = planned.plan.entries.iter().filter(|e| e.stage == stage.name).collect();
@@ -361,7 +368,9 @@ fn plan(file: &std::path::Path, db: &std::path::Path, dot: bool) -> Result<(), E
 
 fn status(file: &std::path::Path, db: &std::path::Path) -> Result<(), Error> {
     let planned = sweep::prepare(file)?;
-    let store = Store::open_reader(db)?;
+    let Some((store, _)) = sweep::open_reconciled(&planned, db)? else {
+        return Err(xfer::store::StoreError::Missing(db.to_owned()).into());
+    };
     let t = store.query(&format!(
         "SELECT s.stage, COUNT(*) AS entries,
                 SUM(CASE WHEN j.status = 'done' AND (s.iteration IS NULL OR j.progress >= s.iteration) THEN 1 ELSE 0 END) AS done,
@@ -411,7 +420,7 @@ fn main() -> ExitCode {
         Command::Status { file, db } => status(&file, &db),
         Command::Sql { query, db, csv, json } => sql(&query, &db, csv, json),
         Command::Report { db, out } => report(&db, &out),
-        Command::Worker => return ExitCode::from(xfer::exec::worker::main() as u8),
+        Command::Worker { file } => return ExitCode::from(xfer::exec::worker::main(&file) as u8),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

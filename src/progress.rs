@@ -1,11 +1,15 @@
 //! Showing progress: an indicatif bar on a terminal, plain log lines
 //! otherwise. It consumes events; it decides nothing.
+use std::collections::HashMap;
 use std::io::IsTerminal;
 use std::time::{Duration, Instant};
 
 use indicatif::{ProgressBar, ProgressStyle};
 
+use crate::exec::{Exit, JobEvent};
+use crate::plan::JobId;
 use crate::rl::train::TrainEvent;
+use crate::sweep::{PlannedJob, Reconciled};
 
 /// The display for one training run.
 pub struct TrainProgress {
@@ -97,33 +101,74 @@ impl TrainProgress {
     }
 }
 
-/// The display for a sweep: one bar for the whole sweep with an ETA and one
-/// line per running worker on a terminal; plain log lines otherwise.
+/// The display for a sweep: one bar for the whole sweep, drawn from the
+/// start, and one line per running worker on a terminal; plain log lines
+/// otherwise. The bar counts expected work (`plan::cost`: iterations and
+/// evaluation episodes at per-task rates), not jobs, so a 1 s evaluation
+/// weighs what it costs against a 150 s run; its ETA is the work left at the
+/// rate measured so far.
 pub struct SweepProgress {
     multi: Option<indicatif::MultiProgress>,
     overall: Option<ProgressBar>,
-    workers: std::collections::HashMap<String, ProgressBar>,
-    labels: std::collections::HashMap<String, String>,
-    done: u64,
-    last_line: std::collections::HashMap<String, Instant>,
+    workers: HashMap<JobId, ProgressBar>,
+    jobs: HashMap<JobId, PlannedJob>,
+    /// Expected work of finished jobs, and of the running ones so far.
+    finished_cost: f64,
+    running_cost: HashMap<JobId, f64>,
+    total_cost: f64,
+    total: usize,
+    done: usize,
+    started: Instant,
+    last_line: Instant,
 }
 
 impl SweepProgress {
     pub fn new() -> SweepProgress {
         let tty = std::io::stderr().is_terminal();
         let multi = tty.then(indicatif::MultiProgress::new);
-        SweepProgress { multi, overall: None, workers: Default::default(), labels: Default::default(), done: 0, last_line: Default::default() }
+        SweepProgress {
+            multi,
+            overall: None,
+            workers: HashMap::new(),
+            jobs: HashMap::new(),
+            finished_cost: 0.0,
+            running_cost: HashMap::new(),
+            total_cost: 0.0,
+            total: 0,
+            done: 0,
+            started: Instant::now(),
+            last_line: Instant::now(),
+        }
     }
 
-    fn overall(&mut self, total: usize) -> Option<&ProgressBar> {
-        if self.overall.is_none() {
-            if let Some(m) = &self.multi {
-                let bar = m.add(ProgressBar::new(total as u64));
-                bar.set_style(ProgressStyle::with_template("sweep [{bar:30}] {pos}/{len} jobs  {elapsed} elapsed, ETA {eta}").expect("template").progress_chars("=> "));
-                self.overall = Some(bar);
-            }
+    /// What the sweep will run; draws the bar.
+    pub fn plan(&mut self, jobs: &[PlannedJob]) {
+        self.total = jobs.len();
+        self.total_cost = jobs.iter().map(|j| j.cost).sum();
+        self.jobs = jobs.iter().map(|j| (j.id.clone(), j.clone())).collect();
+        self.started = Instant::now();
+        if let Some(m) = &self.multi {
+            let bar = m.add(ProgressBar::new(((self.total_cost * 1000.0) as u64).max(1)));
+            bar.set_style(ProgressStyle::with_template("sweep [{bar:30}] {percent:>3}% of the expected work  {msg}  {elapsed} elapsed, ETA {eta}").expect("template").progress_chars("=> "));
+            bar.set_message(format!("0/{} jobs", self.total));
+            bar.enable_steady_tick(Duration::from_millis(500));
+            self.overall = Some(bar);
+        } else {
+            eprintln!("sweep: {} job(s) to run, about {:.0} s of work for one worker", self.total, self.total_cost);
         }
-        self.overall.as_ref()
+    }
+
+    /// What reconciling the store with the job folders found.
+    pub fn reconciled(&mut self, r: &Reconciled) {
+        if r.ingested + r.adopted + r.completed > 0 {
+            self.line(format!(
+                "recovered from the job folders: {} journal(s) with unrecorded results, {} unrecorded checkpoint(s), {} finished run(s)",
+                r.ingested, r.adopted, r.completed
+            ));
+        }
+        for p in &r.discarded {
+            self.line(format!("warning: {} failed verification and was moved aside", p.display()));
+        }
     }
 
     fn line(&self, text: String) {
@@ -135,13 +180,28 @@ impl SweepProgress {
         }
     }
 
-    /// Shows one event of a sweep with `total` jobs to run.
-    pub fn show(&mut self, event: &crate::exec::JobEvent, total: usize) {
+    fn work_done(&self) -> f64 {
+        self.finished_cost + self.running_cost.values().sum::<f64>()
+    }
+
+    fn update_overall(&mut self) {
+        let work = self.work_done().min(self.total_cost);
+        if let Some(o) = &self.overall {
+            o.set_position((work * 1000.0) as u64);
+            o.set_message(format!("{}/{} jobs", self.done, self.total));
+        } else if self.last_line.elapsed() >= Duration::from_secs(30) && work > 0.0 {
+            let elapsed = self.started.elapsed().as_secs_f64();
+            let eta = (self.total_cost - work) * elapsed / work;
+            eprintln!("sweep: {:.0}% of the expected work, {}/{} jobs, ETA {eta:.0} s", 100.0 * work / self.total_cost.max(1e-9), self.done, self.total);
+            self.last_line = Instant::now();
+        }
+    }
+
+    /// Shows one event of the sweep.
+    pub fn show(&mut self, event: &JobEvent) {
         use crate::exec::JobEvent as E;
-        let _ = self.overall(total);
         match event {
             E::Started { job, worker, label } => {
-                self.labels.insert(job.clone(), label.clone());
                 if let Some(m) = &self.multi {
                     let bar = m.add(ProgressBar::new_spinner());
                     bar.set_style(ProgressStyle::with_template("  worker {prefix}: {msg}").expect("template"));
@@ -152,47 +212,36 @@ impl SweepProgress {
                     eprintln!("started  {label} (worker {worker})");
                 }
             }
-            E::Progress { job, iteration, total: t, recent_success } => {
-                let label = self.labels.get(job).cloned().unwrap_or_default();
+            E::Progress { job, iteration, total, recent_success } => {
+                let Some(planned) = self.jobs.get(job) else { return };
+                let span = total.saturating_sub(planned.start).max(1) as f64;
+                let fraction = (iteration.saturating_sub(planned.start) as f64 / span).min(1.0);
+                self.running_cost.insert(job.clone(), fraction * planned.cost);
                 let rate = recent_success.map(|s| format!(", recent success {:.0}%", 100.0 * s)).unwrap_or_default();
-                let msg = format!("{label}: iteration {iteration}/{t}{rate}");
-                match self.workers.get(job) {
-                    Some(bar) => bar.set_message(msg),
-                    None => {
-                        let due = self.last_line.get(job).is_none_or(|t| t.elapsed() >= Duration::from_secs(10));
-                        if due {
-                            eprintln!("progress {msg}");
-                            self.last_line.insert(job.clone(), Instant::now());
-                        }
+                let msg = format!("{}: iteration {iteration}/{total}{rate}", planned.label);
+                if let Some(bar) = self.workers.get(job) {
+                    bar.set_message(msg);
+                }
+                self.update_overall();
+            }
+            E::Journal { .. } => {}
+            E::Exited { job, exit, seconds, .. } => {
+                self.running_cost.remove(job);
+                let label = self.jobs.get(job).map(|j| j.label.clone()).unwrap_or_else(|| job.to_string());
+                if let Some(bar) = self.workers.remove(job) {
+                    bar.finish_and_clear();
+                }
+                match exit {
+                    Exit::Done => {
+                        self.done += 1;
+                        self.finished_cost += self.jobs.get(job).map_or(0.0, |j| j.cost);
+                        self.line(format!("done     {label} in {seconds:.1} s ({}/{})", self.done, self.total));
                     }
+                    Exit::Failed(error) => self.line(format!("FAILED   {label}: {error}")),
+                    Exit::Interrupted => self.line(format!("stopped  {label} (checkpointed)")),
                 }
+                self.update_overall();
             }
-            E::Finished { job, seconds } => {
-                self.done += 1;
-                let label = self.labels.remove(job).unwrap_or_default();
-                if let Some(bar) = self.workers.remove(job) {
-                    bar.finish_and_clear();
-                }
-                if let Some(o) = &self.overall {
-                    o.set_position(self.done);
-                }
-                self.line(format!("done     {label} in {seconds:.1} s ({}/{total})", self.done));
-            }
-            E::Failed { job, error, .. } => {
-                let label = self.labels.remove(job).unwrap_or_default();
-                if let Some(bar) = self.workers.remove(job) {
-                    bar.finish_and_clear();
-                }
-                self.line(format!("FAILED   {label}: {error}"));
-            }
-            E::Interrupted { job } => {
-                let label = self.labels.remove(job).unwrap_or_default();
-                if let Some(bar) = self.workers.remove(job) {
-                    bar.finish_and_clear();
-                }
-                self.line(format!("stopped  {label} (checkpointed)"));
-            }
-            E::Curve { .. } | E::Checkpoint { .. } | E::Evaluated { .. } => {}
         }
     }
 

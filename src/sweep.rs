@@ -1,18 +1,20 @@
-//! One `xfer run`: validate the spec, plan it, decide what is already done
-//! (checked against the store and the checkpoint hashes) and why the rest
-//! runs, execute it, and record every event. Also the read side: what
-//! `xfer plan` and `xfer status` show.
-use std::collections::{BTreeMap, HashSet};
+//! One `xfer run`: validate the spec, plan it, reconcile the store with the
+//! job folders (journals and checkpoint files are the truth), decide what is
+//! already done (checked against the store and the checkpoint hashes) and
+//! why the rest runs, execute it, and record every event. Also the read
+//! side: what `xfer plan` and `xfer status` show.
+use std::collections::{BTreeMap, HashMap, HashSet};
 use std::fmt;
 use std::path::{Path, PathBuf};
 
 use sha2::{Digest, Sha256};
 
+use crate::exec::journal::{self, JournalError};
 use crate::exec::protocol::WorkerJob;
-use crate::exec::{self, JobEvent, Outcome, WorkItem};
-use crate::plan::{Plan, Unit};
+use crate::exec::{self, JobEvent, JobGraph, Outcome, WorkItem};
+use crate::plan::{cost, JobId, JobStatus, Plan, Unit};
 use crate::rl::checkpoint;
-use crate::rl::train::checkpoint_path;
+use crate::rl::train::{self, checkpoint_path};
 use crate::spec::{self, Spec, SpecErrors};
 use crate::store::{RecordingRow, Store, StoreError};
 
@@ -47,10 +49,45 @@ pub enum SweepError {
     Spec(#[from] SpecErrors),
     #[error(transparent)]
     Store(#[from] StoreError),
+    #[error("cannot bring the database in line with the job folders")]
+    Journal(#[from] JournalError),
     #[error("{} job(s) failed:\n{}", .0.len(), .0.iter().map(|(l, e)| format!("  - {l}: {e}")).collect::<Vec<_>>().join("\n"))]
     Failed(Vec<(String, String)>),
     #[error("interrupted; completed work is stored, and running `xfer run` again carries on")]
     Interrupted,
+}
+
+/// What reconciling the store with the job folders did.
+#[derive(Debug, Default, PartialEq)]
+pub struct Reconciled {
+    /// Jobs whose journal had lines the store had not ingested.
+    pub ingested: usize,
+    /// Checkpoint files on disk without a journal entry, verified and recorded.
+    pub adopted: usize,
+    /// Runs recorded as done from their verified final checkpoint.
+    pub completed: usize,
+    /// Checkpoint files that failed verification, moved aside (`.corrupt`).
+    pub discarded: Vec<PathBuf>,
+}
+
+/// A job about to run, for whoever shows progress.
+#[derive(Clone, Debug)]
+pub struct PlannedJob {
+    pub id: JobId,
+    pub label: String,
+    /// Expected seconds of work left (`plan::cost`).
+    pub cost: f64,
+    /// For a training run, the iteration it resumes from.
+    pub start: u64,
+}
+
+/// What `run` reports as it goes.
+pub enum Observed<'a> {
+    /// What is about to run (before anything starts).
+    Planned(&'a [PlannedJob]),
+    /// The store has been brought in line with the job folders.
+    Reconciled(&'a Reconciled),
+    Job(&'a JobEvent),
 }
 
 /// A validated, planned spec and where its runs live.
@@ -84,12 +121,64 @@ impl Planned {
                 let extra = if more > 0 { format!(" (+{more} more)") } else { String::new() };
                 format!("{}{b} seed {}{extra}", e.stage, e.seed)
             }
-            None => id.clone(),
+            None => id.to_string(),
         }
     }
 
-    fn run_dir(&self, run: &str) -> PathBuf {
-        self.checkpoints.join(run)
+    /// A job's folder: job file, journal and (for runs) checkpoints.
+    pub fn job_dir(&self, job: &JobId) -> PathBuf {
+        self.checkpoints.join(job)
+    }
+
+    /// Brings the store in line with the job folders: ingests every journal
+    /// from its stored offset; records checkpoint files that have no journal
+    /// entry (a kill between publishing one and journaling it) once their own
+    /// hash verifies, and moves aside any that do not; and records a run
+    /// whose verified final checkpoint exists as done. Jobs the store does
+    /// not know yet are left for `record_plan`.
+    pub fn reconcile(&self, store: &mut Store) -> Result<Reconciled, SweepError> {
+        let mut r = Reconciled::default();
+        for unit in self.plan.order() {
+            let id = self.plan.unit_id(unit);
+            let dir = self.job_dir(id);
+            let Some(state) = store.job_state(id)? else { continue };
+            let batch = journal::read(&dir, state.journal_offset)?;
+            if batch.from != state.journal_offset || batch.to != state.journal_offset {
+                store.ingest(id, &batch)?;
+                r.ingested += 1;
+            }
+            let Unit::Run(i) = unit else { continue };
+            let mut recorded = store.checkpoints_of(id)?;
+            for (iteration, path) in train::checkpoints(&dir) {
+                if recorded.contains_key(&iteration) {
+                    continue;
+                }
+                match checkpoint::verify(&path) {
+                    Ok(sha) => {
+                        store.adopt_checkpoint(id, iteration, &path, &sha)?;
+                        recorded.insert(iteration, sha);
+                        r.adopted += 1;
+                    }
+                    Err(_) => {
+                        let aside = path.with_extension("ckpt.corrupt");
+                        if std::fs::rename(&path, &aside).is_ok() {
+                            r.discarded.push(aside);
+                        }
+                    }
+                }
+            }
+            let budget = self.plan.runs[i].iterations;
+            let state = store.job_state(id)?.expect("known job");
+            if state.status != JobStatus::Done || (state.progress as u64) < budget {
+                if let Some(sha) = recorded.get(&budget) {
+                    if checkpoint::verify(&checkpoint_path(&dir, budget)).ok().as_ref() == Some(sha) {
+                        store.mark_done(id, budget, sha)?;
+                        r.completed += 1;
+                    }
+                }
+            }
+        }
+        Ok(r)
     }
 
     /// Whether each unit is done, or why it runs. Without a store, everything is new.
@@ -112,9 +201,9 @@ impl Planned {
                     }
                     Some(if changed { Reason::ParametersChanged } else { Reason::New })
                 }
-                (Some(s), Unit::Run(i)) if s.status == "done" => {
+                (Some(s), Unit::Run(i)) if s.status == JobStatus::Done => {
                     let run = &self.plan.runs[i];
-                    let path = checkpoint_path(&self.run_dir(&id), run.iterations);
+                    let path = checkpoint_path(&self.job_dir(&id), run.iterations);
                     let on_disk = checkpoint::verify(&path).ok();
                     let recorded = store.checkpoint_sha(&id, run.iterations)?;
                     if (s.progress as u64) < run.iterations {
@@ -125,9 +214,9 @@ impl Planned {
                         None
                     }
                 }
-                (Some(s), Unit::Eval(_)) if s.status == "done" => None,
-                (Some(s), _) if s.status == "failed" => Some(Reason::FailedBefore),
-                (Some(s), _) if s.status == "interrupted" || s.status == "running" => Some(Reason::Interrupted),
+                (Some(s), Unit::Eval(_)) if s.status == JobStatus::Done => None,
+                (Some(s), _) if s.status == JobStatus::Failed => Some(Reason::FailedBefore),
+                (Some(s), _) if matches!(s.status, JobStatus::Interrupted | JobStatus::Running) => Some(Reason::Interrupted),
                 (Some(_), _) => Some(Reason::New),
             };
             out.push((unit, reason));
@@ -135,52 +224,91 @@ impl Planned {
         Ok(out)
     }
 
-    fn work_item(&self, unit: Unit, todo: &HashSet<String>) -> WorkItem {
+    fn work_item(&self, unit: Unit, store: &Store) -> Result<(WorkItem, u64), StoreError> {
         let id = self.plan.unit_id(unit).clone();
-        let (job, upstream) = match unit {
+        let state = store.job_state(&id)?;
+        let offset = state.as_ref().map_or(0, |s| s.journal_offset);
+        let (job, start) = match unit {
             Unit::Run(i) => {
                 let r = &self.plan.runs[i];
-                let init = r.spec.init.as_ref().map(|m| checkpoint_path(&self.run_dir(&m.run), m.iteration));
-                (
-                    WorkerJob::Train {
-                        task: r.spec.task.clone(),
-                        curve_on: r.spec.curve_on.clone(),
-                        sim: r.spec.sim.clone(),
-                        dqn: r.spec.dqn.clone(),
-                        seed: r.spec.seed,
-                        iterations: r.iterations,
-                        checkpoint_every: r.checkpoint_every,
-                        needed: r.needed.clone(),
-                        init,
-                        out: self.run_dir(&id),
-                    },
-                    r.spec.init.as_ref().map(|m| m.run.clone()),
-                )
+                let init = r.spec.init.as_ref().map(|m| checkpoint_path(&self.job_dir(&m.run), m.iteration));
+                let start = state.map_or(0, |s| (s.progress.max(0) as u64).min(r.iterations));
+                let job = WorkerJob::Train {
+                    task: r.spec.task.clone(),
+                    curve_on: r.spec.curve_on.clone(),
+                    sim: r.spec.sim.clone(),
+                    dqn: r.spec.dqn.clone(),
+                    seed: r.spec.seed,
+                    iterations: r.iterations,
+                    checkpoint_every: r.checkpoint_every,
+                    needed: r.needed.clone(),
+                    init,
+                    out: self.job_dir(&id),
+                };
+                (job, start)
             }
             Unit::Eval(i) => {
                 let e = &self.plan.evals[i];
-                (
-                    WorkerJob::Evaluate {
-                        checkpoint: checkpoint_path(&self.run_dir(&e.spec.model.run), e.spec.model.iteration),
-                        task: e.spec.task.clone(),
-                        sim: e.spec.sim.clone(),
-                        episodes: e.spec.episodes,
-                        seed: e.spec.seed,
-                    },
-                    Some(e.spec.model.run.clone()),
-                )
+                let job = WorkerJob::Evaluate {
+                    checkpoint: checkpoint_path(&self.job_dir(&e.spec.model.run), e.spec.model.iteration),
+                    task: e.spec.task.clone(),
+                    sim: e.spec.sim.clone(),
+                    episodes: e.spec.episodes,
+                    seed: e.spec.seed,
+                };
+                (job, 0)
             }
         };
-        let after = upstream.into_iter().filter(|u| todo.contains(u)).collect();
-        WorkItem { id, label: self.label(unit), job, after }
+        let cost = cost::unit_s(&self.plan, unit, start);
+        Ok((WorkItem { dir: self.job_dir(&id), id, label: self.label(unit), job, offset, cost }, start))
+    }
+
+    /// The plan's graph restricted to the jobs in `todo`, without the edges
+    /// whose checkpoint is already recorded and on disk.
+    fn job_graph(&self, todo: &HashSet<Unit>, store: &Store) -> Result<(JobGraph, Vec<PlannedJob>), StoreError> {
+        let mut items = HashMap::new();
+        let mut planned = Vec::new();
+        for &u in todo {
+            let (item, start) = self.work_item(u, store)?;
+            planned.push(PlannedJob { id: item.id.clone(), label: item.label.clone(), cost: item.cost, start });
+            items.insert(u, item);
+        }
+        let mut graph = self.plan.graph.filter_map(|_, u| items.remove(u), |_, n| Some(*n));
+        let mut have = HashSet::new();
+        for e in graph.edge_indices() {
+            let (up, _) = graph.edge_endpoints(e).expect("edge");
+            let (id, needs) = (&graph[up].id, graph[e].iteration);
+            if store.checkpoint_sha(id, needs)?.is_some() && checkpoint_path(&self.job_dir(id), needs).exists() {
+                have.insert(e);
+            }
+        }
+        graph.retain_edges(|_, e| !have.contains(&e));
+        planned.sort_by(|a, b| b.cost.total_cmp(&a.cost));
+        Ok((graph, planned))
+    }
+}
+
+/// Opens the store for `xfer plan` and `xfer status`, reconciled with the
+/// job folders when no `xfer run` holds it (one that does keeps it in line
+/// itself); `None` when there is no database yet.
+pub fn open_reconciled(planned: &Planned, db: &Path) -> Result<Option<(Store, Reconciled)>, SweepError> {
+    if !db.exists() {
+        return Ok(None);
+    }
+    match Store::open_writer(db) {
+        Ok(mut store) => {
+            let r = planned.reconcile(&mut store)?;
+            Ok(Some((store, r)))
+        }
+        Err(StoreError::Busy { .. }) => Ok(Some((Store::open_reader(db)?, Reconciled::default()))),
+        Err(e) => Err(e.into()),
     }
 }
 
 /// Runs a spec to completion (or interruption), recording into `db`.
-pub fn run(file: &Path, db: &Path, workers: Option<usize>, mut on_event: impl FnMut(&Planned, &JobEvent, usize)) -> Result<Outcome, SweepError> {
+pub fn run(file: &Path, db: &Path, workers: Option<usize>, mut observe: impl FnMut(&Planned, Observed<'_>)) -> Result<Outcome, SweepError> {
     let planned = prepare(file)?;
     let mut store = Store::open_writer(db)?;
-    let decisions = planned.decide(Some(&store))?;
     let recordings: Vec<RecordingRow> = planned
         .spec
         .recordings
@@ -198,18 +326,21 @@ pub fn run(file: &Path, db: &Path, workers: Option<usize>, mut on_event: impl Fn
         .collect();
     store.record_plan(&planned.spec_file, &recordings, &planned.plan)?;
     store.begin_sweep(&planned.spec_file, &planned.spec_sha256)?;
-    let todo: HashSet<String> = decisions.iter().filter(|(_, r)| r.is_some()).map(|(u, _)| planned.plan.unit_id(*u).clone()).collect();
-    let items: Vec<WorkItem> = decisions.iter().filter(|(_, r)| r.is_some()).map(|(u, _)| planned.work_item(*u, &todo)).collect();
-    let total = items.len();
+    let reconciled = planned.reconcile(&mut store)?;
+    observe(&planned, Observed::Reconciled(&reconciled));
+    let decisions = planned.decide(Some(&store))?;
+    let todo: HashSet<Unit> = decisions.iter().filter(|(_, r)| r.is_some()).map(|(u, _)| *u).collect();
+    let (graph, jobs) = planned.job_graph(&todo, &store)?;
+    observe(&planned, Observed::Planned(&jobs));
     let workers = workers.or(planned.spec.workers).unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
     let mut store_error = None;
-    let outcome = exec::execute(items, workers, &exec::scheduler::worker_exe(), |e| {
+    let outcome = exec::execute(graph, workers, &exec::scheduler::worker_exe(), |e| {
         if store_error.is_none() {
             if let Err(err) = store.apply(e) {
                 store_error = Some(err);
             }
         }
-        on_event(&planned, e, total);
+        observe(&planned, Observed::Job(e));
     });
     if let Some(e) = store_error {
         return Err(e.into());
@@ -217,8 +348,8 @@ pub fn run(file: &Path, db: &Path, workers: Option<usize>, mut on_event: impl Fn
     let status = if outcome.interrupted { "interrupted" } else if outcome.failed.is_empty() { "done" } else { "failed" };
     store.finish_sweep(status)?;
     if !outcome.failed.is_empty() {
-        let labels: BTreeMap<&String, String> = decisions.iter().map(|(u, _)| (planned.plan.unit_id(*u), planned.label(*u))).collect();
-        return Err(SweepError::Failed(outcome.failed.iter().map(|(j, e)| (labels.get(j).cloned().unwrap_or_else(|| j.clone()), e.clone())).collect()));
+        let labels: BTreeMap<&JobId, String> = decisions.iter().map(|(u, _)| (planned.plan.unit_id(*u), planned.label(*u))).collect();
+        return Err(SweepError::Failed(outcome.failed.iter().map(|(j, e)| (labels.get(j).cloned().unwrap_or_else(|| j.to_string()), e.clone())).collect()));
     }
     if outcome.interrupted {
         return Err(SweepError::Interrupted);

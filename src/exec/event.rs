@@ -1,9 +1,7 @@
 //! What execution reports: typed events that the store and the progress
 //! display consume. Nothing here knows about either.
-use std::path::PathBuf;
-
+use super::journal::Batch;
 use crate::plan::JobId;
-use crate::rl::dqn::CurvePoint;
 
 /// Outcome counts of a finished evaluation.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -17,38 +15,35 @@ pub struct EvalResult {
     pub mean_time_to_cross: Option<f64>,
 }
 
+/// How a worker process ended.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Exit {
+    /// It exited 0 and its journal says the job finished.
+    Done,
+    /// It stopped on SIGINT or SIGTERM after checkpointing.
+    Interrupted,
+    /// Anything else, with what went wrong.
+    Failed(String),
+}
+
 /// Something that happened to a job.
 #[derive(Clone, Debug)]
 pub enum JobEvent {
     /// A worker took the job.
     Started { job: JobId, worker: usize, label: String },
-    /// A training job advanced.
+    /// A training job advanced (liveness; not stored as a result).
     Progress { job: JobId, iteration: u64, total: u64, recent_success: Option<f64> },
-    /// A learning-curve point.
-    Curve { job: JobId, point: CurvePoint },
-    /// A checkpoint was written.
-    Checkpoint { job: JobId, iteration: u64, path: PathBuf, sha256: String },
-    /// An evaluation finished.
-    Evaluated { job: JobId, result: EvalResult },
-    /// The job completed.
-    Finished { job: JobId, seconds: f64 },
-    /// The job failed; `stderr` is the worker's.
-    Failed { job: JobId, error: String, stderr: String },
-    /// The job stopped on Ctrl-C after checkpointing.
-    Interrupted { job: JobId },
+    /// Complete lines read from the job's journal since the last batch: the
+    /// job's results. The store applies a batch once, with its end offset.
+    Journal { job: JobId, batch: Batch },
+    /// The worker process ended; `stderr` is what it printed there.
+    Exited { job: JobId, exit: Exit, seconds: f64, stderr: String },
 }
 
 impl JobEvent {
     pub fn job(&self) -> &JobId {
         match self {
-            JobEvent::Started { job, .. }
-            | JobEvent::Progress { job, .. }
-            | JobEvent::Curve { job, .. }
-            | JobEvent::Checkpoint { job, .. }
-            | JobEvent::Evaluated { job, .. }
-            | JobEvent::Finished { job, .. }
-            | JobEvent::Failed { job, .. }
-            | JobEvent::Interrupted { job } => job,
+            JobEvent::Started { job, .. } | JobEvent::Progress { job, .. } | JobEvent::Journal { job, .. } | JobEvent::Exited { job, .. } => job,
         }
     }
 }

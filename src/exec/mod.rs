@@ -1,9 +1,10 @@
-//! Execution: worker processes and their protocol, the scheduler that
-//! drives them in parallel, and the typed events it emits.
+//! Execution: worker processes, their protocol and journals, the scheduler
+//! that walks the job DAG in parallel, and the typed events it emits.
 pub mod event;
+pub mod journal;
 pub mod protocol;
 pub mod scheduler;
 pub mod worker;
 
-pub use event::{EvalResult, JobEvent};
-pub use scheduler::{execute, Outcome, WorkItem};
+pub use event::{EvalResult, Exit, JobEvent};
+pub use scheduler::{execute, JobGraph, Outcome, WorkItem};

@@ -1,18 +1,25 @@
 //! The worker protocol: the orchestrator writes one `WorkerJob` as JSON to
-//! `xfer worker`'s stdin; the worker answers with one `WorkerMessage` JSON
-//! object per line on stdout and exits 0 (done), 130 (interrupted after a
-//! checkpoint) or anything else (failed, reason on stderr).
+//! `checkpoints/<job id>/job.json` and runs `xfer worker` on that file. The
+//! worker writes what the job produces to the journal next to it (see
+//! `journal`), and on stdout only says how far it got: one `WorkerMessage`
+//! JSON object per line, for liveness and progress. It exits 0 (done),
+//! 130 (stopped by SIGINT or SIGTERM after a checkpoint) or anything else
+//! (failed, reason on stderr and in the journal). Because the job file and
+//! the journal are all there is, anyone can run a job (`xfer worker FILE`)
+//! and the next `xfer run` picks up what it wrote.
 use std::collections::BTreeSet;
 use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
 
-use super::event::EvalResult;
 use crate::rl::dqn::DqnConfig;
 use crate::sim::{SimParams, Task};
 
-/// Exit code of a worker that stopped on SIGINT after checkpointing.
+/// Exit code of a worker that stopped on SIGINT or SIGTERM after checkpointing.
 pub const EXIT_INTERRUPTED: i32 = 130;
+
+/// The job file's name inside a job's folder.
+pub const JOB_FILE: &str = "job.json";
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
@@ -42,11 +49,12 @@ pub enum WorkerJob {
     },
 }
 
+/// A line on the worker's stdout.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum WorkerMessage {
+    /// A training iteration finished (at most every 200 ms).
     Progress { iteration: u64, total: u64, recent_success: Option<f64> },
-    Curve { task: String, iteration: u64, episodes: u64, successes: u64, collisions: u64, timeouts: u64, mean_time_to_cross: Option<f64> },
-    Checkpoint { iteration: u64, path: PathBuf, sha256: String },
-    Evaluated(EvalResult),
+    /// The journal now holds `len` bytes, all synced to disk.
+    Journal { len: u64 },
 }

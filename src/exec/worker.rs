@@ -1,15 +1,27 @@
-//! `xfer worker`: one job in (JSON on stdin), messages out (JSON lines on
-//! stdout). It dies with its parent (PR_SET_PDEATHSIG), and on SIGINT a
-//! training job checkpoints its current iteration and exits 130.
+//! `xfer worker FILE`: runs the one job in `FILE` (`checkpoints/<job id>/job.json`),
+//! writing everything it produces to the job's journal next to it, and
+//! progress to stdout. On SIGINT or SIGTERM a training job checkpoints its
+//! current iteration and exits 130. One worker at a time holds a job (a
+//! lock file in its folder); a second one waits for the first.
+//!
+//! A worker started by `xfer run` dies with it: the orchestrator sets the
+//! parent-death signal between fork and exec, before anything is loaded
+//! (see `scheduler`). One started by hand, or by a cluster, runs on alone;
+//! either way the journal holds what it did.
 use std::io::{Read, Write};
+use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
 use super::event::EvalResult;
+use super::journal::{self, CurveEntry, Entry};
 use super::protocol::{WorkerJob, WorkerMessage, EXIT_INTERRUPTED};
 use crate::rl::checkpoint;
 use crate::rl::dqn::evaluate;
-use crate::rl::train::{self, TrainError, TrainEvent, TrainRequest};
+use crate::rl::train::{self, checkpoint_path, TrainError, TrainEvent, TrainRequest};
+
+/// The largest job file read; real ones are a few kilobytes.
+const MAX_JOB_FILE: u64 = 1 << 20;
 
 fn send(msg: &WorkerMessage) {
     let mut out = std::io::stdout().lock();
@@ -22,29 +34,79 @@ fn fail(message: impl std::fmt::Display) -> i32 {
     1
 }
 
-/// Runs the worker; returns its exit code.
-pub fn main() -> i32 {
-    // SAFETY: prctl with PR_SET_PDEATHSIG only sets a flag on this process.
-    unsafe {
-        libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
+/// The job's journal, with every append announced on stdout. A journal that
+/// cannot be written ends the worker at once: nothing may be published
+/// (a checkpoint) that the journal does not account for.
+struct Journal(journal::Writer);
+
+impl Journal {
+    fn append(&mut self, entry: Entry) {
+        if let Err(e) = self.0.append(&entry) {
+            std::process::exit(fail(format!("cannot write the journal: {e}")));
+        }
+        send(&WorkerMessage::Journal { len: self.0.len() });
     }
-    let stop = Arc::new(AtomicBool::new(false));
-    if let Err(e) = signal_hook::flag::register(signal_hook::consts::SIGINT, Arc::clone(&stop)) {
-        return fail(format!("cannot install the SIGINT handler: {e}"));
+
+    fn fail(&mut self, error: String) -> i32 {
+        let _ = self.0.append(&Entry::Failed { error: error.clone() });
+        fail(error)
     }
+}
+
+/// Takes the job's lock file, waiting while another worker holds it.
+fn lock(dir: &Path) -> Result<std::fs::File, String> {
+    use std::os::fd::AsRawFd;
+    let path = dir.join("lock");
+    let f = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&path)
+        .map_err(|e| format!("cannot open {}: {e}", path.display()))?;
+    // SAFETY: flock on a descriptor we own.
+    if unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
+        eprintln!("another worker holds {}; waiting for it", path.display());
+        // SAFETY: as above, blocking.
+        if unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX) } != 0 {
+            return Err(format!("cannot lock {}: {}", path.display(), std::io::Error::last_os_error()));
+        }
+    }
+    Ok(f)
+}
+
+fn read_job(file: &Path) -> Result<WorkerJob, String> {
+    let f = std::fs::File::open(file).map_err(|e| format!("cannot read the job file {}: {e}", file.display()))?;
     let mut text = String::new();
-    if let Err(e) = std::io::stdin().read_to_string(&mut text) {
-        return fail(format!("cannot read the job from stdin: {e}"));
+    f.take(MAX_JOB_FILE).read_to_string(&mut text).map_err(|e| format!("cannot read the job file {}: {e}", file.display()))?;
+    serde_json::from_str(&text).map_err(|e| format!("malformed job file {}: {e}", file.display()))
+}
+
+/// Runs the worker on a job file; returns its exit code.
+pub fn main(file: &Path) -> i32 {
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        if let Err(e) = signal_hook::flag::register(sig, Arc::clone(&stop)) {
+            return fail(format!("cannot install the signal handler: {e}"));
+        }
     }
-    let job: WorkerJob = match serde_json::from_str(&text) {
+    let job = match read_job(file) {
         Ok(j) => j,
-        Err(e) => return fail(format!("malformed job: {e}")),
+        Err(e) => return fail(e),
+    };
+    let dir: PathBuf = file.parent().map(Path::to_owned).unwrap_or_default();
+    let _lock = match lock(&dir) {
+        Ok(l) => l,
+        Err(e) => return fail(e),
+    };
+    let mut journal = match journal::Writer::open(&dir) {
+        Ok(w) => Journal(w),
+        Err(e) => return fail(e),
     };
     match job {
         WorkerJob::Train { task, curve_on, sim, dqn, seed, iterations, checkpoint_every, needed, init, out } => {
             let mut env = match task.open(sim.clone()) {
                 Ok(e) => e,
-                Err(e) => return fail(report(&e)),
+                Err(e) => return journal.fail(report(&e)),
             };
             let req = TrainRequest {
                 task,
@@ -67,7 +129,7 @@ pub fn main() -> i32 {
                         send(&WorkerMessage::Progress { iteration, total, recent_success });
                     }
                 }
-                TrainEvent::Curve(p) => send(&WorkerMessage::Curve {
+                TrainEvent::Curve(p) => journal.append(Entry::Curve(CurveEntry {
                     task: p.task,
                     iteration: p.iteration,
                     episodes: p.episodes,
@@ -75,31 +137,38 @@ pub fn main() -> i32 {
                     collisions: p.collisions,
                     timeouts: p.timeouts,
                     mean_time_to_cross: (!p.mean_time_to_cross.is_nan()).then_some(p.mean_time_to_cross),
-                }),
-                TrainEvent::Checkpoint { iteration, path, sha256 } => {
-                    send(&WorkerMessage::Checkpoint { iteration, path, sha256 })
-                }
+                })),
+                TrainEvent::Checkpoint { iteration, path, sha256 } => journal.append(Entry::Checkpoint { iteration, path, sha256 }),
                 TrainEvent::Resumed { .. } => {}
             });
             match result {
-                Ok(_) => 0,
+                Ok(_) => {
+                    let last = checkpoint_path(&req.out, req.iterations);
+                    match checkpoint::verify(&last) {
+                        Ok(sha) => {
+                            journal.append(Entry::Finished { checkpoint: Some((req.iterations, sha)) });
+                            0
+                        }
+                        Err(e) => journal.fail(format!("the final checkpoint does not verify: {e}")),
+                    }
+                }
                 Err(TrainError::Interrupted { .. }) => EXIT_INTERRUPTED,
-                Err(e) => fail(report(&e)),
+                Err(e) => journal.fail(report(&e)),
             }
         }
         WorkerJob::Evaluate { checkpoint, task, sim, episodes, seed } => {
             let (trainer, _) = match checkpoint::load(&checkpoint) {
                 Ok(t) => t,
-                Err(e) => return fail(e),
+                Err(e) => return journal.fail(e.to_string()),
             };
             let mut env = match task.open(sim) {
                 Ok(e) => e,
-                Err(e) => return fail(report(&e)),
+                Err(e) => return journal.fail(report(&e)),
             };
             match evaluate(&trainer.net, env.as_mut(), episodes, seed) {
                 Ok(s) => {
                     let r = s.success();
-                    send(&WorkerMessage::Evaluated(EvalResult {
+                    journal.append(Entry::Evaluated(EvalResult {
                         episodes: s.episodes,
                         successes: s.successes,
                         collisions: s.collisions,
@@ -108,9 +177,10 @@ pub fn main() -> i32 {
                         success_high: r.high,
                         mean_time_to_cross: s.mean_time_to_cross(),
                     }));
+                    journal.append(Entry::Finished { checkpoint: None });
                     0
                 }
-                Err(e) => fail(report(&e)),
+                Err(e) => journal.fail(report(&e)),
             }
         }
     }

@@ -1,6 +1,8 @@
 //! Expanding a spec into runs and evaluations, deduplicated by id, with the
 //! dependency DAG between them (petgraph), and the stage entries that map
-//! each `stage[bindings], seed` to its job.
+//! each `stage[bindings], seed` to its job. An edge says which checkpoint
+//! of the upstream run the downstream job needs, so a fine-tune can start as
+//! soon as its 10k checkpoint exists, not when the whole run ends.
 use std::collections::{BTreeMap, BTreeSet, HashMap};
 
 use petgraph::algo::toposort;
@@ -50,14 +52,54 @@ pub struct Entry {
     pub iteration: Option<u64>,
 }
 
+/// What a job needs of the run upstream of it: that run's checkpoint at
+/// this iteration (the edge weight of the plan's graph).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct Needs {
+    pub iteration: u64,
+}
+
 /// The whole plan.
 #[derive(Debug)]
 pub struct Plan {
     pub runs: Vec<Run>,
     pub evals: Vec<Evaluation>,
     pub entries: Vec<Entry>,
-    pub graph: DiGraph<Unit, ()>,
+    pub graph: DiGraph<Unit, Needs>,
     nodes: HashMap<Unit, NodeIndex>,
+}
+
+/// The stages in an order where each comes after the stages it refers to
+/// (file order otherwise), so a stage may refer to one defined further down.
+/// Validation has ruled out cycles and missing references.
+fn stage_order(spec: &Spec) -> Vec<&crate::spec::model::Stage> {
+    let index: HashMap<&str, usize> = spec.stages.iter().enumerate().map(|(i, s)| (s.name.as_str(), i)).collect();
+    let mut graph = DiGraph::<usize, ()>::new();
+    let nodes: Vec<NodeIndex> = (0..spec.stages.len()).map(|i| graph.add_node(i)).collect();
+    for (i, stage) in spec.stages.iter().enumerate() {
+        let r = match &stage.job {
+            StageJob::Train(t) => t.init.as_ref(),
+            StageJob::Evaluate(e) => Some(&e.model),
+        };
+        if let Some(&j) = r.and_then(|r| index.get(r.stage.as_str())) {
+            graph.add_edge(nodes[j], nodes[i], ());
+        }
+    }
+    // Kahn's algorithm, taking the earliest stage in the file among the ready ones.
+    let mut indegree: Vec<usize> = nodes.iter().map(|&n| graph.neighbors_directed(n, petgraph::Direction::Incoming).count()).collect();
+    let mut ready: BTreeSet<usize> = (0..nodes.len()).filter(|&i| indegree[i] == 0).collect();
+    let mut out = Vec::new();
+    while let Some(i) = ready.pop_first() {
+        out.push(&spec.stages[i]);
+        for n in graph.neighbors_directed(nodes[i], petgraph::Direction::Outgoing) {
+            indegree[graph[n]] -= 1;
+            if indegree[graph[n]] == 0 {
+                ready.insert(graph[n]);
+            }
+        }
+    }
+    assert_eq!(out.len(), spec.stages.len(), "validation rules out cycles between stages");
+    out
 }
 
 fn binding_text(axes: &[(String, Vec<Task>)], b: &BTreeMap<String, Task>) -> String {
@@ -74,7 +116,7 @@ impl Plan {
         let mut entries = Vec::new();
         // (stage, bindings, seed) → model served by that train entry.
         let mut models: HashMap<(String, Vec<Task>, u64), ModelRef> = HashMap::new();
-        let mut edges: Vec<(Unit, JobId)> = Vec::new();
+        let mut edges: Vec<(Unit, ModelRef)> = Vec::new();
 
         let resolve = |models: &HashMap<(String, Vec<Task>, u64), ModelRef>, r: &Ref, b: &BTreeMap<String, Task>, seed: u64| {
             let key: Vec<Task> = r.vars.iter().map(|v| b[v].clone()).collect();
@@ -82,8 +124,9 @@ impl Plan {
             ModelRef { run: m.run, iteration: r.iteration.unwrap_or(m.iteration) }
         };
 
+        let stages = stage_order(spec);
         for &seed in &spec.seeds {
-            for stage in &spec.stages {
+            for &stage in &stages {
                 for b in bindings(stage) {
                     let text = binding_text(&stage.axes, &b);
                     let key: Vec<Task> = stage.axes.iter().map(|(v, _)| b[v].clone()).collect();
@@ -103,9 +146,9 @@ impl Plan {
                             run.checkpoint_every = run.checkpoint_every.min(t.checkpoint_every);
                             run.needed.insert(t.iterations);
                             if let Some(m) = init {
-                                edges.push((Unit::Run(i), m.run.clone()));
                                 let j = run_index[&m.run];
                                 runs[j].needed.insert(m.iteration);
+                                edges.push((Unit::Run(i), m));
                             }
                             models.insert((stage.name.clone(), key, seed), ModelRef { run: id.clone(), iteration: t.iterations });
                             entries.push(Entry { stage: stage.name.clone(), bindings: text, seed, job: id, iteration: Some(t.iterations) });
@@ -120,7 +163,7 @@ impl Plan {
                                 evals.push(Evaluation { id: id.clone(), spec: es.clone() });
                                 evals.len() - 1
                             });
-                            edges.push((Unit::Eval(i), es.model.run.clone()));
+                            edges.push((Unit::Eval(i), es.model.clone()));
                             entries.push(Entry { stage: stage.name.clone(), bindings: text, seed, job: id, iteration: None });
                         }
                     }
@@ -136,10 +179,10 @@ impl Plan {
             nodes.insert(Unit::Eval(i), graph.add_node(Unit::Eval(i)));
         }
         let mut seen = BTreeSet::new();
-        for (unit, upstream) in edges {
-            let up = nodes[&Unit::Run(run_index[&upstream])];
+        for (unit, model) in edges {
+            let up = nodes[&Unit::Run(run_index[&model.run])];
             if seen.insert((up, nodes[&unit])) {
-                graph.add_edge(up, nodes[&unit], ());
+                graph.add_edge(up, nodes[&unit], Needs { iteration: model.iteration });
             }
         }
         Plan { runs, evals, entries, graph, nodes }
@@ -184,7 +227,7 @@ impl Plan {
         }
         for e in self.graph.edge_indices() {
             let (a, b) = self.graph.edge_endpoints(e).expect("edge");
-            s.push_str(&format!("  n{} -> n{};\n", a.index(), b.index()));
+            s.push_str(&format!("  n{} -> n{} [label=\"@{}\"];\n", a.index(), b.index(), self.graph[e].iteration));
         }
         s.push_str("}\n");
         s

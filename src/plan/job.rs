@@ -13,12 +13,76 @@ use crate::sim::SumoTask;
 /// Bumped whenever a change to xfer would change a job's results.
 pub const FORMAT_VERSION: u32 = 2;
 
-/// A content hash naming a run or an evaluation (16 hex digits).
-pub type JobId = String;
+/// A content hash naming a run or an evaluation (16 hex digits); also the
+/// name of the job's folder under `checkpoints/`.
+#[derive(Clone, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize)]
+#[serde(transparent)]
+pub struct JobId(String);
+
+impl JobId {
+    /// Wraps a stored id (from the database or a folder name).
+    pub fn new(id: impl Into<String>) -> JobId {
+        JobId(id.into())
+    }
+
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+}
+
+impl std::fmt::Display for JobId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl AsRef<std::path::Path> for JobId {
+    fn as_ref(&self) -> &std::path::Path {
+        std::path::Path::new(&self.0)
+    }
+}
+
+/// Where a job stands, as the store records it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum JobStatus {
+    /// Planned, never started.
+    Pending,
+    /// A worker holds it (or held it when the orchestrator died).
+    Running,
+    /// Its journal says it finished.
+    Done,
+    /// Its last attempt failed.
+    Failed,
+    /// Its last attempt stopped on a signal after checkpointing.
+    Interrupted,
+}
+
+impl JobStatus {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            JobStatus::Pending => "pending",
+            JobStatus::Running => "running",
+            JobStatus::Done => "done",
+            JobStatus::Failed => "failed",
+            JobStatus::Interrupted => "interrupted",
+        }
+    }
+
+    /// Reads a stored status.
+    pub fn parse(s: &str) -> Option<JobStatus> {
+        [JobStatus::Pending, JobStatus::Running, JobStatus::Done, JobStatus::Failed, JobStatus::Interrupted].into_iter().find(|j| j.as_str() == s)
+    }
+}
+
+impl std::fmt::Display for JobStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
 
 fn hash(text: &str) -> JobId {
     let d = Sha256::digest(text.as_bytes());
-    d[..8].iter().map(|b| format!("{b:02x}")).collect()
+    JobId(d[..8].iter().map(|b| format!("{b:02x}")).collect())
 }
 
 fn indent(text: &str) -> String {
@@ -115,6 +179,6 @@ mod tests {
         let mut init = run(1);
         init.init = Some(ModelRef { run: run(3).id(), iteration: 10 });
         assert_ne!(run(1).id(), init.id());
-        assert_eq!(run(1).id().len(), 16);
+        assert_eq!(run(1).id().as_str().len(), 16);
     }
 }

@@ -1,5 +1,6 @@
 //! The SQLite store through sqlx: opening with WAL and migrations, the one
-//! writer that records the plan and consumes `JobEvent`s, the single-run
+//! writer that records the plan and consumes `JobEvent`s (a journal batch is
+//! applied in one transaction with its end offset, once), the single-run
 //! lock, and the read-only query path behind `xfer sql`.
 use std::collections::HashMap;
 use std::fs::File;
@@ -9,8 +10,9 @@ use std::time::Duration;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteRow, SqliteSynchronous};
 use sqlx::{Column, Row, ValueRef};
 
-use crate::exec::JobEvent;
-use crate::plan::{JobId, Plan};
+use crate::exec::journal::{Batch, Entry};
+use crate::exec::{Exit, JobEvent};
+use crate::plan::{JobId, JobStatus, Plan};
 use crate::sim::Task;
 
 /// A recording a spec uses, as stored.
@@ -46,9 +48,11 @@ pub enum StoreError {
 /// State of a job as stored.
 #[derive(Clone, Debug, PartialEq)]
 pub struct JobState {
-    pub status: String,
+    pub status: JobStatus,
     pub progress: i64,
     pub checkpoint_sha256: Option<String>,
+    /// Journal bytes ingested.
+    pub journal_offset: u64,
 }
 
 /// A query result as text.
@@ -197,11 +201,11 @@ impl Store {
                      VALUES (?1, 'train', ?2, ?3, ?4, ?5, ?6, ?7, 'pending', ?8, ?9)
                      ON CONFLICT(id) DO UPDATE SET iterations = excluded.iterations",
                 )
-                .bind(&r.id)
+                .bind(r.id.as_str())
                 .bind(r.spec.task.name())
                 .bind(r.spec.seed as i64)
                 .bind(r.iterations as i64)
-                .bind(r.spec.init.as_ref().map(|m| m.run.clone()))
+                .bind(r.spec.init.as_ref().map(|m| m.run.to_string()))
                 .bind(r.spec.init.as_ref().map(|m| m.iteration as i64))
                 .bind(params)
                 .bind(&t)
@@ -217,10 +221,10 @@ impl Store {
                      VALUES (?1, 'evaluate', ?2, ?3, ?4, ?5, ?6, ?7, ?8, 'pending', ?9, ?10)
                      ON CONFLICT(id) DO NOTHING",
                 )
-                .bind(&e.id)
+                .bind(e.id.as_str())
                 .bind(e.spec.task.name())
                 .bind(model_seed as i64)
-                .bind(&e.spec.model.run)
+                .bind(e.spec.model.run.as_str())
                 .bind(e.spec.model.iteration as i64)
                 .bind(e.spec.episodes as i64)
                 .bind(e.spec.seed as i64)
@@ -239,7 +243,7 @@ impl Store {
                 .bind(&en.stage)
                 .bind(&en.bindings)
                 .bind(en.seed as i64)
-                .bind(&en.job)
+                .bind(en.job.as_str())
                 .bind(en.iteration.map(|i| i as i64))
                 .execute(&mut *tx)
                 .await?;
@@ -250,15 +254,49 @@ impl Store {
     }
 
     /// The stored state of a job.
-    pub fn job_state(&self, id: &str) -> Result<Option<JobState>, StoreError> {
+    pub fn job_state(&self, id: &JobId) -> Result<Option<JobState>, StoreError> {
         let row = self.rt.block_on(
-            sqlx::query("SELECT status, progress, checkpoint_sha256 FROM jobs WHERE id = ?1").bind(id).fetch_optional(&self.pool),
+            sqlx::query("SELECT status, progress, checkpoint_sha256, journal_offset FROM jobs WHERE id = ?1").bind(id.as_str()).fetch_optional(&self.pool),
         )?;
-        Ok(row.map(|r| JobState { status: r.get(0), progress: r.get(1), checkpoint_sha256: r.get(2) }))
+        let Some(r) = row else { return Ok(None) };
+        let status: String = r.get(0);
+        let status = JobStatus::parse(&status).ok_or_else(|| sqlx::Error::Decode(format!("unknown job status `{status}`").into()))?;
+        Ok(Some(JobState { status, progress: r.get(1), checkpoint_sha256: r.get(2), journal_offset: r.get::<i64, _>(3) as u64 }))
+    }
+
+    /// The stored checkpoints of a run: iteration → SHA-256.
+    pub fn checkpoints_of(&self, job: &JobId) -> Result<std::collections::BTreeMap<u64, String>, StoreError> {
+        let rows = self.rt.block_on(sqlx::query("SELECT iteration, sha256 FROM checkpoints WHERE job_id = ?1").bind(job.as_str()).fetch_all(&self.pool))?;
+        Ok(rows.into_iter().map(|r| (r.get::<i64, _>(0) as u64, r.get(1))).collect())
+    }
+
+    /// Records a checkpoint found on disk without a journal entry (verified
+    /// by its own hash by the caller).
+    pub fn adopt_checkpoint(&mut self, job: &JobId, iteration: u64, path: &Path, sha256: &str) -> Result<(), StoreError> {
+        self.rt.block_on(async {
+            let mut tx = self.pool.begin().await?;
+            put_checkpoint(&mut *tx, job, iteration, path, sha256).await?;
+            tx.commit().await
+        })?;
+        Ok(())
+    }
+
+    /// Marks a run done from its verified final checkpoint (found on disk
+    /// when its journal's last word was cut off).
+    pub fn mark_done(&mut self, job: &JobId, iteration: u64, sha256: &str) -> Result<(), StoreError> {
+        self.rt.block_on(
+            sqlx::query("UPDATE jobs SET status = 'done', checkpoint_sha256 = ?2, progress = MAX(progress, ?3), updated_at = ?4 WHERE id = ?1")
+                .bind(job.as_str())
+                .bind(sha256)
+                .bind(iteration as i64)
+                .bind(now())
+                .execute(&self.pool),
+        )?;
+        Ok(())
     }
 
     /// The job a stage entry was answered by before this plan, if any.
-    pub fn previous_entry_job(&self, spec_file: &str, stage: &str, bindings: &str, seed: u64) -> Result<Option<String>, StoreError> {
+    pub fn previous_entry_job(&self, spec_file: &str, stage: &str, bindings: &str, seed: u64) -> Result<Option<JobId>, StoreError> {
         let row = self.rt.block_on(
             sqlx::query("SELECT job_id FROM stage_jobs WHERE spec_file = ?1 AND stage = ?2 AND bindings = ?3 AND seed = ?4")
                 .bind(spec_file)
@@ -267,19 +305,21 @@ impl Store {
                 .bind(seed as i64)
                 .fetch_optional(&self.pool),
         )?;
-        Ok(row.map(|r| r.get(0)))
+        Ok(row.map(|r| JobId::new(r.get::<String, _>(0))))
     }
 
     /// The stored checkpoint hash of a run at an iteration.
-    pub fn checkpoint_sha(&self, job: &str, iteration: u64) -> Result<Option<String>, StoreError> {
+    pub fn checkpoint_sha(&self, job: &JobId, iteration: u64) -> Result<Option<String>, StoreError> {
         let row = self.rt.block_on(
-            sqlx::query("SELECT sha256 FROM checkpoints WHERE job_id = ?1 AND iteration = ?2").bind(job).bind(iteration as i64).fetch_optional(&self.pool),
+            sqlx::query("SELECT sha256 FROM checkpoints WHERE job_id = ?1 AND iteration = ?2").bind(job.as_str()).bind(iteration as i64).fetch_optional(&self.pool),
         )?;
         Ok(row.map(|r| r.get(0)))
     }
 
     /// Records one event; each is one transaction, so a crash between two
-    /// events loses nothing already written and duplicates nothing.
+    /// events loses nothing already written and duplicates nothing. A
+    /// journal batch is applied only if the stored offset is where it starts
+    /// (or it starts at 0: a journal re-read whole, whose rows are upserts).
     pub fn apply(&mut self, event: &JobEvent) -> Result<(), StoreError> {
         let t = now();
         let sweep = self.sweep.unwrap_or(0);
@@ -287,9 +327,9 @@ impl Store {
             JobEvent::Started { job, .. } => {
                 let id = self.rt.block_on(async {
                     let mut tx = self.pool.begin().await?;
-                    sqlx::query("UPDATE jobs SET status = 'running', updated_at = ?2 WHERE id = ?1").bind(job).bind(&t).execute(&mut *tx).await?;
+                    sqlx::query("UPDATE jobs SET status = 'running', updated_at = ?2 WHERE id = ?1").bind(job.as_str()).bind(&t).execute(&mut *tx).await?;
                     let id = sqlx::query("INSERT INTO attempts (job_id, sweep_id, started_at, status) VALUES (?1, ?2, ?3, 'running')")
-                        .bind(job)
+                        .bind(job.as_str())
                         .bind(sweep)
                         .bind(&t)
                         .execute(&mut *tx)
@@ -302,83 +342,112 @@ impl Store {
             }
             JobEvent::Progress { job, iteration, .. } => {
                 self.rt.block_on(
-                    sqlx::query("UPDATE jobs SET progress = ?2, updated_at = ?3 WHERE id = ?1").bind(job).bind(*iteration as i64).bind(&t).execute(&self.pool),
-                )?;
-            }
-            JobEvent::Curve { job, point } => {
-                self.rt.block_on(
-                    sqlx::query(
-                        "INSERT OR REPLACE INTO curve_points (job_id, eval_task, iteration, episodes, successes, collisions, timeouts, mean_time_to_cross)
-                         VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)",
-                    )
-                    .bind(job)
-                    .bind(&point.task)
-                    .bind(point.iteration as i64)
-                    .bind(point.episodes as i64)
-                    .bind(point.successes as i64)
-                    .bind(point.collisions as i64)
-                    .bind(point.timeouts as i64)
-                    .bind((!point.mean_time_to_cross.is_nan()).then_some(point.mean_time_to_cross))
-                    .execute(&self.pool),
-                )?;
-            }
-            JobEvent::Checkpoint { job, iteration, path, sha256 } => {
-                self.rt.block_on(async {
-                    let mut tx = self.pool.begin().await?;
-                    sqlx::query("INSERT OR REPLACE INTO checkpoints (job_id, iteration, path, sha256) VALUES (?1, ?2, ?3, ?4)")
-                        .bind(job)
+                    sqlx::query("UPDATE jobs SET progress = MAX(progress, ?2), updated_at = ?3 WHERE id = ?1")
+                        .bind(job.as_str())
                         .bind(*iteration as i64)
-                        .bind(path.to_string_lossy().into_owned())
-                        .bind(sha256)
-                        .execute(&mut *tx)
-                        .await?;
-                    sqlx::query("UPDATE jobs SET progress = MAX(progress, ?2), updated_at = ?3 WHERE id = ?1").bind(job).bind(*iteration as i64).bind(&t).execute(&mut *tx).await?;
-                    tx.commit().await
-                })?;
-            }
-            JobEvent::Evaluated { job, result } => {
-                self.rt.block_on(
-                    sqlx::query(
-                        "INSERT OR REPLACE INTO evaluations (job_id, episodes, successes, collisions, timeouts, success_low, success_high, mean_time_to_cross)
-                         VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)",
-                    )
-                    .bind(job)
-                    .bind(result.episodes as i64)
-                    .bind(result.successes as i64)
-                    .bind(result.collisions as i64)
-                    .bind(result.timeouts as i64)
-                    .bind(result.success_low)
-                    .bind(result.success_high)
-                    .bind(result.mean_time_to_cross)
-                    .execute(&self.pool),
+                        .bind(&t)
+                        .execute(&self.pool),
                 )?;
             }
-            JobEvent::Finished { job, .. } => self.close(job, "done", None, None, &t)?,
-            JobEvent::Failed { job, error, stderr } => self.close(job, "failed", Some(error), Some(stderr), &t)?,
-            JobEvent::Interrupted { job } => self.close(job, "interrupted", None, None, &t)?,
+            JobEvent::Journal { job, batch } => self.ingest(job, batch)?,
+            JobEvent::Exited { job, exit, stderr, .. } => {
+                let (status, error) = match exit {
+                    Exit::Done => (JobStatus::Done, None),
+                    Exit::Interrupted => (JobStatus::Interrupted, None),
+                    Exit::Failed(e) => (JobStatus::Failed, Some(e.as_str())),
+                };
+                self.close(job, status, error, Some(stderr), &t)?
+            }
         }
         Ok(())
     }
 
-    fn close(&mut self, job: &str, status: &str, error: Option<&str>, stderr: Option<&str>, t: &str) -> Result<(), StoreError> {
+    /// Applies a journal batch and its end offset in one transaction.
+    pub fn ingest(&mut self, job: &JobId, batch: &Batch) -> Result<(), StoreError> {
+        let t = now();
+        self.rt.block_on(async {
+            let mut tx = self.pool.begin().await?;
+            let stored: Option<i64> = sqlx::query_scalar("SELECT journal_offset FROM jobs WHERE id = ?1").bind(job.as_str()).fetch_optional(&mut *tx).await?;
+            let Some(stored) = stored else { return Ok(()) };
+            if batch.from != 0 && stored as u64 != batch.from {
+                return Ok(()); // applied before
+            }
+            for entry in &batch.entries {
+                match entry {
+                    Entry::Curve(p) => {
+                        sqlx::query(
+                            "INSERT OR REPLACE INTO curve_points (job_id, eval_task, iteration, episodes, successes, collisions, timeouts, mean_time_to_cross)
+                             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)",
+                        )
+                        .bind(job.as_str())
+                        .bind(&p.task)
+                        .bind(p.iteration as i64)
+                        .bind(p.episodes as i64)
+                        .bind(p.successes as i64)
+                        .bind(p.collisions as i64)
+                        .bind(p.timeouts as i64)
+                        .bind(p.mean_time_to_cross)
+                        .execute(&mut *tx)
+                        .await?;
+                    }
+                    Entry::Checkpoint { iteration, path, sha256 } => put_checkpoint(&mut *tx, job, *iteration, path, sha256).await?,
+                    Entry::Evaluated(result) => {
+                        sqlx::query(
+                            "INSERT OR REPLACE INTO evaluations (job_id, episodes, successes, collisions, timeouts, success_low, success_high, mean_time_to_cross)
+                             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)",
+                        )
+                        .bind(job.as_str())
+                        .bind(result.episodes as i64)
+                        .bind(result.successes as i64)
+                        .bind(result.collisions as i64)
+                        .bind(result.timeouts as i64)
+                        .bind(result.success_low)
+                        .bind(result.success_high)
+                        .bind(result.mean_time_to_cross)
+                        .execute(&mut *tx)
+                        .await?;
+                    }
+                    Entry::Finished { checkpoint } => {
+                        let (iteration, sha) = match checkpoint {
+                            Some((i, s)) => (Some(*i as i64), Some(s.as_str())),
+                            None => (None, None),
+                        };
+                        sqlx::query(
+                            "UPDATE jobs SET status = 'done', checkpoint_sha256 = ?2, progress = MAX(progress, COALESCE(?3, progress)), updated_at = ?4 WHERE id = ?1",
+                        )
+                        .bind(job.as_str())
+                        .bind(sha)
+                        .bind(iteration)
+                        .bind(&t)
+                        .execute(&mut *tx)
+                        .await?;
+                    }
+                    Entry::Failed { .. } => {
+                        sqlx::query("UPDATE jobs SET status = 'failed', updated_at = ?2 WHERE id = ?1").bind(job.as_str()).bind(&t).execute(&mut *tx).await?;
+                    }
+                }
+            }
+            sqlx::query("UPDATE jobs SET journal_offset = ?2 WHERE id = ?1").bind(job.as_str()).bind(batch.to as i64).execute(&mut *tx).await?;
+            tx.commit().await
+        })?;
+        Ok(())
+    }
+
+    fn close(&mut self, job: &JobId, status: JobStatus, error: Option<&str>, stderr: Option<&str>, t: &str) -> Result<(), StoreError> {
         let attempt = self.attempts.remove(job);
         self.rt.block_on(async {
             let mut tx = self.pool.begin().await?;
-            // A finished run's final checkpoint hash, for resume checks.
-            sqlx::query(
-                "UPDATE jobs SET status = ?2, updated_at = ?3,
-                   checkpoint_sha256 = (SELECT sha256 FROM checkpoints c WHERE c.job_id = jobs.id ORDER BY iteration DESC LIMIT 1)
-                 WHERE id = ?1",
-            )
-            .bind(job)
-            .bind(status)
-            .bind(t)
-            .execute(&mut *tx)
-            .await?;
+            // The journal decides `done`; an attempt's end decides the rest.
+            sqlx::query("UPDATE jobs SET status = ?2, updated_at = ?3 WHERE id = ?1 AND status <> 'done'")
+                .bind(job.as_str())
+                .bind(status.as_str())
+                .bind(t)
+                .execute(&mut *tx)
+                .await?;
             if let Some(a) = attempt {
                 sqlx::query("UPDATE attempts SET status = ?2, finished_at = ?3, error = ?4, stderr = ?5 WHERE id = ?1")
                     .bind(a)
-                    .bind(status)
+                    .bind(status.as_str())
                     .bind(t)
                     .bind(error)
                     .bind(stderr)
@@ -420,6 +489,18 @@ impl Store {
         }
         Ok(table)
     }
+}
+
+async fn put_checkpoint(tx: &mut sqlx::SqliteConnection, job: &JobId, iteration: u64, path: &Path, sha256: &str) -> Result<(), sqlx::Error> {
+    sqlx::query("INSERT OR REPLACE INTO checkpoints (job_id, iteration, path, sha256) VALUES (?1, ?2, ?3, ?4)")
+        .bind(job.as_str())
+        .bind(iteration as i64)
+        .bind(path.to_string_lossy().into_owned())
+        .bind(sha256)
+        .execute(&mut *tx)
+        .await?;
+    sqlx::query("UPDATE jobs SET progress = MAX(progress, ?2) WHERE id = ?1").bind(job.as_str()).bind(iteration as i64).execute(&mut *tx).await?;
+    Ok(())
 }
 
 /// How `render` prints a table.

@@ -1,0 +1,222 @@
+//! The per-job journal, `checkpoints/<job id>/events.jsonl`: the durable
+//! record of what a job produced. The worker is its only writer; it appends
+//! one JSON object per line and syncs it to disk before it publishes a
+//! checkpoint and before it reports completion. The orchestrator reads it
+//! from a byte offset that the store keeps, so ingestion is idempotent. A
+//! torn last line (a kill in the middle of a write) is never read, and the
+//! next worker on the job cuts it off before appending.
+use std::fs::{File, OpenOptions};
+use std::io::{Read, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use super::event::EvalResult;
+
+/// The journal's file name inside a job's folder.
+pub const FILE: &str = "events.jsonl";
+
+/// The most of a journal read at once. A 25k-iteration run journals a few
+/// kilobytes; anything near this is not a journal xfer wrote.
+pub const MAX_READ: u64 = 64 << 20;
+
+/// One learning-curve evaluation, as journaled.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CurveEntry {
+    pub task: String,
+    pub iteration: u64,
+    pub episodes: u64,
+    pub successes: u64,
+    pub collisions: u64,
+    pub timeouts: u64,
+    pub mean_time_to_cross: Option<f64>,
+}
+
+/// One line of a journal.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Entry {
+    /// A learning-curve point (journaled before any checkpoint after it).
+    Curve(CurveEntry),
+    /// A checkpoint was published (renamed into place) at `path`.
+    Checkpoint { iteration: u64, path: PathBuf, sha256: String },
+    /// An evaluation's result.
+    Evaluated(EvalResult),
+    /// The job is complete; for a training run, its final checkpoint.
+    Finished { checkpoint: Option<(u64, String)> },
+    /// The attempt failed with this error.
+    Failed { error: String },
+}
+
+/// Journal errors.
+#[derive(Debug, thiserror::Error)]
+pub enum JournalError {
+    #[error("cannot use the journal {path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("the journal {path} is corrupt at byte {offset}: {message}\n  (hint: it is written only by `xfer worker`; move the job's folder aside to rerun the job)")]
+    Corrupt { path: PathBuf, offset: u64, message: String },
+}
+
+/// The journal of the job whose folder is `dir`.
+pub fn path(dir: &Path) -> PathBuf {
+    dir.join(FILE)
+}
+
+/// Complete lines read from a journal: the entries and the offset after the last one.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Batch {
+    /// Where the read started: the given offset, or 0 when the file was
+    /// shorter than it (a journal replaced since; everything is re-read).
+    pub from: u64,
+    pub to: u64,
+    pub entries: Vec<Entry>,
+}
+
+/// Reads the complete lines after byte `offset`. A missing journal is empty.
+pub fn read(dir: &Path, offset: u64) -> Result<Batch, JournalError> {
+    let path = path(dir);
+    let io = |source| JournalError::Io { path: path.clone(), source };
+    let mut file = match File::open(&path) {
+        Ok(f) => f,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Batch { from: offset, to: offset, entries: vec![] }),
+        Err(e) => return Err(io(e)),
+    };
+    let meta = file.metadata().map_err(io)?;
+    if !meta.is_file() {
+        return Err(JournalError::Corrupt { path, offset: 0, message: "not a regular file".into() });
+    }
+    let from = if meta.len() < offset { 0 } else { offset };
+    file.seek(SeekFrom::Start(from)).map_err(io)?;
+    let mut bytes = Vec::new();
+    file.take(MAX_READ).read_to_end(&mut bytes).map_err(io)?;
+    let complete = bytes.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+    let mut entries = Vec::new();
+    let mut at = from;
+    for line in bytes[..complete].split_inclusive(|&b| b == b'\n') {
+        let text = &line[..line.len() - 1];
+        if !text.iter().all(u8::is_ascii_whitespace) {
+            let entry = serde_json::from_slice(text).map_err(|e| JournalError::Corrupt { path: path.clone(), offset: at, message: e.to_string() })?;
+            entries.push(entry);
+        }
+        at += line.len() as u64;
+    }
+    Ok(Batch { from, to: from + complete as u64, entries })
+}
+
+/// A journal open for appending, by the one worker that holds the job.
+pub struct Writer {
+    file: File,
+    path: PathBuf,
+}
+
+impl Writer {
+    /// Opens (creating) the journal in `dir`, cutting off a torn last line.
+    pub fn open(dir: &Path) -> Result<Writer, JournalError> {
+        let path = path(dir);
+        let io = |source| JournalError::Io { path: path.clone(), source };
+        std::fs::create_dir_all(dir).map_err(io)?;
+        let mut file = OpenOptions::new().read(true).write(true).create(true).truncate(false).open(&path).map_err(io)?;
+        let len = file.metadata().map_err(io)?.len();
+        // Find the end of the last complete line, reading backwards in blocks.
+        let mut end = len;
+        let mut keep = 0;
+        let mut block = vec![0u8; 4096];
+        while end > 0 {
+            let start = end.saturating_sub(block.len() as u64);
+            let n = (end - start) as usize;
+            file.seek(SeekFrom::Start(start)).map_err(io)?;
+            file.read_exact(&mut block[..n]).map_err(io)?;
+            if let Some(i) = block[..n].iter().rposition(|&b| b == b'\n') {
+                keep = start + i as u64 + 1;
+                break;
+            }
+            end = start;
+        }
+        if keep != len {
+            file.set_len(keep).map_err(io)?;
+            file.sync_data().map_err(io)?;
+        }
+        file.seek(SeekFrom::End(0)).map_err(io)?;
+        if len == 0 {
+            // Make the new file's name durable too.
+            if let Ok(d) = File::open(dir) {
+                let _ = d.sync_all();
+            }
+        }
+        Ok(Writer { file, path })
+    }
+
+    /// Appends one entry and syncs it to disk.
+    pub fn append(&mut self, entry: &Entry) -> Result<(), JournalError> {
+        let mut line = serde_json::to_vec(entry).expect("journal entries serialise");
+        line.push(b'\n');
+        let io = |source| JournalError::Io { path: self.path.clone(), source };
+        self.file.write_all(&line).map_err(io)?;
+        self.file.sync_data().map_err(io)
+    }
+
+    /// The journal's length: everything up to here is on disk.
+    pub fn len(&self) -> u64 {
+        self.file.metadata().map(|m| m.len()).unwrap_or(0)
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn curve(i: u64) -> Entry {
+        Entry::Curve(CurveEntry { task: "right".into(), iteration: i, episodes: 10, successes: 9, collisions: 1, timeouts: 0, mean_time_to_cross: None })
+    }
+
+    #[test]
+    fn a_torn_last_line_is_not_read_and_the_next_writer_cuts_it_off() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut w = Writer::open(dir.path()).unwrap();
+        w.append(&curve(0)).unwrap();
+        w.append(&curve(20)).unwrap();
+        let whole = w.len();
+        drop(w);
+        // A kill in the middle of the third line.
+        let mut f = OpenOptions::new().append(true).open(path(dir.path())).unwrap();
+        f.write_all(b"{\"curve\":{\"task\":\"ri").unwrap();
+        let b = read(dir.path(), 0).unwrap();
+        assert_eq!(b.entries, vec![curve(0), curve(20)]);
+        assert_eq!(b.to, whole);
+        let mut w = Writer::open(dir.path()).unwrap();
+        assert_eq!(w.len(), whole);
+        w.append(&curve(40)).unwrap();
+        let rest = read(dir.path(), b.to).unwrap();
+        assert_eq!(rest.entries, vec![curve(40)]);
+        assert_eq!(rest.from, whole);
+    }
+
+    #[test]
+    fn reading_from_an_offset_past_the_end_rereads_a_replaced_journal() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut w = Writer::open(dir.path()).unwrap();
+        w.append(&curve(0)).unwrap();
+        let b = read(dir.path(), 10_000).unwrap();
+        assert_eq!((b.from, b.entries.len()), (0, 1));
+        assert_eq!(read(&dir.path().join("none"), 5).unwrap().entries, vec![]);
+    }
+
+    #[test]
+    fn a_garbled_complete_line_is_an_error_with_its_offset() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut w = Writer::open(dir.path()).unwrap();
+        w.append(&curve(0)).unwrap();
+        let at = w.len();
+        drop(w);
+        let mut f = OpenOptions::new().append(true).open(path(dir.path())).unwrap();
+        f.write_all(b"not json\n").unwrap();
+        match read(dir.path(), 0) {
+            Err(JournalError::Corrupt { offset, .. }) => assert_eq!(offset, at),
+            other => panic!("{other:?}"),
+        }
+    }
+}
