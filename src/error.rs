@@ -59,6 +59,7 @@ impl Error {
             Error::Train(_) => 1,
             Error::Spec(_) | Error::Sweep(SweepError::Spec(_)) => 2,
             Error::Sweep(SweepError::Store(StoreError::Busy { .. })) | Error::Store(StoreError::Busy { .. }) => 4,
+            Error::Store(StoreError::NotReadOnly { .. } | StoreError::BadSql(_)) => 2,
             Error::Sweep(SweepError::Interrupted) => 130,
             Error::Sweep(_) | Error::Store(_) | Error::Report(_) => 1,
             Error::Sim(SimError::Recording(crate::sim::recording::RecordingError::Write { .. })) => 1,

@@ -386,7 +386,7 @@ fn status(file: &std::path::Path, db: &std::path::Path) -> Result<(), Error> {
 
 fn sql(query: &str, db: &std::path::Path, csv: bool, json: bool) -> Result<(), Error> {
     let store = Store::open_reader(db)?;
-    let t = store.query(query)?;
+    let t = store.query_read_only(query)?;
     let format = if csv { xfer::store::db::Format::Csv } else if json { xfer::store::db::Format::Json } else { xfer::store::db::Format::Text };
     print!("{}", xfer::store::db::render(&t, format));
     Ok(())
@@ -403,6 +403,15 @@ fn report(db: &std::path::Path, out: &std::path::Path) -> Result<(), Error> {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    if !matches!(cli.command, Command::Worker { .. }) {
+        // A closed stdout (`xfer plan … | head`) ends the process quietly, as
+        // for any Unix filter, instead of a panic in println!. A worker keeps
+        // ignoring SIGPIPE: its journal, not its stdout, carries its results.
+        // SAFETY: setting a signal's disposition before any thread starts.
+        unsafe {
+            libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+        }
+    }
     let result = match cli.command {
         Command::Sim { task, policy, episodes, seed, ttc_threshold, set, render } => {
             sim(&task, policy, episodes, seed, ttc_threshold, &set, render)

@@ -247,3 +247,21 @@ fn report_on_an_empty_database_says_what_is_missing() {
     assert!(err.contains("holds no results yet") && err.contains("xfer run"), "{err}");
     assert!(!dir.path().join("rep").exists());
 }
+
+#[test]
+fn stages_in_reverse_dependency_order_plan_and_run() {
+    // Regression: a stage referring to one defined further down panicked in plan/graph.rs.
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("spec.yaml"),
+        "tasks: [right]\ndefaults:\n  dqn: { eval_every: 0, replay_capacity: 500 }\n  train: { checkpoint_every: 10 }\n  evaluate: { episodes: 5 }\nstages:\n  check:\n    evaluate: { model: tuned, task: right }\n  tuned:\n    train: { task: right, iterations: 20, init: base@10 }\n  base:\n    train: { task: right, iterations: 20 }\n",
+    )
+    .unwrap();
+    let plan = xfer(dir.path()).args(["plan", "spec.yaml", "--db", "x.sqlite"]).output().unwrap();
+    assert!(plan.status.success(), "{}", String::from_utf8_lossy(&plan.stderr));
+    assert!(String::from_utf8_lossy(&plan.stdout).contains("to run: 3"), "{}", String::from_utf8_lossy(&plan.stdout));
+    let out = run(dir.path(), "x.sqlite");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("3 job(s) ran"));
+    assert_eq!(sql(dir.path(), "x.sqlite", "SELECT COUNT(*) FROM evaluations").lines().nth(1), Some("1"));
+}

@@ -43,6 +43,10 @@ pub enum StoreError {
     Missing(PathBuf),
     #[error("cannot use {path}: {source}")]
     Io { path: PathBuf, source: std::io::Error },
+    #[error("`xfer sql` runs read-only statements only; refused: {statement}\n  (hint: {why}; query the tables and views with SELECT, or copy the file to change it)")]
+    NotReadOnly { statement: String, why: &'static str },
+    #[error("invalid SQL: {0}")]
+    BadSql(String),
 }
 
 /// State of a job as stored.
@@ -459,6 +463,17 @@ impl Store {
         Ok(())
     }
 
+    /// Runs read-only SQL (one or more statements; see `read_only`) and
+    /// returns the rows of the last as text.
+    pub fn query_read_only(&self, sql: &str) -> Result<Table, StoreError> {
+        self.rt.block_on(async {
+            let mut conn = self.pool.acquire().await?;
+            let mut handle = conn.lock_handle().await?;
+            read_only(handle.as_raw_handle().as_ptr(), sql)
+        })?;
+        self.query(sql)
+    }
+
     /// Runs any SQL on this connection and returns the rows as text.
     pub fn query(&self, sql: &str) -> Result<Table, StoreError> {
         let rows: Vec<SqliteRow> = self.rt.block_on(sqlx::query(sql).fetch_all(&self.pool))?;
@@ -488,6 +503,75 @@ impl Store {
             table.rows.push(cells);
         }
         Ok(table)
+    }
+}
+
+/// Pragmas that only read, and may take an argument (`PRAGMA table_info(jobs)`).
+const READING_PRAGMAS: [&str; 12] = [
+    "table_info", "table_xinfo", "table_list", "index_list", "index_info", "index_xinfo",
+    "foreign_key_list", "foreign_key_check", "integrity_check", "quick_check", "function_list", "pragma_list",
+];
+
+/// The authorizer during `read_only`'s prepare: denies ATTACH, DETACH and a
+/// pragma given a value (other than the reading ones); everything else is
+/// left to `sqlite3_stmt_readonly`.
+extern "C" fn authorize(_: *mut std::ffi::c_void, action: i32, a1: *const std::ffi::c_char, a2: *const std::ffi::c_char, _: *const std::ffi::c_char, _: *const std::ffi::c_char) -> i32 {
+    use libsqlite3_sys as ffi;
+    match action {
+        ffi::SQLITE_ATTACH | ffi::SQLITE_DETACH => ffi::SQLITE_DENY,
+        ffi::SQLITE_PRAGMA if !a2.is_null() => {
+            // SAFETY: SQLite passes the pragma's name as a NUL-terminated string.
+            let name = unsafe { std::ffi::CStr::from_ptr(a1) }.to_string_lossy().to_ascii_lowercase();
+            if READING_PRAGMAS.contains(&name.as_str()) { ffi::SQLITE_OK } else { ffi::SQLITE_DENY }
+        }
+        _ => ffi::SQLITE_OK,
+    }
+}
+
+/// Checks that every statement in `sql` is read-only, as SQLite itself
+/// judges it (`sqlite3_stmt_readonly`, which refuses VACUUM INTO and every
+/// write), with ATTACH, DETACH and pragma assignments refused by an
+/// authorizer. Nothing is executed.
+fn read_only(db: *mut libsqlite3_sys::sqlite3, sql: &str) -> Result<(), StoreError> {
+    use libsqlite3_sys as ffi;
+    let text = std::ffi::CString::new(sql).map_err(|_| StoreError::BadSql("the statement contains a NUL byte".into()))?;
+    let start = text.as_ptr();
+    let end = start.wrapping_add(sql.len());
+    let mut at = start;
+    // SAFETY: `db` is the locked connection's handle; the authorizer is
+    // removed before returning; every prepared statement is finalized.
+    unsafe {
+        ffi::sqlite3_set_authorizer(db, Some(authorize), std::ptr::null_mut());
+        let result = loop {
+            if at >= end {
+                break Ok(());
+            }
+            let mut stmt = std::ptr::null_mut();
+            let mut tail = std::ptr::null();
+            let rc = ffi::sqlite3_prepare_v2(db, at, (end as usize - at as usize) as i32, &mut stmt, &mut tail);
+            let this = {
+                let stop = if tail.is_null() { end } else { tail };
+                String::from_utf8_lossy(std::slice::from_raw_parts(at as *const u8, stop as usize - at as usize)).trim().to_owned()
+            };
+            if rc == ffi::SQLITE_AUTH {
+                break Err(StoreError::NotReadOnly { statement: this, why: "it attaches a database or sets a pragma" });
+            }
+            if rc != ffi::SQLITE_OK {
+                let msg = std::ffi::CStr::from_ptr(ffi::sqlite3_errmsg(db)).to_string_lossy().into_owned();
+                break Err(StoreError::BadSql(msg));
+            }
+            let readonly = stmt.is_null() || ffi::sqlite3_stmt_readonly(stmt) != 0;
+            ffi::sqlite3_finalize(stmt);
+            if !readonly {
+                break Err(StoreError::NotReadOnly { statement: this, why: "it would write a database file" });
+            }
+            if tail.is_null() || tail == at {
+                break Ok(());
+            }
+            at = tail;
+        };
+        ffi::sqlite3_set_authorizer(db, None, std::ptr::null_mut());
+        result
     }
 }
 
