@@ -342,6 +342,14 @@ fn plan(file: &std::path::Path, db: &std::path::Path, dot: bool) -> Result<(), E
         return Ok(());
     }
     let store = sweep::open_reconciled(&planned, db)?;
+    if let Some((_, r)) = &store {
+        if let Some(line) = r.summary() {
+            println!("{line}");
+        }
+        for p in &r.discarded {
+            eprintln!("warning: {} failed verification and was moved aside", p.display());
+        }
+    }
     let decisions = planned.decide(store.as_ref().map(|(s, _)| s))?;
     println!("{}: {} stage(s), {} train run(s), {} evaluation(s)", planned.spec_file, planned.spec.stages.len(), planned.plan.runs.len(), planned.plan.evals.len());
     for stage in &planned.spec.stages {

@@ -160,11 +160,8 @@ impl SweepProgress {
 
     /// What reconciling the store with the job folders found.
     pub fn reconciled(&mut self, r: &Reconciled) {
-        if r.ingested + r.adopted + r.completed > 0 {
-            self.line(format!(
-                "recovered from the job folders: {} journal(s) with unrecorded results, {} unrecorded checkpoint(s), {} finished run(s)",
-                r.ingested, r.adopted, r.completed
-            ));
+        if let Some(line) = r.summary() {
+            self.line(line);
         }
         for p in &r.discarded {
             self.line(format!("warning: {} failed verification and was moved aside", p.display()));

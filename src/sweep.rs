@@ -70,6 +70,18 @@ pub struct Reconciled {
     pub discarded: Vec<PathBuf>,
 }
 
+impl Reconciled {
+    /// One line saying what was recovered, if anything was.
+    pub fn summary(&self) -> Option<String> {
+        (self.ingested + self.adopted + self.completed > 0).then(|| {
+            format!(
+                "recovered from the job folders: {} journal(s) with unrecorded results, {} unrecorded checkpoint(s), {} finished run(s)",
+                self.ingested, self.adopted, self.completed
+            )
+        })
+    }
+}
+
 /// A job about to run, for whoever shows progress.
 #[derive(Clone, Debug)]
 pub struct PlannedJob {

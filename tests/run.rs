@@ -265,3 +265,26 @@ fn stages_in_reverse_dependency_order_plan_and_run() {
     assert!(String::from_utf8_lossy(&out.stdout).contains("3 job(s) ran"));
     assert_eq!(sql(dir.path(), "x.sqlite", "SELECT COUNT(*) FROM evaluations").lines().nth(1), Some("1"));
 }
+
+#[test]
+fn sigterm_to_a_worker_checkpoints_it_like_ctrl_c_and_the_rerun_finishes_identically() {
+    // SIGTERM is what scancel, cluster time limits and systemd send.
+    let spec = "tasks: [right]\ndefaults:\n  dqn: { eval_every: 100, eval_episodes: 5, replay_capacity: 2000 }\n  train: { checkpoint_every: 1000 }\nstages:\n  scratch:\n    for_each: { task: tasks }\n    train: { task: task, iterations: 600 }\n";
+    let (clean, stopped) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    for d in [&clean, &stopped] {
+        std::fs::write(d.path().join("spec.yaml"), spec).unwrap();
+    }
+    assert!(run(clean.path(), "x.sqlite").status.success());
+    let child = xfer(stopped.path()).args(["run", "spec.yaml", "--db", "x.sqlite"]).stderr(std::process::Stdio::piped()).spawn().unwrap();
+    let pid = child.id();
+    wait_for(|| !children(pid).is_empty(), Duration::from_secs(60));
+    std::thread::sleep(Duration::from_millis(1500));
+    unsafe { libc::kill(children(pid)[0] as i32, libc::SIGTERM) };
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(130), "{}", String::from_utf8_lossy(&out.stderr));
+    let early = sql(stopped.path(), "x.sqlite", "SELECT COUNT(*) FROM checkpoints WHERE iteration < 600");
+    assert_eq!(early.lines().nth(1), Some("1"), "the worker checkpointed where it stopped: {early}");
+    assert!(run(stopped.path(), "x.sqlite").status.success());
+    let q = "SELECT job_id, iteration, sha256 FROM checkpoints WHERE iteration = 600";
+    assert_eq!(sql(stopped.path(), "x.sqlite", q), sql(clean.path(), "x.sqlite", q));
+}
