@@ -33,6 +33,68 @@ enum PolicyName {
     Random,
 }
 
+#[derive(Clone, Copy, PartialEq, ValueEnum)]
+enum ExecutorName {
+    /// Worker processes on this machine.
+    Local,
+    /// One Slurm job per job (sbatch); checkpoints must be on a shared filesystem.
+    Slurm,
+}
+
+/// Where `xfer run` runs its jobs.
+#[derive(clap::Args)]
+struct SlurmArgs {
+    #[arg(long, value_enum, default_value = "local")]
+    executor: ExecutorName,
+    /// Slurm: --partition.
+    #[arg(long)]
+    partition: Option<String>,
+    /// Slurm: --time, e.g. 4:00:00.
+    #[arg(long)]
+    time: Option<String>,
+    /// Slurm: --cpus-per-task.
+    #[arg(long, default_value_t = 1)]
+    cpus_per_job: u32,
+    /// Slurm: --mem, e.g. 2G.
+    #[arg(long)]
+    mem: Option<String>,
+    /// Slurm: --account.
+    #[arg(long)]
+    account: Option<String>,
+    /// Slurm: a further sbatch argument (repeatable), e.g. --sbatch-arg=--qos=long.
+    #[arg(long = "sbatch-arg", value_name = "ARG", allow_hyphen_values = true)]
+    sbatch_args: Vec<String>,
+    /// Slurm: seconds before the time limit at which a job checkpoints and requeues itself.
+    #[arg(long, default_value_t = 300)]
+    signal_before: u32,
+    /// Slurm: how many times a job requeues itself at its time limit.
+    #[arg(long, default_value_t = 3)]
+    max_requeues: u32,
+    /// Slurm: seconds between status polls (squeue), at least 1.
+    #[arg(long, default_value_t = 5.0)]
+    poll: f64,
+}
+
+impl SlurmArgs {
+    fn executor(&self) -> sweep::Executor {
+        match self.executor {
+            ExecutorName::Local => sweep::Executor::Local,
+            ExecutorName::Slurm => sweep::Executor::Slurm(xfer::exec::SlurmOptions {
+                partition: self.partition.clone(),
+                time: self.time.clone(),
+                cpus: self.cpus_per_job,
+                mem: self.mem.clone(),
+                account: self.account.clone(),
+                extra: self.sbatch_args.clone(),
+                signal_s: self.signal_before,
+                max_requeues: self.max_requeues,
+                poll_s: self.poll.max(1.0),
+                ..Default::default()
+            }),
+        }
+    }
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Run a rule-based policy on a task and print outcome rates.
@@ -143,6 +205,14 @@ enum Command {
         /// Parallel workers (default: the spec's, else one per core).
         #[arg(long)]
         workers: Option<usize>,
+        #[command(flatten)]
+        slurm: SlurmArgs,
+    },
+    /// Cancel the Slurm jobs of a spec's sweep (scancel); `xfer run` reruns them.
+    Cancel {
+        file: PathBuf,
+        #[arg(long, default_value = "db/xfer.sqlite")]
+        db: PathBuf,
     },
     /// Show what a spec expands to, what is done, and what would run and why.
     Plan {
@@ -322,9 +392,9 @@ fn record_cmd(out: PathBuf, task: &str, opts: RecordOptions, set: &[String]) -> 
     Ok(())
 }
 
-fn run(file: &std::path::Path, db: &std::path::Path, workers: Option<usize>) -> Result<(), Error> {
+fn run(file: &std::path::Path, db: &std::path::Path, workers: Option<usize>, executor: &sweep::Executor) -> Result<(), Error> {
     let mut progress = SweepProgress::new();
-    let result = sweep::run(file, db, workers, |_, o| match o {
+    let result = sweep::run(file, db, workers, executor, |_, o| match o {
         sweep::Observed::Planned(jobs) => progress.plan(jobs),
         sweep::Observed::Reconciled(r) => progress.reconciled(r),
         sweep::Observed::Job(e) => progress.show(e),
@@ -332,6 +402,12 @@ fn run(file: &std::path::Path, db: &std::path::Path, workers: Option<usize>) -> 
     progress.finish();
     let outcome = result?;
     println!("sweep done: {} job(s) ran; results in {}", outcome.done.len(), db.display());
+    Ok(())
+}
+
+fn cancel(file: &std::path::Path, db: &std::path::Path) -> Result<(), Error> {
+    let ids = sweep::cancel(file, db)?;
+    println!("cancelled {} Slurm job(s){}", ids.len(), if ids.is_empty() { String::new() } else { format!(": {}", ids.iter().map(u64::to_string).collect::<Vec<_>>().join(" ")) });
     Ok(())
 }
 
@@ -432,7 +508,8 @@ fn main() -> ExitCode {
             let opts = RecordOptions { seconds, seed, position_noise, speed_noise, heading_noise, dropout_rate: dropout, dropout_frames, labels: !no_labels, ..RecordOptions::default() };
             record_cmd(out, &task, opts, &set)
         }
-        Command::Run { file, db, workers } => run(&file, &db, workers),
+        Command::Run { file, db, workers, slurm } => run(&file, &db, workers, &slurm.executor()),
+        Command::Cancel { file, db } => cancel(&file, &db),
         Command::Plan { file, db, dot } => plan(&file, &db, dot),
         Command::Status { file, db } => status(&file, &db),
         Command::Sql { query, db, csv, json } => sql(&query, &db, csv, json),

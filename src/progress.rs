@@ -202,7 +202,7 @@ impl SweepProgress {
                 if let Some(m) = &self.multi {
                     let bar = m.add(ProgressBar::new_spinner());
                     bar.set_style(ProgressStyle::with_template("  worker {prefix}: {msg}").expect("template"));
-                    bar.set_prefix(worker.to_string());
+                    bar.set_prefix(if *worker == usize::MAX { "-".to_owned() } else { worker.to_string() });
                     bar.set_message(label.clone());
                     self.workers.insert(job.clone(), bar);
                 } else {
@@ -222,6 +222,11 @@ impl SweepProgress {
                 self.update_overall();
             }
             E::Journal { .. } => {}
+            E::Submitted { job, name, slurm_id: Some(id) } => {
+                let label = self.jobs.get(job).map(|j| j.label.clone()).unwrap_or_else(|| job.to_string());
+                self.line(format!("submitted {label} as Slurm job {id} ({name})"));
+            }
+            E::Submitted { .. } => {}
             E::Exited { job, exit, seconds, .. } => {
                 self.running_cost.remove(job);
                 let label = self.jobs.get(job).map(|j| j.label.clone()).unwrap_or_else(|| job.to_string());

@@ -11,7 +11,7 @@ use sha2::{Digest, Sha256};
 
 use crate::exec::journal::{self, JournalError};
 use crate::exec::protocol::WorkerJob;
-use crate::exec::{self, JobEvent, JobGraph, Outcome, WorkItem};
+use crate::exec::{self, JobEvent, JobGraph, Outcome, Slurm, SlurmOptions, WorkItem};
 use crate::plan::{cost, JobId, JobStatus, Plan, Unit};
 use crate::rl::checkpoint;
 use crate::rl::train::{self, checkpoint_path};
@@ -55,6 +55,22 @@ pub enum SweepError {
     Failed(Vec<(String, String)>),
     #[error("interrupted; completed work is stored, and running `xfer run` again carries on")]
     Interrupted,
+    #[error("detached: {0} job(s) keep running on the cluster\n  (hint: `xfer status FILE` shows them, `xfer run FILE` reattaches, `xfer cancel FILE` stops them)")]
+    Detached(usize),
+    #[error("the checkpoint folder `{0}` is not an absolute path; the Slurm executor needs one on a filesystem every node shares\n  (hint: set `checkpoints: /shared/…/checkpoints` in the spec)")]
+    RelativeCheckpoints(PathBuf),
+    #[error("cannot use Slurm: {0}")]
+    Slurm(String),
+}
+
+/// Where a sweep's jobs run.
+#[derive(Clone, Debug, Default)]
+pub enum Executor {
+    /// Worker processes on this machine.
+    #[default]
+    Local,
+    /// One Slurm job each.
+    Slurm(SlurmOptions),
 }
 
 /// What reconciling the store with the job folders did.
@@ -317,9 +333,29 @@ pub fn open_reconciled(planned: &Planned, db: &Path) -> Result<Option<(Store, Re
     }
 }
 
-/// Runs a spec to completion (or interruption), recording into `db`.
-pub fn run(file: &Path, db: &Path, workers: Option<usize>, mut observe: impl FnMut(&Planned, Observed<'_>)) -> Result<Outcome, SweepError> {
+/// A short tag naming a database on a cluster, in its jobs' names.
+fn db_tag(db: &Path) -> String {
+    let path = db.canonicalize().unwrap_or_else(|_| db.to_owned());
+    Sha256::digest(path.to_string_lossy().as_bytes())[..3].iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// Cancels the cluster jobs of a spec's sweep that are still alive (`xfer cancel`).
+pub fn cancel(file: &Path, db: &Path) -> Result<Vec<u64>, SweepError> {
     let planned = prepare(file)?;
+    let mut store = Store::open_writer(db)?;
+    let jobs: HashSet<&JobId> = planned.plan.runs.iter().map(|r| &r.id).chain(planned.plan.evals.iter().map(|e| &e.id)).collect();
+    let open: Vec<_> = store.open_submissions()?.into_iter().filter(|s| jobs.contains(&s.job)).collect();
+    let cancelled = exec::slurm::cancel(&open).map_err(SweepError::Slurm)?;
+    store.end_submissions(&open.iter().map(|s| s.name.clone()).collect::<Vec<_>>())?;
+    Ok(cancelled)
+}
+
+/// Runs a spec to completion (or interruption), recording into `db`.
+pub fn run(file: &Path, db: &Path, workers: Option<usize>, executor: &Executor, mut observe: impl FnMut(&Planned, Observed<'_>)) -> Result<Outcome, SweepError> {
+    let planned = prepare(file)?;
+    if matches!(executor, Executor::Slurm(_)) && !planned.spec.checkpoints.is_absolute() {
+        return Err(SweepError::RelativeCheckpoints(planned.spec.checkpoints.clone()));
+    }
     let mut store = Store::open_writer(db)?;
     let recordings: Vec<RecordingRow> = planned
         .spec
@@ -346,7 +382,21 @@ pub fn run(file: &Path, db: &Path, workers: Option<usize>, mut observe: impl FnM
     observe(&planned, Observed::Planned(&jobs));
     let workers = workers.or(planned.spec.workers).unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
     let mut store_error = None;
-    let outcome = exec::execute(graph, workers, &exec::scheduler::worker_exe(), |e| {
+    let exe = exec::scheduler::worker_exe();
+    let mut backend: Box<dyn exec::Backend> = match executor {
+        Executor::Local => Box::new(exec::Local::new(workers, &exe)),
+        Executor::Slurm(opts) => {
+            let mut slurm = Slurm::new(opts.clone(), &exe, &db_tag(db), store.submission_counts()?);
+            let items: HashMap<JobId, WorkItem> = graph.node_weights().map(|w| (w.id.clone(), w.clone())).collect();
+            let (found, gone) = slurm.reattach(&store.open_submissions()?, &items).map_err(SweepError::Slurm)?;
+            for s in found {
+                store.apply(&JobEvent::Submitted { job: s.job, name: s.name, slurm_id: s.slurm_id })?;
+            }
+            store.end_submissions(&gone.iter().map(|s| s.name.clone()).collect::<Vec<_>>())?;
+            Box::new(slurm)
+        }
+    };
+    let outcome = exec::walk(graph, backend.as_mut(), |e| {
         if store_error.is_none() {
             if let Err(err) = store.apply(e) {
                 store_error = Some(err);
@@ -354,8 +404,13 @@ pub fn run(file: &Path, db: &Path, workers: Option<usize>, mut observe: impl FnM
         }
         observe(&planned, Observed::Job(e));
     });
+    drop(backend);
     if let Some(e) = store_error {
         return Err(e.into());
+    }
+    if !outcome.detached.is_empty() {
+        store.finish_sweep("interrupted")?;
+        return Err(SweepError::Detached(outcome.detached.len()));
     }
     let status = if outcome.interrupted { "interrupted" } else if outcome.failed.is_empty() { "done" } else { "failed" };
     store.finish_sweep(status)?;

@@ -29,6 +29,9 @@ pub enum Exit {
 /// Something that happened to a job.
 #[derive(Clone, Debug)]
 pub enum JobEvent {
+    /// A cluster submission: first with no id (about to be submitted, so a
+    /// crash during `sbatch` leaves its name to look up), then with its id.
+    Submitted { job: JobId, name: String, slurm_id: Option<u64> },
     /// A worker took the job.
     Started { job: JobId, worker: usize, label: String },
     /// A training job advanced (liveness; not stored as a result).
@@ -43,7 +46,7 @@ pub enum JobEvent {
 impl JobEvent {
     pub fn job(&self) -> &JobId {
         match self {
-            JobEvent::Started { job, .. } | JobEvent::Progress { job, .. } | JobEvent::Journal { job, .. } | JobEvent::Exited { job, .. } => job,
+            JobEvent::Submitted { job, .. } | JobEvent::Started { job, .. } | JobEvent::Progress { job, .. } | JobEvent::Journal { job, .. } | JobEvent::Exited { job, .. } => job,
         }
     }
 }

@@ -62,9 +62,12 @@ pub struct Outcome {
     /// Jobs not run because something they need failed or the run was interrupted.
     pub blocked: Vec<JobId>,
     pub interrupted: bool,
+    /// Jobs left running on the cluster when the orchestrator detached.
+    pub detached: Vec<JobId>,
 }
 
-enum Msg {
+/// What the scheduler's channel carries.
+pub enum Msg {
     Event(JobEvent),
     Signal,
 }
@@ -240,13 +243,72 @@ impl Walk {
     }
 }
 
+/// Where jobs run: worker processes on this machine, or cluster jobs. A
+/// backend sends every `JobEvent` of the jobs it launched to the scheduler's
+/// channel; the scheduler decides what runs when.
+pub trait Backend {
+    /// How many jobs may run at once.
+    fn slots(&self) -> usize;
+    /// Called once before the walk, with the channel events go to.
+    fn begin(&mut self, _tx: &Sender<Msg>) {}
+    /// Jobs already running when the walk starts (reattached cluster jobs).
+    fn attached(&self) -> Vec<JobId> {
+        Vec::new()
+    }
+    /// Starts a ready job on worker slot `slot`. `on_event` is the
+    /// scheduler's consumer, called synchronously (for what must be stored
+    /// before it can be lost, e.g. a cluster submission).
+    fn launch(&mut self, item: WorkItem, slot: usize, tx: &Sender<Msg>, on_event: &mut dyn FnMut(&JobEvent));
+    /// The `n`-th SIGINT or SIGTERM arrived. `true`: stop waiting now and
+    /// leave running jobs alone (detach); `false`: wait for them to end.
+    fn interrupt(&mut self, n: u32) -> bool;
+}
+
+/// Worker processes on this machine, one per slot, each driven by a thread
+/// of a rayon pool.
+pub struct Local {
+    pool: rayon::ThreadPool,
+    workers: usize,
+    exe: PathBuf,
+    pids: Arc<Mutex<HashMap<JobId, u32>>>,
+}
+
+impl Local {
+    pub fn new(workers: usize, exe: &Path) -> Local {
+        let workers = workers.max(1);
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(workers).build().expect("thread pool");
+        Local { pool, workers, exe: exe.to_owned(), pids: Arc::default() }
+    }
+}
+
+impl Backend for Local {
+    fn slots(&self) -> usize {
+        self.workers
+    }
+
+    fn launch(&mut self, item: WorkItem, slot: usize, tx: &Sender<Msg>, _: &mut dyn FnMut(&JobEvent)) {
+        let (tx, pids, exe) = (tx.clone(), Arc::clone(&self.pids), self.exe.clone());
+        self.pool.spawn(move || drive(item, slot, exe, tx, pids));
+    }
+
+    /// The first asks every worker to checkpoint and exit; a second kills them.
+    fn interrupt(&mut self, n: u32) -> bool {
+        signal_all(&self.pids, if n == 1 { libc::SIGINT } else { libc::SIGKILL });
+        false
+    }
+}
+
 /// Runs the jobs of `graph` on `workers` parallel worker processes of `exe`,
 /// calling `on_event` on this thread for every event, in arrival order.
-pub fn execute(graph: JobGraph, workers: usize, exe: &Path, mut on_event: impl FnMut(&JobEvent)) -> Outcome {
-    let workers = workers.max(1);
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(workers).build().expect("thread pool");
+pub fn execute(graph: JobGraph, workers: usize, exe: &Path, on_event: impl FnMut(&JobEvent)) -> Outcome {
+    let mut local = Local::new(workers, exe);
+    walk(graph, &mut local, on_event)
+}
+
+/// Walks `graph` on `backend`, calling `on_event` on this thread for every
+/// event, in arrival order.
+pub fn walk(graph: JobGraph, backend: &mut dyn Backend, mut on_event: impl FnMut(&JobEvent)) -> Outcome {
     let (tx, rx) = channel::<Msg>();
-    let pids: Arc<Mutex<HashMap<JobId, u32>>> = Arc::default();
     // Ctrl-C and SIGTERM become messages on the same channel.
     let handle = signal_hook::iterator::Signals::new([signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM])
         .ok()
@@ -263,11 +325,19 @@ pub fn execute(graph: JobGraph, workers: usize, exe: &Path, mut on_event: impl F
             handle
         });
 
+    backend.begin(&tx);
     let index: HashMap<JobId, NodeIndex> = graph.node_indices().map(|n| (graph[n].id.clone(), n)).collect();
     let mut walk = Walk::new(&graph);
     let mut started = vec![false; graph.node_count()];
-    let mut free: Vec<usize> = (0..workers).rev().collect();
+    let mut free: Vec<usize> = (0..backend.slots().max(1)).rev().collect();
     let mut slot: HashMap<JobId, usize> = HashMap::new();
+    for job in backend.attached() {
+        if let Some(&n) = index.get(&job) {
+            started[n.index()] = true;
+            slot.insert(job, free.pop().unwrap_or(usize::MAX));
+        }
+    }
+    walk.ready.retain(|(_, _, n)| !started[*n]);
     let mut outcome = Outcome::default();
     let mut stopping = 0u32;
     loop {
@@ -277,8 +347,7 @@ pub fn execute(graph: JobGraph, workers: usize, exe: &Path, mut on_event: impl F
             let w = free.pop().expect("a free worker");
             started[n.index()] = true;
             slot.insert(graph[n].id.clone(), w);
-            let (item, tx, pids, exe) = (graph[n].clone(), tx.clone(), Arc::clone(&pids), exe.to_owned());
-            pool.spawn(move || drive(item, w, exe, tx, pids));
+            backend.launch(graph[n].clone(), w, &tx, &mut on_event);
         }
         if slot.is_empty() {
             break;
@@ -288,7 +357,7 @@ pub fn execute(graph: JobGraph, workers: usize, exe: &Path, mut on_event: impl F
                 on_event(&e);
                 match e {
                     JobEvent::Journal { job, batch } => {
-                        let n = index[&job];
+                        let Some(&n) = index.get(&job) else { continue };
                         for entry in &batch.entries {
                             match entry {
                                 Entry::Checkpoint { iteration, .. } => walk.satisfy(&graph, n, |needs| needs.iteration == *iteration),
@@ -299,7 +368,9 @@ pub fn execute(graph: JobGraph, workers: usize, exe: &Path, mut on_event: impl F
                     }
                     JobEvent::Exited { job, exit, .. } => {
                         if let Some(w) = slot.remove(&job) {
-                            free.push(w);
+                            if w != usize::MAX {
+                                free.push(w);
+                            }
                         }
                         match exit {
                             Exit::Done => outcome.done.push(job),
@@ -307,13 +378,16 @@ pub fn execute(graph: JobGraph, workers: usize, exe: &Path, mut on_event: impl F
                             Exit::Interrupted => outcome.interrupted = true,
                         }
                     }
-                    JobEvent::Started { .. } | JobEvent::Progress { .. } => {}
+                    _ => {}
                 }
             }
             Ok(Msg::Signal) => {
                 stopping += 1;
                 outcome.interrupted = true;
-                signal_all(&pids, if stopping == 1 { libc::SIGINT } else { libc::SIGKILL });
+                if backend.interrupt(stopping) {
+                    outcome.detached = slot.keys().cloned().collect();
+                    break;
+                }
             }
             Err(_) => break,
         }

@@ -11,7 +11,7 @@ use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePo
 use sqlx::{Column, Row, ValueRef};
 
 use crate::exec::journal::{Batch, Entry};
-use crate::exec::{Exit, JobEvent};
+use crate::exec::{Exit, JobEvent, OpenSubmission};
 use crate::plan::{JobId, JobStatus, Plan};
 use crate::sim::Task;
 
@@ -274,6 +274,33 @@ impl Store {
         Ok(rows.into_iter().map(|r| (r.get::<i64, _>(0) as u64, r.get(1))).collect())
     }
 
+    /// Cluster submissions not seen to end, of these jobs.
+    pub fn open_submissions(&self) -> Result<Vec<OpenSubmission>, StoreError> {
+        let rows = self.rt.block_on(sqlx::query("SELECT job_id, name, slurm_id FROM submissions WHERE state = 'submitted' ORDER BY rowid").fetch_all(&self.pool))?;
+        Ok(rows
+            .into_iter()
+            .map(|r| OpenSubmission { job: JobId::new(r.get::<String, _>(0)), name: r.get(1), slurm_id: r.get::<Option<i64>, _>(2).map(|i| i as u64) })
+            .collect())
+    }
+
+    /// How many submissions each job has had (names count them).
+    pub fn submission_counts(&self) -> Result<HashMap<JobId, usize>, StoreError> {
+        let rows = self.rt.block_on(sqlx::query("SELECT job_id, COUNT(*) FROM submissions GROUP BY job_id").fetch_all(&self.pool))?;
+        Ok(rows.into_iter().map(|r| (JobId::new(r.get::<String, _>(0)), r.get::<i64, _>(1) as usize)).collect())
+    }
+
+    /// Marks submissions as ended (gone from the cluster, or cancelled).
+    pub fn end_submissions(&mut self, names: &[String]) -> Result<(), StoreError> {
+        self.rt.block_on(async {
+            let mut tx = self.pool.begin().await?;
+            for n in names {
+                sqlx::query("UPDATE submissions SET state = 'ended' WHERE name = ?1").bind(n).execute(&mut *tx).await?;
+            }
+            tx.commit().await
+        })?;
+        Ok(())
+    }
+
     /// Records a checkpoint found on disk without a journal entry (verified
     /// by its own hash by the caller).
     pub fn adopt_checkpoint(&mut self, job: &JobId, iteration: u64, path: &Path, sha256: &str) -> Result<(), StoreError> {
@@ -354,6 +381,19 @@ impl Store {
                 )?;
             }
             JobEvent::Journal { job, batch } => self.ingest(job, batch)?,
+            JobEvent::Submitted { job, name, slurm_id } => {
+                self.rt.block_on(
+                    sqlx::query(
+                        "INSERT INTO submissions (name, job_id, slurm_id, submitted_at, state) VALUES (?1, ?2, ?3, ?4, 'submitted')
+                         ON CONFLICT(name) DO UPDATE SET slurm_id = COALESCE(excluded.slurm_id, slurm_id)",
+                    )
+                    .bind(name)
+                    .bind(job.as_str())
+                    .bind(slurm_id.map(|i| i as i64))
+                    .bind(&t)
+                    .execute(&self.pool),
+                )?;
+            }
             JobEvent::Exited { job, exit, stderr, .. } => {
                 let (status, error) = match exit {
                     Exit::Done => (JobStatus::Done, None),
@@ -448,6 +488,7 @@ impl Store {
                 .bind(t)
                 .execute(&mut *tx)
                 .await?;
+            sqlx::query("UPDATE submissions SET state = 'ended' WHERE job_id = ?1").bind(job.as_str()).execute(&mut *tx).await?;
             if let Some(a) = attempt {
                 sqlx::query("UPDATE attempts SET status = ?2, finished_at = ?3, error = ?4, stderr = ?5 WHERE id = ?1")
                     .bind(a)

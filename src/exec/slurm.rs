@@ -1,0 +1,470 @@
+//! The Slurm executor: each job is one `sbatch` of a small wrapper that runs
+//! `xfer worker` on the job's file, on a shared filesystem; what the job
+//! produces reaches the orchestrator through its journal, never through a
+//! connection to the node. Status comes from `squeue` (one call for all jobs,
+//! at most every `poll_s` seconds), so it works with accounting disabled;
+//! the wrapper also writes its exit code next to the journal for when the
+//! cluster has already forgotten the job.
+//!
+//! Only ready jobs are submitted (as Snakemake's executor does), rather than
+//! the whole DAG with `--dependency=afterok:`: readiness here is "the
+//! upstream run has journaled the checkpoint I need", which happens in the
+//! middle of the upstream's Slurm job and which `afterok` cannot express; and
+//! it avoids the traps of dependencies (an unknown or purged id counts as
+//! satisfied; a failed parent leaves children pending forever without
+//! `--kill-on-invalid-dep`). The price is that the orchestrator must be
+//! running for new jobs to start; it can die or detach at any time, and the
+//! next `xfer run` reattaches.
+//!
+//! Every submission is stored before `sbatch` runs (by name) and again with
+//! its id after, so a crash in between is found by name; reattaching checks
+//! the name, since ids are reused. Time limits: jobs are submitted with
+//! `--signal=B:USR2@signal_s`; the wrapper forwards it to the worker as
+//! SIGINT, the worker checkpoints and exits 130, and the wrapper requeues
+//! the job (same id, `--open-mode=append` keeps its output) at most
+//! `max_requeues` times; the requeued job resumes from its checkpoint exactly
+//! as a local resume does. `scancel` sends SIGTERM, which the worker handles
+//! like SIGINT; such a job is recorded as interrupted and rerun next time.
+use std::collections::HashMap;
+use std::io::{Read, Seek, SeekFrom};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::Sender;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use super::event::{Exit, JobEvent};
+use super::journal::{self, Entry};
+use super::scheduler::{write_job_file, Backend, Msg, WorkItem};
+use crate::plan::JobId;
+
+/// How jobs are submitted.
+#[derive(Clone, Debug)]
+pub struct SlurmOptions {
+    /// `--partition`.
+    pub partition: Option<String>,
+    /// `--time`, in any form sbatch takes (e.g. `4:00:00`).
+    pub time: Option<String>,
+    /// `--cpus-per-task` (a worker uses one thread by default).
+    pub cpus: u32,
+    /// `--mem`, e.g. `2G`.
+    pub mem: Option<String>,
+    /// `--account`.
+    pub account: Option<String>,
+    /// Further `sbatch` arguments, passed as given.
+    pub extra: Vec<String>,
+    /// Seconds before the time limit at which the job is told to checkpoint.
+    pub signal_s: u32,
+    /// How many times a job that hit its time limit requeues itself.
+    pub max_requeues: u32,
+    /// Seconds between two status polls (`squeue`); at least 1.
+    pub poll_s: f64,
+    /// At most this many jobs submitted at once.
+    pub max_jobs: usize,
+}
+
+impl Default for SlurmOptions {
+    fn default() -> Self {
+        SlurmOptions { partition: None, time: None, cpus: 1, mem: None, account: None, extra: Vec::new(), signal_s: 300, max_requeues: 3, poll_s: 5.0, max_jobs: 500 }
+    }
+}
+
+/// A submission the store knows of and has not seen end.
+#[derive(Clone, Debug, PartialEq)]
+pub struct OpenSubmission {
+    pub job: JobId,
+    pub name: String,
+    pub slurm_id: Option<u64>,
+}
+
+/// A job the poller watches.
+struct Tracked {
+    item: WorkItem,
+    slot: usize,
+    slurm_id: u64,
+    running: bool,
+    finished: bool,
+    missing: u32,
+    since: Instant,
+}
+
+/// Slurm's view of one job.
+#[derive(Clone, Debug, PartialEq)]
+struct Seen {
+    name: String,
+    state: String,
+}
+
+/// Runs a Slurm client command with the environment as given (SLURM_CONF).
+fn slurm(cmd: &str, args: &[String]) -> Result<String, String> {
+    let out = Command::new(cmd).args(args).output().map_err(|e| format!("cannot run `{cmd}`: {e} (hint: is Slurm's client installed and on PATH?)"))?;
+    if out.status.success() {
+        Ok(String::from_utf8_lossy(&out.stdout).into_owned())
+    } else {
+        Err(format!("`{cmd} {}` failed: {}", args.join(" "), String::from_utf8_lossy(&out.stderr).trim()))
+    }
+}
+
+/// `squeue` for these ids: id → (name, state). Ids Slurm no longer knows are absent.
+fn squeue(ids: &[u64]) -> Result<HashMap<u64, Seen>, String> {
+    if ids.is_empty() {
+        return Ok(HashMap::new());
+    }
+    let list = ids.iter().map(u64::to_string).collect::<Vec<_>>().join(",");
+    let args = vec!["-h".into(), "-t".into(), "all".into(), "-j".into(), list, "-o".into(), "%i|%j|%T".into()];
+    let text = match slurm("squeue", &args) {
+        Ok(t) => t,
+        // `squeue -j` fails when none of the ids is known any more.
+        Err(e) if e.contains("Invalid job id") => String::new(),
+        Err(e) => return Err(e),
+    };
+    Ok(parse_squeue(&text))
+}
+
+fn parse_squeue(text: &str) -> HashMap<u64, Seen> {
+    text.lines()
+        .filter_map(|l| {
+            let mut f = l.trim().splitn(3, '|');
+            let id = f.next()?.parse().ok()?;
+            Some((id, Seen { name: f.next()?.to_owned(), state: f.next()?.trim().to_owned() }))
+        })
+        .collect()
+}
+
+/// Ids of live jobs with this name.
+fn by_name(name: &str) -> Result<Vec<u64>, String> {
+    let text = slurm("squeue", &["-h".into(), "-t".into(), "all".into(), "-n".into(), name.into(), "-o".into(), "%i".into()])?;
+    Ok(text.lines().filter_map(|l| l.trim().parse().ok()).collect())
+}
+
+fn terminal(state: &str) -> bool {
+    matches!(
+        state,
+        "COMPLETED" | "CANCELLED" | "FAILED" | "TIMEOUT" | "NODE_FAIL" | "PREEMPTED" | "BOOT_FAIL" | "DEADLINE" | "OUT_OF_MEMORY" | "SPECIAL_EXIT" | "REVOKED"
+    )
+}
+
+/// The wrapper script: runs the worker, forwards the time-limit warning to
+/// it as SIGINT (`--signal=B:` reaches only this shell) and requeues after
+/// its checkpoint, forwards SIGTERM, and writes its exit code.
+fn wrapper(exe: &Path, job_file: &Path, dir: &Path, max_requeues: u32) -> String {
+    let q = |p: &Path| format!("'{}'", p.display().to_string().replace('\'', "'\\''"));
+    format!(
+        r#"#!/bin/bash
+# Written by xfer for one job: runs its worker under Slurm.
+exe={exe}
+job={job}
+dir={dir}
+warned=0
+"$exe" worker "$job" &
+pid=$!
+trap 'warned=1; kill -INT $pid 2>/dev/null' USR2
+trap 'kill -TERM $pid 2>/dev/null' TERM INT
+# `wait` returns early when a trapped signal arrives; a zombie still answers kill -0.
+while :; do
+  wait $pid; rc=$?
+  kill -0 $pid 2>/dev/null || break
+done
+if [ $warned = 1 ] && [ $rc = 130 ] && [ "${{SLURM_RESTART_COUNT:-0}}" -lt {max} ]; then
+  echo "xfer: time limit near; checkpointed; requeueing" >&2
+  scontrol requeue "$SLURM_JOB_ID" && exit 0
+fi
+echo $rc > "$dir/slurm-$SLURM_JOB_ID.exit.tmp" && mv "$dir/slurm-$SLURM_JOB_ID.exit.tmp" "$dir/slurm-$SLURM_JOB_ID.exit"
+exit $rc
+"#,
+        exe = q(exe),
+        job = q(job_file),
+        dir = q(dir),
+        max = max_requeues
+    )
+}
+
+/// The last few kilobytes of a job's Slurm output file.
+fn output_tail(dir: &Path, id: u64) -> String {
+    let Ok(mut f) = std::fs::File::open(dir.join(format!("slurm-{id}.out"))) else { return String::new() };
+    let len = f.metadata().map(|m| m.len()).unwrap_or(0);
+    let _ = f.seek(SeekFrom::Start(len.saturating_sub(8192)));
+    let mut s = String::new();
+    let _ = f.take(8192).read_to_string(&mut s);
+    // Progress lines are for liveness; keep what a person would read.
+    s.lines().filter(|l| !l.starts_with('{')).collect::<Vec<_>>().join("\n")
+}
+
+/// The Slurm backend.
+pub struct Slurm {
+    opts: SlurmOptions,
+    exe: PathBuf,
+    /// Distinguishes this database's jobs from other sweeps on the cluster.
+    tag: String,
+    /// Submissions each job had before this sweep (names count them).
+    previous: HashMap<JobId, usize>,
+    tracked: Arc<Mutex<HashMap<JobId, Tracked>>>,
+    attached: Vec<JobId>,
+    stop: Arc<AtomicBool>,
+    poller: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Slurm {
+    pub fn new(opts: SlurmOptions, exe: &Path, tag: &str, previous: HashMap<JobId, usize>) -> Slurm {
+        Slurm {
+            opts,
+            exe: exe.to_owned(),
+            tag: tag.to_owned(),
+            previous,
+            tracked: Arc::default(),
+            attached: Vec::new(),
+            stop: Arc::new(AtomicBool::new(false)),
+            poller: None,
+        }
+    }
+
+    /// Reattaches to submissions still alive on the cluster: an unrecorded id
+    /// is looked up by name; a recorded one is checked against its name
+    /// (ids are reused). Returns the updates to store (ids found by name) and
+    /// the submissions that are gone.
+    pub fn reattach(&mut self, open: &[OpenSubmission], items: &HashMap<JobId, WorkItem>) -> Result<(Vec<OpenSubmission>, Vec<OpenSubmission>), String> {
+        let mut found = Vec::new();
+        let mut gone = Vec::new();
+        let mut alive = Vec::new();
+        for s in open {
+            let id = match s.slurm_id {
+                Some(id) => Some(id),
+                None => {
+                    let ids = by_name(&s.name)?;
+                    let id = ids.into_iter().max();
+                    if let Some(id) = id {
+                        found.push(OpenSubmission { slurm_id: Some(id), ..s.clone() });
+                    }
+                    id
+                }
+            };
+            match id {
+                Some(id) => alive.push((s.clone(), id)),
+                None => gone.push(s.clone()),
+            }
+        }
+        let seen = squeue(&alive.iter().map(|(_, id)| *id).collect::<Vec<_>>())?;
+        let mut tracked = self.tracked.lock().unwrap_or_else(|p| p.into_inner());
+        for (s, id) in alive {
+            let ours = seen.get(&id).filter(|v| v.name == s.name && !terminal(&v.state));
+            match (ours, items.get(&s.job)) {
+                (Some(v), Some(item)) if !tracked.contains_key(&s.job) => {
+                    tracked.insert(
+                        s.job.clone(),
+                        Tracked { item: item.clone(), slot: usize::MAX, slurm_id: id, running: v.state == "RUNNING", finished: false, missing: 0, since: Instant::now() },
+                    );
+                    self.attached.push(s.job.clone());
+                }
+                // Alive but not wanted by this plan (e.g. already done): leave it running.
+                (Some(_), None) => {}
+                _ => gone.push(OpenSubmission { slurm_id: Some(id), ..s }),
+            }
+        }
+        Ok((found, gone))
+    }
+
+    fn submit(&self, item: &WorkItem, name: &str) -> Result<u64, String> {
+        let file = write_job_file(&item.dir, &item.job).map_err(|e| format!("cannot write the job file in {}: {e}", item.dir.display()))?;
+        let script = item.dir.join("slurm.sh");
+        std::fs::write(&script, wrapper(&self.exe, &file, &item.dir, self.opts.max_requeues)).map_err(|e| format!("cannot write {}: {e}", script.display()))?;
+        let o = &self.opts;
+        let mut args: Vec<String> = vec![
+            "--parsable".into(),
+            format!("--job-name={name}"),
+            format!("--chdir={}", item.dir.display()),
+            format!("--output={}/slurm-%j.out", item.dir.display()),
+            "--open-mode=append".into(),
+            "--requeue".into(),
+            format!("--signal=B:USR2@{}", o.signal_s),
+            format!("--cpus-per-task={}", o.cpus),
+        ];
+        for (flag, v) in [("--partition", &o.partition), ("--time", &o.time), ("--mem", &o.mem), ("--account", &o.account)] {
+            if let Some(v) = v {
+                args.push(format!("{flag}={v}"));
+            }
+        }
+        args.extend(o.extra.iter().cloned());
+        args.push(script.display().to_string());
+        match slurm("sbatch", &args) {
+            Ok(out) => out.trim().split(';').next().and_then(|s| s.parse().ok()).ok_or_else(|| format!("sbatch printed no job id: `{}`", out.trim())),
+            // sbatch may report a failure for a job it did submit ("Socket timed out").
+            Err(e) => by_name(name).ok().and_then(|ids| ids.into_iter().max()).ok_or(e),
+        }
+    }
+
+    fn start_poller(&mut self, tx: &Sender<Msg>) {
+        if self.poller.is_some() {
+            return;
+        }
+        let (tracked, stop, tx, every) = (Arc::clone(&self.tracked), Arc::clone(&self.stop), tx.clone(), Duration::from_secs_f64(self.opts.poll_s.max(1.0)));
+        self.poller = Some(std::thread::spawn(move || {
+            let mut last = Instant::now() - every;
+            while !stop.load(Ordering::SeqCst) {
+                if last.elapsed() < every {
+                    std::thread::sleep(Duration::from_millis(50));
+                    continue;
+                }
+                last = Instant::now();
+                let ids: Vec<u64> = tracked.lock().unwrap_or_else(|p| p.into_inner()).values().map(|t| t.slurm_id).collect();
+                let seen = match squeue(&ids) {
+                    Ok(s) => s,
+                    Err(e) => {
+                        eprintln!("xfer: cannot poll Slurm (will retry): {e}");
+                        continue;
+                    }
+                };
+                let mut events = Vec::new();
+                let mut tracked = tracked.lock().unwrap_or_else(|p| p.into_inner());
+                let mut ended = Vec::new();
+                for (job, t) in tracked.iter_mut() {
+                    match journal::read(&t.item.dir, t.item.offset) {
+                        Ok(batch) if batch.to != t.item.offset || batch.from != t.item.offset => {
+                            t.finished |= batch.entries.iter().any(|e| matches!(e, Entry::Finished { .. }));
+                            t.item.offset = batch.to;
+                            events.push(JobEvent::Journal { job: job.clone(), batch });
+                        }
+                        Ok(_) => {}
+                        Err(e) => eprintln!("xfer: {e}"),
+                    }
+                    let state = match seen.get(&t.slurm_id) {
+                        Some(v) if v.name.starts_with("xfer-") => {
+                            t.missing = 0;
+                            Some(v.state.clone())
+                        }
+                        _ => {
+                            // Forgotten by the cluster: the wrapper's exit file says how it ended.
+                            let exit = std::fs::read_to_string(t.item.dir.join(format!("slurm-{}.exit", t.slurm_id))).ok();
+                            t.missing += 1;
+                            match exit.map(|s| s.trim().to_owned()) {
+                                Some(rc) if rc == "0" => Some("COMPLETED".into()),
+                                Some(rc) if rc == "130" || rc == "143" => Some("CANCELLED".into()),
+                                Some(_) => Some("FAILED".into()),
+                                None if t.missing >= 3 => Some("VANISHED".into()),
+                                None => None,
+                            }
+                        }
+                    };
+                    let Some(state) = state else { continue };
+                    if (state == "RUNNING" || state == "COMPLETING" || terminal(&state)) && !t.running {
+                        t.running = true;
+                        events.push(JobEvent::Started { job: job.clone(), worker: t.slot, label: t.item.label.clone() });
+                    }
+                    if terminal(&state) || state == "VANISHED" {
+                        // Whatever it journaled last.
+                        if let Ok(batch) = journal::read(&t.item.dir, t.item.offset) {
+                            if batch.to != t.item.offset || batch.from != t.item.offset {
+                                t.finished |= batch.entries.iter().any(|e| matches!(e, Entry::Finished { .. }));
+                                t.item.offset = batch.to;
+                                events.push(JobEvent::Journal { job: job.clone(), batch });
+                            }
+                        }
+                        let exit = if t.finished {
+                            Exit::Done
+                        } else if matches!(state.as_str(), "CANCELLED" | "PREEMPTED" | "TIMEOUT" | "DEADLINE") {
+                            Exit::Interrupted
+                        } else {
+                            Exit::Failed(format!("Slurm job {} ended {state} without finishing", t.slurm_id))
+                        };
+                        let stderr = output_tail(&t.item.dir, t.slurm_id);
+                        events.push(JobEvent::Exited { job: job.clone(), exit, seconds: t.since.elapsed().as_secs_f64(), stderr });
+                        ended.push(job.clone());
+                    }
+                }
+                for j in ended {
+                    tracked.remove(&j);
+                }
+                drop(tracked);
+                for e in events {
+                    if tx.send(Msg::Event(e)).is_err() {
+                        return;
+                    }
+                }
+            }
+        }));
+    }
+}
+
+impl Drop for Slurm {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::SeqCst);
+        if let Some(p) = self.poller.take() {
+            let _ = p.join();
+        }
+    }
+}
+
+impl Backend for Slurm {
+    fn slots(&self) -> usize {
+        self.opts.max_jobs.max(1)
+    }
+
+    fn attached(&self) -> Vec<JobId> {
+        self.attached.clone()
+    }
+
+    fn begin(&mut self, tx: &Sender<Msg>) {
+        self.start_poller(tx);
+    }
+
+    fn launch(&mut self, item: WorkItem, slot: usize, tx: &Sender<Msg>, on_event: &mut dyn FnMut(&JobEvent)) {
+        let n = self.previous.entry(item.id.clone()).or_insert(0);
+        let name = format!("xfer-{}-{}-{}", item.id, self.tag, *n);
+        *n += 1;
+        on_event(&JobEvent::Submitted { job: item.id.clone(), name: name.clone(), slurm_id: None });
+        match self.submit(&item, &name) {
+            Ok(id) => {
+                on_event(&JobEvent::Submitted { job: item.id.clone(), name, slurm_id: Some(id) });
+                let t = Tracked { item: item.clone(), slot, slurm_id: id, running: false, finished: false, missing: 0, since: Instant::now() };
+                self.tracked.lock().unwrap_or_else(|p| p.into_inner()).insert(item.id.clone(), t);
+            }
+            Err(e) => {
+                let _ = tx.send(Msg::Event(JobEvent::Exited { job: item.id, exit: Exit::Failed(e), seconds: 0.0, stderr: String::new() }));
+            }
+        }
+    }
+
+    /// Ctrl-C detaches: the jobs keep running, and `xfer run` reattaches.
+    fn interrupt(&mut self, _: u32) -> bool {
+        self.stop.store(true, Ordering::SeqCst);
+        true
+    }
+}
+
+/// Cancels these submissions (`scancel`), after checking each id still has its name.
+pub fn cancel(open: &[OpenSubmission]) -> Result<Vec<u64>, String> {
+    let ids: Vec<u64> = open.iter().filter_map(|s| s.slurm_id).collect();
+    let seen = squeue(&ids)?;
+    let mine: Vec<u64> = open
+        .iter()
+        .filter_map(|s| {
+            let id = s.slurm_id?;
+            seen.get(&id).filter(|v| v.name == s.name && !terminal(&v.state)).map(|_| id)
+        })
+        .collect();
+    if !mine.is_empty() {
+        slurm("scancel", &mine.iter().map(u64::to_string).collect::<Vec<_>>())?;
+    }
+    Ok(mine)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn squeue_lines_parse_and_terminal_states_are_known() {
+        let seen = parse_squeue("12|xfer-ab-1-0|RUNNING\n13|other|COMPLETED\n\ngarbage\n");
+        assert_eq!(seen.len(), 2);
+        assert_eq!(seen[&12], Seen { name: "xfer-ab-1-0".into(), state: "RUNNING".into() });
+        assert!(terminal("COMPLETED") && terminal("CANCELLED") && !terminal("PENDING") && !terminal("COMPLETING"));
+    }
+
+    #[test]
+    fn the_wrapper_quotes_paths_and_bounds_requeues() {
+        let w = wrapper(Path::new("/opt/x fer/xfer"), Path::new("/s/it's/job.json"), Path::new("/s/it's"), 2);
+        assert!(w.contains("exe='/opt/x fer/xfer'"));
+        assert!(w.contains("job='/s/it'\\''s/job.json'"));
+        assert!(w.contains("-lt 2 ]"));
+    }
+}
