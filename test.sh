@@ -12,5 +12,7 @@ if ! command -v chromium >/dev/null 2>&1; then
     $sudo_ apt-get update -qq
     DEBIAN_FRONTEND=noninteractive $sudo_ apt-get install -y -qq chromium >/dev/null
 fi
+# The cluster tests start a private Slurm cluster from Debian's packages.
+"$here/scripts/slurm_cluster.sh" install
 cargo build --release --bins --quiet
 cargo test --release "$@"

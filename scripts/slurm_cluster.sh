@@ -3,11 +3,13 @@
 # two simulated nodes (n1, n2), with their own config, ports, state and logs
 # in DIR; nothing in /etc/slurm is used or touched. Installs Debian's Slurm
 # packages when they are missing. Stops exactly the daemons it started.
+#   scripts/slurm_cluster.sh install       installs the packages if missing
 #   scripts/slurm_cluster.sh start DIR     prints `export SLURM_CONF=DIR/slurm.conf`
 #   scripts/slurm_cluster.sh stop DIR
 set -euo pipefail
-cmd="${1:?start or stop}"
-dir="${2:?a folder}"
+cmd="${1:?install, start or stop}"
+dir="${2:-}"
+[ "$cmd" = install ] || [ -n "$dir" ] || { echo "usage: $0 start|stop DIR" >&2; exit 2; }
 
 install() {
   if ! command -v slurmctld >/dev/null || ! command -v slurmd >/dev/null || ! command -v sbatch >/dev/null; then
@@ -23,6 +25,9 @@ free_port() {
 }
 
 case "$cmd" in
+install)
+  install
+  ;;
 start)
   install
   mkdir -p "$dir"/{state,spool/n1,spool/n2,log}
@@ -56,6 +61,7 @@ MinJobAge=3600
 MailProg=/bin/true
 ReturnToService=2
 SchedulerParameters=sched_interval=2,bf_interval=1
+AuthInfo=cred_expire=5
 SlurmctldTimeout=30
 SlurmdTimeout=30
 KillWait=10

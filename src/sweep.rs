@@ -342,11 +342,18 @@ fn db_tag(db: &Path) -> String {
 /// Cancels the cluster jobs of a spec's sweep that are still alive (`xfer cancel`).
 pub fn cancel(file: &Path, db: &Path) -> Result<Vec<u64>, SweepError> {
     let planned = prepare(file)?;
-    let mut store = Store::open_writer(db)?;
+    // While a run holds the database it sees the jobs end and records them.
+    let (mut store, writer) = match Store::open_writer(db) {
+        Ok(s) => (s, true),
+        Err(StoreError::Busy { .. }) => (Store::open_reader(db)?, false),
+        Err(e) => return Err(e.into()),
+    };
     let jobs: HashSet<&JobId> = planned.plan.runs.iter().map(|r| &r.id).chain(planned.plan.evals.iter().map(|e| &e.id)).collect();
     let open: Vec<_> = store.open_submissions()?.into_iter().filter(|s| jobs.contains(&s.job)).collect();
     let cancelled = exec::slurm::cancel(&open).map_err(SweepError::Slurm)?;
-    store.end_submissions(&open.iter().map(|s| s.name.clone()).collect::<Vec<_>>())?;
+    if writer {
+        store.end_submissions(&open.iter().map(|s| s.name.clone()).collect::<Vec<_>>())?;
+    }
     Ok(cancelled)
 }
 

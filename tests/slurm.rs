@@ -1,0 +1,257 @@
+//! The Slurm executor against a real private cluster (`scripts/slurm_cluster.sh`:
+//! slurmctld and two simulated slurmd nodes, accounting disabled): a sweep
+//! gives the same results as the local executor; a killed orchestrator
+//! reattaches and submits nothing twice; a job warned of its time limit
+//! checkpoints, requeues under the same id and finishes identically; a
+//! cancelled job is recorded as interrupted and rerun; a failed job's
+//! dependants are blocked, not left pending.
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+/// A private cluster, stopped (exactly its own daemons) when dropped.
+struct Cluster {
+    dir: tempfile::TempDir,
+    conf: PathBuf,
+}
+
+impl Cluster {
+    fn start() -> Cluster {
+        let dir = tempfile::tempdir().unwrap();
+        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/slurm_cluster.sh");
+        let out = Command::new(&script).arg("start").arg(dir.path()).output().unwrap();
+        assert!(out.status.success(), "the test cluster did not start: {}", String::from_utf8_lossy(&out.stderr));
+        let conf = dir.path().join("slurm.conf");
+        Cluster { dir, conf }
+    }
+
+    fn cmd(&self, program: &str) -> Command {
+        let mut c = Command::new(program);
+        c.env("SLURM_CONF", &self.conf);
+        c
+    }
+}
+
+impl Drop for Cluster {
+    fn drop(&mut self) {
+        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/slurm_cluster.sh");
+        let _ = Command::new(script).arg("stop").arg(self.dir.path()).status();
+    }
+}
+
+const SPEC: &str = "\
+tasks: [right, left]
+checkpoints: CK
+defaults:
+  dqn: { eval_every: 20, eval_episodes: 5, replay_capacity: 1000 }
+  train: { checkpoint_every: 20 }
+  evaluate: { episodes: 10, seed: 0 }
+stages:
+  scratch:
+    for_each: { task: tasks }
+    train: { task: task, iterations: 40 }
+  finetune:
+    for_each: { source: tasks, target: tasks }
+    where: source != target
+    train: { task: target, iterations: 40, init: \"scratch[source]@20\" }
+  direct:
+    for_each: { source: tasks, target: tasks }
+    evaluate: { model: \"scratch[source]\", task: target }
+";
+
+fn workspace(spec: &str) -> tempfile::TempDir {
+    let dir = tempfile::tempdir().unwrap();
+    let text = spec.replace("CK", &dir.path().join("ck").display().to_string());
+    std::fs::write(dir.path().join("spec.yaml"), text).unwrap();
+    dir
+}
+
+fn xfer(c: &Cluster, dir: &Path) -> Command {
+    let mut cmd = c.cmd(env!("CARGO_BIN_EXE_xfer"));
+    cmd.current_dir(dir);
+    cmd
+}
+
+const SLURM: [&str; 4] = ["--executor", "slurm", "--poll", "1"];
+
+fn run_slurm(c: &Cluster, dir: &Path) -> Output {
+    xfer(c, dir).args(["run", "spec.yaml", "--db", "x.sqlite"]).args(SLURM).output().unwrap()
+}
+
+fn start_slurm(c: &Cluster, dir: &Path) -> Child {
+    xfer(c, dir).args(["run", "spec.yaml", "--db", "x.sqlite"]).args(SLURM).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap()
+}
+
+fn sql(c: &Cluster, dir: &Path, q: &str) -> String {
+    let out = xfer(c, dir).args(["sql", q, "--db", "x.sqlite", "--csv"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8(out.stdout).unwrap()
+}
+
+/// The results, without paths or times.
+fn results(c: &Cluster, dir: &Path) -> BTreeMap<&'static str, String> {
+    [
+        ("checkpoints", "SELECT job_id, iteration, sha256 FROM checkpoints ORDER BY 1, 2"),
+        ("curve_points", "SELECT * FROM curve_points ORDER BY 1, 2, 3"),
+        ("evaluations", "SELECT * FROM evaluations ORDER BY 1"),
+        ("direct_copy", "SELECT * FROM direct_copy ORDER BY 1, 2"),
+        ("transfer_metrics", "SELECT * FROM transfer_metrics ORDER BY 1, 2"),
+        ("jobs", "SELECT id, status, progress, checkpoint_sha256 FROM jobs ORDER BY 1"),
+    ]
+    .into_iter()
+    .map(|(k, q)| (k, sql(c, dir, q)))
+    .collect()
+}
+
+fn local_results(c: &Cluster) -> BTreeMap<&'static str, String> {
+    let dir = workspace(SPEC);
+    let out = xfer(c, dir.path()).args(["run", "spec.yaml", "--db", "x.sqlite"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    results(c, dir.path())
+}
+
+fn poll(mut cond: impl FnMut() -> bool, limit: Duration) -> bool {
+    let start = Instant::now();
+    while start.elapsed() < limit {
+        if cond() {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    false
+}
+
+/// Slurm ids of this sweep's jobs in a state, from `squeue`.
+fn squeue(c: &Cluster, state: &str) -> Vec<u64> {
+    let out = c.cmd("squeue").args(["-h", "-t", state, "-o", "%i"]).output().unwrap();
+    String::from_utf8_lossy(&out.stdout).lines().filter_map(|l| l.trim().parse().ok()).collect()
+}
+
+/// `xfer worker` processes whose command line mentions `needle`.
+fn workers_in(needle: &str) -> Vec<u32> {
+    std::fs::read_dir("/proc")
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|e| e.file_name().to_str()?.parse::<u32>().ok())
+        .filter(|pid| {
+            let cmd = String::from_utf8_lossy(&std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default()).into_owned();
+            cmd.contains("\0worker\0") && cmd.contains(needle)
+        })
+        .collect()
+}
+
+/// Each job was submitted exactly once.
+fn submitted_once(c: &Cluster, dir: &Path) {
+    let twice = sql(c, dir, "SELECT job_id, COUNT(*) FROM submissions GROUP BY job_id HAVING COUNT(*) > 1");
+    assert_eq!(twice.lines().count(), 1, "submitted twice: {twice}");
+}
+
+#[test]
+fn a_sweep_through_slurm_equals_the_local_one_and_a_killed_orchestrator_reattaches() {
+    let c = Cluster::start();
+    let want = local_results(&c);
+
+    let dir = workspace(SPEC);
+    let out = run_slurm(&c, dir.path());
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(results(&c, dir.path()), want);
+    let nodes = c.cmd("squeue").args(["-h", "-t", "all", "-o", "%N"]).output().unwrap();
+    let nodes = String::from_utf8_lossy(&nodes.stdout);
+    assert!(nodes.contains("n1") && nodes.contains("n2"), "both simulated nodes ran jobs: {nodes}");
+    submitted_once(&c, dir.path());
+
+    // kill -9 the orchestrator while cluster jobs run, then run again.
+    let dir = workspace(SPEC);
+    let mut child = start_slurm(&c, dir.path());
+    assert!(poll(|| !squeue(&c, "running").is_empty(), Duration::from_secs(60)), "no job started");
+    std::thread::sleep(Duration::from_millis(500));
+    let _ = child.kill();
+    let _ = child.wait();
+    let alive = squeue(&c, "pending,running");
+    assert!(!alive.is_empty(), "the cluster jobs outlive the orchestrator");
+    let out = run_slurm(&c, dir.path());
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    submitted_once(&c, dir.path());
+    assert_eq!(results(&c, dir.path()), want);
+    let plan = xfer(&c, dir.path()).args(["plan", "spec.yaml", "--db", "x.sqlite"]).output().unwrap();
+    assert!(String::from_utf8_lossy(&plan.stdout).contains("to run: 0"));
+}
+
+#[test]
+fn a_job_warned_of_its_time_limit_checkpoints_requeues_and_finishes_identically() {
+    let c = Cluster::start();
+    let spec = "tasks: [right]\ncheckpoints: CK\ndefaults:\n  dqn: { eval_every: 100, eval_episodes: 5, replay_capacity: 2000 }\n  train: { checkpoint_every: 1000 }\nstages:\n  scratch:\n    train: { task: right, iterations: 800 }\n";
+    let clean = workspace(spec);
+    assert!(xfer(&c, clean.path()).args(["run", "spec.yaml", "--db", "x.sqlite"]).output().unwrap().status.success());
+    let want = results(&c, clean.path());
+
+    let dir = workspace(spec);
+    let child = start_slurm(&c, dir.path());
+    assert!(poll(|| !squeue(&c, "running").is_empty(), Duration::from_secs(60)));
+    let id = squeue(&c, "running")[0];
+    // What Slurm sends `--signal=B:USR2@N` before the limit, sent now.
+    std::thread::sleep(Duration::from_millis(1500));
+    assert!(c.cmd("scancel").args(["-b", "-s", "USR2", &id.to_string()]).status().unwrap().success());
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let log = std::fs::read_to_string(std::fs::read_dir(dir.path().join("ck")).unwrap().flatten().next().unwrap().path().join(format!("slurm-{id}.out"))).unwrap();
+    assert!(log.contains("requeueing"), "{log}");
+    let early = sql(&c, dir.path(), "SELECT COUNT(*) FROM checkpoints WHERE iteration < 800");
+    assert_eq!(early.lines().nth(1), Some("1"), "it checkpointed where it was warned: {early}");
+    submitted_once(&c, dir.path());
+    assert_eq!(sql(&c, dir.path(), "SELECT slurm_id FROM submissions").lines().nth(1), Some(id.to_string().as_str()), "requeued under the same id");
+    let mut got = results(&c, dir.path());
+    let mut want = want;
+    // The warned run has one checkpoint more (where it stopped); the rest is identical.
+    got.remove("checkpoints");
+    want.remove("checkpoints");
+    assert_eq!(got, want);
+    let last = "SELECT job_id, sha256 FROM checkpoints WHERE iteration = 800";
+    assert_eq!(sql(&c, dir.path(), last), sql(&c, clean.path(), last));
+}
+
+#[test]
+fn a_cancelled_job_is_interrupted_and_rerun_and_a_failed_jobs_dependants_are_blocked() {
+    let c = Cluster::start();
+    let spec = "tasks: [right]\ncheckpoints: CK\ndefaults:\n  dqn: { eval_every: 0, replay_capacity: 2000 }\n  train: { checkpoint_every: 100 }\n  evaluate: { episodes: 5 }\nstages:\n  scratch:\n    train: { task: right, iterations: 600 }\n  check:\n    evaluate: { model: scratch, task: right }\n";
+    let dir = workspace(spec);
+    let child = start_slurm(&c, dir.path());
+    assert!(poll(|| !squeue(&c, "running").is_empty(), Duration::from_secs(60)));
+    std::thread::sleep(Duration::from_millis(1000));
+    let out = xfer(&c, dir.path()).args(["cancel", "spec.yaml", "--db", "x.sqlite"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("cancelled 1 Slurm job(s)"));
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(130), "{}", String::from_utf8_lossy(&out.stderr));
+    let states = sql(&c, dir.path(), "SELECT kind, status FROM jobs ORDER BY kind");
+    assert_eq!(states, "kind,status\nevaluate,pending\ntrain,interrupted\n");
+    let plan = xfer(&c, dir.path()).args(["plan", "spec.yaml", "--db", "x.sqlite"]).output().unwrap();
+    assert!(String::from_utf8_lossy(&plan.stdout).contains("(interrupted)"), "{}", String::from_utf8_lossy(&plan.stdout));
+    let out = run_slurm(&c, dir.path());
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(sql(&c, dir.path(), "SELECT COUNT(*) FROM evaluations").lines().nth(1), Some("1"));
+
+    // A job that fails: its dependant is blocked, not left pending on the cluster.
+    // (The worker crashes: killed by SIGKILL, as by the OOM killer.)
+    let bad = workspace(spec);
+    let child = start_slurm(&c, bad.path());
+    let needle = bad.path().display().to_string();
+    let mut worker = None;
+    assert!(poll(
+        || {
+            worker = workers_in(&needle).first().copied();
+            worker.is_some()
+        },
+        Duration::from_secs(60)
+    ));
+    std::thread::sleep(Duration::from_millis(500));
+    unsafe { libc::kill(worker.unwrap() as i32, libc::SIGKILL) };
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("1 job(s) failed") && err.contains("ended FAILED"), "{err}");
+    assert!(squeue(&c, "pending").is_empty(), "nothing is left pending on the cluster");
+    assert_eq!(sql(&c, bad.path(), "SELECT COUNT(*) FROM submissions").lines().nth(1), Some("1"), "the dependant was never submitted");
+}
