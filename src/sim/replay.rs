@@ -87,6 +87,17 @@ fn alive_index(tracks: &[LocalTrack], start: f64) -> Vec<Vec<usize>> {
     alive
 }
 
+/// Whether one episode under `params` fits in the recording (what `Replay::new`
+/// checks first; spec validation uses it too).
+pub fn fits(recording: &Recording, params: &SimParams) -> Result<(), ReplayError> {
+    let needed = params.max_steps as f64 * params.step_length;
+    let span = recording.end - recording.start;
+    if span < needed {
+        return Err(ReplayError::TooShort { file: recording.file.clone(), span, needed });
+    }
+    Ok(())
+}
+
 /// A recorded intersection.
 pub struct Replay {
     name: String,
@@ -122,6 +133,7 @@ impl Replay {
     /// Prepares `recording` for replay under `params`.
     pub fn new(recording: &Recording, params: SimParams) -> Result<Replay, SimError> {
         params.validate()?;
+        fits(recording, &params)?;
         let info = &recording.info;
         let frame = Frame {
             origin: Vec2::new(info.stop_line.x, info.stop_line.y),
@@ -167,12 +179,8 @@ impl Replay {
                     .collect(),
             })
             .collect();
-        let alive = alive_index(&tracks, recording.start);
         let needed = params.max_steps as f64 * params.step_length;
-        let span = recording.end - recording.start;
-        if span < needed {
-            return Err(SimError::Replay(ReplayError::TooShort { file: recording.file.clone(), span, needed }));
-        }
+        let alive = alive_index(&tracks, recording.start);
         let lead_in = EGO_LENGTH + 1.0;
         let mut body_path = vec![Vec2::new(0.0, -lead_in)];
         body_path.extend(ego_path.iter().copied());

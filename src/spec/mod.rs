@@ -1,6 +1,7 @@
 //! The YAML experiment format: parsing with serde_yaml, validation that
 //! collects every problem with `file:line:col` and a hint, and the
 //! validated `Spec` the rest of xfer sees.
+pub mod file;
 pub mod hint;
 pub mod model;
 pub mod spans;

@@ -13,14 +13,30 @@ pub struct Location {
     pub col: usize,
 }
 
-/// Positions of values (`path`) and of mapping keys (`path` + `#key`).
+/// A key given twice in one mapping.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Duplicate {
+    /// The mapping's path, `""` at the top.
+    pub path: String,
+    pub key: String,
+    pub first: Location,
+    pub again: Location,
+}
+
+/// Positions of values (`path`) and of mapping keys (`path` + `#key`),
+/// and what serde_yaml reports without a useful position: keys given twice
+/// and the starts of documents after the first.
 #[derive(Debug, Default)]
 pub struct Spans {
     map: HashMap<String, Location>,
+    /// Keys repeated within a mapping, in file order.
+    pub duplicates: Vec<Duplicate>,
+    /// Where each document starts (a second one is an error in xfer's files).
+    pub documents: Vec<Location>,
 }
 
 enum Frame {
-    Map { key: Option<String> },
+    Map { key: Option<String>, seen: HashMap<String, Location> },
     Seq { index: usize },
 }
 
@@ -28,8 +44,8 @@ fn join(stack: &[Frame]) -> String {
     let mut parts = Vec::new();
     for f in stack {
         match f {
-            Frame::Map { key: Some(k) } => parts.push(k.clone()),
-            Frame::Map { key: None } => {}
+            Frame::Map { key: Some(k), .. } => parts.push(k.clone()),
+            Frame::Map { key: None, .. } => {}
             Frame::Seq { index } => parts.push(index.to_string()),
         }
     }
@@ -46,22 +62,30 @@ impl Spans {
             let Ok((event, span)) = item else { break };
             let at = Location { line: span.start.line(), col: span.start.col() + 1 };
             // Is this event a mapping key?
-            let is_key = matches!(stack.last(), Some(Frame::Map { key: None }));
+            let is_key = matches!(stack.last(), Some(Frame::Map { key: None, .. }));
             match event {
+                Event::DocumentStart(_) => spans.documents.push(at),
                 Event::Scalar(value, ..) if is_key => {
-                    if let Some(Frame::Map { key }) = stack.last_mut() {
+                    let path = join(&stack);
+                    if let Some(Frame::Map { key, seen }) = stack.last_mut() {
+                        match seen.get(value.as_ref()) {
+                            Some(&first) => spans.duplicates.push(Duplicate { path, key: value.to_string(), first, again: at }),
+                            None => {
+                                seen.insert(value.to_string(), at);
+                            }
+                        }
                         *key = Some(value.to_string());
                     }
-                    spans.map.insert(format!("{}#key", join(&stack)), at);
+                    spans.map.entry(format!("{}#key", join(&stack))).or_insert(at);
                 }
                 Event::Scalar(..) | Event::Alias(..) => {
-                    spans.map.insert(join(&stack), at);
+                    spans.map.entry(join(&stack)).or_insert(at);
                     Self::after_value(&mut stack);
                 }
                 Event::MappingStart(..) | Event::SequenceStart(..) => {
-                    spans.map.insert(join(&stack), at);
+                    spans.map.entry(join(&stack)).or_insert(at);
                     stack.push(if matches!(event, Event::MappingStart(..)) {
-                        Frame::Map { key: None }
+                        Frame::Map { key: None, seen: HashMap::new() }
                     } else {
                         Frame::Seq { index: 0 }
                     });
@@ -78,7 +102,7 @@ impl Spans {
 
     fn after_value(stack: &mut [Frame]) {
         match stack.last_mut() {
-            Some(Frame::Map { key }) => *key = None,
+            Some(Frame::Map { key, .. }) => *key = None,
             Some(Frame::Seq { index }) => *index += 1,
             None => {}
         }
@@ -116,5 +140,13 @@ mod tests {
         assert_eq!(s.key("stages.a"), Location { line: 3, col: 3 });
         assert_eq!(s.value("stages.a.train.iterations"), Location { line: 5, col: 19 });
         assert_eq!(s.value("stages.a.train.missing"), Location { line: 5, col: 7 });
+    }
+
+    #[test]
+    fn repeated_keys_and_second_documents_are_found() {
+        let s = Spans::index("seeds: [0]\nstages:\n  a: {}\n  a: {}\n---\nx: 1\n");
+        assert_eq!(s.duplicates, vec![Duplicate { path: "stages".into(), key: "a".into(), first: Location { line: 3, col: 3 }, again: Location { line: 4, col: 3 } }]);
+        assert_eq!(s.documents.len(), 2);
+        assert_eq!(s.documents[1].line, 5);
     }
 }

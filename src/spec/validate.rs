@@ -39,7 +39,7 @@
 //! the training task). Besides the training task it may name recordings
 //! only: libsumo runs one simulation per process, so evaluating another
 //! SUMO task belongs in an evaluate stage.
-use std::collections::{BTreeMap, HashMap};
+use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::fmt;
 use std::path::{Path, PathBuf};
 
@@ -47,7 +47,8 @@ use petgraph::algo::kosaraju_scc;
 use petgraph::graph::DiGraph;
 use serde_yaml::{Mapping, Value};
 
-use super::hint::did_you_mean;
+use super::file::{self, FileError};
+use super::hint::{did_you_mean, listing};
 use super::model::{EvaluateStage, Filter, Ref, Spec, Stage, StageJob, TaskExpr, TrainStage};
 use super::spans::{Location, Spans};
 use crate::overrides;
@@ -75,6 +76,9 @@ impl fmt::Display for SpecError {
     }
 }
 
+/// At most this many problems of one spec are printed; the count says how many there are.
+pub const MAX_SHOWN: usize = 50;
+
 /// All problems of a spec file, in file order.
 #[derive(Debug, thiserror::Error)]
 pub struct SpecErrors(pub Vec<SpecError>);
@@ -83,8 +87,11 @@ impl fmt::Display for SpecErrors {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let n = self.0.len();
         write!(f, "invalid spec: {n} problem{}", if n == 1 { "" } else { "s" })?;
-        for e in &self.0 {
+        for e in self.0.iter().take(MAX_SHOWN) {
             write!(f, "\n  {e}")?;
+        }
+        if n > MAX_SHOWN {
+            write!(f, "\n  … and {} more problems (fix these first)", n - MAX_SHOWN)?;
         }
         Ok(())
     }
@@ -105,6 +112,9 @@ struct Checker<'a> {
     /// Recordings declared under `recordings`, by name.
     recordings: BTreeMap<String, Task>,
     loaded: Vec<(Task, Recording)>,
+    /// Recordings declared but unusable: their own error says why, and uses
+    /// of their names are not reported again.
+    broken: BTreeSet<String>,
 }
 
 fn child(path: &str, key: &str) -> String {
@@ -186,10 +196,13 @@ impl Checker<'_> {
         if let Some(t) = self.lookup(name) {
             return Some(t);
         }
+        if self.broken.contains(name) {
+            return None;
+        }
         let names = self.task_names();
         let hint = match did_you_mean(name, names.iter().map(String::as_str)) {
-            Some(s) => format!("did you mean `{s}`? valid tasks are {}", names.join(", ")),
-            None => format!("valid tasks are {} (recordings are declared under `recordings:`)", names.join(", ")),
+            Some(s) => format!("did you mean `{s}`? valid tasks are {}", listing(&names)),
+            None => format!("valid tasks are {} (recordings are declared under `recordings:`)", listing(&names)),
         };
         self.at_value(path, format!("unknown task `{name}`"), Some(hint));
         None
@@ -205,6 +218,10 @@ impl Checker<'_> {
         for (k, val) in m {
             let k = key_str(k);
             let p = child(path, &k);
+            if let Some(x) = val.as_f64().filter(|x| !x.is_finite()) {
+                self.at_value(&p, format!("`{p}` = {x}: must be a finite number"), None);
+                continue;
+            }
             if !valid.contains(&k) {
                 let hint = match did_you_mean(&k, valid.iter().map(String::as_str)) {
                     Some(s) => format!("did you mean `{s}`? valid keys here: {}", valid.join(", ")),
@@ -253,6 +270,27 @@ impl Checker<'_> {
         }
     }
 
+    /// A list of task names at `path`: each item a known task, none twice.
+    fn task_list(&mut self, items: &[Value], path: &str, what: &str) -> Vec<Task> {
+        let mut out = Vec::new();
+        let mut first: HashMap<String, usize> = HashMap::new();
+        for (i, v) in items.iter().enumerate() {
+            let p = format!("{path}.{i}");
+            let Some(name) = v.as_str() else {
+                self.at_value(&p, format!("a task must be a name, found `{}`", show(v)), Some(format!("valid tasks are {}", listing(&self.task_names()))));
+                continue;
+            };
+            if let Some(&j) = first.get(name) {
+                let line = self.spans.value(&format!("{path}.{j}")).line;
+                self.at_value(&p, format!("task `{name}` is listed twice in {what}, first on line {line}"), Some("list each task once".into()));
+                continue;
+            }
+            first.insert(name.to_owned(), i);
+            out.extend(self.task(name, &p));
+        }
+        out
+    }
+
     fn task_expr(&mut self, v: Option<&Value>, path: &str, vars: &[String]) -> Option<TaskExpr> {
         let Some(v) = v else {
             self.at_value(path, format!("`{path}` is missing"), Some("name a task, or a for_each variable such as `task`".into()));
@@ -268,12 +306,16 @@ impl Checker<'_> {
         if let Some(t) = self.lookup(s) {
             return Some(TaskExpr::Fixed(t));
         }
-        let tasks = self.task_names().join(", ");
+        if self.broken.contains(s) {
+            return None;
+        }
+        let tasks = listing(&self.task_names());
         let mut names = self.task_names();
         names.extend(vars.iter().cloned());
+        let choices = if vars.is_empty() { format!("use a task ({tasks})") } else { format!("use a for_each variable ({}) or a task ({tasks})", listing(vars)) };
         let hint = match did_you_mean(s, names.iter().map(String::as_str)) {
-            Some(x) => format!("did you mean `{x}`? use a for_each variable ({}) or a task ({tasks})", vars.join(", ")),
-            None => format!("use a for_each variable ({}) or a task ({tasks})", vars.join(", ")),
+            Some(x) => format!("did you mean `{x}`? {choices}"),
+            None => choices,
         };
         self.at_value(path, format!("unknown task or variable `{s}`"), Some(hint));
         None
@@ -292,6 +334,15 @@ impl Checker<'_> {
                 None
             }
         }
+    }
+}
+
+/// The hint naming a stage's `for_each` variables.
+fn variables_here<S: AsRef<str>>(vars: &[S]) -> String {
+    if vars.is_empty() {
+        "this stage has no for_each variables".into()
+    } else {
+        format!("variables here: {}", listing(vars))
     }
 }
 
@@ -349,21 +400,48 @@ pub fn bindings(stage: &Stage) -> Vec<BTreeMap<String, Task>> {
     out
 }
 
-/// Reads and validates a spec file.
+/// Reads and validates a spec file: a regular file of at most
+/// `file::SPEC` bytes (see `spec::file`), in UTF-8.
 pub fn load(path: &Path) -> Result<Spec, SpecErrors> {
-    match std::fs::read_to_string(path) {
+    let one = |at: Location, message: String, hint: Option<String>| SpecErrors(vec![SpecError { file: path.to_owned(), at, message, hint }]);
+    let top = Location { line: 1, col: 1 };
+    match file::read_text(path, file::SPEC) {
         Ok(text) => parse(&text, path),
-        Err(e) => Err(SpecErrors(vec![SpecError {
-            file: path.to_owned(),
-            at: Location { line: 1, col: 1 },
-            message: format!("cannot read the spec: {e}"),
-            hint: Some("check the path, e.g. experiments/full.yaml".into()),
-        }])),
+        Err(FileError::NotUtf8 { line, col, byte, .. }) => {
+            Err(one(Location { line, col }, format!("not valid UTF-8: byte 0x{byte:02x} at byte column {col}"), Some("save the spec as UTF-8".into())))
+        }
+        Err(FileError::NotRegular { kind, .. }) => {
+            Err(one(top, format!("cannot read the spec: it is a {kind}, not a regular file"), Some("name a .yaml file, e.g. experiments/full.yaml".into())))
+        }
+        Err(FileError::TooLarge { size, cap, env, .. }) => Err(one(
+            top,
+            format!("the spec is {size} bytes, over the limit of {cap} bytes"),
+            Some(format!("a spec is a few kB; set {env} to a larger number of bytes if this one is meant to be so big")),
+        )),
+        Err(FileError::Io { source, .. }) => Err(one(top, format!("cannot read the spec: {source}"), Some("check the path, e.g. experiments/full.yaml".into()))),
     }
 }
 
 /// Validates spec text; `file` is used in messages and to resolve paths.
 pub fn parse(text: &str, file: &Path) -> Result<Spec, SpecErrors> {
+    // A byte-order mark is not part of the YAML (and would hide the first key).
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+    let spans = Spans::index(text);
+    let located = |at: Location, message: String, hint: Option<String>| SpecError { file: file.to_owned(), at, message, hint };
+    if !spans.duplicates.is_empty() {
+        let errors = spans
+            .duplicates
+            .iter()
+            .map(|d| {
+                let within = if d.path.is_empty() { "at the top level".to_owned() } else { format!("in `{}`", d.path) };
+                located(d.again, format!("duplicate key `{}` {within}, first given on line {}", d.key, d.first.line), Some("give each key once; remove or rename one of them".into()))
+            })
+            .collect();
+        return Err(SpecErrors(errors));
+    }
+    if let Some(&at) = spans.documents.get(1) {
+        return Err(SpecErrors(vec![located(at, "a second YAML document starts here".into(), Some("a spec is one document: remove the `---` line and what follows, or merge it into the first".into()))]));
+    }
     let root: Value = match serde_yaml::from_str(text) {
         Ok(v) => v,
         Err(e) => {
@@ -377,7 +455,7 @@ pub fn parse(text: &str, file: &Path) -> Result<Spec, SpecErrors> {
         }
     };
     let spans = Spans::index(text);
-    let mut c = Checker { file: file.to_owned(), spans: &spans, errors: Vec::new(), recordings: BTreeMap::new(), loaded: Vec::new() };
+    let mut c = Checker { file: file.to_owned(), spans: &spans, errors: Vec::new(), recordings: BTreeMap::new(), loaded: Vec::new(), broken: BTreeSet::new() };
     let empty = Mapping::new();
     let top = c.mapping(&root, "", "tasks, seeds, defaults and stages").unwrap_or(&empty).clone();
     c.keys(&top, "", TOP_KEYS);
@@ -402,21 +480,21 @@ pub fn parse(text: &str, file: &Path) -> Result<Spec, SpecErrors> {
                     c.recordings.insert(name, task.clone());
                     c.loaded.push((task, recording));
                 }
-                Err(e) => c.at_value(&p, format!("recording `{name}` cannot be used: {}", e.to_string().replace('\n', "\n      ")), None),
+                Err(e) => {
+                    c.at_value(&p, format!("recording `{name}` cannot be used: {}", e.to_string().replace('\n', "\n      ")), None);
+                    c.broken.insert(name);
+                }
             }
         }
     }
 
     let mut tasks = Vec::new();
+    // Whether `tasks` lost items to errors already reported.
+    let mut tasks_short = false;
     match top.get("tasks") {
         Some(Value::Sequence(items)) => {
-            for (i, v) in items.iter().enumerate() {
-                let p = format!("tasks.{i}");
-                match v.as_str() {
-                    Some(s) => tasks.extend(c.task(s, &p)),
-                    None => c.at_value(&p, "a task must be a name".to_string(), Some(format!("valid tasks are {}", c.task_names().join(", ")))),
-                }
-            }
+            tasks = c.task_list(items, "tasks", "the task list");
+            tasks_short = tasks.len() < items.len();
         }
         None => {}
         _ => c.at_value("tasks", "`tasks` must be a list of task names", Some(format!("e.g. tasks: [{}]", SumoTask::valid_names()))),
@@ -424,8 +502,17 @@ pub fn parse(text: &str, file: &Path) -> Result<Spec, SpecErrors> {
     let mut seeds = Vec::new();
     match top.get("seeds") {
         Some(Value::Sequence(items)) if !items.is_empty() => {
+            let mut first: HashMap<u64, usize> = HashMap::new();
             for (i, v) in items.iter().enumerate() {
-                seeds.extend(c.uint(v, &format!("seeds.{i}"), 0, u64::MAX));
+                let p = format!("seeds.{i}");
+                let Some(n) = c.uint(v, &p, 0, u64::MAX) else { continue };
+                if let Some(&j) = first.get(&n) {
+                    let line = c.spans.value(&format!("seeds.{j}")).line;
+                    c.at_value(&p, format!("seed {n} is listed twice, first on line {line}"), Some("every seed runs every stage once; list each seed once".into()));
+                    continue;
+                }
+                first.insert(n, i);
+                seeds.push(n);
             }
         }
         None => seeds.push(0),
@@ -465,7 +552,11 @@ pub fn parse(text: &str, file: &Path) -> Result<Spec, SpecErrors> {
             Mapping::new()
         }
     };
+    if stage_map.is_empty() && top.contains_key("stages") {
+        c.at_key("stages", "`stages` is empty: the spec has nothing to run", Some("add at least one stage, e.g. scratch: { train: { task: right, iterations: 1000 } }".into()));
+    }
     for (name, body) in &stage_map {
+        let errors_before = c.errors.len();
         let name = key_str(name);
         let path = format!("stages.{name}");
         let Some(body) = c.mapping(body, &path, "for_each, where and train or evaluate").cloned() else {
@@ -484,19 +575,17 @@ pub fn parse(text: &str, file: &Path) -> Result<Spec, SpecErrors> {
                         continue;
                     }
                     let list = match range {
+                        Value::String(s) if s == "tasks" && tasks.is_empty() && tasks_short => Vec::new(),
                         Value::String(s) if s == "tasks" && tasks.is_empty() => {
                             c.at_value(&p, format!("`{var}` ranges over `tasks`, but the spec lists no tasks"), Some("add e.g. tasks: [right, left] at the top".into()));
                             Vec::new()
                         }
                         Value::String(s) if s == "tasks" => tasks.clone(),
-                        Value::Sequence(items) => items
-                            .iter()
-                            .enumerate()
-                            .filter_map(|(i, t)| match t.as_str() {
-                                Some(s) => c.task(s, &format!("{p}.{i}")),
-                                None => None,
-                            })
-                            .collect(),
+                        Value::Sequence(items) if items.is_empty() => {
+                            c.at_value(&p, format!("`{var}` ranges over an empty list, so stage `{name}` has no jobs"), Some("list at least one task, or write `tasks`".into()));
+                            Vec::new()
+                        }
+                        Value::Sequence(items) => c.task_list(items, &p, &format!("`{var}`")),
                         _ => {
                             c.at_value(&p, format!("`{var}` must range over `tasks` or a list of task names"), None);
                             Vec::new()
@@ -514,7 +603,7 @@ pub fn parse(text: &str, file: &Path) -> Result<Spec, SpecErrors> {
                 Some(f) => {
                     for side in [&f.left, &f.right] {
                         if !vars.contains(side) {
-                            c.at_value(&p, format!("`{side}` is not a for_each variable of this stage"), Some(format!("variables here: {}", vars.join(", "))));
+                            c.at_value(&p, format!("`{side}` is not a for_each variable of this stage"), Some(variables_here(&vars)));
                         }
                     }
                     filters.push(f);
@@ -540,7 +629,13 @@ pub fn parse(text: &str, file: &Path) -> Result<Spec, SpecErrors> {
                 c.sim_ranges(&sim, &format!("{p}.sim"), Some(m.get("sim").unwrap_or(&Value::Null)));
                 let dqn = c.settings(dqn_default.clone(), m.get("dqn"), &format!("{p}.dqn"));
                 c.dqn_ranges(&dqn, &format!("{p}.dqn"), Some(m.get("dqn").unwrap_or(&Value::Null)));
-                let checkpoint_every = m.get("checkpoint_every").and_then(|v| c.uint(v, &format!("{p}.checkpoint_every"), 1, u64::MAX)).unwrap_or(checkpoint_every_default);
+                let own_every = m.get("checkpoint_every").and_then(|v| c.uint(v, &format!("{p}.checkpoint_every"), 1, u64::MAX));
+                if let (Some(every), Some(n)) = (own_every, iterations) {
+                    if every > n {
+                        c.at_value(&format!("{p}.checkpoint_every"), format!("`{p}.checkpoint_every` = {every} is above `iterations` = {n}"), Some("checkpoint at most every `iterations`; the last iteration is always checkpointed".into()));
+                    }
+                }
+                let checkpoint_every = own_every.unwrap_or(checkpoint_every_default);
                 let mut curve_on = Vec::new();
                 match m.get("curve_on") {
                     None => {}
@@ -588,7 +683,14 @@ pub fn parse(text: &str, file: &Path) -> Result<Spec, SpecErrors> {
         };
         if let Some(job) = job {
             let stage = Stage { name, axes, filters, job };
+            if c.errors.len() == errors_before && bindings(&stage).is_empty() {
+                match stage.axes.iter().find(|(_, tasks)| tasks.is_empty()) {
+                    Some((var, _)) => c.at_value(&format!("{path}.for_each.{var}"), format!("`{var}` ranges over no tasks, so stage `{}` has no jobs", stage.name), Some("list at least one task".into())),
+                    None => c.at_value(&format!("{path}.where"), format!("this condition is never true, so stage `{}` has no jobs", stage.name), Some("with == or != over two variables, check that their task lists overlap (==) or that one has two tasks or more (!=)".into())),
+                }
+            }
             check_curve_tasks(&mut c, &stage);
+            check_recording_spans(&mut c, &stage);
             stages.push(stage);
         }
     }
@@ -625,6 +727,35 @@ fn check_curve_tasks(c: &mut Checker<'_>, stage: &Stage) {
     }
 }
 
+/// Every recording a stage uses must be long enough for one episode under
+/// the stage's simulation parameters (as `xfer sim` and the replay require).
+fn check_recording_spans(c: &mut Checker<'_>, stage: &Stage) {
+    let (uses, sim): (Vec<(String, &TaskExpr)>, &SimParams) = match &stage.job {
+        StageJob::Train(t) => {
+            let mut uses = vec![(format!("stages.{}.train.task", stage.name), &t.task)];
+            uses.extend(t.curve_on.iter().enumerate().map(|(i, e)| (format!("stages.{}.train.curve_on.{i}", stage.name), e)));
+            (uses, &t.sim)
+        }
+        StageJob::Evaluate(e) => (vec![(format!("stages.{}.evaluate.task", stage.name), &e.task)], &e.sim),
+    };
+    if sim.validate().is_err() {
+        return; // reported where the parameters are
+    }
+    let mut reported = BTreeSet::new();
+    for b in bindings(stage) {
+        for (path, expr) in &uses {
+            let task = resolve(expr, &b);
+            let Some((_, recording)) = c.loaded.iter().find(|(t, _)| *t == task) else { continue };
+            if let Err(e) = crate::sim::replay::fits(recording, sim) {
+                if reported.insert(task.name().to_owned()) {
+                    let message = format!("recording `{}` cannot be replayed here: {}", task.name(), e.to_string().replace('\n', "\n      "));
+                    c.at_value(path, message, None);
+                }
+            }
+        }
+    }
+}
+
 /// The task an expression names under a binding.
 pub fn resolve(expr: &TaskExpr, b: &BTreeMap<String, Task>) -> Task {
     match expr {
@@ -650,8 +781,8 @@ fn check_references(c: &mut Checker<'_>, stages: &[Stage], declared: &[String]) 
                 continue; // the stage is there but invalid; its own errors say why
             }
             let hint = match did_you_mean(&r.stage, declared.iter().map(String::as_str)) {
-                Some(s) => format!("did you mean `{s}`? stages: {}", declared.join(", ")),
-                None => format!("stages: {}", declared.join(", ")),
+                Some(s) => format!("did you mean `{s}`? stages: {}", listing(declared)),
+                None => format!("stages: {}", listing(declared)),
             };
             c.at_value(&path, format!("no stage named `{}`", r.stage), Some(hint));
             continue;
@@ -672,15 +803,15 @@ fn check_references(c: &mut Checker<'_>, stages: &[Stage], declared: &[String]) 
         }
         let vars: Vec<&str> = stage.axes.iter().map(|(v, _)| v.as_str()).collect();
         if let Some(bad) = r.vars.iter().find(|v| !vars.contains(&v.as_str())) {
-            c.at_value(&path, format!("`{bad}` is not a for_each variable of stage `{}`", stage.name), Some(format!("variables here: {}", vars.join(", "))));
+            c.at_value(&path, format!("`{bad}` is not a for_each variable of stage `{}`", stage.name), Some(variables_here(&vars)));
             continue;
         }
         if let Some(n) = r.iteration {
-            if n > tt.iterations || (n % tt.checkpoint_every != 0 && n != tt.iterations) {
+            if n == 0 || n > tt.iterations || (n % tt.checkpoint_every != 0 && n != tt.iterations) {
                 c.at_value(
                     &path,
                     format!("`{}` has no checkpoint at iteration {n}", r.stage),
-                    Some(format!("it trains {} iterations with a checkpoint every {}", tt.iterations, tt.checkpoint_every)),
+                    Some(format!("it trains {} iterations with a checkpoint every {} (none at 0: to start from fresh weights, leave out `init`)", tt.iterations, tt.checkpoint_every)),
                 );
                 continue;
             }
