@@ -19,6 +19,7 @@ impl From<SweepError> for Error {
         }
     }
 }
+use crate::sim::recording::RecordingError;
 use crate::sim::task::TaskError;
 use crate::sim::SimError;
 
@@ -50,29 +51,42 @@ pub enum Error {
 }
 
 impl Error {
-    /// Process exit code: 2 for bad input, 4 when another run holds the
+    /// Process exit code: 2 for bad input — a spec, task, recording,
+    /// setting or checkpoint that cannot be used (a missing, unreadable,
+    /// non-regular, oversized, truncated, corrupt, unknown-format or
+    /// inconsistent checkpoint included) —, 4 when another run holds the
     /// database, 130 when interrupted, 1 for a failure while running.
     pub fn exit_code(&self) -> i32 {
         match self {
             Error::Task(_) | Error::Params(_) | Error::Settings(_) | Error::Config(_) => 2,
-            Error::Train(TrainError::Config(_) | TrainError::CurveTask { .. }) => 2,
+            Error::Train(TrainError::Config(_) | TrainError::CurveTask { .. } | TrainError::Init { .. } | TrainError::Mismatch { .. }) => 2,
+            Error::Train(TrainError::Checkpoint(c)) if c.is_bad_input() => 2,
+            Error::Train(TrainError::Sim(SimError::Recording(RecordingError::Write { .. }))) => 1,
+            Error::Train(TrainError::Sim(SimError::Params(_) | SimError::Recording(_) | SimError::Replay(_))) => 2,
             Error::Train(_) => 1,
             Error::Spec(_) | Error::Sweep(SweepError::Spec(_)) => 2,
             Error::Sweep(SweepError::Store(StoreError::Busy { .. })) | Error::Store(StoreError::Busy { .. }) => 4,
             Error::Sweep(SweepError::Interrupted) => 130,
             Error::Sweep(_) | Error::Store(_) | Error::Report(_) => 1,
-            Error::Sim(SimError::Recording(crate::sim::recording::RecordingError::Write { .. })) => 1,
+            Error::Sim(SimError::Recording(RecordingError::Write { .. })) => 1,
             Error::Sim(SimError::Params(_) | SimError::Recording(_) | SimError::Replay(_)) => 2,
             Error::Sim(_) | Error::Write { .. } => 1,
         }
     }
 
-    /// The message with its cause chain, one cause per line.
+    /// The message with its cause chain, one cause per line. A cause whose
+    /// text its parent's message already shows (`"cannot read X: {source}"`)
+    /// is not printed again.
     pub fn report(&self) -> String {
         let mut out = format!("error: {self}");
+        let mut shown = self.to_string();
         let mut cause = self.source();
         while let Some(c) = cause {
-            out.push_str(&format!("\n  caused by: {}", c.to_string().replace('\n', "\n  ")));
+            let text = c.to_string();
+            if !shown.contains(&text) {
+                out.push_str(&format!("\n  caused by: {}", text.replace('\n', "\n  ")));
+            }
+            shown = text;
             cause = c.source();
         }
         out

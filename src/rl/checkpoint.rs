@@ -7,7 +7,14 @@
 //! temporary file in the same folder, is fsynced, renamed into place and
 //! the folder fsynced, so a crash leaves either the old file or the new one.
 //! Loading checks the magic, version, length and hash before decoding
-//! anything: a truncated or corrupt file is refused, never half-loaded.
+//! anything: a truncated or corrupt file is refused, never half-loaded. A
+//! file is read only if it is a regular file of at most
+//! `spec::file::CHECKPOINT` bytes. After decoding, the state is checked
+//! against itself, the network and its DQN settings (tensor names, shapes and
+//! finiteness, optimizer state, replay ring indices, capacity, actions and
+//! cells, counters, RNG states, curve points), so a file whose hash is intact
+//! but whose content is inconsistent is refused with what is wrong, before
+//! any of it is used. Every refusal is bad input: exit code 2.
 use std::collections::VecDeque;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -17,8 +24,11 @@ use sha2::{Digest, Sha256};
 use super::dqn::{CurvePoint, DqnConfig, Trainer};
 use super::replay::{Cell, Replay, Transition};
 use super::rmsprop::RmsProp;
+use super::dqn::RECENT;
 use crate::rng::Rng;
-use crate::sim::{Outcome, SimParams};
+use crate::sim::observation::{COLS, ROWS};
+use crate::sim::{Action, Outcome, SimParams};
+use crate::spec::file::{self, FileError};
 
 const MAGIC: &[u8; 8] = b"XFERCKPT";
 /// Format version; bump on any change to the body.
@@ -34,14 +44,33 @@ pub enum CheckpointError {
     Write { path: PathBuf, source: std::io::Error },
     #[error("{path} is not an xfer checkpoint (bad magic bytes)")]
     NotACheckpoint { path: PathBuf },
-    #[error("{path} has checkpoint format {found}, this xfer reads format {FORMAT}\n  (hint: retrain, or use the xfer version that wrote it)")]
+    #[error("{path} has checkpoint format {found}, an older format than this xfer's {FORMAT}\n  (hint: retrain, or use the xfer version that wrote it)")]
     Version { path: PathBuf, found: u32 },
+    #[error("{path} has an unknown checkpoint format version {found} (this xfer reads format {FORMAT})\n  (hint: the header is damaged, or a newer xfer wrote it; use an earlier checkpoint or retrain)")]
+    UnknownVersion { path: PathBuf, found: u32 },
     #[error("{path} is truncated: the body should be {expected} bytes, the file holds {found}\n  (hint: the write was interrupted; use an earlier checkpoint or retrain)")]
     Truncated { path: PathBuf, expected: u64, found: u64 },
+    #[error("{path} has {extra} bytes of trailing data after its {expected}-byte body\n  (hint: something was appended to the file; use an earlier checkpoint or retrain)")]
+    TrailingData { path: PathBuf, expected: u64, extra: u64 },
+    #[error("{path} has a damaged length field: the header gives {expected} bytes, the body that matches the hash is {found}\n  (hint: the header was damaged after writing; use an earlier checkpoint or retrain)")]
+    LengthField { path: PathBuf, expected: u64, found: u64 },
+    #[error("{path} has a length mismatch: the header gives a body of {expected} bytes, the file holds {found}, and neither matches the hash\n  (hint: the file was damaged after writing; use an earlier checkpoint or retrain)")]
+    LengthMismatch { path: PathBuf, expected: u64, found: u64 },
     #[error("{path} is corrupt: its content hash does not match\n  (hint: the file was damaged after writing; use an earlier checkpoint or retrain)")]
     Corrupt { path: PathBuf },
-    #[error("{path} is malformed: {what}")]
+    #[error("{path} is malformed: {what}\n  (hint: its hash is intact, so it was written by a broken or different program; use an earlier checkpoint or retrain)")]
     Malformed { path: PathBuf, what: String },
+    #[error("{path} is inconsistent: {what}\n  (hint: its hash is intact, so it was written wrongly or edited and re-hashed; use an earlier checkpoint or retrain)")]
+    Inconsistent { path: PathBuf, what: String },
+    #[error(transparent)]
+    File(FileError),
+}
+
+impl CheckpointError {
+    /// Whether the file is at fault (bad input, exit 2), not the writing of one.
+    pub fn is_bad_input(&self) -> bool {
+        !matches!(self, CheckpointError::Write { .. })
+    }
 }
 
 /// The content hash of a checkpoint file's body, hex.
@@ -145,9 +174,12 @@ impl<'a> Dec<'a> {
         for _ in 0..n {
             let name = String::from_utf8(self.bytes()?.to_vec()).map_err(|e| e.to_string())?;
             let dims = self.len("dimension")?;
-            let shape = (0..dims).map(|_| self.u64().map(|d| d as i64)).collect::<Result<Vec<_>, _>>()?;
+            let shape = (0..dims)
+                .map(|_| self.u64().and_then(|d| i64::try_from(d).map_err(|_| format!("tensor `{name}` has a dimension of {d}"))))
+                .collect::<Result<Vec<_>, _>>()?;
             let count = self.len("value")?;
-            if shape.iter().product::<i64>() as usize != count {
+            let size = shape.iter().try_fold(1u64, |n, d| n.checked_mul(*d as u64));
+            if size != Some(count as u64) {
                 return Err(format!("tensor `{name}` has {count} values for shape {shape:?}"));
             }
             let values = (0..count).map(|_| self.f32()).collect::<Result<Vec<_>, _>>()?;
@@ -219,27 +251,48 @@ fn encode(t: &Trainer) -> Vec<u8> {
     e.0
 }
 
-fn decode(body: &[u8]) -> Result<Trainer, String> {
+/// Why a body cannot be used: it does not decode, or it decodes to an inconsistent state.
+enum Bad {
+    Malformed(String),
+    Inconsistent(String),
+}
+
+impl From<String> for Bad {
+    fn from(s: String) -> Bad {
+        Bad::Malformed(s)
+    }
+}
+
+fn finite(values: &[f32]) -> bool {
+    values.iter().all(|v| v.is_finite())
+}
+
+fn decode(body: &[u8]) -> Result<Trainer, Bad> {
+    let bad = |s: String| Err(Bad::Inconsistent(s));
     let mut d = Dec { buf: body, at: 0 };
     let meta: Meta = serde_yaml::from_slice(d.bytes()?).map_err(|e| format!("metadata: {e}"))?;
-    let mut t = Trainer::new(meta.task, meta.sim, meta.config, meta.seed);
-    t.init = meta.init;
-    t.iteration = meta.iteration;
-    t.episodes = meta.episodes;
-    t.decisions = meta.decisions;
-    t.net.import(&d.tensors()?)?;
-    let sq = d.tensors()?;
-    if sq.len() != t.opt.square_avg.len() {
-        return Err("optimizer state does not match the network".into());
+    // Checked before anything is sized or set by them (Trainer::new sets the thread count).
+    if let Err(e) = meta.config.validate() {
+        return bad(format!("its DQN settings are invalid: {e}"));
     }
-    t.opt = RmsProp {
-        square_avg: sq.iter().map(|w| tch::Tensor::from_slice(&w.2).reshape(w.1.as_slice())).collect(),
-        ..t.opt
-    };
-    t.explore = d.rng()?;
-    t.sampler = d.rng()?;
-    let capacity = d.u64()? as usize;
-    let next = d.u64()? as usize;
+    if let Err(e) = meta.sim.validate() {
+        return bad(format!("its simulation parameters are invalid: {}", e.to_string().replace('\n', " ")));
+    }
+    if meta.task.is_empty() {
+        return bad("its task is empty".into());
+    }
+    if meta.episodes != meta.iteration || meta.decisions < meta.episodes {
+        return bad(format!(
+            "its counters disagree: iteration {}, episodes {} (must equal the iteration), decisions {} (at least one per episode)",
+            meta.iteration, meta.episodes, meta.decisions
+        ));
+    }
+    let weights = d.tensors()?;
+    let sq = d.tensors()?;
+    let explore = d.rng()?;
+    let sampler = d.rng()?;
+    let capacity = d.u64()?;
+    let next = d.u64()?;
     let n = d.len("transition")?;
     let mut items = Vec::with_capacity(n);
     for _ in 0..n {
@@ -251,8 +304,7 @@ fn decode(body: &[u8]) -> Result<Trainer, String> {
             .collect::<Result<Vec<_>, String>>()?;
         items.push(Transition { cells, action, ret });
     }
-    t.replay = Replay { capacity, items, next };
-    t.recent = d
+    let recent = d
         .bytes()?
         .iter()
         .map(|b| match b {
@@ -263,9 +315,10 @@ fn decode(body: &[u8]) -> Result<Trainer, String> {
         })
         .collect::<Result<VecDeque<_>, _>>()?;
     let points = d.len("curve point")?;
+    let mut curve = Vec::with_capacity(points);
     for _ in 0..points {
         let task = String::from_utf8(d.bytes()?.to_vec()).map_err(|_| "curve task name is not UTF-8".to_string())?;
-        t.curve.push(CurvePoint {
+        curve.push(CurvePoint {
             task,
             iteration: d.u64()?,
             episodes: d.u64()?,
@@ -276,8 +329,83 @@ fn decode(body: &[u8]) -> Result<Trainer, String> {
         });
     }
     if d.at != body.len() {
-        return Err(format!("{} bytes left over after the last field", body.len() - d.at));
+        return Err(Bad::Malformed(format!("{} bytes left over after the last field", body.len() - d.at)));
     }
+
+    // The decoded state against the settings and itself, then the network.
+    if explore.state() == [0; 4] || sampler.state() == [0; 4] {
+        return bad("a random-number generator state is all zeros".into());
+    }
+    if capacity != meta.config.replay_capacity as u64 {
+        return bad(format!("its replay capacity {capacity} differs from its `replay_capacity` setting {}", meta.config.replay_capacity));
+    }
+    let len = items.len() as u64;
+    if len > capacity {
+        return bad(format!("its replay holds {len} transitions, over its capacity {capacity}"));
+    }
+    if (len < capacity && next != 0) || (len == capacity && next >= capacity) {
+        return bad(format!("its replay's next index {next} is beyond its {len} transitions (capacity {capacity})"));
+    }
+    if len > meta.decisions {
+        return bad(format!("its replay holds {len} transitions, more than the {} decisions taken", meta.decisions));
+    }
+    let cells = (ROWS * COLS) as u16;
+    for (i, tr) in items.iter().enumerate() {
+        if tr.action as usize >= Action::ALL.len() {
+            return bad(format!("replay transition {i} has action {}, there are {}", tr.action, Action::ALL.len()));
+        }
+        if !tr.ret.is_finite() {
+            return bad(format!("replay transition {i} has a return that is not finite"));
+        }
+        if tr.cells.len() > cells as usize {
+            return bad(format!("replay transition {i} has {} cells, the grid has {cells}", tr.cells.len()));
+        }
+        if let Some(c) = tr.cells.iter().find(|c| c.index >= cells || !c.speed.is_finite() || !c.heading.is_finite()) {
+            return bad(format!("replay transition {i} has a cell {} outside the {cells}-cell grid or with values that are not finite", c.index));
+        }
+    }
+    if recent.len() > RECENT || recent.len() as u64 > meta.episodes {
+        return bad(format!("it keeps {} recent outcomes, more than {RECENT} or than its {} episodes", recent.len(), meta.episodes));
+    }
+    for (i, p) in curve.iter().enumerate() {
+        let counted = p.successes.checked_add(p.collisions).and_then(|n| n.checked_add(p.timeouts));
+        if p.task.is_empty() || p.iteration > meta.iteration || p.episodes == 0 || counted != Some(p.episodes) || (i > 0 && curve[i - 1].iteration > p.iteration) {
+            return bad(format!(
+                "curve point {i} (task `{}`, iteration {}, {} episodes: {} successes, {} collisions, {} timeouts) does not fit a run at iteration {}",
+                p.task, p.iteration, p.episodes, p.successes, p.collisions, p.timeouts, meta.iteration
+            ));
+        }
+    }
+
+    let mut t = Trainer::new(meta.task, meta.sim, meta.config, meta.seed);
+    let params: Vec<(String, Vec<i64>)> = t.net.parameters().into_iter().map(|(n, t)| (n, t.size())).collect();
+    for (what, tensors) in [("weight", &weights), ("optimizer", &sq)] {
+        if tensors.len() != params.len() {
+            return bad(format!("{} {what} tensors, the network has {} parameters", tensors.len(), params.len()));
+        }
+        for ((name, shape), (tname, tshape, values)) in params.iter().zip(tensors.iter()) {
+            if name != tname || shape != tshape {
+                return bad(format!("{what} tensor `{tname}` {tshape:?} does not fit the network's `{name}` {shape:?}"));
+            }
+            if !finite(values) {
+                return bad(format!("{what} tensor `{tname}` holds values that are not finite"));
+            }
+            if what == "optimizer" && values.iter().any(|v| *v < 0.0) {
+                return bad(format!("optimizer tensor `{tname}` holds negative squared-gradient averages"));
+            }
+        }
+    }
+    t.init = meta.init;
+    t.iteration = meta.iteration;
+    t.episodes = meta.episodes;
+    t.decisions = meta.decisions;
+    t.net.import(&weights).map_err(Bad::Inconsistent)?;
+    t.opt = RmsProp { square_avg: sq.iter().map(|w| tch::Tensor::from_slice(&w.2).reshape(w.1.as_slice())).collect(), ..t.opt };
+    t.explore = explore;
+    t.sampler = sampler;
+    t.replay = Replay { capacity: capacity as usize, items, next: next as usize };
+    t.recent = recent;
+    t.curve = curve;
     Ok(t)
 }
 
@@ -305,18 +433,29 @@ pub fn save(t: &Trainer, path: &Path) -> Result<String, CheckpointError> {
     Ok(hex(&hash))
 }
 
+/// Reads a checkpoint file: a regular file of at most `spec::file::CHECKPOINT` bytes.
+fn read(path: &Path) -> Result<Vec<u8>, CheckpointError> {
+    file::read(path, file::CHECKPOINT).map_err(|e| match e {
+        FileError::Io { source, .. } => CheckpointError::Read { path: path.to_owned(), source },
+        other => CheckpointError::File(other),
+    })
+}
+
 /// Checks a checkpoint file's header, length and hash without decoding it;
 /// returns its content hash.
 pub fn verify(path: &Path) -> Result<String, CheckpointError> {
-    let bytes = std::fs::read(path).map_err(|source| CheckpointError::Read { path: path.to_owned(), source })?;
+    let bytes = read(path)?;
     verified_body(path, &bytes).map(|(_, hash)| hash)
 }
 
 /// Reads and verifies a checkpoint; returns the run and its content hash.
 pub fn load(path: &Path) -> Result<(Trainer, String), CheckpointError> {
-    let bytes = std::fs::read(path).map_err(|source| CheckpointError::Read { path: path.to_owned(), source })?;
+    let bytes = read(path)?;
     let (body, hash) = verified_body(path, &bytes)?;
-    let t = decode(body).map_err(|what| CheckpointError::Malformed { path: path.to_owned(), what })?;
+    let t = decode(body).map_err(|b| match b {
+        Bad::Malformed(what) => CheckpointError::Malformed { path: path.to_owned(), what },
+        Bad::Inconsistent(what) => CheckpointError::Inconsistent { path: path.to_owned(), what },
+    })?;
     Ok((t, hash))
 }
 
@@ -329,16 +468,30 @@ fn verified_body<'a>(path: &Path, bytes: &'a [u8]) -> Result<(&'a [u8], String),
         return Err(CheckpointError::Truncated { path: p(), expected: HEADER as u64, found: bytes.len() as u64 });
     }
     let version = u32::from_le_bytes(bytes[8..12].try_into().unwrap());
+    if version == 0 || version > FORMAT {
+        return Err(CheckpointError::UnknownVersion { path: p(), found: version });
+    }
     if version != FORMAT {
         return Err(CheckpointError::Version { path: p(), found: version });
     }
     let len = u64::from_le_bytes(bytes[12..20].try_into().unwrap());
+    let stored = &bytes[20..52];
     let body = &bytes[HEADER..];
-    if body.len() as u64 != len {
-        return Err(CheckpointError::Truncated { path: p(), expected: len, found: body.len() as u64 });
+    let found = body.len() as u64;
+    if found != len {
+        let matches = |b: &[u8]| Sha256::digest(b).as_slice() == stored;
+        return Err(if found > len && matches(&body[..len as usize]) {
+            CheckpointError::TrailingData { path: p(), expected: len, extra: found - len }
+        } else if matches(body) {
+            CheckpointError::LengthField { path: p(), expected: len, found }
+        } else if found < len {
+            CheckpointError::Truncated { path: p(), expected: len, found }
+        } else {
+            CheckpointError::LengthMismatch { path: p(), expected: len, found }
+        });
     }
     let hash = Sha256::digest(body);
-    if hash.as_slice() != &bytes[20..52] {
+    if hash.as_slice() != stored {
         return Err(CheckpointError::Corrupt { path: p() });
     }
     Ok((body, hex(&hash)))

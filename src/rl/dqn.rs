@@ -88,6 +88,15 @@ impl Default for DqnConfig {
     }
 }
 
+/// Most torch threads a run may ask for.
+pub const MAX_THREADS: i32 = 256;
+/// Largest batch, in decisions (a batch is 5.6 kB a decision, dense).
+pub const MAX_BATCH_SIZE: usize = 10_000;
+/// Largest replay capacity, in decisions (the paper's is 100k).
+pub const MAX_REPLAY_CAPACITY: usize = 10_000_000;
+/// Most greedy episodes per learning-curve evaluation.
+pub const MAX_EVAL_EPISODES: u64 = 1_000_000;
+
 /// An invalid hyperparameter.
 #[derive(Debug, thiserror::Error)]
 #[error("invalid DQN setting `{field}` = {value}: {problem}")]
@@ -110,17 +119,26 @@ impl DqnConfig {
         if !(0.0..=1.0).contains(&self.epsilon) {
             return bad("epsilon", self.epsilon.to_string(), "must be in [0, 1]");
         }
-        if self.batch_size == 0 {
-            return bad("batch_size", "0".into(), "must be at least 1");
+        if self.batch_size == 0 || self.batch_size > MAX_BATCH_SIZE {
+            return bad("batch_size", self.batch_size.to_string(), "must be from 1 to 10000");
         }
         if self.replay_capacity < self.batch_size {
             return bad("replay_capacity", self.replay_capacity.to_string(), "must hold at least one batch");
         }
-        if !(0.0..1.0).contains(&self.rms_alpha) || !(self.rms_eps > 0.0) {
+        if self.replay_capacity > MAX_REPLAY_CAPACITY {
+            return bad("replay_capacity", self.replay_capacity.to_string(), "must be at most 10000000");
+        }
+        if !(0.0..1.0).contains(&self.rms_alpha) || !(self.rms_eps.is_finite() && self.rms_eps > 0.0) {
             return bad("rms_alpha", self.rms_alpha.to_string(), "rms_alpha must be in [0, 1) and rms_eps positive");
         }
-        if self.threads < 1 {
-            return bad("threads", self.threads.to_string(), "must be at least 1");
+        if self.eval_every > 0 && self.eval_episodes == 0 {
+            return bad("eval_episodes", "0".into(), "must be at least 1 when eval_every is set (or set eval_every: 0 for no learning curve)");
+        }
+        if self.eval_episodes > MAX_EVAL_EPISODES {
+            return bad("eval_episodes", self.eval_episodes.to_string(), "must be at most 1000000");
+        }
+        if !(1..=MAX_THREADS).contains(&self.threads) {
+            return bad("threads", self.threads.to_string(), "must be from 1 to 256");
         }
         Ok(())
     }

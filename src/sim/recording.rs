@@ -23,6 +23,13 @@
 //! lanes: [[[-100, 1.6], [100, 1.6]]]     # optional: traffic lane centre lines (TTC baseline, pictures)
 //! labels: [[1200, 3400], [5000, 5600]]   # optional: human "safe to go" intervals, timestamp_ms
 //! ```
+//!
+//! **Limits.** Before anything is sized by a value of the files, every
+//! extent is checked against the `MAX_*` constants below (coordinates, path
+//! length, points per shape, timestamps, duration, rows, tracks, speeds and
+//! car sizes), and each file is read only if it is a regular file of at most
+//! `spec::file::RECORDING` bytes. A file over a limit is refused with the line
+//! of the first value past it.
 use std::collections::HashMap;
 use std::fmt;
 use std::io::Write;
@@ -32,6 +39,7 @@ use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
 use super::geometry::{inside, length, point_at, sumo_angle_from_yaw, Vec2};
+use crate::spec::file::{self, FileError};
 use crate::spec::spans::Spans;
 
 /// The columns every tracks file must have.
@@ -40,6 +48,31 @@ pub const COLUMNS: [&str; 11] =
 
 /// At most this many problems are listed for one file.
 const MAX_PROBLEMS: usize = 12;
+
+/// Largest coordinate magnitude anywhere in a recording (map bounds, stop
+/// line, shapes, tracks), m: 100 km, far beyond any intersection's map.
+pub const MAX_COORDINATE_M: f64 = 100_000.0;
+/// Longest ego path, m. An intersection crossing is tens of metres.
+pub const MAX_EGO_PATH_M: f64 = 1_000.0;
+/// Most points in one shape: the ego path, the conflict zone, each lane.
+pub const MAX_SHAPE_POINTS: usize = 1_000;
+/// Most lanes an intersection file may list.
+pub const MAX_LANES: usize = 64;
+/// Latest timestamp, ms: about the year 2286 in Unix milliseconds, so that
+/// epoch-based timestamps are accepted and seconds stay exact in an f64.
+pub const MAX_TIMESTAMP_MS: u64 = 10_000_000_000_000;
+/// Longest recording, first to last timestamp over all tracks, s: one day.
+pub const MAX_DURATION_S: u64 = 86_400;
+/// Most rows (car-frames) in a tracks file.
+pub const MAX_ROWS: usize = 2_000_000;
+/// Most distinct tracks (cars) in a tracks file.
+pub const MAX_TRACKS: usize = 100_000;
+/// Most columns in a tracks file's header.
+pub const MAX_COLUMNS: usize = 256;
+/// Largest speed component `vx`, `vy` and `turn_speed`, m/s (360 km/h).
+pub const MAX_SPEED_MS: f64 = 100.0;
+/// Largest car `length` and `width`, m.
+pub const MAX_CAR_SIZE_M: f64 = 50.0;
 
 /// A pose in the map frame.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -165,6 +198,8 @@ pub enum RecordingError {
     Changed { file: PathBuf, found: String, expected: String },
     #[error("cannot write {path}: {source}")]
     Write { path: PathBuf, source: std::io::Error },
+    #[error(transparent)]
+    File(FileError),
 }
 
 fn list(problems: &[Problem]) -> String {
@@ -178,8 +213,17 @@ fn hex(bytes: &[u8]) -> String {
     bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
 
+/// Reads one of a recording's files: a regular file under `spec::file::RECORDING`, in UTF-8.
 fn read(path: &Path) -> Result<String, RecordingError> {
-    std::fs::read_to_string(path).map_err(|source| RecordingError::Read { path: path.to_owned(), source })
+    file::read_text(path, file::RECORDING).map_err(|e| match e {
+        FileError::Io { source, .. } => RecordingError::Read { path: path.to_owned(), source },
+        FileError::NotUtf8 { line, col, byte, .. } => RecordingError::Invalid {
+            file: path.to_owned(),
+            problems: vec![Problem { file: path.to_owned(), line, col: Some(col), message: format!("not valid UTF-8: byte 0x{byte:02x} at byte column {col}") }],
+            hint: "save the file as UTF-8",
+        },
+        other => RecordingError::File(other),
+    })
 }
 
 fn pts(v: &[[f64; 2]]) -> Vec<Vec2> {
@@ -211,34 +255,51 @@ impl IntersectionFile {
             let at = spans.value(path);
             out.push(Problem { file: file.to_owned(), line: at.line, col: Some(at.col), message });
         };
-        let finite = |v: &[[f64; 2]]| v.iter().flatten().all(|x| x.is_finite());
+        let near = |x: f64| x.is_finite() && x.abs() <= MAX_COORDINATE_M;
+        // The first point of a shape that is not finite or lies too far out.
+        let far = |v: &[[f64; 2]]| v.iter().position(|p| !(near(p[0]) && near(p[1])));
+        let shape = |out: &mut Vec<Problem>, path: &str, what: &str, v: &[[f64; 2]], min: usize| -> bool {
+            if v.len() < min || v.len() > MAX_SHAPE_POINTS {
+                bad(out, path, format!("{what} needs {min} to {MAX_SHAPE_POINTS} [x, y] points, found {}", v.len()));
+                false
+            } else if let Some(i) = far(v) {
+                bad(out, &format!("{path}.{i}"), format!("{what} point {i} {:?} is not a finite coordinate within ±{MAX_COORDINATE_M} m", v[i]));
+                false
+            } else {
+                true
+            }
+        };
         let p = self.stop_line;
-        if !(p.x.is_finite() && p.y.is_finite() && p.psi_rad.is_finite()) {
-            bad(&mut out, "stop_line", "`stop_line` must have finite x, y and psi_rad".into());
+        if !(near(p.x) && near(p.y) && p.psi_rad.is_finite() && p.psi_rad.abs() <= 100.0) {
+            bad(&mut out, "stop_line", format!("`stop_line` must have finite x and y within ±{MAX_COORDINATE_M} m and psi_rad in radians"));
         }
-        if self.ego_path.len() < 2 || !finite(&self.ego_path) {
-            bad(&mut out, "ego_path", "`ego_path` needs at least 2 finite [x, y] points, from the stop line on".into());
+        if shape(&mut out, "ego_path", "`ego_path`", &self.ego_path, 2) {
+            let total = length(&self.ego_path());
+            if !(total <= MAX_EGO_PATH_M) {
+                bad(&mut out, "ego_path", format!("`ego_path` is {total:.0} m long, over the limit of {MAX_EGO_PATH_M} m (the path from the stop line across the intersection)"));
+            }
         }
-        if self.conflict_zone.len() < 3 || !finite(&self.conflict_zone) {
-            bad(&mut out, "conflict_zone", "`conflict_zone` needs at least 3 finite [x, y] corners".into());
-        }
+        shape(&mut out, "conflict_zone", "`conflict_zone`", &self.conflict_zone, 3);
         let b = &self.bounds;
-        if !(b.x[0] < b.x[1] && b.y[0] < b.y[1] && finite(&[b.x, b.y])) {
-            bad(&mut out, "bounds", format!("`bounds` must be [min, max] with min < max on each axis, found x {:?}, y {:?}", b.x, b.y));
+        if !(b.x[0] < b.x[1] && b.y[0] < b.y[1] && [b.x, b.y].iter().flatten().all(|v| near(*v))) {
+            bad(&mut out, "bounds", format!("`bounds` must be [min, max] with min < max on each axis, within ±{MAX_COORDINATE_M} m, found x {:?}, y {:?}", b.x, b.y));
         }
         if let Some(v) = self.turn_speed {
-            if !(v.is_finite() && v > 0.0) {
-                bad(&mut out, "turn_speed", format!("`turn_speed` must be a positive speed in m/s, found {v}"));
+            if !(v.is_finite() && v > 0.0 && v <= MAX_SPEED_MS) {
+                bad(&mut out, "turn_speed", format!("`turn_speed` must be a positive speed of at most {MAX_SPEED_MS} m/s, found {v}"));
             }
         }
-        for (i, l) in self.lanes.iter().enumerate() {
-            if l.len() < 2 || !finite(l) {
-                bad(&mut out, &format!("lanes.{i}"), format!("lane {i} needs at least 2 finite [x, y] points"));
-            }
+        if self.lanes.len() > MAX_LANES {
+            bad(&mut out, &format!("lanes.{MAX_LANES}"), format!("{} lanes, over the limit of {MAX_LANES}", self.lanes.len()));
+        }
+        for (i, l) in self.lanes.iter().enumerate().take(MAX_LANES) {
+            shape(&mut out, &format!("lanes.{i}"), &format!("lane {i}"), l, 2);
         }
         if let Some(labels) = &self.labels {
             for (i, [a, z]) in labels.iter().enumerate() {
-                if a >= z {
+                if *z > MAX_TIMESTAMP_MS {
+                    bad(&mut out, &format!("labels.{i}"), format!("label interval {i} ends at {z} ms, after the latest timestamp allowed, {MAX_TIMESTAMP_MS} ms"));
+                } else if a >= z {
                     bad(&mut out, &format!("labels.{i}"), format!("label interval {i} is [{a}, {z}]: its start must come before its end"));
                 } else if i > 0 && labels[i - 1][1] > *a {
                     bad(&mut out, &format!("labels.{i}"), format!("label interval {i} starts at {a}, before interval {} ends: list them in time order, without overlaps", i - 1));
@@ -313,6 +374,10 @@ pub fn parse_tracks(file: &Path, text: &str, info: &IntersectionFile) -> Result<
     let Some((_, header)) = lines.by_ref().find(|(_, l)| !l.trim().is_empty()) else {
         return Err(vec![Problem { file: file.to_owned(), line: 1, col: None, message: "the file is empty: no header and no rows".into() }]);
     };
+    let columns = header.matches(',').count() + 1;
+    if columns > MAX_COLUMNS {
+        return Err(vec![Problem { file: file.to_owned(), line: 1, col: None, message: format!("the header has {columns} columns, over the limit of {MAX_COLUMNS}") }]);
+    }
     let names: Vec<String> = header.split(',').map(|c| c.trim().trim_matches('"').to_owned()).collect();
     let missing: Vec<&str> = COLUMNS.iter().copied().filter(|c| !names.iter().any(|n| n == c)).collect();
     if !missing.is_empty() {
@@ -326,11 +391,20 @@ pub fn parse_tracks(file: &Path, text: &str, info: &IntersectionFile) -> Result<
     let col: Vec<usize> = COLUMNS.iter().map(|c| names.iter().position(|n| n == c).expect("checked")).collect();
     let mut rows = Vec::new();
     let mut last: HashMap<u64, (u64, usize)> = HashMap::new();
+    // Earliest and latest timestamp so far, ms.
+    let mut span: Option<(u64, u64)> = None;
+    let mut seen_rows = 0usize;
     for (line, text) in lines {
         if text.trim().is_empty() {
             continue;
         }
-        let fields: Vec<&str> = text.split(',').map(|f| f.trim().trim_matches('"')).collect();
+        seen_rows += 1;
+        if seen_rows > MAX_ROWS {
+            push(&mut problems, line, format!("more than {MAX_ROWS} rows, the limit for one recording"));
+            break;
+        }
+        // Extra columns are ignored, so at most the header's many fields are looked at.
+        let fields: Vec<&str> = text.split(',').take(names.len()).map(|f| f.trim().trim_matches('"')).collect();
         if fields.len() < names.len() {
             push(&mut problems, line, format!("{} fields where the header has {}", fields.len(), names.len()));
             continue;
@@ -369,9 +443,29 @@ pub fn parse_tracks(file: &Path, text: &str, info: &IntersectionFile) -> Result<
             push(&mut problems, line, m);
             continue;
         }
-        if !(row.length > 0.0 && row.width > 0.0) {
-            push(&mut problems, line, format!("track {}: length {} and width {} must be positive", row.track_id, row.length, row.width));
+        if !(row.length > 0.0 && row.width > 0.0 && row.length <= MAX_CAR_SIZE_M && row.width <= MAX_CAR_SIZE_M) {
+            push(&mut problems, line, format!("track {}: length {} and width {} must be positive and at most {MAX_CAR_SIZE_M} m", row.track_id, row.length, row.width));
             continue;
+        }
+        if !(row.vx.abs() <= MAX_SPEED_MS && row.vy.abs() <= MAX_SPEED_MS) {
+            push(&mut problems, line, format!("track {}: velocity ({}, {}) m/s is over the limit of {MAX_SPEED_MS} m/s per axis", row.track_id, row.vx, row.vy));
+            continue;
+        }
+        if row.timestamp_ms > MAX_TIMESTAMP_MS {
+            push(&mut problems, line, format!("`timestamp_ms` = {} is after the latest timestamp allowed, {MAX_TIMESTAMP_MS} ms", row.timestamp_ms));
+            continue;
+        }
+        let (lo, hi) = span.map_or((row.timestamp_ms, row.timestamp_ms), |(lo, hi)| (lo.min(row.timestamp_ms), hi.max(row.timestamp_ms)));
+        if hi - lo > MAX_DURATION_S * 1000 {
+            push(&mut problems, line, format!(
+                "`timestamp_ms` = {} makes the recording span {} s, over the limit of {MAX_DURATION_S} s (one day)",
+                row.timestamp_ms, (hi - lo) / 1000
+            ));
+            continue;
+        }
+        if !last.contains_key(&row.track_id) && last.len() >= MAX_TRACKS {
+            push(&mut problems, line, format!("track {} is one more than the limit of {MAX_TRACKS} tracks", row.track_id));
+            break;
         }
         if !info.contains(row.x, row.y) {
             let b = &info.bounds;
@@ -391,6 +485,7 @@ pub fn parse_tracks(file: &Path, text: &str, info: &IntersectionFile) -> Result<
             }
         }
         last.insert(row.track_id, (row.timestamp_ms, line));
+        span = Some((lo, hi));
         rows.push(row);
     }
     if problems.is_empty() && rows.is_empty() {
