@@ -565,6 +565,8 @@ pub fn parse(text: &str, file: &Path) -> Result<Spec, SpecErrors> {
         };
         c.keys(&body, &path, STAGE_KEYS);
         let mut axes = Vec::new();
+        // Whether an axis lost tasks to errors reported elsewhere (a broken recording).
+        let mut short_axis = false;
         if let Some(fe) = body.get("for_each") {
             if let Some(m) = c.mapping(fe, &format!("{path}.for_each"), "variables").cloned() {
                 for (var, range) in &m {
@@ -575,7 +577,10 @@ pub fn parse(text: &str, file: &Path) -> Result<Spec, SpecErrors> {
                         continue;
                     }
                     let list = match range {
-                        Value::String(s) if s == "tasks" && tasks.is_empty() && tasks_short => Vec::new(),
+                        Value::String(s) if s == "tasks" && tasks_short => {
+                            short_axis = true;
+                            tasks.clone()
+                        }
                         Value::String(s) if s == "tasks" && tasks.is_empty() => {
                             c.at_value(&p, format!("`{var}` ranges over `tasks`, but the spec lists no tasks"), Some("add e.g. tasks: [right, left] at the top".into()));
                             Vec::new()
@@ -585,7 +590,11 @@ pub fn parse(text: &str, file: &Path) -> Result<Spec, SpecErrors> {
                             c.at_value(&p, format!("`{var}` ranges over an empty list, so stage `{name}` has no jobs"), Some("list at least one task, or write `tasks`".into()));
                             Vec::new()
                         }
-                        Value::Sequence(items) => c.task_list(items, &p, &format!("`{var}`")),
+                        Value::Sequence(items) => {
+                            let list = c.task_list(items, &p, &format!("`{var}`"));
+                            short_axis |= list.len() < items.len();
+                            list
+                        }
                         _ => {
                             c.at_value(&p, format!("`{var}` must range over `tasks` or a list of task names"), None);
                             Vec::new()
@@ -683,7 +692,7 @@ pub fn parse(text: &str, file: &Path) -> Result<Spec, SpecErrors> {
         };
         if let Some(job) = job {
             let stage = Stage { name, axes, filters, job };
-            if c.errors.len() == errors_before && bindings(&stage).is_empty() {
+            if c.errors.len() == errors_before && !short_axis && bindings(&stage).is_empty() {
                 match stage.axes.iter().find(|(_, tasks)| tasks.is_empty()) {
                     Some((var, _)) => c.at_value(&format!("{path}.for_each.{var}"), format!("`{var}` ranges over no tasks, so stage `{}` has no jobs", stage.name), Some("list at least one task".into())),
                     None => c.at_value(&format!("{path}.where"), format!("this condition is never true, so stage `{}` has no jobs", stage.name), Some("with == or != over two variables, check that their task lists overlap (==) or that one has two tasks or more (!=)".into())),
