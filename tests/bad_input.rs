@@ -36,6 +36,11 @@ struct Run {
 
 /// Runs the binary in `dir` under `limit` bytes of address space, killing it at `DEADLINE`.
 fn xfer(dir: &Path, args: &[&str], limit: u64) -> Run {
+    xfer_with(dir, args, limit, &[])
+}
+
+/// `xfer` with environment variables set.
+fn xfer_with(dir: &Path, args: &[&str], limit: u64, envs: &[(&str, &str)]) -> Run {
     let err = dir.join(".stderr");
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_xfer"));
     cmd.args(args)
@@ -43,6 +48,7 @@ fn xfer(dir: &Path, args: &[&str], limit: u64) -> Run {
         .env_remove("XFER_MAX_SPEC_BYTES")
         .env_remove("XFER_MAX_RECORDING_BYTES")
         .env_remove("XFER_MAX_CHECKPOINT_BYTES")
+        .envs(envs.iter().copied())
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(std::fs::File::create(&err).unwrap());
@@ -728,4 +734,25 @@ fn each_cause_is_printed_once() {
     for line in run.stderr.lines().filter(|l| l.contains("caused by")) {
         assert_eq!(run.stderr.matches(line.trim_start_matches(|c: char| c == ' ')).count(), 1, "{}", run.stderr);
     }
+}
+
+#[test]
+fn size_caps_are_overridable() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::write(d.join("rec.yaml"), INTERSECTION).unwrap();
+    std::fs::write(d.join("rec.csv"), tracks()).unwrap();
+    std::fs::write(d.join("spec.yaml"), spec_using("rec.yaml")).unwrap();
+    let plan = |envs: &[(&str, &str)]| xfer_with(d, &["plan", "spec.yaml", "--db", "x.sqlite"], LIMIT, envs);
+    let r = plan(&[("XFER_MAX_SPEC_BYTES", "20")]);
+    assert_eq!(r.code, Some(2), "{}", r.stderr);
+    assert!(r.stderr.contains("spec.yaml:1:1: the spec is") && r.stderr.contains("over the limit of 20 bytes") && r.stderr.contains("set XFER_MAX_SPEC_BYTES"), "{}", r.stderr);
+    let r = plan(&[("XFER_MAX_RECORDING_BYTES", "1000")]);
+    assert_eq!(r.code, Some(2), "{}", r.stderr);
+    assert!(r.stderr.contains("over the 1000-byte limit for a recording") && r.stderr.contains("set XFER_MAX_RECORDING_BYTES"), "{}", r.stderr);
+    let r = plan(&[("XFER_MAX_SPEC_BYTES", "100000"), ("XFER_MAX_RECORDING_BYTES", "100000")]);
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    let r = xfer_with(d, &["eval", "/dev/null", "right"], LIMIT, &[("XFER_MAX_CHECKPOINT_BYTES", "0")]);
+    assert_eq!(r.code, Some(2), "{}", r.stderr);
+    assert!(r.stderr.contains("is a character device"), "{}", r.stderr);
 }

@@ -122,3 +122,29 @@ impl fmt::Display for Cap {
         write!(f, "{} bytes for a {} ({})", self.bytes(), self.what, self.env)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bad_bytes_are_located_by_line_and_byte_column() {
+        assert_eq!(line_col(b"ab\ncd\xffe", 5), (2, 3));
+        assert_eq!(line_col(b"\xff", 0), (1, 1));
+        let e = text(Path::new("f"), b"a: 1\nb: \xc3\x28\n".to_vec()).unwrap_err();
+        assert!(matches!(e, FileError::NotUtf8 { line: 2, col: 4, byte: 0xc3, .. }), "{e:?}");
+    }
+
+    #[test]
+    fn only_regular_files_under_the_cap_are_read() {
+        let dir = tempfile::tempdir().unwrap();
+        let cap = Cap { what: "test", default: 4, env: "XFER_TEST_CAP_UNSET" };
+        assert!(matches!(read(Path::new("/dev/zero"), cap), Err(FileError::NotRegular { kind: "character device", .. })));
+        assert!(matches!(read(dir.path(), cap), Err(FileError::NotRegular { kind: "directory", .. })));
+        let f = dir.path().join("f");
+        std::fs::write(&f, "12345").unwrap();
+        assert!(matches!(read(&f, cap), Err(FileError::TooLarge { size: 5, cap: 4, .. })));
+        std::fs::write(&f, "1234").unwrap();
+        assert_eq!(read(&f, cap).unwrap(), b"1234");
+    }
+}

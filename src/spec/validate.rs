@@ -820,7 +820,11 @@ fn check_references(c: &mut Checker<'_>, stages: &[Stage], declared: &[String]) 
                 c.at_value(
                     &path,
                     format!("`{}` has no checkpoint at iteration {n}", r.stage),
-                    Some(format!("it trains {} iterations with a checkpoint every {} (none at 0: to start from fresh weights, leave out `init`)", tt.iterations, tt.checkpoint_every)),
+                    Some(if n == 0 {
+                        "no checkpoint is written at iteration 0: to start from fresh weights, leave out `init`".to_owned()
+                    } else {
+                        format!("it trains {} iterations with a checkpoint every {}", tt.iterations, tt.checkpoint_every)
+                    }),
                 );
                 continue;
             }
