@@ -197,6 +197,9 @@ fn spec_using(recording: &str) -> String {
     format!("recordings:\n  rec: {recording}\nseeds: [0]\nstages:\n  a:\n    train: {{ task: rec, iterations: 5 }}\n")
 }
 
+/// A recording case: its name, its files, where the problem is, what the message says.
+type RecordingCase = (&'static str, Files, Option<(&'static str, usize)>, &'static str);
+
 /// What a recording case puts in its folder.
 enum Files {
     Yaml(String),
@@ -243,7 +246,7 @@ fn bad_recordings_are_refused_with_their_line() {
         b
     };
     #[rustfmt::skip]
-    let cases: Vec<(&str, Files, Option<(&str, usize)>, &str)> = vec![
+    let cases: Vec<RecordingCase> = vec![
         ("timestamp of 10^15 ms", Files::Csv(with_line(&base, 5, "1,4,1000000000000000,car,-88,1.6,10,0,0,4.5,1.8")), Some(("rec.csv", 5)), "after the latest timestamp allowed"),
         ("duration over a day", Files::Csv(format!("{base}2,1,100000000,car,0,50,0,0,0,4.5,1.8\n")), Some(("rec.csv", 302)), "over the limit of 86400 s"),
         ("ego path of 10^11 m", Files::Yaml(with_line(inter, 4, "ego_path: [[0, -8], [0, 100000000000]]")), Some(("rec.yaml", 4)), "not a finite coordinate within"),
@@ -335,7 +338,7 @@ fn bad_specs_are_refused_with_their_line() {
     #[rustfmt::skip]
     let cases: Vec<(&str, String, usize, &str)> = vec![
         // Wrong locations.
-        ("byte-order mark then a bad key", format!("\u{feff}seeds: [0]\nstages:\n  a:\n    train: {{ task: right, iteratons: 5 }}\n"), 4, "unknown key `iteratons`"),
+        ("byte-order mark then a bad key", "\u{feff}seeds: [0]\nstages:\n  a:\n    train: { task: right, iteratons: 5 }\n".to_owned(), 4, "unknown key `iteratons`"),
         ("duplicate top-level key", "seeds: [0]\nstages:\n".to_owned() + OK_STAGE + "seeds: [1]\n", 5, "duplicate key `seeds` at the top level, first given on line 1"),
         ("duplicate stage", format!("stages:\n{OK_STAGE}  b:\n    train: {{ task: left, iterations: 5 }}\n{OK_STAGE}"), 6, "duplicate key `ok` in `stages`, first given on line 2"),
         ("duplicate key in a flow mapping", "stages:\n  a:\n    train: { task: right, iterations: 5,\n             task: left }\n".into(), 4, "duplicate key `task` in `stages.a.train`, first given on line 3"),
@@ -732,7 +735,7 @@ fn each_cause_is_printed_once() {
     assert_eq!(run.code, Some(2), "{}", run.stderr);
     assert!(run.stderr.matches("missing field").count() <= 1, "{}", run.stderr);
     for line in run.stderr.lines().filter(|l| l.contains("caused by")) {
-        assert_eq!(run.stderr.matches(line.trim_start_matches(|c: char| c == ' ')).count(), 1, "{}", run.stderr);
+        assert_eq!(run.stderr.matches(line.trim_start_matches(' ')).count(), 1, "{}", run.stderr);
     }
 }
 

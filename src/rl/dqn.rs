@@ -128,7 +128,8 @@ impl DqnConfig {
         if self.replay_capacity > MAX_REPLAY_CAPACITY {
             return bad("replay_capacity", self.replay_capacity.to_string(), "must be at most 10000000");
         }
-        if !(0.0..1.0).contains(&self.rms_alpha) || !(self.rms_eps.is_finite() && self.rms_eps > 0.0) {
+        let eps_ok = self.rms_eps.is_finite() && self.rms_eps > 0.0;
+        if !(0.0..1.0).contains(&self.rms_alpha) || !eps_ok {
             return bad("rms_alpha", self.rms_alpha.to_string(), "rms_alpha must be in [0, 1) and rms_eps positive");
         }
         if self.eval_every > 0 && self.eval_episodes == 0 {

@@ -275,7 +275,7 @@ impl IntersectionFile {
         }
         if shape(&mut out, "ego_path", "`ego_path`", &self.ego_path, 2) {
             let total = length(&self.ego_path());
-            if !(total <= MAX_EGO_PATH_M) {
+            if total.is_nan() || total > MAX_EGO_PATH_M {
                 bad(&mut out, "ego_path", format!("`ego_path` is {total:.0} m long, over the limit of {MAX_EGO_PATH_M} m (the path from the stop line across the intersection)"));
             }
         }
