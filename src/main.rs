@@ -41,20 +41,21 @@ enum ExecutorName {
     Slurm,
 }
 
-/// Where `xfer run` runs its jobs.
+/// Where `xfer run` runs its jobs; each flag overrides the spec's `executor` section.
 #[derive(clap::Args)]
 struct SlurmArgs {
-    #[arg(long, value_enum, default_value = "local")]
-    executor: ExecutorName,
+    /// local (default, or the spec's `executor.kind`) or slurm.
+    #[arg(long, value_enum)]
+    executor: Option<ExecutorName>,
     /// Slurm: --partition.
     #[arg(long)]
     partition: Option<String>,
     /// Slurm: --time, e.g. 4:00:00.
     #[arg(long)]
     time: Option<String>,
-    /// Slurm: --cpus-per-task.
-    #[arg(long, default_value_t = 1)]
-    cpus_per_job: u32,
+    /// Slurm: --cpus-per-task (default 1).
+    #[arg(long)]
+    cpus_per_job: Option<u32>,
     /// Slurm: --mem, e.g. 2G.
     #[arg(long)]
     mem: Option<String>,
@@ -64,34 +65,44 @@ struct SlurmArgs {
     /// Slurm: a further sbatch argument (repeatable), e.g. --sbatch-arg=--qos=long.
     #[arg(long = "sbatch-arg", value_name = "ARG", allow_hyphen_values = true)]
     sbatch_args: Vec<String>,
-    /// Slurm: seconds before the time limit at which a job checkpoints and requeues itself.
-    #[arg(long, default_value_t = 300)]
-    signal_before: u32,
-    /// Slurm: how many times a job requeues itself at its time limit.
-    #[arg(long, default_value_t = 3)]
-    max_requeues: u32,
-    /// Slurm: seconds between status polls (squeue), at least 1.
-    #[arg(long, default_value_t = 5.0)]
-    poll: f64,
+    /// Slurm: seconds before the time limit at which a job checkpoints and requeues itself (default 300).
+    #[arg(long)]
+    signal_before: Option<u32>,
+    /// Slurm: how many times a job requeues itself at its time limit (default 3).
+    #[arg(long)]
+    max_requeues: Option<u32>,
+    /// Slurm: seconds between status polls (squeue), at least 1 (default 5).
+    #[arg(long)]
+    poll: Option<f64>,
 }
 
 impl SlurmArgs {
-    fn executor(&self) -> sweep::Executor {
-        match self.executor {
-            ExecutorName::Local => sweep::Executor::Local,
-            ExecutorName::Slurm => sweep::Executor::Slurm(xfer::exec::SlurmOptions {
-                partition: self.partition.clone(),
-                time: self.time.clone(),
-                cpus: self.cpus_per_job,
-                mem: self.mem.clone(),
-                account: self.account.clone(),
-                extra: self.sbatch_args.clone(),
-                signal_s: self.signal_before,
-                max_requeues: self.max_requeues,
-                poll_s: self.poll.max(1.0),
-                ..Default::default()
-            }),
+    /// The executor: the spec's section with these flags over it.
+    fn executor(&self, spec: Option<&xfer::exec::SlurmOptions>) -> sweep::Executor {
+        let slurm = match self.executor {
+            Some(ExecutorName::Slurm) => true,
+            Some(ExecutorName::Local) => false,
+            None => spec.is_some(),
+        };
+        if !slurm {
+            return sweep::Executor::Local;
         }
+        let mut o = spec.cloned().unwrap_or_default();
+        let set = |v: &Option<String>, to: &mut Option<String>| {
+            if v.is_some() {
+                *to = v.clone();
+            }
+        };
+        set(&self.partition, &mut o.partition);
+        set(&self.time, &mut o.time);
+        set(&self.mem, &mut o.mem);
+        set(&self.account, &mut o.account);
+        o.cpus = self.cpus_per_job.unwrap_or(o.cpus);
+        o.extra.extend(self.sbatch_args.iter().cloned());
+        o.signal_s = self.signal_before.unwrap_or(o.signal_s);
+        o.max_requeues = self.max_requeues.unwrap_or(o.max_requeues);
+        o.poll_s = self.poll.unwrap_or(o.poll_s).max(1.0);
+        sweep::Executor::Slurm(o)
     }
 }
 
@@ -392,9 +403,9 @@ fn record_cmd(out: PathBuf, task: &str, opts: RecordOptions, set: &[String]) -> 
     Ok(())
 }
 
-fn run(file: &std::path::Path, db: &std::path::Path, workers: Option<usize>, executor: &sweep::Executor) -> Result<(), Error> {
+fn run(file: &std::path::Path, db: &std::path::Path, workers: Option<usize>, flags: &SlurmArgs) -> Result<(), Error> {
     let mut progress = SweepProgress::new();
-    let result = sweep::run(file, db, workers, executor, |_, o| match o {
+    let result = sweep::run(file, db, workers, |spec| flags.executor(spec), |_, o| match o {
         sweep::Observed::Planned(jobs) => progress.plan(jobs),
         sweep::Observed::Reconciled(r) => progress.reconciled(r),
         sweep::Observed::Job(e) => progress.show(e),
@@ -465,6 +476,14 @@ fn status(file: &std::path::Path, db: &std::path::Path) -> Result<(), Error> {
         planned.spec_file.replace('\'', "''")
     ))?;
     print!("{}", xfer::store::db::render(&t, xfer::store::db::Format::Text));
+    let jobs: std::collections::HashSet<&xfer::plan::JobId> = planned.plan.entries.iter().map(|e| &e.job).collect();
+    let open: Vec<_> = store.open_submissions()?.into_iter().filter(|s| jobs.contains(&s.job)).collect();
+    if !open.is_empty() {
+        println!("\nSlurm jobs submitted and not seen to end ({}; `xfer run` reattaches, `xfer cancel` stops them):", open.len());
+        for s in open {
+            println!("  {:>10}  {}", s.slurm_id.map(|i| i.to_string()).unwrap_or_else(|| "?".into()), s.name);
+        }
+    }
     Ok(())
 }
 
@@ -508,7 +527,7 @@ fn main() -> ExitCode {
             let opts = RecordOptions { seconds, seed, position_noise, speed_noise, heading_noise, dropout_rate: dropout, dropout_frames, labels: !no_labels, ..RecordOptions::default() };
             record_cmd(out, &task, opts, &set)
         }
-        Command::Run { file, db, workers, slurm } => run(&file, &db, workers, &slurm.executor()),
+        Command::Run { file, db, workers, slurm } => run(&file, &db, workers, &slurm),
         Command::Cancel { file, db } => cancel(&file, &db),
         Command::Plan { file, db, dot } => plan(&file, &db, dot),
         Command::Status { file, db } => status(&file, &db),

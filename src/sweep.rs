@@ -358,8 +358,18 @@ pub fn cancel(file: &Path, db: &Path) -> Result<Vec<u64>, SweepError> {
 }
 
 /// Runs a spec to completion (or interruption), recording into `db`.
-pub fn run(file: &Path, db: &Path, workers: Option<usize>, executor: &Executor, mut observe: impl FnMut(&Planned, Observed<'_>)) -> Result<Outcome, SweepError> {
+///
+/// `executor` chooses where jobs run from the spec's `executor` section
+/// (its Slurm options when it says `kind: slurm`), e.g. with flags over it.
+pub fn run(
+    file: &Path,
+    db: &Path,
+    workers: Option<usize>,
+    executor: impl FnOnce(Option<&SlurmOptions>) -> Executor,
+    mut observe: impl FnMut(&Planned, Observed<'_>),
+) -> Result<Outcome, SweepError> {
     let planned = prepare(file)?;
+    let executor = &executor(planned.spec.executor.as_ref());
     if matches!(executor, Executor::Slurm(_)) && !planned.spec.checkpoints.is_absolute() {
         return Err(SweepError::RelativeCheckpoints(planned.spec.checkpoints.clone()));
     }

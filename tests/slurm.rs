@@ -162,9 +162,10 @@ fn a_sweep_through_slurm_equals_the_local_one_and_a_killed_orchestrator_reattach
     assert!(nodes.contains("n1") && nodes.contains("n2"), "both simulated nodes ran jobs: {nodes}");
     submitted_once(&c, dir.path());
 
-    // kill -9 the orchestrator while cluster jobs run, then run again.
-    let dir = workspace(SPEC);
-    let mut child = start_slurm(&c, dir.path());
+    // kill -9 the orchestrator while cluster jobs run, then run again; this
+    // time the spec's `executor` section chooses Slurm.
+    let dir = workspace(&SPEC.replace("defaults:", "executor: { kind: slurm, poll: 1 }\ndefaults:"));
+    let mut child = xfer(&c, dir.path()).args(["run", "spec.yaml", "--db", "x.sqlite"]).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
     assert!(poll(|| !squeue(&c, "running").is_empty(), Duration::from_secs(60)), "no job started");
     std::thread::sleep(Duration::from_millis(500));
     let _ = child.kill();

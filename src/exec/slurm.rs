@@ -40,7 +40,7 @@ use super::scheduler::{write_job_file, Backend, Msg, WorkItem};
 use crate::plan::JobId;
 
 /// How jobs are submitted.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct SlurmOptions {
     /// `--partition`.
     pub partition: Option<String>,

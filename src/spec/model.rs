@@ -82,6 +82,8 @@ pub struct Spec {
     pub workers: Option<usize>,
     /// Where runs keep their checkpoints (default `checkpoints/`).
     pub checkpoints: PathBuf,
+    /// The `executor` section: Slurm options when it says `kind: slurm`.
+    pub executor: Option<crate::exec::SlurmOptions>,
     pub stages: Vec<Stage>,
 }
 

@@ -9,6 +9,11 @@
 //! seeds: [0, 1]                                      # every stage runs once per seed
 //! workers: 2                                         # optional; default one per core
 //! checkpoints: checkpoints                           # optional; where runs keep checkpoints
+//! executor:                                          # optional; flags of `xfer run` override it
+//!   kind: slurm                                      # local (default) or slurm
+//!   partition: batch                                 # slurm: partition, time, cpus, mem, account,
+//!   time: "4:00:00"                                  #   sbatch_args (list), signal_before (s),
+//!   sbatch_args: ["--qos=long"]                      #   max_requeues, poll (s)
 //! defaults:
 //!   sim: { arrival_probability: 0.2 }                # any simulation parameter
 //!   dqn: { eval_every: 1000 }                        # any DQN setting
@@ -46,6 +51,8 @@ use std::path::{Path, PathBuf};
 use petgraph::algo::kosaraju_scc;
 use petgraph::graph::DiGraph;
 use serde_yaml::{Mapping, Value};
+
+use crate::exec::SlurmOptions;
 
 use super::file::{self, FileError};
 use super::hint::{did_you_mean, listing};
@@ -97,7 +104,8 @@ impl fmt::Display for SpecErrors {
     }
 }
 
-const TOP_KEYS: &[&str] = &["recordings", "tasks", "seeds", "workers", "checkpoints", "defaults", "stages"];
+const TOP_KEYS: &[&str] = &["recordings", "tasks", "seeds", "workers", "checkpoints", "executor", "defaults", "stages"];
+const EXECUTOR_KEYS: &[&str] = &["kind", "partition", "time", "cpus", "mem", "account", "sbatch_args", "signal_before", "max_requeues", "poll"];
 const DEFAULT_KEYS: &[&str] = &["sim", "dqn", "train", "evaluate"];
 const STAGE_KEYS: &[&str] = &["for_each", "where", "train", "evaluate"];
 const TRAIN_KEYS: &[&str] = &["task", "iterations", "init", "sim", "dqn", "checkpoint_every", "curve_on"];
@@ -346,6 +354,55 @@ fn variables_here<S: AsRef<str>>(vars: &[S]) -> String {
     }
 }
 
+/// The `executor` section: `Some` Slurm options when `kind: slurm`.
+fn executor(c: &mut Checker<'_>, v: &Value) -> Option<SlurmOptions> {
+    let m = c.mapping(v, "executor", "kind and Slurm settings")?.clone();
+    c.keys(&m, "executor", EXECUTOR_KEYS);
+    let mut o = SlurmOptions::default();
+    let text = |c: &mut Checker<'_>, k: &str| -> Option<String> {
+        let v = m.get(k)?;
+        match v {
+            Value::String(s) => Some(s.clone()),
+            Value::Number(n) => Some(n.to_string()),
+            _ => {
+                c.at_value(&format!("executor.{k}"), format!("`executor.{k}` must be text, found {}", show(v)), None);
+                None
+            }
+        }
+    };
+    let slurm = match text(c, "kind").as_deref() {
+        None | Some("local") => false,
+        Some("slurm") => true,
+        Some(other) => {
+            c.at_value("executor.kind", format!("unknown executor `{other}`"), Some("use local or slurm".into()));
+            false
+        }
+    };
+    o.partition = text(c, "partition");
+    o.time = text(c, "time");
+    o.mem = text(c, "mem");
+    o.account = text(c, "account");
+    if let Some(v) = m.get("cpus") {
+        o.cpus = c.uint(v, "executor.cpus", 1, 1024).unwrap_or(1) as u32;
+    }
+    if let Some(v) = m.get("signal_before") {
+        o.signal_s = c.uint(v, "executor.signal_before", 0, 86_400).unwrap_or(300) as u32;
+    }
+    if let Some(v) = m.get("max_requeues") {
+        o.max_requeues = c.uint(v, "executor.max_requeues", 0, 100).unwrap_or(3) as u32;
+    }
+    if let Some(v) = m.get("poll") {
+        o.poll_s = c.uint(v, "executor.poll", 1, 3600).unwrap_or(5) as f64;
+    }
+    if let Some(v) = m.get("sbatch_args") {
+        match v.as_sequence() {
+            Some(list) if list.iter().all(|a| a.is_string()) => o.extra = list.iter().filter_map(|a| a.as_str().map(str::to_owned)).collect(),
+            _ => c.at_value("executor.sbatch_args", "`executor.sbatch_args` must be a list of sbatch arguments", Some("e.g. sbatch_args: [\"--qos=long\"]".into())),
+        }
+    }
+    slurm.then_some(o)
+}
+
 fn show(v: &Value) -> String {
     serde_yaml::to_string(v).unwrap_or_default().trim().to_owned()
 }
@@ -528,6 +585,8 @@ pub fn parse(text: &str, file: &Path) -> Result<Spec, SpecErrors> {
         None => PathBuf::from("checkpoints"),
     };
 
+    let executor = top.get("executor").and_then(|v| executor(&mut c, v));
+
     // Defaults.
     let defaults = top.get("defaults").and_then(|v| c.mapping(v, "defaults", "sim, dqn, train and evaluate")).cloned().unwrap_or_default();
     c.keys(&defaults, "defaults", DEFAULT_KEYS);
@@ -707,7 +766,7 @@ pub fn parse(text: &str, file: &Path) -> Result<Spec, SpecErrors> {
     check_references(&mut c, &stages, &declared);
     if c.errors.is_empty() {
         let recordings = c.loaded;
-        Ok(Spec { file: file.to_owned(), recordings, tasks, seeds, workers, checkpoints, stages })
+        Ok(Spec { file: file.to_owned(), recordings, tasks, seeds, workers, checkpoints, executor, stages })
     } else {
         let mut errors = c.errors;
         errors.sort_by_key(|e| e.at);
