@@ -1,6 +1,9 @@
-# Orchestration-overhead benchmark (scripts/bench_sweep.sh): four independent
-# training runs on two workers.
-tasks: [right, left, forward, left2]
+# Orchestration-overhead benchmark (scripts/bench_sweep.sh): eight independent
+# training runs of similar length (two one-lane tasks, four seeds) on two
+# workers, so that what is measured is the orchestrator, not the imbalance of
+# unequal jobs at the end.
+tasks: [right, left]
+seeds: [0, 1, 2, 3]
 workers: 2
 checkpoints: checkpoints/bench-sweep
 defaults:
@@ -9,4 +12,4 @@ defaults:
 stages:
   scratch:
     for_each: { task: tasks }
-    train: { task: task, iterations: 1500 }
+    train: { task: task, iterations: 1000 }

@@ -8,6 +8,8 @@ here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 scale="${1:-1}"
 source "$here/scripts/setup.sh"
 cargo build --release --quiet --manifest-path "$here/Cargo.toml" --bin xfer
+# XFER_BIN runs another build (e.g. an older commit's) through the same measurement.
+xfer="${XFER_BIN:-$here/target/release/xfer}"
 work="$(mktemp -d)"
 python3 - "$here/experiments/full.yaml" "$work/spec.yaml" "$scale" <<'PY'
 import re, sys
@@ -19,9 +21,9 @@ open(sys.argv[2], "w").write(text)
 PY
 cd "$work"
 start=$(date +%s)
-"$here/target/release/xfer" run spec.yaml --db bench.sqlite > /dev/null 2> run.log
+"$xfer" run spec.yaml --db bench.sqlite > /dev/null 2> run.log
 end=$(date +%s)
-jobs=$("$here/target/release/xfer" sql "SELECT ROUND(SUM(finished_at - started_at)) FROM attempts WHERE status = 'done'" --db bench.sqlite --csv | tail -1)
+jobs=$("$xfer" sql "SELECT ROUND(SUM(finished_at - started_at)) FROM attempts WHERE status = 'done'" --db bench.sqlite --csv | tail -1)
 echo "| experiments/full.yaml at 1/$scale of every budget: wall time | $((end - start)) s |"
 echo "| sum of the jobs' own times | $jobs s |"
 rm -rf "$work"

@@ -6,15 +6,17 @@ set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 source "$here/scripts/setup.sh"
 cargo build --release --quiet --manifest-path "$here/Cargo.toml" --bin xfer
+# XFER_BIN runs another build (e.g. an older commit's) through the same measurement.
+xfer="${XFER_BIN:-$here/target/release/xfer}"
 spec="${1:-$here/benches/sweep.yaml}"
 work="$(mktemp -d)"
 cp "$spec" "$work/spec.yaml"
 cd "$work"
 start=$(date +%s.%N)
-"$here/target/release/xfer" run spec.yaml --db bench.sqlite > /dev/null 2>&1
+"$xfer" run spec.yaml --db bench.sqlite > /dev/null 2>&1
 end=$(date +%s.%N)
 workers=$(grep -E '^workers:' spec.yaml | awk '{print $2}'); workers=${workers:-$(nproc)}
-jobs=$("$here/target/release/xfer" sql "SELECT SUM(finished_at - started_at) FROM attempts WHERE status = 'done'" --db bench.sqlite --csv | tail -1)
+jobs=$("$xfer" sql "SELECT SUM(finished_at - started_at) FROM attempts WHERE status = 'done'" --db bench.sqlite --csv | tail -1)
 python3 - "$start" "$end" "$jobs" "$workers" <<'PY'
 import sys
 start, end, jobs, workers = float(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3]), int(sys.argv[4])

@@ -306,7 +306,7 @@ impl Store {
     pub fn adopt_checkpoint(&mut self, job: &JobId, iteration: u64, path: &Path, sha256: &str) -> Result<(), StoreError> {
         self.rt.block_on(async {
             let mut tx = self.pool.begin().await?;
-            put_checkpoint(&mut *tx, job, iteration, path, sha256).await?;
+            put_checkpoint(&mut tx, job, iteration, path, sha256).await?;
             tx.commit().await
         })?;
         Ok(())
@@ -434,7 +434,7 @@ impl Store {
                         .execute(&mut *tx)
                         .await?;
                     }
-                    Entry::Checkpoint { iteration, path, sha256 } => put_checkpoint(&mut *tx, job, *iteration, path, sha256).await?,
+                    Entry::Checkpoint { iteration, path, sha256 } => put_checkpoint(&mut tx, job, *iteration, path, sha256).await?,
                     Entry::Evaluated(result) => {
                         sqlx::query(
                             "INSERT OR REPLACE INTO evaluations (job_id, episodes, successes, collisions, timeouts, success_low, success_high, mean_time_to_cross)
