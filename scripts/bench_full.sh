@@ -11,9 +11,11 @@ cargo build --release --quiet --manifest-path "$here/Cargo.toml" --bin xfer
 # XFER_BIN runs another build (e.g. an older commit's) through the same measurement.
 xfer="${XFER_BIN:-$here/target/release/xfer}"
 work="$(mktemp -d)"
-python3 - "$here/experiments/full.yaml" "$work/spec.yaml" "$scale" <<'PY'
+python3 - "$here/experiments/full.yaml" "$work/spec.yaml" "$scale" "$here" <<'PY'
 import re, sys
 text, scale = open(sys.argv[1]).read(), int(sys.argv[3])
+# The spec's recordings are relative to experiments/.
+text = text.replace("../recordings/", sys.argv[4] + "/recordings/")
 def shrink(m):
     return f"{m.group(1)}{max(1, int(m.group(2)) // scale)}"
 text = re.sub(r"((?:iterations|checkpoint_every|eval_every): )(\d+)", shrink, text)
@@ -21,7 +23,10 @@ open(sys.argv[2], "w").write(text)
 PY
 cd "$work"
 start=$(date +%s)
-"$xfer" run spec.yaml --db bench.sqlite > /dev/null 2> run.log
+if ! "$xfer" run spec.yaml --db bench.sqlite > /dev/null 2> run.log; then
+  tail -20 run.log >&2
+  exit 1
+fi
 end=$(date +%s)
 jobs=$("$xfer" sql "SELECT ROUND(SUM(finished_at - started_at)) FROM attempts WHERE status = 'done'" --db bench.sqlite --csv | tail -1)
 echo "| experiments/full.yaml at 1/$scale of every budget: wall time | $((end - start)) s |"
