@@ -170,7 +170,13 @@ impl Planned {
             let id = self.plan.unit_id(unit);
             let dir = self.job_dir(id);
             let Some(state) = store.job_state(id)? else { continue };
-            let batch = journal::read(&dir, state.journal_offset)?;
+            // A journal being rewritten by a new worker can read torn once; read again.
+            let batch = match journal::read(&dir, state.journal_offset) {
+                Err(JournalError::Corrupt { .. }) => journal::read(&dir, state.journal_offset)?,
+                other => other?,
+            };
+            let missing = !journal::path(&dir).exists();
+            let batch = if missing && state.journal_offset > 0 { journal::Batch::default() } else { batch };
             if batch.from != state.journal_offset || batch.to != state.journal_offset {
                 store.ingest(id, &batch)?;
                 r.ingested += 1;
@@ -350,9 +356,9 @@ pub fn cancel(file: &Path, db: &Path) -> Result<Vec<u64>, SweepError> {
     };
     let jobs: HashSet<&JobId> = planned.plan.runs.iter().map(|r| &r.id).chain(planned.plan.evals.iter().map(|e| &e.id)).collect();
     let open: Vec<_> = store.open_submissions()?.into_iter().filter(|s| jobs.contains(&s.job)).collect();
-    let cancelled = exec::slurm::cancel(&open).map_err(SweepError::Slurm)?;
+    let (cancelled, ended) = exec::slurm::cancel(&open).map_err(SweepError::Slurm)?;
     if writer {
-        store.end_submissions(&open.iter().map(|s| s.name.clone()).collect::<Vec<_>>())?;
+        store.end_submissions(&ended)?;
     }
     Ok(cancelled)
 }
@@ -420,6 +426,7 @@ pub fn run(
             }
         }
         observe(&planned, Observed::Job(e));
+        store_error.is_none()
     });
     drop(backend);
     if let Some(e) = store_error {

@@ -85,7 +85,17 @@ pub fn read(dir: &Path, offset: u64) -> Result<Batch, JournalError> {
     if !meta.is_file() {
         return Err(JournalError::Corrupt { path, offset: 0, message: "not a regular file".into() });
     }
-    let from = if meta.len() < offset { 0 } else { offset };
+    // An offset past the end, or not just after a newline, belongs to a
+    // journal since replaced: read this one whole (its rows are upserts).
+    let mut from = if meta.len() < offset { 0 } else { offset };
+    if from > 0 {
+        let mut before = [0u8; 1];
+        file.seek(SeekFrom::Start(from - 1)).map_err(io)?;
+        file.read_exact(&mut before).map_err(io)?;
+        if before[0] != b'\n' {
+            from = 0;
+        }
+    }
     file.seek(SeekFrom::Start(from)).map_err(io)?;
     let mut bytes = Vec::new();
     file.take(MAX_READ).read_to_end(&mut bytes).map_err(io)?;
@@ -203,6 +213,16 @@ mod tests {
         let b = read(dir.path(), 10_000).unwrap();
         assert_eq!((b.from, b.entries.len()), (0, 1));
         assert_eq!(read(&dir.path().join("none"), 5).unwrap().entries, vec![]);
+    }
+
+    #[test]
+    fn an_offset_inside_a_line_belongs_to_another_journal_and_rereads_this_one() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut w = Writer::open(dir.path()).unwrap();
+        w.append(&curve(0)).unwrap();
+        w.append(&curve(20)).unwrap();
+        let b = read(dir.path(), 7).unwrap();
+        assert_eq!((b.from, b.entries.len()), (0, 2));
     }
 
     #[test]

@@ -257,8 +257,9 @@ pub trait Backend {
     }
     /// Starts a ready job on worker slot `slot`. `on_event` is the
     /// scheduler's consumer, called synchronously (for what must be stored
-    /// before it can be lost, e.g. a cluster submission).
-    fn launch(&mut self, item: WorkItem, slot: usize, tx: &Sender<Msg>, on_event: &mut dyn FnMut(&JobEvent));
+    /// before it can be lost, e.g. a cluster submission); `false` means it
+    /// could not record the event, and the job must not start.
+    fn launch(&mut self, item: WorkItem, slot: usize, tx: &Sender<Msg>, on_event: &mut dyn FnMut(&JobEvent) -> bool);
     /// The `n`-th SIGINT or SIGTERM arrived. `true`: stop waiting now and
     /// leave running jobs alone (detach); `false`: wait for them to end.
     fn interrupt(&mut self, n: u32) -> bool;
@@ -286,7 +287,7 @@ impl Backend for Local {
         self.workers
     }
 
-    fn launch(&mut self, item: WorkItem, slot: usize, tx: &Sender<Msg>, _: &mut dyn FnMut(&JobEvent)) {
+    fn launch(&mut self, item: WorkItem, slot: usize, tx: &Sender<Msg>, _: &mut dyn FnMut(&JobEvent) -> bool) {
         let (tx, pids, exe) = (tx.clone(), Arc::clone(&self.pids), self.exe.clone());
         self.pool.spawn(move || drive(item, slot, exe, tx, pids));
     }
@@ -300,14 +301,15 @@ impl Backend for Local {
 
 /// Runs the jobs of `graph` on `workers` parallel worker processes of `exe`,
 /// calling `on_event` on this thread for every event, in arrival order.
-pub fn execute(graph: JobGraph, workers: usize, exe: &Path, on_event: impl FnMut(&JobEvent)) -> Outcome {
+pub fn execute(graph: JobGraph, workers: usize, exe: &Path, on_event: impl FnMut(&JobEvent) -> bool) -> Outcome {
     let mut local = Local::new(workers, exe);
     walk(graph, &mut local, on_event)
 }
 
 /// Walks `graph` on `backend`, calling `on_event` on this thread for every
-/// event, in arrival order.
-pub fn walk(graph: JobGraph, backend: &mut dyn Backend, mut on_event: impl FnMut(&JobEvent)) -> Outcome {
+/// event, in arrival order. When `on_event` returns `false` (it could not
+/// record an event) nothing more is started, as after a first Ctrl-C.
+pub fn walk(graph: JobGraph, backend: &mut dyn Backend, mut on_event: impl FnMut(&JobEvent) -> bool) -> Outcome {
     let (tx, rx) = channel::<Msg>();
     // Ctrl-C and SIGTERM become messages on the same channel.
     let handle = signal_hook::iterator::Signals::new([signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM])
@@ -344,6 +346,9 @@ pub fn walk(graph: JobGraph, backend: &mut dyn Backend, mut on_event: impl FnMut
         while stopping == 0 && !free.is_empty() {
             let Some((_, _, n)) = walk.ready.pop() else { break };
             let n = NodeIndex::new(n);
+            if started[n.index()] {
+                continue; // reattached, or already running
+            }
             let w = free.pop().expect("a free worker");
             started[n.index()] = true;
             slot.insert(graph[n].id.clone(), w);
@@ -354,7 +359,14 @@ pub fn walk(graph: JobGraph, backend: &mut dyn Backend, mut on_event: impl FnMut
         }
         match rx.recv() {
             Ok(Msg::Event(e)) => {
-                on_event(&e);
+                if !on_event(&e) && stopping == 0 {
+                    stopping = 1;
+                    outcome.interrupted = true;
+                    if backend.interrupt(1) {
+                        outcome.detached = slot.keys().cloned().collect();
+                        break;
+                    }
+                }
                 match e {
                     JobEvent::Journal { job, batch } => {
                         let Some(&n) = index.get(&job) else { continue };

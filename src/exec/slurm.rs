@@ -81,6 +81,8 @@ pub struct OpenSubmission {
 /// A job the poller watches.
 struct Tracked {
     item: WorkItem,
+    /// The submission's name: an id Slurm reuses for another job is not ours.
+    name: String,
     slot: usize,
     slurm_id: u64,
     running: bool,
@@ -157,15 +159,18 @@ exe={exe}
 job={job}
 dir={dir}
 warned=0
+pid=
+# Traps first, so a signal during start-up is not lost. The warning is
+# forwarded as SIGTERM (background jobs of a script ignore SIGINT until the
+# worker installs its handler; the worker treats both alike).
+trap 'warned=1; [ -n "$pid" ] && kill -TERM $pid 2>/dev/null' USR2
+trap '[ -n "$pid" ] && kill -TERM $pid 2>/dev/null' TERM INT
 "$exe" worker "$job" &
 pid=$!
-trap 'warned=1; kill -INT $pid 2>/dev/null' USR2
-trap 'kill -TERM $pid 2>/dev/null' TERM INT
-# `wait` returns early when a trapped signal arrives; a zombie still answers kill -0.
-while :; do
-  wait $pid; rc=$?
-  kill -0 $pid 2>/dev/null || break
-done
+# `wait` returns early when a trapped signal arrives; a zombie still answers
+# kill -0; bash keeps a reaped child's status for the last `wait`.
+while kill -0 $pid 2>/dev/null; do wait $pid; done
+wait $pid; rc=$?
 if [ $warned = 1 ] && [ $rc = 130 ] && [ "${{SLURM_RESTART_COUNT:-0}}" -lt {max} ]; then
   echo "xfer: time limit near; checkpointed; requeueing" >&2
   scontrol requeue "$SLURM_JOB_ID" && exit 0
@@ -250,9 +255,11 @@ impl Slurm {
             let ours = seen.get(&id).filter(|v| v.name == s.name && !terminal(&v.state));
             match (ours, items.get(&s.job)) {
                 (Some(v), Some(item)) if !tracked.contains_key(&s.job) => {
+                    let _ = v;
+                    // `running: false`, so the poller records the attempt when it sees it run.
                     tracked.insert(
                         s.job.clone(),
-                        Tracked { item: item.clone(), slot: usize::MAX, slurm_id: id, running: v.state == "RUNNING", finished: false, missing: 0, since: Instant::now() },
+                        Tracked { item: item.clone(), name: s.name.clone(), slot: usize::MAX, slurm_id: id, running: false, finished: false, missing: 0, since: Instant::now() },
                     );
                     self.attached.push(s.job.clone());
                 }
@@ -327,22 +334,21 @@ impl Slurm {
                         Ok(_) => {}
                         Err(e) => eprintln!("xfer: {e}"),
                     }
-                    let state = match seen.get(&t.slurm_id) {
-                        Some(v) if v.name.starts_with("xfer-") => {
+                    // The wrapper's exit file, when there is one, says how it ended;
+                    // else Slurm's state, for a job that still has our name.
+                    let exit = std::fs::read_to_string(t.item.dir.join(format!("slurm-{}.exit", t.slurm_id))).ok().map(|s| s.trim().to_owned());
+                    let state = match (exit, seen.get(&t.slurm_id).filter(|v| v.name == t.name)) {
+                        (Some(rc), _) if rc == "0" => Some("COMPLETED".to_owned()),
+                        (Some(rc), _) if rc == "130" || rc == "143" => Some("CANCELLED".to_owned()),
+                        (Some(_), _) => Some("FAILED".to_owned()),
+                        (None, Some(v)) => {
                             t.missing = 0;
+                            // Killed before its wrapper could write: Slurm's word, once final.
                             Some(v.state.clone())
                         }
-                        _ => {
-                            // Forgotten by the cluster: the wrapper's exit file says how it ended.
-                            let exit = std::fs::read_to_string(t.item.dir.join(format!("slurm-{}.exit", t.slurm_id))).ok();
+                        (None, None) => {
                             t.missing += 1;
-                            match exit.map(|s| s.trim().to_owned()) {
-                                Some(rc) if rc == "0" => Some("COMPLETED".into()),
-                                Some(rc) if rc == "130" || rc == "143" => Some("CANCELLED".into()),
-                                Some(_) => Some("FAILED".into()),
-                                None if t.missing >= 3 => Some("VANISHED".into()),
-                                None => None,
-                            }
+                            (t.missing >= 3).then(|| "VANISHED".to_owned())
                         }
                     };
                     let Some(state) = state else { continue };
@@ -407,15 +413,19 @@ impl Backend for Slurm {
         self.start_poller(tx);
     }
 
-    fn launch(&mut self, item: WorkItem, slot: usize, tx: &Sender<Msg>, on_event: &mut dyn FnMut(&JobEvent)) {
+    fn launch(&mut self, item: WorkItem, slot: usize, tx: &Sender<Msg>, on_event: &mut dyn FnMut(&JobEvent) -> bool) {
         let n = self.previous.entry(item.id.clone()).or_insert(0);
         let name = format!("xfer-{}-{}-{}", item.id, self.tag, *n);
         *n += 1;
-        on_event(&JobEvent::Submitted { job: item.id.clone(), name: name.clone(), slurm_id: None });
+        if !on_event(&JobEvent::Submitted { job: item.id.clone(), name: name.clone(), slurm_id: None }) {
+            let error = "the submission could not be recorded in the database; nothing was submitted".to_owned();
+            let _ = tx.send(Msg::Event(JobEvent::Exited { job: item.id, exit: Exit::Failed(error), seconds: 0.0, stderr: String::new() }));
+            return;
+        }
         match self.submit(&item, &name) {
             Ok(id) => {
-                on_event(&JobEvent::Submitted { job: item.id.clone(), name, slurm_id: Some(id) });
-                let t = Tracked { item: item.clone(), slot, slurm_id: id, running: false, finished: false, missing: 0, since: Instant::now() };
+                on_event(&JobEvent::Submitted { job: item.id.clone(), name: name.clone(), slurm_id: Some(id) });
+                let t = Tracked { item: item.clone(), name, slot, slurm_id: id, running: false, finished: false, missing: 0, since: Instant::now() };
                 self.tracked.lock().unwrap_or_else(|p| p.into_inner()).insert(item.id.clone(), t);
             }
             Err(e) => {
@@ -431,21 +441,28 @@ impl Backend for Slurm {
     }
 }
 
-/// Cancels these submissions (`scancel`), after checking each id still has its name.
-pub fn cancel(open: &[OpenSubmission]) -> Result<Vec<u64>, String> {
-    let ids: Vec<u64> = open.iter().filter_map(|s| s.slurm_id).collect();
-    let seen = squeue(&ids)?;
-    let mine: Vec<u64> = open
-        .iter()
-        .filter_map(|s| {
-            let id = s.slurm_id?;
-            seen.get(&id).filter(|v| v.name == s.name && !terminal(&v.state)).map(|_| id)
-        })
-        .collect();
-    if !mine.is_empty() {
-        slurm("scancel", &mine.iter().map(u64::to_string).collect::<Vec<_>>())?;
+/// Cancels these submissions (`scancel`), after checking each id still has
+/// its name; a submission whose id was never recorded is looked up by name.
+/// Returns the ids cancelled and the names now known to have ended
+/// (cancelled, or gone from the cluster).
+pub fn cancel(open: &[OpenSubmission]) -> Result<(Vec<u64>, Vec<String>), String> {
+    let mut with_ids = Vec::new();
+    for s in open {
+        match s.slurm_id {
+            Some(id) => with_ids.push((s, id)),
+            None => with_ids.extend(by_name(&s.name)?.into_iter().map(|id| (s, id))),
+        }
     }
-    Ok(mine)
+    let seen = squeue(&with_ids.iter().map(|(_, id)| *id).collect::<Vec<_>>())?;
+    let mine: Vec<(&OpenSubmission, u64)> = with_ids.iter().filter(|(s, id)| seen.get(id).is_some_and(|v| v.name == s.name && !terminal(&v.state))).copied().collect();
+    if !mine.is_empty() {
+        slurm("scancel", &mine.iter().map(|(_, id)| id.to_string()).collect::<Vec<_>>())?;
+    }
+    let alive: Vec<&str> = mine.iter().map(|(s, _)| s.name.as_str()).collect();
+    // Cancelled ones end when the running sweep (or the next) sees them go;
+    // the rest are gone already.
+    let ended = open.iter().filter(|s| !alive.contains(&s.name.as_str())).map(|s| s.name.clone()).chain(alive.iter().map(|n| n.to_string())).collect();
+    Ok((mine.iter().map(|(_, id)| *id).collect(), ended))
 }
 
 #[cfg(test)]

@@ -488,7 +488,8 @@ impl Store {
                 .bind(t)
                 .execute(&mut *tx)
                 .await?;
-            sqlx::query("UPDATE submissions SET state = 'ended' WHERE job_id = ?1").bind(job.as_str()).execute(&mut *tx).await?;
+            // A submission whose id never came back stays open: the next run looks it up by name.
+            sqlx::query("UPDATE submissions SET state = 'ended' WHERE job_id = ?1 AND slurm_id IS NOT NULL").bind(job.as_str()).execute(&mut *tx).await?;
             if let Some(a) = attempt {
                 sqlx::query("UPDATE attempts SET status = ?2, finished_at = ?3, error = ?4, stderr = ?5 WHERE id = ?1")
                     .bind(a)
