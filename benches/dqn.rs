@@ -1,10 +1,14 @@
 //! DQN costs: a gradient step against a bare tch loop on the same network
-//! and batch, one greedy decision, training iterations per second, peak RSS
-//! of a training process, and two training processes side by side.
+//! and batch and against PyTorch eager from Python, one greedy decision
+//! (the batch-1 path, the old tch path and PyTorch eager), the cost of
+//! refreshing the batch-1 path's weights, training iterations per second,
+//! peak RSS of a training process, and two training processes side by side.
 //!
-//! `./scripts/bench.sh --bench dqn`. Every figure is a median of repeated
-//! measurements taken in this one run; compare ratios, not absolute times,
-//! on a noisy machine.
+//! `./scripts/bench.sh --bench dqn`; `XFER_BENCH_QUICK=1` stops after the
+//! per-step figures. Every figure is a median of repeated measurements taken
+//! in this one run; PyTorch eager (the project's Python environment, one
+//! thread) is measured before and after xfer's figures and the mean of the
+//! two is used. Compare ratios, not absolute times, on a noisy machine.
 use std::process::Command;
 use std::time::Instant;
 
@@ -13,6 +17,59 @@ use tch::{nn, Kind};
 use xfer::rl::dqn::{DqnConfig, Trainer};
 use xfer::rl::network::QNetwork;
 use xfer::sim::{Env, Intersection, SimParams, SumoTask};
+
+/// PyTorch eager from Python on the same network: prints the median µs of a
+/// greedy decision (batch-1 forward under `no_grad`, argmax read back) and
+/// of a gradient step (batch 60: forward, gather, MSE, backward, RMSprop).
+const EAGER: &str = r#"
+import time, torch, torch.nn as nn, torch.nn.functional as F
+torch.set_num_threads(1)
+torch.manual_seed(0)
+class Q(nn.Module):
+    def __init__(s):
+        super().__init__()
+        s.conv1 = nn.Conv2d(3, 32, 6, 2); s.conv2 = nn.Conv2d(32, 64, 3, 2)
+        s.fc = nn.Linear(960, 100); s.out = nn.Linear(100, 5)
+    def forward(s, x):
+        x = F.leaky_relu(s.conv1(x)); x = F.leaky_relu(s.conv2(x))
+        return s.out(F.leaky_relu(s.fc(x.flatten(1))))
+net = Q()
+def grid():
+    g = torch.zeros(3, 18, 26)
+    for _ in range(4):
+        r, c = torch.randint(18, ()), torch.randint(26, ())
+        g[0, r, c] = 1.0; g[1, r, c] = torch.rand(()); g[2, r, c] = 0.5
+    return g
+def median(f, n):
+    ts = []
+    for _ in range(n):
+        s = time.perf_counter(); f(); ts.append((time.perf_counter() - s) * 1e6)
+    return sorted(ts)[len(ts) // 2]
+x1 = grid().unsqueeze(0)
+def decide():
+    with torch.no_grad():
+        return int(net(x1).argmax())
+xb = torch.stack([grid() for _ in range(60)])
+a = torch.randint(5, (60, 1)); t = torch.rand(60, 1)
+opt = torch.optim.RMSprop(net.parameters(), lr=5e-4, alpha=0.95, eps=0.01)
+def step():
+    q = net(xb).gather(1, a); loss = ((q - t) ** 2).mean()
+    opt.zero_grad(); loss.backward(); opt.step()
+median(decide, 500); median(step, 50)
+print(median(decide, 5000), median(step, 600))
+"#;
+
+/// Runs `EAGER` in the project's Python environment: (decision µs, step µs).
+fn pytorch_eager() -> (f64, f64) {
+    let python = std::env::var("VIRTUAL_ENV").map(|v| format!("{v}/bin/python")).unwrap_or_else(|_| {
+        format!("{}/.venv/bin/python", env!("CARGO_MANIFEST_DIR"))
+    });
+    let out = Command::new(&python).args(["-c", EAGER]).env("OMP_NUM_THREADS", "1").output().expect("run python");
+    assert!(out.status.success(), "PyTorch eager: {}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8(out.stdout).unwrap();
+    let mut it = text.split_whitespace().map(|x| x.parse::<f64>().unwrap());
+    (it.next().unwrap(), it.next().unwrap())
+}
 
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
@@ -68,6 +125,7 @@ fn main() {
         return child(n.parse().unwrap());
     }
     tch::set_num_threads(1);
+    let eager_before = pytorch_eager();
     let mut env = Intersection::new(SumoTask::Right, SimParams::default()).unwrap();
     let mut t = Trainer::new(xfer::sim::Task::Sumo(SumoTask::Right).key(), SimParams::default(), DqnConfig::default(), 1);
     while t.replay.len() < 5000 {
@@ -80,11 +138,14 @@ fn main() {
     let mut opt = nn::RmsProp { alpha: 0.95, eps: 0.01, ..Default::default() }.build(&bare_net.vs, 5e-4).unwrap();
     let mut sampler = xfer::rng::Rng::new(3);
     let (obs, actions, targets) = t.replay.sample(&mut sampler, 60);
-    let (mut xfer_us, mut bare_us, mut sample_us) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut xfer_us, mut bare_us, mut sample_us, mut refresh_us) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for _ in 0..600 {
         let s = Instant::now();
         t.gradient_step();
         xfer_us.push(s.elapsed().as_secs_f64() * 1e6);
+        let s = Instant::now();
+        t.net.refresh_decision_path();
+        refresh_us.push(s.elapsed().as_secs_f64() * 1e6);
         let s = Instant::now();
         let q = bare_net.forward(&obs).gather(1, &actions, false);
         let loss = (q - &targets).square().mean(Kind::Float);
@@ -94,24 +155,61 @@ fn main() {
         let _ = t.replay.sample(&mut sampler, 60);
         sample_us.push(s.elapsed().as_secs_f64() * 1e6);
     }
-    let (x, b, smp) = (median(xfer_us), median(bare_us), median(sample_us));
+    let (x, b, smp, refresh) = (median(xfer_us), median(bare_us), median(sample_us), median(refresh_us));
 
-    // One greedy decision on a real observation.
-    let grid = env.reset(77).unwrap();
-    let mut greedy_us = Vec::new();
-    for _ in 0..5000 {
-        let s = Instant::now();
-        std::hint::black_box(t.net.greedy(&grid));
-        greedy_us.push(s.elapsed().as_secs_f64() * 1e6);
+    // One greedy decision on each of the observations of 300 random
+    // episodes on right (3–4 cars in range), by the batch-1 path and by tch.
+    let mut rng = xfer::rng::Rng::new(5);
+    let mut grids = Vec::new();
+    for e in 0..300 {
+        grids.push(env.reset(1000 + e).unwrap());
+        loop {
+            let s = env.step(xfer::sim::Action::ALL[rng.below(5) as usize]).unwrap();
+            if s.outcome.is_some() {
+                break;
+            }
+            grids.push(s.obs);
+        }
     }
+    let (mut fast_us, mut tch_us) = (Vec::new(), Vec::new());
+    for _ in 0..3 {
+        for g in &grids {
+            let s = Instant::now();
+            std::hint::black_box(t.net.greedy(g));
+            fast_us.push(s.elapsed().as_secs_f64() * 1e6);
+            let s = Instant::now();
+            std::hint::black_box(t.net.greedy_tch(g));
+            tch_us.push(s.elapsed().as_secs_f64() * 1e6);
+        }
+    }
+    let (fast, tch_fwd) = (median(fast_us), median(tch_us));
+    let eager_after = pytorch_eager();
+    let eager_fwd = (eager_before.0 + eager_after.0) / 2.0;
+    let eager_step = (eager_before.1 + eager_after.1) / 2.0;
 
     println!("| measure | value |");
     println!("|---|---|");
     println!("| gradient step, xfer (sample batch of 60 + forward + backward + RMSProp), 1 thread | {x:.0} µs |");
     println!("| gradient step, bare tch loop (fixed batch, tch RMSprop), 1 thread | {b:.0} µs |");
+    println!(
+        "| gradient step, PyTorch eager from Python (fixed batch, torch.optim.RMSprop), 1 thread | {eager_step:.0} µs (before {:.0}, after {:.0}) |",
+        eager_before.1, eager_after.1
+    );
     println!("| of which batch sampling in xfer's step | {smp:.0} µs |");
     println!("| xfer / bare | {:.3} |", x / b);
-    println!("| greedy decision (forward pass on one grid) | {:.1} µs |", median(greedy_us));
+    println!("| xfer / PyTorch eager | {:.3} |", x / eager_step);
+    println!("| greedy decision, batch-1 path ({} grids of right) | {fast:.1} µs |", grids.len());
+    println!("| greedy decision, tch (same grids) | {tch_fwd:.1} µs |");
+    println!(
+        "| greedy decision, PyTorch eager from Python | {eager_fwd:.1} µs (before {:.1}, after {:.1}) |",
+        eager_before.0, eager_after.0
+    );
+    println!("| batch-1 path / PyTorch eager | {:.3} |", fast / eager_fwd);
+    println!("| tch / PyTorch eager | {:.3} |", tch_fwd / eager_fwd);
+    println!("| refreshing the batch-1 path's weights (once per gradient step) | {refresh:.1} µs ({:.1}% of xfer's step) |", 100.0 * refresh / x);
+    if std::env::var_os("XFER_BENCH_QUICK").is_some() {
+        return;
+    }
 
     for task in SumoTask::ALL {
         drop(env);

@@ -314,6 +314,7 @@ impl Trainer {
         loss.backward();
         let mut params = self.net.parameters();
         self.opt.step(&mut params);
+        self.net.weights_changed();
         loss.double_value(&[])
     }
 

@@ -2,6 +2,7 @@
 //! loop, greedy evaluation, and checkpoints that resume exactly.
 pub mod checkpoint;
 pub mod dqn;
+pub mod inference;
 pub mod network;
 pub mod replay;
 pub mod rmsprop;

@@ -1,9 +1,16 @@
 //! The Q-network of the paper (Section 4.1): conv 32×6×6 stride 2 → conv
 //! 64×3×3 stride 2 → fully connected 100 → 5 linear outputs (go; wait 1, 2,
 //! 4, 8), leaky ReLU throughout, on the 3×18×26 observation grid.
+//!
+//! tch runs the batches of the gradient step; a decision (batch 1) runs on
+//! `inference::Inference`, a copy of the weights refreshed lazily at the
+//! first decision after they change (`weights_changed`, `import`).
+use std::cell::RefCell;
+
 use tch::nn::{self, Module};
 use tch::{Device, Kind, Tensor};
 
+use super::inference::{argmax, Inference, TchWeights};
 use crate::sim::observation::{Grid, CHANNELS, COLS, ROWS};
 
 /// Outputs: one Q-value per action of `sim::Action::ALL`.
@@ -16,6 +23,15 @@ pub struct QNetwork {
     conv2: nn::Conv2D,
     fc: nn::Linear,
     out: nn::Linear,
+    decision: RefCell<Decision>,
+}
+
+/// The batch-1 path's copy of the weights and whether it is out of date.
+struct Decision {
+    net: Box<Inference>,
+    /// The eight tensors as tch lays them out, reused on every refresh.
+    raw: [Vec<f32>; 8],
+    stale: bool,
 }
 
 fn conv_out(size: i64, kernel: i64, stride: i64) -> i64 {
@@ -38,7 +54,12 @@ impl QNetwork {
         let (h, w) = (conv_out(conv_out(ROWS as i64, 6, 2), 3, 2), conv_out(conv_out(COLS as i64, 6, 2), 3, 2));
         let fc = nn::linear(&root / "fc", 64 * h * w, 100, Default::default());
         let out = nn::linear(&root / "out", 100, OUTPUTS, Default::default());
-        QNetwork { vs, conv1, conv2, fc, out }
+        let decision = Decision {
+            net: Box::new(Inference::new()),
+            raw: TchWeights::SIZES.map(|n| vec![0.0; n]),
+            stale: true,
+        };
+        QNetwork { vs, conv1, conv2, fc, out, decision: RefCell::new(decision) }
     }
 
     /// Q-values for a batch `[B, 3, 18, 26]` → `[B, 5]`.
@@ -49,24 +70,67 @@ impl QNetwork {
         self.out.forward(&h)
     }
 
-    /// Q-values of one observation.
+    /// Q-values of one observation, on the batch-1 path (see
+    /// `inference.rs`): equal to `q_values_tch` up to rounding.
     pub fn q_values(&self, grid: &Grid) -> [f32; OUTPUTS as usize] {
+        let mut d = self.decision.borrow_mut();
+        if d.stale {
+            self.refresh(&mut d);
+        }
+        d.net.q_values(&grid.values)
+    }
+
+    /// The greedy action's index (lowest index on ties).
+    pub fn greedy(&self, grid: &Grid) -> usize {
+        argmax(&self.q_values(grid))
+    }
+
+    /// Q-values of one observation computed by tch, the reference for the
+    /// batch-1 path.
+    pub fn q_values_tch(&self, grid: &Grid) -> [f32; OUTPUTS as usize] {
         let x = Tensor::from_slice(&grid.values).reshape([1, CHANNELS as i64, ROWS as i64, COLS as i64]);
         let q = tch::no_grad(|| self.forward(&x));
         let v: Vec<f32> = Vec::try_from(&q.reshape([OUTPUTS])).expect("q values");
         [v[0], v[1], v[2], v[3], v[4]]
     }
 
-    /// The greedy action's index (lowest index on ties).
-    pub fn greedy(&self, grid: &Grid) -> usize {
-        let q = self.q_values(grid);
-        let mut best = 0;
-        for i in 1..q.len() {
-            if q[i] > q[best] {
-                best = i;
-            }
+    /// The greedy action by tch (lowest index on ties).
+    pub fn greedy_tch(&self, grid: &Grid) -> usize {
+        argmax(&self.q_values_tch(grid))
+    }
+
+    /// Says the weights changed (a gradient step): the next decision
+    /// refreshes the batch-1 path's copy first.
+    pub fn weights_changed(&self) {
+        self.decision.borrow_mut().stale = true;
+    }
+
+    /// Copies the weights into the batch-1 path now (otherwise done at the
+    /// next decision); no allocation.
+    pub fn refresh_decision_path(&self) {
+        self.refresh(&mut self.decision.borrow_mut());
+    }
+
+    fn refresh(&self, d: &mut Decision) {
+        let bias = |l: &Option<Tensor>| l.as_ref().expect("layer has a bias").shallow_clone();
+        let tensors = [
+            self.conv1.ws.shallow_clone(),
+            bias(&self.conv1.bs),
+            self.conv2.ws.shallow_clone(),
+            bias(&self.conv2.bs),
+            self.fc.ws.shallow_clone(),
+            bias(&self.fc.bs),
+            self.out.ws.shallow_clone(),
+            bias(&self.out.bs),
+        ];
+        for (t, buf) in tensors.iter().zip(d.raw.iter_mut()) {
+            let n = buf.len();
+            t.copy_data(buf, n);
         }
-        best
+        let [conv1_w, conv1_b, conv2_w, conv2_b, fc_w, fc_b, out_w, out_b] = &d.raw;
+        let w = TchWeights { conv1_w, conv1_b, conv2_w, conv2_b, fc_w, fc_b, out_w, out_b };
+        d.net.load(&w);
+        d.stale = false;
     }
 
     /// Trainable parameters sorted by name: a fixed order for the optimizer
@@ -104,6 +168,7 @@ impl QNetwork {
                 t.copy_(&src);
             });
         }
+        self.weights_changed();
         Ok(())
     }
 }

@@ -1,0 +1,431 @@
+//! The decision forward pass: the Q-network of `network.rs` evaluated on one
+//! grid directly in Rust, over a copy of its weights laid out for it.
+//!
+//! A decision needs one batch-1 forward pass, where libtorch spends most of
+//! its time in dispatch and allocation rather than arithmetic. This path
+//! allocates nothing per decision and exploits what an observation is: a few
+//! occupied cells in an otherwise empty 3×18×26 grid.
+//!
+//! - **conv1** (32×6×6, stride 2, 7×11 outputs) is a scatter: each non-zero
+//!   input adds `value × kernel column` to the (at most 3×3) outputs whose
+//!   window holds it. Outputs that no non-zero input reaches keep the bias,
+//!   so after the leaky ReLU they equal one constant vector `h1_base`.
+//! - **conv2** (64×3×3, stride 2, 3×5 outputs) on a field that is `h1_base`
+//!   everywhere gives one constant pre-activation `z2_base`, computed when
+//!   the weights are loaded. A decision adds, for each touched conv1 output
+//!   `p` and each conv2 output whose window holds it, the 64×32 kernel slice
+//!   times `h1[p] − h1_base`. That is never more work than the dense
+//!   convolution and usually a fraction of it.
+//! - **fc** (960 → 100) likewise starts from `z3_base` (the fc layer on the
+//!   all-`h2_base` field) and adds only the conv2 outputs that moved.
+//! - **out** (100 → 5) is a small dense product.
+//!
+//! The sums run in another order than libtorch's, so Q-values agree to
+//! rounding (about 1e-6), not bit for bit; `tests/inference.rs` checks the
+//! greedy action and the Q-values against the tch network on grids from real
+//! SUMO episodes. The weights must be reloaded whenever the network changes;
+//! `QNetwork` does that lazily, at the first decision after a change.
+use crate::sim::observation::{CHANNELS, COLS, ROWS};
+
+/// Conv1 output channels.
+const C1: usize = 32;
+/// Conv2 output channels.
+const C2: usize = 64;
+/// Hidden units of the fully connected layer.
+const H: usize = 100;
+/// Q outputs.
+const A: usize = 5;
+/// Conv1 kernel size and stride.
+const K1: usize = 6;
+/// Conv2 kernel size.
+const K2: usize = 3;
+/// Conv1 output rows and columns.
+const R1: usize = (ROWS - K1) / 2 + 1;
+const W1: usize = (COLS - K1) / 2 + 1;
+/// Conv2 output rows and columns.
+const R2: usize = (R1 - K2) / 2 + 1;
+const W2: usize = (W1 - K2) / 2 + 1;
+/// Conv1 and conv2 output positions.
+const P1: usize = R1 * W1;
+const P2: usize = R2 * W2;
+/// Inputs of the fully connected layer (tch flattens `[C2][R2][W2]`).
+const FC_IN: usize = C2 * P2;
+/// Negative slope of tch's `leaky_relu`.
+const SLOPE: f32 = 0.01;
+
+/// The weights in tch's layouts, borrowed: `[out][in][ky][kx]` for the
+/// convolutions and `[out][in]` for the linear layers.
+pub struct TchWeights<'a> {
+    pub conv1_w: &'a [f32],
+    pub conv1_b: &'a [f32],
+    pub conv2_w: &'a [f32],
+    pub conv2_b: &'a [f32],
+    pub fc_w: &'a [f32],
+    pub fc_b: &'a [f32],
+    pub out_w: &'a [f32],
+    pub out_b: &'a [f32],
+}
+
+impl TchWeights<'_> {
+    /// Element counts of the eight tensors, in field order.
+    pub const SIZES: [usize; 8] = [C1 * CHANNELS * K1 * K1, C1, C2 * C1 * K2 * K2, C2, H * FC_IN, H, A * H, A];
+}
+
+#[inline(always)]
+fn leaky(x: f32) -> f32 {
+    if x > 0.0 {
+        x
+    } else {
+        x * SLOPE
+    }
+}
+
+/// `acc += d × w`, element-wise over fixed-size rows (vectorised by LLVM).
+#[inline(always)]
+fn axpy<const N: usize>(acc: &mut [f32; N], d: f32, w: &[f32; N]) {
+    for j in 0..N {
+        acc[j] += d * w[j];
+    }
+}
+
+/// Row `i` of a flat slice of rows of `N`.
+#[inline(always)]
+fn row<const N: usize>(flat: &[f32], i: usize) -> &[f32; N] {
+    flat[i * N..(i + 1) * N].try_into().unwrap()
+}
+
+/// `dst[dst_row(j)][i] = src[i][j]` for `src` of `rows × cols`: a
+/// transpose with its rows permuted, in blocks of 8 source rows so that
+/// both sides stream through memory.
+fn transpose(src: &[f32], rows: usize, cols: usize, dst_row: impl Fn(usize) -> usize, dst: &mut [f32]) {
+    const B: usize = 8;
+    for i0 in (0..rows).step_by(B) {
+        let n = B.min(rows - i0);
+        for j in 0..cols {
+            let d = &mut dst[dst_row(j) * rows + i0..][..n];
+            for (ii, v) in d.iter_mut().enumerate() {
+                *v = src[(i0 + ii) * cols + j];
+            }
+        }
+    }
+}
+
+/// The weights in this path's layouts, the constant fields, and the scratch
+/// buffers of one decision. Built once; `load` refreshes it in place.
+pub struct Inference {
+    /// `[ic][ky][kx][C1]`.
+    w1: Vec<f32>,
+    b1: [f32; C1],
+    h1_base: [f32; C1],
+    /// `[ky][kx][ic][C2]`.
+    w2: Vec<f32>,
+    z2_base: [f32; C2],
+    h2_base: [f32; C2],
+    /// `[p2][c][H]`.
+    w3: Vec<f32>,
+    z3_base: [f32; H],
+    /// `[A][H]`, as tch.
+    w4: Vec<f32>,
+    b4: [f32; A],
+    // Scratch of one decision.
+    z1: Vec<[f32; C1]>,
+    touched: [bool; P1],
+    z2: Vec<[f32; C2]>,
+    moved: [bool; P2],
+}
+
+impl Default for Inference {
+    fn default() -> Self {
+        Inference::new()
+    }
+}
+
+impl Inference {
+    /// An all-zero network; `load` gives it weights.
+    pub fn new() -> Inference {
+        Inference {
+            w1: vec![0.0; CHANNELS * K1 * K1 * C1],
+            b1: [0.0; C1],
+            h1_base: [0.0; C1],
+            w2: vec![0.0; K2 * K2 * C1 * C2],
+            z2_base: [0.0; C2],
+            h2_base: [0.0; C2],
+            w3: vec![0.0; P2 * C2 * H],
+            z3_base: [0.0; H],
+            w4: vec![0.0; A * H],
+            b4: [0.0; A],
+            z1: vec![[0.0; C1]; P1],
+            touched: [false; P1],
+            z2: vec![[0.0; C2]; P2],
+            moved: [false; P2],
+        }
+    }
+
+    /// Copies `w` into this path's layouts and recomputes the constant
+    /// fields. Allocates nothing.
+    pub fn load(&mut self, w: &TchWeights) {
+        for (got, want) in [w.conv1_w, w.conv1_b, w.conv2_w, w.conv2_b, w.fc_w, w.fc_b, w.out_w, w.out_b]
+            .iter()
+            .map(|s| s.len())
+            .zip(TchWeights::SIZES)
+        {
+            assert_eq!(got, want, "weight tensor of the wrong size");
+        }
+        // conv1: [oc][ic][ky][kx] → [ic][ky][kx][oc].
+        transpose(w.conv1_w, C1, CHANNELS * K1 * K1, |k| k, &mut self.w1);
+        self.b1.copy_from_slice(w.conv1_b);
+        for c in 0..C1 {
+            self.h1_base[c] = leaky(self.b1[c]);
+        }
+        // conv2: [oc][ic][k] → [k][ic][oc].
+        transpose(w.conv2_w, C2, C1 * K2 * K2, |j| (j % (K2 * K2)) * C1 + j / (K2 * K2), &mut self.w2);
+        let mut z2 = [0.0f32; C2];
+        z2.copy_from_slice(w.conv2_b);
+        for k in 0..K2 * K2 {
+            for ic in 0..C1 {
+                axpy(&mut z2, self.h1_base[ic], row(&self.w2, k * C1 + ic));
+            }
+        }
+        self.z2_base = z2;
+        for c in 0..C2 {
+            self.h2_base[c] = leaky(z2[c]);
+        }
+        // fc: [o][c·P2 + p] → [p][c][o].
+        transpose(w.fc_w, H, FC_IN, |j| (j % P2) * C2 + j / P2, &mut self.w3);
+        let mut z3 = [0.0f32; H];
+        z3.copy_from_slice(w.fc_b);
+        for p in 0..P2 {
+            for c in 0..C2 {
+                axpy(&mut z3, self.h2_base[c], row(&self.w3, p * C2 + c));
+            }
+        }
+        self.z3_base = z3;
+        self.w4.copy_from_slice(w.out_w);
+        self.b4.copy_from_slice(w.out_b);
+    }
+
+    /// Q-values of one grid, `CHANNELS × ROWS × COLS` values channel-major.
+    pub fn q_values(&mut self, grid: &[f32]) -> [f32; A] {
+        assert_eq!(grid.len(), CHANNELS * ROWS * COLS, "grid of the wrong size");
+        // conv1: scatter the non-zero inputs.
+        self.touched = [false; P1];
+        for ic in 0..CHANNELS {
+            for y in 0..ROWS {
+                let line = &grid[(ic * ROWS + y) * COLS..(ic * ROWS + y + 1) * COLS];
+                if line.iter().all(|&v| v == 0.0) {
+                    continue;
+                }
+                // Outputs oy with 2·oy ≤ y < 2·oy + K1.
+                let (oy0, oy1) = ((y + 2).saturating_sub(K1) / 2, (y / 2).min(R1 - 1));
+                for (x, &v) in line.iter().enumerate() {
+                    if v == 0.0 {
+                        continue;
+                    }
+                    let (ox0, ox1) = ((x + 2).saturating_sub(K1) / 2, (x / 2).min(W1 - 1));
+                    for oy in oy0..=oy1 {
+                        for ox in ox0..=ox1 {
+                            let p = oy * W1 + ox;
+                            if !self.touched[p] {
+                                self.touched[p] = true;
+                                self.z1[p] = self.b1;
+                            }
+                            let k = (ic * K1 + (y - 2 * oy)) * K1 + (x - 2 * ox);
+                            axpy(&mut self.z1[p], v, row(&self.w1, k));
+                        }
+                    }
+                }
+            }
+        }
+        // conv2: the base field plus each touched position's change.
+        self.moved = [false; P2];
+        for p in 0..P1 {
+            if !self.touched[p] {
+                continue;
+            }
+            let mut d = [0.0f32; C1];
+            for c in 0..C1 {
+                d[c] = leaky(self.z1[p][c]) - self.h1_base[c];
+            }
+            let (r, col) = (p / W1, p % W1);
+            // Outputs q with 2·q ≤ r ≤ 2·q + K2 − 1.
+            let (qy0, qy1) = ((r + 2).saturating_sub(K2) / 2, (r / 2).min(R2 - 1));
+            let (qx0, qx1) = ((col + 2).saturating_sub(K2) / 2, (col / 2).min(W2 - 1));
+            for qy in qy0..=qy1 {
+                for qx in qx0..=qx1 {
+                    let q = qy * W2 + qx;
+                    if !self.moved[q] {
+                        self.moved[q] = true;
+                        self.z2[q] = self.z2_base;
+                    }
+                    let k = (r - 2 * qy) * K2 + (col - 2 * qx);
+                    let acc = &mut self.z2[q];
+                    for (ic, &dc) in d.iter().enumerate() {
+                        axpy(acc, dc, row(&self.w2, k * C1 + ic));
+                    }
+                }
+            }
+        }
+        // fc: the base plus each moved conv2 output's change.
+        let mut z3 = self.z3_base;
+        for q in 0..P2 {
+            if !self.moved[q] {
+                continue;
+            }
+            for c in 0..C2 {
+                let dc = leaky(self.z2[q][c]) - self.h2_base[c];
+                axpy(&mut z3, dc, row(&self.w3, q * C2 + c));
+            }
+        }
+        let mut h3 = [0.0f32; H];
+        for j in 0..H {
+            h3[j] = leaky(z3[j]);
+        }
+        let mut out = self.b4;
+        for (a, o) in out.iter_mut().enumerate() {
+            let w: &[f32; H] = row(&self.w4, a);
+            let mut lanes = [0.0f32; 4];
+            for j in (0..H).step_by(4) {
+                for l in 0..4 {
+                    lanes[l] += w[j + l] * h3[j + l];
+                }
+            }
+            *o += (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]);
+        }
+        out
+    }
+}
+
+/// The index of the largest value, the lowest on ties (as `QNetwork::greedy`).
+pub fn argmax(q: &[f32]) -> usize {
+    let mut best = 0;
+    for i in 1..q.len() {
+        if q[i] > q[best] {
+            best = i;
+        }
+    }
+    best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+
+    /// The network evaluated densely and naively in f64, straight from the
+    /// tch layouts.
+    fn reference(w: &TchWeights, x: &[f32]) -> [f64; A] {
+        let lk = |v: f64| if v > 0.0 { v } else { v * 0.01 };
+        let mut h1 = vec![0.0f64; C1 * P1];
+        for oc in 0..C1 {
+            for oy in 0..R1 {
+                for ox in 0..W1 {
+                    let mut s = w.conv1_b[oc] as f64;
+                    for ic in 0..CHANNELS {
+                        for ky in 0..K1 {
+                            for kx in 0..K1 {
+                                s += w.conv1_w[((oc * CHANNELS + ic) * K1 + ky) * K1 + kx] as f64
+                                    * x[(ic * ROWS + 2 * oy + ky) * COLS + 2 * ox + kx] as f64;
+                            }
+                        }
+                    }
+                    h1[oc * P1 + oy * W1 + ox] = lk(s);
+                }
+            }
+        }
+        let mut h2 = vec![0.0f64; FC_IN];
+        for oc in 0..C2 {
+            for qy in 0..R2 {
+                for qx in 0..W2 {
+                    let mut s = w.conv2_b[oc] as f64;
+                    for ic in 0..C1 {
+                        for ky in 0..K2 {
+                            for kx in 0..K2 {
+                                s += w.conv2_w[((oc * C1 + ic) * K2 + ky) * K2 + kx] as f64
+                                    * h1[ic * P1 + (2 * qy + ky) * W1 + 2 * qx + kx];
+                            }
+                        }
+                    }
+                    h2[oc * P2 + qy * W2 + qx] = lk(s);
+                }
+            }
+        }
+        let h3: Vec<f64> = (0..H)
+            .map(|o| lk(w.fc_b[o] as f64 + (0..FC_IN).map(|i| w.fc_w[o * FC_IN + i] as f64 * h2[i]).sum::<f64>()))
+            .collect();
+        let mut q = [0.0; A];
+        for (a, v) in q.iter_mut().enumerate() {
+            *v = w.out_b[a] as f64 + (0..H).map(|j| w.out_w[a * H + j] as f64 * h3[j]).sum::<f64>();
+        }
+        q
+    }
+
+    fn uniform(rng: &mut Rng, n: usize, scale: f32) -> Vec<f32> {
+        (0..n).map(|_| (rng.below(2001) as f32 / 1000.0 - 1.0) * scale).collect()
+    }
+
+    #[test]
+    fn sparse_forward_matches_a_naive_dense_reference() {
+        let mut rng = Rng::new(7);
+        let sizes = TchWeights::SIZES;
+        // Roughly tch's default init scales (1/sqrt(fan_in)).
+        let scales = [0.1, 0.1, 0.06, 0.06, 0.03, 0.03, 0.1, 0.1];
+        let t: Vec<Vec<f32>> = sizes.iter().zip(scales).map(|(&n, s)| uniform(&mut rng, n, s)).collect();
+        let w = TchWeights {
+            conv1_w: &t[0],
+            conv1_b: &t[1],
+            conv2_w: &t[2],
+            conv2_b: &t[3],
+            fc_w: &t[4],
+            fc_b: &t[5],
+            out_w: &t[6],
+            out_b: &t[7],
+        };
+        let mut net = Inference::new();
+        net.load(&w);
+        let n = CHANNELS * ROWS * COLS;
+        let mut grids = vec![vec![0.0f32; n]];
+        // Sparse grids like observations (corners and edges included), and dense ones.
+        for cars in [1usize, 3, 10, 40] {
+            let mut g = vec![0.0f32; n];
+            for _ in 0..cars {
+                let i = rng.below((ROWS * COLS) as u64) as usize;
+                g[i] = 1.0;
+                g[ROWS * COLS + i] = rng.below(100) as f32 / 100.0;
+                g[2 * ROWS * COLS + i] = rng.below(3) as f32 * 0.5 - 0.5;
+            }
+            grids.push(g);
+        }
+        for corner in [0, COLS - 1, (ROWS - 1) * COLS, ROWS * COLS - 1] {
+            let mut g = vec![0.0f32; n];
+            g[corner] = 1.0;
+            g[2 * ROWS * COLS + corner] = -0.5;
+            grids.push(g);
+        }
+        grids.push(uniform(&mut rng, n, 1.0));
+        for g in &grids {
+            let want = reference(&w, g);
+            let got = net.q_values(g);
+            for a in 0..A {
+                assert!((got[a] as f64 - want[a]).abs() < 1e-5, "action {a}: {} vs {}", got[a], want[a]);
+            }
+        }
+    }
+
+    #[test]
+    fn transpose_permutes_rows() {
+        let src: Vec<f32> = (0..30).map(|v| v as f32).collect(); // 3 × 10
+        let mut dst = vec![0.0; 30];
+        transpose(&src, 3, 10, |j| 9 - j, &mut dst);
+        for i in 0..3 {
+            for j in 0..10 {
+                assert_eq!(dst[(9 - j) * 3 + i], src[i * 10 + j]);
+            }
+        }
+    }
+
+    #[test]
+    fn argmax_takes_the_lowest_index_on_ties() {
+        assert_eq!(argmax(&[1.0, 3.0, 3.0, 0.0, -1.0]), 1);
+        assert_eq!(argmax(&[0.0; 5]), 0);
+    }
+}
