@@ -187,9 +187,7 @@ impl Inference {
             }
         }
         self.z2_base = z2;
-        for c in 0..C2 {
-            self.h2_base[c] = leaky(z2[c]);
-        }
+        self.h2_base = z2.map(leaky);
         // fc: [o][c·P2 + p] → [p][c][o].
         transpose(w.fc_w, H, FC_IN, |j| (j % P2) * C2 + j / P2, &mut self.w3);
         let mut z3 = [0.0f32; H];
@@ -242,10 +240,8 @@ impl Inference {
             if !self.touched[p] {
                 continue;
             }
-            let mut d = [0.0f32; C1];
-            for c in 0..C1 {
-                d[c] = leaky(self.z1[p][c]) - self.h1_base[c];
-            }
+            let h1 = self.z1[p].map(leaky);
+            let d: [f32; C1] = std::array::from_fn(|c| h1[c] - self.h1_base[c]);
             let (r, col) = (p / W1, p % W1);
             // Outputs q with 2·q ≤ r ≤ 2·q + K2 − 1.
             let (qy0, qy1) = ((r + 2).saturating_sub(K2) / 2, (r / 2).min(R2 - 1));
