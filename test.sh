@@ -15,4 +15,6 @@ fi
 # The cluster tests start a private Slurm cluster from Debian's packages.
 "$here/scripts/slurm_cluster.sh" install
 cargo build --release --bins --quiet
+# The benches compile here so they cannot rot unseen.
+cargo bench --no-run --quiet
 cargo test --release "$@"
