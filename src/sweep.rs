@@ -240,9 +240,10 @@ impl Planned {
                     let path = checkpoint_path(&self.job_dir(&id), run.iterations);
                     let on_disk = checkpoint::verify(&path).ok();
                     let recorded = store.checkpoint_sha(&id, run.iterations)?;
+                    let needed_missing = run.needed.iter().any(|&it| !checkpoint_path(&self.job_dir(&id), it).exists());
                     if (s.progress as u64) < run.iterations {
                         Some(Reason::BudgetRaised)
-                    } else if on_disk.is_none() || on_disk != recorded {
+                    } else if on_disk.is_none() || on_disk != recorded || needed_missing {
                         Some(Reason::CheckpointMissing)
                     } else {
                         None

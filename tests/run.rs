@@ -288,3 +288,24 @@ fn sigterm_to_a_worker_checkpoints_it_like_ctrl_c_and_the_rerun_finishes_identic
     let q = "SELECT job_id, iteration, sha256 FROM checkpoints WHERE iteration = 600";
     assert_eq!(sql(stopped.path(), "x.sqlite", q), sql(clean.path(), "x.sqlite", q));
 }
+
+#[test]
+fn a_deleted_checkpoint_that_other_jobs_need_is_made_again_exactly() {
+    let (clean, _) = workspace("experiments/smoke.yaml");
+    assert!(run(clean.path(), "db/x.sqlite").status.success());
+    let (dir, _) = workspace("experiments/smoke.yaml");
+    assert!(run(dir.path(), "db/x.sqlite").status.success());
+    // The 20-iteration checkpoints of the scratch runs serve `pretrain`.
+    let q = "SELECT DISTINCT init_job FROM jobs WHERE init_job IS NOT NULL";
+    let sources: Vec<String> = sql(dir.path(), "db/x.sqlite", q).lines().skip(1).map(str::to_owned).collect();
+    assert_eq!(sources.len(), 2);
+    let gone = dir.path().join("checkpoints/smoke").join(&sources[0]).join("iter-000000020.ckpt");
+    std::fs::remove_file(&gone).unwrap();
+    let plan = xfer(dir.path()).args(["plan", "spec.yaml", "--db", "db/x.sqlite"]).output().unwrap();
+    let plan = String::from_utf8_lossy(&plan.stdout);
+    assert!(plan.contains("to run: 1") && plan.contains("checkpoint missing"), "{plan}");
+    let out = run(dir.path(), "db/x.sqlite");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(gone.exists());
+    assert_eq!(results(dir.path(), "db/x.sqlite"), results(clean.path(), "db/x.sqlite"));
+}

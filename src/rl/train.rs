@@ -129,7 +129,13 @@ pub fn train(req: &TrainRequest, env: &mut dyn Env, mut on_event: impl FnMut(Tra
         }
         None => None,
     };
-    let resume = checkpoints(&req.out).into_iter().rfind(|(it, _)| *it <= req.iterations);
+    // Resume from the newest checkpoint at or below the budget, or below the
+    // first checkpoint other jobs need that is missing (a spec edit may ask
+    // for one a finished run never wrote): training is prefix-consistent, so
+    // it is made again, exactly.
+    let missing = req.extra_checkpoints.iter().copied().filter(|&it| it <= req.iterations && !checkpoint_path(&req.out, it).exists()).min();
+    let limit = missing.map_or(req.iterations, |m| m.min(req.iterations));
+    let resume = checkpoints(&req.out).into_iter().rfind(|(it, _)| *it <= limit);
     let mut t = match resume {
         Some((_, path)) => {
             let (t, _) = checkpoint::load(&path)?;
