@@ -346,6 +346,13 @@ fn train(
     let config = DqnConfig { eval_every, eval_episodes, ..DqnConfig::default() };
     let config = overrides::apply(config, dqn.iter().map(String::as_str))?;
     config.validate()?;
+    if !config.numerics.environment_is_set() {
+        // Portable numerics: pin the instruction sets before libtorch loads.
+        use std::os::unix::process::CommandExt;
+        let exe = std::env::current_exe().unwrap_or_else(|_| PathBuf::from("xfer"));
+        let err = std::process::Command::new(exe).args(std::env::args_os().skip(1)).envs(rl::numerics::PORTABLE_ENV).exec();
+        return Err(Error::Write { path: PathBuf::from("(re-exec with portable numerics)"), source: err });
+    }
     let req = TrainRequest {
         task: task.clone(),
         curve_on,

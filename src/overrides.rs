@@ -14,8 +14,36 @@ pub enum OverrideError {
     Invalid { key: String, message: String, valid: String },
 }
 
+/// The fields a struct's `Deserialize` declares (also those its
+/// `Serialize` leaves out, e.g. with `skip_serializing_if`), found by asking
+/// it to deserialise from a probe that only records the field list.
+fn declared_fields<T: DeserializeOwned>() -> Option<&'static [&'static str]> {
+    use serde::de::{self, Visitor};
+    struct Probe<'a>(&'a mut Option<&'static [&'static str]>);
+    impl<'de> serde::Deserializer<'de> for Probe<'_> {
+        type Error = de::value::Error;
+        fn deserialize_any<V: Visitor<'de>>(self, _: V) -> Result<V::Value, Self::Error> {
+            Err(de::Error::custom("not a struct"))
+        }
+        fn deserialize_struct<V: Visitor<'de>>(self, _: &'static str, fields: &'static [&'static str], _: V) -> Result<V::Value, Self::Error> {
+            *self.0 = Some(fields);
+            Err(de::Error::custom("probed"))
+        }
+        serde::forward_to_deserialize_any! {
+            bool i8 i16 i32 i64 i128 u8 u16 u32 u64 u128 f32 f64 char str string bytes byte_buf option unit
+            unit_struct newtype_struct seq tuple tuple_struct map enum identifier ignored_any
+        }
+    }
+    let mut out = None;
+    let _ = T::deserialize(Probe(&mut out));
+    out
+}
+
 /// The keys of a settings struct, in declaration order.
-pub fn keys<T: Serialize>(value: &T) -> Vec<String> {
+pub fn keys<T: Serialize + DeserializeOwned>(value: &T) -> Vec<String> {
+    if let Some(fields) = declared_fields::<T>() {
+        return fields.iter().map(|f| f.to_string()).collect();
+    }
     match serde_yaml::to_value(value) {
         Ok(serde_yaml::Value::Mapping(m)) => m.keys().filter_map(|k| k.as_str().map(str::to_owned)).collect(),
         _ => Vec::new(),

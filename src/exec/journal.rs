@@ -38,8 +38,15 @@ pub struct CurveEntry {
 pub enum Entry {
     /// A learning-curve point (journaled before any checkpoint after it).
     Curve(CurveEntry),
-    /// A checkpoint was published (renamed into place) at `path`.
-    Checkpoint { iteration: u64, path: PathBuf, sha256: String },
+    /// A checkpoint was published (renamed into place) at `path`, by a
+    /// process with this numeric signature (`rl::numerics`).
+    Checkpoint {
+        iteration: u64,
+        path: PathBuf,
+        sha256: String,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        numerics: Option<String>,
+    },
     /// An evaluation's result.
     Evaluated(EvalResult),
     /// The job is complete; for a training run, its final checkpoint.

@@ -89,13 +89,27 @@ pub fn write_job_file(dir: &Path, job: &WorkerJob) -> std::io::Result<PathBuf> {
     Ok(path)
 }
 
-/// Reads the rest of a job's journal into an event; `finished` notes a Finished entry.
-fn ingest(item: &WorkItem, offset: &mut u64, finished: &mut bool, event: &impl Fn(JobEvent)) -> Result<(), String> {
+/// What a worker's journal said of its attempt so far.
+#[derive(Default)]
+struct Said {
+    finished: bool,
+    /// The error of a `failed` entry: what went wrong, in the worker's words.
+    failed: Option<String>,
+}
+
+/// Reads the rest of a job's journal into an event.
+fn ingest(item: &WorkItem, offset: &mut u64, said: &mut Said, event: &impl Fn(JobEvent)) -> Result<(), String> {
     let batch = journal::read(&item.dir, *offset).map_err(|e| e.to_string())?;
     if batch.to == *offset && batch.from == *offset {
         return Ok(());
     }
-    *finished |= batch.entries.iter().any(|e| matches!(e, Entry::Finished { .. }));
+    for e in &batch.entries {
+        match e {
+            Entry::Finished { .. } => said.finished = true,
+            Entry::Failed { error } => said.failed = Some(error.clone()),
+            _ => {}
+        }
+    }
     *offset = batch.to;
     event(JobEvent::Journal { job: item.id.clone(), batch });
     Ok(())
@@ -143,7 +157,7 @@ fn drive(item: WorkItem, worker: usize, exe: PathBuf, tx: Sender<Msg>, pids: Arc
         s
     });
     let stdout = BufReader::new(child.stdout.take().expect("piped stdout"));
-    let (mut offset, mut finished) = (item.offset, false);
+    let (mut offset, mut said) = (item.offset, Said::default());
     let mut problem: Option<String> = None;
     for line in stdout.lines() {
         let Ok(line) = line else { break };
@@ -152,7 +166,7 @@ fn drive(item: WorkItem, worker: usize, exe: PathBuf, tx: Sender<Msg>, pids: Arc
                 event(JobEvent::Progress { job: id.clone(), iteration, total, recent_success })
             }
             Ok(WorkerMessage::Journal { .. }) => {
-                if let Err(e) = ingest(&item, &mut offset, &mut finished, &event) {
+                if let Err(e) = ingest(&item, &mut offset, &mut said, &event) {
                     problem.get_or_insert(e);
                 }
             }
@@ -164,18 +178,20 @@ fn drive(item: WorkItem, worker: usize, exe: PathBuf, tx: Sender<Msg>, pids: Arc
     let status = child.wait();
     pids.lock().unwrap_or_else(|p| p.into_inner()).remove(&id);
     // Whatever the worker journaled after its last message, or before it died.
-    if let Err(e) = ingest(&item, &mut offset, &mut finished, &event) {
+    if let Err(e) = ingest(&item, &mut offset, &mut said, &event) {
         problem.get_or_insert(e);
     }
+    let finished = said.finished;
     let stderr = stderr.join().unwrap_or_default();
     let exit = match (status, problem) {
         (_, Some(p)) => Exit::Failed(p),
         (Ok(s), None) if s.success() && finished => Exit::Done,
         (Ok(s), None) if s.success() => Exit::Failed("the worker exited without journaling that the job finished".into()),
         (Ok(s), None) if s.code() == Some(EXIT_INTERRUPTED) => Exit::Interrupted,
-        (Ok(s), None) => Exit::Failed(match s.code() {
-            Some(c) => format!("worker exited with code {c}"),
-            None => "worker was killed by a signal".to_owned(),
+        (Ok(s), None) => Exit::Failed(match (s.code(), said.failed) {
+            (Some(_), Some(error)) => error,
+            (Some(c), None) => format!("worker exited with code {c}"),
+            (None, _) => "worker was killed by a signal".to_owned(),
         }),
         (Err(e), None) => Exit::Failed(format!("cannot wait for the worker: {e}")),
     };

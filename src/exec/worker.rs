@@ -16,7 +16,7 @@ use std::sync::Arc;
 use super::event::EvalResult;
 use super::journal::{self, CurveEntry, Entry};
 use super::protocol::{WorkerJob, WorkerMessage, EXIT_INTERRUPTED};
-use crate::rl::checkpoint;
+use crate::rl::{checkpoint, numerics};
 use crate::rl::dqn::evaluate;
 use crate::rl::train::{self, checkpoint_path, TrainError, TrainEvent, TrainRequest};
 
@@ -93,6 +93,16 @@ pub fn main(file: &Path) -> i32 {
         Ok(j) => j,
         Err(e) => return fail(e),
     };
+    // Portable numerics: pin the instruction sets before libtorch loads, by
+    // running this worker again with them set (the same process: exec).
+    if let WorkerJob::Train { dqn, .. } = &job {
+        if !dqn.numerics.environment_is_set() {
+            use std::os::unix::process::CommandExt;
+            let exe = std::env::current_exe().unwrap_or_else(|_| PathBuf::from("xfer"));
+            let err = std::process::Command::new(exe).arg("worker").arg(file).envs(numerics::PORTABLE_ENV).exec();
+            return fail(format!("cannot restart the worker with portable numerics: {err}"));
+        }
+    }
     let dir: PathBuf = file.parent().map(Path::to_owned).unwrap_or_default();
     let _lock = match lock(&dir) {
         Ok(l) => l,
@@ -121,6 +131,11 @@ pub fn main(file: &Path) -> i32 {
                 extra_checkpoints: needed,
                 stop: Some(stop),
             };
+            // Never resume under other arithmetic than the checkpoint was made with.
+            let signature = numerics::signature();
+            if let Err(e) = same_numerics(&dir, &req, &signature) {
+                return journal.fail(e);
+            }
             let mut last_progress = std::time::Instant::now();
             let result = train::train(&req, env.as_mut(), |e| match e {
                 TrainEvent::Iteration { iteration, total, recent_success, .. } => {
@@ -138,7 +153,9 @@ pub fn main(file: &Path) -> i32 {
                     timeouts: p.timeouts,
                     mean_time_to_cross: (!p.mean_time_to_cross.is_nan()).then_some(p.mean_time_to_cross),
                 })),
-                TrainEvent::Checkpoint { iteration, path, sha256 } => journal.append(Entry::Checkpoint { iteration, path, sha256 }),
+                TrainEvent::Checkpoint { iteration, path, sha256 } => {
+                    journal.append(Entry::Checkpoint { iteration, path, sha256, numerics: Some(signature.clone()) })
+                }
                 TrainEvent::Resumed { .. } => {}
             });
             match result {
@@ -184,6 +201,31 @@ pub fn main(file: &Path) -> i32 {
             }
         }
     }
+}
+
+/// Refuses to resume from a checkpoint journaled under another numeric
+/// signature, unless `XFER_ALLOW_MIXED_NUMERICS=1` (then each checkpoint's
+/// signature stays on record in the journal and the store).
+fn same_numerics(dir: &Path, req: &TrainRequest, signature: &str) -> Result<(), String> {
+    let Some((iteration, _)) = train::resume_from(req) else { return Ok(()) };
+    let entries = journal::read(dir, 0).map_err(|e| e.to_string())?.entries;
+    let recorded = entries.iter().rev().find_map(|e| match e {
+        Entry::Checkpoint { iteration: i, numerics: Some(n), .. } if *i == iteration => Some(n.clone()),
+        _ => None,
+    });
+    let Some(recorded) = recorded else { return Ok(()) };
+    let mode = req.config.numerics;
+    if numerics::comparable(&recorded, mode) == numerics::comparable(signature, mode) {
+        return Ok(());
+    }
+    if std::env::var(numerics::ALLOW_MIXED_ENV).ok().as_deref() == Some("1") {
+        eprintln!("resuming from iteration {iteration} under `{signature}`, though it was written under `{recorded}` ({}=1)", numerics::ALLOW_MIXED_ENV);
+        return Ok(());
+    }
+    Err(format!(
+        "the checkpoint at iteration {iteration} was written under `{recorded}`; this worker runs under `{signature}`, and resuming would mix two kinds of arithmetic in one run\n  (hint: resume it on the kind of machine that started it; start runs that must move between machines with `dqn: {{ numerics: portable }}`; or set {}=1 to resume anyway, with each checkpoint's signature kept in the `checkpoints` table)",
+        numerics::ALLOW_MIXED_ENV
+    ))
 }
 
 fn report(e: &dyn std::error::Error) -> String {

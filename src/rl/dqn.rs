@@ -23,6 +23,7 @@ use serde::{Deserialize, Serialize};
 use tch::Kind;
 
 use super::network::QNetwork;
+use super::numerics::Numerics;
 use super::replay::{sparse, Replay, Transition};
 use super::rmsprop::RmsProp;
 use crate::rng::{derive_seed, Rng};
@@ -68,6 +69,11 @@ pub struct DqnConfig {
     pub eval_seed: u64,
     /// torch threads; results are bitwise reproducible for a fixed count.
     pub threads: i32,
+    /// `native` (fastest; numbers tied to the CPU) or `portable` (instruction
+    /// sets pinned: the same numbers on any x86-64 CPU). Left out of the
+    /// serialised settings when native, so native runs keep their ids.
+    #[serde(skip_serializing_if = "Numerics::is_native")]
+    pub numerics: Numerics,
 }
 
 impl Default for DqnConfig {
@@ -84,6 +90,7 @@ impl Default for DqnConfig {
             eval_episodes: 100,
             eval_seed: 0,
             threads: 1,
+            numerics: Numerics::Native,
         }
     }
 }

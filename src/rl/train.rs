@@ -117,6 +117,16 @@ pub fn write_curve(path: &Path, curve: &[CurvePoint]) -> Result<(), TrainError> 
     std::fs::write(&tmp, s).and_then(|_| std::fs::rename(&tmp, path)).map_err(|source| TrainError::Io { path: path.to_owned(), source })
 }
 
+/// The checkpoint a run resumes from: the newest at or below the budget, or
+/// below the first checkpoint other jobs need that is missing (a spec edit
+/// may ask for one a finished run never wrote): training is
+/// prefix-consistent, so it is made again, exactly.
+pub fn resume_from(req: &TrainRequest) -> Option<(u64, PathBuf)> {
+    let missing = req.extra_checkpoints.iter().copied().filter(|&it| it <= req.iterations && !checkpoint_path(&req.out, it).exists()).min();
+    let limit = missing.map_or(req.iterations, |m| m.min(req.iterations));
+    checkpoints(&req.out).into_iter().rfind(|(it, _)| *it <= limit)
+}
+
 /// Trains to `req.iterations`, resuming from the newest checkpoint at or
 /// below the budget. The weights at iteration N do not depend on where the
 /// run was stopped and resumed, nor on the evaluations in between.
@@ -129,13 +139,7 @@ pub fn train(req: &TrainRequest, env: &mut dyn Env, mut on_event: impl FnMut(Tra
         }
         None => None,
     };
-    // Resume from the newest checkpoint at or below the budget, or below the
-    // first checkpoint other jobs need that is missing (a spec edit may ask
-    // for one a finished run never wrote): training is prefix-consistent, so
-    // it is made again, exactly.
-    let missing = req.extra_checkpoints.iter().copied().filter(|&it| it <= req.iterations && !checkpoint_path(&req.out, it).exists()).min();
-    let limit = missing.map_or(req.iterations, |m| m.min(req.iterations));
-    let resume = checkpoints(&req.out).into_iter().rfind(|(it, _)| *it <= limit);
+    let resume = resume_from(req);
     let mut t = match resume {
         Some((_, path)) => {
             let (t, _) = checkpoint::load(&path)?;

@@ -434,7 +434,17 @@ impl Store {
                         .execute(&mut *tx)
                         .await?;
                     }
-                    Entry::Checkpoint { iteration, path, sha256 } => put_checkpoint(&mut tx, job, *iteration, path, sha256).await?,
+                    Entry::Checkpoint { iteration, path, sha256, numerics } => {
+                        put_checkpoint(&mut tx, job, *iteration, path, sha256).await?;
+                        if numerics.is_some() {
+                            sqlx::query("UPDATE checkpoints SET numerics = ?3 WHERE job_id = ?1 AND iteration = ?2")
+                                .bind(job.as_str())
+                                .bind(*iteration as i64)
+                                .bind(numerics)
+                                .execute(&mut *tx)
+                                .await?;
+                        }
+                    }
                     Entry::Evaluated(result) => {
                         sqlx::query(
                             "INSERT OR REPLACE INTO evaluations (job_id, episodes, successes, collisions, timeouts, success_low, success_high, mean_time_to_cross)
