@@ -189,7 +189,8 @@ impl Planned {
                 }
                 match checkpoint::verify(&path) {
                     Ok(sha) => {
-                        store.adopt_checkpoint(id, iteration, &path, &sha)?;
+                        // Written by the last attempt the journal names (see `journal::Entry::Started`).
+                        store.adopt_checkpoint(id, iteration, &path, &sha, journal::last_signature(&dir).as_deref())?;
                         recorded.insert(iteration, sha);
                         r.adopted += 1;
                     }

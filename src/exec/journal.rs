@@ -36,6 +36,10 @@ pub struct CurveEntry {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Entry {
+    /// A worker began an attempt under this numeric signature (`rl::numerics`),
+    /// before it wrote anything: so a checkpoint found on disk without its
+    /// own entry was written under the signature of the last `started`.
+    Started { numerics: String },
     /// A learning-curve point (journaled before any checkpoint after it).
     Curve(CurveEntry),
     /// A checkpoint was published (renamed into place) at `path`, by a
@@ -62,6 +66,14 @@ pub enum JournalError {
     Io { path: PathBuf, source: std::io::Error },
     #[error("the journal {path} is corrupt at byte {offset}: {message}\n  (hint: it is written only by `xfer worker`; move the job's folder aside to rerun the job)")]
     Corrupt { path: PathBuf, offset: u64, message: String },
+}
+
+/// The numeric signature of the last attempt journaled in `dir`, if any.
+pub fn last_signature(dir: &Path) -> Option<String> {
+    read(dir, 0).ok()?.entries.into_iter().rev().find_map(|e| match e {
+        Entry::Started { numerics } => Some(numerics),
+        _ => None,
+    })
 }
 
 /// The journal of the job whose folder is `dir`.

@@ -136,6 +136,7 @@ pub fn main(file: &Path) -> i32 {
             if let Err(e) = same_numerics(&dir, &req, &signature) {
                 return journal.fail(e);
             }
+            journal.append(Entry::Started { numerics: signature.clone() });
             let mut last_progress = std::time::Instant::now();
             let result = train::train(&req, env.as_mut(), |e| match e {
                 TrainEvent::Iteration { iteration, total, recent_success, .. } => {
@@ -209,10 +210,15 @@ pub fn main(file: &Path) -> i32 {
 fn same_numerics(dir: &Path, req: &TrainRequest, signature: &str) -> Result<(), String> {
     let Some((iteration, _)) = train::resume_from(req) else { return Ok(()) };
     let entries = journal::read(dir, 0).map_err(|e| e.to_string())?.entries;
-    let recorded = entries.iter().rev().find_map(|e| match e {
-        Entry::Checkpoint { iteration: i, numerics: Some(n), .. } if *i == iteration => Some(n.clone()),
-        _ => None,
-    });
+    // Its own entry, else (written but never journaled) the last attempt's.
+    let recorded = entries
+        .iter()
+        .rev()
+        .find_map(|e| match e {
+            Entry::Checkpoint { iteration: i, numerics: Some(n), .. } if *i == iteration => Some(n.clone()),
+            _ => None,
+        })
+        .or_else(|| journal::last_signature(dir));
     let Some(recorded) = recorded else { return Ok(()) };
     let mode = req.config.numerics;
     if numerics::comparable(&recorded, mode) == numerics::comparable(signature, mode) {

@@ -303,10 +303,16 @@ impl Store {
 
     /// Records a checkpoint found on disk without a journal entry (verified
     /// by its own hash by the caller).
-    pub fn adopt_checkpoint(&mut self, job: &JobId, iteration: u64, path: &Path, sha256: &str) -> Result<(), StoreError> {
+    pub fn adopt_checkpoint(&mut self, job: &JobId, iteration: u64, path: &Path, sha256: &str, numerics: Option<&str>) -> Result<(), StoreError> {
         self.rt.block_on(async {
             let mut tx = self.pool.begin().await?;
             put_checkpoint(&mut tx, job, iteration, path, sha256).await?;
+            sqlx::query("UPDATE checkpoints SET numerics = ?3 WHERE job_id = ?1 AND iteration = ?2")
+                .bind(job.as_str())
+                .bind(iteration as i64)
+                .bind(numerics)
+                .execute(&mut *tx)
+                .await?;
             tx.commit().await
         })?;
         Ok(())
@@ -476,6 +482,7 @@ impl Store {
                         .execute(&mut *tx)
                         .await?;
                     }
+                    Entry::Started { .. } => {}
                     Entry::Failed { .. } => {
                         sqlx::query("UPDATE jobs SET status = 'failed', updated_at = ?2 WHERE id = ?1").bind(job.as_str()).bind(&t).execute(&mut *tx).await?;
                     }
