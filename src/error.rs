@@ -68,7 +68,7 @@ impl Error {
             Error::Sweep(SweepError::Store(StoreError::Busy { .. })) | Error::Store(StoreError::Busy { .. }) => 4,
             Error::Store(StoreError::NotReadOnly { .. } | StoreError::BadSql(_)) => 2,
             Error::Sweep(SweepError::Interrupted | SweepError::Detached(_)) => 130,
-            Error::Sweep(SweepError::RelativeCheckpoints(_)) => 2,
+            Error::Sweep(SweepError::RelativeCheckpoints(_) | SweepError::Seeds(_)) => 2,
             Error::Sweep(_) | Error::Store(_) | Error::Report(_) => 1,
             Error::Sim(SimError::Recording(RecordingError::Write { .. })) => 1,
             Error::Sim(SimError::Params(_) | SimError::Recording(_) | SimError::Replay(_)) => 2,

@@ -144,9 +144,10 @@ enum Command {
         init: Option<PathBuf>,
         #[arg(long, default_value_t = 1000)]
         checkpoint_every: u64,
-        /// Evaluate for the learning curve every this many iterations (0: never).
-        #[arg(long, default_value_t = 1000)]
-        eval_every: u64,
+        /// Evaluate for the learning curve every this many iterations (0: never; default 1000,
+        /// or 0 when --dqn eval_at=[…] lists the evaluation points instead).
+        #[arg(long)]
+        eval_every: Option<u64>,
         #[arg(long, default_value_t = 100)]
         eval_episodes: u64,
         /// Evaluate the learning curve on this task (repeatable; default: the training task, which
@@ -213,6 +214,10 @@ enum Command {
         file: PathBuf,
         #[arg(long, default_value = "db/xfer.sqlite")]
         db: PathBuf,
+        /// Run these seeds instead of the spec's `seeds`, e.g. --seeds 0 or --seeds 0,1; jobs
+        /// are content-addressed, so running more seeds later reuses every finished job.
+        #[arg(long, value_delimiter = ',', value_name = "SEEDS")]
+        seeds: Option<Vec<u64>>,
         /// Parallel workers (default: the spec's, else one per core).
         #[arg(long)]
         workers: Option<usize>,
@@ -230,6 +235,9 @@ enum Command {
         file: PathBuf,
         #[arg(long, default_value = "db/xfer.sqlite")]
         db: PathBuf,
+        /// Plan these seeds instead of the spec's `seeds` (as `xfer run --seeds`).
+        #[arg(long, value_delimiter = ',', value_name = "SEEDS")]
+        seeds: Option<Vec<u64>>,
         /// Print the job graph in Graphviz dot instead.
         #[arg(long)]
         dot: bool,
@@ -333,7 +341,7 @@ fn train(
     out: PathBuf,
     init: Option<PathBuf>,
     checkpoint_every: u64,
-    eval_every: u64,
+    eval_every: Option<u64>,
     eval_episodes: u64,
     curve_on: &[String],
     set: &[String],
@@ -343,8 +351,11 @@ fn train(
     let curve_on = curve_on.iter().map(|t| Task::from_cli(t)).collect::<Result<Vec<_>, _>>()?;
     let sim = SimParams::default().with_overrides(set.iter().map(String::as_str))?;
     sim.validate()?;
-    let config = DqnConfig { eval_every, eval_episodes, ..DqnConfig::default() };
-    let config = overrides::apply(config, dqn.iter().map(String::as_str))?;
+    let config = DqnConfig { eval_every: eval_every.unwrap_or(1000), eval_episodes, ..DqnConfig::default() };
+    let mut config = overrides::apply(config, dqn.iter().map(String::as_str))?;
+    if !config.eval_at.is_empty() && eval_every.is_none() {
+        config.eval_every = 0; // eval_at replaces the default schedule
+    }
     config.validate()?;
     if !config.numerics.environment_is_set() {
         // Portable numerics: pin the instruction sets before libtorch loads.
@@ -410,9 +421,9 @@ fn record_cmd(out: PathBuf, task: &str, opts: RecordOptions, set: &[String]) -> 
     Ok(())
 }
 
-fn run(file: &std::path::Path, db: &std::path::Path, workers: Option<usize>, flags: &SlurmArgs) -> Result<(), Error> {
+fn run(file: &std::path::Path, db: &std::path::Path, seeds: Option<&[u64]>, workers: Option<usize>, flags: &SlurmArgs) -> Result<(), Error> {
     let mut progress = SweepProgress::new();
-    let result = sweep::run(file, db, workers, |spec| flags.executor(spec), |_, o| match o {
+    let result = sweep::run(file, db, seeds, workers, |spec| flags.executor(spec), |_, o| match o {
         sweep::Observed::Planned(jobs) => progress.plan(jobs),
         sweep::Observed::Reconciled(r) => progress.reconciled(r),
         sweep::Observed::Job(e) => progress.show(e),
@@ -429,8 +440,8 @@ fn cancel(file: &std::path::Path, db: &std::path::Path) -> Result<(), Error> {
     Ok(())
 }
 
-fn plan(file: &std::path::Path, db: &std::path::Path, dot: bool) -> Result<(), Error> {
-    let planned = sweep::prepare(file)?;
+fn plan(file: &std::path::Path, db: &std::path::Path, seeds: Option<&[u64]>, dot: bool) -> Result<(), Error> {
+    let planned = sweep::prepare(file, seeds)?;
     if dot {
         print!("{}", planned.plan.dot());
         return Ok(());
@@ -469,7 +480,7 @@ fn plan(file: &std::path::Path, db: &std::path::Path, dot: bool) -> Result<(), E
 }
 
 fn status(file: &std::path::Path, db: &std::path::Path) -> Result<(), Error> {
-    let planned = sweep::prepare(file)?;
+    let planned = sweep::prepare(file, None)?;
     let Some((store, _)) = sweep::open_reconciled(&planned, db)? else {
         return Err(xfer::store::StoreError::Missing(db.to_owned()).into());
     };
@@ -534,9 +545,9 @@ fn main() -> ExitCode {
             let opts = RecordOptions { seconds, seed, position_noise, speed_noise, heading_noise, dropout_rate: dropout, dropout_frames, labels: !no_labels, ..RecordOptions::default() };
             record_cmd(out, &task, opts, &set)
         }
-        Command::Run { file, db, workers, slurm } => run(&file, &db, workers, &slurm),
+        Command::Run { file, db, seeds, workers, slurm } => run(&file, &db, seeds.as_deref(), workers, &slurm),
         Command::Cancel { file, db } => cancel(&file, &db),
-        Command::Plan { file, db, dot } => plan(&file, &db, dot),
+        Command::Plan { file, db, seeds, dot } => plan(&file, &db, seeds.as_deref(), dot),
         Command::Status { file, db } => status(&file, &db),
         Command::Sql { query, db, csv, json } => sql(&query, &db, csv, json),
         Command::Report { db, out } => report(&db, &out),

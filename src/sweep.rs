@@ -61,6 +61,8 @@ pub enum SweepError {
     RelativeCheckpoints(PathBuf),
     #[error("cannot use Slurm: {0}")]
     Slurm(String),
+    #[error("invalid --seeds: {0}\n  (hint: list each seed once, separated by commas, e.g. --seeds 0,1,2)")]
+    Seeds(String),
 }
 
 /// Where a sweep's jobs run.
@@ -127,14 +129,33 @@ pub struct Planned {
     pub checkpoints: PathBuf,
 }
 
-/// Validates and plans a spec file; nothing is written.
-pub fn prepare(file: &Path) -> Result<Planned, SweepError> {
-    let spec = spec::load(file)?;
+/// Validates and plans a spec file; nothing is written. `seeds` (from
+/// `--seeds`) replaces the spec's `seeds`: jobs are content-addressed, so a
+/// run of fewer seeds and a later run of all of them share every job of the
+/// seeds they have in common.
+pub fn prepare(file: &Path, seeds: Option<&[u64]>) -> Result<Planned, SweepError> {
+    let mut spec = spec::load(file)?;
+    if let Some(seeds) = seeds {
+        spec.seeds = checked_seeds(seeds)?;
+    }
     let text = std::fs::read(file).unwrap_or_default();
     let sha: String = Sha256::digest(&text).iter().map(|b| format!("{b:02x}")).collect();
     let plan = Plan::build(&spec);
     let checkpoints = std::env::current_dir().map(|d| d.join(&spec.checkpoints)).unwrap_or_else(|_| spec.checkpoints.clone());
     Ok(Planned { spec_file: file.display().to_string(), spec_sha256: sha, plan, spec, checkpoints })
+}
+
+/// The seeds of `--seeds`, each once.
+fn checked_seeds(seeds: &[u64]) -> Result<Vec<u64>, SweepError> {
+    if seeds.is_empty() {
+        return Err(SweepError::Seeds("no seeds given".into()));
+    }
+    for (i, s) in seeds.iter().enumerate() {
+        if seeds[..i].contains(s) {
+            return Err(SweepError::Seeds(format!("seed {s} is given twice")));
+        }
+    }
+    Ok(seeds.to_vec())
 }
 
 impl Planned {
@@ -349,7 +370,7 @@ fn db_tag(db: &Path) -> String {
 
 /// Cancels the cluster jobs of a spec's sweep that are still alive (`xfer cancel`).
 pub fn cancel(file: &Path, db: &Path) -> Result<Vec<u64>, SweepError> {
-    let planned = prepare(file)?;
+    let planned = prepare(file, None)?;
     // While a run holds the database it sees the jobs end and records them.
     let (mut store, writer) = match Store::open_writer(db) {
         Ok(s) => (s, true),
@@ -365,18 +386,20 @@ pub fn cancel(file: &Path, db: &Path) -> Result<Vec<u64>, SweepError> {
     Ok(cancelled)
 }
 
-/// Runs a spec to completion (or interruption), recording into `db`.
+/// Runs a spec to completion (or interruption), recording into `db`;
+/// `seeds` replaces the spec's seeds (see `prepare`).
 ///
 /// `executor` chooses where jobs run from the spec's `executor` section
 /// (its Slurm options when it says `kind: slurm`), e.g. with flags over it.
 pub fn run(
     file: &Path,
     db: &Path,
+    seeds: Option<&[u64]>,
     workers: Option<usize>,
     executor: impl FnOnce(Option<&SlurmOptions>) -> Executor,
     mut observe: impl FnMut(&Planned, Observed<'_>),
 ) -> Result<Outcome, SweepError> {
-    let planned = prepare(file)?;
+    let planned = prepare(file, seeds)?;
     let executor = &executor(planned.spec.executor.as_ref());
     if matches!(executor, Executor::Slurm(_)) && !planned.spec.checkpoints.is_absolute() {
         return Err(SweepError::RelativeCheckpoints(planned.spec.checkpoints.clone()));

@@ -150,7 +150,10 @@ fn the_sim_to_real_experiment_stores_four_curves_and_reports_them() {
     let md = std::fs::read_to_string(dir.path().join("report/report.md")).unwrap();
     assert!(md.contains("## Not in this database") && md.contains("reverse-transfer evaluations"), "{md}");
     assert!(md.contains("Sim-to-real") && md.contains("real_train") && md.contains("real_test") && md.contains("synthetic"), "{md}");
-    common::report_renders_in_headless_chromium(&dir.path().join("report"), &["sim_to_real_real_train", "finetune_real_train"]);
+    // Only recordings were fine-tuned on: no simulated Fig. 3, and the real-data section instead.
+    assert!(md.contains("fine-tuning learning curves between simulated tasks") && md.contains("### Sim-to-real (Fig. 5)"), "{md}");
+    assert!(md.contains("| Sim-to-real |") && md.contains("One seed only") && md.contains("not testable with one seed"), "{md}");
+    common::report_renders_in_headless_chromium(&dir.path().join("report"), &["sim_to_real_real_train"]);
     assert!(dir.path().join("report/sim_to_real_real_train.svg").exists() && dir.path().join("report/sim_to_real_real_train.png").exists());
 }
 
@@ -271,23 +274,4 @@ fn editing_or_renaming_a_recording_changes_the_runs_that_use_it_and_only_those()
     let after = ids();
     let kept: Vec<&String> = after.iter().filter(|id| before.contains(id)).collect();
     assert_eq!(kept.len(), 1, "only the pretrain on SUMO keeps its id: {before:?} → {after:?}");
-}
-
-#[test]
-fn a_database_with_the_transfer_matrix_and_the_sim_to_real_arm_reports_both_apart() {
-    let dir = tempfile::tempdir().unwrap();
-    tiny_real_spec(dir.path());
-    std::fs::copy(root().join("experiments/smoke.yaml"), dir.path().join("smoke.yaml")).unwrap();
-    for spec in ["smoke.yaml", "spec.yaml"] {
-        let (code, _, err) = xfer(dir.path(), &["run", spec, "--db", "x.sqlite"]);
-        assert_eq!(code, 0, "{spec}: {err}");
-    }
-    let (code, _, err) = xfer(dir.path(), &["report", "--db", "x.sqlite", "--out", "rep"]);
-    assert_eq!(code, 0, "{err}");
-    let rep = dir.path().join("rep");
-    for fig in ["direct_copy", "transfer_bars"] {
-        let svg = std::fs::read_to_string(rep.join(format!("{fig}.svg"))).unwrap();
-        assert!(svg.contains(">right<") && !svg.contains("real_train"), "{fig} must show the SUMO matrix only");
-    }
-    common::report_renders_in_headless_chromium(&rep, &["direct_copy", "transfer_bars", "finetune_right", "sim_to_real_real_train"]);
 }

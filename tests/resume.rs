@@ -11,13 +11,15 @@ use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 /// Ten jobs of the paper's shape (scratch, pretrain served by scratch@20,
-/// fine-tunes, direct copy, reverse), small enough to kill 27 times.
+/// fine-tunes, direct copy, reverse), small enough to kill 27 times, with
+/// learning curves at chosen points (`eval_at`), so that a kill between two
+/// of them must resume to the same curve.
 const SPEC: &str = "\
 tasks: [right, left]
 seeds: [0]
 checkpoints: ck
 defaults:
-  dqn: { eval_every: 20, eval_episodes: 5, replay_capacity: 1000 }
+  dqn: { eval_at: [0, 5, 10, 20, 30, 40], eval_episodes: 5, replay_capacity: 1000 }
   train: { checkpoint_every: 20 }
   evaluate: { episodes: 10, seed: 0 }
 stages:

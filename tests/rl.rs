@@ -59,6 +59,37 @@ fn resumed_training_equals_a_straight_run_bit_for_bit() {
 }
 
 #[test]
+fn a_run_with_eval_at_resumed_between_points_gives_identical_curves_and_weights() {
+    use xfer::rl::schedule::EvalAt;
+    let with_points = |dir: &Path, iterations: u64| {
+        let mut r = request(dir, iterations, 0);
+        r.config.eval_at = EvalAt::from_points(&[0, 3, 7, 13, 25, 40]).unwrap();
+        r
+    };
+    let (a, b, c) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let straight = run(&with_points(a.path(), 40));
+    assert_eq!(straight.curve.iter().map(|p| p.iteration).collect::<Vec<_>>(), [0, 3, 7, 13, 25, 40]);
+    // Interrupted at 20 (between two points, after a checkpoint at 20) and resumed.
+    let mut stopped = with_points(b.path(), 40);
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    stopped.stop = Some(stop.clone());
+    let mut env = stopped.task.open(stopped.sim.clone()).unwrap();
+    let e = train::train(&stopped, env.as_mut(), |ev| {
+        if let train::TrainEvent::Iteration { iteration: 17, .. } = ev {
+            stop.store(true, std::sync::atomic::Ordering::SeqCst);
+        }
+    })
+    .unwrap_err();
+    assert!(matches!(e, train::TrainError::Interrupted { iteration: 17 }), "{e}");
+    let resumed = run(&with_points(b.path(), 40));
+    assert!(straight.same_state(&resumed), "resume diverged from the straight run");
+    assert_eq!(straight.curve, resumed.curve);
+    // The evaluation points do not disturb training: the same weights as a run without a curve.
+    let quiet = run(&request(c.path(), 40, 0));
+    assert_eq!(straight.net.export(), quiet.net.export());
+}
+
+#[test]
 fn corrupt_truncated_and_foreign_checkpoints_are_refused() {
     let dir = tempfile::tempdir().unwrap();
     let t = run(&request(dir.path(), 10, 0));

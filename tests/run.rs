@@ -13,7 +13,9 @@ fn xfer(dir: &Path) -> Command {
 
 fn workspace(spec: &str) -> (tempfile::TempDir, PathBuf) {
     let dir = tempfile::tempdir().unwrap();
-    let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join(spec)).unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    // The spec's recordings are relative to experiments/.
+    let text = std::fs::read_to_string(root.join(spec)).unwrap().replace("../recordings/", &format!("{}/recordings/", root.display()));
     let file = dir.path().join("spec.yaml");
     std::fs::write(&file, text).unwrap();
     (dir, file)
@@ -67,19 +69,27 @@ fn kill9(child: &mut Child) {
     let _ = child.wait();
 }
 
+/// Jobs of the smoke spec: per seed 7 runs (2 scratch, 2 fine-tunes, the
+/// sim-to-real pair, the real-to-sim fine-tune) and 8 evaluations (4 direct
+/// copies, 2 reverse, 2 recording nets on left); two seeds.
+const SMOKE_JOBS: usize = 30;
+
 #[test]
 fn smoke_sweep_runs_and_a_second_run_does_nothing() {
     let (dir, _) = workspace("experiments/smoke.yaml");
     let out = run(dir.path(), "db/x.sqlite");
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    assert!(String::from_utf8_lossy(&out.stdout).contains("10 job(s) ran"));
+    assert!(String::from_utf8_lossy(&out.stdout).contains(&format!("{SMOKE_JOBS} job(s) ran")), "{}", String::from_utf8_lossy(&out.stdout));
     let again = run(dir.path(), "db/x.sqlite");
     assert!(again.status.success());
     assert!(String::from_utf8_lossy(&again.stdout).contains("0 job(s) ran"), "{}", String::from_utf8_lossy(&again.stdout));
     let direct = sql(dir.path(), "db/x.sqlite", "SELECT COUNT(*) FROM direct_copy");
-    assert_eq!(direct.lines().nth(1), Some("4"));
+    assert_eq!(direct.lines().nth(1), Some("8"));
     let attempts = sql(dir.path(), "db/x.sqlite", "SELECT COUNT(*) FROM attempts");
-    assert_eq!(attempts.lines().nth(1), Some("10"));
+    assert_eq!(attempts.lines().nth(1), Some(SMOKE_JOBS.to_string().as_str()));
+    // The curves are evaluated at the spec's eval_at points, and only there.
+    let points = sql(dir.path(), "db/x.sqlite", "SELECT DISTINCT iteration FROM curve_points ORDER BY iteration");
+    assert_eq!(points, "iteration\n0\n5\n10\n20\n40\n60\n");
     transfer_metrics_view_matches_the_library(dir.path(), "db/x.sqlite");
     report_is_written_from_the_database(dir.path(), "db/x.sqlite");
 }
@@ -88,45 +98,92 @@ fn report_is_written_from_the_database(dir: &Path, db: &str) {
     let out = xfer(dir).args(["report", "--db", db, "--out", "rep"]).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let html = std::fs::read_to_string(dir.join("rep/report.html")).unwrap();
-    for fig in ["direct_copy", "finetune_right", "finetune_left", "transfer_bars"] {
+    let figures = ["direct_copy", "finetune_right", "finetune_left", "transfer_bars", "sim_to_real_real_train", "real_to_sim_left"];
+    for fig in figures {
         assert!(html.contains(&format!("<figure id=\"{fig}\">")), "{fig} missing from the page");
         for ext in ["svg", "png"] {
             let f = dir.join(format!("rep/{fig}.{ext}"));
             assert!(std::fs::metadata(&f).map(|m| m.len() > 500).unwrap_or(false), "{} missing or empty", f.display());
         }
     }
-    common::report_renders_in_headless_chromium(&dir.join("rep"), &["direct_copy", "finetune_right", "finetune_left", "transfer_bars"]);
+    // The simulated matrix shows the SUMO tasks only.
+    for fig in ["direct_copy", "transfer_bars", "finetune_left"] {
+        let svg = std::fs::read_to_string(dir.join(format!("rep/{fig}.svg"))).unwrap();
+        assert!(svg.contains(">right<") && !svg.contains("real_train"), "{fig} must show the SUMO matrix only");
+    }
+    common::report_renders_in_headless_chromium(&dir.join("rep"), &figures);
     let md = std::fs::read_to_string(dir.join("rep/report.md")).unwrap();
-    assert!(md.contains("One seed only") && md.contains("Findings of the paper, checked"), "{md}");
-    assert!(md.contains("right → left") && md.contains("left → right"), "{md}");
+    assert!(md.contains("Seeds: 0, 1 (2 seeds)") && !md.contains("One seed only"), "{md}");
+    // The paper-vs-xfer table: every finding with the paper's words, numbers with intervals, seeds and episodes, a verdict.
+    let table: Vec<&str> = md.split("## Paper vs xfer").nth(1).unwrap().lines().skip(4).take_while(|l| l.starts_with('|')).collect();
+    assert_eq!(table.len(), 9, "{md}");
+    for row in &table {
+        assert!(row.contains("2 seeds; ") && row.contains(" episodes per evaluation"), "{row}");
+        assert!(row.contains(" [") && (row.contains("| supported |") || row.contains("**not supported**")), "{row}");
+    }
+    assert!(md.contains("\"a network trained on one type of intersection generally is not able to generalize to other intersections\""), "{md}");
+    assert!(md.contains("consistently timed out") && md.contains("95% Student t interval"), "{md}");
+    // The 2 simulated pairs in the Fig. 3 table, the pairs with a recording apart.
+    let fig3 = md.split("## Fine-tuning (Fig. 3)").nth(1).unwrap().split("\n## ").next().unwrap();
+    assert!(fig3.contains("| right → left |") && fig3.contains("| left → right |") && !fig3.contains("real_train"), "{fig3}");
+    let apart = md.split("### Transfer metrics of the pairs with a recording").nth(1).unwrap();
+    assert!(apart.contains("| real_train → left |") && apart.contains("| left → real_train |"), "{apart}");
+    assert!(md.contains("### Real-to-sim: direct application") && md.contains("timeout"), "{md}");
 }
 
 /// The SQL view and `report::metrics` agree on the stored curves.
 fn transfer_metrics_view_matches_the_library(dir: &Path, db: &str) {
-    let curves = sql(dir, db, "SELECT source, target, iteration, success_rate FROM finetune_curves ORDER BY source, target, iteration");
-    let mut by: std::collections::BTreeMap<(String, String), Vec<(u64, f64)>> = Default::default();
+    let curves = sql(dir, db, "SELECT source, target, seed, iteration, success_rate FROM finetune_curves ORDER BY source, target, seed, iteration");
+    let mut by: std::collections::BTreeMap<(String, String, String), Vec<(u64, f64)>> = Default::default();
     for line in curves.lines().skip(1) {
         let f: Vec<&str> = line.split(',').collect();
-        by.entry((f[0].to_owned(), f[1].to_owned())).or_default().push((f[2].parse().unwrap(), f[3].parse().unwrap()));
+        by.entry((f[0].to_owned(), f[1].to_owned(), f[2].to_owned())).or_default().push((f[3].parse().unwrap(), f[4].parse().unwrap()));
     }
-    let view = sql(dir, db, "SELECT source, target, jumpstart, asymptotic_gain, area_ratio, transfer_to_threshold, scratch_to_threshold FROM transfer_metrics ORDER BY source, target");
+    let view = sql(dir, db, "SELECT source, target, seed, jumpstart, asymptotic_gain, area_ratio, transfer_to_threshold, scratch_to_threshold FROM transfer_metrics ORDER BY source, target, seed");
     let rows: Vec<&str> = view.lines().skip(1).collect();
-    assert_eq!(rows.len(), 2, "{view}");
+    // 2 simulated pairs, 1 sim-to-real and 1 real-to-sim pair, 2 seeds each.
+    assert_eq!(rows.len(), 8, "{view}");
     for row in rows {
         let f: Vec<&str> = row.split(',').collect();
-        let ft = &by[&(f[0].to_owned(), f[1].to_owned())];
-        let sc = &by[&("scratch".to_owned(), f[1].to_owned())];
+        let ft = &by[&(f[0].to_owned(), f[1].to_owned(), f[2].to_owned())];
+        let sc = &by[&("scratch".to_owned(), f[1].to_owned(), f[2].to_owned())];
         let m = xfer::report::metrics::transfer_metrics(ft, sc, 0.9, 1).unwrap();
         let num = |s: &str| s.parse::<f64>().ok();
-        assert!((num(f[2]).unwrap() - m.jumpstart).abs() < 1e-9, "{row} vs {m:?}");
-        assert!((num(f[3]).unwrap() - m.asymptotic_gain).abs() < 1e-9, "{row} vs {m:?}");
-        match (num(f[4]), m.area_ratio) {
+        assert!((num(f[3]).unwrap() - m.jumpstart).abs() < 1e-9, "{row} vs {m:?}");
+        assert!((num(f[4]).unwrap() - m.asymptotic_gain).abs() < 1e-9, "{row} vs {m:?}");
+        match (num(f[5]), m.area_ratio) {
             (Some(a), Some(b)) => assert!((a - b).abs() < 1e-9, "{row} vs {m:?}"),
             (a, b) => assert_eq!(a.is_some(), b.is_some(), "{row} vs {m:?}"),
         }
-        assert_eq!(f[5].parse::<u64>().ok(), m.transfer_to_threshold, "{row}");
-        assert_eq!(f[6].parse::<u64>().ok(), m.scratch_to_threshold, "{row}");
+        assert_eq!(f[6].parse::<u64>().ok(), m.transfer_to_threshold, "{row}");
+        assert_eq!(f[7].parse::<u64>().ok(), m.scratch_to_threshold, "{row}");
     }
+}
+
+#[test]
+fn fewer_seeds_first_then_all_reuses_every_finished_job() {
+    let (dir, _) = workspace("experiments/smoke.yaml");
+    let d = dir.path();
+    let out = xfer(d).args(["run", "spec.yaml", "--db", "x.sqlite", "--seeds", "0"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stdout).contains(&format!("{} job(s) ran", SMOKE_JOBS / 2)), "{}", String::from_utf8_lossy(&out.stdout));
+    let seed0 = sql(d, "x.sqlite", "SELECT id, checkpoint_sha256 FROM jobs WHERE seed = 0 ORDER BY id");
+    assert_eq!(sql(d, "x.sqlite", "SELECT DISTINCT seed FROM jobs"), "seed\n0\n");
+    // The spec's own seeds: seed 0's jobs are done, seed 1's run.
+    let plan = xfer(d).args(["plan", "spec.yaml", "--db", "x.sqlite"]).output().unwrap();
+    let plan = String::from_utf8_lossy(&plan.stdout);
+    assert!(plan.contains(&format!("done: {}", SMOKE_JOBS / 2)) && plan.contains(&format!("to run: {}", SMOKE_JOBS / 2)) && !plan.contains(" seed 0 "), "{plan}");
+    let out = run(d, "x.sqlite");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stdout).contains(&format!("{} job(s) ran", SMOKE_JOBS / 2)), "{}", String::from_utf8_lossy(&out.stdout));
+    // Nothing of seed 0 ran again or changed.
+    assert_eq!(sql(d, "x.sqlite", "SELECT id, checkpoint_sha256 FROM jobs WHERE seed = 0 ORDER BY id"), seed0);
+    assert_eq!(sql(d, "x.sqlite", "SELECT COUNT(*) AS n FROM (SELECT job_id FROM attempts GROUP BY job_id HAVING COUNT(*) > 1) AS twice"), "n\n0\n");
+    assert_eq!(sql(d, "x.sqlite", "SELECT COUNT(*) AS n FROM jobs"), format!("n\n{SMOKE_JOBS}\n"));
+    // A seed given twice is bad input.
+    let twice = xfer(d).args(["run", "spec.yaml", "--db", "x.sqlite", "--seeds", "1,1"]).output().unwrap();
+    assert_eq!(twice.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&twice.stderr).contains("seed 1 is given twice"), "{}", String::from_utf8_lossy(&twice.stderr));
 }
 
 #[test]
@@ -196,10 +253,11 @@ fn editing_one_parameter_reruns_only_the_jobs_it_affects() {
     std::fs::write(&file, edited).unwrap();
     let plan = xfer(dir.path()).args(["plan", "spec.yaml", "--db", "db/x.sqlite"]).output().unwrap();
     let plan = String::from_utf8_lossy(&plan.stdout);
-    assert!(plan.contains("to run: 4"), "{plan}");
+    // 2 fine-tunes and their 2 reverse evaluations, on each of 2 seeds.
+    assert!(plan.contains("to run: 8"), "{plan}");
     assert!(plan.contains("parameters changed"), "{plan}");
     let out = run(dir.path(), "db/x.sqlite");
-    assert!(String::from_utf8_lossy(&out.stdout).contains("4 job(s) ran"), "{}", String::from_utf8_lossy(&out.stdout));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("8 job(s) ran"), "{}", String::from_utf8_lossy(&out.stdout));
 }
 
 #[test]
@@ -296,9 +354,9 @@ fn a_deleted_checkpoint_that_other_jobs_need_is_made_again_exactly() {
     let (dir, _) = workspace("experiments/smoke.yaml");
     assert!(run(dir.path(), "db/x.sqlite").status.success());
     // The 20-iteration checkpoints of the scratch runs serve `pretrain`.
-    let q = "SELECT DISTINCT init_job FROM jobs WHERE init_job IS NOT NULL";
+    let q = "SELECT DISTINCT init_job FROM jobs WHERE init_iteration = 20 ORDER BY init_job";
     let sources: Vec<String> = sql(dir.path(), "db/x.sqlite", q).lines().skip(1).map(str::to_owned).collect();
-    assert_eq!(sources.len(), 2);
+    assert_eq!(sources.len(), 4, "the scratch runs of 2 tasks × 2 seeds");
     let gone = dir.path().join("checkpoints/smoke").join(&sources[0]).join("iter-000000020.ckpt");
     std::fs::remove_file(&gone).unwrap();
     let plan = xfer(dir.path()).args(["plan", "spec.yaml", "--db", "db/x.sqlite"]).output().unwrap();

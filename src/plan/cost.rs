@@ -40,8 +40,7 @@ pub fn unit_s(plan: &Plan, unit: Unit, done: u64) -> f64 {
         Unit::Run(i) => {
             let r = &plan.runs[i];
             let left = r.iterations.saturating_sub(done);
-            let every = r.spec.dqn.eval_every;
-            let curve_points = r.iterations.checked_div(every).map_or(0, |n| n - done / every);
+            let curve_points = r.spec.dqn.evaluations_between(done, r.iterations);
             let curve_tasks: f64 = if r.spec.curve_on.is_empty() { episode_s(&r.spec.task) } else { r.spec.curve_on.iter().map(episode_s).sum() };
             STARTUP_S + left as f64 * iteration_s(&r.spec.task) + curve_points as f64 * r.spec.dqn.eval_episodes as f64 * curve_tasks
         }

@@ -82,17 +82,60 @@ pub fn heatmap(title: &str, rows: &[String], cols: &[String], values: &[Vec<Opti
     s
 }
 
-/// Success-rate curves against iterations, one line per series.
-pub fn curves(title: &str, series: &[(String, Vec<(u64, f64)>)]) -> String {
+/// One line of a curve figure: (iteration, mean success, optional 95%
+/// interval over seeds, drawn as a band).
+pub struct Series {
+    pub name: String,
+    pub points: Vec<(u64, f64, Option<(f64, f64)>)>,
+}
+
+/// Whether iterations are drawn on a log axis: when the points are dense
+/// early (the first one after 0 within the first 1% of the run), as a log-spaced
+/// `eval_at` gives; a linear axis would squeeze the learning into its first pixels.
+fn log_axis(series: &[Series], x_max: f64) -> bool {
+    let first = series.iter().flat_map(|s| s.points.iter().map(|p| p.0)).filter(|x| *x > 0).min();
+    first.is_some_and(|f| (f as f64) <= x_max / 100.0)
+}
+
+/// Success-rate curves against iterations, one line per series, with a
+/// shaded band where a series has intervals; iterations on a log(1 + x) axis
+/// when the evaluation points are log-spaced.
+pub fn curves(title: &str, series: &[Series]) -> String {
     let mut s = open(title);
-    let x_max = series.iter().flat_map(|(_, p)| p.iter().map(|q| q.0)).max().unwrap_or(1).max(1) as f64;
-    axes(&mut s, "training iterations", "greedy success rate", x_max, 5);
+    let x_max = series.iter().flat_map(|q| q.points.iter().map(|p| p.0)).max().unwrap_or(1).max(1) as f64;
+    let log = log_axis(series, x_max);
     let (x0, y0, x1, y1) = (LEFT, H - BOTTOM, W - RIGHT, TOP);
-    for (i, (_, pts)) in series.iter().enumerate() {
-        let path: Vec<String> = pts.iter().map(|(x, y)| format!("{:.1},{:.1}", x0 + (x1 - x0) * *x as f64 / x_max, y0 - (y0 - y1) * y)).collect();
-        let _ = writeln!(s, r#"<polyline points="{}" fill="none" stroke="{}" stroke-width="2"/>"#, path.join(" "), COLOURS[i % COLOURS.len()]);
+    let fx = |x: f64| if log { (1.0 + x).log10() / (1.0 + x_max).log10() } else { x / x_max };
+    let px = |x: u64| x0 + (x1 - x0) * fx(x as f64);
+    let py = |y: f64| y0 - (y0 - y1) * y.clamp(0.0, 1.0);
+    if log {
+        rate_frame(&mut s);
+        let mut ticks = vec![0.0];
+        let mut t = 10.0;
+        while t <= x_max {
+            ticks.push(t);
+            t *= 10.0;
+        }
+        for v in ticks {
+            let _ = writeln!(s, r#"<text x="{:.1}" y="{}" text-anchor="middle">{v}</text>"#, x0 + (x1 - x0) * fx(v), y0 + 18.0);
+        }
+        let _ = writeln!(s, r#"<text x="{}" y="{}" text-anchor="middle">training iterations (log scale)</text>"#, (x0 + x1) / 2.0, H - 18.0);
+        let _ = writeln!(s, r#"<text x="20" y="{}" text-anchor="middle" transform="rotate(-90 20 {})">greedy success rate</text>"#, (y0 + y1) / 2.0, (y0 + y1) / 2.0);
+    } else {
+        axes(&mut s, "training iterations", "greedy success rate", x_max, 5);
     }
-    legend(&mut s, &series.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>());
+    for (i, q) in series.iter().enumerate() {
+        let colour = COLOURS[i % COLOURS.len()];
+        let band: Vec<(u64, (f64, f64))> = q.points.iter().filter_map(|p| Some((p.0, p.2?))).collect();
+        if band.len() >= 2 {
+            let upper = band.iter().map(|(x, (_, hi))| format!("{:.1},{:.1}", px(*x), py(*hi)));
+            let lower = band.iter().rev().map(|(x, (lo, _))| format!("{:.1},{:.1}", px(*x), py(*lo)));
+            let _ = writeln!(s, r#"<polygon points="{}" fill="{colour}" fill-opacity="0.15" stroke="none"/>"#, upper.chain(lower).collect::<Vec<_>>().join(" "));
+        }
+        let path: Vec<String> = q.points.iter().map(|(x, y, _)| format!("{:.1},{:.1}", px(*x), py(*y))).collect();
+        let _ = writeln!(s, r#"<polyline points="{}" fill="none" stroke="{colour}" stroke-width="2"/>"#, path.join(" "));
+    }
+    legend(&mut s, &series.iter().map(|q| q.name.clone()).collect::<Vec<_>>());
     s.push_str("</svg>\n");
     s
 }

@@ -1,15 +1,19 @@
-//! Transfer metrics of Taylor & Stone (2009) on learning curves, and a
-//! bootstrap over seeds for their uncertainty.
+//! Transfer metrics of Taylor & Stone (2009) on learning curves, computed
+//! on the curves' actual evaluation points (which `eval_at` may space
+//! unevenly). Their uncertainty over seeds is `verdict::t_interval`.
 //!
 //! For a transferred (fine-tuned) curve `t` and the scratch curve `s` on the
 //! same target task, both success rate against iterations:
 //! - **jumpstart** = t(first) − s(first): the head start at iteration 0;
 //! - **asymptotic gain** = mean of t's last `tail` points − mean of s's;
 //! - **area ratio** = (AUC(t) − AUC(s)) / AUC(s), trapezoidal areas over the
-//!   iterations both curves cover;
+//!   iterations both curves cover (the trapezoid rule weights each interval
+//!   by its length, so dense early points do not count extra);
+//! - **mean gain** = (AUC(t) − AUC(s)) / span: how much higher the
+//!   fine-tuned curve's success is on average over that span (bounded, unlike
+//!   the ratio, which explodes when the scratch area is small);
 //! - **iterations to threshold**: the first iteration each curve reaches the
 //!   threshold (e.g. 0.9), `None` when it never does.
-use crate::rng::Rng;
 
 /// A learning curve: (iteration, success rate), ascending iterations.
 pub type Curve = [(u64, f64)];
@@ -20,6 +24,8 @@ pub struct TransferMetrics {
     pub jumpstart: f64,
     pub asymptotic_gain: f64,
     pub area_ratio: Option<f64>,
+    /// Mean success over the common span, fine-tuned minus scratch; `None` when the span is empty.
+    pub mean_gain: Option<f64>,
     pub transfer_to_threshold: Option<u64>,
     pub scratch_to_threshold: Option<u64>,
 }
@@ -53,29 +59,10 @@ pub fn transfer_metrics(transfer: &Curve, scratch: &Curve, threshold: f64, tail:
         jumpstart: t0.1 - s0.1,
         asymptotic_gain: tail_mean(transfer, tail) - tail_mean(scratch, tail),
         area_ratio: (as_ > 0.0).then(|| (at - as_) / as_),
+        mean_gain: (end > start).then(|| (at - as_) / (end - start) as f64),
         transfer_to_threshold: to_threshold(transfer, threshold),
         scratch_to_threshold: to_threshold(scratch, threshold),
     })
-}
-
-/// Mean of `values` with a 95% percentile-bootstrap interval over
-/// `resamples` resamples drawn from `seed`. With one value the interval is
-/// that value (one seed says nothing about seed-to-seed spread).
-pub fn bootstrap_mean(values: &[f64], resamples: usize, seed: u64) -> Option<(f64, f64, f64)> {
-    if values.is_empty() {
-        return None;
-    }
-    let mean = values.iter().sum::<f64>() / values.len() as f64;
-    if values.len() == 1 {
-        return Some((mean, mean, mean));
-    }
-    let mut rng = Rng::new(seed);
-    let mut means: Vec<f64> = (0..resamples.max(1))
-        .map(|_| (0..values.len()).map(|_| values[rng.below(values.len() as u64) as usize]).sum::<f64>() / values.len() as f64)
-        .collect();
-    means.sort_by(f64::total_cmp);
-    let q = |p: f64| means[((means.len() - 1) as f64 * p).round() as usize];
-    Some((mean, q(0.025), q(0.975)))
 }
 
 #[cfg(test)]
@@ -92,6 +79,7 @@ mod tests {
         assert!((m.asymptotic_gain - 0.075).abs() < 1e-12);
         // AUC scratch: 10·0.25 + 10·0.7 + 10·0.9 = 18.5; transfer: 6 + 8.75 + 9.75 = 24.5
         assert!((m.area_ratio.unwrap() - (24.5 - 18.5) / 18.5).abs() < 1e-12);
+        assert!((m.mean_gain.unwrap() - (24.5 - 18.5) / 30.0).abs() < 1e-12);
         assert_eq!((m.transfer_to_threshold, m.scratch_to_threshold), (Some(20), Some(20)));
         let never = transfer_metrics(&[(0, 0.1), (10, 0.2)], &scratch, 0.9, 1).unwrap();
         assert_eq!(never.transfer_to_threshold, None);
@@ -99,12 +87,16 @@ mod tests {
     }
 
     #[test]
-    fn bootstrap_brackets_the_mean_and_is_deterministic() {
-        let v = [0.1, 0.4, 0.35, 0.8, 0.5];
-        let (m, lo, hi) = bootstrap_mean(&v, 2000, 7).unwrap();
-        assert!((m - 0.43).abs() < 1e-12);
-        assert!(lo < m && m < hi && lo >= 0.1 && hi <= 0.8, "{lo} {m} {hi}");
-        assert_eq!(bootstrap_mean(&v, 2000, 7), Some((m, lo, hi)));
-        assert_eq!(bootstrap_mean(&[0.3], 100, 1), Some((0.3, 0.3, 0.3)));
+    fn uneven_points_are_integrated_by_the_trapezoid_rule_not_counted() {
+        // The same straight line sampled at 0, 1000 and at 0, 100, 200, 300, 500, 700, 1000: the same area.
+        let coarse = [(0, 0.0), (1000, 1.0)];
+        let fine: Vec<(u64, f64)> = [0, 100, 200, 300, 500, 700, 1000].iter().map(|&i| (i, i as f64 / 1000.0)).collect();
+        assert!((area(&coarse, 0, 1000) - 500.0).abs() < 1e-9);
+        assert!((area(&fine, 0, 1000) - 500.0).abs() < 1e-9);
+        // A curve that jumps to 1 at 100 has almost twice that area; the fine grid sees it.
+        let fast = [(0, 0.0), (100, 1.0), (200, 1.0), (300, 1.0), (500, 1.0), (700, 1.0), (1000, 1.0)];
+        let m = transfer_metrics(&fast, &fine, 0.9, 1).unwrap();
+        assert!((m.mean_gain.unwrap() - (950.0 - 500.0) / 1000.0).abs() < 1e-9, "{m:?}");
+        assert_eq!((m.transfer_to_threshold, m.scratch_to_threshold), (Some(100), Some(1000)));
     }
 }

@@ -1,8 +1,12 @@
-//! Reporting: statistics (Wilson intervals, bootstrap), transfer metrics,
-//! the figures, the sim-to-real section, and the HTML/Markdown report. It
-//! only reads the store.
+//! Reporting: the database sorted into the paper's experiment, transfer
+//! metrics, the findings decided over seeds (paired differences, 95% t
+//! intervals), Wilson intervals for rates, the figures, the real-data
+//! section, and the HTML/Markdown report. It only reads the store.
+pub mod experiment;
 pub mod figures;
+pub mod findings;
 pub mod metrics;
 pub mod page;
 pub mod sim_to_real;
 pub mod stats;
+pub mod verdict;

@@ -1,175 +1,177 @@
-//! The sim-to-real part of the report (the paper's Fig. 5): for each
-//! recording trained on, the learning curves of the sim-pretrained and the
-//! scratch network on every recording they were evaluated on, the
-//! iterations each needs to reach 90% on the training recording, and the
-//! plateau on the others — all from the `sim_to_real_curves` view.
-use std::collections::BTreeMap;
+//! The report's Section 5 ("Real Data"), kept apart from the simulated
+//! matrix. Sim-to-real (the paper's Fig. 5): for each recording trained on,
+//! the learning curves of the sim-pretrained and the scratch network on every
+//! recording they were evaluated on, the iterations each needs to reach 90%
+//! on the training recording and the plateau on the others. Real-to-sim: the
+//! network trained on a recording, fine-tuned on a simulated task against
+//! scratch there (curves), and evaluated directly on a simulated task
+//! (success, collision and timeout rates).
+use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::Write;
 
-use super::figures;
-use super::metrics::{bootstrap_mean, to_threshold};
-use super::page::Finding;
+use super::experiment::{simulated, Counts, Curve, Experiment, Seed, SCRATCH};
+use super::figures::{self, Series};
+use super::findings::reached;
 use super::stats::wilson;
-use crate::store::{Store, StoreError, Table};
+use super::verdict::t_interval;
 
-/// Success rate counted as "reached", as in the paper.
-pub const THRESHOLD: f64 = 0.9;
 /// Evaluation points averaged for a plateau.
 pub const PLATEAU_POINTS: usize = 3;
 
 /// What the report shows for the recordings.
-pub struct SimToReal {
-    /// (file name, title, svg) per training recording.
+pub struct RealData {
+    /// (file name, title, svg).
     pub figures: Vec<(String, String, String)>,
     pub markdown: String,
-    pub finding: Finding,
 }
 
-fn col(t: &Table, name: &str) -> usize {
-    t.columns.iter().position(|c| c == name).unwrap_or(usize::MAX)
-}
-
-fn get(t: &Table, row: usize, c: usize) -> String {
-    t.rows[row].get(c).cloned().flatten().unwrap_or_default()
-}
-
-/// One curve: (source, train task, eval task).
-type Key = (String, String, String);
-/// Mean iterations to 90% over the seeds that got there, and "k of n seeds".
-type ToNinety = (Option<f64>, String);
-/// A curve's points per seed: (iteration, success rate, episodes, successes).
-type BySeed = BTreeMap<String, Vec<(u64, f64, u64, u64)>>;
-
-/// The other recordings a training recording's runs were evaluated on.
-fn tests_of(curves: &BTreeMap<Key, BySeed>, train: &str) -> String {
-    let mut v: Vec<&str> = curves.keys().filter(|k| k.1 == train && k.2 != train).map(|k| k.2.as_str()).collect();
-    v.dedup();
-    v.join(", ")
-}
-
-/// Builds the section, or `None` when no run trained on a recording.
-pub fn build(store: &Store) -> Result<Option<SimToReal>, StoreError> {
-    let t = store.query(
-        "SELECT c.source, c.train_task, c.eval_task, c.seed, c.iteration, c.success_rate, c.episodes, c.successes
-         FROM curves c WHERE c.recorded ORDER BY c.train_task, c.source, c.eval_task, c.seed, c.iteration",
-    )?;
-    if t.rows.is_empty() {
-        return Ok(None);
+/// The mean curve over seeds with a 95% t band where there are several seeds.
+pub fn mean_series(name: String, seeds: &BTreeMap<Seed, Curve>) -> Series {
+    let mut by_it: BTreeMap<u64, Vec<f64>> = BTreeMap::new();
+    for c in seeds.values() {
+        for (i, counts) in &c.0 {
+            by_it.entry(*i).or_default().push(counts.success());
+        }
     }
-    let recs = store.query("SELECT name, synthetic, source, tracks, rows, duration_s FROM recordings ORDER BY name")?;
-    let (cs, ctr, cev, cseed, cit, crate_, cep, csucc) =
-        (col(&t, "source"), col(&t, "train_task"), col(&t, "eval_task"), col(&t, "seed"), col(&t, "iteration"), col(&t, "success_rate"), col(&t, "episodes"), col(&t, "successes"));
-    let mut curves: BTreeMap<Key, BySeed> = BTreeMap::new();
-    for r in 0..t.rows.len() {
-        let key = (get(&t, r, cs), get(&t, r, ctr), get(&t, r, cev));
-        let p = (
-            get(&t, r, cit).parse().unwrap_or(0),
-            get(&t, r, crate_).parse().unwrap_or(f64::NAN),
-            get(&t, r, cep).parse().unwrap_or(0),
-            get(&t, r, csucc).parse().unwrap_or(0),
-        );
-        curves.entry(key).or_default().entry(get(&t, r, cseed)).or_default().push(p);
+    let points = by_it
+        .into_iter()
+        .filter_map(|(i, v)| {
+            let e = t_interval(&v)?;
+            Some((i, e.mean, e.interval))
+        })
+        .collect();
+    Series { name, points }
+}
+
+fn pct(v: f64) -> String {
+    format!("{:.1}%", 100.0 * v)
+}
+
+/// "1200 [800, 1600] (3 of 3 seeds)": iterations to 90% over the seeds that reached it.
+fn to_ninety(seeds: &BTreeMap<Seed, Curve>) -> String {
+    let reached: Vec<f64> = seeds.values().filter_map(reached).map(|v| v as f64).collect();
+    let n = seeds.len();
+    match t_interval(&reached) {
+        None => format!("never (0 of {n} seeds)"),
+        Some(e) => match e.interval {
+            Some((lo, hi)) => format!("{:.0} [{lo:.0}, {hi:.0}] ({} of {n} seeds)", e.mean, reached.len()),
+            None => format!("{:.0} ({} of {n} seed{})", e.mean, reached.len(), if n == 1 { "" } else { "s" }),
+        },
     }
-    let mut md = String::from("\n## Sim-to-real (the paper's Fig. 5)\n\n");
-    let synthetic: Vec<String> = (0..recs.rows.len()).filter(|&r| get(&recs, r, col(&recs, "synthetic")) == "1").map(|r| get(&recs, r, 0)).collect();
-    for r in 0..recs.rows.len() {
+}
+
+/// The last `PLATEAU_POINTS` evaluations of every seed, pooled: rate [Wilson], and the episodes behind it.
+fn plateau(seeds: &BTreeMap<Seed, Curve>) -> String {
+    let mut total = Counts::default();
+    for c in seeds.values() {
+        for p in c.0.iter().rev().take(PLATEAU_POINTS) {
+            total = total.add(p.1);
+        }
+    }
+    let w = wilson(total.successes, total.episodes);
+    format!("{} [{}, {}] ({} episodes)", pct(w.estimate), pct(w.low), pct(w.high), total.episodes)
+}
+
+/// Builds the section, or `None` when nothing involves a recording.
+pub fn build(x: &Experiment) -> Option<RealData> {
+    let recorded_runs: BTreeSet<String> = x.curves.keys().filter(|k| !simulated(&k.task)).map(|k| k.task.clone()).collect();
+    let real_sources: BTreeSet<(String, String)> = x.curves.keys().filter(|k| !simulated(&k.source) && k.source != SCRATCH && simulated(&k.task)).map(|k| (k.source.clone(), k.task.clone())).collect();
+    let direct: Vec<_> = x.cross.iter().filter(|((_, model, task), _)| !simulated(model) && simulated(task)).collect();
+    if recorded_runs.is_empty() && real_sources.is_empty() && direct.is_empty() {
+        return None;
+    }
+    let mut md = String::from("\n## Real data (the paper's Section 5)\n\n");
+    for r in &x.recordings {
         let _ = writeln!(
             md,
             "- recording `{}`: {} tracks, {} rows, {:.0} s{}",
-            get(&recs, r, 0),
-            get(&recs, r, col(&recs, "tracks")),
-            get(&recs, r, col(&recs, "rows")),
-            get(&recs, r, col(&recs, "duration_s")).parse::<f64>().unwrap_or(f64::NAN),
-            if get(&recs, r, col(&recs, "synthetic")) == "1" { " — **synthetic** (made by `xfer record` from SUMO)" } else { "" }
+            r.name,
+            r.tracks,
+            r.rows,
+            r.duration_s,
+            if r.synthetic { " — **synthetic** (made by `xfer record` from SUMO)" } else { "" }
         );
     }
+    let synthetic: Vec<&str> = x.recordings.iter().filter(|r| r.synthetic).map(|r| r.name.as_str()).collect();
     if !synthetic.is_empty() {
         let _ = writeln!(md, "\nThe recordings {} are synthetic, not real-world data: these numbers check the pipeline, they do not reproduce the paper's real-world result.", synthetic.join(", "));
     }
-    md.push_str("\n| trained on | network | evaluated on | iterations to 90%: mean over the seeds reaching it [95% bootstrap] | plateau: last 3 evaluations [95% Wilson] |\n|---|---|---|---|---|\n");
-
     let mut figs = Vec::new();
-    let mut speedups: Vec<(String, ToNinety, ToNinety)> = Vec::new();
-    let trains: Vec<String> = {
-        let mut v: Vec<String> = curves.keys().map(|k| k.1.clone()).collect();
-        v.dedup();
-        v
-    };
-    for train in &trains {
-        let mut series = Vec::new();
-        // Per network, on the train recording.
-        let mut to90: BTreeMap<String, ToNinety> = BTreeMap::new();
-        for ((source, tr, eval), seeds) in curves.iter().filter(|(k, _)| &k.1 == train) {
-            // Mean curve over seeds.
-            let mut by_it: BTreeMap<u64, Vec<f64>> = BTreeMap::new();
-            for pts in seeds.values() {
-                for p in pts {
-                    by_it.entry(p.0).or_default().push(p.1);
+
+    // Sim-to-real (Fig. 5).
+    if !recorded_runs.is_empty() {
+        md.push_str("\n### Sim-to-real (Fig. 5)\n\n| trained on | network | evaluated on | seeds | episodes per evaluation | iterations to 90%: mean over the seeds reaching it [95% t] | plateau: last 3 evaluations of every seed, pooled [95% Wilson] |\n|---|---|---|---|---|---|---|\n");
+        for train in &recorded_runs {
+            let mut series = Vec::new();
+            let mut tests = BTreeSet::new();
+            for (k, seeds) in x.curves.iter().filter(|(k, _)| &k.task == train) {
+                let network = if k.source == SCRATCH { "scratch".to_owned() } else { format!("pretrained on {}", k.source) };
+                let role = if k.eval == k.task { "train" } else { "test" };
+                if role == "test" {
+                    tests.insert(k.eval.clone());
                 }
+                let short = if k.source == SCRATCH { "scratch".to_owned() } else { format!("from {}", k.source) };
+                series.push(mean_series(format!("{short}, {role}"), seeds));
+                let episodes = Experiment::episodes(seeds.values().flat_map(|c| c.0.iter().map(|p| &p.1)));
+                let iters = if role == "train" { to_ninety(seeds) } else { "–".into() };
+                let _ = writeln!(md, "| {train} | {network} | {} ({role}) | {} | {episodes} | {iters} | {} |", k.eval, seeds.len(), plateau(seeds));
             }
-            let mean: Vec<(u64, f64)> = by_it.iter().map(|(i, v)| (*i, v.iter().sum::<f64>() / v.len() as f64)).collect();
-            let network = if source == "scratch" { "scratch".to_owned() } else { format!("pretrained on {source}") };
-            let role = if eval == tr { "train" } else { "test" };
-            let short = if source == "scratch" { "scratch".to_owned() } else { format!("from {source}") };
-            series.push((format!("{short}, {role}"), mean));
-            let reached: Vec<u64> = seeds.values().filter_map(|pts| to_threshold(&pts.iter().map(|p| (p.0, p.1)).collect::<Vec<_>>(), THRESHOLD)).collect();
-            let iters = (!reached.is_empty()).then(|| reached.iter().sum::<u64>() as f64 / reached.len() as f64);
-            if eval == tr {
-                to90.insert(source.clone(), (iters, format!("{} of {} seeds", reached.len(), seeds.len())));
-            }
-            let (mut k, mut n) = (0, 0);
-            for pts in seeds.values() {
-                for p in pts.iter().rev().take(PLATEAU_POINTS) {
-                    k += p.3;
-                    n += p.2;
-                }
-            }
-            let w = wilson(k, n);
-            let _ = writeln!(
-                md,
-                "| {tr} | {network} | {eval} ({role}) | {} | {:.1}% [{:.1}, {:.1}] |",
-                match iters {
-                    // With several seeds reaching it: a 95% bootstrap interval over those seeds.
-                    Some(v) if reached.len() > 1 => {
-                        let r: Vec<f64> = reached.iter().map(|&x| x as f64).collect();
-                        let (_, lo, hi) = bootstrap_mean(&r, 2000, 5).unwrap_or((v, v, v));
-                        format!("{v:.0} [{lo:.0}, {hi:.0}] ({} of {})", reached.len(), seeds.len())
-                    }
-                    Some(v) => format!("{v:.0} ({} of {})", reached.len(), seeds.len()),
-                    None => format!("never (0 of {})", seeds.len()),
-                },
-                100.0 * w.estimate,
-                100.0 * w.low,
-                100.0 * w.high
-            );
+            let tests: Vec<String> = tests.into_iter().collect();
+            figs.push((format!("sim_to_real_{train}"), format!("Sim-to-real on {train}"), figures::curves(&format!("Sim-to-real on {train} (test: {})", tests.join(", ")), &series)));
         }
-        let scratch = to90.get("scratch").cloned().unwrap_or((None, "no scratch run".into()));
-        for (source, v) in &to90 {
-            if source != "scratch" {
-                speedups.push((format!("{source} → {train}"), v.clone(), scratch.clone()));
-            }
-        }
-        figs.push((
-            format!("sim_to_real_{train}"),
-            format!("Sim-to-real on {train}"),
-            figures::curves(&format!("Sim-to-real on {train} (test: {})", tests_of(&curves, train)), &series),
-        ));
     }
-    // The paper: pretraining roughly halves the iterations to 90% on the train recording.
-    let checks: Vec<(bool, String)> = speedups
-        .iter()
-        .map(|(pair, (ft, fn_), (sc, sn))| match (ft, sc) {
-            (Some(f), Some(s)) => (*f < *s, format!("{pair}: {f:.0} ({fn_}) vs {s:.0} ({sn}) iterations from scratch ({:.2}×)", f / s)),
-            (Some(f), None) => (true, format!("{pair}: {f:.0} iterations ({fn_}); scratch never reached 90% ({sn})")),
-            (None, Some(s)) => (false, format!("{pair}: never reached 90% ({fn_}); scratch took {s:.0} ({sn})")),
-            (None, None) => (false, format!("{pair}: neither reached 90%")),
-        })
-        .collect();
-    let finding = Finding {
-        claim: "Pretraining in simulation cuts the iterations to 90% success on the training recording (the paper: roughly halves).",
-        supported: (!checks.is_empty()).then(|| checks.iter().all(|c| c.0)),
-        evidence: checks.iter().map(|c| c.1.clone()).collect::<Vec<_>>().join("; ")
-            + if synthetic.is_empty() { "" } else { " (on synthetic recordings)" },
-    };
-    Ok(Some(SimToReal { figures: figs, markdown: md, finding }))
+
+    // Real-to-sim: fine-tuning in simulation from the recording's net.
+    let targets: BTreeSet<&String> = real_sources.iter().map(|(_, t)| t).collect();
+    if !targets.is_empty() {
+        md.push_str("\n### Real-to-sim: fine-tuning in simulation from a net trained on a recording\n\n| network | trained on | seeds | episodes per evaluation | iterations to 90% [95% t] | first evaluation (iteration 0) | last evaluation |\n|---|---|---|---|---|---|---|\n");
+        for target in targets {
+            let mut series = Vec::new();
+            let mut rows = Vec::new();
+            for (source, _) in real_sources.iter().filter(|(_, t)| t == target) {
+                if let Some(seeds) = x.training_curve(source, target) {
+                    series.push(mean_series(format!("from {source}"), seeds));
+                    rows.push((format!("from {source}"), seeds));
+                }
+            }
+            if let Some(seeds) = x.training_curve(SCRATCH, target) {
+                series.push(mean_series("scratch".into(), seeds));
+                rows.push(("scratch".into(), seeds));
+            }
+            for (name, seeds) in rows {
+                let episodes = Experiment::episodes(seeds.values().flat_map(|c| c.0.iter().map(|p| &p.1)));
+                let at = |last: bool| {
+                    let v: Vec<f64> = seeds.values().filter_map(|c| if last { c.0.last() } else { c.0.first() }).map(|p| p.1.success()).collect();
+                    t_interval(&v).map_or("–".into(), |e| match e.interval {
+                        Some((lo, hi)) => format!("{} [{}, {}]", pct(e.mean), pct(lo), pct(hi)),
+                        None => pct(e.mean),
+                    })
+                };
+                let _ = writeln!(md, "| {name} | {target} | {} | {episodes} | {} | {} | {} |", seeds.len(), to_ninety(seeds), at(false), at(true));
+            }
+            figs.push((format!("real_to_sim_{target}"), format!("Real-to-sim on {target}"), figures::curves(&format!("Real-to-sim: training on {target} from a recording's net vs scratch"), &series)));
+        }
+    }
+
+    // Real-to-sim: the recording-trained nets applied directly in simulation.
+    if !direct.is_empty() {
+        md.push_str("\n### Real-to-sim: direct application in simulation\n\n| network | evaluated on | seed | episodes | success [95% Wilson] | collision | timeout |\n|---|---|---|---|---|---|---|\n");
+        for ((source, model, task), seeds) in direct {
+            let network = if source == SCRATCH { format!("trained on {model} from scratch") } else { format!("pretrained on {source}, fine-tuned on {model}") };
+            let mut total = Counts::default();
+            let row = |md: &mut String, seed: &str, c: Counts| {
+                let (s, k, t) = (wilson(c.successes, c.episodes), wilson(c.collisions, c.episodes), wilson(c.timeouts, c.episodes));
+                let f = |r: super::stats::Rate| format!("{} [{}, {}]", pct(r.estimate), pct(r.low), pct(r.high));
+                let _ = writeln!(md, "| {network} | {task} | {seed} | {} | {} | {} | {} |", c.episodes, f(s), f(k), f(t));
+            };
+            for (seed, c) in seeds {
+                total = total.add(*c);
+                row(&mut md, &seed.to_string(), *c);
+            }
+            if seeds.len() > 1 {
+                row(&mut md, "all, pooled", total);
+            }
+        }
+    }
+    Some(RealData { figures: figs, markdown: md })
 }

@@ -26,6 +26,7 @@ use super::network::QNetwork;
 use super::numerics::Numerics;
 use super::replay::{sparse, Replay, Transition};
 use super::rmsprop::RmsProp;
+use super::schedule::EvalAt;
 use crate::rng::{derive_seed, Rng};
 use crate::sim::policy::Policy;
 use crate::sim::rollout::{self, Summary};
@@ -61,8 +62,14 @@ pub struct DqnConfig {
     pub epsilon: f64,
     /// Replay capacity, in decisions.
     pub replay_capacity: usize,
-    /// Evaluate every this many iterations for the learning curve (0: never).
+    /// Evaluate for the learning curve every this many iterations, from 0
+    /// (0: never, or at `eval_at` instead).
     pub eval_every: u64,
+    /// Evaluate for the learning curve at exactly these iterations instead
+    /// (see `schedule`); needs `eval_every: 0`. Left out of the serialised
+    /// settings when empty, so runs without it keep their ids.
+    #[serde(skip_serializing_if = "EvalAt::is_empty")]
+    pub eval_at: EvalAt,
     /// Greedy episodes per evaluation.
     pub eval_episodes: u64,
     /// Seed of the evaluation episodes, shared by every model.
@@ -87,6 +94,7 @@ impl Default for DqnConfig {
             epsilon: 0.05,
             replay_capacity: 100_000,
             eval_every: 1000,
+            eval_at: EvalAt::default(),
             eval_episodes: 100,
             eval_seed: 0,
             threads: 1,
@@ -139,8 +147,14 @@ impl DqnConfig {
         if !(0.0..1.0).contains(&self.rms_alpha) || !eps_ok {
             return bad("rms_alpha", self.rms_alpha.to_string(), "rms_alpha must be in [0, 1) and rms_eps positive");
         }
+        if self.eval_every > 0 && !self.eval_at.is_empty() {
+            return bad("eval_at", format!("{:?}", self.eval_at.points()), "cannot be combined with eval_every: give one schedule (eval_every: 0 with eval_at, or eval_every alone)");
+        }
         if self.eval_every > 0 && self.eval_episodes == 0 {
             return bad("eval_episodes", "0".into(), "must be at least 1 when eval_every is set (or set eval_every: 0 for no learning curve)");
+        }
+        if !self.eval_at.is_empty() && self.eval_episodes == 0 {
+            return bad("eval_episodes", "0".into(), "must be at least 1 when eval_at lists evaluation points");
         }
         if self.eval_episodes > MAX_EVAL_EPISODES {
             return bad("eval_episodes", self.eval_episodes.to_string(), "must be at most 1000000");
@@ -149,6 +163,29 @@ impl DqnConfig {
             return bad("threads", self.threads.to_string(), "must be from 1 to 256");
         }
         Ok(())
+    }
+
+    /// Whether the learning curve is evaluated after `iteration` iterations:
+    /// at the `eval_at` points when given, else every `eval_every` from 0.
+    pub fn evaluates_at(&self, iteration: u64) -> bool {
+        if !self.eval_at.is_empty() {
+            self.eval_at.contains(iteration)
+        } else {
+            self.eval_every > 0 && iteration % self.eval_every == 0
+        }
+    }
+
+    /// How many curve evaluations a run makes from `done` iterations (the
+    /// point at `done` itself only when `done` is 0) up to `to`.
+    pub fn evaluations_between(&self, done: u64, to: u64) -> u64 {
+        let counts = |p: u64| p <= to && (p > done || (p == 0 && done == 0));
+        if !self.eval_at.is_empty() {
+            self.eval_at.points().iter().filter(|p| counts(**p)).count() as u64
+        } else if self.eval_every > 0 {
+            to / self.eval_every - done / self.eval_every + u64::from(done == 0)
+        } else {
+            0
+        }
     }
 }
 
@@ -377,5 +414,23 @@ mod tests {
         DqnConfig::default().validate().unwrap();
         let e = DqnConfig { gamma: 0.0, ..Default::default() }.validate().unwrap_err();
         assert_eq!(e.field, "gamma");
+        let both = DqnConfig { eval_at: EvalAt::from_points(&[0, 10]).unwrap(), ..Default::default() };
+        assert_eq!(both.validate().unwrap_err().field, "eval_at");
+    }
+
+    #[test]
+    fn the_curve_is_evaluated_every_eval_every_or_at_eval_at() {
+        let every = DqnConfig { eval_every: 100, ..Default::default() };
+        assert!(every.evaluates_at(0) && every.evaluates_at(300) && !every.evaluates_at(150));
+        assert_eq!((every.evaluations_between(0, 1000), every.evaluations_between(250, 1000)), (11, 8));
+        let at = DqnConfig { eval_every: 0, eval_at: EvalAt::from_points(&[0, 10, 30, 100, 1000]).unwrap(), ..Default::default() };
+        assert!(at.evaluates_at(0) && at.evaluates_at(30) && !at.evaluates_at(20) && !at.evaluates_at(200));
+        assert_eq!((at.evaluations_between(0, 100), at.evaluations_between(10, 2000)), (4, 3));
+        let never = DqnConfig { eval_every: 0, ..Default::default() };
+        assert!(!never.evaluates_at(0));
+        assert_eq!(never.evaluations_between(0, 100), 0);
+        // Runs without eval_at serialise as before (their ids do not change).
+        assert!(!serde_yaml::to_string(&every).unwrap().contains("eval_at"));
+        assert!(serde_yaml::to_string(&at).unwrap().contains("eval_at:\n- 0\n- 10"));
     }
 }

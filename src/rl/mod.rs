@@ -8,4 +8,5 @@ pub mod network;
 pub mod numerics;
 pub mod replay;
 pub mod rmsprop;
+pub mod schedule;
 pub mod train;

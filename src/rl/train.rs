@@ -184,7 +184,7 @@ pub fn train(req: &TrainRequest, env: &mut dyn Env, mut on_event: impl FnMut(Tra
         }
         Ok(())
     };
-    if t.iteration == 0 && t.config.eval_every > 0 && t.curve.is_empty() {
+    if t.iteration == 0 && t.config.evaluates_at(0) && t.curve.is_empty() {
         record(&mut t, env, &mut on_event)?;
     }
     let save = |t: &Trainer, on_event: &mut dyn FnMut(TrainEvent)| -> Result<(), TrainError> {
@@ -202,7 +202,7 @@ pub fn train(req: &TrainRequest, env: &mut dyn Env, mut on_event: impl FnMut(Tra
             outcome,
             recent_success: t.recent_success(),
         });
-        if t.config.eval_every > 0 && t.iteration % t.config.eval_every == 0 {
+        if t.config.evaluates_at(t.iteration) {
             record(&mut t, env, &mut on_event)?;
         }
         let every = req.checkpoint_every.max(1);

@@ -60,6 +60,7 @@ use super::model::{EvaluateStage, Filter, Ref, Spec, Stage, StageJob, TaskExpr, 
 use super::spans::{Location, Spans};
 use crate::overrides;
 use crate::rl::dqn::DqnConfig;
+use crate::rl::schedule::{self, EvalAt};
 use crate::sim::params::ParamsError;
 use crate::sim::recording::Recording;
 use crate::sim::{SimParams, SumoTask, Task};
@@ -247,6 +248,61 @@ impl Checker<'_> {
             }
         }
         out
+    }
+
+    /// DQN settings over `base`: as `settings`, with `eval_at` read here so
+    /// that each of its points is located, and with the two schedule keys
+    /// replacing each other: a mapping that sets `eval_every` drops an
+    /// inherited `eval_at`, one that sets `eval_at` sets `eval_every` to 0.
+    /// Returns the settings and, when this mapping gives `eval_at`, its items.
+    fn dqn_settings(&mut self, base: DqnConfig, v: Option<&Value>, path: &str) -> (DqnConfig, Option<Vec<(Vec<String>, u64)>>) {
+        let Some(Value::Mapping(m)) = v else { return (self.settings(base, v, path), None) };
+        let mut rest = m.clone();
+        let eval_at = rest.remove("eval_at");
+        let sets_every = rest.contains_key("eval_every");
+        let mut out = self.settings(base, Some(&Value::Mapping(rest)), path);
+        let Some(at) = eval_at else {
+            if sets_every {
+                out.eval_at = EvalAt::default();
+            }
+            return (out, None);
+        };
+        let p = child(path, "eval_at");
+        if sets_every {
+            self.at_key(&p, "`eval_at` and `eval_every` are two ways to give one schedule: give one of them", Some("eval_every: N evaluates every N iterations from 0; eval_at lists the iterations".into()));
+            return (out, None);
+        }
+        match schedule::parse(&at) {
+            Ok(parsed) => {
+                out.eval_at = parsed.points;
+                out.eval_every = 0;
+                (out, Some(parsed.items))
+            }
+            Err(errors) => {
+                for e in errors {
+                    let here = if e.at.is_empty() { p.clone() } else { format!("{p}.{}", e.at.join(".")) };
+                    let mut message = format!("`{here}`: {}", e.message);
+                    if let Some(j) = e.first {
+                        let line = self.spans.value(&format!("{p}.{j}")).line;
+                        message.push_str(&format!(", first on line {line}"));
+                    }
+                    if e.at.last().is_some_and(|k| !k.chars().all(|c| c.is_ascii_digit())) && e.message.starts_with("unknown key") {
+                        self.at_key(&here, message, e.hint);
+                    } else {
+                        self.at_value(&here, message, e.hint);
+                    }
+                }
+                (out, None)
+            }
+        }
+    }
+
+    /// Points of `eval_at` (items as `dqn_settings` returns them) beyond `iterations`.
+    fn eval_at_within(&mut self, items: &[(Vec<String>, u64)], path: &str, iterations: u64, why: &str) {
+        if let Some((at, last)) = items.iter().find(|(_, last)| *last > iterations) {
+            let here = if at.is_empty() { path.to_owned() } else { format!("{path}.{}", at.join(".")) };
+            self.at_value(&here, format!("`{path}` asks for iteration {last}, beyond {why} ({iterations} iterations)"), Some(format!("evaluate at most at iteration {iterations}, or raise `iterations`")));
+        }
     }
 
     /// Range errors of `sim`, reported for the fields `only` names (all when `None`).
@@ -591,7 +647,9 @@ pub fn parse(text: &str, file: &Path) -> Result<Spec, SpecErrors> {
     let defaults = top.get("defaults").and_then(|v| c.mapping(v, "defaults", "sim, dqn, train and evaluate")).cloned().unwrap_or_default();
     c.keys(&defaults, "defaults", DEFAULT_KEYS);
     let sim_default = c.settings(SimParams::default(), defaults.get("sim"), "defaults.sim");
-    let dqn_default = c.settings(DqnConfig::default(), defaults.get("dqn"), "defaults.dqn");
+    let (dqn_default, default_eval_at) = c.dqn_settings(DqnConfig::default(), defaults.get("dqn"), "defaults.dqn");
+    // The longest train stage that inherits the default `eval_at`.
+    let mut inherits_eval_at: Option<u64> = None;
     c.sim_ranges(&sim_default, "defaults.sim", None);
     c.dqn_ranges(&dqn_default, "defaults.dqn", None);
     let train_default = defaults.get("train").and_then(|v| c.mapping(v, "defaults.train", "train settings")).cloned().unwrap_or_default();
@@ -695,7 +753,15 @@ pub fn parse(text: &str, file: &Path) -> Result<Spec, SpecErrors> {
                 let init = c.reference(m.get("init"), &format!("{p}.init"));
                 let sim = c.settings(sim_default.clone(), m.get("sim"), &format!("{p}.sim"));
                 c.sim_ranges(&sim, &format!("{p}.sim"), Some(m.get("sim").unwrap_or(&Value::Null)));
-                let dqn = c.settings(dqn_default.clone(), m.get("dqn"), &format!("{p}.dqn"));
+                let (dqn, own_eval_at) = c.dqn_settings(dqn_default.clone(), m.get("dqn"), &format!("{p}.dqn"));
+                let sets_schedule = m.get("dqn").and_then(Value::as_mapping).is_some_and(|d| d.contains_key("eval_at") || d.contains_key("eval_every"));
+                if let Some(n) = iterations {
+                    match &own_eval_at {
+                        Some(items) => c.eval_at_within(items, &format!("{p}.dqn.eval_at"), n, "this stage's training"),
+                        None if !sets_schedule => inherits_eval_at = inherits_eval_at.max(Some(n)),
+                        None => {}
+                    }
+                }
                 c.dqn_ranges(&dqn, &format!("{p}.dqn"), Some(m.get("dqn").unwrap_or(&Value::Null)));
                 let own_every = m.get("checkpoint_every").and_then(|v| c.uint(v, &format!("{p}.checkpoint_every"), 1, u64::MAX));
                 if let (Some(every), Some(n)) = (own_every, iterations) {
@@ -761,6 +827,9 @@ pub fn parse(text: &str, file: &Path) -> Result<Spec, SpecErrors> {
             check_recording_spans(&mut c, &stage);
             stages.push(stage);
         }
+    }
+    if let (Some(items), Some(longest)) = (&default_eval_at, inherits_eval_at) {
+        c.eval_at_within(items, "defaults.dqn.eval_at", longest, "the longest training run that uses it");
     }
     let declared: Vec<String> = stage_map.keys().map(key_str).collect();
     check_references(&mut c, &stages, &declared);

@@ -533,6 +533,15 @@ impl Store {
         self.query(sql)
     }
 
+    /// Runs a query and reads its rows as `T` (columns by name): the typed
+    /// read path of `store::results`.
+    pub(crate) fn fetch_as<T>(&self, sql: &str) -> Result<Vec<T>, StoreError>
+    where
+        T: for<'r> sqlx::FromRow<'r, SqliteRow> + Send + Unpin,
+    {
+        Ok(self.rt.block_on(sqlx::query_as::<_, T>(sql).fetch_all(&self.pool))?)
+    }
+
     /// Runs any SQL on this connection and returns the rows as text.
     pub fn query(&self, sql: &str) -> Result<Table, StoreError> {
         let rows: Vec<SqliteRow> = self.rt.block_on(sqlx::query(sql).fetch_all(&self.pool))?;
