@@ -65,3 +65,22 @@ fn sql_without_a_database_gives_a_hint() {
     assert_eq!(code, 1);
     assert!(err.contains("no database at /nonexistent/x.sqlite") && err.contains("xfer run"), "{err}");
 }
+
+#[test]
+fn train_evaluates_at_the_points_of_eval_at_and_refuses_them_out_of_order() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let out = out.to_str().unwrap();
+    let (code, _, err) = xfer(&["train", "right", "--iterations", "10", "--out", out, "--dqn", "eval_at=[0, 5, 3]"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("iteration 3 comes after 5") && err.contains("increasing order"), "{err}");
+    // eval_at replaces the default schedule (every 1000 from 0) unless --eval-every is given too.
+    let (code, _, err) = xfer(&["train", "right", "--iterations", "10", "--out", out, "--eval-every", "5", "--dqn", "eval_at=[0, 3]"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("cannot be combined with eval_every"), "{err}");
+    let (code, _, err) = xfer(&["train", "right", "--iterations", "10", "--out", out, "--checkpoint-every", "10", "--eval-episodes", "2", "--dqn", "eval_at=[0, 3, 10]", "--dqn", "replay_capacity=500"]);
+    assert_eq!(code, 0, "{err}");
+    let curve = std::fs::read_to_string(dir.path().join("run/curve.csv")).unwrap();
+    let at: Vec<&str> = curve.lines().skip(1).map(|l| l.split(',').nth(1).unwrap()).collect();
+    assert_eq!(at, ["0", "3", "10"], "{curve}");
+}

@@ -73,13 +73,16 @@ fn a_run_with_eval_at_resumed_between_points_gives_identical_curves_and_weights(
     let mut stopped = with_points(b.path(), 40);
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     stopped.stop = Some(stop.clone());
-    let mut env = stopped.task.open(stopped.sim.clone()).unwrap();
-    let e = train::train(&stopped, env.as_mut(), |ev| {
-        if let train::TrainEvent::Iteration { iteration: 17, .. } = ev {
-            stop.store(true, std::sync::atomic::Ordering::SeqCst);
-        }
-    })
-    .unwrap_err();
+    // One simulation per process: this run's env is closed before the next opens one.
+    let e = {
+        let mut env = stopped.task.open(stopped.sim.clone()).unwrap();
+        train::train(&stopped, env.as_mut(), |ev| {
+            if let train::TrainEvent::Iteration { iteration: 17, .. } = ev {
+                stop.store(true, std::sync::atomic::Ordering::SeqCst);
+            }
+        })
+        .unwrap_err()
+    };
     assert!(matches!(e, train::TrainError::Interrupted { iteration: 17 }), "{e}");
     let resumed = run(&with_points(b.path(), 40));
     assert!(straight.same_state(&resumed), "resume diverged from the straight run");

@@ -307,7 +307,8 @@ pub fn write(db: &Path, out: &Path) -> Result<Written, ReportError> {
     let with_data: Vec<usize> = (0..tasks.len()).filter(|&i| single[i].is_some() || copy[i].is_some() || back[i].is_some()).collect();
     if !with_data.is_empty() {
         let interval = if n > 1 { "95% t over seeds" } else { "95% Wilson over the episodes" };
-        let _ = writeln!(md, "\n## Reverse transfer (Fig. 4): per task\n\nMean over {} [{interval}].\n\n| task | single-task | mean direct copy | mean reverse transfer |\n|---|---|---|---|", seeds_text(n));
+        let episodes = Experiment::episodes(x.direct.values().chain(x.reverse.values()).flat_map(|m| m.values()));
+        let _ = writeln!(md, "\n## Reverse transfer (Fig. 4): per task\n\nMean over {} [{interval}]; {episodes} episodes per evaluation.\n\n| task | single-task | mean direct copy | mean reverse transfer |\n|---|---|---|---|", seeds_text(n));
         let show = |v: &Option<(f64, f64, f64)>| v.map(|(m, lo, hi)| format!("{} [{}, {}]", pct(m), pct(lo), pct(hi))).unwrap_or_else(|| "–".into());
         for i in with_data {
             let _ = writeln!(md, "| {} | {} | {} | {} |", tasks[i], show(&single[i]), show(&copy[i]), show(&back[i]));
