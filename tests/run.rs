@@ -84,7 +84,8 @@ fn smoke_sweep_runs_and_a_second_run_does_nothing() {
     assert!(again.status.success());
     assert!(String::from_utf8_lossy(&again.stdout).contains("0 job(s) ran"), "{}", String::from_utf8_lossy(&again.stdout));
     let direct = sql(dir.path(), "db/x.sqlite", "SELECT COUNT(*) FROM direct_copy");
-    assert_eq!(direct.lines().nth(1), Some("8"));
+    // 4 pairs × 2 seeds, and the view also holds the recording-only net on left (the report keeps it apart).
+    assert_eq!(direct.lines().nth(1), Some("10"));
     let attempts = sql(dir.path(), "db/x.sqlite", "SELECT COUNT(*) FROM attempts");
     assert_eq!(attempts.lines().nth(1), Some(SMOKE_JOBS.to_string().as_str()));
     // The curves are evaluated at the spec's eval_at points, and only there.
@@ -107,9 +108,9 @@ fn report_is_written_from_the_database(dir: &Path, db: &str) {
         }
     }
     // The simulated matrix shows the SUMO tasks only.
-    for fig in ["direct_copy", "transfer_bars", "finetune_left"] {
+    for (fig, shows) in [("direct_copy", ">right<"), ("transfer_bars", ">right<"), ("finetune_left", ">from right<")] {
         let svg = std::fs::read_to_string(dir.join(format!("rep/{fig}.svg"))).unwrap();
-        assert!(svg.contains(">right<") && !svg.contains("real_train"), "{fig} must show the SUMO matrix only");
+        assert!(svg.contains(shows) && !svg.contains("real_train"), "{fig} must show the SUMO matrix only");
     }
     common::report_renders_in_headless_chromium(&dir.join("rep"), &figures);
     let md = std::fs::read_to_string(dir.join("rep/report.md")).unwrap();
