@@ -14,6 +14,8 @@ if ! command -v chromium >/dev/null 2>&1; then
 fi
 # The cluster tests start a private Slurm cluster from Debian's packages.
 "$here/scripts/slurm_cluster.sh" install
+# The store tests start a private PostgreSQL server from Debian's package.
+"$here/scripts/postgres_server.sh" install
 cargo build --release --bins --quiet
 # The benches compile here so they cannot rot unseen.
 cargo bench --no-run --quiet

@@ -6,7 +6,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 
 use xfer::error::Error;
 use xfer::progress::{SweepProgress, TrainProgress};
-use xfer::store::Store;
+use xfer::store::{Location, Store};
 use xfer::sweep;
 use xfer::rl::{self, dqn::DqnConfig, train::TrainRequest};
 use xfer::overrides;
@@ -42,6 +42,18 @@ enum ExecutorName {
 }
 
 /// Where `xfer run` runs its jobs; each flag overrides the spec's `executor` section.
+/// Where the results are stored.
+#[derive(clap::Args)]
+struct DbArg {
+    /// A SQLite file, or a PostgreSQL URL (postgres://user@host:port/db).
+    #[arg(long, env = "DATABASE_URL", default_value = "db/xfer.sqlite", value_parser = parse_location)]
+    db: Location,
+}
+
+fn parse_location(s: &str) -> Result<Location, String> {
+    s.parse()
+}
+
 #[derive(clap::Args)]
 struct SlurmArgs {
     /// local (default, or the spec's `executor.kind`) or slurm.
@@ -211,8 +223,8 @@ enum Command {
     Run {
         /// The experiment YAML, e.g. experiments/full.yaml.
         file: PathBuf,
-        #[arg(long, default_value = "db/xfer.sqlite")]
-        db: PathBuf,
+        #[command(flatten)]
+        db: DbArg,
         /// Parallel workers (default: the spec's, else one per core).
         #[arg(long)]
         workers: Option<usize>,
@@ -222,14 +234,14 @@ enum Command {
     /// Cancel the Slurm jobs of a spec's sweep (scancel); `xfer run` reruns them.
     Cancel {
         file: PathBuf,
-        #[arg(long, default_value = "db/xfer.sqlite")]
-        db: PathBuf,
+        #[command(flatten)]
+        db: DbArg,
     },
     /// Show what a spec expands to, what is done, and what would run and why.
     Plan {
         file: PathBuf,
-        #[arg(long, default_value = "db/xfer.sqlite")]
-        db: PathBuf,
+        #[command(flatten)]
+        db: DbArg,
         /// Print the job graph in Graphviz dot instead.
         #[arg(long)]
         dot: bool,
@@ -237,14 +249,14 @@ enum Command {
     /// Show the progress of each stage of a spec.
     Status {
         file: PathBuf,
-        #[arg(long, default_value = "db/xfer.sqlite")]
-        db: PathBuf,
+        #[command(flatten)]
+        db: DbArg,
     },
     /// Query the results with SQL (read-only).
     Sql {
         query: String,
-        #[arg(long, default_value = "db/xfer.sqlite")]
-        db: PathBuf,
+        #[command(flatten)]
+        db: DbArg,
         #[arg(long, conflicts_with = "json")]
         csv: bool,
         #[arg(long)]
@@ -252,8 +264,8 @@ enum Command {
     },
     /// Write the report: HTML page, Markdown summary and figures (SVG, PNG).
     Report {
-        #[arg(long, default_value = "db/xfer.sqlite")]
-        db: PathBuf,
+        #[command(flatten)]
+        db: DbArg,
         #[arg(long, default_value = "report")]
         out: PathBuf,
     },
@@ -410,7 +422,7 @@ fn record_cmd(out: PathBuf, task: &str, opts: RecordOptions, set: &[String]) -> 
     Ok(())
 }
 
-fn run(file: &std::path::Path, db: &std::path::Path, workers: Option<usize>, flags: &SlurmArgs) -> Result<(), Error> {
+fn run(file: &std::path::Path, db: &Location, workers: Option<usize>, flags: &SlurmArgs) -> Result<(), Error> {
     let mut progress = SweepProgress::new();
     let result = sweep::run(file, db, workers, |spec| flags.executor(spec), |_, o| match o {
         sweep::Observed::Planned(jobs) => progress.plan(jobs),
@@ -419,17 +431,17 @@ fn run(file: &std::path::Path, db: &std::path::Path, workers: Option<usize>, fla
     });
     progress.finish();
     let outcome = result?;
-    println!("sweep done: {} job(s) ran; results in {}", outcome.done.len(), db.display());
+    println!("sweep done: {} job(s) ran; results in {db}", outcome.done.len());
     Ok(())
 }
 
-fn cancel(file: &std::path::Path, db: &std::path::Path) -> Result<(), Error> {
+fn cancel(file: &std::path::Path, db: &Location) -> Result<(), Error> {
     let ids = sweep::cancel(file, db)?;
     println!("cancelled {} Slurm job(s){}", ids.len(), if ids.is_empty() { String::new() } else { format!(": {}", ids.iter().map(u64::to_string).collect::<Vec<_>>().join(" ")) });
     Ok(())
 }
 
-fn plan(file: &std::path::Path, db: &std::path::Path, dot: bool) -> Result<(), Error> {
+fn plan(file: &std::path::Path, db: &Location, dot: bool) -> Result<(), Error> {
     let planned = sweep::prepare(file)?;
     if dot {
         print!("{}", planned.plan.dot());
@@ -468,20 +480,21 @@ fn plan(file: &std::path::Path, db: &std::path::Path, dot: bool) -> Result<(), E
     Ok(())
 }
 
-fn status(file: &std::path::Path, db: &std::path::Path) -> Result<(), Error> {
+fn status(file: &std::path::Path, db: &Location) -> Result<(), Error> {
     let planned = sweep::prepare(file)?;
     let Some((store, _)) = sweep::open_reconciled(&planned, db)? else {
-        return Err(xfer::store::StoreError::Missing(db.to_owned()).into());
+        return Err(xfer::store::StoreError::Missing(db.display_name()).into());
     };
-    let t = store.query(&format!(
-        "SELECT s.stage, COUNT(*) AS entries,
-                SUM(CASE WHEN j.status = 'done' AND (s.iteration IS NULL OR j.progress >= s.iteration) THEN 1 ELSE 0 END) AS done,
-                SUM(CASE WHEN j.status = 'running' THEN 1 ELSE 0 END) AS running,
-                SUM(CASE WHEN j.status = 'failed' THEN 1 ELSE 0 END) AS failed
-         FROM stage_jobs s JOIN jobs j ON j.id = s.job_id
-         WHERE s.spec_file = '{}' GROUP BY s.stage ORDER BY MIN(s.rowid)",
-        planned.spec_file.replace('\'', "''")
-    ))?;
+    let mut stages = store.stage_progress(&planned.spec_file)?;
+    let order = |name: &str| planned.spec.stages.iter().position(|s| s.name == name).unwrap_or(usize::MAX);
+    stages.sort_by_key(|s| order(&s.stage));
+    let t = xfer::store::Table {
+        columns: ["stage", "entries", "done", "running", "failed"].map(String::from).to_vec(),
+        rows: stages
+            .iter()
+            .map(|s| vec![Some(s.stage.clone()), Some(s.entries.to_string()), Some(s.done.to_string()), Some(s.running.to_string()), Some(s.failed.to_string())])
+            .collect(),
+    };
     print!("{}", xfer::store::db::render(&t, xfer::store::db::Format::Text));
     let jobs: std::collections::HashSet<&xfer::plan::JobId> = planned.plan.entries.iter().map(|e| &e.job).collect();
     let open: Vec<_> = store.open_submissions()?.into_iter().filter(|s| jobs.contains(&s.job)).collect();
@@ -494,7 +507,7 @@ fn status(file: &std::path::Path, db: &std::path::Path) -> Result<(), Error> {
     Ok(())
 }
 
-fn sql(query: &str, db: &std::path::Path, csv: bool, json: bool) -> Result<(), Error> {
+fn sql(query: &str, db: &Location, csv: bool, json: bool) -> Result<(), Error> {
     let store = Store::open_reader(db)?;
     let t = store.query_read_only(query)?;
     let format = if csv { xfer::store::db::Format::Csv } else if json { xfer::store::db::Format::Json } else { xfer::store::db::Format::Text };
@@ -502,7 +515,7 @@ fn sql(query: &str, db: &std::path::Path, csv: bool, json: bool) -> Result<(), E
     Ok(())
 }
 
-fn report(db: &std::path::Path, out: &std::path::Path) -> Result<(), Error> {
+fn report(db: &Location, out: &std::path::Path) -> Result<(), Error> {
     let w = xfer::report::page::write(db, out)?;
     println!("wrote {} and {} ({} figure files)", w.html.display(), w.markdown.display(), w.figures.len());
     for m in &w.missing {
@@ -534,12 +547,12 @@ fn main() -> ExitCode {
             let opts = RecordOptions { seconds, seed, position_noise, speed_noise, heading_noise, dropout_rate: dropout, dropout_frames, labels: !no_labels, ..RecordOptions::default() };
             record_cmd(out, &task, opts, &set)
         }
-        Command::Run { file, db, workers, slurm } => run(&file, &db, workers, &slurm),
-        Command::Cancel { file, db } => cancel(&file, &db),
-        Command::Plan { file, db, dot } => plan(&file, &db, dot),
-        Command::Status { file, db } => status(&file, &db),
-        Command::Sql { query, db, csv, json } => sql(&query, &db, csv, json),
-        Command::Report { db, out } => report(&db, &out),
+        Command::Run { file, db, workers, slurm } => run(&file, &db.db, workers, &slurm),
+        Command::Cancel { file, db } => cancel(&file, &db.db),
+        Command::Plan { file, db, dot } => plan(&file, &db.db, dot),
+        Command::Status { file, db } => status(&file, &db.db),
+        Command::Sql { query, db, csv, json } => sql(&query, &db.db, csv, json),
+        Command::Report { db, out } => report(&db.db, &out),
         Command::Worker { file } => return ExitCode::from(xfer::exec::worker::main(&file) as u8),
     };
     match result {

@@ -16,7 +16,7 @@ use crate::plan::{cost, JobId, JobStatus, Plan, Unit};
 use crate::rl::checkpoint;
 use crate::rl::train::{self, checkpoint_path};
 use crate::spec::{self, Spec, SpecErrors};
-use crate::store::{RecordingRow, Store, StoreError};
+use crate::store::{Location, RecordingRow, Store, StoreError};
 
 /// Why a job runs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
@@ -327,8 +327,8 @@ impl Planned {
 /// Opens the store for `xfer plan` and `xfer status`, reconciled with the
 /// job folders when no `xfer run` holds it (one that does keeps it in line
 /// itself); `None` when there is no database yet.
-pub fn open_reconciled(planned: &Planned, db: &Path) -> Result<Option<(Store, Reconciled)>, SweepError> {
-    if !db.exists() {
+pub fn open_reconciled(planned: &Planned, db: &Location) -> Result<Option<(Store, Reconciled)>, SweepError> {
+    if !Store::exists(db)? {
         return Ok(None);
     }
     match Store::open_writer(db) {
@@ -341,14 +341,18 @@ pub fn open_reconciled(planned: &Planned, db: &Path) -> Result<Option<(Store, Re
     }
 }
 
-/// A short tag naming a database on a cluster, in its jobs' names.
-fn db_tag(db: &Path) -> String {
-    let path = db.canonicalize().unwrap_or_else(|_| db.to_owned());
-    Sha256::digest(path.to_string_lossy().as_bytes())[..3].iter().map(|b| format!("{b:02x}")).collect()
+/// A short tag naming a database on a cluster, in its jobs' names: from
+/// the file's absolute path, or the server URL without its password.
+fn db_tag(db: &Location) -> String {
+    let name = match db {
+        Location::Sqlite(p) => p.canonicalize().unwrap_or_else(|_| p.to_owned()).to_string_lossy().into_owned(),
+        Location::Postgres(_) => db.display_name(),
+    };
+    Sha256::digest(name.as_bytes())[..3].iter().map(|b| format!("{b:02x}")).collect()
 }
 
 /// Cancels the cluster jobs of a spec's sweep that are still alive (`xfer cancel`).
-pub fn cancel(file: &Path, db: &Path) -> Result<Vec<u64>, SweepError> {
+pub fn cancel(file: &Path, db: &Location) -> Result<Vec<u64>, SweepError> {
     let planned = prepare(file)?;
     // While a run holds the database it sees the jobs end and records them.
     let (mut store, writer) = match Store::open_writer(db) {
@@ -371,7 +375,7 @@ pub fn cancel(file: &Path, db: &Path) -> Result<Vec<u64>, SweepError> {
 /// (its Slurm options when it says `kind: slurm`), e.g. with flags over it.
 pub fn run(
     file: &Path,
-    db: &Path,
+    db: &Location,
     workers: Option<usize>,
     executor: impl FnOnce(Option<&SlurmOptions>) -> Executor,
     mut observe: impl FnMut(&Planned, Observed<'_>),

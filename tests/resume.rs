@@ -71,7 +71,7 @@ const VOLATILE: [&str; 5] = ["updated_at", "started_at", "finished_at", "journal
 /// Every table and view of the database except the sweep and attempt logs,
 /// as sorted text rows without the volatile columns.
 fn contents(dir: &Path) -> BTreeMap<String, Vec<String>> {
-    let store = xfer::store::Store::open_reader(&dir.join("x.sqlite")).unwrap();
+    let store = xfer::store::Store::open_reader(&dir.join("x.sqlite").into()).unwrap();
     let names = store.query("SELECT name FROM sqlite_master WHERE type IN ('table', 'view') AND name NOT IN ('sweeps', 'attempts') AND name NOT LIKE '_sqlx%' AND name NOT LIKE 'sqlite_%' ORDER BY name").unwrap();
     let mut out = BTreeMap::new();
     for row in names.rows {
@@ -279,7 +279,7 @@ fn workers_that_finish_after_the_orchestrator_died_are_ingested_and_nothing_reru
     let stderr = String::from_utf8_lossy(&rerun.stderr);
     assert!(stderr.contains("recovered from the job folders"), "{stderr}");
     // The hand-run jobs are not run again: one attempt each (the killed one).
-    let store = xfer::store::Store::open_reader(&dir.path().join("x.sqlite")).unwrap();
+    let store = xfer::store::Store::open_reader(&dir.path().join("x.sqlite").into()).unwrap();
     for job in &started {
         let id = job.parent().unwrap().file_name().unwrap().to_string_lossy().into_owned();
         let n = store.query(&format!("SELECT COUNT(*) FROM attempts WHERE job_id = '{id}'")).unwrap();

@@ -240,7 +240,7 @@ fn ctrl_c_checkpoints_and_the_rerun_finishes_identically() {
 #[test]
 fn report_on_an_empty_database_says_what_is_missing() {
     let dir = tempfile::tempdir().unwrap();
-    drop(xfer::store::Store::open_writer(&dir.path().join("empty.sqlite")).unwrap());
+    drop(xfer::store::Store::open_writer(&dir.path().join("empty.sqlite").into()).unwrap());
     let out = xfer(dir.path()).args(["report", "--db", "empty.sqlite", "--out", "rep"]).output().unwrap();
     assert_eq!(out.status.code(), Some(1));
     let err = String::from_utf8_lossy(&out.stderr);

@@ -44,9 +44,9 @@ fn an_older_database_keeps_its_curves_when_migrated() {
         }
         pool.close().await;
     });
-    let before = Store::open_reader(&db).unwrap().query("SELECT * FROM transfer_metrics").unwrap();
-    drop(Store::open_writer(&db).unwrap());
-    let store = Store::open_reader(&db).unwrap();
+    let before = Store::open_reader(&db.clone().into()).unwrap().query("SELECT * FROM transfer_metrics").unwrap();
+    drop(Store::open_writer(&db.clone().into()).unwrap());
+    let store = Store::open_reader(&db.clone().into()).unwrap();
     let curves = store.query("SELECT job_id, eval_task, iteration, successes FROM curve_points ORDER BY job_id, iteration").unwrap();
     let rows: Vec<Vec<String>> = curves.rows.iter().map(|r| r.iter().map(|c| c.clone().unwrap_or_default()).collect()).collect();
     assert_eq!(rows.len(), 6);

@@ -11,7 +11,7 @@ use super::sim_to_real;
 use super::metrics::{bootstrap_mean, transfer_metrics};
 use super::stats::wilson;
 use crate::sim::SumoTask;
-use crate::store::{Store, StoreError, Table};
+use crate::store::{Location, Store, StoreError, Table};
 
 /// Report errors.
 #[derive(Debug, thiserror::Error)]
@@ -19,7 +19,7 @@ pub enum ReportError {
     #[error(transparent)]
     Store(#[from] StoreError),
     #[error("the database {0} holds no results yet: no evaluations and no learning curves\n  (hint: run `xfer run experiments/full.yaml` (or smoke.yaml) first)")]
-    Empty(PathBuf),
+    Empty(String),
     #[error("cannot write {path}: {source}")]
     Write { path: PathBuf, source: std::io::Error },
 }
@@ -60,13 +60,13 @@ pub struct Written {
 }
 
 /// Builds the report from `db` into `out`.
-pub fn write(db: &Path, out: &Path) -> Result<Written, ReportError> {
+pub fn write(db: &Location, out: &Path) -> Result<Written, ReportError> {
     let store = Store::open_reader(db)?;
     let direct = store.query("SELECT source, target, seed, success_rate, success_low, success_high, episodes FROM direct_copy")?;
     let reverse = store.query("SELECT source, target, seed, success_rate, success_low, success_high FROM reverse_transfer")?;
     let curves = store.query("SELECT source, target, seed, iteration, success_rate FROM finetune_curves ORDER BY source, target, seed, iteration")?;
     if direct.rows.is_empty() && reverse.rows.is_empty() && curves.rows.is_empty() {
-        return Err(ReportError::Empty(db.to_owned()));
+        return Err(ReportError::Empty(db.display_name()));
     }
     std::fs::create_dir_all(out).map_err(|source| ReportError::Write { path: out.to_owned(), source })?;
     let seeds: BTreeSet<String> = (0..direct.rows.len()).map(|r| text(&direct, r, "seed")).chain((0..curves.rows.len()).map(|r| text(&curves, r, "seed"))).collect();
@@ -238,7 +238,7 @@ pub fn write(db: &Path, out: &Path) -> Result<Written, ReportError> {
 
     // Markdown summary.
     let mut md = String::from("# xfer report\n\n");
-    let _ = writeln!(md, "Database: `{}`. Seeds: {}.", db.display(), seeds.iter().cloned().collect::<Vec<_>>().join(", "));
+    let _ = writeln!(md, "Database: `{}`. Seeds: {}.", db, seeds.iter().cloned().collect::<Vec<_>>().join(", "));
     if one_seed {
         md.push_str("\nOne seed only: intervals are the evaluation episodes' 95% Wilson intervals and say nothing about seed-to-seed spread.\n");
     } else {

@@ -51,7 +51,7 @@ fn tests_of(curves: &BTreeMap<Key, BySeed>, train: &str) -> String {
 pub fn build(store: &Store) -> Result<Option<SimToReal>, StoreError> {
     let t = store.query(
         "SELECT c.source, c.train_task, c.eval_task, c.seed, c.iteration, c.success_rate, c.episodes, c.successes
-         FROM curves c WHERE c.recorded ORDER BY c.train_task, c.source, c.eval_task, c.seed, c.iteration",
+         FROM curves c WHERE c.recorded = 1 ORDER BY c.train_task, c.source, c.eval_task, c.seed, c.iteration",
     )?;
     if t.rows.is_empty() {
         return Ok(None);

@@ -1,15 +1,20 @@
-//! The SQLite store through sqlx: opening with WAL and migrations, the one
-//! writer that records the plan and consumes `JobEvent`s (a journal batch is
-//! applied in one transaction with its end offset, once), the single-run
-//! lock, and the read-only query path behind `xfer sql`.
-use std::collections::HashMap;
+//! The store's operations, the same on both databases (SQLite file or
+//! PostgreSQL server; see `sqlite.rs` and `postgres.rs` for what differs):
+//! the one writer that records the plan and consumes `JobEvent`s (a journal
+//! batch is applied in one transaction with its end offset, once), the
+//! single-run lock, and the read-only query path behind `xfer sql`.
+//!
+//! Every statement is written once in SQL both accept: `$N` placeholders,
+//! `ON CONFLICT … DO UPDATE` and `RETURNING`, `CASE` for a scalar maximum.
+use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
-use std::path::{Path, PathBuf};
-use std::time::Duration;
+use std::path::Path;
 
-use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteRow, SqliteSynchronous};
+use sqlx::postgres::{PgConnection, PgPool};
+use sqlx::sqlite::{SqlitePool, SqliteRow};
 use sqlx::{Column, Row, ValueRef};
 
+use super::{postgres, sqlite, Location};
 use crate::exec::journal::{Batch, Entry};
 use crate::exec::{Exit, JobEvent, OpenSubmission};
 use crate::plan::{JobId, JobStatus, Plan};
@@ -31,19 +36,19 @@ pub struct RecordingRow {
 /// Store errors.
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
-    #[error("cannot open the database {path}: {source}")]
-    Open { path: PathBuf, source: sqlx::Error },
-    #[error("cannot migrate the database {path}: {source}")]
-    Migrate { path: PathBuf, source: sqlx::migrate::MigrateError },
+    #[error("cannot open the database {db}: {source}")]
+    Open { db: String, source: sqlx::Error },
+    #[error("cannot migrate the database {db}: {source}")]
+    Migrate { db: String, source: sqlx::migrate::MigrateError },
     #[error("database error: {0}")]
     Sql(#[from] sqlx::Error),
-    #[error("another `xfer run` is using {db} (pid {pid})\n  (hint: wait for it to finish, or stop it with Ctrl-C; a crashed run releases the lock by itself)")]
-    Busy { db: PathBuf, pid: String },
-    #[error("no database at {0}\n  (hint: run `xfer run SPEC` first, or pass --db PATH)")]
-    Missing(PathBuf),
+    #[error("another `xfer run` is using {db} ({holder})\n  (hint: wait for it to finish, or stop it with Ctrl-C; a crashed run releases the lock by itself)")]
+    Busy { db: String, holder: String },
+    #[error("no database at {0}\n  (hint: run `xfer run SPEC` first, or pass --db PATH or --db postgres://…)")]
+    Missing(String),
     #[error("cannot use {path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
-    #[error("`xfer sql` runs read-only statements only; refused: {statement}\n  (hint: {why}; query the tables and views with SELECT, or copy the file to change it)")]
+    Io { path: std::path::PathBuf, source: std::io::Error },
+    #[error("`xfer sql` runs read-only statements only; refused: {statement}\n  (hint: {why}; query the tables and views with SELECT, or copy the database to change it)")]
     NotReadOnly { statement: String, why: &'static str },
     #[error("invalid SQL: {0}")]
     BadSql(String),
@@ -59,6 +64,16 @@ pub struct JobState {
     pub journal_offset: u64,
 }
 
+/// How far each stage of a spec is (`xfer status`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct StageProgress {
+    pub stage: String,
+    pub entries: i64,
+    pub done: i64,
+    pub running: i64,
+    pub failed: i64,
+}
+
 /// A query result as text.
 #[derive(Clone, Debug, Default)]
 pub struct Table {
@@ -66,13 +81,60 @@ pub struct Table {
     pub rows: Vec<Vec<Option<String>>>,
 }
 
+enum Pool {
+    Sqlite(SqlitePool),
+    Postgres(PgPool),
+}
+
+/// The run lock, held as long as the writer lives.
+enum RunLock {
+    /// flock on `DB.lock`.
+    File(#[allow(dead_code)] File),
+    /// The connection that holds the advisory lock.
+    Session(#[allow(dead_code)] PgConnection),
+}
+
 /// A connection to the store.
 pub struct Store {
     rt: tokio::runtime::Runtime,
-    pool: SqlitePool,
+    pool: Pool,
     attempts: HashMap<JobId, i64>,
     sweep: Option<i64>,
-    _lock: Option<File>,
+    _lock: Option<RunLock>,
+}
+
+/// Runs `$body` (an async block's contents) against whichever pool the store
+/// has, with `$pool` bound to it: the same SQL, compiled for each driver.
+macro_rules! on_pool {
+    ($store:expr, $pool:ident => $body:expr) => {
+        match &$store.pool {
+            Pool::Sqlite($pool) => $store.rt.block_on(async { $body }),
+            Pool::Postgres($pool) => $store.rt.block_on(async { $body }),
+        }
+    };
+}
+
+/// Inserts or replaces a checkpoint row (with its numeric signature), and
+/// raises the job's progress to it, inside transaction `$tx`.
+macro_rules! put_checkpoint {
+    ($tx:expr, $job:expr, $iteration:expr, $path:expr, $sha256:expr, $numerics:expr) => {{
+        sqlx::query(
+            "INSERT INTO checkpoints (job_id, iteration, path, sha256, numerics) VALUES ($1, $2, $3, $4, $5)
+             ON CONFLICT (job_id, iteration) DO UPDATE SET path = excluded.path, sha256 = excluded.sha256, numerics = excluded.numerics",
+        )
+        .bind($job.as_str())
+        .bind($iteration as i64)
+        .bind($path.to_string_lossy().into_owned())
+        .bind($sha256)
+        .bind($numerics)
+        .execute(&mut *$tx)
+        .await?;
+        sqlx::query("UPDATE jobs SET progress = CASE WHEN progress > $2 THEN progress ELSE $2 END WHERE id = $1")
+            .bind($job.as_str())
+            .bind($iteration as i64)
+            .execute(&mut *$tx)
+            .await?;
+    }};
 }
 
 fn now() -> String {
@@ -84,76 +146,60 @@ fn runtime() -> tokio::runtime::Runtime {
     tokio::runtime::Builder::new_current_thread().enable_all().build().expect("tokio runtime")
 }
 
-/// Takes the exclusive run lock `DB.lock` (released by the OS if we die).
-fn lock(db: &Path) -> Result<File, StoreError> {
-    let path = PathBuf::from(format!("{}.lock", db.display()));
-    let io = |source| StoreError::Io { path: path.clone(), source };
-    let mut f = std::fs::OpenOptions::new().read(true).write(true).create(true).truncate(false).open(&path).map_err(io)?;
-    use std::os::fd::AsRawFd;
-    // SAFETY: flock on a file descriptor we own.
-    let rc = unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) };
-    if rc != 0 {
-        let pid = std::fs::read_to_string(&path).unwrap_or_default().trim().to_owned();
-        return Err(StoreError::Busy { db: db.to_owned(), pid: if pid.is_empty() { "unknown".into() } else { pid } });
-    }
-    use std::io::{Seek, Write};
-    f.set_len(0).map_err(io)?;
-    f.seek(std::io::SeekFrom::Start(0)).map_err(io)?;
-    write!(f, "{}", std::process::id()).map_err(io)?;
-    Ok(f)
-}
-
 impl Store {
-    /// Opens (creating it if needed) the database for writing, and takes the run lock.
-    pub fn open_writer(path: &Path) -> Result<Store, StoreError> {
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).map_err(|source| StoreError::Io { path: dir.to_owned(), source })?;
-        }
-        let lock = lock(path)?;
+    /// Opens (creating it if needed) the store for writing, and takes the run lock.
+    pub fn open_writer(db: &Location) -> Result<Store, StoreError> {
         let rt = runtime();
-        let opts = SqliteConnectOptions::new()
-            .filename(path)
-            .create_if_missing(true)
-            .journal_mode(SqliteJournalMode::Wal)
-            .synchronous(SqliteSynchronous::Normal)
-            .foreign_keys(true)
-            .busy_timeout(Duration::from_secs(10));
-        let pool = rt
-            .block_on(SqlitePoolOptions::new().max_connections(1).connect_with(opts))
-            .map_err(|source| StoreError::Open { path: path.to_owned(), source })?;
-        rt.block_on(sqlx::migrate!("./migrations").run(&pool))
-            .map_err(|source| StoreError::Migrate { path: path.to_owned(), source })?;
+        let (pool, lock) = match db {
+            Location::Sqlite(path) => {
+                let (pool, lock) = rt.block_on(sqlite::open_writer(path))?;
+                (Pool::Sqlite(pool), RunLock::File(lock))
+            }
+            Location::Postgres(url) => {
+                let (pool, lock) = rt.block_on(postgres::open_writer(url))?;
+                (Pool::Postgres(pool), RunLock::Session(lock))
+            }
+        };
         Ok(Store { rt, pool, attempts: HashMap::new(), sweep: None, _lock: Some(lock) })
     }
 
-    /// Opens an existing database read-only (queries, status).
-    pub fn open_reader(path: &Path) -> Result<Store, StoreError> {
-        if !path.exists() {
-            return Err(StoreError::Missing(path.to_owned()));
+    /// Whether a store is there: the file exists, or the server's database
+    /// has the schema (an unreachable server is an error).
+    pub fn exists(db: &Location) -> Result<bool, StoreError> {
+        match db {
+            Location::Sqlite(path) => Ok(path.exists()),
+            Location::Postgres(_) => match Store::open_reader(db) {
+                Ok(_) => Ok(true),
+                Err(StoreError::Missing(_)) => Ok(false),
+                Err(e) => Err(e),
+            },
         }
+    }
+
+    /// Opens an existing store read-only (queries, status, report).
+    pub fn open_reader(db: &Location) -> Result<Store, StoreError> {
         let rt = runtime();
-        let opts = SqliteConnectOptions::new().filename(path).read_only(true).busy_timeout(Duration::from_secs(10));
-        let pool = rt
-            .block_on(SqlitePoolOptions::new().max_connections(1).connect_with(opts))
-            .map_err(|source| StoreError::Open { path: path.to_owned(), source })?;
+        let pool = match db {
+            Location::Sqlite(path) => Pool::Sqlite(rt.block_on(sqlite::open_reader(path))?),
+            Location::Postgres(url) => Pool::Postgres(rt.block_on(postgres::open_reader(url))?),
+        };
         Ok(Store { rt, pool, attempts: HashMap::new(), sweep: None, _lock: None })
     }
 
     /// Starts a sweep: stale `running` rows from a crashed run become `interrupted`.
     pub fn begin_sweep(&mut self, spec_file: &str, spec_sha256: &str) -> Result<i64, StoreError> {
         let t = now();
-        let id = self.rt.block_on(async {
-            let mut tx = self.pool.begin().await?;
-            sqlx::query("UPDATE attempts SET status = 'interrupted', finished_at = ?1 WHERE status = 'running'").bind(&t).execute(&mut *tx).await?;
-            sqlx::query("UPDATE jobs SET status = 'interrupted', updated_at = ?1 WHERE status = 'running'").bind(&t).execute(&mut *tx).await?;
-            sqlx::query("UPDATE sweeps SET status = 'interrupted', finished_at = ?1 WHERE status = 'running'").bind(&t).execute(&mut *tx).await?;
-            let id = sqlx::query("INSERT INTO sweeps (spec_file, spec_sha256, started_at, status) VALUES (?1, ?2, ?3, 'running')")
+        let id = on_pool!(self, pool => {
+            let mut tx = pool.begin().await?;
+            sqlx::query("UPDATE attempts SET status = 'interrupted', finished_at = $1 WHERE status = 'running'").bind(&t).execute(&mut *tx).await?;
+            sqlx::query("UPDATE jobs SET status = 'interrupted', updated_at = $1 WHERE status = 'running'").bind(&t).execute(&mut *tx).await?;
+            sqlx::query("UPDATE sweeps SET status = 'interrupted', finished_at = $1 WHERE status = 'running'").bind(&t).execute(&mut *tx).await?;
+            let id: i64 = sqlx::query_scalar("INSERT INTO sweeps (spec_file, spec_sha256, started_at, status) VALUES ($1, $2, $3, 'running') RETURNING id")
                 .bind(spec_file)
                 .bind(spec_sha256)
                 .bind(&t)
-                .execute(&mut *tx)
-                .await?
-                .last_insert_rowid();
+                .fetch_one(&mut *tx)
+                .await?;
             tx.commit().await?;
             Ok::<i64, sqlx::Error>(id)
         })?;
@@ -164,9 +210,10 @@ impl Store {
     /// Ends the sweep with `status` (done, failed, interrupted).
     pub fn finish_sweep(&mut self, status: &str) -> Result<(), StoreError> {
         if let Some(id) = self.sweep {
-            self.rt.block_on(
-                sqlx::query("UPDATE sweeps SET status = ?1, finished_at = ?2 WHERE id = ?3").bind(status).bind(now()).bind(id).execute(&self.pool),
-            )?;
+            let t = now();
+            on_pool!(self, pool => {
+                sqlx::query("UPDATE sweeps SET status = $1, finished_at = $2 WHERE id = $3").bind(status).bind(&t).bind(id).execute(pool).await.map(drop)
+            })?;
         }
         Ok(())
     }
@@ -179,18 +226,18 @@ impl Store {
             Task::Recorded(r) => Some(r.sha256.clone()),
             Task::Sumo(_) => None,
         };
-        self.rt.block_on(async {
-            let mut tx = self.pool.begin().await?;
+        on_pool!(self, pool => {
+            let mut tx = pool.begin().await?;
             for r in recordings {
                 sqlx::query(
                     "INSERT INTO recordings (sha256, name, file, synthetic, source, tracks, rows, duration_s)
-                     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)
-                     ON CONFLICT(sha256) DO UPDATE SET name = excluded.name, file = excluded.file",
+                     VALUES ($1, $2, $3, $4, $5, $6, $7, $8)
+                     ON CONFLICT (sha256) DO UPDATE SET name = excluded.name, file = excluded.file",
                 )
                 .bind(&r.sha256)
                 .bind(&r.name)
                 .bind(&r.file)
-                .bind(r.synthetic)
+                .bind(i64::from(r.synthetic))
                 .bind(&r.source)
                 .bind(r.tracks as i64)
                 .bind(r.rows as i64)
@@ -202,8 +249,8 @@ impl Store {
                 let params = r.spec.params_text();
                 sqlx::query(
                     "INSERT INTO jobs (id, kind, task, seed, iterations, init_job, init_iteration, params, status, updated_at, recording_sha256)
-                     VALUES (?1, 'train', ?2, ?3, ?4, ?5, ?6, ?7, 'pending', ?8, ?9)
-                     ON CONFLICT(id) DO UPDATE SET iterations = excluded.iterations",
+                     VALUES ($1, 'train', $2, $3, $4, $5, $6, $7, 'pending', $8, $9)
+                     ON CONFLICT (id) DO UPDATE SET iterations = excluded.iterations",
                 )
                 .bind(r.id.as_str())
                 .bind(r.spec.task.name())
@@ -222,8 +269,8 @@ impl Store {
                 let model_seed = plan.runs.iter().find(|r| r.id == e.spec.model.run).map(|r| r.spec.seed).unwrap_or(0);
                 sqlx::query(
                     "INSERT INTO jobs (id, kind, task, seed, model_job, model_iteration, episodes, eval_seed, params, status, updated_at, recording_sha256)
-                     VALUES (?1, 'evaluate', ?2, ?3, ?4, ?5, ?6, ?7, ?8, 'pending', ?9, ?10)
-                     ON CONFLICT(id) DO NOTHING",
+                     VALUES ($1, 'evaluate', $2, $3, $4, $5, $6, $7, $8, 'pending', $9, $10)
+                     ON CONFLICT (id) DO NOTHING",
                 )
                 .bind(e.id.as_str())
                 .bind(e.spec.task.name())
@@ -240,8 +287,8 @@ impl Store {
             }
             for en in &plan.entries {
                 sqlx::query(
-                    "INSERT INTO stage_jobs (spec_file, stage, bindings, seed, job_id, iteration) VALUES (?1, ?2, ?3, ?4, ?5, ?6)
-                     ON CONFLICT(spec_file, stage, bindings, seed) DO UPDATE SET job_id = excluded.job_id, iteration = excluded.iteration",
+                    "INSERT INTO stage_jobs (spec_file, stage, bindings, seed, job_id, iteration) VALUES ($1, $2, $3, $4, $5, $6)
+                     ON CONFLICT (spec_file, stage, bindings, seed) DO UPDATE SET job_id = excluded.job_id, iteration = excluded.iteration",
                 )
                 .bind(spec_file)
                 .bind(&en.stage)
@@ -259,42 +306,44 @@ impl Store {
 
     /// The stored state of a job.
     pub fn job_state(&self, id: &JobId) -> Result<Option<JobState>, StoreError> {
-        let row = self.rt.block_on(
-            sqlx::query("SELECT status, progress, checkpoint_sha256, journal_offset FROM jobs WHERE id = ?1").bind(id.as_str()).fetch_optional(&self.pool),
-        )?;
-        let Some(r) = row else { return Ok(None) };
-        let status: String = r.get(0);
+        let row: Option<(String, i64, Option<String>, i64)> = on_pool!(self, pool => {
+            sqlx::query_as("SELECT status, progress, checkpoint_sha256, journal_offset FROM jobs WHERE id = $1").bind(id.as_str()).fetch_optional(pool).await
+        })?;
+        let Some((status, progress, checkpoint_sha256, offset)) = row else { return Ok(None) };
         let status = JobStatus::parse(&status).ok_or_else(|| sqlx::Error::Decode(format!("unknown job status `{status}`").into()))?;
-        Ok(Some(JobState { status, progress: r.get(1), checkpoint_sha256: r.get(2), journal_offset: r.get::<i64, _>(3) as u64 }))
+        Ok(Some(JobState { status, progress, checkpoint_sha256, journal_offset: offset as u64 }))
     }
 
     /// The stored checkpoints of a run: iteration → SHA-256.
-    pub fn checkpoints_of(&self, job: &JobId) -> Result<std::collections::BTreeMap<u64, String>, StoreError> {
-        let rows = self.rt.block_on(sqlx::query("SELECT iteration, sha256 FROM checkpoints WHERE job_id = ?1").bind(job.as_str()).fetch_all(&self.pool))?;
-        Ok(rows.into_iter().map(|r| (r.get::<i64, _>(0) as u64, r.get(1))).collect())
+    pub fn checkpoints_of(&self, job: &JobId) -> Result<BTreeMap<u64, String>, StoreError> {
+        let rows: Vec<(i64, String)> = on_pool!(self, pool => {
+            sqlx::query_as("SELECT iteration, sha256 FROM checkpoints WHERE job_id = $1").bind(job.as_str()).fetch_all(pool).await
+        })?;
+        Ok(rows.into_iter().map(|(i, s)| (i as u64, s)).collect())
     }
 
-    /// Cluster submissions not seen to end, of these jobs.
+    /// Cluster submissions not seen to end, in the order they were made.
     pub fn open_submissions(&self) -> Result<Vec<OpenSubmission>, StoreError> {
-        let rows = self.rt.block_on(sqlx::query("SELECT job_id, name, slurm_id FROM submissions WHERE state = 'submitted' ORDER BY rowid").fetch_all(&self.pool))?;
-        Ok(rows
-            .into_iter()
-            .map(|r| OpenSubmission { job: JobId::new(r.get::<String, _>(0)), name: r.get(1), slurm_id: r.get::<Option<i64>, _>(2).map(|i| i as u64) })
-            .collect())
+        let rows: Vec<(String, String, Option<i64>)> = on_pool!(self, pool => {
+            sqlx::query_as("SELECT job_id, name, slurm_id FROM submissions WHERE state = 'submitted' ORDER BY submitted_at, name").fetch_all(pool).await
+        })?;
+        Ok(rows.into_iter().map(|(job, name, slurm_id)| OpenSubmission { job: JobId::new(job), name, slurm_id: slurm_id.map(|i| i as u64) }).collect())
     }
 
     /// How many submissions each job has had (names count them).
     pub fn submission_counts(&self) -> Result<HashMap<JobId, usize>, StoreError> {
-        let rows = self.rt.block_on(sqlx::query("SELECT job_id, COUNT(*) FROM submissions GROUP BY job_id").fetch_all(&self.pool))?;
-        Ok(rows.into_iter().map(|r| (JobId::new(r.get::<String, _>(0)), r.get::<i64, _>(1) as usize)).collect())
+        let rows: Vec<(String, i64)> = on_pool!(self, pool => {
+            sqlx::query_as("SELECT job_id, COUNT(*) FROM submissions GROUP BY job_id").fetch_all(pool).await
+        })?;
+        Ok(rows.into_iter().map(|(j, n)| (JobId::new(j), n as usize)).collect())
     }
 
     /// Marks submissions as ended (gone from the cluster, or cancelled).
     pub fn end_submissions(&mut self, names: &[String]) -> Result<(), StoreError> {
-        self.rt.block_on(async {
-            let mut tx = self.pool.begin().await?;
+        on_pool!(self, pool => {
+            let mut tx = pool.begin().await?;
             for n in names {
-                sqlx::query("UPDATE submissions SET state = 'ended' WHERE name = ?1").bind(n).execute(&mut *tx).await?;
+                sqlx::query("UPDATE submissions SET state = 'ended' WHERE name = $1").bind(n).execute(&mut *tx).await?;
             }
             tx.commit().await
         })?;
@@ -304,15 +353,9 @@ impl Store {
     /// Records a checkpoint found on disk without a journal entry (verified
     /// by its own hash by the caller).
     pub fn adopt_checkpoint(&mut self, job: &JobId, iteration: u64, path: &Path, sha256: &str, numerics: Option<&str>) -> Result<(), StoreError> {
-        self.rt.block_on(async {
-            let mut tx = self.pool.begin().await?;
-            put_checkpoint(&mut tx, job, iteration, path, sha256).await?;
-            sqlx::query("UPDATE checkpoints SET numerics = ?3 WHERE job_id = ?1 AND iteration = ?2")
-                .bind(job.as_str())
-                .bind(iteration as i64)
-                .bind(numerics)
-                .execute(&mut *tx)
-                .await?;
+        on_pool!(self, pool => {
+            let mut tx = pool.begin().await?;
+            put_checkpoint!(tx, job, iteration, path, sha256, numerics);
             tx.commit().await
         })?;
         Ok(())
@@ -321,36 +364,57 @@ impl Store {
     /// Marks a run done from its verified final checkpoint (found on disk
     /// when its journal's last word was cut off).
     pub fn mark_done(&mut self, job: &JobId, iteration: u64, sha256: &str) -> Result<(), StoreError> {
-        self.rt.block_on(
-            sqlx::query("UPDATE jobs SET status = 'done', checkpoint_sha256 = ?2, progress = MAX(progress, ?3), updated_at = ?4 WHERE id = ?1")
+        let t = now();
+        on_pool!(self, pool => {
+            sqlx::query("UPDATE jobs SET status = 'done', checkpoint_sha256 = $2, progress = CASE WHEN progress > $3 THEN progress ELSE $3 END, updated_at = $4 WHERE id = $1")
                 .bind(job.as_str())
                 .bind(sha256)
                 .bind(iteration as i64)
-                .bind(now())
-                .execute(&self.pool),
-        )?;
+                .bind(&t)
+                .execute(pool)
+                .await
+                .map(drop)
+        })?;
         Ok(())
     }
 
     /// The job a stage entry was answered by before this plan, if any.
     pub fn previous_entry_job(&self, spec_file: &str, stage: &str, bindings: &str, seed: u64) -> Result<Option<JobId>, StoreError> {
-        let row = self.rt.block_on(
-            sqlx::query("SELECT job_id FROM stage_jobs WHERE spec_file = ?1 AND stage = ?2 AND bindings = ?3 AND seed = ?4")
+        let job: Option<String> = on_pool!(self, pool => {
+            sqlx::query_scalar("SELECT job_id FROM stage_jobs WHERE spec_file = $1 AND stage = $2 AND bindings = $3 AND seed = $4")
                 .bind(spec_file)
                 .bind(stage)
                 .bind(bindings)
                 .bind(seed as i64)
-                .fetch_optional(&self.pool),
-        )?;
-        Ok(row.map(|r| JobId::new(r.get::<String, _>(0))))
+                .fetch_optional(pool)
+                .await
+        })?;
+        Ok(job.map(JobId::new))
     }
 
     /// The stored checkpoint hash of a run at an iteration.
     pub fn checkpoint_sha(&self, job: &JobId, iteration: u64) -> Result<Option<String>, StoreError> {
-        let row = self.rt.block_on(
-            sqlx::query("SELECT sha256 FROM checkpoints WHERE job_id = ?1 AND iteration = ?2").bind(job.as_str()).bind(iteration as i64).fetch_optional(&self.pool),
-        )?;
-        Ok(row.map(|r| r.get(0)))
+        Ok(on_pool!(self, pool => {
+            sqlx::query_scalar("SELECT sha256 FROM checkpoints WHERE job_id = $1 AND iteration = $2").bind(job.as_str()).bind(iteration as i64).fetch_optional(pool).await
+        })?)
+    }
+
+    /// How far each stage of `spec_file` is, in no particular order.
+    pub fn stage_progress(&self, spec_file: &str) -> Result<Vec<StageProgress>, StoreError> {
+        let rows: Vec<(String, i64, i64, i64, i64)> = on_pool!(self, pool => {
+            sqlx::query_as(
+                "SELECT s.stage, COUNT(*),
+                        CAST(SUM(CASE WHEN j.status = 'done' AND (s.iteration IS NULL OR j.progress >= s.iteration) THEN 1 ELSE 0 END) AS BIGINT),
+                        CAST(SUM(CASE WHEN j.status = 'running' THEN 1 ELSE 0 END) AS BIGINT),
+                        CAST(SUM(CASE WHEN j.status = 'failed' THEN 1 ELSE 0 END) AS BIGINT)
+                 FROM stage_jobs s JOIN jobs j ON j.id = s.job_id
+                 WHERE s.spec_file = $1 GROUP BY s.stage",
+            )
+            .bind(spec_file)
+            .fetch_all(pool)
+            .await
+        })?;
+        Ok(rows.into_iter().map(|(stage, entries, done, running, failed)| StageProgress { stage, entries, done, running, failed }).collect())
     }
 
     /// Records one event; each is one transaction, so a crash between two
@@ -362,43 +426,46 @@ impl Store {
         let sweep = self.sweep.unwrap_or(0);
         match event {
             JobEvent::Started { job, .. } => {
-                let id = self.rt.block_on(async {
-                    let mut tx = self.pool.begin().await?;
-                    sqlx::query("UPDATE jobs SET status = 'running', updated_at = ?2 WHERE id = ?1").bind(job.as_str()).bind(&t).execute(&mut *tx).await?;
-                    let id = sqlx::query("INSERT INTO attempts (job_id, sweep_id, started_at, status) VALUES (?1, ?2, ?3, 'running')")
+                let id = on_pool!(self, pool => {
+                    let mut tx = pool.begin().await?;
+                    sqlx::query("UPDATE jobs SET status = 'running', updated_at = $2 WHERE id = $1").bind(job.as_str()).bind(&t).execute(&mut *tx).await?;
+                    let id: i64 = sqlx::query_scalar("INSERT INTO attempts (job_id, sweep_id, started_at, status) VALUES ($1, $2, $3, 'running') RETURNING id")
                         .bind(job.as_str())
                         .bind(sweep)
                         .bind(&t)
-                        .execute(&mut *tx)
-                        .await?
-                        .last_insert_rowid();
+                        .fetch_one(&mut *tx)
+                        .await?;
                     tx.commit().await?;
                     Ok::<i64, sqlx::Error>(id)
                 })?;
                 self.attempts.insert(job.clone(), id);
             }
             JobEvent::Progress { job, iteration, .. } => {
-                self.rt.block_on(
-                    sqlx::query("UPDATE jobs SET progress = MAX(progress, ?2), updated_at = ?3 WHERE id = ?1")
+                on_pool!(self, pool => {
+                    sqlx::query("UPDATE jobs SET progress = CASE WHEN progress > $2 THEN progress ELSE $2 END, updated_at = $3 WHERE id = $1")
                         .bind(job.as_str())
                         .bind(*iteration as i64)
                         .bind(&t)
-                        .execute(&self.pool),
-                )?;
+                        .execute(pool)
+                        .await
+                        .map(drop)
+                })?;
             }
             JobEvent::Journal { job, batch } => self.ingest(job, batch)?,
             JobEvent::Submitted { job, name, slurm_id } => {
-                self.rt.block_on(
+                on_pool!(self, pool => {
                     sqlx::query(
-                        "INSERT INTO submissions (name, job_id, slurm_id, submitted_at, state) VALUES (?1, ?2, ?3, ?4, 'submitted')
-                         ON CONFLICT(name) DO UPDATE SET slurm_id = COALESCE(excluded.slurm_id, slurm_id)",
+                        "INSERT INTO submissions (name, job_id, slurm_id, submitted_at, state) VALUES ($1, $2, $3, $4, 'submitted')
+                         ON CONFLICT (name) DO UPDATE SET slurm_id = COALESCE(excluded.slurm_id, submissions.slurm_id)",
                     )
                     .bind(name)
                     .bind(job.as_str())
                     .bind(slurm_id.map(|i| i as i64))
                     .bind(&t)
-                    .execute(&self.pool),
-                )?;
+                    .execute(pool)
+                    .await
+                    .map(drop)
+                })?;
             }
             JobEvent::Exited { job, exit, stderr, .. } => {
                 let (status, error) = match exit {
@@ -415,9 +482,9 @@ impl Store {
     /// Applies a journal batch and its end offset in one transaction.
     pub fn ingest(&mut self, job: &JobId, batch: &Batch) -> Result<(), StoreError> {
         let t = now();
-        self.rt.block_on(async {
-            let mut tx = self.pool.begin().await?;
-            let stored: Option<i64> = sqlx::query_scalar("SELECT journal_offset FROM jobs WHERE id = ?1").bind(job.as_str()).fetch_optional(&mut *tx).await?;
+        on_pool!(self, pool => {
+            let mut tx = pool.begin().await?;
+            let stored: Option<i64> = sqlx::query_scalar("SELECT journal_offset FROM jobs WHERE id = $1").bind(job.as_str()).fetch_optional(&mut *tx).await?;
             let Some(stored) = stored else { return Ok(()) };
             if batch.from != 0 && stored as u64 != batch.from {
                 return Ok(()); // applied before
@@ -426,8 +493,10 @@ impl Store {
                 match entry {
                     Entry::Curve(p) => {
                         sqlx::query(
-                            "INSERT OR REPLACE INTO curve_points (job_id, eval_task, iteration, episodes, successes, collisions, timeouts, mean_time_to_cross)
-                             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)",
+                            "INSERT INTO curve_points (job_id, eval_task, iteration, episodes, successes, collisions, timeouts, mean_time_to_cross)
+                             VALUES ($1, $2, $3, $4, $5, $6, $7, $8)
+                             ON CONFLICT (job_id, eval_task, iteration) DO UPDATE SET episodes = excluded.episodes, successes = excluded.successes,
+                                 collisions = excluded.collisions, timeouts = excluded.timeouts, mean_time_to_cross = excluded.mean_time_to_cross",
                         )
                         .bind(job.as_str())
                         .bind(&p.task)
@@ -441,20 +510,15 @@ impl Store {
                         .await?;
                     }
                     Entry::Checkpoint { iteration, path, sha256, numerics } => {
-                        put_checkpoint(&mut tx, job, *iteration, path, sha256).await?;
-                        if numerics.is_some() {
-                            sqlx::query("UPDATE checkpoints SET numerics = ?3 WHERE job_id = ?1 AND iteration = ?2")
-                                .bind(job.as_str())
-                                .bind(*iteration as i64)
-                                .bind(numerics)
-                                .execute(&mut *tx)
-                                .await?;
-                        }
+                        put_checkpoint!(tx, job, *iteration, path, sha256, numerics.as_deref());
                     }
                     Entry::Evaluated(result) => {
                         sqlx::query(
-                            "INSERT OR REPLACE INTO evaluations (job_id, episodes, successes, collisions, timeouts, success_low, success_high, mean_time_to_cross)
-                             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)",
+                            "INSERT INTO evaluations (job_id, episodes, successes, collisions, timeouts, success_low, success_high, mean_time_to_cross)
+                             VALUES ($1, $2, $3, $4, $5, $6, $7, $8)
+                             ON CONFLICT (job_id) DO UPDATE SET episodes = excluded.episodes, successes = excluded.successes, collisions = excluded.collisions,
+                                 timeouts = excluded.timeouts, success_low = excluded.success_low, success_high = excluded.success_high,
+                                 mean_time_to_cross = excluded.mean_time_to_cross",
                         )
                         .bind(job.as_str())
                         .bind(result.episodes as i64)
@@ -473,7 +537,8 @@ impl Store {
                             None => (None, None),
                         };
                         sqlx::query(
-                            "UPDATE jobs SET status = 'done', checkpoint_sha256 = ?2, progress = MAX(progress, COALESCE(?3, progress)), updated_at = ?4 WHERE id = ?1",
+                            "UPDATE jobs SET status = 'done', checkpoint_sha256 = $2,
+                                 progress = CASE WHEN $3 IS NULL OR progress > $3 THEN progress ELSE $3 END, updated_at = $4 WHERE id = $1",
                         )
                         .bind(job.as_str())
                         .bind(sha)
@@ -484,11 +549,11 @@ impl Store {
                     }
                     Entry::Started { .. } => {}
                     Entry::Failed { .. } => {
-                        sqlx::query("UPDATE jobs SET status = 'failed', updated_at = ?2 WHERE id = ?1").bind(job.as_str()).bind(&t).execute(&mut *tx).await?;
+                        sqlx::query("UPDATE jobs SET status = 'failed', updated_at = $2 WHERE id = $1").bind(job.as_str()).bind(&t).execute(&mut *tx).await?;
                     }
                 }
             }
-            sqlx::query("UPDATE jobs SET journal_offset = ?2 WHERE id = ?1").bind(job.as_str()).bind(batch.to as i64).execute(&mut *tx).await?;
+            sqlx::query("UPDATE jobs SET journal_offset = $2 WHERE id = $1").bind(job.as_str()).bind(batch.to as i64).execute(&mut *tx).await?;
             tx.commit().await
         })?;
         Ok(())
@@ -496,19 +561,19 @@ impl Store {
 
     fn close(&mut self, job: &JobId, status: JobStatus, error: Option<&str>, stderr: Option<&str>, t: &str) -> Result<(), StoreError> {
         let attempt = self.attempts.remove(job);
-        self.rt.block_on(async {
-            let mut tx = self.pool.begin().await?;
+        on_pool!(self, pool => {
+            let mut tx = pool.begin().await?;
             // The journal decides `done`; an attempt's end decides the rest.
-            sqlx::query("UPDATE jobs SET status = ?2, updated_at = ?3 WHERE id = ?1 AND status <> 'done'")
+            sqlx::query("UPDATE jobs SET status = $2, updated_at = $3 WHERE id = $1 AND status <> 'done'")
                 .bind(job.as_str())
                 .bind(status.as_str())
                 .bind(t)
                 .execute(&mut *tx)
                 .await?;
             // A submission whose id never came back stays open: the next run looks it up by name.
-            sqlx::query("UPDATE submissions SET state = 'ended' WHERE job_id = ?1 AND slurm_id IS NOT NULL").bind(job.as_str()).execute(&mut *tx).await?;
+            sqlx::query("UPDATE submissions SET state = 'ended' WHERE job_id = $1 AND slurm_id IS NOT NULL").bind(job.as_str()).execute(&mut *tx).await?;
             if let Some(a) = attempt {
-                sqlx::query("UPDATE attempts SET status = ?2, finished_at = ?3, error = ?4, stderr = ?5 WHERE id = ?1")
+                sqlx::query("UPDATE attempts SET status = $2, finished_at = $3, error = $4, stderr = $5 WHERE id = $1")
                     .bind(a)
                     .bind(status.as_str())
                     .bind(t)
@@ -522,128 +587,61 @@ impl Store {
         Ok(())
     }
 
-    /// Runs read-only SQL (one or more statements; see `read_only`) and
-    /// returns the rows of the last as text.
+    /// Runs read-only SQL and returns the rows of its last statement as
+    /// text. SQLite checks every statement before any runs (several may be
+    /// given); PostgreSQL runs one statement in a READ ONLY transaction.
     pub fn query_read_only(&self, sql: &str) -> Result<Table, StoreError> {
-        self.rt.block_on(async {
-            let mut conn = self.pool.acquire().await?;
-            let mut handle = conn.lock_handle().await?;
-            read_only(handle.as_raw_handle().as_ptr(), sql)
-        })?;
-        self.query(sql)
+        match &self.pool {
+            Pool::Sqlite(pool) => {
+                self.rt.block_on(sqlite::check_read_only(pool, sql))?;
+                self.query(sql)
+            }
+            Pool::Postgres(pool) => self.rt.block_on(postgres::query_read_only(pool, sql)),
+        }
     }
 
-    /// Runs any SQL on this connection and returns the rows as text.
+    /// Runs SQL on this connection and returns the rows as text.
     pub fn query(&self, sql: &str) -> Result<Table, StoreError> {
-        let rows: Vec<SqliteRow> = self.rt.block_on(sqlx::query(sql).fetch_all(&self.pool))?;
-        let mut table = Table::default();
-        if let Some(first) = rows.first() {
-            table.columns = first.columns().iter().map(|c| c.name().to_owned()).collect();
-        }
-        for row in &rows {
-            let mut cells = Vec::new();
-            for i in 0..row.columns().len() {
-                let raw = row.try_get_raw(i)?;
-                if raw.is_null() {
-                    cells.push(None);
-                    continue;
-                }
-                let text = if let Ok(v) = row.try_get::<i64, _>(i) {
-                    v.to_string()
-                } else if let Ok(v) = row.try_get::<f64, _>(i) {
-                    format!("{v}")
-                } else if let Ok(v) = row.try_get::<String, _>(i) {
-                    v
-                } else {
-                    "<blob>".to_owned()
-                };
-                cells.push(Some(text));
+        match &self.pool {
+            Pool::Sqlite(pool) => {
+                let rows: Vec<SqliteRow> = self.rt.block_on(sqlx::query(sql).fetch_all(pool))?;
+                sqlite_table(&rows)
             }
-            table.rows.push(cells);
+            Pool::Postgres(pool) => {
+                let rows = self.rt.block_on(sqlx::query(sql).fetch_all(pool))?;
+                postgres::table(&rows)
+            }
         }
-        Ok(table)
     }
 }
 
-/// Pragmas that only read, and may take an argument (`PRAGMA table_info(jobs)`).
-const READING_PRAGMAS: [&str; 12] = [
-    "table_info", "table_xinfo", "table_list", "index_list", "index_info", "index_xinfo",
-    "foreign_key_list", "foreign_key_check", "integrity_check", "quick_check", "function_list", "pragma_list",
-];
-
-/// The authorizer during `read_only`'s prepare: denies ATTACH, DETACH and a
-/// pragma given a value (other than the reading ones); everything else is
-/// left to `sqlite3_stmt_readonly`.
-extern "C" fn authorize(_: *mut std::ffi::c_void, action: i32, a1: *const std::ffi::c_char, a2: *const std::ffi::c_char, _: *const std::ffi::c_char, _: *const std::ffi::c_char) -> i32 {
-    use libsqlite3_sys as ffi;
-    match action {
-        ffi::SQLITE_ATTACH | ffi::SQLITE_DETACH => ffi::SQLITE_DENY,
-        ffi::SQLITE_PRAGMA if !a2.is_null() => {
-            // SAFETY: SQLite passes the pragma's name as a NUL-terminated string.
-            let name = unsafe { std::ffi::CStr::from_ptr(a1) }.to_string_lossy().to_ascii_lowercase();
-            if READING_PRAGMAS.contains(&name.as_str()) { ffi::SQLITE_OK } else { ffi::SQLITE_DENY }
-        }
-        _ => ffi::SQLITE_OK,
+fn sqlite_table(rows: &[SqliteRow]) -> Result<Table, StoreError> {
+    let mut table = Table::default();
+    if let Some(first) = rows.first() {
+        table.columns = first.columns().iter().map(|c| c.name().to_owned()).collect();
     }
-}
-
-/// Checks that every statement in `sql` is read-only, as SQLite itself
-/// judges it (`sqlite3_stmt_readonly`, which refuses VACUUM INTO and every
-/// write), with ATTACH, DETACH and pragma assignments refused by an
-/// authorizer. Nothing is executed.
-fn read_only(db: *mut libsqlite3_sys::sqlite3, sql: &str) -> Result<(), StoreError> {
-    use libsqlite3_sys as ffi;
-    let text = std::ffi::CString::new(sql).map_err(|_| StoreError::BadSql("the statement contains a NUL byte".into()))?;
-    let start = text.as_ptr();
-    let end = start.wrapping_add(sql.len());
-    let mut at = start;
-    // SAFETY: `db` is the locked connection's handle; the authorizer is
-    // removed before returning; every prepared statement is finalized.
-    unsafe {
-        ffi::sqlite3_set_authorizer(db, Some(authorize), std::ptr::null_mut());
-        let result = loop {
-            if at >= end {
-                break Ok(());
+    for row in rows {
+        let mut cells = Vec::new();
+        for i in 0..row.columns().len() {
+            let raw = row.try_get_raw(i)?;
+            if raw.is_null() {
+                cells.push(None);
+                continue;
             }
-            let mut stmt = std::ptr::null_mut();
-            let mut tail = std::ptr::null();
-            let rc = ffi::sqlite3_prepare_v2(db, at, (end as usize - at as usize) as i32, &mut stmt, &mut tail);
-            let this = {
-                let stop = if tail.is_null() { end } else { tail };
-                String::from_utf8_lossy(std::slice::from_raw_parts(at as *const u8, stop as usize - at as usize)).trim().to_owned()
+            let text = if let Ok(v) = row.try_get::<i64, _>(i) {
+                v.to_string()
+            } else if let Ok(v) = row.try_get::<f64, _>(i) {
+                format!("{v}")
+            } else if let Ok(v) = row.try_get::<String, _>(i) {
+                v
+            } else {
+                "<blob>".to_owned()
             };
-            if rc == ffi::SQLITE_AUTH {
-                break Err(StoreError::NotReadOnly { statement: this, why: "it attaches a database or sets a pragma" });
-            }
-            if rc != ffi::SQLITE_OK {
-                let msg = std::ffi::CStr::from_ptr(ffi::sqlite3_errmsg(db)).to_string_lossy().into_owned();
-                break Err(StoreError::BadSql(msg));
-            }
-            let readonly = stmt.is_null() || ffi::sqlite3_stmt_readonly(stmt) != 0;
-            ffi::sqlite3_finalize(stmt);
-            if !readonly {
-                break Err(StoreError::NotReadOnly { statement: this, why: "it would write a database file" });
-            }
-            if tail.is_null() || tail == at {
-                break Ok(());
-            }
-            at = tail;
-        };
-        ffi::sqlite3_set_authorizer(db, None, std::ptr::null_mut());
-        result
+            cells.push(Some(text));
+        }
+        table.rows.push(cells);
     }
-}
-
-async fn put_checkpoint(tx: &mut sqlx::SqliteConnection, job: &JobId, iteration: u64, path: &Path, sha256: &str) -> Result<(), sqlx::Error> {
-    sqlx::query("INSERT OR REPLACE INTO checkpoints (job_id, iteration, path, sha256) VALUES (?1, ?2, ?3, ?4)")
-        .bind(job.as_str())
-        .bind(iteration as i64)
-        .bind(path.to_string_lossy().into_owned())
-        .bind(sha256)
-        .execute(&mut *tx)
-        .await?;
-    sqlx::query("UPDATE jobs SET progress = MAX(progress, ?2) WHERE id = ?1").bind(job.as_str()).bind(iteration as i64).execute(&mut *tx).await?;
-    Ok(())
+    Ok(table)
 }
 
 /// How `render` prints a table.

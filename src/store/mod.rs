@@ -1,5 +1,10 @@
-//! The results store: schema and migrations (`migrations/`), the single
-//! writer, the run lock and the read-only query path.
+//! The results store: one schema on SQLite (`migrations/`) or PostgreSQL
+//! (`migrations_pg/`), the single writer, the run lock and the read-only
+//! query path.
 pub mod db;
+pub mod location;
+mod postgres;
+mod sqlite;
 
-pub use db::{JobState, RecordingRow, Store, StoreError, Table};
+pub use db::{JobState, RecordingRow, StageProgress, Store, StoreError, Table};
+pub use location::Location;

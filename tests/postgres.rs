@@ -1,0 +1,213 @@
+//! The PostgreSQL store against a real private server
+//! (scripts/postgres_server.sh): the same sweeps store the same rows as in
+//! SQLite, `xfer report` and `xfer status` work on it, `xfer sql` is
+//! read-only there, and the run lock holds.
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// A private server for one test, stopped when dropped.
+struct Server {
+    dir: tempfile::TempDir,
+    url: String,
+}
+
+impl Server {
+    fn start() -> Server {
+        let dir = tempfile::tempdir().unwrap();
+        let out = Command::new(root().join("scripts/postgres_server.sh")).arg("start").arg(dir.path().join("pg")).output().unwrap();
+        assert!(out.status.success(), "postgres_server.sh start: {}", String::from_utf8_lossy(&out.stderr));
+        let stdout = String::from_utf8(out.stdout).unwrap();
+        let url = stdout.trim().strip_prefix("export DATABASE_URL=").unwrap_or_else(|| panic!("unexpected output: {stdout}")).to_owned();
+        Server { dir, url }
+    }
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = Command::new(root().join("scripts/postgres_server.sh")).arg("stop").arg(self.dir.path().join("pg")).status();
+    }
+}
+
+fn xfer(dir: &Path, args: &[&str]) -> (i32, String, String) {
+    // DATABASE_URL must not leak in from the caller: every call names --db.
+    let out = Command::new(env!("CARGO_BIN_EXE_xfer")).current_dir(dir).args(args).env_remove("DATABASE_URL").output().unwrap();
+    (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned())
+}
+
+fn sql(dir: &Path, db: &str, q: &str) -> String {
+    let (code, out, err) = xfer(dir, &["sql", q, "--db", db, "--csv"]);
+    assert_eq!(code, 0, "{q}: {err}");
+    out
+}
+
+/// The smoke spec and a tiny sim-to-real spec (recordings from the repository).
+fn workspace() -> tempfile::TempDir {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::copy(root().join("experiments/smoke.yaml"), dir.path().join("smoke.yaml")).unwrap();
+    let real = std::fs::read_to_string(root().join("experiments/real.yaml"))
+        .unwrap()
+        .replace("../recordings/", &format!("{}/recordings/", root().display()))
+        .replace("eval_every: 250, eval_episodes: 100", "eval_every: 20, eval_episodes: 20, replay_capacity: 2000")
+        .replace("checkpoint_every: 1000", "checkpoint_every: 20")
+        .replace("iterations: 10000", "iterations: 40")
+        .replace("iterations: 5000", "iterations: 60");
+    std::fs::write(dir.path().join("real.yaml"), real).unwrap();
+    dir
+}
+
+/// Every stored result that does not depend on where or when it ran, in a
+/// canonical order: the tables without times and paths, and every view.
+fn contents(dir: &Path, db: &str, views: &[String]) -> Vec<(String, String)> {
+    let tables = [
+        "SELECT id, kind, task, seed, iterations, init_job, init_iteration, model_job, model_iteration, episodes, eval_seed, params, status, progress, checkpoint_sha256, recording_sha256 FROM jobs ORDER BY id",
+        "SELECT * FROM stage_jobs ORDER BY spec_file, stage, bindings, seed",
+        "SELECT sha256, name, synthetic, source, tracks, rows, duration_s FROM recordings ORDER BY sha256",
+        "SELECT * FROM curve_points ORDER BY job_id, eval_task, iteration",
+        "SELECT * FROM evaluations ORDER BY job_id",
+        "SELECT job_id, iteration, sha256, numerics FROM checkpoints ORDER BY job_id, iteration",
+        "SELECT job_id, status, error FROM attempts ORDER BY job_id, id",
+        "SELECT spec_file, spec_sha256, status FROM sweeps ORDER BY id",
+    ];
+    let mut out: Vec<(String, String)> = tables.iter().map(|q| (q.to_string(), sql(dir, db, q))).collect();
+    for v in views {
+        // Views have no order of their own: sort the rows.
+        let csv = sql(dir, db, &format!("SELECT * FROM {v}"));
+        let mut lines: Vec<&str> = csv.lines().collect();
+        let header = if lines.is_empty() { "" } else { lines.remove(0) };
+        lines.sort_unstable();
+        out.push((v.clone(), format!("{header}\n{}", lines.join("\n"))));
+    }
+    out
+}
+
+#[test]
+fn sweeps_into_postgres_store_the_rows_sqlite_stores_and_report_the_same() {
+    let pg = Server::start();
+    let (lite, post) = (workspace(), workspace());
+    for spec in ["smoke.yaml", "real.yaml"] {
+        let (code, _, err) = xfer(lite.path(), &["run", spec, "--db", "x.sqlite"]);
+        assert_eq!(code, 0, "sqlite {spec}: {err}");
+        let (code, out, err) = xfer(post.path(), &["run", spec, "--db", &pg.url]);
+        assert_eq!(code, 0, "postgres {spec}: {err}");
+        assert!(out.contains(&pg.url), "the run names its database: {out}");
+    }
+    // The same views on both sides.
+    let lite_views = sql(lite.path(), "x.sqlite", "SELECT name FROM sqlite_master WHERE type = 'view' ORDER BY name");
+    let pg_views = sql(post.path(), &pg.url, "SELECT table_name AS name FROM information_schema.views WHERE table_schema = 'public' ORDER BY name");
+    assert_eq!(lite_views, pg_views);
+    let views: Vec<String> = lite_views.lines().skip(1).map(str::to_owned).collect();
+    assert!(views.len() >= 10, "{views:?}");
+    let (a, b) = (contents(lite.path(), "x.sqlite", &views), contents(post.path(), &pg.url, &views));
+    for ((what, x), (_, y)) in a.iter().zip(&b) {
+        assert_eq!(x, y, "{what} differs between SQLite and PostgreSQL");
+    }
+    // Something was compared: curves, evaluations, sim-to-real, transfer metrics.
+    for (what, rows) in &a {
+        if what.contains("curve_points") || what == "transfer_metrics" || what == "sim_to_real_curves" || what.contains("FROM evaluations") {
+            assert!(rows.lines().count() > 2, "{what} is empty");
+        }
+    }
+
+    // Running again does nothing; status and plan read the server.
+    let (code, out, err) = xfer(post.path(), &["run", "smoke.yaml", "--db", &pg.url]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("0 job(s) ran"), "{out}");
+    let (code, status_pg, err) = xfer(post.path(), &["status", "smoke.yaml", "--db", &pg.url]);
+    assert_eq!(code, 0, "{err}");
+    let (_, status_lite, _) = xfer(lite.path(), &["status", "smoke.yaml", "--db", "x.sqlite"]);
+    assert_eq!(status_pg, status_lite);
+    assert!(status_pg.starts_with("stage") && status_pg.contains("scratch") && status_pg.find("scratch") < status_pg.find("reverse"), "{status_pg}");
+    let (code, out, err) = xfer(post.path(), &["plan", "smoke.yaml", "--db", &pg.url]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("to run: 0"), "{out}");
+
+    // The report: the same Markdown but for the line naming the database.
+    for (dir, db) in [(lite.path(), "x.sqlite"), (post.path(), pg.url.as_str())] {
+        let (code, _, err) = xfer(dir, &["report", "--db", db, "--out", "rep"]);
+        assert_eq!(code, 0, "report from {db}: {err}");
+    }
+    let md = |dir: &Path| {
+        let text = std::fs::read_to_string(dir.join("rep/report.md")).unwrap();
+        text.lines().filter(|l| !l.starts_with("Database:")).collect::<Vec<_>>().join("\n")
+    };
+    assert_eq!(md(lite.path()), md(post.path()));
+    assert!(md(post.path()).contains("Sim-to-real"));
+}
+
+#[test]
+fn xfer_sql_on_postgres_refuses_writes_and_one_run_holds_the_lock() {
+    let pg = Server::start();
+    let dir = tempfile::tempdir().unwrap();
+    let db = xfer::store::Location::Postgres(pg.url.clone());
+    let writer = xfer::store::Store::open_writer(&db).unwrap();
+    // A second writer (another `xfer run`) is refused, naming the holder.
+    match xfer::store::Store::open_writer(&db) {
+        Err(e @ xfer::store::StoreError::Busy { .. }) => assert!(e.to_string().contains("xfer run (pid"), "{e}"),
+        Err(e) => panic!("expected Busy, got {e}"),
+        Ok(_) => panic!("two writers held the run lock"),
+    }
+    std::fs::copy(root().join("experiments/smoke.yaml"), dir.path().join("smoke.yaml")).unwrap();
+    let (code, _, err) = xfer(dir.path(), &["run", "smoke.yaml", "--db", &pg.url]);
+    assert_eq!(code, 4, "a locked store exits 4: {err}");
+    assert!(err.contains("another `xfer run` is using postgres://xfer@127.0.0.1"), "{err}");
+    drop(writer);
+
+    let before = sql(dir.path(), &pg.url, "SELECT COUNT(*) AS n FROM jobs");
+    for write in [
+        "INSERT INTO sweeps (spec_file, spec_sha256, started_at, status) VALUES ('x', 'y', 'z', 'done')",
+        "UPDATE jobs SET status = 'done'",
+        "DELETE FROM jobs",
+        "DROP TABLE curve_points",
+        "DROP VIEW curves",
+        "CREATE TABLE t (x BIGINT)",
+        "CREATE TEMP TABLE t (x BIGINT)",
+        "ALTER TABLE jobs ADD COLUMN x BIGINT",
+        "TRUNCATE attempts",
+        "WITH d AS (DELETE FROM jobs RETURNING id) SELECT COUNT(*) FROM d",
+        "EXPLAIN ANALYZE DELETE FROM jobs",
+        "SELECT nextval(pg_get_serial_sequence('sweeps', 'id'))",
+        "GRANT ALL ON jobs TO PUBLIC",
+    ] {
+        let (code, _, err) = xfer(dir.path(), &["sql", write, "--db", &pg.url]);
+        assert_eq!(code, 2, "{write}: {err}");
+        assert!(err.contains("read-only") || err.contains("invalid SQL"), "{write}: {err}");
+    }
+    // Two statements (the second could write after a COMMIT) are refused as one.
+    let (code, _, err) = xfer(dir.path(), &["sql", "COMMIT; DELETE FROM jobs", "--db", &pg.url]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("one statement"), "{err}");
+    assert_eq!(sql(dir.path(), &pg.url, "SELECT COUNT(*) AS n FROM jobs"), before);
+    assert_eq!(sql(dir.path(), &pg.url, "SELECT COUNT(*) AS n FROM information_schema.tables WHERE table_name = 't'"), "n\n0\n");
+
+    // Reading works, and PostgreSQL's own types print as SQLite's would.
+    assert_eq!(sql(dir.path(), &pg.url, "SELECT 1 AS i, 0.5::float8 AS f, AVG(x) AS a, SUM(x) AS s, 1 < 2 AS b, 'ok'::varchar AS t FROM (VALUES (1), (2)) v(x)"), "i,f,a,s,b,t\n1,0.5,1.5,3,1,ok\n");
+    let (code, _, err) = xfer(dir.path(), &["sql", "SELECT now() AS t", "--db", &pg.url]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("CAST(t AS TEXT)"), "an unprintable type says how to print it: {err}");
+    let (code, _, err) = xfer(dir.path(), &["sql", "SELEC 1", "--db", &pg.url]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("invalid SQL"), "{err}");
+}
+
+#[test]
+fn a_missing_or_unreachable_postgres_store_says_so() {
+    let dir = tempfile::tempdir().unwrap();
+    let pg = Server::start();
+    // The server is up but no run has made the schema yet.
+    let (code, _, err) = xfer(dir.path(), &["sql", "SELECT 1", "--db", &pg.url]);
+    assert_ne!(code, 0);
+    assert!(err.contains("no database at postgres://xfer@127.0.0.1"), "{err}");
+    let port: u16 = std::fs::read_to_string(pg.dir.path().join("pg/port")).unwrap().trim().parse().unwrap();
+    drop(pg);
+    let url = format!("postgres://xfer:secret@127.0.0.1:{port}/xfer");
+    let (code, _, err) = xfer(dir.path(), &["sql", "SELECT 1", "--db", &url]);
+    assert_ne!(code, 0);
+    assert!(err.contains("cannot open the database postgres://xfer@127.0.0.1") && !err.contains("secret"), "{err}");
+    let (code, _, err) = xfer(dir.path(), &["sql", "SELECT 1", "--db", "mysql://x@y/z"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("unsupported database URL scheme"), "{err}");
+}
