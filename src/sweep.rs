@@ -131,7 +131,7 @@ pub struct Planned {
 pub fn prepare(file: &Path) -> Result<Planned, SweepError> {
     let spec = spec::load(file)?;
     let text = std::fs::read(file).unwrap_or_default();
-    let sha: String = Sha256::digest(&text).iter().map(|b| format!("{b:02x}")).collect();
+    let sha = hex::encode(Sha256::digest(&text));
     let plan = Plan::build(&spec);
     let checkpoints = std::env::current_dir().map(|d| d.join(&spec.checkpoints)).unwrap_or_else(|_| spec.checkpoints.clone());
     Ok(Planned { spec_file: file.display().to_string(), spec_sha256: sha, plan, spec, checkpoints })
@@ -344,7 +344,7 @@ pub fn open_reconciled(planned: &Planned, db: &Path) -> Result<Option<(Store, Re
 /// A short tag naming a database on a cluster, in its jobs' names.
 fn db_tag(db: &Path) -> String {
     let path = db.canonicalize().unwrap_or_else(|_| db.to_owned());
-    Sha256::digest(path.to_string_lossy().as_bytes())[..3].iter().map(|b| format!("{b:02x}")).collect()
+    hex::encode(&Sha256::digest(path.to_string_lossy().as_bytes())[..3])
 }
 
 /// Cancels the cluster jobs of a spec's sweep that are still alive (`xfer cancel`).

@@ -82,7 +82,7 @@ impl std::fmt::Display for JobStatus {
 
 fn hash(text: &str) -> JobId {
     let d = Sha256::digest(text.as_bytes());
-    JobId(d[..8].iter().map(|b| format!("{b:02x}")).collect())
+    JobId(hex::encode(&d[..8]))
 }
 
 fn indent(text: &str) -> String {

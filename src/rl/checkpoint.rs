@@ -73,10 +73,6 @@ impl CheckpointError {
     }
 }
 
-/// The content hash of a checkpoint file's body, hex.
-pub fn hex(bytes: &[u8]) -> String {
-    bytes.iter().map(|b| format!("{b:02x}")).collect()
-}
 
 /// Identity and counters, stored as YAML inside the body.
 #[derive(serde::Serialize, serde::Deserialize)]
@@ -430,7 +426,7 @@ pub fn save(t: &Trainer, path: &Path) -> Result<String, CheckpointError> {
     if let Ok(d) = std::fs::File::open(dir) {
         let _ = d.sync_all();
     }
-    Ok(hex(&hash))
+    Ok(hex::encode(hash))
 }
 
 /// Reads a checkpoint file: a regular file of at most `spec::file::CHECKPOINT` bytes.
@@ -494,5 +490,5 @@ fn verified_body<'a>(path: &Path, bytes: &'a [u8]) -> Result<(&'a [u8], String),
     if hash.as_slice() != stored {
         return Err(CheckpointError::Corrupt { path: p() });
     }
-    Ok((body, hex(&hash)))
+    Ok((body, hex::encode(hash)))
 }

@@ -209,10 +209,6 @@ fn list(problems: &[Problem]) -> String {
 const CSV_HINT: &str = "tracks files follow the INTERACTION dataset: a header line `track_id,frame_id,timestamp_ms,agent_type,x,y,vx,vy,psi_rad,length,width`, then one row per car per frame";
 const YAML_HINT: &str = "the intersection file's format is in the README, \"Your own recordings\"";
 
-fn hex(bytes: &[u8]) -> String {
-    bytes.iter().map(|b| format!("{b:02x}")).collect()
-}
-
 /// Reads one of a recording's files: a regular file under `spec::file::RECORDING`, in UTF-8.
 fn read(path: &Path) -> Result<String, RecordingError> {
     file::read_text(path, file::RECORDING).map_err(|e| match e {
@@ -526,7 +522,7 @@ impl Recording {
         hash.update(text.as_bytes());
         hash.update(csv.as_bytes());
         let name = path.file_stem().unwrap_or_default().to_string_lossy().into_owned();
-        Ok(Recording::from_rows(name, path.to_owned(), hex(&hash.finalize()), info, &rows))
+        Ok(Recording::from_rows(name, path.to_owned(), hex::encode(hash.finalize()), info, &rows))
     }
 
     /// A recording from rows already checked (or generated).
