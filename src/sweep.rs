@@ -131,7 +131,7 @@ pub struct Planned {
 pub fn prepare(file: &Path) -> Result<Planned, SweepError> {
     let spec = spec::load(file)?;
     let text = std::fs::read(file).unwrap_or_default();
-    let sha: String = Sha256::digest(&text).iter().map(|b| format!("{b:02x}")).collect();
+    let sha = hex::encode(Sha256::digest(&text));
     let plan = Plan::build(&spec);
     let checkpoints = std::env::current_dir().map(|d| d.join(&spec.checkpoints)).unwrap_or_else(|_| spec.checkpoints.clone());
     Ok(Planned { spec_file: file.display().to_string(), spec_sha256: sha, plan, spec, checkpoints })
@@ -348,7 +348,7 @@ fn db_tag(db: &Location) -> String {
         Location::Sqlite(p) => p.canonicalize().unwrap_or_else(|_| p.to_owned()).to_string_lossy().into_owned(),
         Location::Postgres(_) => db.display_name(),
     };
-    Sha256::digest(name.as_bytes())[..3].iter().map(|b| format!("{b:02x}")).collect()
+    hex::encode(&Sha256::digest(name.as_bytes())[..3])
 }
 
 /// Cancels the cluster jobs of a spec's sweep that are still alive (`xfer cancel`).
