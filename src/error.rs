@@ -57,22 +57,23 @@ impl Error {
     /// inconsistent checkpoint included) —, 4 when another run holds the
     /// database, 130 when interrupted, 1 for a failure while running.
     pub fn exit_code(&self) -> i32 {
+        use crate::exit::{BAD_INPUT, BUSY, FAILED, INTERRUPTED};
         match self {
-            Error::Task(_) | Error::Params(_) | Error::Settings(_) | Error::Config(_) => 2,
-            Error::Train(TrainError::Config(_) | TrainError::CurveTask { .. } | TrainError::Init { .. } | TrainError::Mismatch { .. }) => 2,
-            Error::Train(TrainError::Checkpoint(c)) if c.is_bad_input() => 2,
-            Error::Train(TrainError::Sim(SimError::Recording(RecordingError::Write { .. }))) => 1,
-            Error::Train(TrainError::Sim(SimError::Params(_) | SimError::Recording(_) | SimError::Replay(_))) => 2,
-            Error::Train(_) => 1,
-            Error::Spec(_) | Error::Sweep(SweepError::Spec(_)) => 2,
-            Error::Sweep(SweepError::Store(StoreError::Busy { .. })) | Error::Store(StoreError::Busy { .. }) => 4,
-            Error::Store(StoreError::NotReadOnly { .. } | StoreError::BadSql(_)) => 2,
-            Error::Sweep(SweepError::Interrupted | SweepError::Detached(_)) => 130,
-            Error::Sweep(SweepError::RelativeCheckpoints(_)) => 2,
-            Error::Sweep(_) | Error::Store(_) | Error::Report(_) => 1,
-            Error::Sim(SimError::Recording(RecordingError::Write { .. })) => 1,
-            Error::Sim(SimError::Params(_) | SimError::Recording(_) | SimError::Replay(_)) => 2,
-            Error::Sim(_) | Error::Write { .. } => 1,
+            Error::Task(_) | Error::Params(_) | Error::Settings(_) | Error::Config(_) => BAD_INPUT,
+            Error::Train(TrainError::Config(_) | TrainError::CurveTask { .. } | TrainError::Init { .. } | TrainError::Mismatch { .. }) => BAD_INPUT,
+            Error::Train(TrainError::Checkpoint(c)) if c.is_bad_input() => BAD_INPUT,
+            Error::Train(TrainError::Sim(SimError::Recording(RecordingError::Write { .. }))) => FAILED,
+            Error::Train(TrainError::Sim(SimError::Params(_) | SimError::Recording(_) | SimError::Replay(_))) => BAD_INPUT,
+            Error::Train(_) => FAILED,
+            Error::Spec(_) | Error::Sweep(SweepError::Spec(_)) => BAD_INPUT,
+            Error::Sweep(SweepError::Store(StoreError::Busy { .. })) | Error::Store(StoreError::Busy { .. }) => BUSY,
+            Error::Store(StoreError::NotReadOnly { .. } | StoreError::BadSql(_)) => BAD_INPUT,
+            Error::Sweep(SweepError::Interrupted | SweepError::Detached(_)) => INTERRUPTED,
+            Error::Sweep(SweepError::RelativeCheckpoints(_)) => BAD_INPUT,
+            Error::Sweep(_) | Error::Store(_) | Error::Report(_) => FAILED,
+            Error::Sim(SimError::Recording(RecordingError::Write { .. })) => FAILED,
+            Error::Sim(SimError::Params(_) | SimError::Recording(_) | SimError::Replay(_)) => BAD_INPUT,
+            Error::Sim(_) | Error::Write { .. } => FAILED,
         }
     }
 

@@ -2,6 +2,7 @@
 //! intersections (Isele & Cosgun 2017), from YAML spec to SQLite results.
 pub mod error;
 pub mod exec;
+pub mod exit;
 pub mod overrides;
 pub mod plan;
 pub mod progress;

@@ -16,7 +16,7 @@ use crate::rl::dqn::DqnConfig;
 use crate::sim::{SimParams, Task};
 
 /// Exit code of a worker that stopped on SIGINT or SIGTERM after checkpointing.
-pub const EXIT_INTERRUPTED: i32 = 130;
+pub const EXIT_INTERRUPTED: i32 = crate::exit::INTERRUPTED;
 
 /// The job file's name inside a job's folder.
 pub const JOB_FILE: &str = "job.json";

@@ -171,7 +171,7 @@ pid=$!
 # kill -0; bash keeps a reaped child's status for the last `wait`.
 while kill -0 $pid 2>/dev/null; do wait $pid; done
 wait $pid; rc=$?
-if [ $warned = 1 ] && [ $rc = 130 ] && [ "${{SLURM_RESTART_COUNT:-0}}" -lt {max} ]; then
+if [ $warned = 1 ] && [ $rc = {interrupted} ] && [ "${{SLURM_RESTART_COUNT:-0}}" -lt {max} ]; then
   echo "xfer: time limit near; checkpointed; requeueing" >&2
   scontrol requeue "$SLURM_JOB_ID" && exit 0
 fi
@@ -181,7 +181,8 @@ exit $rc
         exe = q(exe),
         job = q(job_file),
         dir = q(dir),
-        max = max_requeues
+        max = max_requeues,
+        interrupted = crate::exit::INTERRUPTED
     )
 }
 

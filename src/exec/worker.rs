@@ -31,7 +31,7 @@ fn send(msg: &WorkerMessage) {
 
 fn fail(message: impl std::fmt::Display) -> i32 {
     eprintln!("{message}");
-    1
+    crate::exit::FAILED
 }
 
 /// The job's journal, with every append announced on stdout. A journal that
@@ -165,7 +165,7 @@ pub fn main(file: &Path) -> i32 {
                     match checkpoint::verify(&last) {
                         Ok(sha) => {
                             journal.append(Entry::Finished { checkpoint: Some((req.iterations, sha)) });
-                            0
+                            crate::exit::OK
                         }
                         Err(e) => journal.fail(format!("the final checkpoint does not verify: {e}")),
                     }
@@ -196,7 +196,7 @@ pub fn main(file: &Path) -> i32 {
                         mean_time_to_cross: s.mean_time_to_cross(),
                     }));
                     journal.append(Entry::Finished { checkpoint: None });
-                    0
+                    crate::exit::OK
                 }
                 Err(e) => journal.fail(report(&e)),
             }

@@ -10,8 +10,9 @@ use crate::sim::{SimParams, Task};
 #[cfg(test)]
 use crate::sim::SumoTask;
 
-/// Bumped whenever a change to xfer would change a job's results.
-pub const FORMAT_VERSION: u32 = 2;
+/// Bumped whenever a change to xfer would change a job's results, or its id.
+/// 3: ids hashed from the canonical JSON encoding below.
+pub const FORMAT_VERSION: u32 = 3;
 
 /// A content hash naming a run or an evaluation (16 hex digits); also the
 /// name of the job's folder under `checkpoints/`.
@@ -80,9 +81,41 @@ impl std::fmt::Display for JobStatus {
     }
 }
 
-fn hash(text: &str) -> JobId {
-    let d = Sha256::digest(text.as_bytes());
-    JobId(hex::encode(&d[..8]))
+/// The id of a job: the first 8 bytes of the SHA-256 of its canonical
+/// encoding, in hex. The encoding is the JSON of a key struct: its fields in
+/// declaration order, settings as their serde fields in declaration order,
+/// numbers as JSON writes them (integers exactly, floats as the shortest
+/// text that reads back the same), tasks by their stable keys. No Debug
+/// output (unstable across Rust versions) and no YAML (a presentation
+/// format) goes into it.
+fn hash(key: &impl serde::Serialize) -> JobId {
+    let text = serde_json::to_vec(key).expect("job keys serialise");
+    JobId(hex::encode(&Sha256::digest(&text)[..8]))
+}
+
+/// What names a run (see `RunSpec::id`).
+#[derive(serde::Serialize)]
+struct RunKey<'a> {
+    kind: &'static str,
+    format: u32,
+    task: String,
+    seed: u64,
+    init: Option<(&'a str, u64)>,
+    curve_on: Vec<String>,
+    sim: &'a SimParams,
+    dqn: &'a DqnConfig,
+}
+
+/// What names an evaluation (see `EvalSpec::id`).
+#[derive(serde::Serialize)]
+struct EvalKey<'a> {
+    kind: &'static str,
+    format: u32,
+    model: (&'a str, u64),
+    task: String,
+    episodes: u64,
+    seed: u64,
+    sim: &'a SimParams,
 }
 
 fn indent(text: &str) -> String {
@@ -119,15 +152,16 @@ impl RunSpec {
     }
 
     pub fn id(&self) -> JobId {
-        hash(&format!(
-            "xfer-run-v{FORMAT_VERSION}\ntask {}\nseed {}\ninit {:?}\ncurve {}\nsim {}\ndqn {}",
-            self.task.key(),
-            self.seed,
-            self.init,
-            self.curve_on.iter().map(Task::key).collect::<Vec<_>>().join(" "),
-            serde_yaml::to_string(&self.sim).expect("sim params serialise"),
-            serde_yaml::to_string(&self.dqn).expect("dqn config serialises"),
-        ))
+        hash(&RunKey {
+            kind: "run",
+            format: FORMAT_VERSION,
+            task: self.task.key(),
+            seed: self.seed,
+            init: self.init.as_ref().map(|m| (m.run.as_str(), m.iteration)),
+            curve_on: self.curve_on.iter().map(Task::key).collect(),
+            sim: &self.sim,
+            dqn: &self.dqn,
+        })
     }
 }
 
@@ -148,15 +182,15 @@ impl EvalSpec {
     }
 
     pub fn id(&self) -> JobId {
-        hash(&format!(
-            "xfer-eval-v{FORMAT_VERSION}\nmodel {} {}\ntask {}\nepisodes {}\nseed {}\nsim {}",
-            self.model.run,
-            self.model.iteration,
-            self.task.key(),
-            self.episodes,
-            self.seed,
-            serde_yaml::to_string(&self.sim).expect("sim params serialise"),
-        ))
+        hash(&EvalKey {
+            kind: "evaluate",
+            format: FORMAT_VERSION,
+            model: (self.model.run.as_str(), self.model.iteration),
+            task: self.task.key(),
+            episodes: self.episodes,
+            seed: self.seed,
+            sim: &self.sim,
+        })
     }
 }
 
@@ -180,5 +214,14 @@ mod tests {
         init.init = Some(ModelRef { run: run(3).id(), iteration: 10 });
         assert_ne!(run(1).id(), init.id());
         assert_eq!(run(1).id().as_str().len(), 16);
+    }
+
+    /// The id of a default run is pinned: a change here changes every
+    /// stored job's id, and must come with a FORMAT_VERSION bump.
+    #[test]
+    fn a_known_run_and_evaluation_keep_their_ids() {
+        let r = run(0);
+        let e = EvalSpec { model: ModelRef { run: r.id(), iteration: 1000 }, task: Task::Sumo(SumoTask::Right), sim: SimParams::default(), episodes: 100, seed: 7 };
+        assert_eq!((r.id().as_str(), e.id().as_str()), ("585962fe0d73acf0", "8b795217772110a1"));
     }
 }

@@ -1,19 +1,8 @@
 //! "Did you mean" suggestions: the closest known name by edit distance.
 
-/// Levenshtein distance between two strings.
+/// Levenshtein distance between two strings (in chars), from `strsim`.
 pub fn distance(a: &str, b: &str) -> usize {
-    let b: Vec<char> = b.chars().collect();
-    let mut row: Vec<usize> = (0..=b.len()).collect();
-    for (i, ca) in a.chars().enumerate() {
-        let mut prev = row[0];
-        row[0] = i + 1;
-        for (j, cb) in b.iter().enumerate() {
-            let cur = row[j + 1];
-            row[j + 1] = if ca == *cb { prev } else { 1 + prev.min(row[j]).min(row[j + 1]) };
-            prev = cur;
-        }
-    }
-    row[b.len()]
+    strsim::levenshtein(a, b)
 }
 
 /// The closest candidate within a third of the word's length (at least 2 edits).
