@@ -1,13 +1,16 @@
 #!/usr/bin/env bash
 # A private PostgreSQL server on this machine, for the tests: its own data
-# folder, port and socket in DIR, trust authentication on 127.0.0.1 only;
-# nothing of a system cluster is used or touched. Installs Debian's package
-# when no server binaries are found. PostgreSQL refuses to run as root, so
-# as root the server runs as the `postgres` user, which must be able to reach
-# DIR (the script makes DIR and its parent folders up to /tmp readable).
-# Stops exactly the server it started (pg_ctl with DIR's own pid file).
+# folder and socket in DIR, reachable only through that socket (no TCP port,
+# socket mode 0700, so no other local user can connect), trust
+# authentication for its one role `xfer`; nothing of a system cluster is
+# used or touched. Installs Debian's package when no server binaries are
+# found. PostgreSQL refuses to run as root, so as root the server runs as the
+# `postgres` user, which must be able to reach DIR: DIR and the folder it is
+# in are opened to traversal (o+x), and anything further up must already be
+# (a folder under /tmp is). Stops exactly the server it started (pg_ctl with
+# DIR's own data folder and pid file).
 #   scripts/postgres_server.sh install      installs the package if missing
-#   scripts/postgres_server.sh start DIR    prints `export DATABASE_URL=postgres://xfer@127.0.0.1:PORT/xfer`
+#   scripts/postgres_server.sh start DIR    prints `export DATABASE_URL=postgres://xfer@localhost/xfer?host=DIR`
 #   scripts/postgres_server.sh stop DIR
 set -euo pipefail
 cmd="${1:?install, start or stop}"
@@ -36,10 +39,6 @@ as_owner() {
   if [ "$(id -u)" = 0 ]; then runuser -u postgres -- "$@"; else "$@"; fi
 }
 
-free_port() {
-  python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'
-}
-
 case "$cmd" in
 install)
   install
@@ -50,20 +49,21 @@ start)
   mkdir -p "$dir"
   dir="$(cd "$dir" && pwd)"
   if [ "$(id -u)" = 0 ]; then
-    # The postgres user must traverse every folder above DIR.
-    d="$dir"
-    while [ "$d" != / ]; do chmod o+x "$d" 2>/dev/null || true; d="$(dirname "$d")"; done
+    chmod o+x "$dir" "$(dirname "$dir")"
     chown postgres "$dir"
+    runuser -u postgres -- test -x "$dir" \
+      || { echo "postgres_server.sh: the postgres user cannot reach $dir; use a folder under /tmp" >&2; exit 1; }
   fi
-  port=$(free_port)
   as_owner "$bin/initdb" -D "$dir/data" -U xfer --auth=trust --encoding=UTF8 >"$dir/initdb.log" 2>&1 \
     || { cat "$dir/initdb.log" >&2; exit 1; }
   as_owner "$bin/pg_ctl" -D "$dir/data" -l "$dir/server.log" -w -t 30 \
-    -o "-p $port -k $dir -c listen_addresses=127.0.0.1 -c fsync=off" start >/dev/null \
+    -o "-c listen_addresses='' -c unix_socket_directories='$dir' -c unix_socket_permissions=0700 -c fsync=off" start >/dev/null \
     || { cat "$dir/server.log" >&2; exit 1; }
-  as_owner "$bin/createdb" -h 127.0.0.1 -p "$port" -U xfer xfer
-  echo "$port" > "$dir/port"
-  echo "export DATABASE_URL=postgres://xfer@127.0.0.1:$port/xfer"
+  # From here on a failure stops the server again.
+  trap 'as_owner "$bin/pg_ctl" -D "$dir/data" -m fast -w stop >/dev/null 2>&1 || true' ERR
+  as_owner "$bin/createdb" -h "$dir" -U xfer xfer
+  trap - ERR
+  echo "export DATABASE_URL=postgres://xfer@localhost/xfer?host=$dir"
   ;;
 stop)
   bin="$(bindir)"

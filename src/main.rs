@@ -41,12 +41,11 @@ enum ExecutorName {
     Slurm,
 }
 
-/// Where `xfer run` runs its jobs; each flag overrides the spec's `executor` section.
 /// Where the results are stored.
 #[derive(clap::Args)]
 struct DbArg {
     /// A SQLite file, or a PostgreSQL URL (postgres://user@host:port/db).
-    #[arg(long, env = "DATABASE_URL", default_value = "db/xfer.sqlite", value_parser = parse_location)]
+    #[arg(long, env = "DATABASE_URL", hide_env_values = true, default_value = "db/xfer.sqlite", value_parser = parse_location)]
     db: Location,
 }
 
@@ -54,6 +53,7 @@ fn parse_location(s: &str) -> Result<Location, String> {
     s.parse()
 }
 
+/// Where `xfer run` runs its jobs; each flag overrides the spec's `executor` section.
 #[derive(clap::Args)]
 struct SlurmArgs {
     /// local (default, or the spec's `executor.kind`) or slurm.

@@ -336,7 +336,8 @@ pub fn open_reconciled(planned: &Planned, db: &Location) -> Result<Option<(Store
             let r = planned.reconcile(&mut store)?;
             Ok(Some((store, r)))
         }
-        Err(StoreError::Busy { .. }) => Ok(Some((Store::open_reader(db)?, Reconciled::default()))),
+        // A running `xfer run` keeps the store in line; a read-only role cannot.
+        Err(StoreError::Busy { .. } | StoreError::NoWriteAccess { .. }) => Ok(Some((Store::open_reader(db)?, Reconciled::default()))),
         Err(e) => Err(e.into()),
     }
 }

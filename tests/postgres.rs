@@ -84,6 +84,25 @@ fn contents(dir: &Path, db: &str, views: &[String]) -> Vec<(String, String)> {
     out
 }
 
+/// Equal CSV, but for reals within 1e-12 (relative): SQLite sums reals with
+/// compensation, PostgreSQL without, so AVG and SUM of three or more can
+/// differ in the last bits.
+fn same_csv(x: &str, y: &str) -> bool {
+    let (xs, ys): (Vec<&str>, Vec<&str>) = (x.lines().collect(), y.lines().collect());
+    xs.len() == ys.len()
+        && xs.iter().zip(&ys).all(|(a, b)| {
+            let (ca, cb): (Vec<&str>, Vec<&str>) = (a.split(',').collect(), b.split(',').collect());
+            ca.len() == cb.len()
+                && ca.iter().zip(&cb).all(|(p, q)| {
+                    p == q
+                        || match (p.parse::<f64>(), q.parse::<f64>()) {
+                            (Ok(u), Ok(v)) => (u - v).abs() <= 1e-12 * u.abs().max(v.abs()).max(1.0),
+                            _ => false,
+                        }
+                })
+        })
+}
+
 #[test]
 fn sweeps_into_postgres_store_the_rows_sqlite_stores_and_report_the_same() {
     let pg = Server::start();
@@ -103,7 +122,7 @@ fn sweeps_into_postgres_store_the_rows_sqlite_stores_and_report_the_same() {
     assert!(views.len() >= 10, "{views:?}");
     let (a, b) = (contents(lite.path(), "x.sqlite", &views), contents(post.path(), &pg.url, &views));
     for ((what, x), (_, y)) in a.iter().zip(&b) {
-        assert_eq!(x, y, "{what} differs between SQLite and PostgreSQL");
+        assert!(same_csv(x, y), "{what} differs between SQLite and PostgreSQL:\n{x}\n---\n{y}");
     }
     // Something was compared: curves, evaluations, sim-to-real, transfer metrics.
     for (what, rows) in &a {
@@ -153,8 +172,17 @@ fn xfer_sql_on_postgres_refuses_writes_and_one_run_holds_the_lock() {
     std::fs::copy(root().join("experiments/smoke.yaml"), dir.path().join("smoke.yaml")).unwrap();
     let (code, _, err) = xfer(dir.path(), &["run", "smoke.yaml", "--db", &pg.url]);
     assert_eq!(code, 4, "a locked store exits 4: {err}");
-    assert!(err.contains("another `xfer run` is using postgres://xfer@127.0.0.1"), "{err}");
-    drop(writer);
+    assert!(err.contains("another `xfer run` is using postgres://xfer@localhost/xfer?host="), "{err}");
+    // A writer whose connection is lost (a killed backend, a server restart)
+    // loses the lock with it: its next write fails rather than running beside
+    // the next writer.
+    let mut writer = writer;
+    let admin = xfer::store::Store::open_reader(&db).unwrap();
+    admin.query("SELECT pg_terminate_backend(pid) FROM pg_stat_activity WHERE application_name LIKE 'xfer run%'").unwrap();
+    assert!(writer.begin_sweep("x.yaml", "0").is_err(), "a write went through after the run lock was lost");
+    let mut next = xfer::store::Store::open_writer(&db).expect("the lock is free again");
+    next.begin_sweep("x.yaml", "0").unwrap();
+    drop((writer, next));
 
     let before = sql(dir.path(), &pg.url, "SELECT COUNT(*) AS n FROM jobs");
     for write in [
@@ -171,43 +199,78 @@ fn xfer_sql_on_postgres_refuses_writes_and_one_run_holds_the_lock() {
         "EXPLAIN ANALYZE DELETE FROM jobs",
         "SELECT nextval(pg_get_serial_sequence('sweeps', 'id'))",
         "GRANT ALL ON jobs TO PUBLIC",
+        // Statements that act on the server, refused by kind.
+        "COPY (SELECT id FROM jobs) TO '/tmp/xfer-copied.txt'",
+        "COPY (SELECT 1) TO PROGRAM 'touch /tmp/xfer-ran'",
+        "LOCK TABLE jobs IN ACCESS EXCLUSIVE MODE",
+        "CHECKPOINT",
+        "ANALYZE jobs",
+        "NOTIFY x",
+        "DO $$ BEGIN PERFORM 1; END $$",
+        "SET search_path = nowhere",
+        "PREPARE p AS SELECT 1",
+        "  /* a comment */ -- and another\n DELETE FROM jobs",
+        // Reading statements that call what only a privileged role may (the
+        // test server's role is a superuser; xfer sql reads as pg_read_all_data).
+        "SELECT pg_create_physical_replication_slot('xfer_slot')",
+        "SELECT pg_terminate_backend(pid) FROM pg_stat_activity WHERE pid <> pg_backend_pid()",
+        "SELECT pg_read_file('/etc/hostname')",
+        "SELECT lo_import('/etc/hostname')",
+        "SELECT pg_reload_conf()",
+        "(SELECT pg_switch_wal())",
     ] {
         let (code, _, err) = xfer(dir.path(), &["sql", write, "--db", &pg.url]);
         assert_eq!(code, 2, "{write}: {err}");
         assert!(err.contains("read-only") || err.contains("invalid SQL"), "{write}: {err}");
     }
-    // Two statements (the second could write after a COMMIT) are refused as one.
-    let (code, _, err) = xfer(dir.path(), &["sql", "COMMIT; DELETE FROM jobs", "--db", &pg.url]);
+    // Two statements are refused as one (the extended protocol takes one).
+    let (code, _, err) = xfer(dir.path(), &["sql", "SELECT 1; COMMIT; DELETE FROM jobs", "--db", &pg.url]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("one statement"), "{err}");
     assert_eq!(sql(dir.path(), &pg.url, "SELECT COUNT(*) AS n FROM jobs"), before);
     assert_eq!(sql(dir.path(), &pg.url, "SELECT COUNT(*) AS n FROM information_schema.tables WHERE table_name = 't'"), "n\n0\n");
+    assert_eq!(sql(dir.path(), &pg.url, "SELECT COUNT(*) AS n FROM pg_replication_slots"), "n\n0\n");
+    assert!(!Path::new("/tmp/xfer-copied.txt").exists() && !Path::new("/tmp/xfer-ran").exists());
+    // Reading through comments, parentheses, WITH and EXPLAIN works.
+    assert_eq!(sql(dir.path(), &pg.url, "/* how many */ (SELECT COUNT(*) AS n FROM jobs) -- all of them"), before);
+    assert!(sql(dir.path(), &pg.url, "EXPLAIN SELECT * FROM curves").starts_with("QUERY PLAN\n"));
 
     // Reading works, and PostgreSQL's own types print as SQLite's would.
-    assert_eq!(sql(dir.path(), &pg.url, "SELECT 1 AS i, 0.5::float8 AS f, AVG(x) AS a, SUM(x) AS s, 1 < 2 AS b, 'ok'::varchar AS t FROM (VALUES (1), (2)) v(x)"), "i,f,a,s,b,t\n1,0.5,1.5,3,1,ok\n");
+    assert_eq!(
+        sql(dir.path(), &pg.url, "SELECT 1 AS i, 0.5::float8 AS f, AVG(x) AS a, SUM(x) AS s, 1 < 2 AS b, 'ok'::varchar AS t, CAST(0.1 AS REAL) AS r, SUM(x::bigint * 4503599627370497) AS big FROM (VALUES (1), (2)) v(x)"),
+        "i,f,a,s,b,t,r,big\n1,0.5,1.5,3,1,ok,0.1,13510798882111491\n"
+    );
     let (code, _, err) = xfer(dir.path(), &["sql", "SELECT now() AS t", "--db", &pg.url]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("CAST(t AS TEXT)"), "an unprintable type says how to print it: {err}");
     let (code, _, err) = xfer(dir.path(), &["sql", "SELEC 1", "--db", &pg.url]);
     assert_eq!(code, 2, "{err}");
-    assert!(err.contains("invalid SQL"), "{err}");
+    assert!(err.contains("refused: SELEC 1"), "{err}");
+    let (code, _, err) = xfer(dir.path(), &["sql", "SELECT FROM WHERE", "--db", &pg.url]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("invalid SQL: syntax error"), "{err}");
 }
 
 #[test]
-fn a_missing_or_unreachable_postgres_store_says_so() {
+fn a_missing_or_unreachable_postgres_store_says_so_without_the_password() {
     let dir = tempfile::tempdir().unwrap();
     let pg = Server::start();
     // The server is up but no run has made the schema yet.
     let (code, _, err) = xfer(dir.path(), &["sql", "SELECT 1", "--db", &pg.url]);
     assert_ne!(code, 0);
-    assert!(err.contains("no database at postgres://xfer@127.0.0.1"), "{err}");
-    let port: u16 = std::fs::read_to_string(pg.dir.path().join("pg/port")).unwrap().trim().parse().unwrap();
+    assert!(err.contains("no database at postgres://xfer@localhost/xfer?host="), "{err}");
+    let socket_dir = pg.dir.path().join("pg");
     drop(pg);
-    let url = format!("postgres://xfer:secret@127.0.0.1:{port}/xfer");
-    let (code, _, err) = xfer(dir.path(), &["sql", "SELECT 1", "--db", &url]);
-    assert_ne!(code, 0);
-    assert!(err.contains("cannot open the database postgres://xfer@127.0.0.1") && !err.contains("secret"), "{err}");
+    for url in [format!("postgres://xfer:secret@localhost/xfer?host={}", socket_dir.display()), format!("postgres://xfer@localhost/xfer?host={}&password=secret", socket_dir.display())] {
+        let (code, _, err) = xfer(dir.path(), &["sql", "SELECT 1", "--db", &url]);
+        assert_ne!(code, 0);
+        assert!(err.contains("cannot open the database postgres://xfer@localhost/xfer") && !err.contains("secret"), "{err}");
+    }
     let (code, _, err) = xfer(dir.path(), &["sql", "SELECT 1", "--db", "mysql://x@y/z"]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("unsupported database URL scheme"), "{err}");
+    // --help names DATABASE_URL but never shows its value.
+    let out = Command::new(env!("CARGO_BIN_EXE_xfer")).args(["sql", "--help"]).env("DATABASE_URL", "postgres://me:hunter2@h/x").output().unwrap();
+    let help = String::from_utf8_lossy(&out.stdout);
+    assert!(help.contains("DATABASE_URL") && !help.contains("hunter2"), "{help}");
 }

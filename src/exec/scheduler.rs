@@ -129,6 +129,8 @@ fn drive(item: WorkItem, worker: usize, exe: PathBuf, tx: Sender<Msg>, pids: Arc
     };
     let parent = std::process::id() as i32;
     let mut cmd = Command::new(&exe);
+    // Workers never touch the store; its URL (maybe with a password) stays here.
+    cmd.env_remove("DATABASE_URL");
     cmd.arg("worker").arg(&file).stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::piped());
     // SAFETY: runs in the child between fork and exec and calls only
     // async-signal-safe functions. The parent-death signal is set before the

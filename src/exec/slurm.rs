@@ -100,7 +100,8 @@ struct Seen {
 
 /// Runs a Slurm client command with the environment as given (SLURM_CONF).
 fn slurm(cmd: &str, args: &[String]) -> Result<String, String> {
-    let out = Command::new(cmd).args(args).output().map_err(|e| format!("cannot run `{cmd}`: {e} (hint: is Slurm's client installed and on PATH?)"))?;
+    // sbatch exports our environment to the job; the store's URL stays here.
+    let out = Command::new(cmd).args(args).env_remove("DATABASE_URL").output().map_err(|e| format!("cannot run `{cmd}`: {e} (hint: is Slurm's client installed and on PATH?)"))?;
     if out.status.success() {
         Ok(String::from_utf8_lossy(&out.stdout).into_owned())
     } else {

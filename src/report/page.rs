@@ -62,8 +62,8 @@ pub struct Written {
 /// Builds the report from `db` into `out`.
 pub fn write(db: &Location, out: &Path) -> Result<Written, ReportError> {
     let store = Store::open_reader(db)?;
-    let direct = store.query("SELECT source, target, seed, success_rate, success_low, success_high, episodes FROM direct_copy")?;
-    let reverse = store.query("SELECT source, target, seed, success_rate, success_low, success_high FROM reverse_transfer")?;
+    let direct = store.query("SELECT source, target, seed, success_rate, success_low, success_high, episodes FROM direct_copy ORDER BY source, target, seed")?;
+    let reverse = store.query("SELECT source, target, seed, success_rate, success_low, success_high FROM reverse_transfer ORDER BY source, target, seed")?;
     let curves = store.query("SELECT source, target, seed, iteration, success_rate FROM finetune_curves ORDER BY source, target, seed, iteration")?;
     if direct.rows.is_empty() && reverse.rows.is_empty() && curves.rows.is_empty() {
         return Err(ReportError::Empty(db.display_name()));

@@ -6,13 +6,14 @@
 //!
 //! Every statement is written once in SQL both accept: `$N` placeholders,
 //! `ON CONFLICT … DO UPDATE` and `RETURNING`, `CASE` for a scalar maximum.
+use std::cell::RefCell;
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
 use std::path::Path;
 
 use sqlx::postgres::{PgConnection, PgPool};
 use sqlx::sqlite::{SqlitePool, SqliteRow};
-use sqlx::{Column, Row, ValueRef};
+use sqlx::{Column, Connection, Row, ValueRef};
 
 use super::{postgres, sqlite, Location};
 use crate::exec::journal::{Batch, Entry};
@@ -52,6 +53,8 @@ pub enum StoreError {
     NotReadOnly { statement: String, why: &'static str },
     #[error("invalid SQL: {0}")]
     BadSql(String),
+    #[error("cannot write to {db}: {why}\n  (hint: `xfer run` needs a role that may create tables there; `xfer sql`, `status` and `report` work with a read-only role)")]
+    NoWriteAccess { db: String, why: String },
 }
 
 /// State of a job as stored.
@@ -83,15 +86,12 @@ pub struct Table {
 
 enum Pool {
     Sqlite(SqlitePool),
+    /// A reader's pool.
     Postgres(PgPool),
-}
-
-/// The run lock, held as long as the writer lives.
-enum RunLock {
-    /// flock on `DB.lock`.
-    File(#[allow(dead_code)] File),
-    /// The connection that holds the advisory lock.
-    Session(#[allow(dead_code)] PgConnection),
+    /// The writer's one connection, which holds the run lock: every write
+    /// goes through it, so a run whose connection (and with it the lock) is
+    /// lost fails at its next write instead of writing beside another run.
+    PostgresWriter(RefCell<PgConnection>),
 }
 
 /// A connection to the store.
@@ -100,7 +100,8 @@ pub struct Store {
     pool: Pool,
     attempts: HashMap<JobId, i64>,
     sweep: Option<i64>,
-    _lock: Option<RunLock>,
+    /// The SQLite writer's flock on `DB.lock` (PostgreSQL's is its connection).
+    _lock: Option<File>,
 }
 
 /// Runs `$body` (an async block's contents) against whichever pool the store
@@ -110,6 +111,11 @@ macro_rules! on_pool {
         match &$store.pool {
             Pool::Sqlite($pool) => $store.rt.block_on(async { $body }),
             Pool::Postgres($pool) => $store.rt.block_on(async { $body }),
+            Pool::PostgresWriter(conn) => {
+                let mut guard = conn.borrow_mut();
+                let $pool: &mut PgConnection = &mut guard;
+                $store.rt.block_on(async { $body })
+            }
         }
     };
 }
@@ -153,14 +159,11 @@ impl Store {
         let (pool, lock) = match db {
             Location::Sqlite(path) => {
                 let (pool, lock) = rt.block_on(sqlite::open_writer(path))?;
-                (Pool::Sqlite(pool), RunLock::File(lock))
+                (Pool::Sqlite(pool), Some(lock))
             }
-            Location::Postgres(url) => {
-                let (pool, lock) = rt.block_on(postgres::open_writer(url))?;
-                (Pool::Postgres(pool), RunLock::Session(lock))
-            }
+            Location::Postgres(url) => (Pool::PostgresWriter(RefCell::new(rt.block_on(postgres::open_writer(url))?)), None),
         };
-        Ok(Store { rt, pool, attempts: HashMap::new(), sweep: None, _lock: Some(lock) })
+        Ok(Store { rt, pool, attempts: HashMap::new(), sweep: None, _lock: lock })
     }
 
     /// Whether a store is there: the file exists, or the server's database
@@ -596,7 +599,8 @@ impl Store {
                 self.rt.block_on(sqlite::check_read_only(pool, sql))?;
                 self.query(sql)
             }
-            Pool::Postgres(pool) => self.rt.block_on(postgres::query_read_only(pool, sql)),
+            Pool::Postgres(pool) => self.rt.block_on(async { postgres::query_read_only(&mut *pool.acquire().await?, sql).await }),
+            Pool::PostgresWriter(conn) => self.rt.block_on(postgres::query_read_only(&mut conn.borrow_mut(), sql)),
         }
     }
 
@@ -609,6 +613,10 @@ impl Store {
             }
             Pool::Postgres(pool) => {
                 let rows = self.rt.block_on(sqlx::query(sql).fetch_all(pool))?;
+                postgres::table(&rows)
+            }
+            Pool::PostgresWriter(conn) => {
+                let rows = self.rt.block_on(sqlx::query(sql).fetch_all(&mut *conn.borrow_mut()))?;
                 postgres::table(&rows)
             }
         }

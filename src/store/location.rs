@@ -24,20 +24,21 @@ impl Location {
     }
 }
 
-/// `postgres://user:secret@host/db` → `postgres://user@host/db`.
+/// The URL without its password, in the authority (`user:secret@`) or in
+/// the query (`?password=…`, `sslpassword=…`); a URL that does not parse is
+/// not shown at all.
 fn without_password(url: &str) -> String {
-    let Some((scheme, rest)) = url.split_once("://") else { return url.to_owned() };
-    let (authority, tail) = match rest.find('/') {
-        Some(i) => rest.split_at(i),
-        None => (rest, ""),
-    };
-    match authority.rsplit_once('@') {
-        Some((user, host)) => {
-            let user = user.split_once(':').map_or(user, |(u, _)| u);
-            format!("{scheme}://{user}@{host}{tail}")
+    let Ok(mut u) = url::Url::parse(url) else { return "postgres://(a URL that does not parse)".into() };
+    let _ = u.set_password(None);
+    if u.query_pairs().any(|(k, _)| k == "password" || k == "sslpassword") {
+        let kept: Vec<(String, String)> = u.query_pairs().filter(|(k, _)| k != "password" && k != "sslpassword").map(|(k, v)| (k.into_owned(), v.into_owned())).collect();
+        if kept.is_empty() {
+            u.set_query(None);
+        } else {
+            u.query_pairs_mut().clear().extend_pairs(kept);
         }
-        None => url.to_owned(),
     }
+    u.to_string()
 }
 
 impl FromStr for Location {
@@ -96,5 +97,10 @@ mod tests {
         assert_eq!(without_password("postgres://me:s3cr:et@h:5433/x?sslmode=disable"), "postgres://me@h:5433/x?sslmode=disable");
         assert_eq!(without_password("postgres://h/x"), "postgres://h/x");
         assert_eq!(without_password("postgresql://me@h"), "postgresql://me@h");
+        assert_eq!(without_password("postgres://me:hun/ter2@h/x"), "postgres://(a URL that does not parse)");
+        assert_eq!(without_password("postgres://me@h/x?password=secret&sslmode=require"), "postgres://me@h/x?sslmode=require");
+        assert_eq!(without_password("postgres://me@h/x?password=secret"), "postgres://me@h/x");
+        assert_eq!(without_password("postgres://me@h/x?host=%2Ftmp%2Fpg&sslpassword=k"), "postgres://me@h/x?host=%2Ftmp%2Fpg");
+        assert_eq!(without_password("postgres://me@localhost/x?host=/tmp/pg"), "postgres://me@localhost/x?host=/tmp/pg");
     }
 }

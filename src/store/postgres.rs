@@ -1,8 +1,8 @@
 //! The PostgreSQL side of the store: connecting, its own migrations
 //! (`migrations_pg/`, since already-applied SQLite migrations must not
-//! change), the run lock (a session advisory lock on a connection held for
-//! the run), the read-only transaction behind `xfer sql`, and printing any
-//! column as the SQLite side prints it.
+//! change), the run lock (a session advisory lock on the writer's one
+//! connection), the guarded read-only path behind `xfer sql`, and printing
+//! any column as the SQLite side prints it.
 use std::time::Duration;
 
 use sqlx::postgres::{PgConnectOptions, PgConnection, PgPool, PgPoolOptions, PgRow, PgValueFormat};
@@ -13,10 +13,14 @@ use super::db::{StoreError, Table};
 /// The advisory-lock key of `xfer run` ("xfer" in ASCII); one store per database.
 const RUN_LOCK_KEY: i64 = 0x7866_6572;
 
+/// How long one `xfer sql` statement may run.
+const SQL_TIMEOUT: &str = "300s";
+
 fn options(url: &str, role: &str) -> Result<PgConnectOptions, StoreError> {
     let opts: PgConnectOptions = url.parse().map_err(|source| StoreError::Open { db: display(url), source })?;
     let host = std::fs::read_to_string("/proc/sys/kernel/hostname").unwrap_or_default();
-    let name = format!("xfer {role} (pid {} on {})", std::process::id(), host.trim());
+    let mut name = format!("xfer {role} (pid {} on {})", std::process::id(), host.trim());
+    name.truncate(63); // PostgreSQL's limit; the pid comes first
     Ok(opts.application_name(&name))
 }
 
@@ -37,28 +41,37 @@ async fn pool(opts: PgConnectOptions, url: &str) -> Result<PgPool, StoreError> {
         .map_err(|source| StoreError::Open { db: display(url), source })
 }
 
-/// Connects for writing: takes the run lock on a connection of its own, which
-/// holds it until it closes (with the process, or the server's timeout for a
-/// dead client), then migrates.
-pub(super) async fn open_writer(url: &str) -> Result<(PgPool, PgConnection), StoreError> {
-    let opts = options(url, "run")?;
-    let mut lock = opts.connect().await.map_err(|source| StoreError::Open { db: display(url), source })?;
-    let got: bool = sqlx::query_scalar("SELECT pg_try_advisory_lock($1)").bind(RUN_LOCK_KEY).fetch_one(&mut lock).await?;
+fn permission_denied(e: &sqlx::Error) -> bool {
+    e.as_database_error().and_then(|d| d.code()).as_deref() == Some("42501")
+}
+
+/// Connects for writing: one connection, which takes the run lock and then
+/// does every write of the run. If it is lost (server restart, a killed
+/// backend, an idle timeout) the lock goes with it and the run's next write
+/// fails, so two runs never write at once.
+pub(super) async fn open_writer(url: &str) -> Result<PgConnection, StoreError> {
+    let mut conn = options(url, "run")?.connect().await.map_err(|source| StoreError::Open { db: display(url), source })?;
+    let got: bool = sqlx::query_scalar("SELECT pg_try_advisory_lock($1)").bind(RUN_LOCK_KEY).fetch_one(&mut conn).await?;
     if !got {
         let holder: Option<String> = sqlx::query_scalar(
             "SELECT a.application_name || ' from ' || COALESCE(host(a.client_addr), 'a local socket')
              FROM pg_locks l JOIN pg_stat_activity a ON a.pid = l.pid
-             WHERE l.locktype = 'advisory' AND l.granted AND l.objid = $1 AND l.database = (SELECT oid FROM pg_database WHERE datname = current_database())
+             WHERE l.locktype = 'advisory' AND l.granted AND l.classid = 0 AND l.objid = $1 AND l.objsubid = 1
+               AND l.database = (SELECT oid FROM pg_database WHERE datname = current_database())
              LIMIT 1",
         )
         .bind(RUN_LOCK_KEY)
-        .fetch_optional(&mut lock)
+        .fetch_optional(&mut conn)
         .await?;
         return Err(StoreError::Busy { db: display(url), holder: holder.unwrap_or_else(|| "a session that has just ended".into()) });
     }
-    let pool = pool(opts, url).await?;
-    sqlx::migrate!("./migrations_pg").run(&pool).await.map_err(|source| StoreError::Migrate { db: display(url), source })?;
-    Ok((pool, lock))
+    if let Err(source) = sqlx::migrate!("./migrations_pg").run(&mut conn).await {
+        return Err(match &source {
+            sqlx::migrate::MigrateError::Execute(e) if permission_denied(e) => StoreError::NoWriteAccess { db: display(url), why: e.to_string() },
+            _ => StoreError::Migrate { db: display(url), source },
+        });
+    }
+    Ok(conn)
 }
 
 /// Connects for reading; the schema must be there.
@@ -71,12 +84,55 @@ pub(super) async fn open_reader(url: &str) -> Result<PgPool, StoreError> {
     Ok(pool)
 }
 
-/// Runs one statement inside a READ ONLY transaction that is rolled back,
-/// so PostgreSQL itself refuses anything that would write.
-pub(super) async fn query_read_only(pool: &PgPool, sql: &str) -> Result<Table, StoreError> {
-    let mut conn = pool.acquire().await?;
+/// The statements `xfer sql` runs: those that only read by their kind.
+/// Anything else (COPY, LOCK, DO, CALL, NOTIFY, PREPARE, CHECKPOINT,
+/// ANALYZE, SET, …) is refused before it reaches the server.
+const READING_STATEMENTS: [&str; 6] = ["select", "with", "values", "table", "show", "explain"];
+
+/// The first keyword of `sql`, past whitespace, comments and parentheses.
+fn first_keyword(sql: &str) -> String {
+    let mut rest = sql;
+    loop {
+        let t = rest.trim_start();
+        if let Some(r) = t.strip_prefix("--") {
+            rest = r.split_once('\n').map_or("", |(_, r)| r);
+        } else if let Some(r) = t.strip_prefix("/*") {
+            rest = r.split_once("*/").map_or("", |(_, r)| r);
+        } else if let Some(r) = t.strip_prefix('(') {
+            rest = r;
+        } else {
+            return t.chars().take_while(|c| c.is_ascii_alphabetic()).collect::<String>().to_ascii_lowercase();
+        }
+    }
+}
+
+/// Runs one statement that only reads, guarded three ways:
+/// * its kind must read (`READING_STATEMENTS`; the extended protocol takes
+///   one statement, so `COMMIT; DELETE …` is refused too);
+/// * it runs in a READ ONLY transaction that is rolled back, with a
+///   statement timeout;
+/// * where the user may (a superuser, or a member of `pg_read_all_data`), as
+///   the role `pg_read_all_data`, which reads every table and view but may
+///   not call the functions that act on the server (server files, backends,
+///   replication slots, configuration).
+pub(super) async fn query_read_only(conn: &mut PgConnection, sql: &str) -> Result<Table, StoreError> {
+    let kind = first_keyword(sql);
+    if !READING_STATEMENTS.contains(&kind.as_str()) {
+        let why = if kind.is_empty() { "it is not a statement" } else { "on PostgreSQL `xfer sql` runs SELECT, WITH, VALUES, TABLE, SHOW and EXPLAIN only" };
+        return Err(StoreError::NotReadOnly { statement: sql.trim().to_owned(), why });
+    }
     let mut tx = conn.begin().await?;
     sqlx::query("SET TRANSACTION READ ONLY").execute(&mut *tx).await?;
+    sqlx::query(&format!("SET LOCAL statement_timeout = '{SQL_TIMEOUT}'")).execute(&mut *tx).await?;
+    let may_read_all: bool = sqlx::query_scalar(
+        "SELECT CASE WHEN EXISTS (SELECT 1 FROM pg_roles WHERE rolname = 'pg_read_all_data')
+                     THEN pg_has_role(current_user, 'pg_read_all_data', 'MEMBER') ELSE false END",
+    )
+    .fetch_one(&mut *tx)
+    .await?;
+    if may_read_all {
+        sqlx::query("SET LOCAL ROLE pg_read_all_data").execute(&mut *tx).await?;
+    }
     let rows = sqlx::query(sql).fetch_all(&mut *tx).await.map_err(|e| refused(sql, e))?;
     tx.rollback().await?;
     table(&rows)
@@ -85,11 +141,13 @@ pub(super) async fn query_read_only(pool: &PgPool, sql: &str) -> Result<Table, S
 fn refused(sql: &str, e: sqlx::Error) -> StoreError {
     let Some(db) = e.as_database_error() else { return e.into() };
     match db.code().as_deref() {
-        // read_only_sql_transaction
+        // read_only_sql_transaction, insufficient_privilege
         Some("25006") => StoreError::NotReadOnly { statement: sql.trim().to_owned(), why: "it would write to the database" },
+        Some("42501") => StoreError::NotReadOnly { statement: sql.trim().to_owned(), why: "it needs a privilege beyond reading" },
         Some("42601") if db.message().contains("multiple commands") => {
             StoreError::BadSql("PostgreSQL runs one statement per `xfer sql` (hint: run each statement on its own)".into())
         }
+        Some("57014") => StoreError::BadSql(format!("the statement ran past the {SQL_TIMEOUT} limit")),
         Some(c) if c.starts_with("42") || c.starts_with("22") => StoreError::BadSql(db.message().to_owned()),
         _ => e.into(),
     }
@@ -118,18 +176,22 @@ pub(super) fn table(rows: &[PgRow]) -> Result<Table, StoreError> {
                 "INT4" => row.try_get::<i32, _>(i)?.to_string(),
                 "INT2" => row.try_get::<i16, _>(i)?.to_string(),
                 "FLOAT8" => format!("{}", row.try_get::<f64, _>(i)?),
-                "FLOAT4" => format!("{}", row.try_get::<f32, _>(i)? as f64),
+                "FLOAT4" => format!("{}", row.try_get::<f32, _>(i)?),
                 "BOOL" => (row.try_get::<bool, _>(i)? as u8).to_string(),
-                "TEXT" | "VARCHAR" | "BPCHAR" | "NAME" | "CHAR" | "UNKNOWN" => row.try_get::<String, _>(i)?,
+                "TEXT" | "VARCHAR" | "BPCHAR" | "NAME" | "UNKNOWN" => row.try_get::<String, _>(i)?,
+                "\"CHAR\"" | "CHAR" => (row.try_get::<i8, _>(i)? as u8 as char).to_string(),
                 "NUMERIC" => {
                     let bytes = match raw.format() {
                         PgValueFormat::Binary => raw.as_bytes().map_err(sqlx::Error::Decode)?,
                         PgValueFormat::Text => return Err(StoreError::BadSql("NUMERIC in text format".into())),
                     };
                     let decimal = numeric_text(bytes).ok_or_else(|| StoreError::BadSql(format!("column `{}`: malformed NUMERIC value", col.name())))?;
+                    // Whole numbers (SUM of integers) print exactly, as SQLite's
+                    // integers do; others as the nearest real, as SQLite's AVG.
                     match decimal.parse::<f64>() {
-                        Ok(v) => format!("{v}"),
-                        Err(_) => decimal,
+                        _ if !decimal.contains('.') => decimal,
+                        Ok(v) if v.is_finite() => format!("{v}"),
+                        _ => decimal,
                     }
                 }
                 other => {
