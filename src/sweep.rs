@@ -16,7 +16,7 @@ use crate::plan::{cost, JobId, JobStatus, Plan, Unit};
 use crate::rl::checkpoint;
 use crate::rl::train::{self, checkpoint_path};
 use crate::spec::{self, Spec, SpecErrors};
-use crate::store::{RecordingRow, Store, StoreError};
+use crate::store::{Location, RecordingRow, Store, StoreError};
 
 /// Why a job runs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
@@ -139,7 +139,7 @@ pub fn prepare(file: &Path, seeds: Option<&[u64]>) -> Result<Planned, SweepError
         spec.seeds = checked_seeds(seeds)?;
     }
     let text = std::fs::read(file).unwrap_or_default();
-    let sha: String = Sha256::digest(&text).iter().map(|b| format!("{b:02x}")).collect();
+    let sha = hex::encode(Sha256::digest(&text));
     let plan = Plan::build(&spec);
     let checkpoints = std::env::current_dir().map(|d| d.join(&spec.checkpoints)).unwrap_or_else(|_| spec.checkpoints.clone());
     Ok(Planned { spec_file: file.display().to_string(), spec_sha256: sha, plan, spec, checkpoints })
@@ -348,8 +348,8 @@ impl Planned {
 /// Opens the store for `xfer plan` and `xfer status`, reconciled with the
 /// job folders when no `xfer run` holds it (one that does keeps it in line
 /// itself); `None` when there is no database yet.
-pub fn open_reconciled(planned: &Planned, db: &Path) -> Result<Option<(Store, Reconciled)>, SweepError> {
-    if !db.exists() {
+pub fn open_reconciled(planned: &Planned, db: &Location) -> Result<Option<(Store, Reconciled)>, SweepError> {
+    if !Store::exists(db)? {
         return Ok(None);
     }
     match Store::open_writer(db) {
@@ -357,19 +357,24 @@ pub fn open_reconciled(planned: &Planned, db: &Path) -> Result<Option<(Store, Re
             let r = planned.reconcile(&mut store)?;
             Ok(Some((store, r)))
         }
-        Err(StoreError::Busy { .. }) => Ok(Some((Store::open_reader(db)?, Reconciled::default()))),
+        // A running `xfer run` keeps the store in line; a read-only role cannot.
+        Err(StoreError::Busy { .. } | StoreError::NoWriteAccess { .. }) => Ok(Some((Store::open_reader(db)?, Reconciled::default()))),
         Err(e) => Err(e.into()),
     }
 }
 
-/// A short tag naming a database on a cluster, in its jobs' names.
-fn db_tag(db: &Path) -> String {
-    let path = db.canonicalize().unwrap_or_else(|_| db.to_owned());
-    Sha256::digest(path.to_string_lossy().as_bytes())[..3].iter().map(|b| format!("{b:02x}")).collect()
+/// A short tag naming a database on a cluster, in its jobs' names: from
+/// the file's absolute path, or the server URL without its password.
+fn db_tag(db: &Location) -> String {
+    let name = match db {
+        Location::Sqlite(p) => p.canonicalize().unwrap_or_else(|_| p.to_owned()).to_string_lossy().into_owned(),
+        Location::Postgres(_) => db.display_name(),
+    };
+    hex::encode(&Sha256::digest(name.as_bytes())[..3])
 }
 
 /// Cancels the cluster jobs of a spec's sweep that are still alive (`xfer cancel`).
-pub fn cancel(file: &Path, db: &Path) -> Result<Vec<u64>, SweepError> {
+pub fn cancel(file: &Path, db: &Location) -> Result<Vec<u64>, SweepError> {
     let planned = prepare(file, None)?;
     // While a run holds the database it sees the jobs end and records them.
     let (mut store, writer) = match Store::open_writer(db) {
@@ -393,7 +398,7 @@ pub fn cancel(file: &Path, db: &Path) -> Result<Vec<u64>, SweepError> {
 /// (its Slurm options when it says `kind: slurm`), e.g. with flags over it.
 pub fn run(
     file: &Path,
-    db: &Path,
+    db: &Location,
     seeds: Option<&[u64]>,
     workers: Option<usize>,
     executor: impl FnOnce(Option<&SlurmOptions>) -> Executor,

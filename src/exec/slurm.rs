@@ -100,7 +100,8 @@ struct Seen {
 
 /// Runs a Slurm client command with the environment as given (SLURM_CONF).
 fn slurm(cmd: &str, args: &[String]) -> Result<String, String> {
-    let out = Command::new(cmd).args(args).output().map_err(|e| format!("cannot run `{cmd}`: {e} (hint: is Slurm's client installed and on PATH?)"))?;
+    // sbatch exports our environment to the job; the store's URL stays here.
+    let out = Command::new(cmd).args(args).env_remove("DATABASE_URL").output().map_err(|e| format!("cannot run `{cmd}`: {e} (hint: is Slurm's client installed and on PATH?)"))?;
     if out.status.success() {
         Ok(String::from_utf8_lossy(&out.stdout).into_owned())
     } else {
@@ -171,7 +172,7 @@ pid=$!
 # kill -0; bash keeps a reaped child's status for the last `wait`.
 while kill -0 $pid 2>/dev/null; do wait $pid; done
 wait $pid; rc=$?
-if [ $warned = 1 ] && [ $rc = 130 ] && [ "${{SLURM_RESTART_COUNT:-0}}" -lt {max} ]; then
+if [ $warned = 1 ] && [ $rc = {interrupted} ] && [ "${{SLURM_RESTART_COUNT:-0}}" -lt {max} ]; then
   echo "xfer: time limit near; checkpointed; requeueing" >&2
   scontrol requeue "$SLURM_JOB_ID" && exit 0
 fi
@@ -181,7 +182,8 @@ exit $rc
         exe = q(exe),
         job = q(job_file),
         dir = q(dir),
-        max = max_requeues
+        max = max_requeues,
+        interrupted = crate::exit::INTERRUPTED
     )
 }
 

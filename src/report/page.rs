@@ -14,7 +14,7 @@ use super::metrics::TransferMetrics;
 use super::sim_to_real::{self, mean_series};
 use super::stats::wilson;
 use super::verdict::{t_interval, Estimate, Verdict};
-use crate::store::{Store, StoreError};
+use crate::store::{Location, Store, StoreError};
 
 /// Report errors.
 #[derive(Debug, thiserror::Error)]
@@ -22,7 +22,7 @@ pub enum ReportError {
     #[error(transparent)]
     Store(#[from] StoreError),
     #[error("the database {0} holds no results yet: no evaluations and no learning curves\n  (hint: run `xfer run experiments/full.yaml` (or smoke.yaml) first)")]
-    Empty(PathBuf),
+    Empty(String),
     #[error("cannot write {path}: {source}")]
     Write { path: PathBuf, source: std::io::Error },
 }
@@ -203,11 +203,11 @@ fn behind(f: &Finding) -> String {
 }
 
 /// Builds the report from `db` into `out`.
-pub fn write(db: &Path, out: &Path) -> Result<Written, ReportError> {
+pub fn write(db: &Location, out: &Path) -> Result<Written, ReportError> {
     let store = Store::open_reader(db)?;
     let x = Experiment::read(&store)?;
     if x.direct.is_empty() && x.reverse.is_empty() && x.curves.is_empty() && x.cross.is_empty() {
-        return Err(ReportError::Empty(db.to_owned()));
+        return Err(ReportError::Empty(db.display_name()));
     }
     std::fs::create_dir_all(out).map_err(|source| ReportError::Write { path: out.to_owned(), source })?;
     let findings = findings::all(&x);
@@ -264,7 +264,7 @@ pub fn write(db: &Path, out: &Path) -> Result<Written, ReportError> {
     // Markdown.
     let n = x.seeds.len();
     let mut md = String::from("# xfer report\n\n");
-    let _ = writeln!(md, "Database: `{}`. Seeds: {} ({}).", db.display(), x.seeds.iter().map(i64::to_string).collect::<Vec<_>>().join(", "), seeds_text(n));
+    let _ = writeln!(md, "Database: `{}`. Seeds: {} ({}).", db, x.seeds.iter().map(i64::to_string).collect::<Vec<_>>().join(", "), seeds_text(n));
     if n <= 1 {
         md.push_str("\nOne seed only: no finding can be tested, because one seed cannot tell the method from the seed. Each finding shows its point comparison; intervals in the per-task tables are the evaluation episodes' 95% Wilson intervals and say nothing about seed-to-seed spread. Run more seeds (`xfer run FILE --seeds 0,1,2`) to test them.\n");
     }
