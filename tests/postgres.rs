@@ -60,7 +60,10 @@ fn workspace() -> tempfile::TempDir {
         .replace("eval_every: 250, eval_episodes: 100", "eval_every: 20, eval_episodes: 20, replay_capacity: 2000")
         .replace("checkpoint_every: 1000", "checkpoint_every: 20")
         .replace("iterations: 10000", "iterations: 40")
-        .replace("iterations: 5000", "iterations: 60");
+        .replace("iterations: 5000", "iterations: 60")
+        // The smoke spec has a sim-to-real arm of its own on seeds 0 and 1: another seed keeps
+        // the two specs' runs in different roles (the views pool the runs of one role and seed).
+        .replace("seeds: [0]", "seeds: [5]");
     std::fs::write(dir.path().join("real.yaml"), real).unwrap();
     dir
 }
