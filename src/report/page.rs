@@ -181,18 +181,15 @@ fn parts_table(md: &mut String, f: &Finding, what: &str) {
 
 /// The xfer column of the paper-vs-xfer table.
 fn numbers(f: &Finding) -> String {
-    let supported = f.parts.iter().filter(|c| c.decision.verdict == Verdict::Supported).count();
+    // With several seeds, how many parts are supported on their own; with one, how many point the paper's way.
+    let one_seed = f.parts.iter().any(|c| matches!(c.decision.verdict, Verdict::OneSeed { .. }));
+    let count = f.parts.iter().filter(|c| matches!(c.decision.verdict, Verdict::Supported | Verdict::OneSeed { agrees: true })).count();
+    let alone = |n: usize| if one_seed { format!("the paper's way on {count} of {n}") } else { format!("supported alone on {count} of {n}") };
     match (&f.overall, f.parts.len()) {
         (_, 0) => "no data".into(),
-        (Some(o), n) if f.rule.contains("pooled") => format!("{} (supported alone on {supported} of {n})", comparison(f, o)),
-        (_, n) => {
-            let each: Vec<String> = f.parts.iter().map(|c| format!("{}: {}", c.label, comparison(f, c))).collect();
-            if n > 3 {
-                format!("supported alone on {supported} of {n}; pooled: {}", f.overall.as_ref().map_or("–".into(), |o| comparison(f, o)))
-            } else {
-                each.join("; ")
-            }
-        }
+        (Some(o), n) if f.rule.contains("pooled") => format!("{} ({})", comparison(f, o), alone(n)),
+        (_, n) if n > 3 => format!("{}; pooled: {}", alone(n), f.overall.as_ref().map_or("–".into(), |o| comparison(f, o))),
+        _ => f.parts.iter().map(|c| format!("{}: {}", c.label, comparison(f, c))).collect::<Vec<_>>().join("; "),
     }
 }
 
