@@ -31,7 +31,11 @@ impl Counts {
     pub fn timeout(self) -> f64 {
         self.timeouts as f64 / self.episodes.max(1) as f64
     }
-    pub fn add(self, o: Counts) -> Counts {
+}
+
+impl std::ops::Add for Counts {
+    type Output = Counts;
+    fn add(self, o: Counts) -> Counts {
         Counts { episodes: self.episodes + o.episodes, successes: self.successes + o.successes, collisions: self.collisions + o.collisions, timeouts: self.timeouts + o.timeouts }
     }
 }

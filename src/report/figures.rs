@@ -82,11 +82,14 @@ pub fn heatmap(title: &str, rows: &[String], cols: &[String], values: &[Vec<Opti
     s
 }
 
-/// One line of a curve figure: (iteration, mean success, optional 95%
+/// A point of a curve figure: (iteration, mean success, optional 95%
 /// interval over seeds, drawn as a band).
+pub type BandPoint = (u64, f64, Option<(f64, f64)>);
+
+/// One line of a curve figure.
 pub struct Series {
     pub name: String,
-    pub points: Vec<(u64, f64, Option<(f64, f64)>)>,
+    pub points: Vec<BandPoint>,
 }
 
 /// Whether iterations are drawn on a log axis: when the points are dense

@@ -105,7 +105,7 @@ fn rate_summary(groups: &[&BTreeMap<Seed, Counts>]) -> Option<(f64, f64, f64)> {
     for g in groups {
         for (s, c) in g.iter() {
             per_seed.entry(*s).or_default().push(c.success());
-            total = total.add(*c);
+            total = total + *c;
         }
     }
     let means: Vec<f64> = per_seed.values().map(|v| v.iter().sum::<f64>() / v.len() as f64).collect();

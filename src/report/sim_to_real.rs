@@ -65,7 +65,7 @@ fn plateau(seeds: &BTreeMap<Seed, Curve>) -> String {
     let mut total = Counts::default();
     for c in seeds.values() {
         for p in c.0.iter().rev().take(PLATEAU_POINTS) {
-            total = total.add(p.1);
+            total = total + p.1;
         }
     }
     let w = wilson(total.successes, total.episodes);
@@ -165,7 +165,7 @@ pub fn build(x: &Experiment) -> Option<RealData> {
                 let _ = writeln!(md, "| {network} | {task} | {seed} | {} | {} | {} | {} |", c.episodes, f(s), f(k), f(t));
             };
             for (seed, c) in seeds {
-                total = total.add(*c);
+                total = total + *c;
                 row(&mut md, &seed.to_string(), *c);
             }
             if seeds.len() > 1 {

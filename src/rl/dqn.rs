@@ -181,10 +181,11 @@ impl DqnConfig {
         let counts = |p: u64| p <= to && (p > done || (p == 0 && done == 0));
         if !self.eval_at.is_empty() {
             self.eval_at.points().iter().filter(|p| counts(**p)).count() as u64
-        } else if self.eval_every > 0 {
-            to / self.eval_every - done / self.eval_every + u64::from(done == 0)
         } else {
-            0
+            match (to.checked_div(self.eval_every), done.checked_div(self.eval_every)) {
+                (Some(upto), Some(before)) => upto - before + u64::from(done == 0),
+                _ => 0,
+            }
         }
     }
 }

@@ -114,6 +114,9 @@ const TRAIN_DEFAULT_KEYS: &[&str] = &["checkpoint_every"];
 const EVALUATE_KEYS: &[&str] = &["model", "task", "sim", "episodes", "seed"];
 const EVALUATE_DEFAULT_KEYS: &[&str] = &["episodes", "seed"];
 
+/// The items of an `eval_at`: where each is (below `eval_at`) and its largest point.
+type EvalAtItems = Vec<(Vec<String>, u64)>;
+
 struct Checker<'a> {
     file: PathBuf,
     spans: &'a Spans,
@@ -255,7 +258,7 @@ impl Checker<'_> {
     /// replacing each other: a mapping that sets `eval_every` drops an
     /// inherited `eval_at`, one that sets `eval_at` sets `eval_every` to 0.
     /// Returns the settings and, when this mapping gives `eval_at`, its items.
-    fn dqn_settings(&mut self, base: DqnConfig, v: Option<&Value>, path: &str) -> (DqnConfig, Option<Vec<(Vec<String>, u64)>>) {
+    fn dqn_settings(&mut self, base: DqnConfig, v: Option<&Value>, path: &str) -> (DqnConfig, Option<EvalAtItems>) {
         let Some(Value::Mapping(m)) = v else { return (self.settings(base, v, path), None) };
         let mut rest = m.clone();
         let eval_at = rest.remove("eval_at");
