@@ -180,3 +180,29 @@ pub fn png(svg: &str) -> Result<Vec<u8>, String> {
     resvg::render(&tree, resvg::tiny_skia::Transform::default(), &mut pixmap.as_mut());
     pixmap.encode_png().map_err(|e| e.to_string())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn series(points: &[u64]) -> Vec<Series> {
+        vec![Series { name: "scratch".into(), points: points.iter().map(|&i| (i, 0.5, Some((0.4, 0.6)))).collect() }]
+    }
+
+    #[test]
+    fn log_spaced_points_get_a_log_axis_and_bands_are_drawn() {
+        let dense = series(&[0, 100, 200, 300, 500, 700, 1000, 1500, 2000, 3000, 5000, 10000, 25000]);
+        let even: Vec<u64> = (0..=25).map(|k| k * 1000).collect();
+        assert!(log_axis(&dense, 25000.0) && !log_axis(&series(&even), 25000.0));
+        let svg = curves("t", &dense);
+        assert!(svg.contains("(log scale)") && svg.contains(">1000<") && svg.contains("<polygon"), "{svg}");
+        // The 0–1000 stretch takes most of a log axis, under 5% of a linear one.
+        let x_of = |svg: &str, label: &str| -> f64 {
+            let at = svg.find(&format!(">{label}</text>")).unwrap();
+            let tag = &svg[svg[..at].rfind("<text").unwrap()..at];
+            tag.split("x=\"").nth(1).unwrap().split('"').next().unwrap().parse().unwrap()
+        };
+        assert!(x_of(&svg, "1000") - x_of(&svg, "0") > 0.5 * (W - RIGHT - LEFT));
+        assert!(!curves("t", &series(&even)).contains("(log scale)"));
+    }
+}
