@@ -45,6 +45,23 @@ pub fn sumo_home() -> PathBuf {
     site_packages().join("sumo")
 }
 
+/// Lane-change permission of the lanes only traffic drives on (the crossing
+/// road up to and through the junction): no change to the right (only class
+/// `custom1`, which no vehicle here has, may; netconvert drops `ignoring`
+/// and refuses an empty list).
+///
+/// Traffic never wants to change lanes (no strategic changes, no speed-gain,
+/// keep-right or cooperative incentive), but on a multi-lane edge SUMO's
+/// LC2013 model still evaluates every car's wish in both directions on every
+/// step: a quarter of a step on `challenge`. The evaluation towards the
+/// left has an effect without any change: a car does not overtake a slower
+/// one on its left (it adapts its speed), so it must stay. The evaluation
+/// towards the right has none here; prohibiting that direction skips it, and
+/// the simulation stays bit-identical (the trace digest of `benches/sim.rs`).
+/// The exit lanes keep their permissions: the ego drives there, and its own
+/// lane-change model is SUMO's default.
+const NO_CHANGE_RIGHT: &str = r#"changeRight="custom1""#;
+
 fn nodes_xml(p: &SimParams) -> String {
     let (l, x, a) = (p.road_length, p.exit_length, EGO_ARM_LENGTH);
     format!(
@@ -65,17 +82,22 @@ fn nodes_xml(p: &SimParams) -> String {
 fn edges_xml(p: &SimParams, lanes: u32) -> String {
     let v = p.speed_limit;
     let w = p.lane_width;
-    let edge = |id: &str, from: &str, to: &str, n: u32, prio: u32| {
-        format!(r#"    <edge id="{id}" from="{from}" to="{to}" numLanes="{n}" speed="{v}" width="{w}" priority="{prio}"/>"#)
+    let edge = |id: &str, from: &str, to: &str, n: u32, prio: u32, lane_attrs: &str| {
+        let head = format!(r#"    <edge id="{id}" from="{from}" to="{to}" numLanes="{n}" speed="{v}" width="{w}" priority="{prio}""#);
+        if n == 1 || lane_attrs.is_empty() {
+            return format!("{head}/>");
+        }
+        let lanes: String = (0..n).map(|i| format!("\n        <lane index=\"{i}\" {lane_attrs}/>")).collect();
+        format!("{head}>{lanes}\n    </edge>")
     };
     [
         "<edges>".to_owned(),
-        edge("we_in", "W", "C", lanes, 3),
-        edge("we_out", "C", "Ex", lanes, 3),
-        edge("ew_in", "E", "C", lanes, 3),
-        edge("ew_out", "C", "Wx", lanes, 3),
-        edge("s_in", "S", "C", 1, 1),
-        edge("sn_out", "C", "N", 1, 1),
+        edge("we_in", "W", "C", lanes, 3, NO_CHANGE_RIGHT),
+        edge("we_out", "C", "Ex", lanes, 3, ""),
+        edge("ew_in", "E", "C", lanes, 3, NO_CHANGE_RIGHT),
+        edge("ew_out", "C", "Wx", lanes, 3, ""),
+        edge("s_in", "S", "C", 1, 1, ""),
+        edge("sn_out", "C", "N", 1, 1, ""),
         "</edges>\n".to_owned(),
     ]
     .join("\n")
@@ -84,8 +106,8 @@ fn edges_xml(p: &SimParams, lanes: u32) -> String {
 fn connections_xml(lanes: u32) -> String {
     let mut out = vec!["<connections>".to_owned()];
     for i in 0..lanes {
-        out.push(format!(r#"    <connection from="we_in" to="we_out" fromLane="{i}" toLane="{i}"/>"#));
-        out.push(format!(r#"    <connection from="ew_in" to="ew_out" fromLane="{i}" toLane="{i}"/>"#));
+        out.push(format!(r#"    <connection from="we_in" to="we_out" fromLane="{i}" toLane="{i}" {NO_CHANGE_RIGHT}/>"#));
+        out.push(format!(r#"    <connection from="ew_in" to="ew_out" fromLane="{i}" toLane="{i}" {NO_CHANGE_RIGHT}/>"#));
     }
     out.push(r#"    <connection from="s_in" to="we_out" fromLane="0" toLane="0"/>"#.to_owned());
     out.push(r#"    <connection from="s_in" to="sn_out" fromLane="0" toLane="0"/>"#.to_owned());
