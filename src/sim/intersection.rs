@@ -259,6 +259,11 @@ impl Intersection {
         Ok(())
     }
 
+    /// The vehicles SUMO knows (in the network or waiting to enter).
+    fn known_vehicles(&mut self) -> Result<std::collections::HashSet<String>, SimError> {
+        Ok(self.sumo.loaded_vehicle_ids()?.into_iter().collect())
+    }
+
     /// One SUMO step with the traffic process: arrivals at every lane's
     /// start, and once a second the drivers' imperfection.
     fn advance(&mut self) -> Result<(), SimError> {
@@ -272,10 +277,15 @@ impl Intersection {
         }
         let per_second = (1.0 / self.params.step_length).round().max(1.0) as u64;
         if self.params.sigma > 0.0 && self.sim_steps % per_second == 0 {
+            // Every car draws its multiplier, also one that has just left
+            // (the draws must not depend on SUMO's bookkeeping order); only
+            // cars SUMO still knows get it, and the others are forgotten.
+            let known = self.known_vehicles()?;
             let mut kept = Vec::with_capacity(self.cars.len());
             for (id, base) in std::mem::take(&mut self.cars) {
                 let m = traffic::dawdle(&mut self.rng, self.params.sigma, self.params.speed_limit);
-                if self.sumo.try_set_speed_factor(&id, base * m)? {
+                if known.contains(id.as_str()) {
+                    self.sumo.set_speed_factor(&id, base * m)?;
                     kept.push((id, base));
                 }
             }
@@ -354,10 +364,14 @@ impl Intersection {
 
 impl Env for Intersection {
     fn reset(&mut self, episode_seed: u64) -> Result<Grid, SimError> {
-        for (id, _) in std::mem::take(&mut self.cars) {
-            self.sumo.remove(&id)?;
+        // Removes what is left of the previous episode (cars that have
+        // driven off are gone already).
+        let known = self.known_vehicles()?;
+        for id in std::mem::take(&mut self.cars).into_iter().map(|(id, _)| id).chain([EGO.to_owned()]) {
+            if known.contains(&id) {
+                self.sumo.remove(&id)?;
+            }
         }
-        self.sumo.remove(EGO)?;
         self.rng = Rng::new(episode_seed);
         self.step = 0;
         self.sim_steps = 0;

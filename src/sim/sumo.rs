@@ -62,6 +62,7 @@ struct Funcs {
     lane_length: Py<PyAny>,
     lane_links: Py<PyAny>,
     vehicle_ids: Py<PyAny>,
+    loaded_ids: Py<PyAny>,
     remove: Py<PyAny>,
     lane_max_speed: Py<PyAny>,
     junction_shape: Py<PyAny>,
@@ -105,6 +106,7 @@ impl Sumo {
                 lane_length: get("lane_getLength")?,
                 lane_links: get("lane_getLinks")?,
                 vehicle_ids: get("vehicle_getIDList")?,
+                loaded_ids: get("vehicle_getLoadedIDList")?,
                 remove: get("vehicle_remove")?,
                 lane_max_speed: get("lane_getMaxSpeed")?,
                 junction_shape: get("junction_getShape")?,
@@ -185,17 +187,6 @@ impl Sumo {
         Python::attach(|py| self.f.set_speed.call1(py, (id, speed)).map(drop)).map_err(err("vehicle.setSpeed"))
     }
 
-    /// Sets a vehicle's desired-speed factor; `Ok(false)` when the vehicle
-    /// has left the network.
-    pub fn try_set_speed_factor(&mut self, id: &str, factor: f64) -> Result<bool, SumoError> {
-        Python::attach(|py| match self.f.set_speed_factor.call1(py, (id, factor)) {
-            Ok(_) => Ok(true),
-            Err(e) if e.to_string().contains("is not known") => Ok(false),
-            Err(e) => Err(e),
-        })
-        .map_err(err("vehicle.setSpeedFactor"))
-    }
-
     /// Removes a vehicle; `Ok(false)` when it was not there.
     pub fn remove(&mut self, id: &str) -> Result<bool, SumoError> {
         Python::attach(|py| match self.f.remove.call1(py, (id, 2)) {
@@ -234,6 +225,15 @@ impl Sumo {
     pub fn vehicle_ids(&mut self) -> Result<Vec<String>, SumoError> {
         Python::attach(|py| self.f.vehicle_ids.call0(py)?.extract::<Vec<String>>(py))
             .map_err(err("vehicle.getIDList"))
+    }
+
+    /// IDs of every vehicle SUMO knows: those in the network and those added
+    /// but still waiting to be inserted. Exactly the vehicles that calls by
+    /// id (`set_speed_factor`, `remove`) accept; asking first is much cheaper
+    /// than the exception libsumo raises for a vehicle that has left.
+    pub fn loaded_vehicle_ids(&mut self) -> Result<Vec<String>, SumoError> {
+        Python::attach(|py| self.f.loaded_ids.call0(py)?.extract::<Vec<String>>(py))
+            .map_err(err("vehicle.getLoadedIDList"))
     }
 
     /// Simulation time, s.
