@@ -69,7 +69,7 @@ impl Error {
             Error::Sweep(SweepError::Store(StoreError::Busy { .. })) | Error::Store(StoreError::Busy { .. }) => BUSY,
             Error::Store(StoreError::NotReadOnly { .. } | StoreError::BadSql(_)) => BAD_INPUT,
             Error::Sweep(SweepError::Interrupted | SweepError::Detached(_)) => INTERRUPTED,
-            Error::Sweep(SweepError::RelativeCheckpoints(_)) => BAD_INPUT,
+            Error::Sweep(SweepError::RelativeCheckpoints(_) | SweepError::Seeds(_)) => BAD_INPUT,
             Error::Sweep(_) | Error::Store(_) | Error::Report(_) => FAILED,
             Error::Sim(SimError::Recording(RecordingError::Write { .. })) => FAILED,
             Error::Sim(SimError::Params(_) | SimError::Recording(_) | SimError::Replay(_)) => BAD_INPUT,

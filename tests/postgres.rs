@@ -44,17 +44,26 @@ fn sql(dir: &Path, db: &str, q: &str) -> String {
     out
 }
 
+/// The smoke spec in `dir`, its recordings resolved from the repository.
+fn smoke(dir: &Path) {
+    let text = std::fs::read_to_string(root().join("experiments/smoke.yaml")).unwrap().replace("../recordings/", &format!("{}/recordings/", root().display()));
+    std::fs::write(dir.join("smoke.yaml"), text).unwrap();
+}
+
 /// The smoke spec and a tiny sim-to-real spec (recordings from the repository).
 fn workspace() -> tempfile::TempDir {
     let dir = tempfile::tempdir().unwrap();
-    std::fs::copy(root().join("experiments/smoke.yaml"), dir.path().join("smoke.yaml")).unwrap();
+    smoke(dir.path());
     let real = std::fs::read_to_string(root().join("experiments/real.yaml"))
         .unwrap()
         .replace("../recordings/", &format!("{}/recordings/", root().display()))
         .replace("eval_every: 250, eval_episodes: 100", "eval_every: 20, eval_episodes: 20, replay_capacity: 2000")
         .replace("checkpoint_every: 1000", "checkpoint_every: 20")
         .replace("iterations: 10000", "iterations: 40")
-        .replace("iterations: 5000", "iterations: 60");
+        .replace("iterations: 5000", "iterations: 60")
+        // The smoke spec has a sim-to-real arm of its own on seeds 0 and 1: another seed keeps
+        // the two specs' runs in different roles (the views pool the runs of one role and seed).
+        .replace("seeds: [0]", "seeds: [5]");
     std::fs::write(dir.path().join("real.yaml"), real).unwrap();
     dir
 }
@@ -169,7 +178,7 @@ fn xfer_sql_on_postgres_refuses_writes_and_one_run_holds_the_lock() {
         Err(e) => panic!("expected Busy, got {e}"),
         Ok(_) => panic!("two writers held the run lock"),
     }
-    std::fs::copy(root().join("experiments/smoke.yaml"), dir.path().join("smoke.yaml")).unwrap();
+    smoke(dir.path());
     let (code, _, err) = xfer(dir.path(), &["run", "smoke.yaml", "--db", &pg.url]);
     assert_eq!(code, 4, "a locked store exits 4: {err}");
     assert!(err.contains("another `xfer run` is using postgres://xfer@localhost/xfer?host="), "{err}");

@@ -11,7 +11,7 @@ use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
 use std::path::Path;
 
-use sqlx::postgres::{PgConnection, PgPool};
+use sqlx::postgres::{PgConnection, PgPool, PgRow};
 use sqlx::sqlite::{SqlitePool, SqliteRow};
 use sqlx::{Column, Connection, Row, ValueRef};
 
@@ -602,6 +602,16 @@ impl Store {
             Pool::Postgres(pool) => self.rt.block_on(async { postgres::query_read_only(&mut *pool.acquire().await?, sql).await }),
             Pool::PostgresWriter(conn) => self.rt.block_on(postgres::query_read_only(&mut conn.borrow_mut(), sql)),
         }
+    }
+
+    /// Runs a query and reads its rows as `T` (columns by name), on either
+    /// database: the typed read path of `store::results`.
+    pub(crate) fn fetch_as<T>(&self, sql: &str) -> Result<Vec<T>, StoreError>
+    where
+        T: for<'r> sqlx::FromRow<'r, SqliteRow> + for<'r> sqlx::FromRow<'r, PgRow> + Send + Unpin,
+    {
+        let rows: Vec<T> = on_pool!(self, pool => sqlx::query_as::<_, T>(sql).fetch_all(pool).await)?;
+        Ok(rows)
     }
 
     /// Runs SQL on this connection and returns the rows as text.

@@ -4,7 +4,9 @@
 pub mod db;
 pub mod location;
 mod postgres;
+pub mod results;
 mod sqlite;
 
 pub use db::{JobState, RecordingRow, StageProgress, Store, StoreError, Table};
 pub use location::Location;
+pub use results::{CurveRow, EvaluationRow};
