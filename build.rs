@@ -4,10 +4,8 @@
 use std::process::Command;
 
 fn python_says(python: &str, code: &str) -> String {
-    let out = Command::new(python)
-        .args(["-c", code])
-        .output()
-        .unwrap_or_else(|e| panic!("cannot run {python}: {e} (run ./test.sh or ./xfer, which install .venv)"));
+    let out =
+        Command::new(python).args(["-c", code]).output().unwrap_or_else(|e| panic!("cannot run {python}: {e} (run ./test.sh or ./xfer, which install .venv)"));
     assert!(out.status.success(), "{python} failed: {}", String::from_utf8_lossy(&out.stderr));
     String::from_utf8(out.stdout).expect("utf-8").trim().to_owned()
 }

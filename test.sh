@@ -16,7 +16,10 @@ fi
 "$here/scripts/slurm_cluster.sh" install
 # The store tests start a private PostgreSQL server from Debian's package.
 "$here/scripts/postgres_server.sh" install
+# Formatting (rustfmt.toml) and lints are part of passing.
+cargo fmt --check
 cargo build --release --bins --quiet
+cargo clippy --release --all-targets --quiet -- -D warnings
 # The benches compile here so they cannot rot unseen.
 cargo bench --no-run --quiet
 cargo test --release "$@"

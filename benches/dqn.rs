@@ -61,9 +61,7 @@ print(median(decide, 5000), median(step, 600))
 
 /// Runs `EAGER` in the project's Python environment: (decision µs, step µs).
 fn pytorch_eager() -> (f64, f64) {
-    let python = std::env::var("VIRTUAL_ENV").map(|v| format!("{v}/bin/python")).unwrap_or_else(|_| {
-        format!("{}/.venv/bin/python", env!("CARGO_MANIFEST_DIR"))
-    });
+    let python = std::env::var("VIRTUAL_ENV").map(|v| format!("{v}/bin/python")).unwrap_or_else(|_| format!("{}/.venv/bin/python", env!("CARGO_MANIFEST_DIR")));
     let out = Command::new(&python).args(["-c", EAGER]).env("OMP_NUM_THREADS", "1").output().expect("run python");
     assert!(out.status.success(), "PyTorch eager: {}", String::from_utf8_lossy(&out.stderr));
     let text = String::from_utf8(out.stdout).unwrap();
@@ -102,15 +100,8 @@ fn child(iterations: u64) {
 
 fn spawn_children(n: usize, iterations: u64) -> Vec<(f64, f64)> {
     let me = std::env::current_exe().unwrap();
-    let kids: Vec<_> = (0..n)
-        .map(|_| {
-            Command::new(&me)
-                .env("XFER_BENCH_CHILD", iterations.to_string())
-                .stdout(std::process::Stdio::piped())
-                .spawn()
-                .unwrap()
-        })
-        .collect();
+    let kids: Vec<_> =
+        (0..n).map(|_| Command::new(&me).env("XFER_BENCH_CHILD", iterations.to_string()).stdout(std::process::Stdio::piped()).spawn().unwrap()).collect();
     kids.into_iter()
         .map(|k| {
             let out = String::from_utf8(k.wait_with_output().unwrap().stdout).unwrap();
@@ -200,10 +191,7 @@ fn main() {
     println!("| xfer / PyTorch eager | {:.3} |", x / eager_step);
     println!("| greedy decision, batch-1 path ({} grids of right) | {fast:.1} µs |", grids.len());
     println!("| greedy decision, tch (same grids) | {tch_fwd:.1} µs |");
-    println!(
-        "| greedy decision, PyTorch eager from Python | {eager_fwd:.1} µs (before {:.1}, after {:.1}) |",
-        eager_before.0, eager_after.0
-    );
+    println!("| greedy decision, PyTorch eager from Python | {eager_fwd:.1} µs (before {:.1}, after {:.1}) |", eager_before.0, eager_after.0);
     println!("| batch-1 path / PyTorch eager | {:.3} |", fast / eager_fwd);
     println!("| tch / PyTorch eager | {:.3} |", tch_fwd / eager_fwd);
     println!("| refreshing the batch-1 path's weights (once per gradient step) | {refresh:.1} µs ({:.1}% of xfer's step) |", 100.0 * refresh / x);

@@ -6,8 +6,8 @@ use crate::report::page::ReportError;
 use crate::rl::dqn::ConfigError;
 use crate::rl::train::TrainError;
 use crate::sim::params::ParamsError;
-use crate::store::StoreError;
 use crate::spec::SpecErrors;
+use crate::store::StoreError;
 use crate::sweep::SweepError;
 
 impl From<SweepError> for Error {

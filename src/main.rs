@@ -5,16 +5,16 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand, ValueEnum};
 
 use xfer::error::Error;
-use xfer::progress::{SweepProgress, TrainProgress};
-use xfer::store::{Location, Store};
-use xfer::sweep;
-use xfer::rl::{self, dqn::DqnConfig, train::TrainRequest};
 use xfer::overrides;
+use xfer::progress::{SweepProgress, TrainProgress};
 use xfer::report::stats::Rate;
+use xfer::rl::{self, dqn::DqnConfig, train::TrainRequest};
 use xfer::rng::{derive_seed, Rng};
 use xfer::sim::policy::{Go, Policy, Random, Ttc};
 use xfer::sim::record::{self, RecordOptions};
 use xfer::sim::{render, rollout, SimParams, SumoTask, Task};
+use xfer::store::{Location, Store};
+use xfer::sweep;
 
 #[derive(Parser)]
 #[command(name = "xfer", version, about = "Transfer experiments for RL at unsignalled intersections")]
@@ -280,32 +280,15 @@ enum Command {
     /// Run one job from its job file, checkpoints/<job id>/job.json (what
     /// `xfer run` does in each worker process; also by hand, or on a cluster).
     #[command(hide = true)]
-    Worker {
-        file: PathBuf,
-    },
+    Worker { file: PathBuf },
 }
 
 fn pct(r: &Rate) -> String {
-    format!(
-        "{:6.2}%  [{:6.2}%, {:6.2}%]  ({}/{})",
-        100.0 * r.estimate,
-        100.0 * r.low,
-        100.0 * r.high,
-        r.successes,
-        r.trials
-    )
+    format!("{:6.2}%  [{:6.2}%, {:6.2}%]  ({}/{})", 100.0 * r.estimate, 100.0 * r.low, 100.0 * r.high, r.successes, r.trials)
 }
 
 #[allow(clippy::too_many_arguments)]
-fn sim(
-    task: &str,
-    policy: PolicyName,
-    episodes: u64,
-    seed: u64,
-    ttc_threshold: f64,
-    set: &[String],
-    render_to: Option<PathBuf>,
-) -> Result<(), Error> {
+fn sim(task: &str, policy: PolicyName, episodes: u64, seed: u64, ttc_threshold: f64, set: &[String], render_to: Option<PathBuf>) -> Result<(), Error> {
     let task = Task::from_cli(task)?;
     let params = SimParams::default().with_overrides(set.iter().map(String::as_str))?;
     params.validate()?;
@@ -408,14 +391,7 @@ fn eval(checkpoint: PathBuf, task: &str, episodes: u64, seed: u64) -> Result<(),
     let (t, hash) = rl::checkpoint::load(&checkpoint).map_err(rl::train::TrainError::from)?;
     let mut env = task.open(t.sim.clone())?;
     let summary = rl::dqn::evaluate(&t.net, env.as_mut(), episodes, seed)?;
-    println!(
-        "checkpoint {} ({} on {}, iteration {}, sha256 {}…)",
-        checkpoint.display(),
-        t.task,
-        t.seed,
-        t.iteration,
-        &hash[..12]
-    );
+    println!("checkpoint {} ({} on {}, iteration {}, sha256 {}…)", checkpoint.display(), t.task, t.seed, t.iteration, &hash[..12]);
     println!("greedy on {task}, {episodes} episodes, seed {seed}, rates with 95% Wilson intervals");
     print_summary(&summary);
     Ok(())
@@ -435,11 +411,18 @@ fn record_cmd(out: PathBuf, task: &str, opts: RecordOptions, set: &[String]) -> 
 
 fn run(file: &std::path::Path, db: &Location, seeds: Option<&[u64]>, workers: Option<usize>, flags: &SlurmArgs) -> Result<(), Error> {
     let mut progress = SweepProgress::new();
-    let result = sweep::run(file, db, seeds, workers, |spec| flags.executor(spec), |_, o| match o {
-        sweep::Observed::Planned(jobs) => progress.plan(jobs),
-        sweep::Observed::Reconciled(r) => progress.reconciled(r),
-        sweep::Observed::Job(e) => progress.show(e),
-    });
+    let result = sweep::run(
+        file,
+        db,
+        seeds,
+        workers,
+        |spec| flags.executor(spec),
+        |_, o| match o {
+            sweep::Observed::Planned(jobs) => progress.plan(jobs),
+            sweep::Observed::Reconciled(r) => progress.reconciled(r),
+            sweep::Observed::Job(e) => progress.show(e),
+        },
+    );
     progress.finish();
     let outcome = result?;
     println!("sweep done: {} job(s) ran; results in {db}", outcome.done.len());
@@ -448,7 +431,11 @@ fn run(file: &std::path::Path, db: &Location, seeds: Option<&[u64]>, workers: Op
 
 fn cancel(file: &std::path::Path, db: &Location) -> Result<(), Error> {
     let ids = sweep::cancel(file, db)?;
-    println!("cancelled {} Slurm job(s){}", ids.len(), if ids.is_empty() { String::new() } else { format!(": {}", ids.iter().map(u64::to_string).collect::<Vec<_>>().join(" ")) });
+    println!(
+        "cancelled {} Slurm job(s){}",
+        ids.len(),
+        if ids.is_empty() { String::new() } else { format!(": {}", ids.iter().map(u64::to_string).collect::<Vec<_>>().join(" ")) }
+    );
     Ok(())
 }
 
@@ -468,14 +455,17 @@ fn plan(file: &std::path::Path, db: &Location, seeds: Option<&[u64]>, dot: bool)
         }
     }
     let decisions = planned.decide(store.as_ref().map(|(s, _)| s))?;
-    println!("{}: {} stage(s), {} train run(s), {} evaluation(s)", planned.spec_file, planned.spec.stages.len(), planned.plan.runs.len(), planned.plan.evals.len());
+    println!(
+        "{}: {} stage(s), {} train run(s), {} evaluation(s)",
+        planned.spec_file,
+        planned.spec.stages.len(),
+        planned.plan.runs.len(),
+        planned.plan.evals.len()
+    );
     for stage in &planned.spec.stages {
         let entries: Vec<_> = planned.plan.entries.iter().filter(|e| e.stage == stage.name).collect();
         let jobs: std::collections::BTreeSet<_> = entries.iter().map(|e| &e.job).collect();
-        let shared = jobs
-            .iter()
-            .filter(|j| planned.plan.entries.iter().any(|e| &&e.job == *j && e.stage != stage.name))
-            .count();
+        let shared = jobs.iter().filter(|j| planned.plan.entries.iter().any(|e| &&e.job == *j && e.stage != stage.name)).count();
         let note = if shared > 0 { format!(" ({shared} served by jobs of other stages)") } else { String::new() };
         let width = planned.spec.stages.iter().map(|s| s.name.len()).max().unwrap_or(0).max(12);
         println!("  {:<width$} {:>4} entries, {:>4} distinct jobs{note}", stage.name, entries.len(), jobs.len());
@@ -503,7 +493,9 @@ fn status(file: &std::path::Path, db: &Location) -> Result<(), Error> {
         columns: ["stage", "entries", "done", "running", "failed"].map(String::from).to_vec(),
         rows: stages
             .iter()
-            .map(|s| vec![Some(s.stage.clone()), Some(s.entries.to_string()), Some(s.done.to_string()), Some(s.running.to_string()), Some(s.failed.to_string())])
+            .map(|s| {
+                vec![Some(s.stage.clone()), Some(s.entries.to_string()), Some(s.done.to_string()), Some(s.running.to_string()), Some(s.failed.to_string())]
+            })
             .collect(),
     };
     print!("{}", xfer::store::db::render(&t, xfer::store::db::Format::Text));
@@ -521,7 +513,13 @@ fn status(file: &std::path::Path, db: &Location) -> Result<(), Error> {
 fn sql(query: &str, db: &Location, csv: bool, json: bool) -> Result<(), Error> {
     let store = Store::open_reader(db)?;
     let t = store.query_read_only(query)?;
-    let format = if csv { xfer::store::db::Format::Csv } else if json { xfer::store::db::Format::Json } else { xfer::store::db::Format::Text };
+    let format = if csv {
+        xfer::store::db::Format::Csv
+    } else if json {
+        xfer::store::db::Format::Json
+    } else {
+        xfer::store::db::Format::Text
+    };
     print!("{}", xfer::store::db::render(&t, format));
     Ok(())
 }
@@ -547,15 +545,23 @@ fn main() -> ExitCode {
         }
     }
     let result = match cli.command {
-        Command::Sim { task, policy, episodes, seed, ttc_threshold, set, render } => {
-            sim(&task, policy, episodes, seed, ttc_threshold, &set, render)
-        }
+        Command::Sim { task, policy, episodes, seed, ttc_threshold, set, render } => sim(&task, policy, episodes, seed, ttc_threshold, &set, render),
         Command::Train { task, iterations, seed, out, init, checkpoint_every, eval_every, eval_episodes, curve_on, set, dqn } => {
             train(&task, iterations, seed, out, init, checkpoint_every, eval_every, eval_episodes, &curve_on, &set, &dqn)
         }
         Command::Eval { checkpoint, task, episodes, seed } => eval(checkpoint, &task, episodes, seed),
         Command::Record { out, task, seconds, seed, position_noise, speed_noise, heading_noise, dropout, dropout_frames, no_labels, set } => {
-            let opts = RecordOptions { seconds, seed, position_noise, speed_noise, heading_noise, dropout_rate: dropout, dropout_frames, labels: !no_labels, ..RecordOptions::default() };
+            let opts = RecordOptions {
+                seconds,
+                seed,
+                position_noise,
+                speed_noise,
+                heading_noise,
+                dropout_rate: dropout,
+                dropout_frames,
+                labels: !no_labels,
+                ..RecordOptions::default()
+            };
             record_cmd(out, &task, opts, &set)
         }
         Command::Run { file, db, seeds, workers, slurm } => run(&file, &db.db, seeds.as_deref(), workers, &slurm),

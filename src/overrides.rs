@@ -62,18 +62,12 @@ pub fn set<T: Serialize + DeserializeOwned>(value: T, key: &str, new: serde_yaml
 }
 
 /// Applies `KEY=VALUE` pairs to `value`, in order.
-pub fn apply<'a, T: Serialize + DeserializeOwned>(
-    mut value: T,
-    pairs: impl IntoIterator<Item = &'a str>,
-) -> Result<T, OverrideError> {
+pub fn apply<'a, T: Serialize + DeserializeOwned>(mut value: T, pairs: impl IntoIterator<Item = &'a str>) -> Result<T, OverrideError> {
     for pair in pairs {
         let (key, text) = pair.split_once('=').ok_or_else(|| OverrideError::Malformed(pair.to_owned()))?;
         let key = key.trim();
-        let parsed: serde_yaml::Value = serde_yaml::from_str(text).map_err(|e| OverrideError::Invalid {
-            key: key.to_owned(),
-            message: e.to_string(),
-            valid: keys(&value).join(", "),
-        })?;
+        let parsed: serde_yaml::Value =
+            serde_yaml::from_str(text).map_err(|e| OverrideError::Invalid { key: key.to_owned(), message: e.to_string(), valid: keys(&value).join(", ") })?;
         value = set(value, key, parsed)?;
     }
     Ok(value)

@@ -25,11 +25,7 @@ impl TrainProgress {
     pub fn new(label: String, total: u64) -> TrainProgress {
         let bar = std::io::stderr().is_terminal().then(|| {
             let bar = ProgressBar::new(total);
-            bar.set_style(
-                ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} it  {msg}  ETA {eta}")
-                    .expect("template")
-                    .progress_chars("=> "),
-            );
+            bar.set_style(ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} it  {msg}  ETA {eta}").expect("template").progress_chars("=> "));
             bar.set_prefix(label.clone());
             bar.enable_steady_tick(Duration::from_millis(250));
             bar
@@ -149,7 +145,11 @@ impl SweepProgress {
         self.started = Instant::now();
         if let Some(m) = &self.multi {
             let bar = m.add(ProgressBar::new(((self.total_cost * 1000.0) as u64).max(1)));
-            bar.set_style(ProgressStyle::with_template("sweep [{bar:30}] {percent:>3}% of the expected work  {msg}  {elapsed} elapsed, ETA {eta}").expect("template").progress_chars("=> "));
+            bar.set_style(
+                ProgressStyle::with_template("sweep [{bar:30}] {percent:>3}% of the expected work  {msg}  {elapsed} elapsed, ETA {eta}")
+                    .expect("template")
+                    .progress_chars("=> "),
+            );
             bar.set_message(format!("0/{} jobs", self.total));
             bar.enable_steady_tick(Duration::from_millis(500));
             self.overall = Some(bar);

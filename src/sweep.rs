@@ -55,7 +55,9 @@ pub enum SweepError {
     Failed(Vec<(String, String)>),
     #[error("interrupted; completed work is stored, and running `xfer run` again carries on")]
     Interrupted,
-    #[error("detached: {0} job(s) keep running on the cluster\n  (hint: `xfer status FILE` shows them, `xfer run FILE` reattaches, `xfer cancel FILE` stops them)")]
+    #[error(
+        "detached: {0} job(s) keep running on the cluster\n  (hint: `xfer status FILE` shows them, `xfer run FILE` reattaches, `xfer cancel FILE` stops them)"
+    )]
     Detached(usize),
     #[error("the checkpoint folder `{0}` is not an absolute path; the Slurm executor needs one on a filesystem every node shares\n  (hint: set `checkpoints: /shared/…/checkpoints` in the spec)")]
     RelativeCheckpoints(PathBuf),
@@ -466,7 +468,13 @@ pub fn run(
         store.finish_sweep("interrupted")?;
         return Err(SweepError::Detached(outcome.detached.len()));
     }
-    let status = if outcome.interrupted { "interrupted" } else if outcome.failed.is_empty() { "done" } else { "failed" };
+    let status = if outcome.interrupted {
+        "interrupted"
+    } else if outcome.failed.is_empty() {
+        "done"
+    } else {
+        "failed"
+    };
     store.finish_sweep(status)?;
     if !outcome.failed.is_empty() {
         let labels: BTreeMap<&JobId, String> = decisions.iter().map(|(u, _)| (planned.plan.unit_id(*u), planned.label(*u))).collect();

@@ -727,7 +727,9 @@ fn bad_checkpoints_are_refused_with_what_is_wrong() {
         times.push((format!("{name} (train --init)"), run.elapsed));
     }
     // Consumer 3: resuming a run whose newest checkpoint is bad.
-    for (name, path, says) in all.iter().filter(|(n, ..)| ["trailing garbage", "replay index beyond its length", "optimizer tensor of the wrong shape"].contains(&n.as_str())) {
+    for (name, path, says) in
+        all.iter().filter(|(n, ..)| ["trailing garbage", "replay index beyond its length", "optimizer tensor of the wrong shape"].contains(&n.as_str()))
+    {
         let out = d.join("resume");
         std::fs::create_dir_all(&out).unwrap();
         std::fs::copy(path, out.join("iter-000000003.ckpt")).unwrap();
@@ -767,7 +769,11 @@ fn size_caps_are_overridable() {
     let plan = |envs: &[(&str, &str)]| xfer_with(d, &["plan", "spec.yaml", "--db", "x.sqlite"], LIMIT, envs);
     let r = plan(&[("XFER_MAX_SPEC_BYTES", "20")]);
     assert_eq!(r.code, Some(2), "{}", r.stderr);
-    assert!(r.stderr.contains("spec.yaml:1:1: the spec is") && r.stderr.contains("over the limit of 20 bytes") && r.stderr.contains("set XFER_MAX_SPEC_BYTES"), "{}", r.stderr);
+    assert!(
+        r.stderr.contains("spec.yaml:1:1: the spec is") && r.stderr.contains("over the limit of 20 bytes") && r.stderr.contains("set XFER_MAX_SPEC_BYTES"),
+        "{}",
+        r.stderr
+    );
     let r = plan(&[("XFER_MAX_RECORDING_BYTES", "1000")]);
     assert_eq!(r.code, Some(2), "{}", r.stderr);
     assert!(r.stderr.contains("over the 1000-byte limit for a recording") && r.stderr.contains("set XFER_MAX_RECORDING_BYTES"), "{}", r.stderr);

@@ -3,11 +3,7 @@ use std::process::Command;
 
 fn xfer(args: &[&str]) -> (i32, String, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_xfer")).args(args).output().unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
+    (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned())
 }
 
 #[test]
@@ -19,9 +15,7 @@ fn unknown_task_lists_the_valid_ones() {
 
 #[test]
 fn invalid_parameters_are_all_reported_with_a_nonzero_exit() {
-    let (code, _, err) = xfer(&[
-        "sim", "right", "--set", "arrival_probability=-0.1", "--set", "lanes=0", "--set", "step_length=0",
-    ]);
+    let (code, _, err) = xfer(&["sim", "right", "--set", "arrival_probability=-0.1", "--set", "lanes=0", "--set", "step_length=0"]);
     assert_eq!(code, 2);
     insta::assert_snapshot!(err);
 }
@@ -78,7 +72,22 @@ fn train_evaluates_at_the_points_of_eval_at_and_refuses_them_out_of_order() {
     let (code, _, err) = xfer(&["train", "right", "--iterations", "10", "--out", out, "--eval-every", "5", "--dqn", "eval_at=[0, 3]"]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("cannot be combined with eval_every"), "{err}");
-    let (code, _, err) = xfer(&["train", "right", "--iterations", "10", "--out", out, "--checkpoint-every", "10", "--eval-episodes", "2", "--dqn", "eval_at=[0, 3, 10]", "--dqn", "replay_capacity=500"]);
+    let (code, _, err) = xfer(&[
+        "train",
+        "right",
+        "--iterations",
+        "10",
+        "--out",
+        out,
+        "--checkpoint-every",
+        "10",
+        "--eval-episodes",
+        "2",
+        "--dqn",
+        "eval_at=[0, 3, 10]",
+        "--dqn",
+        "replay_capacity=500",
+    ]);
     assert_eq!(code, 0, "{err}");
     let curve = std::fs::read_to_string(dir.path().join("run/curve.csv")).unwrap();
     let at: Vec<&str> = curve.lines().skip(1).map(|l| l.split(',').nth(1).unwrap()).collect();

@@ -5,8 +5,8 @@
 use xfer::rl::dqn::{DqnConfig, Trainer};
 use xfer::rl::network::QNetwork;
 use xfer::rng::Rng;
-use xfer::sim::observation::Grid;
 use xfer::sim::env::{Layout, Scene};
+use xfer::sim::observation::Grid;
 use xfer::sim::{Action, Env, Intersection, SimError, SimParams, Step, SumoTask, Task};
 
 /// Largest |Δq| allowed between the two paths.
@@ -78,10 +78,7 @@ fn check(net: &QNetwork, grids: &[Grid], what: &str) -> f32 {
 }
 
 fn recordings() -> Vec<Task> {
-    ["train", "test"]
-        .iter()
-        .map(|n| Task::from_cli(&format!("{}/recordings/synthetic-left/{n}.yaml", env!("CARGO_MANIFEST_DIR"))).unwrap())
-        .collect()
+    ["train", "test"].iter().map(|n| Task::from_cli(&format!("{}/recordings/synthetic-left/{n}.yaml", env!("CARGO_MANIFEST_DIR"))).unwrap()).collect()
 }
 
 #[test]

@@ -270,7 +270,10 @@ fn a_missing_or_unreachable_postgres_store_says_so_without_the_password() {
     assert!(err.contains("no database at postgres://xfer@localhost/xfer?host="), "{err}");
     let socket_dir = pg.dir.path().join("pg");
     drop(pg);
-    for url in [format!("postgres://xfer:secret@localhost/xfer?host={}", socket_dir.display()), format!("postgres://xfer@localhost/xfer?host={}&password=secret", socket_dir.display())] {
+    for url in [
+        format!("postgres://xfer:secret@localhost/xfer?host={}", socket_dir.display()),
+        format!("postgres://xfer@localhost/xfer?host={}&password=secret", socket_dir.display()),
+    ] {
         let (code, _, err) = xfer(dir.path(), &["sql", "SELECT 1", "--db", &url]);
         assert_ne!(code, 0);
         assert!(err.contains("cannot open the database postgres://xfer@localhost/xfer") && !err.contains("secret"), "{err}");

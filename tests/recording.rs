@@ -45,7 +45,26 @@ fn record_writes_a_labelled_synthetic_recording_deterministically() {
     assert_eq!(std::fs::read_to_string(dir.path().join("b/rec.csv")).unwrap(), csv);
     assert_eq!(std::fs::read_dir(dir.path().join("a")).unwrap().count(), 2);
     // Noise and dropouts are applied: the rows differ from a clean recording.
-    let (code, out, _) = xfer(dir.path(), &["record", "--out", "c/rec.yaml", "--seconds", "30", "--seed", "4", "--position-noise", "0", "--speed-noise", "0", "--heading-noise", "0", "--dropout", "0"]);
+    let (code, out, _) = xfer(
+        dir.path(),
+        &[
+            "record",
+            "--out",
+            "c/rec.yaml",
+            "--seconds",
+            "30",
+            "--seed",
+            "4",
+            "--position-noise",
+            "0",
+            "--speed-noise",
+            "0",
+            "--heading-noise",
+            "0",
+            "--dropout",
+            "0",
+        ],
+    );
     assert_eq!(code, 0);
     assert!(out.contains("(0 dropped"), "{out}");
     assert_ne!(std::fs::read_to_string(dir.path().join("c/rec.csv")).unwrap(), csv);
@@ -75,7 +94,8 @@ fn the_shipped_recordings_replay_like_a_task() {
     let (code, ttc, err) = xfer(dir.path(), &["sim", &shipped("train.yaml"), "--policy", "ttc", "--episodes", "300"]);
     assert_eq!(code, 0, "{err}");
     let (_, go, _) = xfer(dir.path(), &["sim", &shipped("train.yaml"), "--policy", "go", "--episodes", "300"]);
-    let rate = |s: &str| -> f64 { s.lines().find(|l| l.contains("success")).unwrap().split('%').next().unwrap().split_whitespace().last().unwrap().parse().unwrap() };
+    let rate =
+        |s: &str| -> f64 { s.lines().find(|l| l.contains("success")).unwrap().split('%').next().unwrap().split_whitespace().last().unwrap().parse().unwrap() };
     assert!(rate(&ttc) > rate(&go) + 20.0, "TTC should beat blind go on the recording:\n{ttc}\n{go}");
     let (_, again, _) = xfer(dir.path(), &["sim", &shipped("train.yaml"), "--policy", "ttc", "--episodes", "300"]);
     assert_eq!(again, ttc, "same seed, same episodes");
@@ -133,7 +153,13 @@ fn the_sim_to_real_experiment_stores_four_curves_and_reports_them() {
     assert_eq!(code, 0, "{err}");
     let (code, out, err) = xfer(
         dir.path(),
-        &["sql", "SELECT source, eval_task, COUNT(*) AS points FROM sim_to_real_curves GROUP BY source, eval_task ORDER BY source, eval_task", "--db", "real.sqlite", "--csv"],
+        &[
+            "sql",
+            "SELECT source, eval_task, COUNT(*) AS points FROM sim_to_real_curves GROUP BY source, eval_task ORDER BY source, eval_task",
+            "--db",
+            "real.sqlite",
+            "--csv",
+        ],
     );
     assert_eq!(code, 0, "{err}");
     assert_eq!(out, "source,eval_task,points\nleft,real_test,4\nleft,real_train,4\nscratch,real_test,4\nscratch,real_train,4\n");
@@ -214,10 +240,8 @@ fn training_on_a_recording_resumes_exactly_with_curves_on_train_and_test() {
 #[test]
 fn curves_cannot_be_evaluated_on_another_sumo_task_and_recordings_cannot_take_task_names() {
     let dir = tempfile::tempdir().unwrap();
-    let spec = format!(
-        "recordings:\n  left: {}\nstages:\n  s:\n    train: {{ task: right, iterations: 10, curve_on: [right, forward] }}\n",
-        shipped("train.yaml")
-    );
+    let spec =
+        format!("recordings:\n  left: {}\nstages:\n  s:\n    train: {{ task: right, iterations: 10, curve_on: [right, forward] }}\n", shipped("train.yaml"));
     std::fs::write(dir.path().join("spec.yaml"), spec).unwrap();
     let (code, _, err) = xfer(dir.path(), &["plan", "spec.yaml"]);
     assert_eq!(code, 2, "{err}");
@@ -229,7 +253,24 @@ fn curves_cannot_be_evaluated_on_another_sumo_task_and_recordings_cannot_take_ta
 fn xfer_train_on_a_recording_evaluates_its_curve_on_train_and_test() {
     let dir = tempfile::tempdir().unwrap();
     let (train, test) = (shipped("train.yaml"), shipped("test.yaml"));
-    let args = ["train", &train, "--iterations", "20", "--out", "run", "--eval-every", "10", "--eval-episodes", "5", "--curve-on", &train, "--curve-on", &test, "--dqn", "replay_capacity=500"];
+    let args = [
+        "train",
+        &train,
+        "--iterations",
+        "20",
+        "--out",
+        "run",
+        "--eval-every",
+        "10",
+        "--eval-episodes",
+        "5",
+        "--curve-on",
+        &train,
+        "--curve-on",
+        &test,
+        "--dqn",
+        "replay_capacity=500",
+    ];
     let (code, out, err) = xfer(dir.path(), &args);
     assert_eq!(code, 0, "{err}");
     assert!(out.contains("(iteration 20, on train)") && out.contains("(iteration 20, on test)"), "{out}");

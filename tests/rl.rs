@@ -144,12 +144,7 @@ fn a_few_hundred_iterations_beat_a_random_policy_on_right() {
     let mut env = Intersection::new(SumoTask::Right, SimParams::default()).unwrap();
     let learned = evaluate(&t.net, &mut env, 200, 5).unwrap();
     let random = rollout::run(&mut env, &mut Random { rng: Rng::new(1) }, 200, 5).unwrap();
-    assert!(
-        learned.successes > random.successes + 10,
-        "learned {:?} vs random {:?}",
-        learned.success(),
-        random.success()
-    );
+    assert!(learned.successes > random.successes + 10, "learned {:?} vs random {:?}", learned.success(), random.success());
 }
 
 #[test]

@@ -173,7 +173,10 @@ fn fewer_seeds_first_then_all_reuses_every_finished_job() {
     // The spec's own seeds: seed 0's jobs are done, seed 1's run.
     let plan = xfer(d).args(["plan", "spec.yaml", "--db", "x.sqlite"]).output().unwrap();
     let plan = String::from_utf8_lossy(&plan.stdout);
-    assert!(plan.contains(&format!("done: {}", SMOKE_JOBS / 2)) && plan.contains(&format!("to run: {}", SMOKE_JOBS / 2)) && !plan.contains(" seed 0 "), "{plan}");
+    assert!(
+        plan.contains(&format!("done: {}", SMOKE_JOBS / 2)) && plan.contains(&format!("to run: {}", SMOKE_JOBS / 2)) && !plan.contains(" seed 0 "),
+        "{plan}"
+    );
     let out = run(d, "x.sqlite");
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(String::from_utf8_lossy(&out.stdout).contains(&format!("{} job(s) ran", SMOKE_JOBS / 2)), "{}", String::from_utf8_lossy(&out.stdout));
@@ -233,7 +236,7 @@ fn a_crashed_worker_is_recorded_as_failed_and_independent_jobs_finish() {
 fn a_second_run_on_the_same_database_is_refused() {
     let (dir, _) = workspace("experiments/smoke.yaml");
     let mut first = xfer(dir.path()).args(["run", "spec.yaml", "--db", "db/x.sqlite"]).stderr(std::process::Stdio::null()).spawn().unwrap();
-    wait_for(|| dir.path().join("db/x.sqlite.lock").exists() && children(first.id()).len() >= 1, Duration::from_secs(60));
+    wait_for(|| dir.path().join("db/x.sqlite.lock").exists() && !children(first.id()).is_empty(), Duration::from_secs(60));
     let second = run(dir.path(), "db/x.sqlite");
     kill9(&mut first);
     assert_eq!(second.status.code(), Some(4));

@@ -68,7 +68,7 @@ fn a_placed_car_lands_in_the_expected_cell_with_the_expected_values() {
     e.place_car("we", 0, lane_pos, 10.0).unwrap();
     let step = e.step(Action::Wait(2)).unwrap();
     let front = Vec2::new(-e.params().road_length + lane_pos + 10.0 * 0.2, -1.6);
-    let centre = front.sub(Vec2::new(2.5, 0.0));
+    let centre = front - Vec2::new(2.5, 0.0);
     let local = e.frame().to_local(centre);
     let car = &e.scene().cars[0];
     assert!((car.pos.x - local.x).abs() < 0.05 && (car.pos.y - local.y).abs() < 0.05, "{:?} vs {local:?}", car.pos);

@@ -197,7 +197,8 @@ fn a_job_warned_of_its_time_limit_checkpoints_requeues_and_finishes_identically(
     assert!(c.cmd("scancel").args(["-b", "-s", "USR2", &id.to_string()]).status().unwrap().success());
     let out = child.wait_with_output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let log = std::fs::read_to_string(std::fs::read_dir(dir.path().join("ck")).unwrap().flatten().next().unwrap().path().join(format!("slurm-{id}.out"))).unwrap();
+    let log =
+        std::fs::read_to_string(std::fs::read_dir(dir.path().join("ck")).unwrap().flatten().next().unwrap().path().join(format!("slurm-{id}.out"))).unwrap();
     assert!(log.contains("requeueing"), "{log}");
     let early = sql(&c, dir.path(), "SELECT COUNT(*) FROM checkpoints WHERE iteration < 800");
     assert_eq!(early.lines().nth(1), Some("1"), "it checkpointed where it was warned: {early}");

@@ -84,7 +84,9 @@ fn fewer_seeds_plan_a_subset_of_the_same_jobs() {
     let all = xfer::plan::Plan::build(&s);
     s.seeds = vec![0];
     let one = xfer::plan::Plan::build(&s);
-    let ids = |p: &xfer::plan::Plan| -> std::collections::BTreeSet<String> { p.runs.iter().map(|r| r.id.to_string()).chain(p.evals.iter().map(|e| e.id.to_string())).collect() };
+    let ids = |p: &xfer::plan::Plan| -> std::collections::BTreeSet<String> {
+        p.runs.iter().map(|r| r.id.to_string()).chain(p.evals.iter().map(|e| e.id.to_string())).collect()
+    };
     assert!(ids(&one).is_subset(&ids(&all)));
     assert_eq!(ids(&all).len(), 3 * ids(&one).len());
 }

@@ -93,7 +93,14 @@ fn statements_that_would_write_are_refused_and_nothing_changes() {
 fn reading_statements_and_reading_pragmas_run() {
     let dir = tempfile::tempdir().unwrap();
     drop(xfer::store::Store::open_writer(&dir.path().join("x.sqlite").into()).unwrap());
-    for q in ["SELECT COUNT(*) AS n FROM jobs", "PRAGMA table_info(jobs)", "PRAGMA integrity_check", "PRAGMA user_version", "WITH x AS (SELECT 1 AS a) SELECT a FROM x", "EXPLAIN SELECT * FROM jobs"] {
+    for q in [
+        "SELECT COUNT(*) AS n FROM jobs",
+        "PRAGMA table_info(jobs)",
+        "PRAGMA integrity_check",
+        "PRAGMA user_version",
+        "WITH x AS (SELECT 1 AS a) SELECT a FROM x",
+        "EXPLAIN SELECT * FROM jobs",
+    ] {
         let (out, _) = sql(dir.path(), q);
         assert!(out.status.success(), "{q}: {}", String::from_utf8_lossy(&out.stderr));
     }

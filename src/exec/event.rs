@@ -46,7 +46,11 @@ pub enum JobEvent {
 impl JobEvent {
     pub fn job(&self) -> &JobId {
         match self {
-            JobEvent::Submitted { job, .. } | JobEvent::Started { job, .. } | JobEvent::Progress { job, .. } | JobEvent::Journal { job, .. } | JobEvent::Exited { job, .. } => job,
+            JobEvent::Submitted { job, .. }
+            | JobEvent::Started { job, .. }
+            | JobEvent::Progress { job, .. }
+            | JobEvent::Journal { job, .. }
+            | JobEvent::Exited { job, .. } => job,
         }
     }
 }

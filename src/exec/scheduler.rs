@@ -164,9 +164,7 @@ fn drive(item: WorkItem, worker: usize, exe: PathBuf, tx: Sender<Msg>, pids: Arc
     for line in stdout.lines() {
         let Ok(line) = line else { break };
         match serde_json::from_str::<WorkerMessage>(&line) {
-            Ok(WorkerMessage::Progress { iteration, total, recent_success }) => {
-                event(JobEvent::Progress { job: id.clone(), iteration, total, recent_success })
-            }
+            Ok(WorkerMessage::Progress { iteration, total, recent_success }) => event(JobEvent::Progress { job: id.clone(), iteration, total, recent_success }),
             Ok(WorkerMessage::Journal { .. }) => {
                 if let Err(e) = ingest(&item, &mut offset, &mut said, &event) {
                     problem.get_or_insert(e);
@@ -330,20 +328,18 @@ pub fn execute(graph: JobGraph, workers: usize, exe: &Path, on_event: impl FnMut
 pub fn walk(graph: JobGraph, backend: &mut dyn Backend, mut on_event: impl FnMut(&JobEvent) -> bool) -> Outcome {
     let (tx, rx) = channel::<Msg>();
     // Ctrl-C and SIGTERM become messages on the same channel.
-    let handle = signal_hook::iterator::Signals::new([signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM])
-        .ok()
-        .map(|mut sig| {
-            let handle = sig.handle();
-            let tx = tx.clone();
-            std::thread::spawn(move || {
-                for _ in sig.forever() {
-                    if tx.send(Msg::Signal).is_err() {
-                        break;
-                    }
+    let handle = signal_hook::iterator::Signals::new([signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM]).ok().map(|mut sig| {
+        let handle = sig.handle();
+        let tx = tx.clone();
+        std::thread::spawn(move || {
+            for _ in sig.forever() {
+                if tx.send(Msg::Signal).is_err() {
+                    break;
                 }
-            });
-            handle
+            }
         });
+        handle
+    });
 
     backend.begin(&tx);
     let index: HashMap<JobId, NodeIndex> = graph.node_indices().map(|n| (graph[n].id.clone(), n)).collect();

@@ -66,7 +66,18 @@ pub struct SlurmOptions {
 
 impl Default for SlurmOptions {
     fn default() -> Self {
-        SlurmOptions { partition: None, time: None, cpus: 1, mem: None, account: None, extra: Vec::new(), signal_s: 300, max_requeues: 3, poll_s: 5.0, max_jobs: 500 }
+        SlurmOptions {
+            partition: None,
+            time: None,
+            cpus: 1,
+            mem: None,
+            account: None,
+            extra: Vec::new(),
+            signal_s: 300,
+            max_requeues: 3,
+            poll_s: 5.0,
+            max_jobs: 500,
+        }
     }
 }
 
@@ -101,7 +112,11 @@ struct Seen {
 /// Runs a Slurm client command with the environment as given (SLURM_CONF).
 fn slurm(cmd: &str, args: &[String]) -> Result<String, String> {
     // sbatch exports our environment to the job; the store's URL stays here.
-    let out = Command::new(cmd).args(args).env_remove("DATABASE_URL").output().map_err(|e| format!("cannot run `{cmd}`: {e} (hint: is Slurm's client installed and on PATH?)"))?;
+    let out = Command::new(cmd)
+        .args(args)
+        .env_remove("DATABASE_URL")
+        .output()
+        .map_err(|e| format!("cannot run `{cmd}`: {e} (hint: is Slurm's client installed and on PATH?)"))?;
     if out.status.success() {
         Ok(String::from_utf8_lossy(&out.stdout).into_owned())
     } else {
@@ -261,7 +276,16 @@ impl Slurm {
                     // `running: false`, so the poller records the attempt when it sees it run.
                     tracked.insert(
                         s.job.clone(),
-                        Tracked { item: item.clone(), name: s.name.clone(), slot: usize::MAX, slurm_id: id, running: false, finished: false, missing: 0, since: Instant::now() },
+                        Tracked {
+                            item: item.clone(),
+                            name: s.name.clone(),
+                            slot: usize::MAX,
+                            slurm_id: id,
+                            running: false,
+                            finished: false,
+                            missing: 0,
+                            since: Instant::now(),
+                        },
                     );
                     self.attached.push(s.job.clone());
                 }
@@ -456,7 +480,8 @@ pub fn cancel(open: &[OpenSubmission]) -> Result<(Vec<u64>, Vec<String>), String
         }
     }
     let seen = squeue(&with_ids.iter().map(|(_, id)| *id).collect::<Vec<_>>())?;
-    let mine: Vec<(&OpenSubmission, u64)> = with_ids.iter().filter(|(s, id)| seen.get(id).is_some_and(|v| v.name == s.name && !terminal(&v.state))).copied().collect();
+    let mine: Vec<(&OpenSubmission, u64)> =
+        with_ids.iter().filter(|(s, id)| seen.get(id).is_some_and(|v| v.name == s.name && !terminal(&v.state))).copied().collect();
     if !mine.is_empty() {
         slurm("scancel", &mine.iter().map(|(_, id)| id.to_string()).collect::<Vec<_>>())?;
     }

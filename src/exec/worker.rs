@@ -16,9 +16,9 @@ use std::sync::Arc;
 use super::event::EvalResult;
 use super::journal::{self, CurveEntry, Entry};
 use super::protocol::{WorkerJob, WorkerMessage, EXIT_INTERRUPTED};
-use crate::rl::{checkpoint, numerics};
 use crate::rl::dqn::evaluate;
 use crate::rl::train::{self, checkpoint_path, TrainError, TrainEvent, TrainRequest};
+use crate::rl::{checkpoint, numerics};
 
 /// The largest job file read; real ones are a few kilobytes.
 const MAX_JOB_FILE: u64 = 1 << 20;
@@ -57,12 +57,7 @@ impl Journal {
 fn lock(dir: &Path) -> Result<std::fs::File, String> {
     use std::os::fd::AsRawFd;
     let path = dir.join("lock");
-    let f = std::fs::OpenOptions::new()
-        .create(true)
-        .truncate(false)
-        .write(true)
-        .open(&path)
-        .map_err(|e| format!("cannot open {}: {e}", path.display()))?;
+    let f = std::fs::OpenOptions::new().create(true).truncate(false).write(true).open(&path).map_err(|e| format!("cannot open {}: {e}", path.display()))?;
     // SAFETY: flock on a descriptor we own.
     if unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
         eprintln!("another worker holds {}; waiting for it", path.display());
@@ -118,19 +113,8 @@ pub fn main(file: &Path) -> i32 {
                 Ok(e) => e,
                 Err(e) => return journal.fail(report(&e)),
             };
-            let req = TrainRequest {
-                task,
-                curve_on,
-                sim,
-                config: dqn,
-                seed,
-                iterations,
-                out,
-                init,
-                checkpoint_every,
-                extra_checkpoints: needed,
-                stop: Some(stop),
-            };
+            let req =
+                TrainRequest { task, curve_on, sim, config: dqn, seed, iterations, out, init, checkpoint_every, extra_checkpoints: needed, stop: Some(stop) };
             // Never resume under other arithmetic than the checkpoint was made with.
             let signature = numerics::signature();
             if let Err(e) = same_numerics(&dir, &req, &signature) {

@@ -195,10 +195,7 @@ impl Plan {
 
     /// What `unit` waits for.
     pub fn upstream(&self, unit: Unit) -> Vec<Unit> {
-        self.graph
-            .neighbors_directed(self.nodes[&unit], petgraph::Direction::Incoming)
-            .map(|n| self.graph[n])
-            .collect()
+        self.graph.neighbors_directed(self.nodes[&unit], petgraph::Direction::Incoming).map(|n| self.graph[n]).collect()
     }
 
     pub fn unit_id(&self, unit: Unit) -> &JobId {

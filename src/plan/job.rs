@@ -6,9 +6,9 @@
 use sha2::{Digest, Sha256};
 
 use crate::rl::dqn::DqnConfig;
-use crate::sim::{SimParams, Task};
 #[cfg(test)]
 use crate::sim::SumoTask;
+use crate::sim::{SimParams, Task};
 
 /// Bumped whenever a change to xfer would change a job's results, or its id.
 /// 3: ids hashed from the canonical JSON encoding below.
@@ -221,7 +221,8 @@ mod tests {
     #[test]
     fn a_known_run_and_evaluation_keep_their_ids() {
         let r = run(0);
-        let e = EvalSpec { model: ModelRef { run: r.id(), iteration: 1000 }, task: Task::Sumo(SumoTask::Right), sim: SimParams::default(), episodes: 100, seed: 7 };
+        let e =
+            EvalSpec { model: ModelRef { run: r.id(), iteration: 1000 }, task: Task::Sumo(SumoTask::Right), sim: SimParams::default(), episodes: 100, seed: 7 };
         assert_eq!((r.id().as_str(), e.id().as_str()), ("585962fe0d73acf0", "8b795217772110a1"));
     }
 }

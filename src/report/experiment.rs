@@ -36,7 +36,12 @@ impl Counts {
 impl std::ops::Add for Counts {
     type Output = Counts;
     fn add(self, o: Counts) -> Counts {
-        Counts { episodes: self.episodes + o.episodes, successes: self.successes + o.successes, collisions: self.collisions + o.collisions, timeouts: self.timeouts + o.timeouts }
+        Counts {
+            episodes: self.episodes + o.episodes,
+            successes: self.successes + o.successes,
+            collisions: self.collisions + o.collisions,
+            timeouts: self.timeouts + o.timeouts,
+        }
     }
 }
 
@@ -113,7 +118,12 @@ impl Experiment {
     pub fn sort(evaluations: Vec<EvaluationRow>, curves: Vec<CurveRow>, recordings: Vec<RecordingRow>) -> Experiment {
         let mut x = Experiment { recordings, ..Experiment::default() };
         for e in evaluations {
-            let counts = Counts { episodes: e.episodes.max(0) as u64, successes: e.successes.max(0) as u64, collisions: e.collisions.max(0) as u64, timeouts: e.timeouts.max(0) as u64 };
+            let counts = Counts {
+                episodes: e.episodes.max(0) as u64,
+                successes: e.successes.max(0) as u64,
+                collisions: e.collisions.max(0) as u64,
+                timeouts: e.timeouts.max(0) as u64,
+            };
             let all_sim = simulated(&e.task) && simulated(&e.model_task) && e.model_source.as_deref().is_none_or(simulated);
             let slot = match &e.model_source {
                 None if all_sim => x.direct.entry((e.model_task.clone(), e.task.clone())).or_default(),
@@ -137,7 +147,12 @@ impl Experiment {
                 shadowed_jobs.insert(c.job_id);
                 continue;
             }
-            let counts = Counts { episodes: c.episodes.max(0) as u64, successes: c.successes.max(0) as u64, collisions: c.collisions.max(0) as u64, timeouts: c.timeouts.max(0) as u64 };
+            let counts = Counts {
+                episodes: c.episodes.max(0) as u64,
+                successes: c.successes.max(0) as u64,
+                collisions: c.collisions.max(0) as u64,
+                timeouts: c.timeouts.max(0) as u64,
+            };
             x.curves.entry(key).or_default().entry(c.seed).or_default().0.push((c.iteration.max(0) as u64, counts));
             x.seeds.insert(c.seed);
         }
@@ -147,7 +162,12 @@ impl Experiment {
                 curve.0.sort_by_key(|p| p.0);
             }
         }
-        let names = x.direct.keys().chain(x.reverse.keys()).flat_map(|(a, b)| [a.clone(), b.clone()]).chain(x.curves.keys().filter(|k| simulated(&k.task)).map(|k| k.task.clone()));
+        let names = x
+            .direct
+            .keys()
+            .chain(x.reverse.keys())
+            .flat_map(|(a, b)| [a.clone(), b.clone()])
+            .chain(x.curves.keys().filter(|k| simulated(&k.task)).map(|k| k.task.clone()));
         x.tasks = order(names).into_iter().filter(|t| simulated(t)).collect();
         x
     }
@@ -191,11 +211,32 @@ mod tests {
     use super::*;
 
     fn eval(task: &str, model: &str, source: Option<&str>, seed: i64, successes: i64) -> EvaluationRow {
-        EvaluationRow { task: task.into(), seed, model_task: model.into(), model_iteration: 10, model_source: source.map(str::to_owned), episodes: 10, successes, collisions: 0, timeouts: 10 - successes }
+        EvaluationRow {
+            task: task.into(),
+            seed,
+            model_task: model.into(),
+            model_iteration: 10,
+            model_source: source.map(str::to_owned),
+            episodes: 10,
+            successes,
+            collisions: 0,
+            timeouts: 10 - successes,
+        }
     }
 
     fn point(job: &str, task: &str, source: Option<&str>, eval: &str, seed: i64, iteration: i64) -> CurveRow {
-        CurveRow { job_id: job.into(), task: task.into(), source: source.map(str::to_owned), eval_task: eval.into(), seed, iteration, episodes: 10, successes: 5, collisions: 0, timeouts: 5 }
+        CurveRow {
+            job_id: job.into(),
+            task: task.into(),
+            source: source.map(str::to_owned),
+            eval_task: eval.into(),
+            seed,
+            iteration,
+            episodes: 10,
+            successes: 5,
+            collisions: 0,
+            timeouts: 5,
+        }
     }
 
     #[test]

@@ -16,7 +16,10 @@ fn esc(s: &str) -> String {
 
 fn open(title: &str) -> String {
     let mut s = String::new();
-    let _ = writeln!(s, r#"<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{H}" viewBox="0 0 {W} {H}" font-family="DejaVu Sans, sans-serif" font-size="12">"#);
+    let _ = writeln!(
+        s,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{H}" viewBox="0 0 {W} {H}" font-family="DejaVu Sans, sans-serif" font-size="12">"#
+    );
     let _ = writeln!(s, r##"<rect width="100%" height="100%" fill="#ffffff"/>"##);
     let _ = writeln!(s, r#"<text x="{}" y="26" font-size="15" text-anchor="middle">{}</text>"#, W / 2.0, esc(title));
     s
@@ -29,7 +32,13 @@ fn rate_frame(s: &mut String) {
     for i in 0..=5 {
         let v = i as f64 / 5.0;
         let y = y0 - v * (y0 - y1);
-        let _ = writeln!(s, r##"<line x1="{x0}" y1="{y}" x2="{x1}" y2="{y}" stroke="#ddd"/><text x="{}" y="{}" text-anchor="end">{:.0}%</text>"##, x0 - 6.0, y + 4.0, v * 100.0);
+        let _ = writeln!(
+            s,
+            r##"<line x1="{x0}" y1="{y}" x2="{x1}" y2="{y}" stroke="#ddd"/><text x="{}" y="{}" text-anchor="end">{:.0}%</text>"##,
+            x0 - 6.0,
+            y + 4.0,
+            v * 100.0
+        );
     }
 }
 
@@ -49,7 +58,15 @@ fn legend(s: &mut String, names: &[String]) {
     for (i, n) in names.iter().enumerate() {
         let y = TOP + 10.0 + 20.0 * i as f64;
         let x = W - RIGHT + 15.0;
-        let _ = writeln!(s, r#"<rect x="{x}" y="{}" width="14" height="10" fill="{}"/><text x="{}" y="{}">{}</text>"#, y - 9.0, COLOURS[i % COLOURS.len()], x + 20.0, y, esc(n));
+        let _ = writeln!(
+            s,
+            r#"<rect x="{x}" y="{}" width="14" height="10" fill="{}"/><text x="{}" y="{}">{}</text>"#,
+            y - 9.0,
+            COLOURS[i % COLOURS.len()],
+            x + 20.0,
+            y,
+            esc(n)
+        );
     }
 }
 
@@ -70,14 +87,32 @@ pub fn heatmap(title: &str, rows: &[String], cols: &[String], values: &[Vec<Opti
                 }
                 None => ("#cccccc".to_owned(), "–".to_owned()),
             };
-            let _ = writeln!(s, r##"<rect x="{x}" y="{y}" width="{cell}" height="{cell}" fill="{fill}" stroke="#fff"/><text x="{}" y="{}" text-anchor="middle">{text}</text>"##, x + cell / 2.0, y + cell / 2.0 + 4.0);
+            let _ = writeln!(
+                s,
+                r##"<rect x="{x}" y="{y}" width="{cell}" height="{cell}" fill="{fill}" stroke="#fff"/><text x="{}" y="{}" text-anchor="middle">{text}</text>"##,
+                x + cell / 2.0,
+                y + cell / 2.0 + 4.0
+            );
         }
     }
     for (j, c) in cols.iter().enumerate() {
-        let _ = writeln!(s, r#"<text x="{}" y="{}" text-anchor="middle">{}</text>"#, x0 + cell * (j as f64 + 0.5), y0 + cell * rows.len() as f64 + 16.0, esc(c));
+        let _ =
+            writeln!(s, r#"<text x="{}" y="{}" text-anchor="middle">{}</text>"#, x0 + cell * (j as f64 + 0.5), y0 + cell * rows.len() as f64 + 16.0, esc(c));
     }
-    let _ = writeln!(s, r#"<text x="{}" y="{}" text-anchor="middle">{}</text>"#, x0 + cell * cols.len() as f64 / 2.0, y0 + cell * rows.len() as f64 + 36.0, esc(col_label));
-    let _ = writeln!(s, r#"<text x="24" y="{}" text-anchor="middle" transform="rotate(-90 24 {})">{}</text>"#, y0 + cell * rows.len() as f64 / 2.0, y0 + cell * rows.len() as f64 / 2.0, esc(row_label));
+    let _ = writeln!(
+        s,
+        r#"<text x="{}" y="{}" text-anchor="middle">{}</text>"#,
+        x0 + cell * cols.len() as f64 / 2.0,
+        y0 + cell * rows.len() as f64 + 36.0,
+        esc(col_label)
+    );
+    let _ = writeln!(
+        s,
+        r#"<text x="24" y="{}" text-anchor="middle" transform="rotate(-90 24 {})">{}</text>"#,
+        y0 + cell * rows.len() as f64 / 2.0,
+        y0 + cell * rows.len() as f64 / 2.0,
+        esc(row_label)
+    );
     s.push_str("</svg>\n");
     s
 }
@@ -123,7 +158,12 @@ pub fn curves(title: &str, series: &[Series]) -> String {
             let _ = writeln!(s, r#"<text x="{:.1}" y="{}" text-anchor="middle">{v}</text>"#, x0 + (x1 - x0) * fx(v), y0 + 18.0);
         }
         let _ = writeln!(s, r#"<text x="{}" y="{}" text-anchor="middle">training iterations (log scale)</text>"#, (x0 + x1) / 2.0, H - 18.0);
-        let _ = writeln!(s, r#"<text x="20" y="{}" text-anchor="middle" transform="rotate(-90 20 {})">greedy success rate</text>"#, (y0 + y1) / 2.0, (y0 + y1) / 2.0);
+        let _ = writeln!(
+            s,
+            r#"<text x="20" y="{}" text-anchor="middle" transform="rotate(-90 20 {})">greedy success rate</text>"#,
+            (y0 + y1) / 2.0,
+            (y0 + y1) / 2.0
+        );
     } else {
         axes(&mut s, "training iterations", "greedy success rate", x_max, 5);
     }
@@ -133,7 +173,8 @@ pub fn curves(title: &str, series: &[Series]) -> String {
         if band.len() >= 2 {
             let upper = band.iter().map(|(x, (_, hi))| format!("{:.1},{:.1}", px(*x), py(*hi)));
             let lower = band.iter().rev().map(|(x, (lo, _))| format!("{:.1},{:.1}", px(*x), py(*lo)));
-            let _ = writeln!(s, r#"<polygon points="{}" fill="{colour}" fill-opacity="0.15" stroke="none"/>"#, upper.chain(lower).collect::<Vec<_>>().join(" "));
+            let _ =
+                writeln!(s, r#"<polygon points="{}" fill="{colour}" fill-opacity="0.15" stroke="none"/>"#, upper.chain(lower).collect::<Vec<_>>().join(" "));
         }
         let path: Vec<String> = q.points.iter().map(|(x, y, _)| format!("{:.1},{:.1}", px(*x), py(*y))).collect();
         let _ = writeln!(s, r#"<polyline points="{}" fill="none" stroke="{colour}" stroke-width="2"/>"#, path.join(" "));
@@ -143,9 +184,12 @@ pub fn curves(title: &str, series: &[Series]) -> String {
     s
 }
 
+/// A bar: its value and the ends of its interval.
+pub type Bar = (f64, f64, f64);
+
 /// Grouped bars of rates per category, one bar per series, with optional
 /// error bars (low, high).
-pub fn bars(title: &str, categories: &[String], series: &[(String, Vec<Option<(f64, f64, f64)>>)]) -> String {
+pub fn bars(title: &str, categories: &[String], series: &[(String, Vec<Option<Bar>>)]) -> String {
     let mut s = open(title);
     let (x0, y0, x1, y1) = (LEFT, H - BOTTOM, W - RIGHT, TOP);
     rate_frame(&mut s);
@@ -164,7 +208,12 @@ pub fn bars(title: &str, categories: &[String], series: &[(String, Vec<Option<(f
         }
     }
     let _ = writeln!(s, r#"<text x="{}" y="{}" text-anchor="middle">task</text>"#, (x0 + x1) / 2.0, H - 18.0);
-    let _ = writeln!(s, r#"<text x="20" y="{}" text-anchor="middle" transform="rotate(-90 20 {})">greedy success rate (95% interval)</text>"#, (y0 + y1) / 2.0, (y0 + y1) / 2.0);
+    let _ = writeln!(
+        s,
+        r#"<text x="20" y="{}" text-anchor="middle" transform="rotate(-90 20 {})">greedy success rate (95% interval)</text>"#,
+        (y0 + y1) / 2.0,
+        (y0 + y1) / 2.0
+    );
     legend(&mut s, &series.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>());
     s.push_str("</svg>\n");
     s

@@ -201,10 +201,26 @@ pub fn fine_tuning(x: &Experiment) -> Vec<Finding> {
     let decided = |parts: Vec<Comparison>, name, test: &str, rule: &str| {
         let overall = pool("all pairs", &parts);
         let verdict = overall.as_ref().map_or(Verdict::NoData, |o| o.decision.verdict);
-        Finding { name, paper, quoted: true, test: test.into(), sides: ("fine-tuned", "scratch"), scale: Scale::Rate, overall, parts, verdict, rule: rule.into() }
+        Finding {
+            name,
+            paper,
+            quoted: true,
+            test: test.into(),
+            sides: ("fine-tuned", "scratch"),
+            scale: Scale::Rate,
+            overall,
+            parts,
+            verdict,
+            rule: rule.into(),
+        }
     };
     let mut out = vec![
-        decided(jump, "Fine-tuning: jumpstart", "success at the first evaluation (iteration 0) of the fine-tuned run minus that of the scratch run on the same target and seed", "decided on the difference pooled over the pairs"),
+        decided(
+            jump,
+            "Fine-tuning: jumpstart",
+            "success at the first evaluation (iteration 0) of the fine-tuned run minus that of the scratch run on the same target and seed",
+            "decided on the difference pooled over the pairs",
+        ),
         decided(
             gain,
             "Fine-tuning: over the whole run",
@@ -274,7 +290,18 @@ pub fn reverse_transfer(x: &Experiment) -> Vec<Finding> {
     let make = |parts: Vec<Comparison>, name, test: &str, sides| {
         let overall = pool("all tasks", &parts);
         let verdict = overall.as_ref().map_or(Verdict::NoData, |o| o.decision.verdict);
-        Finding { name, paper, quoted: true, test: test.into(), sides, scale: Scale::Rate, overall, parts, verdict, rule: "decided on the difference pooled over the tasks".into() }
+        Finding {
+            name,
+            paper,
+            quoted: true,
+            test: test.into(),
+            sides,
+            scale: Scale::Rate,
+            overall,
+            parts,
+            verdict,
+            rule: "decided on the difference pooled over the tasks".into(),
+        }
     };
     vec![
         make(
@@ -283,7 +310,12 @@ pub fn reverse_transfer(x: &Experiment) -> Vec<Finding> {
             "on each task, the success of the nets pretrained on it and fine-tuned elsewhere, minus that of the same other tasks' scratch nets copied onto it",
             ("reverse transfer", "direct copy"),
         ),
-        make(forget, "Reverse transfer: some forgetting", "on each task, single-task success minus the mean success of the nets pretrained on it and fine-tuned elsewhere", ("single-task", "reverse transfer")),
+        make(
+            forget,
+            "Reverse transfer: some forgetting",
+            "on each task, single-task success minus the mean success of the nets pretrained on it and fine-tuned elsewhere",
+            ("single-task", "reverse transfer"),
+        ),
     ]
 }
 
@@ -335,7 +367,9 @@ pub fn real_data(x: &Experiment) -> Vec<Finding> {
             name: "Sim-to-real",
             paper: "the benefits of fine-tuning hold when transferring simulated intersection handling knowledge to a real autonomous vehicle",
             quoted: true,
-            test: format!("iterations to 90% success on the training recording, scratch minus pretrained in simulation (the paper: pretraining roughly halves them){on}"),
+            test: format!(
+                "iterations to 90% success on the training recording, scratch minus pretrained in simulation (the paper: pretraining roughly halves them){on}"
+            ),
             sides: ("scratch", "pretrained"),
             scale: Scale::Iterations,
             overall: None,
@@ -347,7 +381,9 @@ pub fn real_data(x: &Experiment) -> Vec<Finding> {
             name: "Real-to-sim: fine-tuning",
             paper: "a network initialised on the real left turn speeds up training a simulated left turn (Section 5; paraphrased)",
             quoted: false,
-            test: format!("iterations to 90% success on the simulated task, its scratch run minus the run initialised from the net trained on the recording{on}"),
+            test: format!(
+                "iterations to 90% success on the simulated task, its scratch run minus the run initialised from the net trained on the recording{on}"
+            ),
             sides: ("scratch", "from the recording"),
             scale: Scale::Iterations,
             overall: None,
@@ -359,7 +395,10 @@ pub fn real_data(x: &Experiment) -> Vec<Finding> {
             name: "Real-to-sim: direct application",
             paper: "directly applying the network fine-tuned on real data to the simulated left turn \"consistently timed out\" (Section 5)",
             quoted: false,
-            test: format!("timeout rate of the net fine-tuned on the recording, evaluated on its simulated source task, above {:.0}% (most episodes time out){on}", 100.0 * TIMEOUT_MAJORITY),
+            test: format!(
+                "timeout rate of the net fine-tuned on the recording, evaluated on its simulated source task, above {:.0}% (most episodes time out){on}",
+                100.0 * TIMEOUT_MAJORITY
+            ),
             sides: ("timeout rate", "50%"),
             scale: Scale::Rate,
             overall: None,
@@ -390,7 +429,17 @@ mod tests {
     use crate::store::{CurveRow, EvaluationRow};
 
     fn eval(task: &str, model: &str, source: Option<&str>, seed: i64, successes: i64, timeouts: i64) -> EvaluationRow {
-        EvaluationRow { task: task.into(), seed, model_task: model.into(), model_iteration: 100, model_source: source.map(str::to_owned), episodes: 100, successes, collisions: 100 - successes - timeouts, timeouts }
+        EvaluationRow {
+            task: task.into(),
+            seed,
+            model_task: model.into(),
+            model_iteration: 100,
+            model_source: source.map(str::to_owned),
+            episodes: 100,
+            successes,
+            collisions: 100 - successes - timeouts,
+            timeouts,
+        }
     }
 
     /// Direct copy on two tasks, hand-made: single-task 90–95%, copies 40–60%.
@@ -435,7 +484,18 @@ mod tests {
     fn curve(job: &str, task: &str, source: Option<&str>, seed: i64, points: &[(i64, i64)]) -> Vec<CurveRow> {
         points
             .iter()
-            .map(|&(iteration, successes)| CurveRow { job_id: job.into(), task: task.into(), source: source.map(str::to_owned), eval_task: task.into(), seed, iteration, episodes: 100, successes, collisions: 0, timeouts: 100 - successes })
+            .map(|&(iteration, successes)| CurveRow {
+                job_id: job.into(),
+                task: task.into(),
+                source: source.map(str::to_owned),
+                eval_task: task.into(),
+                seed,
+                iteration,
+                episodes: 100,
+                successes,
+                collisions: 0,
+                timeouts: 100 - successes,
+            })
             .collect()
     }
 

@@ -32,11 +32,7 @@ pub struct TransferMetrics {
 
 /// Trapezoidal area under a curve between iterations `from` and `to` (points inside only).
 pub fn area(curve: &Curve, from: u64, to: u64) -> f64 {
-    curve
-        .windows(2)
-        .filter(|w| w[0].0 >= from && w[1].0 <= to)
-        .map(|w| (w[1].0 - w[0].0) as f64 * (w[0].1 + w[1].1) / 2.0)
-        .sum()
+    curve.windows(2).filter(|w| w[0].0 >= from && w[1].0 <= to).map(|w| (w[1].0 - w[0].0) as f64 * (w[0].1 + w[1].1) / 2.0).sum()
 }
 
 /// First iteration at which the curve reaches `threshold`.

@@ -21,7 +21,9 @@ use crate::store::{Location, Store, StoreError};
 pub enum ReportError {
     #[error(transparent)]
     Store(#[from] StoreError),
-    #[error("the database {0} holds no results yet: no evaluations and no learning curves\n  (hint: run `xfer run experiments/full.yaml` (or smoke.yaml) first)")]
+    #[error(
+        "the database {0} holds no results yet: no evaluations and no learning curves\n  (hint: run `xfer run experiments/full.yaml` (or smoke.yaml) first)"
+    )]
     Empty(String),
     #[error("cannot write {path}: {source}")]
     Write { path: PathBuf, source: std::io::Error },
@@ -88,7 +90,11 @@ fn estimate(scale: Scale, e: &Estimate, difference: bool) -> String {
 /// "single-task 95.0% vs direct copy 60.1%: +34.9 pts [+20.3, +49.5]".
 fn comparison(f: &Finding, c: &Comparison) -> String {
     let (Some(a), Some(b), Some(d)) = (&c.a, &c.b, &c.decision.estimate) else { return "–".into() };
-    let sides = if f.sides.1 == "50%" { format!("{} {}", f.sides.0, value(f.scale, a.mean)) } else { format!("{} {} vs {} {}", f.sides.0, value(f.scale, a.mean), f.sides.1, value(f.scale, b.mean)) };
+    let sides = if f.sides.1 == "50%" {
+        format!("{} {}", f.sides.0, value(f.scale, a.mean))
+    } else {
+        format!("{} {} vs {} {}", f.sides.0, value(f.scale, a.mean), f.sides.1, value(f.scale, b.mean))
+    };
     format!("{sides}: {}", estimate(f.scale, d, true))
 }
 
@@ -166,7 +172,11 @@ fn parts_table(md: &mut String, f: &Finding, what: &str) {
         return;
     }
     let _ = writeln!(md, "\n**{}** — {}; {}.\n", f.name, f.test, f.rule);
-    let _ = writeln!(md, "| {what} | seeds | episodes per evaluation | {} | {} | difference [95% t] | verdict |\n|---|---|---|---|---|---|---|", f.sides.0, f.sides.1);
+    let _ = writeln!(
+        md,
+        "| {what} | seeds | episodes per evaluation | {} | {} | difference [95% t] | verdict |\n|---|---|---|---|---|---|---|",
+        f.sides.0, f.sides.1
+    );
     for c in f.parts.iter().chain(f.overall.iter()) {
         let side = |e: &Option<Estimate>| e.as_ref().map_or("–".into(), |e| estimate(f.scale, e, false));
         let d = c.decision.estimate.as_ref().map_or("–".into(), |e| estimate(f.scale, e, true));
@@ -214,9 +224,24 @@ pub fn write(db: &Location, out: &Path) -> Result<Written, ReportError> {
 
     // Fig. 2: the direct-copy matrix, means over seeds.
     if !x.direct.is_empty() {
-        let values: Vec<Vec<Option<f64>>> =
-            tasks.iter().map(|s| tasks.iter().map(|t| x.direct.get(&(s.clone(), t.clone())).map(|m| m.values().map(|c| c.success()).sum::<f64>() / m.len() as f64)).collect()).collect();
-        svgs.push(("direct_copy".into(), "Direct copy".into(), figures::heatmap("Direct copy: greedy success of the net trained on the row task", tasks, tasks, &values, "trained on (source)", "evaluated on (target)")));
+        let values: Vec<Vec<Option<f64>>> = tasks
+            .iter()
+            .map(|s| {
+                tasks.iter().map(|t| x.direct.get(&(s.clone(), t.clone())).map(|m| m.values().map(|c| c.success()).sum::<f64>() / m.len() as f64)).collect()
+            })
+            .collect();
+        svgs.push((
+            "direct_copy".into(),
+            "Direct copy".into(),
+            figures::heatmap(
+                "Direct copy: greedy success of the net trained on the row task",
+                tasks,
+                tasks,
+                &values,
+                "trained on (source)",
+                "evaluated on (target)",
+            ),
+        ));
     } else {
         missing.push("direct-copy evaluations (a stage evaluating scratch models)".to_owned());
     }
@@ -224,14 +249,19 @@ pub fn write(db: &Location, out: &Path) -> Result<Written, ReportError> {
     // Fig. 3: fine-tuning curves per simulated target, means over seeds with 95% t bands.
     let sim_pairs = x.transfer_pairs(true);
     for target in tasks {
-        let mut series: Vec<figures::Series> = sim_pairs.iter().filter(|(_, t)| t == target).filter_map(|(s, t)| Some(mean_series(format!("from {s}"), x.training_curve(s, t)?))).collect();
+        let mut series: Vec<figures::Series> =
+            sim_pairs.iter().filter(|(_, t)| t == target).filter_map(|(s, t)| Some(mean_series(format!("from {s}"), x.training_curve(s, t)?))).collect();
         if series.is_empty() {
             continue;
         }
         if let Some(sc) = x.training_curve(SCRATCH, target) {
             series.push(mean_series("scratch".into(), sc));
         }
-        svgs.push((format!("finetune_{target}"), format!("Fine-tuning on {target}"), figures::curves(&format!("Fine-tuning on {target}: greedy success during training"), &series)));
+        svgs.push((
+            format!("finetune_{target}"),
+            format!("Fine-tuning on {target}"),
+            figures::curves(&format!("Fine-tuning on {target}: greedy success during training"), &series),
+        ));
     }
     if sim_pairs.is_empty() {
         missing.push("fine-tuning learning curves between simulated tasks (train stages with init, and eval_every or eval_at)".to_owned());
@@ -239,8 +269,12 @@ pub fn write(db: &Location, out: &Path) -> Result<Written, ReportError> {
 
     // Fig. 4: single-task, mean direct copy, mean reverse transfer, per task.
     let single: Vec<Option<(f64, f64, f64)>> = tasks.iter().map(|t| x.direct.get(&(t.clone(), t.clone())).and_then(|m| rate_summary(&[m]))).collect();
-    let copy: Vec<Option<(f64, f64, f64)>> = tasks.iter().map(|t| rate_summary(&tasks.iter().filter(|u| *u != t).filter_map(|u| x.direct.get(&(u.clone(), t.clone()))).collect::<Vec<_>>())).collect();
-    let back: Vec<Option<(f64, f64, f64)>> = tasks.iter().map(|t| rate_summary(&tasks.iter().filter_map(|u| x.reverse.get(&(t.clone(), u.clone()))).collect::<Vec<_>>())).collect();
+    let copy: Vec<Option<(f64, f64, f64)>> = tasks
+        .iter()
+        .map(|t| rate_summary(&tasks.iter().filter(|u| *u != t).filter_map(|u| x.direct.get(&(u.clone(), t.clone()))).collect::<Vec<_>>()))
+        .collect();
+    let back: Vec<Option<(f64, f64, f64)>> =
+        tasks.iter().map(|t| rate_summary(&tasks.iter().filter_map(|u| x.reverse.get(&(t.clone(), u.clone()))).collect::<Vec<_>>())).collect();
     if x.reverse.is_empty() {
         missing.push("reverse-transfer evaluations (fine-tuned models evaluated on their source)".to_owned());
     }
@@ -248,7 +282,11 @@ pub fn write(db: &Location, out: &Path) -> Result<Written, ReportError> {
         svgs.push((
             "transfer_bars".into(),
             "Direct copy and reverse transfer".into(),
-            figures::bars("Single-task, mean direct copy and mean reverse transfer", tasks, &[("single-task".into(), single.clone()), ("direct copy".into(), copy.clone()), ("reverse transfer".into(), back.clone())]),
+            figures::bars(
+                "Single-task, mean direct copy and mean reverse transfer",
+                tasks,
+                &[("single-task".into(), single.clone()), ("direct copy".into(), copy.clone()), ("reverse transfer".into(), back.clone())],
+            ),
         ));
     }
 
@@ -282,10 +320,18 @@ pub fn write(db: &Location, out: &Path) -> Result<Written, ReportError> {
 
     let by_name = |name: &str| findings.iter().find(|f| f.name == name);
     if !x.direct.is_empty() {
-        let _ = writeln!(md, "\n## Direct copy (Fig. 2)\n\nGreedy success of each source's scratch net on each target, mean over {} ({} episodes per evaluation):\n", seeds_text(n), Experiment::episodes(x.direct.values().flat_map(|m| m.values())));
+        let _ = writeln!(
+            md,
+            "\n## Direct copy (Fig. 2)\n\nGreedy success of each source's scratch net on each target, mean over {} ({} episodes per evaluation):\n",
+            seeds_text(n),
+            Experiment::episodes(x.direct.values().flat_map(|m| m.values()))
+        );
         let _ = writeln!(md, "| trained on \\ evaluated on | {} |\n|---|{}", tasks.join(" | "), "---|".repeat(tasks.len()));
         for s in tasks {
-            let cells: Vec<String> = tasks.iter().map(|t| x.direct.get(&(s.clone(), t.clone())).map_or("–".into(), |m| pct(m.values().map(|c| c.success()).sum::<f64>() / m.len() as f64))).collect();
+            let cells: Vec<String> = tasks
+                .iter()
+                .map(|t| x.direct.get(&(s.clone(), t.clone())).map_or("–".into(), |m| pct(m.values().map(|c| c.success()).sum::<f64>() / m.len() as f64)))
+                .collect();
             let _ = writeln!(md, "| {s} | {} |", cells.join(" | "));
         }
         if let Some(f) = by_name("Direct copy") {

@@ -75,7 +75,8 @@ fn plateau(seeds: &BTreeMap<Seed, Curve>) -> String {
 /// Builds the section, or `None` when nothing involves a recording.
 pub fn build(x: &Experiment) -> Option<RealData> {
     let recorded_runs: BTreeSet<String> = x.curves.keys().filter(|k| !simulated(&k.task)).map(|k| k.task.clone()).collect();
-    let real_sources: BTreeSet<(String, String)> = x.curves.keys().filter(|k| !simulated(&k.source) && k.source != SCRATCH && simulated(&k.task)).map(|k| (k.source.clone(), k.task.clone())).collect();
+    let real_sources: BTreeSet<(String, String)> =
+        x.curves.keys().filter(|k| !simulated(&k.source) && k.source != SCRATCH && simulated(&k.task)).map(|k| (k.source.clone(), k.task.clone())).collect();
     let direct: Vec<_> = x.cross.iter().filter(|((_, model, task), _)| !simulated(model) && simulated(task)).collect();
     if recorded_runs.is_empty() && real_sources.is_empty() && direct.is_empty() {
         return None;
@@ -94,7 +95,11 @@ pub fn build(x: &Experiment) -> Option<RealData> {
     }
     let synthetic: Vec<&str> = x.recordings.iter().filter(|r| r.synthetic).map(|r| r.name.as_str()).collect();
     if !synthetic.is_empty() {
-        let _ = writeln!(md, "\nThe recordings {} are synthetic, not real-world data: these numbers check the pipeline, they do not reproduce the paper's real-world result.", synthetic.join(", "));
+        let _ = writeln!(
+            md,
+            "\nThe recordings {} are synthetic, not real-world data: these numbers check the pipeline, they do not reproduce the paper's real-world result.",
+            synthetic.join(", ")
+        );
     }
     let mut figs = Vec::new();
 
@@ -117,7 +122,11 @@ pub fn build(x: &Experiment) -> Option<RealData> {
                 let _ = writeln!(md, "| {train} | {network} | {} ({role}) | {} | {episodes} | {iters} | {} |", k.eval, seeds.len(), plateau(seeds));
             }
             let tests: Vec<String> = tests.into_iter().collect();
-            figs.push((format!("sim_to_real_{train}"), format!("Sim-to-real on {train}"), figures::curves(&format!("Sim-to-real on {train} (test: {})", tests.join(", ")), &series)));
+            figs.push((
+                format!("sim_to_real_{train}"),
+                format!("Sim-to-real on {train}"),
+                figures::curves(&format!("Sim-to-real on {train} (test: {})", tests.join(", ")), &series),
+            ));
         }
     }
 
@@ -149,7 +158,11 @@ pub fn build(x: &Experiment) -> Option<RealData> {
                 };
                 let _ = writeln!(md, "| {name} | {target} | {} | {episodes} | {} | {} | {} |", seeds.len(), to_ninety(seeds), at(false), at(true));
             }
-            figs.push((format!("real_to_sim_{target}"), format!("Real-to-sim on {target}"), figures::curves(&format!("Real-to-sim: training on {target} from a recording's net vs scratch"), &series)));
+            figs.push((
+                format!("real_to_sim_{target}"),
+                format!("Real-to-sim on {target}"),
+                figures::curves(&format!("Real-to-sim: training on {target} from a recording's net vs scratch"), &series),
+            ));
         }
     }
 

@@ -21,10 +21,10 @@ use std::path::{Path, PathBuf};
 
 use sha2::{Digest, Sha256};
 
+use super::dqn::RECENT;
 use super::dqn::{CurvePoint, DqnConfig, Trainer};
 use super::replay::{Cell, Replay, Transition};
 use super::rmsprop::RmsProp;
-use super::dqn::RECENT;
 use crate::rng::Rng;
 use crate::sim::observation::{COLS, ROWS};
 use crate::sim::{Action, Outcome, SimParams};
@@ -58,9 +58,13 @@ pub enum CheckpointError {
     LengthMismatch { path: PathBuf, expected: u64, found: u64 },
     #[error("{path} is corrupt: its content hash does not match\n  (hint: the file was damaged after writing; use an earlier checkpoint or retrain)")]
     Corrupt { path: PathBuf },
-    #[error("{path} is malformed: {what}\n  (hint: its hash is intact, so it was written by a broken or different program; use an earlier checkpoint or retrain)")]
+    #[error(
+        "{path} is malformed: {what}\n  (hint: its hash is intact, so it was written by a broken or different program; use an earlier checkpoint or retrain)"
+    )]
     Malformed { path: PathBuf, what: String },
-    #[error("{path} is inconsistent: {what}\n  (hint: its hash is intact, so it was written wrongly or edited and re-hashed; use an earlier checkpoint or retrain)")]
+    #[error(
+        "{path} is inconsistent: {what}\n  (hint: its hash is intact, so it was written wrongly or edited and re-hashed; use an earlier checkpoint or retrain)"
+    )]
     Inconsistent { path: PathBuf, what: String },
     #[error(transparent)]
     File(FileError),
@@ -72,7 +76,6 @@ impl CheckpointError {
         !matches!(self, CheckpointError::Write { .. })
     }
 }
-
 
 /// Identity and counters, stored as YAML inside the body.
 #[derive(serde::Serialize, serde::Deserialize)]
@@ -131,6 +134,9 @@ struct Dec<'a> {
     at: usize,
 }
 
+/// A tensor as stored: its name, shape and values.
+type NamedTensor = (String, Vec<i64>, Vec<f32>);
+
 impl<'a> Dec<'a> {
     fn take(&mut self, n: usize) -> Result<&'a [u8], String> {
         let end = self.at.checked_add(n).filter(|e| *e <= self.buf.len()).ok_or("unexpected end of body")?;
@@ -164,7 +170,7 @@ impl<'a> Dec<'a> {
         let n = self.len("byte")?;
         self.take(n)
     }
-    fn tensors(&mut self) -> Result<Vec<(String, Vec<i64>, Vec<f32>)>, String> {
+    fn tensors(&mut self) -> Result<Vec<NamedTensor>, String> {
         let n = self.len("tensor")?;
         let mut out = Vec::with_capacity(n);
         for _ in 0..n {
@@ -211,11 +217,8 @@ fn encode(t: &Trainer) -> Vec<u8> {
     e.bytes(serde_yaml::to_string(&meta).expect("meta serialises").as_bytes());
     e.tensors(&t.net.export());
     let names: Vec<String> = t.net.parameters().into_iter().map(|(n, _)| n).collect();
-    let sq: Vec<(String, Vec<i64>, Vec<f32>)> = names
-        .into_iter()
-        .zip(&t.opt.square_avg)
-        .map(|(n, s)| (n, s.size(), Vec::try_from(&s.flatten(0, -1)).expect("f32")))
-        .collect();
+    let sq: Vec<(String, Vec<i64>, Vec<f32>)> =
+        names.into_iter().zip(&t.opt.square_avg).map(|(n, s)| (n, s.size(), Vec::try_from(&s.flatten(0, -1)).expect("f32"))).collect();
     e.tensors(&sq);
     for r in [&t.explore, &t.sampler] {
         for w in r.state() {
@@ -295,9 +298,7 @@ fn decode(body: &[u8]) -> Result<Trainer, Bad> {
         let action = d.u8()?;
         let ret = d.f32()?;
         let k = d.u16()? as usize;
-        let cells = (0..k)
-            .map(|_| Ok(Cell { index: d.u16()?, speed: d.f32()?, heading: d.f32()? }))
-            .collect::<Result<Vec<_>, String>>()?;
+        let cells = (0..k).map(|_| Ok(Cell { index: d.u16()?, speed: d.f32()?, heading: d.f32()? })).collect::<Result<Vec<_>, String>>()?;
         items.push(Transition { cells, action, ret });
     }
     let recent = d
@@ -365,7 +366,12 @@ fn decode(body: &[u8]) -> Result<Trainer, Bad> {
     }
     for (i, p) in curve.iter().enumerate() {
         let counted = p.successes.checked_add(p.collisions).and_then(|n| n.checked_add(p.timeouts));
-        if p.task.is_empty() || p.iteration > meta.iteration || p.episodes == 0 || counted != Some(p.episodes) || (i > 0 && curve[i - 1].iteration > p.iteration) {
+        if p.task.is_empty()
+            || p.iteration > meta.iteration
+            || p.episodes == 0
+            || counted != Some(p.episodes)
+            || (i > 0 && curve[i - 1].iteration > p.iteration)
+        {
             return bad(format!(
                 "curve point {i} (task `{}`, iteration {}, {} episodes: {} successes, {} collisions, {} timeouts) does not fit a run at iteration {}",
                 p.task, p.iteration, p.episodes, p.successes, p.collisions, p.timeouts, meta.iteration

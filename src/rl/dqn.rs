@@ -28,11 +28,11 @@ use super::replay::{sparse, Replay, Transition};
 use super::rmsprop::RmsProp;
 use super::schedule::EvalAt;
 use crate::rng::{derive_seed, Rng};
+use crate::sim::env::{Layout, Scene};
+use crate::sim::observation::Grid;
 use crate::sim::policy::Policy;
 use crate::sim::rollout::{self, Summary};
-use crate::sim::env::{Layout, Scene};
 use crate::sim::{Action, Env, Outcome, SimError, SimParams};
-use crate::sim::observation::Grid;
 
 /// Label of the training-episode seed stream.
 pub const TRAIN_STREAM: u64 = 0x7472_6169_6e00_0001;
@@ -148,7 +148,11 @@ impl DqnConfig {
             return bad("rms_alpha", self.rms_alpha.to_string(), "rms_alpha must be in [0, 1) and rms_eps positive");
         }
         if self.eval_every > 0 && !self.eval_at.is_empty() {
-            return bad("eval_at", format!("{:?}", self.eval_at.points()), "cannot be combined with eval_every: give one schedule (eval_every: 0 with eval_at, or eval_every alone)");
+            return bad(
+                "eval_at",
+                format!("{:?}", self.eval_at.points()),
+                "cannot be combined with eval_every: give one schedule (eval_every: 0 with eval_at, or eval_every alone)",
+            );
         }
         if self.eval_every > 0 && self.eval_episodes == 0 {
             return bad("eval_episodes", "0".into(), "must be at least 1 when eval_every is set (or set eval_every: 0 for no learning curve)");
@@ -307,8 +311,7 @@ impl Trainer {
 
     /// Success rate over the recent training episodes.
     pub fn recent_success(&self) -> Option<f64> {
-        (!self.recent.is_empty())
-            .then(|| self.recent.iter().filter(|o| **o == Outcome::Success).count() as f64 / self.recent.len() as f64)
+        (!self.recent.is_empty()).then(|| self.recent.iter().filter(|o| **o == Outcome::Success).count() as f64 / self.recent.len() as f64)
     }
 
     fn behaviour_action(&mut self, obs: &Grid) -> usize {
@@ -385,9 +388,7 @@ impl Trainer {
 
     /// Whether the weights, optimizer state and buffers are those of `t`.
     pub fn same_state(&self, t: &Trainer) -> bool {
-        let sq = |x: &Trainer| -> Vec<Vec<f32>> {
-            x.opt.square_avg.iter().map(|s| Vec::try_from(&s.flatten(0, -1)).unwrap()).collect()
-        };
+        let sq = |x: &Trainer| -> Vec<Vec<f32>> { x.opt.square_avg.iter().map(|s| Vec::try_from(&s.flatten(0, -1)).unwrap()).collect() };
         self.net.export() == t.net.export()
             && sq(self) == sq(t)
             && self.replay == t.replay

@@ -164,11 +164,7 @@ impl Inference {
     /// Copies `w` into this path's layouts and recomputes the constant
     /// fields. Allocates nothing.
     pub fn load(&mut self, w: &TchWeights) {
-        for (got, want) in [w.conv1_w, w.conv1_b, w.conv2_w, w.conv2_b, w.fc_w, w.fc_b, w.out_w, w.out_b]
-            .iter()
-            .map(|s| s.len())
-            .zip(TchWeights::SIZES)
-        {
+        for (got, want) in [w.conv1_w, w.conv1_b, w.conv2_w, w.conv2_b, w.fc_w, w.fc_b, w.out_w, w.out_b].iter().map(|s| s.len()).zip(TchWeights::SIZES) {
             assert_eq!(got, want, "weight tensor of the wrong size");
         }
         // conv1: [oc][ic][ky][kx] → [ic][ky][kx][oc].
@@ -319,8 +315,7 @@ mod tests {
                     for ic in 0..CHANNELS {
                         for ky in 0..K1 {
                             for kx in 0..K1 {
-                                s += w.conv1_w[((oc * CHANNELS + ic) * K1 + ky) * K1 + kx] as f64
-                                    * x[(ic * ROWS + 2 * oy + ky) * COLS + 2 * ox + kx] as f64;
+                                s += w.conv1_w[((oc * CHANNELS + ic) * K1 + ky) * K1 + kx] as f64 * x[(ic * ROWS + 2 * oy + ky) * COLS + 2 * ox + kx] as f64;
                             }
                         }
                     }
@@ -336,8 +331,7 @@ mod tests {
                     for ic in 0..C1 {
                         for ky in 0..K2 {
                             for kx in 0..K2 {
-                                s += w.conv2_w[((oc * C1 + ic) * K2 + ky) * K2 + kx] as f64
-                                    * h1[ic * P1 + (2 * qy + ky) * W1 + 2 * qx + kx];
+                                s += w.conv2_w[((oc * C1 + ic) * K2 + ky) * K2 + kx] as f64 * h1[ic * P1 + (2 * qy + ky) * W1 + 2 * qx + kx];
                             }
                         }
                     }
@@ -345,9 +339,7 @@ mod tests {
                 }
             }
         }
-        let h3: Vec<f64> = (0..H)
-            .map(|o| lk(w.fc_b[o] as f64 + (0..FC_IN).map(|i| w.fc_w[o * FC_IN + i] as f64 * h2[i]).sum::<f64>()))
-            .collect();
+        let h3: Vec<f64> = (0..H).map(|o| lk(w.fc_b[o] as f64 + (0..FC_IN).map(|i| w.fc_w[o * FC_IN + i] as f64 * h2[i]).sum::<f64>())).collect();
         let mut q = [0.0; A];
         for (a, v) in q.iter_mut().enumerate() {
             *v = w.out_b[a] as f64 + (0..H).map(|j| w.out_w[a * H + j] as f64 * h3[j]).sum::<f64>();
@@ -366,16 +358,7 @@ mod tests {
         // Roughly tch's default init scales (1/sqrt(fan_in)).
         let scales = [0.1, 0.1, 0.06, 0.06, 0.03, 0.03, 0.1, 0.1];
         let t: Vec<Vec<f32>> = sizes.iter().zip(scales).map(|(&n, s)| uniform(&mut rng, n, s)).collect();
-        let w = TchWeights {
-            conv1_w: &t[0],
-            conv1_b: &t[1],
-            conv2_w: &t[2],
-            conv2_b: &t[3],
-            fc_w: &t[4],
-            fc_b: &t[5],
-            out_w: &t[6],
-            out_b: &t[7],
-        };
+        let w = TchWeights { conv1_w: &t[0], conv1_b: &t[1], conv2_w: &t[2], conv2_b: &t[3], fc_w: &t[4], fc_b: &t[5], out_w: &t[6], out_b: &t[7] };
         let mut net = Inference::new();
         net.load(&w);
         let n = CHANNELS * ROWS * COLS;

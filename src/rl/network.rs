@@ -54,11 +54,7 @@ impl QNetwork {
         let (h, w) = (conv_out(conv_out(ROWS as i64, 6, 2), 3, 2), conv_out(conv_out(COLS as i64, 6, 2), 3, 2));
         let fc = nn::linear(&root / "fc", 64 * h * w, 100, Default::default());
         let out = nn::linear(&root / "out", 100, OUTPUTS, Default::default());
-        let decision = Decision {
-            net: Box::new(Inference::new()),
-            raw: TchWeights::SIZES.map(|n| vec![0.0; n]),
-            stale: true,
-        };
+        let decision = Decision { net: Box::new(Inference::new()), raw: TchWeights::SIZES.map(|n| vec![0.0; n]), stale: true };
         QNetwork { vs, conv1, conv2, fc, out, decision: RefCell::new(decision) }
     }
 

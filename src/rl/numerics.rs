@@ -60,8 +60,26 @@ pub fn signature() -> String {
     let avx512 = ["avx512f", "avx512bw", "avx512vl", "avx512dq"].iter().all(|f| has(f));
     let avx2 = has("avx2") && has("fma");
     let env = |k: &str| std::env::var(k).ok().filter(|v| !v.is_empty()).map(|v| v.to_ascii_lowercase());
-    let aten = env("ATEN_CPU_CAPABILITY").unwrap_or_else(|| (if avx512 { "avx512" } else if avx2 { "avx2" } else { "default" }).to_owned());
-    let onednn = env("ONEDNN_MAX_CPU_ISA").unwrap_or_else(|| (if avx512 { "avx512_core" } else if avx2 { "avx2" } else { "sse41" }).to_owned());
+    let aten = env("ATEN_CPU_CAPABILITY").unwrap_or_else(|| {
+        (if avx512 {
+            "avx512"
+        } else if avx2 {
+            "avx2"
+        } else {
+            "default"
+        })
+        .to_owned()
+    });
+    let onednn = env("ONEDNN_MAX_CPU_ISA").unwrap_or_else(|| {
+        (if avx512 {
+            "avx512_core"
+        } else if avx2 {
+            "avx2"
+        } else {
+            "sse41"
+        })
+        .to_owned()
+    });
     let mkl = env("MKL_CBWR").unwrap_or_else(|| "auto".to_owned());
     format!("torch {TORCH_VERSION}, aten {aten}, onednn {onednn}, mkl {mkl}, cpu {model}")
 }

@@ -29,11 +29,7 @@ pub struct Transition {
 pub fn sparse(grid: &Grid) -> Vec<Cell> {
     (0..ROWS * COLS)
         .filter(|&i| grid.values[i] != 0.0)
-        .map(|i| Cell {
-            index: i as u16,
-            speed: grid.values[ROWS * COLS + i],
-            heading: grid.values[2 * ROWS * COLS + i],
-        })
+        .map(|i| Cell { index: i as u16, speed: grid.values[ROWS * COLS + i], heading: grid.values[2 * ROWS * COLS + i] })
         .collect()
 }
 

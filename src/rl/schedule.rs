@@ -56,7 +56,8 @@ fn err(at: Vec<String>, message: String, hint: Option<&str>) -> ScheduleError {
     ScheduleError { at, message, hint: hint.map(str::to_owned), first: None }
 }
 
-const FORM_HINT: &str = "write a list of iterations, e.g. eval_at: [0, 100, 1000], or a log-spaced span, e.g. eval_at: [0, { from: 100, to: 25000, per_decade: 4 }]";
+const FORM_HINT: &str =
+    "write a list of iterations, e.g. eval_at: [0, 100, 1000], or a log-spaced span, e.g. eval_at: [0, { from: 100, to: 25000, per_decade: 4 }]";
 
 /// Rounds a span point: whole numbers below 100, two significant digits above.
 fn round_point(x: f64) -> u64 {
@@ -112,7 +113,11 @@ fn span(m: &serde_yaml::Mapping, at: &[String], errors: &mut Vec<ScheduleError>)
     for k in m.keys() {
         let name = k.as_str().map(str::to_owned).unwrap_or_else(|| serde_yaml::to_string(k).unwrap_or_default().trim().to_owned());
         if !SPAN_KEYS.contains(&name.as_str()) {
-            errors.push(err(here(&name), format!("unknown key `{name}` in a log-spaced span"), Some("a span has from, to and per_decade, e.g. { from: 100, to: 25000, per_decade: 4 }")));
+            errors.push(err(
+                here(&name),
+                format!("unknown key `{name}` in a log-spaced span"),
+                Some("a span has from, to and per_decade, e.g. { from: 100, to: 25000, per_decade: 4 }"),
+            ));
         }
     }
     let get = |k: &str, errors: &mut Vec<ScheduleError>| match m.get(k) {
@@ -124,7 +129,11 @@ fn span(m: &serde_yaml::Mapping, at: &[String], errors: &mut Vec<ScheduleError>)
     };
     let (from, to, per) = (get("from", errors), get("to", errors), get("per_decade", errors));
     if let Some(0) = from {
-        errors.push(err(here("from"), "a log-spaced span cannot start at 0".into(), Some("start it at 1 or more, and list 0 on its own: eval_at: [0, { from: 100, … }]")));
+        errors.push(err(
+            here("from"),
+            "a log-spaced span cannot start at 0".into(),
+            Some("start it at 1 or more, and list 0 on its own: eval_at: [0, { from: 100, … }]"),
+        ));
     }
     if let (Some(f), Some(t)) = (from, to) {
         if t <= f {
@@ -187,7 +196,11 @@ pub fn parse(v: &Value) -> Result<Parsed, Vec<ScheduleError>> {
                 continue;
             }
             if first < last {
-                errors.push(err(at.clone(), format!("iteration {first} comes after {last}: evaluation points must be in increasing order"), Some("sort the list")));
+                errors.push(err(
+                    at.clone(),
+                    format!("iteration {first} comes after {last}: evaluation points must be in increasing order"),
+                    Some("sort the list"),
+                ));
                 continue;
             }
         }
@@ -195,7 +208,11 @@ pub fn parse(v: &Value) -> Result<Parsed, Vec<ScheduleError>> {
         origin.extend(std::iter::repeat_n(k, pts.len()));
     }
     if points.len() > MAX_POINTS {
-        errors.push(err(Vec::new(), format!("`eval_at` gives {} evaluation points, more than {MAX_POINTS}", points.len()), Some("use fewer points or a smaller per_decade")));
+        errors.push(err(
+            Vec::new(),
+            format!("`eval_at` gives {} evaluation points, more than {MAX_POINTS}", points.len()),
+            Some("use fewer points or a smaller per_decade"),
+        ));
     }
     if !errors.is_empty() {
         return Err(errors);

@@ -196,12 +196,7 @@ pub fn train(req: &TrainRequest, env: &mut dyn Env, mut on_event: impl FnMut(Tra
     };
     while t.iteration < req.iterations {
         let outcome = t.iterate(env)?;
-        on_event(TrainEvent::Iteration {
-            iteration: t.iteration,
-            total: req.iterations,
-            outcome,
-            recent_success: t.recent_success(),
-        });
+        on_event(TrainEvent::Iteration { iteration: t.iteration, total: req.iterations, outcome, recent_success: t.recent_success() });
         if t.config.evaluates_at(t.iteration) {
             record(&mut t, env, &mut on_event)?;
         }

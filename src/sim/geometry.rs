@@ -5,6 +5,8 @@
 //! the origin is the ego's front bumper at the stop line, +y is the ego's
 //! heading ("ahead") and +x is to its right.
 
+use std::ops::{Add, Sub};
+
 /// A point or vector in metres.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Vec2 {
@@ -12,15 +14,23 @@ pub struct Vec2 {
     pub y: f64,
 }
 
+impl std::ops::Sub for Vec2 {
+    type Output = Vec2;
+    fn sub(self, o: Vec2) -> Vec2 {
+        Vec2::new(self.x - o.x, self.y - o.y)
+    }
+}
+
+impl std::ops::Add for Vec2 {
+    type Output = Vec2;
+    fn add(self, o: Vec2) -> Vec2 {
+        Vec2::new(self.x + o.x, self.y + o.y)
+    }
+}
+
 impl Vec2 {
     pub const fn new(x: f64, y: f64) -> Self {
         Vec2 { x, y }
-    }
-    pub fn sub(self, o: Vec2) -> Vec2 {
-        Vec2::new(self.x - o.x, self.y - o.y)
-    }
-    pub fn add(self, o: Vec2) -> Vec2 {
-        Vec2::new(self.x + o.x, self.y + o.y)
     }
     pub fn scale(self, k: f64) -> Vec2 {
         Vec2::new(self.x * k, self.y * k)

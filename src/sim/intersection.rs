@@ -18,6 +18,7 @@ use super::sumo::Sumo;
 use super::task::{Manoeuvre, SumoTask};
 use super::traffic::{self, CAR_LENGTH};
 use crate::rng::Rng;
+use std::ops::Sub;
 
 /// The ego vehicle's id in SUMO.
 const EGO: &str = "ego";
@@ -117,18 +118,30 @@ impl Intersection {
         let lanes = params.lanes.unwrap_or(task.default_lanes());
         let net = network::build(&params, lanes)?;
         let args: Vec<String> = [
-            "--net-file", &net.net_file.to_string_lossy(),
-            "--route-files", &net.routes_file.to_string_lossy(),
-            "--step-length", &params.step_length.to_string(),
-            "--no-step-log", "true",
-            "--no-warnings", "true",
-            "--duration-log.disable", "true",
-            "--collision.check-junctions", "true",
-            "--collision.action", "warn",
-            "--collision.mingap-factor", "0",
-            "--time-to-teleport", "-1",
-            "--xml-validation", "never",
-            "--seed", "0",
+            "--net-file",
+            &net.net_file.to_string_lossy(),
+            "--route-files",
+            &net.routes_file.to_string_lossy(),
+            "--step-length",
+            &params.step_length.to_string(),
+            "--no-step-log",
+            "true",
+            "--no-warnings",
+            "true",
+            "--duration-log.disable",
+            "true",
+            "--collision.check-junctions",
+            "true",
+            "--collision.action",
+            "warn",
+            "--collision.mingap-factor",
+            "0",
+            "--time-to-teleport",
+            "-1",
+            "--xml-validation",
+            "never",
+            "--seed",
+            "0",
         ]
         .iter()
         .map(|s| s.to_string())
@@ -308,12 +321,7 @@ impl Intersection {
             .map(|v| {
                 let dir = Vec2::from_angle_deg(v.angle_deg);
                 let centre = Vec2::new(v.x, v.y).sub(dir.scale(CAR_LENGTH / 2.0));
-                Car {
-                    id: v.id,
-                    pos: self.frame.to_local(centre),
-                    speed: v.speed,
-                    heading_deg: self.frame.to_local_angle(v.angle_deg),
-                }
+                Car { id: v.id, pos: self.frame.to_local(centre), speed: v.speed, heading_deg: self.frame.to_local_angle(v.angle_deg) }
             })
             .collect();
         self.obs = Grid::from_cars(&cars, self.params.speed_limit);

@@ -144,9 +144,7 @@ fn routes_xml(p: &SimParams) -> String {
 
 fn hash_hex(text: &str) -> String {
     // FNV-1a, 64 bit, twice with different offsets: a cache key, not security.
-    let fnv = |offset: u64| {
-        text.bytes().fold(offset, |h, b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3))
-    };
+    let fnv = |offset: u64| text.bytes().fold(offset, |h, b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3));
     format!("{:016x}{:016x}", fnv(0xcbf2_9ce4_8422_2325), fnv(0x8422_2325_cbf2_9ce4))
 }
 
@@ -191,14 +189,22 @@ pub fn build(p: &SimParams, lanes: u32) -> Result<Network, NetworkError> {
         .current_dir(&tmp)
         .env("SUMO_HOME", sumo_home())
         .args([
-            "--node-files", "net.nod.xml",
-            "--edge-files", "net.edg.xml",
-            "--connection-files", "net.con.xml",
-            "--output-file", "net.net.xml",
-            "--no-turnarounds", "true",
-            "--offset.disable-normalization", "true",
-            "--junctions.corner-detail", "5",
-            "--no-warnings", "true",
+            "--node-files",
+            "net.nod.xml",
+            "--edge-files",
+            "net.edg.xml",
+            "--connection-files",
+            "net.con.xml",
+            "--output-file",
+            "net.net.xml",
+            "--no-turnarounds",
+            "true",
+            "--offset.disable-normalization",
+            "true",
+            "--junctions.corner-detail",
+            "5",
+            "--no-warnings",
+            "true",
         ])
         .output()
         .map_err(|source| NetworkError::Spawn { path: netconvert.clone(), source })?;
@@ -210,10 +216,7 @@ pub fn build(p: &SimParams, lanes: u32) -> Result<Network, NetworkError> {
         let _ = std::fs::remove_dir_all(&tmp);
     }
     if !net.net_file.exists() {
-        return Err(NetworkError::Io {
-            path: net.net_file.clone(),
-            source: std::io::Error::new(std::io::ErrorKind::NotFound, "network missing after build"),
-        });
+        return Err(NetworkError::Io { path: net.net_file.clone(), source: std::io::Error::new(std::io::ErrorKind::NotFound, "network missing after build") });
     }
     Ok(net)
 }

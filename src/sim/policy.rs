@@ -4,6 +4,7 @@ use super::env::{Action, Layout, Scene};
 use super::observation::Grid;
 use super::traffic::CAR_LENGTH;
 use crate::rng::Rng;
+use std::ops::Sub;
 
 /// Chooses an action at each decision.
 pub trait Policy {

@@ -7,9 +7,7 @@ use pyo3::prelude::*;
 /// The Python environment's site-packages: `XFER_SITE_PACKAGES` at run time
 /// if set, else the one the binary was built against.
 pub fn site_packages() -> PathBuf {
-    std::env::var_os("XFER_SITE_PACKAGES")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("XFER_SITE_PACKAGES")))
+    std::env::var_os("XFER_SITE_PACKAGES").map(PathBuf::from).unwrap_or_else(|| PathBuf::from(env!("XFER_SITE_PACKAGES")))
 }
 
 /// Imports a module from the project's environment, initialising the

@@ -73,14 +73,30 @@ impl RecordOptions {
             }
         };
         let nonneg = |x: f64| x.is_finite() && x >= 0.0;
-        check(self.seconds.is_finite() && self.seconds >= 1.0 && self.seconds <= 3600.0, "seconds", self.seconds, "must be between 1 and 3600", "about a minute is enough for the shipped recordings");
+        check(
+            self.seconds.is_finite() && self.seconds >= 1.0 && self.seconds <= 3600.0,
+            "seconds",
+            self.seconds,
+            "must be between 1 and 3600",
+            "about a minute is enough for the shipped recordings",
+        );
         check((10..=1000).contains(&self.frame_ms), "frame_ms", self.frame_ms as f64, "must be between 10 and 1000 ms", "INTERACTION uses 100");
         check(nonneg(self.position_noise), "position_noise", self.position_noise, "must be zero or more metres", "the default is 0.15");
         check(nonneg(self.speed_noise), "speed_noise", self.speed_noise, "must be zero or more m/s", "the default is 0.3");
         check(nonneg(self.heading_noise), "heading_noise", self.heading_noise, "must be zero or more radians", "the default is 0.03");
         check((0.0..1.0).contains(&self.dropout_rate), "dropout", self.dropout_rate, "must be a probability in [0, 1)", "the default is 0.01");
-        check(self.dropout_frames.is_finite() && self.dropout_frames >= 1.0, "dropout_frames", self.dropout_frames, "must be at least 1 frame", "the default is 4");
-        if errors.is_empty() { Ok(()) } else { Err(ParamsError::Invalid(errors)) }
+        check(
+            self.dropout_frames.is_finite() && self.dropout_frames >= 1.0,
+            "dropout_frames",
+            self.dropout_frames,
+            "must be at least 1 frame",
+            "the default is 4",
+        );
+        if errors.is_empty() {
+            Ok(())
+        } else {
+            Err(ParamsError::Invalid(errors))
+        }
     }
 }
 

@@ -43,8 +43,7 @@ use crate::spec::file::{self, FileError};
 use crate::spec::spans::Spans;
 
 /// The columns every tracks file must have.
-pub const COLUMNS: [&str; 11] =
-    ["track_id", "frame_id", "timestamp_ms", "agent_type", "x", "y", "vx", "vy", "psi_rad", "length", "width"];
+pub const COLUMNS: [&str; 11] = ["track_id", "frame_id", "timestamp_ms", "agent_type", "x", "y", "vx", "vy", "psi_rad", "length", "width"];
 
 /// At most this many problems are listed for one file.
 const MAX_PROBLEMS: usize = 12;
@@ -190,7 +189,9 @@ impl fmt::Display for Problem {
 /// Why a recording cannot be used.
 #[derive(Debug, thiserror::Error)]
 pub enum RecordingError {
-    #[error("cannot read {path}: {source}\n  (hint: a recording is an intersection YAML file next to its tracks CSV; see the README, \"Your own recordings\")")]
+    #[error(
+        "cannot read {path}: {source}\n  (hint: a recording is an intersection YAML file next to its tracks CSV; see the README, \"Your own recordings\")"
+    )]
     Read { path: PathBuf, source: std::io::Error },
     #[error("invalid recording {file}: {} problem{}{}\n  (hint: {hint})", .problems.len(), if .problems.len() == 1 { "" } else { "s" }, list(.problems))]
     Invalid { file: PathBuf, problems: Vec<Problem>, hint: &'static str },
@@ -215,7 +216,12 @@ fn read(path: &Path) -> Result<String, RecordingError> {
         FileError::Io { source, .. } => RecordingError::Read { path: path.to_owned(), source },
         FileError::NotUtf8 { line, col, byte, .. } => RecordingError::Invalid {
             file: path.to_owned(),
-            problems: vec![Problem { file: path.to_owned(), line, col: Some(col), message: format!("not valid UTF-8: byte 0x{byte:02x} at byte column {col}") }],
+            problems: vec![Problem {
+                file: path.to_owned(),
+                line,
+                col: Some(col),
+                message: format!("not valid UTF-8: byte 0x{byte:02x} at byte column {col}"),
+            }],
             hint: "save the file as UTF-8",
         },
         other => RecordingError::File(other),
@@ -272,13 +278,21 @@ impl IntersectionFile {
         if shape(&mut out, "ego_path", "`ego_path`", &self.ego_path, 2) {
             let total = length(&self.ego_path());
             if total.is_nan() || total > MAX_EGO_PATH_M {
-                bad(&mut out, "ego_path", format!("`ego_path` is {total:.0} m long, over the limit of {MAX_EGO_PATH_M} m (the path from the stop line across the intersection)"));
+                bad(
+                    &mut out,
+                    "ego_path",
+                    format!("`ego_path` is {total:.0} m long, over the limit of {MAX_EGO_PATH_M} m (the path from the stop line across the intersection)"),
+                );
             }
         }
         shape(&mut out, "conflict_zone", "`conflict_zone`", &self.conflict_zone, 3);
         let b = &self.bounds;
         if !(b.x[0] < b.x[1] && b.y[0] < b.y[1] && [b.x, b.y].iter().flatten().all(|v| near(*v))) {
-            bad(&mut out, "bounds", format!("`bounds` must be [min, max] with min < max on each axis, within ±{MAX_COORDINATE_M} m, found x {:?}, y {:?}", b.x, b.y));
+            bad(
+                &mut out,
+                "bounds",
+                format!("`bounds` must be [min, max] with min < max on each axis, within ±{MAX_COORDINATE_M} m, found x {:?}, y {:?}", b.x, b.y),
+            );
         }
         if let Some(v) = self.turn_speed {
             if !(v.is_finite() && v > 0.0 && v <= MAX_SPEED_MS) {
@@ -294,11 +308,19 @@ impl IntersectionFile {
         if let Some(labels) = &self.labels {
             for (i, [a, z]) in labels.iter().enumerate() {
                 if *z > MAX_TIMESTAMP_MS {
-                    bad(&mut out, &format!("labels.{i}"), format!("label interval {i} ends at {z} ms, after the latest timestamp allowed, {MAX_TIMESTAMP_MS} ms"));
+                    bad(
+                        &mut out,
+                        &format!("labels.{i}"),
+                        format!("label interval {i} ends at {z} ms, after the latest timestamp allowed, {MAX_TIMESTAMP_MS} ms"),
+                    );
                 } else if a >= z {
                     bad(&mut out, &format!("labels.{i}"), format!("label interval {i} is [{a}, {z}]: its start must come before its end"));
                 } else if i > 0 && labels[i - 1][1] > *a {
-                    bad(&mut out, &format!("labels.{i}"), format!("label interval {i} starts at {a}, before interval {} ends: list them in time order, without overlaps", i - 1));
+                    bad(
+                        &mut out,
+                        &format!("labels.{i}"),
+                        format!("label interval {i} starts at {a}, before interval {} ends: list them in time order, without overlaps", i - 1),
+                    );
                 }
             }
         }
@@ -372,7 +394,12 @@ pub fn parse_tracks(file: &Path, text: &str, info: &IntersectionFile) -> Result<
     };
     let columns = header.matches(',').count() + 1;
     if columns > MAX_COLUMNS {
-        return Err(vec![Problem { file: file.to_owned(), line: 1, col: None, message: format!("the header has {columns} columns, over the limit of {MAX_COLUMNS}") }]);
+        return Err(vec![Problem {
+            file: file.to_owned(),
+            line: 1,
+            col: None,
+            message: format!("the header has {columns} columns, over the limit of {MAX_COLUMNS}"),
+        }]);
     }
     let names: Vec<String> = header.split(',').map(|c| c.trim().trim_matches('"').to_owned()).collect();
     let missing: Vec<&str> = COLUMNS.iter().copied().filter(|c| !names.iter().any(|n| n == c)).collect();
@@ -440,11 +467,19 @@ pub fn parse_tracks(file: &Path, text: &str, info: &IntersectionFile) -> Result<
             continue;
         }
         if !(row.length > 0.0 && row.width > 0.0 && row.length <= MAX_CAR_SIZE_M && row.width <= MAX_CAR_SIZE_M) {
-            push(&mut problems, line, format!("track {}: length {} and width {} must be positive and at most {MAX_CAR_SIZE_M} m", row.track_id, row.length, row.width));
+            push(
+                &mut problems,
+                line,
+                format!("track {}: length {} and width {} must be positive and at most {MAX_CAR_SIZE_M} m", row.track_id, row.length, row.width),
+            );
             continue;
         }
         if !(row.vx.abs() <= MAX_SPEED_MS && row.vy.abs() <= MAX_SPEED_MS) {
-            push(&mut problems, line, format!("track {}: velocity ({}, {}) m/s is over the limit of {MAX_SPEED_MS} m/s per axis", row.track_id, row.vx, row.vy));
+            push(
+                &mut problems,
+                line,
+                format!("track {}: velocity ({}, {}) m/s is over the limit of {MAX_SPEED_MS} m/s per axis", row.track_id, row.vx, row.vy),
+            );
             continue;
         }
         if row.timestamp_ms > MAX_TIMESTAMP_MS {
@@ -453,10 +488,15 @@ pub fn parse_tracks(file: &Path, text: &str, info: &IntersectionFile) -> Result<
         }
         let (lo, hi) = span.map_or((row.timestamp_ms, row.timestamp_ms), |(lo, hi)| (lo.min(row.timestamp_ms), hi.max(row.timestamp_ms)));
         if hi - lo > MAX_DURATION_S * 1000 {
-            push(&mut problems, line, format!(
-                "`timestamp_ms` = {} makes the recording span {} s, over the limit of {MAX_DURATION_S} s (one day)",
-                row.timestamp_ms, (hi - lo) / 1000
-            ));
+            push(
+                &mut problems,
+                line,
+                format!(
+                    "`timestamp_ms` = {} makes the recording span {} s, over the limit of {MAX_DURATION_S} s (one day)",
+                    row.timestamp_ms,
+                    (hi - lo) / 1000
+                ),
+            );
             continue;
         }
         if !last.contains_key(&row.track_id) && last.len() >= MAX_TRACKS {
@@ -465,18 +505,20 @@ pub fn parse_tracks(file: &Path, text: &str, info: &IntersectionFile) -> Result<
         }
         if !info.contains(row.x, row.y) {
             let b = &info.bounds;
-            push(&mut problems, line, format!(
-                "track {} at ({}, {}) lies outside the map bounds x {:?}, y {:?} of the intersection file",
-                row.track_id, row.x, row.y, b.x, b.y
-            ));
+            push(
+                &mut problems,
+                line,
+                format!("track {} at ({}, {}) lies outside the map bounds x {:?}, y {:?} of the intersection file", row.track_id, row.x, row.y, b.x, b.y),
+            );
             continue;
         }
         if let Some(&(t, at)) = last.get(&row.track_id) {
             if row.timestamp_ms <= t {
-                push(&mut problems, line, format!(
-                    "time goes backwards: track {} has timestamp_ms {} here, after {} on line {at}",
-                    row.track_id, row.timestamp_ms, t
-                ));
+                push(
+                    &mut problems,
+                    line,
+                    format!("time goes backwards: track {} has timestamp_ms {} here, after {} on line {at}", row.track_id, row.timestamp_ms, t),
+                );
                 continue;
             }
         }
@@ -488,9 +530,14 @@ pub fn parse_tracks(file: &Path, text: &str, info: &IntersectionFile) -> Result<
         push(&mut problems, 1, "the file has a header but no rows".into());
     }
     if more > 0 {
-        problems.push(Problem { file: file.to_owned(), line: problems.last().map_or(1, |p| p.line), col: None, message: format!("…and {more} more problems") });
+        problems
+            .push(Problem { file: file.to_owned(), line: problems.last().map_or(1, |p| p.line), col: None, message: format!("…and {more} more problems") });
     }
-    if problems.is_empty() { Ok(rows) } else { Err(problems) }
+    if problems.is_empty() {
+        Ok(rows)
+    } else {
+        Err(problems)
+    }
 }
 
 fn median(mut v: Vec<f64>) -> Option<f64> {

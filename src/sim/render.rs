@@ -18,7 +18,14 @@ fn px(p: Vec2) -> (f64, f64) {
 }
 
 fn polyline(points: &[Vec2]) -> String {
-    points.iter().map(|p| { let (x, y) = px(*p); format!("{x:.1},{y:.1}") }).collect::<Vec<_>>().join(" ")
+    points
+        .iter()
+        .map(|p| {
+            let (x, y) = px(*p);
+            format!("{x:.1},{y:.1}")
+        })
+        .collect::<Vec<_>>()
+        .join(" ")
 }
 
 fn car_rect(out: &mut String, centre: Vec2, heading_deg: f64, fill: &str) {
@@ -57,11 +64,19 @@ pub fn svg(title: &str, layout: &Layout, scene: &Scene, speed_limit: f64) -> Str
     let ch = (AHEAD + BEHIND) / ROWS as f64;
     for c in 0..=COLS {
         let x = -HALF_WIDTH + c as f64 * cw;
-        let _ = writeln!(s, r##"<polyline points="{}" stroke="#3366aa" stroke-opacity="0.18" stroke-width="0.6"/>"##, polyline(&[Vec2::new(x, -BEHIND), Vec2::new(x, AHEAD)]));
+        let _ = writeln!(
+            s,
+            r##"<polyline points="{}" stroke="#3366aa" stroke-opacity="0.18" stroke-width="0.6"/>"##,
+            polyline(&[Vec2::new(x, -BEHIND), Vec2::new(x, AHEAD)])
+        );
     }
     for r in 0..=ROWS {
         let y = -BEHIND + r as f64 * ch;
-        let _ = writeln!(s, r##"<polyline points="{}" stroke="#3366aa" stroke-opacity="0.18" stroke-width="0.6"/>"##, polyline(&[Vec2::new(-HALF_WIDTH, y), Vec2::new(HALF_WIDTH, y)]));
+        let _ = writeln!(
+            s,
+            r##"<polyline points="{}" stroke="#3366aa" stroke-opacity="0.18" stroke-width="0.6"/>"##,
+            polyline(&[Vec2::new(-HALF_WIDTH, y), Vec2::new(HALF_WIDTH, y)])
+        );
     }
     let path: Vec<Vec2> = (0..=120).map(|i| point_at(&layout.ego_path, i as f64 * 0.5)).collect();
     let _ = writeln!(s, r##"<polyline points="{}" fill="none" stroke="#1f6fd6" stroke-width="2.5" stroke-dasharray="8 5"/>"##, polyline(&path));
@@ -76,7 +91,10 @@ pub fn svg(title: &str, layout: &Layout, scene: &Scene, speed_limit: f64) -> Str
     }
     car_rect(&mut s, Vec2::new(0.0, -CAR_LENGTH / 2.0), 0.0, "#1f6fd6");
     let _ = writeln!(s, r##"<text x="10" y="22" font-size="16" fill="#111">{title}</text>"##);
-    let _ = writeln!(s, r##"<text x="10" y="42" font-size="12" fill="#333">ego (blue) at the stop line, its path dashed, conflict points circled; traffic red (slow) to green ({speed_limit} m/s); faint grid: the 18×26 observation</text>"##);
+    let _ = writeln!(
+        s,
+        r##"<text x="10" y="42" font-size="12" fill="#333">ego (blue) at the stop line, its path dashed, conflict points circled; traffic red (slow) to green ({speed_limit} m/s); faint grid: the 18×26 observation</text>"##
+    );
     s.push_str("</svg>\n");
     s
 }

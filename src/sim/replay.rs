@@ -23,6 +23,7 @@ use super::observation::{Car, Grid};
 use super::params::SimParams;
 use super::recording::{Recording, Sample};
 use crate::rng::Rng;
+use std::ops::{Add, Sub};
 
 /// Collision checks per step while driving.
 const SUBSTEPS: u32 = 4;
@@ -135,10 +136,7 @@ impl Replay {
         params.validate()?;
         fits(recording, &params)?;
         let info = &recording.info;
-        let frame = Frame {
-            origin: Vec2::new(info.stop_line.x, info.stop_line.y),
-            heading_deg: super::geometry::sumo_angle_from_yaw(info.stop_line.psi_rad),
-        };
+        let frame = Frame { origin: Vec2::new(info.stop_line.x, info.stop_line.y), heading_deg: super::geometry::sumo_angle_from_yaw(info.stop_line.psi_rad) };
         let local = |v: Vec<Vec2>| -> Vec<Vec2> { v.into_iter().map(|p| frame.to_local(p)).collect() };
         let mut ego_path = local(info.ego_path());
         if ego_path[0].norm() > 0.5 {
@@ -152,12 +150,7 @@ impl Replay {
             return Err(SimError::Replay(ReplayError::NoConflict { file: recording.file.clone() }));
         };
         let turn_speed = info.turn_speed.unwrap_or(params.ego_max_speed).min(params.ego_max_speed);
-        let lanes: Vec<LaneShape> = info
-            .lanes()
-            .into_iter()
-            .enumerate()
-            .map(|(i, l)| LaneShape { id: format!("lane{i}"), shape: local(l) })
-            .collect();
+        let lanes: Vec<LaneShape> = info.lanes().into_iter().enumerate().map(|(i, l)| LaneShape { id: format!("lane{i}"), shape: local(l) }).collect();
         let layout = Layout {
             conflicts: conflicts(&ego_path, &lanes, params.lane_width, params.ego_accel, turn_speed),
             ego_path: ego_path.clone(),
@@ -184,10 +177,7 @@ impl Replay {
         let lead_in = EGO_LENGTH + 1.0;
         let mut body_path = vec![Vec2::new(0.0, -lead_in)];
         body_path.extend(ego_path.iter().copied());
-        let labels = info
-            .labels
-            .as_ref()
-            .map(|l| l.iter().map(|[a, z]| (*a as f64 / 1000.0, *z as f64 / 1000.0)).collect());
+        let labels = info.labels.as_ref().map(|l| l.iter().map(|[a, z]| (*a as f64 / 1000.0, *z as f64 / 1000.0)).collect());
         Ok(Replay {
             name: recording.name.clone(),
             tracks,
@@ -239,9 +229,7 @@ impl Replay {
         let t = self.time();
         let cars: Vec<Car> = self
             .near(t)
-            .filter_map(|tr| {
-                tr.at(t, Some(self.max_gap)).map(|s| Car { id: tr.id.clone(), pos: s.pos, speed: s.speed, heading_deg: s.heading_deg })
-            })
+            .filter_map(|tr| tr.at(t, Some(self.max_gap)).map(|s| Car { id: tr.id.clone(), pos: s.pos, speed: s.speed, heading_deg: s.heading_deg }))
             .collect();
         self.obs = Grid::from_cars(&cars, self.params.speed_limit);
         self.scene = Scene { cars, step: self.step };
@@ -451,7 +439,19 @@ mod tests {
             .flat_map(|car| {
                 (0..70u64).map(move |f| {
                     let ms = 2300 * car + 100 * f + 100;
-                    Row { track_id: car + 1, frame_id: ms / 100, timestamp_ms: ms, agent_type: "car".into(), x: -60.0 + f as f64, y: 0.0, vx: 10.0, vy: 0.0, psi_rad: 0.0, length: 4.5, width: 1.8 }
+                    Row {
+                        track_id: car + 1,
+                        frame_id: ms / 100,
+                        timestamp_ms: ms,
+                        agent_type: "car".into(),
+                        x: -60.0 + f as f64,
+                        y: 0.0,
+                        vx: 10.0,
+                        vy: 0.0,
+                        psi_rad: 0.0,
+                        length: 4.5,
+                        width: 1.8,
+                    }
                 })
             })
             .collect();

@@ -69,8 +69,7 @@ impl Summary {
     }
     /// Mean time to cross over successful episodes, s.
     pub fn mean_time_to_cross(&self) -> Option<f64> {
-        (!self.crossing_times.is_empty())
-            .then(|| self.crossing_times.iter().sum::<f64>() / self.crossing_times.len() as f64)
+        (!self.crossing_times.is_empty()).then(|| self.crossing_times.iter().sum::<f64>() / self.crossing_times.len() as f64)
     }
 }
 

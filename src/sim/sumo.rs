@@ -120,8 +120,7 @@ impl Sumo {
 
     /// Reloads the simulation with new options (new network or seed).
     pub fn reload(&mut self, args: &[String]) -> Result<(), SumoError> {
-        Python::attach(|py| self.f.load.call1(py, (PyList::new(py, args)?,)).map(drop))
-            .map_err(err("simulation.load"))
+        Python::attach(|py| self.f.load.call1(py, (PyList::new(py, args)?,)).map(drop)).map_err(err("simulation.load"))
     }
 
     /// Advances one step.
@@ -155,27 +154,11 @@ impl Sumo {
 
     /// Adds a vehicle, inserted at the next step.
     #[allow(clippy::too_many_arguments)]
-    pub fn add_vehicle(
-        &mut self,
-        id: &str,
-        route: &str,
-        vtype: &str,
-        depart_lane: u32,
-        depart_pos: &str,
-        depart_speed: &str,
-    ) -> Result<(), SumoError> {
+    pub fn add_vehicle(&mut self, id: &str, route: &str, vtype: &str, depart_lane: u32, depart_pos: &str, depart_speed: &str) -> Result<(), SumoError> {
         Python::attach(|py| {
             let args = PyTuple::new(
                 py,
-                [
-                    id.to_owned(),
-                    route.to_owned(),
-                    vtype.to_owned(),
-                    "now".to_owned(),
-                    depart_lane.to_string(),
-                    depart_pos.to_owned(),
-                    depart_speed.to_owned(),
-                ],
+                [id.to_owned(), route.to_owned(), vtype.to_owned(), "now".to_owned(), depart_lane.to_string(), depart_pos.to_owned(), depart_speed.to_owned()],
             )?;
             self.f.vehicle_add.call1(py, args).map(drop)
         })
@@ -199,32 +182,27 @@ impl Sumo {
 
     /// A lane's speed limit, m/s.
     pub fn lane_max_speed(&mut self, lane: &str) -> Result<f64, SumoError> {
-        Python::attach(|py| self.f.lane_max_speed.call1(py, (lane,))?.extract::<f64>(py))
-            .map_err(err("lane.getMaxSpeed"))
+        Python::attach(|py| self.f.lane_max_speed.call1(py, (lane,))?.extract::<f64>(py)).map_err(err("lane.getMaxSpeed"))
     }
 
     /// Sets a vehicle's speed mode bitset (0: no checks at all).
     pub fn set_speed_mode(&mut self, id: &str, mode: i32) -> Result<(), SumoError> {
-        Python::attach(|py| self.f.set_speed_mode.call1(py, (id, mode)).map(drop))
-            .map_err(err("vehicle.setSpeedMode"))
+        Python::attach(|py| self.f.set_speed_mode.call1(py, (id, mode)).map(drop)).map_err(err("vehicle.setSpeedMode"))
     }
 
     /// Sets a vehicle's desired-speed factor.
     pub fn set_speed_factor(&mut self, id: &str, factor: f64) -> Result<(), SumoError> {
-        Python::attach(|py| self.f.set_speed_factor.call1(py, (id, factor)).map(drop))
-            .map_err(err("vehicle.setSpeedFactor"))
+        Python::attach(|py| self.f.set_speed_factor.call1(py, (id, factor)).map(drop)).map_err(err("vehicle.setSpeedFactor"))
     }
 
     /// Distance a vehicle has driven since insertion, m.
     pub fn distance(&mut self, id: &str) -> Result<f64, SumoError> {
-        Python::attach(|py| self.f.distance.call1(py, (id,))?.extract::<f64>(py))
-            .map_err(err("vehicle.getDistance"))
+        Python::attach(|py| self.f.distance.call1(py, (id,))?.extract::<f64>(py)).map_err(err("vehicle.getDistance"))
     }
 
     /// IDs of the vehicles in the network.
     pub fn vehicle_ids(&mut self) -> Result<Vec<String>, SumoError> {
-        Python::attach(|py| self.f.vehicle_ids.call0(py)?.extract::<Vec<String>>(py))
-            .map_err(err("vehicle.getIDList"))
+        Python::attach(|py| self.f.vehicle_ids.call0(py)?.extract::<Vec<String>>(py)).map_err(err("vehicle.getIDList"))
     }
 
     /// IDs of every vehicle SUMO knows: those in the network and those added
@@ -232,8 +210,7 @@ impl Sumo {
     /// id (`set_speed_factor`, `remove`) accept; asking first is much cheaper
     /// than the exception libsumo raises for a vehicle that has left.
     pub fn loaded_vehicle_ids(&mut self) -> Result<Vec<String>, SumoError> {
-        Python::attach(|py| self.f.loaded_ids.call0(py)?.extract::<Vec<String>>(py))
-            .map_err(err("vehicle.getLoadedIDList"))
+        Python::attach(|py| self.f.loaded_ids.call0(py)?.extract::<Vec<String>>(py)).map_err(err("vehicle.getLoadedIDList"))
     }
 
     /// Simulation time, s.
@@ -249,9 +226,7 @@ impl Sumo {
     pub fn vehicles_near(&mut self, junction: &str, range: f64, now: f64, expires: f64) -> Result<Vec<VehicleState>, SumoError> {
         Python::attach(|py| -> PyResult<Vec<VehicleState>> {
             let vars = PyList::new(py, [VAR_POSITION, VAR_SPEED, VAR_ANGLE])?;
-            self.f
-                .subscribe_context
-                .call1(py, (junction, CMD_GET_VEHICLE_VARIABLE, range, vars, now, expires))?;
+            self.f.subscribe_context.call1(py, (junction, CMD_GET_VEHICLE_VARIABLE, range, vars, now, expires))?;
             let res = self.f.context_results.call1(py, (junction,))?;
             let res = res.bind(py).cast::<PyDict>()?.clone();
             let mut out = Vec::with_capacity(res.len());
@@ -272,20 +247,17 @@ impl Sumo {
 
     /// A lane's centre line.
     pub fn lane_shape(&mut self, lane: &str) -> Result<Vec<(f64, f64)>, SumoError> {
-        Python::attach(|py| self.f.lane_shape.call1(py, (lane,))?.extract::<Vec<(f64, f64)>>(py))
-            .map_err(err("lane.getShape"))
+        Python::attach(|py| self.f.lane_shape.call1(py, (lane,))?.extract::<Vec<(f64, f64)>>(py)).map_err(err("lane.getShape"))
     }
 
     /// A junction's outline.
     pub fn junction_shape(&mut self, junction: &str) -> Result<Vec<(f64, f64)>, SumoError> {
-        Python::attach(|py| self.f.junction_shape.call1(py, (junction,))?.extract::<Vec<(f64, f64)>>(py))
-            .map_err(err("junction.getShape"))
+        Python::attach(|py| self.f.junction_shape.call1(py, (junction,))?.extract::<Vec<(f64, f64)>>(py)).map_err(err("junction.getShape"))
     }
 
     /// A lane's length, m.
     pub fn lane_length(&mut self, lane: &str) -> Result<f64, SumoError> {
-        Python::attach(|py| self.f.lane_length.call1(py, (lane,))?.extract::<f64>(py))
-            .map_err(err("lane.getLength"))
+        Python::attach(|py| self.f.lane_length.call1(py, (lane,))?.extract::<f64>(py)).map_err(err("lane.getLength"))
     }
 
     /// The internal (junction) lane that connects `from_lane` to `to_lane`.

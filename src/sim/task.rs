@@ -91,10 +91,7 @@ pub struct UnknownTask {
 impl FromStr for SumoTask {
     type Err = UnknownTask;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        SumoTask::ALL
-            .into_iter()
-            .find(|t| t.name() == s)
-            .ok_or_else(|| UnknownTask { name: s.to_owned() })
+        SumoTask::ALL.into_iter().find(|t| t.name() == s).ok_or_else(|| UnknownTask { name: s.to_owned() })
     }
 }
 

@@ -41,15 +41,7 @@ pub struct Placed {
 /// is `k · dt · factor · v` along the route, unless it has caught up with
 /// the car ahead, in which case it follows at the IDM equilibrium gap.
 /// Returned front-first.
-pub fn warm_layout(
-    rng: &mut Rng,
-    p_step: f64,
-    dt: f64,
-    speed_limit: f64,
-    speed_dev: f64,
-    headway: f64,
-    route_length: f64,
-) -> Vec<Placed> {
+pub fn warm_layout(rng: &mut Rng, p_step: f64, dt: f64, speed_limit: f64, speed_dev: f64, headway: f64, route_length: f64) -> Vec<Placed> {
     let slowest = (1.0 - 2.0 * speed_dev).max(0.1) * speed_limit;
     let max_age_steps = (route_length / (slowest * dt)).ceil() as u64;
     // Draw newest first (k = 1 is the last step), so that the stream is

@@ -45,7 +45,9 @@ pub enum FileError {
     Io { path: PathBuf, source: std::io::Error },
     #[error("{path} is a {kind}, not a regular file\n  (hint: name the {what} file itself)")]
     NotRegular { path: PathBuf, kind: &'static str, what: &'static str },
-    #[error("{path} is {size} bytes, over the {cap}-byte limit for a {what}\n  (hint: set {env} to a larger number of bytes if the file is meant to be this big)")]
+    #[error(
+        "{path} is {size} bytes, over the {cap}-byte limit for a {what}\n  (hint: set {env} to a larger number of bytes if the file is meant to be this big)"
+    )]
     TooLarge { path: PathBuf, size: u64, cap: u64, what: &'static str, env: &'static str },
     #[error("{path}:{line}:{col}: not valid UTF-8 (byte 0x{byte:02x})\n  (hint: save the file as UTF-8)")]
     NotUtf8 { path: PathBuf, line: usize, col: usize, byte: u8 },

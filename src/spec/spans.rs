@@ -84,11 +84,7 @@ impl Spans {
                 }
                 Event::MappingStart(..) | Event::SequenceStart(..) => {
                     spans.map.entry(join(&stack)).or_insert(at);
-                    stack.push(if matches!(event, Event::MappingStart(..)) {
-                        Frame::Map { key: None, seen: HashMap::new() }
-                    } else {
-                        Frame::Seq { index: 0 }
-                    });
+                    stack.push(if matches!(event, Event::MappingStart(..)) { Frame::Map { key: None, seen: HashMap::new() } } else { Frame::Seq { index: 0 } });
                 }
                 Event::MappingEnd | Event::SequenceEnd => {
                     stack.pop();
@@ -145,7 +141,10 @@ mod tests {
     #[test]
     fn repeated_keys_and_second_documents_are_found() {
         let s = Spans::index("seeds: [0]\nstages:\n  a: {}\n  a: {}\n---\nx: 1\n");
-        assert_eq!(s.duplicates, vec![Duplicate { path: "stages".into(), key: "a".into(), first: Location { line: 3, col: 3 }, again: Location { line: 4, col: 3 } }]);
+        assert_eq!(
+            s.duplicates,
+            vec![Duplicate { path: "stages".into(), key: "a".into(), first: Location { line: 3, col: 3 }, again: Location { line: 4, col: 3 } }]
+        );
         assert_eq!(s.documents.len(), 2);
         assert_eq!(s.documents[1].line, 5);
     }

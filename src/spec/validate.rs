@@ -130,7 +130,11 @@ struct Checker<'a> {
 }
 
 fn child(path: &str, key: &str) -> String {
-    if path.is_empty() { key.to_owned() } else { format!("{path}.{key}") }
+    if path.is_empty() {
+        key.to_owned()
+    } else {
+        format!("{path}.{key}")
+    }
 }
 
 fn key_str(k: &Value) -> String {
@@ -272,7 +276,11 @@ impl Checker<'_> {
         };
         let p = child(path, "eval_at");
         if sets_every {
-            self.at_key(&p, "`eval_at` and `eval_every` are two ways to give one schedule: give one of them", Some("eval_every: N evaluates every N iterations from 0; eval_at lists the iterations".into()));
+            self.at_key(
+                &p,
+                "`eval_at` and `eval_every` are two ways to give one schedule: give one of them",
+                Some("eval_every: N evaluates every N iterations from 0; eval_at lists the iterations".into()),
+            );
             return (out, None);
         }
         match schedule::parse(&at) {
@@ -304,7 +312,11 @@ impl Checker<'_> {
     fn eval_at_within(&mut self, items: &[(Vec<String>, u64)], path: &str, iterations: u64, why: &str) {
         if let Some((at, last)) = items.iter().find(|(_, last)| *last > iterations) {
             let here = if at.is_empty() { path.to_owned() } else { format!("{path}.{}", at.join(".")) };
-            self.at_value(&here, format!("`{path}` asks for iteration {last}, beyond {why} ({iterations} iterations)"), Some(format!("evaluate at most at iteration {iterations}, or raise `iterations`")));
+            self.at_value(
+                &here,
+                format!("`{path}` asks for iteration {last}, beyond {why} ({iterations} iterations)"),
+                Some(format!("evaluate at most at iteration {iterations}, or raise `iterations`")),
+            );
         }
     }
 
@@ -379,7 +391,8 @@ impl Checker<'_> {
         let tasks = listing(&self.task_names());
         let mut names = self.task_names();
         names.extend(vars.iter().cloned());
-        let choices = if vars.is_empty() { format!("use a task ({tasks})") } else { format!("use a for_each variable ({}) or a task ({tasks})", listing(vars)) };
+        let choices =
+            if vars.is_empty() { format!("use a task ({tasks})") } else { format!("use a for_each variable ({}) or a task ({tasks})", listing(vars)) };
         let hint = match did_you_mean(s, names.iter().map(String::as_str)) {
             Some(x) => format!("did you mean `{x}`? {choices}"),
             None => choices,
@@ -397,7 +410,14 @@ impl Checker<'_> {
         match parse_ref(s) {
             Some(r) => Some(r),
             None => {
-                self.at_value(path, format!("cannot read the reference `{s}`"), Some("write stage[var] or stage[var1,var2] (or just stage, when it has no for_each), optionally @ITERATION, e.g. \"scratch[source]@10000\"".into()));
+                self.at_value(
+                    path,
+                    format!("cannot read the reference `{s}`"),
+                    Some(
+                        "write stage[var] or stage[var1,var2] (or just stage, when it has no for_each), optionally @ITERATION, e.g. \"scratch[source]@10000\""
+                            .into(),
+                    ),
+                );
                 None
             }
         }
@@ -456,7 +476,11 @@ fn executor(c: &mut Checker<'_>, v: &Value) -> Option<SlurmOptions> {
     if let Some(v) = m.get("sbatch_args") {
         match v.as_sequence() {
             Some(list) if list.iter().all(|a| a.is_string()) => o.extra = list.iter().filter_map(|a| a.as_str().map(str::to_owned)).collect(),
-            _ => c.at_value("executor.sbatch_args", "`executor.sbatch_args` must be a list of sbatch arguments", Some("e.g. sbatch_args: [\"--qos=long\"]".into())),
+            _ => c.at_value(
+                "executor.sbatch_args",
+                "`executor.sbatch_args` must be a list of sbatch arguments",
+                Some("e.g. sbatch_args: [\"--qos=long\"]".into()),
+            ),
         }
     }
     slurm.then_some(o)
@@ -491,7 +515,13 @@ pub fn parse_ref(s: &str) -> Option<Ref> {
 
 /// Parses `a != b` / `a == b`.
 fn parse_filter(s: &str) -> Option<Filter> {
-    let (op, equal) = if s.contains("!=") { ("!=", false) } else if s.contains("==") { ("==", true) } else { return None };
+    let (op, equal) = if s.contains("!=") {
+        ("!=", false)
+    } else if s.contains("==") {
+        ("==", true)
+    } else {
+        return None;
+    };
     let (l, r) = s.split_once(op)?;
     let (l, r) = (l.trim(), r.trim());
     (!l.is_empty() && !r.is_empty()).then(|| Filter { left: l.to_owned(), right: r.to_owned(), equal })
@@ -534,7 +564,9 @@ pub fn load(path: &Path) -> Result<Spec, SpecErrors> {
             format!("the spec is {size} bytes, over the limit of {cap} bytes"),
             Some(format!("a spec is a few kB; set {env} to a larger number of bytes if this one is meant to be so big")),
         )),
-        Err(FileError::Io { source, .. }) => Err(one(top, format!("cannot read the spec: {source}"), Some("check the path, e.g. experiments/full.yaml".into()))),
+        Err(FileError::Io { source, .. }) => {
+            Err(one(top, format!("cannot read the spec: {source}"), Some("check the path, e.g. experiments/full.yaml".into())))
+        }
     }
 }
 
@@ -550,24 +582,27 @@ pub fn parse(text: &str, file: &Path) -> Result<Spec, SpecErrors> {
             .iter()
             .map(|d| {
                 let within = if d.path.is_empty() { "at the top level".to_owned() } else { format!("in `{}`", d.path) };
-                located(d.again, format!("duplicate key `{}` {within}, first given on line {}", d.key, d.first.line), Some("give each key once; remove or rename one of them".into()))
+                located(
+                    d.again,
+                    format!("duplicate key `{}` {within}, first given on line {}", d.key, d.first.line),
+                    Some("give each key once; remove or rename one of them".into()),
+                )
             })
             .collect();
         return Err(SpecErrors(errors));
     }
     if let Some(&at) = spans.documents.get(1) {
-        return Err(SpecErrors(vec![located(at, "a second YAML document starts here".into(), Some("a spec is one document: remove the `---` line and what follows, or merge it into the first".into()))]));
+        return Err(SpecErrors(vec![located(
+            at,
+            "a second YAML document starts here".into(),
+            Some("a spec is one document: remove the `---` line and what follows, or merge it into the first".into()),
+        )]));
     }
     let root: Value = match serde_yaml::from_str(text) {
         Ok(v) => v,
         Err(e) => {
             let at = e.location().map(|l| Location { line: l.line(), col: l.column() }).unwrap_or(Location { line: 1, col: 1 });
-            return Err(SpecErrors(vec![SpecError {
-                file: file.to_owned(),
-                at,
-                message: format!("not valid YAML: {e}"),
-                hint: None,
-            }]));
+            return Err(SpecErrors(vec![SpecError { file: file.to_owned(), at, message: format!("not valid YAML: {e}"), hint: None }]));
         }
     };
     let spans = Spans::index(text);
@@ -582,7 +617,11 @@ pub fn parse(text: &str, file: &Path) -> Result<Spec, SpecErrors> {
             let name = key_str(&name);
             let p = format!("recordings.{name}");
             if name.parse::<SumoTask>().is_ok() || name.is_empty() || name.contains(['[', ']', ',', '@', ' ']) {
-                c.at_key(&p, format!("`{name}` cannot name a recording"), Some(format!("use a plain name that is not one of the SUMO tasks ({})", SumoTask::valid_names())));
+                c.at_key(
+                    &p,
+                    format!("`{name}` cannot name a recording"),
+                    Some(format!("use a plain name that is not one of the SUMO tasks ({})", SumoTask::valid_names())),
+                );
                 continue;
             }
             let Some(rel) = path.as_str() else {
@@ -624,7 +663,11 @@ pub fn parse(text: &str, file: &Path) -> Result<Spec, SpecErrors> {
                 let Some(n) = c.uint(v, &p, 0, u64::MAX) else { continue };
                 if let Some(&j) = first.get(&n) {
                     let line = c.spans.value(&format!("seeds.{j}")).line;
-                    c.at_value(&p, format!("seed {n} is listed twice, first on line {line}"), Some("every seed runs every stage once; list each seed once".into()));
+                    c.at_value(
+                        &p,
+                        format!("seed {n} is listed twice, first on line {line}"),
+                        Some("every seed runs every stage once; list each seed once".into()),
+                    );
                     continue;
                 }
                 first.insert(n, i);
@@ -657,7 +700,8 @@ pub fn parse(text: &str, file: &Path) -> Result<Spec, SpecErrors> {
     c.dqn_ranges(&dqn_default, "defaults.dqn", None);
     let train_default = defaults.get("train").and_then(|v| c.mapping(v, "defaults.train", "train settings")).cloned().unwrap_or_default();
     c.keys(&train_default, "defaults.train", TRAIN_DEFAULT_KEYS);
-    let checkpoint_every_default = train_default.get("checkpoint_every").and_then(|v| c.uint(v, "defaults.train.checkpoint_every", 1, u64::MAX)).unwrap_or(5000);
+    let checkpoint_every_default =
+        train_default.get("checkpoint_every").and_then(|v| c.uint(v, "defaults.train.checkpoint_every", 1, u64::MAX)).unwrap_or(5000);
     let eval_default = defaults.get("evaluate").and_then(|v| c.mapping(v, "defaults.evaluate", "evaluate settings")).cloned().unwrap_or_default();
     c.keys(&eval_default, "defaults.evaluate", EVALUATE_DEFAULT_KEYS);
     let episodes_default = eval_default.get("episodes").and_then(|v| c.uint(v, "defaults.evaluate.episodes", 1, 1_000_000)).unwrap_or(200);
@@ -673,7 +717,11 @@ pub fn parse(text: &str, file: &Path) -> Result<Spec, SpecErrors> {
         }
     };
     if stage_map.is_empty() && top.contains_key("stages") {
-        c.at_key("stages", "`stages` is empty: the spec has nothing to run", Some("add at least one stage, e.g. scratch: { train: { task: right, iterations: 1000 } }".into()));
+        c.at_key(
+            "stages",
+            "`stages` is empty: the spec has nothing to run",
+            Some("add at least one stage, e.g. scratch: { train: { task: right, iterations: 1000 } }".into()),
+        );
     }
     for (name, body) in &stage_map {
         let errors_before = c.errors.len();
@@ -702,12 +750,20 @@ pub fn parse(text: &str, file: &Path) -> Result<Spec, SpecErrors> {
                             tasks.clone()
                         }
                         Value::String(s) if s == "tasks" && tasks.is_empty() => {
-                            c.at_value(&p, format!("`{var}` ranges over `tasks`, but the spec lists no tasks"), Some("add e.g. tasks: [right, left] at the top".into()));
+                            c.at_value(
+                                &p,
+                                format!("`{var}` ranges over `tasks`, but the spec lists no tasks"),
+                                Some("add e.g. tasks: [right, left] at the top".into()),
+                            );
                             Vec::new()
                         }
                         Value::String(s) if s == "tasks" => tasks.clone(),
                         Value::Sequence(items) if items.is_empty() => {
-                            c.at_value(&p, format!("`{var}` ranges over an empty list, so stage `{name}` has no jobs"), Some("list at least one task, or write `tasks`".into()));
+                            c.at_value(
+                                &p,
+                                format!("`{var}` ranges over an empty list, so stage `{name}` has no jobs"),
+                                Some("list at least one task, or write `tasks`".into()),
+                            );
                             Vec::new()
                         }
                         Value::Sequence(items) => {
@@ -769,7 +825,11 @@ pub fn parse(text: &str, file: &Path) -> Result<Spec, SpecErrors> {
                 let own_every = m.get("checkpoint_every").and_then(|v| c.uint(v, &format!("{p}.checkpoint_every"), 1, u64::MAX));
                 if let (Some(every), Some(n)) = (own_every, iterations) {
                     if every > n {
-                        c.at_value(&format!("{p}.checkpoint_every"), format!("`{p}.checkpoint_every` = {every} is above `iterations` = {n}"), Some("checkpoint at most every `iterations`; the last iteration is always checkpointed".into()));
+                        c.at_value(
+                            &format!("{p}.checkpoint_every"),
+                            format!("`{p}.checkpoint_every` = {every} is above `iterations` = {n}"),
+                            Some("checkpoint at most every `iterations`; the last iteration is always checkpointed".into()),
+                        );
                     }
                 }
                 let checkpoint_every = own_every.unwrap_or(checkpoint_every_default);
@@ -781,7 +841,11 @@ pub fn parse(text: &str, file: &Path) -> Result<Spec, SpecErrors> {
                             curve_on.extend(c.task_expr(items.get(i), &format!("{p}.curve_on.{i}"), &vars));
                         }
                     }
-                    Some(_) => c.at_value(&format!("{p}.curve_on"), format!("`{p}.curve_on` must be a non-empty list of tasks"), Some("e.g. curve_on: [real_train, real_test]".into())),
+                    Some(_) => c.at_value(
+                        &format!("{p}.curve_on"),
+                        format!("`{p}.curve_on` must be a non-empty list of tasks"),
+                        Some("e.g. curve_on: [real_train, real_test]".into()),
+                    ),
                 }
                 match (task, iterations) {
                     (Some(task), Some(iterations)) => Some(StageJob::Train(TrainStage { task, iterations, init, sim, dqn, checkpoint_every, curve_on })),
@@ -814,7 +878,11 @@ pub fn parse(text: &str, file: &Path) -> Result<Spec, SpecErrors> {
                 None
             }
             (None, None) => {
-                c.at_key(&path, format!("stage `{name}` has neither train nor evaluate"), Some("add train: { task: task, iterations: 25000 } or evaluate: { model: ..., task: ... }".into()));
+                c.at_key(
+                    &path,
+                    format!("stage `{name}` has neither train nor evaluate"),
+                    Some("add train: { task: task, iterations: 25000 } or evaluate: { model: ..., task: ... }".into()),
+                );
                 None
             }
         };
@@ -822,8 +890,16 @@ pub fn parse(text: &str, file: &Path) -> Result<Spec, SpecErrors> {
             let stage = Stage { name, axes, filters, job };
             if c.errors.len() == errors_before && !short_axis && bindings(&stage).is_empty() {
                 match stage.axes.iter().find(|(_, tasks)| tasks.is_empty()) {
-                    Some((var, _)) => c.at_value(&format!("{path}.for_each.{var}"), format!("`{var}` ranges over no tasks, so stage `{}` has no jobs", stage.name), Some("list at least one task".into())),
-                    None => c.at_value(&format!("{path}.where"), format!("this condition is never true, so stage `{}` has no jobs", stage.name), Some("with == or != over two variables, check that their task lists overlap (==) or that one has two tasks or more (!=)".into())),
+                    Some((var, _)) => c.at_value(
+                        &format!("{path}.for_each.{var}"),
+                        format!("`{var}` ranges over no tasks, so stage `{}` has no jobs", stage.name),
+                        Some("list at least one task".into()),
+                    ),
+                    None => c.at_value(
+                        &format!("{path}.where"),
+                        format!("this condition is never true, so stage `{}` has no jobs", stage.name),
+                        Some("with == or != over two variables, check that their task lists overlap (==) or that one has two tasks or more (!=)".into()),
+                    ),
                 }
             }
             check_curve_tasks(&mut c, &stage);
@@ -967,7 +1043,11 @@ fn check_references(c: &mut Checker<'_>, stages: &[Stage], declared: &[String]) 
             let found = there.iter().any(|tb| target.axes.iter().zip(&wanted).all(|((var, _), t)| tb[var] == *t));
             if !found {
                 let shown: Vec<String> = target.axes.iter().zip(&wanted).map(|((v, _), t)| format!("{v}={t}")).collect();
-                c.at_value(&path, format!("`{}` has no job for {}", r.stage, shown.join(", ")), Some(format!("widen `{}`'s for_each, or narrow this stage's", r.stage)));
+                c.at_value(
+                    &path,
+                    format!("`{}` has no job for {}", r.stage, shown.join(", ")),
+                    Some(format!("widen `{}`'s for_each, or narrow this stage's", r.stage)),
+                );
                 break;
             }
         }
@@ -978,7 +1058,11 @@ fn check_references(c: &mut Checker<'_>, stages: &[Stage], declared: &[String]) 
             let mut names: Vec<&str> = scc.iter().map(|n| stages[graph[*n]].name.as_str()).collect();
             names.sort();
             let first = names[0];
-            c.at_key(&format!("stages.{first}"), format!("stages depend on each other in a cycle: {}", names.join(" → ")), Some("a stage can only use models of stages that do not depend on it".into()));
+            c.at_key(
+                &format!("stages.{first}"),
+                format!("stages depend on each other in a cycle: {}", names.join(" → ")),
+                Some("a stage can only use models of stages that do not depend on it".into()),
+            );
         }
     }
 }

@@ -671,7 +671,11 @@ pub enum Format {
 }
 
 fn csv_cell(s: &str) -> String {
-    if s.contains([',', '"', '\n']) { format!("\"{}\"", s.replace('"', "\"\"")) } else { s.to_owned() }
+    if s.contains([',', '"', '\n']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_owned()
+    }
 }
 
 /// A query result as an aligned text table, CSV, or JSON (an array of objects).
@@ -692,7 +696,11 @@ pub fn render(t: &Table, format: Format) -> String {
                     let obj = t.columns.iter().zip(r).map(|(c, v)| {
                         let val = match v {
                             None => serde_json::Value::Null,
-                            Some(s) => s.parse::<i64>().map(serde_json::Value::from).or_else(|_| s.parse::<f64>().map(serde_json::Value::from)).unwrap_or_else(|_| serde_json::Value::from(s.as_str())),
+                            Some(s) => s
+                                .parse::<i64>()
+                                .map(serde_json::Value::from)
+                                .or_else(|_| s.parse::<f64>().map(serde_json::Value::from))
+                                .unwrap_or_else(|_| serde_json::Value::from(s.as_str())),
                         };
                         (c.clone(), val)
                     });
@@ -709,7 +717,8 @@ pub fn render(t: &Table, format: Format) -> String {
             let widths: Vec<usize> = (0..t.columns.len())
                 .map(|i| t.rows.iter().map(|r| cell(&r[i]).chars().count()).chain([t.columns[i].chars().count()]).max().unwrap_or(0))
                 .collect();
-            let line = |cells: Vec<String>| cells.iter().zip(&widths).map(|(c, w)| format!("{c:<w$}")).collect::<Vec<_>>().join("  ").trim_end().to_owned() + "\n";
+            let line =
+                |cells: Vec<String>| cells.iter().zip(&widths).map(|(c, w)| format!("{c:<w$}")).collect::<Vec<_>>().join("  ").trim_end().to_owned() + "\n";
             let mut out = line(t.columns.clone());
             out += &line(widths.iter().map(|w| "-".repeat(*w)).collect());
             for r in &t.rows {

@@ -31,7 +31,8 @@ fn without_password(url: &str) -> String {
     let Ok(mut u) = url::Url::parse(url) else { return "postgres://(a URL that does not parse)".into() };
     let _ = u.set_password(None);
     if u.query_pairs().any(|(k, _)| k == "password" || k == "sslpassword") {
-        let kept: Vec<(String, String)> = u.query_pairs().filter(|(k, _)| k != "password" && k != "sslpassword").map(|(k, v)| (k.into_owned(), v.into_owned())).collect();
+        let kept: Vec<(String, String)> =
+            u.query_pairs().filter(|(k, _)| k != "password" && k != "sslpassword").map(|(k, v)| (k.into_owned(), v.into_owned())).collect();
         if kept.is_empty() {
             u.set_query(None);
         } else {
@@ -55,7 +56,9 @@ impl FromStr for Location {
             return Ok(Location::Sqlite(PathBuf::from(path.split('?').next().unwrap_or(path))));
         }
         if let Some((scheme, _)) = s.split_once("://") {
-            return Err(format!("unsupported database URL scheme `{scheme}://` (hint: use a SQLite file path, sqlite://PATH, or postgres://user@host:port/db)"));
+            return Err(format!(
+                "unsupported database URL scheme `{scheme}://` (hint: use a SQLite file path, sqlite://PATH, or postgres://user@host:port/db)"
+            ));
         }
         Ok(Location::Sqlite(PathBuf::from(s)))
     }

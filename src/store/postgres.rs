@@ -229,12 +229,20 @@ fn numeric_text(b: &[u8]) -> Option<String> {
     // Integer part: groups at powers weight..0; fraction: groups at -1, -2, ...
     let group = |power: i64| -> u16 {
         let idx = weight - power;
-        if idx < 0 || idx as usize >= digits.len() { 0 } else { digits[idx as usize] }
+        if idx < 0 || idx as usize >= digits.len() {
+            0
+        } else {
+            digits[idx as usize]
+        }
     };
     let mut int = String::new();
     for p in (0..=weight.max(0)).rev() {
         let g = group(p);
-        if int.is_empty() { int = g.to_string() } else { int += &format!("{g:04}") }
+        if int.is_empty() {
+            int = g.to_string()
+        } else {
+            int += &format!("{g:04}")
+        }
     }
     if weight < 0 {
         int = "0".into();

@@ -66,21 +66,42 @@ pub(super) async fn check_read_only(pool: &SqlitePool, sql: &str) -> Result<(), 
 
 /// Pragmas that only read, and may take an argument (`PRAGMA table_info(jobs)`).
 const READING_PRAGMAS: [&str; 12] = [
-    "table_info", "table_xinfo", "table_list", "index_list", "index_info", "index_xinfo",
-    "foreign_key_list", "foreign_key_check", "integrity_check", "quick_check", "function_list", "pragma_list",
+    "table_info",
+    "table_xinfo",
+    "table_list",
+    "index_list",
+    "index_info",
+    "index_xinfo",
+    "foreign_key_list",
+    "foreign_key_check",
+    "integrity_check",
+    "quick_check",
+    "function_list",
+    "pragma_list",
 ];
 
 /// The authorizer during `read_only`'s prepare: denies ATTACH, DETACH and a
 /// pragma given a value (other than the reading ones); everything else is
 /// left to `sqlite3_stmt_readonly`.
-extern "C" fn authorize(_: *mut std::ffi::c_void, action: i32, a1: *const std::ffi::c_char, a2: *const std::ffi::c_char, _: *const std::ffi::c_char, _: *const std::ffi::c_char) -> i32 {
+extern "C" fn authorize(
+    _: *mut std::ffi::c_void,
+    action: i32,
+    a1: *const std::ffi::c_char,
+    a2: *const std::ffi::c_char,
+    _: *const std::ffi::c_char,
+    _: *const std::ffi::c_char,
+) -> i32 {
     use libsqlite3_sys as ffi;
     match action {
         ffi::SQLITE_ATTACH | ffi::SQLITE_DETACH => ffi::SQLITE_DENY,
         ffi::SQLITE_PRAGMA if !a2.is_null() => {
             // SAFETY: SQLite passes the pragma's name as a NUL-terminated string.
             let name = unsafe { std::ffi::CStr::from_ptr(a1) }.to_string_lossy().to_ascii_lowercase();
-            if READING_PRAGMAS.contains(&name.as_str()) { ffi::SQLITE_OK } else { ffi::SQLITE_DENY }
+            if READING_PRAGMAS.contains(&name.as_str()) {
+                ffi::SQLITE_OK
+            } else {
+                ffi::SQLITE_DENY
+            }
         }
         _ => ffi::SQLITE_OK,
     }
@@ -132,4 +153,3 @@ fn read_only(db: *mut libsqlite3_sys::sqlite3, sql: &str) -> Result<(), StoreErr
         result
     }
 }
-

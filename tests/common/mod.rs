@@ -9,7 +9,8 @@ use std::process::Command;
 /// with console logging broken.
 pub fn report_renders_in_headless_chromium(rep: &Path, figures: &[&str]) {
     let chromium = ["/usr/bin/chromium", "/usr/bin/chromium-browser"].into_iter().find(|p| Path::new(p).exists());
-    let chromium = chromium.expect("headless Chromium is needed for the report test: run ./test.sh, which installs Debian's `chromium`, or `apt-get install chromium`");
+    let chromium =
+        chromium.expect("headless Chromium is needed for the report test: run ./test.sh, which installs Debian's `chromium`, or `apt-get install chromium`");
     let html = std::fs::read_to_string(rep.join("report.html")).unwrap();
     let probe = r#"<script>
 const shown = [...document.querySelectorAll("figure")].filter(f => {
@@ -22,7 +23,19 @@ console.log("xfer-probe-done");
     std::fs::write(rep.join("probe.html"), html.replacen("</body>", probe, 1)).unwrap();
     let profile = tempfile::tempdir().unwrap();
     let out = Command::new(chromium)
-        .args(["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking", "--disable-component-update", "--disable-sync", "--enable-logging=stderr", "--v=0", "--dump-dom"])
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-quic",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--enable-logging=stderr",
+            "--v=0",
+            "--dump-dom",
+        ])
         .arg(format!("--user-data-dir={}", profile.path().display()))
         .arg(format!("file://{}", rep.join("probe.html").canonicalize().unwrap().display()))
         .output()
@@ -38,4 +51,3 @@ console.log("xfer-probe-done");
         assert!(rendered.split(' ').any(|r| r == *f), "figure {f} is not rendered (rendered: {rendered})");
     }
 }
-
