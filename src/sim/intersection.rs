@@ -18,6 +18,7 @@ use super::sumo::Sumo;
 use super::task::{Manoeuvre, SumoTask};
 use super::traffic::{self, CAR_LENGTH};
 use crate::rng::Rng;
+use std::ops::Sub;
 
 /// The ego vehicle's id in SUMO.
 const EGO: &str = "ego";
@@ -117,18 +118,30 @@ impl Intersection {
         let lanes = params.lanes.unwrap_or(task.default_lanes());
         let net = network::build(&params, lanes)?;
         let args: Vec<String> = [
-            "--net-file", &net.net_file.to_string_lossy(),
-            "--route-files", &net.routes_file.to_string_lossy(),
-            "--step-length", &params.step_length.to_string(),
-            "--no-step-log", "true",
-            "--no-warnings", "true",
-            "--duration-log.disable", "true",
-            "--collision.check-junctions", "true",
-            "--collision.action", "warn",
-            "--collision.mingap-factor", "0",
-            "--time-to-teleport", "-1",
-            "--xml-validation", "never",
-            "--seed", "0",
+            "--net-file",
+            &net.net_file.to_string_lossy(),
+            "--route-files",
+            &net.routes_file.to_string_lossy(),
+            "--step-length",
+            &params.step_length.to_string(),
+            "--no-step-log",
+            "true",
+            "--no-warnings",
+            "true",
+            "--duration-log.disable",
+            "true",
+            "--collision.check-junctions",
+            "true",
+            "--collision.action",
+            "warn",
+            "--collision.mingap-factor",
+            "0",
+            "--time-to-teleport",
+            "-1",
+            "--xml-validation",
+            "never",
+            "--seed",
+            "0",
         ]
         .iter()
         .map(|s| s.to_string())
@@ -259,6 +272,11 @@ impl Intersection {
         Ok(())
     }
 
+    /// The vehicles SUMO knows (in the network or waiting to enter).
+    fn known_vehicles(&mut self) -> Result<std::collections::HashSet<String>, SimError> {
+        Ok(self.sumo.loaded_vehicle_ids()?.into_iter().collect())
+    }
+
     /// One SUMO step with the traffic process: arrivals at every lane's
     /// start, and once a second the drivers' imperfection.
     fn advance(&mut self) -> Result<(), SimError> {
@@ -272,10 +290,15 @@ impl Intersection {
         }
         let per_second = (1.0 / self.params.step_length).round().max(1.0) as u64;
         if self.params.sigma > 0.0 && self.sim_steps % per_second == 0 {
+            // Every car draws its multiplier, also one that has just left
+            // (the draws must not depend on SUMO's bookkeeping order); only
+            // cars SUMO still knows get it, and the others are forgotten.
+            let known = self.known_vehicles()?;
             let mut kept = Vec::with_capacity(self.cars.len());
             for (id, base) in std::mem::take(&mut self.cars) {
                 let m = traffic::dawdle(&mut self.rng, self.params.sigma, self.params.speed_limit);
-                if self.sumo.try_set_speed_factor(&id, base * m)? {
+                if known.contains(id.as_str()) {
+                    self.sumo.set_speed_factor(&id, base * m)?;
                     kept.push((id, base));
                 }
             }
@@ -298,12 +321,7 @@ impl Intersection {
             .map(|v| {
                 let dir = Vec2::from_angle_deg(v.angle_deg);
                 let centre = Vec2::new(v.x, v.y).sub(dir.scale(CAR_LENGTH / 2.0));
-                Car {
-                    id: v.id,
-                    pos: self.frame.to_local(centre),
-                    speed: v.speed,
-                    heading_deg: self.frame.to_local_angle(v.angle_deg),
-                }
+                Car { id: v.id, pos: self.frame.to_local(centre), speed: v.speed, heading_deg: self.frame.to_local_angle(v.angle_deg) }
             })
             .collect();
         self.obs = Grid::from_cars(&cars, self.params.speed_limit);
@@ -354,10 +372,14 @@ impl Intersection {
 
 impl Env for Intersection {
     fn reset(&mut self, episode_seed: u64) -> Result<Grid, SimError> {
-        for (id, _) in std::mem::take(&mut self.cars) {
-            self.sumo.remove(&id)?;
+        // Removes what is left of the previous episode (cars that have
+        // driven off are gone already).
+        let known = self.known_vehicles()?;
+        for id in std::mem::take(&mut self.cars).into_iter().map(|(id, _)| id).chain([EGO.to_owned()]) {
+            if known.contains(&id) {
+                self.sumo.remove(&id)?;
+            }
         }
-        self.sumo.remove(EGO)?;
         self.rng = Rng::new(episode_seed);
         self.step = 0;
         self.sim_steps = 0;

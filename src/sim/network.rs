@@ -45,6 +45,23 @@ pub fn sumo_home() -> PathBuf {
     site_packages().join("sumo")
 }
 
+/// Lane-change permission of the lanes only traffic drives on (the crossing
+/// road up to and through the junction): no change to the right (only class
+/// `custom1`, which no vehicle here has, may; netconvert drops `ignoring`
+/// and refuses an empty list).
+///
+/// Traffic never wants to change lanes (no strategic changes, no speed-gain,
+/// keep-right or cooperative incentive), but on a multi-lane edge SUMO's
+/// LC2013 model still evaluates every car's wish in both directions on every
+/// step: a quarter of a step on `challenge`. The evaluation towards the
+/// left has an effect without any change: a car does not overtake a slower
+/// one on its left (it adapts its speed), so it must stay. The evaluation
+/// towards the right has none here; prohibiting that direction skips it, and
+/// the simulation stays bit-identical (the trace digest of `benches/sim.rs`).
+/// The exit lanes keep their permissions: the ego drives there, and its own
+/// lane-change model is SUMO's default.
+const NO_CHANGE_RIGHT: &str = r#"changeRight="custom1""#;
+
 fn nodes_xml(p: &SimParams) -> String {
     let (l, x, a) = (p.road_length, p.exit_length, EGO_ARM_LENGTH);
     format!(
@@ -65,17 +82,22 @@ fn nodes_xml(p: &SimParams) -> String {
 fn edges_xml(p: &SimParams, lanes: u32) -> String {
     let v = p.speed_limit;
     let w = p.lane_width;
-    let edge = |id: &str, from: &str, to: &str, n: u32, prio: u32| {
-        format!(r#"    <edge id="{id}" from="{from}" to="{to}" numLanes="{n}" speed="{v}" width="{w}" priority="{prio}"/>"#)
+    let edge = |id: &str, from: &str, to: &str, n: u32, prio: u32, lane_attrs: &str| {
+        let head = format!(r#"    <edge id="{id}" from="{from}" to="{to}" numLanes="{n}" speed="{v}" width="{w}" priority="{prio}""#);
+        if n == 1 || lane_attrs.is_empty() {
+            return format!("{head}/>");
+        }
+        let lanes: String = (0..n).map(|i| format!("\n        <lane index=\"{i}\" {lane_attrs}/>")).collect();
+        format!("{head}>{lanes}\n    </edge>")
     };
     [
         "<edges>".to_owned(),
-        edge("we_in", "W", "C", lanes, 3),
-        edge("we_out", "C", "Ex", lanes, 3),
-        edge("ew_in", "E", "C", lanes, 3),
-        edge("ew_out", "C", "Wx", lanes, 3),
-        edge("s_in", "S", "C", 1, 1),
-        edge("sn_out", "C", "N", 1, 1),
+        edge("we_in", "W", "C", lanes, 3, NO_CHANGE_RIGHT),
+        edge("we_out", "C", "Ex", lanes, 3, ""),
+        edge("ew_in", "E", "C", lanes, 3, NO_CHANGE_RIGHT),
+        edge("ew_out", "C", "Wx", lanes, 3, ""),
+        edge("s_in", "S", "C", 1, 1, ""),
+        edge("sn_out", "C", "N", 1, 1, ""),
         "</edges>\n".to_owned(),
     ]
     .join("\n")
@@ -84,8 +106,8 @@ fn edges_xml(p: &SimParams, lanes: u32) -> String {
 fn connections_xml(lanes: u32) -> String {
     let mut out = vec!["<connections>".to_owned()];
     for i in 0..lanes {
-        out.push(format!(r#"    <connection from="we_in" to="we_out" fromLane="{i}" toLane="{i}"/>"#));
-        out.push(format!(r#"    <connection from="ew_in" to="ew_out" fromLane="{i}" toLane="{i}"/>"#));
+        out.push(format!(r#"    <connection from="we_in" to="we_out" fromLane="{i}" toLane="{i}" {NO_CHANGE_RIGHT}/>"#));
+        out.push(format!(r#"    <connection from="ew_in" to="ew_out" fromLane="{i}" toLane="{i}" {NO_CHANGE_RIGHT}/>"#));
     }
     out.push(r#"    <connection from="s_in" to="we_out" fromLane="0" toLane="0"/>"#.to_owned());
     out.push(r#"    <connection from="s_in" to="sn_out" fromLane="0" toLane="0"/>"#.to_owned());
@@ -122,9 +144,7 @@ fn routes_xml(p: &SimParams) -> String {
 
 fn hash_hex(text: &str) -> String {
     // FNV-1a, 64 bit, twice with different offsets: a cache key, not security.
-    let fnv = |offset: u64| {
-        text.bytes().fold(offset, |h, b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3))
-    };
+    let fnv = |offset: u64| text.bytes().fold(offset, |h, b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3));
     format!("{:016x}{:016x}", fnv(0xcbf2_9ce4_8422_2325), fnv(0x8422_2325_cbf2_9ce4))
 }
 
@@ -169,14 +189,22 @@ pub fn build(p: &SimParams, lanes: u32) -> Result<Network, NetworkError> {
         .current_dir(&tmp)
         .env("SUMO_HOME", sumo_home())
         .args([
-            "--node-files", "net.nod.xml",
-            "--edge-files", "net.edg.xml",
-            "--connection-files", "net.con.xml",
-            "--output-file", "net.net.xml",
-            "--no-turnarounds", "true",
-            "--offset.disable-normalization", "true",
-            "--junctions.corner-detail", "5",
-            "--no-warnings", "true",
+            "--node-files",
+            "net.nod.xml",
+            "--edge-files",
+            "net.edg.xml",
+            "--connection-files",
+            "net.con.xml",
+            "--output-file",
+            "net.net.xml",
+            "--no-turnarounds",
+            "true",
+            "--offset.disable-normalization",
+            "true",
+            "--junctions.corner-detail",
+            "5",
+            "--no-warnings",
+            "true",
         ])
         .output()
         .map_err(|source| NetworkError::Spawn { path: netconvert.clone(), source })?;
@@ -188,10 +216,7 @@ pub fn build(p: &SimParams, lanes: u32) -> Result<Network, NetworkError> {
         let _ = std::fs::remove_dir_all(&tmp);
     }
     if !net.net_file.exists() {
-        return Err(NetworkError::Io {
-            path: net.net_file.clone(),
-            source: std::io::Error::new(std::io::ErrorKind::NotFound, "network missing after build"),
-        });
+        return Err(NetworkError::Io { path: net.net_file.clone(), source: std::io::Error::new(std::io::ErrorKind::NotFound, "network missing after build") });
     }
     Ok(net)
 }
