@@ -35,10 +35,10 @@ fn sql(dir: &Path, db: &str, q: &str) -> String {
 fn results(dir: &Path, db: &str) -> String {
     [
         "SELECT job_id, episodes, successes, collisions, timeouts, mean_time_to_cross FROM evaluations ORDER BY job_id",
-        "SELECT job_id, iteration, episodes, successes, collisions, timeouts FROM curve_points ORDER BY job_id, iteration",
+        "SELECT job_id, eval_task, iteration, episodes, successes, collisions, timeouts FROM curve_points ORDER BY job_id, eval_task, iteration",
         "SELECT job_id, iteration, sha256 FROM checkpoints ORDER BY job_id, iteration",
-        "SELECT * FROM direct_copy ORDER BY source, target",
-        "SELECT * FROM reverse_transfer ORDER BY source, target",
+        "SELECT * FROM direct_copy ORDER BY source, target, seed",
+        "SELECT * FROM reverse_transfer ORDER BY source, target, seed",
     ]
     .iter()
     .map(|q| sql(dir, db, q))
@@ -295,7 +295,7 @@ fn ctrl_c_checkpoints_and_the_rerun_finishes_identically() {
     assert!(run(stopped.path(), "x.sqlite").status.success());
     let q = "SELECT job_id, iteration, sha256 FROM checkpoints WHERE iteration = 600 ORDER BY job_id";
     assert_eq!(sql(stopped.path(), "x.sqlite", q), sql(clean.path(), "x.sqlite", q));
-    let curves = "SELECT job_id, iteration, successes, collisions FROM curve_points ORDER BY job_id, iteration";
+    let curves = "SELECT job_id, eval_task, iteration, successes, collisions FROM curve_points ORDER BY job_id, eval_task, iteration";
     assert_eq!(sql(stopped.path(), "x.sqlite", curves), sql(clean.path(), "x.sqlite", curves));
 }
 

@@ -95,8 +95,8 @@ fn results(c: &Cluster, dir: &Path) -> BTreeMap<&'static str, String> {
         ("checkpoints", "SELECT job_id, iteration, sha256 FROM checkpoints ORDER BY 1, 2"),
         ("curve_points", "SELECT * FROM curve_points ORDER BY 1, 2, 3"),
         ("evaluations", "SELECT * FROM evaluations ORDER BY 1"),
-        ("direct_copy", "SELECT * FROM direct_copy ORDER BY 1, 2"),
-        ("transfer_metrics", "SELECT * FROM transfer_metrics ORDER BY 1, 2"),
+        ("direct_copy", "SELECT * FROM direct_copy ORDER BY 1, 2, 3"),
+        ("transfer_metrics", "SELECT * FROM transfer_metrics ORDER BY 1, 2, 3"),
         ("jobs", "SELECT id, status, progress, checkpoint_sha256 FROM jobs ORDER BY 1"),
     ]
     .into_iter()
