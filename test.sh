@@ -16,10 +16,16 @@ fi
 "$here/scripts/slurm_cluster.sh" install
 # The store tests start a private PostgreSQL server from Debian's package.
 "$here/scripts/postgres_server.sh" install
-# Formatting (rustfmt.toml) and lints are part of passing.
-cargo fmt --check
+# Formatting (rustfmt.toml) and lints are part of passing, in both crates.
+cargo fmt --all --check
 cargo build --release --bins --quiet
-cargo clippy --release --all-targets --quiet -- -D warnings
+cargo clippy --release --workspace --all-targets --quiet -- -D warnings
+# The core crate builds without libtorch and Python: nothing in its tree may
+# be tch, torch-sys or pyo3.
+if cargo tree -p xfer-core -e normal --prefix none | grep -E '^(tch|torch-sys|pyo3[a-z0-9-]*) '; then
+    echo "xfer: xfer-core must not depend on tch, torch-sys or pyo3" >&2
+    exit 1
+fi
 # The benches compile here so they cannot rot unseen.
 cargo bench --no-run --quiet
-cargo test --release "$@"
+cargo test --release --workspace "$@"

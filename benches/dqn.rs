@@ -14,7 +14,8 @@ use std::time::Instant;
 
 use tch::nn::OptimizerConfig;
 use tch::{nn, Kind};
-use xfer::rl::dqn::{DqnConfig, Trainer};
+use xfer::rl::config::DqnConfig;
+use xfer::rl::dqn::Trainer;
 use xfer::rl::network::QNetwork;
 use xfer::sim::{Env, Intersection, SimParams, SumoTask};
 

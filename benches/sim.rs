@@ -70,7 +70,7 @@ fn main() {
         tasks.retain(|t| only.contains(&t.name()));
     }
     for task in tasks {
-        let mut env = task.open(SimParams::default()).unwrap();
+        let mut env = xfer::sim::open(&task, SimParams::default()).unwrap();
         let mut policy = Random { rng: Rng::new(1) };
         let (mut decision_us, mut reset_us) = (Vec::new(), Vec::new());
         let (mut steps, mut cars, mut episode) = (0u64, 0usize, 0u64);

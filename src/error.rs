@@ -3,7 +3,7 @@ use std::error::Error as _;
 
 use crate::overrides::OverrideError;
 use crate::report::page::ReportError;
-use crate::rl::dqn::ConfigError;
+use crate::rl::config::ConfigError;
 use crate::rl::train::TrainError;
 use crate::sim::params::ParamsError;
 use crate::spec::SpecErrors;
@@ -19,9 +19,8 @@ impl From<SweepError> for Error {
         }
     }
 }
-use crate::sim::recording::RecordingError;
 use crate::sim::task::TaskError;
-use crate::sim::SimError;
+use crate::sim::{EnvError, SimError};
 
 /// Everything a command can fail with.
 #[derive(Debug, thiserror::Error)]
@@ -50,6 +49,13 @@ pub enum Error {
     Write { path: std::path::PathBuf, source: std::io::Error },
 }
 
+impl From<EnvError> for Error {
+    /// An environment's failure while playing is a simulation failure.
+    fn from(e: EnvError) -> Error {
+        Error::Sim(SimError::Env(e))
+    }
+}
+
 impl Error {
     /// Process exit code: 2 for bad input — a spec, task, recording,
     /// setting or checkpoint that cannot be used (a missing, unreadable,
@@ -62,8 +68,7 @@ impl Error {
             Error::Task(_) | Error::Params(_) | Error::Settings(_) | Error::Config(_) => BAD_INPUT,
             Error::Train(TrainError::Config(_) | TrainError::CurveTask { .. } | TrainError::Init { .. } | TrainError::Mismatch { .. }) => BAD_INPUT,
             Error::Train(TrainError::Checkpoint(c)) if c.is_bad_input() => BAD_INPUT,
-            Error::Train(TrainError::Sim(SimError::Recording(RecordingError::Write { .. }))) => FAILED,
-            Error::Train(TrainError::Sim(SimError::Params(_) | SimError::Recording(_) | SimError::Replay(_))) => BAD_INPUT,
+            Error::Train(TrainError::Sim(e)) if e.is_bad_input() => BAD_INPUT,
             Error::Train(_) => FAILED,
             Error::Spec(_) | Error::Sweep(SweepError::Spec(_)) => BAD_INPUT,
             Error::Sweep(SweepError::Store(StoreError::Busy { .. })) | Error::Store(StoreError::Busy { .. }) => BUSY,
@@ -71,8 +76,7 @@ impl Error {
             Error::Sweep(SweepError::Interrupted | SweepError::Detached(_)) => INTERRUPTED,
             Error::Sweep(SweepError::RelativeCheckpoints(_) | SweepError::Seeds(_)) => BAD_INPUT,
             Error::Sweep(_) | Error::Store(_) | Error::Report(_) => FAILED,
-            Error::Sim(SimError::Recording(RecordingError::Write { .. })) => FAILED,
-            Error::Sim(SimError::Params(_) | SimError::Recording(_) | SimError::Replay(_)) => BAD_INPUT,
+            Error::Sim(e) if e.is_bad_input() => BAD_INPUT,
             Error::Sim(_) | Error::Write { .. } => FAILED,
         }
     }

@@ -1,15 +1,19 @@
 //! xfer: transfer experiments for reinforcement learning at unsignalled
 //! intersections (Isele & Cosgun 2017), from YAML spec to SQLite results.
+//!
+//! This crate is the engine: the simulators (`sim`: the `Env` contract, SUMO
+//! through pyo3 + libsumo, recorded-track replay), learning on tch (`rl`),
+//! the worker (`worker`), one `xfer run` (`sweep`), its progress display
+//! (`progress`) and the top-level error (`error`). Everything that needs
+//! neither libtorch nor Python — spec, plan, exec's scheduler and journals,
+//! store, report, RNG, exit codes, overrides and the shared value types — is
+//! owned by the `xfer_core` crate (crates/xfer-core) and re-exported here
+//! under the same names.
+pub use xfer_core::{exec, exit, input, overrides, plan, report, rng, spec, store};
+
 pub mod error;
-pub mod exec;
-pub mod exit;
-pub mod overrides;
-pub mod plan;
 pub mod progress;
-pub mod report;
 pub mod rl;
-pub mod rng;
 pub mod sim;
-pub mod spec;
-pub mod store;
 pub mod sweep;
+pub mod worker;

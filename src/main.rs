@@ -8,10 +8,10 @@ use xfer::error::Error;
 use xfer::overrides;
 use xfer::progress::{SweepProgress, TrainProgress};
 use xfer::report::stats::Rate;
-use xfer::rl::{self, dqn::DqnConfig, train::TrainRequest};
+use xfer::rl::{self, config::DqnConfig, train::TrainRequest};
 use xfer::rng::{derive_seed, Rng};
 use xfer::sim::policy::{Go, Policy, Random, Ttc};
-use xfer::sim::record::{self, RecordOptions};
+use xfer::sim::recorded::synthetic::{self, RecordOptions};
 use xfer::sim::{render, rollout, SimParams, SumoTask, Task};
 use xfer::store::{Location, Store};
 use xfer::sweep;
@@ -292,7 +292,7 @@ fn sim(task: &str, policy: PolicyName, episodes: u64, seed: u64, ttc_threshold: 
     let task = Task::from_cli(task)?;
     let params = SimParams::default().with_overrides(set.iter().map(String::as_str))?;
     params.validate()?;
-    let mut env = task.open(params.clone())?;
+    let mut env = xfer::sim::open(&task, params.clone())?;
     if let Some(path) = render_to {
         env.reset(derive_seed(seed, 0))?;
         let title = match task.sumo() {
@@ -372,7 +372,7 @@ fn train(
         extra_checkpoints: Default::default(),
         stop: None,
     };
-    let mut env = task.open(sim)?;
+    let mut env = xfer::sim::open(&task, sim)?;
     let mut progress = TrainProgress::new(format!("{task} seed {seed}"), iterations);
     let result = rl::train::train(&req, env.as_mut(), |e| progress.show(&e));
     progress.finish();
@@ -389,7 +389,7 @@ fn train(
 fn eval(checkpoint: PathBuf, task: &str, episodes: u64, seed: u64) -> Result<(), Error> {
     let task = Task::from_cli(task)?;
     let (t, hash) = rl::checkpoint::load(&checkpoint).map_err(rl::train::TrainError::from)?;
-    let mut env = task.open(t.sim.clone())?;
+    let mut env = xfer::sim::open(&task, t.sim.clone())?;
     let summary = rl::dqn::evaluate(&t.net, env.as_mut(), episodes, seed)?;
     println!("checkpoint {} ({} on {}, iteration {}, sha256 {}…)", checkpoint.display(), t.task, t.seed, t.iteration, &hash[..12]);
     println!("greedy on {task}, {episodes} episodes, seed {seed}, rates with 95% Wilson intervals");
@@ -400,7 +400,7 @@ fn eval(checkpoint: PathBuf, task: &str, episodes: u64, seed: u64) -> Result<(),
 fn record_cmd(out: PathBuf, task: &str, opts: RecordOptions, set: &[String]) -> Result<(), Error> {
     let task: SumoTask = task.parse().map_err(xfer::sim::task::TaskError::from)?;
     let params = SimParams::default().with_overrides(set.iter().map(String::as_str))?;
-    let r = record::record(&RecordOptions { task, ..opts }, params, &out)?;
+    let r = synthetic::record(&RecordOptions { task, ..opts }, params, &out)?;
     println!("wrote SYNTHETIC recording {} and {}", r.yaml.display(), r.csv.display());
     println!("  {} tracks, {} rows ({} dropped by simulated dropouts)", r.tracks, r.rows, r.dropped_rows);
     if let Some(f) = r.safe_fraction {
@@ -570,7 +570,7 @@ fn main() -> ExitCode {
         Command::Status { file, db } => status(&file, &db.db),
         Command::Sql { query, db, csv, json } => sql(&query, &db.db, csv, json),
         Command::Report { db, out } => report(&db.db, &out),
-        Command::Worker { file } => return ExitCode::from(xfer::exec::worker::main(&file) as u8),
+        Command::Worker { file } => return ExitCode::from(xfer::worker::main(&file) as u8),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -11,7 +11,7 @@ use sha2::{Digest, Sha256};
 
 use crate::exec::journal::{self, JournalError};
 use crate::exec::protocol::WorkerJob;
-use crate::exec::{self, JobEvent, JobGraph, Outcome, Slurm, SlurmOptions, WorkItem};
+use crate::exec::{self, JobEvent, JobGraph, Slurm, SlurmOptions, WalkResult, WorkItem};
 use crate::plan::{cost, JobId, JobStatus, Plan, Unit};
 use crate::rl::checkpoint;
 use crate::rl::train::{self, checkpoint_path};
@@ -405,7 +405,7 @@ pub fn run(
     workers: Option<usize>,
     executor: impl FnOnce(Option<&SlurmOptions>) -> Executor,
     mut observe: impl FnMut(&Planned, Observed<'_>),
-) -> Result<Outcome, SweepError> {
+) -> Result<WalkResult, SweepError> {
     let planned = prepare(file, seeds)?;
     let executor = &executor(planned.spec.executor.as_ref());
     if matches!(executor, Executor::Slurm(_)) && !planned.spec.checkpoints.is_absolute() {

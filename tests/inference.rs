@@ -2,12 +2,13 @@
 //! copies, on grids from real SUMO episodes and the shipped recordings, and
 //! on every decision of real training runs: the same greedy action every
 //! time, and Q-values within 1e-5.
-use xfer::rl::dqn::{DqnConfig, Trainer};
+use xfer::rl::config::DqnConfig;
+use xfer::rl::dqn::Trainer;
 use xfer::rl::network::QNetwork;
 use xfer::rng::Rng;
 use xfer::sim::env::{Layout, Scene};
 use xfer::sim::observation::Grid;
-use xfer::sim::{Action, Env, Intersection, SimError, SimParams, Step, SumoTask, Task};
+use xfer::sim::{Action, Env, EnvError, Intersection, SimParams, Step, SumoTask, Task};
 
 /// Largest |Δq| allowed between the two paths.
 const TOLERANCE: f32 = 1e-5;
@@ -19,12 +20,12 @@ struct Recorder<'a> {
 }
 
 impl Env for Recorder<'_> {
-    fn reset(&mut self, episode_seed: u64) -> Result<Grid, SimError> {
+    fn reset(&mut self, episode_seed: u64) -> Result<Grid, EnvError> {
         let g = self.env.reset(episode_seed)?;
         self.grids.push(g.clone());
         Ok(g)
     }
-    fn step(&mut self, action: Action) -> Result<Step, SimError> {
+    fn step(&mut self, action: Action) -> Result<Step, EnvError> {
         let s = self.env.step(action)?;
         if s.outcome.is_none() {
             self.grids.push(s.obs.clone());
@@ -44,7 +45,7 @@ impl Env for Recorder<'_> {
 
 /// At least `n` decision grids of uniformly random episodes on `task`.
 fn random_grids(task: &Task, n: usize, seed: u64) -> Vec<Grid> {
-    let mut env = task.open(SimParams::default()).unwrap();
+    let mut env = xfer::sim::open(task, SimParams::default()).unwrap();
     let mut rng = Rng::new(seed);
     let mut grids = Vec::new();
     let mut episode = 0;

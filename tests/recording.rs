@@ -203,7 +203,7 @@ fn a_spec_with_a_bad_recording_runs_nothing_and_writes_nothing() {
 
 #[test]
 fn training_on_a_recording_resumes_exactly_with_curves_on_train_and_test() {
-    use xfer::rl::dqn::DqnConfig;
+    use xfer::rl::config::DqnConfig;
     use xfer::rl::train::{self, TrainRequest};
     use xfer::sim::{SimParams, Task};
     let open = |name: &str, file: &str| Task::recording(name, &root().join("recordings/synthetic-left").join(file)).unwrap().0;
@@ -222,7 +222,7 @@ fn training_on_a_recording_resumes_exactly_with_curves_on_train_and_test() {
         stop: None,
     };
     let run = |r: &TrainRequest| {
-        let mut env = r.task.open(r.sim.clone()).unwrap();
+        let mut env = xfer::sim::open(&r.task, r.sim.clone()).unwrap();
         train::train(r, env.as_mut(), |_| {}).unwrap()
     };
     let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());

@@ -2,7 +2,8 @@
 use std::path::Path;
 
 use xfer::rl::checkpoint::{self, CheckpointError};
-use xfer::rl::dqn::{evaluate, DqnConfig, Trainer};
+use xfer::rl::config::DqnConfig;
+use xfer::rl::dqn::{evaluate, Trainer};
 use xfer::rl::train::{self, TrainRequest};
 use xfer::rng::Rng;
 use xfer::sim::policy::Random;
@@ -25,7 +26,7 @@ fn request(dir: &Path, iterations: u64, eval_every: u64) -> TrainRequest {
 }
 
 fn run(req: &TrainRequest) -> Trainer {
-    let mut env = req.task.open(req.sim.clone()).unwrap();
+    let mut env = xfer::sim::open(&req.task, req.sim.clone()).unwrap();
     train::train(req, env.as_mut(), |_| {}).unwrap()
 }
 
@@ -75,7 +76,7 @@ fn a_run_with_eval_at_resumed_between_points_gives_identical_curves_and_weights(
     stopped.stop = Some(stop.clone());
     // One simulation per process: this run's env is closed before the next opens one.
     let e = {
-        let mut env = stopped.task.open(stopped.sim.clone()).unwrap();
+        let mut env = xfer::sim::open(&stopped.task, stopped.sim.clone()).unwrap();
         train::train(&stopped, env.as_mut(), |ev| {
             if let train::TrainEvent::Iteration { iteration: 17, .. } = ev {
                 stop.store(true, std::sync::atomic::Ordering::SeqCst);

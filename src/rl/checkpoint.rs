@@ -9,7 +9,7 @@
 //! Loading checks the magic, version, length and hash before decoding
 //! anything: a truncated or corrupt file is refused, never half-loaded. A
 //! file is read only if it is a regular file of at most
-//! `spec::file::CHECKPOINT` bytes. After decoding, the state is checked
+//! `input::file::CHECKPOINT` bytes. After decoding, the state is checked
 //! against itself, the network and its DQN settings (tensor names, shapes and
 //! finiteness, optimizer state, replay ring indices, capacity, actions and
 //! cells, counters, RNG states, curve points), so a file whose hash is intact
@@ -21,14 +21,15 @@ use std::path::{Path, PathBuf};
 
 use sha2::{Digest, Sha256};
 
+use super::config::DqnConfig;
 use super::dqn::RECENT;
-use super::dqn::{CurvePoint, DqnConfig, Trainer};
-use super::replay::{Cell, Replay, Transition};
+use super::dqn::{CurvePoint, Trainer};
+use super::replay::{Cell, ReplayBuffer, Transition};
 use super::rmsprop::RmsProp;
+use crate::input::file::{self, FileError};
 use crate::rng::Rng;
 use crate::sim::observation::{COLS, ROWS};
 use crate::sim::{Action, Outcome, SimParams};
-use crate::spec::file::{self, FileError};
 
 const MAGIC: &[u8; 8] = b"XFERCKPT";
 /// Format version; bump on any change to the body.
@@ -405,7 +406,7 @@ fn decode(body: &[u8]) -> Result<Trainer, Bad> {
     t.opt = RmsProp { square_avg: sq.iter().map(|w| tch::Tensor::from_slice(&w.2).reshape(w.1.as_slice())).collect(), ..t.opt };
     t.explore = explore;
     t.sampler = sampler;
-    t.replay = Replay { capacity: capacity as usize, items, next: next as usize };
+    t.replay = ReplayBuffer { capacity: capacity as usize, items, next: next as usize };
     t.recent = recent;
     t.curve = curve;
     Ok(t)
@@ -435,7 +436,7 @@ pub fn save(t: &Trainer, path: &Path) -> Result<String, CheckpointError> {
     Ok(hex::encode(hash))
 }
 
-/// Reads a checkpoint file: a regular file of at most `spec::file::CHECKPOINT` bytes.
+/// Reads a checkpoint file: a regular file of at most `input::file::CHECKPOINT` bytes.
 fn read(path: &Path) -> Result<Vec<u8>, CheckpointError> {
     file::read(path, file::CHECKPOINT).map_err(|e| match e {
         FileError::Io { source, .. } => CheckpointError::Read { path: path.to_owned(), source },

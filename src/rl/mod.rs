@@ -1,12 +1,16 @@
-//! Learning: the paper's Q-network, the replay of n-step returns, the DQN
-//! loop, greedy evaluation, checkpoints that resume exactly, and the
-//! numeric signature that decides whether two machines compute the same bits.
+//! Learning on tch: the paper's Q-network, the replay buffer of n-step
+//! returns, the DQN loop, greedy evaluation, RMSProp, checkpoints that
+//! resume exactly, and training runs. The settings — hyperparameters
+//! (`config`), learning-curve schedules (`schedule`) and the numeric
+//! signature that decides whether two machines compute the same bits
+//! (`numerics`) — are plain data that the spec and the planner read too, so
+//! they are owned by `xfer_core::rl` and re-exported here.
+pub use xfer_core::rl::{config, numerics, schedule};
+
 pub mod checkpoint;
 pub mod dqn;
 pub mod inference;
 pub mod network;
-pub mod numerics;
 pub mod replay;
 pub mod rmsprop;
-pub mod schedule;
 pub mod train;

@@ -45,16 +45,16 @@ fn fill(cells: &[Cell], out: &mut [f32]) {
 
 /// A ring buffer of transitions.
 #[derive(Clone, Debug, PartialEq)]
-pub struct Replay {
+pub struct ReplayBuffer {
     pub capacity: usize,
     pub items: Vec<Transition>,
     /// Where the next transition goes once the buffer is full.
     pub next: usize,
 }
 
-impl Replay {
-    pub fn new(capacity: usize) -> Replay {
-        Replay { capacity, items: Vec::new(), next: 0 }
+impl ReplayBuffer {
+    pub fn new(capacity: usize) -> ReplayBuffer {
+        ReplayBuffer { capacity, items: Vec::new(), next: 0 }
     }
 
     pub fn len(&self) -> usize {
@@ -117,7 +117,7 @@ mod tests {
 
     #[test]
     fn ring_overwrites_oldest_first() {
-        let mut r = Replay::new(2);
+        let mut r = ReplayBuffer::new(2);
         for i in 0..3 {
             r.push(Transition { cells: vec![], action: i, ret: i as f32 });
         }

@@ -7,8 +7,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
 use super::checkpoint::{self, CheckpointError};
-use super::dqn::{ConfigError, CurvePoint, DqnConfig, Trainer};
-use crate::sim::{Env, Outcome, SimError, SimParams, Task};
+use super::config::{ConfigError, DqnConfig};
+use super::dqn::{CurvePoint, Trainer};
+use crate::sim::{self, Env, EnvError, Outcome, SimError, SimParams, Task};
 
 /// What to train.
 #[derive(Clone, Debug)]
@@ -66,6 +67,12 @@ pub enum TrainError {
     CurveTask { task: String, other: String },
     #[error("interrupted at iteration {iteration}, after writing its checkpoint")]
     Interrupted { iteration: u64 },
+}
+
+impl From<EnvError> for TrainError {
+    fn from(e: EnvError) -> TrainError {
+        TrainError::Sim(SimError::Env(e))
+    }
 }
 
 /// The checkpoint file for `iteration` in `dir`.
@@ -171,7 +178,7 @@ pub fn train(req: &TrainRequest, env: &mut dyn Env, mut on_event: impl FnMut(Tra
         } else if task.sumo().is_some() {
             return Err(TrainError::CurveTask { task: req.task.to_string(), other: task.to_string() });
         } else {
-            others.push(Some(task.open(req.sim.clone())?));
+            others.push(Some(sim::open(task, req.sim.clone())?));
         }
     }
     let mut record = |t: &mut Trainer, env: &mut dyn Env, on_event: &mut dyn FnMut(TrainEvent)| -> Result<(), TrainError> {

@@ -1,12 +1,14 @@
 //! The environment contract every task implements (SUMO intersections and
-//! recorded-track replay): actions, outcomes, the `Step` at the
-//! boundary, the ground-truth `Scene` that rule-based policies and the
-//! renderer read, and the error type of the simulation layer.
+//! recorded-track replay): actions, the `Step` at the boundary, the
+//! ground-truth `Scene` that rule-based policies and the renderer read, and
+//! `EnvError`, which carries each implementation's own error without the
+//! contract naming any of them. Episode outcomes are core vocabulary
+//! (`xfer_core::sim::outcome`).
+use std::fmt;
+
 use super::geometry::Vec2;
-use super::network::NetworkError;
 use super::observation::{Car, Grid};
-use super::params::ParamsError;
-use super::sumo::SumoError;
+use super::outcome::Outcome;
 
 /// One decision: go now, or wait a number of steps.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -28,27 +30,6 @@ impl Action {
     /// This action's Q-network output index, if it is one of the five.
     pub fn index(self) -> Option<usize> {
         Action::ALL.iter().position(|a| *a == self)
-    }
-}
-
-/// How an episode ended.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum Outcome {
-    /// The ego cleared the conflict zone.
-    Success,
-    /// The ego touched a car.
-    Collision,
-    /// The step cap passed.
-    Timeout,
-}
-
-impl Outcome {
-    pub fn name(self) -> &'static str {
-        match self {
-            Outcome::Success => "success",
-            Outcome::Collision => "collision",
-            Outcome::Timeout => "timeout",
-        }
     }
 }
 
@@ -114,32 +95,50 @@ pub struct Layout {
     pub junction: Vec<Vec2>,
 }
 
-/// Errors of the simulation layer.
+/// What went wrong inside an environment. Each implementation has its own
+/// error type (`sumo::IntersectionError`, `recorded::RecordedError`); this
+/// boxes it, so the contract names none of them, and the message and cause
+/// chain stay the implementation's own.
+#[derive(Debug)]
+pub struct EnvError(Box<dyn std::error::Error + Send + Sync + 'static>);
+
+impl EnvError {
+    pub fn new(error: impl std::error::Error + Send + Sync + 'static) -> EnvError {
+        EnvError(Box::new(error))
+    }
+}
+
+impl fmt::Display for EnvError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        fmt::Display::fmt(&self.0, f)
+    }
+}
+
+impl std::error::Error for EnvError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        self.0.source()
+    }
+}
+
+/// `step` called after the episode ended: a caller's mistake under the
+/// contract, the same for every implementation.
 #[derive(Debug, thiserror::Error)]
-pub enum SimError {
-    #[error(transparent)]
-    Sumo(#[from] SumoError),
-    #[error(transparent)]
-    Network(#[from] NetworkError),
-    #[error(transparent)]
-    Params(#[from] ParamsError),
-    #[error(transparent)]
-    Recording(#[from] super::recording::RecordingError),
-    #[error(transparent)]
-    Replay(#[from] super::replay::ReplayError),
-    #[error("step called on a finished episode\n  (hint: call reset first)")]
-    EpisodeOver,
-    #[error("cannot write {path}: {source}")]
-    Write { path: std::path::PathBuf, source: std::io::Error },
+#[error("step called on a finished episode\n  (hint: call reset first)")]
+pub struct EpisodeOver;
+
+impl From<EpisodeOver> for EnvError {
+    fn from(e: EpisodeOver) -> EnvError {
+        EnvError::new(e)
+    }
 }
 
 /// An intersection task: episodes of decisions until an `Outcome`.
 pub trait Env {
     /// Starts the episode whose traffic comes from `episode_seed`, and returns
     /// the first observation.
-    fn reset(&mut self, episode_seed: u64) -> Result<Grid, SimError>;
+    fn reset(&mut self, episode_seed: u64) -> Result<Grid, EnvError>;
     /// Plays one decision.
-    fn step(&mut self, action: Action) -> Result<Step, SimError>;
+    fn step(&mut self, action: Action) -> Result<Step, EnvError>;
     /// Ground truth at the current decision.
     fn scene(&self) -> &Scene;
     /// The task's fixed geometry.

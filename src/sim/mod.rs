@@ -1,24 +1,23 @@
-//! Simulation: the `Env` contract, the five SUMO intersection tasks through
-//! pyo3 + libsumo, recorded intersections (format, replay, synthetic
-//! recording), the observation grid, the TTC baseline, and rendering.
+//! Simulation. Here: the `Env` contract, the observation grid, the vehicles
+//! and the ego's driving profile, the policies (TTC baseline), playing
+//! episodes, pictures, and opening a task. The simulators have a room each:
+//! `sumo/` (the five SUMO tasks through pyo3 + libsumo) and `recorded/`
+//! (replay of recorded tracks, synthetic recordings). The vocabulary — task
+//! names, parameters, outcomes, geometry and the recording format — is owned
+//! by `xfer_core::sim` and re-exported here.
+pub use xfer_core::sim::{geometry, outcome, params, recording, task};
+
 pub mod env;
-pub mod geometry;
-pub mod intersection;
-pub mod network;
 pub mod observation;
-pub mod params;
+pub mod open;
 pub mod policy;
-pub mod python;
-pub mod record;
-pub mod recording;
+pub mod recorded;
 pub mod render;
-pub mod replay;
 pub mod rollout;
 pub mod sumo;
-pub mod task;
-pub mod traffic;
+pub mod vehicle;
 
-pub use env::{Action, Env, Outcome, SimError, Step};
-pub use intersection::Intersection;
-pub use params::SimParams;
-pub use task::{SumoTask, Task};
+pub use env::{Action, Env, EnvError, Step};
+pub use open::{open, SimError};
+pub use sumo::Intersection;
+pub use xfer_core::sim::{Outcome, SimParams, SumoTask, Task};

@@ -2,7 +2,7 @@
 //! time-to-collision (TTC) baseline of Isele et al. (ICRA 2018).
 use super::env::{Action, Layout, Scene};
 use super::observation::Grid;
-use super::traffic::CAR_LENGTH;
+use super::vehicle::CAR_LENGTH;
 use crate::rng::Rng;
 use std::ops::Sub;
 

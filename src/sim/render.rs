@@ -5,7 +5,7 @@ use std::fmt::Write;
 use super::env::{Layout, Scene};
 use super::geometry::{point_at, Vec2};
 use super::observation::{AHEAD, BEHIND, COLS, HALF_WIDTH, ROWS};
-use super::traffic::CAR_LENGTH;
+use super::vehicle::CAR_LENGTH;
 
 const PX_PER_M: f64 = 5.0;
 const X_MIN: f64 = -110.0;

@@ -1,5 +1,6 @@
 //! Playing whole episodes with a policy and summarising their outcomes.
-use super::env::{Env, Outcome, SimError};
+use super::env::{Env, EnvError};
+use super::outcome::Outcome;
 use super::policy::Policy;
 use crate::report::stats::{wilson, Rate};
 use crate::rng::derive_seed;
@@ -19,7 +20,7 @@ pub struct Episode {
 }
 
 /// Plays one episode from `episode_seed` to its end.
-pub fn play(env: &mut dyn Env, policy: &mut dyn Policy, episode_seed: u64) -> Result<Episode, SimError> {
+pub fn play(env: &mut dyn Env, policy: &mut dyn Policy, episode_seed: u64) -> Result<Episode, EnvError> {
     let mut obs = env.reset(episode_seed)?;
     let (mut decisions, mut steps, mut reward) = (0u32, 0u32, 0.0);
     loop {
@@ -75,7 +76,7 @@ impl Summary {
 
 /// Plays episodes `0..episodes`; episode `i` draws its traffic from
 /// `derive_seed(seed, i)`, so every policy meets the same traffic.
-pub fn run(env: &mut dyn Env, policy: &mut dyn Policy, episodes: u64, seed: u64) -> Result<Summary, SimError> {
+pub fn run(env: &mut dyn Env, policy: &mut dyn Policy, episodes: u64, seed: u64) -> Result<Summary, EnvError> {
     let mut summary = Summary::default();
     for i in 0..episodes {
         summary.add(&play(env, policy, derive_seed(seed, i))?);

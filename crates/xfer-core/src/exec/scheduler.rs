@@ -1,0 +1,470 @@
+//! Walking the job DAG: the plan's petgraph graph, restricted to the jobs
+//! that run, with each edge saying which checkpoint of the upstream run the
+//! downstream job needs. A job is ready when all its in-edges are satisfied
+//! (counted, not rescanned): an edge is satisfied when the upstream's journal
+//! shows that checkpoint, or when the upstream finishes. So a fine-tune
+//! starts as soon as the 10k checkpoint of its source run exists.
+//!
+//! Among ready jobs the one with the longest expected chain of work ahead of
+//! it (its own cost plus the costliest path of jobs that wait on it) goes
+//! first: the critical-path rule of list scheduling, which starts the long
+//! runs that others wait for early and leaves short evaluations to fill the
+//! gaps at the end.
+//!
+//! Ready jobs go to a rayon pool of N threads, each driving one `xfer worker`
+//! process at a time; the calling thread receives every `JobEvent` (it alone
+//! writes anything). A failed job blocks only what waits on it. The first
+//! SIGINT or SIGTERM stops new work and asks workers to checkpoint; a second
+//! one kills them.
+use std::cmp::Reverse;
+use std::collections::{BinaryHeap, HashMap};
+use std::io::{BufRead, BufReader, Read, Write};
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::mpsc::{channel, Sender};
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use petgraph::graph::{DiGraph, EdgeIndex, NodeIndex};
+use petgraph::visit::EdgeRef;
+use petgraph::Direction;
+
+use super::event::{Exit, JobEvent};
+use super::journal::{self, Entry};
+use super::protocol::{WorkerJob, WorkerMessage, EXIT_INTERRUPTED, JOB_FILE};
+use crate::plan::graph::Needs;
+use crate::plan::JobId;
+
+/// One job to run.
+#[derive(Clone, Debug)]
+pub struct WorkItem {
+    pub id: JobId,
+    /// Shown in progress lines, e.g. "finetune[source=right,target=left] seed 0".
+    pub label: String,
+    pub job: WorkerJob,
+    /// The job's folder: its job file, journal and checkpoints.
+    pub dir: PathBuf,
+    /// Journal bytes the store has already ingested.
+    pub offset: u64,
+    /// Expected seconds of work left (see `plan::cost`).
+    pub cost: f64,
+}
+
+/// The jobs to run and what each needs of the others.
+pub type JobGraph = DiGraph<WorkItem, Needs>;
+
+/// How a batch ended.
+#[derive(Debug, Default)]
+pub struct WalkResult {
+    pub done: Vec<JobId>,
+    pub failed: Vec<(JobId, String)>,
+    /// Jobs not run because something they need failed or the run was interrupted.
+    pub blocked: Vec<JobId>,
+    pub interrupted: bool,
+    /// Jobs left running on the cluster when the orchestrator detached.
+    pub detached: Vec<JobId>,
+}
+
+/// What the scheduler's channel carries.
+pub enum Msg {
+    Event(JobEvent),
+    Signal,
+}
+
+/// The worker executable: this program, with the `worker` subcommand.
+pub fn worker_exe() -> PathBuf {
+    std::env::current_exe().unwrap_or_else(|_| PathBuf::from("xfer"))
+}
+
+/// Writes the job file atomically (temporary file, sync, rename).
+pub fn write_job_file(dir: &Path, job: &WorkerJob) -> std::io::Result<PathBuf> {
+    std::fs::create_dir_all(dir)?;
+    let path = dir.join(JOB_FILE);
+    let tmp = dir.join(format!("{JOB_FILE}.tmp"));
+    let mut f = std::fs::File::create(&tmp)?;
+    f.write_all(serde_json::to_string_pretty(job).expect("job serialises").as_bytes())?;
+    f.sync_all()?;
+    std::fs::rename(&tmp, &path)?;
+    Ok(path)
+}
+
+/// What a worker's journal said of its attempt so far.
+#[derive(Default)]
+struct Said {
+    finished: bool,
+    /// The error of a `failed` entry: what went wrong, in the worker's words.
+    failed: Option<String>,
+}
+
+/// Reads the rest of a job's journal into an event.
+fn ingest(item: &WorkItem, offset: &mut u64, said: &mut Said, event: &impl Fn(JobEvent)) -> Result<(), String> {
+    let batch = journal::read(&item.dir, *offset).map_err(|e| e.to_string())?;
+    if batch.to == *offset && batch.from == *offset {
+        return Ok(());
+    }
+    for e in &batch.entries {
+        match e {
+            Entry::Finished { .. } => said.finished = true,
+            Entry::Failed { error } => said.failed = Some(error.clone()),
+            _ => {}
+        }
+    }
+    *offset = batch.to;
+    event(JobEvent::Journal { job: item.id.clone(), batch });
+    Ok(())
+}
+
+fn drive(item: WorkItem, worker: usize, exe: PathBuf, tx: Sender<Msg>, pids: Arc<Mutex<HashMap<JobId, u32>>>) {
+    let id = item.id.clone();
+    let event = |e: JobEvent| {
+        let _ = tx.send(Msg::Event(e));
+    };
+    event(JobEvent::Started { job: id.clone(), worker, label: item.label.clone() });
+    let start = Instant::now();
+    let exited = |exit: Exit, stderr: String| event(JobEvent::Exited { job: id.clone(), exit, seconds: start.elapsed().as_secs_f64(), stderr });
+    let file = match write_job_file(&item.dir, &item.job) {
+        Ok(f) => f,
+        Err(e) => return exited(Exit::Failed(format!("cannot write the job file in {}: {e}", item.dir.display())), String::new()),
+    };
+    let parent = std::process::id() as i32;
+    let mut cmd = Command::new(&exe);
+    // Workers never touch the store; its URL (maybe with a password) stays here.
+    cmd.env_remove("DATABASE_URL");
+    cmd.arg("worker").arg(&file).stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::piped());
+    // SAFETY: runs in the child between fork and exec and calls only
+    // async-signal-safe functions. The parent-death signal is set before the
+    // worker loads anything (libtorch's and CPython's initialisers run at
+    // exec), then the parent is checked again: if it died before prctl took
+    // effect, the child would otherwise never get the signal. The signal is
+    // tied to the thread that forked, a pool thread that lives as long as
+    // `execute`.
+    unsafe {
+        cmd.pre_exec(move || {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL) != 0 || libc::getppid() != parent {
+                return Err(std::io::Error::from_raw_os_error(libc::ESRCH));
+            }
+            Ok(())
+        });
+    }
+    let mut child = match cmd.spawn() {
+        Ok(c) => c,
+        Err(e) => return exited(Exit::Failed(format!("cannot start {}: {e}", exe.display())), String::new()),
+    };
+    pids.lock().unwrap_or_else(|p| p.into_inner()).insert(id.clone(), child.id());
+    let mut stderr_pipe = child.stderr.take().expect("piped stderr");
+    let stderr = std::thread::spawn(move || {
+        let mut s = String::new();
+        let _ = stderr_pipe.read_to_string(&mut s);
+        s
+    });
+    let stdout = BufReader::new(child.stdout.take().expect("piped stdout"));
+    let (mut offset, mut said) = (item.offset, Said::default());
+    let mut problem: Option<String> = None;
+    for line in stdout.lines() {
+        let Ok(line) = line else { break };
+        match serde_json::from_str::<WorkerMessage>(&line) {
+            Ok(WorkerMessage::Progress { iteration, total, recent_success }) => event(JobEvent::Progress { job: id.clone(), iteration, total, recent_success }),
+            Ok(WorkerMessage::Journal { .. }) => {
+                if let Err(e) = ingest(&item, &mut offset, &mut said, &event) {
+                    problem.get_or_insert(e);
+                }
+            }
+            Err(e) => {
+                problem.get_or_insert(format!("unreadable worker message `{line}`: {e}"));
+            }
+        }
+    }
+    let status = child.wait();
+    pids.lock().unwrap_or_else(|p| p.into_inner()).remove(&id);
+    // Whatever the worker journaled after its last message, or before it died.
+    if let Err(e) = ingest(&item, &mut offset, &mut said, &event) {
+        problem.get_or_insert(e);
+    }
+    let finished = said.finished;
+    let stderr = stderr.join().unwrap_or_default();
+    let exit = match (status, problem) {
+        (_, Some(p)) => Exit::Failed(p),
+        (Ok(s), None) if s.success() && finished => Exit::Done,
+        (Ok(s), None) if s.success() => Exit::Failed("the worker exited without journaling that the job finished".into()),
+        (Ok(s), None) if s.code() == Some(EXIT_INTERRUPTED) => Exit::Interrupted,
+        (Ok(s), None) => Exit::Failed(match (s.code(), said.failed) {
+            (Some(_), Some(error)) => error,
+            (Some(c), None) => format!("worker exited with code {c}"),
+            (None, _) => "worker was killed by a signal".to_owned(),
+        }),
+        (Err(e), None) => Exit::Failed(format!("cannot wait for the worker: {e}")),
+    };
+    exited(exit, stderr);
+}
+
+fn signal_all(pids: &Mutex<HashMap<JobId, u32>>, sig: i32) {
+    for pid in pids.lock().unwrap_or_else(|p| p.into_inner()).values() {
+        // SAFETY: kill(2) on a child's pid; at worst the process is gone.
+        unsafe {
+            libc::kill(*pid as i32, sig);
+        }
+    }
+}
+
+/// Each job's expected cost plus the costliest chain of jobs waiting on it.
+fn critical_path(graph: &JobGraph) -> Vec<f64> {
+    let order = petgraph::algo::toposort(graph, None).expect("the plan's graph is acyclic");
+    let mut chain = vec![0.0; graph.node_count()];
+    for &n in order.iter().rev() {
+        let after = graph.neighbors_directed(n, Direction::Outgoing).map(|m| chain[m.index()]).fold(0.0, f64::max);
+        chain[n.index()] = graph[n].cost.max(0.0) + after;
+    }
+    chain
+}
+
+/// The walk's state: in-edges left per job, and the ready queue.
+struct Walk {
+    waiting_on: Vec<usize>,
+    satisfied: Vec<bool>,
+    ready: BinaryHeap<(u64, Reverse<JobId>, usize)>,
+    chain: Vec<f64>,
+}
+
+impl Walk {
+    fn new(graph: &JobGraph) -> Walk {
+        let chain = critical_path(graph);
+        let waiting_on: Vec<usize> = graph.node_indices().map(|n| graph.edges_directed(n, Direction::Incoming).count()).collect();
+        let mut w = Walk { waiting_on, satisfied: vec![false; graph.edge_count()], ready: BinaryHeap::new(), chain };
+        for n in graph.node_indices() {
+            if w.waiting_on[n.index()] == 0 {
+                w.push(graph, n);
+            }
+        }
+        w
+    }
+
+    fn push(&mut self, graph: &JobGraph, n: NodeIndex) {
+        // Milliseconds of expected chain: an integer key, ties broken by id.
+        self.ready.push(((self.chain[n.index()] * 1000.0) as u64, Reverse(graph[n].id.clone()), n.index()));
+    }
+
+    /// Satisfies the out-edges of `n` that `holds` accepts.
+    fn satisfy(&mut self, graph: &JobGraph, n: NodeIndex, holds: impl Fn(Needs) -> bool) {
+        let edges: Vec<(EdgeIndex, NodeIndex, Needs)> = graph.edges_directed(n, Direction::Outgoing).map(|e| (e.id(), e.target(), *e.weight())).collect();
+        for (e, to, needs) in edges {
+            if !self.satisfied[e.index()] && holds(needs) {
+                self.satisfied[e.index()] = true;
+                self.waiting_on[to.index()] -= 1;
+                if self.waiting_on[to.index()] == 0 {
+                    self.push(graph, to);
+                }
+            }
+        }
+    }
+}
+
+/// Where jobs run: worker processes on this machine, or cluster jobs. A
+/// backend sends every `JobEvent` of the jobs it launched to the scheduler's
+/// channel; the scheduler decides what runs when.
+pub trait Backend {
+    /// How many jobs may run at once.
+    fn slots(&self) -> usize;
+    /// Called once before the walk, with the channel events go to.
+    fn begin(&mut self, _tx: &Sender<Msg>) {}
+    /// Jobs already running when the walk starts (reattached cluster jobs).
+    fn attached(&self) -> Vec<JobId> {
+        Vec::new()
+    }
+    /// Starts a ready job on worker slot `slot`. `on_event` is the
+    /// scheduler's consumer, called synchronously (for what must be stored
+    /// before it can be lost, e.g. a cluster submission); `false` means it
+    /// could not record the event, and the job must not start.
+    fn launch(&mut self, item: WorkItem, slot: usize, tx: &Sender<Msg>, on_event: &mut dyn FnMut(&JobEvent) -> bool);
+    /// The `n`-th SIGINT or SIGTERM arrived. `true`: stop waiting now and
+    /// leave running jobs alone (detach); `false`: wait for them to end.
+    fn interrupt(&mut self, n: u32) -> bool;
+}
+
+/// Worker processes on this machine, one per slot, each driven by a thread
+/// of a rayon pool.
+pub struct Local {
+    pool: rayon::ThreadPool,
+    workers: usize,
+    exe: PathBuf,
+    pids: Arc<Mutex<HashMap<JobId, u32>>>,
+}
+
+impl Local {
+    pub fn new(workers: usize, exe: &Path) -> Local {
+        let workers = workers.max(1);
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(workers).build().expect("thread pool");
+        Local { pool, workers, exe: exe.to_owned(), pids: Arc::default() }
+    }
+}
+
+impl Backend for Local {
+    fn slots(&self) -> usize {
+        self.workers
+    }
+
+    fn launch(&mut self, item: WorkItem, slot: usize, tx: &Sender<Msg>, _: &mut dyn FnMut(&JobEvent) -> bool) {
+        let (tx, pids, exe) = (tx.clone(), Arc::clone(&self.pids), self.exe.clone());
+        self.pool.spawn(move || drive(item, slot, exe, tx, pids));
+    }
+
+    /// The first asks every worker to checkpoint and exit; a second kills them.
+    fn interrupt(&mut self, n: u32) -> bool {
+        signal_all(&self.pids, if n == 1 { libc::SIGINT } else { libc::SIGKILL });
+        false
+    }
+}
+
+/// Runs the jobs of `graph` on `workers` parallel worker processes of `exe`,
+/// calling `on_event` on this thread for every event, in arrival order.
+pub fn execute(graph: JobGraph, workers: usize, exe: &Path, on_event: impl FnMut(&JobEvent) -> bool) -> WalkResult {
+    let mut local = Local::new(workers, exe);
+    walk(graph, &mut local, on_event)
+}
+
+/// Walks `graph` on `backend`, calling `on_event` on this thread for every
+/// event, in arrival order. When `on_event` returns `false` (it could not
+/// record an event) nothing more is started, as after a first Ctrl-C.
+pub fn walk(graph: JobGraph, backend: &mut dyn Backend, mut on_event: impl FnMut(&JobEvent) -> bool) -> WalkResult {
+    let (tx, rx) = channel::<Msg>();
+    // Ctrl-C and SIGTERM become messages on the same channel.
+    let handle = signal_hook::iterator::Signals::new([signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM]).ok().map(|mut sig| {
+        let handle = sig.handle();
+        let tx = tx.clone();
+        std::thread::spawn(move || {
+            for _ in sig.forever() {
+                if tx.send(Msg::Signal).is_err() {
+                    break;
+                }
+            }
+        });
+        handle
+    });
+
+    backend.begin(&tx);
+    let index: HashMap<JobId, NodeIndex> = graph.node_indices().map(|n| (graph[n].id.clone(), n)).collect();
+    let mut walk = Walk::new(&graph);
+    let mut started = vec![false; graph.node_count()];
+    let mut free: Vec<usize> = (0..backend.slots().max(1)).rev().collect();
+    let mut slot: HashMap<JobId, usize> = HashMap::new();
+    for job in backend.attached() {
+        if let Some(&n) = index.get(&job) {
+            started[n.index()] = true;
+            slot.insert(job, free.pop().unwrap_or(usize::MAX));
+        }
+    }
+    walk.ready.retain(|(_, _, n)| !started[*n]);
+    let mut outcome = WalkResult::default();
+    let mut stopping = 0u32;
+    loop {
+        while stopping == 0 && !free.is_empty() {
+            let Some((_, _, n)) = walk.ready.pop() else { break };
+            let n = NodeIndex::new(n);
+            if started[n.index()] {
+                continue; // reattached, or already running
+            }
+            let w = free.pop().expect("a free worker");
+            started[n.index()] = true;
+            slot.insert(graph[n].id.clone(), w);
+            backend.launch(graph[n].clone(), w, &tx, &mut on_event);
+        }
+        if slot.is_empty() {
+            break;
+        }
+        match rx.recv() {
+            Ok(Msg::Event(e)) => {
+                if !on_event(&e) && stopping == 0 {
+                    stopping = 1;
+                    outcome.interrupted = true;
+                    if backend.interrupt(1) {
+                        outcome.detached = slot.keys().cloned().collect();
+                        break;
+                    }
+                }
+                match e {
+                    JobEvent::Journal { job, batch } => {
+                        let Some(&n) = index.get(&job) else { continue };
+                        for entry in &batch.entries {
+                            match entry {
+                                Entry::Checkpoint { iteration, .. } => walk.satisfy(&graph, n, |needs| needs.iteration == *iteration),
+                                Entry::Finished { .. } => walk.satisfy(&graph, n, |_| true),
+                                _ => {}
+                            }
+                        }
+                    }
+                    JobEvent::Exited { job, exit, .. } => {
+                        if let Some(w) = slot.remove(&job) {
+                            if w != usize::MAX {
+                                free.push(w);
+                            }
+                        }
+                        match exit {
+                            Exit::Done => outcome.done.push(job),
+                            Exit::Failed(error) => outcome.failed.push((job, error)),
+                            Exit::Interrupted => outcome.interrupted = true,
+                        }
+                    }
+                    _ => {}
+                }
+            }
+            Ok(Msg::Signal) => {
+                stopping += 1;
+                outcome.interrupted = true;
+                if backend.interrupt(stopping) {
+                    outcome.detached = slot.keys().cloned().collect();
+                    break;
+                }
+            }
+            Err(_) => break,
+        }
+    }
+    outcome.blocked = graph.node_indices().filter(|n| !started[n.index()]).map(|n| graph[n].id.clone()).collect();
+    if let Some(h) = handle {
+        h.close();
+    }
+    outcome
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rl::config::DqnConfig;
+    use crate::sim::{SimParams, SumoTask, Task};
+
+    fn item(id: &str, cost: f64) -> WorkItem {
+        WorkItem {
+            id: JobId::new(id),
+            label: id.into(),
+            job: WorkerJob::Evaluate { checkpoint: PathBuf::new(), task: Task::Sumo(SumoTask::Right), sim: SimParams::default(), episodes: 1, seed: 0 },
+            dir: PathBuf::new(),
+            offset: 0,
+            cost,
+        }
+    }
+
+    fn pop(w: &mut Walk, g: &JobGraph) -> Vec<String> {
+        std::iter::from_fn(|| w.ready.pop()).map(|(_, _, n)| g[NodeIndex::new(n)].id.to_string()).collect()
+    }
+
+    #[test]
+    fn a_job_is_ready_once_the_checkpoint_it_needs_exists_and_long_chains_go_first() {
+        let _ = DqnConfig::default();
+        let mut g = JobGraph::new();
+        let scratch = g.add_node(item("scratch", 100.0));
+        let _short = g.add_node(item("short", 10.0));
+        let finetune = g.add_node(item("finetune", 50.0));
+        let eval = g.add_node(item("eval", 1.0));
+        g.add_edge(scratch, finetune, Needs { iteration: 10 });
+        g.add_edge(scratch, eval, Needs { iteration: 25 });
+        let mut w = Walk::new(&g);
+        assert_eq!(pop(&mut w, &g), ["scratch", "short"], "the run with 150 s of chain ahead goes before the 10 s one");
+        w.satisfy(&g, scratch, |n| n.iteration == 5);
+        assert!(w.ready.is_empty());
+        w.satisfy(&g, scratch, |n| n.iteration == 10);
+        assert_eq!(pop(&mut w, &g), ["finetune"], "the fine-tune needs only the 10 checkpoint");
+        w.satisfy(&g, scratch, |_| true);
+        assert_eq!(pop(&mut w, &g), ["eval"]);
+        w.satisfy(&g, scratch, |_| true);
+        assert!(w.ready.is_empty(), "an edge is satisfied once");
+    }
+}

@@ -1,0 +1,23 @@
+//! xfer's core: everything that needs neither libtorch nor Python. The
+//! experiment format (`spec`, on `input`), the planner (`plan`), execution
+//! without the worker itself (`exec`: the DAG walk, local and Slurm
+//! backends, the worker protocol, journals and events), the results store
+//! (`store`), the report with its statistics (`report`), the RNG (`rng`),
+//! exit codes (`exit`), `KEY=VALUE` overrides (`overrides`), and the value
+//! types the engine and the planner share (`sim`: tasks, parameters,
+//! outcomes, geometry, the recording format; `rl`: the DQN settings,
+//! learning-curve schedules, numeric signatures).
+//!
+//! The engine — the simulators, learning, the worker and the CLI — is the
+//! `xfer` crate on top of this one; nothing here depends on it.
+pub mod exec;
+pub mod exit;
+pub mod input;
+pub mod overrides;
+pub mod plan;
+pub mod report;
+pub mod rl;
+pub mod rng;
+pub mod sim;
+pub mod spec;
+pub mod store;

@@ -1,0 +1,470 @@
+//! `xfer report`: reads the store (read-only, typed rows), sorts it into the
+//! paper's experiment (`experiment`), decides each of the paper's findings
+//! over seeds (`findings`, `verdict`), and writes a self-contained HTML page,
+//! a Markdown summary and the figures as SVG and PNG. The simulated transfer
+//! matrix and everything involving a recording are kept apart.
+use std::collections::BTreeMap;
+use std::fmt::Write;
+use std::path::{Path, PathBuf};
+
+use super::experiment::{mean_series, Counts, Experiment, Seed, SCRATCH};
+use super::figures;
+use super::findings::{self, pair_metrics, Comparison, Finding, Scale};
+use super::metrics::TransferMetrics;
+use super::sim_to_real;
+use super::stats::wilson;
+use super::verdict::{t_interval, Estimate, Verdict};
+use crate::store::{Location, Store, StoreError};
+
+/// Report errors.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    #[error(transparent)]
+    Store(#[from] StoreError),
+    #[error(
+        "the database {0} holds no results yet: no evaluations and no learning curves\n  (hint: run `xfer run experiments/full.yaml` (or smoke.yaml) first)"
+    )]
+    Empty(String),
+    #[error("cannot write {path}: {source}")]
+    Write { path: PathBuf, source: std::io::Error },
+}
+
+/// What was written.
+pub struct Written {
+    pub html: PathBuf,
+    pub markdown: PathBuf,
+    pub figures: Vec<PathBuf>,
+    pub missing: Vec<String>,
+}
+
+fn pct(v: f64) -> String {
+    format!("{:.1}%", 100.0 * v)
+}
+
+/// A value on a comparison's scale.
+fn value(scale: Scale, v: f64) -> String {
+    match scale {
+        Scale::Rate => pct(v),
+        Scale::Iterations => format!("{v:.0}"),
+    }
+}
+
+/// A difference on a comparison's scale, signed, without its unit.
+fn signed(scale: Scale, v: f64) -> String {
+    match scale {
+        Scale::Rate => format!("{:+.1}", 100.0 * v),
+        Scale::Iterations => format!("{v:+.0}"),
+    }
+}
+
+fn unit(scale: Scale) -> &'static str {
+    match scale {
+        Scale::Rate => "pts",
+        Scale::Iterations => "iterations",
+    }
+}
+
+/// A mean with its 95% t interval over seeds, or the point with one seed.
+/// Intervals are cut to the possible range (rates in [0, 100%], differences
+/// of rates in ±100 points, iterations from 0).
+fn estimate(scale: Scale, e: &Estimate, difference: bool) -> String {
+    let clamp = |v: f64| match (scale, difference) {
+        (Scale::Rate, false) => v.clamp(0.0, 1.0),
+        (Scale::Rate, true) => v.clamp(-1.0, 1.0),
+        (Scale::Iterations, false) => v.max(0.0),
+        (Scale::Iterations, true) => v,
+    };
+    if difference {
+        match e.interval {
+            Some((lo, hi)) => format!("{} [{}, {}] {}", signed(scale, e.mean), signed(scale, clamp(lo)), signed(scale, clamp(hi)), unit(scale)),
+            None => format!("{} {}", signed(scale, e.mean), unit(scale)),
+        }
+    } else {
+        match e.interval {
+            Some((lo, hi)) => format!("{} [{}, {}]", value(scale, e.mean), value(scale, clamp(lo)), value(scale, clamp(hi))),
+            None => value(scale, e.mean),
+        }
+    }
+}
+
+/// "single-task 95.0% vs direct copy 60.1%: +34.9 pts [+20.3, +49.5]".
+fn comparison(f: &Finding, c: &Comparison) -> String {
+    let (Some(a), Some(b), Some(d)) = (&c.a, &c.b, &c.decision.estimate) else { return "–".into() };
+    let sides = if f.sides.1 == "50%" {
+        format!("{} {}", f.sides.0, value(f.scale, a.mean))
+    } else {
+        format!("{} {} vs {} {}", f.sides.0, value(f.scale, a.mean), f.sides.1, value(f.scale, b.mean))
+    };
+    format!("{sides}: {}", estimate(f.scale, d, true))
+}
+
+fn seeds_text(n: usize) -> String {
+    format!("{n} seed{}", if n == 1 { "" } else { "s" })
+}
+
+/// Per seed, the mean success over the groups that have the seed; the mean
+/// over seeds with a 95% t interval (clamped to [0, 1] for drawing) when
+/// there are several seeds, else the Wilson interval of the pooled episodes.
+fn rate_summary(groups: &[&BTreeMap<Seed, Counts>]) -> Option<(f64, f64, f64)> {
+    let mut per_seed: BTreeMap<Seed, Vec<f64>> = BTreeMap::new();
+    let mut total = Counts::default();
+    for g in groups {
+        for (s, c) in g.iter() {
+            per_seed.entry(*s).or_default().push(c.success());
+            total = total + *c;
+        }
+    }
+    let means: Vec<f64> = per_seed.values().map(|v| v.iter().sum::<f64>() / v.len() as f64).collect();
+    let e = t_interval(&means)?;
+    Some(match e.interval {
+        Some((lo, hi)) => (e.mean, lo.max(0.0), hi.min(1.0)),
+        None => {
+            let w = wilson(total.successes, total.episodes);
+            (e.mean, w.low, w.high)
+        }
+    })
+}
+
+/// The Taylor & Stone metrics of each pair, one table row each.
+fn metrics_table(md: &mut String, x: &Experiment, pairs: &[(String, String)]) {
+    md.push_str("| source → target | seeds | episodes per evaluation | jumpstart | mean gain over the run | asymptotic gain | area ratio | iterations to 90%: fine-tuned / scratch |\n|---|---|---|---|---|---|---|---|\n");
+    for (s, t) in pairs {
+        let per = pair_metrics(x, s, t);
+        if per.is_empty() {
+            continue;
+        }
+        let ms: Vec<&TransferMetrics> = per.values().map(|v| &v.0).collect();
+        let est = |f: &dyn Fn(&TransferMetrics) -> Option<f64>, scale: Scale| {
+            let v: Vec<f64> = ms.iter().filter_map(|m| f(m)).collect();
+            t_interval(&v).map_or("–".into(), |e| estimate(scale, &e, true))
+        };
+        let ratio = {
+            let v: Vec<f64> = ms.iter().filter_map(|m| m.area_ratio).collect();
+            t_interval(&v).map_or("–".into(), |e| match e.interval {
+                Some((lo, hi)) => format!("{:+.3} [{lo:+.3}, {hi:+.3}]", e.mean),
+                None => format!("{:+.3}", e.mean),
+            })
+        };
+        let thr = |f: &dyn Fn(&TransferMetrics) -> Option<u64>| {
+            let v: Vec<f64> = ms.iter().filter_map(|m| f(m)).map(|v| v as f64).collect();
+            match t_interval(&v) {
+                None => format!("never (0 of {})", ms.len()),
+                Some(e) => format!("{} ({} of {})", estimate(Scale::Iterations, &e, false), v.len(), ms.len()),
+            }
+        };
+        let episodes = Experiment::episodes(per.values().flat_map(|v| v.1 .0.iter().chain(v.2 .0.iter())).map(|p| &p.1));
+        let _ = writeln!(
+            md,
+            "| {s} → {t} | {} | {episodes} | {} | {} | {} | {ratio} | {} / {} |",
+            per.len(),
+            est(&|m| Some(m.jumpstart), Scale::Rate),
+            est(&|m| m.mean_gain, Scale::Rate),
+            est(&|m| Some(m.asymptotic_gain), Scale::Rate),
+            thr(&|m| m.transfer_to_threshold),
+            thr(&|m| m.scratch_to_threshold)
+        );
+    }
+}
+
+/// The comparisons of a finding, one table row each.
+fn parts_table(md: &mut String, f: &Finding, what: &str) {
+    if f.parts.is_empty() {
+        return;
+    }
+    let _ = writeln!(md, "\n**{}** — {}; {}.\n", f.name, f.test, f.rule);
+    let _ = writeln!(
+        md,
+        "| {what} | seeds | episodes per evaluation | {} | {} | difference [95% t] | verdict |\n|---|---|---|---|---|---|---|",
+        f.sides.0, f.sides.1
+    );
+    for c in f.parts.iter().chain(f.overall.iter()) {
+        let side = |e: &Option<Estimate>| e.as_ref().map_or("–".into(), |e| estimate(f.scale, e, false));
+        let d = c.decision.estimate.as_ref().map_or("–".into(), |e| estimate(f.scale, e, true));
+        let label = if f.overall.as_ref().is_some_and(|o| std::ptr::eq(o, c)) { format!("**{}**", c.label) } else { c.label.clone() };
+        let _ = writeln!(md, "| {label} | {} | {} | {} | {} | {d} | {} |", c.seeds(), c.episodes, side(&c.a), side(&c.b), c.decision.verdict.short());
+    }
+    let notes: Vec<&String> = f.parts.iter().filter_map(|c| c.note.as_ref()).collect();
+    for n in notes {
+        let _ = writeln!(md, "\nNote: {n}.");
+    }
+}
+
+/// The xfer column of the paper-vs-xfer table.
+fn numbers(f: &Finding) -> String {
+    // With several seeds, how many parts are supported on their own; with one, how many point the paper's way.
+    let one_seed = f.parts.iter().any(|c| matches!(c.decision.verdict, Verdict::OneSeed { .. }));
+    let count = f.parts.iter().filter(|c| matches!(c.decision.verdict, Verdict::Supported | Verdict::OneSeed { agrees: true })).count();
+    let alone = |n: usize| if one_seed { format!("the paper's way on {count} of {n}") } else { format!("supported alone on {count} of {n}") };
+    match (&f.overall, f.parts.len()) {
+        (_, 0) => "no data".into(),
+        (Some(o), n) if f.rule.contains("pooled") => format!("{} ({})", comparison(f, o), alone(n)),
+        (_, n) if n > 3 => format!("{}; pooled: {}", alone(n), f.overall.as_ref().map_or("–".into(), |o| comparison(f, o))),
+        _ => f.parts.iter().map(|c| format!("{}: {}", c.label, comparison(f, c))).collect::<Vec<_>>().join("; "),
+    }
+}
+
+/// Seeds and episodes behind a finding's numbers.
+fn behind(f: &Finding) -> String {
+    let c = f.overall.as_ref().or(f.parts.first());
+    c.map_or("–".into(), |c| format!("{}; {} episodes per evaluation", seeds_text(c.seeds()), c.episodes))
+}
+
+/// Builds the report from `db` into `out`.
+pub fn write(db: &Location, out: &Path) -> Result<Written, ReportError> {
+    let store = Store::open_reader(db)?;
+    let x = Experiment::read(&store)?;
+    if x.direct.is_empty() && x.reverse.is_empty() && x.curves.is_empty() && x.cross.is_empty() {
+        return Err(ReportError::Empty(db.display_name()));
+    }
+    std::fs::create_dir_all(out).map_err(|source| ReportError::Write { path: out.to_owned(), source })?;
+    let findings = findings::all(&x);
+    let mut missing = Vec::new();
+    let mut svgs: Vec<(String, String, String)> = Vec::new(); // (name, title, svg)
+    let tasks = &x.tasks;
+
+    // Fig. 2: the direct-copy matrix, means over seeds.
+    if !x.direct.is_empty() {
+        let values: Vec<Vec<Option<f64>>> = tasks
+            .iter()
+            .map(|s| {
+                tasks.iter().map(|t| x.direct.get(&(s.clone(), t.clone())).map(|m| m.values().map(|c| c.success()).sum::<f64>() / m.len() as f64)).collect()
+            })
+            .collect();
+        svgs.push((
+            "direct_copy".into(),
+            "Direct copy".into(),
+            figures::heatmap(
+                "Direct copy: greedy success of the net trained on the row task",
+                tasks,
+                tasks,
+                &values,
+                "trained on (source)",
+                "evaluated on (target)",
+            ),
+        ));
+    } else {
+        missing.push("direct-copy evaluations (a stage evaluating scratch models)".to_owned());
+    }
+
+    // Fig. 3: fine-tuning curves per simulated target, means over seeds with 95% t bands.
+    let sim_pairs = x.transfer_pairs(true);
+    for target in tasks {
+        let mut series: Vec<figures::Series> =
+            sim_pairs.iter().filter(|(_, t)| t == target).filter_map(|(s, t)| Some(mean_series(format!("from {s}"), x.training_curve(s, t)?))).collect();
+        if series.is_empty() {
+            continue;
+        }
+        if let Some(sc) = x.training_curve(SCRATCH, target) {
+            series.push(mean_series("scratch".into(), sc));
+        }
+        svgs.push((
+            format!("finetune_{target}"),
+            format!("Fine-tuning on {target}"),
+            figures::curves(&format!("Fine-tuning on {target}: greedy success during training"), &series),
+        ));
+    }
+    if sim_pairs.is_empty() {
+        missing.push("fine-tuning learning curves between simulated tasks (train stages with init, and eval_every or eval_at)".to_owned());
+    }
+
+    // Fig. 4: single-task, mean direct copy, mean reverse transfer, per task.
+    let single: Vec<Option<(f64, f64, f64)>> = tasks.iter().map(|t| x.direct.get(&(t.clone(), t.clone())).and_then(|m| rate_summary(&[m]))).collect();
+    let copy: Vec<Option<(f64, f64, f64)>> = tasks
+        .iter()
+        .map(|t| rate_summary(&tasks.iter().filter(|u| *u != t).filter_map(|u| x.direct.get(&(u.clone(), t.clone()))).collect::<Vec<_>>()))
+        .collect();
+    let back: Vec<Option<(f64, f64, f64)>> =
+        tasks.iter().map(|t| rate_summary(&tasks.iter().filter_map(|u| x.reverse.get(&(t.clone(), u.clone()))).collect::<Vec<_>>())).collect();
+    if x.reverse.is_empty() {
+        missing.push("reverse-transfer evaluations (fine-tuned models evaluated on their source)".to_owned());
+    }
+    if !x.direct.is_empty() {
+        svgs.push((
+            "transfer_bars".into(),
+            "Direct copy and reverse transfer".into(),
+            figures::bars(
+                "Single-task, mean direct copy and mean reverse transfer",
+                tasks,
+                &[("single-task".into(), single.clone()), ("direct copy".into(), copy.clone()), ("reverse transfer".into(), back.clone())],
+            ),
+        ));
+    }
+
+    let real = sim_to_real::build(&x);
+    match &real {
+        Some(r) => svgs.extend(r.figures.iter().cloned()),
+        None => missing.push("the real-data arm (train stages on a recording; see the real_* stages of experiments/full.yaml)".to_owned()),
+    }
+
+    // Markdown.
+    let n = x.seeds.len();
+    let mut md = String::from("# xfer report\n\n");
+    let _ = writeln!(md, "Database: `{}`. Seeds: {} ({}).", db, x.seeds.iter().map(i64::to_string).collect::<Vec<_>>().join(", "), seeds_text(n));
+    if n <= 1 {
+        md.push_str("\nOne seed only: no finding can be tested, because one seed cannot tell the method from the seed. Each finding shows its point comparison; intervals in the per-task tables are the evaluation episodes' 95% Wilson intervals and say nothing about seed-to-seed spread. Run more seeds (`xfer run FILE --seeds 0,1,2`) to test them.\n");
+    }
+    md.push_str(
+        "\nHow a finding is decided: for each seed, the paired difference between the two numbers the paper compares (same training seed, same evaluation episodes); \
+         over the seeds, its mean and a 95% Student t interval (t with n−1 degrees of freedom: with 3 seeds the bootstrap has only 10 distinct resamples and covers far less than 95%). \
+         **Supported** only when the interval lies on the paper's side of 0; **not supported** when it includes 0 or lies on the other side (contradicted); with one seed, not testable. \
+         Rates are greedy success rates; intervals are cut to the possible range; every number states the seeds and evaluation episodes behind it.\n",
+    );
+    if x.shadowed > 0 {
+        let _ = writeln!(md, "\n{} job(s) were left out because another job fills the same role and seed (several spec files or settings in one database); use one database per spec to compare them.", x.shadowed);
+    }
+    md.push_str("\n## Paper vs xfer\n\n| finding | the paper | xfer's test | xfer's numbers: mean over seeds [95% t] | seeds and episodes | verdict |\n|---|---|---|---|---|---|\n");
+    for f in &findings {
+        let paper = if f.quoted { format!("\"{}\"", f.paper) } else { f.paper.to_owned() };
+        let _ = writeln!(md, "| {} | {paper} | {} | {} | {} | {} |", f.name, f.test, numbers(f), behind(f), f.verdict.label());
+    }
+
+    let by_name = |name: &str| findings.iter().find(|f| f.name == name);
+    if !x.direct.is_empty() {
+        let _ = writeln!(
+            md,
+            "\n## Direct copy (Fig. 2)\n\nGreedy success of each source's scratch net on each target, mean over {} ({} episodes per evaluation):\n",
+            seeds_text(n),
+            Experiment::episodes(x.direct.values().flat_map(|m| m.values()))
+        );
+        let _ = writeln!(md, "| trained on \\ evaluated on | {} |\n|---|{}", tasks.join(" | "), "---|".repeat(tasks.len()));
+        for s in tasks {
+            let cells: Vec<String> = tasks
+                .iter()
+                .map(|t| x.direct.get(&(s.clone(), t.clone())).map_or("–".into(), |m| pct(m.values().map(|c| c.success()).sum::<f64>() / m.len() as f64)))
+                .collect();
+            let _ = writeln!(md, "| {s} | {} |", cells.join(" | "));
+        }
+        if let Some(f) = by_name("Direct copy") {
+            parts_table(&mut md, f, "target");
+        }
+    }
+    if !sim_pairs.is_empty() {
+        let _ = writeln!(md, "\n## Fine-tuning (Fig. 3): transfer metrics of the simulated pairs\n\nTaylor & Stone (2009), per ordered pair, on the curves' actual evaluation points (trapezoid areas): jumpstart (first evaluation), mean gain over the run (area difference / iterations), asymptotic gain (last evaluation), area ratio, and iterations to 90% (mean over the seeds reaching it, and how many did). Mean over seeds [95% t].\n");
+        metrics_table(&mut md, &x, &sim_pairs);
+        for name in ["Fine-tuning: jumpstart", "Fine-tuning: over the whole run", "Fine-tuning: asymptote"] {
+            if let Some(f) = by_name(name) {
+                parts_table(&mut md, f, "pair");
+            }
+        }
+    }
+    let with_data: Vec<usize> = (0..tasks.len()).filter(|&i| single[i].is_some() || copy[i].is_some() || back[i].is_some()).collect();
+    if !with_data.is_empty() {
+        let interval = if n > 1 { "95% t over seeds" } else { "95% Wilson over the episodes" };
+        let episodes = Experiment::episodes(x.direct.values().chain(x.reverse.values()).flat_map(|m| m.values()));
+        let _ = writeln!(md, "\n## Reverse transfer (Fig. 4): per task\n\nMean over {} [{interval}]; {episodes} episodes per evaluation.\n\n| task | single-task | mean direct copy | mean reverse transfer |\n|---|---|---|---|", seeds_text(n));
+        let show = |v: &Option<(f64, f64, f64)>| v.map(|(m, lo, hi)| format!("{} [{}, {}]", pct(m), pct(lo), pct(hi))).unwrap_or_else(|| "–".into());
+        for i in with_data {
+            let _ = writeln!(md, "| {} | {} | {} | {} |", tasks[i], show(&single[i]), show(&copy[i]), show(&back[i]));
+        }
+        for name in ["Reverse transfer: knowledge retained", "Reverse transfer: some forgetting"] {
+            if let Some(f) = by_name(name) {
+                parts_table(&mut md, f, "task");
+            }
+        }
+    }
+    if let Some(r) = &real {
+        md.push_str(&r.markdown);
+        let real_pairs = x.transfer_pairs(false);
+        if !real_pairs.is_empty() {
+            md.push_str("\n### Transfer metrics of the pairs with a recording\n\nKept apart from the simulated pairs above; same definitions.\n\n");
+            metrics_table(&mut md, &x, &real_pairs);
+        }
+        for name in ["Sim-to-real", "Real-to-sim: fine-tuning", "Real-to-sim: direct application"] {
+            if let Some(f) = by_name(name) {
+                parts_table(&mut md, f, "networks");
+            }
+        }
+    }
+    if !missing.is_empty() {
+        md.push_str("\n## Not in this database\n\n");
+        for m in &missing {
+            let _ = writeln!(md, "- {m}");
+        }
+    }
+
+    // Figures and the page.
+    let mut figures_written = Vec::new();
+    let mut html = String::from("<!doctype html>\n<html><head><meta charset=\"utf-8\"><title>xfer report</title><style>body{font-family:sans-serif;max-width:1100px;margin:2em auto}table{border-collapse:collapse;margin:0.5em 0}td,th{border:1px solid #ccc;padding:3px 8px;vertical-align:top}figure{margin:1.5em 0}</style></head><body>\n");
+    for (name, title, svg) in &svgs {
+        for (ext, bytes) in [("svg", svg.as_bytes().to_vec()), ("png", figures::png(svg).unwrap_or_default())] {
+            if bytes.is_empty() {
+                continue;
+            }
+            let path = out.join(format!("{name}.{ext}"));
+            std::fs::write(&path, bytes).map_err(|source| ReportError::Write { path: path.clone(), source })?;
+            figures_written.push(path);
+        }
+        let _ = writeln!(html, "<figure id=\"{name}\"><figcaption><b>{title}</b></figcaption>\n{svg}</figure>");
+    }
+    let md_html = markdown_to_html(&md);
+    html = html.replacen("<body>\n", &format!("<body>\n{md_html}\n"), 1);
+    html.push_str("</body></html>\n");
+    let html_path = out.join("report.html");
+    let md_path = out.join("report.md");
+    std::fs::write(&html_path, html).map_err(|source| ReportError::Write { path: html_path.clone(), source })?;
+    std::fs::write(&md_path, &md).map_err(|source| ReportError::Write { path: md_path.clone(), source })?;
+    Ok(Written { html: html_path, markdown: md_path, figures: figures_written, missing })
+}
+
+/// Enough Markdown for the summary: headings, bullets, tables, paragraphs.
+fn markdown_to_html(md: &str) -> String {
+    let esc = |s: &str| s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;");
+    let inline = |s: &str| {
+        let mut out = String::new();
+        let mut bold = false;
+        for (i, part) in esc(s).split("**").enumerate() {
+            if i > 0 {
+                out.push_str(if bold { "</b>" } else { "<b>" });
+                bold = !bold;
+            }
+            out.push_str(part);
+        }
+        out
+    };
+    let mut html = String::new();
+    let mut in_list = false;
+    let mut in_table = false;
+    for line in md.lines() {
+        if in_list && !line.starts_with("- ") {
+            html.push_str("</ul>\n");
+            in_list = false;
+        }
+        if in_table && !line.starts_with('|') {
+            html.push_str("</table>\n");
+            in_table = false;
+        }
+        if let Some(h) = line.strip_prefix("### ") {
+            let _ = writeln!(html, "<h3>{}</h3>", inline(h));
+        } else if let Some(h) = line.strip_prefix("## ") {
+            let _ = writeln!(html, "<h2>{}</h2>", inline(h));
+        } else if let Some(h) = line.strip_prefix("# ") {
+            let _ = writeln!(html, "<h1>{}</h1>", inline(h));
+        } else if let Some(item) = line.strip_prefix("- ") {
+            if !in_list {
+                html.push_str("<ul>\n");
+                in_list = true;
+            }
+            let _ = writeln!(html, "<li>{}</li>", inline(item));
+        } else if line.starts_with('|') {
+            if line.contains("---") {
+                continue;
+            }
+            let cells: Vec<&str> = line.trim_matches('|').split('|').map(str::trim).collect();
+            let tag = if in_table { "td" } else { "th" };
+            if !in_table {
+                html.push_str("<table>\n");
+                in_table = true;
+            }
+            let _ = writeln!(html, "<tr>{}</tr>", cells.iter().map(|c| format!("<{tag}>{}</{tag}>", inline(c))).collect::<String>());
+        } else if !line.trim().is_empty() {
+            let _ = writeln!(html, "<p>{}</p>", inline(line));
+        }
+    }
+    if in_list {
+        html.push_str("</ul>\n");
+    }
+    if in_table {
+        html.push_str("</table>\n");
+    }
+    html
+}

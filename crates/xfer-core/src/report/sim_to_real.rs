@@ -1,0 +1,172 @@
+//! The report's Section 5 ("Real Data"), kept apart from the simulated
+//! matrix. Sim-to-real (the paper's Fig. 5): for each recording trained on,
+//! the learning curves of the sim-pretrained and the scratch network on every
+//! recording they were evaluated on, the iterations each needs to reach 90%
+//! on the training recording and the plateau on the others. Real-to-sim: the
+//! network trained on a recording, fine-tuned on a simulated task against
+//! scratch there (curves), and evaluated directly on a simulated task
+//! (success, collision and timeout rates).
+use std::collections::{BTreeMap, BTreeSet};
+use std::fmt::Write;
+
+use super::experiment::{mean_series, simulated, Counts, Curve, Experiment, Seed, SCRATCH};
+use super::figures;
+use super::findings::reached;
+use super::stats::wilson;
+use super::verdict::t_interval;
+
+/// Evaluation points averaged for a plateau.
+pub const PLATEAU_POINTS: usize = 3;
+
+/// What the report shows for the recordings.
+pub struct RealData {
+    /// (file name, title, svg).
+    pub figures: Vec<(String, String, String)>,
+    pub markdown: String,
+}
+
+fn pct(v: f64) -> String {
+    format!("{:.1}%", 100.0 * v)
+}
+
+/// "1200 [800, 1600] (3 of 3 seeds)": iterations to 90% over the seeds that reached it.
+fn to_ninety(seeds: &BTreeMap<Seed, Curve>) -> String {
+    let reached: Vec<f64> = seeds.values().filter_map(reached).map(|v| v as f64).collect();
+    let n = seeds.len();
+    match t_interval(&reached) {
+        None => format!("never (0 of {n} seeds)"),
+        Some(e) => match e.interval {
+            Some((lo, hi)) => format!("{:.0} [{lo:.0}, {hi:.0}] ({} of {n} seeds)", e.mean, reached.len()),
+            None => format!("{:.0} ({} of {n} seed{})", e.mean, reached.len(), if n == 1 { "" } else { "s" }),
+        },
+    }
+}
+
+/// The last `PLATEAU_POINTS` evaluations of every seed, pooled: rate [Wilson], and the episodes behind it.
+fn plateau(seeds: &BTreeMap<Seed, Curve>) -> String {
+    let mut total = Counts::default();
+    for c in seeds.values() {
+        for p in c.0.iter().rev().take(PLATEAU_POINTS) {
+            total = total + p.1;
+        }
+    }
+    let w = wilson(total.successes, total.episodes);
+    format!("{} [{}, {}] ({} episodes)", pct(w.estimate), pct(w.low), pct(w.high), total.episodes)
+}
+
+/// Builds the section, or `None` when nothing involves a recording.
+pub fn build(x: &Experiment) -> Option<RealData> {
+    let recorded_runs: BTreeSet<String> = x.curves.keys().filter(|k| !simulated(&k.task)).map(|k| k.task.clone()).collect();
+    let real_sources: BTreeSet<(String, String)> =
+        x.curves.keys().filter(|k| !simulated(&k.source) && k.source != SCRATCH && simulated(&k.task)).map(|k| (k.source.clone(), k.task.clone())).collect();
+    let direct: Vec<_> = x.cross.iter().filter(|((_, model, task), _)| !simulated(model) && simulated(task)).collect();
+    if recorded_runs.is_empty() && real_sources.is_empty() && direct.is_empty() {
+        return None;
+    }
+    let mut md = String::from("\n## Real data (the paper's Section 5)\n\n");
+    for r in &x.recordings {
+        let _ = writeln!(
+            md,
+            "- recording `{}`: {} tracks, {} rows, {:.0} s{}",
+            r.name,
+            r.tracks,
+            r.rows,
+            r.duration_s,
+            if r.synthetic { " — **synthetic** (made by `xfer record` from SUMO)" } else { "" }
+        );
+    }
+    let synthetic: Vec<&str> = x.recordings.iter().filter(|r| r.synthetic).map(|r| r.name.as_str()).collect();
+    if !synthetic.is_empty() {
+        let _ = writeln!(
+            md,
+            "\nThe recordings {} are synthetic, not real-world data: these numbers check the pipeline, they do not reproduce the paper's real-world result.",
+            synthetic.join(", ")
+        );
+    }
+    let mut figs = Vec::new();
+
+    // Sim-to-real (Fig. 5).
+    if !recorded_runs.is_empty() {
+        md.push_str("\n### Sim-to-real (Fig. 5)\n\n| trained on | network | evaluated on | seeds | episodes per evaluation | iterations to 90%: mean over the seeds reaching it [95% t] | plateau: last 3 evaluations of every seed, pooled [95% Wilson] |\n|---|---|---|---|---|---|---|\n");
+        for train in &recorded_runs {
+            let mut series = Vec::new();
+            let mut tests = BTreeSet::new();
+            for (k, seeds) in x.curves.iter().filter(|(k, _)| &k.task == train) {
+                let network = if k.source == SCRATCH { "scratch".to_owned() } else { format!("pretrained on {}", k.source) };
+                let role = if k.eval == k.task { "train" } else { "test" };
+                if role == "test" {
+                    tests.insert(k.eval.clone());
+                }
+                let short = if k.source == SCRATCH { "scratch".to_owned() } else { format!("from {}", k.source) };
+                series.push(mean_series(format!("{short}, {role}"), seeds));
+                let episodes = Experiment::episodes(seeds.values().flat_map(|c| c.0.iter().map(|p| &p.1)));
+                let iters = if role == "train" { to_ninety(seeds) } else { "–".into() };
+                let _ = writeln!(md, "| {train} | {network} | {} ({role}) | {} | {episodes} | {iters} | {} |", k.eval, seeds.len(), plateau(seeds));
+            }
+            let tests: Vec<String> = tests.into_iter().collect();
+            figs.push((
+                format!("sim_to_real_{train}"),
+                format!("Sim-to-real on {train}"),
+                figures::curves(&format!("Sim-to-real on {train} (test: {})", tests.join(", ")), &series),
+            ));
+        }
+    }
+
+    // Real-to-sim: fine-tuning in simulation from the recording's net.
+    let targets: BTreeSet<&String> = real_sources.iter().map(|(_, t)| t).collect();
+    if !targets.is_empty() {
+        md.push_str("\n### Real-to-sim: fine-tuning in simulation from a net trained on a recording\n\n| network | trained on | seeds | episodes per evaluation | iterations to 90% [95% t] | first evaluation (iteration 0) | last evaluation |\n|---|---|---|---|---|---|---|\n");
+        for target in targets {
+            let mut series = Vec::new();
+            let mut rows = Vec::new();
+            for (source, _) in real_sources.iter().filter(|(_, t)| t == target) {
+                if let Some(seeds) = x.training_curve(source, target) {
+                    series.push(mean_series(format!("from {source}"), seeds));
+                    rows.push((format!("from {source}"), seeds));
+                }
+            }
+            if let Some(seeds) = x.training_curve(SCRATCH, target) {
+                series.push(mean_series("scratch".into(), seeds));
+                rows.push(("scratch".into(), seeds));
+            }
+            for (name, seeds) in rows {
+                let episodes = Experiment::episodes(seeds.values().flat_map(|c| c.0.iter().map(|p| &p.1)));
+                let at = |last: bool| {
+                    let v: Vec<f64> = seeds.values().filter_map(|c| if last { c.0.last() } else { c.0.first() }).map(|p| p.1.success()).collect();
+                    t_interval(&v).map_or("–".into(), |e| match e.interval {
+                        Some((lo, hi)) => format!("{} [{}, {}]", pct(e.mean), pct(lo), pct(hi)),
+                        None => pct(e.mean),
+                    })
+                };
+                let _ = writeln!(md, "| {name} | {target} | {} | {episodes} | {} | {} | {} |", seeds.len(), to_ninety(seeds), at(false), at(true));
+            }
+            figs.push((
+                format!("real_to_sim_{target}"),
+                format!("Real-to-sim on {target}"),
+                figures::curves(&format!("Real-to-sim: training on {target} from a recording's net vs scratch"), &series),
+            ));
+        }
+    }
+
+    // Real-to-sim: the recording-trained nets applied directly in simulation.
+    if !direct.is_empty() {
+        md.push_str("\n### Real-to-sim: direct application in simulation\n\n| network | evaluated on | seed | episodes | success [95% Wilson] | collision | timeout |\n|---|---|---|---|---|---|---|\n");
+        for ((source, model, task), seeds) in direct {
+            let network = if source == SCRATCH { format!("trained on {model} from scratch") } else { format!("pretrained on {source}, fine-tuned on {model}") };
+            let mut total = Counts::default();
+            let row = |md: &mut String, seed: &str, c: Counts| {
+                let (s, k, t) = (wilson(c.successes, c.episodes), wilson(c.collisions, c.episodes), wilson(c.timeouts, c.episodes));
+                let f = |r: super::stats::Rate| format!("{} [{}, {}]", pct(r.estimate), pct(r.low), pct(r.high));
+                let _ = writeln!(md, "| {network} | {task} | {seed} | {} | {} | {} | {} |", c.episodes, f(s), f(k), f(t));
+            };
+            for (seed, c) in seeds {
+                total = total + *c;
+                row(&mut md, &seed.to_string(), *c);
+            }
+            if seeds.len() > 1 {
+                row(&mut md, "all, pooled", total);
+            }
+        }
+    }
+    Some(RealData { figures: figs, markdown: md })
+}

@@ -1,0 +1,759 @@
+//! Recorded intersections on disk: a per-track CSV in the format of the
+//! INTERACTION dataset and, next to it, the small YAML that describes the
+//! intersection. Both are read and checked whole — any problem is reported
+//! with its file and line, and nothing of a bad recording is kept — and
+//! written atomically (temporary files, then rename) by `xfer record`.
+//!
+//! **Tracks** (`tracks.csv`): one row per car per frame, with the header
+//! `track_id,frame_id,timestamp_ms,agent_type,x,y,vx,vy,psi_rad,length,width`
+//! (columns in any order, extra columns ignored). Map frame in metres, `psi_rad`
+//! counter-clockwise from +x, velocities in m/s. Within a track, timestamps
+//! must increase; a track may skip frames (a dropout).
+//!
+//! **Intersection** (`name.yaml`), map frame too:
+//! ```yaml
+//! tracks: train.csv                      # relative to this file
+//! synthetic: false                       # true for recordings made by `xfer record`
+//! source: "lidar, Mountain View, 2017"   # free text, shown in reports
+//! stop_line: { x: 0.0, y: -8.0, psi_rad: 1.5708 }  # the ego's front bumper waiting, and its heading
+//! ego_path: [[0, -8], [0, 0], [-4, 6], [-12, 8]]     # from the stop line on, ≥ 2 points
+//! conflict_zone: [[-10, -6], [10, -6], [10, 10], [-10, 10]]  # polygon the ego must clear
+//! bounds: { x: [-150, 150], y: [-150, 150] }   # every track must lie inside
+//! turn_speed: 8.0                        # optional: the ego's speed cap inside the zone, m/s
+//! lanes: [[[-100, 1.6], [100, 1.6]]]     # optional: traffic lane centre lines (TTC baseline, pictures)
+//! labels: [[1200, 3400], [5000, 5600]]   # optional: human "safe to go" intervals, timestamp_ms
+//! ```
+//!
+//! **Limits.** Before anything is sized by a value of the files, every
+//! extent is checked against the `MAX_*` constants below (coordinates, path
+//! length, points per shape, timestamps, duration, rows, tracks, speeds and
+//! car sizes), and each file is read only if it is a regular file of at most
+//! `input::file::RECORDING` bytes. A file over a limit is refused with the line
+//! of the first value past it.
+use std::collections::HashMap;
+use std::fmt;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+use super::geometry::{inside, length, point_at, sumo_angle_from_yaw, Vec2};
+use super::params::SimParams;
+use crate::input::file::{self, FileError};
+use crate::input::spans::Spans;
+
+/// The columns every tracks file must have.
+pub const COLUMNS: [&str; 11] = ["track_id", "frame_id", "timestamp_ms", "agent_type", "x", "y", "vx", "vy", "psi_rad", "length", "width"];
+
+/// At most this many problems are listed for one file.
+const MAX_PROBLEMS: usize = 12;
+
+/// Largest coordinate magnitude anywhere in a recording (map bounds, stop
+/// line, shapes, tracks), m: 100 km, far beyond any intersection's map.
+pub const MAX_COORDINATE_M: f64 = 100_000.0;
+/// Longest ego path, m. An intersection crossing is tens of metres.
+pub const MAX_EGO_PATH_M: f64 = 1_000.0;
+/// Most points in one shape: the ego path, the conflict zone, each lane.
+pub const MAX_SHAPE_POINTS: usize = 1_000;
+/// Most lanes an intersection file may list.
+pub const MAX_LANES: usize = 64;
+/// Latest timestamp, ms: about the year 2286 in Unix milliseconds, so that
+/// epoch-based timestamps are accepted and seconds stay exact in an f64.
+pub const MAX_TIMESTAMP_MS: u64 = 10_000_000_000_000;
+/// Longest recording, first to last timestamp over all tracks, s: one day.
+pub const MAX_DURATION_S: u64 = 86_400;
+/// Most rows (car-frames) in a tracks file.
+pub const MAX_ROWS: usize = 2_000_000;
+/// Most distinct tracks (cars) in a tracks file.
+pub const MAX_TRACKS: usize = 100_000;
+/// Most columns in a tracks file's header.
+pub const MAX_COLUMNS: usize = 256;
+/// Largest speed component `vx`, `vy` and `turn_speed`, m/s (360 km/h).
+pub const MAX_SPEED_MS: f64 = 100.0;
+/// Largest car `length` and `width`, m.
+pub const MAX_CAR_SIZE_M: f64 = 50.0;
+
+/// A pose in the map frame.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Pose {
+    pub x: f64,
+    pub y: f64,
+    pub psi_rad: f64,
+}
+
+/// Map bounds: `[min, max]` per axis.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Bounds {
+    pub x: [f64; 2],
+    pub y: [f64; 2],
+}
+
+/// The intersection file, as written.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IntersectionFile {
+    pub tracks: PathBuf,
+    #[serde(default)]
+    pub synthetic: bool,
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub source: String,
+    pub stop_line: Pose,
+    pub ego_path: Vec<[f64; 2]>,
+    pub conflict_zone: Vec<[f64; 2]>,
+    pub bounds: Bounds,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub turn_speed: Option<f64>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub lanes: Vec<Vec<[f64; 2]>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub labels: Option<Vec<[u64; 2]>>,
+}
+
+/// One row of a tracks file.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Row {
+    pub track_id: u64,
+    pub frame_id: u64,
+    pub timestamp_ms: u64,
+    pub agent_type: String,
+    pub x: f64,
+    pub y: f64,
+    pub vx: f64,
+    pub vy: f64,
+    pub psi_rad: f64,
+    pub length: f64,
+    pub width: f64,
+}
+
+/// A car's state at one timestamp, map frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sample {
+    /// Seconds.
+    pub t: f64,
+    pub pos: Vec2,
+    /// m/s.
+    pub speed: f64,
+    /// SUMO convention: degrees clockwise from north.
+    pub heading_deg: f64,
+}
+
+/// One tracked car.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Track {
+    pub id: u64,
+    pub agent_type: String,
+    pub length: f64,
+    pub width: f64,
+    /// In time order.
+    pub samples: Vec<Sample>,
+}
+
+/// A recording, loaded and checked.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Recording {
+    /// The intersection file's stem, e.g. `train`.
+    pub name: String,
+    /// The intersection file.
+    pub file: PathBuf,
+    /// SHA-256 of the intersection file and the tracks file together.
+    pub sha256: String,
+    pub info: IntersectionFile,
+    pub tracks: Vec<Track>,
+    /// Median time between a track's consecutive samples, s.
+    pub frame_interval: f64,
+    /// First and last timestamp, s.
+    pub start: f64,
+    pub end: f64,
+}
+
+/// One problem in a recording's files.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Problem {
+    pub file: PathBuf,
+    pub line: usize,
+    pub col: Option<usize>,
+    pub message: String,
+}
+
+impl fmt::Display for Problem {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.col {
+            Some(c) => write!(f, "{}:{}:{}: {}", self.file.display(), self.line, c, self.message),
+            None => write!(f, "{}:{}: {}", self.file.display(), self.line, self.message),
+        }
+    }
+}
+
+/// A recording shorter than one episode under the parameters asked for.
+#[derive(Debug, thiserror::Error)]
+#[error("the recording {file} spans {span:.1} s, shorter than one episode ({needed:.1} s = max_steps × step_length)\n  (hint: use a longer recording, or lower `max_steps`)")]
+pub struct TooShort {
+    pub file: PathBuf,
+    pub span: f64,
+    pub needed: f64,
+}
+
+/// Why a recording cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordingError {
+    #[error(
+        "cannot read {path}: {source}\n  (hint: a recording is an intersection YAML file next to its tracks CSV; see the README, \"Your own recordings\")"
+    )]
+    Read { path: PathBuf, source: std::io::Error },
+    #[error("invalid recording {file}: {} problem{}{}\n  (hint: {hint})", .problems.len(), if .problems.len() == 1 { "" } else { "s" }, list(.problems))]
+    Invalid { file: PathBuf, problems: Vec<Problem>, hint: &'static str },
+    #[error("the recording {file} changed since it was planned (sha256 {found}, expected {expected})\n  (hint: rerun `xfer run` so that the plan picks up the new recording)")]
+    Changed { file: PathBuf, found: String, expected: String },
+    #[error("cannot write {path}: {source}")]
+    Write { path: PathBuf, source: std::io::Error },
+    #[error(transparent)]
+    File(FileError),
+}
+
+fn list(problems: &[Problem]) -> String {
+    problems.iter().map(|p| format!("\n  {p}")).collect()
+}
+
+const CSV_HINT: &str = "tracks files follow the INTERACTION dataset: a header line `track_id,frame_id,timestamp_ms,agent_type,x,y,vx,vy,psi_rad,length,width`, then one row per car per frame";
+const YAML_HINT: &str = "the intersection file's format is in the README, \"Your own recordings\"";
+
+/// Reads one of a recording's files: a regular file under `input::file::RECORDING`, in UTF-8.
+fn read(path: &Path) -> Result<String, RecordingError> {
+    file::read_text(path, file::RECORDING).map_err(|e| match e {
+        FileError::Io { source, .. } => RecordingError::Read { path: path.to_owned(), source },
+        FileError::NotUtf8 { line, col, byte, .. } => RecordingError::Invalid {
+            file: path.to_owned(),
+            problems: vec![Problem {
+                file: path.to_owned(),
+                line,
+                col: Some(col),
+                message: format!("not valid UTF-8: byte 0x{byte:02x} at byte column {col}"),
+            }],
+            hint: "save the file as UTF-8",
+        },
+        other => RecordingError::File(other),
+    })
+}
+
+fn pts(v: &[[f64; 2]]) -> Vec<Vec2> {
+    v.iter().map(|p| Vec2::new(p[0], p[1])).collect()
+}
+
+impl IntersectionFile {
+    /// The ego's path, map frame.
+    pub fn ego_path(&self) -> Vec<Vec2> {
+        pts(&self.ego_path)
+    }
+    /// The conflict zone, map frame.
+    pub fn conflict_zone(&self) -> Vec<Vec2> {
+        pts(&self.conflict_zone)
+    }
+    /// Lane centre lines, map frame.
+    pub fn lanes(&self) -> Vec<Vec<Vec2>> {
+        self.lanes.iter().map(|l| pts(l)).collect()
+    }
+    fn contains(&self, x: f64, y: f64) -> bool {
+        self.bounds.x[0] <= x && x <= self.bounds.x[1] && self.bounds.y[0] <= y && y <= self.bounds.y[1]
+    }
+
+    /// Checks the geometry; problems carry the YAML locations.
+    fn check(&self, file: &Path, text: &str) -> Vec<Problem> {
+        let spans = Spans::index(text);
+        let mut out = Vec::new();
+        let bad = |out: &mut Vec<Problem>, path: &str, message: String| {
+            let at = spans.value(path);
+            out.push(Problem { file: file.to_owned(), line: at.line, col: Some(at.col), message });
+        };
+        let near = |x: f64| x.is_finite() && x.abs() <= MAX_COORDINATE_M;
+        // The first point of a shape that is not finite or lies too far out.
+        let far = |v: &[[f64; 2]]| v.iter().position(|p| !(near(p[0]) && near(p[1])));
+        let shape = |out: &mut Vec<Problem>, path: &str, what: &str, v: &[[f64; 2]], min: usize| -> bool {
+            if v.len() < min || v.len() > MAX_SHAPE_POINTS {
+                bad(out, path, format!("{what} needs {min} to {MAX_SHAPE_POINTS} [x, y] points, found {}", v.len()));
+                false
+            } else if let Some(i) = far(v) {
+                bad(out, &format!("{path}.{i}"), format!("{what} point {i} {:?} is not a finite coordinate within ±{MAX_COORDINATE_M} m", v[i]));
+                false
+            } else {
+                true
+            }
+        };
+        let p = self.stop_line;
+        if !(near(p.x) && near(p.y) && p.psi_rad.is_finite() && p.psi_rad.abs() <= 100.0) {
+            bad(&mut out, "stop_line", format!("`stop_line` must have finite x and y within ±{MAX_COORDINATE_M} m and psi_rad in radians"));
+        }
+        if shape(&mut out, "ego_path", "`ego_path`", &self.ego_path, 2) {
+            let total = length(&self.ego_path());
+            if total.is_nan() || total > MAX_EGO_PATH_M {
+                bad(
+                    &mut out,
+                    "ego_path",
+                    format!("`ego_path` is {total:.0} m long, over the limit of {MAX_EGO_PATH_M} m (the path from the stop line across the intersection)"),
+                );
+            }
+        }
+        shape(&mut out, "conflict_zone", "`conflict_zone`", &self.conflict_zone, 3);
+        let b = &self.bounds;
+        if !(b.x[0] < b.x[1] && b.y[0] < b.y[1] && [b.x, b.y].iter().flatten().all(|v| near(*v))) {
+            bad(
+                &mut out,
+                "bounds",
+                format!("`bounds` must be [min, max] with min < max on each axis, within ±{MAX_COORDINATE_M} m, found x {:?}, y {:?}", b.x, b.y),
+            );
+        }
+        if let Some(v) = self.turn_speed {
+            if !(v.is_finite() && v > 0.0 && v <= MAX_SPEED_MS) {
+                bad(&mut out, "turn_speed", format!("`turn_speed` must be a positive speed of at most {MAX_SPEED_MS} m/s, found {v}"));
+            }
+        }
+        if self.lanes.len() > MAX_LANES {
+            bad(&mut out, &format!("lanes.{MAX_LANES}"), format!("{} lanes, over the limit of {MAX_LANES}", self.lanes.len()));
+        }
+        for (i, l) in self.lanes.iter().enumerate().take(MAX_LANES) {
+            shape(&mut out, &format!("lanes.{i}"), &format!("lane {i}"), l, 2);
+        }
+        if let Some(labels) = &self.labels {
+            for (i, [a, z]) in labels.iter().enumerate() {
+                if *z > MAX_TIMESTAMP_MS {
+                    bad(
+                        &mut out,
+                        &format!("labels.{i}"),
+                        format!("label interval {i} ends at {z} ms, after the latest timestamp allowed, {MAX_TIMESTAMP_MS} ms"),
+                    );
+                } else if a >= z {
+                    bad(&mut out, &format!("labels.{i}"), format!("label interval {i} is [{a}, {z}]: its start must come before its end"));
+                } else if i > 0 && labels[i - 1][1] > *a {
+                    bad(
+                        &mut out,
+                        &format!("labels.{i}"),
+                        format!("label interval {i} starts at {a}, before interval {} ends: list them in time order, without overlaps", i - 1),
+                    );
+                }
+            }
+        }
+        if out.is_empty() {
+            let path = self.ego_path();
+            let zone = self.conflict_zone();
+            let total = length(&path);
+            let enters = (0..=(total * 10.0) as usize).any(|i| inside(&zone, point_at(&path, i as f64 / 10.0)));
+            if !enters {
+                bad(&mut out, "conflict_zone", "the ego path never enters the conflict zone".into());
+            }
+            for (name, points) in [("ego_path", &self.ego_path), ("conflict_zone", &self.conflict_zone)] {
+                if let Some(i) = points.iter().position(|q| !self.contains(q[0], q[1])) {
+                    bad(&mut out, &format!("{name}.{i}"), format!("{name} point {i} {:?} lies outside the map bounds", points[i]));
+                }
+            }
+        }
+        out
+    }
+}
+
+fn points_yaml(v: &[[f64; 2]]) -> String {
+    let items: Vec<String> = v.iter().map(|[x, y]| format!("[{x}, {y}]")).collect();
+    format!("[{}]", items.join(", "))
+}
+
+impl IntersectionFile {
+    /// The file as YAML, points written inline.
+    pub fn to_yaml(&self) -> String {
+        let mut s = format!("tracks: {}\nsynthetic: {}\n", self.tracks.display(), self.synthetic);
+        if !self.source.is_empty() {
+            s.push_str(&format!("source: {}", serde_yaml::to_string(&self.source).expect("string serialises")));
+        }
+        let p = self.stop_line;
+        s.push_str(&format!("stop_line: {{ x: {}, y: {}, psi_rad: {} }}\n", p.x, p.y, p.psi_rad));
+        s.push_str(&format!("ego_path: {}\n", points_yaml(&self.ego_path)));
+        s.push_str(&format!("conflict_zone: {}\n", points_yaml(&self.conflict_zone)));
+        s.push_str(&format!("bounds: {{ x: [{}, {}], y: [{}, {}] }}\n", self.bounds.x[0], self.bounds.x[1], self.bounds.y[0], self.bounds.y[1]));
+        if let Some(v) = self.turn_speed {
+            s.push_str(&format!("turn_speed: {v}\n"));
+        }
+        if !self.lanes.is_empty() {
+            s.push_str("lanes:\n");
+            for l in &self.lanes {
+                s.push_str(&format!("  - {}\n", points_yaml(l)));
+            }
+        }
+        if let Some(labels) = &self.labels {
+            let items: Vec<String> = labels.iter().map(|[a, z]| format!("[{a}, {z}]")).collect();
+            s.push_str(&format!("labels: [{}]\n", items.join(", ")));
+        }
+        s
+    }
+}
+
+/// Parses a tracks file; all problems, up to `MAX_PROBLEMS`, by line.
+pub fn parse_tracks(file: &Path, text: &str, info: &IntersectionFile) -> Result<Vec<Row>, Vec<Problem>> {
+    let mut problems = Vec::new();
+    let mut more = 0usize;
+    let mut push = |problems: &mut Vec<Problem>, line: usize, message: String| {
+        if problems.len() < MAX_PROBLEMS {
+            problems.push(Problem { file: file.to_owned(), line, col: None, message });
+        } else {
+            more += 1;
+        }
+    };
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+    let mut lines = text.lines().enumerate().map(|(i, l)| (i + 1, l.trim_end_matches('\r')));
+    let Some((_, header)) = lines.by_ref().find(|(_, l)| !l.trim().is_empty()) else {
+        return Err(vec![Problem { file: file.to_owned(), line: 1, col: None, message: "the file is empty: no header and no rows".into() }]);
+    };
+    let columns = header.matches(',').count() + 1;
+    if columns > MAX_COLUMNS {
+        return Err(vec![Problem {
+            file: file.to_owned(),
+            line: 1,
+            col: None,
+            message: format!("the header has {columns} columns, over the limit of {MAX_COLUMNS}"),
+        }]);
+    }
+    let names: Vec<String> = header.split(',').map(|c| c.trim().trim_matches('"').to_owned()).collect();
+    let missing: Vec<&str> = COLUMNS.iter().copied().filter(|c| !names.iter().any(|n| n == c)).collect();
+    if !missing.is_empty() {
+        return Err(vec![Problem {
+            file: file.to_owned(),
+            line: 1,
+            col: None,
+            message: format!("missing column{} `{}` in the header `{header}`", if missing.len() == 1 { "" } else { "s" }, missing.join("`, `")),
+        }]);
+    }
+    let col: Vec<usize> = COLUMNS.iter().map(|c| names.iter().position(|n| n == c).expect("checked")).collect();
+    let mut rows = Vec::new();
+    let mut last: HashMap<u64, (u64, usize)> = HashMap::new();
+    // Earliest and latest timestamp so far, ms.
+    let mut span: Option<(u64, u64)> = None;
+    let mut seen_rows = 0usize;
+    for (line, text) in lines {
+        if text.trim().is_empty() {
+            continue;
+        }
+        seen_rows += 1;
+        if seen_rows > MAX_ROWS {
+            push(&mut problems, line, format!("more than {MAX_ROWS} rows, the limit for one recording"));
+            break;
+        }
+        // Extra columns are ignored, so at most the header's many fields are looked at.
+        let fields: Vec<&str> = text.split(',').take(names.len()).map(|f| f.trim().trim_matches('"')).collect();
+        if fields.len() < names.len() {
+            push(&mut problems, line, format!("{} fields where the header has {}", fields.len(), names.len()));
+            continue;
+        }
+        let get = |i: usize| fields[col[i]];
+        let mut bad_field = None;
+        let int = |i: usize, bad: &mut Option<String>| -> u64 {
+            get(i).parse::<u64>().unwrap_or_else(|_| {
+                bad.get_or_insert(format!("`{}` = `{}` is not a whole number ≥ 0", COLUMNS[i], get(i)));
+                0
+            })
+        };
+        let num = |i: usize, bad: &mut Option<String>| -> f64 {
+            match get(i).parse::<f64>() {
+                Ok(v) if v.is_finite() => v,
+                _ => {
+                    bad.get_or_insert(format!("`{}` = `{}` is not a finite number", COLUMNS[i], get(i)));
+                    0.0
+                }
+            }
+        };
+        let row = Row {
+            track_id: int(0, &mut bad_field),
+            frame_id: int(1, &mut bad_field),
+            timestamp_ms: int(2, &mut bad_field),
+            agent_type: get(3).to_owned(),
+            x: num(4, &mut bad_field),
+            y: num(5, &mut bad_field),
+            vx: num(6, &mut bad_field),
+            vy: num(7, &mut bad_field),
+            psi_rad: num(8, &mut bad_field),
+            length: num(9, &mut bad_field),
+            width: num(10, &mut bad_field),
+        };
+        if let Some(m) = bad_field {
+            push(&mut problems, line, m);
+            continue;
+        }
+        if !(row.length > 0.0 && row.width > 0.0 && row.length <= MAX_CAR_SIZE_M && row.width <= MAX_CAR_SIZE_M) {
+            push(
+                &mut problems,
+                line,
+                format!("track {}: length {} and width {} must be positive and at most {MAX_CAR_SIZE_M} m", row.track_id, row.length, row.width),
+            );
+            continue;
+        }
+        if !(row.vx.abs() <= MAX_SPEED_MS && row.vy.abs() <= MAX_SPEED_MS) {
+            push(
+                &mut problems,
+                line,
+                format!("track {}: velocity ({}, {}) m/s is over the limit of {MAX_SPEED_MS} m/s per axis", row.track_id, row.vx, row.vy),
+            );
+            continue;
+        }
+        if row.timestamp_ms > MAX_TIMESTAMP_MS {
+            push(&mut problems, line, format!("`timestamp_ms` = {} is after the latest timestamp allowed, {MAX_TIMESTAMP_MS} ms", row.timestamp_ms));
+            continue;
+        }
+        let (lo, hi) = span.map_or((row.timestamp_ms, row.timestamp_ms), |(lo, hi)| (lo.min(row.timestamp_ms), hi.max(row.timestamp_ms)));
+        if hi - lo > MAX_DURATION_S * 1000 {
+            push(
+                &mut problems,
+                line,
+                format!(
+                    "`timestamp_ms` = {} makes the recording span {} s, over the limit of {MAX_DURATION_S} s (one day)",
+                    row.timestamp_ms,
+                    (hi - lo) / 1000
+                ),
+            );
+            continue;
+        }
+        if !last.contains_key(&row.track_id) && last.len() >= MAX_TRACKS {
+            push(&mut problems, line, format!("track {} is one more than the limit of {MAX_TRACKS} tracks", row.track_id));
+            break;
+        }
+        if !info.contains(row.x, row.y) {
+            let b = &info.bounds;
+            push(
+                &mut problems,
+                line,
+                format!("track {} at ({}, {}) lies outside the map bounds x {:?}, y {:?} of the intersection file", row.track_id, row.x, row.y, b.x, b.y),
+            );
+            continue;
+        }
+        if let Some(&(t, at)) = last.get(&row.track_id) {
+            if row.timestamp_ms <= t {
+                push(
+                    &mut problems,
+                    line,
+                    format!("time goes backwards: track {} has timestamp_ms {} here, after {} on line {at}", row.track_id, row.timestamp_ms, t),
+                );
+                continue;
+            }
+        }
+        last.insert(row.track_id, (row.timestamp_ms, line));
+        span = Some((lo, hi));
+        rows.push(row);
+    }
+    if problems.is_empty() && rows.is_empty() {
+        push(&mut problems, 1, "the file has a header but no rows".into());
+    }
+    if more > 0 {
+        problems
+            .push(Problem { file: file.to_owned(), line: problems.last().map_or(1, |p| p.line), col: None, message: format!("…and {more} more problems") });
+    }
+    if problems.is_empty() {
+        Ok(rows)
+    } else {
+        Err(problems)
+    }
+}
+
+fn median(mut v: Vec<f64>) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    Some(v[v.len() / 2])
+}
+
+impl Recording {
+    /// Whether one episode under `params` fits in the recording (what the
+    /// replay checks first; spec validation uses it too).
+    pub fn fits(&self, params: &SimParams) -> Result<(), TooShort> {
+        let needed = params.max_steps as f64 * params.step_length;
+        let span = self.end - self.start;
+        if span < needed {
+            return Err(TooShort { file: self.file.clone(), span, needed });
+        }
+        Ok(())
+    }
+
+    /// Loads and checks the intersection file at `path` and its tracks.
+    pub fn load(path: &Path) -> Result<Recording, RecordingError> {
+        let text = read(path)?;
+        let invalid = |problems, hint| RecordingError::Invalid { file: path.to_owned(), problems, hint };
+        let info: IntersectionFile = serde_yaml::from_str(&text).map_err(|e| {
+            let (line, col) = e.location().map_or((1, None), |l| (l.line(), Some(l.column())));
+            let message = e.to_string().split(" at line ").next().unwrap_or_default().to_owned();
+            invalid(vec![Problem { file: path.to_owned(), line, col, message }], YAML_HINT)
+        })?;
+        let problems = info.check(path, &text);
+        if !problems.is_empty() {
+            return Err(invalid(problems, YAML_HINT));
+        }
+        let tracks_path = path.parent().unwrap_or(Path::new(".")).join(&info.tracks);
+        let csv = read(&tracks_path)?;
+        let rows = parse_tracks(&tracks_path, &csv, &info).map_err(|p| invalid(p, CSV_HINT))?;
+        let mut hash = Sha256::new();
+        hash.update(text.as_bytes());
+        hash.update(csv.as_bytes());
+        let name = path.file_stem().unwrap_or_default().to_string_lossy().into_owned();
+        Ok(Recording::from_rows(name, path.to_owned(), hex::encode(hash.finalize()), info, &rows))
+    }
+
+    /// A recording from rows already checked (or generated).
+    pub fn from_rows(name: String, file: PathBuf, sha256: String, info: IntersectionFile, rows: &[Row]) -> Recording {
+        let mut by_id: HashMap<u64, usize> = HashMap::new();
+        let mut tracks: Vec<Track> = Vec::new();
+        for r in rows {
+            let i = *by_id.entry(r.track_id).or_insert_with(|| {
+                tracks.push(Track { id: r.track_id, agent_type: r.agent_type.clone(), length: r.length, width: r.width, samples: Vec::new() });
+                tracks.len() - 1
+            });
+            tracks[i].samples.push(Sample {
+                t: r.timestamp_ms as f64 / 1000.0,
+                pos: Vec2::new(r.x, r.y),
+                speed: r.vx.hypot(r.vy),
+                heading_deg: sumo_angle_from_yaw(r.psi_rad),
+            });
+        }
+        let gaps = tracks.iter().flat_map(|t| t.samples.windows(2).map(|w| w[1].t - w[0].t)).collect();
+        let frame_interval = median(gaps).unwrap_or(0.1);
+        let start = tracks.iter().map(|t| t.samples[0].t).fold(f64::INFINITY, f64::min);
+        let end = tracks.iter().map(|t| t.samples[t.samples.len() - 1].t).fold(f64::NEG_INFINITY, f64::max);
+        Recording { name, file, sha256, info, tracks, frame_interval, start, end }
+    }
+
+    /// Loads `path` and checks it is the recording that was planned.
+    pub fn load_expecting(path: &Path, sha256: &str) -> Result<Recording, RecordingError> {
+        let r = Recording::load(path)?;
+        if r.sha256 != sha256 {
+            return Err(RecordingError::Changed { file: path.to_owned(), found: r.sha256, expected: sha256.to_owned() });
+        }
+        Ok(r)
+    }
+
+    /// Number of rows (car-frames).
+    pub fn rows(&self) -> usize {
+        self.tracks.iter().map(|t| t.samples.len()).sum()
+    }
+}
+
+fn write_atomic(path: &Path, text: &str) -> Result<PathBuf, RecordingError> {
+    let err = |source| RecordingError::Write { path: path.to_owned(), source };
+    let tmp = path.with_extension(format!("{}.tmp", path.extension().unwrap_or_default().to_string_lossy()));
+    let mut f = std::fs::File::create(&tmp).map_err(err)?;
+    f.write_all(text.as_bytes()).map_err(err)?;
+    f.sync_all().map_err(err)?;
+    Ok(tmp)
+}
+
+/// The CSV text of `rows`.
+pub fn tracks_csv(rows: &[Row]) -> String {
+    let mut s = COLUMNS.join(",");
+    s.push('\n');
+    for r in rows {
+        s.push_str(&format!(
+            "{},{},{},{},{:.3},{:.3},{:.3},{:.3},{:.4},{:.2},{:.2}\n",
+            r.track_id, r.frame_id, r.timestamp_ms, r.agent_type, r.x, r.y, r.vx, r.vy, r.psi_rad, r.length, r.width
+        ));
+    }
+    s
+}
+
+/// Writes `yaml_path` and the tracks file it names, both or neither: each is
+/// written to a temporary file first, and the intersection file — the one a
+/// user points xfer at — is renamed into place last.
+pub fn write(yaml_path: &Path, header: &str, info: &IntersectionFile, rows: &[Row]) -> Result<(), RecordingError> {
+    let csv_path = yaml_path.parent().unwrap_or(Path::new(".")).join(&info.tracks);
+    if let Some(dir) = yaml_path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|source| RecordingError::Write { path: dir.to_owned(), source })?;
+    }
+    let yaml = format!("{header}{}", info.to_yaml());
+    let csv_tmp = write_atomic(&csv_path, &tracks_csv(rows))?;
+    let yaml_tmp = write_atomic(yaml_path, &yaml)?;
+    for (tmp, path) in [(csv_tmp, &csv_path), (yaml_tmp, &yaml_path.to_owned())] {
+        std::fs::rename(&tmp, path).map_err(|source| RecordingError::Write { path: path.clone(), source })?;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn info() -> IntersectionFile {
+        IntersectionFile {
+            tracks: "t.csv".into(),
+            synthetic: true,
+            source: String::new(),
+            stop_line: Pose { x: 0.0, y: -8.0, psi_rad: std::f64::consts::FRAC_PI_2 },
+            ego_path: vec![[0.0, -8.0], [0.0, 20.0]],
+            conflict_zone: vec![[-5.0, -5.0], [5.0, -5.0], [5.0, 5.0], [-5.0, 5.0]],
+            bounds: Bounds { x: [-100.0, 100.0], y: [-100.0, 100.0] },
+            turn_speed: None,
+            lanes: vec![],
+            labels: None,
+        }
+    }
+
+    const HEADER: &str = "track_id,frame_id,timestamp_ms,agent_type,x,y,vx,vy,psi_rad,length,width\n";
+
+    fn parse(body: &str) -> Result<Vec<Row>, Vec<Problem>> {
+        parse_tracks(Path::new("t.csv"), &format!("{HEADER}{body}"), &info())
+    }
+
+    #[test]
+    fn rows_parse_and_tracks_may_interleave() {
+        let rows = parse("1,1,100,car,-50,1.6,10,0,0,4.5,1.8\n2,1,100,car,50,-1.6,-10,0,3.14,4.5,1.8\n1,2,200,car,-49,1.6,10,0,0,4.5,1.8\n").unwrap();
+        assert_eq!(rows.len(), 3);
+        let r = Recording::from_rows("t".into(), "t.yaml".into(), String::new(), info(), &rows);
+        assert_eq!(r.tracks.len(), 2);
+        assert!((r.tracks[0].samples[0].heading_deg - 90.0).abs() < 1e-9);
+        assert!((r.frame_interval - 0.1).abs() < 1e-12 && r.start == 0.1 && r.end == 0.2);
+    }
+
+    #[test]
+    fn a_recording_changed_after_planning_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let yaml = dir.path().join("r.yaml");
+        let rows = parse("1,1,100,car,-50,1.6,10,0,0,4.5,1.8\n").unwrap();
+        write(&yaml, "", &IntersectionFile { tracks: "r.csv".into(), ..info() }, &rows).unwrap();
+        let planned = Recording::load(&yaml).unwrap();
+        assert_eq!(Recording::load_expecting(&yaml, &planned.sha256).unwrap(), planned);
+        std::fs::write(dir.path().join("r.csv"), format!("{HEADER}1,1,100,car,-49,1.6,10,0,0,4.5,1.8\n")).unwrap();
+        let e = Recording::load_expecting(&yaml, &planned.sha256).unwrap_err().to_string();
+        assert!(e.contains("changed since it was planned"), "{e}");
+    }
+
+    #[test]
+    fn windows_line_endings_and_a_byte_order_mark_are_accepted() {
+        let text = format!("\u{feff}{}", format!("{HEADER}1,1,100,car,-50,1.6,10,0,0,4.5,1.8\n").replace('\n', "\r\n"));
+        assert_eq!(parse_tracks(Path::new("t.csv"), &text, &info()).unwrap().len(), 1);
+    }
+
+    #[test]
+    fn each_bad_input_is_named_with_its_line() {
+        let e = parse_tracks(Path::new("t.csv"), "", &info()).unwrap_err();
+        assert!(e[0].message.contains("empty"), "{:?}", e);
+        let e = parse_tracks(Path::new("t.csv"), "track_id,frame_id,x,y\n", &info()).unwrap_err();
+        assert!(e[0].to_string().starts_with("t.csv:1:") && e[0].message.contains("`timestamp_ms`") && e[0].message.contains("`psi_rad`"), "{}", e[0]);
+        assert!(parse("").unwrap_err()[0].message.contains("no rows"));
+        let e = parse("1,1,100,car,-50,1.6,NaN,0,0,4.5,1.8\n").unwrap_err();
+        assert_eq!(e[0].line, 2);
+        assert!(e[0].message.contains("`vx`") && e[0].message.contains("finite"), "{}", e[0]);
+        let e = parse("1,1,200,car,-50,1.6,10,0,0,4.5,1.8\n1,2,100,car,-49,1.6,10,0,0,4.5,1.8\n").unwrap_err();
+        assert_eq!(e[0].line, 3);
+        assert!(e[0].message.contains("backwards") && e[0].message.contains("line 2"), "{}", e[0]);
+        let e = parse("1,1,100,car,-500,1.6,10,0,0,4.5,1.8\n").unwrap_err();
+        assert!(e[0].message.contains("outside the map bounds"), "{}", e[0]);
+    }
+
+    #[test]
+    fn geometry_problems_point_at_the_yaml() {
+        let mut i = info();
+        i.labels = Some(vec![[500, 100]]);
+        let text = i.to_yaml();
+        assert_eq!(serde_yaml::from_str::<IntersectionFile>(&text).unwrap(), i);
+        let p = i.check(Path::new("x.yaml"), &text);
+        assert!(p.len() == 1 && p[0].message.contains("label interval 0") && p[0].line == text.lines().count(), "{p:?}");
+        let mut i = info();
+        i.ego_path = vec![[50.0, 50.0], [60.0, 60.0]];
+        let text = i.to_yaml();
+        let p = i.check(Path::new("x.yaml"), &text);
+        assert!(p.len() == 1 && p[0].message.contains("never enters the conflict zone") && p[0].line == 5, "{p:?}");
+        assert_eq!(info().check(Path::new("x.yaml"), &info().to_yaml()), vec![]);
+    }
+}

@@ -1,0 +1,94 @@
+//! The validated experiment spec: what the rest of xfer sees. Every value
+//! here has been checked; see `validate` for the file format.
+use std::path::PathBuf;
+
+use crate::rl::config::DqnConfig;
+use crate::sim::recording::Recording;
+use crate::sim::{SimParams, Task};
+
+/// A task in a stage: a fixed one, or a `for_each` variable.
+#[derive(Clone, Debug, PartialEq)]
+pub enum TaskExpr {
+    Fixed(Task),
+    Var(String),
+}
+
+/// A reference to the train jobs of another stage, indexed by variables of
+/// this stage: `pretrain[source]`, `finetune[source,target]`, optionally at
+/// a checkpoint iteration: `scratch[task]@10000`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Ref {
+    pub stage: String,
+    pub vars: Vec<String>,
+    pub iteration: Option<u64>,
+}
+
+/// `a != b` or `a == b` over `for_each` variables.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Filter {
+    pub left: String,
+    pub right: String,
+    pub equal: bool,
+}
+
+/// What a train stage does for each binding.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrainStage {
+    pub task: TaskExpr,
+    pub iterations: u64,
+    pub init: Option<Ref>,
+    pub sim: SimParams,
+    pub dqn: DqnConfig,
+    pub checkpoint_every: u64,
+    /// Tasks the learning curve is evaluated on; empty means the training task.
+    pub curve_on: Vec<TaskExpr>,
+}
+
+/// What an evaluate stage does for each binding.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EvaluateStage {
+    pub model: Ref,
+    pub task: TaskExpr,
+    pub sim: SimParams,
+    pub episodes: u64,
+    pub seed: u64,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum StageJob {
+    Train(TrainStage),
+    Evaluate(EvaluateStage),
+}
+
+/// A named stage, expanded over its `for_each` axes and every seed.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Stage {
+    pub name: String,
+    /// Variables and the tasks each ranges over, in file order.
+    pub axes: Vec<(String, Vec<Task>)>,
+    pub filters: Vec<Filter>,
+    pub job: StageJob,
+}
+
+/// A whole experiment.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Spec {
+    pub file: PathBuf,
+    /// The recordings the spec declares: each as a task, and as loaded.
+    pub recordings: Vec<(Task, Recording)>,
+    pub tasks: Vec<Task>,
+    pub seeds: Vec<u64>,
+    /// Parallel workers; `None` means one per core.
+    pub workers: Option<usize>,
+    /// Where runs keep their checkpoints (default `checkpoints/`).
+    pub checkpoints: PathBuf,
+    /// The `executor` section: Slurm options when it says `kind: slurm`.
+    pub executor: Option<crate::exec::SlurmOptions>,
+    pub stages: Vec<Stage>,
+}
+
+impl Spec {
+    pub fn stage(&self, name: &str) -> Option<&Stage> {
+        self.stages.iter().find(|s| s.name == name)
+    }
+}

@@ -1,0 +1,229 @@
+//! `xfer worker FILE`: runs the one job in `FILE` (`checkpoints/<job id>/job.json`),
+//! writing everything it produces to the job's journal next to it, and
+//! progress to stdout. On SIGINT or SIGTERM a training job checkpoints its
+//! current iteration and exits 130. One worker at a time holds a job (a
+//! lock file in its folder); a second one waits for the first.
+//!
+//! A worker started by `xfer run` dies with it: the orchestrator sets the
+//! parent-death signal between fork and exec, before anything is loaded
+//! (see `exec::scheduler`). One started by hand, or by a cluster, runs on alone;
+//! either way the journal holds what it did.
+use std::io::{Read, Write};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+
+use crate::exec::event::EvalResult;
+use crate::exec::journal::{self, CurveEntry, Entry};
+use crate::exec::protocol::{WorkerJob, WorkerMessage, EXIT_INTERRUPTED};
+use crate::rl::dqn::evaluate;
+use crate::rl::train::{self, checkpoint_path, TrainError, TrainEvent, TrainRequest};
+use crate::rl::{checkpoint, numerics};
+
+/// The largest job file read; real ones are a few kilobytes.
+const MAX_JOB_FILE: u64 = 1 << 20;
+
+fn send(msg: &WorkerMessage) {
+    let mut out = std::io::stdout().lock();
+    let _ = writeln!(out, "{}", serde_json::to_string(msg).expect("message serialises"));
+    let _ = out.flush();
+}
+
+fn fail(message: impl std::fmt::Display) -> i32 {
+    eprintln!("{message}");
+    crate::exit::FAILED
+}
+
+/// The job's journal, with every append announced on stdout. A journal that
+/// cannot be written ends the worker at once: nothing may be published
+/// (a checkpoint) that the journal does not account for.
+struct Journal(journal::Writer);
+
+impl Journal {
+    fn append(&mut self, entry: Entry) {
+        if let Err(e) = self.0.append(&entry) {
+            std::process::exit(fail(format!("cannot write the journal: {e}")));
+        }
+        send(&WorkerMessage::Journal { len: self.0.len() });
+    }
+
+    fn fail(&mut self, error: String) -> i32 {
+        let _ = self.0.append(&Entry::Failed { error: error.clone() });
+        fail(error)
+    }
+}
+
+/// Takes the job's lock file, waiting while another worker holds it.
+fn lock(dir: &Path) -> Result<std::fs::File, String> {
+    use std::os::fd::AsRawFd;
+    let path = dir.join("lock");
+    let f = std::fs::OpenOptions::new().create(true).truncate(false).write(true).open(&path).map_err(|e| format!("cannot open {}: {e}", path.display()))?;
+    // SAFETY: flock on a descriptor we own.
+    if unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
+        eprintln!("another worker holds {}; waiting for it", path.display());
+        // SAFETY: as above, blocking.
+        if unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX) } != 0 {
+            return Err(format!("cannot lock {}: {}", path.display(), std::io::Error::last_os_error()));
+        }
+    }
+    Ok(f)
+}
+
+fn read_job(file: &Path) -> Result<WorkerJob, String> {
+    let f = std::fs::File::open(file).map_err(|e| format!("cannot read the job file {}: {e}", file.display()))?;
+    let mut text = String::new();
+    f.take(MAX_JOB_FILE).read_to_string(&mut text).map_err(|e| format!("cannot read the job file {}: {e}", file.display()))?;
+    serde_json::from_str(&text).map_err(|e| format!("malformed job file {}: {e}", file.display()))
+}
+
+/// Runs the worker on a job file; returns its exit code.
+pub fn main(file: &Path) -> i32 {
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        if let Err(e) = signal_hook::flag::register(sig, Arc::clone(&stop)) {
+            return fail(format!("cannot install the signal handler: {e}"));
+        }
+    }
+    let job = match read_job(file) {
+        Ok(j) => j,
+        Err(e) => return fail(e),
+    };
+    // Portable numerics: pin the instruction sets before libtorch loads, by
+    // running this worker again with them set (the same process: exec).
+    if let WorkerJob::Train { dqn, .. } = &job {
+        if !dqn.numerics.environment_is_set() {
+            use std::os::unix::process::CommandExt;
+            let exe = std::env::current_exe().unwrap_or_else(|_| PathBuf::from("xfer"));
+            let err = std::process::Command::new(exe).arg("worker").arg(file).envs(numerics::PORTABLE_ENV).exec();
+            return fail(format!("cannot restart the worker with portable numerics: {err}"));
+        }
+    }
+    let dir: PathBuf = file.parent().map(Path::to_owned).unwrap_or_default();
+    let _lock = match lock(&dir) {
+        Ok(l) => l,
+        Err(e) => return fail(e),
+    };
+    let mut journal = match journal::Writer::open(&dir) {
+        Ok(w) => Journal(w),
+        Err(e) => return fail(e),
+    };
+    match job {
+        WorkerJob::Train { task, curve_on, sim, dqn, seed, iterations, checkpoint_every, needed, init, out } => {
+            let mut env = match crate::sim::open(&task, sim.clone()) {
+                Ok(e) => e,
+                Err(e) => return journal.fail(report(&e)),
+            };
+            let req =
+                TrainRequest { task, curve_on, sim, config: dqn, seed, iterations, out, init, checkpoint_every, extra_checkpoints: needed, stop: Some(stop) };
+            // Never resume under other arithmetic than the checkpoint was made with.
+            let signature = numerics::signature();
+            if let Err(e) = same_numerics(&dir, &req, &signature) {
+                return journal.fail(e);
+            }
+            journal.append(Entry::Started { numerics: signature.clone() });
+            let mut last_progress = std::time::Instant::now();
+            let result = train::train(&req, env.as_mut(), |e| match e {
+                TrainEvent::Iteration { iteration, total, recent_success, .. } => {
+                    if last_progress.elapsed().as_millis() >= 200 || iteration == total {
+                        last_progress = std::time::Instant::now();
+                        send(&WorkerMessage::Progress { iteration, total, recent_success });
+                    }
+                }
+                TrainEvent::Curve(p) => journal.append(Entry::Curve(CurveEntry {
+                    task: p.task,
+                    iteration: p.iteration,
+                    episodes: p.episodes,
+                    successes: p.successes,
+                    collisions: p.collisions,
+                    timeouts: p.timeouts,
+                    mean_time_to_cross: (!p.mean_time_to_cross.is_nan()).then_some(p.mean_time_to_cross),
+                })),
+                TrainEvent::Checkpoint { iteration, path, sha256 } => {
+                    journal.append(Entry::Checkpoint { iteration, path, sha256, numerics: Some(signature.clone()) })
+                }
+                TrainEvent::Resumed { .. } => {}
+            });
+            match result {
+                Ok(_) => {
+                    let last = checkpoint_path(&req.out, req.iterations);
+                    match checkpoint::verify(&last) {
+                        Ok(sha) => {
+                            journal.append(Entry::Finished { checkpoint: Some((req.iterations, sha)) });
+                            crate::exit::OK
+                        }
+                        Err(e) => journal.fail(format!("the final checkpoint does not verify: {e}")),
+                    }
+                }
+                Err(TrainError::Interrupted { .. }) => EXIT_INTERRUPTED,
+                Err(e) => journal.fail(report(&e)),
+            }
+        }
+        WorkerJob::Evaluate { checkpoint, task, sim, episodes, seed } => {
+            let (trainer, _) = match checkpoint::load(&checkpoint) {
+                Ok(t) => t,
+                Err(e) => return journal.fail(e.to_string()),
+            };
+            let mut env = match crate::sim::open(&task, sim) {
+                Ok(e) => e,
+                Err(e) => return journal.fail(report(&e)),
+            };
+            match evaluate(&trainer.net, env.as_mut(), episodes, seed) {
+                Ok(s) => {
+                    let r = s.success();
+                    journal.append(Entry::Evaluated(EvalResult {
+                        episodes: s.episodes,
+                        successes: s.successes,
+                        collisions: s.collisions,
+                        timeouts: s.timeouts,
+                        success_low: r.low,
+                        success_high: r.high,
+                        mean_time_to_cross: s.mean_time_to_cross(),
+                    }));
+                    journal.append(Entry::Finished { checkpoint: None });
+                    crate::exit::OK
+                }
+                Err(e) => journal.fail(report(&e)),
+            }
+        }
+    }
+}
+
+/// Refuses to resume from a checkpoint journaled under another numeric
+/// signature, unless `XFER_ALLOW_MIXED_NUMERICS=1` (then each checkpoint's
+/// signature stays on record in the journal and the store).
+fn same_numerics(dir: &Path, req: &TrainRequest, signature: &str) -> Result<(), String> {
+    let Some((iteration, _)) = train::resume_from(req) else { return Ok(()) };
+    let entries = journal::read(dir, 0).map_err(|e| e.to_string())?.entries;
+    // Its own entry, else (written but never journaled) the last attempt's.
+    let recorded = entries
+        .iter()
+        .rev()
+        .find_map(|e| match e {
+            Entry::Checkpoint { iteration: i, numerics: Some(n), .. } if *i == iteration => Some(n.clone()),
+            _ => None,
+        })
+        .or_else(|| journal::last_signature(dir));
+    let Some(recorded) = recorded else { return Ok(()) };
+    let mode = req.config.numerics;
+    if numerics::comparable(&recorded, mode) == numerics::comparable(signature, mode) {
+        return Ok(());
+    }
+    if std::env::var(numerics::ALLOW_MIXED_ENV).ok().as_deref() == Some("1") {
+        eprintln!("resuming from iteration {iteration} under `{signature}`, though it was written under `{recorded}` ({}=1)", numerics::ALLOW_MIXED_ENV);
+        return Ok(());
+    }
+    Err(format!(
+        "the checkpoint at iteration {iteration} was written under `{recorded}`; this worker runs under `{signature}`, and resuming would mix two kinds of arithmetic in one run\n  (hint: resume it on the kind of machine that started it; start runs that must move between machines with `dqn: {{ numerics: portable }}`; or set {}=1 to resume anyway, with each checkpoint's signature kept in the `checkpoints` table)",
+        numerics::ALLOW_MIXED_ENV
+    ))
+}
+
+fn report(e: &dyn std::error::Error) -> String {
+    let mut out = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        out.push_str(&format!("\n  caused by: {c}"));
+        cause = c.source();
+    }
+    out
+}
