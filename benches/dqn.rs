@@ -1,5 +1,6 @@
-//! DQN costs: a gradient step against a bare tch loop on the same network
-//! and batch and against PyTorch eager from Python, one greedy decision
+//! DQN costs: a gradient step on each backend (`rust`, `tch`) against a bare
+//! tch loop on the same network and batch and against PyTorch eager from
+//! Python, one greedy decision
 //! (the batch-1 path, the old tch path and PyTorch eager), the cost of
 //! refreshing the batch-1 path's weights, training iterations per second,
 //! peak RSS of a training process, and two training processes side by side.
@@ -14,9 +15,9 @@ use std::time::Instant;
 
 use tch::nn::OptimizerConfig;
 use tch::{nn, Kind};
-use xfer::rl::config::DqnConfig;
+use xfer::rl::config::{Backend, DqnConfig};
 use xfer::rl::dqn::Trainer;
-use xfer::rl::network::QNetwork;
+use xfer::rl::tch_net::TchNet;
 use xfer::sim::{Env, Intersection, SimParams, SumoTask};
 
 /// PyTorch eager from Python on the same network: prints the median µs of a
@@ -85,6 +86,10 @@ fn peak_rss_mb() -> f64 {
         .unwrap_or(f64::NAN)
 }
 
+fn config(backend: Backend) -> DqnConfig {
+    DqnConfig { backend, ..DqnConfig::default() }
+}
+
 /// Child mode: train `iterations` on right and print "it/s rss_mb".
 fn child(iterations: u64) {
     let mut env = Intersection::new(SumoTask::Right, SimParams::default()).unwrap();
@@ -124,30 +129,37 @@ fn main() {
         t.iterate(&mut env).unwrap();
     }
 
-    // Gradient step: xfer's (sampling + forward + backward + RMSProp) and a
-    // bare tch loop (fixed batch, tch's RMSprop) on the same network shape.
-    let bare_net = QNetwork::new(2);
-    let mut opt = nn::RmsProp { alpha: 0.95, eps: 0.01, ..Default::default() }.build(&bare_net.vs, 5e-4).unwrap();
+    // Gradient step: xfer's on each backend (sampling + forward + backward
+    // + RMSProp, from the same replay and weights) and a bare tch loop
+    // (fixed batch, tch's RMSprop) on the same network shape.
+    let mut tt = Trainer::new(t.task.clone(), SimParams::default(), config(Backend::Tch), 1);
+    tt.replay = t.replay.clone();
+    tt.net.import(&t.net.export()).unwrap();
+    let bare_net = TchNet::new(2, tch::Device::Cpu);
+    let mut opt = nn::RmsProp { alpha: 0.95, eps: 0.01, ..Default::default() }.build(bare_net.var_store(), 5e-4).unwrap();
     let mut sampler = xfer::rng::Rng::new(3);
-    let (obs, actions, targets) = t.replay.sample(&mut sampler, 60);
-    let (mut xfer_us, mut bare_us, mut sample_us, mut refresh_us) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (obs, actions, targets) = TchNet::batch(&t.replay.sample(&mut sampler, 60));
+    let (mut rust_us, mut tch_us, mut bare_us, mut sample_us, mut refresh_us) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for _ in 0..600 {
         let s = Instant::now();
         t.gradient_step();
-        xfer_us.push(s.elapsed().as_secs_f64() * 1e6);
+        rust_us.push(s.elapsed().as_secs_f64() * 1e6);
         let s = Instant::now();
         t.net.refresh_decision_path();
         refresh_us.push(s.elapsed().as_secs_f64() * 1e6);
+        let s = Instant::now();
+        tt.gradient_step();
+        tch_us.push(s.elapsed().as_secs_f64() * 1e6);
         let s = Instant::now();
         let q = bare_net.forward(&obs).gather(1, &actions, false);
         let loss = (q - &targets).square().mean(Kind::Float);
         opt.backward_step(&loss);
         bare_us.push(s.elapsed().as_secs_f64() * 1e6);
         let s = Instant::now();
-        let _ = t.replay.sample(&mut sampler, 60);
+        std::hint::black_box(t.replay.sample(&mut sampler, 60));
         sample_us.push(s.elapsed().as_secs_f64() * 1e6);
     }
-    let (x, b, smp, refresh) = (median(xfer_us), median(bare_us), median(sample_us), median(refresh_us));
+    let (x, xt, b, smp, refresh) = (median(rust_us), median(tch_us), median(bare_us), median(sample_us), median(refresh_us));
 
     // One greedy decision on each of the observations of 300 random
     // episodes on right (3–4 cars in range), by the batch-1 path and by tch.
@@ -181,15 +193,17 @@ fn main() {
 
     println!("| measure | value |");
     println!("|---|---|");
-    println!("| gradient step, xfer (sample batch of 60 + forward + backward + RMSProp), 1 thread | {x:.0} µs |");
+    println!("| gradient step, xfer `backend: rust` (sample batch of 60 + forward + backward + RMSProp) | {x:.0} µs |");
+    println!("| gradient step, xfer `backend: tch`, 1 thread | {xt:.0} µs |");
     println!("| gradient step, bare tch loop (fixed batch, tch RMSprop), 1 thread | {b:.0} µs |");
     println!(
         "| gradient step, PyTorch eager from Python (fixed batch, torch.optim.RMSprop), 1 thread | {eager_step:.0} µs (before {:.0}, after {:.0}) |",
         eager_before.1, eager_after.1
     );
-    println!("| of which batch sampling in xfer's step | {smp:.0} µs |");
-    println!("| xfer / bare | {:.3} |", x / b);
-    println!("| xfer / PyTorch eager | {:.3} |", x / eager_step);
+    println!("| of which batch sampling in xfer's step | {smp:.1} µs |");
+    println!("| xfer tch / bare | {:.3} |", xt / b);
+    println!("| xfer rust / PyTorch eager | {:.3} |", x / eager_step);
+    println!("| xfer tch / PyTorch eager | {:.3} |", xt / eager_step);
     println!("| greedy decision, batch-1 path ({} grids of right) | {fast:.1} µs |", grids.len());
     println!("| greedy decision, tch (same grids) | {tch_fwd:.1} µs |");
     println!("| greedy decision, PyTorch eager from Python | {eager_fwd:.1} µs (before {:.1}, after {:.1}) |", eager_before.0, eager_after.0);
@@ -203,15 +217,19 @@ fn main() {
     for task in SumoTask::ALL {
         drop(env);
         env = Intersection::new(task, SimParams::default()).unwrap();
-        let mut tt = Trainer::new(xfer::sim::Task::Sumo(task).key(), SimParams::default(), DqnConfig::default(), 1);
-        for _ in 0..300 {
-            tt.iterate(&mut env).unwrap();
+        let mut rates = Vec::new();
+        for backend in [Backend::Rust, Backend::Tch] {
+            let mut tt = Trainer::new(xfer::sim::Task::Sumo(task).key(), SimParams::default(), config(backend), 1);
+            for _ in 0..300 {
+                tt.iterate(&mut env).unwrap();
+            }
+            let s = Instant::now();
+            for _ in 0..700 {
+                tt.iterate(&mut env).unwrap();
+            }
+            rates.push(700.0 / s.elapsed().as_secs_f64());
         }
-        let s = Instant::now();
-        for _ in 0..700 {
-            tt.iterate(&mut env).unwrap();
-        }
-        println!("| training iterations/s on {task} (iterations 300–1000) | {:.0} |", 700.0 / s.elapsed().as_secs_f64());
+        println!("| training iterations/s on {task} (iterations 300–1000), rust / tch | {:.0} / {:.0} ({:.2}×) |", rates[0], rates[1], rates[0] / rates[1]);
     }
     drop(env);
 

@@ -21,19 +21,22 @@ use std::path::{Path, PathBuf};
 
 use sha2::{Digest, Sha256};
 
-use super::config::DqnConfig;
+use super::config::{Backend, DqnConfig};
 use super::dqn::RECENT;
 use super::dqn::{CurvePoint, Trainer};
+use super::network::{shapes, Params, NAMES};
 use super::replay::{Cell, ReplayBuffer, Transition};
-use super::rmsprop::RmsProp;
 use crate::input::file::{self, FileError};
 use crate::rng::Rng;
 use crate::sim::observation::{COLS, ROWS};
 use crate::sim::{Action, Outcome, SimParams};
 
 const MAGIC: &[u8; 8] = b"XFERCKPT";
-/// Format version; bump on any change to the body.
-pub const FORMAT: u32 = 2;
+/// Format version; bump on any change to the body. 3: the DQN settings
+/// carry `backend`. Format 2 is still read: its runs are `backend: tch`.
+pub const FORMAT: u32 = 3;
+/// The oldest format read.
+const OLDEST: u32 = 2;
 const HEADER: usize = 8 + 4 + 8 + 32;
 
 /// What can go wrong with a checkpoint file.
@@ -217,10 +220,7 @@ fn encode(t: &Trainer) -> Vec<u8> {
     };
     e.bytes(serde_yaml::to_string(&meta).expect("meta serialises").as_bytes());
     e.tensors(&t.net.export());
-    let names: Vec<String> = t.net.parameters().into_iter().map(|(n, _)| n).collect();
-    let sq: Vec<(String, Vec<i64>, Vec<f32>)> =
-        names.into_iter().zip(&t.opt.square_avg).map(|(n, s)| (n, s.size(), Vec::try_from(&s.flatten(0, -1)).expect("f32"))).collect();
-    e.tensors(&sq);
+    e.tensors(&t.opt.square_avg.named());
     for r in [&t.explore, &t.sampler] {
         for w in r.state() {
             e.u64(w);
@@ -267,10 +267,14 @@ fn finite(values: &[f32]) -> bool {
     values.iter().all(|v| v.is_finite())
 }
 
-fn decode(body: &[u8]) -> Result<Trainer, Bad> {
+fn decode(body: &[u8], version: u32) -> Result<Trainer, Bad> {
     let bad = |s: String| Err(Bad::Inconsistent(s));
     let mut d = Dec { buf: body, at: 0 };
-    let meta: Meta = serde_yaml::from_slice(d.bytes()?).map_err(|e| format!("metadata: {e}"))?;
+    let mut meta: Meta = serde_yaml::from_slice(d.bytes()?).map_err(|e| format!("metadata: {e}"))?;
+    if version == 2 {
+        // Before format 3 every run took its gradient steps on tch.
+        meta.config.backend = Backend::Tch;
+    }
     // Checked before anything is sized or set by them (Trainer::new sets the thread count).
     if let Err(e) = meta.config.validate() {
         return bad(format!("its DQN settings are invalid: {e}"));
@@ -381,7 +385,7 @@ fn decode(body: &[u8]) -> Result<Trainer, Bad> {
     }
 
     let mut t = Trainer::new(meta.task, meta.sim, meta.config, meta.seed);
-    let params: Vec<(String, Vec<i64>)> = t.net.parameters().into_iter().map(|(n, t)| (n, t.size())).collect();
+    let params: Vec<(String, Vec<i64>)> = NAMES.iter().map(|n| n.to_string()).zip(shapes()).collect();
     for (what, tensors) in [("weight", &weights), ("optimizer", &sq)] {
         if tensors.len() != params.len() {
             return bad(format!("{} {what} tensors, the network has {} parameters", tensors.len(), params.len()));
@@ -403,7 +407,7 @@ fn decode(body: &[u8]) -> Result<Trainer, Bad> {
     t.episodes = meta.episodes;
     t.decisions = meta.decisions;
     t.net.import(&weights).map_err(Bad::Inconsistent)?;
-    t.opt = RmsProp { square_avg: sq.iter().map(|w| tch::Tensor::from_slice(&w.2).reshape(w.1.as_slice())).collect(), ..t.opt };
+    t.opt.square_avg = Params::from_named(&sq).map_err(Bad::Inconsistent)?;
     t.explore = explore;
     t.sampler = sampler;
     t.replay = ReplayBuffer { capacity: capacity as usize, items, next: next as usize };
@@ -448,21 +452,22 @@ fn read(path: &Path) -> Result<Vec<u8>, CheckpointError> {
 /// returns its content hash.
 pub fn verify(path: &Path) -> Result<String, CheckpointError> {
     let bytes = read(path)?;
-    verified_body(path, &bytes).map(|(_, hash)| hash)
+    verified_body(path, &bytes).map(|(_, hash, _)| hash)
 }
 
 /// Reads and verifies a checkpoint; returns the run and its content hash.
 pub fn load(path: &Path) -> Result<(Trainer, String), CheckpointError> {
     let bytes = read(path)?;
-    let (body, hash) = verified_body(path, &bytes)?;
-    let t = decode(body).map_err(|b| match b {
+    let (body, hash, version) = verified_body(path, &bytes)?;
+    let t = decode(body, version).map_err(|b| match b {
         Bad::Malformed(what) => CheckpointError::Malformed { path: path.to_owned(), what },
         Bad::Inconsistent(what) => CheckpointError::Inconsistent { path: path.to_owned(), what },
     })?;
     Ok((t, hash))
 }
 
-fn verified_body<'a>(path: &Path, bytes: &'a [u8]) -> Result<(&'a [u8], String), CheckpointError> {
+/// The body, its hash and its format version.
+fn verified_body<'a>(path: &Path, bytes: &'a [u8]) -> Result<(&'a [u8], String, u32), CheckpointError> {
     let p = || path.to_owned();
     if bytes.len() < 8 || &bytes[..8] != MAGIC {
         return Err(CheckpointError::NotACheckpoint { path: p() });
@@ -474,7 +479,7 @@ fn verified_body<'a>(path: &Path, bytes: &'a [u8]) -> Result<(&'a [u8], String),
     if version == 0 || version > FORMAT {
         return Err(CheckpointError::UnknownVersion { path: p(), found: version });
     }
-    if version != FORMAT {
+    if version < OLDEST {
         return Err(CheckpointError::Version { path: p(), found: version });
     }
     let len = u64::from_le_bytes(bytes[12..20].try_into().unwrap());
@@ -497,5 +502,5 @@ fn verified_body<'a>(path: &Path, bytes: &'a [u8]) -> Result<(&'a [u8], String),
     if hash.as_slice() != stored {
         return Err(CheckpointError::Corrupt { path: p() });
     }
-    Ok((body, hex::encode(hash)))
+    Ok((body, hex::encode(hash), version))
 }

@@ -19,12 +19,12 @@
 //! training streams and every model meets the same traffic.
 use std::collections::VecDeque;
 
-use tch::Kind;
-
-use super::config::DqnConfig;
-use super::network::QNetwork;
+use super::backprop::Backprop;
+use super::config::{Backend, DqnConfig};
+use super::network::{Params, QNetwork};
 use super::replay::{sparse, ReplayBuffer, Transition};
 use super::rmsprop::RmsProp;
+use super::tch_net::TchNet;
 use crate::rng::{derive_seed, Rng};
 use crate::sim::env::{Layout, Scene};
 use crate::sim::observation::Grid;
@@ -106,6 +106,9 @@ pub struct Trainer {
     pub init: Option<String>,
     pub net: QNetwork,
     pub opt: RmsProp,
+    /// What computes the gradients (`config.backend`), and where they go.
+    engine: Engine,
+    grads: Params,
     pub replay: ReplayBuffer,
     pub explore: Rng,
     pub sampler: Rng,
@@ -118,6 +121,12 @@ pub struct Trainer {
     /// Outcomes of the last `RECENT` training episodes.
     pub recent: VecDeque<Outcome>,
     pub curve: Vec<CurvePoint>,
+}
+
+/// The gradient backend of a run.
+enum Engine {
+    Rust(Box<Backprop>),
+    Tch(Box<TchNet>),
 }
 
 impl std::fmt::Debug for Trainer {
@@ -136,7 +145,11 @@ impl Trainer {
     pub fn new(task: String, sim: SimParams, config: DqnConfig, seed: u64) -> Trainer {
         tch::set_num_threads(config.threads);
         let net = QNetwork::new(seed);
-        let opt = RmsProp::new(&net.parameters(), config.learning_rate, config.rms_alpha, config.rms_eps);
+        let opt = RmsProp::new(config.learning_rate, config.rms_alpha, config.rms_eps);
+        let engine = match config.backend {
+            Backend::Rust => Engine::Rust(Box::default()),
+            Backend::Tch => Engine::Tch(Box::new(TchNet::with_params(net.params(), tch::Device::Cpu))),
+        };
         Trainer {
             task,
             replay: ReplayBuffer::new(config.replay_capacity),
@@ -148,6 +161,8 @@ impl Trainer {
             init: None,
             net,
             opt,
+            engine,
+            grads: Params::zeros(),
             iteration: 0,
             episodes: 0,
             decisions: 0,
@@ -203,14 +218,13 @@ impl Trainer {
 
     /// One RMSProp step on a sampled batch; returns the loss.
     pub fn gradient_step(&mut self) -> f64 {
-        let (obs, actions, targets) = self.replay.sample(&mut self.sampler, self.config.batch_size);
-        let q = self.net.forward(&obs).gather(1, &actions, false);
-        let loss = (q - targets).square().mean(Kind::Float);
-        loss.backward();
-        let mut params = self.net.parameters();
-        self.opt.step(&mut params);
-        self.net.weights_changed();
-        loss.double_value(&[])
+        let batch = self.replay.sample(&mut self.sampler, self.config.batch_size);
+        let loss = match &mut self.engine {
+            Engine::Rust(b) => b.gradient(&self.net, &batch, &mut self.grads),
+            Engine::Tch(t) => t.gradient(self.net.params(), &TchNet::batch(&batch), &mut self.grads),
+        };
+        self.opt.step(self.net.params_mut(), &self.grads);
+        loss
     }
 
     /// Evaluates greedily on `env` (the task named `task`) and appends the
@@ -235,9 +249,8 @@ impl Trainer {
 
     /// Whether the weights, optimizer state and buffers are those of `t`.
     pub fn same_state(&self, t: &Trainer) -> bool {
-        let sq = |x: &Trainer| -> Vec<Vec<f32>> { x.opt.square_avg.iter().map(|s| Vec::try_from(&s.flatten(0, -1)).unwrap()).collect() };
         self.net.export() == t.net.export()
-            && sq(self) == sq(t)
+            && self.opt.square_avg == t.opt.square_avg
             && self.replay == t.replay
             && self.explore == t.explore
             && self.sampler == t.sampler

@@ -28,30 +28,30 @@
 use crate::sim::observation::{CHANNELS, COLS, ROWS};
 
 /// Conv1 output channels.
-const C1: usize = 32;
+pub(super) const C1: usize = 32;
 /// Conv2 output channels.
-const C2: usize = 64;
+pub(super) const C2: usize = 64;
 /// Hidden units of the fully connected layer.
-const H: usize = 100;
+pub(super) const H: usize = 100;
 /// Q outputs.
-const A: usize = 5;
+pub(super) const A: usize = 5;
 /// Conv1 kernel size and stride.
-const K1: usize = 6;
+pub(super) const K1: usize = 6;
 /// Conv2 kernel size.
-const K2: usize = 3;
+pub(super) const K2: usize = 3;
 /// Conv1 output rows and columns.
-const R1: usize = (ROWS - K1) / 2 + 1;
-const W1: usize = (COLS - K1) / 2 + 1;
+pub(super) const R1: usize = (ROWS - K1) / 2 + 1;
+pub(super) const W1: usize = (COLS - K1) / 2 + 1;
 /// Conv2 output rows and columns.
-const R2: usize = (R1 - K2) / 2 + 1;
-const W2: usize = (W1 - K2) / 2 + 1;
+pub(super) const R2: usize = (R1 - K2) / 2 + 1;
+pub(super) const W2: usize = (W1 - K2) / 2 + 1;
 /// Conv1 and conv2 output positions.
-const P1: usize = R1 * W1;
-const P2: usize = R2 * W2;
+pub(super) const P1: usize = R1 * W1;
+pub(super) const P2: usize = R2 * W2;
 /// Inputs of the fully connected layer (tch flattens `[C2][R2][W2]`).
-const FC_IN: usize = C2 * P2;
+pub(super) const FC_IN: usize = C2 * P2;
 /// Negative slope of tch's `leaky_relu`.
-const SLOPE: f32 = 0.01;
+pub(super) const SLOPE: f32 = 0.01;
 
 /// The weights in tch's layouts, borrowed: `[out][in][ky][kx]` for the
 /// convolutions and `[out][in]` for the linear layers.
@@ -72,7 +72,7 @@ impl TchWeights<'_> {
 }
 
 #[inline(always)]
-fn leaky(x: f32) -> f32 {
+pub(super) fn leaky(x: f32) -> f32 {
     if x > 0.0 {
         x
     } else {
@@ -82,7 +82,7 @@ fn leaky(x: f32) -> f32 {
 
 /// `acc += d × w`, element-wise over fixed-size rows (vectorised by LLVM).
 #[inline(always)]
-fn axpy<const N: usize>(acc: &mut [f32; N], d: f32, w: &[f32; N]) {
+pub(super) fn axpy<const N: usize>(acc: &mut [f32; N], d: f32, w: &[f32; N]) {
     for j in 0..N {
         acc[j] += d * w[j];
     }
@@ -90,14 +90,14 @@ fn axpy<const N: usize>(acc: &mut [f32; N], d: f32, w: &[f32; N]) {
 
 /// Row `i` of a flat slice of rows of `N`.
 #[inline(always)]
-fn row<const N: usize>(flat: &[f32], i: usize) -> &[f32; N] {
+pub(super) fn row<const N: usize>(flat: &[f32], i: usize) -> &[f32; N] {
     flat[i * N..(i + 1) * N].try_into().unwrap()
 }
 
 /// `dst[dst_row(j)][i] = src[i][j]` for `src` of `rows × cols`: a
 /// transpose with its rows permuted, in blocks of 8 source rows so that
 /// both sides stream through memory.
-fn transpose(src: &[f32], rows: usize, cols: usize, dst_row: impl Fn(usize) -> usize, dst: &mut [f32]) {
+pub(super) fn transpose(src: &[f32], rows: usize, cols: usize, dst_row: impl Fn(usize) -> usize, dst: &mut [f32]) {
     const B: usize = 8;
     for i0 in (0..rows).step_by(B) {
         let n = B.min(rows - i0);
@@ -110,28 +110,43 @@ fn transpose(src: &[f32], rows: usize, cols: usize, dst_row: impl Fn(usize) -> u
     }
 }
 
+/// One non-empty cell of an observation: its index `row * COLS + col` and
+/// its value in each channel, in index order within an observation.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Input {
+    pub index: u16,
+    pub v: [f32; CHANNELS],
+}
+
 /// The weights in this path's layouts, the constant fields, and the scratch
-/// buffers of one decision. Built once; `load` refreshes it in place.
+/// buffers (the activations) of the last forward pass. Built once; `load`
+/// refreshes it in place. `backprop` reads the activations and layouts.
 pub struct Inference {
     /// `[ic][ky][kx][C1]`.
-    w1: Vec<f32>,
-    b1: [f32; C1],
-    h1_base: [f32; C1],
+    pub(super) w1: Vec<f32>,
+    pub(super) b1: [f32; C1],
+    pub(super) h1_base: [f32; C1],
     /// `[ky][kx][ic][C2]`.
-    w2: Vec<f32>,
-    z2_base: [f32; C2],
-    h2_base: [f32; C2],
+    pub(super) w2: Vec<f32>,
+    pub(super) z2_base: [f32; C2],
+    pub(super) h2_base: [f32; C2],
     /// `[p2][c][H]`.
-    w3: Vec<f32>,
-    z3_base: [f32; H],
+    pub(super) w3: Vec<f32>,
+    pub(super) z3_base: [f32; H],
     /// `[A][H]`, as tch.
-    w4: Vec<f32>,
-    b4: [f32; A],
-    // Scratch of one decision.
-    z1: Vec<[f32; C1]>,
-    touched: [bool; P1],
-    z2: Vec<[f32; C2]>,
-    moved: [bool; P2],
+    pub(super) w4: Vec<f32>,
+    pub(super) b4: [f32; A],
+    // Activations of the last forward pass.
+    /// conv1 pre-activations, valid where `touched`.
+    pub(super) z1: Vec<[f32; C1]>,
+    pub(super) touched: [bool; P1],
+    /// conv2 pre-activations, valid where `moved`.
+    pub(super) z2: Vec<[f32; C2]>,
+    pub(super) moved: [bool; P2],
+    pub(super) z3: [f32; H],
+    pub(super) h3: [f32; H],
+    /// The non-empty cells of the grid `q_values` was given.
+    inputs: Vec<Input>,
 }
 
 impl Default for Inference {
@@ -158,6 +173,9 @@ impl Inference {
             touched: [false; P1],
             z2: vec![[0.0; C2]; P2],
             moved: [false; P2],
+            z3: [0.0; H],
+            h3: [0.0; H],
+            inputs: Vec::with_capacity(ROWS * COLS),
         }
     }
 
@@ -201,31 +219,46 @@ impl Inference {
     /// Q-values of one grid, `CHANNELS × ROWS × COLS` values channel-major.
     pub fn q_values(&mut self, grid: &[f32]) -> [f32; A] {
         assert_eq!(grid.len(), CHANNELS * ROWS * COLS, "grid of the wrong size");
+        let mut inputs = std::mem::take(&mut self.inputs);
+        inputs.clear();
+        for i in 0..ROWS * COLS {
+            let v: [f32; CHANNELS] = std::array::from_fn(|c| grid[c * ROWS * COLS + i]);
+            if v.iter().any(|&x| x != 0.0) {
+                inputs.push(Input { index: i as u16, v });
+            }
+        }
+        let q = self.forward(&inputs);
+        self.inputs = inputs;
+        q
+    }
+
+    /// Q-values of the observation whose non-empty cells are `inputs` (in
+    /// index order), keeping the activations for `backprop`. The sums run in
+    /// the order of a dense scan over channel, row and column. Inlined, so
+    /// that `backprop`'s instruction-set variants compile it for theirs.
+    #[inline(always)]
+    pub fn forward(&mut self, inputs: &[Input]) -> [f32; A] {
         // conv1: scatter the non-zero inputs.
         self.touched = [false; P1];
         for ic in 0..CHANNELS {
-            for y in 0..ROWS {
-                let line = &grid[(ic * ROWS + y) * COLS..(ic * ROWS + y + 1) * COLS];
-                if line.iter().all(|&v| v == 0.0) {
+            for input in inputs {
+                let v = input.v[ic];
+                if v == 0.0 {
                     continue;
                 }
+                let (y, x) = (input.index as usize / COLS, input.index as usize % COLS);
                 // Outputs oy with 2·oy ≤ y < 2·oy + K1.
                 let (oy0, oy1) = ((y + 2).saturating_sub(K1) / 2, (y / 2).min(R1 - 1));
-                for (x, &v) in line.iter().enumerate() {
-                    if v == 0.0 {
-                        continue;
-                    }
-                    let (ox0, ox1) = ((x + 2).saturating_sub(K1) / 2, (x / 2).min(W1 - 1));
-                    for oy in oy0..=oy1 {
-                        for ox in ox0..=ox1 {
-                            let p = oy * W1 + ox;
-                            if !self.touched[p] {
-                                self.touched[p] = true;
-                                self.z1[p] = self.b1;
-                            }
-                            let k = (ic * K1 + (y - 2 * oy)) * K1 + (x - 2 * ox);
-                            axpy(&mut self.z1[p], v, row(&self.w1, k));
+                let (ox0, ox1) = ((x + 2).saturating_sub(K1) / 2, (x / 2).min(W1 - 1));
+                for oy in oy0..=oy1 {
+                    for ox in ox0..=ox1 {
+                        let p = oy * W1 + ox;
+                        if !self.touched[p] {
+                            self.touched[p] = true;
+                            self.z1[p] = self.b1;
                         }
+                        let k = (ic * K1 + (y - 2 * oy)) * K1 + (x - 2 * ox);
+                        axpy(&mut self.z1[p], v, row(&self.w1, k));
                     }
                 }
             }
@@ -250,10 +283,12 @@ impl Inference {
                         self.z2[q] = self.z2_base;
                     }
                     let k = (r - 2 * qy) * K2 + (col - 2 * qx);
-                    let acc = &mut self.z2[q];
+                    // A local accumulator stays in registers.
+                    let mut acc = self.z2[q];
                     for (ic, &dc) in d.iter().enumerate() {
-                        axpy(acc, dc, row(&self.w2, k * C1 + ic));
+                        axpy(&mut acc, dc, row(&self.w2, k * C1 + ic));
                     }
+                    self.z2[q] = acc;
                 }
             }
         }
@@ -272,6 +307,8 @@ impl Inference {
         for j in 0..H {
             h3[j] = leaky(z3[j]);
         }
+        self.z3 = z3;
+        self.h3 = h3;
         let mut out = self.b4;
         for (a, o) in out.iter_mut().enumerate() {
             let w: &[f32; H] = row(&self.w4, a);

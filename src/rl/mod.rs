@@ -1,16 +1,19 @@
-//! Learning on tch: the paper's Q-network, the replay buffer of n-step
-//! returns, the DQN loop, greedy evaluation, RMSProp, checkpoints that
-//! resume exactly, and training runs. The settings — hyperparameters
+//! Learning: the paper's Q-network, its decision path and its gradient in
+//! Rust (or on tch), the replay buffer of n-step returns, the DQN loop,
+//! greedy evaluation, RMSProp, checkpoints that resume exactly, and training
+//! runs. The settings — hyperparameters
 //! (`config`), learning-curve schedules (`schedule`) and the numeric
 //! signature that decides whether two machines compute the same bits
 //! (`numerics`) — are plain data that the spec and the planner read too, so
 //! they are owned by `xfer_core::rl` and re-exported here.
 pub use xfer_core::rl::{config, numerics, schedule};
 
+pub mod backprop;
 pub mod checkpoint;
 pub mod dqn;
 pub mod inference;
 pub mod network;
 pub mod replay;
 pub mod rmsprop;
+pub mod tch_net;
 pub mod train;

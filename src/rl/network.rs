@@ -2,78 +2,107 @@
 //! 64×3×3 stride 2 → fully connected 100 → 5 linear outputs (go; wait 1, 2,
 //! 4, 8), leaky ReLU throughout, on the 3×18×26 observation grid.
 //!
-//! tch runs the batches of the gradient step; a decision (batch 1) runs on
-//! `inference::Inference`, a copy of the weights refreshed lazily at the
-//! first decision after they change (`weights_changed`, `import`).
-use std::cell::RefCell;
-
-use tch::nn::{self, Module};
-use tch::{Device, Kind, Tensor};
+//! The weights live here, in plain vectors laid out as tch lays them out
+//! (`Params`); whichever backend computes a gradient step reads them and
+//! RMSProp updates them. A decision (batch 1) runs on `inference::Inference`,
+//! a copy of the weights in its own layouts, refreshed lazily at the first
+//! decision after they change (`weights_changed`, `import`).
+use std::cell::{RefCell, RefMut};
 
 use super::inference::{argmax, Inference, TchWeights};
-use crate::sim::observation::{Grid, CHANNELS, COLS, ROWS};
+use super::tch_net::TchNet;
+use crate::sim::observation::Grid;
 
 /// Outputs: one Q-value per action of `sim::Action::ALL`.
 pub const OUTPUTS: i64 = 5;
 
-/// The Q-network and the variables it owns.
+/// The parameter tensors, sorted by name: the order of the optimizer state
+/// and of checkpoints.
+pub const NAMES: [&str; 8] = ["conv1.bias", "conv1.weight", "conv2.bias", "conv2.weight", "fc.bias", "fc.weight", "out.bias", "out.weight"];
+
+/// Their shapes, in tch's layouts (`[out][in][ky][kx]`, `[out][in]`).
+pub fn shapes() -> [Vec<i64>; 8] {
+    [vec![32], vec![32, 3, 6, 6], vec![64], vec![64, 32, 3, 3], vec![100], vec![100, 64 * 3 * 5], vec![5], vec![5, 100]]
+}
+
+/// One value per parameter of the network (weights, gradients or optimizer
+/// state), tensor by tensor in `NAMES` order, each in tch's layout.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Params(pub [Vec<f32>; 8]);
+
+impl Params {
+    /// All zeros.
+    pub fn zeros() -> Params {
+        Params(shapes().map(|s| vec![0.0; s.iter().product::<i64>() as usize]))
+    }
+
+    /// The tensors as the decision and backprop paths borrow them.
+    pub fn weights(&self) -> TchWeights<'_> {
+        let [conv1_b, conv1_w, conv2_b, conv2_w, fc_b, fc_w, out_b, out_w] = &self.0;
+        TchWeights { conv1_w, conv1_b, conv2_w, conv2_b, fc_w, fc_b, out_w, out_b }
+    }
+
+    /// (name, shape, values) per tensor, in `NAMES` order.
+    pub fn named(&self) -> Vec<(String, Vec<i64>, Vec<f32>)> {
+        NAMES.iter().zip(shapes()).zip(&self.0).map(|((n, s), v)| (n.to_string(), s, v.clone())).collect()
+    }
+
+    /// From (name, shape, values) per tensor; names and shapes must be the network's.
+    pub fn from_named(tensors: &[(String, Vec<i64>, Vec<f32>)]) -> Result<Params, String> {
+        if tensors.len() != NAMES.len() {
+            return Err(format!("expected {} weight tensors, found {}", NAMES.len(), tensors.len()));
+        }
+        let mut out = Params::zeros();
+        for (((name, shape), (tname, tshape, values)), dst) in NAMES.iter().zip(shapes()).zip(tensors).zip(out.0.iter_mut()) {
+            if name != tname || shape != *tshape || values.len() != dst.len() {
+                return Err(format!("weight `{tname}` {tshape:?} does not fit `{name}` {shape:?}"));
+            }
+            dst.copy_from_slice(values);
+        }
+        Ok(out)
+    }
+}
+
+/// The Q-network: its weights and the decision path's copy of them.
 pub struct QNetwork {
-    pub vs: nn::VarStore,
-    conv1: nn::Conv2D,
-    conv2: nn::Conv2D,
-    fc: nn::Linear,
-    out: nn::Linear,
+    params: Params,
     decision: RefCell<Decision>,
 }
 
 /// The batch-1 path's copy of the weights and whether it is out of date.
 struct Decision {
     net: Box<Inference>,
-    /// The eight tensors as tch lays them out, reused on every refresh.
-    raw: [Vec<f32>; 8],
     stale: bool,
 }
 
-fn conv_out(size: i64, kernel: i64, stride: i64) -> i64 {
-    (size - kernel) / stride + 1
-}
-
 impl QNetwork {
-    /// A freshly initialised network; `seed` fixes the initial weights.
+    /// A freshly initialised network; `seed` fixes the initial weights
+    /// (tch's default initialisation, drawn from torch's generator).
     pub fn new(seed: u64) -> QNetwork {
-        // torch's generator is global: seeding and drawing the initial
-        // weights must not interleave with another thread doing the same.
-        static INIT: std::sync::Mutex<()> = std::sync::Mutex::new(());
-        let _guard = INIT.lock().unwrap_or_else(|p| p.into_inner());
-        tch::manual_seed(seed as i64);
-        let vs = nn::VarStore::new(Device::Cpu);
-        let root = vs.root();
-        let stride2 = nn::ConvConfig { stride: 2, ..Default::default() };
-        let conv1 = nn::conv2d(&root / "conv1", CHANNELS as i64, 32, 6, stride2);
-        let conv2 = nn::conv2d(&root / "conv2", 32, 64, 3, stride2);
-        let (h, w) = (conv_out(conv_out(ROWS as i64, 6, 2), 3, 2), conv_out(conv_out(COLS as i64, 6, 2), 3, 2));
-        let fc = nn::linear(&root / "fc", 64 * h * w, 100, Default::default());
-        let out = nn::linear(&root / "out", 100, OUTPUTS, Default::default());
-        let decision = Decision { net: Box::new(Inference::new()), raw: TchWeights::SIZES.map(|n| vec![0.0; n]), stale: true };
-        QNetwork { vs, conv1, conv2, fc, out, decision: RefCell::new(decision) }
+        QNetwork::from_params(TchNet::new(seed, tch::Device::Cpu).params())
     }
 
-    /// Q-values for a batch `[B, 3, 18, 26]` → `[B, 5]`.
-    pub fn forward(&self, x: &Tensor) -> Tensor {
-        let h = self.conv1.forward(x).leaky_relu();
-        let h = self.conv2.forward(&h).leaky_relu();
-        let h = self.fc.forward(&h.flatten(1, -1)).leaky_relu();
-        self.out.forward(&h)
+    /// A network with these weights.
+    pub fn from_params(params: Params) -> QNetwork {
+        QNetwork { params, decision: RefCell::new(Decision { net: Box::new(Inference::new()), stale: true }) }
+    }
+
+    /// The weights.
+    pub fn params(&self) -> &Params {
+        &self.params
+    }
+
+    /// The weights, to change them; the decision path refreshes its copy
+    /// before it is next used.
+    pub fn params_mut(&mut self) -> &mut Params {
+        self.weights_changed();
+        &mut self.params
     }
 
     /// Q-values of one observation, on the batch-1 path (see
     /// `inference.rs`): equal to `q_values_tch` up to rounding.
     pub fn q_values(&self, grid: &Grid) -> [f32; OUTPUTS as usize] {
-        let mut d = self.decision.borrow_mut();
-        if d.stale {
-            self.refresh(&mut d);
-        }
-        d.net.q_values(&grid.values)
+        self.inference().q_values(&grid.values)
     }
 
     /// The greedy action's index (lowest index on ties).
@@ -81,13 +110,21 @@ impl QNetwork {
         argmax(&self.q_values(grid))
     }
 
+    /// The decision path, up to date with the weights: what `backprop`
+    /// runs its forward passes on.
+    pub fn inference(&self) -> RefMut<'_, Inference> {
+        let mut d = self.decision.borrow_mut();
+        if d.stale {
+            d.net.load(&self.params.weights());
+            d.stale = false;
+        }
+        RefMut::map(d, |d| &mut *d.net)
+    }
+
     /// Q-values of one observation computed by tch, the reference for the
-    /// batch-1 path.
+    /// batch-1 path (builds a tch network: for tests and benches).
     pub fn q_values_tch(&self, grid: &Grid) -> [f32; OUTPUTS as usize] {
-        let x = Tensor::from_slice(&grid.values).reshape([1, CHANNELS as i64, ROWS as i64, COLS as i64]);
-        let q = tch::no_grad(|| self.forward(&x));
-        let v: Vec<f32> = Vec::try_from(&q.reshape([OUTPUTS])).expect("q values");
-        [v[0], v[1], v[2], v[3], v[4]]
+        TchNet::with_params(&self.params, tch::Device::Cpu).q_values(grid)
     }
 
     /// The greedy action by tch (lowest index on ties).
@@ -95,8 +132,8 @@ impl QNetwork {
         argmax(&self.q_values_tch(grid))
     }
 
-    /// Says the weights changed (a gradient step): the next decision
-    /// refreshes the batch-1 path's copy first.
+    /// Says the weights changed: the next decision refreshes the batch-1
+    /// path's copy first.
     pub fn weights_changed(&self) {
         self.decision.borrow_mut().stale = true;
     }
@@ -104,66 +141,17 @@ impl QNetwork {
     /// Copies the weights into the batch-1 path now (otherwise done at the
     /// next decision); no allocation.
     pub fn refresh_decision_path(&self) {
-        self.refresh(&mut self.decision.borrow_mut());
-    }
-
-    fn refresh(&self, d: &mut Decision) {
-        let bias = |l: &Option<Tensor>| l.as_ref().expect("layer has a bias").shallow_clone();
-        let tensors = [
-            self.conv1.ws.shallow_clone(),
-            bias(&self.conv1.bs),
-            self.conv2.ws.shallow_clone(),
-            bias(&self.conv2.bs),
-            self.fc.ws.shallow_clone(),
-            bias(&self.fc.bs),
-            self.out.ws.shallow_clone(),
-            bias(&self.out.bs),
-        ];
-        for (t, buf) in tensors.iter().zip(d.raw.iter_mut()) {
-            let n = buf.len();
-            t.copy_data(buf, n);
-        }
-        let [conv1_w, conv1_b, conv2_w, conv2_b, fc_w, fc_b, out_w, out_b] = &d.raw;
-        let w = TchWeights { conv1_w, conv1_b, conv2_w, conv2_b, fc_w, fc_b, out_w, out_b };
-        d.net.load(&w);
-        d.stale = false;
-    }
-
-    /// Trainable parameters sorted by name: a fixed order for the optimizer
-    /// state and checkpoints.
-    pub fn parameters(&self) -> Vec<(String, Tensor)> {
-        let mut v: Vec<(String, Tensor)> = self.vs.variables().into_iter().collect();
-        v.sort_by(|a, b| a.0.cmp(&b.0));
-        v
+        drop(self.inference());
     }
 
     /// The weights as (name, shape, values), sorted by name.
     pub fn export(&self) -> Vec<(String, Vec<i64>, Vec<f32>)> {
-        self.parameters()
-            .into_iter()
-            .map(|(name, t)| {
-                let values: Vec<f32> = Vec::try_from(&t.detach().to_kind(Kind::Float).flatten(0, -1)).expect("f32 tensor");
-                (name, t.size(), values)
-            })
-            .collect()
+        self.params.named()
     }
 
     /// Overwrites the weights with exported ones; names and shapes must match.
     pub fn import(&mut self, weights: &[(String, Vec<i64>, Vec<f32>)]) -> Result<(), String> {
-        let params = self.parameters();
-        if params.len() != weights.len() {
-            return Err(format!("expected {} weight tensors, found {}", params.len(), weights.len()));
-        }
-        for ((name, t), (wname, shape, values)) in params.into_iter().zip(weights) {
-            if &name != wname || t.size() != *shape {
-                return Err(format!("weight `{wname}` {shape:?} does not fit `{name}` {:?}", t.size()));
-            }
-            let src = Tensor::from_slice(values).reshape(shape.as_slice());
-            tch::no_grad(|| {
-                let mut t = t;
-                t.copy_(&src);
-            });
-        }
+        self.params = Params::from_named(weights)?;
         self.weights_changed();
         Ok(())
     }
@@ -176,9 +164,7 @@ mod tests {
     #[test]
     fn shapes_follow_the_paper() {
         let net = QNetwork::new(0);
-        let q = net.forward(&Tensor::zeros([2, 3, 18, 26], (Kind::Float, Device::Cpu)));
-        assert_eq!(q.size(), vec![2, 5]);
-        let shapes: Vec<(String, Vec<i64>)> = net.parameters().into_iter().map(|(n, t)| (n, t.size())).collect();
+        let shapes: Vec<(String, Vec<i64>)> = net.export().into_iter().map(|(n, s, _)| (n, s)).collect();
         assert!(shapes.contains(&("conv1.weight".into(), vec![32, 3, 6, 6])));
         assert!(shapes.contains(&("conv2.weight".into(), vec![64, 32, 3, 3])));
         assert!(shapes.contains(&("fc.weight".into(), vec![100, 64 * 3 * 5])));
@@ -194,5 +180,8 @@ mod tests {
         assert_ne!(a.export(), c.export());
         c.import(&a.export()).unwrap();
         assert_eq!(a.export(), c.export());
+        let mut bad = a.export();
+        bad[1].1 = vec![32, 3, 36];
+        assert!(c.import(&bad).unwrap_err().contains("does not fit"));
     }
 }

@@ -3,10 +3,8 @@
 //! Observations are stored sparsely (the occupied cells only: a few dozen
 //! bytes instead of 5.6 kB), which keeps a 100k buffer near 10 MB and makes
 //! it cheap to checkpoint.
-use tch::Tensor;
-
 use crate::rng::Rng;
-use crate::sim::observation::{Grid, CHANNELS, COLS, ROWS};
+use crate::sim::observation::{Grid, COLS, ROWS};
 
 /// One occupied cell: its index `row * COLS + col`, speed and heading channels.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -34,7 +32,7 @@ pub fn sparse(grid: &Grid) -> Vec<Cell> {
 }
 
 /// Writes the cells into a zeroed grid buffer of `CHANNELS * ROWS * COLS`.
-fn fill(cells: &[Cell], out: &mut [f32]) {
+pub fn fill(cells: &[Cell], out: &mut [f32]) {
     for c in cells {
         let i = c.index as usize;
         out[i] = 1.0;
@@ -74,24 +72,9 @@ impl ReplayBuffer {
         }
     }
 
-    /// A uniform batch (with replacement) as tensors: observations
-    /// `[n, 3, 18, 26]`, actions `[n, 1]` (int64), returns `[n, 1]`.
-    pub fn sample(&self, rng: &mut Rng, n: usize) -> (Tensor, Tensor, Tensor) {
-        let size = CHANNELS * ROWS * COLS;
-        let mut obs = vec![0.0f32; n * size];
-        let mut actions = Vec::with_capacity(n);
-        let mut returns = Vec::with_capacity(n);
-        for b in 0..n {
-            let t = &self.items[rng.below(self.items.len() as u64) as usize];
-            fill(&t.cells, &mut obs[b * size..(b + 1) * size]);
-            actions.push(t.action as i64);
-            returns.push(t.ret);
-        }
-        (
-            Tensor::from_slice(&obs).reshape([n as i64, CHANNELS as i64, ROWS as i64, COLS as i64]),
-            Tensor::from_slice(&actions).reshape([n as i64, 1]),
-            Tensor::from_slice(&returns).reshape([n as i64, 1]),
-        )
+    /// A uniform batch of `n` (with replacement): one draw from `rng` per item.
+    pub fn sample(&self, rng: &mut Rng, n: usize) -> Vec<&Transition> {
+        (0..n).map(|_| &self.items[rng.below(self.items.len() as u64) as usize]).collect()
     }
 }
 
@@ -110,7 +93,7 @@ mod tests {
         let g = Grid::from_cars(&cars, 20.0);
         let cells = sparse(&g);
         assert_eq!(cells.len(), 2);
-        let mut dense = vec![0.0; CHANNELS * ROWS * COLS];
+        let mut dense = vec![0.0; crate::sim::observation::CHANNELS * ROWS * COLS];
         fill(&cells, &mut dense);
         assert_eq!(dense, g.values);
     }

@@ -1,37 +1,35 @@
-//! RMSProp (as in PyTorch, uncentred, no momentum) with its state in plain
-//! tensors that checkpoints store, so a resumed run continues bit for bit.
-use tch::Tensor;
+//! RMSProp (as in PyTorch, uncentred, no momentum) over the network's
+//! weights in plain vectors, with its state in vectors that checkpoints
+//! store, so a resumed run continues bit for bit. Each element is updated
+//! with the operations, order and f32 rounding of PyTorch's tensor-op
+//! version (`sq·α + (g·(1−α))·g`, `p − g / (√sq + ε) · lr`), written as
+//! lane-independent loops, so any vector width gives the same bits.
+use super::network::Params;
 
 /// The optimizer and its per-parameter running averages of squared gradients.
 pub struct RmsProp {
     pub lr: f64,
     pub alpha: f64,
     pub eps: f64,
-    /// One buffer per parameter, in the network's sorted parameter order.
-    pub square_avg: Vec<Tensor>,
+    /// One buffer per parameter tensor, in `network::NAMES` order.
+    pub square_avg: Params,
 }
 
 impl RmsProp {
-    /// Fresh state (zeros) for `params`.
-    pub fn new(params: &[(String, Tensor)], lr: f64, alpha: f64, eps: f64) -> RmsProp {
-        let square_avg = params.iter().map(|(_, p)| p.zeros_like()).collect();
-        RmsProp { lr, alpha, eps, square_avg }
+    /// Fresh state (zeros).
+    pub fn new(lr: f64, alpha: f64, eps: f64) -> RmsProp {
+        RmsProp { lr, alpha, eps, square_avg: Params::zeros() }
     }
 
-    /// One update from the gradients in `params`, which it then zeroes.
-    pub fn step(&mut self, params: &mut [(String, Tensor)]) {
-        tch::no_grad(|| {
-            for ((_, p), sq) in params.iter_mut().zip(self.square_avg.iter_mut()) {
-                let g = p.grad();
-                if !g.defined() {
-                    continue;
-                }
-                let _ = sq.g_mul_scalar_(self.alpha);
-                let _ = sq.addcmul_(&(&g * (1.0 - self.alpha)), &g);
-                let denom = sq.sqrt() + self.eps;
-                let _ = p.g_sub_(&(&g / denom * self.lr));
-                p.zero_grad();
+    /// One update of `params` from `grads`.
+    pub fn step(&mut self, params: &mut Params, grads: &Params) {
+        let (alpha, keep, eps, lr) = (self.alpha as f32, (1.0 - self.alpha) as f32, self.eps as f32, self.lr as f32);
+        for ((p, g), sq) in params.0.iter_mut().zip(&grads.0).zip(self.square_avg.0.iter_mut()) {
+            for ((p, &g), sq) in p.iter_mut().zip(g).zip(sq.iter_mut()) {
+                let s = *sq * alpha + (g * keep) * g;
+                *sq = s;
+                *p -= g / (s.sqrt() + eps) * lr;
             }
-        });
+        }
     }
 }

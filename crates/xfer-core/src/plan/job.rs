@@ -12,7 +12,8 @@ use crate::sim::{SimParams, Task};
 
 /// Bumped whenever a change to xfer would change a job's results, or its id.
 /// 3: ids hashed from the canonical JSON encoding below.
-pub const FORMAT_VERSION: u32 = 3;
+/// 4: the gradient step's backend is a setting, and `rust` its default.
+pub const FORMAT_VERSION: u32 = 4;
 
 /// A content hash naming a run or an evaluation (16 hex digits); also the
 /// name of the job's folder under `checkpoints/`.

@@ -38,7 +38,13 @@ pub struct DqnConfig {
     pub eval_episodes: u64,
     /// Seed of the evaluation episodes, shared by every model.
     pub eval_seed: u64,
-    /// torch threads; results are bitwise reproducible for a fixed count.
+    /// What computes the gradient step: `rust` (xfer's own kernels over the
+    /// sparse observations; the default) or `tch` (libtorch's autograd).
+    /// The two give equal gradients up to rounding, not the same bits, so it
+    /// is part of every run's id.
+    pub backend: Backend,
+    /// torch threads (the `tch` backend); results are bitwise reproducible
+    /// for a fixed count. The `rust` backend runs on one thread.
     pub threads: i32,
     /// `native` (fastest; numbers tied to the CPU) or `portable` (instruction
     /// sets pinned: the same numbers on any x86-64 CPU). Left out of the
@@ -61,10 +67,23 @@ impl Default for DqnConfig {
             eval_at: EvalAt::default(),
             eval_episodes: 100,
             eval_seed: 0,
+            backend: Backend::Rust,
             threads: 1,
             numerics: Numerics::Native,
         }
     }
+}
+
+/// What computes the gradient of a step (`DqnConfig::backend`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Backend {
+    /// xfer's forward and backward pass in Rust, over the occupied cells of
+    /// each observation; one thread, the same bits on any x86-64 CPU.
+    #[default]
+    Rust,
+    /// libtorch's autograd on the dense batch.
+    Tch,
 }
 
 /// Most torch threads a run may ask for.
