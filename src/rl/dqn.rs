@@ -219,12 +219,17 @@ impl Trainer {
     /// One RMSProp step on a sampled batch; returns the loss.
     pub fn gradient_step(&mut self) -> f64 {
         let batch = self.replay.sample(&mut self.sampler, self.config.batch_size);
-        let loss = match &mut self.engine {
-            Engine::Rust(b) => b.gradient(&self.net, &batch, &mut self.grads),
-            Engine::Tch(t) => t.gradient(self.net.params(), &TchNet::batch(&batch), &mut self.grads),
-        };
-        self.opt.step(self.net.params_mut(), &self.grads);
-        loss
+        match &mut self.engine {
+            Engine::Rust(b) => {
+                let loss = b.gradient(&self.net, &batch, &mut self.grads);
+                self.opt.step(self.net.params_mut(), &self.grads);
+                loss
+            }
+            Engine::Tch(t) => {
+                let batch = TchNet::batch(&batch);
+                t.step(self.net.params_mut(), &mut self.opt, &batch)
+            }
+        }
     }
 
     /// Evaluates greedily on `env` (the task named `task`) and appends the

@@ -1,9 +1,10 @@
 //! RMSProp (as in PyTorch, uncentred, no momentum) over the network's
 //! weights in plain vectors, with its state in vectors that checkpoints
-//! store, so a resumed run continues bit for bit. Each element is updated
-//! with the operations, order and f32 rounding of PyTorch's tensor-op
-//! version (`sq·α + (g·(1−α))·g`, `p − g / (√sq + ε) · lr`), written as
-//! lane-independent loops, so any vector width gives the same bits.
+//! store, so a resumed run continues bit for bit. The `rust` backend's
+//! update: `sq·α + (g·(1−α))·g`, `p − g / (√sq + ε) · lr` in f32, without
+//! fused multiply-adds, in lane-independent loops, so any vector width gives
+//! the same bits. (`backend: tch` updates with tensor ops instead, whose
+//! rounding differs in the last bit: see `TchNet::step`.)
 use super::network::Params;
 
 /// The optimizer and its per-parameter running averages of squared gradients.

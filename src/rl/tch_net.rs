@@ -7,6 +7,7 @@ use tch::{Device, Kind, Tensor};
 
 use super::network::{Params, NAMES, OUTPUTS};
 use super::replay::{fill, Transition};
+use super::rmsprop::RmsProp;
 use crate::sim::observation::{Grid, CHANNELS, COLS, ROWS};
 
 /// The four layers in a tch variable store.
@@ -120,10 +121,45 @@ impl TchNet {
         )
     }
 
+    /// One `backend: tch` step: the gradient by autograd and RMSProp in
+    /// tensor ops (as PyTorch's, whose f32 rounding, fused multiply-adds
+    /// included, `rmsprop.rs` does not reproduce), on tensors loaded from
+    /// `params` and `opt`'s state and written back to them after.
+    pub fn step(&mut self, params: &mut Params, opt: &mut RmsProp, batch: &(Tensor, Tensor, Tensor)) -> f64 {
+        let loss = self.gradient_only(params, batch);
+        let device = self.vs.device();
+        tch::no_grad(|| {
+            for ((mut p, values), sq_values) in self.variables().into_iter().zip(params.0.iter_mut()).zip(opt.square_avg.0.iter_mut()) {
+                let g = p.grad();
+                let mut sq = Tensor::from_slice(sq_values).reshape(p.size()).to_device(device);
+                let _ = sq.g_mul_scalar_(opt.alpha);
+                let _ = sq.addcmul_(&(&g * (1.0 - opt.alpha)), &g);
+                let denom = sq.sqrt() + opt.eps;
+                let _ = p.g_sub_(&(&g / denom * opt.lr));
+                p.zero_grad();
+                let n = values.len();
+                p.to_device(Device::Cpu).copy_data(values, n);
+                sq.to_device(Device::Cpu).copy_data(sq_values, n);
+            }
+        });
+        loss
+    }
+
     /// The gradient of `mean((Q(s, a) − G)²)` over the batch (observations
     /// `[B, 3, 18, 26]`, actions `[B, 1]` int64, returns `[B, 1]`) at
     /// `params`, into `grads`; returns the loss.
     pub fn gradient(&mut self, params: &Params, batch: &(Tensor, Tensor, Tensor), grads: &mut Params) -> f64 {
+        let loss = self.gradient_only(params, batch);
+        for (mut t, dst) in self.variables().into_iter().zip(grads.0.iter_mut()) {
+            let n = dst.len();
+            t.grad().to_device(Device::Cpu).to_kind(Kind::Float).copy_data(dst, n);
+            t.zero_grad();
+        }
+        loss
+    }
+
+    /// Loads `params` and leaves the batch's gradient in the variables' grads.
+    fn gradient_only(&mut self, params: &Params, batch: &(Tensor, Tensor, Tensor)) -> f64 {
         self.load(params);
         let device = self.vs.device();
         let kind = self.variables()[0].kind();
@@ -131,11 +167,6 @@ impl TchNet {
         let q = self.forward(&obs).gather(1, &actions, false);
         let loss = (q - targets).square().mean(kind);
         loss.backward();
-        for (mut t, dst) in self.variables().into_iter().zip(grads.0.iter_mut()) {
-            let n = dst.len();
-            t.grad().to_device(Device::Cpu).to_kind(Kind::Float).copy_data(dst, n);
-            t.zero_grad();
-        }
         loss.double_value(&[])
     }
 }
