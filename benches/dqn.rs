@@ -175,6 +175,7 @@ fn main() {
             grids.push(s.obs);
         }
     }
+    let reference = TchNet::with_params(t.net.params(), tch::Device::Cpu);
     let (mut fast_us, mut tch_us) = (Vec::new(), Vec::new());
     for _ in 0..3 {
         for g in &grids {
@@ -182,7 +183,7 @@ fn main() {
             std::hint::black_box(t.net.greedy(g));
             fast_us.push(s.elapsed().as_secs_f64() * 1e6);
             let s = Instant::now();
-            std::hint::black_box(t.net.greedy_tch(g));
+            std::hint::black_box(xfer::rl::inference::argmax(&reference.q_values(g)));
             tch_us.push(s.elapsed().as_secs_f64() * 1e6);
         }
     }

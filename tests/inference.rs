@@ -4,7 +4,9 @@
 //! time, and Q-values within 1e-5.
 use xfer::rl::config::DqnConfig;
 use xfer::rl::dqn::Trainer;
+use xfer::rl::inference::argmax;
 use xfer::rl::network::QNetwork;
+use xfer::rl::tch_net::TchNet;
 use xfer::rng::Rng;
 use xfer::sim::env::{Layout, Scene};
 use xfer::sim::observation::Grid;
@@ -66,14 +68,15 @@ fn random_grids(task: &Task, n: usize, seed: u64) -> Vec<Grid> {
 /// Checks both paths on every grid; returns the largest |Δq| seen.
 fn check(net: &QNetwork, grids: &[Grid], what: &str) -> f32 {
     let mut worst = 0.0f32;
+    let reference = TchNet::with_params(net.params(), tch::Device::Cpu);
     for (i, g) in grids.iter().enumerate() {
-        let (fast, tch) = (net.q_values(g), net.q_values_tch(g));
+        let (fast, tch) = (net.q_values(g), reference.q_values(g));
         for a in 0..5 {
             let d = (fast[a] - tch[a]).abs();
             assert!(d <= TOLERANCE, "{what}, grid {i}: q[{a}] = {} (batch-1 path) vs {} (tch)", fast[a], tch[a]);
             worst = worst.max(d);
         }
-        assert_eq!(net.greedy(g), net.greedy_tch(g), "{what}, grid {i}: q {fast:?} vs tch {tch:?}");
+        assert_eq!(net.greedy(g), argmax(&tch), "{what}, grid {i}: q {fast:?} vs tch {tch:?}");
     }
     worst
 }

@@ -100,7 +100,7 @@ impl QNetwork {
     }
 
     /// Q-values of one observation, on the batch-1 path (see
-    /// `inference.rs`): equal to `q_values_tch` up to rounding.
+    /// `inference.rs`): equal to tch's (`TchNet::q_values`) up to rounding.
     pub fn q_values(&self, grid: &Grid) -> [f32; OUTPUTS as usize] {
         self.inference().q_values(&grid.values)
     }
@@ -119,17 +119,6 @@ impl QNetwork {
             d.stale = false;
         }
         RefMut::map(d, |d| &mut *d.net)
-    }
-
-    /// Q-values of one observation computed by tch, the reference for the
-    /// batch-1 path (builds a tch network: for tests and benches).
-    pub fn q_values_tch(&self, grid: &Grid) -> [f32; OUTPUTS as usize] {
-        TchNet::with_params(&self.params, tch::Device::Cpu).q_values(grid)
-    }
-
-    /// The greedy action by tch (lowest index on ties).
-    pub fn greedy_tch(&self, grid: &Grid) -> usize {
-        argmax(&self.q_values_tch(grid))
     }
 
     /// Says the weights changed: the next decision refreshes the batch-1
