@@ -28,9 +28,9 @@
 //! time, and all three give the same numbers. They equal tch's autograd up
 //! to rounding (`tests/backprop.rs`), not bit for bit.
 use super::inference::{axpy, row, transpose, Inference, Input, A, C1, C2, FC_IN, H, K1, K2, P1, P2, R1, R2, SLOPE, W1, W2};
-use crate::sim::observation::{CHANNELS, COLS};
 use super::network::{Params, QNetwork};
 use super::replay::Transition;
+use crate::sim::observation::{CHANNELS, COLS};
 
 /// The gradient accumulators and scratch of a step, kept between steps so a
 /// step allocates nothing.

@@ -24,7 +24,7 @@ use super::config::{Backend, DqnConfig};
 use super::network::{Params, QNetwork};
 use super::replay::{sparse, ReplayBuffer, Transition};
 use super::rmsprop::RmsProp;
-use super::tch_net::TchNet;
+use super::tch_net::TchStep;
 use crate::rng::{derive_seed, Rng};
 use crate::sim::env::{Layout, Scene};
 use crate::sim::observation::Grid;
@@ -126,7 +126,7 @@ pub struct Trainer {
 /// The gradient backend of a run.
 enum Engine {
     Rust(Box<Backprop>),
-    Tch(Box<TchNet>),
+    Tch(Box<TchStep>),
 }
 
 impl std::fmt::Debug for Trainer {
@@ -148,7 +148,7 @@ impl Trainer {
         let opt = RmsProp::new(config.learning_rate, config.rms_alpha, config.rms_eps);
         let engine = match config.backend {
             Backend::Rust => Engine::Rust(Box::default()),
-            Backend::Tch => Engine::Tch(Box::new(TchNet::with_params(net.params(), tch::Device::Cpu))),
+            Backend::Tch => Engine::Tch(Box::new(TchStep::new(tch::Device::Cpu))),
         };
         Trainer {
             task,
@@ -225,10 +225,7 @@ impl Trainer {
                 self.opt.step(self.net.params_mut(), &self.grads);
                 loss
             }
-            Engine::Tch(t) => {
-                let batch = TchNet::batch(&batch);
-                t.step(self.net.params_mut(), &mut self.opt, &batch)
-            }
+            Engine::Tch(t) => t.step(&mut self.net, &mut self.opt, &batch),
         }
     }
 

@@ -66,6 +66,8 @@ impl Params {
 /// The Q-network: its weights and the decision path's copy of them.
 pub struct QNetwork {
     params: Params,
+    /// Counts the changes to `params` (for copies kept elsewhere).
+    version: u64,
     decision: RefCell<Decision>,
 }
 
@@ -84,7 +86,7 @@ impl QNetwork {
 
     /// A network with these weights.
     pub fn from_params(params: Params) -> QNetwork {
-        QNetwork { params, decision: RefCell::new(Decision { net: Box::new(Inference::new()), stale: true }) }
+        QNetwork { params, version: 0, decision: RefCell::new(Decision { net: Box::new(Inference::new()), stale: true }) }
     }
 
     /// The weights.
@@ -96,7 +98,13 @@ impl QNetwork {
     /// before it is next used.
     pub fn params_mut(&mut self) -> &mut Params {
         self.weights_changed();
+        self.version += 1;
         &mut self.params
+    }
+
+    /// Changes with every change to the weights.
+    pub fn version(&self) -> u64 {
+        self.version
     }
 
     /// Q-values of one observation, on the batch-1 path (see
@@ -140,8 +148,7 @@ impl QNetwork {
 
     /// Overwrites the weights with exported ones; names and shapes must match.
     pub fn import(&mut self, weights: &[(String, Vec<i64>, Vec<f32>)]) -> Result<(), String> {
-        self.params = Params::from_named(weights)?;
-        self.weights_changed();
+        *self.params_mut() = Params::from_named(weights)?;
         Ok(())
     }
 }

@@ -5,7 +5,7 @@
 use tch::nn::{self, Module};
 use tch::{Device, Kind, Tensor};
 
-use super::network::{Params, NAMES, OUTPUTS};
+use super::network::{Params, QNetwork, NAMES, OUTPUTS};
 use super::replay::{fill, Transition};
 use super::rmsprop::RmsProp;
 use crate::sim::observation::{Grid, CHANNELS, COLS, ROWS};
@@ -121,30 +121,6 @@ impl TchNet {
         )
     }
 
-    /// One `backend: tch` step: the gradient by autograd and RMSProp in
-    /// tensor ops (as PyTorch's, whose f32 rounding, fused multiply-adds
-    /// included, `rmsprop.rs` does not reproduce), on tensors loaded from
-    /// `params` and `opt`'s state and written back to them after.
-    pub fn step(&mut self, params: &mut Params, opt: &mut RmsProp, batch: &(Tensor, Tensor, Tensor)) -> f64 {
-        let loss = self.gradient_only(params, batch);
-        let device = self.vs.device();
-        tch::no_grad(|| {
-            for ((mut p, values), sq_values) in self.variables().into_iter().zip(params.0.iter_mut()).zip(opt.square_avg.0.iter_mut()) {
-                let g = p.grad();
-                let mut sq = Tensor::from_slice(sq_values).reshape(p.size()).to_device(device);
-                let _ = sq.g_mul_scalar_(opt.alpha);
-                let _ = sq.addcmul_(&(&g * (1.0 - opt.alpha)), &g);
-                let denom = sq.sqrt() + opt.eps;
-                let _ = p.g_sub_(&(&g / denom * opt.lr));
-                p.zero_grad();
-                let n = values.len();
-                p.to_device(Device::Cpu).copy_data(values, n);
-                sq.to_device(Device::Cpu).copy_data(sq_values, n);
-            }
-        });
-        loss
-    }
-
     /// The gradient of `mean((Q(s, a) − G)²)` over the batch (observations
     /// `[B, 3, 18, 26]`, actions `[B, 1]` int64, returns `[B, 1]`) at
     /// `params`, into `grads`; returns the loss.
@@ -167,6 +143,58 @@ impl TchNet {
         let q = self.forward(&obs).gather(1, &actions, false);
         let loss = (q - targets).square().mean(kind);
         loss.backward();
+        loss.double_value(&[])
+    }
+}
+
+/// The `backend: tch` step: autograd on a `TchNet`, then RMSProp in tensor
+/// ops (PyTorch's, whose f32 rounding, fused multiply-adds included,
+/// `rmsprop.rs` does not reproduce) on the optimizer state held as tensors.
+/// The tensors are the working copy: after each step the weights and state
+/// are written back to the run's vectors (for decisions and checkpoints),
+/// and they are reloaded from them only when the weights changed elsewhere
+/// (an import, a resumed checkpoint).
+pub struct TchStep {
+    net: TchNet,
+    square_avg: Vec<Tensor>,
+    /// `QNetwork::version` of the weights the tensors hold.
+    synced: Option<u64>,
+}
+
+impl TchStep {
+    pub fn new(device: Device) -> TchStep {
+        TchStep { net: TchNet::new(0, device), square_avg: Vec::new(), synced: None }
+    }
+
+    /// One step on `batch`; returns the loss.
+    pub fn step(&mut self, net: &mut QNetwork, opt: &mut RmsProp, batch: &[&Transition]) -> f64 {
+        let device = self.net.vs.device();
+        if self.synced != Some(net.version()) {
+            self.net.load(net.params());
+            self.square_avg =
+                self.net.variables().iter().zip(&opt.square_avg.0).map(|(p, sq)| Tensor::from_slice(sq).reshape(p.size()).to_device(device)).collect();
+        }
+        let (obs, actions, targets) = TchNet::batch(batch);
+        let q = self.net.forward(&obs.to_device(device)).gather(1, &actions.to_device(device), false);
+        let loss = (q - targets.to_device(device)).square().mean(Kind::Float);
+        loss.backward();
+        let params = net.params_mut();
+        tch::no_grad(|| {
+            for (((mut p, sq), values), sq_values) in
+                self.net.variables().into_iter().zip(self.square_avg.iter_mut()).zip(params.0.iter_mut()).zip(opt.square_avg.0.iter_mut())
+            {
+                let g = p.grad();
+                let _ = sq.g_mul_scalar_(opt.alpha);
+                let _ = sq.addcmul_(&(&g * (1.0 - opt.alpha)), &g);
+                let denom = sq.sqrt() + opt.eps;
+                let _ = p.g_sub_(&(&g / denom * opt.lr));
+                p.zero_grad();
+                let n = values.len();
+                p.to_device(Device::Cpu).copy_data(values, n);
+                sq.to_device(Device::Cpu).copy_data(sq_values, n);
+            }
+        });
+        self.synced = Some(net.version());
         loss.double_value(&[])
     }
 }

@@ -149,6 +149,14 @@ impl DqnConfig {
         if !(1..=MAX_THREADS).contains(&self.threads) {
             return bad("threads", self.threads.to_string(), "must be from 1 to 256");
         }
+        if self.threads != 1 && self.backend == Backend::Rust {
+            return bad(
+                "threads",
+                self.threads.to_string(),
+                "applies to `backend: tch` only: the rust backend runs on one thread (set backend: tch, or leave threads out)",
+            );
+        }
+
         Ok(())
     }
 
