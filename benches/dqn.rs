@@ -15,6 +15,7 @@ use std::time::Instant;
 
 use tch::nn::OptimizerConfig;
 use tch::{nn, Kind};
+use xfer::rl::backprop::Isa;
 use xfer::rl::config::{Backend, DqnConfig};
 use xfer::rl::dqn::Trainer;
 use xfer::rl::tch_net::TchNet;
@@ -161,6 +162,23 @@ fn main() {
     }
     let (x, xt, b, smp, refresh) = (median(rust_us), median(tch_us), median(bare_us), median(sample_us), median(refresh_us));
 
+    // The rust backend's gradient alone, per compiled variant (same bits).
+    let batch = t.replay.sample(&mut sampler, 60);
+    let mut backprop = xfer::rl::backprop::Backprop::new();
+    let mut grads = xfer::rl::network::Params::zeros();
+    let isa_us: Vec<(&str, f64)> = [("widest the CPU has", Isa::Best), ("AVX2", Isa::Avx2), ("baseline x86-64", Isa::Baseline)]
+        .into_iter()
+        .map(|(name, isa)| {
+            let mut v = Vec::new();
+            for _ in 0..300 {
+                let s = Instant::now();
+                backprop.gradient_on_isa(&t.net, &batch, &mut grads, isa);
+                v.push(s.elapsed().as_secs_f64() * 1e6);
+            }
+            (name, median(v))
+        })
+        .collect();
+
     // One greedy decision on each of the observations of 300 random
     // episodes on right (3–4 cars in range), by the batch-1 path and by tch.
     let mut rng = xfer::rng::Rng::new(5);
@@ -202,6 +220,9 @@ fn main() {
         eager_before.1, eager_after.1
     );
     println!("| of which batch sampling in xfer's step | {smp:.1} µs |");
+    for (name, us) in &isa_us {
+        println!("| rust backend's gradient alone (no RMSProp), {name} variant | {us:.0} µs |");
+    }
     println!("| xfer tch / bare | {:.3} |", xt / b);
     println!("| xfer rust / PyTorch eager | {:.3} |", x / eager_step);
     println!("| xfer tch / PyTorch eager | {:.3} |", xt / eager_step);

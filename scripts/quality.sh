@@ -3,12 +3,17 @@
 # (two runs at a time on 2 cores), then evaluates each final network greedily
 # and the TTC baseline on the same 1000 evaluation episodes (seed 0).
 #   ./scripts/quality.sh [OUT_DIR]      (default: runs/quality; ~25 minutes here)
+#   XFER_BIN=path/to/xfer ./scripts/quality.sh …   (that binary, not a fresh build)
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 out="${1:-$here/runs/quality}"
-source "$here/scripts/setup.sh"
-cargo build --release --quiet --manifest-path "$here/Cargo.toml" --bin xfer
-xfer="$here/target/release/xfer"
+if [ -n "${XFER_BIN:-}" ]; then
+  xfer="$XFER_BIN"
+else
+  source "$here/scripts/setup.sh"
+  cargo build --release --quiet --manifest-path "$here/Cargo.toml" --bin xfer
+  xfer="$here/target/release/xfer"
+fi
 mkdir -p "$out"
 train() {
   "$xfer" train "$1" --iterations 25000 --seed 0 --out "$out/$1" \

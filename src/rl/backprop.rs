@@ -343,8 +343,8 @@ impl Backprop {
                 axpy(&mut s, u, row(&self.w2_back, k * C2 + o));
             }
         }
-        for c in 0..C1 {
-            self.gb1[c] += leaky_back(inf.b1[c], s[c]);
+        for (c, &sc) in s.iter().enumerate() {
+            self.gb1[c] += leaky_back(inf.b1[c], sc);
         }
         // fc weights over unmoved conv2 outputs, where h2 = h2_base.
         for q in 0..P2 {

@@ -57,8 +57,8 @@ pub enum TrainError {
     Sim(#[from] SimError),
     #[error(transparent)]
     Config(#[from] ConfigError),
-    #[error("{dir} holds a different run: its checkpoint has {field} {found}, this command asks for {wanted}\n  (hint: use another --out folder, or repeat the original command to resume it)")]
-    Mismatch { dir: PathBuf, field: &'static str, found: String, wanted: String },
+    #[error("{dir} holds a different run: its checkpoint has {field} {found}, this command asks for {wanted}\n  (hint: {hint})")]
+    Mismatch { dir: PathBuf, field: &'static str, found: String, wanted: String, hint: String },
     #[error("cannot initialise from {path}: {message}")]
     Init { path: PathBuf, message: String },
     #[error("cannot write {path}: {source}")]
@@ -96,12 +96,39 @@ pub fn checkpoints(dir: &Path) -> Vec<(u64, PathBuf)> {
     out
 }
 
+const RESUME_HINT: &str = "use another --out folder, or repeat the original command to resume it";
+
 fn check_same(dir: &Path, field: &'static str, found: String, wanted: String) -> Result<(), TrainError> {
     if found == wanted {
         Ok(())
     } else {
-        Err(TrainError::Mismatch { dir: dir.to_owned(), field, found, wanted })
+        Err(TrainError::Mismatch { dir: dir.to_owned(), field, found, wanted, hint: RESUME_HINT.into() })
     }
+}
+
+/// Like `check_same` for a settings struct, naming only the fields that differ.
+fn check_same_settings<T: serde::Serialize + PartialEq>(dir: &Path, field: &'static str, found: &T, wanted: &T) -> Result<(), TrainError> {
+    if found == wanted {
+        return Ok(());
+    }
+    let fields = |v: &T| match serde_yaml::to_value(v) {
+        Ok(serde_yaml::Value::Mapping(m)) => m,
+        _ => serde_yaml::Mapping::new(),
+    };
+    let (a, b) = (fields(found), fields(wanted));
+    let show = |m: &serde_yaml::Mapping, k: &serde_yaml::Value| {
+        let value = m.get(k).map_or("(not set)".to_owned(), |v| serde_yaml::to_string(v).unwrap_or_default().trim().replace('\n', " "));
+        format!("{}: {value}", k.as_str().unwrap_or("?"))
+    };
+    let keys: Vec<&serde_yaml::Value> = a.keys().chain(b.keys().filter(|k| !a.contains_key(*k))).filter(|k| a.get(*k) != b.get(*k)).collect();
+    let list = |m: &serde_yaml::Mapping| format!("`{}`", keys.iter().map(|k| show(m, k)).collect::<Vec<_>>().join(", "));
+    let hint = if a.get("backend") != b.get("backend") && a.get("backend").and_then(|v| v.as_str()) == Some("tch") {
+        "this run took its gradient steps on tch (every run of xfer before job format 4 did): add --dqn backend=tch to resume it, or use another --out folder"
+            .to_owned()
+    } else {
+        RESUME_HINT.to_owned()
+    };
+    Err(TrainError::Mismatch { dir: dir.to_owned(), field, found: list(&a), wanted: list(&b), hint })
 }
 
 /// Writes the learning curve as CSV.
@@ -153,8 +180,8 @@ pub fn train(req: &TrainRequest, env: &mut dyn Env, mut on_event: impl FnMut(Tra
             let dir = &req.out;
             check_same(dir, "task", t.task.clone(), req.task.key())?;
             check_same(dir, "seed", t.seed.to_string(), req.seed.to_string())?;
-            check_same(dir, "simulation parameters", format!("{:?}", t.sim), format!("{:?}", req.sim))?;
-            check_same(dir, "DQN settings", format!("{:?}", t.config), format!("{:?}", req.config))?;
+            check_same_settings(dir, "simulation parameters", &t.sim, &req.sim)?;
+            check_same_settings(dir, "DQN settings", &t.config, &req.config)?;
             let wanted_init = init.as_ref().map(|i| i.1.clone()).unwrap_or_else(|| "none".into());
             check_same(dir, "initial weights", t.init.clone().unwrap_or_else(|| "none".into()), wanted_init)?;
             tch::set_num_threads(t.config.threads);

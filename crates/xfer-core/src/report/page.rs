@@ -102,6 +102,32 @@ fn seeds_text(n: usize) -> String {
     format!("{n} seed{}", if n == 1 { "" } else { "s" })
 }
 
+/// The fewest and most seeds any of `groups` has (a sweep still running
+/// has more seeds for some comparisons than for others).
+fn seed_range<'a>(groups: impl IntoIterator<Item = &'a BTreeMap<Seed, Counts>>) -> (usize, usize) {
+    groups.into_iter().map(BTreeMap::len).fold((usize::MAX, 0), |(lo, hi), n| (lo.min(n), hi.max(n)))
+}
+
+/// "3 seeds", or "1–3 seeds" when the groups differ.
+fn seed_range_text((lo, hi): (usize, usize)) -> String {
+    if lo >= hi {
+        seeds_text(hi)
+    } else {
+        format!("{lo}–{hi} seeds")
+    }
+}
+
+/// Which interval `rate_summary` gives rows with these seed counts.
+fn interval_text((lo, hi): (usize, usize)) -> &'static str {
+    if lo > 1 {
+        "95% t over seeds"
+    } else if hi <= 1 {
+        "95% Wilson over the episodes"
+    } else {
+        "95% t over seeds where a row has several, else 95% Wilson over the episodes"
+    }
+}
+
 /// Per seed, the mean success over the groups that have the seed; the mean
 /// over seeds with a 95% t interval (clamped to [0, 1] for drawing) when
 /// there are several seeds, else the Wilson interval of the pooled episodes.
@@ -323,7 +349,7 @@ pub fn write(db: &Location, out: &Path) -> Result<Written, ReportError> {
         let _ = writeln!(
             md,
             "\n## Direct copy (Fig. 2)\n\nGreedy success of each source's scratch net on each target, mean over {} ({} episodes per evaluation):\n",
-            seeds_text(n),
+            seed_range_text(seed_range(x.direct.values())),
             Experiment::episodes(x.direct.values().flat_map(|m| m.values()))
         );
         let _ = writeln!(md, "| trained on \\ evaluated on | {} |\n|---|{}", tasks.join(" | "), "---|".repeat(tasks.len()));
@@ -349,9 +375,10 @@ pub fn write(db: &Location, out: &Path) -> Result<Written, ReportError> {
     }
     let with_data: Vec<usize> = (0..tasks.len()).filter(|&i| single[i].is_some() || copy[i].is_some() || back[i].is_some()).collect();
     if !with_data.is_empty() {
-        let interval = if n > 1 { "95% t over seeds" } else { "95% Wilson over the episodes" };
+        let range = seed_range(x.direct.values().chain(x.reverse.values()));
+        let interval = interval_text(range);
         let episodes = Experiment::episodes(x.direct.values().chain(x.reverse.values()).flat_map(|m| m.values()));
-        let _ = writeln!(md, "\n## Reverse transfer (Fig. 4): per task\n\nMean over {} [{interval}]; {episodes} episodes per evaluation.\n\n| task | single-task | mean direct copy | mean reverse transfer |\n|---|---|---|---|", seeds_text(n));
+        let _ = writeln!(md, "\n## Reverse transfer (Fig. 4): per task\n\nMean over {} [{interval}]; {episodes} episodes per evaluation.\n\n| task | single-task | mean direct copy | mean reverse transfer |\n|---|---|---|---|", seed_range_text(range));
         let show = |v: &Option<(f64, f64, f64)>| v.map(|(m, lo, hi)| format!("{} [{}, {}]", pct(m), pct(lo), pct(hi))).unwrap_or_else(|| "–".into());
         for i in with_data {
             let _ = writeln!(md, "| {} | {} | {} | {} |", tasks[i], show(&single[i]), show(&copy[i]), show(&back[i]));
@@ -467,4 +494,27 @@ fn markdown_to_html(md: &str) -> String {
         html.push_str("</table>\n");
     }
     html
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn group(seeds: &[Seed]) -> BTreeMap<Seed, Counts> {
+        seeds.iter().map(|&s| (s, Counts::default())).collect()
+    }
+
+    /// A report made while a sweep runs: seed 0 has every comparison, seeds
+    /// 1 and 2 only some. Tables say so instead of "mean over 3 seeds".
+    #[test]
+    fn tables_state_the_seeds_their_own_rows_have() {
+        let (all, first) = (group(&[0, 1, 2]), group(&[0]));
+        assert_eq!(seed_range([&all, &first]), (1, 3));
+        assert_eq!(seed_range_text(seed_range([&all, &first])), "1–3 seeds");
+        assert_eq!(seed_range_text(seed_range([&all, &all])), "3 seeds");
+        assert_eq!(seed_range_text(seed_range([&first])), "1 seed");
+        assert_eq!(interval_text(seed_range([&all])), "95% t over seeds");
+        assert_eq!(interval_text(seed_range([&first])), "95% Wilson over the episodes");
+        assert!(interval_text(seed_range([&all, &first])).contains("else 95% Wilson"));
+    }
 }
