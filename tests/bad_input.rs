@@ -567,7 +567,7 @@ fn layout(body: &[u8]) -> Layout {
 /// A checkpoint file of `body`, with a correct header and hash.
 fn seal(body: &[u8]) -> Vec<u8> {
     let mut f = b"XFERCKPT".to_vec();
-    f.extend(2u32.to_le_bytes());
+    f.extend(3u32.to_le_bytes());
     f.extend((body.len() as u64).to_le_bytes());
     f.extend(Sha256::digest(body));
     f.extend(body);
@@ -608,7 +608,7 @@ fn bad_checkpoints_are_refused_with_what_is_wrong() {
     let first_cell = l.first_cell.expect("a transition with cells");
 
     let mut flipped_version = good.clone();
-    flipped_version[8] ^= 1;
+    flipped_version[8] ^= 4; // 3 → 7 (3 → 2 would be a format still read)
     let mut flipped_length = good.clone();
     flipped_length[12 + 3] ^= 0x10;
     let mut flipped_body = good.clone();
@@ -662,7 +662,7 @@ fn bad_checkpoints_are_refused_with_what_is_wrong() {
         // The file and its header.
         ("trailing garbage", [good.clone(), b"garbage\n".to_vec()].concat(), "has 8 bytes of trailing data after its"),
         ("a flipped length bit", flipped_length, "has a damaged length field"),
-        ("a flipped version bit", flipped_version, "unknown checkpoint format version 3"),
+        ("a flipped version bit", flipped_version, "unknown checkpoint format version 7"),
         ("format version 1", { let mut g = good.clone(); g[8..12].copy_from_slice(&1u32.to_le_bytes()); g }, "has checkpoint format 1, an older format"),
         ("cut in half", good[..good.len() / 2].to_vec(), "is truncated"),
         ("cut in the header", good[..30].to_vec(), "is truncated"),
