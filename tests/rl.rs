@@ -158,3 +158,45 @@ fn a_different_run_in_the_same_folder_is_refused() {
     let e = train::train(&other, &mut env, |_| {}).unwrap_err().to_string();
     assert!(e.contains("different run") && e.contains("seed"), "{e}");
 }
+
+/// A checkpoint written before the `backend` setting (format 2, no
+/// `backend` in its settings) is a tch run: it loads as one and resumes as
+/// one, bit for bit.
+#[test]
+fn a_format_2_checkpoint_resumes_as_the_tch_run_it_was() {
+    use sha2::{Digest, Sha256};
+    use xfer::rl::config::Backend;
+    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let tch = |dir: &Path, iterations| TrainRequest { config: DqnConfig { backend: Backend::Tch, ..request(dir, iterations, 0).config }, ..request(dir, iterations, 0) };
+    let straight = run(&tch(a.path(), 80));
+    run(&tch(b.path(), 70));
+    // Rewrite the 70-iteration checkpoint as format 2 wrote it.
+    let path = train::checkpoint_path(b.path(), 70);
+    let file = std::fs::read(&path).unwrap();
+    let body = &file[52..];
+    let meta_len = u64::from_le_bytes(body[..8].try_into().unwrap()) as usize;
+    let meta = std::str::from_utf8(&body[8..8 + meta_len]).unwrap();
+    assert!(meta.contains("  backend: tch\n"), "{meta}");
+    let old_meta = meta.replace("  backend: tch\n", "");
+    let mut old_body = (old_meta.len() as u64).to_le_bytes().to_vec();
+    old_body.extend(old_meta.as_bytes());
+    old_body.extend(&body[8 + meta_len..]);
+    let mut old = b"XFERCKPT".to_vec();
+    old.extend(2u32.to_le_bytes());
+    old.extend((old_body.len() as u64).to_le_bytes());
+    old.extend(Sha256::digest(&old_body));
+    old.extend(&old_body);
+    std::fs::write(&path, old).unwrap();
+    for ckpt in [10, 20, 30, 40, 50, 60] {
+        std::fs::remove_file(train::checkpoint_path(b.path(), ckpt)).unwrap();
+    }
+    let (loaded, _) = checkpoint::load(&path).unwrap();
+    assert_eq!(loaded.config.backend, Backend::Tch);
+    // The default (rust) settings do not match it; tch's resume it exactly.
+    let mut env = xfer::sim::open(&Task::Sumo(SumoTask::Right), SimParams::default()).unwrap();
+    let refused = train::train(&request(b.path(), 80, 0), env.as_mut(), |_| {}).unwrap_err().to_string();
+    drop(env); // libsumo runs one simulation per process
+    assert!(refused.contains("`backend: tch`") && refused.contains("--dqn backend=tch"), "{refused}");
+    let resumed = run(&tch(b.path(), 80));
+    assert!(straight.same_state(&resumed), "the format-2 run did not resume exactly");
+}

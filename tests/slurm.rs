@@ -44,17 +44,17 @@ const SPEC: &str = "\
 tasks: [right, left]
 checkpoints: CK
 defaults:
-  dqn: { eval_every: 20, eval_episodes: 5, replay_capacity: 1000 }
-  train: { checkpoint_every: 20 }
+  dqn: { eval_every: 100, eval_episodes: 5, replay_capacity: 1000 }
+  train: { checkpoint_every: 100 }
   evaluate: { episodes: 10, seed: 0 }
 stages:
   scratch:
     for_each: { task: tasks }
-    train: { task: task, iterations: 40 }
+    train: { task: task, iterations: 1500 }
   finetune:
     for_each: { source: tasks, target: tasks }
     where: source != target
-    train: { task: target, iterations: 40, init: \"scratch[source]@20\" }
+    train: { task: target, iterations: 1500, init: \"scratch[source]@100\" }
   direct:
     for_each: { source: tasks, target: tasks }
     evaluate: { model: \"scratch[source]\", task: target }
@@ -183,7 +183,7 @@ fn a_sweep_through_slurm_equals_the_local_one_and_a_killed_orchestrator_reattach
 #[test]
 fn a_job_warned_of_its_time_limit_checkpoints_requeues_and_finishes_identically() {
     let c = Cluster::start();
-    let spec = "tasks: [right]\ncheckpoints: CK\ndefaults:\n  dqn: { eval_every: 100, eval_episodes: 5, replay_capacity: 2000 }\n  train: { checkpoint_every: 1000 }\nstages:\n  scratch:\n    train: { task: right, iterations: 800 }\n";
+    let spec = "tasks: [right]\ncheckpoints: CK\ndefaults:\n  dqn: { eval_every: 100, eval_episodes: 5, replay_capacity: 2000 }\n  train: { checkpoint_every: 10000 }\nstages:\n  scratch:\n    train: { task: right, iterations: 5000 }\n";
     let clean = workspace(spec);
     assert!(xfer(&c, clean.path()).args(["run", "spec.yaml", "--db", "x.sqlite"]).output().unwrap().status.success());
     let want = results(&c, clean.path());
@@ -200,7 +200,7 @@ fn a_job_warned_of_its_time_limit_checkpoints_requeues_and_finishes_identically(
     let log =
         std::fs::read_to_string(std::fs::read_dir(dir.path().join("ck")).unwrap().flatten().next().unwrap().path().join(format!("slurm-{id}.out"))).unwrap();
     assert!(log.contains("requeueing"), "{log}");
-    let early = sql(&c, dir.path(), "SELECT COUNT(*) FROM checkpoints WHERE iteration < 800");
+    let early = sql(&c, dir.path(), "SELECT COUNT(*) FROM checkpoints WHERE iteration < 5000");
     assert_eq!(early.lines().nth(1), Some("1"), "it checkpointed where it was warned: {early}");
     submitted_once(&c, dir.path());
     assert_eq!(sql(&c, dir.path(), "SELECT slurm_id FROM submissions").lines().nth(1), Some(id.to_string().as_str()), "requeued under the same id");
@@ -210,7 +210,7 @@ fn a_job_warned_of_its_time_limit_checkpoints_requeues_and_finishes_identically(
     got.remove("checkpoints");
     want.remove("checkpoints");
     assert_eq!(got, want);
-    let last = "SELECT job_id, sha256 FROM checkpoints WHERE iteration = 800";
+    let last = "SELECT job_id, sha256 FROM checkpoints WHERE iteration = 5000";
     assert_eq!(sql(&c, dir.path(), last), sql(&c, clean.path(), last));
 }
 
