@@ -167,7 +167,10 @@ fn a_format_2_checkpoint_resumes_as_the_tch_run_it_was() {
     use sha2::{Digest, Sha256};
     use xfer::rl::config::Backend;
     let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
-    let tch = |dir: &Path, iterations| TrainRequest { config: DqnConfig { backend: Backend::Tch, ..request(dir, iterations, 0).config }, ..request(dir, iterations, 0) };
+    let tch = |dir: &Path, iterations| TrainRequest {
+        config: DqnConfig { backend: Backend::Tch, ..request(dir, iterations, 0).config },
+        ..request(dir, iterations, 0)
+    };
     let straight = run(&tch(a.path(), 80));
     run(&tch(b.path(), 70));
     // Rewrite the 70-iteration checkpoint as format 2 wrote it.
