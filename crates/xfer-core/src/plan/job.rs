@@ -224,6 +224,6 @@ mod tests {
         let r = run(0);
         let e =
             EvalSpec { model: ModelRef { run: r.id(), iteration: 1000 }, task: Task::Sumo(SumoTask::Right), sim: SimParams::default(), episodes: 100, seed: 7 };
-        assert_eq!((r.id().as_str(), e.id().as_str()), ("585962fe0d73acf0", "8b795217772110a1"));
+        assert_eq!((r.id().as_str(), e.id().as_str()), ("bf692b0fc74c76c6", "c4abc857d5bfe105"));
     }
 }
