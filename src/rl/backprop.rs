@@ -13,8 +13,10 @@
 //! - **fc weight**: the outer product `dz3 · h2ᵀ`, taken per observation
 //!   for moved conv2 outputs only; an unmoved one's `h2` is the constant, so
 //!   its `dz3` is summed over the batch and multiplied once at the end.
-//! - **conv2 input gradient**: dense (`dh2 = W3ᵀ dz3`), since every conv2
-//!   output's gradient reaches its bias and weights.
+//! - **conv2 input gradient** (`dh2 = W3ᵀ dz3`): per observation for moved
+//!   conv2 outputs; an unmoved one's is linear in `dz3` (its activation is
+//!   the constant) and reaches only batch sums, so it is taken once from the
+//!   same batch sum of `dz3`.
 //! - **conv2 weight**: per (output, kernel offset) pair whose conv1 position
 //!   is touched, `dz2 · h1ᵀ`; for the untouched ones `h1` is the constant,
 //!   so their `dz2` is summed per kernel offset over the batch.
@@ -236,12 +238,14 @@ impl Backprop {
             } else {
                 add(&mut self.u3[q], &dz3);
             }
-            let mut dh2 = [0.0f32; C2];
-            for (i, &d) in dz3.iter().enumerate() {
-                axpy(&mut dh2, d, row(&self.w3_back, q * H + i));
+            if !inf.moved[q] {
+                // Its gradient is linear in dz3 (the activation is the
+                // constant z2_base), and reaches only sums over the batch:
+                // taken once from u3 in `finish`. The row keeps the indexing.
+                self.dz2s.push([0.0; C2]);
+                continue;
             }
-            let z2 = if inf.moved[q] { &inf.z2[q] } else { &inf.z2_base };
-            let dz2: [f32; C2] = std::array::from_fn(|o| leaky_back(z2[o], dh2[o]));
+            let dz2 = self.dz2_at(q, &dz3, &inf.z2[q]);
             add(&mut self.gb2, &dz2);
             self.dz2s.push(dz2);
         }
@@ -255,6 +259,9 @@ impl Backprop {
         }
         for q in 0..P2 {
             let (qy, qx) = (q / W2, q % W2);
+            if !inf.moved[q] {
+                continue; // in `finish`
+            }
             for ky in 0..K2 {
                 for kx in 0..K2 {
                     let k = ky * K2 + kx;
@@ -319,10 +326,31 @@ impl Backprop {
         }
     }
 
+    /// The gradient at conv2 output `q`'s pre-activation `z2` from the fc
+    /// layer's `dz3`: `dh2 = W3[q]ᵀ dz3` through the leaky ReLU.
+    #[inline(always)]
+    fn dz2_at(&self, q: usize, dz3: &[f32; H], z2: &[f32; C2]) -> [f32; C2] {
+        let mut dh2 = [0.0f32; C2];
+        for (i, &d) in dz3.iter().enumerate() {
+            axpy(&mut dh2, d, row(&self.w3_back, q * H + i));
+        }
+        std::array::from_fn(|o| leaky_back(z2[o], dh2[o]))
+    }
+
     /// Adds the batch-wide terms of the constant activations and writes the
     /// gradients in tch's layouts.
     #[inline(always)]
     fn finish(&mut self, inf: &Inference, grads: &mut Params) {
+        // Unmoved conv2 outputs, all observations at once: their dz2 reaches
+        // the conv2 bias, and every kernel offset's sum over untouched conv1
+        // positions (no position in their window is touched).
+        for q in 0..P2 {
+            let dz2 = self.dz2_at(q, &self.u3[q], &inf.z2_base);
+            add(&mut self.gb2, &dz2);
+            for u in self.u2.iter_mut() {
+                add(u, &dz2);
+            }
+        }
         for k in 0..K2 * K2 {
             outer::<C1, C2>(&mut self.g2[k * C1 * C2..(k + 1) * C1 * C2], &self.pairs2[k], &self.h1s, &self.dz2s);
         }

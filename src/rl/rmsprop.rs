@@ -22,8 +22,38 @@ impl RmsProp {
         RmsProp { lr, alpha, eps, square_avg: Params::zeros() }
     }
 
-    /// One update of `params` from `grads`.
+    /// One update of `params` from `grads`, on the widest vectors the CPU
+    /// has (every variant gives the same bits: each lane is independent, and
+    /// IEEE square roots and divisions are exact in any width).
     pub fn step(&mut self, params: &mut Params, grads: &Params) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                // SAFETY: the CPU has AVX-512F, checked just above.
+                return unsafe { self.step_avx512(params, grads) };
+            }
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU has AVX2, checked just above.
+                return unsafe { self.step_avx2(params, grads) };
+            }
+        }
+        self.step_on(params, grads)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn step_avx512(&mut self, params: &mut Params, grads: &Params) {
+        self.step_on(params, grads)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn step_avx2(&mut self, params: &mut Params, grads: &Params) {
+        self.step_on(params, grads)
+    }
+
+    #[inline(always)]
+    fn step_on(&mut self, params: &mut Params, grads: &Params) {
         let (alpha, keep, eps, lr) = (self.alpha as f32, (1.0 - self.alpha) as f32, self.eps as f32, self.lr as f32);
         for ((p, g), sq) in params.0.iter_mut().zip(&grads.0).zip(self.square_avg.0.iter_mut()) {
             for ((p, &g), sq) in p.iter_mut().zip(g).zip(sq.iter_mut()) {
@@ -32,5 +62,34 @@ impl RmsProp {
                 *p -= g / (s.sqrt() + eps) * lr;
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+
+    #[test]
+    fn every_vector_width_gives_the_same_bits() {
+        let mut rng = Rng::new(4);
+        let mut fill = |scale: f64| {
+            let mut p = Params::zeros();
+            for v in p.0.iter_mut().flatten() {
+                *v = (rng.normal() * scale) as f32;
+            }
+            p
+        };
+        let (mut wide, grads) = (fill(0.1), fill(0.01));
+        let mut narrow = wide.clone();
+        let (mut a, mut b) = (RmsProp::new(5e-4, 0.95, 0.01), RmsProp::new(5e-4, 0.95, 0.01));
+        for _ in 0..3 {
+            a.step(&mut wide, &grads);
+            b.step_on(&mut narrow, &grads);
+        }
+        assert_ne!(wide, fill(0.0), "the update moved nothing");
+        let bits = |p: &Params| p.0.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&wide), bits(&narrow));
+        assert_eq!(bits(&a.square_avg), bits(&b.square_avg));
     }
 }

@@ -13,7 +13,9 @@ use crate::sim::{SimParams, Task};
 /// Bumped whenever a change to xfer would change a job's results, or its id.
 /// 3: ids hashed from the canonical JSON encoding below.
 /// 4: the gradient step's backend is a setting, and `rust` its default.
-pub const FORMAT_VERSION: u32 = 4;
+/// 5: the `rust` step takes the unmoved conv2 outputs' input gradient from
+///    batch sums (rounding differs).
+pub const FORMAT_VERSION: u32 = 5;
 
 /// A content hash naming a run or an evaluation (16 hex digits); also the
 /// name of the job's folder under `checkpoints/`.
@@ -224,6 +226,6 @@ mod tests {
         let r = run(0);
         let e =
             EvalSpec { model: ModelRef { run: r.id(), iteration: 1000 }, task: Task::Sumo(SumoTask::Right), sim: SimParams::default(), episodes: 100, seed: 7 };
-        assert_eq!((r.id().as_str(), e.id().as_str()), ("bf692b0fc74c76c6", "c4abc857d5bfe105"));
+        assert_eq!((r.id().as_str(), e.id().as_str()), ("67e49cf40642844f", "670cef7a536c5aae"));
     }
 }
