@@ -25,6 +25,7 @@
 //! greedy action and the Q-values against the tch network on grids from real
 //! SUMO episodes. The weights must be reloaded whenever the network changes;
 //! `QNetwork` does that lazily, at the first decision after a change.
+use super::backprop::Isa;
 use crate::sim::observation::{CHANNELS, COLS, ROWS};
 
 /// Conv1 output channels.
@@ -180,8 +181,41 @@ impl Inference {
     }
 
     /// Copies `w` into this path's layouts and recomputes the constant
-    /// fields. Allocates nothing.
+    /// fields, on the widest vectors the CPU has. Allocates nothing.
     pub fn load(&mut self, w: &TchWeights) {
+        self.load_on_isa(w, Isa::Best)
+    }
+
+    /// `load`, on the instruction sets `isa` allows (all give the same bits).
+    pub fn load_on_isa(&mut self, w: &TchWeights, isa: Isa) {
+        #[cfg(target_arch = "x86_64")]
+        if isa != Isa::Baseline {
+            if std::arch::is_x86_feature_detected!("avx512f") && isa == Isa::Best {
+                // SAFETY: the CPU has AVX-512F, checked just above.
+                return unsafe { self.load_avx512(w) };
+            }
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU has AVX2, checked just above.
+                return unsafe { self.load_avx2(w) };
+            }
+        }
+        self.load_on(w)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn load_avx512(&mut self, w: &TchWeights) {
+        self.load_on(w)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn load_avx2(&mut self, w: &TchWeights) {
+        self.load_on(w)
+    }
+
+    #[inline(always)]
+    fn load_on(&mut self, w: &TchWeights) {
         for (got, want) in [w.conv1_w, w.conv1_b, w.conv2_w, w.conv2_b, w.fc_w, w.fc_b, w.out_w, w.out_b].iter().map(|s| s.len()).zip(TchWeights::SIZES) {
             assert_eq!(got, want, "weight tensor of the wrong size");
         }
@@ -216,8 +250,42 @@ impl Inference {
         self.b4.copy_from_slice(w.out_b);
     }
 
-    /// Q-values of one grid, `CHANNELS × ROWS × COLS` values channel-major.
+    /// Q-values of one grid, `CHANNELS × ROWS × COLS` values channel-major,
+    /// on the widest vectors the CPU has.
     pub fn q_values(&mut self, grid: &[f32]) -> [f32; A] {
+        self.q_values_on_isa(grid, Isa::Best)
+    }
+
+    /// `q_values`, on the instruction sets `isa` allows (all give the same bits).
+    pub fn q_values_on_isa(&mut self, grid: &[f32], isa: Isa) -> [f32; A] {
+        #[cfg(target_arch = "x86_64")]
+        if isa != Isa::Baseline {
+            if std::arch::is_x86_feature_detected!("avx512f") && isa == Isa::Best {
+                // SAFETY: the CPU has AVX-512F, checked just above.
+                return unsafe { self.q_values_avx512(grid) };
+            }
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU has AVX2, checked just above.
+                return unsafe { self.q_values_avx2(grid) };
+            }
+        }
+        self.q_values_on(grid)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn q_values_avx512(&mut self, grid: &[f32]) -> [f32; A] {
+        self.q_values_on(grid)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn q_values_avx2(&mut self, grid: &[f32]) -> [f32; A] {
+        self.q_values_on(grid)
+    }
+
+    #[inline(always)]
+    fn q_values_on(&mut self, grid: &[f32]) -> [f32; A] {
         assert_eq!(grid.len(), CHANNELS * ROWS * COLS, "grid of the wrong size");
         let mut inputs = std::mem::take(&mut self.inputs);
         inputs.clear();
@@ -425,6 +493,39 @@ mod tests {
                 assert!((got[a] as f64 - want[a]).abs() < 1e-5, "action {a}: {} vs {}", got[a], want[a]);
             }
         }
+    }
+
+    /// Loading and deciding on every compiled variant gives the same bits.
+    #[test]
+    fn every_instruction_set_variant_gives_the_same_bits() {
+        let mut rng = Rng::new(9);
+        let scales = [0.1, 0.1, 0.06, 0.06, 0.03, 0.03, 0.1, 0.1];
+        let t: Vec<Vec<f32>> = TchWeights::SIZES.iter().zip(scales).map(|(&n, s)| uniform(&mut rng, n, s)).collect();
+        let w = TchWeights { conv1_w: &t[0], conv1_b: &t[1], conv2_w: &t[2], conv2_b: &t[3], fc_w: &t[4], fc_b: &t[5], out_w: &t[6], out_b: &t[7] };
+        let n = CHANNELS * ROWS * COLS;
+        let grids: Vec<Vec<f32>> = (0..20)
+            .map(|k| {
+                let mut g = vec![0.0f32; n];
+                for _ in 0..(1 + k % 12) {
+                    let i = rng.below((ROWS * COLS) as u64) as usize;
+                    g[i] = 1.0;
+                    g[ROWS * COLS + i] = rng.below(100) as f32 / 100.0;
+                    g[2 * ROWS * COLS + i] = rng.below(3) as f32 * 0.5 - 0.5;
+                }
+                g
+            })
+            .collect();
+        let run = |isa: Isa| {
+            let mut net = Inference::new();
+            net.load_on_isa(&w, isa);
+            let fields: Vec<u32> =
+                [&net.w1[..], &net.w2, &net.w3, &net.z2_base, &net.h2_base, &net.z3_base].iter().flat_map(|v| v.iter().map(|x| x.to_bits())).collect();
+            let q: Vec<u32> = grids.iter().flat_map(|g| net.q_values_on_isa(g, isa).map(f32::to_bits)).collect();
+            (fields, q)
+        };
+        let base = run(Isa::Baseline);
+        assert_eq!(run(Isa::Avx2), base);
+        assert_eq!(run(Isa::Best), base);
     }
 
     #[test]
