@@ -118,61 +118,69 @@ impl SlurmArgs {
     }
 }
 
+/// `xfer sim`.
+#[derive(clap::Args)]
+struct SimArgs {
+    /// right, left, left2, forward, challenge, or a recording's intersection .yaml file.
+    task: String,
+    #[arg(long, value_enum, default_value = "ttc")]
+    policy: PolicyName,
+    #[arg(long, default_value_t = 100)]
+    episodes: u64,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// TTC threshold in seconds.
+    #[arg(long, default_value_t = Ttc::DEFAULT_THRESHOLD)]
+    ttc_threshold: f64,
+    /// Override a simulation parameter, e.g. --set arrival_probability=0.3 (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Draw the first decision of episode 0 to this SVG file.
+    #[arg(long)]
+    render: Option<PathBuf>,
+}
+
+/// `xfer train`.
+#[derive(clap::Args)]
+struct TrainArgs {
+    /// right, left, left2, forward, challenge, or a recording's intersection .yaml file.
+    task: String,
+    #[arg(long)]
+    iterations: u64,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// The run's folder (checkpoints and curve.csv).
+    #[arg(long)]
+    out: PathBuf,
+    /// Start from this checkpoint's weights (fine-tuning).
+    #[arg(long)]
+    init: Option<PathBuf>,
+    #[arg(long, default_value_t = 1000)]
+    checkpoint_every: u64,
+    /// Evaluate for the learning curve every this many iterations (0: never; default 1000,
+    /// or 0 when --dqn eval_at=[…] lists the evaluation points instead).
+    #[arg(long)]
+    eval_every: Option<u64>,
+    #[arg(long, default_value_t = 100)]
+    eval_episodes: u64,
+    /// Evaluate the learning curve on this task (repeatable; default: the training task, which
+    /// must then be listed too to keep it). Other than the training task, recordings only.
+    #[arg(long = "curve-on", value_name = "TASK")]
+    curve_on: Vec<String>,
+    /// Override a simulation parameter (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Override a DQN setting, e.g. --dqn learning_rate=0.001 (repeatable).
+    #[arg(long = "dqn", value_name = "KEY=VALUE")]
+    dqn: Vec<String>,
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Run a rule-based policy on a task and print outcome rates.
-    Sim {
-        /// right, left, left2, forward, challenge, or a recording's intersection .yaml file.
-        task: String,
-        #[arg(long, value_enum, default_value = "ttc")]
-        policy: PolicyName,
-        #[arg(long, default_value_t = 100)]
-        episodes: u64,
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// TTC threshold in seconds.
-        #[arg(long, default_value_t = Ttc::DEFAULT_THRESHOLD)]
-        ttc_threshold: f64,
-        /// Override a simulation parameter, e.g. --set arrival_probability=0.3 (repeatable).
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        set: Vec<String>,
-        /// Draw the first decision of episode 0 to this SVG file.
-        #[arg(long)]
-        render: Option<PathBuf>,
-    },
+    Sim(SimArgs),
     /// Train a DQN on a task; repeating the command resumes it exactly.
-    Train {
-        /// right, left, left2, forward, challenge, or a recording's intersection .yaml file.
-        task: String,
-        #[arg(long)]
-        iterations: u64,
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// The run's folder (checkpoints and curve.csv).
-        #[arg(long)]
-        out: PathBuf,
-        /// Start from this checkpoint's weights (fine-tuning).
-        #[arg(long)]
-        init: Option<PathBuf>,
-        #[arg(long, default_value_t = 1000)]
-        checkpoint_every: u64,
-        /// Evaluate for the learning curve every this many iterations (0: never; default 1000,
-        /// or 0 when --dqn eval_at=[…] lists the evaluation points instead).
-        #[arg(long)]
-        eval_every: Option<u64>,
-        #[arg(long, default_value_t = 100)]
-        eval_episodes: u64,
-        /// Evaluate the learning curve on this task (repeatable; default: the training task, which
-        /// must then be listed too to keep it). Other than the training task, recordings only.
-        #[arg(long = "curve-on", value_name = "TASK")]
-        curve_on: Vec<String>,
-        /// Override a simulation parameter (repeatable).
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        set: Vec<String>,
-        /// Override a DQN setting, e.g. --dqn learning_rate=0.001 (repeatable).
-        #[arg(long = "dqn", value_name = "KEY=VALUE")]
-        dqn: Vec<String>,
-    },
+    Train(TrainArgs),
     /// Evaluate a checkpoint greedily on a task.
     Eval {
         checkpoint: PathBuf,
@@ -287,9 +295,9 @@ fn pct(r: &Rate) -> String {
     format!("{:6.2}%  [{:6.2}%, {:6.2}%]  ({}/{})", 100.0 * r.estimate, 100.0 * r.low, 100.0 * r.high, r.successes, r.trials)
 }
 
-#[allow(clippy::too_many_arguments)]
-fn sim(task: &str, policy: PolicyName, episodes: u64, seed: u64, ttc_threshold: f64, set: &[String], render_to: Option<PathBuf>) -> Result<(), Error> {
-    let task = Task::from_cli(task)?;
+fn sim(args: SimArgs) -> Result<(), Error> {
+    let SimArgs { task, policy, episodes, seed, ttc_threshold, set, render: render_to } = args;
+    let task = Task::from_cli(&task)?;
     let params = SimParams::default().with_overrides(set.iter().map(String::as_str))?;
     params.validate()?;
     let mut env = xfer::sim::open(&task, params.clone())?;
@@ -328,51 +336,47 @@ fn print_summary(summary: &rollout::Summary) {
     println!("  decisions per episode  {:.2}", summary.decisions as f64 / summary.episodes.max(1) as f64);
 }
 
-#[allow(clippy::too_many_arguments)]
-fn train(
-    task: &str,
-    iterations: u64,
-    seed: u64,
-    out: PathBuf,
-    init: Option<PathBuf>,
-    checkpoint_every: u64,
-    eval_every: Option<u64>,
-    eval_episodes: u64,
-    curve_on: &[String],
-    set: &[String],
-    dqn: &[String],
-) -> Result<(), Error> {
-    let task = Task::from_cli(task)?;
-    let curve_on = curve_on.iter().map(|t| Task::from_cli(t)).collect::<Result<Vec<_>, _>>()?;
-    let sim = SimParams::default().with_overrides(set.iter().map(String::as_str))?;
-    sim.validate()?;
-    let config = DqnConfig { eval_every: eval_every.unwrap_or(1000), eval_episodes, ..DqnConfig::default() };
-    let mut config = overrides::apply(config, dqn.iter().map(String::as_str))?;
-    if !config.eval_at.is_empty() && eval_every.is_none() {
-        config.eval_every = 0; // eval_at replaces the default schedule
+impl TrainArgs {
+    /// The run these arguments ask for, validated: the same request a
+    /// worker builds from a spec's job.
+    fn request(self) -> Result<TrainRequest, Error> {
+        let task = Task::from_cli(&self.task)?;
+        let curve_on = self.curve_on.iter().map(|t| Task::from_cli(t)).collect::<Result<Vec<_>, _>>()?;
+        let sim = SimParams::default().with_overrides(self.set.iter().map(String::as_str))?;
+        sim.validate()?;
+        let config = DqnConfig { eval_every: self.eval_every.unwrap_or(1000), eval_episodes: self.eval_episodes, ..DqnConfig::default() };
+        let mut config = overrides::apply(config, self.dqn.iter().map(String::as_str))?;
+        if !config.eval_at.is_empty() && self.eval_every.is_none() {
+            config.eval_every = 0; // eval_at replaces the default schedule
+        }
+        config.validate()?;
+        Ok(TrainRequest {
+            task,
+            curve_on,
+            sim,
+            config,
+            seed: self.seed,
+            iterations: self.iterations,
+            out: self.out,
+            init: self.init,
+            checkpoint_every: self.checkpoint_every,
+            extra_checkpoints: Default::default(),
+            stop: None,
+        })
     }
-    config.validate()?;
-    if !config.numerics.environment_is_set() {
+}
+
+fn train(args: TrainArgs) -> Result<(), Error> {
+    let req = args.request()?;
+    if !req.config.numerics.environment_is_set() {
         // Portable numerics: pin the instruction sets before libtorch loads.
         use std::os::unix::process::CommandExt;
         let exe = std::env::current_exe().unwrap_or_else(|_| PathBuf::from("xfer"));
         let err = std::process::Command::new(exe).args(std::env::args_os().skip(1)).envs(rl::numerics::PORTABLE_ENV).exec();
         return Err(Error::Write { path: PathBuf::from("(re-exec with portable numerics)"), source: err });
     }
-    let req = TrainRequest {
-        task: task.clone(),
-        curve_on,
-        sim: sim.clone(),
-        config,
-        seed,
-        iterations,
-        out,
-        init,
-        checkpoint_every,
-        extra_checkpoints: Default::default(),
-        stop: None,
-    };
-    let mut env = xfer::sim::open(&task, sim)?;
+    let (task, seed, iterations) = (req.task.clone(), req.seed, req.iterations);
+    let mut env = xfer::sim::open(&task, req.sim.clone())?;
     let mut progress = TrainProgress::new(format!("{task} seed {seed}"), iterations);
     let result = rl::train::train(&req, env.as_mut(), |e| progress.show(&e));
     progress.finish();
@@ -545,10 +549,8 @@ fn main() -> ExitCode {
         }
     }
     let result = match cli.command {
-        Command::Sim { task, policy, episodes, seed, ttc_threshold, set, render } => sim(&task, policy, episodes, seed, ttc_threshold, &set, render),
-        Command::Train { task, iterations, seed, out, init, checkpoint_every, eval_every, eval_episodes, curve_on, set, dqn } => {
-            train(&task, iterations, seed, out, init, checkpoint_every, eval_every, eval_episodes, &curve_on, &set, &dqn)
-        }
+        Command::Sim(args) => sim(args),
+        Command::Train(args) => train(args),
         Command::Eval { checkpoint, task, episodes, seed } => eval(checkpoint, &task, episodes, seed),
         Command::Record { out, task, seconds, seed, position_noise, speed_noise, heading_noise, dropout, dropout_frames, no_labels, set } => {
             let opts = RecordOptions {

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use sha2::{Digest, Sha256};
 
 use crate::exec::journal::{self, JournalError};
-use crate::exec::protocol::WorkerJob;
+use crate::exec::protocol::{TrainRequest, WorkerJob};
 use crate::exec::{self, JobEvent, JobGraph, Slurm, SlurmOptions, WalkResult, WorkItem};
 use crate::plan::{cost, JobId, JobStatus, Plan, Unit};
 use crate::rl::checkpoint;
@@ -292,18 +292,19 @@ impl Planned {
                 let r = &self.plan.runs[i];
                 let init = r.spec.init.as_ref().map(|m| checkpoint_path(&self.job_dir(&m.run), m.iteration));
                 let start = state.map_or(0, |s| (s.progress.max(0) as u64).min(r.iterations));
-                let job = WorkerJob::Train {
+                let job = WorkerJob::Train(TrainRequest {
                     task: r.spec.task.clone(),
                     curve_on: r.spec.curve_on.clone(),
                     sim: r.spec.sim.clone(),
-                    dqn: r.spec.dqn.clone(),
+                    config: r.spec.dqn.clone(),
                     seed: r.spec.seed,
                     iterations: r.iterations,
                     checkpoint_every: r.checkpoint_every,
-                    needed: r.needed.clone(),
+                    extra_checkpoints: r.needed.clone(),
                     init,
                     out: self.job_dir(&id),
-                };
+                    stop: None,
+                });
                 (job, start)
             }
             Unit::Eval(i) => {

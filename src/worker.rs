@@ -90,8 +90,8 @@ pub fn main(file: &Path) -> i32 {
     };
     // Portable numerics: pin the instruction sets before libtorch loads, by
     // running this worker again with them set (the same process: exec).
-    if let WorkerJob::Train { dqn, .. } = &job {
-        if !dqn.numerics.environment_is_set() {
+    if let WorkerJob::Train(req) = &job {
+        if !req.config.numerics.environment_is_set() {
             use std::os::unix::process::CommandExt;
             let exe = std::env::current_exe().unwrap_or_else(|_| PathBuf::from("xfer"));
             let err = std::process::Command::new(exe).arg("worker").arg(file).envs(numerics::PORTABLE_ENV).exec();
@@ -108,13 +108,12 @@ pub fn main(file: &Path) -> i32 {
         Err(e) => return fail(e),
     };
     match job {
-        WorkerJob::Train { task, curve_on, sim, dqn, seed, iterations, checkpoint_every, needed, init, out } => {
-            let mut env = match crate::sim::open(&task, sim.clone()) {
+        WorkerJob::Train(mut req) => {
+            let mut env = match crate::sim::open(&req.task, req.sim.clone()) {
                 Ok(e) => e,
                 Err(e) => return journal.fail(report(&e)),
             };
-            let req =
-                TrainRequest { task, curve_on, sim, config: dqn, seed, iterations, out, init, checkpoint_every, extra_checkpoints: needed, stop: Some(stop) };
+            req.stop = Some(stop);
             // Never resume under other arithmetic than the checkpoint was made with.
             let signature = numerics::signature();
             if let Err(e) = same_numerics(&dir, &req, &signature) {
@@ -136,7 +135,7 @@ pub fn main(file: &Path) -> i32 {
                     successes: p.successes,
                     collisions: p.collisions,
                     timeouts: p.timeouts,
-                    mean_time_to_cross: (!p.mean_time_to_cross.is_nan()).then_some(p.mean_time_to_cross),
+                    mean_time_to_cross: p.mean_time_to_cross,
                 })),
                 TrainEvent::Checkpoint { iteration, path, sha256 } => {
                     journal.append(Entry::Checkpoint { iteration, path, sha256, numerics: Some(signature.clone()) })

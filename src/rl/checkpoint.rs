@@ -246,7 +246,8 @@ fn encode(t: &Trainer) -> Vec<u8> {
         for v in [p.iteration, p.episodes, p.successes, p.collisions, p.timeouts] {
             e.u64(v);
         }
-        e.f64(p.mean_time_to_cross);
+        // NaN for none, as every checkpoint format has stored it.
+        e.f64(p.mean_time_to_cross.unwrap_or(f64::NAN));
     }
     e.0
 }
@@ -327,7 +328,7 @@ fn decode(body: &[u8], version: u32) -> Result<Trainer, Bad> {
             successes: d.u64()?,
             collisions: d.u64()?,
             timeouts: d.u64()?,
-            mean_time_to_cross: d.f64()?,
+            mean_time_to_cross: Some(d.f64()?).filter(|v| !v.is_nan()),
         });
     }
     if d.at != body.len() {

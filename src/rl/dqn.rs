@@ -51,8 +51,8 @@ pub struct CurvePoint {
     pub successes: u64,
     pub collisions: u64,
     pub timeouts: u64,
-    /// Mean seconds to cross over the successes (NaN when there were none).
-    pub mean_time_to_cross: f64,
+    /// Mean seconds to cross over the successes (none without a success).
+    pub mean_time_to_cross: Option<f64>,
 }
 
 impl CurvePoint {
@@ -64,7 +64,7 @@ impl CurvePoint {
             successes: s.successes,
             collisions: s.collisions,
             timeouts: s.timeouts,
-            mean_time_to_cross: s.mean_time_to_cross().unwrap_or(f64::NAN),
+            mean_time_to_cross: s.mean_time_to_cross(),
         }
     }
 }

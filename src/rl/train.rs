@@ -1,39 +1,16 @@
 //! A training run on disk: resume from the newest checkpoint in the output
 //! folder, iterate to the budget, evaluate for the learning curve and write
 //! checkpoints along the way. Progress goes out as `TrainEvent`s.
-use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
+use std::sync::atomic::Ordering;
 
 use super::checkpoint::{self, CheckpointError};
-use super::config::{ConfigError, DqnConfig};
+use super::config::ConfigError;
 use super::dqn::{CurvePoint, Trainer};
-use crate::sim::{self, Env, EnvError, Outcome, SimError, SimParams, Task};
+use crate::sim::{self, Env, EnvError, Outcome, SimError};
 
-/// What to train.
-#[derive(Clone, Debug)]
-pub struct TrainRequest {
-    pub task: Task,
-    /// Tasks the learning curve is evaluated on, in order (empty: the
-    /// training task). Other than the training task, only recordings.
-    pub curve_on: Vec<Task>,
-    pub sim: SimParams,
-    pub config: DqnConfig,
-    pub seed: u64,
-    /// The budget, in iterations.
-    pub iterations: u64,
-    /// The run's folder: checkpoints `iter-NNNNNNNNN.ckpt` and `curve.csv`.
-    pub out: PathBuf,
-    /// Initialise the weights from this checkpoint (fine-tuning).
-    pub init: Option<PathBuf>,
-    /// Write a checkpoint every this many iterations (and at the end).
-    pub checkpoint_every: u64,
-    /// Further iterations to checkpoint at (other jobs use those models).
-    pub extra_checkpoints: BTreeSet<u64>,
-    /// When set (e.g. by SIGINT), checkpoint at the current iteration and stop.
-    pub stop: Option<Arc<AtomicBool>>,
-}
+/// What to train: `xfer train`'s arguments and a sweep's job file are both one.
+pub use crate::exec::protocol::TrainRequest;
 
 /// Progress of a run, for whoever displays it.
 #[derive(Clone, Debug)]
@@ -133,22 +110,17 @@ fn check_same_settings<T: serde::Serialize + PartialEq>(dir: &Path, field: &'sta
 
 /// Writes the learning curve as CSV.
 pub fn write_curve(path: &Path, curve: &[CurvePoint]) -> Result<(), TrainError> {
-    let mut s = String::from("task,iteration,episodes,success_rate,collision_rate,timeout_rate,mean_time_to_cross_s\n");
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let mut write = |fields: &[String]| w.write_record(fields).expect("writing to memory");
+    write(&["task", "iteration", "episodes", "success_rate", "collision_rate", "timeout_rate", "mean_time_to_cross_s"].map(str::to_owned));
     for p in curve {
         let n = p.episodes.max(1) as f64;
-        s.push_str(&format!(
-            "{},{},{},{:.4},{:.4},{:.4},{:.3}\n",
-            p.task,
-            p.iteration,
-            p.episodes,
-            p.successes as f64 / n,
-            p.collisions as f64 / n,
-            p.timeouts as f64 / n,
-            p.mean_time_to_cross
-        ));
+        let [s, c, t] = [p.successes, p.collisions, p.timeouts].map(|k| format!("{:.4}", k as f64 / n));
+        write(&[p.task.clone(), p.iteration.to_string(), p.episodes.to_string(), s, c, t, p.mean_time_to_cross.map_or("NaN".into(), |v| format!("{v:.3}"))]);
     }
+    let bytes = w.into_inner().expect("writing to memory");
     let tmp = path.with_extension("csv.tmp");
-    std::fs::write(&tmp, s).and_then(|_| std::fs::rename(&tmp, path)).map_err(|source| TrainError::Io { path: path.to_owned(), source })
+    std::fs::write(&tmp, bytes).and_then(|_| std::fs::rename(&tmp, path)).map_err(|source| TrainError::Io { path: path.to_owned(), source })
 }
 
 /// The checkpoint a run resumes from: the newest at or below the budget, or

@@ -9,6 +9,8 @@
 //! and the next `xfer run` picks up what it wrote.
 use std::collections::BTreeSet;
 use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
@@ -21,32 +23,40 @@ pub const EXIT_INTERRUPTED: i32 = crate::exit::INTERRUPTED;
 /// The job file's name inside a job's folder.
 pub const JOB_FILE: &str = "job.json";
 
+/// One training run, as `xfer train` asks for it and as a sweep's job file
+/// (`WorkerJob::Train`) holds it.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct TrainRequest {
+    pub task: Task,
+    /// Tasks the learning curve is evaluated on, in order (empty: the
+    /// training task). Other than the training task, only recordings.
+    pub curve_on: Vec<Task>,
+    pub sim: SimParams,
+    #[serde(rename = "dqn")]
+    pub config: DqnConfig,
+    pub seed: u64,
+    /// The budget, in iterations.
+    pub iterations: u64,
+    /// The run's folder: checkpoints `iter-NNNNNNNNN.ckpt` and `curve.csv`.
+    pub out: PathBuf,
+    /// Initialise the weights from this checkpoint (fine-tuning).
+    pub init: Option<PathBuf>,
+    /// Write a checkpoint every this many iterations (and at the end).
+    pub checkpoint_every: u64,
+    /// Further iterations to checkpoint at (other jobs use those models).
+    #[serde(rename = "needed")]
+    pub extra_checkpoints: BTreeSet<u64>,
+    /// When set (e.g. by SIGINT), checkpoint at the current iteration and
+    /// stop. The process's own, never in a job file.
+    #[serde(skip)]
+    pub stop: Option<Arc<AtomicBool>>,
+}
+
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum WorkerJob {
-    Train {
-        task: Task,
-        /// Tasks the learning curve is evaluated on.
-        curve_on: Vec<Task>,
-        sim: SimParams,
-        dqn: DqnConfig,
-        seed: u64,
-        iterations: u64,
-        checkpoint_every: u64,
-        /// Iterations whose checkpoints other jobs need.
-        needed: BTreeSet<u64>,
-        /// Checkpoint to initialise from.
-        init: Option<PathBuf>,
-        /// The run's checkpoint folder.
-        out: PathBuf,
-    },
-    Evaluate {
-        checkpoint: PathBuf,
-        task: Task,
-        sim: SimParams,
-        episodes: u64,
-        seed: u64,
-    },
+    Train(TrainRequest),
+    Evaluate { checkpoint: PathBuf, task: Task, sim: SimParams, episodes: u64, seed: u64 },
 }
 
 /// A line on the worker's stdout.
@@ -57,4 +67,33 @@ pub enum WorkerMessage {
     Progress { iteration: u64, total: u64, recent_success: Option<f64> },
     /// The journal now holds `len` bytes, all synced to disk.
     Journal { len: u64 },
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::SumoTask;
+
+    #[test]
+    fn a_train_job_file_keeps_its_fields_and_never_holds_the_stop_flag() {
+        let req = TrainRequest {
+            task: Task::Sumo(SumoTask::Left),
+            curve_on: Vec::new(),
+            sim: SimParams::default(),
+            config: DqnConfig::default(),
+            seed: 2,
+            iterations: 100,
+            out: PathBuf::from("checkpoints/abc"),
+            init: None,
+            checkpoint_every: 50,
+            extra_checkpoints: [30].into(),
+            stop: Some(Arc::new(AtomicBool::new(true))),
+        };
+        let text = serde_json::to_string(&WorkerJob::Train(req)).unwrap();
+        assert!(text.starts_with(r#"{"kind":"train","task":"#), "{text}");
+        assert!(text.contains(r#""dqn":{"#) && text.contains(r#""needed":[30]"#) && !text.contains("stop"), "{text}");
+        let WorkerJob::Train(back) = serde_json::from_str(&text).unwrap() else { panic!("not a train job") };
+        assert_eq!((back.seed, back.iterations, back.extra_checkpoints.len()), (2, 100, 1));
+        assert!(back.stop.is_none());
+    }
 }

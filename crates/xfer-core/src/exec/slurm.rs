@@ -39,47 +39,8 @@ use super::journal::{self, Entry};
 use super::scheduler::{write_job_file, Backend, Msg, WorkItem};
 use crate::plan::JobId;
 
-/// How jobs are submitted.
-#[derive(Clone, Debug, PartialEq)]
-pub struct SlurmOptions {
-    /// `--partition`.
-    pub partition: Option<String>,
-    /// `--time`, in any form sbatch takes (e.g. `4:00:00`).
-    pub time: Option<String>,
-    /// `--cpus-per-task` (a worker uses one thread by default).
-    pub cpus: u32,
-    /// `--mem`, e.g. `2G`.
-    pub mem: Option<String>,
-    /// `--account`.
-    pub account: Option<String>,
-    /// Further `sbatch` arguments, passed as given.
-    pub extra: Vec<String>,
-    /// Seconds before the time limit at which the job is told to checkpoint.
-    pub signal_s: u32,
-    /// How many times a job that hit its time limit requeues itself.
-    pub max_requeues: u32,
-    /// Seconds between two status polls (`squeue`); at least 1.
-    pub poll_s: f64,
-    /// At most this many jobs submitted at once.
-    pub max_jobs: usize,
-}
-
-impl Default for SlurmOptions {
-    fn default() -> Self {
-        SlurmOptions {
-            partition: None,
-            time: None,
-            cpus: 1,
-            mem: None,
-            account: None,
-            extra: Vec::new(),
-            signal_s: 300,
-            max_requeues: 3,
-            poll_s: 5.0,
-            max_jobs: 500,
-        }
-    }
-}
+/// How jobs are submitted: the spec's `executor` section (or the command line's).
+pub use crate::spec::model::SlurmOptions;
 
 /// A submission the store knows of and has not seen end.
 #[derive(Clone, Debug, PartialEq)]

@@ -242,10 +242,64 @@ pub fn write(db: &Location, out: &Path) -> Result<Written, ReportError> {
     if x.direct.is_empty() && x.reverse.is_empty() && x.curves.is_empty() && x.cross.is_empty() {
         return Err(ReportError::Empty(db.display_name()));
     }
-    std::fs::create_dir_all(out).map_err(|source| ReportError::Write { path: out.to_owned(), source })?;
     let findings = findings::all(&x);
+    let per_task = PerTask::of(&x);
     let mut missing = Vec::new();
-    let mut svgs: Vec<(String, String, String)> = Vec::new(); // (name, title, svg)
+    let mut svgs = sim_figures(&x, &per_task, &mut missing);
+    let real = sim_to_real::build(&x);
+    match &real {
+        Some(r) => svgs.extend(r.figures.iter().cloned()),
+        None => missing.push("the real-data arm (train stages on a recording; see the real_* stages of experiments/full.yaml)".to_owned()),
+    }
+    let md = markdown(&x, db, &findings, &per_task, real.as_ref(), &missing);
+    let html = page(&md, &svgs);
+
+    let write = |path: PathBuf, bytes: &[u8]| match std::fs::write(&path, bytes) {
+        Ok(()) => Ok(path),
+        Err(source) => Err(ReportError::Write { path, source }),
+    };
+    std::fs::create_dir_all(out).map_err(|source| ReportError::Write { path: out.to_owned(), source })?;
+    let mut figures_written = Vec::new();
+    for (name, _, svg) in &svgs {
+        figures_written.push(write(out.join(format!("{name}.svg")), svg.as_bytes())?);
+        let png = figures::png(svg).unwrap_or_default();
+        if !png.is_empty() {
+            figures_written.push(write(out.join(format!("{name}.png")), &png)?);
+        }
+    }
+    let html = write(out.join("report.html"), html.as_bytes())?;
+    let markdown = write(out.join("report.md"), md.as_bytes())?;
+    Ok(Written { html, markdown, figures: figures_written, missing })
+}
+
+/// A figure: its file name, its caption and the SVG.
+type Figure = (String, String, String);
+
+/// Per task, as (mean, low, high) over seeds: single-task success, the mean
+/// direct copy onto it, and the mean reverse transfer back to it (Fig. 4).
+struct PerTask {
+    single: Vec<Option<(f64, f64, f64)>>,
+    copy: Vec<Option<(f64, f64, f64)>>,
+    back: Vec<Option<(f64, f64, f64)>>,
+}
+
+impl PerTask {
+    fn of(x: &Experiment) -> PerTask {
+        let tasks = &x.tasks;
+        let single: Vec<Option<(f64, f64, f64)>> = tasks.iter().map(|t| x.direct.get(&(t.clone(), t.clone())).and_then(|m| rate_summary(&[m]))).collect();
+        let copy: Vec<Option<(f64, f64, f64)>> = tasks
+            .iter()
+            .map(|t| rate_summary(&tasks.iter().filter(|u| *u != t).filter_map(|u| x.direct.get(&(u.clone(), t.clone()))).collect::<Vec<_>>()))
+            .collect();
+        let back: Vec<Option<(f64, f64, f64)>> =
+            tasks.iter().map(|t| rate_summary(&tasks.iter().filter_map(|u| x.reverse.get(&(t.clone(), u.clone()))).collect::<Vec<_>>())).collect();
+        PerTask { single, copy, back }
+    }
+}
+
+/// Figs. 2–4, the simulated matrix, and what the database lacks for them.
+fn sim_figures(x: &Experiment, per_task: &PerTask, missing: &mut Vec<String>) -> Vec<Figure> {
+    let mut svgs: Vec<Figure> = Vec::new();
     let tasks = &x.tasks;
 
     // Fig. 2: the direct-copy matrix, means over seeds.
@@ -293,14 +347,6 @@ pub fn write(db: &Location, out: &Path) -> Result<Written, ReportError> {
         missing.push("fine-tuning learning curves between simulated tasks (train stages with init, and eval_every or eval_at)".to_owned());
     }
 
-    // Fig. 4: single-task, mean direct copy, mean reverse transfer, per task.
-    let single: Vec<Option<(f64, f64, f64)>> = tasks.iter().map(|t| x.direct.get(&(t.clone(), t.clone())).and_then(|m| rate_summary(&[m]))).collect();
-    let copy: Vec<Option<(f64, f64, f64)>> = tasks
-        .iter()
-        .map(|t| rate_summary(&tasks.iter().filter(|u| *u != t).filter_map(|u| x.direct.get(&(u.clone(), t.clone()))).collect::<Vec<_>>()))
-        .collect();
-    let back: Vec<Option<(f64, f64, f64)>> =
-        tasks.iter().map(|t| rate_summary(&tasks.iter().filter_map(|u| x.reverse.get(&(t.clone(), u.clone()))).collect::<Vec<_>>())).collect();
     if x.reverse.is_empty() {
         missing.push("reverse-transfer evaluations (fine-tuned models evaluated on their source)".to_owned());
     }
@@ -311,18 +357,22 @@ pub fn write(db: &Location, out: &Path) -> Result<Written, ReportError> {
             figures::bars(
                 "Single-task, mean direct copy and mean reverse transfer",
                 tasks,
-                &[("single-task".into(), single.clone()), ("direct copy".into(), copy.clone()), ("reverse transfer".into(), back.clone())],
+                &[
+                    ("single-task".into(), per_task.single.clone()),
+                    ("direct copy".into(), per_task.copy.clone()),
+                    ("reverse transfer".into(), per_task.back.clone()),
+                ],
             ),
         ));
     }
 
-    let real = sim_to_real::build(&x);
-    match &real {
-        Some(r) => svgs.extend(r.figures.iter().cloned()),
-        None => missing.push("the real-data arm (train stages on a recording; see the real_* stages of experiments/full.yaml)".to_owned()),
-    }
+    svgs
+}
 
-    // Markdown.
+/// The report's Markdown: the findings table, then each figure's numbers.
+fn markdown(x: &Experiment, db: &Location, findings: &[Finding], per_task: &PerTask, real: Option<&sim_to_real::RealData>, missing: &[String]) -> String {
+    let tasks = &x.tasks;
+    let sim_pairs = x.transfer_pairs(true);
     let n = x.seeds.len();
     let mut md = String::from("# xfer report\n\n");
     let _ = writeln!(md, "Database: `{}`. Seeds: {} ({}).", db, x.seeds.iter().map(i64::to_string).collect::<Vec<_>>().join(", "), seeds_text(n));
@@ -339,7 +389,7 @@ pub fn write(db: &Location, out: &Path) -> Result<Written, ReportError> {
         let _ = writeln!(md, "\n{} job(s) were left out because another job fills the same role and seed (several spec files or settings in one database); use one database per spec to compare them.", x.shadowed);
     }
     md.push_str("\n## Paper vs xfer\n\n| finding | the paper | xfer's test | xfer's numbers: mean over seeds [95% t] | seeds and episodes | verdict |\n|---|---|---|---|---|---|\n");
-    for f in &findings {
+    for f in findings {
         let paper = if f.quoted { format!("\"{}\"", f.paper) } else { f.paper.to_owned() };
         let _ = writeln!(md, "| {} | {paper} | {} | {} | {} | {} |", f.name, f.test, numbers(f), behind(f), f.verdict.label());
     }
@@ -366,14 +416,15 @@ pub fn write(db: &Location, out: &Path) -> Result<Written, ReportError> {
     }
     if !sim_pairs.is_empty() {
         let _ = writeln!(md, "\n## Fine-tuning (Fig. 3): transfer metrics of the simulated pairs\n\nTaylor & Stone (2009), per ordered pair, on the curves' actual evaluation points (trapezoid areas): jumpstart (first evaluation), mean gain over the run (area difference / iterations), asymptotic gain (last evaluation), area ratio, and iterations to 90% (mean over the seeds reaching it, and how many did). Mean over seeds [95% t].\n");
-        metrics_table(&mut md, &x, &sim_pairs);
+        metrics_table(&mut md, x, &sim_pairs);
         for name in ["Fine-tuning: jumpstart", "Fine-tuning: over the whole run", "Fine-tuning: asymptote"] {
             if let Some(f) = by_name(name) {
                 parts_table(&mut md, f, "pair");
             }
         }
     }
-    let with_data: Vec<usize> = (0..tasks.len()).filter(|&i| single[i].is_some() || copy[i].is_some() || back[i].is_some()).collect();
+    let with_data: Vec<usize> =
+        (0..tasks.len()).filter(|&i| per_task.single[i].is_some() || per_task.copy[i].is_some() || per_task.back[i].is_some()).collect();
     if !with_data.is_empty() {
         let range = seed_range(x.direct.values().chain(x.reverse.values()));
         let interval = interval_text(range);
@@ -381,7 +432,7 @@ pub fn write(db: &Location, out: &Path) -> Result<Written, ReportError> {
         let _ = writeln!(md, "\n## Reverse transfer (Fig. 4): per task\n\nMean over {} [{interval}]; {episodes} episodes per evaluation.\n\n| task | single-task | mean direct copy | mean reverse transfer |\n|---|---|---|---|", seed_range_text(range));
         let show = |v: &Option<(f64, f64, f64)>| v.map(|(m, lo, hi)| format!("{} [{}, {}]", pct(m), pct(lo), pct(hi))).unwrap_or_else(|| "–".into());
         for i in with_data {
-            let _ = writeln!(md, "| {} | {} | {} | {} |", tasks[i], show(&single[i]), show(&copy[i]), show(&back[i]));
+            let _ = writeln!(md, "| {} | {} | {} | {} |", tasks[i], show(&per_task.single[i]), show(&per_task.copy[i]), show(&per_task.back[i]));
         }
         for name in ["Reverse transfer: knowledge retained", "Reverse transfer: some forgetting"] {
             if let Some(f) = by_name(name) {
@@ -389,12 +440,12 @@ pub fn write(db: &Location, out: &Path) -> Result<Written, ReportError> {
             }
         }
     }
-    if let Some(r) = &real {
+    if let Some(r) = real {
         md.push_str(&r.markdown);
         let real_pairs = x.transfer_pairs(false);
         if !real_pairs.is_empty() {
             md.push_str("\n### Transfer metrics of the pairs with a recording\n\nKept apart from the simulated pairs above; same definitions.\n\n");
-            metrics_table(&mut md, &x, &real_pairs);
+            metrics_table(&mut md, x, &real_pairs);
         }
         for name in ["Sim-to-real", "Real-to-sim: fine-tuning", "Real-to-sim: direct application"] {
             if let Some(f) = by_name(name) {
@@ -404,101 +455,51 @@ pub fn write(db: &Location, out: &Path) -> Result<Written, ReportError> {
     }
     if !missing.is_empty() {
         md.push_str("\n## Not in this database\n\n");
-        for m in &missing {
+        for m in missing {
             let _ = writeln!(md, "- {m}");
         }
     }
-
-    // Figures and the page.
-    let mut figures_written = Vec::new();
-    let mut html = String::from("<!doctype html>\n<html><head><meta charset=\"utf-8\"><title>xfer report</title><style>body{font-family:sans-serif;max-width:1100px;margin:2em auto}table{border-collapse:collapse;margin:0.5em 0}td,th{border:1px solid #ccc;padding:3px 8px;vertical-align:top}figure{margin:1.5em 0}</style></head><body>\n");
-    for (name, title, svg) in &svgs {
-        for (ext, bytes) in [("svg", svg.as_bytes().to_vec()), ("png", figures::png(svg).unwrap_or_default())] {
-            if bytes.is_empty() {
-                continue;
-            }
-            let path = out.join(format!("{name}.{ext}"));
-            std::fs::write(&path, bytes).map_err(|source| ReportError::Write { path: path.clone(), source })?;
-            figures_written.push(path);
-        }
-        let _ = writeln!(html, "<figure id=\"{name}\"><figcaption><b>{title}</b></figcaption>\n{svg}</figure>");
-    }
-    let md_html = markdown_to_html(&md);
-    html = html.replacen("<body>\n", &format!("<body>\n{md_html}\n"), 1);
-    html.push_str("</body></html>\n");
-    let html_path = out.join("report.html");
-    let md_path = out.join("report.md");
-    std::fs::write(&html_path, html).map_err(|source| ReportError::Write { path: html_path.clone(), source })?;
-    std::fs::write(&md_path, &md).map_err(|source| ReportError::Write { path: md_path.clone(), source })?;
-    Ok(Written { html: html_path, markdown: md_path, figures: figures_written, missing })
+    md
 }
 
-/// Enough Markdown for the summary: headings, bullets, tables, paragraphs.
+/// The self-contained page: the Markdown as HTML, then every figure inline.
+fn page(md: &str, svgs: &[Figure]) -> String {
+    let mut html = String::from("<!doctype html>\n<html><head><meta charset=\"utf-8\"><title>xfer report</title><style>body{font-family:sans-serif;max-width:1100px;margin:2em auto}table{border-collapse:collapse;margin:0.5em 0}td,th{border:1px solid #ccc;padding:3px 8px;vertical-align:top}figure{margin:1.5em 0}</style></head><body>\n");
+    html.push_str(&markdown_to_html(md));
+    html.push('\n');
+    for (name, title, svg) in svgs {
+        let _ = writeln!(html, "<figure id=\"{name}\"><figcaption><b>{title}</b></figcaption>\n{svg}</figure>");
+    }
+    html.push_str("</body></html>\n");
+    html
+}
+
+/// The summary's Markdown as HTML (CommonMark with tables). Raw HTML in it
+/// (from a name in the database, say) is shown as text, never passed on.
 fn markdown_to_html(md: &str) -> String {
-    let esc = |s: &str| s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;");
-    let inline = |s: &str| {
-        let mut out = String::new();
-        let mut bold = false;
-        for (i, part) in esc(s).split("**").enumerate() {
-            if i > 0 {
-                out.push_str(if bold { "</b>" } else { "<b>" });
-                bold = !bold;
-            }
-            out.push_str(part);
-        }
-        out
-    };
+    use pulldown_cmark::{Event, Options, Parser};
+    let events = Parser::new_ext(md, Options::ENABLE_TABLES).map(|e| match e {
+        Event::Html(raw) | Event::InlineHtml(raw) => Event::Text(raw),
+        e => e,
+    });
     let mut html = String::new();
-    let mut in_list = false;
-    let mut in_table = false;
-    for line in md.lines() {
-        if in_list && !line.starts_with("- ") {
-            html.push_str("</ul>\n");
-            in_list = false;
-        }
-        if in_table && !line.starts_with('|') {
-            html.push_str("</table>\n");
-            in_table = false;
-        }
-        if let Some(h) = line.strip_prefix("### ") {
-            let _ = writeln!(html, "<h3>{}</h3>", inline(h));
-        } else if let Some(h) = line.strip_prefix("## ") {
-            let _ = writeln!(html, "<h2>{}</h2>", inline(h));
-        } else if let Some(h) = line.strip_prefix("# ") {
-            let _ = writeln!(html, "<h1>{}</h1>", inline(h));
-        } else if let Some(item) = line.strip_prefix("- ") {
-            if !in_list {
-                html.push_str("<ul>\n");
-                in_list = true;
-            }
-            let _ = writeln!(html, "<li>{}</li>", inline(item));
-        } else if line.starts_with('|') {
-            if line.contains("---") {
-                continue;
-            }
-            let cells: Vec<&str> = line.trim_matches('|').split('|').map(str::trim).collect();
-            let tag = if in_table { "td" } else { "th" };
-            if !in_table {
-                html.push_str("<table>\n");
-                in_table = true;
-            }
-            let _ = writeln!(html, "<tr>{}</tr>", cells.iter().map(|c| format!("<{tag}>{}</{tag}>", inline(c))).collect::<String>());
-        } else if !line.trim().is_empty() {
-            let _ = writeln!(html, "<p>{}</p>", inline(line));
-        }
-    }
-    if in_list {
-        html.push_str("</ul>\n");
-    }
-    if in_table {
-        html.push_str("</table>\n");
-    }
+    pulldown_cmark::html::push_html(&mut html, events);
     html
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn markdown_becomes_html_and_raw_html_stays_text() {
+        let html = markdown_to_html("## Direct copy\n\n| a | b |\n|---|---|\n| **1** | <script>x</script> |\n\n- one\n");
+        assert!(
+            html.contains("<h2>Direct copy</h2>") && html.contains("<table>") && html.contains("<strong>1</strong>") && html.contains("<li>one</li>"),
+            "{html}"
+        );
+        assert!(html.contains("&lt;script&gt;") && !html.contains("<script>"), "{html}");
+    }
 
     fn group(seeds: &[Seed]) -> BTreeMap<Seed, Counts> {
         seeds.iter().map(|&s| (s, Counts::default())).collect()

@@ -398,11 +398,23 @@ pub fn parse_tracks(file: &Path, text: &str, info: &IntersectionFile) -> Result<
         }
     };
     let text = text.strip_prefix('\u{feff}').unwrap_or(text);
-    let mut lines = text.lines().enumerate().map(|(i, l)| (i + 1, l.trim_end_matches('\r')));
-    let Some((_, header)) = lines.by_ref().find(|(_, l)| !l.trim().is_empty()) else {
-        return Err(vec![Problem { file: file.to_owned(), line: 1, col: None, message: "the file is empty: no header and no rows".into() }]);
+    // Quoted fields, blank lines and surrounding spaces as CSV has them;
+    // extra columns are allowed (and ignored).
+    let reader = csv::ReaderBuilder::new().has_headers(false).flexible(true).trim(csv::Trim::All).from_reader(text.as_bytes());
+    let blank = |r: &csv::StringRecord| r.iter().all(str::is_empty);
+    let mut records = reader.into_records().map(|r| {
+        let line = r.as_ref().map_or_else(|e| e.position().map(|p| p.line()), |r| r.position().map(|p| p.line())).unwrap_or(1) as usize;
+        (line, r)
+    });
+    let header = loop {
+        match records.next() {
+            None => return Err(vec![Problem { file: file.to_owned(), line: 1, col: None, message: "the file is empty: no header and no rows".into() }]),
+            Some((line, Err(e))) => return Err(vec![Problem { file: file.to_owned(), line, col: None, message: format!("the header is not CSV: {e}") }]),
+            Some((_, Ok(r))) if blank(&r) => continue,
+            Some((_, Ok(r))) => break r,
+        }
     };
-    let columns = header.matches(',').count() + 1;
+    let columns = header.len();
     if columns > MAX_COLUMNS {
         return Err(vec![Problem {
             file: file.to_owned(),
@@ -411,14 +423,14 @@ pub fn parse_tracks(file: &Path, text: &str, info: &IntersectionFile) -> Result<
             message: format!("the header has {columns} columns, over the limit of {MAX_COLUMNS}"),
         }]);
     }
-    let names: Vec<String> = header.split(',').map(|c| c.trim().trim_matches('"').to_owned()).collect();
-    let missing: Vec<&str> = COLUMNS.iter().copied().filter(|c| !names.iter().any(|n| n == c)).collect();
+    let names: Vec<&str> = header.iter().collect();
+    let missing: Vec<&str> = COLUMNS.iter().copied().filter(|c| !names.contains(c)).collect();
     if !missing.is_empty() {
         return Err(vec![Problem {
             file: file.to_owned(),
             line: 1,
             col: None,
-            message: format!("missing column{} `{}` in the header `{header}`", if missing.len() == 1 { "" } else { "s" }, missing.join("`, `")),
+            message: format!("missing column{} `{}` in the header `{}`", if missing.len() == 1 { "" } else { "s" }, missing.join("`, `"), names.join(",")),
         }]);
     }
     let col: Vec<usize> = COLUMNS.iter().map(|c| names.iter().position(|n| n == c).expect("checked")).collect();
@@ -427,22 +439,25 @@ pub fn parse_tracks(file: &Path, text: &str, info: &IntersectionFile) -> Result<
     // Earliest and latest timestamp so far, ms.
     let mut span: Option<(u64, u64)> = None;
     let mut seen_rows = 0usize;
-    for (line, text) in lines {
-        if text.trim().is_empty() {
-            continue;
-        }
+    for (line, record) in records {
+        let fields = match record {
+            Ok(r) if blank(&r) => continue,
+            Ok(r) => r,
+            Err(e) => {
+                push(&mut problems, line, format!("not CSV: {e}"));
+                continue;
+            }
+        };
         seen_rows += 1;
         if seen_rows > MAX_ROWS {
             push(&mut problems, line, format!("more than {MAX_ROWS} rows, the limit for one recording"));
             break;
         }
-        // Extra columns are ignored, so at most the header's many fields are looked at.
-        let fields: Vec<&str> = text.split(',').take(names.len()).map(|f| f.trim().trim_matches('"')).collect();
         if fields.len() < names.len() {
             push(&mut problems, line, format!("{} fields where the header has {}", fields.len(), names.len()));
             continue;
         }
-        let get = |i: usize| fields[col[i]];
+        let get = |i: usize| &fields[col[i]];
         let mut bad_field = None;
         let int = |i: usize, bad: &mut Option<String>| -> u64 {
             get(i).parse::<u64>().unwrap_or_else(|_| {
@@ -642,15 +657,26 @@ fn write_atomic(path: &Path, text: &str) -> Result<PathBuf, RecordingError> {
 
 /// The CSV text of `rows`.
 pub fn tracks_csv(rows: &[Row]) -> String {
-    let mut s = COLUMNS.join(",");
-    s.push('\n');
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let mut write = |fields: &[String]| w.write_record(fields).expect("writing to memory");
+    write(&COLUMNS.map(str::to_owned));
     for r in rows {
-        s.push_str(&format!(
-            "{},{},{},{},{:.3},{:.3},{:.3},{:.3},{:.4},{:.2},{:.2}\n",
-            r.track_id, r.frame_id, r.timestamp_ms, r.agent_type, r.x, r.y, r.vx, r.vy, r.psi_rad, r.length, r.width
-        ));
+        let [x, y, vx, vy] = [r.x, r.y, r.vx, r.vy].map(|v| format!("{v:.3}"));
+        write(&[
+            r.track_id.to_string(),
+            r.frame_id.to_string(),
+            r.timestamp_ms.to_string(),
+            r.agent_type.clone(),
+            x,
+            y,
+            vx,
+            vy,
+            format!("{:.4}", r.psi_rad),
+            format!("{:.2}", r.length),
+            format!("{:.2}", r.width),
+        ]);
     }
-    s
+    String::from_utf8(w.into_inner().expect("writing to memory")).expect("CSV of UTF-8 fields")
 }
 
 /// Writes `yaml_path` and the tracks file it names, both or neither: each is

@@ -83,12 +83,54 @@ pub struct Spec {
     /// Where runs keep their checkpoints (default `checkpoints/`).
     pub checkpoints: PathBuf,
     /// The `executor` section: Slurm options when it says `kind: slurm`.
-    pub executor: Option<crate::exec::SlurmOptions>,
+    pub executor: Option<SlurmOptions>,
     pub stages: Vec<Stage>,
 }
 
 impl Spec {
     pub fn stage(&self, name: &str) -> Option<&Stage> {
         self.stages.iter().find(|s| s.name == name)
+    }
+}
+
+/// How Slurm jobs are submitted (`executor: { kind: slurm, … }`; `exec::slurm` runs them).
+#[derive(Clone, Debug, PartialEq)]
+pub struct SlurmOptions {
+    /// `--partition`.
+    pub partition: Option<String>,
+    /// `--time`, in any form sbatch takes (e.g. `4:00:00`).
+    pub time: Option<String>,
+    /// `--cpus-per-task` (a worker uses one thread by default).
+    pub cpus: u32,
+    /// `--mem`, e.g. `2G`.
+    pub mem: Option<String>,
+    /// `--account`.
+    pub account: Option<String>,
+    /// Further `sbatch` arguments, passed as given.
+    pub extra: Vec<String>,
+    /// Seconds before the time limit at which the job is told to checkpoint.
+    pub signal_s: u32,
+    /// How many times a job that hit its time limit requeues itself.
+    pub max_requeues: u32,
+    /// Seconds between two status polls (`squeue`); at least 1.
+    pub poll_s: f64,
+    /// At most this many jobs submitted at once.
+    pub max_jobs: usize,
+}
+
+impl Default for SlurmOptions {
+    fn default() -> Self {
+        SlurmOptions {
+            partition: None,
+            time: None,
+            cpus: 1,
+            mem: None,
+            account: None,
+            extra: Vec::new(),
+            signal_s: 300,
+            max_requeues: 3,
+            poll_s: 5.0,
+            max_jobs: 500,
+        }
     }
 }

@@ -670,23 +670,16 @@ pub enum Format {
     Json,
 }
 
-fn csv_cell(s: &str) -> String {
-    if s.contains([',', '"', '\n']) {
-        format!("\"{}\"", s.replace('"', "\"\""))
-    } else {
-        s.to_owned()
-    }
-}
-
 /// A query result as an aligned text table, CSV, or JSON (an array of objects).
 pub fn render(t: &Table, format: Format) -> String {
     match format {
         Format::Csv => {
-            let mut out = t.columns.iter().map(|c| csv_cell(c)).collect::<Vec<_>>().join(",") + "\n";
+            let mut w = csv::Writer::from_writer(Vec::new());
+            w.write_record(&t.columns).expect("writing to memory");
             for r in &t.rows {
-                out += &(r.iter().map(|c| c.as_deref().map(csv_cell).unwrap_or_default()).collect::<Vec<_>>().join(",") + "\n");
+                w.write_record(r.iter().map(|c| c.as_deref().unwrap_or(""))).expect("writing to memory");
             }
-            out
+            String::from_utf8(w.into_inner().expect("writing to memory")).expect("CSV of UTF-8 fields")
         }
         Format::Json => {
             let rows: Vec<serde_json::Value> = t
