@@ -745,6 +745,19 @@ mod tests {
     }
 
     #[test]
+    fn quoted_fields_blank_lines_and_extra_columns_read_as_csv_has_them() {
+        let rows = parse("\n1,1,100,\"car, small\",-50, 1.6 ,10,0,0,4.5,1.8,extra\n\n2,1,100,\"van \"\"x\"\"\",50,-1.6,-10,0,3.14,4.5,1.8\n").unwrap();
+        assert_eq!(rows.iter().map(|r| r.agent_type.as_str()).collect::<Vec<_>>(), ["car, small", "van \"x\""]);
+        assert_eq!(rows[0].y, 1.6);
+        // What `tracks_csv` writes reads back as the same rows.
+        let text = tracks_csv(&rows);
+        assert!(text.contains("\"car, small\""), "{text}");
+        assert_eq!(parse_tracks(Path::new("t.csv"), &text, &info()).unwrap(), rows);
+        let e = parse("1,1,100,car,-50\n").unwrap_err();
+        assert!(e[0].line == 2 && e[0].message.contains("5 fields where the header has 11"), "{}", e[0]);
+    }
+
+    #[test]
     fn windows_line_endings_and_a_byte_order_mark_are_accepted() {
         let text = format!("\u{feff}{}", format!("{HEADER}1,1,100,car,-50,1.6,10,0,0,4.5,1.8\n").replace('\n', "\r\n"));
         assert_eq!(parse_tracks(Path::new("t.csv"), &text, &info()).unwrap().len(), 1);
