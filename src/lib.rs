@@ -9,7 +9,7 @@
 //! store, report, RNG, exit codes, overrides and the shared value types — is
 //! owned by the `xfer_core` crate (crates/xfer-core) and re-exported here
 //! under the same names.
-pub use xfer_core::{exec, exit, input, overrides, plan, report, rng, spec, store};
+pub use xfer_core::{exec, exit, input, overrides, plan, report, rng, spec, stats, store};
 
 pub mod error;
 pub mod progress;

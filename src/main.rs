@@ -7,12 +7,12 @@ use clap::{Parser, Subcommand, ValueEnum};
 use xfer::error::Error;
 use xfer::overrides;
 use xfer::progress::{SweepProgress, TrainProgress};
-use xfer::report::stats::Rate;
 use xfer::rl::{self, config::DqnConfig, train::TrainRequest};
 use xfer::rng::{derive_seed, Rng};
 use xfer::sim::policy::{Go, Policy, Random, Ttc};
 use xfer::sim::recorded::synthetic::{self, RecordOptions};
 use xfer::sim::{render, rollout, SimParams, SumoTask, Task};
+use xfer::stats::Rate;
 use xfer::store::{Location, Store};
 use xfer::sweep;
 
@@ -175,6 +175,42 @@ struct TrainArgs {
     dqn: Vec<String>,
 }
 
+/// `xfer record`.
+#[derive(clap::Args)]
+struct RecordArgs {
+    /// The intersection file to write, e.g. recordings/mine/train.yaml (tracks go to train.csv next to it).
+    #[arg(long)]
+    out: PathBuf,
+    /// The SUMO task to record.
+    #[arg(long, default_value = "left")]
+    task: String,
+    #[arg(long, default_value_t = 60.0)]
+    seconds: f64,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Position jitter (standard deviation), m.
+    #[arg(long, default_value_t = RecordOptions::default().position_noise)]
+    position_noise: f64,
+    /// Noise on each velocity component (standard deviation), m/s.
+    #[arg(long, default_value_t = RecordOptions::default().speed_noise)]
+    speed_noise: f64,
+    /// Heading noise (standard deviation), rad.
+    #[arg(long, default_value_t = RecordOptions::default().heading_noise)]
+    heading_noise: f64,
+    /// Probability per track and frame that a dropout starts.
+    #[arg(long, default_value_t = RecordOptions::default().dropout_rate)]
+    dropout: f64,
+    /// Mean dropout length, frames.
+    #[arg(long, default_value_t = RecordOptions::default().dropout_frames)]
+    dropout_frames: f64,
+    /// Write no "safe to go" labels: replay then decides outcomes by geometry.
+    #[arg(long)]
+    no_labels: bool,
+    /// Override a simulation parameter of the SUMO run (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Run a rule-based policy on a task and print outcome rates.
@@ -195,39 +231,7 @@ enum Command {
     /// Write a SYNTHETIC recording (INTERACTION-format tracks and an
     /// intersection file) from a SUMO run, with sensor noise, track dropouts
     /// and position jitter.
-    Record {
-        /// The intersection file to write, e.g. recordings/mine/train.yaml (tracks go to train.csv next to it).
-        #[arg(long)]
-        out: PathBuf,
-        /// The SUMO task to record.
-        #[arg(long, default_value = "left")]
-        task: String,
-        #[arg(long, default_value_t = 60.0)]
-        seconds: f64,
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// Position jitter (standard deviation), m.
-        #[arg(long, default_value_t = RecordOptions::default().position_noise)]
-        position_noise: f64,
-        /// Noise on each velocity component (standard deviation), m/s.
-        #[arg(long, default_value_t = RecordOptions::default().speed_noise)]
-        speed_noise: f64,
-        /// Heading noise (standard deviation), rad.
-        #[arg(long, default_value_t = RecordOptions::default().heading_noise)]
-        heading_noise: f64,
-        /// Probability per track and frame that a dropout starts.
-        #[arg(long, default_value_t = RecordOptions::default().dropout_rate)]
-        dropout: f64,
-        /// Mean dropout length, frames.
-        #[arg(long, default_value_t = RecordOptions::default().dropout_frames)]
-        dropout_frames: f64,
-        /// Write no "safe to go" labels: replay then decides outcomes by geometry.
-        #[arg(long)]
-        no_labels: bool,
-        /// Override a simulation parameter of the SUMO run (repeatable).
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        set: Vec<String>,
-    },
+    Record(RecordArgs),
     /// Run an experiment spec; running it again carries on where it stopped.
     Run {
         /// The experiment YAML, e.g. experiments/full.yaml.
@@ -401,10 +405,23 @@ fn eval(checkpoint: PathBuf, task: &str, episodes: u64, seed: u64) -> Result<(),
     Ok(())
 }
 
-fn record_cmd(out: PathBuf, task: &str, opts: RecordOptions, set: &[String]) -> Result<(), Error> {
-    let task: SumoTask = task.parse().map_err(xfer::sim::task::TaskError::from)?;
-    let params = SimParams::default().with_overrides(set.iter().map(String::as_str))?;
-    let r = synthetic::record(&RecordOptions { task, ..opts }, params, &out)?;
+fn record_cmd(args: RecordArgs) -> Result<(), Error> {
+    let task: SumoTask = args.task.parse().map_err(xfer::sim::task::TaskError::from)?;
+    let params = SimParams::default().with_overrides(args.set.iter().map(String::as_str))?;
+    let opts = RecordOptions {
+        task,
+        seconds: args.seconds,
+        seed: args.seed,
+        position_noise: args.position_noise,
+        speed_noise: args.speed_noise,
+        heading_noise: args.heading_noise,
+        dropout_rate: args.dropout,
+        dropout_frames: args.dropout_frames,
+        labels: !args.no_labels,
+        ..RecordOptions::default()
+    };
+    let out = args.out;
+    let r = synthetic::record(&opts, params, &out)?;
     println!("wrote SYNTHETIC recording {} and {}", r.yaml.display(), r.csv.display());
     println!("  {} tracks, {} rows ({} dropped by simulated dropouts)", r.tracks, r.rows, r.dropped_rows);
     if let Some(f) = r.safe_fraction {
@@ -552,20 +569,7 @@ fn main() -> ExitCode {
         Command::Sim(args) => sim(args),
         Command::Train(args) => train(args),
         Command::Eval { checkpoint, task, episodes, seed } => eval(checkpoint, &task, episodes, seed),
-        Command::Record { out, task, seconds, seed, position_noise, speed_noise, heading_noise, dropout, dropout_frames, no_labels, set } => {
-            let opts = RecordOptions {
-                seconds,
-                seed,
-                position_noise,
-                speed_noise,
-                heading_noise,
-                dropout_rate: dropout,
-                dropout_frames,
-                labels: !no_labels,
-                ..RecordOptions::default()
-            };
-            record_cmd(out, &task, opts, &set)
-        }
+        Command::Record(args) => record_cmd(args),
         Command::Run { file, db, seeds, workers, slurm } => run(&file, &db.db, seeds.as_deref(), workers, &slurm),
         Command::Cancel { file, db } => cancel(&file, &db.db),
         Command::Plan { file, db, seeds, dot } => plan(&file, &db.db, seeds.as_deref(), dot),

@@ -2,8 +2,8 @@
 use super::env::{Env, EnvError};
 use super::outcome::Outcome;
 use super::policy::Policy;
-use crate::report::stats::{wilson, Rate};
 use crate::rng::derive_seed;
+use crate::stats::{wilson, Rate};
 
 /// One finished episode.
 #[derive(Clone, Debug, PartialEq)]

@@ -2,7 +2,8 @@
 //! experiment format (`spec`, on `input`), the planner (`plan`), execution
 //! without the worker itself (`exec`: the DAG walk, local and Slurm
 //! backends, the worker protocol, journals and events), the results store
-//! (`store`), the report with its statistics (`report`), the RNG (`rng`),
+//! (`store`), the report (`report`), rates with Wilson intervals (`stats`: the report's and
+//! the rollouts'), the RNG (`rng`),
 //! exit codes (`exit`), `KEY=VALUE` overrides (`overrides`), and the value
 //! types the engine and the planner share (`sim`: tasks, parameters,
 //! outcomes, geometry, the recording format; `rl`: the DQN settings,
@@ -20,4 +21,5 @@ pub mod rl;
 pub mod rng;
 pub mod sim;
 pub mod spec;
+pub mod stats;
 pub mod store;

@@ -1,6 +1,6 @@
 //! Reporting: the database sorted into the paper's experiment, transfer
 //! metrics, the findings decided over seeds (paired differences, 95% t
-//! intervals), Wilson intervals for rates, the figures, the real-data
+//! intervals; Wilson intervals for rates are `crate::stats`), the figures, the real-data
 //! section, and the HTML/Markdown report. It only reads the store.
 pub mod experiment;
 pub mod figures;
@@ -8,5 +8,4 @@ pub mod findings;
 pub mod metrics;
 pub mod page;
 pub mod sim_to_real;
-pub mod stats;
 pub mod verdict;

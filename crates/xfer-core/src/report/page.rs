@@ -12,8 +12,8 @@ use super::figures;
 use super::findings::{self, pair_metrics, Comparison, Finding, Scale};
 use super::metrics::TransferMetrics;
 use super::sim_to_real;
-use super::stats::wilson;
 use super::verdict::{t_interval, Estimate, Verdict};
+use crate::stats::wilson;
 use crate::store::{Location, Store, StoreError};
 
 /// Report errors.

@@ -12,8 +12,8 @@ use std::fmt::Write;
 use super::experiment::{mean_series, simulated, Counts, Curve, Experiment, Seed, SCRATCH};
 use super::figures;
 use super::findings::reached;
-use super::stats::wilson;
 use super::verdict::t_interval;
+use crate::stats::wilson;
 
 /// Evaluation points averaged for a plateau.
 pub const PLATEAU_POINTS: usize = 3;
@@ -156,7 +156,7 @@ pub fn build(x: &Experiment) -> Option<RealData> {
             let mut total = Counts::default();
             let row = |md: &mut String, seed: &str, c: Counts| {
                 let (s, k, t) = (wilson(c.successes, c.episodes), wilson(c.collisions, c.episodes), wilson(c.timeouts, c.episodes));
-                let f = |r: super::stats::Rate| format!("{} [{}, {}]", pct(r.estimate), pct(r.low), pct(r.high));
+                let f = |r: crate::stats::Rate| format!("{} [{}, {}]", pct(r.estimate), pct(r.low), pct(r.high));
                 let _ = writeln!(md, "| {network} | {task} | {seed} | {} | {} | {} | {} |", c.episodes, f(s), f(k), f(t));
             };
             for (seed, c) in seeds {
