@@ -217,7 +217,8 @@ fn a_job_warned_of_its_time_limit_checkpoints_requeues_and_finishes_identically(
 #[test]
 fn a_cancelled_job_is_interrupted_and_rerun_and_a_failed_jobs_dependants_are_blocked() {
     let c = Cluster::start();
-    let spec = "tasks: [right]\ncheckpoints: CK\ndefaults:\n  dqn: { eval_every: 0, replay_capacity: 2000 }\n  train: { checkpoint_every: 100 }\n  evaluate: { episodes: 5 }\nstages:\n  scratch:\n    train: { task: right, iterations: 600 }\n  check:\n    evaluate: { model: scratch, task: right }\n";
+    // Long enough (~10 s) to be cancelled, or killed, while it runs.
+    let spec = "tasks: [right]\ncheckpoints: CK\ndefaults:\n  dqn: { eval_every: 0, replay_capacity: 2000 }\n  train: { checkpoint_every: 100 }\n  evaluate: { episodes: 5 }\nstages:\n  scratch:\n    train: { task: right, iterations: 3000 }\n  check:\n    evaluate: { model: scratch, task: right }\n";
     let dir = workspace(spec);
     let child = start_slurm(&c, dir.path());
     assert!(poll(|| !squeue(&c, "running").is_empty(), Duration::from_secs(60)));
