@@ -2,7 +2,7 @@
 //! tch loop on the same network and batch and against PyTorch eager from
 //! Python, one greedy decision
 //! (the batch-1 path, the old tch path and PyTorch eager), the cost of
-//! refreshing the batch-1 path's weights, training iterations per second,
+//! refreshing the batch-1 path's constant fields after a step, training iterations per second,
 //! peak RSS of a training process, and two training processes side by side.
 //!
 //! `./scripts/bench.sh --bench dqn`; `XFER_BENCH_QUICK=1` stops after the
@@ -193,7 +193,7 @@ fn main() {
             grids.push(s.obs);
         }
     }
-    let reference = TchNet::with_params(t.net.params(), tch::Device::Cpu);
+    let reference = TchNet::with_params(&t.net.tch_params(), tch::Device::Cpu);
     let (mut fast_us, mut tch_us) = (Vec::new(), Vec::new());
     for _ in 0..3 {
         for g in &grids {
@@ -231,7 +231,7 @@ fn main() {
     println!("| greedy decision, PyTorch eager from Python | {eager_fwd:.1} µs (before {:.1}, after {:.1}) |", eager_before.0, eager_after.0);
     println!("| batch-1 path / PyTorch eager | {:.3} |", fast / eager_fwd);
     println!("| tch / PyTorch eager | {:.3} |", tch_fwd / eager_fwd);
-    println!("| refreshing the batch-1 path's weights (once per gradient step) | {refresh:.1} µs ({:.1}% of xfer's step) |", 100.0 * refresh / x);
+    println!("| refreshing the batch-1 path's constant fields (once per gradient step) | {refresh:.1} µs ({:.1}% of xfer's step) |", 100.0 * refresh / x);
     if std::env::var_os("XFER_BENCH_QUICK").is_some() {
         return;
     }

@@ -6,6 +6,7 @@
 use xfer::rl::backprop::{Backprop, Isa};
 use xfer::rl::config::{Backend, DqnConfig};
 use xfer::rl::dqn::Trainer;
+use xfer::rl::layout;
 use xfer::rl::network::{Params, QNetwork, NAMES};
 use xfer::rl::tch_net::TchNet;
 use xfer::rng::Rng;
@@ -41,15 +42,17 @@ fn relative_errors(a: &Params, b: &Params) -> Vec<(String, f32, f32)> {
 fn compare_on(t: &Trainer, batches: usize, what: &str) {
     let mut rng = Rng::new(11);
     let mut backprop = Backprop::new();
-    let mut f32_ref = TchNet::with_params(t.net.params(), tch::Device::Cpu);
-    let mut f64_ref = TchNet::with_params(t.net.params(), tch::Device::Cpu);
+    let mut f32_ref = TchNet::with_params(&t.net.tch_params(), tch::Device::Cpu);
+    let mut f64_ref = TchNet::with_params(&t.net.tch_params(), tch::Device::Cpu);
     f64_ref.double();
     for i in 0..batches {
         let batch = t.replay.sample(&mut rng, 60);
         let (mut ours, mut tch32, mut exact) = (Params::zeros(), Params::zeros(), Params::zeros());
         let loss = backprop.gradient(&t.net, &batch, &mut ours);
-        f32_ref.gradient(t.net.params(), &TchNet::batch(&batch), &mut tch32);
-        let exact_loss = f64_ref.gradient(t.net.params(), &TchNet::batch(&batch), &mut exact);
+        let ours = layout::to_tch(&ours);
+        let weights = t.net.tch_params();
+        f32_ref.gradient(&weights, &TchNet::batch(&batch), &mut tch32);
+        let exact_loss = f64_ref.gradient(&weights, &TchNet::batch(&batch), &mut exact);
         assert!((loss - exact_loss).abs() <= 1e-5 * exact_loss.abs().max(1e-3), "{what}, batch {i}: loss {loss} vs {exact_loss}");
         for ((name, err, scale), (_, tch_err, _)) in relative_errors(&ours, &exact).into_iter().zip(relative_errors(&tch32, &exact)) {
             assert!(scale > 0.0, "{what}, batch {i}: the gradient of {name} is zero");

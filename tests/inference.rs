@@ -68,7 +68,7 @@ fn random_grids(task: &Task, n: usize, seed: u64) -> Vec<Grid> {
 /// Checks both paths on every grid; returns the largest |Δq| seen.
 fn check(net: &QNetwork, grids: &[Grid], what: &str) -> f32 {
     let mut worst = 0.0f32;
-    let reference = TchNet::with_params(net.params(), tch::Device::Cpu);
+    let reference = TchNet::with_params(&net.tch_params(), tch::Device::Cpu);
     for (i, g) in grids.iter().enumerate() {
         let (fast, tch) = (net.q_values(g), reference.q_values(g));
         for a in 0..5 {

@@ -28,8 +28,10 @@
 //! fused multiply-add, so the bits do not depend on the vector width: the
 //! step is compiled for AVX-512, AVX2 and the x86-64 baseline, picked at run
 //! time, and all three give the same numbers. They equal tch's autograd up
-//! to rounding (`tests/backprop.rs`), not bit for bit.
-use super::inference::{axpy, row, transpose, Inference, Input, A, C1, C2, FC_IN, H, K1, K2, P1, P2, R1, R2, SLOPE, W1, W2};
+//! to rounding (`tests/backprop.rs`), not bit for bit. The gradients come out
+//! in the network's own layout (`layout.rs`), the weights', so RMSProp
+//! applies them element by element with no re-layout.
+use super::inference::{axpy, row, transpose, Inference, Input, A, C1, C2, H, K1, K2, P1, P2, R1, R2, SLOPE, W1, W2};
 use super::network::{Params, QNetwork};
 use super::replay::Transition;
 use crate::sim::observation::{CHANNELS, COLS};
@@ -50,7 +52,7 @@ pub struct Backprop {
     /// Per kernel offset `k`: Σ dz2 over the (output, k) pairs whose conv1
     /// position was untouched, over the batch.
     u2: Vec<[f32; C2]>,
-    /// fc weight gradient `[q][h][oc]`.
+    /// fc weight gradient `[q][oc][h]`.
     g3: Vec<f32>,
     gb3: [f32; H],
     /// Per conv2 output `q`: Σ dz3 over the observations where q was unmoved.
@@ -61,7 +63,7 @@ pub struct Backprop {
     // The outer products of the weight gradients, gathered over the batch
     // and multiplied out once at its end (`outer`): rows of activations and
     // of output gradients, and per kernel offset / conv2 output the pairs
-    // of rows whose product it adds.
+    // of rows (activation, output gradient) whose product it adds.
     h1s: Vec<[f32; C1]>,
     dz2s: Vec<[f32; C2]>,
     pairs2: Vec<Vec<(u32, u32)>>,
@@ -114,7 +116,7 @@ impl Backprop {
             g2: vec![0.0; K2 * K2 * C1 * C2],
             gb2: [0.0; C2],
             u2: vec![[0.0; C2]; K2 * K2],
-            g3: vec![0.0; P2 * H * C2],
+            g3: vec![0.0; P2 * C2 * H],
             gb3: [0.0; H],
             u3: vec![[0.0; H]; P2],
             g4: vec![0.0; A * H],
@@ -132,7 +134,7 @@ impl Backprop {
     }
 
     /// The gradient of the loss over `batch` at `net`'s weights, into
-    /// `grads` (tch's layouts); returns the loss.
+    /// `grads` (own layout); returns the loss.
     pub fn gradient(&mut self, net: &QNetwork, batch: &[&Transition], grads: &mut Params) -> f64 {
         self.gradient_on_isa(net, batch, grads, Isa::Best)
     }
@@ -192,10 +194,10 @@ impl Backprop {
     #[inline(always)]
     fn start(&mut self, inf: &Inference) {
         for k in 0..K2 * K2 {
-            transpose(&inf.w2[k * C1 * C2..(k + 1) * C1 * C2], C1, C2, |j| j, &mut self.w2_back[k * C1 * C2..(k + 1) * C1 * C2]);
+            transpose(&inf.w.conv2_w()[k * C1 * C2..(k + 1) * C1 * C2], C1, C2, |j| j, &mut self.w2_back[k * C1 * C2..(k + 1) * C1 * C2]);
         }
         for q in 0..P2 {
-            transpose(&inf.w3[q * C2 * H..(q + 1) * C2 * H], C2, H, |j| j, &mut self.w3_back[q * C2 * H..(q + 1) * C2 * H]);
+            transpose(&inf.w.fc_w()[q * C2 * H..(q + 1) * C2 * H], C2, H, |j| j, &mut self.w3_back[q * C2 * H..(q + 1) * C2 * H]);
         }
         for v in [&mut self.g1, &mut self.g2, &mut self.g3, &mut self.g4] {
             v.fill(0.0);
@@ -222,7 +224,7 @@ impl Backprop {
         // out: only Q(s, a) has a gradient.
         axpy(row_mut::<H>(&mut self.g4, a), dq, &inf.h3);
         self.gb4[a] += dq;
-        let w4a: &[f32; H] = row(&inf.w4, a);
+        let w4a: &[f32; H] = row(inf.w.out_w(), a);
         let dz3: [f32; H] = std::array::from_fn(|j| leaky_back(inf.z3[j], dq * w4a[j]));
         add(&mut self.gb3, &dz3);
 
@@ -233,7 +235,7 @@ impl Backprop {
         let dz2_row0 = self.dz2s.len();
         for q in 0..P2 {
             if inf.moved[q] {
-                self.pairs3[q].push((dz3_row, self.h2s.len() as u32));
+                self.pairs3[q].push((self.h2s.len() as u32, dz3_row));
                 self.h2s.push(inf.z2[q].map(super::inference::leaky));
             } else {
                 add(&mut self.u3[q], &dz3);
@@ -337,8 +339,8 @@ impl Backprop {
         std::array::from_fn(|o| leaky_back(z2[o], dh2[o]))
     }
 
-    /// Adds the batch-wide terms of the constant activations and writes the
-    /// gradients in tch's layouts.
+    /// Adds the batch-wide terms of the constant activations and hands the
+    /// gradients to `grads`.
     #[inline(always)]
     fn finish(&mut self, inf: &Inference, grads: &mut Params) {
         // Unmoved conv2 outputs, all observations at once: their dz2 reaches
@@ -355,7 +357,7 @@ impl Backprop {
             outer::<C1, C2>(&mut self.g2[k * C1 * C2..(k + 1) * C1 * C2], &self.pairs2[k], &self.h1s, &self.dz2s);
         }
         for q in 0..P2 {
-            outer::<H, C2>(&mut self.g3[q * H * C2..(q + 1) * H * C2], &self.pairs3[q], &self.dz3s, &self.h2s);
+            outer::<C2, H>(&mut self.g3[q * C2 * H..(q + 1) * C2 * H], &self.pairs3[q], &self.h2s, &self.dz3s);
         }
         // conv2 weights over untouched conv1 positions, where h1 = h1_base.
         for k in 0..K2 * K2 {
@@ -372,40 +374,24 @@ impl Backprop {
             }
         }
         for (c, &sc) in s.iter().enumerate() {
-            self.gb1[c] += leaky_back(inf.b1[c], sc);
+            self.gb1[c] += leaky_back(inf.w.conv1_b()[c], sc);
         }
         // fc weights over unmoved conv2 outputs, where h2 = h2_base.
         for q in 0..P2 {
-            for i in 0..H {
-                axpy(row_mut::<C2>(&mut self.g3, q * H + i), self.u3[q][i], &inf.h2_base);
+            for c in 0..C2 {
+                axpy(row_mut::<H>(&mut self.g3, q * C2 + c), inf.h2_base[c], &self.u3[q]);
             }
         }
 
+        // Hand the accumulators over; `start` zeroes what comes back.
         let [conv1_b, conv1_w, conv2_b, conv2_w, fc_b, fc_w, out_b, out_w] = &mut grads.0;
-        // [ic][ky][kx][oc] → [oc][ic][ky][kx].
-        transpose(&self.g1, CHANNELS * K1 * K1, C1, |j| j, conv1_w);
+        for (acc, dst) in [(&mut self.g1, conv1_w), (&mut self.g2, conv2_w), (&mut self.g3, fc_w), (&mut self.g4, out_w)] {
+            assert_eq!(acc.len(), dst.len(), "gradient tensor of the wrong size");
+            std::mem::swap(acc, dst);
+        }
         conv1_b.copy_from_slice(&self.gb1);
-        // [k][ic][oc] → [oc][ic][k].
-        for k in 0..K2 * K2 {
-            for ic in 0..C1 {
-                let src: &[f32; C2] = row(&self.g2, k * C1 + ic);
-                for (oc, &v) in src.iter().enumerate() {
-                    conv2_w[(oc * C1 + ic) * K2 * K2 + k] = v;
-                }
-            }
-        }
         conv2_b.copy_from_slice(&self.gb2);
-        // [q][h][oc] → [h][oc·P2 + q].
-        for q in 0..P2 {
-            for h in 0..H {
-                let src: &[f32; C2] = row(&self.g3, q * H + h);
-                for (oc, &v) in src.iter().enumerate() {
-                    fc_w[h * FC_IN + oc * P2 + q] = v;
-                }
-            }
-        }
         fc_b.copy_from_slice(&self.gb3);
-        out_w.copy_from_slice(&self.g4);
         out_b.copy_from_slice(&self.gb4);
     }
 }

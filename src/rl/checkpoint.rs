@@ -24,6 +24,7 @@ use sha2::{Digest, Sha256};
 use super::config::{Backend, DqnConfig};
 use super::dqn::RECENT;
 use super::dqn::{CurvePoint, Trainer};
+use super::layout;
 use super::network::{shapes, Params, NAMES};
 use super::replay::{Cell, ReplayBuffer, Transition};
 use crate::input::file::{self, FileError};
@@ -220,7 +221,7 @@ fn encode(t: &Trainer) -> Vec<u8> {
     };
     e.bytes(serde_yaml::to_string(&meta).expect("meta serialises").as_bytes());
     e.tensors(&t.net.export());
-    e.tensors(&t.opt.square_avg.named());
+    e.tensors(&layout::to_tch(&t.opt.square_avg).named());
     for r in [&t.explore, &t.sampler] {
         for w in r.state() {
             e.u64(w);
@@ -408,7 +409,7 @@ fn decode(body: &[u8], version: u32) -> Result<Trainer, Bad> {
     t.episodes = meta.episodes;
     t.decisions = meta.decisions;
     t.net.import(&weights).map_err(Bad::Inconsistent)?;
-    t.opt.square_avg = Params::from_named(&sq).map_err(Bad::Inconsistent)?;
+    t.opt.square_avg = layout::from_tch(&Params::from_named(&sq).map_err(Bad::Inconsistent)?);
     t.explore = explore;
     t.sampler = sampler;
     t.replay = ReplayBuffer { capacity: capacity as usize, items, next: next as usize };

@@ -1,5 +1,6 @@
 //! The decision forward pass: the Q-network of `network.rs` evaluated on one
-//! grid directly in Rust, over a copy of its weights laid out for it.
+//! grid directly in Rust, over its weights in the network's own layout
+//! (`layout.rs`), which hold them.
 //!
 //! A decision needs one batch-1 forward pass, where libtorch spends most of
 //! its time in dispatch and allocation rather than arithmetic. This path
@@ -11,8 +12,8 @@
 //!   window holds it. Outputs that no non-zero input reaches keep the bias,
 //!   so after the leaky ReLU they equal one constant vector `h1_base`.
 //! - **conv2** (64×3×3, stride 2, 3×5 outputs) on a field that is `h1_base`
-//!   everywhere gives one constant pre-activation `z2_base`, computed when
-//!   the weights are loaded. A decision adds, for each touched conv1 output
+//!   everywhere gives one constant pre-activation `z2_base`, computed
+//!   whenever the weights change. A decision adds, for each touched conv1 output
 //!   `p` and each conv2 output whose window holds it, the 64×32 kernel slice
 //!   times `h1[p] − h1_base`. That is never more work than the dense
 //!   convolution and usually a fraction of it.
@@ -23,9 +24,10 @@
 //! The sums run in another order than libtorch's, so Q-values agree to
 //! rounding (about 1e-6), not bit for bit; `tests/inference.rs` checks the
 //! greedy action and the Q-values against the tch network on grids from real
-//! SUMO episodes. The weights must be reloaded whenever the network changes;
-//! `QNetwork` does that lazily, at the first decision after a change.
+//! SUMO episodes. The constant fields must be refreshed whenever the weights
+//! change; `QNetwork` does that lazily, at the first decision after a change.
 use super::backprop::Isa;
+use super::network::Params;
 use crate::sim::observation::{CHANNELS, COLS, ROWS};
 
 /// Conv1 output channels.
@@ -53,24 +55,6 @@ pub(super) const P2: usize = R2 * W2;
 pub(super) const FC_IN: usize = C2 * P2;
 /// Negative slope of tch's `leaky_relu`.
 pub(super) const SLOPE: f32 = 0.01;
-
-/// The weights in tch's layouts, borrowed: `[out][in][ky][kx]` for the
-/// convolutions and `[out][in]` for the linear layers.
-pub struct TchWeights<'a> {
-    pub conv1_w: &'a [f32],
-    pub conv1_b: &'a [f32],
-    pub conv2_w: &'a [f32],
-    pub conv2_b: &'a [f32],
-    pub fc_w: &'a [f32],
-    pub fc_b: &'a [f32],
-    pub out_w: &'a [f32],
-    pub out_b: &'a [f32],
-}
-
-impl TchWeights<'_> {
-    /// Element counts of the eight tensors, in field order.
-    pub const SIZES: [usize; 8] = [C1 * CHANNELS * K1 * K1, C1, C2 * C1 * K2 * K2, C2, H * FC_IN, H, A * H, A];
-}
 
 #[inline(always)]
 pub(super) fn leaky(x: f32) -> f32 {
@@ -119,24 +103,17 @@ pub struct Input {
     pub v: [f32; CHANNELS],
 }
 
-/// The weights in this path's layouts, the constant fields, and the scratch
-/// buffers (the activations) of the last forward pass. Built once; `load`
-/// refreshes it in place. `backprop` reads the activations and layouts.
+/// The weights (in the network's own layout, `layout.rs`), the constant
+/// fields derived from them, and the scratch buffers (the activations) of
+/// the last forward pass. Built once; `refresh` recomputes the constant
+/// fields after the weights change. `backprop` reads the activations.
 pub struct Inference {
-    /// `[ic][ky][kx][C1]`.
-    pub(super) w1: Vec<f32>,
-    pub(super) b1: [f32; C1],
+    /// The weights: `QNetwork`'s, and RMSProp's to update.
+    pub(super) w: Params,
     pub(super) h1_base: [f32; C1],
-    /// `[ky][kx][ic][C2]`.
-    pub(super) w2: Vec<f32>,
     pub(super) z2_base: [f32; C2],
     pub(super) h2_base: [f32; C2],
-    /// `[p2][c][H]`.
-    pub(super) w3: Vec<f32>,
     pub(super) z3_base: [f32; H],
-    /// `[A][H]`, as tch.
-    pub(super) w4: Vec<f32>,
-    pub(super) b4: [f32; A],
     // Activations of the last forward pass.
     /// conv1 pre-activations, valid where `touched`.
     pub(super) z1: Vec<[f32; C1]>,
@@ -157,19 +134,19 @@ impl Default for Inference {
 }
 
 impl Inference {
-    /// An all-zero network; `load` gives it weights.
+    /// An all-zero network.
     pub fn new() -> Inference {
-        Inference {
-            w1: vec![0.0; CHANNELS * K1 * K1 * C1],
-            b1: [0.0; C1],
+        Inference::with_weights(Params::zeros())
+    }
+
+    /// The network with weights `w` (own layout).
+    pub fn with_weights(w: Params) -> Inference {
+        let mut net = Inference {
+            w,
             h1_base: [0.0; C1],
-            w2: vec![0.0; K2 * K2 * C1 * C2],
             z2_base: [0.0; C2],
             h2_base: [0.0; C2],
-            w3: vec![0.0; P2 * C2 * H],
             z3_base: [0.0; H],
-            w4: vec![0.0; A * H],
-            b4: [0.0; A],
             z1: vec![[0.0; C1]; P1],
             touched: [false; P1],
             z2: vec![[0.0; C2]; P2],
@@ -177,77 +154,77 @@ impl Inference {
             z3: [0.0; H],
             h3: [0.0; H],
             inputs: Vec::with_capacity(ROWS * COLS),
-        }
+        };
+        net.refresh();
+        net
     }
 
-    /// Copies `w` into this path's layouts and recomputes the constant
-    /// fields, on the widest vectors the CPU has. Allocates nothing.
-    pub fn load(&mut self, w: &TchWeights) {
-        self.load_on_isa(w, Isa::Best)
+    /// The weights (own layout).
+    pub fn weights(&self) -> &Params {
+        &self.w
     }
 
-    /// `load`, on the instruction sets `isa` allows (all give the same bits).
-    pub fn load_on_isa(&mut self, w: &TchWeights, isa: Isa) {
+    /// The weights, to change them; `refresh` must follow before the next
+    /// forward pass.
+    pub fn weights_mut(&mut self) -> &mut Params {
+        &mut self.w
+    }
+
+    /// Recomputes the constant fields from the weights, on the widest
+    /// vectors the CPU has. Allocates nothing.
+    pub fn refresh(&mut self) {
+        self.refresh_on_isa(Isa::Best)
+    }
+
+    /// `refresh`, on the instruction sets `isa` allows (all give the same bits).
+    pub fn refresh_on_isa(&mut self, isa: Isa) {
         #[cfg(target_arch = "x86_64")]
         if isa != Isa::Baseline {
             if std::arch::is_x86_feature_detected!("avx512f") && isa == Isa::Best {
                 // SAFETY: the CPU has AVX-512F, checked just above.
-                return unsafe { self.load_avx512(w) };
+                return unsafe { self.refresh_avx512() };
             }
             if std::arch::is_x86_feature_detected!("avx2") {
                 // SAFETY: the CPU has AVX2, checked just above.
-                return unsafe { self.load_avx2(w) };
+                return unsafe { self.refresh_avx2() };
             }
         }
-        self.load_on(w)
+        self.refresh_on()
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f")]
-    unsafe fn load_avx512(&mut self, w: &TchWeights) {
-        self.load_on(w)
+    unsafe fn refresh_avx512(&mut self) {
+        self.refresh_on()
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn load_avx2(&mut self, w: &TchWeights) {
-        self.load_on(w)
+    unsafe fn refresh_avx2(&mut self) {
+        self.refresh_on()
     }
 
     #[inline(always)]
-    fn load_on(&mut self, w: &TchWeights) {
-        for (got, want) in [w.conv1_w, w.conv1_b, w.conv2_w, w.conv2_b, w.fc_w, w.fc_b, w.out_w, w.out_b].iter().map(|s| s.len()).zip(TchWeights::SIZES) {
-            assert_eq!(got, want, "weight tensor of the wrong size");
-        }
-        // conv1: [oc][ic][ky][kx] → [ic][ky][kx][oc].
-        transpose(w.conv1_w, C1, CHANNELS * K1 * K1, |k| k, &mut self.w1);
-        self.b1.copy_from_slice(w.conv1_b);
+    fn refresh_on(&mut self) {
+        let w = &self.w;
         for c in 0..C1 {
-            self.h1_base[c] = leaky(self.b1[c]);
+            self.h1_base[c] = leaky(w.conv1_b()[c]);
         }
-        // conv2: [oc][ic][k] → [k][ic][oc].
-        transpose(w.conv2_w, C2, C1 * K2 * K2, |j| (j % (K2 * K2)) * C1 + j / (K2 * K2), &mut self.w2);
-        let mut z2 = [0.0f32; C2];
-        z2.copy_from_slice(w.conv2_b);
+        let mut z2: [f32; C2] = w.conv2_b().try_into().unwrap();
         for k in 0..K2 * K2 {
             for ic in 0..C1 {
-                axpy(&mut z2, self.h1_base[ic], row(&self.w2, k * C1 + ic));
+                axpy(&mut z2, self.h1_base[ic], row(w.conv2_w(), k * C1 + ic));
             }
         }
         self.z2_base = z2;
         self.h2_base = z2.map(leaky);
-        // fc: [o][c·P2 + p] → [p][c][o].
-        transpose(w.fc_w, H, FC_IN, |j| (j % P2) * C2 + j / P2, &mut self.w3);
-        let mut z3 = [0.0f32; H];
-        z3.copy_from_slice(w.fc_b);
+        let mut z3: [f32; H] = w.fc_b().try_into().unwrap();
         for p in 0..P2 {
             for c in 0..C2 {
-                axpy(&mut z3, self.h2_base[c], row(&self.w3, p * C2 + c));
+                axpy(&mut z3, self.h2_base[c], row(w.fc_w(), p * C2 + c));
             }
         }
         self.z3_base = z3;
-        self.w4.copy_from_slice(w.out_w);
-        self.b4.copy_from_slice(w.out_b);
     }
 
     /// Q-values of one grid, `CHANNELS × ROWS × COLS` values channel-major,
@@ -323,10 +300,10 @@ impl Inference {
                         let p = oy * W1 + ox;
                         if !self.touched[p] {
                             self.touched[p] = true;
-                            self.z1[p] = self.b1;
+                            self.z1[p] = self.w.conv1_b().try_into().unwrap();
                         }
                         let k = (ic * K1 + (y - 2 * oy)) * K1 + (x - 2 * ox);
-                        axpy(&mut self.z1[p], v, row(&self.w1, k));
+                        axpy(&mut self.z1[p], v, row(self.w.conv1_w(), k));
                     }
                 }
             }
@@ -354,7 +331,7 @@ impl Inference {
                     // A local accumulator stays in registers.
                     let mut acc = self.z2[q];
                     for (ic, &dc) in d.iter().enumerate() {
-                        axpy(&mut acc, dc, row(&self.w2, k * C1 + ic));
+                        axpy(&mut acc, dc, row(self.w.conv2_w(), k * C1 + ic));
                     }
                     self.z2[q] = acc;
                 }
@@ -368,7 +345,7 @@ impl Inference {
             }
             for c in 0..C2 {
                 let dc = leaky(self.z2[q][c]) - self.h2_base[c];
-                axpy(&mut z3, dc, row(&self.w3, q * C2 + c));
+                axpy(&mut z3, dc, row(self.w.fc_w(), q * C2 + c));
             }
         }
         let mut h3 = [0.0f32; H];
@@ -377,9 +354,9 @@ impl Inference {
         }
         self.z3 = z3;
         self.h3 = h3;
-        let mut out = self.b4;
+        let mut out: [f32; A] = self.w.out_b().try_into().unwrap();
         for (a, o) in out.iter_mut().enumerate() {
-            let w: &[f32; H] = row(&self.w4, a);
+            let w: &[f32; H] = row(self.w.out_w(), a);
             let mut lanes = [0.0f32; 4];
             for j in (0..H).step_by(4) {
                 for l in 0..4 {
@@ -406,21 +383,22 @@ pub fn argmax(q: &[f32]) -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::rl::layout::from_tch;
     use crate::rng::Rng;
 
     /// The network evaluated densely and naively in f64, straight from the
     /// tch layouts.
-    fn reference(w: &TchWeights, x: &[f32]) -> [f64; A] {
+    fn reference(w: &Params, x: &[f32]) -> [f64; A] {
         let lk = |v: f64| if v > 0.0 { v } else { v * 0.01 };
         let mut h1 = vec![0.0f64; C1 * P1];
         for oc in 0..C1 {
             for oy in 0..R1 {
                 for ox in 0..W1 {
-                    let mut s = w.conv1_b[oc] as f64;
+                    let mut s = w.conv1_b()[oc] as f64;
                     for ic in 0..CHANNELS {
                         for ky in 0..K1 {
                             for kx in 0..K1 {
-                                s += w.conv1_w[((oc * CHANNELS + ic) * K1 + ky) * K1 + kx] as f64 * x[(ic * ROWS + 2 * oy + ky) * COLS + 2 * ox + kx] as f64;
+                                s += w.conv1_w()[((oc * CHANNELS + ic) * K1 + ky) * K1 + kx] as f64 * x[(ic * ROWS + 2 * oy + ky) * COLS + 2 * ox + kx] as f64;
                             }
                         }
                     }
@@ -432,11 +410,11 @@ mod tests {
         for oc in 0..C2 {
             for qy in 0..R2 {
                 for qx in 0..W2 {
-                    let mut s = w.conv2_b[oc] as f64;
+                    let mut s = w.conv2_b()[oc] as f64;
                     for ic in 0..C1 {
                         for ky in 0..K2 {
                             for kx in 0..K2 {
-                                s += w.conv2_w[((oc * C1 + ic) * K2 + ky) * K2 + kx] as f64 * h1[ic * P1 + (2 * qy + ky) * W1 + 2 * qx + kx];
+                                s += w.conv2_w()[((oc * C1 + ic) * K2 + ky) * K2 + kx] as f64 * h1[ic * P1 + (2 * qy + ky) * W1 + 2 * qx + kx];
                             }
                         }
                     }
@@ -444,10 +422,10 @@ mod tests {
                 }
             }
         }
-        let h3: Vec<f64> = (0..H).map(|o| lk(w.fc_b[o] as f64 + (0..FC_IN).map(|i| w.fc_w[o * FC_IN + i] as f64 * h2[i]).sum::<f64>())).collect();
+        let h3: Vec<f64> = (0..H).map(|o| lk(w.fc_b()[o] as f64 + (0..FC_IN).map(|i| w.fc_w()[o * FC_IN + i] as f64 * h2[i]).sum::<f64>())).collect();
         let mut q = [0.0; A];
         for (a, v) in q.iter_mut().enumerate() {
-            *v = w.out_b[a] as f64 + (0..H).map(|j| w.out_w[a * H + j] as f64 * h3[j]).sum::<f64>();
+            *v = w.out_b()[a] as f64 + (0..H).map(|j| w.out_w()[a * H + j] as f64 * h3[j]).sum::<f64>();
         }
         q
     }
@@ -456,16 +434,21 @@ mod tests {
         (0..n).map(|_| (rng.below(2001) as f32 / 1000.0 - 1.0) * scale).collect()
     }
 
+    /// Weights in tch's layout at roughly tch's default init scales (1/sqrt(fan_in)).
+    fn random_weights(rng: &mut Rng) -> Params {
+        let scales = [0.1, 0.1, 0.06, 0.06, 0.03, 0.03, 0.1, 0.1];
+        let mut w = Params::zeros();
+        for (v, s) in w.0.iter_mut().zip(scales) {
+            *v = uniform(rng, v.len(), s);
+        }
+        w
+    }
+
     #[test]
     fn sparse_forward_matches_a_naive_dense_reference() {
         let mut rng = Rng::new(7);
-        let sizes = TchWeights::SIZES;
-        // Roughly tch's default init scales (1/sqrt(fan_in)).
-        let scales = [0.1, 0.1, 0.06, 0.06, 0.03, 0.03, 0.1, 0.1];
-        let t: Vec<Vec<f32>> = sizes.iter().zip(scales).map(|(&n, s)| uniform(&mut rng, n, s)).collect();
-        let w = TchWeights { conv1_w: &t[0], conv1_b: &t[1], conv2_w: &t[2], conv2_b: &t[3], fc_w: &t[4], fc_b: &t[5], out_w: &t[6], out_b: &t[7] };
-        let mut net = Inference::new();
-        net.load(&w);
+        let w = random_weights(&mut rng);
+        let mut net = Inference::with_weights(from_tch(&w));
         let n = CHANNELS * ROWS * COLS;
         let mut grids = vec![vec![0.0f32; n]];
         // Sparse grids like observations (corners and edges included), and dense ones.
@@ -495,13 +478,11 @@ mod tests {
         }
     }
 
-    /// Loading and deciding on every compiled variant gives the same bits.
+    /// Refreshing and deciding on every compiled variant gives the same bits.
     #[test]
     fn every_instruction_set_variant_gives_the_same_bits() {
         let mut rng = Rng::new(9);
-        let scales = [0.1, 0.1, 0.06, 0.06, 0.03, 0.03, 0.1, 0.1];
-        let t: Vec<Vec<f32>> = TchWeights::SIZES.iter().zip(scales).map(|(&n, s)| uniform(&mut rng, n, s)).collect();
-        let w = TchWeights { conv1_w: &t[0], conv1_b: &t[1], conv2_w: &t[2], conv2_b: &t[3], fc_w: &t[4], fc_b: &t[5], out_w: &t[6], out_b: &t[7] };
+        let w = from_tch(&random_weights(&mut rng));
         let n = CHANNELS * ROWS * COLS;
         let grids: Vec<Vec<f32>> = (0..20)
             .map(|k| {
@@ -516,10 +497,9 @@ mod tests {
             })
             .collect();
         let run = |isa: Isa| {
-            let mut net = Inference::new();
-            net.load_on_isa(&w, isa);
-            let fields: Vec<u32> =
-                [&net.w1[..], &net.w2, &net.w3, &net.z2_base, &net.h2_base, &net.z3_base].iter().flat_map(|v| v.iter().map(|x| x.to_bits())).collect();
+            let mut net = Inference::with_weights(w.clone());
+            net.refresh_on_isa(isa);
+            let fields: Vec<u32> = [&net.h1_base[..], &net.z2_base, &net.h2_base, &net.z3_base].iter().flat_map(|v| v.iter().map(|x| x.to_bits())).collect();
             let q: Vec<u32> = grids.iter().flat_map(|g| net.q_values_on_isa(g, isa).map(f32::to_bits)).collect();
             (fields, q)
         };

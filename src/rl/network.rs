@@ -2,14 +2,16 @@
 //! 64×3×3 stride 2 → fully connected 100 → 5 linear outputs (go; wait 1, 2,
 //! 4, 8), leaky ReLU throughout, on the 3×18×26 observation grid.
 //!
-//! The weights live here, in plain vectors laid out as tch lays them out
-//! (`Params`); whichever backend computes a gradient step reads them and
-//! RMSProp updates them. A decision (batch 1) runs on `inference::Inference`,
-//! a copy of the weights in its own layouts, refreshed lazily at the first
-//! decision after they change (`weights_changed`, `import`).
-use std::cell::{RefCell, RefMut};
+//! The weights live in plain vectors (`Params`) in the network's own layout
+//! (`layout.rs`), inside the decision path (`inference::Inference`), which
+//! computes on them directly: a decision, the `rust` backend's gradient and
+//! RMSProp read and write the same vectors, and the constant fields derived
+//! from them are refreshed lazily at the first decision after they change.
+//! Exports, checkpoints and the `tch` backend see tch's layout.
+use std::cell::{Ref, RefCell, RefMut};
 
-use super::inference::{argmax, Inference, TchWeights};
+use super::inference::{argmax, Inference};
+use super::layout;
 use super::tch_net::TchNet;
 use crate::sim::observation::Grid;
 
@@ -26,7 +28,9 @@ pub fn shapes() -> [Vec<i64>; 8] {
 }
 
 /// One value per parameter of the network (weights, gradients or optimizer
-/// state), tensor by tensor in `NAMES` order, each in tch's layout.
+/// state), tensor by tensor in `NAMES` order. Within a tensor the values
+/// are in tch's layout or in the network's own (`layout.rs`), as the code
+/// holding them says; the accessors name the tensors in either.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Params(pub [Vec<f32>; 8]);
 
@@ -36,10 +40,29 @@ impl Params {
         Params(shapes().map(|s| vec![0.0; s.iter().product::<i64>() as usize]))
     }
 
-    /// The tensors as the decision and backprop paths borrow them.
-    pub fn weights(&self) -> TchWeights<'_> {
-        let [conv1_b, conv1_w, conv2_b, conv2_w, fc_b, fc_w, out_b, out_w] = &self.0;
-        TchWeights { conv1_w, conv1_b, conv2_w, conv2_b, fc_w, fc_b, out_w, out_b }
+    pub fn conv1_b(&self) -> &[f32] {
+        &self.0[0]
+    }
+    pub fn conv1_w(&self) -> &[f32] {
+        &self.0[1]
+    }
+    pub fn conv2_b(&self) -> &[f32] {
+        &self.0[2]
+    }
+    pub fn conv2_w(&self) -> &[f32] {
+        &self.0[3]
+    }
+    pub fn fc_b(&self) -> &[f32] {
+        &self.0[4]
+    }
+    pub fn fc_w(&self) -> &[f32] {
+        &self.0[5]
+    }
+    pub fn out_b(&self) -> &[f32] {
+        &self.0[6]
+    }
+    pub fn out_w(&self) -> &[f32] {
+        &self.0[7]
     }
 
     /// (name, shape, values) per tensor, in `NAMES` order.
@@ -63,15 +86,15 @@ impl Params {
     }
 }
 
-/// The Q-network: its weights and the decision path's copy of them.
+/// The Q-network: its weights, held by the decision path.
 pub struct QNetwork {
-    params: Params,
-    /// Counts the changes to `params` (for copies kept elsewhere).
+    /// Counts the changes to the weights (for copies kept elsewhere).
     version: u64,
     decision: RefCell<Decision>,
 }
 
-/// The batch-1 path's copy of the weights and whether it is out of date.
+/// The batch-1 path with the weights, and whether its constant fields are
+/// out of date.
 struct Decision {
     net: Box<Inference>,
     stale: bool,
@@ -81,25 +104,31 @@ impl QNetwork {
     /// A freshly initialised network; `seed` fixes the initial weights
     /// (tch's default initialisation, drawn from torch's generator).
     pub fn new(seed: u64) -> QNetwork {
-        QNetwork::from_params(TchNet::new(seed, tch::Device::Cpu).params())
+        QNetwork::from_params(layout::from_tch(&TchNet::new(seed, tch::Device::Cpu).params()))
     }
 
-    /// A network with these weights.
+    /// A network with these weights (own layout).
     pub fn from_params(params: Params) -> QNetwork {
-        QNetwork { params, version: 0, decision: RefCell::new(Decision { net: Box::new(Inference::new()), stale: true }) }
+        QNetwork { version: 0, decision: RefCell::new(Decision { net: Box::new(Inference::with_weights(params)), stale: false }) }
     }
 
-    /// The weights.
-    pub fn params(&self) -> &Params {
-        &self.params
+    /// The weights (own layout).
+    pub fn params(&self) -> Ref<'_, Params> {
+        Ref::map(self.decision.borrow(), |d| d.net.weights())
     }
 
-    /// The weights, to change them; the decision path refreshes its copy
-    /// before it is next used.
+    /// The weights (own layout), to change them; the decision path
+    /// refreshes its constant fields before it is next used.
     pub fn params_mut(&mut self) -> &mut Params {
-        self.weights_changed();
         self.version += 1;
-        &mut self.params
+        let d = self.decision.get_mut();
+        d.stale = true;
+        d.net.weights_mut()
+    }
+
+    /// The weights in tch's layout.
+    pub fn tch_params(&self) -> Params {
+        layout::to_tch(&self.params())
     }
 
     /// Changes with every change to the weights.
@@ -123,32 +152,27 @@ impl QNetwork {
     pub fn inference(&self) -> RefMut<'_, Inference> {
         let mut d = self.decision.borrow_mut();
         if d.stale {
-            d.net.load(&self.params.weights());
+            d.net.refresh();
             d.stale = false;
         }
         RefMut::map(d, |d| &mut *d.net)
     }
 
-    /// Says the weights changed: the next decision refreshes the batch-1
-    /// path's copy first.
-    pub fn weights_changed(&self) {
-        self.decision.borrow_mut().stale = true;
-    }
-
-    /// Copies the weights into the batch-1 path now (otherwise done at the
+    /// Brings the decision path up to date now (otherwise done at the
     /// next decision); no allocation.
     pub fn refresh_decision_path(&self) {
         drop(self.inference());
     }
 
-    /// The weights as (name, shape, values), sorted by name.
+    /// The weights as (name, shape, values) in tch's layout, sorted by name.
     pub fn export(&self) -> Vec<(String, Vec<i64>, Vec<f32>)> {
-        self.params.named()
+        self.tch_params().named()
     }
 
     /// Overwrites the weights with exported ones; names and shapes must match.
     pub fn import(&mut self, weights: &[(String, Vec<i64>, Vec<f32>)]) -> Result<(), String> {
-        *self.params_mut() = Params::from_named(weights)?;
+        let tch = Params::from_named(weights)?;
+        layout::from_tch_into(&tch, self.params_mut());
         Ok(())
     }
 }

@@ -12,7 +12,10 @@ pub struct RmsProp {
     pub lr: f64,
     pub alpha: f64,
     pub eps: f64,
-    /// One buffer per parameter tensor, in `network::NAMES` order.
+    /// One buffer per parameter tensor, in `network::NAMES` order and in
+    /// the weights' layout (the network's own, `layout.rs`): the update is
+    /// element-wise, so any layout shared by weights, gradients and state
+    /// gives the same bits.
     pub square_avg: Params,
 }
 

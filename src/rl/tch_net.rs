@@ -5,6 +5,7 @@
 use tch::nn::{self, Module};
 use tch::{Device, Kind, Tensor};
 
+use super::layout;
 use super::network::{Params, QNetwork, NAMES, OUTPUTS};
 use super::replay::{fill, Transition};
 use super::rmsprop::RmsProp;
@@ -151,37 +152,41 @@ impl TchNet {
 /// ops (PyTorch's, whose f32 rounding, fused multiply-adds included,
 /// `rmsprop.rs` does not reproduce) on the optimizer state held as tensors.
 /// The tensors are the working copy: after each step the weights and state
-/// are written back to the run's vectors (for decisions and checkpoints),
-/// and they are reloaded from them only when the weights changed elsewhere
-/// (an import, a resumed checkpoint).
+/// are written back to the run's vectors (for decisions and checkpoints,
+/// which hold them in the network's own layout), and they are reloaded from
+/// them only when the weights changed elsewhere (an import, a resumed
+/// checkpoint).
 pub struct TchStep {
     net: TchNet,
     square_avg: Vec<Tensor>,
     /// `QNetwork::version` of the weights the tensors hold.
     synced: Option<u64>,
+    /// The written-back weights and state in tch's layout, before re-layout.
+    weights_out: Params,
+    square_avg_out: Params,
 }
 
 impl TchStep {
     pub fn new(device: Device) -> TchStep {
-        TchStep { net: TchNet::new(0, device), square_avg: Vec::new(), synced: None }
+        TchStep { net: TchNet::new(0, device), square_avg: Vec::new(), synced: None, weights_out: Params::zeros(), square_avg_out: Params::zeros() }
     }
 
     /// One step on `batch`; returns the loss.
     pub fn step(&mut self, net: &mut QNetwork, opt: &mut RmsProp, batch: &[&Transition]) -> f64 {
         let device = self.net.vs.device();
         if self.synced != Some(net.version()) {
-            self.net.load(net.params());
+            self.net.load(&net.tch_params());
+            let square_avg = layout::to_tch(&opt.square_avg);
             self.square_avg =
-                self.net.variables().iter().zip(&opt.square_avg.0).map(|(p, sq)| Tensor::from_slice(sq).reshape(p.size()).to_device(device)).collect();
+                self.net.variables().iter().zip(&square_avg.0).map(|(p, sq)| Tensor::from_slice(sq).reshape(p.size()).to_device(device)).collect();
         }
         let (obs, actions, targets) = TchNet::batch(batch);
         let q = self.net.forward(&obs.to_device(device)).gather(1, &actions.to_device(device), false);
         let loss = (q - targets.to_device(device)).square().mean(Kind::Float);
         loss.backward();
-        let params = net.params_mut();
         tch::no_grad(|| {
             for (((mut p, sq), values), sq_values) in
-                self.net.variables().into_iter().zip(self.square_avg.iter_mut()).zip(params.0.iter_mut()).zip(opt.square_avg.0.iter_mut())
+                self.net.variables().into_iter().zip(self.square_avg.iter_mut()).zip(self.weights_out.0.iter_mut()).zip(self.square_avg_out.0.iter_mut())
             {
                 let g = p.grad();
                 let _ = sq.g_mul_scalar_(opt.alpha);
@@ -194,6 +199,8 @@ impl TchStep {
                 sq.to_device(Device::Cpu).copy_data(sq_values, n);
             }
         });
+        layout::from_tch_into(&self.weights_out, net.params_mut());
+        layout::from_tch_into(&self.square_avg_out, &mut opt.square_avg);
         self.synced = Some(net.version());
         loss.double_value(&[])
     }
