@@ -15,9 +15,9 @@ use std::time::Instant;
 
 use tch::nn::OptimizerConfig;
 use tch::{nn, Kind};
-use xfer::rl::backprop::Isa;
 use xfer::rl::config::{Backend, DqnConfig};
 use xfer::rl::dqn::Trainer;
+use xfer::rl::isa::Isa;
 use xfer::rl::tch_net::TchNet;
 use xfer::sim::{Env, Intersection, SimParams, SumoTask};
 

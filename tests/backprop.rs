@@ -3,9 +3,10 @@
 //! of real training runs on SUMO tasks and on a shipped recording; its
 //! instruction-set variants against each other (the same bits); and the
 //! `tch` backend resuming exactly like the default one.
-use xfer::rl::backprop::{Backprop, Isa};
+use xfer::rl::backprop::Backprop;
 use xfer::rl::config::{Backend, DqnConfig};
 use xfer::rl::dqn::Trainer;
+use xfer::rl::isa::Isa;
 use xfer::rl::layout;
 use xfer::rl::network::{Params, QNetwork, NAMES};
 use xfer::rl::tch_net::TchNet;

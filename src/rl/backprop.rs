@@ -32,6 +32,7 @@
 //! in the network's own layout (`layout.rs`), the weights', so RMSProp
 //! applies them element by element with no re-layout.
 use super::inference::{axpy, row, transpose, Inference, Input, A, C1, C2, H, K1, K2, P1, P2, R1, R2, SLOPE, W1, W2};
+use super::isa::{multiversion, Isa};
 use super::network::{Params, QNetwork};
 use super::replay::Transition;
 use crate::sim::observation::{CHANNELS, COLS};
@@ -142,32 +143,10 @@ impl Backprop {
     /// `gradient`, on the instruction sets `isa` allows.
     pub fn gradient_on_isa(&mut self, net: &QNetwork, batch: &[&Transition], grads: &mut Params, isa: Isa) -> f64 {
         assert!(!batch.is_empty(), "an empty batch has no gradient");
-        let mut inf = net.inference();
-        #[cfg(target_arch = "x86_64")]
-        if isa != Isa::Baseline {
-            if std::arch::is_x86_feature_detected!("avx512f") && isa == Isa::Best {
-                // SAFETY: the CPU has AVX-512F, checked just above.
-                return unsafe { self.gradient_avx512(&mut inf, batch, grads) };
-            }
-            if std::arch::is_x86_feature_detected!("avx2") {
-                // SAFETY: the CPU has AVX2, checked just above.
-                return unsafe { self.gradient_avx2(&mut inf, batch, grads) };
-            }
-        }
-        self.gradient_on(&mut inf, batch, grads)
+        self.gradient_with(&mut net.inference(), batch, grads, isa)
     }
 
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f")]
-    unsafe fn gradient_avx512(&mut self, inf: &mut Inference, batch: &[&Transition], grads: &mut Params) -> f64 {
-        self.gradient_on(inf, batch, grads)
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn gradient_avx2(&mut self, inf: &mut Inference, batch: &[&Transition], grads: &mut Params) -> f64 {
-        self.gradient_on(inf, batch, grads)
-    }
+    multiversion!(fn gradient_with(&mut self: Backprop, inf: &mut Inference, batch: &[&Transition], grads: &mut Params) -> f64 = gradient_on);
 
     /// The whole step, inlined into each instruction-set variant.
     #[inline(always)]
@@ -415,15 +394,4 @@ fn outer<const R: usize, const N: usize>(g: &mut [f32], pairs: &[(u32, u32)], a:
             add(row_mut(g, r0 + r), acc);
         }
     }
-}
-
-/// Which compiled variant of the step may run. All give the same bits.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Isa {
-    /// The widest the CPU has: AVX-512, else AVX2, else the baseline.
-    Best,
-    /// AVX2 at most.
-    Avx2,
-    /// The x86-64 baseline (SSE2).
-    Baseline,
 }

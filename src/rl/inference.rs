@@ -26,7 +26,7 @@
 //! greedy action and the Q-values against the tch network on grids from real
 //! SUMO episodes. The constant fields must be refreshed whenever the weights
 //! change; `QNetwork` does that lazily, at the first decision after a change.
-use super::backprop::Isa;
+use super::isa::{multiversion, Isa};
 use super::network::Params;
 use crate::sim::observation::{CHANNELS, COLS, ROWS};
 
@@ -176,33 +176,10 @@ impl Inference {
         self.refresh_on_isa(Isa::Best)
     }
 
-    /// `refresh`, on the instruction sets `isa` allows (all give the same bits).
-    pub fn refresh_on_isa(&mut self, isa: Isa) {
-        #[cfg(target_arch = "x86_64")]
-        if isa != Isa::Baseline {
-            if std::arch::is_x86_feature_detected!("avx512f") && isa == Isa::Best {
-                // SAFETY: the CPU has AVX-512F, checked just above.
-                return unsafe { self.refresh_avx512() };
-            }
-            if std::arch::is_x86_feature_detected!("avx2") {
-                // SAFETY: the CPU has AVX2, checked just above.
-                return unsafe { self.refresh_avx2() };
-            }
-        }
-        self.refresh_on()
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f")]
-    unsafe fn refresh_avx512(&mut self) {
-        self.refresh_on()
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn refresh_avx2(&mut self) {
-        self.refresh_on()
-    }
+    multiversion!(
+        /// `refresh`, on the instruction sets `isa` allows (all give the same bits).
+        pub fn refresh_on_isa(&mut self: Inference) = refresh_on
+    );
 
     #[inline(always)]
     fn refresh_on(&mut self) {
@@ -233,33 +210,10 @@ impl Inference {
         self.q_values_on_isa(grid, Isa::Best)
     }
 
-    /// `q_values`, on the instruction sets `isa` allows (all give the same bits).
-    pub fn q_values_on_isa(&mut self, grid: &[f32], isa: Isa) -> [f32; A] {
-        #[cfg(target_arch = "x86_64")]
-        if isa != Isa::Baseline {
-            if std::arch::is_x86_feature_detected!("avx512f") && isa == Isa::Best {
-                // SAFETY: the CPU has AVX-512F, checked just above.
-                return unsafe { self.q_values_avx512(grid) };
-            }
-            if std::arch::is_x86_feature_detected!("avx2") {
-                // SAFETY: the CPU has AVX2, checked just above.
-                return unsafe { self.q_values_avx2(grid) };
-            }
-        }
-        self.q_values_on(grid)
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f")]
-    unsafe fn q_values_avx512(&mut self, grid: &[f32]) -> [f32; A] {
-        self.q_values_on(grid)
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn q_values_avx2(&mut self, grid: &[f32]) -> [f32; A] {
-        self.q_values_on(grid)
-    }
+    multiversion!(
+        /// `q_values`, on the instruction sets `isa` allows (all give the same bits).
+        pub fn q_values_on_isa(&mut self: Inference, grid: &[f32]) -> [f32; A] = q_values_on
+    );
 
     #[inline(always)]
     fn q_values_on(&mut self, grid: &[f32]) -> [f32; A] {

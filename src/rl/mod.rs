@@ -12,6 +12,7 @@ pub mod backprop;
 pub mod checkpoint;
 pub mod dqn;
 pub mod inference;
+pub mod isa;
 pub mod layout;
 pub mod network;
 pub mod replay;

@@ -5,6 +5,7 @@
 //! fused multiply-adds, in lane-independent loops, so any vector width gives
 //! the same bits. (`backend: tch` updates with tensor ops instead, whose
 //! rounding differs in the last bit: see `TchNet::step`.)
+use super::isa::{multiversion, Isa};
 use super::network::Params;
 
 /// The optimizer and its per-parameter running averages of squared gradients.
@@ -29,31 +30,13 @@ impl RmsProp {
     /// has (every variant gives the same bits: each lane is independent, and
     /// IEEE square roots and divisions are exact in any width).
     pub fn step(&mut self, params: &mut Params, grads: &Params) {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx512f") {
-                // SAFETY: the CPU has AVX-512F, checked just above.
-                return unsafe { self.step_avx512(params, grads) };
-            }
-            if std::arch::is_x86_feature_detected!("avx2") {
-                // SAFETY: the CPU has AVX2, checked just above.
-                return unsafe { self.step_avx2(params, grads) };
-            }
-        }
-        self.step_on(params, grads)
+        self.step_on_isa(params, grads, Isa::Best)
     }
 
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f")]
-    unsafe fn step_avx512(&mut self, params: &mut Params, grads: &Params) {
-        self.step_on(params, grads)
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn step_avx2(&mut self, params: &mut Params, grads: &Params) {
-        self.step_on(params, grads)
-    }
+    multiversion!(
+        /// `step`, on the instruction sets `isa` allows.
+        pub fn step_on_isa(&mut self: RmsProp, params: &mut Params, grads: &Params) = step_on
+    );
 
     #[inline(always)]
     fn step_on(&mut self, params: &mut Params, grads: &Params) {
@@ -88,7 +71,7 @@ mod tests {
         let (mut a, mut b) = (RmsProp::new(5e-4, 0.95, 0.01), RmsProp::new(5e-4, 0.95, 0.01));
         for _ in 0..3 {
             a.step(&mut wide, &grads);
-            b.step_on(&mut narrow, &grads);
+            b.step_on_isa(&mut narrow, &grads, Isa::Baseline);
         }
         assert_ne!(wide, fill(0.0), "the update moved nothing");
         let bits = |p: &Params| p.0.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
