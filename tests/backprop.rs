@@ -115,3 +115,43 @@ fn both_backends_learn_and_differ_only_by_rounding_at_first() {
     }
     assert_ne!(a, QNetwork::new(3).export(), "the weights did not move");
 }
+
+/// The `tch` backend's step (RMSProp into scratch tensors, the weights and
+/// state copied out through the own layout's strides) gives the bits of the
+/// plain out-of-place tensor arithmetic it replaced, so `backend: tch` runs
+/// keep their results.
+#[test]
+fn the_tch_step_equals_out_of_place_tensor_arithmetic_to_the_bit() {
+    use tch::{Device, Kind, Tensor};
+    let mut t = trained(&Task::Sumo(SumoTask::Left2), Backend::Tch, 40);
+    for _ in 0..3 {
+        let reference = TchNet::with_params(&t.net.tch_params(), Device::Cpu);
+        let mut square_avg: Vec<Tensor> = layout::to_tch(&t.opt.square_avg).0.iter().map(|v| Tensor::from_slice(v)).collect();
+        let batch = t.replay.sample(&mut t.sampler.clone(), t.config.batch_size);
+        let (obs, actions, targets) = TchNet::batch(&batch);
+        let q = reference.forward(&obs).gather(1, &actions, false);
+        let loss = (q - targets).square().mean(Kind::Float);
+        loss.backward();
+        let (lr, alpha, eps) = (t.opt.lr, t.opt.alpha, t.opt.eps);
+        tch::no_grad(|| {
+            for (mut p, sq) in reference.variables().into_iter().zip(square_avg.iter_mut()) {
+                let g = p.grad().reshape([-1]);
+                let _ = sq.g_mul_scalar_(alpha);
+                let _ = sq.addcmul_(&(&g * (1.0 - alpha)), &g);
+                let denom = sq.sqrt() + eps;
+                let _ = p.g_sub_(&(&g / denom * lr).reshape(p.size()));
+            }
+        });
+        let want_loss = loss.double_value(&[]);
+        let got_loss = t.gradient_step();
+        assert_eq!(got_loss.to_bits(), want_loss.to_bits());
+        let bits = |p: &Params| p.0.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&t.net.tch_params()), bits(&reference.params()), "weights");
+        let mut want_sq = Params::zeros();
+        for (sq, dst) in square_avg.iter().zip(want_sq.0.iter_mut()) {
+            let n = dst.len();
+            sq.copy_data(dst, n);
+        }
+        assert_eq!(bits(&layout::to_tch(&t.opt.square_avg)), bits(&want_sq), "RMSProp state");
+    }
+}

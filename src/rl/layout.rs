@@ -15,6 +15,8 @@
 //! sparse forward pass and the gradient run along contiguous rows. Keeping
 //! the weights in it (and RMSProp's state, element-wise, in the same) means
 //! no step re-lays them out; only checkpoints and the `tch` backend do.
+use tch::{Device, Kind, Tensor};
+
 use super::inference::{transpose, C1, C2, FC_IN, H, K1, K2, P2};
 use super::network::Params;
 use crate::sim::observation::CHANNELS;
@@ -36,6 +38,33 @@ pub fn from_tch_into(tch: &Params, own: &mut Params) {
     transpose(w1, C1, CHANNELS * K1 * K1, |k| k, ow1);
     transpose(w2, C2, C1 * K2 * K2, |j| (j % (K2 * K2)) * C1 + j / (K2 * K2), ow2);
     transpose(w3, H, FC_IN, |j| (j % P2) * C2 + j / P2, ow3);
+}
+
+/// Parameter `index` (in `NAMES` order) of a tch network, seen in the own
+/// layout: the same permutations as `from_tch`, as strides (no copy).
+pub fn own_view(index: usize, t: &Tensor) -> Tensor {
+    let (c1, c2, p2, h) = (C1 as i64, C2 as i64, P2 as i64, H as i64);
+    match index {
+        // [oc][ic·ky·kx] → [ic·ky·kx][oc].
+        1 => t.view([c1, -1]).tr(),
+        // [oc][ic][k] → [k][ic][oc].
+        3 => t.view([c2, c1, -1]).permute([2, 1, 0]),
+        // [h][oc][q] → [q][oc][h].
+        5 => t.view([h, c2, p2]).permute([2, 1, 0]),
+        _ => t.shallow_clone(),
+    }
+}
+
+/// Copies parameter `index` of a tch network (on any device) into `own`,
+/// in the own layout, in one pass.
+pub fn copy_own(index: usize, t: &Tensor, own: &mut [f32]) {
+    let view = own_view(index, t);
+    assert_eq!(view.numel(), own.len(), "parameter {index} has {} values, its vector {}", view.numel(), own.len());
+    assert_eq!(view.kind(), Kind::Float);
+    // SAFETY: the tensor borrows `own` for this statement only and is
+    // dropped before `own` can be touched again; sizes are checked above.
+    let mut dst = unsafe { Tensor::from_blob(own.as_mut_ptr() as *const u8, &view.size(), &[], Kind::Float, Device::Cpu) };
+    dst.copy_(&view);
 }
 
 /// tch's layout, from `own`.
@@ -89,5 +118,22 @@ mod tests {
         assert_eq!(own.0[7], tch.0[7]);
         assert_ne!(own, tch);
         assert_eq!(to_tch(&own), tch);
+    }
+
+    /// `copy_own` reads a tch tensor exactly as `from_tch` permutes.
+    #[test]
+    fn copying_through_the_own_view_equals_from_tch() {
+        let mut tch = Params::zeros();
+        for (t, v) in tch.0.iter_mut().enumerate() {
+            for (i, x) in v.iter_mut().enumerate() {
+                *x = (t * 1_000_000 + i) as f32;
+            }
+        }
+        let shapes = crate::rl::network::shapes();
+        let mut own = Params::zeros();
+        for (i, v) in tch.0.iter().enumerate() {
+            copy_own(i, &Tensor::from_slice(v).reshape(&shapes[i]), &mut own.0[i]);
+        }
+        assert_eq!(own, from_tch(&tch));
     }
 }

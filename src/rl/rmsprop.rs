@@ -4,7 +4,7 @@
 //! update: `sq·α + (g·(1−α))·g`, `p − g / (√sq + ε) · lr` in f32, without
 //! fused multiply-adds, in lane-independent loops, so any vector width gives
 //! the same bits. (`backend: tch` updates with tensor ops instead, whose
-//! rounding differs in the last bit: see `TchNet::step`.)
+//! rounding differs in the last bit: see `TchStep`.)
 use super::isa::{multiversion, Isa};
 use super::network::Params;
 

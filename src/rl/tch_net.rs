@@ -61,7 +61,7 @@ impl TchNet {
     }
 
     /// The variables sorted by name (`NAMES` order).
-    fn variables(&self) -> Vec<Tensor> {
+    pub fn variables(&self) -> Vec<Tensor> {
         let mut v: Vec<(String, Tensor)> = self.vs.variables().into_iter().collect();
         v.sort_by(|a, b| a.0.cmp(&b.0));
         debug_assert!(v.iter().map(|(n, _)| n.as_str()).eq(NAMES));
@@ -152,23 +152,26 @@ impl TchNet {
 /// ops (PyTorch's, whose f32 rounding, fused multiply-adds included,
 /// `rmsprop.rs` does not reproduce) on the optimizer state held as tensors.
 /// The tensors are the working copy: after each step the weights and state
-/// are written back to the run's vectors (for decisions and checkpoints,
-/// which hold them in the network's own layout), and they are reloaded from
-/// them only when the weights changed elsewhere (an import, a resumed
-/// checkpoint).
+/// are copied straight into the run's vectors (for decisions and
+/// checkpoints, which hold them in the network's own layout: the copy reads
+/// through `layout::own_view`), and they are reloaded from them only when the
+/// weights changed elsewhere (an import, a resumed checkpoint). RMSProp's
+/// temporaries live in buffers made once, so a step allocates no
+/// parameter-sized memory.
 pub struct TchStep {
     net: TchNet,
     square_avg: Vec<Tensor>,
+    /// Two scratch tensors per parameter, shaped like it.
+    scratch: Vec<[Tensor; 2]>,
     /// `QNetwork::version` of the weights the tensors hold.
     synced: Option<u64>,
-    /// The written-back weights and state in tch's layout, before re-layout.
-    weights_out: Params,
-    square_avg_out: Params,
 }
 
 impl TchStep {
     pub fn new(device: Device) -> TchStep {
-        TchStep { net: TchNet::new(0, device), square_avg: Vec::new(), synced: None, weights_out: Params::zeros(), square_avg_out: Params::zeros() }
+        let net = TchNet::new(0, device);
+        let scratch = net.variables().iter().map(|p| [p.zeros_like(), p.zeros_like()]).collect();
+        TchStep { net, square_avg: Vec::new(), scratch, synced: None }
     }
 
     /// One step on `batch`; returns the loss.
@@ -184,23 +187,30 @@ impl TchStep {
         let q = self.net.forward(&obs.to_device(device)).gather(1, &actions.to_device(device), false);
         let loss = (q - targets.to_device(device)).square().mean(Kind::Float);
         loss.backward();
+        let variables = self.net.variables();
         tch::no_grad(|| {
-            for (((mut p, sq), values), sq_values) in
-                self.net.variables().into_iter().zip(self.square_avg.iter_mut()).zip(self.weights_out.0.iter_mut()).zip(self.square_avg_out.0.iter_mut())
-            {
+            // sq·α + (g·(1−α))·g, then p − g / (√sq + ε) · lr: the same
+            // operations in the same order as out-of-place tensor
+            // arithmetic, each written into a scratch tensor instead.
+            for ((mut p, sq), [a, b]) in variables.iter().map(Tensor::shallow_clone).zip(self.square_avg.iter_mut()).zip(self.scratch.iter_mut()) {
                 let g = p.grad();
                 let _ = sq.g_mul_scalar_(opt.alpha);
-                let _ = sq.addcmul_(&(&g * (1.0 - opt.alpha)), &g);
-                let denom = sq.sqrt() + opt.eps;
-                let _ = p.g_sub_(&(&g / denom * opt.lr));
+                a.copy_(&g);
+                let _ = a.g_mul_scalar_(1.0 - opt.alpha);
+                let _ = sq.addcmul_(a, &g);
+                let _ = sq.sqrt_out(b);
+                let _ = b.g_add_scalar_(opt.eps);
+                let _ = g.div_out(a, b);
+                let _ = a.g_mul_scalar_(opt.lr);
+                let _ = p.g_sub_(a);
                 p.zero_grad();
-                let n = values.len();
-                p.to_device(Device::Cpu).copy_data(values, n);
-                sq.to_device(Device::Cpu).copy_data(sq_values, n);
             }
         });
-        layout::from_tch_into(&self.weights_out, net.params_mut());
-        layout::from_tch_into(&self.square_avg_out, &mut opt.square_avg);
+        let weights = net.params_mut();
+        for (i, (p, sq)) in variables.iter().zip(&self.square_avg).enumerate() {
+            layout::copy_own(i, p, &mut weights.0[i]);
+            layout::copy_own(i, sq, &mut opt.square_avg.0[i]);
+        }
         self.synced = Some(net.version());
         loss.double_value(&[])
     }
