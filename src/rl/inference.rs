@@ -52,6 +52,7 @@ pub(super) const W2: usize = (W1 - K2) / 2 + 1;
 pub(super) const P1: usize = R1 * W1;
 pub(super) const P2: usize = R2 * W2;
 /// Inputs of the fully connected layer (tch flattens `[C2][R2][W2]`).
+#[cfg(test)]
 pub(super) const FC_IN: usize = C2 * P2;
 /// Negative slope of tch's `leaky_relu`.
 pub(super) const SLOPE: f32 = 0.01;

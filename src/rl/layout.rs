@@ -17,9 +17,8 @@
 //! no step re-lays them out; only checkpoints and the `tch` backend do.
 use tch::{Device, Kind, Tensor};
 
-use super::inference::{transpose, C1, C2, FC_IN, H, K1, K2, P2};
-use super::network::Params;
-use crate::sim::observation::CHANNELS;
+use super::inference::{C1, C2, H, P2};
+use super::network::{shapes, Params};
 
 /// `own`, from weights (or per-weight state) in tch's layout.
 pub fn from_tch(tch: &Params) -> Params {
@@ -28,20 +27,28 @@ pub fn from_tch(tch: &Params) -> Params {
     own
 }
 
-/// `from_tch` into `own`, allocating nothing.
+/// `from_tch` into `own`'s vectors.
 pub fn from_tch_into(tch: &Params, own: &mut Params) {
-    let [b1, w1, b2, w2, b3, w3, b4, w4] = &tch.0;
-    let [ob1, ow1, ob2, ow2, ob3, ow3, ob4, ow4] = &mut own.0;
-    for (src, dst) in [(b1, ob1), (b2, ob2), (b3, ob3), (b4, ob4), (w4, ow4)] {
-        dst.copy_from_slice(src);
+    for (i, (shape, (src, dst))) in shapes().iter().zip(tch.0.iter().zip(own.0.iter_mut())).enumerate() {
+        copy_own(i, &Tensor::from_slice(src).reshape(shape), dst);
     }
-    transpose(w1, C1, CHANNELS * K1 * K1, |k| k, ow1);
-    transpose(w2, C2, C1 * K2 * K2, |j| (j % (K2 * K2)) * C1 + j / (K2 * K2), ow2);
-    transpose(w3, H, FC_IN, |j| (j % P2) * C2 + j / P2, ow3);
+}
+
+/// tch's layout, from `own`.
+pub fn to_tch(own: &Params) -> Params {
+    let mut tch = Params::zeros();
+    for (i, (shape, (src, dst))) in shapes().iter().zip(own.0.iter().zip(tch.0.iter_mut())).enumerate() {
+        with_blob(dst, shape, |t| {
+            let mut view = own_view(i, t);
+            view.copy_(&Tensor::from_slice(src).reshape(view.size()));
+        });
+    }
+    tch
 }
 
 /// Parameter `index` (in `NAMES` order) of a tch network, seen in the own
-/// layout: the same permutations as `from_tch`, as strides (no copy).
+/// layout: the permutations of the table above, as strides (no copy). The
+/// one definition of the own layout: every conversion goes through it.
 pub fn own_view(index: usize, t: &Tensor) -> Tensor {
     let (c1, c2, p2, h) = (C1 as i64, C2 as i64, P2 as i64, H as i64);
     match index {
@@ -59,45 +66,29 @@ pub fn own_view(index: usize, t: &Tensor) -> Tensor {
 /// in the own layout, in one pass.
 pub fn copy_own(index: usize, t: &Tensor, own: &mut [f32]) {
     let view = own_view(index, t);
-    assert_eq!(view.numel(), own.len(), "parameter {index} has {} values, its vector {}", view.numel(), own.len());
     assert_eq!(view.kind(), Kind::Float);
-    // SAFETY: the tensor borrows `own` for this statement only and is
-    // dropped before `own` can be touched again; sizes are checked above.
-    let mut dst = unsafe { Tensor::from_blob(own.as_mut_ptr() as *const u8, &view.size(), &[], Kind::Float, Device::Cpu) };
-    dst.copy_(&view);
+    with_blob(own, &view.size(), |t| {
+        t.copy_(&view);
+    });
 }
 
-/// tch's layout, from `own`.
-pub fn to_tch(own: &Params) -> Params {
-    let mut tch = Params::zeros();
-    let [b1, w1, b2, w2, b3, w3, b4, w4] = &own.0;
-    let [tb1, tw1, tb2, tw2, tb3, tw3, tb4, tw4] = &mut tch.0;
-    for (src, dst) in [(b1, tb1), (b2, tb2), (b3, tb3), (b4, tb4), (w4, tw4)] {
-        dst.copy_from_slice(src);
-    }
-    transpose(w1, CHANNELS * K1 * K1, C1, |j| j, tw1);
-    // [k][ic][oc] → [oc][ic][k].
-    for k in 0..K2 * K2 {
-        for ic in 0..C1 {
-            for oc in 0..C2 {
-                tw2[(oc * C1 + ic) * K2 * K2 + k] = w2[(k * C1 + ic) * C2 + oc];
-            }
-        }
-    }
-    // [q][oc][h] → [h][oc·P2 + q].
-    for q in 0..P2 {
-        for oc in 0..C2 {
-            for h in 0..H {
-                tw3[h * FC_IN + oc * P2 + q] = w3[(q * C2 + oc) * H + h];
-            }
-        }
-    }
-    tch
+/// Runs `f` on a CPU tensor of `shape` over `values` itself (for copying
+/// into them), which lives only as long as the call.
+fn with_blob(values: &mut [f32], shape: &[i64], f: impl FnOnce(&mut Tensor)) {
+    assert_eq!(shape.iter().product::<i64>() as usize, values.len(), "a tensor of {shape:?} over {} values", values.len());
+    // SAFETY: the tensor does not own the memory and is dropped before
+    // this function returns, while `values` is mutably borrowed by it. `f`
+    // gets it by reference; the views the callers in this file make of it
+    // are dropped inside `f`.
+    let mut t = unsafe { Tensor::from_blob(values.as_mut_ptr() as *const u8, shape, &[], Kind::Float, Device::Cpu) };
+    f(&mut t);
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::rl::inference::{K1, K2};
+    use crate::sim::observation::CHANNELS;
 
     /// Every value lands where the table says, and the two maps are inverse.
     #[test]
@@ -114,26 +105,9 @@ mod tests {
         let (k, ic, oc) = (7, 30, 41);
         assert_eq!(own.0[3][(k * C1 + ic) * C2 + oc], tch.0[3][(oc * C1 + ic) * K2 * K2 + k]);
         let (q, oc, h) = (11, 63, 99);
-        assert_eq!(own.0[5][(q * C2 + oc) * H + h], tch.0[5][h * FC_IN + oc * P2 + q]);
+        assert_eq!(own.0[5][(q * C2 + oc) * H + h], tch.0[5][h * C2 * P2 + oc * P2 + q]);
         assert_eq!(own.0[7], tch.0[7]);
         assert_ne!(own, tch);
         assert_eq!(to_tch(&own), tch);
-    }
-
-    /// `copy_own` reads a tch tensor exactly as `from_tch` permutes.
-    #[test]
-    fn copying_through_the_own_view_equals_from_tch() {
-        let mut tch = Params::zeros();
-        for (t, v) in tch.0.iter_mut().enumerate() {
-            for (i, x) in v.iter_mut().enumerate() {
-                *x = (t * 1_000_000 + i) as f32;
-            }
-        }
-        let shapes = crate::rl::network::shapes();
-        let mut own = Params::zeros();
-        for (i, v) in tch.0.iter().enumerate() {
-            copy_own(i, &Tensor::from_slice(v).reshape(&shapes[i]), &mut own.0[i]);
-        }
-        assert_eq!(own, from_tch(&tch));
     }
 }
