@@ -5,6 +5,15 @@ set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 source "$here/scripts/setup.sh"
 cd "$here"
+# The tests' own Python packages (rliable, the reference for the report's
+# second analysis), exact pins, added to the environment once per pin set.
+test_req="$here/scripts/requirements-test.txt"
+test_mark="$VIRTUAL_ENV/.complete-test-$(grep -v '^#' "$test_req" | sha256sum | cut -c1-16)"
+if [ ! -f "$test_mark" ]; then
+    echo "xfer: installing the tests' Python packages (scripts/requirements-test.txt)" >&2
+    "$VIRTUAL_ENV/bin/python" -m pip install --quiet --disable-pip-version-check -r "$test_req"
+    touch "$test_mark"
+fi
 # The report test opens the HTML in Debian's headless Chromium.
 if ! command -v chromium >/dev/null 2>&1; then
     echo "xfer: installing chromium for the report test (apt-get)" >&2

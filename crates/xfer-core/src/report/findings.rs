@@ -11,7 +11,8 @@ use std::collections::BTreeMap;
 
 use super::experiment::{simulated, Counts, Curve, Experiment, Seed, SCRATCH};
 use super::metrics::{to_threshold, transfer_metrics, TransferMetrics};
-use super::verdict::{all_of, at_least, decide, speedup, t_interval, Decision, Estimate, Verdict};
+use super::rliable::{self, Robust};
+use super::verdict::{all_of, at_least, decide, seeds_needed, speedup, t_interval, Decision, Estimate, SeedsNeeded, Verdict};
 
 /// Success rate counted as "reached" (the paper's 90%).
 pub const THRESHOLD: f64 = 0.9;
@@ -84,6 +85,17 @@ pub fn pool(label: &str, parts: &[Comparison]) -> Option<Comparison> {
     Some(c)
 }
 
+/// How a finding's verdict is made from its comparisons.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Combine {
+    /// From the pooled comparison (`overall`).
+    Pooled,
+    /// Every part must be supported.
+    AllOf,
+    /// At least this many parts must be supported.
+    AtLeast(usize),
+}
+
 /// One finding of the paper, decided.
 #[derive(Clone, Debug)]
 pub struct Finding {
@@ -105,6 +117,48 @@ pub struct Finding {
     pub verdict: Verdict,
     /// How the verdict is reached.
     pub rule: String,
+    pub combine: Combine,
+}
+
+/// Orders planning figures from fewest seeds to none would do.
+fn need_rank(s: &SeedsNeeded) -> (u8, usize) {
+    match *s {
+        SeedsNeeded::Seeds(n) => (0, n),
+        SeedsNeeded::MoreThan(n) => (1, n),
+        SeedsNeeded::NoEffect => (2, 0),
+        SeedsNeeded::NoSpread => (3, 0),
+    }
+}
+
+impl Finding {
+    /// Whether the data leave the finding open (not supported without being
+    /// contradicted, or one seed).
+    pub fn undecided(&self) -> bool {
+        matches!(self.verdict, Verdict::NotSupported { contradicted: false } | Verdict::OneSeed { .. })
+    }
+
+    /// For an undecided finding, the seeds its observed per-seed spread would
+    /// need under the same rule (`verdict::seeds_needed`), combined as the
+    /// verdict is: the pooled comparison's; the most any part needs (all
+    /// parts); the k-th fewest (at least k parts). `None` when decided.
+    pub fn seeds_needed(&self) -> Option<SeedsNeeded> {
+        if !self.undecided() {
+            return None;
+        }
+        let mut parts: Vec<SeedsNeeded> = self.parts.iter().map(|c| seeds_needed(&c.decision.diffs)).collect();
+        parts.sort_by_key(need_rank);
+        match self.combine {
+            Combine::Pooled => self.overall.as_ref().map(|o| seeds_needed(&o.decision.diffs)),
+            Combine::AllOf => parts.last().copied(),
+            Combine::AtLeast(k) => parts.get(k.saturating_sub(1)).copied(),
+        }
+    }
+
+    /// The second analysis (`rliable`): each part is a task, its seeds the runs.
+    pub fn robust(&self) -> Option<Robust> {
+        let side = |pick: fn(&(f64, f64)) -> f64| self.parts.iter().map(|c| c.pairs.values().map(pick).collect()).collect::<Vec<Vec<f64>>>();
+        rliable::analyse(&side(|p| p.0), &side(|p| p.1))
+    }
 }
 
 fn mean(v: &[f64]) -> f64 {
@@ -142,6 +196,7 @@ pub fn direct_copy(x: &Experiment) -> Finding {
         parts,
         verdict,
         rule: "decided on the difference pooled over the targets (\"generally\")".into(),
+        combine: Combine::Pooled,
     }
 }
 
@@ -212,6 +267,7 @@ pub fn fine_tuning(x: &Experiment) -> Vec<Finding> {
             parts,
             verdict,
             rule: rule.into(),
+            combine: Combine::Pooled,
         }
     };
     let mut out = vec![
@@ -240,6 +296,7 @@ pub fn fine_tuning(x: &Experiment) -> Vec<Finding> {
         verdict: at_least(SEVERAL, &verdicts),
         parts: asym,
         rule: format!("supported when at least {SEVERAL} pairs are supported on their own (each at 95%, so about one pair in 40 can be supported by chance)"),
+        combine: Combine::AtLeast(SEVERAL),
     });
     out
 }
@@ -301,6 +358,7 @@ pub fn reverse_transfer(x: &Experiment) -> Vec<Finding> {
             parts,
             verdict,
             rule: "decided on the difference pooled over the tasks".into(),
+            combine: Combine::Pooled,
         }
     };
     vec![
@@ -376,6 +434,7 @@ pub fn real_data(x: &Experiment) -> Vec<Finding> {
             verdict: all(&s2r),
             parts: s2r,
             rule: "supported when every pretrained network is supported".into(),
+            combine: Combine::AllOf,
         },
         Finding {
             name: "Real-to-sim: fine-tuning",
@@ -390,6 +449,7 @@ pub fn real_data(x: &Experiment) -> Vec<Finding> {
             verdict: all(&r2s),
             parts: r2s,
             rule: "supported when every recording-initialised run is supported".into(),
+            combine: Combine::AllOf,
         },
         Finding {
             name: "Real-to-sim: direct application",
@@ -405,6 +465,7 @@ pub fn real_data(x: &Experiment) -> Vec<Finding> {
             verdict: all(&direct),
             parts: direct,
             rule: "supported when the timeout rate is above 50% for every such net".into(),
+            combine: Combine::AllOf,
         },
     ]
 }

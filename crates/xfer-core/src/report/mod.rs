@@ -7,5 +7,6 @@ pub mod figures;
 pub mod findings;
 pub mod metrics;
 pub mod page;
+pub mod rliable;
 pub mod sim_to_real;
 pub mod verdict;

@@ -11,6 +11,7 @@ use super::experiment::{mean_series, Counts, Experiment, Seed, SCRATCH};
 use super::figures;
 use super::findings::{self, pair_metrics, Comparison, Finding, Scale};
 use super::metrics::TransferMetrics;
+use super::rliable;
 use super::sim_to_real;
 use super::verdict::{t_interval, Estimate, Verdict};
 use crate::stats::wilson;
@@ -235,6 +236,70 @@ fn behind(f: &Finding) -> String {
     c.map_or("–".into(), |c| format!("{}; {} episodes per evaluation", seeds_text(c.seeds()), c.episodes))
 }
 
+/// For each undecided finding, the seeds its observed spread would need (docs/report.md).
+fn seeds_needed(md: &mut String, findings: &[Finding]) {
+    let open: Vec<&Finding> = findings.iter().filter(|f| f.undecided()).collect();
+    if open.is_empty() {
+        return;
+    }
+    md.push_str(
+        "\n## Seeds the open findings would need\n\n\
+         For each finding the data leave open: the number of seeds at which, if the mean difference and its per-seed spread were exactly as observed, \
+         the same 95% t interval would lie above zero (the rule's comparison, combined as the verdict is). \
+         **It is a planning aid for the next run, not a licence to stop when the interval first clears zero**: a run sized this way decides only about half the time, \
+         and adding seeds until an interval clears zero makes the 95% rule lie. Plan on about twice as many for an 80% chance (docs/report.md). \
+         No stopping rule reads these numbers; the verdicts above come from the data alone.\n\n\
+         | finding | verdict | seeds now | seeds needed at the observed effect and spread |\n|---|---|---|---|\n",
+    );
+    for f in open {
+        let now = f.overall.as_ref().or(f.parts.first()).map_or(0, Comparison::seeds);
+        let need = f.seeds_needed().map_or("–".into(), |n| n.to_string());
+        let _ = writeln!(md, "| {} | {} | {now} | {need} |", f.name, f.verdict.short());
+    }
+}
+
+/// A point estimate with its bootstrap interval on a finding's scale.
+fn interval(scale: Scale, i: &rliable::Interval) -> String {
+    format!("{} [{}, {}]", value(scale, i.point), value(scale, i.low), value(scale, i.high))
+}
+
+/// Agarwal et al.'s estimators beside the primary rule, never deciding a verdict.
+fn second_analysis(md: &mut String, findings: &[Finding]) {
+    let rows: Vec<(&Finding, rliable::Robust)> = findings.iter().filter_map(|f| Some((f, f.robust()?))).collect();
+    if rows.is_empty() {
+        return;
+    }
+    md.push_str(
+        "\n## Second analysis: Agarwal et al. (2021)\n\n\
+         The estimators RL reviewers expect (\"Deep RL at the Edge of the Statistical Precipice\", as the `rliable` package computes them), shown beside the primary rule; \
+         **the verdicts never come from them**. Each finding's tasks or pairs are the tasks, its seeds the runs. \
+         IQM: the mean of the middle half of all run × task scores; P(a > b): per task the probability that a random run of side a beats one of side b (ties ½), averaged over the tasks; \
+         95% stratified bootstrap intervals (runs resampled within each task; 20 000 resamples, fixed seed).\n\n\
+         - *What the primary rule assumes:* the per-seed paired differences are independent and roughly normal; pairing by seed removes what both sides share.\n\
+         - *What this one assumes:* runs are exchangeable within a task and the few runs per task stand for their distribution; P(a > b) ignores the pairing by seed, and with 3–5 runs a percentile bootstrap covers less than 95%.\n\n\
+         | finding | runs per task | IQM of side a [95% CI] | IQM of side b [95% CI] | P(a > b), over tasks [95% CI] | P(a > b) per task, lowest–highest |\n|---|---|---|---|---|---|\n",
+    );
+    for (f, r) in rows {
+        let runs = if r.runs.0 == r.runs.1 { r.runs.0.to_string() } else { format!("{}–{}", r.runs.0, r.runs.1) };
+        let lo = r.per_task.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = r.per_task.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let p = &r.improvement;
+        let _ = writeln!(
+            md,
+            "| {} | {runs} | {}: {} | {}: {} | {:.2} [{:.2}, {:.2}] | {lo:.2}–{hi:.2} ({} tasks) |",
+            f.name,
+            f.sides.0,
+            interval(f.scale, &r.iqm_a),
+            f.sides.1,
+            interval(f.scale, &r.iqm_b),
+            p.point,
+            p.low,
+            p.high,
+            r.per_task.len()
+        );
+    }
+}
+
 /// Builds the report from `db` into `out`.
 pub fn write(db: &Location, out: &Path) -> Result<Written, ReportError> {
     let store = Store::open_reader(db)?;
@@ -393,6 +458,9 @@ fn markdown(x: &Experiment, db: &Location, findings: &[Finding], per_task: &PerT
         let paper = if f.quoted { format!("\"{}\"", f.paper) } else { f.paper.to_owned() };
         let _ = writeln!(md, "| {} | {paper} | {} | {} | {} | {} |", f.name, f.test, numbers(f), behind(f), f.verdict.label());
     }
+
+    seeds_needed(&mut md, findings);
+    second_analysis(&mut md, findings);
 
     let by_name = |name: &str| findings.iter().find(|f| f.name == name);
     if !x.direct.is_empty() {

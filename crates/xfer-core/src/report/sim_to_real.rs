@@ -54,6 +54,37 @@ fn plateau(seeds: &BTreeMap<Seed, Curve>) -> String {
     format!("{} [{}, {}] ({} episodes)", pct(w.estimate), pct(w.low), pct(w.high), total.episodes)
 }
 
+/// One training recording's curves that the paper's Fig. 5 gives numbers for.
+#[derive(Default)]
+struct Beside<'a> {
+    pretrained: Option<&'a BTreeMap<Seed, Curve>>,
+    scratch: Option<&'a BTreeMap<Seed, Curve>>,
+    tests: Vec<(String, &'a BTreeMap<Seed, Curve>)>,
+}
+
+/// Mean iterations to 90% over the seeds that reached it.
+fn mean_reached(seeds: &BTreeMap<Seed, Curve>) -> Option<f64> {
+    let v: Vec<f64> = seeds.values().filter_map(reached).map(|v| v as f64).collect();
+    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+}
+
+/// The paper's Fig. 5 numbers (read off its figure and text: pretraining
+/// needs about half the iterations; the pretrained net's test plateau is
+/// about 80%) beside xfer's.
+fn paper_beside(md: &mut String, besides: &[(String, Beside)]) {
+    md.push_str("\n#### Beside the paper's Fig. 5\n\nThe paper's values are read off its Fig. 5 and its text, so they are approximate.\n\n| trained on | quantity | the paper (read off the paper's figure) | xfer |\n|---|---|---|---|\n");
+    for (train, b) in besides {
+        let ratio = match (b.pretrained.and_then(mean_reached), b.scratch.and_then(mean_reached)) {
+            (Some(p), Some(s)) if s > 0.0 => format!("{:.2} ({p:.0} / {s:.0}; means over the seeds reaching 90%)", p / s),
+            _ => "– (a network never reached 90%)".into(),
+        };
+        let _ = writeln!(md, "| {train} | iterations to 90% on the training recording, pretrained ÷ scratch | about 0.5 | {ratio} |");
+        for (test, seeds) in &b.tests {
+            let _ = writeln!(md, "| {train} | pretrained net's success plateau on the test recording `{test}` | about 80% | {} |", plateau(seeds));
+        }
+    }
+}
+
 /// Builds the section, or `None` when nothing involves a recording.
 pub fn build(x: &Experiment) -> Option<RealData> {
     let recorded_runs: BTreeSet<String> = x.curves.keys().filter(|k| !simulated(&k.task)).map(|k| k.task.clone()).collect();
@@ -88,7 +119,9 @@ pub fn build(x: &Experiment) -> Option<RealData> {
     // Sim-to-real (Fig. 5).
     if !recorded_runs.is_empty() {
         md.push_str("\n### Sim-to-real (Fig. 5)\n\n| trained on | network | evaluated on | seeds | episodes per evaluation | iterations to 90%: mean over the seeds reaching it [95% t] | plateau: last 3 evaluations of every seed, pooled [95% Wilson] |\n|---|---|---|---|---|---|---|\n");
+        let mut besides = Vec::new();
         for train in &recorded_runs {
+            let mut beside = Beside::default();
             let mut series = Vec::new();
             let mut tests = BTreeSet::new();
             for (k, seeds) in x.curves.iter().filter(|(k, _)| &k.task == train) {
@@ -102,7 +135,14 @@ pub fn build(x: &Experiment) -> Option<RealData> {
                 let episodes = Experiment::episodes(seeds.values().flat_map(|c| c.0.iter().map(|p| &p.1)));
                 let iters = if role == "train" { to_ninety(seeds) } else { "–".into() };
                 let _ = writeln!(md, "| {train} | {network} | {} ({role}) | {} | {episodes} | {iters} | {} |", k.eval, seeds.len(), plateau(seeds));
+                match (k.source == SCRATCH, role) {
+                    (true, "train") => beside.scratch = Some(seeds),
+                    (false, "train") => beside.pretrained = Some(seeds),
+                    (false, _) => beside.tests.push((k.eval.clone(), seeds)),
+                    _ => {}
+                }
             }
+            besides.push((train.clone(), beside));
             let tests: Vec<String> = tests.into_iter().collect();
             figs.push((
                 format!("sim_to_real_{train}"),
@@ -110,6 +150,7 @@ pub fn build(x: &Experiment) -> Option<RealData> {
                 figures::curves(&format!("Sim-to-real on {train} (test: {})", tests.join(", ")), &series),
             ));
         }
+        paper_beside(&mut md, &besides);
     }
 
     // Real-to-sim: fine-tuning in simulation from the recording's net.

@@ -191,6 +191,54 @@ pub fn at_least(k: usize, verdicts: &[Verdict]) -> Verdict {
     }
 }
 
+/// The most seeds `seeds_needed` looks for.
+pub const MAX_SEEDS: usize = 1000;
+
+/// How many seeds an undecided comparison would need: a planning aid for the
+/// next run, never a stopping rule.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SeedsNeeded {
+    /// With this many seeds, an interval at the observed mean and spread
+    /// would just exclude zero (the same 95% t rule).
+    Seeds(usize),
+    /// More than `MAX_SEEDS`.
+    MoreThan(usize),
+    /// The observed mean difference is zero or goes against the claim: no
+    /// number of seeds is expected to support it.
+    NoEffect,
+    /// One seed: there is no spread to plan from.
+    NoSpread,
+}
+
+impl fmt::Display for SeedsNeeded {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            SeedsNeeded::Seeds(n) => write!(f, "{n} seeds"),
+            SeedsNeeded::MoreThan(n) => write!(f, "more than {n} seeds"),
+            SeedsNeeded::NoEffect => f.write_str("none would do: the observed difference is not in the claimed direction"),
+            SeedsNeeded::NoSpread => f.write_str("unknown: one seed has no spread to plan from"),
+        }
+    }
+}
+
+/// The fewest seeds n ≥ 2 for which `t(0.975, n−1) · s / √n < d̄`, with the
+/// mean `d̄` and standard deviation `s` of `diffs` taken as the truth: the run
+/// size at which an interval like the observed one would lie above zero.
+/// About half of such runs would decide (the mean of a new run falls either
+/// side of the observed one); see docs/report.md for what to plan on.
+pub fn seeds_needed(diffs: &[f64]) -> SeedsNeeded {
+    let n = diffs.len();
+    if n < 2 {
+        return SeedsNeeded::NoSpread;
+    }
+    let mean = diffs.iter().sum::<f64>() / n as f64;
+    if mean <= 0.0 {
+        return SeedsNeeded::NoEffect;
+    }
+    let sd = (diffs.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt();
+    (2..=MAX_SEEDS).find(|&k| t975(k - 1) * sd / (k as f64).sqrt() < mean).map_or(SeedsNeeded::MoreThan(MAX_SEEDS), SeedsNeeded::Seeds)
+}
+
 /// Iterations to a threshold with censoring: a curve that never reaches it
 /// counts as reaching it at its last evaluation, a lower bound on its true
 /// time. The paired difference (scratch − pretrained, > 0: pretraining is
@@ -273,6 +321,27 @@ mod tests {
         assert_eq!(at_least(2, &[yes, no, against]), no);
         assert_eq!(at_least(2, &[Verdict::OneSeed { agrees: true }, Verdict::OneSeed { agrees: true }]), Verdict::OneSeed { agrees: true });
         assert_eq!(at_least(1, &[Verdict::NoData]), Verdict::NoData);
+    }
+
+    #[test]
+    fn seeds_needed_is_where_the_observed_interval_clears_zero() {
+        // The jumpstart: mean +52.9 points, per-seed sd about 32 points.
+        // n = 5: t(4) = 2.776 · 32 / √5 = 39.7 < 52.9; n = 4: 3.182 · 32 / 2 = 50.9 < 52.9 too;
+        // n = 3: 4.303 · 32 / √3 = 79.5 > 52.9. So 4 seeds.
+        let d = [52.9 - 32.0, 52.9, 52.9 + 32.0];
+        assert_eq!(seeds_needed(&d), SeedsNeeded::Seeds(4));
+        // Checked against the rule itself: the interval of n seeds with this mean and sd.
+        let (mean, sd) = (52.9, 32.0);
+        assert!(t975(3) * sd / 2.0 < mean && t975(2) * sd / 3f64.sqrt() >= mean);
+        // A tiny effect in a wide spread needs many; 0 or negative needs "none would do".
+        assert!(matches!(seeds_needed(&[0.05, -0.3, 0.45]), SeedsNeeded::Seeds(n) if n > 100));
+        assert_eq!(seeds_needed(&[0.1, -0.2, 0.05]), SeedsNeeded::NoEffect);
+        assert_eq!(seeds_needed(&[0.1]), SeedsNeeded::NoSpread);
+        assert_eq!(seeds_needed(&[1e-6, -1.0, 1.0]), SeedsNeeded::MoreThan(MAX_SEEDS));
+        // A supported comparison needs no more than it has.
+        let ok = [0.31, 0.28, 0.33];
+        assert_eq!(decide(&ok).verdict, Verdict::Supported);
+        assert!(matches!(seeds_needed(&ok), SeedsNeeded::Seeds(n) if n <= 3));
     }
 
     #[test]
