@@ -1,6 +1,7 @@
 //! The one top-level error: what failed, its cause chain, and the exit code.
 use std::error::Error as _;
 
+use crate::import::ImportError;
 use crate::overrides::OverrideError;
 use crate::report::page::ReportError;
 use crate::rl::config::ConfigError;
@@ -47,6 +48,8 @@ pub enum Error {
     Report(#[from] ReportError),
     #[error("failed to write {path}")]
     Write { path: std::path::PathBuf, source: std::io::Error },
+    #[error("failed to import the map")]
+    Import(#[from] ImportError),
 }
 
 impl From<EnvError> for Error {
@@ -77,6 +80,8 @@ impl Error {
             Error::Sweep(SweepError::RelativeCheckpoints(_) | SweepError::Seeds(_)) => BAD_INPUT,
             Error::Sweep(_) | Error::Store(_) | Error::Report(_) => FAILED,
             Error::Sim(e) if e.is_bad_input() => BAD_INPUT,
+            Error::Import(e) if e.is_bad_input() => BAD_INPUT,
+            Error::Import(_) => FAILED,
             Error::Sim(_) | Error::Write { .. } => FAILED,
         }
     }

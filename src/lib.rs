@@ -2,7 +2,8 @@
 //! intersections (Isele & Cosgun 2017), from YAML spec to SQLite results.
 //!
 //! This crate is the engine: the simulators (`sim`: the `Env` contract, SUMO
-//! through pyo3 + libsumo, recorded-track replay), learning on tch (`rl`),
+//! through pyo3 + libsumo, recorded-track replay), importing lanelet2 maps
+//! (`import`, lanelet2 through pyo3), learning on tch (`rl`),
 //! the worker (`worker`), one `xfer run` (`sweep`), its progress display
 //! (`progress`) and the top-level error (`error`). Everything that needs
 //! neither libtorch nor Python — spec, plan, exec's scheduler and journals,
@@ -12,6 +13,7 @@
 pub use xfer_core::{exec, exit, input, overrides, plan, report, rng, spec, stats, store};
 
 pub mod error;
+pub mod import;
 pub mod progress;
 pub mod rl;
 pub mod sim;

@@ -175,6 +175,87 @@ struct TrainArgs {
     dqn: Vec<String>,
 }
 
+/// `xfer import`.
+#[derive(Subcommand)]
+enum ImportSource {
+    /// An INTERACTION-dataset intersection: its lanelet2 map (maps/*.osm) and
+    /// track files. Without --approach, lists every stop- or yield-controlled
+    /// approach and its manoeuvres; with --approach and --out, writes one
+    /// intersection file per tracks file, derived from the map.
+    Interaction(InteractionArgs),
+}
+
+#[derive(clap::Args)]
+struct InteractionArgs {
+    /// The lanelet2 map, e.g. INTERACTION/maps/DR_USA_Intersection_EP0.osm.
+    map: PathBuf,
+    /// A tracks file of the same scenario (repeatable), e.g. recorded_trackfiles/DR_USA_Intersection_EP0/vehicle_tracks_000.csv.
+    #[arg(long = "tracks", value_name = "CSV")]
+    tracks: Vec<PathBuf>,
+    /// The manoeuvre to import: an id from the list (e.g. 1057-left), or left/straight/right when only one approach has it.
+    #[arg(long)]
+    approach: Option<String>,
+    /// Folder for the intersection files (one per tracks file, named after it).
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+fn import_cmd(source: ImportSource) -> Result<(), Error> {
+    let ImportSource::Interaction(a) = source;
+    let map = xfer::import::read_map(&a.map)?;
+    for w in &map.warnings {
+        eprintln!("warning: {w}");
+    }
+    let candidates = map.candidates();
+    if candidates.is_empty() {
+        return Err(xfer::import::ImportError::Derive { map: a.map.clone(), source: xfer::sim::lane_map::LaneMapError::NoApproach }.into());
+    }
+    println!("{}: {} lanelets; the controlled approaches and their manoeuvres:\n", a.map.display(), map.lanelets.len());
+    print!("{}", xfer::import::describe(&candidates));
+    let Some(out) = a.out else {
+        println!("\nimport one with: xfer import interaction {} --approach {} --tracks TRACKS.csv --out DIR", a.map.display(), candidates[0].id);
+        return Ok(());
+    };
+    let Some(given) = a.approach else { return Err(xfer::import::ImportError::NoChoice { example: candidates[0].id.clone() }.into()) };
+    if a.tracks.is_empty() {
+        return Err(xfer::import::ImportError::NoTracks.into());
+    }
+    let c = map.choose(&given).map_err(|source| xfer::import::ImportError::Derive { map: a.map.clone(), source })?;
+    for done in xfer::import::write(&a.map, &map, &c, &a.tracks, &out)? {
+        let r = &done.recording;
+        println!(
+            "\nwrote {}: {} from lanelet {}, {} tracks, {} rows, {:.0} s",
+            done.yaml.display(),
+            c.turn.name(),
+            c.approach,
+            r.tracks.len(),
+            r.rows(),
+            r.end - r.start
+        );
+        println!(
+            "  conflict zone: {:.1} m along the path, {} conflicting lanelet(s), {} crossing lane(s)",
+            done.derived.zone_end,
+            done.derived.conflicting.len(),
+            done.derived.file.lanes.len()
+        );
+        for n in &done.derived.notes {
+            println!("  note: {n}");
+        }
+        if let Some((median, p90)) = done.fit {
+            println!("  tracks sit {median:.2} m (median; 90%: {p90:.2} m) from the nearest lane centreline");
+            if median > xfer::import::FIT_WARNING_M {
+                eprintln!(
+                    "warning: the tracks of {} sit {median:.1} m from the lane centrelines (median): a wrong projection or the wrong map? \
+                     INTERACTION's tracks are in lanelet2's UtmProjector frame with origin lat = lon = 0",
+                    done.yaml.display()
+                );
+            }
+        }
+        println!("  check it: xfer sim {} --episodes 0 --render scene.svg; baseline: xfer sim {} --policy ttc", done.yaml.display(), done.yaml.display());
+    }
+    Ok(())
+}
+
 /// `xfer record`.
 #[derive(clap::Args)]
 struct RecordArgs {
@@ -232,6 +313,9 @@ enum Command {
     /// intersection file) from a SUMO run, with sensor noise, track dropouts
     /// and position jitter.
     Record(RecordArgs),
+    /// Import a recorded intersection from a dataset: the geometry from its map, ready to run.
+    #[command(subcommand)]
+    Import(ImportSource),
     /// Run an experiment spec; running it again carries on where it stopped.
     Run {
         /// The experiment YAML, e.g. experiments/full.yaml.
@@ -570,6 +654,7 @@ fn main() -> ExitCode {
         Command::Train(args) => train(args),
         Command::Eval { checkpoint, task, episodes, seed } => eval(checkpoint, &task, episodes, seed),
         Command::Record(args) => record_cmd(args),
+        Command::Import(source) => import_cmd(source),
         Command::Run { file, db, seeds, workers, slurm } => run(&file, &db.db, seeds.as_deref(), workers, &slurm),
         Command::Cancel { file, db } => cancel(&file, &db.db),
         Command::Plan { file, db, seeds, dot } => plan(&file, &db.db, seeds.as_deref(), dot),

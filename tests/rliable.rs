@@ -22,7 +22,10 @@ fn python() -> PathBuf {
 }
 
 /// Score tables (runs × tasks) with ties, skew and a constant column, like the report's.
-fn tables() -> Vec<(Vec<Vec<f64>>, Vec<Vec<f64>>)> {
+/// Scores as tasks × runs, one column per task.
+type Table = Vec<Vec<f64>>;
+
+fn tables() -> Vec<(Table, Table)> {
     let mut rng = xfer_core::rng::Rng::new(11);
     let mut out = Vec::new();
     for (runs, tasks) in [(5, 4), (10, 3)] {

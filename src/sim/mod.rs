@@ -5,7 +5,7 @@
 //! (replay of recorded tracks, synthetic recordings). The vocabulary — task
 //! names, parameters, outcomes, geometry and the recording format — is owned
 //! by `xfer_core::sim` and re-exported here.
-pub use xfer_core::sim::{geometry, outcome, params, recording, task};
+pub use xfer_core::sim::{geometry, lane_map, outcome, params, recording, task};
 
 pub mod env;
 pub mod observation;

@@ -4,10 +4,7 @@
 use super::env::{Conflict, LaneShape};
 use super::geometry::{first_contact, Vec2};
 
-/// The ego's length, m (the `ego` vType).
-pub const EGO_LENGTH: f64 = 5.0;
-/// Half the ego's width, m (the `ego` vType).
-pub const EGO_HALF_WIDTH: f64 = 0.9;
+pub use xfer_core::sim::{EGO_HALF_WIDTH, EGO_LENGTH};
 /// Traffic car length, m (the `car` vType).
 pub const CAR_LENGTH: f64 = 5.0;
 

@@ -260,7 +260,7 @@ impl IntersectionFile {
     }
 
     /// Checks the geometry; problems carry the YAML locations.
-    fn check(&self, file: &Path, text: &str) -> Vec<Problem> {
+    pub(crate) fn check(&self, file: &Path, text: &str) -> Vec<Problem> {
         let spans = Spans::index(text);
         let mut out = Vec::new();
         let bad = |out: &mut Vec<Problem>, path: &str, message: String| {
@@ -341,6 +341,22 @@ impl IntersectionFile {
             let enters = (0..=(total * 10.0) as usize).any(|i| inside(&zone, point_at(&path, i as f64 / 10.0)));
             if !enters {
                 bad(&mut out, "conflict_zone", "the ego path never enters the conflict zone".into());
+            } else {
+                // The ego must be able to clear the zone: its rear `clear_margin` past the zone's last point on the path.
+                let last_in = (0..=(total * 10.0) as usize).rev().map(|i| i as f64 / 10.0).find(|s| inside(&zone, point_at(&path, *s))).unwrap_or(0.0);
+                let needed = super::EGO_LENGTH + SimParams::default().clear_margin;
+                if total - last_in < needed {
+                    bad(
+                        &mut out,
+                        "ego_path",
+                        format!(
+                            "the ego path ends {:.1} m after the conflict zone, so the ego can never clear it: it needs {needed:.1} m (its length {} m plus clear_margin {} m); extend ego_path past the zone",
+                            total - last_in,
+                            super::EGO_LENGTH,
+                            SimParams::default().clear_margin
+                        ),
+                    );
+                }
             }
             for (name, points) in [("ego_path", &self.ego_path), ("conflict_zone", &self.conflict_zone)] {
                 if let Some(i) = points.iter().position(|q| !self.contains(q[0], q[1])) {
@@ -794,5 +810,20 @@ mod tests {
         let p = i.check(Path::new("x.yaml"), &text);
         assert!(p.len() == 1 && p[0].message.contains("never enters the conflict zone") && p[0].line == 5, "{p:?}");
         assert_eq!(info().check(Path::new("x.yaml"), &info().to_yaml()), vec![]);
+    }
+
+    #[test]
+    fn a_path_that_cannot_clear_the_zone_is_refused_with_its_line() {
+        // Ending inside the zone, and ending 2 m past it (the ego needs 6 m).
+        let zone_end = info().conflict_zone.iter().map(|p| p[1]).fold(f64::NEG_INFINITY, f64::max);
+        for end in [zone_end - 1.0, zone_end + 2.0] {
+            let mut i = info();
+            let start = i.ego_path[0];
+            i.ego_path = vec![start, [start[0], end]];
+            let text = i.to_yaml();
+            let p = i.check(Path::new("x.yaml"), &text);
+            let line = text.lines().position(|l| l.starts_with("ego_path")).unwrap() + 1;
+            assert!(p.len() == 1 && p[0].message.contains("can never clear it") && p[0].line == line, "{end}: {p:?}");
+        }
     }
 }

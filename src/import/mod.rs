@@ -1,0 +1,187 @@
+//! `xfer import interaction`: an INTERACTION lanelet2 map (`.osm`) and its
+//! track files in, ready intersection files out. lanelet2 itself reads the
+//! map (projection, lanelet directions and centrelines, routing graph,
+//! regulatory elements) through the embedded CPython (`lanelet2_map.py`);
+//! `xfer_core::sim::lane_map` derives the intersection file from what it
+//! gives; the written files are then read back through the recording checks
+//! that every run uses.
+use std::ffi::CString;
+use std::path::{Path, PathBuf};
+
+use pyo3::prelude::*;
+
+use crate::sim::geometry::Vec2;
+use crate::sim::lane_map::{Candidate, Derived, LaneMap, LaneMapError};
+use crate::sim::recording::{self, Bounds, Recording, RecordingError};
+use crate::sim::sumo::python;
+use crate::sim::SimParams;
+
+/// The reader, run inside the embedded interpreter.
+const READER: &str = include_str!("lanelet2_map.py");
+
+/// Tracks whose median distance to the nearest lane centreline is above this
+/// are reported: a wrong projection or the wrong map (m).
+pub const FIT_WARNING_M: f64 = 1.5;
+
+/// What can go wrong importing.
+#[derive(Debug, thiserror::Error)]
+pub enum ImportError {
+    #[error("{0}")]
+    BadMap(String),
+    #[error("lanelet2 failed inside Python: {0}\n  (hint: run ./xfer or ./test.sh, which install lanelet2 into .venv)")]
+    Python(String),
+    #[error("the map reader gave data xfer cannot read: {0}")]
+    Schema(String),
+    #[error("in the map {map}")]
+    Derive {
+        map: PathBuf,
+        #[source]
+        source: LaneMapError,
+    },
+    #[error("--out needs --approach: pick one of the manoeuvres listed above (e.g. --approach {example})")]
+    NoChoice { example: String },
+    #[error("--out needs at least one --tracks file (INTERACTION's vehicle_tracks_*.csv)")]
+    NoTracks,
+    #[error("cannot read the tracks {path}")]
+    Tracks {
+        path: PathBuf,
+        #[source]
+        source: RecordingError,
+    },
+    #[error("the written intersection file does not pass the recording checks")]
+    Check(#[source] RecordingError),
+    #[error("cannot write {path}: {source}")]
+    Write { path: PathBuf, source: std::io::Error },
+}
+
+impl ImportError {
+    /// Bad input (exit 2) unless Python itself failed or a file could not be written.
+    pub fn is_bad_input(&self) -> bool {
+        !matches!(self, ImportError::Python(_) | ImportError::Write { .. })
+    }
+}
+
+/// Reads `map` through lanelet2.
+pub fn read_map(map: &Path) -> Result<LaneMap, ImportError> {
+    let json = Python::attach(|py| -> Result<String, ImportError> {
+        let py_err = |e: PyErr| {
+            if e.is_instance_of::<pyo3::exceptions::PyValueError>(py) {
+                ImportError::BadMap(e.value(py).to_string())
+            } else {
+                ImportError::Python(e.to_string())
+            }
+        };
+        python::import(py, "lanelet2").map_err(|e| ImportError::Python(e.to_string()))?;
+        let code = CString::new(READER).expect("no NUL in the reader");
+        let module = PyModule::from_code(py, &code, c"lanelet2_map.py", c"xfer_lanelet2_map").map_err(py_err)?;
+        let out = module.getattr("load").and_then(|f| f.call1((map.to_string_lossy().into_owned(),))).map_err(py_err)?;
+        out.extract::<String>().map_err(py_err)
+    })?;
+    let m: LaneMap = serde_json::from_str(&json).map_err(|e| ImportError::Schema(e.to_string()))?;
+    if !m.errors.is_empty() {
+        return Err(ImportError::BadMap(format!(
+            "{}: lanelet2 reported {} problem(s) loading it, so its geometry cannot be trusted:\n  - {}\n  (hint: a broken or hand-edited map; re-download it)",
+            map.display(),
+            m.errors.len(),
+            m.errors.iter().take(8).cloned().collect::<Vec<_>>().join("\n  - ")
+        )));
+    }
+    Ok(m)
+}
+
+/// A tracks file's rows as positions, and their extent.
+fn track_points(path: &Path) -> Result<(Vec<Vec2>, Bounds), ImportError> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|source| ImportError::Tracks { path: path.to_owned(), source: RecordingError::Read { path: path.to_owned(), source } })?;
+    // Parse against bounds that admit everything: the real bounds come from the map and these rows.
+    let open = recording::IntersectionFile {
+        tracks: path.to_owned(),
+        synthetic: false,
+        source: String::new(),
+        stop_line: recording::Pose { x: 0.0, y: 0.0, psi_rad: 0.0 },
+        ego_path: Vec::new(),
+        conflict_zone: Vec::new(),
+        bounds: Bounds { x: [-1e9, 1e9], y: [-1e9, 1e9] },
+        turn_speed: None,
+        lanes: Vec::new(),
+        labels: None,
+    };
+    let rows = recording::parse_tracks(path, &text, &open).map_err(|problems| ImportError::Tracks {
+        path: path.to_owned(),
+        source: RecordingError::Invalid {
+            file: path.to_owned(),
+            problems,
+            hint: "INTERACTION's vehicle_tracks_*.csv have the header track_id,frame_id,timestamp_ms,agent_type,x,y,vx,vy,psi_rad,length,width",
+        },
+    })?;
+    let pts: Vec<Vec2> = rows.iter().map(|r| Vec2::new(r.x, r.y)).collect();
+    let fold = |f: fn(&Vec2) -> f64| pts.iter().map(f).fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)));
+    let (x, y) = (fold(|p| p.x), fold(|p| p.y));
+    Ok((pts, Bounds { x: [x.0, x.1], y: [y.0, y.1] }))
+}
+
+/// The candidates as a table for the terminal.
+pub fn describe(candidates: &[Candidate]) -> String {
+    let mut s = format!("{:<18} {:<9} {:<21} {:>7}  lanelets\n", "manoeuvre", "approach", "control", "turn");
+    for c in candidates {
+        let ids: Vec<String> = c.lanelets.iter().map(i64::to_string).collect();
+        s.push_str(&format!("{:<18} {:<9} {:<21} {:>6.0}°  {}\n", c.id, c.approach, c.control, c.angle_deg, ids.join(" → ")));
+    }
+    s
+}
+
+/// The path from `from_dir` to `target`, relative when both are relative or share a root.
+fn relative_to(target: &Path, from_dir: &Path) -> PathBuf {
+    let (Ok(t), Ok(f)) = (std::path::absolute(target), std::path::absolute(from_dir)) else { return target.to_owned() };
+    let (tc, fc): (Vec<_>, Vec<_>) = (t.components().collect(), f.components().collect());
+    let common = tc.iter().zip(&fc).take_while(|(a, b)| a == b).count();
+    let mut out = PathBuf::new();
+    for _ in common..fc.len() {
+        out.push("..");
+    }
+    for c in &tc[common..] {
+        out.push(c);
+    }
+    out
+}
+
+/// One written intersection file and what was checked.
+pub struct Imported {
+    pub yaml: PathBuf,
+    pub derived: Derived,
+    /// Median and 90th percentile distance of the tracks to the lane centrelines, m.
+    pub fit: Option<(f64, f64)>,
+    pub recording: Recording,
+}
+
+/// Derives and writes `out/<tracks stem>.yaml` for each tracks file, then reads each back as a recording.
+pub fn write(map_path: &Path, m: &LaneMap, c: &Candidate, tracks: &[PathBuf], out: &Path) -> Result<Vec<Imported>, ImportError> {
+    std::fs::create_dir_all(out).map_err(|source| ImportError::Write { path: out.to_owned(), source })?;
+    let clear_margin = SimParams::default().clear_margin;
+    let mut done = Vec::new();
+    for t in tracks {
+        let (points, extent) = track_points(t)?;
+        let source = format!(
+            "INTERACTION map {} with the tracks {}: {} from approach lanelet {} ({}), imported by `xfer import interaction`; outcomes from geometry (no labels)",
+            map_path.file_name().map_or_else(|| map_path.display().to_string(), |n| n.to_string_lossy().into_owned()),
+            t.file_name().map_or_else(|| t.display().to_string(), |n| n.to_string_lossy().into_owned()),
+            c.turn.name(),
+            c.approach,
+            c.control
+        );
+        let derived = m
+            .derive(c, &relative_to(t, out), Some(&extent), clear_margin, source)
+            .map_err(|source| ImportError::Derive { map: map_path.to_owned(), source })?;
+        let stem = t.file_stem().map_or_else(|| "tracks".into(), |s| s.to_string_lossy().into_owned());
+        let yaml = out.join(format!("{stem}.yaml"));
+        let header = format!(
+            "# Imported from the lanelet2 map {} by `xfer import interaction --approach {}`.\n# Re-run the import rather than editing: every value is derived from the map.\n",
+            map_path.display(),
+            c.id
+        );
+        std::fs::write(&yaml, format!("{header}{}", derived.file.to_yaml())).map_err(|source| ImportError::Write { path: yaml.clone(), source })?;
+        let recording = Recording::load(&yaml).map_err(ImportError::Check)?;
+        done.push(Imported { yaml, fit: m.fit(&points), derived, recording });
+    }
+    Ok(done)
+}

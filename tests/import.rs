@@ -1,0 +1,203 @@
+//! `xfer import interaction` on lanelet2 maps whose true geometry is known:
+//! the SUMO `left` task's own network written out as a lanelet2 map by
+//! lanelet2 itself (tests/fixtures/sumo_to_lanelet2.py, with half of the
+//! lanelets' boundaries drawn against the driving direction), imported
+//! back, and compared with the intersection file `xfer record` derives from
+//! the same network; then simulated. Bad maps get exit 2 and a message.
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use xfer::sim::geometry::{length, point_at, project, Vec2};
+use xfer::sim::recording::IntersectionFile;
+
+fn xfer(dir: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_xfer")).current_dir(dir).env("XFER_CACHE", dir.join("cache")).args(args).output().expect("run xfer")
+}
+
+fn text(o: &Output) -> String {
+    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
+}
+
+fn python() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python")
+}
+
+/// Records `left` (which builds its SUMO network into dir/cache) and writes that network as a lanelet2 map.
+fn left_map(dir: &Path, extra: &[&str]) -> (IntersectionFile, PathBuf) {
+    let o = xfer(dir, &["record", "--out", "truth/left.yaml", "--seed", "1", "--seconds", "30"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let truth: IntersectionFile = serde_yaml::from_str(&std::fs::read_to_string(dir.join("truth/left.yaml")).unwrap()).unwrap();
+    let nets: Vec<PathBuf> = std::fs::read_dir(dir.join("cache/nets")).unwrap().map(|e| e.unwrap().path().join("net.net.xml")).filter(|p| p.exists()).collect();
+    assert_eq!(nets.len(), 1, "{nets:?}");
+    let map = dir.join("left.osm");
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/sumo_to_lanelet2.py");
+    let mut args = vec![
+        script.to_string_lossy().into_owned(),
+        nets[0].to_string_lossy().into_owned(),
+        map.to_string_lossy().into_owned(),
+        "--ego-edge".into(),
+        "s_in".into(),
+    ];
+    args.extend(extra.iter().map(|s| s.to_string()));
+    let o = Command::new(python()).args(&args).output().unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    (truth, map)
+}
+
+fn line(v: &[[f64; 2]]) -> Vec<Vec2> {
+    v.iter().map(|p| Vec2::new(p[0], p[1])).collect()
+}
+
+/// The largest distance from points of `a` (every 0.5 m) to the polyline `b`.
+fn one_way(a: &[Vec2], b: &[Vec2]) -> f64 {
+    let n = (length(a) / 0.5) as usize;
+    (0..=n).map(|i| project(b, point_at(a, i as f64 * 0.5)).0).fold(0.0, f64::max)
+}
+
+/// Where `path` leaves `zone` for the last time, as arc length.
+fn zone_exit(path: &[Vec2], zone: &[Vec2]) -> f64 {
+    let n = (length(path) / 0.1) as usize;
+    (0..=n).map(|i| i as f64 * 0.1).filter(|s| xfer::sim::geometry::inside(zone, point_at(path, *s))).fold(0.0, f64::max)
+}
+
+/// "success 93.0% …" rates of `xfer sim`'s output: (success, collision).
+fn rates(o: &Output) -> (f64, f64) {
+    let s = text(o);
+    let pct = |word: &str| -> f64 {
+        let i = s.find(word).unwrap_or_else(|| panic!("no `{word}` in:\n{s}"));
+        let rest = &s[i + word.len()..];
+        let num: String = rest.trim_start_matches([' ', ':']).chars().take_while(|c| c.is_ascii_digit() || *c == '.').collect();
+        num.parse().unwrap_or_else(|_| panic!("no rate after `{word}` in:\n{s}"))
+    };
+    (pct("success"), pct("collision"))
+}
+
+#[test]
+fn a_sumo_task_written_as_a_lanelet2_map_imports_back_as_its_geometry() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let (truth, map) = left_map(d, &[]);
+    let map = map.to_string_lossy().into_owned();
+
+    // Listing finds the three manoeuvres of the yielding approach.
+    let o = xfer(d, &["import", "interaction", &map]);
+    assert!(o.status.success(), "{}", text(&o));
+    let listing = text(&o);
+    for turn in ["-left ", "-straight ", "-right "] {
+        assert!(listing.contains(turn) && listing.contains("yield (right of way)"), "{listing}");
+    }
+
+    let o = xfer(d, &["import", "interaction", &map, "--approach", "left", "--tracks", "truth/left.csv", "--out", "imported"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let got: IntersectionFile = serde_yaml::from_str(&std::fs::read_to_string(d.join("imported/left.yaml")).unwrap()).unwrap();
+
+    // The stop line and the heading there.
+    let (dx, dy) = (got.stop_line.x - truth.stop_line.x, got.stop_line.y - truth.stop_line.y);
+    assert!(dx.hypot(dy) < 0.05, "stop line {:?} vs {:?}", got.stop_line, truth.stop_line);
+    assert!((got.stop_line.psi_rad - truth.stop_line.psi_rad).abs() < 0.01, "heading {:?} vs {:?}", got.stop_line, truth.stop_line);
+    // The path through the junction, both ways over the truth's length.
+    let (gp, tp) = (line(&got.ego_path), line(&truth.ego_path));
+    let tp_len = length(&tp);
+    let gp_cut: Vec<Vec2> = {
+        let n = (tp_len.min(length(&gp)) / 0.5) as usize;
+        (0..=n).map(|i| point_at(&gp, i as f64 * 0.5)).collect()
+    };
+    assert!(one_way(&gp_cut, &tp) < 0.1 && one_way(&tp, &gp) < 0.1, "paths differ: {:?} vs {:?}", got.ego_path, truth.ego_path);
+    // Every lane of crossing traffic is there, near the junction.
+    for t in &truth.lanes {
+        let near: Vec<Vec2> = line(t).into_iter().filter(|p| p.x.abs() <= 40.0).collect();
+        assert!(got.lanes.iter().any(|g| one_way(&near, &line(g)) < 0.1), "lane {t:?} not among {:?}", got.lanes);
+    }
+    assert_eq!(got.turn_speed, truth.turn_speed, "the turn speed is the junction lane's speed limit");
+    // The zone ends where the task's does along the path, within a metre.
+    let (ge, te) = (zone_exit(&gp, &line(&got.conflict_zone)), zone_exit(&tp, &line(&truth.conflict_zone)));
+    assert!((ge - te).abs() < 1.0, "zone exits at {ge:.2} m vs the task's {te:.2} m");
+    assert!(!got.synthetic && got.labels.is_none());
+
+    // It runs: the TTC baseline collides less than going blind on the same episodes.
+    let file = "imported/left.yaml";
+    let ttc = xfer(d, &["sim", file, "--policy", "ttc", "--episodes", "60", "--seed", "0"]);
+    let go = xfer(d, &["sim", file, "--policy", "go", "--episodes", "60", "--seed", "0"]);
+    assert!(ttc.status.success() && go.status.success(), "{}\n{}", text(&ttc), text(&go));
+    let ((ts, tc), (_, gc)) = (rates(&ttc), rates(&go));
+    assert!(tc < gc && ts > 50.0, "ttc {ts}% success / {tc}% collisions vs go {gc}% collisions\n{}\n{}", text(&ttc), text(&go));
+}
+
+#[test]
+fn an_all_way_stop_is_a_controlled_approach_too() {
+    let dir = tempfile::tempdir().unwrap();
+    let (_, map) = left_map(dir.path(), &["--all-way-stop"]);
+    let o = xfer(dir.path(), &["import", "interaction", &map.to_string_lossy()]);
+    let s = text(&o);
+    assert!(o.status.success() && s.contains("all-way stop") && s.contains("-left "), "{s}");
+}
+
+#[test]
+fn bad_maps_are_refused_with_what_is_wrong() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let (_, map) = left_map(d, &[]);
+    let osm = std::fs::read_to_string(&map).unwrap();
+    let mut cases: Vec<(&str, String, &str)> = Vec::new();
+    // OSM, but not lanelet2: nodes and no lanelet relations.
+    let plain: String = osm
+        .lines()
+        .filter(|l| !l.contains("relation") && !l.trim_start().starts_with("<member") && !l.contains("k=\"type\" v=\"lanelet\""))
+        .collect::<Vec<_>>()
+        .join("\n");
+    cases.push(("plain.osm", plain, "not a lanelet2 map"));
+    // Not OSM at all.
+    cases.push(("table.osm", "track_id,frame_id\n1,2\n".into(), "osm"));
+    // No right-of-way element: the stop line yields to nothing, so there is no controlled approach.
+    let no_row = strip_relations(&osm, "right_of_way");
+    cases.push(("no_rule.osm", no_row, "no stop- or yield-controlled approach"));
+    for (name, body, expect) in cases {
+        std::fs::write(d.join(name), body).unwrap();
+        let o = xfer(d, &["import", "interaction", name]);
+        let s = text(&o);
+        assert_eq!(o.status.code(), Some(2), "{name}: {s}");
+        assert!(s.to_lowercase().contains(&expect.to_lowercase()), "{name}: expected `{expect}` in:\n{s}");
+    }
+    // A missing file, and --out without a choice.
+    let o = xfer(d, &["import", "interaction", "missing.osm"]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(text(&o).contains("no such file"), "{}", text(&o));
+    let o = xfer(d, &["import", "interaction", &map.to_string_lossy(), "--tracks", "truth/left.csv", "--out", "x"]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(text(&o).contains("--out needs --approach"), "{}", text(&o));
+    assert!(!d.join("x").exists(), "nothing written");
+}
+
+/// The OSM text without the relations whose tags include `subtype` = `which`,
+/// and without the lanelets' references to them.
+fn strip_relations(osm: &str, which: &str) -> String {
+    let mut kept: Vec<&str> = Vec::new();
+    let mut removed: Vec<String> = Vec::new();
+    let mut block: Vec<&str> = Vec::new();
+    let mut inside = false;
+    for l in osm.lines() {
+        let t = l.trim_start();
+        if t.starts_with("<relation") && !t.ends_with("/>") {
+            inside = true;
+            block.clear();
+        }
+        if !inside {
+            kept.push(l);
+            continue;
+        }
+        block.push(l);
+        if t.starts_with("</relation>") {
+            inside = false;
+            if block.iter().any(|b| b.contains(&format!("v=\"{which}\""))) {
+                let id = block[0].split("id=\"").nth(1).and_then(|r| r.split('"').next()).expect("relation id");
+                removed.push(format!("ref=\"{id}\""));
+            } else {
+                kept.extend(block.iter().copied());
+            }
+        }
+    }
+    kept.into_iter()
+        .filter(|l| !(l.contains("<member") && l.contains("type=\"relation\"") && removed.iter().any(|r| l.contains(r.as_str()))))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
