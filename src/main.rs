@@ -198,6 +198,9 @@ struct InteractionArgs {
     /// Folder for the intersection files (one per tracks file, named after it).
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Also split each tracks file in time: NAME-train.yaml replays the first FRACTION of it, NAME-test.yaml the rest.
+    #[arg(long, value_name = "FRACTION")]
+    split: Option<f64>,
 }
 
 fn import_cmd(source: ImportSource) -> Result<(), Error> {
@@ -221,7 +224,10 @@ fn import_cmd(source: ImportSource) -> Result<(), Error> {
         return Err(xfer::import::ImportError::NoTracks.into());
     }
     let c = map.choose(&given).map_err(|source| xfer::import::ImportError::Derive { map: a.map.clone(), source })?;
-    for done in xfer::import::write(&a.map, &map, &c, &a.tracks, &out)? {
+    if let Some(f) = a.split.filter(|f| !(*f > 0.0 && *f < 1.0)) {
+        return Err(xfer::import::ImportError::Split(f).into());
+    }
+    for done in xfer::import::write(&a.map, &map, &c, &a.tracks, &out, a.split)? {
         let r = &done.recording;
         println!(
             "\nwrote {}: {} from lanelet {}, {} tracks, {} rows, {:.0} s",

@@ -112,7 +112,18 @@ fn a_sumo_task_written_as_a_lanelet2_map_imports_back_as_its_geometry() {
     // The zone ends where the task's does along the path, within a metre.
     let (ge, te) = (zone_exit(&gp, &line(&got.conflict_zone)), zone_exit(&tp, &line(&truth.conflict_zone)));
     assert!((ge - te).abs() < 1.0, "zone exits at {ge:.2} m vs the task's {te:.2} m");
-    assert!(!got.synthetic && got.labels.is_none());
+    assert!(!got.synthetic && got.labels.is_none() && got.window.is_none());
+
+    // A split in time: two files on the same tracks, train first, sharing no traffic.
+    let o = xfer(d, &["import", "interaction", &map, "--approach", "1057-left", "--tracks", "truth/left.csv", "--out", "split", "--split", "0.5"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let read = |n: &str| serde_yaml::from_str::<IntersectionFile>(&std::fs::read_to_string(d.join("split").join(n)).unwrap()).unwrap();
+    let (train, test) = (read("left-train.yaml"), read("left-test.yaml"));
+    let ([a, m], [m2, z]) = (train.window.unwrap(), test.window.unwrap());
+    assert!(a < m && m == m2 && m2 < z && z - a > 25_000, "{:?} {:?}", train.window, test.window);
+    assert_eq!(train.ego_path, got.ego_path);
+    let o = xfer(d, &["import", "interaction", &map, "--approach", "1057-left", "--tracks", "truth/left.csv", "--out", "split2", "--split", "1.5"]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
 
     // It runs: the TTC baseline collides less than going blind on the same episodes.
     let file = "imported/left.yaml";

@@ -42,6 +42,8 @@ pub enum ImportError {
     NoChoice { example: String },
     #[error("--out needs at least one --tracks file (INTERACTION's vehicle_tracks_*.csv)")]
     NoTracks,
+    #[error("--split {0}: the train fraction must lie strictly between 0 and 1 (e.g. --split 0.5)")]
+    Split(f64),
     #[error("cannot read the tracks {path}")]
     Tracks {
         path: PathBuf,
@@ -89,8 +91,8 @@ pub fn read_map(map: &Path) -> Result<LaneMap, ImportError> {
     Ok(m)
 }
 
-/// A tracks file's rows as positions, and their extent.
-fn track_points(path: &Path) -> Result<(Vec<Vec2>, Bounds), ImportError> {
+/// A tracks file's rows as positions, their extent, and their first and last timestamp_ms.
+fn track_points(path: &Path) -> Result<(Vec<Vec2>, Bounds, [u64; 2]), ImportError> {
     let text = std::fs::read_to_string(path)
         .map_err(|source| ImportError::Tracks { path: path.to_owned(), source: RecordingError::Read { path: path.to_owned(), source } })?;
     // Parse against bounds that admit everything: the real bounds come from the map and these rows.
@@ -105,6 +107,7 @@ fn track_points(path: &Path) -> Result<(Vec<Vec2>, Bounds), ImportError> {
         turn_speed: None,
         lanes: Vec::new(),
         labels: None,
+        window: None,
     };
     let rows = recording::parse_tracks(path, &text, &open).map_err(|problems| ImportError::Tracks {
         path: path.to_owned(),
@@ -117,7 +120,8 @@ fn track_points(path: &Path) -> Result<(Vec<Vec2>, Bounds), ImportError> {
     let pts: Vec<Vec2> = rows.iter().map(|r| Vec2::new(r.x, r.y)).collect();
     let fold = |f: fn(&Vec2) -> f64| pts.iter().map(f).fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)));
     let (x, y) = (fold(|p| p.x), fold(|p| p.y));
-    Ok((pts, Bounds { x: [x.0, x.1], y: [y.0, y.1] }))
+    let times = [rows.iter().map(|r| r.timestamp_ms).min().unwrap_or(0), rows.iter().map(|r| r.timestamp_ms).max().unwrap_or(0)];
+    Ok((pts, Bounds { x: [x.0, x.1], y: [y.0, y.1] }, times))
 }
 
 /// The candidates as a table for the terminal.
@@ -154,13 +158,17 @@ pub struct Imported {
     pub recording: Recording,
 }
 
-/// Derives and writes `out/<tracks stem>.yaml` for each tracks file, then reads each back as a recording.
-pub fn write(map_path: &Path, m: &LaneMap, c: &Candidate, tracks: &[PathBuf], out: &Path) -> Result<Vec<Imported>, ImportError> {
+/// Derives and writes `out/<tracks stem>.yaml` for each tracks file, then
+/// reads each back as a recording. With `split` (the train fraction), two
+/// files per tracks file instead: `<stem>-train.yaml` on the first part of
+/// its time and `<stem>-test.yaml` on the rest (`window`), so that the two
+/// share no traffic.
+pub fn write(map_path: &Path, m: &LaneMap, c: &Candidate, tracks: &[PathBuf], out: &Path, split: Option<f64>) -> Result<Vec<Imported>, ImportError> {
     std::fs::create_dir_all(out).map_err(|source| ImportError::Write { path: out.to_owned(), source })?;
     let clear_margin = SimParams::default().clear_margin;
     let mut done = Vec::new();
     for t in tracks {
-        let (points, extent) = track_points(t)?;
+        let (points, extent, [t0, t1]) = track_points(t)?;
         let source = format!(
             "INTERACTION map {} with the tracks {}: {} from approach lanelet {} ({}), imported by `xfer import interaction`; outcomes from geometry (no labels)",
             map_path.file_name().map_or_else(|| map_path.display().to_string(), |n| n.to_string_lossy().into_owned()),
@@ -173,15 +181,26 @@ pub fn write(map_path: &Path, m: &LaneMap, c: &Candidate, tracks: &[PathBuf], ou
             .derive(c, &relative_to(t, out), Some(&extent), clear_margin, source)
             .map_err(|source| ImportError::Derive { map: map_path.to_owned(), source })?;
         let stem = t.file_stem().map_or_else(|| "tracks".into(), |s| s.to_string_lossy().into_owned());
-        let yaml = out.join(format!("{stem}.yaml"));
         let header = format!(
             "# Imported from the lanelet2 map {} by `xfer import interaction --approach {}`.\n# Re-run the import rather than editing: every value is derived from the map.\n",
             map_path.display(),
             c.id
         );
-        std::fs::write(&yaml, format!("{header}{}", derived.file.to_yaml())).map_err(|source| ImportError::Write { path: yaml.clone(), source })?;
-        let recording = Recording::load(&yaml).map_err(ImportError::Check)?;
-        done.push(Imported { yaml, fit: m.fit(&points), derived, recording });
+        let parts: Vec<(String, Option<[u64; 2]>)> = match split {
+            None => vec![(stem.clone(), None)],
+            Some(f) => {
+                let mid = t0 + ((t1 - t0) as f64 * f).round() as u64;
+                vec![(format!("{stem}-train"), Some([t0, mid])), (format!("{stem}-test"), Some([mid, t1]))]
+            }
+        };
+        for (name, window) in parts {
+            let mut part = derived.clone();
+            part.file.window = window;
+            let yaml = out.join(format!("{name}.yaml"));
+            std::fs::write(&yaml, format!("{header}{}", part.file.to_yaml())).map_err(|source| ImportError::Write { path: yaml.clone(), source })?;
+            let recording = Recording::load(&yaml).map_err(ImportError::Check)?;
+            done.push(Imported { yaml, fit: m.fit(&points), derived: part, recording });
+        }
     }
     Ok(done)
 }

@@ -378,6 +378,7 @@ mod tests {
             turn_speed: None,
             lanes: vec![vec![[-100.0, 0.0], [100.0, 0.0]]],
             labels,
+            window: None,
         };
         let rows: Vec<Row> = (0..=400)
             .map(|f| Row {

@@ -189,6 +189,7 @@ pub fn record(opts: &RecordOptions, params: SimParams, out: &Path) -> Result<Rec
         turn_speed: Some(round(env.junction_speed(), 3)),
         lanes: layout.lanes.iter().map(|l| world(&frame, &l.shape)).collect(),
         labels: None,
+        window: None,
     };
 
     // Labels from the noise-free tracks.

@@ -460,6 +460,7 @@ impl LaneMap {
                 turn_speed: turn_speed.map(|v| (v * 100.0).round() / 100.0),
                 lanes: crossing_lanes,
                 labels: None,
+                window: None,
             },
             zone_end: s_end,
             conflicting: conflicting.into_iter().collect(),

@@ -22,6 +22,7 @@
 //! turn_speed: 8.0                        # optional: the ego's speed cap inside the zone, m/s
 //! lanes: [[[-100, 1.6], [100, 1.6]]]     # optional: traffic lane centre lines (TTC baseline, pictures)
 //! labels: [[1200, 3400], [5000, 5600]]   # optional: human "safe to go" intervals, timestamp_ms
+//! window: [0, 150000]                     # optional: replay only this part, timestamp_ms (train/test splits)
 //! ```
 //!
 //! **Limits.** Before anything is sized by a value of the files, every
@@ -110,6 +111,10 @@ pub struct IntersectionFile {
     pub lanes: Vec<Vec<[f64; 2]>>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub labels: Option<Vec<[u64; 2]>>,
+    /// The part of the tracks to replay, [start, end] timestamp_ms: a
+    /// train/test split of one tracks file without cutting it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub window: Option<[u64; 2]>,
 }
 
 /// One row of a tracks file.
@@ -334,6 +339,11 @@ impl IntersectionFile {
                 }
             }
         }
+        if let Some([a, z]) = self.window {
+            if a >= z {
+                bad(&mut out, "window", format!("window is [{a}, {z}] ms: its start must come before its end"));
+            }
+        }
         if out.is_empty() {
             let path = self.ego_path();
             let zone = self.conflict_zone();
@@ -397,6 +407,9 @@ impl IntersectionFile {
         if let Some(labels) = &self.labels {
             let items: Vec<String> = labels.iter().map(|[a, z]| format!("[{a}, {z}]")).collect();
             s.push_str(&format!("labels: [{}]\n", items.join(", ")));
+        }
+        if let Some([a, z]) = self.window {
+            s.push_str(&format!("window: [{a}, {z}]\n"));
         }
         s
     }
@@ -642,8 +655,13 @@ impl Recording {
         }
         let gaps = tracks.iter().flat_map(|t| t.samples.windows(2).map(|w| w[1].t - w[0].t)).collect();
         let frame_interval = median(gaps).unwrap_or(0.1);
-        let start = tracks.iter().map(|t| t.samples[0].t).fold(f64::INFINITY, f64::min);
-        let end = tracks.iter().map(|t| t.samples[t.samples.len() - 1].t).fold(f64::NEG_INFINITY, f64::max);
+        let mut start = tracks.iter().map(|t| t.samples[0].t).fold(f64::INFINITY, f64::min);
+        let mut end = tracks.iter().map(|t| t.samples[t.samples.len() - 1].t).fold(f64::NEG_INFINITY, f64::max);
+        // A window replays only its part; one beyond the data leaves too short a span, which `fits` reports.
+        if let Some([a, z]) = info.window {
+            start = start.max(a as f64 / 1000.0);
+            end = end.min(z as f64 / 1000.0);
+        }
         Recording { name, file, sha256, info, tracks, frame_interval, start, end }
     }
 
@@ -728,6 +746,7 @@ mod tests {
             turn_speed: None,
             lanes: vec![],
             labels: None,
+            window: None,
         }
     }
 
@@ -810,6 +829,34 @@ mod tests {
         let p = i.check(Path::new("x.yaml"), &text);
         assert!(p.len() == 1 && p[0].message.contains("never enters the conflict zone") && p[0].line == 5, "{p:?}");
         assert_eq!(info().check(Path::new("x.yaml"), &info().to_yaml()), vec![]);
+    }
+
+    #[test]
+    fn a_window_replays_only_its_part_of_the_tracks() {
+        let rows: Vec<Row> = (0..=100)
+            .map(|f| Row {
+                track_id: 1,
+                frame_id: f,
+                timestamp_ms: f * 100,
+                agent_type: "car".into(),
+                x: -50.0 + f as f64,
+                y: 0.0,
+                vx: 10.0,
+                vy: 0.0,
+                psi_rad: 0.0,
+                length: 4.0,
+                width: 1.8,
+            })
+            .collect();
+        let whole = Recording::from_rows("r".into(), "r.yaml".into(), String::new(), info(), &rows);
+        assert_eq!((whole.start, whole.end), (0.0, 10.0));
+        let part = Recording::from_rows("r".into(), "r.yaml".into(), String::new(), IntersectionFile { window: Some([2000, 7500]), ..info() }, &rows);
+        assert_eq!((part.start, part.end), (2.0, 7.5));
+        let mut bad = info();
+        bad.window = Some([5000, 5000]);
+        let text = bad.to_yaml();
+        let p = bad.check(Path::new("x.yaml"), &text);
+        assert!(p.len() == 1 && p[0].message.contains("window is [5000, 5000]") && p[0].line == text.lines().count(), "{p:?}");
     }
 
     #[test]
