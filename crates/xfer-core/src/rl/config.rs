@@ -126,9 +126,11 @@ impl DqnConfig {
         if self.replay_capacity > MAX_REPLAY_CAPACITY {
             return bad("replay_capacity", self.replay_capacity.to_string(), "must be at most 10000000");
         }
-        let eps_ok = self.rms_eps.is_finite() && self.rms_eps > 0.0;
-        if !(0.0..1.0).contains(&self.rms_alpha) || !eps_ok {
-            return bad("rms_alpha", self.rms_alpha.to_string(), "rms_alpha must be in [0, 1) and rms_eps positive");
+        if !(0.0..1.0).contains(&self.rms_alpha) {
+            return bad("rms_alpha", self.rms_alpha.to_string(), "must be in [0, 1)");
+        }
+        if !(self.rms_eps.is_finite() && self.rms_eps > 0.0) {
+            return bad("rms_eps", self.rms_eps.to_string(), "must be positive");
         }
         if self.eval_every > 0 && !self.eval_at.is_empty() {
             return bad(
@@ -196,6 +198,10 @@ mod tests {
         assert_eq!(e.field, "gamma");
         let both = DqnConfig { eval_at: EvalAt::from_points(&[0, 10]).unwrap(), ..Default::default() };
         assert_eq!(both.validate().unwrap_err().field, "eval_at");
+        // Each RMSProp setting is named for itself.
+        assert_eq!(DqnConfig { rms_eps: 0.0, ..Default::default() }.validate().unwrap_err().field, "rms_eps");
+        assert_eq!(DqnConfig { rms_eps: f64::NAN, ..Default::default() }.validate().unwrap_err().field, "rms_eps");
+        assert_eq!(DqnConfig { rms_alpha: 1.0, ..Default::default() }.validate().unwrap_err().field, "rms_alpha");
     }
 
     #[test]
