@@ -470,6 +470,7 @@ fn train(args: TrainArgs) -> Result<(), Error> {
         return Err(Error::Write { path: PathBuf::from("(re-exec with portable numerics)"), source: err });
     }
     let (task, seed, iterations) = (req.task.clone(), req.seed, req.iterations);
+    rl::train::check_inputs(&req)?;
     let mut env = xfer::sim::open(&task, req.sim.clone())?;
     let mut progress = TrainProgress::new(format!("{task} seed {seed}"), iterations);
     let result = rl::train::train(&req, env.as_mut(), |e| progress.show(&e));

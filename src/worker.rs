@@ -109,6 +109,9 @@ pub fn main(file: &Path) -> i32 {
     };
     match job {
         WorkerJob::Train(mut req) => {
+            if let Err(e) = train::check_inputs(&req) {
+                return journal.fail(report(&e));
+            }
             let mut env = match crate::sim::open(&req.task, req.sim.clone()) {
                 Ok(e) => e,
                 Err(e) => return journal.fail(report(&e)),

@@ -7,9 +7,10 @@
 //! write nothing (no database, no checkpoint, nothing new in its folder),
 //! name the file and line of the problem with a message that says what is
 //! wrong, and finish within seconds under an address-space limit
-//! (`RLIMIT_AS`): 1 GiB, or 1.5 GiB for the commands that start SUMO before
-//! reading their input (`xfer train --init`: libsumo and its embedded
-//! Python need about 1.2 GiB of address space just to start).
+//! (`RLIMIT_AS`): 1 GiB, which SUMO cannot start in, so `xfer train --init`
+//! must refuse a bad checkpoint before it opens a simulator; 1.5 GiB for the
+//! runs that do start SUMO (libsumo and its embedded Python need about
+//! 1.2 GiB of address space just to start).
 use std::collections::BTreeMap;
 use std::io::Write;
 use std::os::unix::process::CommandExt;
@@ -721,7 +722,8 @@ fn bad_checkpoints_are_refused_with_what_is_wrong() {
         failures.extend(judge(&format!("{name} (eval)"), &run, &Expect { at: None, says, absent: &[] }, &before, &listing(d)));
         times.push((format!("{name} (eval)"), run.elapsed));
         // Consumer 2: fine-tuning from it (starts SUMO first: the larger limit).
-        let run = xfer(d, &["train", "right", "--iterations", "3", "--checkpoint-every", "3", "--eval-every", "0", "--out", "out", "--init", p], LIMIT_SUMO);
+        // Under the limit that SUMO cannot start in: the checkpoint is read and refused before any simulator opens.
+        let run = xfer(d, &["train", "right", "--iterations", "3", "--checkpoint-every", "3", "--eval-every", "0", "--out", "out", "--init", p], LIMIT);
         let _ = std::fs::remove_dir(d.join("out")); // an empty folder may be made; a checkpoint in it would fail the listing
         failures.extend(judge(&format!("{name} (train --init)"), &run, &Expect { at: None, says, absent: &[] }, &before, &listing(d)));
         times.push((format!("{name} (train --init)"), run.elapsed));

@@ -133,6 +133,17 @@ pub fn resume_from(req: &TrainRequest) -> Option<(u64, PathBuf)> {
     checkpoints(&req.out).into_iter().rfind(|(it, _)| *it <= limit)
 }
 
+/// Checks what a run reads before anything opens a simulator: the settings,
+/// and the initial checkpoint (read and verified), so that a bad `--init` is
+/// reported at once and SUMO is never started for it.
+pub fn check_inputs(req: &TrainRequest) -> Result<(), TrainError> {
+    req.config.validate()?;
+    if let Some(path) = &req.init {
+        checkpoint::load(path)?;
+    }
+    Ok(())
+}
+
 /// Trains to `req.iterations`, resuming from the newest checkpoint at or
 /// below the budget. The weights at iteration N do not depend on where the
 /// run was stopped and resumed, nor on the evaluations in between.
