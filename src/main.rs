@@ -201,6 +201,9 @@ struct InteractionArgs {
     /// Also split each tracks file in time: NAME-train.yaml replays the first FRACTION of it, NAME-test.yaml the rest.
     #[arg(long, value_name = "FRACTION")]
     split: Option<f64>,
+    /// With --split: also write a spec that runs the paper's Section 5 on the first tracks file's train/test pair.
+    #[arg(long, value_name = "YAML")]
+    spec: Option<PathBuf>,
 }
 
 fn import_cmd(source: ImportSource) -> Result<(), Error> {
@@ -227,7 +230,17 @@ fn import_cmd(source: ImportSource) -> Result<(), Error> {
     if let Some(f) = a.split.filter(|f| !(*f > 0.0 && *f < 1.0)) {
         return Err(xfer::import::ImportError::Split(f).into());
     }
-    for done in xfer::import::write(&a.map, &map, &c, &a.tracks, &out, a.split)? {
+    if a.spec.is_some() && a.split.is_none() {
+        return Err(xfer::import::ImportError::SpecNeedsSplit.into());
+    }
+    let written = xfer::import::write(&a.map, &map, &c, &a.tracks, &out, a.split)?;
+    if let (Some(spec), [train, test, ..]) = (&a.spec, written.as_slice()) {
+        let source = format!("{} from {}", c.id, a.map.display());
+        let text = xfer::import::section5_spec(spec, &train.yaml, &test.yaml, c.turn, &source);
+        std::fs::write(spec, text).map_err(|source| Error::Write { path: spec.clone(), source })?;
+        println!("wrote {}: the paper's Section 5 on {} and {}", spec.display(), train.yaml.display(), test.yaml.display());
+    }
+    for done in written {
         let r = &done.recording;
         println!(
             "\nwrote {}: {} from lanelet {}, {} tracks, {} rows, {:.0} s",

@@ -24,7 +24,7 @@ fn python() -> PathBuf {
 
 /// Records `left` (which builds its SUMO network into dir/cache) and writes that network as a lanelet2 map.
 fn left_map(dir: &Path, extra: &[&str]) -> (IntersectionFile, PathBuf) {
-    let o = xfer(dir, &["record", "--out", "truth/left.yaml", "--seed", "1", "--seconds", "30"]);
+    let o = xfer(dir, &["record", "--out", "truth/left.yaml", "--seed", "1", "--seconds", "50"]);
     assert!(o.status.success(), "{}", text(&o));
     let truth: IntersectionFile = serde_yaml::from_str(&std::fs::read_to_string(dir.join("truth/left.yaml")).unwrap()).unwrap();
     let nets: Vec<PathBuf> = std::fs::read_dir(dir.join("cache/nets")).unwrap().map(|e| e.unwrap().path().join("net.net.xml")).filter(|p| p.exists()).collect();
@@ -115,12 +115,34 @@ fn a_sumo_task_written_as_a_lanelet2_map_imports_back_as_its_geometry() {
     assert!(!got.synthetic && got.labels.is_none() && got.window.is_none());
 
     // A split in time: two files on the same tracks, train first, sharing no traffic.
-    let o = xfer(d, &["import", "interaction", &map, "--approach", "1057-left", "--tracks", "truth/left.csv", "--out", "split", "--split", "0.5"]);
+    let o = xfer(
+        d,
+        &[
+            "import",
+            "interaction",
+            &map,
+            "--approach",
+            "1057-left",
+            "--tracks",
+            "truth/left.csv",
+            "--out",
+            "split",
+            "--split",
+            "0.5",
+            "--spec",
+            "split/section5.yaml",
+        ],
+    );
     assert!(o.status.success(), "{}", text(&o));
+    // The Section 5 spec names the pair and plans: 3 seeds of 7 stages, nothing done yet.
+    let o = xfer(d, &["plan", "split/section5.yaml", "--db", "plan.sqlite"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let spec = std::fs::read_to_string(d.join("split/section5.yaml")).unwrap();
+    assert!(spec.contains("real_train: left-train.yaml") && spec.contains("real_test: left-test.yaml") && spec.contains("sim_from_real"), "{spec}");
     let read = |n: &str| serde_yaml::from_str::<IntersectionFile>(&std::fs::read_to_string(d.join("split").join(n)).unwrap()).unwrap();
     let (train, test) = (read("left-train.yaml"), read("left-test.yaml"));
     let ([a, m], [m2, z]) = (train.window.unwrap(), test.window.unwrap());
-    assert!(a < m && m == m2 && m2 < z && z - a > 25_000, "{:?} {:?}", train.window, test.window);
+    assert!(a < m && m == m2 && m2 < z && z - a > 45_000, "{:?} {:?}", train.window, test.window);
     assert_eq!(train.ego_path, got.ego_path);
     let o = xfer(d, &["import", "interaction", &map, "--approach", "1057-left", "--tracks", "truth/left.csv", "--out", "split2", "--split", "1.5"]);
     assert_eq!(o.status.code(), Some(2), "{}", text(&o));

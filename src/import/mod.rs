@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use pyo3::prelude::*;
 
 use crate::sim::geometry::Vec2;
-use crate::sim::lane_map::{Candidate, Derived, LaneMap, LaneMapError};
+use crate::sim::lane_map::{Candidate, Derived, LaneMap, LaneMapError, Turn};
 use crate::sim::recording::{self, Bounds, Recording, RecordingError};
 use crate::sim::sumo::python;
 use crate::sim::SimParams;
@@ -44,6 +44,8 @@ pub enum ImportError {
     NoTracks,
     #[error("--split {0}: the train fraction must lie strictly between 0 and 1 (e.g. --split 0.5)")]
     Split(f64),
+    #[error("--spec needs --split: the Section 5 spec runs on a train/test pair (e.g. --split 0.5)")]
+    SpecNeedsSplit,
     #[error("cannot read the tracks {path}")]
     Tracks {
         path: PathBuf,
@@ -147,6 +149,49 @@ fn relative_to(target: &Path, from_dir: &Path) -> PathBuf {
         out.push(c);
     }
     out
+}
+
+/// The simulated task of the paper closest to a manoeuvre.
+pub fn sim_task(turn: Turn) -> &'static str {
+    match turn {
+        Turn::Left => "left",
+        Turn::Straight => "forward",
+        Turn::Right => "right",
+    }
+}
+
+/// Learning-curve points of the simulated runs of the Section 5 spec.
+const SIM_POINTS: &str = "[0, 100, 200, 300, 500, 700, 1000, 1500, 2000, 3000, 5000, 7000, 10000]";
+
+/// The paper's Section 5 on an imported train/test pair, as `experiments/full.yaml` runs it
+/// on the shipped recordings: sim-to-real (Fig. 5) and both real-to-sim findings.
+pub fn section5_spec(spec: &Path, train: &Path, test: &Path, turn: Turn, source: &str) -> String {
+    let dir = spec.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let (train, test) = (relative_to(train, dir), relative_to(test, dir));
+    let task = sim_task(turn);
+    format!(
+        "# The paper's Section 5 (Real Data) on {source}, written by `xfer import interaction --spec`:\n\
+         # the `{task}` net pretrained in simulation, fine-tuned on the train recording against\n\
+         # training there from scratch, both evaluated on train and test (Fig. 5); the\n\
+         # recording-only net fine-tuned on simulated `{task}`, and the recording nets applied\n\
+         # directly to `{task}` (real-to-sim). Three seeds, so that the findings can be decided.\n\
+         #   ./xfer run {spec} --db db/section5.sqlite && ./xfer report --db db/section5.sqlite\n\
+         recordings:\n  real_train: {train}\n  real_test: {test}\n\
+         seeds: [0, 1, 2]\n\
+         defaults:\n  dqn: {{ eval_at: [0, 50, 100, 150, 200, 300, 400, 500, 700, 1000, 1500, 2000, 2500, 3000, 4000, 5000], eval_episodes: 100 }}\n\
+         \x20 train: {{ checkpoint_every: 5000 }}\n  evaluate: {{ episodes: 200, seed: 0 }}\n\
+         stages:\n\
+         \x20 # Trained in simulation from scratch: the pretrained net, and the scratch curve for real-to-sim.\n\
+         \x20 scratch:\n    for_each: {{ task: [{task}] }}\n    train: {{ task: task, iterations: 10000, dqn: {{ eval_at: {SIM_POINTS} }} }}\n\
+         \x20 real_finetune:\n    for_each: {{ source: [{task}] }}\n    train: {{ task: real_train, iterations: 5000, init: \"scratch[source]\", curve_on: [real_train, real_test] }}\n\
+         \x20 real_scratch:\n    train: {{ task: real_train, iterations: 5000, curve_on: [real_train, real_test] }}\n\
+         \x20 sim_from_real:\n    for_each: {{ target: [{task}] }}\n    train: {{ task: target, iterations: 10000, init: real_scratch, dqn: {{ eval_at: {SIM_POINTS} }} }}\n\
+         \x20 real_direct:\n    for_each: {{ source: [{task}] }}\n    evaluate: {{ model: \"real_finetune[source]\", task: source }}\n\
+         \x20 real_scratch_direct:\n    evaluate: {{ model: real_scratch, task: {task} }}\n",
+        spec = spec.display(),
+        train = train.display(),
+        test = test.display(),
+    )
 }
 
 /// One written intersection file and what was checked.

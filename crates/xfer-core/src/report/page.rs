@@ -286,7 +286,7 @@ fn second_analysis(md: &mut String, findings: &[Finding]) {
         let p = &r.improvement;
         let _ = writeln!(
             md,
-            "| {} | {runs} | {}: {} | {}: {} | {:.2} [{:.2}, {:.2}] | {lo:.2}–{hi:.2} ({} tasks) |",
+            "| {} | {runs} | {}: {} | {}: {} | {:.2} [{:.2}, {:.2}] | {lo:.2}–{hi:.2} ({} task{}) |",
             f.name,
             f.sides.0,
             interval(f.scale, &r.iqm_a),
@@ -295,7 +295,8 @@ fn second_analysis(md: &mut String, findings: &[Finding]) {
             p.point,
             p.low,
             p.high,
-            r.per_task.len()
+            r.per_task.len(),
+            if r.per_task.len() == 1 { "" } else { "s" }
         );
     }
 }
