@@ -208,6 +208,24 @@ struct InteractionArgs {
 
 fn import_cmd(source: ImportSource) -> Result<(), Error> {
     let ImportSource::Interaction(a) = source;
+    // Every flag is checked before the map is read.
+    if a.out.is_none() {
+        let given: Vec<&str> =
+            [("--approach", a.approach.is_some()), ("--tracks", !a.tracks.is_empty()), ("--split", a.split.is_some()), ("--spec", a.spec.is_some())]
+                .iter()
+                .filter(|(_, on)| *on)
+                .map(|(f, _)| *f)
+                .collect();
+        if !given.is_empty() {
+            return Err(xfer::import::ImportError::NeedsOut(given.join(", ")).into());
+        }
+    }
+    if let Some(f) = a.split.filter(|f| !(*f > 0.0 && *f < 1.0)) {
+        return Err(xfer::import::ImportError::Split(f).into());
+    }
+    if a.spec.is_some() && a.split.is_none() {
+        return Err(xfer::import::ImportError::SpecNeedsSplit.into());
+    }
     let map = xfer::import::read_map(&a.map)?;
     for w in &map.warnings {
         eprintln!("warning: {w}");
@@ -227,12 +245,6 @@ fn import_cmd(source: ImportSource) -> Result<(), Error> {
         return Err(xfer::import::ImportError::NoTracks.into());
     }
     let c = map.choose(&given).map_err(|source| xfer::import::ImportError::Derive { map: a.map.clone(), source })?;
-    if let Some(f) = a.split.filter(|f| !(*f > 0.0 && *f < 1.0)) {
-        return Err(xfer::import::ImportError::Split(f).into());
-    }
-    if a.spec.is_some() && a.split.is_none() {
-        return Err(xfer::import::ImportError::SpecNeedsSplit.into());
-    }
     let written = xfer::import::write(&a.map, &map, &c, &a.tracks, &out, a.split)?;
     if let (Some(spec), [train, test, ..]) = (&a.spec, written.as_slice()) {
         let source = format!("{} from {}", c.id, a.map.display());

@@ -199,6 +199,15 @@ fn bad_maps_are_refused_with_what_is_wrong() {
     assert_eq!(o.status.code(), Some(2), "{}", text(&o));
     assert!(text(&o).contains("--out needs --approach"), "{}", text(&o));
     assert!(!d.join("x").exists(), "nothing written");
+    // Flags that only mean something with --out are refused without it.
+    let o = xfer(d, &["import", "interaction", &map.to_string_lossy(), "--split", "0.5"]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(text(&o).contains("--split need --out"), "{}", text(&o));
+    // A split whose test part cannot hold one episode: refused, and nothing is left behind.
+    let o = xfer(d, &["import", "interaction", &map.to_string_lossy(), "--approach", "left", "--tracks", "truth/left.csv", "--out", "short", "--split", "0.9"]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(text(&o).contains("shorter than one episode"), "{}", text(&o));
+    assert!(!d.join("short").exists(), "nothing written: {:?}", std::fs::read_dir(d.join("short")).map(|r| r.count()));
 }
 
 /// The OSM text without the relations whose tags include `subtype` = `which`,

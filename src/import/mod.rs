@@ -46,6 +46,12 @@ pub enum ImportError {
     Split(f64),
     #[error("--spec needs --split: the Section 5 spec runs on a train/test pair (e.g. --split 0.5)")]
     SpecNeedsSplit,
+    #[error("{0} need --out: without it, import only lists the manoeuvres\n  (hint: add --out DIR)")]
+    NeedsOut(String),
+    #[error("two tracks files are named {0}: their intersection files would overwrite each other\n  (hint: import them into different --out folders)")]
+    SameName(String),
+    #[error("{0}\n  (hint: with --split, each part must hold one episode: use a larger or smaller fraction, or a longer tracks file)")]
+    Short(String),
     #[error("cannot read the tracks {path}")]
     Tracks {
         path: PathBuf,
@@ -59,9 +65,9 @@ pub enum ImportError {
 }
 
 impl ImportError {
-    /// Bad input (exit 2) unless Python itself failed or a file could not be written.
+    /// Bad input (exit 2) unless Python itself failed, the reader and xfer disagree, or a file could not be written.
     pub fn is_bad_input(&self) -> bool {
-        !matches!(self, ImportError::Python(_) | ImportError::Write { .. })
+        !matches!(self, ImportError::Python(_) | ImportError::Schema(_) | ImportError::Write { .. })
     }
 }
 
@@ -138,7 +144,9 @@ pub fn describe(candidates: &[Candidate]) -> String {
 
 /// The path from `from_dir` to `target`, relative when both are relative or share a root.
 fn relative_to(target: &Path, from_dir: &Path) -> PathBuf {
-    let (Ok(t), Ok(f)) = (std::path::absolute(target), std::path::absolute(from_dir)) else { return target.to_owned() };
+    // Canonical paths: `..` in either must not be kept as a component.
+    let full = |p: &Path| std::fs::canonicalize(p).or_else(|_| std::path::absolute(p));
+    let (Ok(t), Ok(f)) = (full(target), full(from_dir)) else { return target.to_owned() };
     let (tc, fc): (Vec<_>, Vec<_>) = (t.components().collect(), f.components().collect());
     let common = tc.iter().zip(&fc).take_while(|(a, b)| a == b).count();
     let mut out = PathBuf::new();
@@ -157,6 +165,8 @@ pub fn sim_task(turn: Turn) -> &'static str {
         Turn::Left => "left",
         Turn::Straight => "forward",
         Turn::Right => "right",
+        // No task turns back; a U-turn crosses the oncoming traffic as a left turn does.
+        Turn::UTurn => "left",
     }
 }
 
@@ -203,13 +213,60 @@ pub struct Imported {
     pub recording: Recording,
 }
 
-/// Derives and writes `out/<tracks stem>.yaml` for each tracks file, then
-/// reads each back as a recording. With `split` (the train fraction), two
-/// files per tracks file instead: `<stem>-train.yaml` on the first part of
-/// its time and `<stem>-test.yaml` on the rest (`window`), so that the two
-/// share no traffic.
+/// Derives and writes `out/<tracks stem>.yaml` for each tracks file. With
+/// `split` (the train fraction), two files per tracks file instead:
+/// `<stem>-train.yaml` on the first part of its time and `<stem>-test.yaml`
+/// on the rest (`window`; a vehicle present at the boundary appears in
+/// both). Every file is written under a temporary name, read back through
+/// the recording checks and checked to hold one episode; only when all pass
+/// are they renamed into place, so a failure leaves nothing behind.
 pub fn write(map_path: &Path, m: &LaneMap, c: &Candidate, tracks: &[PathBuf], out: &Path, split: Option<f64>) -> Result<Vec<Imported>, ImportError> {
+    let mut stems = std::collections::BTreeSet::new();
+    for t in tracks {
+        let stem = t.file_stem().map_or_else(|| "tracks".into(), |s| s.to_string_lossy().into_owned());
+        if !stems.insert(stem.clone()) {
+            return Err(ImportError::SameName(stem));
+        }
+    }
+    let created = !out.exists();
     std::fs::create_dir_all(out).map_err(|source| ImportError::Write { path: out.to_owned(), source })?;
+    let mut pending: Vec<(PathBuf, PathBuf)> = Vec::new();
+    let result = write_all(map_path, m, c, tracks, out, split, &mut pending);
+    match result {
+        Ok(done) => {
+            for (tmp, path) in &pending {
+                std::fs::rename(tmp, path).map_err(|source| ImportError::Write { path: path.clone(), source })?;
+            }
+            Ok(done
+                .into_iter()
+                .map(|mut d| {
+                    d.yaml = pending.iter().find(|(tmp, _)| *tmp == d.yaml).map_or(d.yaml.clone(), |(_, p)| p.clone());
+                    d
+                })
+                .collect())
+        }
+        Err(e) => {
+            for (tmp, _) in &pending {
+                let _ = std::fs::remove_file(tmp);
+            }
+            if created {
+                let _ = std::fs::remove_dir(out);
+            }
+            Err(e)
+        }
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn write_all(
+    map_path: &Path,
+    m: &LaneMap,
+    c: &Candidate,
+    tracks: &[PathBuf],
+    out: &Path,
+    split: Option<f64>,
+    pending: &mut Vec<(PathBuf, PathBuf)>,
+) -> Result<Vec<Imported>, ImportError> {
     let clear_margin = SimParams::default().clear_margin;
     let mut done = Vec::new();
     for t in tracks {
@@ -241,10 +298,12 @@ pub fn write(map_path: &Path, m: &LaneMap, c: &Candidate, tracks: &[PathBuf], ou
         for (name, window) in parts {
             let mut part = derived.clone();
             part.file.window = window;
-            let yaml = out.join(format!("{name}.yaml"));
-            std::fs::write(&yaml, format!("{header}{}", part.file.to_yaml())).map_err(|source| ImportError::Write { path: yaml.clone(), source })?;
-            let recording = Recording::load(&yaml).map_err(ImportError::Check)?;
-            done.push(Imported { yaml, fit: m.fit(&points), derived: part, recording });
+            let (yaml, tmp) = (out.join(format!("{name}.yaml")), out.join(format!(".{name}.yaml.tmp")));
+            std::fs::write(&tmp, format!("{header}{}", part.file.to_yaml())).map_err(|source| ImportError::Write { path: tmp.clone(), source })?;
+            pending.push((tmp.clone(), yaml));
+            let recording = Recording::load(&tmp).map_err(ImportError::Check)?;
+            recording.fits(&SimParams::default()).map_err(|e| ImportError::Short(format!("{name}.yaml: {e}")))?;
+            done.push(Imported { yaml: tmp, fit: m.fit(&points), derived: part, recording });
         }
     }
     Ok(done)

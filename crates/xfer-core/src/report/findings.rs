@@ -120,13 +120,14 @@ pub struct Finding {
     pub combine: Combine,
 }
 
-/// Orders planning figures from fewest seeds to none would do.
+/// Orders planning figures from fewest seeds to none would do (unknown
+/// before "none would do": one part against the claim settles it).
 fn need_rank(s: &SeedsNeeded) -> (u8, usize) {
     match *s {
         SeedsNeeded::Seeds(n) => (0, n),
         SeedsNeeded::MoreThan(n) => (1, n),
-        SeedsNeeded::NoEffect => (2, 0),
-        SeedsNeeded::NoSpread => (3, 0),
+        SeedsNeeded::NoSpread => (2, 0),
+        SeedsNeeded::NoEffect => (3, 0),
     }
 }
 
@@ -150,7 +151,8 @@ impl Finding {
         match self.combine {
             Combine::Pooled => self.overall.as_ref().map(|o| seeds_needed(&o.decision.diffs)),
             Combine::AllOf => parts.last().copied(),
-            Combine::AtLeast(k) => parts.get(k.saturating_sub(1)).copied(),
+            // Fewer parts than needed: no number of seeds can make k of them supported.
+            Combine::AtLeast(k) => Some(parts.get(k.saturating_sub(1)).copied().unwrap_or(SeedsNeeded::NoEffect)),
         }
     }
 

@@ -155,9 +155,15 @@ pub struct Robust {
     pub runs: (usize, usize),
 }
 
-/// IQM of each side and P(a > b), each with its stratified-bootstrap interval; `None` without runs.
+/// IQM of each side and P(a > b), each with its stratified-bootstrap
+/// interval; `None` without runs, or when a score is NaN (scipy would give
+/// NaN for all of it).
 pub fn analyse(a: &[Vec<f64>], b: &[Vec<f64>]) -> Option<Robust> {
-    let keep: Vec<usize> = (0..a.len().min(b.len())).filter(|&i| !a[i].is_empty() && !b[i].is_empty()).collect();
+    assert_eq!(a.len(), b.len(), "both sides need the same tasks");
+    if a.iter().chain(b).flatten().any(|v| v.is_nan()) {
+        return None;
+    }
+    let keep: Vec<usize> = (0..a.len()).filter(|&i| !a[i].is_empty() && !b[i].is_empty()).collect();
     if keep.is_empty() {
         return None;
     }
@@ -229,5 +235,6 @@ mod tests {
         assert_eq!(r.runs, (3, 3));
         assert!(r.iqm_a.point > r.iqm_b.point);
         assert!(analyse(&[vec![]], &[vec![1.0]]).is_none());
+        assert!(analyse(&[vec![f64::NAN, 1.0]], &[vec![0.5, 2.0]]).is_none(), "NaN is not ranked");
     }
 }

@@ -13,10 +13,11 @@
 //!   that has none (the exit); it is left, right or straight by the turn
 //!   between the stop line and the exit;
 //! - the **conflict zone** is the ego's own corridor (its lane's width about
-//!   the path) from the stop line to the last point where that corridor
-//!   overlaps a conflicting lanelet (lanelets that leave the same approach
-//!   are the ego's alternatives, not conflicts), cut back so that the ego is
-//!   clear before the next stop line on its path (where a queue forms);
+//!   the path) from the stop line to the last point where the ego's body
+//!   (its width about the path) overlaps a conflicting lanelet (lanelets
+//!   that leave the same lanelet as one on the path are the ego's
+//!   alternatives, not conflicts), cut back so that the ego is clear before
+//!   the next stop line on its (extended) path, where a queue forms;
 //! - the **path** runs on through following lanelets until the ego can clear
 //!   the zone by its length plus the clear margin;
 //! - the **crossing lanes** are each conflicting lanelet chained back through
@@ -37,6 +38,8 @@ pub const PATH_SLACK: f64 = 10.0;
 const STEP: f64 = 0.25;
 /// A turn sharper than this is left or right, degrees.
 const TURN_DEG: f64 = 45.0;
+/// A turn sharper than this is a U-turn, degrees.
+const U_TURN_DEG: f64 = 135.0;
 
 /// One lanelet, as `lanelet2_map.load` gives it (coordinates in metres, in
 /// the tracks' frame; every line in the driving direction).
@@ -74,12 +77,13 @@ pub struct LaneMap {
     pub warnings: Vec<String>,
 }
 
-/// Left, right or straight on.
+/// Left, right, straight on, or back (a U-turn).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
 pub enum Turn {
     Left,
     Straight,
     Right,
+    UTurn,
 }
 
 impl Turn {
@@ -88,6 +92,7 @@ impl Turn {
             Turn::Left => "left",
             Turn::Straight => "straight",
             Turn::Right => "right",
+            Turn::UTurn => "u-turn",
         }
     }
 }
@@ -248,7 +253,9 @@ impl LaneMap {
                 let Some(exit) = exit.filter(|e| e.centerline.len() >= 2) else { return };
                 let e = line(&exit.centerline);
                 let angle = signed_angle_deg(heading, direction_at(&e, length(&e).min(2.0)));
-                let turn = if angle > TURN_DEG {
+                let turn = if angle.abs() > U_TURN_DEG {
+                    Turn::UTurn
+                } else if angle > TURN_DEG {
                     Turn::Left
                 } else if angle < -TURN_DEG {
                     Turn::Right
@@ -339,9 +346,18 @@ impl LaneMap {
         let (dr, _, _) = project(&line(&approach.right), stop);
         let half = ((dl + dr) / 2.0).max(EGO_HALF_WIDTH);
 
-        // Conflicting lanelets: of every path lanelet, less the path itself and the approach's other successors.
+        // Conflicting lanelets: of every path lanelet, less the path itself and the
+        // ego's alternatives (lanelets that leave the same lanelet as one on the path).
         let on_path: BTreeSet<i64> = c.lanelets.iter().copied().collect();
-        let siblings: BTreeSet<i64> = approach.following.iter().copied().collect();
+        let preds = self.predecessors();
+        let siblings: BTreeSet<i64> = c
+            .lanelets
+            .iter()
+            .flat_map(|id| preds.get(id).into_iter().flatten())
+            .filter_map(|p| self.lane(*p))
+            .chain(std::iter::once(approach))
+            .flat_map(|l| l.following.iter().copied())
+            .collect();
         let conflicting: BTreeSet<i64> =
             lanes.iter().flat_map(|l| l.conflicting.iter().copied()).filter(|id| !on_path.contains(id) && !siblings.contains(id)).collect();
         let areas: Vec<Vec<Vec2>> = conflicting.iter().filter_map(|id| self.lane(*id)).map(Self::area).collect();
@@ -349,6 +365,7 @@ impl LaneMap {
         let overlaps = |s: f64| {
             let p = point_at(&path, s);
             let d = direction_at(&path, s);
+            // The ego's own body (its half width either side), not its lane, is what meets other traffic.
             let n = Vec2::new(-d.y, d.x).scale(EGO_HALF_WIDTH);
             areas.iter().any(|a| inside(a, p) || inside(a, p + n) || inside(a, p - n))
         };
@@ -362,8 +379,21 @@ impl LaneMap {
         }
         let Some(mut s_end) = s_last else { return Err(LaneMapError::NoConflict { id: c.id.clone() }) };
         let mut notes = Vec::new();
-        // Cut back before the next stop line on the path, so that "clear" is not inside its queue.
         let needed = EGO_LENGTH + clear_margin;
+        // Extend the path through following lanelets until the ego can clear the zone, plus some slack.
+        let mut last = *lanes.last().expect("lanelets");
+        let mut visited: BTreeSet<i64> = c.lanelets.iter().copied().collect();
+        while length(&path) < s_end + needed + PATH_SLACK {
+            match last.following.iter().filter(|id| !visited.contains(id)).filter_map(|id| self.lane(*id)).find(|l| l.centerline.len() >= 2) {
+                Some(next) => {
+                    push_line(&mut path, &line(&next.centerline));
+                    visited.insert(next.id);
+                    last = next;
+                }
+                None => break,
+            }
+        }
+        // Cut back before the next stop line on the (extended) path, so that "clear" is not inside its queue.
         let next_stop =
             self.lanelets.iter().flat_map(|l| l.stop_lines.iter()).filter_map(|sl| crossing_at(&path, &line(sl))).filter(|s| *s > 1.0).reduce(f64::min);
         if let Some(ns) = next_stop {
@@ -371,17 +401,6 @@ impl LaneMap {
                 let cut = (ns - needed).max(STEP);
                 notes.push(format!("the conflict zone is cut back from {s_end:.1} m to {cut:.1} m along the path, so that the ego is clear before the next stop line ({ns:.1} m on)"));
                 s_end = cut.min(s_end);
-            }
-        }
-        // Extend the path through following lanelets until the ego can clear the zone, plus some slack.
-        let mut last = *lanes.last().expect("lanelets");
-        while length(&path) < s_end + needed + PATH_SLACK {
-            match last.following.iter().filter_map(|id| self.lane(*id)).find(|l| l.centerline.len() >= 2) {
-                Some(next) => {
-                    push_line(&mut path, &line(&next.centerline));
-                    last = next;
-                }
-                None => break,
             }
         }
         let after = length(&path) - s_end;
@@ -407,7 +426,6 @@ impl LaneMap {
         zone.extend(right_side.into_iter().rev());
 
         // Crossing lanes: each conflicting lanelet chained back and on.
-        let preds = self.predecessors();
         let mut crossing_lanes = Vec::new();
         for id in &conflicting {
             let mut chain = vec![*id];
@@ -606,6 +624,32 @@ mod tests {
         let c = m.choose("1-straight").unwrap();
         let e = m.derive(&c, std::path::Path::new("t.csv"), None, 1.0, String::new()).unwrap_err();
         assert!(matches!(e, LaneMapError::PathTooShort { .. }), "{e}");
+    }
+
+    #[test]
+    fn a_u_turn_is_its_own_manoeuvre() {
+        let mut m = junction();
+        // From the junction back south, beside the approach.
+        m.lanelets[0].following.push(20);
+        m.lanelets.push(lane(20, [1.6, -7.2], [-1.6, -7.2], &[21], &[11]));
+        m.lanelets.push(lane(21, [-1.6, -7.2], [-1.6, -50.0], &[], &[]));
+        let ids: Vec<String> = m.candidates().into_iter().map(|c| c.id).collect();
+        assert_eq!(ids, ["1-left", "1-straight", "1-u-turn"]);
+        assert!(matches!(m.choose("right"), Err(LaneMapError::UnknownCandidate { .. })));
+    }
+
+    #[test]
+    fn the_ego_s_alternatives_are_not_its_conflicts() {
+        // The yield lanelet is the junction lanelet itself: its sibling shares the approach as predecessor.
+        let mut m = junction();
+        m.lanelets[0].yields = false;
+        m.lanelets[0].stop_lines.clear();
+        m.lanelets[1].yields = true;
+        m.lanelets[1].stop_lines = vec![vec![[3.2, -7.0], [0.0, -7.0]]];
+        let c = m.candidates();
+        assert_eq!(c.iter().map(|c| c.id.as_str()).collect::<Vec<_>>(), ["2-straight"]);
+        let d = m.derive(&c[0], std::path::Path::new("t.csv"), None, 1.0, String::new()).unwrap();
+        assert_eq!(d.conflicting, [11], "lanelet 3 leaves the same approach: an alternative, not a conflict");
     }
 
     #[test]

@@ -16,7 +16,7 @@
 //! synthetic: false                       # true for recordings made by `xfer record`
 //! source: "lidar, Mountain View, 2017"   # free text, shown in reports
 //! stop_line: { x: 0.0, y: -8.0, psi_rad: 1.5708 }  # the ego's front bumper waiting, and its heading
-//! ego_path: [[0, -8], [0, 0], [-4, 6], [-12, 8]]     # from the stop line on, ≥ 2 points
+//! ego_path: [[0, -8], [0, 0], [-4, 6], [-20, 8]]     # from the stop line on, ≥ 2 points, on past the zone
 //! conflict_zone: [[-10, -6], [10, -6], [10, 10], [-10, 10]]  # polygon the ego must clear
 //! bounds: { x: [-150, 150], y: [-150, 150] }   # every track must lie inside
 //! turn_speed: 8.0                        # optional: the ego's speed cap inside the zone, m/s
