@@ -189,7 +189,7 @@ enum ImportSource {
 struct InteractionArgs {
     /// The lanelet2 map, e.g. INTERACTION/maps/DR_USA_Intersection_EP0.osm.
     map: PathBuf,
-    /// A tracks file of the same scenario (repeatable), e.g. recorded_trackfiles/DR_USA_Intersection_EP0/vehicle_tracks_000.csv.
+    /// A tracks file of the same scenario (repeatable), e.g. recorded_trackfiles/DR_USA_Intersection_EP0/vehicle_tracks_000.csv; its pedestrian_tracks_000.csv is taken along when it lies beside it or is given too.
     #[arg(long = "tracks", value_name = "CSV")]
     tracks: Vec<PathBuf>,
     /// The manoeuvre to import: an id from the list (e.g. 1057-left), or left/straight/right when only one approach has it.
@@ -263,6 +263,13 @@ fn import_cmd(source: ImportSource) -> Result<(), Error> {
             r.rows(),
             r.end - r.start
         );
+        if done.files.len() > 1 {
+            let more: Vec<String> = done.files[1..].iter().map(|f| f.display().to_string()).collect();
+            println!("  with {}", more.join(", "));
+        }
+        if !r.masked.is_empty() {
+            println!("  masked: {} track(s) on the ego's own approach, left out of the replay (docs/recordings.md, \"Cars on the ego's approach\")", r.masked.len());
+        }
         println!(
             "  conflict zone: {:.1} m along the path, {} conflicting lanelet(s), {} crossing lane(s)",
             done.derived.zone_end,
@@ -439,7 +446,7 @@ fn sim(args: SimArgs) -> Result<(), Error> {
         PolicyName::Random => Box::new(Random { rng: Rng::new(derive_seed(seed, u64::MAX)) }),
     };
     let summary = rollout::run(env.as_mut(), policy.as_mut(), episodes, seed)?;
-    println!("task {task}, {episodes} episodes, seed {seed}, rates with 95% Wilson intervals");
+    println!("task {task}, {episodes} episodes, seed {seed}, rates with {}", summary.success().method());
     print_summary(&summary);
     Ok(())
 }
@@ -516,7 +523,7 @@ fn eval(checkpoint: PathBuf, task: &str, episodes: u64, seed: u64) -> Result<(),
     let mut env = xfer::sim::open(&task, t.sim.clone())?;
     let summary = rl::dqn::evaluate(&t.net, env.as_mut(), episodes, seed)?;
     println!("checkpoint {} ({} on {}, iteration {}, sha256 {}…)", checkpoint.display(), t.task, t.seed, t.iteration, &hash[..12]);
-    println!("greedy on {task}, {episodes} episodes, seed {seed}, rates with 95% Wilson intervals");
+    println!("greedy on {task}, {episodes} episodes, seed {seed}, rates with {}", summary.success().method());
     print_summary(&summary);
     Ok(())
 }

@@ -99,37 +99,64 @@ pub fn read_map(map: &Path) -> Result<LaneMap, ImportError> {
     Ok(m)
 }
 
-/// A tracks file's rows as positions, their extent, and their first and last timestamp_ms.
-fn track_points(path: &Path) -> Result<(Vec<Vec2>, Bounds, [u64; 2]), ImportError> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|source| ImportError::Tracks { path: path.to_owned(), source: RecordingError::Read { path: path.to_owned(), source } })?;
-    // Parse against bounds that admit everything: the real bounds come from the map and these rows.
-    let open = recording::IntersectionFile {
-        tracks: path.to_owned(),
-        synthetic: false,
-        source: String::new(),
-        stop_line: recording::Pose { x: 0.0, y: 0.0, psi_rad: 0.0 },
-        ego_path: Vec::new(),
-        conflict_zone: Vec::new(),
-        bounds: Bounds { x: [-1e9, 1e9], y: [-1e9, 1e9] },
-        turn_speed: None,
-        lanes: Vec::new(),
-        labels: None,
-        window: None,
-    };
-    let rows = recording::parse_tracks(path, &text, &open).map_err(|problems| ImportError::Tracks {
-        path: path.to_owned(),
-        source: RecordingError::Invalid {
-            file: path.to_owned(),
-            problems,
-            hint: "INTERACTION's vehicle_tracks_*.csv have the header track_id,frame_id,timestamp_ms,agent_type,x,y,vx,vy,psi_rad,length,width",
-        },
-    })?;
-    let pts: Vec<Vec2> = rows.iter().map(|r| Vec2::new(r.x, r.y)).collect();
-    let fold = |f: fn(&Vec2) -> f64| pts.iter().map(f).fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)));
+/// The rows of a scene's tracks files: the positions of its vehicles (not
+/// its pedestrians and cyclists, who keep off the lane centrelines), the
+/// extent of all rows, and their first and last timestamp_ms.
+fn track_points(files: &[PathBuf]) -> Result<(Vec<Vec2>, Bounds, [u64; 2]), ImportError> {
+    let mut rows = Vec::new();
+    for path in files {
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| ImportError::Tracks { path: path.to_owned(), source: RecordingError::Read { path: path.to_owned(), source } })?;
+        // No bounds yet: the real bounds come from the map and these rows.
+        rows.extend(recording::parse_tracks(path, &text, None).map_err(|problems| ImportError::Tracks {
+            path: path.to_owned(),
+            source: RecordingError::Invalid {
+                file: path.to_owned(),
+                problems,
+                hint: "INTERACTION's vehicle_tracks_*.csv have the header track_id,frame_id,timestamp_ms,agent_type,x,y,vx,vy,psi_rad,length,width; its pedestrian_tracks_*.csv the same without psi_rad,length,width",
+            },
+        })?);
+    }
+    let all: Vec<Vec2> = rows.iter().map(|r| Vec2::new(r.x, r.y)).collect();
+    let fold = |f: fn(&Vec2) -> f64| all.iter().map(f).fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)));
     let (x, y) = (fold(|p| p.x), fold(|p| p.y));
     let times = [rows.iter().map(|r| r.timestamp_ms).min().unwrap_or(0), rows.iter().map(|r| r.timestamp_ms).max().unwrap_or(0)];
-    Ok((pts, Bounds { x: [x.0, x.1], y: [y.0, y.1] }, times))
+    let vehicles = rows.iter().filter(|r| !is_person(&r.agent_type)).map(|r| Vec2::new(r.x, r.y)).collect();
+    Ok((vehicles, Bounds { x: [x.0, x.1], y: [y.0, y.1] }, times))
+}
+
+/// Whether an `agent_type` is a pedestrian or cyclist (INTERACTION writes `pedestrian/bicycle`).
+fn is_person(agent_type: &str) -> bool {
+    let t = agent_type.to_ascii_lowercase();
+    t.contains("pedestrian") || t.contains("bicycle") || t.contains("cyclist")
+}
+
+/// The tracks files given, grouped into scenes: INTERACTION's
+/// `vehicle_tracks_NNN.csv` goes with `pedestrian_tracks_NNN.csv` — the one
+/// given, or else the one beside it if there is one. Any other file is a
+/// scene of its own.
+pub fn scenes(tracks: &[PathBuf]) -> Vec<Vec<PathBuf>> {
+    let number = |p: &Path, prefix: &str| -> Option<String> {
+        let name = p.file_name()?.to_str()?;
+        name.strip_prefix(prefix)?.strip_suffix(".csv").map(str::to_owned)
+    };
+    let mut out: Vec<Vec<PathBuf>> = Vec::new();
+    for t in tracks {
+        if let Some(n) = number(t, "pedestrian_tracks_") {
+            // Joins the vehicle file of its number, if that was given too.
+            if tracks.iter().any(|v| number(v, "vehicle_tracks_").as_ref() == Some(&n)) {
+                continue;
+            }
+        }
+        let mut scene = vec![t.clone()];
+        if let Some(n) = number(t, "vehicle_tracks_") {
+            let given = tracks.iter().find(|p| number(p, "pedestrian_tracks_").as_ref() == Some(&n)).cloned();
+            let beside = t.with_file_name(format!("pedestrian_tracks_{n}.csv"));
+            scene.extend(given.or_else(|| beside.is_file().then_some(beside)));
+        }
+        out.push(scene);
+    }
+    out
 }
 
 /// The candidates as a table for the terminal.
@@ -211,9 +238,11 @@ pub struct Imported {
     /// Median and 90th percentile distance of the tracks to the lane centrelines, m.
     pub fit: Option<(f64, f64)>,
     pub recording: Recording,
+    /// The tracks files it replays (a vehicle file and its pedestrians).
+    pub files: Vec<PathBuf>,
 }
 
-/// Derives and writes `out/<tracks stem>.yaml` for each tracks file. With
+/// Derives and writes `out/<tracks stem>.yaml` for each scene (see `scenes`). With
 /// `split` (the train fraction), two files per tracks file instead:
 /// `<stem>-train.yaml` on the first part of its time and `<stem>-test.yaml`
 /// on the rest (`window`; a vehicle present at the boundary appears in
@@ -222,8 +251,8 @@ pub struct Imported {
 /// are they renamed into place, so a failure leaves nothing behind.
 pub fn write(map_path: &Path, m: &LaneMap, c: &Candidate, tracks: &[PathBuf], out: &Path, split: Option<f64>) -> Result<Vec<Imported>, ImportError> {
     let mut stems = std::collections::BTreeSet::new();
-    for t in tracks {
-        let stem = t.file_stem().map_or_else(|| "tracks".into(), |s| s.to_string_lossy().into_owned());
+    for scene in scenes(tracks) {
+        let stem = scene[0].file_stem().map_or_else(|| "tracks".into(), |s| s.to_string_lossy().into_owned());
         if !stems.insert(stem.clone()) {
             return Err(ImportError::SameName(stem));
         }
@@ -269,18 +298,20 @@ fn write_all(
 ) -> Result<Vec<Imported>, ImportError> {
     let clear_margin = SimParams::default().clear_margin;
     let mut done = Vec::new();
-    for t in tracks {
-        let (points, extent, [t0, t1]) = track_points(t)?;
+    for scene in scenes(tracks) {
+        let t = &scene[0];
+        let (points, extent, [t0, t1]) = track_points(&scene)?;
+        let names: Vec<String> = scene.iter().map(|t| t.file_name().map_or_else(|| t.display().to_string(), |n| n.to_string_lossy().into_owned())).collect();
         let source = format!(
             "INTERACTION map {} with the tracks {}: {} from approach lanelet {} ({}), imported by `xfer import interaction`; outcomes from geometry (no labels)",
             map_path.file_name().map_or_else(|| map_path.display().to_string(), |n| n.to_string_lossy().into_owned()),
-            t.file_name().map_or_else(|| t.display().to_string(), |n| n.to_string_lossy().into_owned()),
+            names.join(" and "),
             c.turn.name(),
             c.approach,
             c.control
         );
         let derived = m
-            .derive(c, &relative_to(t, out), Some(&extent), clear_margin, source)
+            .derive(c, &scene.iter().map(|t| relative_to(t, out)).collect::<Vec<_>>(), Some(&extent), clear_margin, source)
             .map_err(|source| ImportError::Derive { map: map_path.to_owned(), source })?;
         let stem = t.file_stem().map_or_else(|| "tracks".into(), |s| s.to_string_lossy().into_owned());
         let header = format!(
@@ -303,7 +334,7 @@ fn write_all(
             pending.push((tmp.clone(), yaml));
             let recording = Recording::load(&tmp).map_err(ImportError::Check)?;
             recording.fits(&SimParams::default()).map_err(|e| ImportError::Short(format!("{name}.yaml: {e}")))?;
-            done.push(Imported { yaml: tmp, fit: m.fit(&points), derived: part, recording });
+            done.push(Imported { yaml: tmp, fit: m.fit(&points), derived: part, recording, files: scene.clone() });
         }
     }
     Ok(done)

@@ -64,6 +64,8 @@ pub struct Conflict {
     pub point: Vec2,
     /// The lane's direction of travel there, ego frame (unit vector).
     pub direction: Vec2,
+    /// Distance along the lane's centre line to that point, m.
+    pub lane_distance: f64,
     /// Distance along the ego's path to that point, m.
     pub path_distance: f64,
     /// Seconds from *go* until the ego's front enters this lane, on its fixed
@@ -145,4 +147,11 @@ pub trait Env {
     fn layout(&self) -> &Layout;
     /// Seconds from *go* to clearing the junction, once the episode succeeded.
     fn time_to_cross(&self) -> Option<f64>;
+    /// Which independent stretch of traffic the current episode replays:
+    /// episodes of one block may see the same cars, episodes of different
+    /// blocks do not share a car's whole passage. `None` (the default):
+    /// every episode's traffic is its own, as in the simulator.
+    fn traffic_block(&self) -> Option<u64> {
+        None
+    }
 }

@@ -1,10 +1,10 @@
 //! Policies that need no learning: blind *go*, uniform random, and the
 //! time-to-collision (TTC) baseline of Isele et al. (ICRA 2018).
 use super::env::{Action, Layout, Scene};
+use super::geometry::{closest, Vec2};
 use super::observation::Grid;
 use super::vehicle::CAR_LENGTH;
 use crate::rng::Rng;
-use std::ops::Sub;
 
 /// Chooses an action at each decision.
 pub trait Policy {
@@ -32,9 +32,12 @@ impl Policy for Random {
 }
 
 /// The time-to-collision baseline. For each conflict point of the ego's path
-/// and each car driving towards it in that lane, the car's time to reach the
-/// point is its distance over its speed, and it has passed the point once it
-/// has covered its own length and a lane width more. The ego, from
+/// and each car driving along that lane towards it, the car's time to reach
+/// the point is its distance *along the lane's centre line* (so a car on a
+/// curve, turning into the lane, is measured along the curve) over its
+/// speed, and it has passed the point once it has covered its own length and
+/// a lane width more. A car is on a lane when it lies within half a lane
+/// width of its centre line and heads along it there. The ego, from
 /// standstill on its fixed profile, occupies that lane from `ego_enter_time`
 /// to `ego_clear_time`. The policy goes when every car either reaches the
 /// point more than `threshold` seconds after the ego has cleared it, or has
@@ -55,15 +58,14 @@ impl Ttc {
     pub fn min_margin(scene: &Scene, layout: &Layout) -> f64 {
         let mut min = f64::INFINITY;
         for c in &layout.conflicts {
-            let normal = (-c.direction.y, c.direction.x);
+            let lane = &layout.lanes[c.lane].shape;
             for car in &scene.cars {
-                let d = car.pos.sub(c.point);
-                let lateral = d.x * normal.0 + d.y * normal.1;
-                let heading = crate::sim::geometry::Vec2::from_angle_deg(car.heading_deg);
-                if lateral.abs() > layout.lane_width / 2.0 || heading.dot(c.direction) < 0.5 {
-                    continue; // not in this lane, or not driving along it
+                let at = closest(lane, car.pos);
+                let heading = Vec2::from_angle_deg(car.heading_deg);
+                if at.distance > layout.lane_width / 2.0 || heading.dot(at.direction) < 0.5 {
+                    continue; // not on this lane, or not driving along it
                 }
-                let remaining = -d.dot(c.direction);
+                let remaining = c.lane_distance - at.s;
                 let past = remaining + CAR_LENGTH + layout.lane_width;
                 if past < 0.0 {
                     continue; // already clear of the conflict point
@@ -92,7 +94,6 @@ impl Policy for Ttc {
 mod tests {
     use super::*;
     use crate::sim::env::{Conflict, LaneShape};
-    use crate::sim::geometry::Vec2;
     use crate::sim::observation::Car;
 
     fn layout() -> Layout {
@@ -103,6 +104,7 @@ mod tests {
                 lane: 0,
                 point: Vec2::new(0.0, 5.0),
                 direction: Vec2::new(1.0, 0.0),
+                lane_distance: 100.0,
                 path_distance: 2.0,
                 ego_enter_time: 1.0,
                 ego_clear_time: 2.5,
@@ -126,6 +128,21 @@ mod tests {
         assert!((Ttc::min_margin(&scene(0.0, 20.0), &layout()) - (1.0 - 8.2 / 20.0)).abs() < 1e-9);
         // Well past it: no threat.
         assert_eq!(Ttc::min_margin(&scene(20.0, 20.0), &layout()), f64::INFINITY);
+    }
+
+    #[test]
+    fn a_car_turning_into_the_lane_is_timed_along_the_curve() {
+        // The lane comes up from the south at x = -20 and turns east along
+        // y = 5. A car 15 m before the corner, northbound at 10 m/s, is
+        // 15 + 20 m from the conflict point at (0, 5): there at 3.5 s, 1 s
+        // after the ego clears at 2.5 s. Measured along its heading alone it
+        // would not count at all.
+        let mut l = layout();
+        l.lanes[0].shape = vec![Vec2::new(-20.0, -30.0), Vec2::new(-20.0, 5.0), Vec2::new(100.0, 5.0)];
+        l.conflicts[0].lane_distance = 35.0 + 20.0;
+        let car = Car { id: String::new(), pos: Vec2::new(-20.0, -10.0), speed: 10.0, heading_deg: 0.0 };
+        let m = Ttc::min_margin(&Scene { cars: vec![car], step: 0 }, &l);
+        assert!((m - 1.0).abs() < 1e-9, "{m}");
     }
 
     #[test]

@@ -3,7 +3,8 @@ use super::env::{Env, EnvError};
 use super::outcome::Outcome;
 use super::policy::Policy;
 use crate::rng::derive_seed;
-use crate::stats::{wilson, Rate};
+use crate::stats::{block_bootstrap, wilson, Rate};
+use std::collections::BTreeMap;
 
 /// One finished episode.
 #[derive(Clone, Debug, PartialEq)]
@@ -17,11 +18,14 @@ pub struct Episode {
     pub reward: f64,
     /// Seconds from go to clear, on success.
     pub time_to_cross: Option<f64>,
+    /// The stretch of recorded traffic it replayed (`Env::traffic_block`).
+    pub block: Option<u64>,
 }
 
 /// Plays one episode from `episode_seed` to its end.
 pub fn play(env: &mut dyn Env, policy: &mut dyn Policy, episode_seed: u64) -> Result<Episode, EnvError> {
     let mut obs = env.reset(episode_seed)?;
+    let block = env.traffic_block();
     let (mut decisions, mut steps, mut reward) = (0u32, 0u32, 0.0);
     loop {
         let action = policy.act(&obs, env.scene(), env.layout());
@@ -31,7 +35,7 @@ pub fn play(env: &mut dyn Env, policy: &mut dyn Policy, episode_seed: u64) -> Re
         reward += step.reward;
         obs = step.obs;
         if let Some(outcome) = step.outcome {
-            return Ok(Episode { outcome, decisions, steps, reward, time_to_cross: env.time_to_cross() });
+            return Ok(Episode { outcome, decisions, steps, reward, time_to_cross: env.time_to_cross(), block });
         }
     }
 }
@@ -46,6 +50,8 @@ pub struct Summary {
     pub decisions: u64,
     /// Crossing times of the successful episodes, s.
     pub crossing_times: Vec<f64>,
+    /// On a recording: per stretch of traffic, [episodes, successes, collisions, timeouts].
+    pub blocks: BTreeMap<u64, [u64; 4]>,
 }
 
 impl Summary {
@@ -58,15 +64,34 @@ impl Summary {
             Outcome::Timeout => self.timeouts += 1,
         }
         self.crossing_times.extend(e.time_to_cross);
+        if let Some(b) = e.block {
+            let counts = self.blocks.entry(b).or_default();
+            counts[0] += 1;
+            counts[match e.outcome {
+                Outcome::Success => 1,
+                Outcome::Collision => 2,
+                Outcome::Timeout => 3,
+            }] += 1;
+        }
+    }
+    /// A rate with its interval: Wilson over independent episodes; on a
+    /// recording, where episodes overlap in time, the block bootstrap over
+    /// its independent stretches (see `stats::block_bootstrap`).
+    fn rate(&self, hits: u64, column: usize) -> Rate {
+        if self.blocks.is_empty() {
+            wilson(hits, self.episodes)
+        } else {
+            block_bootstrap(&self.blocks.values().map(|c| (c[column], c[0])).collect::<Vec<_>>())
+        }
     }
     pub fn success(&self) -> Rate {
-        wilson(self.successes, self.episodes)
+        self.rate(self.successes, 1)
     }
     pub fn collision(&self) -> Rate {
-        wilson(self.collisions, self.episodes)
+        self.rate(self.collisions, 2)
     }
     pub fn timeout(&self) -> Rate {
-        wilson(self.timeouts, self.episodes)
+        self.rate(self.timeouts, 3)
     }
     /// Mean time to cross over successful episodes, s.
     pub fn mean_time_to_cross(&self) -> Option<f64> {

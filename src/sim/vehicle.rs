@@ -2,7 +2,7 @@
 //! profile once it goes, where its path meets each traffic lane, and the
 //! traffic car's size (what the TTC baseline and the pictures assume too).
 use super::env::{Conflict, LaneShape};
-use super::geometry::{first_contact, Vec2};
+use super::geometry::{closest, first_contact, Vec2};
 
 pub use xfer_core::sim::{EGO_HALF_WIDTH, EGO_LENGTH};
 /// Traffic car length, m (the `car` vType).
@@ -31,6 +31,7 @@ pub fn conflicts(ego_path: &[Vec2], lanes: &[LaneShape], lane_width: f64, accel:
                 lane,
                 point,
                 direction,
+                lane_distance: closest(&l.shape, point).s,
                 path_distance,
                 ego_enter_time: time_to_travel(path_distance, accel, turn_speed),
                 ego_clear_time: time_to_travel(path_distance + 2.0 * half + EGO_LENGTH, accel, turn_speed),

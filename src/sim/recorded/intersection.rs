@@ -161,7 +161,7 @@ impl RecordedIntersection {
             .tracks
             .iter()
             .map(|t| LocalTrack {
-                id: t.id.to_string(),
+                id: t.id.clone(),
                 length: t.length,
                 width: t.width,
                 samples: t
@@ -356,6 +356,13 @@ impl Env for RecordedIntersection {
     fn time_to_cross(&self) -> Option<f64> {
         self.crossed_in
     }
+
+    /// Episodes that start within one episode's span of each other may share
+    /// cars; the recording's start window is cut into stretches of that span.
+    fn traffic_block(&self) -> Option<u64> {
+        let span = self.params.max_steps as f64 * self.params.step_length;
+        Some(((self.t0 - self.window.0) / span).floor().max(0.0) as u64)
+    }
 }
 
 #[cfg(test)]
@@ -368,7 +375,7 @@ mod tests {
     /// at t = 0, so it is at the ego's path around t = 6 s.
     fn recording(labels: Option<Vec<[u64; 2]>>) -> Recording {
         let info = IntersectionFile {
-            tracks: "t.csv".into(),
+            tracks: vec!["t.csv".into()],
             synthetic: true,
             source: String::new(),
             stop_line: Pose { x: 0.0, y: -8.0, psi_rad: std::f64::consts::FRAC_PI_2 },
@@ -379,10 +386,11 @@ mod tests {
             lanes: vec![vec![[-100.0, 0.0], [100.0, 0.0]]],
             labels,
             window: None,
+            mask: vec![],
         };
         let rows: Vec<Row> = (0..=400)
             .map(|f| Row {
-                track_id: 1,
+                track_id: "1".into(),
                 frame_id: f,
                 timestamp_ms: f * 100,
                 agent_type: "car".into(),
@@ -440,7 +448,7 @@ mod tests {
                 (0..70u64).map(move |f| {
                     let ms = 2300 * car + 100 * f + 100;
                     Row {
-                        track_id: car + 1,
+                        track_id: (car + 1).to_string(),
                         frame_id: ms / 100,
                         timestamp_ms: ms,
                         agent_type: "car".into(),

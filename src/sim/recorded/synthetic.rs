@@ -145,7 +145,7 @@ pub fn record(opts: &RecordOptions, params: SimParams, out: &Path) -> Result<Rec
             let heading = frame.to_world_angle(car.heading_deg);
             let v = Vec2::from_angle_deg(heading).scale(car.speed);
             truth.push(Row {
-                track_id,
+                track_id: track_id.to_string(),
                 frame_id: k as u64 + 1,
                 timestamp_ms: (k as u64 + 1) * opts.frame_ms,
                 agent_type: "car".into(),
@@ -162,7 +162,8 @@ pub fn record(opts: &RecordOptions, params: SimParams, out: &Path) -> Result<Rec
             break;
         }
     }
-    truth.sort_by_key(|r| (r.track_id, r.frame_id));
+    // By track number (not its text), then frame.
+    truth.sort_by_key(|r| (r.track_id.parse::<u64>().expect("numbered above"), r.frame_id));
 
     let layout = env.layout().clone();
     let mut all: Vec<Vec2> = layout.ego_path.clone();
@@ -173,7 +174,7 @@ pub fn record(opts: &RecordOptions, params: SimParams, out: &Path) -> Result<Rec
     let margin = 20.0;
     let stem = out.file_stem().unwrap_or_default().to_string_lossy().into_owned();
     let mut info = IntersectionFile {
-        tracks: PathBuf::from(format!("{stem}.csv")),
+        tracks: vec![PathBuf::from(format!("{stem}.csv"))],
         synthetic: true,
         source: format!(
             "SYNTHETIC: xfer record from the SUMO task `{}`, seed {}, {} s at {} ms frames; position jitter {} m, speed noise {} m/s, heading noise {} rad, dropouts {} per frame lasting {} frames on average; labels from the noise-free tracks",
@@ -190,6 +191,7 @@ pub fn record(opts: &RecordOptions, params: SimParams, out: &Path) -> Result<Rec
         lanes: layout.lanes.iter().map(|l| world(&frame, &l.shape)).collect(),
         labels: None,
         window: None,
+        mask: Vec::new(),
     };
 
     // Labels from the noise-free tracks.
@@ -226,11 +228,11 @@ pub fn record(opts: &RecordOptions, params: SimParams, out: &Path) -> Result<Rec
 
     // What the sensor delivers.
     let mut rng = Rng::new(derive_seed(opts.seed, NOISE_STREAM));
-    let mut dropout: HashMap<u64, u32> = HashMap::new();
+    let mut dropout: HashMap<&str, u32> = HashMap::new();
     let mut rows = Vec::with_capacity(truth.len());
     let mut dropped_rows = 0;
     for r in &truth {
-        let left = dropout.entry(r.track_id).or_insert(0);
+        let left = dropout.entry(&r.track_id).or_insert(0);
         if *left == 0 && rng.bernoulli(opts.dropout_rate) {
             // Geometric length with the given mean, at least one frame.
             let p = 1.0 / opts.dropout_frames.max(1.0);
@@ -264,7 +266,7 @@ pub fn record(opts: &RecordOptions, params: SimParams, out: &Path) -> Result<Rec
     let loaded = Recording::load(out)?;
     Ok(Recorded {
         yaml: out.to_owned(),
-        csv: out.parent().unwrap_or(Path::new(".")).join(&info.tracks),
+        csv: out.parent().unwrap_or(Path::new(".")).join(&info.tracks[0]),
         tracks: loaded.tracks.len(),
         rows: loaded.rows(),
         dropped_rows,

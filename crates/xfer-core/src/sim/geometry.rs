@@ -164,7 +164,28 @@ pub fn point_at(line: &[Vec2], s: f64) -> Vec2 {
 
 /// Closest point of a polyline to `p`: (distance, the point, unit direction there).
 pub fn project(line: &[Vec2], p: Vec2) -> (f64, Vec2, Vec2) {
-    let mut best = (f64::INFINITY, line[0], Vec2::new(0.0, 1.0));
+    let c = closest(line, p);
+    (c.distance, c.point, c.direction)
+}
+
+/// Where a point lies relative to a polyline (see `closest`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Station {
+    /// Arc length along the line to the closest point, m.
+    pub s: f64,
+    /// Distance from the point to the line, m.
+    pub distance: f64,
+    /// The closest point on the line.
+    pub point: Vec2,
+    /// The line's unit direction there.
+    pub direction: Vec2,
+}
+
+/// The closest point of a polyline to `p`, with its arc length along the
+/// line: how far along a lane a car is, not only how far from it.
+pub fn closest(line: &[Vec2], p: Vec2) -> Station {
+    let mut best = Station { s: 0.0, distance: f64::INFINITY, point: line[0], direction: Vec2::new(0.0, 1.0) };
+    let mut start = 0.0;
     for w in line.windows(2) {
         let seg = w[1].sub(w[0]);
         let l2 = seg.dot(seg);
@@ -174,9 +195,11 @@ pub fn project(line: &[Vec2], p: Vec2) -> (f64, Vec2, Vec2) {
         let t = (p.sub(w[0]).dot(seg) / l2).clamp(0.0, 1.0);
         let q = w[0].add(seg.scale(t));
         let d = p.sub(q).norm();
-        if d < best.0 {
-            best = (d, q, seg.scale(1.0 / l2.sqrt()));
+        let l = l2.sqrt();
+        if d < best.distance {
+            best = Station { s: start + t * l, distance: d, point: q, direction: seg.scale(1.0 / l) };
         }
+        start += l;
     }
     best
 }
@@ -243,6 +266,18 @@ mod tests {
         assert!(inside(&sq, Vec2::new(2.0, 2.0)));
         assert!(!inside(&sq, Vec2::new(5.0, 2.0)));
         assert!(!inside(&sq, Vec2::new(2.0, -0.1)));
+    }
+
+    #[test]
+    fn closest_gives_the_arc_length_along_a_bent_line() {
+        // Along +x for 10 m, then up +y.
+        let line = [Vec2::new(0.0, 0.0), Vec2::new(10.0, 0.0), Vec2::new(10.0, 0.0), Vec2::new(10.0, 20.0)];
+        let c = closest(&line, Vec2::new(11.0, 5.0));
+        assert!((c.s - 15.0).abs() < 1e-12 && (c.distance - 1.0).abs() < 1e-12, "{c:?}");
+        assert!((c.direction.y - 1.0).abs() < 1e-12);
+        let c = closest(&line, Vec2::new(4.0, -2.0));
+        assert!((c.s - 4.0).abs() < 1e-12 && (c.distance - 2.0).abs() < 1e-12, "{c:?}");
+        assert_eq!(project(&line, Vec2::new(4.0, -2.0)), (c.distance, c.point, c.direction));
     }
 
     #[test]

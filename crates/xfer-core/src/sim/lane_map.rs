@@ -21,17 +21,24 @@
 //! - the **path** runs on through following lanelets until the ego can clear
 //!   the zone by its length plus the clear margin;
 //! - the **crossing lanes** are each conflicting lanelet chained back through
-//!   its predecessors (up to `LANE_BACK` m) and on through its successors.
+//!   its predecessors (up to `LANE_BACK` m) and on through its successors;
+//! - the **mask** is the ego's own lane (its lane's width about the approach
+//!   centreline) from `MASK_GAP` m before the stop line back through its
+//!   predecessors, up to `LANE_BACK` m: recorded cars there queue with the ego
+//!   and are left out of the replay (see `recording`, "Masks").
 use std::collections::{BTreeMap, BTreeSet};
 
 use serde::Deserialize;
 
-use super::geometry::{inside, length, point_at, project, Vec2};
+use super::geometry::{closest, inside, length, point_at, project, Vec2};
 use super::recording::{Bounds, IntersectionFile, Pose};
 use super::{EGO_HALF_WIDTH, EGO_LENGTH};
 
 /// How far back the crossing lanes reach from their conflict, m.
 pub const LANE_BACK: f64 = 100.0;
+/// The mask stops this far before the stop line, m, so that traffic
+/// crossing just beyond the line is never masked.
+pub const MASK_GAP: f64 = 0.5;
 /// How far on past the zone the path runs beyond what clearing needs, m.
 pub const PATH_SLACK: f64 = 10.0;
 /// Sampling step along the path, m.
@@ -234,8 +241,7 @@ impl LaneMap {
             // A stop line drawn short of the centreline: its point nearest the end of the lane.
             let first = l.stop_lines.first()?;
             let mid = point_at(&line(first), length(&line(first)) / 2.0);
-            let (_, q, _) = project(&c, mid);
-            Some(length(&slice_to(&c, q)))
+            Some(closest(&c, mid).s)
         })
     }
 
@@ -317,7 +323,7 @@ impl LaneMap {
 
     /// The intersection file of `c` for the tracks at `tracks` (as the file
     /// will name them), with `extent` the tracks' own bounds if known.
-    pub fn derive(&self, c: &Candidate, tracks: &std::path::Path, extent: Option<&Bounds>, clear_margin: f64, source: String) -> Result<Derived, LaneMapError> {
+    pub fn derive(&self, c: &Candidate, tracks: &[std::path::PathBuf], extent: Option<&Bounds>, clear_margin: f64, source: String) -> Result<Derived, LaneMapError> {
         let lanes: Vec<&Lane> = c.lanelets.iter().map(|id| self.lane(*id).expect("candidate lanelets exist")).collect();
         for l in &lanes {
             if l.centerline.len() < 2 {
@@ -408,22 +414,21 @@ impl LaneMap {
             return Err(LaneMapError::PathTooShort { id: c.id.clone(), after, needed });
         }
         // The zone: the ego's corridor from the stop line to s_end.
-        let mut left_side = Vec::new();
-        let mut right_side = Vec::new();
-        let mut s = 0.0;
-        loop {
-            let p = point_at(&path, s);
-            let d = direction_at(&path, s);
-            let n = Vec2::new(-d.y, d.x).scale(half);
-            left_side.push(p + n);
-            right_side.push(p - n);
-            if s >= s_end {
-                break;
-            }
-            s = (s + 1.0).min(s_end);
+        let zone = corridor(&path, 0.0, s_end, half);
+        // The mask: the ego's lane behind the stop line, chained back through predecessors.
+        let mut behind = slice(&ac, 0.0, s_stop);
+        let mut first = approach.id;
+        let mut seen = BTreeSet::from([first]);
+        while length(&behind) < LANE_BACK + MASK_GAP && seen.len() < 12 {
+            let Some(p) = preds.get(&first).and_then(|v| v.iter().find(|p| !seen.contains(p))).and_then(|p| self.lane(*p)) else { break };
+            let mut back = line(&p.centerline);
+            push_line(&mut back, &behind);
+            behind = back;
+            first = p.id;
+            seen.insert(first);
         }
-        let mut zone = left_side;
-        zone.extend(right_side.into_iter().rev());
+        let to = length(&behind) - MASK_GAP;
+        let mask = if to > 1.0 { vec![corridor(&behind, (to - LANE_BACK).max(0.0), to, half).into_iter().map(round).collect()] } else { Vec::new() };
 
         // Crossing lanes: each conflicting lanelet chained back and on.
         let mut crossing_lanes = Vec::new();
@@ -468,7 +473,7 @@ impl LaneMap {
         let psi = heading.y.atan2(heading.x);
         Ok(Derived {
             file: IntersectionFile {
-                tracks: tracks.to_owned(),
+                tracks: tracks.to_vec(),
                 synthetic: false,
                 source,
                 stop_line: Pose { x: round(stop)[0], y: round(stop)[1], psi_rad: (psi * 1e6).round() / 1e6 },
@@ -479,6 +484,7 @@ impl LaneMap {
                 lanes: crossing_lanes,
                 labels: None,
                 window: None,
+                mask,
             },
             zone_end: s_end,
             conflicting: conflicting.into_iter().collect(),
@@ -498,19 +504,25 @@ impl LaneMap {
     }
 }
 
-fn slice_to(line: &[Vec2], q: Vec2) -> Vec<Vec2> {
-    let (_, nearest, _) = project(line, q);
-    let mut out = vec![line[0]];
-    for w in line.windows(2) {
-        let seg = w[1] - w[0];
-        let t = (nearest - w[0]).dot(seg) / seg.dot(seg).max(1e-12);
-        if (0.0..=1.0).contains(&t) && (w[0] + seg.scale(t) - nearest).norm() < 1e-6 {
-            out.push(nearest);
-            return out;
+/// The polygon `half` either side of `path` from arc length `from` to `to`,
+/// sampled every metre.
+fn corridor(path: &[Vec2], from: f64, to: f64, half: f64) -> Vec<Vec2> {
+    let mut left_side = Vec::new();
+    let mut right_side = Vec::new();
+    let mut s = from;
+    loop {
+        let p = point_at(path, s);
+        let d = direction_at(path, s);
+        let n = Vec2::new(-d.y, d.x).scale(half);
+        left_side.push(p + n);
+        right_side.push(p - n);
+        if s >= to {
+            break;
         }
-        out.push(w[1]);
+        s = (s + 1.0).min(to);
     }
-    out
+    left_side.extend(right_side.into_iter().rev());
+    left_side
 }
 
 /// An intersection file derived from a map, with what the user should know.
@@ -586,7 +598,7 @@ mod tests {
     fn the_derived_file_has_the_stop_line_the_path_and_a_zone_over_the_crossing() {
         let m = junction();
         let c = m.choose("1-straight").unwrap();
-        let d = m.derive(&c, std::path::Path::new("t.csv"), None, 1.0, String::new()).unwrap();
+        let d = m.derive(&c, &["t.csv".into()], None, 1.0, String::new()).unwrap();
         let f = &d.file;
         assert_eq!((f.stop_line.x, f.stop_line.y), (1.6, -7.2));
         assert!((f.stop_line.psi_rad - std::f64::consts::FRAC_PI_2).abs() < 1e-6);
@@ -602,6 +614,12 @@ mod tests {
         assert!(length(&line(&f.ego_path)) >= d.zone_end + EGO_LENGTH + 1.0);
         let problems = f.check(std::path::Path::new("x.yaml"), &f.to_yaml());
         assert!(problems.is_empty(), "{problems:?}");
+        // The mask: the ego's own lane, from just behind the stop line back.
+        assert_eq!(f.mask.len(), 1);
+        let mask = line(&f.mask[0]);
+        assert!(inside(&mask, Vec2::new(1.6, -10.0)) && inside(&mask, Vec2::new(1.6, -45.0)));
+        assert!(!inside(&mask, Vec2::new(1.6, -7.0)), "nothing past the stop line");
+        assert!(!inside(&mask, Vec2::new(-1.6, -10.0)), "nor the lane beside it");
     }
 
     #[test]
@@ -610,7 +628,7 @@ mod tests {
         // A stop line 3 m past the crossing on the straight path, 10.2 m from the ego's.
         m.lanelets[1].stop_lines = vec![vec![[0.0, 3.0], [3.2, 3.0]]];
         let c = m.choose("1-straight").unwrap();
-        let d = m.derive(&c, std::path::Path::new("t.csv"), None, 1.0, String::new()).unwrap();
+        let d = m.derive(&c, &["t.csv".into()], None, 1.0, String::new()).unwrap();
         assert!(d.zone_end + EGO_LENGTH + 1.0 <= 10.2 + 1e-9, "{}", d.zone_end);
         assert!(d.notes.iter().any(|n| n.contains("cut back")));
     }
@@ -622,7 +640,7 @@ mod tests {
         m.lanelets[1] = lane(2, [1.6, -7.2], [1.6, 1.0], &[4], &[3, 11]);
         m.lanelets[3] = lane(4, [1.6, 1.0], [1.6, 2.0], &[], &[]);
         let c = m.choose("1-straight").unwrap();
-        let e = m.derive(&c, std::path::Path::new("t.csv"), None, 1.0, String::new()).unwrap_err();
+        let e = m.derive(&c, &["t.csv".into()], None, 1.0, String::new()).unwrap_err();
         assert!(matches!(e, LaneMapError::PathTooShort { .. }), "{e}");
     }
 
@@ -648,7 +666,7 @@ mod tests {
         m.lanelets[1].stop_lines = vec![vec![[3.2, -7.0], [0.0, -7.0]]];
         let c = m.candidates();
         assert_eq!(c.iter().map(|c| c.id.as_str()).collect::<Vec<_>>(), ["2-straight"]);
-        let d = m.derive(&c[0], std::path::Path::new("t.csv"), None, 1.0, String::new()).unwrap();
+        let d = m.derive(&c[0], &["t.csv".into()], None, 1.0, String::new()).unwrap();
         assert_eq!(d.conflicting, [11], "lanelet 3 leaves the same approach: an alternative, not a conflict");
     }
 

@@ -4,15 +4,20 @@
 //! with its file and line, and nothing of a bad recording is kept — and
 //! written atomically (temporary files, then rename) by `xfer record`.
 //!
-//! **Tracks** (`tracks.csv`): one row per car per frame, with the header
+//! **Tracks** (`tracks.csv`): one row per road user per frame, with the header
 //! `track_id,frame_id,timestamp_ms,agent_type,x,y,vx,vy,psi_rad,length,width`
 //! (columns in any order, extra columns ignored). Map frame in metres, `psi_rad`
 //! counter-clockwise from +x, velocities in m/s. Within a track, timestamps
-//! must increase; a track may skip frames (a dropout).
+//! must increase; a track may skip frames (a dropout). A file without the
+//! three columns `psi_rad,length,width` is one of INTERACTION's
+//! `pedestrian_tracks_*.csv`: each of its tracks is a pedestrian or cyclist,
+//! a `PERSON_SIZE_M` square heading along its velocity (its last heading while
+//! it stands). Track ids are text (INTERACTION's pedestrians are `P1`, `P2`, …)
+//! and must be distinct across a recording's files.
 //!
 //! **Intersection** (`name.yaml`), map frame too:
 //! ```yaml
-//! tracks: train.csv                      # relative to this file
+//! tracks: train.csv                      # relative to this file; or a list: [vehicles.csv, pedestrians.csv]
 //! synthetic: false                       # true for recordings made by `xfer record`
 //! source: "lidar, Mountain View, 2017"   # free text, shown in reports
 //! stop_line: { x: 0.0, y: -8.0, psi_rad: 1.5708 }  # the ego's front bumper waiting, and its heading
@@ -23,7 +28,15 @@
 //! lanes: [[[-100, 1.6], [100, 1.6]]]     # optional: traffic lane centre lines (TTC baseline, pictures)
 //! labels: [[1200, 3400], [5000, 5600]]   # optional: human "safe to go" intervals, timestamp_ms
 //! window: [0, 150000]                     # optional: replay only this part, timestamp_ms (train/test splits)
+//! mask: [[[-1.6, -60], [1.6, -60], [1.6, -8.5], [-1.6, -8.5]]]  # optional: polygons; a track ever inside one is left out
 //! ```
+//!
+//! **Masks.** The replay is not reactive, so a recorded car queued on the
+//! ego's own approach would drive into the waiting ego (or the ego would go
+//! through the car ahead of it). Such cars are masked: every track with a
+//! sample inside a `mask` polygon is left out of the replay, all of it.
+//! `xfer import` writes the ego's own lane, from the stop line back, as the
+//! mask.
 //!
 //! **Limits.** Before anything is sized by a value of the files, every
 //! extent is checked against the `MAX_*` constants below (coordinates, path
@@ -46,6 +59,17 @@ use crate::input::spans::Spans;
 
 /// The columns every tracks file must have.
 pub const COLUMNS: [&str; 11] = ["track_id", "frame_id", "timestamp_ms", "agent_type", "x", "y", "vx", "vy", "psi_rad", "length", "width"];
+/// The columns a file of pedestrians and cyclists may leave out (INTERACTION's
+/// `pedestrian_tracks_*.csv` has none of them).
+const BODY_COLUMNS: [&str; 3] = ["psi_rad", "length", "width"];
+/// A pedestrian or cyclist without a stated size: a square of this side, m.
+pub const PERSON_SIZE_M: f64 = 1.0;
+/// Below this speed a pedestrian's heading is kept from its last sample, m/s.
+const STANDING_MS: f64 = 0.2;
+/// Most tracks files one intersection file may name.
+pub const MAX_TRACK_FILES: usize = 16;
+/// Longest track id, bytes.
+pub const MAX_ID_BYTES: usize = 64;
 
 /// At most this many problems are listed for one file.
 const MAX_PROBLEMS: usize = 12;
@@ -92,11 +116,21 @@ pub struct Bounds {
     pub y: [f64; 2],
 }
 
+impl Bounds {
+    /// Whether (x, y) lies inside, edges included.
+    pub fn contains(&self, x: f64, y: f64) -> bool {
+        self.x[0] <= x && x <= self.x[1] && self.y[0] <= y && y <= self.y[1]
+    }
+}
+
 /// The intersection file, as written.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct IntersectionFile {
-    pub tracks: PathBuf,
+    /// The tracks files, relative to this file: one, or a list (vehicles
+    /// and pedestrians of one scene).
+    #[serde(deserialize_with = "one_or_many")]
+    pub tracks: Vec<PathBuf>,
     #[serde(default)]
     pub synthetic: bool,
     #[serde(default, skip_serializing_if = "String::is_empty")]
@@ -115,12 +149,30 @@ pub struct IntersectionFile {
     /// train/test split of one tracks file without cutting it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub window: Option<[u64; 2]>,
+    /// Polygons of the ego's own approach: a track ever inside one is left
+    /// out of the replay (see "Masks" above).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub mask: Vec<Vec<[f64; 2]>>,
+}
+
+/// `tracks: a.csv` or `tracks: [a.csv, b.csv]`.
+fn one_or_many<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<PathBuf>, D::Error> {
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum OneOrMany {
+        One(PathBuf),
+        Many(Vec<PathBuf>),
+    }
+    match OneOrMany::deserialize(d)? {
+        OneOrMany::One(p) => Ok(vec![p]),
+        OneOrMany::Many(v) => Ok(v),
+    }
 }
 
 /// One row of a tracks file.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Row {
-    pub track_id: u64,
+    pub track_id: String,
     pub frame_id: u64,
     pub timestamp_ms: u64,
     pub agent_type: String,
@@ -148,7 +200,7 @@ pub struct Sample {
 /// One tracked car.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Track {
-    pub id: u64,
+    pub id: String,
     pub agent_type: String,
     pub length: f64,
     pub width: f64,
@@ -167,6 +219,8 @@ pub struct Recording {
     pub sha256: String,
     pub info: IntersectionFile,
     pub tracks: Vec<Track>,
+    /// Tracks left out by the intersection file's `mask`, by id.
+    pub masked: Vec<String>,
     /// Median time between a track's consecutive samples, s.
     pub frame_interval: f64,
     /// First and last timestamp, s.
@@ -261,7 +315,11 @@ impl IntersectionFile {
         self.lanes.iter().map(|l| pts(l)).collect()
     }
     fn contains(&self, x: f64, y: f64) -> bool {
-        self.bounds.x[0] <= x && x <= self.bounds.x[1] && self.bounds.y[0] <= y && y <= self.bounds.y[1]
+        self.bounds.contains(x, y)
+    }
+    /// The mask polygons, map frame.
+    pub fn mask(&self) -> Vec<Vec<Vec2>> {
+        self.mask.iter().map(|m| pts(m)).collect()
     }
 
     /// Checks the geometry; problems carry the YAML locations.
@@ -339,6 +397,15 @@ impl IntersectionFile {
                 }
             }
         }
+        if self.tracks.is_empty() || self.tracks.len() > MAX_TRACK_FILES {
+            bad(&mut out, "tracks", format!("`tracks` names 1 to {MAX_TRACK_FILES} files, found {}", self.tracks.len()));
+        }
+        if self.mask.len() > MAX_LANES {
+            bad(&mut out, &format!("mask.{MAX_LANES}"), format!("{} mask polygons, over the limit of {MAX_LANES}", self.mask.len()));
+        }
+        for (i, m) in self.mask.iter().enumerate().take(MAX_LANES) {
+            shape(&mut out, &format!("mask.{i}"), &format!("mask polygon {i}"), m, 3);
+        }
         if let Some([a, z]) = self.window {
             if a >= z {
                 bad(&mut out, "window", format!("window is [{a}, {z}] ms: its start must come before its end"));
@@ -386,7 +453,9 @@ fn points_yaml(v: &[[f64; 2]]) -> String {
 impl IntersectionFile {
     /// The file as YAML, points written inline.
     pub fn to_yaml(&self) -> String {
-        let mut s = format!("tracks: {}\nsynthetic: {}\n", self.tracks.display(), self.synthetic);
+        let files: Vec<String> = self.tracks.iter().map(|p| p.display().to_string()).collect();
+        let files = if files.len() == 1 { files[0].clone() } else { format!("[{}]", files.join(", ")) };
+        let mut s = format!("tracks: {files}\nsynthetic: {}\n", self.synthetic);
         if !self.source.is_empty() {
             s.push_str(&format!("source: {}", serde_yaml::to_string(&self.source).expect("string serialises")));
         }
@@ -411,12 +480,19 @@ impl IntersectionFile {
         if let Some([a, z]) = self.window {
             s.push_str(&format!("window: [{a}, {z}]\n"));
         }
+        if !self.mask.is_empty() {
+            s.push_str("mask:\n");
+            for m in &self.mask {
+                s.push_str(&format!("  - {}\n", points_yaml(m)));
+            }
+        }
         s
     }
 }
 
-/// Parses a tracks file; all problems, up to `MAX_PROBLEMS`, by line.
-pub fn parse_tracks(file: &Path, text: &str, info: &IntersectionFile) -> Result<Vec<Row>, Vec<Problem>> {
+/// Parses a tracks file; all problems, up to `MAX_PROBLEMS`, by line. With
+/// `bounds`, every row must lie inside them.
+pub fn parse_tracks(file: &Path, text: &str, bounds: Option<&Bounds>) -> Result<Vec<Row>, Vec<Problem>> {
     let mut problems = Vec::new();
     let mut more = 0usize;
     let mut push = |problems: &mut Vec<Problem>, line: usize, message: String| {
@@ -453,7 +529,12 @@ pub fn parse_tracks(file: &Path, text: &str, info: &IntersectionFile) -> Result<
         }]);
     }
     let names: Vec<&str> = header.iter().collect();
-    let missing: Vec<&str> = COLUMNS.iter().copied().filter(|c| !names.contains(c)).collect();
+    let mut missing: Vec<&str> = COLUMNS.iter().copied().filter(|c| !names.contains(c)).collect();
+    // Exactly the three body columns missing: a file of pedestrians and cyclists.
+    let people = missing == BODY_COLUMNS;
+    if people {
+        missing.clear();
+    }
     if !missing.is_empty() {
         return Err(vec![Problem {
             file: file.to_owned(),
@@ -462,9 +543,11 @@ pub fn parse_tracks(file: &Path, text: &str, info: &IntersectionFile) -> Result<
             message: format!("missing column{} `{}` in the header `{}`", if missing.len() == 1 { "" } else { "s" }, missing.join("`, `"), names.join(",")),
         }]);
     }
-    let col: Vec<usize> = COLUMNS.iter().map(|c| names.iter().position(|n| n == c).expect("checked")).collect();
+    // Column of each of COLUMNS; a person file's body columns point at column 0 and are not read.
+    let col: Vec<usize> = COLUMNS.iter().map(|c| names.iter().position(|n| n == c).unwrap_or(0)).collect();
     let mut rows = Vec::new();
-    let mut last: HashMap<u64, (u64, usize)> = HashMap::new();
+    // Per track: its last timestamp, the line of it, and its last heading.
+    let mut last: HashMap<String, (u64, usize, f64)> = HashMap::new();
     // Earliest and latest timestamp so far, ms.
     let mut span: Option<(u64, u64)> = None;
     let mut seen_rows = 0usize;
@@ -503,8 +586,13 @@ pub fn parse_tracks(file: &Path, text: &str, info: &IntersectionFile) -> Result<
                 }
             }
         };
-        let row = Row {
-            track_id: int(0, &mut bad_field),
+        let id = get(0);
+        if id.is_empty() || id.len() > MAX_ID_BYTES {
+            bad_field.get_or_insert(format!("`track_id` = `{id}` must be 1 to {MAX_ID_BYTES} bytes of text"));
+        }
+        let body = |i: usize, default: f64, bad: &mut Option<String>| if people { default } else { num(i, bad) };
+        let mut row = Row {
+            track_id: id.to_owned(),
             frame_id: int(1, &mut bad_field),
             timestamp_ms: int(2, &mut bad_field),
             agent_type: get(3).to_owned(),
@@ -512,10 +600,18 @@ pub fn parse_tracks(file: &Path, text: &str, info: &IntersectionFile) -> Result<
             y: num(5, &mut bad_field),
             vx: num(6, &mut bad_field),
             vy: num(7, &mut bad_field),
-            psi_rad: num(8, &mut bad_field),
-            length: num(9, &mut bad_field),
-            width: num(10, &mut bad_field),
+            psi_rad: body(8, 0.0, &mut bad_field),
+            length: body(9, PERSON_SIZE_M, &mut bad_field),
+            width: body(10, PERSON_SIZE_M, &mut bad_field),
         };
+        if people {
+            // Heading along the velocity; standing, the last one.
+            row.psi_rad = if row.vx.hypot(row.vy) >= STANDING_MS {
+                row.vy.atan2(row.vx)
+            } else {
+                last.get(&row.track_id).map_or(0.0, |l| l.2)
+            };
+        }
         if let Some(m) = bad_field {
             push(&mut problems, line, m);
             continue;
@@ -557,8 +653,7 @@ pub fn parse_tracks(file: &Path, text: &str, info: &IntersectionFile) -> Result<
             push(&mut problems, line, format!("track {} is one more than the limit of {MAX_TRACKS} tracks", row.track_id));
             break;
         }
-        if !info.contains(row.x, row.y) {
-            let b = &info.bounds;
+        if let Some(b) = bounds.filter(|b| !b.contains(row.x, row.y)) {
             push(
                 &mut problems,
                 line,
@@ -566,7 +661,7 @@ pub fn parse_tracks(file: &Path, text: &str, info: &IntersectionFile) -> Result<
             );
             continue;
         }
-        if let Some(&(t, at)) = last.get(&row.track_id) {
+        if let Some(&(t, at, _)) = last.get(&row.track_id) {
             if row.timestamp_ms <= t {
                 push(
                     &mut problems,
@@ -576,7 +671,7 @@ pub fn parse_tracks(file: &Path, text: &str, info: &IntersectionFile) -> Result<
                 continue;
             }
         }
-        last.insert(row.track_id, (row.timestamp_ms, line));
+        last.insert(row.track_id.clone(), (row.timestamp_ms, line, row.psi_rad));
         span = Some((lo, hi));
         rows.push(row);
     }
@@ -627,23 +722,53 @@ impl Recording {
         if !problems.is_empty() {
             return Err(invalid(problems, YAML_HINT));
         }
-        let tracks_path = path.parent().unwrap_or(Path::new(".")).join(&info.tracks);
-        let csv = read(&tracks_path)?;
-        let rows = parse_tracks(&tracks_path, &csv, &info).map_err(|p| invalid(p, CSV_HINT))?;
         let mut hash = Sha256::new();
         hash.update(text.as_bytes());
-        hash.update(csv.as_bytes());
+        let mut rows = Vec::new();
+        // Which file each track id came from.
+        let mut owner: HashMap<String, usize> = HashMap::new();
+        let spans = Spans::index(&text);
+        for (i, name) in info.tracks.iter().enumerate() {
+            let tracks_path = path.parent().unwrap_or(Path::new(".")).join(name);
+            let csv = read(&tracks_path)?;
+            let more = parse_tracks(&tracks_path, &csv, Some(&info.bounds)).map_err(|p| invalid(p, CSV_HINT))?;
+            let mut clashes: Vec<(usize, &str)> = Vec::new();
+            for r in &more {
+                match owner.get(&r.track_id) {
+                    Some(&j) if j != i => clashes.push((j, &r.track_id)),
+                    Some(_) => {}
+                    None => {
+                        owner.insert(r.track_id.clone(), i);
+                    }
+                }
+            }
+            clashes.dedup();
+            if let Some(&(j, _)) = clashes.first() {
+                let at = spans.value(&format!("tracks.{i}"));
+                let ids: Vec<&str> = clashes.iter().take(5).map(|c| c.1).collect();
+                let message = format!(
+                    "{} and {} share track id{} `{}`: track ids must be distinct across the tracks files of one recording",
+                    info.tracks[j].display(),
+                    name.display(),
+                    if ids.len() == 1 { "" } else { "s" },
+                    ids.join("`, `")
+                );
+                return Err(invalid(vec![Problem { file: path.to_owned(), line: at.line, col: Some(at.col), message }], YAML_HINT));
+            }
+            hash.update(csv.as_bytes());
+            rows.extend(more);
+        }
         let name = path.file_stem().unwrap_or_default().to_string_lossy().into_owned();
         Ok(Recording::from_rows(name, path.to_owned(), hex::encode(hash.finalize()), info, &rows))
     }
 
     /// A recording from rows already checked (or generated).
     pub fn from_rows(name: String, file: PathBuf, sha256: String, info: IntersectionFile, rows: &[Row]) -> Recording {
-        let mut by_id: HashMap<u64, usize> = HashMap::new();
+        let mut by_id: HashMap<&str, usize> = HashMap::new();
         let mut tracks: Vec<Track> = Vec::new();
         for r in rows {
-            let i = *by_id.entry(r.track_id).or_insert_with(|| {
-                tracks.push(Track { id: r.track_id, agent_type: r.agent_type.clone(), length: r.length, width: r.width, samples: Vec::new() });
+            let i = *by_id.entry(&r.track_id).or_insert_with(|| {
+                tracks.push(Track { id: r.track_id.clone(), agent_type: r.agent_type.clone(), length: r.length, width: r.width, samples: Vec::new() });
                 tracks.len() - 1
             });
             tracks[i].samples.push(Sample {
@@ -653,6 +778,9 @@ impl Recording {
                 heading_deg: sumo_angle_from_yaw(r.psi_rad),
             });
         }
+        let mask = info.mask();
+        let (tracks, masked): (Vec<Track>, Vec<Track>) = tracks.into_iter().partition(|t| !t.samples.iter().any(|s| mask.iter().any(|m| inside(m, s.pos))));
+        let masked = masked.into_iter().map(|t| t.id).collect();
         let gaps = tracks.iter().flat_map(|t| t.samples.windows(2).map(|w| w[1].t - w[0].t)).collect();
         let frame_interval = median(gaps).unwrap_or(0.1);
         let mut start = tracks.iter().map(|t| t.samples[0].t).fold(f64::INFINITY, f64::min);
@@ -662,7 +790,7 @@ impl Recording {
             start = start.max(a as f64 / 1000.0);
             end = end.min(z as f64 / 1000.0);
         }
-        Recording { name, file, sha256, info, tracks, frame_interval, start, end }
+        Recording { name, file, sha256, info, tracks, masked, frame_interval, start, end }
     }
 
     /// Loads `path` and checks it is the recording that was planned.
@@ -717,7 +845,8 @@ pub fn tracks_csv(rows: &[Row]) -> String {
 /// written to a temporary file first, and the intersection file — the one a
 /// user points xfer at — is renamed into place last.
 pub fn write(yaml_path: &Path, header: &str, info: &IntersectionFile, rows: &[Row]) -> Result<(), RecordingError> {
-    let csv_path = yaml_path.parent().unwrap_or(Path::new(".")).join(&info.tracks);
+    assert_eq!(info.tracks.len(), 1, "a recording is written with one tracks file");
+    let csv_path = yaml_path.parent().unwrap_or(Path::new(".")).join(&info.tracks[0]);
     if let Some(dir) = yaml_path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|source| RecordingError::Write { path: dir.to_owned(), source })?;
     }
@@ -736,7 +865,7 @@ mod tests {
 
     fn info() -> IntersectionFile {
         IntersectionFile {
-            tracks: "t.csv".into(),
+            tracks: vec!["t.csv".into()],
             synthetic: true,
             source: String::new(),
             stop_line: Pose { x: 0.0, y: -8.0, psi_rad: std::f64::consts::FRAC_PI_2 },
@@ -747,13 +876,14 @@ mod tests {
             lanes: vec![],
             labels: None,
             window: None,
+            mask: vec![],
         }
     }
 
     const HEADER: &str = "track_id,frame_id,timestamp_ms,agent_type,x,y,vx,vy,psi_rad,length,width\n";
 
     fn parse(body: &str) -> Result<Vec<Row>, Vec<Problem>> {
-        parse_tracks(Path::new("t.csv"), &format!("{HEADER}{body}"), &info())
+        parse_tracks(Path::new("t.csv"), &format!("{HEADER}{body}"), Some(&info().bounds))
     }
 
     #[test]
@@ -771,7 +901,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let yaml = dir.path().join("r.yaml");
         let rows = parse("1,1,100,car,-50,1.6,10,0,0,4.5,1.8\n").unwrap();
-        write(&yaml, "", &IntersectionFile { tracks: "r.csv".into(), ..info() }, &rows).unwrap();
+        write(&yaml, "", &IntersectionFile { tracks: vec!["r.csv".into()], ..info() }, &rows).unwrap();
         let planned = Recording::load(&yaml).unwrap();
         assert_eq!(Recording::load_expecting(&yaml, &planned.sha256).unwrap(), planned);
         std::fs::write(dir.path().join("r.csv"), format!("{HEADER}1,1,100,car,-49,1.6,10,0,0,4.5,1.8\n")).unwrap();
@@ -787,7 +917,7 @@ mod tests {
         // What `tracks_csv` writes reads back as the same rows.
         let text = tracks_csv(&rows);
         assert!(text.contains("\"car, small\""), "{text}");
-        assert_eq!(parse_tracks(Path::new("t.csv"), &text, &info()).unwrap(), rows);
+        assert_eq!(parse_tracks(Path::new("t.csv"), &text, Some(&info().bounds)).unwrap(), rows);
         let e = parse("1,1,100,car,-50\n").unwrap_err();
         assert!(e[0].line == 2 && e[0].message.contains("5 fields where the header has 11"), "{}", e[0]);
     }
@@ -795,14 +925,14 @@ mod tests {
     #[test]
     fn windows_line_endings_and_a_byte_order_mark_are_accepted() {
         let text = format!("\u{feff}{}", format!("{HEADER}1,1,100,car,-50,1.6,10,0,0,4.5,1.8\n").replace('\n', "\r\n"));
-        assert_eq!(parse_tracks(Path::new("t.csv"), &text, &info()).unwrap().len(), 1);
+        assert_eq!(parse_tracks(Path::new("t.csv"), &text, Some(&info().bounds)).unwrap().len(), 1);
     }
 
     #[test]
     fn each_bad_input_is_named_with_its_line() {
-        let e = parse_tracks(Path::new("t.csv"), "", &info()).unwrap_err();
+        let e = parse_tracks(Path::new("t.csv"), "", Some(&info().bounds)).unwrap_err();
         assert!(e[0].message.contains("empty"), "{:?}", e);
-        let e = parse_tracks(Path::new("t.csv"), "track_id,frame_id,x,y\n", &info()).unwrap_err();
+        let e = parse_tracks(Path::new("t.csv"), "track_id,frame_id,x,y\n", Some(&info().bounds)).unwrap_err();
         assert!(e[0].to_string().starts_with("t.csv:1:") && e[0].message.contains("`timestamp_ms`") && e[0].message.contains("`psi_rad`"), "{}", e[0]);
         assert!(parse("").unwrap_err()[0].message.contains("no rows"));
         let e = parse("1,1,100,car,-50,1.6,NaN,0,0,4.5,1.8\n").unwrap_err();
@@ -835,7 +965,7 @@ mod tests {
     fn a_window_replays_only_its_part_of_the_tracks() {
         let rows: Vec<Row> = (0..=100)
             .map(|f| Row {
-                track_id: 1,
+                track_id: "1".into(),
                 frame_id: f,
                 timestamp_ms: f * 100,
                 agent_type: "car".into(),
@@ -872,5 +1002,55 @@ mod tests {
             let line = text.lines().position(|l| l.starts_with("ego_path")).unwrap() + 1;
             assert!(p.len() == 1 && p[0].message.contains("can never clear it") && p[0].line == line, "{end}: {p:?}");
         }
+    }
+
+    #[test]
+    fn a_pedestrian_file_needs_no_heading_or_size() {
+        let text = "track_id,frame_id,timestamp_ms,agent_type,x,y,vx,vy\nP1,1,100,pedestrian/bicycle,1,2,0,1.2\nP1,2,200,pedestrian/bicycle,1,2.1,0,0\n";
+        let rows = parse_tracks(Path::new("p.csv"), text, Some(&info().bounds)).unwrap();
+        assert_eq!(rows[0].track_id, "P1");
+        assert!((rows[0].psi_rad - std::f64::consts::FRAC_PI_2).abs() < 1e-12 && rows[0].length == PERSON_SIZE_M && rows[0].width == PERSON_SIZE_M);
+        // Standing: the last heading is kept.
+        assert_eq!(rows[1].psi_rad, rows[0].psi_rad);
+        // One body column alone is not a pedestrian file.
+        let e = parse_tracks(Path::new("p.csv"), "track_id,frame_id,timestamp_ms,agent_type,x,y,vx,vy,length\n", None).unwrap_err();
+        assert!(e[0].message.contains("`psi_rad`, `width`"), "{}", e[0]);
+    }
+
+    #[test]
+    fn masked_tracks_are_left_out_whole() {
+        // Car 1 waits on the ego's approach and then drives through; car 2 crosses.
+        let rows = parse("1,1,100,car,0,-20,0,5,1.57,4.5,1.8\n1,2,200,car,0,5,0,5,1.57,4.5,1.8\n2,1,100,car,-50,1.6,10,0,0,4.5,1.8\n").unwrap();
+        let mut i = info();
+        i.mask = vec![vec![[-1.6, -60.0], [1.6, -60.0], [1.6, -8.5], [-1.6, -8.5]]];
+        let text = i.to_yaml();
+        assert_eq!(serde_yaml::from_str::<IntersectionFile>(&text).unwrap(), i);
+        assert_eq!(i.check(Path::new("x.yaml"), &text), vec![]);
+        let r = Recording::from_rows("t".into(), "t.yaml".into(), String::new(), i, &rows);
+        assert_eq!(r.tracks.iter().map(|t| t.id.as_str()).collect::<Vec<_>>(), ["2"]);
+        assert_eq!(r.masked, ["1"]);
+        let mut bad = info();
+        bad.mask = vec![vec![[0.0, 0.0], [1.0, 1.0]]];
+        let text = bad.to_yaml();
+        let p = bad.check(Path::new("x.yaml"), &text);
+        assert!(p.len() == 1 && p[0].message.contains("mask polygon 0 needs 3"), "{p:?}");
+    }
+
+    #[test]
+    fn several_tracks_files_make_one_recording_with_distinct_ids() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut i = info();
+        i.tracks = vec!["cars.csv".into(), "people.csv".into()];
+        let yaml = dir.path().join("r.yaml");
+        std::fs::write(&yaml, i.to_yaml()).unwrap();
+        assert!(i.to_yaml().starts_with("tracks: [cars.csv, people.csv]\n"));
+        std::fs::write(dir.path().join("cars.csv"), format!("{HEADER}1,1,100,car,-50,1.6,10,0,0,4.5,1.8\n1,2,200,car,-49,1.6,10,0,0,4.5,1.8\n")).unwrap();
+        std::fs::write(dir.path().join("people.csv"), "track_id,frame_id,timestamp_ms,agent_type,x,y,vx,vy\nP1,1,100,pedestrian/bicycle,3,3,1,0\n").unwrap();
+        let r = Recording::load(&yaml).unwrap();
+        assert_eq!(r.tracks.len(), 2);
+        assert_eq!(r.tracks[1].agent_type, "pedestrian/bicycle");
+        std::fs::write(dir.path().join("people.csv"), "track_id,frame_id,timestamp_ms,agent_type,x,y,vx,vy\n1,1,100,pedestrian/bicycle,3,3,1,0\n").unwrap();
+        let e = Recording::load(&yaml).unwrap_err().to_string();
+        assert!(e.contains("r.yaml:1:") && e.contains("cars.csv and people.csv share track id `1`"), "{e}");
     }
 }
