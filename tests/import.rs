@@ -4,6 +4,7 @@
 //! lanelets' boundaries drawn against the driving direction), imported
 //! back, and compared with the intersection file `xfer record` derives from
 //! the same network; then simulated. Bad maps get exit 2 and a message.
+use std::ops::{Add, Sub};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -146,6 +147,36 @@ fn a_sumo_task_written_as_a_lanelet2_map_imports_back_as_its_geometry() {
     assert_eq!(train.ego_path, got.ego_path);
     let o = xfer(d, &["import", "interaction", &map, "--approach", "1057-left", "--tracks", "truth/left.csv", "--out", "split2", "--split", "1.5"]);
     assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+
+    // The mask is the ego's own lane behind the stop line.
+    let (stop, heading) = (Vec2::new(got.stop_line.x, got.stop_line.y), Vec2::new(got.stop_line.psi_rad.cos(), got.stop_line.psi_rad.sin()));
+    let behind = |m: f64| stop.sub(heading.scale(m));
+    assert_eq!(got.mask.len(), 1, "{:?}", got.mask);
+    let mask = line(&got.mask[0]);
+    assert!(xfer::sim::geometry::inside(&mask, behind(10.0)) && !xfer::sim::geometry::inside(&mask, stop.add(heading.scale(1.0))), "{mask:?}");
+
+    // A scene as INTERACTION ships it: vehicle_tracks_000.csv with a car queued on the
+    // ego's approach, and pedestrian_tracks_000.csv beside it (no heading or size).
+    std::fs::create_dir_all(d.join("scene")).unwrap();
+    let mut csv = std::fs::read_to_string(d.join("truth/left.csv")).unwrap();
+    let q = behind(10.0);
+    for f in 1..=500u64 {
+        csv.push_str(&format!("9999,{f},{},car,{:.3},{:.3},0,0,{:.4},4.5,1.8\n", f * 100, q.x, q.y, got.stop_line.psi_rad));
+    }
+    std::fs::write(d.join("scene/vehicle_tracks_000.csv"), csv).unwrap();
+    let mut people = String::from("track_id,frame_id,timestamp_ms,agent_type,x,y,vx,vy\n");
+    let side = behind(30.0);
+    for f in 1..=100u64 {
+        people.push_str(&format!("P1,{f},{},pedestrian/bicycle,{:.3},{:.3},1.2,0\n", f * 100, side.x + 0.12 * f as f64, side.y));
+    }
+    std::fs::write(d.join("scene/pedestrian_tracks_000.csv"), people).unwrap();
+    let o = xfer(d, &["import", "interaction", &map, "--approach", "left", "--tracks", "scene/vehicle_tracks_000.csv", "--out", "scene_out"]);
+    let s = text(&o);
+    assert!(o.status.success() && s.contains("with scene/pedestrian_tracks_000.csv") && s.contains("masked: 1 track(s)"), "{s}");
+    let scene: IntersectionFile = serde_yaml::from_str(&std::fs::read_to_string(d.join("scene_out/vehicle_tracks_000.yaml")).unwrap()).unwrap();
+    assert_eq!(scene.tracks, [PathBuf::from("../scene/vehicle_tracks_000.csv"), PathBuf::from("../scene/pedestrian_tracks_000.csv")]);
+    let o = xfer(d, &["sim", "scene_out/vehicle_tracks_000.yaml", "--policy", "ttc", "--episodes", "20", "--seed", "0"]);
+    assert!(o.status.success() && text(&o).contains("block-bootstrap intervals over"), "{}", text(&o));
 
     // It runs: the TTC baseline collides less than going blind on the same episodes.
     let file = "imported/left.yaml";
