@@ -50,6 +50,15 @@ pub enum Error {
     Write { path: std::path::PathBuf, source: std::io::Error },
     #[error("failed to import the map")]
     Import(#[from] ImportError),
+    #[error("failed to read the command line")]
+    Usage(#[from] UsageError),
+}
+
+/// Options that cannot be used with the rest of the command line.
+#[derive(Debug, thiserror::Error)]
+pub enum UsageError {
+    #[error("--render-tracks draws a recording's tracks, and `{task}` is a SUMO task, which has none\n  (hint: give a recording's intersection .yaml file as the task, or leave --render-tracks out)")]
+    TracksOfSumoTask { task: String },
 }
 
 impl From<EnvError> for Error {
@@ -60,7 +69,7 @@ impl From<EnvError> for Error {
 }
 
 impl Error {
-    /// Process exit code: 2 for bad input — a spec, task, recording,
+    /// Process exit code: 2 for bad input — a spec, task, recording, option,
     /// setting or checkpoint that cannot be used (a missing, unreadable,
     /// non-regular, oversized, truncated, corrupt, unknown-format or
     /// inconsistent checkpoint included) —, 4 when another run holds the
@@ -68,7 +77,7 @@ impl Error {
     pub fn exit_code(&self) -> i32 {
         use crate::exit::{BAD_INPUT, BUSY, FAILED, INTERRUPTED};
         match self {
-            Error::Task(_) | Error::Params(_) | Error::Settings(_) | Error::Config(_) => BAD_INPUT,
+            Error::Task(_) | Error::Params(_) | Error::Settings(_) | Error::Config(_) | Error::Usage(_) => BAD_INPUT,
             Error::Train(TrainError::Config(_) | TrainError::CurveTask { .. } | TrainError::Init { .. } | TrainError::Mismatch { .. }) => BAD_INPUT,
             Error::Train(TrainError::Checkpoint(c)) if c.is_bad_input() => BAD_INPUT,
             Error::Train(TrainError::Sim(e)) if e.is_bad_input() => BAD_INPUT,

@@ -4,14 +4,15 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand, ValueEnum};
 
-use xfer::error::Error;
+use xfer::error::{Error, UsageError};
 use xfer::overrides;
 use xfer::progress::{SweepProgress, TrainProgress};
 use xfer::rl::{self, config::DqnConfig, train::TrainRequest};
 use xfer::rng::{derive_seed, Rng};
+use xfer::sim::geometry::Vec2;
 use xfer::sim::policy::{Go, Policy, Random, Ttc};
 use xfer::sim::recorded::synthetic::{self, RecordOptions};
-use xfer::sim::{render, rollout, SimParams, SumoTask, Task};
+use xfer::sim::{render, rollout, Env, SimParams, SumoTask, Task};
 use xfer::stats::Rate;
 use xfer::store::{Location, Store};
 use xfer::sweep;
@@ -138,6 +139,19 @@ struct SimArgs {
     /// Draw the first decision of episode 0 to this SVG file.
     #[arg(long)]
     render: Option<PathBuf>,
+    /// With --render, on a recording: draw its recorded tracks over the picture, those of
+    /// episode 0's time span (`episode`, the default) or of the whole recording (`all`).
+    #[arg(long, value_enum, value_name = "SPAN", num_args = 0..=1, default_missing_value = "episode", requires = "render")]
+    render_tracks: Option<TrackSpan>,
+}
+
+/// Which part of a recording `--render-tracks` draws.
+#[derive(Clone, Copy, ValueEnum)]
+enum TrackSpan {
+    /// Episode 0's time span: from its first decision for `max_steps` steps.
+    Episode,
+    /// The whole recording.
+    All,
 }
 
 /// `xfer train`.
@@ -415,18 +429,37 @@ fn pct(r: &Rate) -> String {
 }
 
 fn sim(args: SimArgs) -> Result<(), Error> {
-    let SimArgs { task, policy, episodes, seed, ttc_threshold, set, render: render_to } = args;
+    let SimArgs { task, policy, episodes, seed, ttc_threshold, set, render: render_to, render_tracks } = args;
     let task = Task::from_cli(&task)?;
+    if render_tracks.is_some() && task.sumo().is_some() {
+        return Err(UsageError::TracksOfSumoTask { task: task.to_string() }.into());
+    }
     let params = SimParams::default().with_overrides(set.iter().map(String::as_str))?;
     params.validate()?;
-    let mut env = xfer::sim::open(&task, params.clone())?;
+    // The tracks to draw, and in what words: read before the recording becomes an `Env`.
+    let mut tracks: Option<(Vec<Vec<Vec2>>, String)> = None;
+    let mut env: Box<dyn Env> = match (&task, render_tracks) {
+        (Task::Recorded(r), Some(span)) => {
+            let mut recorded = xfer::sim::open_recorded(r, params.clone())?;
+            recorded.reset(derive_seed(seed, 0))?;
+            let t0 = recorded.time();
+            let t1 = t0 + params.max_steps as f64 * params.step_length;
+            tracks = Some(match span {
+                TrackSpan::Episode => (recorded.track_lines(t0, t1), format!("over episode 0 ({t0:.1} s to {t1:.1} s)")),
+                TrackSpan::All => (recorded.track_lines(f64::NEG_INFINITY, f64::INFINITY), "over the whole recording".to_owned()),
+            });
+            Box::new(recorded)
+        }
+        _ => xfer::sim::open(&task, params.clone())?,
+    };
     if let Some(path) = render_to {
         env.reset(derive_seed(seed, 0))?;
         let title = match task.sumo() {
             Some(t) => format!("{task}: {} lane(s) each way, seed {seed}, first decision", params.lanes.unwrap_or(t.default_lanes())),
             None => format!("recording {task}: seed {seed}, first decision"),
         };
-        let text = render::svg(&title, env.layout(), env.scene(), params.speed_limit);
+        let overlay = tracks.as_ref().map(|(lines, span)| render::Tracks { lines, span });
+        let text = render::svg(&title, env.layout(), env.scene(), params.speed_limit, overlay.as_ref());
         std::fs::write(&path, text).map_err(|source| Error::Write { path: path.clone(), source })?;
         println!("wrote {}", path.display());
     }

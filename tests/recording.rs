@@ -104,6 +104,68 @@ fn the_shipped_recordings_replay_like_a_task() {
     assert!(std::fs::read_to_string(dir.path().join("scene.svg")).unwrap().contains("<svg"));
 }
 
+/// The points, px, of every polyline of `class` in an SVG.
+fn points_of(svg: &str, class: &str) -> Vec<Vec<(f64, f64)>> {
+    svg.lines()
+        .filter(|l| l.contains(&format!(r#"class="{class}""#)))
+        .map(|l| {
+            let points = l.split(r#"points=""#).nth(1).unwrap().split('"').next().unwrap();
+            points
+                .split(' ')
+                .map(|xy| {
+                    let (x, y) = xy.split_once(',').unwrap();
+                    (x.parse().unwrap(), y.parse().unwrap())
+                })
+                .collect()
+        })
+        .collect()
+}
+
+#[test]
+fn render_draws_a_recording_with_its_zone_and_tracks_and_refuses_tracks_for_a_sumo_task() {
+    let dir = tempfile::tempdir().unwrap();
+    let render = |extra: &[&str], out: &str| -> String {
+        let mut args = vec!["sim", "train.yaml", "--episodes", "0", "--render", out];
+        args.extend_from_slice(extra);
+        let (code, _, err) = xfer(dir.path(), &args);
+        assert_eq!(code, 0, "{err}");
+        std::fs::read_to_string(dir.path().join(out)).unwrap()
+    };
+    for ext in ["yaml", "csv"] {
+        std::fs::copy(shipped(&format!("train.{ext}")), dir.path().join(format!("train.{ext}"))).unwrap();
+    }
+    let plain = render(&[], "plain.svg");
+    let episode = render(&["--render-tracks"], "episode.svg");
+    let all = render(&["--render-tracks", "all"], "all.svg");
+    assert!(!plain.contains(r#"class="track""#));
+    for svg in [&plain, &episode, &all] {
+        assert_eq!(svg.matches(r#"class="conflict-zone""#).count(), 1, "the zone is outlined");
+        assert!(svg.contains("conflict zone outlined"), "and the legend says so");
+    }
+    // The whole recording's 23 tracks, fewer over one episode's 20 s.
+    assert!(all.contains("23 recorded tracks, over the whole recording"), "{}", &all[..600]);
+    let (on_all, on_episode) = (points_of(&all, "track"), points_of(&episode, "track"));
+    assert!(on_all.len() >= 23 && !on_episode.is_empty() && on_episode.len() < on_all.len(), "{} {}", on_all.len(), on_episode.len());
+    assert!(episode.contains("over episode 0 ("));
+    // Every track point lies inside the picture and below its header band.
+    let number = |svg: &str, key: &str| -> f64 { svg.split(key).nth(1).unwrap().split('"').next().unwrap().parse().unwrap() };
+    let view: Vec<f64> = all.split(r#"viewBox=""#).nth(1).unwrap().split('"').next().unwrap().split(' ').map(|v| v.parse().unwrap()).collect();
+    let (w, h) = (view[2], view[3]);
+    assert_eq!((view[0], view[1], number(&all, r#"width=""#), number(&all, r#"height=""#)), (0.0, 0.0, w, h));
+    let header = number(&all, r#"<clipPath id="scene"><rect x="0" y=""#);
+    assert!(header > 20.0 && header < h / 2.0, "header {header} of {h}");
+    for (x, y) in on_all.iter().flatten() {
+        assert!((0.0..=w).contains(x) && (header..=h).contains(y), "({x}, {y}) outside {w}×{h} below {header}");
+    }
+    // Tracks are a recording's: a SUMO task refuses them, before starting SUMO, and writes nothing.
+    let (code, _, err) = xfer(dir.path(), &["sim", "left", "--episodes", "0", "--render", "left.svg", "--render-tracks"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("--render-tracks") && err.contains("`left` is a SUMO task") && err.contains("hint:"), "{err}");
+    assert!(!dir.path().join("left.svg").exists());
+    let (code, _, err) = xfer(dir.path(), &["sim", "train.yaml", "--episodes", "0", "--render-tracks"]);
+    assert_eq!(code, 2, "--render-tracks needs --render: {err}");
+}
+
 #[test]
 fn bad_tracks_are_refused_with_file_and_line() {
     let row = |t: u64, ms: u64, x: &str| format!("{t},1,{ms},car,{x},1.6,-17,0,3.14,5,1.8\n");

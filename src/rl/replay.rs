@@ -87,8 +87,8 @@ mod tests {
     #[test]
     fn sparse_cells_round_trip_to_the_dense_grid() {
         let cars = [
-            Car { id: String::new(), pos: Vec2::new(-50.0, 3.0), speed: 18.0, heading_deg: 90.0 },
-            Car { id: String::new(), pos: Vec2::new(40.0, 7.0), speed: 12.0, heading_deg: -90.0 },
+            Car { id: String::new(), pos: Vec2::new(-50.0, 3.0), speed: 18.0, heading_deg: 90.0, size: None },
+            Car { id: String::new(), pos: Vec2::new(40.0, 7.0), speed: 12.0, heading_deg: -90.0, size: None },
         ];
         let g = Grid::from_cars(&cars, 20.0);
         let cells = sparse(&g);

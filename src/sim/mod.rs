@@ -18,6 +18,6 @@ pub mod sumo;
 pub mod vehicle;
 
 pub use env::{Action, Env, EnvError, Step};
-pub use open::{open, SimError};
+pub use open::{open, open_recorded, SimError};
 pub use sumo::Intersection;
 pub use xfer_core::sim::{Outcome, SimParams, SumoTask, Task};

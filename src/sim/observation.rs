@@ -38,6 +38,9 @@ pub struct Car {
     pub speed: f64,
     /// Heading relative to the ego, degrees in (-180, 180], clockwise.
     pub heading_deg: f64,
+    /// Length and width, m, where the recording gives them (`None`: the
+    /// traffic car's, `CAR_LENGTH` × `CAR_WIDTH`). Only pictures read it.
+    pub size: Option<(f64, f64)>,
 }
 
 impl Car {
@@ -108,8 +111,8 @@ mod tests {
 
     #[test]
     fn nearer_car_wins_a_shared_cell() {
-        let far = Car { id: String::new(), pos: Vec2::new(-95.0, 10.5), speed: 10.0, heading_deg: 90.0 };
-        let near = Car { id: String::new(), pos: Vec2::new(-93.0, 10.5), speed: 20.0, heading_deg: 90.0 };
+        let far = Car { id: String::new(), pos: Vec2::new(-95.0, 10.5), speed: 10.0, heading_deg: 90.0, size: None };
+        let near = Car { id: String::new(), pos: Vec2::new(-93.0, 10.5), speed: 20.0, heading_deg: 90.0, size: None };
         let g = Grid::from_cars(&[far, near], 20.0);
         let (r, c) = cell_of(Vec2::new(-93.0, 10.5)).unwrap();
         assert_eq!(g.at(1, r, c), 1.0);

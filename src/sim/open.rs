@@ -8,7 +8,7 @@ use super::params::{ParamsError, SimParams};
 use super::recorded::{RecordedError, RecordedIntersection};
 use super::recording::{Recording, RecordingError};
 use super::sumo::{Intersection, IntersectionError};
-use super::task::Task;
+use super::task::{RecordedTask, Task};
 
 /// Errors of the simulation layer, each from where it arose.
 #[derive(Debug, thiserror::Error)]
@@ -41,6 +41,11 @@ impl SimError {
 pub fn open(task: &Task, params: SimParams) -> Result<Box<dyn Env>, SimError> {
     Ok(match task {
         Task::Sumo(t) => Box::new(Intersection::new(*t, params)?),
-        Task::Recorded(r) => Box::new(RecordedIntersection::new(&Recording::load_expecting(&r.file, &r.sha256)?, params)?),
+        Task::Recorded(r) => Box::new(open_recorded(r, params)?),
     })
+}
+
+/// Opens a recorded task as itself, for what only a recording has (its tracks).
+pub fn open_recorded(task: &RecordedTask, params: SimParams) -> Result<RecordedIntersection, SimError> {
+    Ok(RecordedIntersection::new(&Recording::load_expecting(&task.file, &task.sha256)?, params)?)
 }

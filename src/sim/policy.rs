@@ -113,7 +113,7 @@ mod tests {
     }
 
     fn scene(x: f64, speed: f64) -> Scene {
-        Scene { cars: vec![Car { id: String::new(), pos: Vec2::new(x, 5.0), speed, heading_deg: 90.0 }], step: 0 }
+        Scene { cars: vec![Car { id: String::new(), pos: Vec2::new(x, 5.0), speed, heading_deg: 90.0, size: None }], step: 0 }
     }
 
     #[test]

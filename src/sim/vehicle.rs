@@ -7,6 +7,8 @@ use super::geometry::{first_contact, Vec2};
 pub use xfer_core::sim::{EGO_HALF_WIDTH, EGO_LENGTH};
 /// Traffic car length, m (the `car` vType).
 pub const CAR_LENGTH: f64 = 5.0;
+/// Traffic car width, m (the `car` vType).
+pub const CAR_WIDTH: f64 = 1.8;
 
 /// Seconds to drive `distance` from standstill at `accel` up to `cap`.
 pub fn time_to_travel(distance: f64, accel: f64, cap: f64) -> f64 {

@@ -218,6 +218,17 @@ impl RecordedIntersection {
         self.window
     }
 
+    /// Each track's recorded positions from recording time `t0` to `t1`, s,
+    /// in the ego frame: one line per track with two or more samples there,
+    /// in track order (what `--render-tracks` draws). Dropouts are bridged.
+    pub fn track_lines(&self, t0: f64, t1: f64) -> Vec<Vec<Vec2>> {
+        self.tracks
+            .iter()
+            .map(|tr| tr.samples.iter().filter(|s| (t0..=t1).contains(&s.t)).map(|s| s.pos).collect::<Vec<_>>())
+            .filter(|line| line.len() > 1)
+            .collect()
+    }
+
     /// The tracks that may be alive at `t`.
     fn near(&self, t: f64) -> impl Iterator<Item = &LocalTrack> {
         let bucket = ((t - self.start).max(0.0) as usize).min(self.alive.len().saturating_sub(1));
@@ -228,7 +239,15 @@ impl RecordedIntersection {
         let t = self.time();
         let cars: Vec<Car> = self
             .near(t)
-            .filter_map(|tr| tr.at(t, Some(self.max_gap)).map(|s| Car { id: tr.id.clone(), pos: s.pos, speed: s.speed, heading_deg: s.heading_deg }))
+            .filter_map(|tr| {
+                tr.at(t, Some(self.max_gap)).map(|s| Car {
+                    id: tr.id.clone(),
+                    pos: s.pos,
+                    speed: s.speed,
+                    heading_deg: s.heading_deg,
+                    size: Some((tr.length, tr.width)),
+                })
+            })
             .collect();
         self.obs = Grid::from_cars(&cars, self.params.speed_limit);
         self.scene = Scene { cars, step: self.step };

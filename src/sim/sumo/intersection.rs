@@ -309,7 +309,7 @@ impl Intersection {
             .map(|v| {
                 let dir = Vec2::from_angle_deg(v.angle_deg);
                 let centre = Vec2::new(v.x, v.y).sub(dir.scale(CAR_LENGTH / 2.0));
-                Car { id: v.id, pos: self.frame.to_local(centre), speed: v.speed, heading_deg: self.frame.to_local_angle(v.angle_deg) }
+                Car { id: v.id, pos: self.frame.to_local(centre), speed: v.speed, heading_deg: self.frame.to_local_angle(v.angle_deg), size: None }
             })
             .collect();
         self.obs = Grid::from_cars(&cars, self.params.speed_limit);
