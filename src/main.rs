@@ -282,7 +282,10 @@ fn import_cmd(source: ImportSource) -> Result<(), Error> {
             println!("  with {}", more.join(", "));
         }
         if !r.masked.is_empty() {
-            println!("  masked: {} track(s) on the ego's own approach, left out of the replay (docs/recordings.md, \"Cars on the ego's approach\")", r.masked.len());
+            println!(
+                "  masked: {} track(s) on the ego's own approach, left out of the replay (docs/recordings.md, \"Cars on the ego's approach\")",
+                r.masked.len()
+            );
         }
         println!(
             "  conflict zone: {:.1} m along the path, {} conflicting lanelet(s), {} crossing lane(s)",

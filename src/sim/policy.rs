@@ -140,7 +140,7 @@ mod tests {
         let mut l = layout();
         l.lanes[0].shape = vec![Vec2::new(-20.0, -30.0), Vec2::new(-20.0, 5.0), Vec2::new(100.0, 5.0)];
         l.conflicts[0].lane_distance = 35.0 + 20.0;
-        let car = Car { id: String::new(), pos: Vec2::new(-20.0, -10.0), speed: 10.0, heading_deg: 0.0 };
+        let car = Car { id: String::new(), pos: Vec2::new(-20.0, -10.0), speed: 10.0, heading_deg: 0.0, size: None };
         let m = Ttc::min_margin(&Scene { cars: vec![car], step: 0 }, &l);
         assert!((m - 1.0).abs() < 1e-9, "{m}");
     }

@@ -323,7 +323,14 @@ impl LaneMap {
 
     /// The intersection file of `c` for the tracks at `tracks` (as the file
     /// will name them), with `extent` the tracks' own bounds if known.
-    pub fn derive(&self, c: &Candidate, tracks: &[std::path::PathBuf], extent: Option<&Bounds>, clear_margin: f64, source: String) -> Result<Derived, LaneMapError> {
+    pub fn derive(
+        &self,
+        c: &Candidate,
+        tracks: &[std::path::PathBuf],
+        extent: Option<&Bounds>,
+        clear_margin: f64,
+        source: String,
+    ) -> Result<Derived, LaneMapError> {
         let lanes: Vec<&Lane> = c.lanelets.iter().map(|id| self.lane(*id).expect("candidate lanelets exist")).collect();
         for l in &lanes {
             if l.centerline.len() < 2 {

@@ -606,11 +606,7 @@ pub fn parse_tracks(file: &Path, text: &str, bounds: Option<&Bounds>) -> Result<
         };
         if people {
             // Heading along the velocity; standing, the last one.
-            row.psi_rad = if row.vx.hypot(row.vy) >= STANDING_MS {
-                row.vy.atan2(row.vx)
-            } else {
-                last.get(&row.track_id).map_or(0.0, |l| l.2)
-            };
+            row.psi_rad = if row.vx.hypot(row.vy) >= STANDING_MS { row.vy.atan2(row.vx) } else { last.get(&row.track_id).map_or(0.0, |l| l.2) };
         }
         if let Some(m) = bad_field {
             push(&mut problems, line, m);
