@@ -165,14 +165,17 @@ fn a_sumo_task_written_as_a_lanelet2_map_imports_back_as_its_geometry() {
     }
     std::fs::write(d.join("scene/vehicle_tracks_000.csv"), csv).unwrap();
     let mut people = String::from("track_id,frame_id,timestamp_ms,agent_type,x,y,vx,vy\n");
-    let side = behind(30.0);
+    // Walking beside the road, 8 m to the left of the ego's lane.
+    let left = Vec2::new(-heading.y, heading.x);
     for f in 1..=100u64 {
-        people.push_str(&format!("P1,{f},{},pedestrian/bicycle,{:.3},{:.3},1.2,0\n", f * 100, side.x + 0.12 * f as f64, side.y));
+        let p = behind(30.0).add(left.scale(8.0)).add(heading.scale(0.12 * f as f64));
+        people.push_str(&format!("P1,{f},{},pedestrian/bicycle,{:.3},{:.3},{:.3},{:.3}\n", f * 100, p.x, p.y, 1.2 * heading.x, 1.2 * heading.y));
     }
     std::fs::write(d.join("scene/pedestrian_tracks_000.csv"), people).unwrap();
     let o = xfer(d, &["import", "interaction", &map, "--approach", "left", "--tracks", "scene/vehicle_tracks_000.csv", "--out", "scene_out"]);
     let s = text(&o);
     assert!(o.status.success() && s.contains("with scene/pedestrian_tracks_000.csv") && s.contains("masked: 1 track(s)"), "{s}");
+
     let scene: IntersectionFile = serde_yaml::from_str(&std::fs::read_to_string(d.join("scene_out/vehicle_tracks_000.yaml")).unwrap()).unwrap();
     assert_eq!(scene.tracks, [PathBuf::from("../scene/vehicle_tracks_000.csv"), PathBuf::from("../scene/pedestrian_tracks_000.csv")]);
     let o = xfer(d, &["sim", "scene_out/vehicle_tracks_000.yaml", "--policy", "ttc", "--episodes", "20", "--seed", "0"]);

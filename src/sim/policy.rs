@@ -99,12 +99,12 @@ mod tests {
     fn layout() -> Layout {
         Layout {
             ego_path: vec![Vec2::new(0.0, 0.0), Vec2::new(0.0, 30.0)],
-            lanes: vec![LaneShape { id: "we_in_0".into(), shape: vec![Vec2::new(-100.0, 5.0), Vec2::new(100.0, 5.0)] }],
+            lanes: vec![LaneShape { id: "we_in_0".into(), shape: vec![Vec2::new(-300.0, 5.0), Vec2::new(100.0, 5.0)] }],
             conflicts: vec![Conflict {
                 lane: 0,
                 point: Vec2::new(0.0, 5.0),
                 direction: Vec2::new(1.0, 0.0),
-                lane_distance: 100.0,
+                lane_distance: 300.0,
                 path_distance: 2.0,
                 ego_enter_time: 1.0,
                 ego_clear_time: 2.5,
