@@ -42,16 +42,32 @@ fn to_ninety(seeds: &BTreeMap<Seed, Curve>) -> String {
     }
 }
 
-/// The last `PLATEAU_POINTS` evaluations of every seed, pooled: rate [Wilson], and the episodes behind it.
-fn plateau(seeds: &BTreeMap<Seed, Curve>) -> String {
+/// The last `PLATEAU_POINTS` evaluations of every seed, pooled: rate
+/// [interval], and the episodes behind it. Every one of those episodes
+/// replays the same recording, so they are not independent: the interval is
+/// Wilson's over at most `stretches` trials, the number of independent
+/// stretches of one episode's span the recording holds (docs/report.md).
+fn plateau(seeds: &BTreeMap<Seed, Curve>, stretches: Option<u64>) -> String {
     let mut total = Counts::default();
     for c in seeds.values() {
         for p in c.0.iter().rev().take(PLATEAU_POINTS) {
             total = total + p.1;
         }
     }
-    let w = wilson(total.successes, total.episodes);
-    format!("{} [{}, {}] ({} episodes)", pct(w.estimate), pct(w.low), pct(w.high), total.episodes)
+    let n = stretches.map_or(total.episodes, |b| b.min(total.episodes));
+    let p = total.successes as f64 / total.episodes.max(1) as f64;
+    let w = wilson((p * n as f64).round() as u64, n);
+    format!("{} [{}, {}] ({} episodes, {n} independent)", pct(p), pct(w.low), pct(w.high), total.episodes)
+}
+
+/// How many independent stretches of one episode's span (`max_steps ×
+/// step_length` at xfer's defaults) the recording `name` holds.
+fn stretches(x: &Experiment, name: &str) -> Option<u64> {
+    let span = {
+        let p = crate::sim::SimParams::default();
+        p.max_steps as f64 * p.step_length
+    };
+    x.recordings.iter().find(|r| r.name == name).map(|r| ((r.duration_s / span).floor() as u64).max(1))
 }
 
 /// One training recording's curves that the paper's Fig. 5 gives numbers for.
@@ -71,7 +87,7 @@ fn mean_reached(seeds: &BTreeMap<Seed, Curve>) -> Option<f64> {
 /// The paper's Fig. 5 numbers (read off its figure and text: pretraining
 /// needs about half the iterations; the pretrained net's test plateau is
 /// about 80%) beside xfer's.
-fn paper_beside(md: &mut String, besides: &[(String, Beside)]) {
+fn paper_beside(md: &mut String, x: &Experiment, besides: &[(String, Beside)]) {
     md.push_str("\n#### Beside the paper's Fig. 5\n\nThe paper's values are read off its Fig. 5 and its text, so they are approximate.\n\n| trained on | quantity | the paper (read off the paper's figure) | xfer |\n|---|---|---|---|\n");
     for (train, b) in besides {
         let ratio = match (b.pretrained.and_then(mean_reached), b.scratch.and_then(mean_reached)) {
@@ -80,7 +96,11 @@ fn paper_beside(md: &mut String, besides: &[(String, Beside)]) {
         };
         let _ = writeln!(md, "| {train} | iterations to 90% on the training recording, pretrained ÷ scratch | about 0.5 | {ratio} |");
         for (test, seeds) in &b.tests {
-            let _ = writeln!(md, "| {train} | pretrained net's success plateau on the test recording `{test}` | about 80% | {} |", plateau(seeds));
+            let _ = writeln!(
+                md,
+                "| {train} | pretrained net's success plateau on the test recording `{test}` | about 80% | {} |",
+                plateau(seeds, stretches(x, test))
+            );
         }
     }
 }
@@ -118,7 +138,7 @@ pub fn build(x: &Experiment) -> Option<RealData> {
 
     // Sim-to-real (Fig. 5).
     if !recorded_runs.is_empty() {
-        md.push_str("\n### Sim-to-real (Fig. 5)\n\n| trained on | network | evaluated on | seeds | episodes per evaluation | iterations to 90%: mean over the seeds reaching it [95% t] | plateau: last 3 evaluations of every seed, pooled [95% Wilson] |\n|---|---|---|---|---|---|---|\n");
+        md.push_str("\n### Sim-to-real (Fig. 5)\n\n| trained on | network | evaluated on | seeds | episodes per evaluation | iterations to 90%: mean over the seeds reaching it [95% t] | plateau: last 3 evaluations of every seed, pooled [95% Wilson over the recording's independent stretches] |\n|---|---|---|---|---|---|---|\n");
         let mut besides = Vec::new();
         for train in &recorded_runs {
             let mut beside = Beside::default();
@@ -134,7 +154,13 @@ pub fn build(x: &Experiment) -> Option<RealData> {
                 series.push(mean_series(format!("{short}, {role}"), seeds));
                 let episodes = Experiment::episodes(seeds.values().flat_map(|c| c.0.iter().map(|p| &p.1)));
                 let iters = if role == "train" { to_ninety(seeds) } else { "–".into() };
-                let _ = writeln!(md, "| {train} | {network} | {} ({role}) | {} | {episodes} | {iters} | {} |", k.eval, seeds.len(), plateau(seeds));
+                let _ = writeln!(
+                    md,
+                    "| {train} | {network} | {} ({role}) | {} | {episodes} | {iters} | {} |",
+                    k.eval,
+                    seeds.len(),
+                    plateau(seeds, stretches(x, &k.eval))
+                );
                 match (k.source == SCRATCH, role) {
                     (true, "train") => beside.scratch = Some(seeds),
                     (false, "train") => beside.pretrained = Some(seeds),
@@ -150,7 +176,7 @@ pub fn build(x: &Experiment) -> Option<RealData> {
                 figures::curves(&format!("Sim-to-real on {train} (test: {})", tests.join(", ")), &series),
             ));
         }
-        paper_beside(&mut md, &besides);
+        paper_beside(&mut md, x, &besides);
     }
 
     // Real-to-sim: fine-tuning in simulation from the recording's net.
@@ -210,4 +236,21 @@ pub fn build(x: &Experiment) -> Option<RealData> {
         }
     }
     Some(RealData { figures: figs, markdown: md })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_plateau_on_a_recording_counts_its_stretches_not_its_episodes() {
+        let c = Counts { episodes: 100, successes: 80, collisions: 20, timeouts: 0 };
+        let seeds: BTreeMap<Seed, Curve> = (0..3).map(|s| (s, Curve(vec![(1000, c), (2000, c), (3000, c)]))).collect();
+        // 900 episodes, but a 150 s recording holds 7 stretches of 20 s.
+        let few = plateau(&seeds, Some(7));
+        let w = wilson(6, 7);
+        assert_eq!(few, format!("80.0% [{}, {}] (900 episodes, 7 independent)", pct(w.low), pct(w.high)));
+        let all = plateau(&seeds, None);
+        assert!(all.ends_with("(900 episodes, 900 independent)"), "{all}");
+    }
 }
