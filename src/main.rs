@@ -218,6 +218,9 @@ struct InteractionArgs {
     /// With --split: also write a spec that runs the paper's Section 5 on the first tracks file's train/test pair.
     #[arg(long, value_name = "YAML")]
     spec: Option<PathBuf>,
+    /// Draw each manoeuvre listed (its path, conflict zone and crossing lanes, as `xfer sim --render` draws them) into DIR/<id>.svg.
+    #[arg(long, value_name = "DIR")]
+    pictures: Option<PathBuf>,
 }
 
 fn import_cmd(source: ImportSource) -> Result<(), Error> {
@@ -250,6 +253,15 @@ fn import_cmd(source: ImportSource) -> Result<(), Error> {
     }
     println!("{}: {} lanelets; the controlled approaches and their manoeuvres:\n", a.map.display(), map.lanelets.len());
     print!("{}", xfer::import::describe(&candidates));
+    if let Some(dir) = &a.pictures {
+        println!();
+        for (id, drawn) in xfer::import::pictures(&map, &candidates, dir)? {
+            match drawn {
+                Ok(path) => println!("{id}: {}", path.display()),
+                Err(e) => println!("{id}: cannot be imported: {}", e.to_string().lines().next().unwrap_or_default()),
+            }
+        }
+    }
     let Some(out) = a.out else {
         println!("\nimport one with: xfer import interaction {} --approach {} --tracks TRACKS.csv --out DIR", a.map.display(), candidates[0].id);
         return Ok(());

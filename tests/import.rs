@@ -87,6 +87,13 @@ fn a_sumo_task_written_as_a_lanelet2_map_imports_back_as_its_geometry() {
     for turn in ["-left ", "-straight ", "-right "] {
         assert!(listing.contains(turn) && listing.contains("yield (right of way)"), "{listing}");
     }
+    // With a picture of each: its path, zone and crossing lanes.
+    let o = xfer(d, &["import", "interaction", &map, "--pictures", "pics"]);
+    assert!(o.status.success(), "{}", text(&o));
+    for turn in ["left", "straight", "right"] {
+        let svg = std::fs::read_to_string(d.join(format!("pics/1057-{turn}.svg"))).unwrap_or_else(|e| panic!("{turn}: {e}\n{}", text(&o)));
+        assert!(svg.contains("conflict-zone") && svg.contains(&format!("1057-{turn}: {turn} from lanelet 1057")), "{svg}");
+    }
 
     let o = xfer(d, &["import", "interaction", &map, "--approach", "left", "--tracks", "truth/left.csv", "--out", "imported"]);
     assert!(o.status.success(), "{}", text(&o));

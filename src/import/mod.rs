@@ -10,9 +10,11 @@ use std::path::{Path, PathBuf};
 
 use pyo3::prelude::*;
 
+use crate::sim::env::Scene;
 use crate::sim::geometry::Vec2;
 use crate::sim::lane_map::{Candidate, Derived, LaneMap, LaneMapError, Turn};
 use crate::sim::recording::{self, Bounds, Recording, RecordingError};
+use crate::sim::render;
 use crate::sim::sumo::python;
 use crate::sim::SimParams;
 
@@ -157,6 +159,32 @@ pub fn scenes(tracks: &[PathBuf]) -> Vec<Vec<PathBuf>> {
         out.push(scene);
     }
     out
+}
+
+/// Draws each manoeuvre as `xfer sim --render` would draw its first
+/// decision (the ego path, the conflict zone, the crossing lanes, in the ego
+/// frame, no traffic) into `dir/<id>.svg`; a manoeuvre that cannot be
+/// derived gets the reason instead.
+pub fn pictures(m: &LaneMap, candidates: &[Candidate], dir: &Path) -> Result<Vec<(String, Result<PathBuf, LaneMapError>)>, ImportError> {
+    std::fs::create_dir_all(dir).map_err(|source| ImportError::Write { path: dir.to_owned(), source })?;
+    let params = SimParams::default();
+    let mut out = Vec::new();
+    for c in candidates {
+        let drawn = m.derive(c, &[], None, params.clear_margin, String::new()).map(|d| {
+            let layout = crate::sim::recorded::intersection::layout(&d.file, &params);
+            let title = format!("{}: {} from lanelet {} ({}), {:.0}°", c.id, c.turn.name(), c.approach, c.control, c.angle_deg);
+            render::svg(&title, &layout, &Scene::default(), params.speed_limit, None)
+        });
+        match drawn {
+            Ok(svg) => {
+                let path = dir.join(format!("{}.svg", c.id));
+                std::fs::write(&path, svg).map_err(|source| ImportError::Write { path: path.clone(), source })?;
+                out.push((c.id.clone(), Ok(path)));
+            }
+            Err(e) => out.push((c.id.clone(), Err(e))),
+        }
+    }
+    Ok(out)
 }
 
 /// The candidates as a table for the terminal.

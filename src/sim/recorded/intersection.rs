@@ -23,7 +23,7 @@ use crate::sim::geometry::{inside, length, point_at, sumo_angle_from_yaw, wrap_d
 use crate::sim::observation::{Car, Grid};
 use crate::sim::outcome::Outcome;
 use crate::sim::params::{ParamsError, SimParams};
-use crate::sim::recording::{Recording, Sample, TooShort};
+use crate::sim::recording::{IntersectionFile, Recording, Sample, TooShort};
 use crate::sim::vehicle::{conflicts, EGO_HALF_WIDTH, EGO_LENGTH};
 use std::ops::{Add, Sub};
 
@@ -98,6 +98,31 @@ fn alive_index(tracks: &[LocalTrack], start: f64) -> Vec<Vec<usize>> {
     alive
 }
 
+/// The ego frame of an intersection file: origin at the stop line, +y along the ego's heading.
+fn ego_frame(info: &IntersectionFile) -> Frame {
+    Frame { origin: Vec2::new(info.stop_line.x, info.stop_line.y), heading_deg: sumo_angle_from_yaw(info.stop_line.psi_rad) }
+}
+
+/// An intersection file's fixed geometry in the ego frame: what the replay
+/// uses, and what `xfer import` draws for each manoeuvre.
+pub fn layout(info: &IntersectionFile, params: &SimParams) -> Layout {
+    let frame = ego_frame(info);
+    let local = |v: Vec<Vec2>| -> Vec<Vec2> { v.into_iter().map(|p| frame.to_local(p)).collect() };
+    let mut ego_path = local(info.ego_path());
+    if ego_path[0].norm() > 0.5 {
+        ego_path.insert(0, Vec2::new(0.0, 0.0));
+    }
+    let turn_speed = info.turn_speed.unwrap_or(params.ego_max_speed).min(params.ego_max_speed);
+    let lanes: Vec<LaneShape> = info.lanes().into_iter().enumerate().map(|(i, l)| LaneShape { id: format!("lane{i}"), shape: local(l) }).collect();
+    Layout {
+        conflicts: conflicts(&ego_path, &lanes, params.lane_width, params.ego_accel, turn_speed),
+        ego_path,
+        lanes,
+        lane_width: params.lane_width,
+        junction: local(info.conflict_zone()),
+    }
+}
+
 /// A recorded intersection.
 pub struct RecordedIntersection {
     name: String,
@@ -135,28 +160,16 @@ impl RecordedIntersection {
         params.validate()?;
         recording.fits(&params)?;
         let info = &recording.info;
-        let frame = Frame { origin: Vec2::new(info.stop_line.x, info.stop_line.y), heading_deg: sumo_angle_from_yaw(info.stop_line.psi_rad) };
-        let local = |v: Vec<Vec2>| -> Vec<Vec2> { v.into_iter().map(|p| frame.to_local(p)).collect() };
-        let mut ego_path = local(info.ego_path());
-        if ego_path[0].norm() > 0.5 {
-            ego_path.insert(0, Vec2::new(0.0, 0.0));
-        }
-        let zone = local(info.conflict_zone());
-        let total = length(&ego_path);
+        let frame = ego_frame(info);
+        let layout = layout(info, &params);
+        let (ego_path, zone) = (&layout.ego_path, &layout.junction);
+        let total = length(ego_path);
         let samples: Vec<f64> = (0..=(total * 20.0) as usize).map(|i| i as f64 / 20.0).collect();
-        let in_zone: Vec<f64> = samples.iter().copied().filter(|s| inside(&zone, point_at(&ego_path, *s))).collect();
+        let in_zone: Vec<f64> = samples.iter().copied().filter(|s| inside(zone, point_at(ego_path, *s))).collect();
         let (Some(&zone_entry), Some(&zone_exit)) = (in_zone.first(), in_zone.last()) else {
             return Err(RecordedError::NoConflict { file: recording.file.clone() });
         };
         let turn_speed = info.turn_speed.unwrap_or(params.ego_max_speed).min(params.ego_max_speed);
-        let lanes: Vec<LaneShape> = info.lanes().into_iter().enumerate().map(|(i, l)| LaneShape { id: format!("lane{i}"), shape: local(l) }).collect();
-        let layout = Layout {
-            conflicts: conflicts(&ego_path, &lanes, params.lane_width, params.ego_accel, turn_speed),
-            ego_path: ego_path.clone(),
-            lanes,
-            lane_width: params.lane_width,
-            junction: zone,
-        };
         let tracks: Vec<LocalTrack> = recording
             .tracks
             .iter()
