@@ -161,11 +161,14 @@ pub fn scenes(tracks: &[PathBuf]) -> Vec<Vec<PathBuf>> {
     out
 }
 
+/// A manoeuvre's picture, or why it cannot be imported.
+pub type Picture = (String, Result<PathBuf, LaneMapError>);
+
 /// Draws each manoeuvre as `xfer sim --render` would draw its first
 /// decision (the ego path, the conflict zone, the crossing lanes, in the ego
 /// frame, no traffic) into `dir/<id>.svg`; a manoeuvre that cannot be
 /// derived gets the reason instead.
-pub fn pictures(m: &LaneMap, candidates: &[Candidate], dir: &Path) -> Result<Vec<(String, Result<PathBuf, LaneMapError>)>, ImportError> {
+pub fn pictures(m: &LaneMap, candidates: &[Candidate], dir: &Path) -> Result<Vec<Picture>, ImportError> {
     std::fs::create_dir_all(dir).map_err(|source| ImportError::Write { path: dir.to_owned(), source })?;
     let params = SimParams::default();
     let mut out = Vec::new();
