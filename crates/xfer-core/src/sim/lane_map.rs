@@ -131,6 +131,8 @@ pub enum LaneMapError {
     PathTooShort { id: String, after: f64, needed: f64 },
     #[error("the path of {id} never overlaps a conflicting lanelet: there is nothing to wait for on this manoeuvre\n  (hint: choose another manoeuvre)")]
     NoConflict { id: String },
+    #[error("on {id}, the next stop line lies {next_stop:.1} m along the path, so the ego ({needed:.1} m with its length and the clear margin) cannot be clear of the first crossing traffic ({first_clear:.1} m along) before that queue\n  (hint: choose another manoeuvre; xfer's fixed go profile cannot stop between the two)")]
+    QueueTooClose { id: String, next_stop: f64, first_clear: f64, needed: f64 },
     #[error("lanelet {0} has fewer than two centreline points")]
     Degenerate(i64),
 }
@@ -383,10 +385,14 @@ impl LaneMap {
             areas.iter().any(|a| inside(a, p) || inside(a, p + n) || inside(a, p - n))
         };
         let mut s_last = None;
+        // Where the ego's body leaves the first crossing it overlaps.
+        let mut first_clear = None;
         let mut s = 0.0;
         while s <= total {
             if overlaps(s) {
                 s_last = Some(s);
+            } else if s_last.is_some() && first_clear.is_none() {
+                first_clear = Some(s);
             }
             s += STEP;
         }
@@ -412,6 +418,11 @@ impl LaneMap {
         if let Some(ns) = next_stop {
             if s_end + needed > ns {
                 let cut = (ns - needed).max(STEP);
+                // Cut back into the first crossing, "clear" would leave the ego standing in traffic.
+                let first = first_clear.unwrap_or(s_end);
+                if cut < first {
+                    return Err(LaneMapError::QueueTooClose { id: c.id.clone(), next_stop: ns, first_clear: first, needed });
+                }
                 notes.push(format!("the conflict zone is cut back from {s_end:.1} m to {cut:.1} m along the path, so that the ego is clear before the next stop line ({ns:.1} m on)"));
                 s_end = cut.min(s_end);
             }
@@ -632,12 +643,28 @@ mod tests {
     #[test]
     fn a_zone_that_would_end_in_the_next_queue_is_cut_back() {
         let mut m = junction();
-        // A stop line 3 m past the crossing on the straight path, 10.2 m from the ego's.
-        m.lanelets[1].stop_lines = vec![vec![[0.0, 3.0], [3.2, 3.0]]];
+        // A second road crossing at y = 20, and a stop line at y = 22, 29.2 m from the ego's: the
+        // zone over both crossings is cut back, to past the first one.
+        m.lanelets.push(lane(13, [7.2, 20.0], [-7.2, 20.0], &[], &[4]));
+        m.lanelets[3].conflicting.push(13);
+        m.lanelets[3].following.push(14);
+        m.lanelets.push(lane(14, [1.6, 50.0], [1.6, 90.0], &[], &[]));
+        m.bounds.y = [-50.0, 100.0];
+        m.lanelets[3].stop_lines = vec![vec![[0.0, 22.0], [3.2, 22.0]]];
         let c = m.choose("1-straight").unwrap();
         let d = m.derive(&c, &["t.csv".into()], None, 1.0, String::new()).unwrap();
-        assert!(d.zone_end + EGO_LENGTH + 1.0 <= 10.2 + 1e-9, "{}", d.zone_end);
+        assert!(d.zone_end + EGO_LENGTH + 1.0 <= 29.2 + 1e-9 && d.zone_end > 7.25, "{}", d.zone_end);
         assert!(d.notes.iter().any(|n| n.contains("cut back")));
+    }
+
+    #[test]
+    fn a_next_stop_line_inside_the_first_crossing_is_refused() {
+        let mut m = junction();
+        // A stop line 2 m past the ego's: the ego cannot even clear the crossing lane (y up to 0) before it.
+        m.lanelets[1].stop_lines = vec![vec![[0.0, -5.2], [3.2, -5.2]]];
+        let c = m.choose("1-straight").unwrap();
+        let e = m.derive(&c, &["t.csv".into()], None, 1.0, String::new()).unwrap_err();
+        assert!(matches!(e, LaneMapError::QueueTooClose { .. }), "{e}");
     }
 
     #[test]

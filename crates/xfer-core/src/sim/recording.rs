@@ -246,13 +246,13 @@ impl fmt::Display for Problem {
     }
 }
 
-/// A recording shorter than one episode under the parameters asked for.
+/// Why a recording cannot be replayed under the parameters asked for.
 #[derive(Debug, thiserror::Error)]
-#[error("the recording {file} spans {span:.1} s, shorter than one episode ({needed:.1} s = max_steps × step_length)\n  (hint: use a longer recording, or lower `max_steps`)")]
-pub struct TooShort {
-    pub file: PathBuf,
-    pub span: f64,
-    pub needed: f64,
+pub enum TooShort {
+    #[error("the recording {file} spans {span:.1} s, shorter than one episode ({needed:.1} s = max_steps × step_length)\n  (hint: use a longer recording, or lower `max_steps`)")]
+    Time { file: PathBuf, span: f64, needed: f64 },
+    #[error("in the recording {file}, the ego path ends {after:.1} m after the conflict zone, so the ego can never clear it: it needs {needed:.1} m (its length {len} m plus clear_margin {margin} m)\n  (hint: extend ego_path past the zone, or lower `clear_margin`)", len = super::EGO_LENGTH)]
+    Path { file: PathBuf, after: f64, needed: f64, margin: f64 },
 }
 
 /// Why a recording cannot be used.
@@ -320,6 +320,15 @@ impl IntersectionFile {
     /// The mask polygons, map frame.
     pub fn mask(&self) -> Vec<Vec<Vec2>> {
         self.mask.iter().map(|m| pts(m)).collect()
+    }
+
+    /// How far the ego path runs on after its last point in the conflict
+    /// zone, m (sampled every 0.1 m); `None` when it never enters the zone.
+    pub fn room_after_zone(&self) -> Option<f64> {
+        let (path, zone) = (self.ego_path(), self.conflict_zone());
+        let total = length(&path);
+        let last_in = (0..=(total * 10.0) as usize).rev().map(|i| i as f64 / 10.0).find(|s| inside(&zone, point_at(&path, *s)))?;
+        Some(total - last_in)
     }
 
     /// Checks the geometry; problems carry the YAML locations.
@@ -412,27 +421,22 @@ impl IntersectionFile {
             }
         }
         if out.is_empty() {
-            let path = self.ego_path();
-            let zone = self.conflict_zone();
-            let total = length(&path);
-            let enters = (0..=(total * 10.0) as usize).any(|i| inside(&zone, point_at(&path, i as f64 / 10.0)));
-            if !enters {
-                bad(&mut out, "conflict_zone", "the ego path never enters the conflict zone".into());
-            } else {
-                // The ego must be able to clear the zone: its rear `clear_margin` past the zone's last point on the path.
-                let last_in = (0..=(total * 10.0) as usize).rev().map(|i| i as f64 / 10.0).find(|s| inside(&zone, point_at(&path, *s))).unwrap_or(0.0);
-                let needed = super::EGO_LENGTH + SimParams::default().clear_margin;
-                if total - last_in < needed {
-                    bad(
-                        &mut out,
-                        "ego_path",
-                        format!(
-                            "the ego path ends {:.1} m after the conflict zone, so the ego can never clear it: it needs {needed:.1} m (its length {} m plus clear_margin {} m); extend ego_path past the zone",
-                            total - last_in,
-                            super::EGO_LENGTH,
-                            SimParams::default().clear_margin
-                        ),
-                    );
+            match self.room_after_zone() {
+                None => bad(&mut out, "conflict_zone", "the ego path never enters the conflict zone".into()),
+                Some(after) => {
+                    // The ego must be able to clear the zone: its rear `clear_margin` past the zone's last point on the path.
+                    let margin = SimParams::default().clear_margin;
+                    let needed = super::EGO_LENGTH + margin;
+                    if after < needed {
+                        bad(
+                            &mut out,
+                            "ego_path",
+                            format!(
+                                "the ego path ends {after:.1} m after the conflict zone, so the ego can never clear it: it needs {needed:.1} m (its length {} m plus clear_margin {margin} m); extend ego_path past the zone",
+                                super::EGO_LENGTH
+                            ),
+                        );
+                    }
                 }
             }
             for (name, points) in [("ego_path", &self.ego_path), ("conflict_zone", &self.conflict_zone)] {
@@ -694,15 +698,20 @@ fn median(mut v: Vec<f64>) -> Option<f64> {
 }
 
 impl Recording {
-    /// Whether one episode under `params` fits in the recording (what the
-    /// replay checks first; spec validation uses it too).
+    /// Whether one episode under `params` fits in the recording: its time,
+    /// and the room after the zone for the ego to clear it by `clear_margin`
+    /// (what the replay checks first; spec validation uses it too).
     pub fn fits(&self, params: &SimParams) -> Result<(), TooShort> {
         let needed = params.max_steps as f64 * params.step_length;
         let span = self.end - self.start;
-        if span < needed {
-            return Err(TooShort { file: self.file.clone(), span, needed });
+        if span.is_nan() || span < needed {
+            return Err(TooShort::Time { file: self.file.clone(), span, needed });
         }
-        Ok(())
+        let needed = super::EGO_LENGTH + params.clear_margin;
+        match self.info.room_after_zone() {
+            Some(after) if after < needed => Err(TooShort::Path { file: self.file.clone(), after, needed, margin: params.clear_margin }),
+            _ => Ok(()),
+        }
     }
 
     /// Loads and checks the intersection file at `path` and its tracks.
@@ -1048,5 +1057,15 @@ mod tests {
         std::fs::write(dir.path().join("people.csv"), "track_id,frame_id,timestamp_ms,agent_type,x,y,vx,vy\n1,1,100,pedestrian/bicycle,3,3,1,0\n").unwrap();
         let e = Recording::load(&yaml).unwrap_err().to_string();
         assert!(e.contains("r.yaml:1:") && e.contains("cars.csv and people.csv share track id `1`"), "{e}");
+    }
+
+    #[test]
+    fn a_clear_margin_the_path_has_no_room_for_does_not_fit() {
+        let rows = parse("1,1,100,car,-50,1.6,10,0,0,4.5,1.8\n1,2,30000,car,-49,1.6,10,0,0,4.5,1.8\n").unwrap();
+        let r = Recording::from_rows("t".into(), "t.yaml".into(), String::new(), info(), &rows);
+        // The path runs 15 m past the zone: enough for the default margin, not for 12 m.
+        assert!(r.fits(&SimParams::default()).is_ok());
+        let e = r.fits(&SimParams { clear_margin: 12.0, ..SimParams::default() }).unwrap_err().to_string();
+        assert!(e.contains("can never clear it") && e.contains("clear_margin 12 m"), "{e}");
     }
 }
