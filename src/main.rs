@@ -86,6 +86,16 @@ struct SlurmArgs {
     /// Slurm: seconds between status polls (squeue), at least 1 (default 5).
     #[arg(long)]
     poll: Option<f64>,
+    /// Seconds without progress after which a job is killed, recorded as stalled and retried
+    /// (default: the spec's `executor.stall_timeout`, else 10× the job's expected time between
+    /// progress reports, at least 60).
+    #[arg(long, value_name = "SECONDS", value_parser = parse_stall_timeout)]
+    stall_timeout: Option<f64>,
+}
+
+fn parse_stall_timeout(s: &str) -> Result<f64, String> {
+    let x: f64 = s.trim().parse().map_err(|_| format!("`{s}` is not a number of seconds"))?;
+    xfer::spec::validate::check_stall_timeout(x)
 }
 
 impl SlurmArgs {
@@ -553,6 +563,7 @@ fn run(file: &std::path::Path, db: &Location, seeds: Option<&[u64]>, workers: Op
         db,
         seeds,
         workers,
+        flags.stall_timeout,
         |spec| flags.executor(spec),
         |_, o| match o {
             sweep::Observed::Planned(jobs) => progress.plan(jobs),

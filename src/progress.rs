@@ -241,6 +241,10 @@ impl SweepProgress {
                     }
                     Exit::Failed(error) => self.line(format!("FAILED   {label}: {error}")),
                     Exit::Interrupted => self.line(format!("stopped  {label} (checkpointed)")),
+                    Exit::Stalled { retried: true, .. } => {
+                        self.line(format!("STALLED  {label}: {}; it resumes from its last checkpoint", exit.error().unwrap_or_default()))
+                    }
+                    Exit::Stalled { retried: false, .. } => self.line(format!("STALLED  {label}: {}", exit.error().unwrap_or_default())),
                 }
                 self.update_overall();
             }

@@ -11,7 +11,7 @@ use sha2::{Digest, Sha256};
 
 use crate::exec::journal::{self, JournalError};
 use crate::exec::protocol::{TrainRequest, WorkerJob};
-use crate::exec::{self, JobEvent, JobGraph, Slurm, SlurmOptions, WalkResult, WorkItem};
+use crate::exec::{self, JobEvent, JobGraph, Slurm, SlurmOptions, StallRule, WalkResult, WorkItem};
 use crate::plan::{cost, JobId, JobStatus, Plan, Unit};
 use crate::rl::checkpoint;
 use crate::rl::train::{self, checkpoint_path};
@@ -320,7 +320,18 @@ impl Planned {
             }
         };
         let cost = cost::unit_s(&self.plan, unit, start);
-        Ok((WorkItem { dir: self.job_dir(&id), id, label: self.label(unit), job, offset, cost }, start))
+        Ok((WorkItem { dir: self.job_dir(&id), id, label: self.label(unit), job, offset, cost, stall: self.stall_rule(unit) }, start))
+    }
+
+    /// When a unit counts as stalled: the spec's (or `--stall-timeout`'s)
+    /// limit, else ten times its longest expected gap between two progress
+    /// notifications, at least a minute (`exec::stall`).
+    pub fn stall_rule(&self, unit: Unit) -> StallRule {
+        let limit = match self.spec.stall.timeout_s {
+            Some(s) => std::time::Duration::from_secs_f64(s),
+            None => exec::stall::default_limit(cost::progress_gap_s(&self.plan, unit)),
+        };
+        StallRule { limit, retries: self.spec.stall.retries }
     }
 
     /// The plan's graph restricted to the jobs in `todo`, without the edges
@@ -395,7 +406,8 @@ pub fn cancel(file: &Path, db: &Location) -> Result<Vec<u64>, SweepError> {
 }
 
 /// Runs a spec to completion (or interruption), recording into `db`;
-/// `seeds` replaces the spec's seeds (see `prepare`).
+/// `seeds` replaces the spec's seeds (see `prepare`), `stall_timeout` its
+/// `executor.stall_timeout` (seconds, checked by the caller).
 ///
 /// `executor` chooses where jobs run from the spec's `executor` section
 /// (its Slurm options when it says `kind: slurm`), e.g. with flags over it.
@@ -404,10 +416,14 @@ pub fn run(
     db: &Location,
     seeds: Option<&[u64]>,
     workers: Option<usize>,
+    stall_timeout: Option<f64>,
     executor: impl FnOnce(Option<&SlurmOptions>) -> Executor,
     mut observe: impl FnMut(&Planned, Observed<'_>),
 ) -> Result<WalkResult, SweepError> {
-    let planned = prepare(file, seeds)?;
+    let mut planned = prepare(file, seeds)?;
+    if stall_timeout.is_some() {
+        planned.spec.stall.timeout_s = stall_timeout;
+    }
     let executor = &executor(planned.spec.executor.as_ref());
     if matches!(executor, Executor::Slurm(_)) && !planned.spec.checkpoints.is_absolute() {
         return Err(SweepError::RelativeCheckpoints(planned.spec.checkpoints.clone()));

@@ -54,6 +54,17 @@ fn run_on_a_missing_spec_says_which_file() {
 }
 
 #[test]
+fn a_stall_timeout_flag_must_be_a_positive_finite_number_of_seconds() {
+    for (given, says) in
+        [("0", "must be a positive number of seconds"), ("inf", "must be a finite number"), ("-1", "must be a positive"), ("5m", "is not a number of seconds")]
+    {
+        let (code, _, err) = xfer(&["run", "no/such/spec.yaml", "--db", "/nonexistent/x.sqlite", &format!("--stall-timeout={given}")]);
+        assert_eq!(code, 2, "{given}: {err}");
+        assert!(err.contains("--stall-timeout") && err.contains(says), "{given}: {err}");
+    }
+}
+
+#[test]
 fn sql_without_a_database_gives_a_hint() {
     let (code, _, err) = xfer(&["sql", "SELECT 1", "--db", "/nonexistent/x.sqlite"]);
     assert_eq!(code, 1);

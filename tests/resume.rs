@@ -3,8 +3,10 @@
 //! final checkpoints appear, while journals are being ingested) and single
 //! workers killed, each followed by exactly one rerun, which must give the
 //! same database as an uninterrupted run. And workers that finish after the
-//! orchestrator died are picked up from their journals, rerunning nothing.
-//! Real binary, real SUMO, libtorch and SQLite.
+//! orchestrator died are picked up from their journals, rerunning nothing;
+//! a worker that hangs (SIGSTOP) is killed as stalled and retried, and the
+//! run finishes as if nothing had happened. Real binary, real SUMO,
+//! libtorch and SQLite.
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
@@ -49,8 +51,12 @@ fn xfer(dir: &Path) -> Command {
 }
 
 fn workspace() -> tempfile::TempDir {
+    workspace_with(SPEC)
+}
+
+fn workspace_with(spec: &str) -> tempfile::TempDir {
     let dir = tempfile::tempdir().unwrap();
-    std::fs::write(dir.path().join("spec.yaml"), SPEC).unwrap();
+    std::fs::write(dir.path().join("spec.yaml"), spec).unwrap();
     dir
 }
 
@@ -288,4 +294,89 @@ fn workers_that_finish_after_the_orchestrator_died_are_ingested_and_nothing_reru
         assert_eq!(n.rows[0][0].as_deref(), Some("1"), "{id} ran again");
     }
     assert_same(&contents(dir.path()), &want, "orphaned workers");
+}
+
+/// Two runs long enough (600 iterations, a few seconds each) to be stopped
+/// between their first journal line and their last, and the evaluations of
+/// their nets.
+const STALL_SPEC: &str = "\
+tasks: [right, left]
+seeds: [0]
+workers: 2
+checkpoints: ck
+defaults:
+  dqn: { eval_at: [0, 100, 200, 400, 600], eval_episodes: 5, replay_capacity: 1000 }
+  train: { checkpoint_every: 200 }
+  evaluate: { episodes: 10, seed: 0 }
+stages:
+  scratch:
+    for_each: { task: tasks }
+    train: { task: task, iterations: 600 }
+  direct:
+    for_each: { source: tasks, target: tasks }
+    evaluate: { model: \"scratch[source]\", task: target }
+";
+
+/// The folder of the job a worker process runs (its job file's parent).
+fn job_of(pid: u32) -> Option<PathBuf> {
+    let cmd = std::fs::read(format!("/proc/{pid}/cmdline")).ok()?;
+    let args: Vec<String> = cmd.split(|&b| b == 0).map(|a| String::from_utf8_lossy(a).into_owned()).collect();
+    let file = args.iter().skip_while(|a| *a != "worker").nth(1)?;
+    Path::new(file).parent().map(Path::to_owned)
+}
+
+fn journal_of(job: &Path) -> String {
+    std::fs::read_to_string(job.join("events.jsonl")).unwrap_or_default()
+}
+
+#[test]
+fn a_stopped_worker_is_killed_as_stalled_retried_and_the_run_equals_an_uninterrupted_one() {
+    let clean = workspace_with(STALL_SPEC);
+    let out = run(clean.path());
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let want = contents(clean.path());
+
+    let dir = workspace_with(&format!("{STALL_SPEC}executor: {{ stall_timeout: 5 }}\n"));
+    let mut child = xfer(dir.path()).args(["run", "spec.yaml", "--db", "x.sqlite"]).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+    // The first worker to journal that it started: stop it, as a hung simulation would stop.
+    let mut victim = None;
+    let found = poll(
+        || {
+            victim = workers_in(dir.path()).into_iter().find_map(|pid| job_of(pid).filter(|job| journal_of(job).contains('\n')).map(|job| (pid, job)));
+            victim.is_some()
+        },
+        Duration::from_secs(120),
+    );
+    assert!(found, "no worker journaled its start");
+    let (pid, job) = victim.unwrap();
+    unsafe { libc::kill(pid as i32, libc::SIGSTOP) };
+    assert!(!journal_of(&job).contains("\"finished\""), "the job finished before it could be stopped: {}", journal_of(&job));
+
+    if !poll(|| child.try_wait().unwrap().is_some(), Duration::from_secs(300)) {
+        kill9(&mut child);
+        panic!("the run still waits on the stopped worker after 300 s");
+    }
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "the run did not get past the stall: {stderr}");
+    assert!(!Path::new(&format!("/proc/{pid}")).exists(), "the stopped worker is still there");
+    // One clear line when it happened, naming the fault.
+    let said: Vec<&str> = stderr.lines().filter(|l| l.contains("STALLED")).collect();
+    assert_eq!(said.len(), 1, "{stderr}");
+    assert!(said[0].contains("scratch[task=") && said[0].contains("(limit 5 s); killed and retried") && said[0].contains("last checkpoint"), "{stderr}");
+    // Recorded: one stalled attempt for that job, then the one that finished it.
+    let id = job.file_name().unwrap().to_string_lossy().into_owned();
+    let store = xfer::store::Store::open_reader(&dir.path().join("x.sqlite").into()).unwrap();
+    let attempts = store.query("SELECT job_id, status, error FROM attempts WHERE status <> 'done' ORDER BY id").unwrap();
+    assert_eq!(attempts.rows.len(), 1, "{:?}", attempts.rows);
+    let row = &attempts.rows[0];
+    assert_eq!((row[0].as_deref(), row[1].as_deref()), (Some(id.as_str()), Some("stalled")));
+    let error = row[2].clone().unwrap_or_default();
+    assert!(error.starts_with("no progress for ") && error.ends_with(" s (limit 5 s); killed and retried"), "{error}");
+    let theirs = store.query(&format!("SELECT status FROM attempts WHERE job_id = '{id}' ORDER BY id")).unwrap();
+    assert_eq!(theirs.rows, [[Some("stalled".to_owned())], [Some("done".to_owned())]]);
+    // Nothing lost or doubled: every table and view as in the uninterrupted run.
+    assert_same(&contents(dir.path()), &want, "a stalled worker");
+    let plan = xfer(dir.path()).args(["plan", "spec.yaml", "--db", "x.sqlite"]).output().unwrap();
+    assert!(String::from_utf8_lossy(&plan.stdout).contains("to run: 0"), "{}", String::from_utf8_lossy(&plan.stdout));
 }

@@ -4,7 +4,8 @@
 //! reattaches and submits nothing twice; a job warned of its time limit
 //! checkpoints, requeues under the same id and finishes identically; a
 //! cancelled job is recorded as interrupted and rerun; a failed job's
-//! dependants are blocked, not left pending.
+//! dependants are blocked, not left pending; a stopped job is killed as
+//! stalled, submitted again and finishes identically.
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
@@ -257,4 +258,48 @@ fn a_cancelled_job_is_interrupted_and_rerun_and_a_failed_jobs_dependants_are_blo
     assert!(err.contains("1 job(s) failed") && err.contains("ended FAILED"), "{err}");
     assert!(squeue(&c, "pending").is_empty(), "nothing is left pending on the cluster");
     assert_eq!(sql(&c, bad.path(), "SELECT COUNT(*) FROM submissions").lines().nth(1), Some("1"), "the dependant was never submitted");
+}
+
+#[test]
+fn a_stopped_cluster_job_is_killed_as_stalled_submitted_again_and_finishes_identically() {
+    let c = Cluster::start();
+    // Long enough (~10 s) to be stopped after its first journal line.
+    let spec = "tasks: [right]\ncheckpoints: CK\ndefaults:\n  dqn: { eval_every: 500, eval_episodes: 5, replay_capacity: 2000 }\n  train: { checkpoint_every: 500 }\nstages:\n  scratch:\n    train: { task: right, iterations: 1500 }\n";
+    let clean = workspace(spec);
+    assert!(xfer(&c, clean.path()).args(["run", "spec.yaml", "--db", "x.sqlite"]).output().unwrap().status.success());
+    let want = results(&c, clean.path());
+
+    let dir = workspace(&format!("{spec}executor: {{ stall_timeout: 5 }}\n"));
+    let mut child = start_slurm(&c, dir.path());
+    let needle = dir.path().display().to_string();
+    let journaled = |d: &Path| {
+        std::fs::read_dir(d.join("ck"))
+            .into_iter()
+            .flatten()
+            .flatten()
+            .any(|j| std::fs::read_to_string(j.path().join("events.jsonl")).is_ok_and(|t| t.contains('\n')))
+    };
+    let mut worker = None;
+    assert!(poll(
+        || {
+            worker = workers_in(&needle).first().copied().filter(|_| journaled(dir.path()));
+            worker.is_some()
+        },
+        Duration::from_secs(60)
+    ));
+    let pid = worker.unwrap();
+    // As a simulation that never returns: alive, silent.
+    unsafe { libc::kill(pid as i32, libc::SIGSTOP) };
+    if !poll(|| child.try_wait().unwrap().is_some(), Duration::from_secs(300)) {
+        let _ = child.kill();
+        panic!("the run still waits on the stopped cluster job after 300 s");
+    }
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("STALLED") && err.contains("(limit 6 s); killed and retried"), "the limit is 5 s plus the 1 s poll: {err}");
+    assert!(!Path::new(&format!("/proc/{pid}")).exists(), "the stopped worker is still there");
+    assert_eq!(sql(&c, dir.path(), "SELECT status FROM attempts ORDER BY id"), "status\nstalled\ndone\n");
+    assert_eq!(sql(&c, dir.path(), "SELECT COUNT(*) FROM submissions").lines().nth(1), Some("2"), "submitted again under a new name");
+    assert_eq!(results(&c, dir.path()), want);
 }

@@ -24,6 +24,21 @@ pub enum Exit {
     Interrupted,
     /// Anything else, with what went wrong.
     Failed(String),
+    /// It made no progress for `silent_s` seconds, at least its limit
+    /// (`limit_s`), and was killed (see `stall`); `retried` when the
+    /// scheduler runs it again at once.
+    Stalled { silent_s: f64, limit_s: f64, retried: bool },
+}
+
+impl Exit {
+    /// What went wrong, in words, for an attempt that did not finish.
+    pub fn error(&self) -> Option<String> {
+        match self {
+            Exit::Done | Exit::Interrupted => None,
+            Exit::Failed(e) => Some(e.clone()),
+            Exit::Stalled { silent_s, limit_s, retried } => Some(super::stall::attempt_error(*silent_s, *limit_s, *retried)),
+        }
+    }
 }
 
 /// Something that happened to a job.

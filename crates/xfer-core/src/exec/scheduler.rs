@@ -16,15 +16,20 @@
 //! writes anything). A failed job blocks only what waits on it. The first
 //! SIGINT or SIGTERM stops new work and asks workers to checkpoint; a second
 //! one kills them.
+//!
+//! A job that makes no progress for its limit (see `stall`) is killed by its
+//! backend and reported as stalled; the walk runs it again at once, from
+//! its last checkpoint and journal offset, at most its `stall.retries` times,
+//! and then counts it as failed.
 use std::cmp::Reverse;
 use std::collections::{BinaryHeap, HashMap};
 use std::io::{BufRead, BufReader, Read, Write};
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use std::sync::mpsc::{channel, Sender};
+use std::sync::mpsc::{channel, RecvTimeoutError, Sender};
 use std::sync::{Arc, Mutex};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use petgraph::graph::{DiGraph, EdgeIndex, NodeIndex};
 use petgraph::visit::EdgeRef;
@@ -33,6 +38,7 @@ use petgraph::Direction;
 use super::event::{Exit, JobEvent};
 use super::journal::{self, Entry};
 use super::protocol::{WorkerJob, WorkerMessage, EXIT_INTERRUPTED, JOB_FILE};
+use super::stall::{self, StallRule, Watch};
 use crate::plan::graph::Needs;
 use crate::plan::JobId;
 
@@ -49,6 +55,8 @@ pub struct WorkItem {
     pub offset: u64,
     /// Expected seconds of work left (see `plan::cost`).
     pub cost: f64,
+    /// When the job counts as stalled, and how often it is then retried.
+    pub stall: StallRule,
 }
 
 /// The jobs to run and what each needs of the others.
@@ -115,6 +123,21 @@ fn ingest(item: &WorkItem, offset: &mut u64, said: &mut Said, event: &impl Fn(Jo
     Ok(())
 }
 
+/// A wake-up this much later than asked for means this process itself was
+/// not running (stopped by Ctrl-Z or SIGSTOP, or starved): nobody watched
+/// the worker meanwhile, so its clock starts again rather than count that
+/// time as its silence.
+const LATE_WAKE: Duration = Duration::from_secs(1);
+
+/// Kills a worker and everything it started (it leads its own process group).
+fn kill_group(pid: u32) {
+    // SAFETY: kill(2) on a child's process group; at worst it is gone. A
+    // stopped process dies of SIGKILL too.
+    unsafe {
+        libc::kill(-(pid as i32), libc::SIGKILL);
+    }
+}
+
 fn drive(item: WorkItem, worker: usize, exe: PathBuf, tx: Sender<Msg>, pids: Arc<Mutex<HashMap<JobId, u32>>>) {
     let id = item.id.clone();
     let event = |e: JobEvent| {
@@ -132,6 +155,10 @@ fn drive(item: WorkItem, worker: usize, exe: PathBuf, tx: Sender<Msg>, pids: Arc
     // Workers never touch the store; its URL (maybe with a password) stays here.
     cmd.env_remove("DATABASE_URL");
     cmd.arg("worker").arg(&file).stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::piped());
+    // Its own process group, so that a stalled worker is killed together
+    // with anything it started (netconvert). Signals from the terminal reach
+    // this process only, which forwards them (`Local::interrupt`).
+    cmd.process_group(0);
     // SAFETY: runs in the child between fork and exec and calls only
     // async-signal-safe functions. The parent-death signal is set before the
     // worker loads anything (libtorch's and CPython's initialisers run at
@@ -159,10 +186,41 @@ fn drive(item: WorkItem, worker: usize, exe: PathBuf, tx: Sender<Msg>, pids: Arc
         s
     });
     let stdout = BufReader::new(child.stdout.take().expect("piped stdout"));
+    // Lines arrive through a channel, so that silence can time out.
+    let (line_tx, lines) = channel::<String>();
+    std::thread::spawn(move || {
+        for line in stdout.lines() {
+            let Ok(line) = line else { break };
+            if line_tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
     let (mut offset, mut said) = (item.offset, Said::default());
     let mut problem: Option<String> = None;
-    for line in stdout.lines() {
-        let Ok(line) = line else { break };
+    let mut watch = Watch::start(item.stall.limit, Instant::now());
+    let mut stalled: Option<Duration> = None;
+    loop {
+        // Once killed, only the end of its output is awaited.
+        let due = watch.last_progress + watch.limit;
+        let next =
+            if stalled.is_some() { lines.recv().map_err(|_| RecvTimeoutError::Disconnected) } else { lines.recv_timeout(watch.remaining(Instant::now())) };
+        let line = match next {
+            Ok(line) => line,
+            Err(RecvTimeoutError::Disconnected) => break,
+            Err(RecvTimeoutError::Timeout) => {
+                let now = Instant::now();
+                let late = now.saturating_duration_since(due);
+                if late > LATE_WAKE {
+                    watch.progress(now);
+                } else if let Some(silent) = watch.stalled(now) {
+                    kill_group(child.id());
+                    stalled = Some(silent);
+                }
+                continue;
+            }
+        };
+        watch.progress(Instant::now());
         match serde_json::from_str::<WorkerMessage>(&line) {
             Ok(WorkerMessage::Progress { iteration, total, recent_success }) => event(JobEvent::Progress { job: id.clone(), iteration, total, recent_success }),
             Ok(WorkerMessage::Journal { .. }) => {
@@ -183,23 +241,30 @@ fn drive(item: WorkItem, worker: usize, exe: PathBuf, tx: Sender<Msg>, pids: Arc
     }
     let finished = said.finished;
     let stderr = stderr.join().unwrap_or_default();
-    let exit = match (status, problem) {
-        (_, Some(p)) => Exit::Failed(p),
-        (Ok(s), None) if s.success() && finished => Exit::Done,
-        (Ok(s), None) if s.success() => Exit::Failed("the worker exited without journaling that the job finished".into()),
-        (Ok(s), None) if s.code() == Some(EXIT_INTERRUPTED) => Exit::Interrupted,
-        (Ok(s), None) => Exit::Failed(match (s.code(), said.failed) {
+    let exit = match (status, problem, stalled) {
+        // Killed for its silence, unless its journal says it had finished.
+        (_, None, Some(_)) if finished => Exit::Done,
+        (_, _, Some(silent)) => Exit::Stalled { silent_s: silent.as_secs_f64(), limit_s: watch.limit.as_secs_f64(), retried: false },
+        (_, Some(p), None) => Exit::Failed(p),
+        (Ok(s), None, None) if s.success() && finished => Exit::Done,
+        (Ok(s), None, None) if s.success() => Exit::Failed("the worker exited without journaling that the job finished".into()),
+        (Ok(s), None, None) if s.code() == Some(EXIT_INTERRUPTED) => Exit::Interrupted,
+        (Ok(s), None, None) => Exit::Failed(match (s.code(), said.failed) {
             (Some(_), Some(error)) => error,
             (Some(c), None) => format!("worker exited with code {c}"),
             (None, _) => "worker was killed by a signal".to_owned(),
         }),
-        (Err(e), None) => Exit::Failed(format!("cannot wait for the worker: {e}")),
+        (Err(e), None, None) => Exit::Failed(format!("cannot wait for the worker: {e}")),
     };
     exited(exit, stderr);
 }
 
 fn signal_all(pids: &Mutex<HashMap<JobId, u32>>, sig: i32) {
     for pid in pids.lock().unwrap_or_else(|p| p.into_inner()).values() {
+        if sig == libc::SIGKILL {
+            kill_group(*pid);
+            continue;
+        }
         // SAFETY: kill(2) on a child's pid; at worst the process is gone.
         unsafe {
             libc::kill(*pid as i32, sig);
@@ -356,6 +421,9 @@ pub fn walk(graph: JobGraph, backend: &mut dyn Backend, mut on_event: impl FnMut
     walk.ready.retain(|(_, _, n)| !started[*n]);
     let mut outcome = WalkResult::default();
     let mut stopping = 0u32;
+    // Per job: the journal bytes read so far (a retry goes on from there), and its stalls.
+    let mut offsets: HashMap<JobId, u64> = HashMap::new();
+    let mut stalls: HashMap<JobId, u32> = HashMap::new();
     loop {
         while stopping == 0 && !free.is_empty() {
             let Some((_, _, n)) = walk.ready.pop() else { break };
@@ -372,7 +440,14 @@ pub fn walk(graph: JobGraph, backend: &mut dyn Backend, mut on_event: impl FnMut
             break;
         }
         match rx.recv() {
-            Ok(Msg::Event(e)) => {
+            Ok(Msg::Event(mut e)) => {
+                // A stalled job is retried while its budget lasts and the run goes on.
+                if let JobEvent::Exited { job, exit: Exit::Stalled { retried, .. }, .. } = &mut e {
+                    let n = stalls.entry(job.clone()).or_insert(0);
+                    *n += 1;
+                    let budget = index.get(job).map_or(0, |&i| graph[i].stall.retries);
+                    *retried = stopping == 0 && *n <= budget;
+                }
                 if !on_event(&e) && stopping == 0 {
                     stopping = 1;
                     outcome.interrupted = true;
@@ -383,6 +458,7 @@ pub fn walk(graph: JobGraph, backend: &mut dyn Backend, mut on_event: impl FnMut
                 }
                 match e {
                     JobEvent::Journal { job, batch } => {
+                        offsets.insert(job.clone(), batch.to);
                         let Some(&n) = index.get(&job) else { continue };
                         for entry in &batch.entries {
                             match entry {
@@ -393,6 +469,14 @@ pub fn walk(graph: JobGraph, backend: &mut dyn Backend, mut on_event: impl FnMut
                         }
                     }
                     JobEvent::Exited { job, exit, .. } => {
+                        if let (Exit::Stalled { retried: true, .. }, 0, Some(&n)) = (&exit, stopping, index.get(&job)) {
+                            // Again, on the same slot, from where its journal was read to.
+                            let mut item = graph[n].clone();
+                            item.offset = offsets.get(&job).copied().unwrap_or(item.offset);
+                            let w = slot.get(&job).copied().unwrap_or(usize::MAX);
+                            backend.launch(item, w, &tx, &mut on_event);
+                            continue;
+                        }
                         if let Some(w) = slot.remove(&job) {
                             if w != usize::MAX {
                                 free.push(w);
@@ -402,6 +486,12 @@ pub fn walk(graph: JobGraph, backend: &mut dyn Backend, mut on_event: impl FnMut
                             Exit::Done => outcome.done.push(job),
                             Exit::Failed(error) => outcome.failed.push((job, error)),
                             Exit::Interrupted => outcome.interrupted = true,
+                            // Killed while the run was being stopped: as if interrupted.
+                            Exit::Stalled { .. } if stopping > 0 => outcome.interrupted = true,
+                            Exit::Stalled { silent_s, limit_s, .. } => {
+                                let n = stalls.get(&job).copied().unwrap_or(1);
+                                outcome.failed.push((job, stall::gave_up(silent_s, limit_s, n)));
+                            }
                         }
                     }
                     _ => {}
@@ -439,7 +529,79 @@ mod tests {
             dir: PathBuf::new(),
             offset: 0,
             cost,
+            stall: StallRule { limit: Duration::from_secs(3), retries: 2 },
         }
+    }
+
+    /// A backend whose every attempt journals 10 bytes and stalls, the first
+    /// `stalls` times, then finishes.
+    #[derive(Default)]
+    struct Stalling {
+        stalls: u32,
+        /// Each launch: job, journal offset, slot.
+        launches: Vec<(String, u64, usize)>,
+    }
+
+    impl Backend for Stalling {
+        fn slots(&self) -> usize {
+            1
+        }
+
+        fn launch(&mut self, item: WorkItem, slot: usize, tx: &Sender<Msg>, _: &mut dyn FnMut(&JobEvent) -> bool) {
+            self.launches.push((item.id.to_string(), item.offset, slot));
+            let job = item.id.clone();
+            let batch = journal::Batch { from: item.offset, to: item.offset + 10, entries: Vec::new() };
+            let exit = if self.launches.len() as u32 <= self.stalls { Exit::Stalled { silent_s: 3.2, limit_s: 3.0, retried: false } } else { Exit::Done };
+            for e in [
+                JobEvent::Started { job: job.clone(), worker: slot, label: item.label.clone() },
+                JobEvent::Journal { job: job.clone(), batch },
+                JobEvent::Exited { job, exit, seconds: 1.0, stderr: String::new() },
+            ] {
+                tx.send(Msg::Event(e)).unwrap();
+            }
+        }
+
+        fn interrupt(&mut self, _: u32) -> bool {
+            false
+        }
+    }
+
+    /// Walks one job on `backend`; returns the outcome and each exit the consumer saw.
+    fn walk_one(backend: &mut Stalling) -> (WalkResult, Vec<Exit>) {
+        let mut g = JobGraph::new();
+        g.add_node(item("a", 1.0));
+        let mut exits = Vec::new();
+        let outcome = walk(g, backend, |e| {
+            if let JobEvent::Exited { exit, .. } = e {
+                exits.push(exit.clone());
+            }
+            true
+        });
+        (outcome, exits)
+    }
+
+    #[test]
+    fn a_stalled_job_is_retried_at_once_from_where_its_journal_was_read() {
+        let mut backend = Stalling { stalls: 1, ..Stalling::default() };
+        let (outcome, exits) = walk_one(&mut backend);
+        assert_eq!(exits, [Exit::Stalled { silent_s: 3.2, limit_s: 3.0, retried: true }, Exit::Done]);
+        assert_eq!(backend.launches, [("a".to_owned(), 0, 0), ("a".to_owned(), 10, 0)], "the retry goes on from byte 10, on the same slot");
+        assert_eq!(outcome.done, [JobId::new("a")]);
+        assert!(outcome.failed.is_empty() && outcome.blocked.is_empty() && !outcome.interrupted);
+    }
+
+    #[test]
+    fn a_job_that_stalls_past_its_retries_fails_with_what_to_do() {
+        let mut backend = Stalling { stalls: 10, ..Stalling::default() };
+        let (outcome, exits) = walk_one(&mut backend);
+        let retried: Vec<bool> = exits.iter().map(|e| matches!(e, Exit::Stalled { retried: true, .. })).collect();
+        assert_eq!(retried, [true, true, false], "2 retries, then given up");
+        assert_eq!(backend.launches.iter().map(|l| l.1).collect::<Vec<_>>(), [0, 10, 20]);
+        assert_eq!(exits[2].error().unwrap(), "no progress for 3 s (limit 3 s); killed; no retries left");
+        assert!(outcome.done.is_empty());
+        let [(job, error)] = &outcome.failed[..] else { panic!("{:?}", outcome.failed) };
+        assert_eq!(job, &JobId::new("a"));
+        assert!(error.contains("it stalled 3 time(s) in this run") && error.contains("stall_timeout"), "{error}");
     }
 
     fn pop(w: &mut Walk, g: &JobGraph) -> Vec<String> {

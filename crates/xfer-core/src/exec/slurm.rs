@@ -25,6 +25,16 @@
 //! `max_requeues` times; the requeued job resumes from its checkpoint exactly
 //! as a local resume does. `scancel` sends SIGTERM, which the worker handles
 //! like SIGINT; such a job is recorded as interrupted and rerun next time.
+//!
+//! Stalls: while Slurm says a job is RUNNING, growth of its journal or of its
+//! output file (the worker's progress lines) is its progress. One that shows
+//! none for its stall limit plus the poll interval is killed, recorded as
+//! stalled and submitted again by the scheduler, counted against its
+//! `stall.retries`. Time spent pending or suspended does not count. The kill
+//! is SIGKILL to the batch shell (`scancel --signal=KILL --batch`), after
+//! which Slurm kills the rest: a plain `scancel` would send SIGCONT and
+//! SIGTERM first, and a stopped worker would wake and checkpoint where it
+//! hung, leaving a checkpoint an uninterrupted run does not have.
 use std::collections::HashMap;
 use std::io::{Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
@@ -37,6 +47,7 @@ use std::time::{Duration, Instant};
 use super::event::{Exit, JobEvent};
 use super::journal::{self, Entry};
 use super::scheduler::{write_job_file, Backend, Msg, WorkItem};
+use super::stall::Watch;
 use crate::plan::JobId;
 
 /// How jobs are submitted: the spec's `executor` section (or the command line's).
@@ -61,6 +72,18 @@ struct Tracked {
     finished: bool,
     missing: u32,
     since: Instant,
+    /// The progress clock, running while Slurm says RUNNING.
+    watch: Option<Watch>,
+    /// The output file's length at the last poll.
+    output_len: u64,
+    /// How long it had been silent when it was killed for it, and its limit.
+    stalled: Option<(Duration, Duration)>,
+}
+
+impl Tracked {
+    fn new(item: WorkItem, name: String, slot: usize, slurm_id: u64) -> Tracked {
+        Tracked { item, name, slot, slurm_id, running: false, finished: false, missing: 0, since: Instant::now(), watch: None, output_len: 0, stalled: None }
+    }
 }
 
 /// Slurm's view of one job.
@@ -235,19 +258,7 @@ impl Slurm {
                 (Some(v), Some(item)) if !tracked.contains_key(&s.job) => {
                     let _ = v;
                     // `running: false`, so the poller records the attempt when it sees it run.
-                    tracked.insert(
-                        s.job.clone(),
-                        Tracked {
-                            item: item.clone(),
-                            name: s.name.clone(),
-                            slot: usize::MAX,
-                            slurm_id: id,
-                            running: false,
-                            finished: false,
-                            missing: 0,
-                            since: Instant::now(),
-                        },
-                    );
+                    tracked.insert(s.job.clone(), Tracked::new(item.clone(), s.name.clone(), usize::MAX, id));
                     self.attached.push(s.job.clone());
                 }
                 // Alive but not wanted by this plan (e.g. already done): leave it running.
@@ -312,15 +323,20 @@ impl Slurm {
                 let mut tracked = tracked.lock().unwrap_or_else(|p| p.into_inner());
                 let mut ended = Vec::new();
                 for (job, t) in tracked.iter_mut() {
+                    let mut progressed = false;
                     match journal::read(&t.item.dir, t.item.offset) {
                         Ok(batch) if batch.to != t.item.offset || batch.from != t.item.offset => {
                             t.finished |= batch.entries.iter().any(|e| matches!(e, Entry::Finished { .. }));
                             t.item.offset = batch.to;
                             events.push(JobEvent::Journal { job: job.clone(), batch });
+                            progressed = true;
                         }
                         Ok(_) => {}
                         Err(e) => eprintln!("xfer: {e}"),
                     }
+                    let output_len = std::fs::metadata(t.item.dir.join(format!("slurm-{}.out", t.slurm_id))).map_or(0, |m| m.len());
+                    progressed |= output_len != t.output_len;
+                    t.output_len = output_len;
                     // The wrapper's exit file, when there is one, says how it ended;
                     // else Slurm's state, for a job that still has our name.
                     let exit = std::fs::read_to_string(t.item.dir.join(format!("slurm-{}.exit", t.slurm_id))).ok().map(|s| s.trim().to_owned());
@@ -343,6 +359,23 @@ impl Slurm {
                         t.running = true;
                         events.push(JobEvent::Started { job: job.clone(), worker: t.slot, label: t.item.label.clone() });
                     }
+                    // The stall clock runs only while the job runs (not pending, requeued or suspended).
+                    let now = Instant::now();
+                    match (&mut t.watch, state.as_str()) {
+                        (None, "RUNNING") => t.watch = Some(Watch::start(t.item.stall.limit + every, now)),
+                        (Some(w), "RUNNING") if progressed => w.progress(now),
+                        (Some(_), "RUNNING") => {}
+                        _ => t.watch = None,
+                    }
+                    if let (Some(w), None) = (&t.watch, t.stalled) {
+                        if let Some(silent) = w.stalled(now) {
+                            let args = vec!["--signal=KILL".to_owned(), "--batch".to_owned(), t.slurm_id.to_string()];
+                            match slurm("scancel", &args) {
+                                Ok(_) => t.stalled = Some((silent, w.limit)),
+                                Err(e) => eprintln!("xfer: cannot kill stalled Slurm job {} (will retry): {e}", t.slurm_id),
+                            }
+                        }
+                    }
                     if terminal(&state) || state == "VANISHED" {
                         // Whatever it journaled last.
                         if let Ok(batch) = journal::read(&t.item.dir, t.item.offset) {
@@ -354,6 +387,8 @@ impl Slurm {
                         }
                         let exit = if t.finished {
                             Exit::Done
+                        } else if let Some((silent, limit)) = t.stalled {
+                            Exit::Stalled { silent_s: silent.as_secs_f64(), limit_s: limit.as_secs_f64(), retried: false }
                         } else if matches!(state.as_str(), "CANCELLED" | "PREEMPTED" | "TIMEOUT" | "DEADLINE") {
                             Exit::Interrupted
                         } else {
@@ -412,7 +447,7 @@ impl Backend for Slurm {
         match self.submit(&item, &name) {
             Ok(id) => {
                 on_event(&JobEvent::Submitted { job: item.id.clone(), name: name.clone(), slurm_id: Some(id) });
-                let t = Tracked { item: item.clone(), name, slot, slurm_id: id, running: false, finished: false, missing: 0, since: Instant::now() };
+                let t = Tracked::new(item.clone(), name, slot, id);
                 self.tracked.lock().unwrap_or_else(|p| p.into_inner()).insert(item.id.clone(), t);
             }
             Err(e) => {

@@ -84,12 +84,32 @@ pub struct Spec {
     pub checkpoints: PathBuf,
     /// The `executor` section: Slurm options when it says `kind: slurm`.
     pub executor: Option<SlurmOptions>,
+    /// The `executor` section's stall settings, for either executor.
+    pub stall: StallSettings,
     pub stages: Vec<Stage>,
 }
 
 impl Spec {
     pub fn stage(&self, name: &str) -> Option<&Stage> {
         self.stages.iter().find(|s| s.name == name)
+    }
+}
+
+/// When a job counts as stalled, and how often it is then retried
+/// (`executor: { stall_timeout, stall_retries }`, local or Slurm; `exec::stall`
+/// has the rule and the default).
+#[derive(Clone, Debug, PartialEq)]
+pub struct StallSettings {
+    /// Seconds without progress after which a job is killed and retried;
+    /// `None`: derived from the cost model (`exec::stall::default_limit`).
+    pub timeout_s: Option<f64>,
+    /// How many times a stalled job is retried in one run.
+    pub retries: u32,
+}
+
+impl Default for StallSettings {
+    fn default() -> Self {
+        StallSettings { timeout_s: None, retries: crate::exec::stall::DEFAULT_RETRIES }
     }
 }
 

@@ -14,6 +14,8 @@
 //!   partition: batch                                 # slurm: partition, time, cpus, mem, account,
 //!   time: "4:00:00"                                  #   sbatch_args (list), signal_before (s),
 //!   sbatch_args: ["--qos=long"]                      #   max_requeues, poll (s)
+//!   stall_timeout: 600                               # either: seconds without progress before a job
+//!   stall_retries: 2                                 #   is killed and retried (default: from the cost model)
 //! defaults:
 //!   sim: { arrival_probability: 0.2 }                # any simulation parameter
 //!   dqn: { eval_every: 1000 }                        # any DQN setting
@@ -53,7 +55,7 @@ use petgraph::graph::DiGraph;
 use serde_yaml::{Mapping, Value};
 
 use super::hint::{did_you_mean, listing};
-use super::model::{EvaluateStage, Filter, Ref, SlurmOptions, Spec, Stage, StageJob, TaskExpr, TrainStage};
+use super::model::{EvaluateStage, Filter, Ref, SlurmOptions, Spec, Stage, StageJob, StallSettings, TaskExpr, TrainStage};
 use crate::input::file::{self, FileError};
 use crate::input::spans::{Location, Spans};
 use crate::overrides;
@@ -104,7 +106,8 @@ impl fmt::Display for SpecErrors {
 }
 
 const TOP_KEYS: &[&str] = &["recordings", "tasks", "seeds", "workers", "checkpoints", "executor", "defaults", "stages"];
-const EXECUTOR_KEYS: &[&str] = &["kind", "partition", "time", "cpus", "mem", "account", "sbatch_args", "signal_before", "max_requeues", "poll"];
+const EXECUTOR_KEYS: &[&str] =
+    &["kind", "partition", "time", "cpus", "mem", "account", "sbatch_args", "signal_before", "max_requeues", "poll", "stall_timeout", "stall_retries"];
 const DEFAULT_KEYS: &[&str] = &["sim", "dqn", "train", "evaluate"];
 const STAGE_KEYS: &[&str] = &["for_each", "where", "train", "evaluate"];
 const TRAIN_KEYS: &[&str] = &["task", "iterations", "init", "sim", "dqn", "checkpoint_every", "curve_on"];
@@ -761,6 +764,46 @@ fn variables_here<S: AsRef<str>>(vars: &[S]) -> String {
     }
 }
 
+/// The most `executor.stall_timeout` may be: a week.
+pub const MAX_STALL_TIMEOUT_S: f64 = 7.0 * 86_400.0;
+
+/// Checks a stall timeout given in seconds (the spec's or `--stall-timeout`'s):
+/// a positive, finite number of at most a week.
+pub fn check_stall_timeout(seconds: f64) -> Result<f64, String> {
+    if !seconds.is_finite() {
+        Err(format!("{seconds}: must be a finite number of seconds"))
+    } else if seconds <= 0.0 {
+        Err(format!("{seconds}: must be a positive number of seconds"))
+    } else if seconds > MAX_STALL_TIMEOUT_S {
+        Err(format!("{seconds}: is more than a week"))
+    } else {
+        Ok(seconds)
+    }
+}
+
+/// The `executor` section's stall settings (for either executor).
+fn stall_settings(c: &mut Checker<'_>, v: &Value) -> StallSettings {
+    let mut out = StallSettings::default();
+    let Value::Mapping(m) = v else { return out };
+    let hint = || {
+        Some("give the seconds without progress after which a job is killed and retried, e.g. stall_timeout: 600; leave it out for the default from the cost model".to_owned())
+    };
+    if let Some(v) = m.get("stall_timeout") {
+        let p = "executor.stall_timeout";
+        match v.as_f64() {
+            Some(x) => match check_stall_timeout(x) {
+                Ok(x) => out.timeout_s = Some(x),
+                Err(e) => c.at_value(p, format!("`{p}` = {e}"), hint()),
+            },
+            None => c.at_value(p, format!("`{p}` must be a number of seconds, found {}", show(v)), hint()),
+        }
+    }
+    if let Some(v) = m.get("stall_retries") {
+        out.retries = c.uint(v, "executor.stall_retries", 0, 100).unwrap_or(out.retries as u64) as u32;
+    }
+    out
+}
+
 /// The `executor` section: `Some` Slurm options when `kind: slurm`.
 fn executor(c: &mut Checker<'_>, v: &Value) -> Option<SlurmOptions> {
     let m = c.mapping(v, "executor", "kind and Slurm settings")?.clone();
@@ -970,6 +1013,7 @@ pub fn parse(text: &str, file: &Path) -> Result<Spec, SpecErrors> {
     let workers = top.get("workers").and_then(|v| c.uint(v, "workers", 1, 256)).map(|n| n as usize);
     let checkpoints = c.checkpoints(&top);
     let executor = top.get("executor").and_then(|v| executor(&mut c, v));
+    let stall = top.get("executor").map(|v| stall_settings(&mut c, v)).unwrap_or_default();
     let mut defaults = c.defaults(&top);
     let stage_map = c.stage_map(&top);
     let stages: Vec<Stage> = stage_map.iter().filter_map(|(name, body)| c.stage(&key_str(name), body, &tasks, &mut defaults)).collect();
@@ -979,7 +1023,7 @@ pub fn parse(text: &str, file: &Path) -> Result<Spec, SpecErrors> {
     let declared: Vec<String> = stage_map.keys().map(key_str).collect();
     check_references(&mut c, &stages, &declared);
     if c.errors.is_empty() {
-        Ok(Spec { file: file.to_owned(), recordings: c.loaded, tasks: tasks.list, seeds, workers, checkpoints, executor, stages })
+        Ok(Spec { file: file.to_owned(), recordings: c.loaded, tasks: tasks.list, seeds, workers, checkpoints, executor, stall, stages })
     } else {
         let mut errors = c.errors;
         errors.sort_by_key(|e| e.at);
@@ -1127,5 +1171,46 @@ fn check_references(c: &mut Checker<'_>, stages: &[Stage], declared: &[String]) 
                 Some("a stage can only use models of stages that do not depend on it".into()),
             );
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec(executor: &str) -> Result<Spec, SpecErrors> {
+        parse(&format!("executor: {executor}\nstages:\n  a:\n    train: {{ task: right, iterations: 5 }}\n"), Path::new("s.yaml"))
+    }
+
+    #[test]
+    fn stall_settings_apply_to_either_executor_and_default_to_the_cost_model() {
+        let s = spec("{ kind: local }").unwrap();
+        assert_eq!(s.stall, StallSettings { timeout_s: None, retries: 2 });
+        assert!(s.executor.is_none());
+        let s = spec("{ stall_timeout: 2.5, stall_retries: 0 }").unwrap();
+        assert_eq!(s.stall, StallSettings { timeout_s: Some(2.5), retries: 0 });
+        let s = spec("{ kind: slurm, stall_timeout: 600 }").unwrap();
+        assert_eq!((s.stall.timeout_s, s.executor.is_some()), (Some(600.0), true));
+    }
+
+    #[test]
+    fn a_stall_timeout_must_be_a_positive_finite_number_of_seconds() {
+        for (given, says) in [
+            ("0", "`executor.stall_timeout` = 0: must be a positive number of seconds"),
+            ("-3", "= -3: must be a positive"),
+            (".inf", "= inf: must be a finite number of seconds"),
+            (".nan", "= NaN: must be a finite number"),
+            ("1000000000", "is more than a week"),
+            ("soon", "must be a number of seconds, found soon"),
+            ("[5]", "must be a number of seconds"),
+        ] {
+            let errors = spec(&format!("{{ stall_timeout: {given} }}")).unwrap_err().0;
+            assert_eq!(errors.len(), 1, "{given}: {errors:?}");
+            let text = errors[0].to_string();
+            assert!(text.starts_with("s.yaml:1:28: ") && text.contains(says) && text.contains("hint: give the seconds"), "{given}: {text}");
+        }
+        let errors = spec("{ stall_retries: -1 }").unwrap_err().0;
+        assert!(errors[0].to_string().contains("`executor.stall_retries` must be a whole number"), "{errors:?}");
+        assert_eq!(check_stall_timeout(0.5), Ok(0.5));
     }
 }

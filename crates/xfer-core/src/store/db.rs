@@ -471,12 +471,14 @@ impl Store {
                 })?;
             }
             JobEvent::Exited { job, exit, stderr, .. } => {
-                let (status, error) = match exit {
-                    Exit::Done => (JobStatus::Done, None),
-                    Exit::Interrupted => (JobStatus::Interrupted, None),
-                    Exit::Failed(e) => (JobStatus::Failed, Some(e.as_str())),
+                // A stalled attempt leaves its job failed until a retry starts it again.
+                let (status, attempt) = match exit {
+                    Exit::Done => (JobStatus::Done, "done"),
+                    Exit::Interrupted => (JobStatus::Interrupted, "interrupted"),
+                    Exit::Failed(_) => (JobStatus::Failed, "failed"),
+                    Exit::Stalled { .. } => (JobStatus::Failed, "stalled"),
                 };
-                self.close(job, status, error, Some(stderr), &t)?
+                self.close(job, status, attempt, exit.error().as_deref(), Some(stderr), &t)?
             }
         }
         Ok(())
@@ -562,7 +564,7 @@ impl Store {
         Ok(())
     }
 
-    fn close(&mut self, job: &JobId, status: JobStatus, error: Option<&str>, stderr: Option<&str>, t: &str) -> Result<(), StoreError> {
+    fn close(&mut self, job: &JobId, status: JobStatus, attempt_status: &str, error: Option<&str>, stderr: Option<&str>, t: &str) -> Result<(), StoreError> {
         let attempt = self.attempts.remove(job);
         on_pool!(self, pool => {
             let mut tx = pool.begin().await?;
@@ -578,7 +580,7 @@ impl Store {
             if let Some(a) = attempt {
                 sqlx::query("UPDATE attempts SET status = $2, finished_at = $3, error = $4, stderr = $5 WHERE id = $1")
                     .bind(a)
-                    .bind(status.as_str())
+                    .bind(attempt_status)
                     .bind(t)
                     .bind(error)
                     .bind(stderr)
