@@ -83,7 +83,8 @@ impl Error {
             Error::Train(TrainError::Sim(e)) if e.is_bad_input() => BAD_INPUT,
             Error::Train(_) => FAILED,
             Error::Spec(_) | Error::Sweep(SweepError::Spec(_)) => BAD_INPUT,
-            Error::Sweep(SweepError::Store(StoreError::Busy { .. })) | Error::Store(StoreError::Busy { .. }) => BUSY,
+            Error::Sweep(SweepError::Store(StoreError::Busy { .. } | StoreError::Locked(_)))
+            | Error::Store(StoreError::Busy { .. } | StoreError::Locked(_)) => BUSY,
             Error::Store(StoreError::NotReadOnly { .. } | StoreError::BadSql(_)) => BAD_INPUT,
             Error::Sweep(SweepError::Interrupted | SweepError::Detached(_)) => INTERRUPTED,
             Error::Sweep(SweepError::RelativeCheckpoints(_) | SweepError::Seeds(_)) => BAD_INPUT,

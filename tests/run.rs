@@ -371,3 +371,76 @@ fn a_deleted_checkpoint_that_other_jobs_need_is_made_again_exactly() {
     assert!(gone.exists());
     assert_eq!(results(dir.path(), "db/x.sqlite"), results(clean.path(), "db/x.sqlite"));
 }
+
+/// Holds `db` the way a user's sqlite3 session or notebook would: a read
+/// transaction open throughout, and, on the first line on stdin, a write
+/// lock (`BEGIN IMMEDIATE`) until the second line.
+const HOLDER: &str = r#"
+import sqlite3, sys
+db = sys.argv[1]
+reader = sqlite3.connect(db, isolation_level=None)
+reader.execute("BEGIN")
+reader.execute("SELECT count(*) FROM jobs").fetchall()
+print("reading", flush=True)
+sys.stdin.readline()
+writer = sqlite3.connect(db, isolation_level=None, timeout=600)
+writer.execute("BEGIN IMMEDIATE")
+print("locked", flush=True)
+sys.stdin.readline()
+writer.execute("COMMIT")
+print("released", flush=True)
+sys.stdin.readline()
+reader.execute("COMMIT")
+"#;
+
+#[test]
+fn a_database_held_by_a_reader_and_then_locked_by_another_process_is_waited_for() {
+    use std::io::{BufRead, BufReader, Write};
+    use std::process::Stdio;
+    use std::sync::{Arc, Mutex};
+    let (clean, _) = workspace("experiments/smoke.yaml");
+    assert!(run(clean.path(), "db.sqlite").status.success());
+
+    let (dir, _) = workspace("experiments/smoke.yaml");
+    let d = dir.path();
+    let mut sweep = xfer(d).args(["run", "spec.yaml", "--db", "db.sqlite"]).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+    let said = Arc::new(Mutex::new(String::new()));
+    let readers: Vec<_> = [Box::new(sweep.stdout.take().unwrap()) as Box<dyn std::io::Read + Send>, Box::new(sweep.stderr.take().unwrap())]
+        .into_iter()
+        .map(|pipe| {
+            let said = said.clone();
+            std::thread::spawn(move || {
+                for line in BufReader::new(pipe).lines().map_while(Result::ok) {
+                    let mut s = said.lock().unwrap();
+                    s.push_str(&line);
+                    s.push('\n');
+                }
+            })
+        })
+        .collect();
+    let has = |needle: &str| said.lock().unwrap().contains(needle);
+    // Once a job has started, the database and its tables are there.
+    wait_for(|| has("started"), Duration::from_secs(120));
+    let python = Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
+    let mut holder =
+        Command::new(python).args(["-c", HOLDER, &d.join("db.sqlite").to_string_lossy()]).stdin(Stdio::piped()).stdout(Stdio::piped()).spawn().unwrap();
+    let mut to_holder = holder.stdin.take().unwrap();
+    let mut from_holder = BufReader::new(holder.stdout.take().unwrap()).lines();
+    let mut expect = |what: &str| assert_eq!(from_holder.next().unwrap().unwrap(), what);
+    expect("reading");
+    writeln!(to_holder).unwrap();
+    expect("locked");
+    // The sweep meets the lock at its next write: it says so and waits.
+    wait_for(|| has("is locked by another process"), Duration::from_secs(300));
+    assert!(sweep.try_wait().unwrap().is_none(), "the sweep must wait, not exit:\n{}", said.lock().unwrap());
+    writeln!(to_holder).unwrap();
+    expect("released");
+    let status = sweep.wait().unwrap();
+    readers.into_iter().for_each(|r| r.join().unwrap());
+    let out = said.lock().unwrap().clone();
+    assert!(status.success() && out.contains("is free again"), "{out}");
+    // The reader's transaction is still open; the results are an uninterrupted run's.
+    assert_eq!(results(d, "db.sqlite"), results(clean.path(), "db.sqlite"));
+    writeln!(to_holder).unwrap();
+    assert!(holder.wait().unwrap().success());
+}

@@ -10,6 +10,7 @@ use std::cell::RefCell;
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
 use std::path::Path;
+use std::time::Duration;
 
 use sqlx::postgres::{PgConnection, PgPool, PgRow};
 use sqlx::sqlite::{SqlitePool, SqliteRow};
@@ -42,7 +43,9 @@ pub enum StoreError {
     #[error("cannot migrate the database {db}: {source}")]
     Migrate { db: String, source: sqlx::migrate::MigrateError },
     #[error("database error: {0}")]
-    Sql(#[from] sqlx::Error),
+    Sql(sqlx::Error),
+    #[error("the database stayed locked by another process for {minutes} min: {0}\n  (hint: end the other session's transaction (a sqlite3 shell, a notebook, a DB browser); `xfer run` then carries on where it stopped, nothing is lost)", minutes = LOCK_WAIT.as_secs() / 60)]
+    Locked(sqlx::Error),
     #[error("another `xfer run` is using {db} ({holder})\n  (hint: wait for it to finish, or stop it with Ctrl-C; a crashed run releases the lock by itself)")]
     Busy { db: String, holder: String },
     #[error("no database at {0}\n  (hint: run `xfer run SPEC` first, or pass --db PATH or --db postgres://…)")]
@@ -55,6 +58,16 @@ pub enum StoreError {
     BadSql(String),
     #[error("cannot write to {db}: {why}\n  (hint: `xfer run` needs a role that may create tables there; `xfer sql`, `status` and `report` work with a read-only role)")]
     NoWriteAccess { db: String, why: String },
+}
+
+impl From<sqlx::Error> for StoreError {
+    fn from(e: sqlx::Error) -> StoreError {
+        if is_locked(&e) {
+            StoreError::Locked(e)
+        } else {
+            StoreError::Sql(e)
+        }
+    }
 }
 
 /// State of a job as stored.
@@ -102,22 +115,83 @@ pub struct Store {
     sweep: Option<i64>,
     /// The SQLite writer's flock on `DB.lock` (PostgreSQL's is its connection).
     _lock: Option<File>,
+    /// The database, as messages name it.
+    name: String,
 }
 
 /// Runs `$body` (an async block's contents) against whichever pool the store
 /// has, with `$pool` bound to it: the same SQL, compiled for each driver.
+/// Every statement of the store goes through here, so here is where a
+/// database that another process holds locked is waited for: each body is
+/// one transaction (or one statement), rolled back whole when the lock
+/// refuses it, so running it again is safe.
 macro_rules! on_pool {
-    ($store:expr, $pool:ident => $body:expr) => {
-        match &$store.pool {
-            Pool::Sqlite($pool) => $store.rt.block_on(async { $body }),
-            Pool::Postgres($pool) => $store.rt.block_on(async { $body }),
-            Pool::PostgresWriter(conn) => {
-                let mut guard = conn.borrow_mut();
-                let $pool: &mut PgConnection = &mut guard;
-                $store.rt.block_on(async { $body })
+    ($store:expr, $pool:ident => $body:expr) => {{
+        let mut waiting = LockWait::default();
+        loop {
+            let r = match &$store.pool {
+                Pool::Sqlite($pool) => $store.rt.block_on(async { $body }),
+                Pool::Postgres($pool) => $store.rt.block_on(async { $body }),
+                Pool::PostgresWriter(conn) => {
+                    let mut guard = conn.borrow_mut();
+                    let $pool: &mut PgConnection = &mut guard;
+                    $store.rt.block_on(async { $body })
+                }
+            };
+            match r {
+                Err(e) if is_locked(&e) && waiting.again(&$store.name, &e) => continue,
+                other => {
+                    waiting.done(&$store.name);
+                    break other;
+                }
             }
         }
-    };
+    }};
+}
+
+/// How long the store waits, in all, for a database that another process
+/// holds locked (a `sqlite3` session or a notebook in a write transaction)
+/// before it gives up with `StoreError::Locked`. Each try itself waits the
+/// connection's busy timeout (10 s) first.
+pub const LOCK_WAIT: Duration = Duration::from_secs(30 * 60);
+
+/// Whether SQLite refused a statement because another connection holds the
+/// database locked (SQLITE_BUSY or SQLITE_LOCKED, any extended code).
+pub fn is_locked(e: &sqlx::Error) -> bool {
+    match e {
+        sqlx::Error::Database(d) => d.code().and_then(|c| c.parse::<i32>().ok()).is_some_and(|c| matches!(c & 0xff, 5 | 6)),
+        _ => false,
+    }
+}
+
+/// One wait for a locked database: says so once, then retries until `LOCK_WAIT`.
+#[derive(Default)]
+struct LockWait {
+    since: Option<std::time::Instant>,
+}
+
+impl LockWait {
+    /// Whether to try again (after a pause); says so the first time.
+    fn again(&mut self, db: &str, e: &sqlx::Error) -> bool {
+        let since = *self.since.get_or_insert_with(|| {
+            eprintln!(
+                "xfer: the database {db} is locked by another process ({e}): a sqlite3 session or a notebook holding a write transaction? waiting for it, up to {} min",
+                LOCK_WAIT.as_secs() / 60
+            );
+            std::time::Instant::now()
+        });
+        if since.elapsed() >= LOCK_WAIT {
+            return false;
+        }
+        std::thread::sleep(Duration::from_millis(500));
+        true
+    }
+
+    fn done(&self, db: &str) {
+        if let Some(t) = self.since {
+            eprintln!("xfer: the database {db} is free again after {:.0} s; carrying on", t.elapsed().as_secs_f64());
+        }
+    }
 }
 
 /// Inserts or replaces a checkpoint row (with its numeric signature), and
@@ -163,7 +237,7 @@ impl Store {
             }
             Location::Postgres(url) => (Pool::PostgresWriter(RefCell::new(rt.block_on(postgres::open_writer(url))?)), None),
         };
-        Ok(Store { rt, pool, attempts: HashMap::new(), sweep: None, _lock: lock })
+        Ok(Store { rt, pool, attempts: HashMap::new(), sweep: None, _lock: lock, name: db.to_string() })
     }
 
     /// Whether a store is there: the file exists, or the server's database
@@ -186,7 +260,7 @@ impl Store {
             Location::Sqlite(path) => Pool::Sqlite(rt.block_on(sqlite::open_reader(path))?),
             Location::Postgres(url) => Pool::Postgres(rt.block_on(postgres::open_reader(url))?),
         };
-        Ok(Store { rt, pool, attempts: HashMap::new(), sweep: None, _lock: None })
+        Ok(Store { rt, pool, attempts: HashMap::new(), sweep: None, _lock: None, name: db.to_string() })
     }
 
     /// Starts a sweep: stale `running` rows from a crashed run become `interrupted`.
