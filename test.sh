@@ -37,4 +37,14 @@ if cargo tree -p xfer-core -e normal --prefix none | grep -E '^(tch|torch-sys|py
 fi
 # The benches compile here so they cannot rot unseen.
 cargo bench --no-run --quiet
-cargo test --release --workspace "$@"
+# Fault tests that cannot be set up here (no permission to mount a tmpfs,
+# say) are counted in target/tmp/skipped-faults.txt and listed at the end.
+skipped="$here/target/tmp/skipped-faults.txt"
+rm -f "$skipped"
+status=0
+cargo test --release --workspace "$@" || status=$?
+if [ -s "$skipped" ]; then
+    echo "xfer: $(wc -l < "$skipped") fault test(s) could not be set up on this machine (counted, not passed):" >&2
+    sed 's/^/  /' "$skipped" >&2
+fi
+exit "$status"

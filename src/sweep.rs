@@ -55,6 +55,8 @@ pub enum SweepError {
     Failed(Vec<(String, String)>),
     #[error("interrupted; completed work is stored, and running `xfer run` again carries on")]
     Interrupted,
+    #[error("a filesystem is full, so the sweep stopped starting jobs ({failed} failed, {blocked} not started): {error}\n  (hint: free space on the filesystem named above (the checkpoint folder, `checkpoints:` in the spec, or the database's), or point `checkpoints:` at a larger one; then run `xfer run` again: finished jobs and verified checkpoints are kept, the stopped jobs resume from their last checkpoint)")]
+    DiskFull { error: String, failed: usize, blocked: usize },
     #[error(
         "detached: {0} job(s) keep running on the cluster\n  (hint: `xfer status FILE` shows them, `xfer run FILE` reattaches, `xfer cancel FILE` stops them)"
     )]
@@ -493,6 +495,9 @@ pub fn run(
         "failed"
     };
     store.finish_sweep(status)?;
+    if let Some((_, error)) = &outcome.disk_full {
+        return Err(SweepError::DiskFull { error: error.clone(), failed: outcome.failed.len(), blocked: outcome.blocked.len() });
+    }
     if !outcome.failed.is_empty() {
         let labels: BTreeMap<&JobId, String> = decisions.iter().map(|(u, _)| (planned.plan.unit_id(*u), planned.label(*u))).collect();
         return Err(SweepError::Failed(outcome.failed.iter().map(|(j, e)| (labels.get(j).cloned().unwrap_or_else(|| j.to_string()), e.clone())).collect()));

@@ -444,3 +444,63 @@ fn a_database_held_by_a_reader_and_then_locked_by_another_process_is_waited_for(
     writeln!(to_holder).unwrap();
     assert!(holder.wait().unwrap().success());
 }
+
+/// A size-limited tmpfs mounted at a folder, unmounted when dropped.
+struct Tmpfs(PathBuf);
+
+impl Tmpfs {
+    fn mount(at: &Path, size: &str) -> Result<Tmpfs, String> {
+        std::fs::create_dir_all(at).map_err(|e| e.to_string())?;
+        let out = Command::new("mount").args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"]).arg(at).output().map_err(|e| format!("mount: {e}"))?;
+        if !out.status.success() {
+            return Err(format!("mount -t tmpfs refused: {}", String::from_utf8_lossy(&out.stderr).trim()));
+        }
+        Ok(Tmpfs(at.to_owned()))
+    }
+
+    fn resize(&self, size: &str) {
+        let out = Command::new("mount").args(["-o", &format!("remount,size={size}")]).arg(&self.0).output().unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    }
+}
+
+impl Drop for Tmpfs {
+    fn drop(&mut self) {
+        let _ = Command::new("umount").arg("-l").arg(&self.0).status();
+    }
+}
+
+/// A fault test that cannot be set up here is counted, not passed: its
+/// reason goes to target/tmp/skipped-faults.txt, which ./test.sh prints.
+fn skipped(test: &str, why: &str) {
+    use std::io::Write;
+    let path = Path::new(env!("CARGO_TARGET_TMPDIR")).join("skipped-faults.txt");
+    let mut f = std::fs::OpenOptions::new().create(true).append(true).open(path).unwrap();
+    writeln!(f, "{test}: {why}").unwrap();
+    eprintln!("SKIPPED {test}: {why}");
+}
+
+#[test]
+fn a_full_checkpoint_filesystem_stops_the_sweep_naming_it_and_the_rerun_finishes_identically() {
+    let (dir, _) = workspace("experiments/smoke.yaml");
+    let d = dir.path();
+    // Room for about three checkpoints (1.8 MB each) of the sweep's dozens.
+    let fs = match Tmpfs::mount(&d.join("checkpoints"), "6m") {
+        Ok(fs) => fs,
+        Err(why) => return skipped("a_full_checkpoint_filesystem", &why),
+    };
+    let out = run(d, "db.sqlite");
+    let said = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert_eq!(out.status.code(), Some(1), "{said}");
+    assert!(said.contains("a filesystem is full") && said.contains("No space left on device") && said.contains("checkpoints"), "{said}");
+    let attempts = || -> u64 { sql(d, "db.sqlite", "SELECT count(*) FROM attempts").lines().last().unwrap().parse().unwrap() };
+    let before = attempts();
+    // Room again: one run finishes, and everything equals an uninterrupted run's.
+    fs.resize("512m");
+    let out = run(d, "db.sqlite");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let (clean, _) = workspace("experiments/smoke.yaml");
+    assert!(run(clean.path(), "db.sqlite").status.success());
+    assert_eq!(results(d, "db.sqlite"), results(clean.path(), "db.sqlite"));
+    assert!(attempts() > before, "the rerun ran the stopped jobs");
+}

@@ -41,6 +41,14 @@ impl Exit {
     }
 }
 
+/// Whether an error (a worker's, or the store's) says a filesystem is full:
+/// no space (ENOSPC), the user's quota (EDQUOT), or SQLite's "database or
+/// disk is full". Retrying a job into a full filesystem only fails again, so
+/// the scheduler stops starting jobs when it sees one.
+pub fn disk_full(error: &str) -> bool {
+    ["(os error 28)", "(os error 122)", "database or disk is full"].iter().any(|m| error.contains(m))
+}
+
 /// Something that happened to a job.
 #[derive(Clone, Debug)]
 pub enum JobEvent {
@@ -67,5 +75,20 @@ impl JobEvent {
             | JobEvent::Journal { job, .. }
             | JobEvent::Exited { job, .. } => job,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::disk_full;
+
+    #[test]
+    fn a_full_filesystem_is_told_from_other_failures() {
+        let enospc = std::io::Error::from_raw_os_error(28);
+        assert!(disk_full(&format!("cannot write checkpoints/x/iter-20.ckpt.tmp: {enospc}")));
+        assert!(disk_full(&format!("{}", std::io::Error::from_raw_os_error(122))));
+        assert!(disk_full("error returned from database: (code: 13) database or disk is full"));
+        assert!(!disk_full(&format!("cannot open x: {}", std::io::Error::from_raw_os_error(2))));
+        assert!(!disk_full("the worker was killed by signal 9"));
     }
 }

@@ -72,6 +72,9 @@ pub struct WalkResult {
     pub interrupted: bool,
     /// Jobs left running on the cluster when the orchestrator detached.
     pub detached: Vec<JobId>,
+    /// The first failure that said a filesystem is full (`event::disk_full`):
+    /// no job was started after it.
+    pub disk_full: Option<(JobId, String)>,
 }
 
 /// What the scheduler's channel carries.
@@ -484,7 +487,14 @@ pub fn walk(graph: JobGraph, backend: &mut dyn Backend, mut on_event: impl FnMut
                         }
                         match exit {
                             Exit::Done => outcome.done.push(job),
-                            Exit::Failed(error) => outcome.failed.push((job, error)),
+                            Exit::Failed(error) => {
+                                if super::event::disk_full(&error) && outcome.disk_full.is_none() {
+                                    // Stop starting jobs; the running ones finish or fail on their own.
+                                    stopping = stopping.max(1);
+                                    outcome.disk_full = Some((job.clone(), error.clone()));
+                                }
+                                outcome.failed.push((job, error));
+                            }
                             Exit::Interrupted => outcome.interrupted = true,
                             // Killed while the run was being stopped: as if interrupted.
                             Exit::Stalled { .. } if stopping > 0 => outcome.interrupted = true,

@@ -46,6 +46,8 @@ pub enum StoreError {
     Sql(sqlx::Error),
     #[error("the database stayed locked by another process for {minutes} min: {0}\n  (hint: end the other session's transaction (a sqlite3 shell, a notebook, a DB browser); `xfer run` then carries on where it stopped, nothing is lost)", minutes = LOCK_WAIT.as_secs() / 60)]
     Locked(sqlx::Error),
+    #[error("the database's filesystem is full: {0}\n  (hint: free space where the database lives, or move it and pass --db; then run `xfer run` again: SQLite rolled the unfinished write back, and the job folders hold every result since)")]
+    Full(sqlx::Error),
     #[error("another `xfer run` is using {db} ({holder})\n  (hint: wait for it to finish, or stop it with Ctrl-C; a crashed run releases the lock by itself)")]
     Busy { db: String, holder: String },
     #[error("no database at {0}\n  (hint: run `xfer run SPEC` first, or pass --db PATH or --db postgres://…)")]
@@ -64,6 +66,8 @@ impl From<sqlx::Error> for StoreError {
     fn from(e: sqlx::Error) -> StoreError {
         if is_locked(&e) {
             StoreError::Locked(e)
+        } else if sqlite_code(&e) == Some(13) {
+            StoreError::Full(e)
         } else {
             StoreError::Sql(e)
         }
@@ -158,9 +162,16 @@ pub const LOCK_WAIT: Duration = Duration::from_secs(30 * 60);
 /// Whether SQLite refused a statement because another connection holds the
 /// database locked (SQLITE_BUSY or SQLITE_LOCKED, any extended code).
 pub fn is_locked(e: &sqlx::Error) -> bool {
+    matches!(sqlite_code(e), Some(5 | 6))
+}
+
+/// SQLite's primary result code of a database error (`None` for other errors and other databases' codes).
+fn sqlite_code(e: &sqlx::Error) -> Option<i32> {
     match e {
-        sqlx::Error::Database(d) => d.code().and_then(|c| c.parse::<i32>().ok()).is_some_and(|c| matches!(c & 0xff, 5 | 6)),
-        _ => false,
+        sqlx::Error::Database(d) if d.try_downcast_ref::<sqlx::sqlite::SqliteError>().is_some() => {
+            d.code().and_then(|c| c.parse::<i32>().ok()).map(|c| c & 0xff)
+        }
+        _ => None,
     }
 }
 
