@@ -10,7 +10,7 @@
 # (a folder under /tmp is). Stops exactly the server it started (pg_ctl with
 # DIR's own data folder and pid file).
 #   scripts/postgres_server.sh install      installs the package if missing
-#   scripts/postgres_server.sh start DIR    prints `export DATABASE_URL=postgres://xfer@localhost/xfer?host=DIR`
+#   scripts/postgres_server.sh start DIR    (again after stop: restarts that server) prints `export DATABASE_URL=postgres://xfer@localhost/xfer?host=DIR`
 #   scripts/postgres_server.sh stop DIR
 set -euo pipefail
 cmd="${1:?install, start or stop}"
@@ -54,14 +54,19 @@ start)
     runuser -u postgres -- test -x "$dir" \
       || { echo "postgres_server.sh: the postgres user cannot reach $dir; use a folder under /tmp" >&2; exit 1; }
   fi
-  as_owner "$bin/initdb" -D "$dir/data" -U xfer --auth=trust --encoding=UTF8 >"$dir/initdb.log" 2>&1 \
-    || { cat "$dir/initdb.log" >&2; exit 1; }
+  # A folder that already holds a server's data starts that server again (a restart).
+  fresh=1
+  [ -f "$dir/data/PG_VERSION" ] && fresh=0
+  if [ "$fresh" = 1 ]; then
+    as_owner "$bin/initdb" -D "$dir/data" -U xfer --auth=trust --encoding=UTF8 >"$dir/initdb.log" 2>&1 \
+      || { cat "$dir/initdb.log" >&2; exit 1; }
+  fi
   as_owner "$bin/pg_ctl" -D "$dir/data" -l "$dir/server.log" -w -t 30 \
     -o "-c listen_addresses='' -c unix_socket_directories='$dir' -c unix_socket_permissions=0700 -c fsync=off" start >/dev/null \
     || { cat "$dir/server.log" >&2; exit 1; }
   # From here on a failure stops the server again.
   trap 'as_owner "$bin/pg_ctl" -D "$dir/data" -m fast -w stop >/dev/null 2>&1 || true' ERR
-  as_owner "$bin/createdb" -h "$dir" -U xfer xfer
+  [ "$fresh" = 0 ] || as_owner "$bin/createdb" -h "$dir" -U xfer xfer
   trap - ERR
   echo "export DATABASE_URL=postgres://xfer@localhost/xfer?host=$dir"
   ;;

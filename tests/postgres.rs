@@ -183,13 +183,19 @@ fn xfer_sql_on_postgres_refuses_writes_and_one_run_holds_the_lock() {
     assert_eq!(code, 4, "a locked store exits 4: {err}");
     assert!(err.contains("another `xfer run` is using postgres://xfer@localhost/xfer?host="), "{err}");
     // A writer whose connection is lost (a killed backend, a server restart)
-    // loses the lock with it: its next write fails rather than running beside
-    // the next writer.
+    // loses the lock with it. Its next write connects again and takes the lock
+    // again when it is free; when another writer took it meanwhile, it fails
+    // (exit 4) rather than running beside that writer.
     let mut writer = writer;
     let admin = xfer::store::Store::open_reader(&db).unwrap();
-    admin.query("SELECT pg_terminate_backend(pid) FROM pg_stat_activity WHERE application_name LIKE 'xfer run%'").unwrap();
-    assert!(writer.begin_sweep("x.yaml", "0").is_err(), "a write went through after the run lock was lost");
+    let kill = "SELECT pg_terminate_backend(pid) FROM pg_stat_activity WHERE application_name LIKE 'xfer run%'";
+    admin.query(kill).unwrap();
+    writer.begin_sweep("x.yaml", "0").expect("connected again, with the lock");
+    assert!(matches!(xfer::store::Store::open_writer(&db), Err(xfer::store::StoreError::Busy { .. })), "the lock was taken again");
+    admin.query(kill).unwrap();
     let mut next = xfer::store::Store::open_writer(&db).expect("the lock is free again");
+    let e = writer.begin_sweep("x.yaml", "0").expect_err("a write went through beside the next writer");
+    assert!(matches!(e, xfer::store::StoreError::Busy { .. }), "{e}");
     next.begin_sweep("x.yaml", "0").unwrap();
     drop((writer, next));
 
@@ -285,4 +291,68 @@ fn a_missing_or_unreachable_postgres_store_says_so_without_the_password() {
     let out = Command::new(env!("CARGO_BIN_EXE_xfer")).args(["sql", "--help"]).env("DATABASE_URL", "postgres://me:hunter2@h/x").output().unwrap();
     let help = String::from_utf8_lossy(&out.stdout);
     assert!(help.contains("DATABASE_URL") && !help.contains("hunter2"), "{help}");
+}
+
+#[test]
+fn a_server_restart_during_a_sweep_is_waited_out_and_the_results_are_an_uninterrupted_run_s() {
+    use std::io::{BufRead, BufReader};
+    use std::process::Stdio;
+    use std::sync::{Arc, Mutex};
+    use std::time::{Duration, Instant};
+    let pg = Server::start();
+    let (lite, post) = (workspace(), workspace());
+    let (code, _, err) = xfer(lite.path(), &["run", "smoke.yaml", "--db", "x.sqlite"]);
+    assert_eq!(code, 0, "{err}");
+    let mut sweep = Command::new(env!("CARGO_BIN_EXE_xfer"))
+        .current_dir(post.path())
+        .args(["run", "smoke.yaml", "--db", &pg.url])
+        .env_remove("DATABASE_URL")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let said = Arc::new(Mutex::new(String::new()));
+    let readers: Vec<_> = [Box::new(sweep.stdout.take().unwrap()) as Box<dyn std::io::Read + Send>, Box::new(sweep.stderr.take().unwrap())]
+        .into_iter()
+        .map(|pipe| {
+            let said = said.clone();
+            std::thread::spawn(move || {
+                for line in BufReader::new(pipe).lines().map_while(Result::ok) {
+                    let mut s = said.lock().unwrap();
+                    s.push_str(&line);
+                    s.push('\n');
+                }
+            })
+        })
+        .collect();
+    let wait_for = |needle: &str| {
+        let start = Instant::now();
+        while !said.lock().unwrap().contains(needle) {
+            assert!(start.elapsed() < Duration::from_secs(300), "no `{needle}` in:\n{}", said.lock().unwrap());
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    };
+    let script = root().join("scripts/postgres_server.sh");
+    let server = pg.dir.path().join("pg");
+    wait_for("started");
+    assert!(Command::new(&script).arg("stop").arg(&server).status().unwrap().success());
+    // The sweep's next write finds the server gone; it says so and keeps trying.
+    wait_for("lost the connection to");
+    assert!(sweep.try_wait().unwrap().is_none(), "the sweep must wait, not exit:\n{}", said.lock().unwrap());
+    let out = Command::new(&script).arg("start").arg(&server).output().unwrap();
+    assert!(out.status.success(), "restart: {}", String::from_utf8_lossy(&out.stderr));
+    let status = sweep.wait().unwrap();
+    readers.into_iter().for_each(|r| r.join().unwrap());
+    let text = said.lock().unwrap().clone();
+    assert!(status.success() && text.contains("took the run lock again"), "{text}");
+    // Every result equals the uninterrupted SQLite run's.
+    let views: Vec<String> =
+        sql(lite.path(), "x.sqlite", "SELECT name FROM sqlite_master WHERE type = 'view' ORDER BY name").lines().skip(1).map(str::to_owned).collect();
+    let (a, b) = (contents(lite.path(), "x.sqlite", &views), contents(post.path(), &pg.url, &views));
+    for ((what, x), (_, y)) in a.iter().zip(&b) {
+        if what.contains("FROM attempts") || what.contains("FROM sweeps") {
+            continue; // when and how often it was run, not what it found
+        }
+        assert!(same_csv(x, y), "{what} differs after the restart:\n{x}\n---\n{y}");
+    }
 }

@@ -121,6 +121,24 @@ pub struct Store {
     _lock: Option<File>,
     /// The database, as messages name it.
     name: String,
+    /// The PostgreSQL writer's URL, to connect again (and take the run lock again) when the server went away.
+    url: Option<String>,
+}
+
+/// How long the PostgreSQL writer tries to get its connection and run lock
+/// back after losing them (a restarted server), in all.
+pub const RECONNECT_WAIT: Duration = Duration::from_secs(10 * 60);
+
+/// Whether a PostgreSQL error means the connection is gone (the server
+/// restarted or shut down, the network dropped, the backend was killed),
+/// rather than that a statement failed.
+pub fn connection_lost(e: &sqlx::Error) -> bool {
+    match e {
+        sqlx::Error::Io(_) | sqlx::Error::Protocol(_) | sqlx::Error::PoolClosed | sqlx::Error::WorkerCrashed => true,
+        // Class 08 (connection exception) and 57P (operator intervention: shutdown, crash, cannot connect now).
+        sqlx::Error::Database(d) => d.code().is_some_and(|c| c.starts_with("08") || c.starts_with("57P")),
+        _ => false,
+    }
 }
 
 /// Runs `$body` (an async block's contents) against whichever pool the store
@@ -144,6 +162,7 @@ macro_rules! on_pool {
             };
             match r {
                 Err(e) if is_locked(&e) && waiting.again(&$store.name, &e) => continue,
+                Err(e) if $store.reconnect(&e)? => continue,
                 other => {
                     waiting.done(&$store.name);
                     break other;
@@ -248,7 +267,11 @@ impl Store {
             }
             Location::Postgres(url) => (Pool::PostgresWriter(RefCell::new(rt.block_on(postgres::open_writer(url))?)), None),
         };
-        Ok(Store { rt, pool, attempts: HashMap::new(), sweep: None, _lock: lock, name: db.to_string() })
+        let url = match db {
+            Location::Postgres(url) => Some(url.clone()),
+            Location::Sqlite(_) => None,
+        };
+        Ok(Store { rt, pool, attempts: HashMap::new(), sweep: None, _lock: lock, name: db.to_string(), url })
     }
 
     /// Whether a store is there: the file exists, or the server's database
@@ -271,7 +294,42 @@ impl Store {
             Location::Sqlite(path) => Pool::Sqlite(rt.block_on(sqlite::open_reader(path))?),
             Location::Postgres(url) => Pool::Postgres(rt.block_on(postgres::open_reader(url))?),
         };
-        Ok(Store { rt, pool, attempts: HashMap::new(), sweep: None, _lock: None, name: db.to_string() })
+        Ok(Store { rt, pool, attempts: HashMap::new(), sweep: None, _lock: None, name: db.to_string(), url: None })
+    }
+
+    /// After the PostgreSQL writer's connection was lost (`connection_lost`),
+    /// connects again and takes the run lock again, retrying with a growing
+    /// pause for up to `RECONNECT_WAIT`: `Ok(true)` to run the lost
+    /// transaction again (it was rolled back with the connection), `Ok(false)`
+    /// when `e` is not such a loss. Another run that took the lock meanwhile
+    /// ends this one (`StoreError::Busy`, exit 4).
+    fn reconnect(&self, e: &sqlx::Error) -> Result<bool, StoreError> {
+        let (Pool::PostgresWriter(conn), Some(url)) = (&self.pool, &self.url) else { return Ok(false) };
+        if !connection_lost(e) {
+            return Ok(false);
+        }
+        eprintln!(
+            "xfer: lost the connection to {} ({e}); connecting again for up to {} min (the workers carry on, their journals keep every result)",
+            self.name,
+            RECONNECT_WAIT.as_secs() / 60
+        );
+        let since = std::time::Instant::now();
+        let mut pause = Duration::from_millis(500);
+        loop {
+            match self.rt.block_on(postgres::open_writer(url)) {
+                Ok(c) => {
+                    *conn.borrow_mut() = c;
+                    eprintln!("xfer: connected to {} again after {:.0} s and took the run lock again; carrying on", self.name, since.elapsed().as_secs_f64());
+                    return Ok(true);
+                }
+                Err(busy @ StoreError::Busy { .. }) => return Err(busy),
+                Err(other) if since.elapsed() >= RECONNECT_WAIT => return Err(other),
+                Err(_) => {
+                    std::thread::sleep(pause);
+                    pause = (pause * 2).min(Duration::from_secs(10));
+                }
+            }
+        }
     }
 
     /// Starts a sweep: stale `running` rows from a crashed run become `interrupted`.
