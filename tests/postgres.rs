@@ -5,6 +5,8 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+mod common;
+
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
@@ -295,10 +297,8 @@ fn a_missing_or_unreachable_postgres_store_says_so_without_the_password() {
 
 #[test]
 fn a_server_restart_during_a_sweep_is_waited_out_and_the_results_are_an_uninterrupted_run_s() {
-    use std::io::{BufRead, BufReader};
     use std::process::Stdio;
-    use std::sync::{Arc, Mutex};
-    use std::time::{Duration, Instant};
+    use std::time::Duration;
     let pg = Server::start();
     let (lite, post) = (workspace(), workspace());
     let (code, _, err) = xfer(lite.path(), &["run", "smoke.yaml", "--db", "x.sqlite"]);
@@ -311,39 +311,19 @@ fn a_server_restart_during_a_sweep_is_waited_out_and_the_results_are_an_uninterr
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let said = Arc::new(Mutex::new(String::new()));
-    let readers: Vec<_> = [Box::new(sweep.stdout.take().unwrap()) as Box<dyn std::io::Read + Send>, Box::new(sweep.stderr.take().unwrap())]
-        .into_iter()
-        .map(|pipe| {
-            let said = said.clone();
-            std::thread::spawn(move || {
-                for line in BufReader::new(pipe).lines().map_while(Result::ok) {
-                    let mut s = said.lock().unwrap();
-                    s.push_str(&line);
-                    s.push('\n');
-                }
-            })
-        })
-        .collect();
-    let wait_for = |needle: &str| {
-        let start = Instant::now();
-        while !said.lock().unwrap().contains(needle) {
-            assert!(start.elapsed() < Duration::from_secs(300), "no `{needle}` in:\n{}", said.lock().unwrap());
-            std::thread::sleep(Duration::from_millis(50));
-        }
-    };
+    let said = common::Said::collect(&mut sweep);
+    let wait_for = |needle: &str| said.wait_for(needle, Duration::from_secs(300));
     let script = root().join("scripts/postgres_server.sh");
     let server = pg.dir.path().join("pg");
     wait_for("started");
     assert!(Command::new(&script).arg("stop").arg(&server).status().unwrap().success());
     // The sweep's next write finds the server gone; it says so and keeps trying.
     wait_for("lost the connection to");
-    assert!(sweep.try_wait().unwrap().is_none(), "the sweep must wait, not exit:\n{}", said.lock().unwrap());
+    assert!(sweep.try_wait().unwrap().is_none(), "the sweep must wait, not exit:\n{}", said.text());
     let out = Command::new(&script).arg("start").arg(&server).output().unwrap();
     assert!(out.status.success(), "restart: {}", String::from_utf8_lossy(&out.stderr));
     let status = sweep.wait().unwrap();
-    readers.into_iter().for_each(|r| r.join().unwrap());
-    let text = said.lock().unwrap().clone();
+    let text = said.finish();
     assert!(status.success() && text.contains("took the run lock again"), "{text}");
     // Every result equals the uninterrupted SQLite run's.
     let views: Vec<String> =

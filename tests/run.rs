@@ -397,28 +397,14 @@ reader.execute("COMMIT")
 fn a_database_held_by_a_reader_and_then_locked_by_another_process_is_waited_for() {
     use std::io::{BufRead, BufReader, Write};
     use std::process::Stdio;
-    use std::sync::{Arc, Mutex};
     let (clean, _) = workspace("experiments/smoke.yaml");
     assert!(run(clean.path(), "db.sqlite").status.success());
 
     let (dir, _) = workspace("experiments/smoke.yaml");
     let d = dir.path();
     let mut sweep = xfer(d).args(["run", "spec.yaml", "--db", "db.sqlite"]).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
-    let said = Arc::new(Mutex::new(String::new()));
-    let readers: Vec<_> = [Box::new(sweep.stdout.take().unwrap()) as Box<dyn std::io::Read + Send>, Box::new(sweep.stderr.take().unwrap())]
-        .into_iter()
-        .map(|pipe| {
-            let said = said.clone();
-            std::thread::spawn(move || {
-                for line in BufReader::new(pipe).lines().map_while(Result::ok) {
-                    let mut s = said.lock().unwrap();
-                    s.push_str(&line);
-                    s.push('\n');
-                }
-            })
-        })
-        .collect();
-    let has = |needle: &str| said.lock().unwrap().contains(needle);
+    let said = common::Said::collect(&mut sweep);
+    let has = |needle: &str| said.has(needle);
     // Once a job has started, the database and its tables are there.
     wait_for(|| has("started"), Duration::from_secs(120));
     let python = Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
@@ -432,12 +418,11 @@ fn a_database_held_by_a_reader_and_then_locked_by_another_process_is_waited_for(
     expect("locked");
     // The sweep meets the lock at its next write: it says so and waits.
     wait_for(|| has("is locked by another process"), Duration::from_secs(300));
-    assert!(sweep.try_wait().unwrap().is_none(), "the sweep must wait, not exit:\n{}", said.lock().unwrap());
+    assert!(sweep.try_wait().unwrap().is_none(), "the sweep must wait, not exit:\n{}", said.text());
     writeln!(to_holder).unwrap();
     expect("released");
     let status = sweep.wait().unwrap();
-    readers.into_iter().for_each(|r| r.join().unwrap());
-    let out = said.lock().unwrap().clone();
+    let out = said.finish();
     assert!(status.success() && out.contains("is free again"), "{out}");
     // The reader's transaction is still open; the results are an uninterrupted run's.
     assert_eq!(results(d, "db.sqlite"), results(clean.path(), "db.sqlite"));

@@ -1,4 +1,6 @@
 //! Helpers shared by the integration tests.
+// Each test binary includes this module and uses only part of it.
+#![allow(dead_code)]
 use std::path::Path;
 use std::process::Command;
 
@@ -49,5 +51,61 @@ console.log("xfer-probe-done");
     let rendered = dom.split("data-rendered=\"").nth(1).and_then(|s| s.split('"').next()).unwrap_or_default().to_owned();
     for f in figures {
         assert!(rendered.split(' ').any(|r| r == *f), "figure {f} is not rendered (rendered: {rendered})");
+    }
+}
+
+/// Everything a spawned process prints, stdout and stderr together, collected
+/// as it comes, so that a test can wait for a line (an event) instead of a time.
+pub struct Said {
+    text: std::sync::Arc<std::sync::Mutex<String>>,
+    readers: Vec<std::thread::JoinHandle<()>>,
+}
+
+impl Said {
+    /// Takes the child's piped stdout and stderr.
+    pub fn collect(child: &mut std::process::Child) -> Said {
+        use std::io::BufRead;
+        let text = std::sync::Arc::new(std::sync::Mutex::new(String::new()));
+        let pipes: [Box<dyn std::io::Read + Send>; 2] =
+            [Box::new(child.stdout.take().expect("piped stdout")), Box::new(child.stderr.take().expect("piped stderr"))];
+        let readers = pipes
+            .into_iter()
+            .map(|pipe| {
+                let text = text.clone();
+                std::thread::spawn(move || {
+                    for line in std::io::BufReader::new(pipe).lines().map_while(Result::ok) {
+                        let mut s = text.lock().unwrap();
+                        s.push_str(&line);
+                        s.push('\n');
+                    }
+                })
+            })
+            .collect();
+        Said { text, readers }
+    }
+
+    pub fn has(&self, needle: &str) -> bool {
+        self.text.lock().unwrap().contains(needle)
+    }
+
+    pub fn text(&self) -> String {
+        self.text.lock().unwrap().clone()
+    }
+
+    /// Waits until `needle` has been printed; fails after `limit`, showing what was.
+    pub fn wait_for(&self, needle: &str, limit: std::time::Duration) {
+        let start = std::time::Instant::now();
+        while !self.has(needle) {
+            assert!(start.elapsed() < limit, "no `{needle}` within {limit:?} in:\n{}", self.text());
+            std::thread::sleep(std::time::Duration::from_millis(50));
+        }
+    }
+
+    /// Everything, once the child has exited and its pipes are closed.
+    pub fn finish(self) -> String {
+        let Said { text, readers } = self;
+        readers.into_iter().for_each(|r| r.join().unwrap());
+        let all = text.lock().unwrap().clone();
+        all
     }
 }
