@@ -165,14 +165,14 @@ fn main() {
     // The rust backend's gradient alone, per compiled variant (same bits).
     let batch = t.replay.sample(&mut sampler, 60);
     let mut backprop = xfer::rl::backprop::Backprop::new();
-    let mut grads = xfer::rl::network::Params::zeros();
+    let mut grads = xfer::rl::arch::Params::zeros();
     let isa_us: Vec<(&str, f64)> = [("widest the CPU has", Isa::Best), ("AVX2", Isa::Avx2), ("baseline x86-64", Isa::Baseline)]
         .into_iter()
         .map(|(name, isa)| {
             let mut v = Vec::new();
             for _ in 0..300 {
                 let s = Instant::now();
-                backprop.gradient_on_isa(&t.net, &batch, &mut grads, isa);
+                backprop.gradient_on_isa(&mut t.net.inference(), &batch, &mut grads, isa);
                 v.push(s.elapsed().as_secs_f64() * 1e6);
             }
             (name, median(v))

@@ -1,4 +1,5 @@
-//! The DQN on real SUMO and real libtorch, with tiny budgets.
+//! The DQN on real SUMO and real libtorch, with tiny budgets; and the
+//! direction of the imports between `src/rl/`'s modules.
 use std::path::Path;
 
 use xfer::rl::checkpoint::{self, CheckpointError};
@@ -202,4 +203,33 @@ fn a_format_2_checkpoint_resumes_as_the_tch_run_it_was() {
     assert!(refused.contains("`backend: tch`") && refused.contains("--dqn backend=tch"), "{refused}");
     let resumed = run(&tch(b.path(), 80));
     assert!(straight.same_state(&resumed), "the format-2 run did not resume exactly");
+}
+
+/// `src/rl/` imports one way: each module only from those before it in
+/// this order (the one `rl/mod.rs` states), so there is no cycle and `arch`
+/// is the leaf. `config`, `numerics` and `schedule` are the core crate's.
+#[test]
+fn rl_modules_import_only_from_those_below_them() {
+    const ORDER: [&str; 13] =
+        ["arch", "isa", "replay", "layout", "inference", "rmsprop", "tch_net", "backprop", "network", "backend", "dqn", "checkpoint", "train"];
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("src/rl");
+    let mut files: Vec<String> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    files.sort();
+    let mut edges = 0;
+    for file in files.iter().filter(|f| *f != "mod.rs") {
+        let module = file.strip_suffix(".rs").unwrap();
+        let rank = ORDER.iter().position(|m| *m == module).unwrap_or_else(|| panic!("src/rl/{file} is not in ORDER"));
+        let text = std::fs::read_to_string(dir.join(file)).unwrap();
+        for line in text.lines() {
+            let Some(path) = line.trim().strip_prefix("use super::").or_else(|| line.trim().strip_prefix("use crate::rl::")) else { continue };
+            let target = path.split(|c: char| !(c.is_alphanumeric() || c == '_')).next().unwrap();
+            if target.is_empty() || ["config", "numerics", "schedule"].contains(&target) {
+                continue;
+            }
+            let to = ORDER.iter().position(|m| *m == target).unwrap_or_else(|| panic!("src/rl/{file} imports `{target}`, which is not in ORDER"));
+            assert!(to < rank, "src/rl/{file} imports `{target}`, which comes after it: `{line}`");
+            edges += 1;
+        }
+    }
+    assert!(edges > 20, "only {edges} imports found: is the parsing broken?");
 }

@@ -27,15 +27,15 @@
 //! Every sum runs in a fixed order over lane-independent loops, with no
 //! fused multiply-add, so the bits do not depend on the vector width: the
 //! step is compiled for AVX-512, AVX2 and the x86-64 baseline, picked at run
-//! time, and all three give the same numbers. They equal tch's autograd up
+//! time, and all three give the same numbers (`tests/isa.rs`). They equal tch's autograd up
 //! to rounding (`tests/backprop.rs`), not bit for bit. The gradients come out
 //! in the network's own layout (`layout.rs`), the weights', so RMSProp
 //! applies them element by element with no re-layout.
-use super::inference::{axpy, row, transpose, Inference, Input, A, C1, C2, H, K1, K2, P1, P2, R1, R2, SLOPE, W1, W2};
+use super::arch::{leaky, Own, Params, A, C1, C2, CONV1, CONV2, H, K1, K2, P1, P2, SLOPE};
+use super::inference::{axpy, row, transpose, Inference, Input};
 use super::isa::{multiversion, Isa};
-use super::network::{Params, QNetwork};
 use super::replay::Transition;
-use crate::sim::observation::{CHANNELS, COLS};
+use crate::sim::observation::CHANNELS;
 
 /// The gradient accumulators and scratch of a step, kept between steps so a
 /// step allocates nothing.
@@ -134,23 +134,24 @@ impl Backprop {
         }
     }
 
-    /// The gradient of the loss over `batch` at `net`'s weights, into
+    /// The gradient of the loss over `batch` at the weights of `inf` (the
+    /// decision path, up to date with them: `QNetwork::inference`), into
     /// `grads` (own layout); returns the loss.
-    pub fn gradient(&mut self, net: &QNetwork, batch: &[&Transition], grads: &mut Params) -> f64 {
-        self.gradient_on_isa(net, batch, grads, Isa::Best)
+    pub fn gradient(&mut self, inf: &mut Inference, batch: &[&Transition], grads: &mut Params<Own>) -> f64 {
+        self.gradient_on_isa(inf, batch, grads, Isa::Best)
     }
 
     /// `gradient`, on the instruction sets `isa` allows.
-    pub fn gradient_on_isa(&mut self, net: &QNetwork, batch: &[&Transition], grads: &mut Params, isa: Isa) -> f64 {
+    pub fn gradient_on_isa(&mut self, inf: &mut Inference, batch: &[&Transition], grads: &mut Params<Own>, isa: Isa) -> f64 {
         assert!(!batch.is_empty(), "an empty batch has no gradient");
-        self.gradient_with(&mut net.inference(), batch, grads, isa)
+        self.gradient_with(inf, batch, grads, isa)
     }
 
-    multiversion!(fn gradient_with(&mut self: Backprop, inf: &mut Inference, batch: &[&Transition], grads: &mut Params) -> f64 = gradient_on);
+    multiversion!(fn gradient_with(&mut self: Backprop, inf: &mut Inference, batch: &[&Transition], grads: &mut Params<Own>) -> f64 = gradient_on);
 
     /// The whole step, inlined into each instruction-set variant.
     #[inline(always)]
-    fn gradient_on(&mut self, inf: &mut Inference, batch: &[&Transition], grads: &mut Params) -> f64 {
+    fn gradient_on(&mut self, inf: &mut Inference, batch: &[&Transition], grads: &mut Params<Own>) -> f64 {
         self.start(inf);
         let scale = 2.0 / batch.len() as f32;
         let mut inputs = std::mem::take(&mut self.inputs);
@@ -215,7 +216,7 @@ impl Backprop {
         for q in 0..P2 {
             if inf.moved[q] {
                 self.pairs3[q].push((self.h2s.len() as u32, dz3_row));
-                self.h2s.push(inf.z2[q].map(super::inference::leaky));
+                self.h2s.push(inf.z2[q].map(leaky));
             } else {
                 add(&mut self.u3[q], &dz3);
             }
@@ -235,18 +236,17 @@ impl Backprop {
         for p in 0..P1 {
             if inf.touched[p] {
                 self.h1_row[p] = self.h1s.len() as u32;
-                self.h1s.push(inf.z1[p].map(super::inference::leaky));
+                self.h1s.push(inf.z1[p].map(leaky));
             }
         }
         for q in 0..P2 {
-            let (qy, qx) = (q / W2, q % W2);
             if !inf.moved[q] {
                 continue; // in `finish`
             }
             for ky in 0..K2 {
                 for kx in 0..K2 {
                     let k = ky * K2 + kx;
-                    let p = (2 * qy + ky) * W1 + 2 * qx + kx;
+                    let p = CONV2.input_at(q, ky, kx);
                     if inf.touched[p] {
                         self.pairs2[k].push((self.h1_row[p], (dz2_row0 + q) as u32));
                     } else {
@@ -261,17 +261,11 @@ impl Backprop {
             }
             // dh1[p] = Σ over the conv2 outputs q whose window holds p, at
             // offset k, of W2[k]ᵀ dz2[q].
-            let (r, col) = (p / W1, p % W1);
-            let (qy0, qy1) = ((r + 2).saturating_sub(K2) / 2, (r / 2).min(R2 - 1));
-            let (qx0, qx1) = ((col + 2).saturating_sub(K2) / 2, (col / 2).min(W2 - 1));
             let mut acc = [0.0f32; C1];
-            for qy in qy0..=qy1 {
-                for qx in qx0..=qx1 {
-                    let k = (r - 2 * qy) * K2 + (col - 2 * qx);
-                    let dz2 = &self.dz2s[dz2_row0 + qy * W2 + qx];
-                    for (o, &d) in dz2.iter().enumerate() {
-                        axpy(&mut acc, d, row(&self.w2_back, k * C2 + o));
-                    }
+            for (q, ky, kx) in CONV2.windows_holding(p) {
+                let k = ky * K2 + kx;
+                for (o, &d) in self.dz2s[dz2_row0 + q].iter().enumerate() {
+                    axpy(&mut acc, d, row(&self.w2_back, k * C2 + o));
                 }
             }
             self.dh1[p] = acc;
@@ -294,14 +288,8 @@ impl Backprop {
                 if v == 0.0 {
                     continue;
                 }
-                let (y, x) = (input.index as usize / COLS, input.index as usize % COLS);
-                let (oy0, oy1) = ((y + 2).saturating_sub(K1) / 2, (y / 2).min(R1 - 1));
-                let (ox0, ox1) = ((x + 2).saturating_sub(K1) / 2, (x / 2).min(W1 - 1));
-                for oy in oy0..=oy1 {
-                    for ox in ox0..=ox1 {
-                        let k = (ic * K1 + (y - 2 * oy)) * K1 + (x - 2 * ox);
-                        axpy(row_mut::<C1>(&mut self.g1, k), v, &self.dh1[oy * W1 + ox]);
-                    }
+                for (p, ky, kx) in CONV1.windows_holding(input.index as usize) {
+                    axpy(row_mut::<C1>(&mut self.g1, (ic * K1 + ky) * K1 + kx), v, &self.dh1[p]);
                 }
             }
         }
@@ -321,7 +309,7 @@ impl Backprop {
     /// Adds the batch-wide terms of the constant activations and hands the
     /// gradients to `grads`.
     #[inline(always)]
-    fn finish(&mut self, inf: &Inference, grads: &mut Params) {
+    fn finish(&mut self, inf: &Inference, grads: &mut Params<Own>) {
         // Unmoved conv2 outputs, all observations at once: their dz2 reaches
         // the conv2 bias, and every kernel offset's sum over untouched conv1
         // positions (no position in their window is touched).
@@ -363,11 +351,10 @@ impl Backprop {
         }
 
         // Hand the accumulators over; `start` zeroes what comes back.
-        let [conv1_b, conv1_w, conv2_b, conv2_w, fc_b, fc_w, out_b, out_w] = &mut grads.0;
-        for (acc, dst) in [(&mut self.g1, conv1_w), (&mut self.g2, conv2_w), (&mut self.g3, fc_w), (&mut self.g4, out_w)] {
-            assert_eq!(acc.len(), dst.len(), "gradient tensor of the wrong size");
-            std::mem::swap(acc, dst);
+        for (index, acc) in [(1, &mut self.g1), (3, &mut self.g2), (5, &mut self.g3), (7, &mut self.g4)] {
+            grads.swap_tensor(index, acc);
         }
+        let [conv1_b, _, conv2_b, _, fc_b, _, out_b, _] = grads.tensors_mut();
         conv1_b.copy_from_slice(&self.gb1);
         conv2_b.copy_from_slice(&self.gb2);
         fc_b.copy_from_slice(&self.gb3);

@@ -21,11 +21,11 @@ use std::path::{Path, PathBuf};
 
 use sha2::{Digest, Sha256};
 
+use super::arch::{shapes, Params, Tch, NAMES};
 use super::config::{Backend, DqnConfig};
 use super::dqn::RECENT;
 use super::dqn::{CurvePoint, Trainer};
 use super::layout;
-use super::network::{shapes, Params, NAMES};
 use super::replay::{Cell, ReplayBuffer, Transition};
 use crate::input::file::{self, FileError};
 use crate::rng::Rng;
@@ -409,7 +409,7 @@ fn decode(body: &[u8], version: u32) -> Result<Trainer, Bad> {
     t.episodes = meta.episodes;
     t.decisions = meta.decisions;
     t.net.import(&weights).map_err(Bad::Inconsistent)?;
-    t.opt.square_avg = layout::from_tch(&Params::from_named(&sq).map_err(Bad::Inconsistent)?);
+    t.opt.square_avg = layout::from_tch(&Params::<Tch>::from_named(&sq).map_err(Bad::Inconsistent)?);
     t.explore = explore;
     t.sampler = sampler;
     t.replay = ReplayBuffer { capacity: capacity as usize, items, next: next as usize };

@@ -19,12 +19,11 @@
 //! training streams and every model meets the same traffic.
 use std::collections::VecDeque;
 
-use super::backprop::Backprop;
-use super::config::{Backend, DqnConfig};
-use super::network::{Params, QNetwork};
+use super::backend::BackendStep;
+use super::config::DqnConfig;
+use super::network::QNetwork;
 use super::replay::{sparse, ReplayBuffer, Transition};
 use super::rmsprop::RmsProp;
-use super::tch_net::TchStep;
 use crate::rng::{derive_seed, Rng};
 use crate::sim::env::{Layout, Scene};
 use crate::sim::observation::Grid;
@@ -106,9 +105,8 @@ pub struct Trainer {
     pub init: Option<String>,
     pub net: QNetwork,
     pub opt: RmsProp,
-    /// What computes the gradients (`config.backend`), and where they go.
-    engine: Engine,
-    grads: Params,
+    /// What takes the gradient steps (`config.backend`), with its buffers.
+    backend: BackendStep,
     pub replay: ReplayBuffer,
     pub explore: Rng,
     pub sampler: Rng,
@@ -121,12 +119,6 @@ pub struct Trainer {
     /// Outcomes of the last `RECENT` training episodes.
     pub recent: VecDeque<Outcome>,
     pub curve: Vec<CurvePoint>,
-}
-
-/// The gradient backend of a run.
-enum Engine {
-    Rust(Box<Backprop>),
-    Tch(Box<TchStep>),
 }
 
 impl std::fmt::Debug for Trainer {
@@ -146,10 +138,7 @@ impl Trainer {
         tch::set_num_threads(config.threads);
         let net = QNetwork::new(seed);
         let opt = RmsProp::new(config.learning_rate, config.rms_alpha, config.rms_eps);
-        let engine = match config.backend {
-            Backend::Rust => Engine::Rust(Box::default()),
-            Backend::Tch => Engine::Tch(Box::new(TchStep::new(tch::Device::Cpu))),
-        };
+        let backend = BackendStep::new(config.backend);
         Trainer {
             task,
             replay: ReplayBuffer::new(config.replay_capacity),
@@ -161,8 +150,7 @@ impl Trainer {
             init: None,
             net,
             opt,
-            engine,
-            grads: Params::zeros(),
+            backend,
             iteration: 0,
             episodes: 0,
             decisions: 0,
@@ -219,14 +207,7 @@ impl Trainer {
     /// One RMSProp step on a sampled batch; returns the loss.
     pub fn gradient_step(&mut self) -> f64 {
         let batch = self.replay.sample(&mut self.sampler, self.config.batch_size);
-        match &mut self.engine {
-            Engine::Rust(b) => {
-                let loss = b.gradient(&self.net, &batch, &mut self.grads);
-                self.opt.step(self.net.params_mut(), &self.grads);
-                loss
-            }
-            Engine::Tch(t) => t.step(&mut self.net, &mut self.opt, &batch),
-        }
+        self.backend.step(&mut self.net, &mut self.opt, &batch)
     }
 
     /// Evaluates greedily on `env` (the task named `task`) and appends the

@@ -1,6 +1,6 @@
-//! The decision forward pass: the Q-network of `network.rs` evaluated on one
+//! The decision forward pass: the Q-network of `arch.rs` evaluated on one
 //! grid directly in Rust, over its weights in the network's own layout
-//! (`layout.rs`), which hold them.
+//! (`layout.rs`), which it holds.
 //!
 //! A decision needs one batch-1 forward pass, where libtorch spends most of
 //! its time in dispatch and allocation rather than arithmetic. This path
@@ -26,45 +26,12 @@
 //! greedy action and the Q-values against the tch network on grids from real
 //! SUMO episodes. The constant fields must be refreshed whenever the weights
 //! change; `QNetwork` does that lazily, at the first decision after a change.
+use super::arch::{leaky, Own, Params, A, C1, C2, CONV1, CONV2, H, K1, K2, P1, P2};
 use super::isa::{multiversion, Isa};
-use super::network::Params;
 use crate::sim::observation::{CHANNELS, COLS, ROWS};
 
-/// Conv1 output channels.
-pub(super) const C1: usize = 32;
-/// Conv2 output channels.
-pub(super) const C2: usize = 64;
-/// Hidden units of the fully connected layer.
-pub(super) const H: usize = 100;
-/// Q outputs.
-pub(super) const A: usize = 5;
-/// Conv1 kernel size and stride.
-pub(super) const K1: usize = 6;
-/// Conv2 kernel size.
-pub(super) const K2: usize = 3;
-/// Conv1 output rows and columns.
-pub(super) const R1: usize = (ROWS - K1) / 2 + 1;
-pub(super) const W1: usize = (COLS - K1) / 2 + 1;
-/// Conv2 output rows and columns.
-pub(super) const R2: usize = (R1 - K2) / 2 + 1;
-pub(super) const W2: usize = (W1 - K2) / 2 + 1;
-/// Conv1 and conv2 output positions.
-pub(super) const P1: usize = R1 * W1;
-pub(super) const P2: usize = R2 * W2;
-/// Inputs of the fully connected layer (tch flattens `[C2][R2][W2]`).
-#[cfg(test)]
-pub(super) const FC_IN: usize = C2 * P2;
-/// Negative slope of tch's `leaky_relu`.
-pub(super) const SLOPE: f32 = 0.01;
-
-#[inline(always)]
-pub(super) fn leaky(x: f32) -> f32 {
-    if x > 0.0 {
-        x
-    } else {
-        x * SLOPE
-    }
-}
+// The output layer's dot products run in four lanes.
+const _: () = assert!(H % 4 == 0);
 
 /// `acc += d × w`, element-wise over fixed-size rows (vectorised by LLVM).
 #[inline(always)]
@@ -110,7 +77,7 @@ pub struct Input {
 /// fields after the weights change. `backprop` reads the activations.
 pub struct Inference {
     /// The weights: `QNetwork`'s, and RMSProp's to update.
-    pub(super) w: Params,
+    pub(super) w: Params<Own>,
     pub(super) h1_base: [f32; C1],
     pub(super) z2_base: [f32; C2],
     pub(super) h2_base: [f32; C2],
@@ -141,7 +108,7 @@ impl Inference {
     }
 
     /// The network with weights `w` (own layout).
-    pub fn with_weights(w: Params) -> Inference {
+    pub fn with_weights(w: Params<Own>) -> Inference {
         let mut net = Inference {
             w,
             h1_base: [0.0; C1],
@@ -161,14 +128,21 @@ impl Inference {
     }
 
     /// The weights (own layout).
-    pub fn weights(&self) -> &Params {
+    pub fn weights(&self) -> &Params<Own> {
         &self.w
     }
 
     /// The weights, to change them; `refresh` must follow before the next
     /// forward pass.
-    pub fn weights_mut(&mut self) -> &mut Params {
+    pub fn weights_mut(&mut self) -> &mut Params<Own> {
         &mut self.w
+    }
+
+    /// The constant fields derived from the weights (`h1_base`, `z2_base`,
+    /// `h2_base`, `z3_base`), as of the last `refresh`: for tests that
+    /// compare them to the bit.
+    pub fn constant_fields(&self) -> [&[f32]; 4] {
+        [&self.h1_base, &self.z2_base, &self.h2_base, &self.z3_base]
     }
 
     /// Recomputes the constant fields from the weights, on the widest
@@ -246,20 +220,12 @@ impl Inference {
                 if v == 0.0 {
                     continue;
                 }
-                let (y, x) = (input.index as usize / COLS, input.index as usize % COLS);
-                // Outputs oy with 2·oy ≤ y < 2·oy + K1.
-                let (oy0, oy1) = ((y + 2).saturating_sub(K1) / 2, (y / 2).min(R1 - 1));
-                let (ox0, ox1) = ((x + 2).saturating_sub(K1) / 2, (x / 2).min(W1 - 1));
-                for oy in oy0..=oy1 {
-                    for ox in ox0..=ox1 {
-                        let p = oy * W1 + ox;
-                        if !self.touched[p] {
-                            self.touched[p] = true;
-                            self.z1[p] = self.w.conv1_b().try_into().unwrap();
-                        }
-                        let k = (ic * K1 + (y - 2 * oy)) * K1 + (x - 2 * ox);
-                        axpy(&mut self.z1[p], v, row(self.w.conv1_w(), k));
+                for (p, ky, kx) in CONV1.windows_holding(input.index as usize) {
+                    if !self.touched[p] {
+                        self.touched[p] = true;
+                        self.z1[p] = self.w.conv1_b().try_into().unwrap();
                     }
+                    axpy(&mut self.z1[p], v, row(self.w.conv1_w(), (ic * K1 + ky) * K1 + kx));
                 }
             }
         }
@@ -271,25 +237,18 @@ impl Inference {
             }
             let h1 = self.z1[p].map(leaky);
             let d: [f32; C1] = std::array::from_fn(|c| h1[c] - self.h1_base[c]);
-            let (r, col) = (p / W1, p % W1);
-            // Outputs q with 2·q ≤ r ≤ 2·q + K2 − 1.
-            let (qy0, qy1) = ((r + 2).saturating_sub(K2) / 2, (r / 2).min(R2 - 1));
-            let (qx0, qx1) = ((col + 2).saturating_sub(K2) / 2, (col / 2).min(W2 - 1));
-            for qy in qy0..=qy1 {
-                for qx in qx0..=qx1 {
-                    let q = qy * W2 + qx;
-                    if !self.moved[q] {
-                        self.moved[q] = true;
-                        self.z2[q] = self.z2_base;
-                    }
-                    let k = (r - 2 * qy) * K2 + (col - 2 * qx);
-                    // A local accumulator stays in registers.
-                    let mut acc = self.z2[q];
-                    for (ic, &dc) in d.iter().enumerate() {
-                        axpy(&mut acc, dc, row(self.w.conv2_w(), k * C1 + ic));
-                    }
-                    self.z2[q] = acc;
+            for (q, ky, kx) in CONV2.windows_holding(p) {
+                if !self.moved[q] {
+                    self.moved[q] = true;
+                    self.z2[q] = self.z2_base;
                 }
+                let k = ky * K2 + kx;
+                // A local accumulator stays in registers.
+                let mut acc = self.z2[q];
+                for (ic, &dc) in d.iter().enumerate() {
+                    axpy(&mut acc, dc, row(self.w.conv2_w(), k * C1 + ic));
+                }
+                self.z2[q] = acc;
             }
         }
         // fc: the base plus each moved conv2 output's change.
@@ -338,12 +297,13 @@ pub fn argmax(q: &[f32]) -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::rl::arch::{Tch, FC_IN, R1, R2, STRIDE, W1, W2};
     use crate::rl::layout::from_tch;
     use crate::rng::Rng;
 
     /// The network evaluated densely and naively in f64, straight from the
     /// tch layouts.
-    fn reference(w: &Params, x: &[f32]) -> [f64; A] {
+    fn reference(w: &Params<Tch>, x: &[f32]) -> [f64; A] {
         let lk = |v: f64| if v > 0.0 { v } else { v * 0.01 };
         let mut h1 = vec![0.0f64; C1 * P1];
         for oc in 0..C1 {
@@ -353,7 +313,8 @@ mod tests {
                     for ic in 0..CHANNELS {
                         for ky in 0..K1 {
                             for kx in 0..K1 {
-                                s += w.conv1_w()[((oc * CHANNELS + ic) * K1 + ky) * K1 + kx] as f64 * x[(ic * ROWS + 2 * oy + ky) * COLS + 2 * ox + kx] as f64;
+                                s += w.conv1_w()[((oc * CHANNELS + ic) * K1 + ky) * K1 + kx] as f64
+                                    * x[(ic * ROWS + STRIDE * oy + ky) * COLS + STRIDE * ox + kx] as f64;
                             }
                         }
                     }
@@ -369,7 +330,7 @@ mod tests {
                     for ic in 0..C1 {
                         for ky in 0..K2 {
                             for kx in 0..K2 {
-                                s += w.conv2_w()[((oc * C1 + ic) * K2 + ky) * K2 + kx] as f64 * h1[ic * P1 + (2 * qy + ky) * W1 + 2 * qx + kx];
+                                s += w.conv2_w()[((oc * C1 + ic) * K2 + ky) * K2 + kx] as f64 * h1[ic * P1 + (STRIDE * qy + ky) * W1 + STRIDE * qx + kx];
                             }
                         }
                     }
@@ -390,11 +351,11 @@ mod tests {
     }
 
     /// Weights in tch's layout at roughly tch's default init scales (1/sqrt(fan_in)).
-    fn random_weights(rng: &mut Rng) -> Params {
+    fn random_weights(rng: &mut Rng) -> Params<Tch> {
         let scales = [0.1, 0.1, 0.06, 0.06, 0.03, 0.03, 0.1, 0.1];
         let mut w = Params::zeros();
-        for (v, s) in w.0.iter_mut().zip(scales) {
-            *v = uniform(rng, v.len(), s);
+        for (v, s) in w.tensors_mut().into_iter().zip(scales) {
+            v.copy_from_slice(&uniform(rng, v.len(), s));
         }
         w
     }
@@ -431,36 +392,6 @@ mod tests {
                 assert!((got[a] as f64 - want[a]).abs() < 1e-5, "action {a}: {} vs {}", got[a], want[a]);
             }
         }
-    }
-
-    /// Refreshing and deciding on every compiled variant gives the same bits.
-    #[test]
-    fn every_instruction_set_variant_gives_the_same_bits() {
-        let mut rng = Rng::new(9);
-        let w = from_tch(&random_weights(&mut rng));
-        let n = CHANNELS * ROWS * COLS;
-        let grids: Vec<Vec<f32>> = (0..20)
-            .map(|k| {
-                let mut g = vec![0.0f32; n];
-                for _ in 0..(1 + k % 12) {
-                    let i = rng.below((ROWS * COLS) as u64) as usize;
-                    g[i] = 1.0;
-                    g[ROWS * COLS + i] = rng.below(100) as f32 / 100.0;
-                    g[2 * ROWS * COLS + i] = rng.below(3) as f32 * 0.5 - 0.5;
-                }
-                g
-            })
-            .collect();
-        let run = |isa: Isa| {
-            let mut net = Inference::with_weights(w.clone());
-            net.refresh_on_isa(isa);
-            let fields: Vec<u32> = [&net.h1_base[..], &net.z2_base, &net.h2_base, &net.z3_base].iter().flat_map(|v| v.iter().map(|x| x.to_bits())).collect();
-            let q: Vec<u32> = grids.iter().flat_map(|g| net.q_values_on_isa(g, isa).map(f32::to_bits)).collect();
-            (fields, q)
-        };
-        let base = run(Isa::Baseline);
-        assert_eq!(run(Isa::Avx2), base);
-        assert_eq!(run(Isa::Best), base);
     }
 
     #[test]

@@ -1,7 +1,8 @@
-//! The two layouts of the network's weights and the exact permutations
-//! between them: tch's (checkpoints, exports, the `tch` backend) and the
-//! network's own, which the Rust paths compute in (the decision path, the
-//! `rust` backend's gradient and RMSProp).
+//! The two layouts of the network's weights (`arch::Own`, `arch::Tch`) and
+//! the exact permutations between them: tch's (checkpoints, exports, the
+//! `tch` backend) and the network's own, which the Rust paths compute in
+//! (the decision path, the `rust` backend's gradient and RMSProp). The one
+//! place where values cross from one layout to the other.
 //!
 //! | tensor | tch | own |
 //! |---|---|---|
@@ -17,30 +18,29 @@
 //! no step re-lays them out; only checkpoints and the `tch` backend do.
 use tch::{Device, Kind, Tensor};
 
-use super::inference::{C1, C2, H, P2};
-use super::network::{shapes, Params};
+use super::arch::{shapes, Own, Params, Tch, C1, C2, H, P2};
 
 /// `own`, from weights (or per-weight state) in tch's layout.
-pub fn from_tch(tch: &Params) -> Params {
+pub fn from_tch(tch: &Params<Tch>) -> Params<Own> {
     let mut own = Params::zeros();
     from_tch_into(tch, &mut own);
     own
 }
 
 /// `from_tch` into `own`'s vectors.
-pub fn from_tch_into(tch: &Params, own: &mut Params) {
-    for (i, (shape, (src, dst))) in shapes().iter().zip(tch.0.iter().zip(own.0.iter_mut())).enumerate() {
-        copy_own(i, &Tensor::from_slice(src).reshape(shape), dst);
+pub fn from_tch_into(tch: &Params<Tch>, own: &mut Params<Own>) {
+    for (i, shape) in shapes().iter().enumerate() {
+        copy_own(i, &Tensor::from_slice(&tch.tensors()[i]).reshape(shape), own);
     }
 }
 
 /// tch's layout, from `own`.
-pub fn to_tch(own: &Params) -> Params {
+pub fn to_tch(own: &Params<Own>) -> Params<Tch> {
     let mut tch = Params::zeros();
-    for (i, (shape, (src, dst))) in shapes().iter().zip(own.0.iter().zip(tch.0.iter_mut())).enumerate() {
+    for (i, (shape, dst)) in shapes().iter().zip(tch.tensors_mut()).enumerate() {
         with_blob(dst, shape, |t| {
             let mut view = own_view(i, t);
-            view.copy_(&Tensor::from_slice(src).reshape(view.size()));
+            view.copy_(&Tensor::from_slice(&own.tensors()[i]).reshape(view.size()));
         });
     }
     tch
@@ -62,12 +62,12 @@ pub fn own_view(index: usize, t: &Tensor) -> Tensor {
     }
 }
 
-/// Copies parameter `index` of a tch network (on any device) into `own`,
-/// in the own layout, in one pass.
-pub fn copy_own(index: usize, t: &Tensor, own: &mut [f32]) {
+/// Copies parameter `index` of a tch network (a tensor in tch's layout, on
+/// any device) into tensor `index` of `own`, in the own layout, in one pass.
+pub fn copy_own(index: usize, t: &Tensor, own: &mut Params<Own>) {
     let view = own_view(index, t);
     assert_eq!(view.kind(), Kind::Float);
-    with_blob(own, &view.size(), |t| {
+    with_blob(own.tensor_mut(index), &view.size(), |t| {
         t.copy_(&view);
     });
 }
@@ -87,27 +87,28 @@ fn with_blob(values: &mut [f32], shape: &[i64], f: impl FnOnce(&mut Tensor)) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::rl::inference::{K1, K2};
+    use crate::rl::arch::{K1, K2};
     use crate::sim::observation::CHANNELS;
 
     /// Every value lands where the table says, and the two maps are inverse.
     #[test]
     fn the_permutations_follow_the_table_and_invert_each_other() {
-        let mut tch = Params::zeros();
-        for (t, v) in tch.0.iter_mut().enumerate() {
+        let mut tch = Params::<Tch>::zeros();
+        for (t, v) in tch.tensors_mut().into_iter().enumerate() {
             for (i, x) in v.iter_mut().enumerate() {
                 *x = (t * 1_000_000 + i) as f32;
             }
         }
         let own = from_tch(&tch);
+        let (o, t) = (own.tensors(), tch.tensors());
         let (ic, ky, kx, oc) = (2, 5, 1, 17);
-        assert_eq!(own.0[1][((ic * K1 + ky) * K1 + kx) * C1 + oc], tch.0[1][((oc * CHANNELS + ic) * K1 + ky) * K1 + kx]);
+        assert_eq!(o[1][((ic * K1 + ky) * K1 + kx) * C1 + oc], t[1][((oc * CHANNELS + ic) * K1 + ky) * K1 + kx]);
         let (k, ic, oc) = (7, 30, 41);
-        assert_eq!(own.0[3][(k * C1 + ic) * C2 + oc], tch.0[3][(oc * C1 + ic) * K2 * K2 + k]);
+        assert_eq!(o[3][(k * C1 + ic) * C2 + oc], t[3][(oc * C1 + ic) * K2 * K2 + k]);
         let (q, oc, h) = (11, 63, 99);
-        assert_eq!(own.0[5][(q * C2 + oc) * H + h], tch.0[5][h * C2 * P2 + oc * P2 + q]);
-        assert_eq!(own.0[7], tch.0[7]);
-        assert_ne!(own, tch);
+        assert_eq!(o[5][(q * C2 + oc) * H + h], t[5][h * C2 * P2 + oc * P2 + q]);
+        assert_eq!(o[7], t[7]);
+        assert_ne!(o, t);
         assert_eq!(to_tch(&own), tch);
     }
 }

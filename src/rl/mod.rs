@@ -6,8 +6,15 @@
 //! signature that decides whether two machines compute the same bits
 //! (`numerics`) — are plain data that the spec and the planner read too, so
 //! they are owned by `xfer_core::rl` and re-exported here.
+//!
+//! The modules import one way, each only from those before it here: `arch`
+//! (sizes, names, the typed layouts), `isa`, `replay`; `layout` (the one
+//! conversion between the layouts); `inference`, `rmsprop`, `tch_net`;
+//! `backprop`; `network`; `backend`; `dqn`; `checkpoint`; `train`.
 pub use xfer_core::rl::{config, numerics, schedule};
 
+pub mod arch;
+pub mod backend;
 pub mod backprop;
 pub mod checkpoint;
 pub mod dqn;

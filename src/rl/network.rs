@@ -1,90 +1,17 @@
-//! The Q-network of the paper (Section 4.1): conv 32×6×6 stride 2 → conv
-//! 64×3×3 stride 2 → fully connected 100 → 5 linear outputs (go; wait 1, 2,
-//! 4, 8), leaky ReLU throughout, on the 3×18×26 observation grid.
-//!
-//! The weights live in plain vectors (`Params`) in the network's own layout
-//! (`layout.rs`), inside the decision path (`inference::Inference`), which
-//! computes on them directly: a decision, the `rust` backend's gradient and
-//! RMSProp read and write the same vectors, and the constant fields derived
-//! from them are refreshed lazily at the first decision after they change.
-//! Exports, checkpoints and the `tch` backend see tch's layout.
+//! The Q-network (`arch.rs`) as the rest of xfer uses it: its weights in
+//! plain vectors (`Params<Own>`) in the network's own layout (`layout.rs`),
+//! inside the decision path (`inference::Inference`), which computes on them
+//! directly: a decision, the `rust` backend's gradient and RMSProp read and
+//! write the same vectors, and the constant fields derived from them are
+//! refreshed lazily at the first decision after they change. Exports,
+//! checkpoints and the `tch` backend see tch's layout (`Params<Tch>`).
 use std::cell::{Ref, RefCell, RefMut};
 
+use super::arch::{Own, Params, Tch, A};
 use super::inference::{argmax, Inference};
 use super::layout;
 use super::tch_net::TchNet;
 use crate::sim::observation::Grid;
-
-/// Outputs: one Q-value per action of `sim::Action::ALL`.
-pub const OUTPUTS: i64 = 5;
-
-/// The parameter tensors, sorted by name: the order of the optimizer state
-/// and of checkpoints.
-pub const NAMES: [&str; 8] = ["conv1.bias", "conv1.weight", "conv2.bias", "conv2.weight", "fc.bias", "fc.weight", "out.bias", "out.weight"];
-
-/// Their shapes, in tch's layouts (`[out][in][ky][kx]`, `[out][in]`).
-pub fn shapes() -> [Vec<i64>; 8] {
-    [vec![32], vec![32, 3, 6, 6], vec![64], vec![64, 32, 3, 3], vec![100], vec![100, 64 * 3 * 5], vec![5], vec![5, 100]]
-}
-
-/// One value per parameter of the network (weights, gradients or optimizer
-/// state), tensor by tensor in `NAMES` order. Within a tensor the values
-/// are in tch's layout or in the network's own (`layout.rs`), as the code
-/// holding them says; the accessors name the tensors in either.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Params(pub [Vec<f32>; 8]);
-
-impl Params {
-    /// All zeros.
-    pub fn zeros() -> Params {
-        Params(shapes().map(|s| vec![0.0; s.iter().product::<i64>() as usize]))
-    }
-
-    pub fn conv1_b(&self) -> &[f32] {
-        &self.0[0]
-    }
-    pub fn conv1_w(&self) -> &[f32] {
-        &self.0[1]
-    }
-    pub fn conv2_b(&self) -> &[f32] {
-        &self.0[2]
-    }
-    pub fn conv2_w(&self) -> &[f32] {
-        &self.0[3]
-    }
-    pub fn fc_b(&self) -> &[f32] {
-        &self.0[4]
-    }
-    pub fn fc_w(&self) -> &[f32] {
-        &self.0[5]
-    }
-    pub fn out_b(&self) -> &[f32] {
-        &self.0[6]
-    }
-    pub fn out_w(&self) -> &[f32] {
-        &self.0[7]
-    }
-
-    /// (name, shape, values) per tensor, in `NAMES` order.
-    pub fn named(&self) -> Vec<(String, Vec<i64>, Vec<f32>)> {
-        NAMES.iter().zip(shapes()).zip(&self.0).map(|((n, s), v)| (n.to_string(), s, v.clone())).collect()
-    }
-
-    /// From (name, shape, values) per tensor; names and shapes must be the network's.
-    pub fn from_named(tensors: &[(String, Vec<i64>, Vec<f32>)]) -> Result<Params, String> {
-        if tensors.len() != NAMES.len() {
-            return Err(format!("expected {} weight tensors, found {}", NAMES.len(), tensors.len()));
-        }
-        let mut out = Params::zeros();
-        for (((name, shape), (tname, tshape, values)), dst) in NAMES.iter().zip(shapes()).zip(tensors).zip(out.0.iter_mut()) {
-            if name != tname || shape != *tshape || values.len() != dst.len() {
-                return Err(format!("weight `{tname}` {tshape:?} does not fit `{name}` {shape:?}"));
-            }
-            dst.copy_from_slice(values);
-        }
-        Ok(out)
-    }
-}
 
 /// The Q-network: its weights, held by the decision path.
 pub struct QNetwork {
@@ -108,18 +35,18 @@ impl QNetwork {
     }
 
     /// A network with these weights (own layout).
-    pub fn from_params(params: Params) -> QNetwork {
+    pub fn from_params(params: Params<Own>) -> QNetwork {
         QNetwork { version: 0, decision: RefCell::new(Decision { net: Box::new(Inference::with_weights(params)), stale: false }) }
     }
 
     /// The weights (own layout).
-    pub fn params(&self) -> Ref<'_, Params> {
+    pub fn params(&self) -> Ref<'_, Params<Own>> {
         Ref::map(self.decision.borrow(), |d| d.net.weights())
     }
 
     /// The weights (own layout), to change them; the decision path
     /// refreshes its constant fields before it is next used.
-    pub fn params_mut(&mut self) -> &mut Params {
+    pub fn params_mut(&mut self) -> &mut Params<Own> {
         self.version += 1;
         let d = self.decision.get_mut();
         d.stale = true;
@@ -127,7 +54,7 @@ impl QNetwork {
     }
 
     /// The weights in tch's layout.
-    pub fn tch_params(&self) -> Params {
+    pub fn tch_params(&self) -> Params<Tch> {
         layout::to_tch(&self.params())
     }
 
@@ -138,7 +65,7 @@ impl QNetwork {
 
     /// Q-values of one observation, on the batch-1 path (see
     /// `inference.rs`): equal to tch's (`TchNet::q_values`) up to rounding.
-    pub fn q_values(&self, grid: &Grid) -> [f32; OUTPUTS as usize] {
+    pub fn q_values(&self, grid: &Grid) -> [f32; A] {
         self.inference().q_values(&grid.values)
     }
 
@@ -148,7 +75,7 @@ impl QNetwork {
     }
 
     /// The decision path, up to date with the weights: what `backprop`
-    /// runs its forward passes on.
+    /// runs its forward passes on (`Backprop::gradient`).
     pub fn inference(&self) -> RefMut<'_, Inference> {
         let mut d = self.decision.borrow_mut();
         if d.stale {
@@ -171,7 +98,7 @@ impl QNetwork {
 
     /// Overwrites the weights with exported ones; names and shapes must match.
     pub fn import(&mut self, weights: &[(String, Vec<i64>, Vec<f32>)]) -> Result<(), String> {
-        let tch = Params::from_named(weights)?;
+        let tch = Params::<Tch>::from_named(weights)?;
         layout::from_tch_into(&tch, self.params_mut());
         Ok(())
     }

@@ -1,14 +1,13 @@
-//! The Q-network as a tch module: where the initial weights come from
-//! (tch's default initialisation, drawn from torch's generator), the dense
-//! reference forward pass, and the `tch` backend's gradient (libtorch's
-//! autograd on the dense batch).
+//! The Q-network (`arch.rs`) as a tch module, in tch's layout: where the
+//! initial weights come from (tch's default initialisation, drawn from
+//! torch's generator), the dense reference forward pass, and libtorch's
+//! autograd on the dense batch (the reference for `backprop.rs`, and the
+//! network the `tch` backend steps: `backend.rs`).
 use tch::nn::{self, Module};
 use tch::{Device, Kind, Tensor};
 
-use super::layout;
-use super::network::{Params, QNetwork, NAMES, OUTPUTS};
+use super::arch::{shapes, Params, Tch, A, C1, C2, FC_IN, H, K1, K2, NAMES, STRIDE};
 use super::replay::{fill, Transition};
-use super::rmsprop::RmsProp;
 use crate::sim::observation::{Grid, CHANNELS, COLS, ROWS};
 
 /// The four layers in a tch variable store.
@@ -18,10 +17,6 @@ pub struct TchNet {
     conv2: nn::Conv2D,
     fc: nn::Linear,
     out: nn::Linear,
-}
-
-fn conv_out(size: i64, kernel: i64, stride: i64) -> i64 {
-    (size - kernel) / stride + 1
 }
 
 impl TchNet {
@@ -34,17 +29,18 @@ impl TchNet {
         tch::manual_seed(seed as i64);
         let vs = nn::VarStore::new(device);
         let root = vs.root();
-        let stride2 = nn::ConvConfig { stride: 2, ..Default::default() };
-        let conv1 = nn::conv2d(&root / "conv1", CHANNELS as i64, 32, 6, stride2);
-        let conv2 = nn::conv2d(&root / "conv2", 32, 64, 3, stride2);
-        let (h, w) = (conv_out(conv_out(ROWS as i64, 6, 2), 3, 2), conv_out(conv_out(COLS as i64, 6, 2), 3, 2));
-        let fc = nn::linear(&root / "fc", 64 * h * w, 100, Default::default());
-        let out = nn::linear(&root / "out", 100, OUTPUTS, Default::default());
-        TchNet { vs, conv1, conv2, fc, out }
+        let stride = nn::ConvConfig { stride: STRIDE as i64, ..Default::default() };
+        let conv1 = nn::conv2d(&root / "conv1", CHANNELS as i64, C1 as i64, K1 as i64, stride);
+        let conv2 = nn::conv2d(&root / "conv2", C1 as i64, C2 as i64, K2 as i64, stride);
+        let fc = nn::linear(&root / "fc", FC_IN as i64, H as i64, Default::default());
+        let out = nn::linear(&root / "out", H as i64, A as i64, Default::default());
+        let net = TchNet { vs, conv1, conv2, fc, out };
+        debug_assert!(net.variables().iter().map(Tensor::size).eq(shapes()), "the tch module's shapes are `arch::SHAPES`");
+        net
     }
 
     /// A network on `device` holding `params`.
-    pub fn with_params(params: &Params, device: Device) -> TchNet {
+    pub fn with_params(params: &Params<Tch>, device: Device) -> TchNet {
         let mut net = TchNet::new(0, device);
         net.load(params);
         net
@@ -69,10 +65,10 @@ impl TchNet {
     }
 
     /// Overwrites the weights.
-    pub fn load(&mut self, params: &Params) {
+    pub fn load(&mut self, params: &Params<Tch>) {
         let device = self.vs.device();
         tch::no_grad(|| {
-            for (mut t, values) in self.variables().into_iter().zip(&params.0) {
+            for (mut t, values) in self.variables().into_iter().zip(params.tensors()) {
                 let src = Tensor::from_slice(values).reshape(t.size()).to_device(device);
                 t.copy_(&src);
             }
@@ -80,9 +76,9 @@ impl TchNet {
     }
 
     /// The weights.
-    pub fn params(&self) -> Params {
+    pub fn params(&self) -> Params<Tch> {
         let mut out = Params::zeros();
-        for (t, dst) in self.variables().iter().zip(out.0.iter_mut()) {
+        for (t, dst) in self.variables().iter().zip(out.tensors_mut()) {
             let n = dst.len();
             t.to_device(Device::Cpu).copy_data(dst, n);
         }
@@ -98,11 +94,12 @@ impl TchNet {
     }
 
     /// Q-values of one observation.
-    pub fn q_values(&self, grid: &Grid) -> [f32; OUTPUTS as usize] {
+    pub fn q_values(&self, grid: &Grid) -> [f32; A] {
         let x = Tensor::from_slice(&grid.values).reshape([1, CHANNELS as i64, ROWS as i64, COLS as i64]).to_device(self.vs.device());
         let q = tch::no_grad(|| self.forward(&x)).to_device(Device::Cpu);
-        let v: Vec<f32> = Vec::try_from(&q.reshape([OUTPUTS])).expect("q values");
-        [v[0], v[1], v[2], v[3], v[4]]
+        let mut out = [0.0; A];
+        q.reshape([A as i64]).copy_data(&mut out, A);
+        out
     }
 
     /// A batch as dense tensors: observations `[n, 3, 18, 26]`, actions
@@ -125,9 +122,9 @@ impl TchNet {
     /// The gradient of `mean((Q(s, a) − G)²)` over the batch (observations
     /// `[B, 3, 18, 26]`, actions `[B, 1]` int64, returns `[B, 1]`) at
     /// `params`, into `grads`; returns the loss.
-    pub fn gradient(&mut self, params: &Params, batch: &(Tensor, Tensor, Tensor), grads: &mut Params) -> f64 {
+    pub fn gradient(&mut self, params: &Params<Tch>, batch: &(Tensor, Tensor, Tensor), grads: &mut Params<Tch>) -> f64 {
         let loss = self.gradient_only(params, batch);
-        for (mut t, dst) in self.variables().into_iter().zip(grads.0.iter_mut()) {
+        for (mut t, dst) in self.variables().into_iter().zip(grads.tensors_mut()) {
             let n = dst.len();
             t.grad().to_device(Device::Cpu).to_kind(Kind::Float).copy_data(dst, n);
             t.zero_grad();
@@ -136,7 +133,7 @@ impl TchNet {
     }
 
     /// Loads `params` and leaves the batch's gradient in the variables' grads.
-    fn gradient_only(&mut self, params: &Params, batch: &(Tensor, Tensor, Tensor)) -> f64 {
+    fn gradient_only(&mut self, params: &Params<Tch>, batch: &(Tensor, Tensor, Tensor)) -> f64 {
         self.load(params);
         let device = self.vs.device();
         let kind = self.variables()[0].kind();
@@ -144,74 +141,6 @@ impl TchNet {
         let q = self.forward(&obs).gather(1, &actions, false);
         let loss = (q - targets).square().mean(kind);
         loss.backward();
-        loss.double_value(&[])
-    }
-}
-
-/// The `backend: tch` step: autograd on a `TchNet`, then RMSProp in tensor
-/// ops (PyTorch's, whose f32 rounding, fused multiply-adds included,
-/// `rmsprop.rs` does not reproduce) on the optimizer state held as tensors.
-/// The tensors are the working copy: after each step the weights and state
-/// are copied straight into the run's vectors (for decisions and
-/// checkpoints, which hold them in the network's own layout: the copy reads
-/// through `layout::own_view`), and they are reloaded from them only when the
-/// weights changed elsewhere (an import, a resumed checkpoint). RMSProp's
-/// temporaries live in buffers made once, so a step allocates no
-/// parameter-sized memory.
-pub struct TchStep {
-    net: TchNet,
-    square_avg: Vec<Tensor>,
-    /// Two scratch tensors per parameter, shaped like it.
-    scratch: Vec<[Tensor; 2]>,
-    /// `QNetwork::version` of the weights the tensors hold.
-    synced: Option<u64>,
-}
-
-impl TchStep {
-    pub fn new(device: Device) -> TchStep {
-        let net = TchNet::new(0, device);
-        let scratch = net.variables().iter().map(|p| [p.zeros_like(), p.zeros_like()]).collect();
-        TchStep { net, square_avg: Vec::new(), scratch, synced: None }
-    }
-
-    /// One step on `batch`; returns the loss.
-    pub fn step(&mut self, net: &mut QNetwork, opt: &mut RmsProp, batch: &[&Transition]) -> f64 {
-        let device = self.net.vs.device();
-        if self.synced != Some(net.version()) {
-            self.net.load(&net.tch_params());
-            let square_avg = layout::to_tch(&opt.square_avg);
-            self.square_avg =
-                self.net.variables().iter().zip(&square_avg.0).map(|(p, sq)| Tensor::from_slice(sq).reshape(p.size()).to_device(device)).collect();
-        }
-        let (obs, actions, targets) = TchNet::batch(batch);
-        let q = self.net.forward(&obs.to_device(device)).gather(1, &actions.to_device(device), false);
-        let loss = (q - targets.to_device(device)).square().mean(Kind::Float);
-        loss.backward();
-        let variables = self.net.variables();
-        tch::no_grad(|| {
-            // sq·α + (g·(1−α))·g, then p − g / (√sq + ε) · lr: the same
-            // operations in the same order as out-of-place tensor
-            // arithmetic, each written into a scratch tensor instead.
-            for ((mut p, sq), [a, b]) in variables.iter().map(Tensor::shallow_clone).zip(self.square_avg.iter_mut()).zip(self.scratch.iter_mut()) {
-                let g = p.grad();
-                let _ = sq.g_mul_scalar_(opt.alpha);
-                a.copy_(&g);
-                let _ = a.g_mul_scalar_(1.0 - opt.alpha);
-                let _ = sq.addcmul_(a, &g);
-                let _ = sq.sqrt_out(b);
-                let _ = b.g_add_scalar_(opt.eps);
-                let _ = g.div_out(a, b);
-                let _ = a.g_mul_scalar_(opt.lr);
-                let _ = p.g_sub_(a);
-                p.zero_grad();
-            }
-        });
-        let weights = net.params_mut();
-        for (i, (p, sq)) in variables.iter().zip(&self.square_avg).enumerate() {
-            layout::copy_own(i, p, &mut weights.0[i]);
-            layout::copy_own(i, sq, &mut opt.square_avg.0[i]);
-        }
-        self.synced = Some(net.version());
         loss.double_value(&[])
     }
 }
