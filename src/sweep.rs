@@ -12,33 +12,56 @@ use sha2::{Digest, Sha256};
 use crate::exec::journal::{self, JournalError};
 use crate::exec::protocol::{TrainRequest, WorkerJob};
 use crate::exec::{self, JobEvent, JobGraph, Slurm, SlurmOptions, StallRule, WalkResult, WorkItem};
-use crate::plan::{cost, JobId, JobStatus, Plan, Unit};
+use crate::plan::{cost, resume, JobId, JobStatus, Plan, Unit};
 use crate::rl::checkpoint;
 use crate::rl::train::{self, checkpoint_path};
 use crate::spec::{self, Spec, SpecErrors};
 use crate::store::{Location, RecordingRow, Store, StoreError};
 
 /// Why a job runs.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+#[derive(Clone, Debug, PartialEq, Eq)]
 pub enum Reason {
     New,
     ParametersChanged,
     BudgetRaised,
     FailedBefore,
     Interrupted,
-    CheckpointMissing,
+    /// A finished run lacks checkpoints that it or other jobs need.
+    Remake(Remake),
+    /// A finished run's final checkpoint verifies but is not the one on record.
+    CheckpointChanged {
+        iteration: u64,
+    },
+}
+
+/// Checkpoints a finished run makes again, and how (`plan::resume`).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Remake {
+    /// Each one: its iteration, whether a file is there (that does not
+    /// verify), and who needs it ("for" its first user, or "(final)" for
+    /// the run's own last checkpoint).
+    pub missing: Vec<(u64, bool, String)>,
+    /// Where the run starts (0: from scratch), and the iterations it trains.
+    pub from: u64,
+    pub trains: u64,
 }
 
 impl fmt::Display for Reason {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            Reason::New => "new",
-            Reason::ParametersChanged => "parameters changed",
-            Reason::BudgetRaised => "budget raised",
-            Reason::FailedBefore => "failed before",
-            Reason::Interrupted => "interrupted",
-            Reason::CheckpointMissing => "checkpoint missing or changed",
-        })
+        match self {
+            Reason::New => f.write_str("new"),
+            Reason::ParametersChanged => f.write_str("parameters changed"),
+            Reason::BudgetRaised => f.write_str("budget raised"),
+            Reason::FailedBefore => f.write_str("failed before"),
+            Reason::Interrupted => f.write_str("interrupted"),
+            Reason::CheckpointChanged { iteration } => write!(f, "final checkpoint @{iteration} is not the one on record: recorded as it is"),
+            Reason::Remake(r) => {
+                let each: Vec<String> =
+                    r.missing.iter().map(|(it, damaged, by)| format!("@{it} {by} {}", if *damaged { "does not verify" } else { "is not on disk" })).collect();
+                let from = if r.from == 0 { "from scratch".to_owned() } else { format!("from @{}", r.from) };
+                write!(f, "checkpoint {}: made again in {} iteration(s) {from}", each.join(", "), r.trains)
+            }
+        }
     }
 }
 
@@ -261,16 +284,28 @@ impl Planned {
                 }
                 (Some(s), Unit::Run(i)) if s.status == JobStatus::Done => {
                     let run = &self.plan.runs[i];
-                    let path = checkpoint_path(&self.job_dir(&id), run.iterations);
-                    let on_disk = checkpoint::verify(&path).ok();
-                    let recorded = store.checkpoint_sha(&id, run.iterations)?;
-                    let needed_missing = run.needed.iter().any(|&it| !checkpoint_path(&self.job_dir(&id), it).exists());
+                    let dir = self.job_dir(&id);
+                    let on_disk = checkpoint::verify(&checkpoint_path(&dir, run.iterations)).ok();
                     if (s.progress as u64) < run.iterations {
                         Some(Reason::BudgetRaised)
-                    } else if on_disk.is_none() || on_disk != recorded || needed_missing {
-                        Some(Reason::CheckpointMissing)
                     } else {
-                        None
+                        // What the next attempt would make, and from where: the worker takes the same route.
+                        let files: Vec<u64> = train::checkpoints(&dir).into_iter().map(|(it, _)| it).collect();
+                        let route = resume::route(run.iterations, &run.needed, &files, |it| {
+                            if it == run.iterations {
+                                on_disk.is_some()
+                            } else {
+                                checkpoint::verify(&checkpoint_path(&dir, it)).is_ok()
+                            }
+                        });
+                        if !route.missing.is_empty() {
+                            let missing = route.missing.iter().map(|&it| (it, files.contains(&it), self.needed_by(unit, it))).collect();
+                            Some(Reason::Remake(Remake { missing, from: route.start(), trains: route.trains }))
+                        } else if on_disk != store.checkpoint_sha(&id, run.iterations)? {
+                            Some(Reason::CheckpointChanged { iteration: run.iterations })
+                        } else {
+                            None
+                        }
                     }
                 }
                 (Some(s), Unit::Eval(_)) if s.status == JobStatus::Done => None,
@@ -283,16 +318,48 @@ impl Planned {
         Ok(out)
     }
 
-    fn work_item(&self, unit: Unit, store: &Store) -> Result<(WorkItem, u64), StoreError> {
+    /// Who needs a run's checkpoint at `iteration`: the first job that
+    /// waits on it (with how many more), else the shorter stage entry it
+    /// serves, else "(final)" (the run's own last checkpoint).
+    fn needed_by(&self, unit: Unit, iteration: u64) -> String {
+        let id = self.plan.unit_id(unit);
+        let budget = match unit {
+            Unit::Run(i) => Some(self.plan.runs[i].iterations),
+            Unit::Eval(_) => None,
+        };
+        let users: Vec<String> = self
+            .plan
+            .graph
+            .edge_indices()
+            .filter(|&e| {
+                let (up, _) = self.plan.graph.edge_endpoints(e).expect("edge");
+                self.plan.graph[up] == unit && self.plan.graph[e].iteration == iteration
+            })
+            .map(|e| self.label(self.plan.graph[self.plan.graph.edge_endpoints(e).expect("edge").1]))
+            .chain(self.plan.entries.iter().filter(|e| &e.job == id && e.iteration == Some(iteration) && Some(iteration) != budget).map(|e| {
+                let b = if e.bindings.is_empty() { String::new() } else { format!("[{}]", e.bindings) };
+                format!("{}{b} seed {}", e.stage, e.seed)
+            }))
+            .collect();
+        match users.len() {
+            0 => "(final)".to_owned(),
+            1 => format!("for {}", users[0]),
+            n => format!("for {} and {} more", users[0], n - 1),
+        }
+    }
+
+    /// A unit's work item, the iteration it starts from (for a run) and the
+    /// needed checkpoints it will make again (`train::route`: the worker
+    /// takes the same route).
+    fn work_item(&self, unit: Unit, store: &Store) -> Result<(WorkItem, u64, Vec<u64>), StoreError> {
         let id = self.plan.unit_id(unit).clone();
         let state = store.job_state(&id)?;
         let offset = state.as_ref().map_or(0, |s| s.journal_offset);
-        let (job, start) = match unit {
+        let (job, start, left, remade) = match unit {
             Unit::Run(i) => {
                 let r = &self.plan.runs[i];
                 let init = r.spec.init.as_ref().map(|m| checkpoint_path(&self.job_dir(&m.run), m.iteration));
-                let start = state.map_or(0, |s| (s.progress.max(0) as u64).min(r.iterations));
-                let job = WorkerJob::Train(TrainRequest {
+                let req = TrainRequest {
                     task: r.spec.task.clone(),
                     curve_on: r.spec.curve_on.clone(),
                     sim: r.spec.sim.clone(),
@@ -304,8 +371,9 @@ impl Planned {
                     init,
                     out: self.job_dir(&id),
                     stop: None,
-                });
-                (job, start)
+                };
+                let route = train::route(&req);
+                (WorkerJob::Train(req), route.start(), route.trains, route.missing)
             }
             Unit::Eval(i) => {
                 let e = &self.plan.evals[i];
@@ -316,11 +384,16 @@ impl Planned {
                     episodes: e.spec.episodes,
                     seed: e.spec.seed,
                 };
-                (job, 0)
+                (job, 0, 0, Vec::new())
             }
         };
-        let cost = cost::unit_s(&self.plan, unit, start);
-        Ok((WorkItem { dir: self.job_dir(&id), id, label: self.label(unit), job, offset, cost, stall: self.stall_rule(unit) }, start))
+        // A run costs what it trains (a jump skips what it has), counted from the end.
+        let done = match unit {
+            Unit::Run(i) => self.plan.runs[i].iterations.saturating_sub(left),
+            Unit::Eval(_) => 0,
+        };
+        let cost = cost::unit_s(&self.plan, unit, done);
+        Ok((WorkItem { dir: self.job_dir(&id), id, label: self.label(unit), job, offset, cost, stall: self.stall_rule(unit) }, start, remade))
     }
 
     /// When a unit counts as stalled: the spec's (or `--stall-timeout`'s)
@@ -335,13 +408,16 @@ impl Planned {
     }
 
     /// The plan's graph restricted to the jobs in `todo`, without the edges
-    /// whose checkpoint is already recorded and on disk.
+    /// whose checkpoint is already recorded and on disk, and not about to
+    /// be made again (it does not verify).
     fn job_graph(&self, todo: &HashSet<Unit>, store: &Store) -> Result<(JobGraph, Vec<PlannedJob>), StoreError> {
         let mut items = HashMap::new();
         let mut planned = Vec::new();
+        let mut remade: HashSet<(JobId, u64)> = HashSet::new();
         for &u in todo {
-            let (item, start) = self.work_item(u, store)?;
+            let (item, start, remakes) = self.work_item(u, store)?;
             planned.push(PlannedJob { id: item.id.clone(), label: item.label.clone(), cost: item.cost, start });
+            remade.extend(remakes.into_iter().map(|it| (item.id.clone(), it)));
             items.insert(u, item);
         }
         let mut graph = self.plan.graph.filter_map(|_, u| items.remove(u), |_, n| Some(*n));
@@ -349,7 +425,7 @@ impl Planned {
         for e in graph.edge_indices() {
             let (up, _) = graph.edge_endpoints(e).expect("edge");
             let (id, needs) = (&graph[up].id, graph[e].iteration);
-            if store.checkpoint_sha(id, needs)?.is_some() && checkpoint_path(&self.job_dir(id), needs).exists() {
+            if store.checkpoint_sha(id, needs)?.is_some() && checkpoint_path(&self.job_dir(id), needs).exists() && !remade.contains(&(id.clone(), needs)) {
                 have.insert(e);
             }
         }

@@ -17,6 +17,7 @@ use crate::exec::event::EvalResult;
 use crate::exec::journal::{self, CurveEntry, Entry};
 use crate::exec::protocol::{WorkerJob, WorkerMessage, EXIT_INTERRUPTED};
 use crate::rl::dqn::evaluate;
+use crate::rl::numerics::Mixing;
 use crate::rl::train::{self, checkpoint_path, TrainError, TrainEvent, TrainRequest};
 use crate::rl::{checkpoint, numerics};
 
@@ -190,34 +191,48 @@ pub fn main(file: &Path) -> i32 {
     }
 }
 
-/// Refuses to resume from a checkpoint journaled under another numeric
-/// signature, unless `XFER_ALLOW_MIXED_NUMERICS=1` (then each checkpoint's
-/// signature stays on record in the journal and the store).
+/// Refuses to build on a checkpoint journaled under another numeric
+/// signature — one the run resumes from or jumps to (`train::route`), or
+/// the `init` weights of a fine-tune, the same way — unless
+/// `XFER_ALLOW_MIXED_NUMERICS=1` (then each checkpoint's signature stays on
+/// record in the journal and the store). Rerunning the upstream run under
+/// this signature instead would rewrite checkpoints that finished jobs were
+/// made from, under an id that does not change.
 fn same_numerics(dir: &Path, req: &TrainRequest, signature: &str) -> Result<(), String> {
-    let Some((iteration, _)) = train::resume_from(req) else { return Ok(()) };
-    let entries = journal::read(dir, 0).map_err(|e| e.to_string())?.entries;
-    // Its own entry, else (written but never journaled) the last attempt's.
-    let recorded = entries
-        .iter()
-        .rev()
-        .find_map(|e| match e {
-            Entry::Checkpoint { iteration: i, numerics: Some(n), .. } if *i == iteration => Some(n.clone()),
-            _ => None,
-        })
-        .or_else(|| journal::last_signature(dir));
-    let Some(recorded) = recorded else { return Ok(()) };
     let mode = req.config.numerics;
-    if numerics::comparable(&recorded, mode) == numerics::comparable(signature, mode) {
-        return Ok(());
+    let allow = numerics::mixing_allowed();
+    for jump in train::route(req).jumps {
+        let iteration = jump.load;
+        let Some(recorded) = journal::signature_of(dir, |i, _| i == iteration) else { continue };
+        match numerics::judge(&recorded, signature, mode, allow) {
+            Mixing::Same => {}
+            Mixing::Allowed => eprintln!(
+                "resuming from iteration {iteration} under `{signature}`, though it was written under `{recorded}` ({}=1)",
+                numerics::ALLOW_MIXED_ENV
+            ),
+            Mixing::Refused => return Err(format!(
+                "the checkpoint at iteration {iteration} was written under `{recorded}`; this worker runs under `{signature}`, and resuming would mix two kinds of arithmetic in one run\n  (hint: resume it on the kind of machine that started it; start runs that must move between machines with `dqn: {{ numerics: portable }}`; or set {}=1 to resume anyway, with each checkpoint's signature kept in the `checkpoints` table)",
+                numerics::ALLOW_MIXED_ENV
+            )),
+        }
     }
-    if std::env::var(numerics::ALLOW_MIXED_ENV).ok().as_deref() == Some("1") {
-        eprintln!("resuming from iteration {iteration} under `{signature}`, though it was written under `{recorded}` ({}=1)", numerics::ALLOW_MIXED_ENV);
-        return Ok(());
+    let Some(init) = &req.init else { return Ok(()) };
+    // The weights a fine-tune starts from: that checkpoint's own entry in its run's journal.
+    let Some(source) = init.parent() else { return Ok(()) };
+    let sha = checkpoint::verify(init).map_err(|e| e.to_string())?;
+    let Some(recorded) = journal::signature_of(source, |_, s| s == sha) else { return Ok(()) };
+    match numerics::judge(&recorded, signature, mode, allow) {
+        Mixing::Same => Ok(()),
+        Mixing::Allowed => {
+            eprintln!("starting from {} under `{signature}`, though it was written under `{recorded}` ({}=1)", init.display(), numerics::ALLOW_MIXED_ENV);
+            Ok(())
+        }
+        Mixing::Refused => Err(format!(
+            "the initial weights {} were written under `{recorded}`; this worker runs under `{signature}`, and fine-tuning from them would mix two kinds of arithmetic in one chain of runs\n  (hint: run it on the kind of machine that trained its source; give the source and this stage `dqn: {{ numerics: portable }}` to move between machines; or set {}=1 to go on anyway, with each checkpoint's signature kept in the `checkpoints` table)",
+            init.display(),
+            numerics::ALLOW_MIXED_ENV
+        )),
     }
-    Err(format!(
-        "the checkpoint at iteration {iteration} was written under `{recorded}`; this worker runs under `{signature}`, and resuming would mix two kinds of arithmetic in one run\n  (hint: resume it on the kind of machine that started it; start runs that must move between machines with `dqn: {{ numerics: portable }}`; or set {}=1 to resume anyway, with each checkpoint's signature kept in the `checkpoints` table)",
-        numerics::ALLOW_MIXED_ENV
-    ))
 }
 
 fn report(e: &dyn std::error::Error) -> String {

@@ -5,8 +5,10 @@
 //! same database as an uninterrupted run. And workers that finish after the
 //! orchestrator died are picked up from their journals, rerunning nothing;
 //! a worker that hangs (SIGSTOP) is killed as stalled and retried, and the
-//! run finishes as if nothing had happened. Real binary, real SUMO,
-//! libtorch and SQLite.
+//! run finishes as if nothing had happened. The edge cases of resuming: a
+//! spec edit that asks for checkpoints a finished (or killed) run never
+//! wrote, a damaged checkpoint on record, and a prefix made under another
+//! numeric signature. Real binary, real SUMO, libtorch and SQLite.
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
@@ -379,4 +381,224 @@ fn a_stopped_worker_is_killed_as_stalled_retried_and_the_run_equals_an_uninterru
     assert_same(&contents(dir.path()), &want, "a stalled worker");
     let plan = xfer(dir.path()).args(["plan", "spec.yaml", "--db", "x.sqlite"]).output().unwrap();
     assert!(String::from_utf8_lossy(&plan.stdout).contains("to run: 0"), "{}", String::from_utf8_lossy(&plan.stdout));
+}
+
+/// What every edge-case test below starts from: one run with checkpoints at
+/// 20 and 40 and an evaluation of its final net.
+const EDGE_SPEC: &str = "\
+tasks: [right]
+seeds: [0]
+checkpoints: ck
+defaults:
+  dqn: { eval_at: [0, 10, 20, 30, 40], eval_episodes: 5, replay_capacity: 1000 }
+  train: { checkpoint_every: 20 }
+  evaluate: { episodes: 10, seed: 0 }
+stages:
+  scratch:
+    train: { task: right, iterations: 40 }
+  direct:
+    evaluate: { model: scratch, task: right }
+";
+
+/// `EDGE_SPEC` edited to use checkpoints its run never wrote: @10 evaluated,
+/// @30 fine-tuned from (the run is the same run: its id leaves out its
+/// checkpoint cadence).
+fn edge_spec_asking_for_10_and_30() -> String {
+    let edited = EDGE_SPEC.replace("train: { task: right, iterations: 40 }", "train: { task: right, iterations: 40, checkpoint_every: 10 }");
+    assert_ne!(edited, EDGE_SPEC);
+    format!("{edited}  early:\n    evaluate: {{ model: scratch@10, task: right }}\n  tuned:\n    train: {{ task: left, iterations: 20, init: scratch@30 }}\n")
+}
+
+/// Every result stored before is still there, unchanged (jobs' states and
+/// the views over them move on; what was measured must not).
+fn assert_kept(before: &BTreeMap<String, Vec<String>>, after: &BTreeMap<String, Vec<String>>, what: &str) {
+    for name in ["checkpoints", "curve_points", "evaluations"] {
+        for row in &before[name] {
+            assert!(after[name].contains(row), "{what}: `{name}` lost `{row}`");
+        }
+    }
+}
+
+/// `xfer plan`'s line for the job labelled `label` (with its reason in parentheses).
+fn plan_line(dir: &Path, label: &str) -> String {
+    let plan = xfer(dir).args(["plan", "spec.yaml", "--db", "x.sqlite"]).output().unwrap();
+    let text = String::from_utf8_lossy(&plan.stdout).into_owned();
+    assert!(plan.status.success(), "{text}{}", String::from_utf8_lossy(&plan.stderr));
+    text.lines().find(|l| l.trim_start().starts_with(label)).unwrap_or_else(|| panic!("no `{label}` in the plan:\n{text}")).to_owned()
+}
+
+/// The run's folder (the only job folder holding an iteration-40 checkpoint).
+fn scratch_dir(dir: &Path) -> PathBuf {
+    let found = files(dir, |p| p.to_string_lossy().ends_with("iter-000000040.ckpt"));
+    assert_eq!(found.len(), 1, "{found:?}");
+    found[0].parent().unwrap().to_owned()
+}
+
+fn inode(p: &Path) -> u64 {
+    use std::os::unix::fs::MetadataExt;
+    std::fs::metadata(p).unwrap().ino()
+}
+
+#[test]
+fn a_spec_edit_asking_for_checkpoints_a_finished_run_never_wrote_makes_only_those_stretches() {
+    let clean = workspace_with(&edge_spec_asking_for_10_and_30());
+    assert!(run(clean.path()).status.success());
+    let want = contents(clean.path());
+
+    let dir = workspace_with(EDGE_SPEC);
+    assert!(run(dir.path()).status.success());
+    let before = contents(dir.path());
+    let run_dir = scratch_dir(dir.path());
+    let kept: Vec<(PathBuf, u64)> = [20, 40].map(|i| run_dir.join(format!("iter-{i:09}.ckpt"))).into_iter().map(|p| (p.clone(), inode(&p))).collect();
+    std::fs::write(dir.path().join("spec.yaml"), edge_spec_asking_for_10_and_30()).unwrap();
+    // Why the finished run runs again, and what it will do: 0→10, then 20→30, then nothing.
+    let line = plan_line(dir.path(), "scratch seed 0");
+    assert!(
+        line.ends_with("(checkpoint @10 for early seed 0 is not on disk, @30 for tuned seed 0 is not on disk: made again in 20 iteration(s) from scratch)"),
+        "{line}"
+    );
+    let out = run(dir.path());
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    // It jumped over what it had: the checkpoints others were made from are the same files.
+    for (p, ino) in &kept {
+        assert_eq!(inode(p), *ino, "{} was rewritten", p.display());
+    }
+    assert_kept(&before, &contents(dir.path()), "edited spec");
+    assert_same(&contents(dir.path()), &want, "edited spec");
+    assert_eq!(std::fs::read(run_dir.join("curve.csv")).unwrap(), std::fs::read(scratch_dir(clean.path()).join("curve.csv")).unwrap());
+    assert!(plan_line(dir.path(), "to run:").ends_with("to run: 0"));
+}
+
+#[test]
+fn a_spec_edit_asking_for_a_checkpoint_below_where_a_killed_run_got_makes_it_and_goes_on() {
+    let clean = workspace_with(&edge_spec_asking_for_10_and_30());
+    assert!(run(clean.path()).status.success());
+    let want = contents(clean.path());
+
+    let dir = workspace_with(EDGE_SPEC);
+    let mut child = start(dir.path());
+    assert!(poll(|| !files(dir.path(), |p| p.to_string_lossy().ends_with("iter-000000020.ckpt")).is_empty(), Duration::from_secs(120)));
+    kill9(&mut child);
+    assert!(poll(|| workers_in(dir.path()).is_empty(), Duration::from_secs(5)));
+    let before = contents(dir.path());
+    std::fs::write(dir.path().join("spec.yaml"), edge_spec_asking_for_10_and_30()).unwrap();
+    // Killed past 20 (maybe finished): from scratch to 10, on from 20.
+    let line = plan_line(dir.path(), "scratch seed 0");
+    assert!(line.ends_with("(interrupted)") || line.contains("@10 for early seed 0 is not on disk"), "{line}");
+    let out = run(dir.path());
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_kept(&before, &contents(dir.path()), "killed, then edited");
+    assert_same(&contents(dir.path()), &want, "killed, then edited");
+}
+
+/// Flips one byte in the body of a checkpoint file, in place.
+fn damage(p: &Path) {
+    let mut bytes = std::fs::read(p).unwrap();
+    let at = bytes.len() - 100;
+    bytes[at] ^= 0x55;
+    std::fs::write(p, bytes).unwrap();
+}
+
+#[test]
+fn a_damaged_checkpoint_on_record_is_made_again_from_the_newest_one_that_verifies() {
+    let spec = format!("{EDGE_SPEC}  tuned:\n    train: {{ task: left, iterations: 20, init: scratch@20 }}\n");
+    let dir = workspace_with(&spec);
+    assert!(run(dir.path()).status.success());
+    let want = contents(dir.path());
+    let run_dir = scratch_dir(dir.path());
+    let (at20, at40) = (run_dir.join("iter-000000020.ckpt"), run_dir.join("iter-000000040.ckpt"));
+
+    // The final checkpoint: before, the rerun resumed from it and failed on every run.
+    damage(&at40);
+    let line = plan_line(dir.path(), "scratch seed 0");
+    assert!(line.ends_with("(checkpoint @40 for direct seed 0 does not verify: made again in 20 iteration(s) from @20)"), "{line}");
+    let ino20 = inode(&at20);
+    let out = run(dir.path());
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("1 job(s) ran"), "only the run: {}", String::from_utf8_lossy(&out.stdout));
+    assert_eq!(inode(&at20), ino20, "what it resumed from is untouched");
+    assert_same(&contents(dir.path()), &want, "a damaged final checkpoint");
+
+    // A checkpoint another job was made from: made again, the final one kept.
+    damage(&at20);
+    let line = plan_line(dir.path(), "scratch seed 0");
+    assert!(line.ends_with("(checkpoint @20 for tuned seed 0 does not verify: made again in 20 iteration(s) from scratch)"), "{line}");
+    let ino40 = inode(&at40);
+    let out = run(dir.path());
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(inode(&at40), ino40, "the intact final checkpoint is not rewritten");
+    assert_same(&contents(dir.path()), &want, "a damaged needed checkpoint");
+    assert!(plan_line(dir.path(), "to run:").ends_with("to run: 0"));
+}
+
+/// What a newer node, or a user's shell, might set (as in tests/numerics.rs):
+/// another numeric signature than this machine's own.
+const PINNED: [(&str, &str); 3] = [("ATEN_CPU_CAPABILITY", "avx2"), ("ONEDNN_MAX_CPU_ISA", "AVX2"), ("MKL_CBWR", "AVX2")];
+
+fn run_under(dir: &Path, env: &[(&str, &str)]) -> Output {
+    let mut c = xfer(dir);
+    c.args(["run", "spec.yaml", "--db", "x.sqlite"]);
+    for k in ["ATEN_CPU_CAPABILITY", "ONEDNN_MAX_CPU_ISA", "MKL_CBWR", "XFER_ALLOW_MIXED_NUMERICS"] {
+        c.env_remove(k);
+    }
+    c.envs(env.iter().copied()).output().unwrap()
+}
+
+fn query(dir: &Path, q: &str) -> Vec<Vec<Option<String>>> {
+    xfer::store::Store::open_reader(&dir.join("x.sqlite").into()).unwrap().query(q).unwrap().rows
+}
+
+/// `EDGE_SPEC` with a fine-tune from the run's 20 checkpoint and an
+/// evaluation of that checkpoint: two prefixes served to new jobs.
+fn edge_spec_with_prefixes() -> String {
+    format!("{EDGE_SPEC}  tuned:\n    train: {{ task: left, iterations: 20, init: scratch@20 }}\n  early:\n    evaluate: {{ model: scratch@20, task: left }}\n")
+}
+
+#[test]
+fn a_prefix_made_under_another_numeric_signature_is_refused_to_a_fine_tune_unless_allowed() {
+    let clean = workspace_with(&edge_spec_with_prefixes());
+    assert!(run_under(clean.path(), &[]).status.success());
+    let want = contents(clean.path());
+
+    // The run is made here; the edited spec's new jobs run on "another node".
+    let dir = workspace_with(EDGE_SPEC);
+    assert!(run_under(dir.path(), &[]).status.success());
+    let before = contents(dir.path());
+    let native = query(dir.path(), "SELECT DISTINCT numerics FROM checkpoints")[0][0].clone().unwrap();
+    std::fs::write(dir.path().join("spec.yaml"), edge_spec_with_prefixes()).unwrap();
+    let out = run_under(dir.path(), &PINNED);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    let (torch, cpu) = (native.split(", aten ").next().unwrap(), native.split(", cpu ").nth(1).unwrap());
+    let pinned = format!("{torch}, aten avx2, onednn avx2, mkl avx2, cpu {cpu}");
+    assert_ne!(pinned, native);
+    assert!(err.contains("1 job(s) failed") && err.contains("tuned seed 0: the initial weights "), "{err}");
+    assert!(err.contains(&format!("iter-000000020.ckpt were written under `{native}`; this worker runs under `{pinned}`")), "{err}");
+    assert!(err.contains("numerics: portable") && err.contains("XFER_ALLOW_MIXED_NUMERICS=1"), "{err}");
+    // The evaluation of the same checkpoint ran: its decisions are xfer's own arithmetic, the same bits under any signature.
+    let after = contents(dir.path());
+    assert_kept(&before, &after, "a refused prefix");
+    assert_eq!(after["evaluations"], want["evaluations"], "the evaluation under the other signature equals the one made here");
+    assert!(query(dir.path(), "SELECT COUNT(*) FROM checkpoints WHERE numerics <> (SELECT MIN(numerics) FROM checkpoints)")[0][0].as_deref() == Some("0"));
+    // Here again, it runs and the sweep equals an uninterrupted one of the edited spec.
+    let out = run_under(dir.path(), &[]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_same(&contents(dir.path()), &want, "a refused prefix, then run where it was made");
+
+    // Allowed: it goes on, says so in the attempt's stderr, and each checkpoint keeps its signature.
+    let allowed = workspace_with(EDGE_SPEC);
+    assert!(run_under(allowed.path(), &[]).status.success());
+    std::fs::write(allowed.path().join("spec.yaml"), edge_spec_with_prefixes()).unwrap();
+    let out = run_under(allowed.path(), &[PINNED[0], PINNED[1], PINNED[2], ("XFER_ALLOW_MIXED_NUMERICS", "1")]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let said = query(allowed.path(), "SELECT stderr FROM attempts WHERE stderr LIKE '%though it was written under%'");
+    assert_eq!(said.len(), 1, "{said:?}");
+    let sigs = query(allowed.path(), "SELECT DISTINCT numerics FROM checkpoints ORDER BY numerics");
+    let mut both = [native, pinned];
+    both.sort();
+    assert_eq!(sigs, both.map(|s| [Some(s)]));
+    // The bits are those of the uninterrupted run all the same: the default
+    // `rust` backend's arithmetic is xfer's own; the check is stricter than it needs.
+    let shas = "SELECT job_id, iteration, sha256 FROM checkpoints ORDER BY job_id, iteration";
+    assert_eq!(query(allowed.path(), shas), query(clean.path(), shas));
 }

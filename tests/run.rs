@@ -365,7 +365,12 @@ fn a_deleted_checkpoint_that_other_jobs_need_is_made_again_exactly() {
     std::fs::remove_file(&gone).unwrap();
     let plan = xfer(dir.path()).args(["plan", "spec.yaml", "--db", "db/x.sqlite"]).output().unwrap();
     let plan = String::from_utf8_lossy(&plan.stdout);
-    assert!(plan.contains("to run: 1") && plan.contains("checkpoint missing"), "{plan}");
+    assert!(
+        plan.contains("to run: 1")
+            && plan.contains("(checkpoint @20 for finetune[")
+            && plan.contains(" is not on disk: made again in 20 iteration(s) from scratch)"),
+        "{plan}"
+    );
     let out = run(dir.path(), "db/x.sqlite");
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(gone.exists());

@@ -1,12 +1,15 @@
-//! A training run on disk: resume from the newest checkpoint in the output
-//! folder, iterate to the budget, evaluate for the learning curve and write
-//! checkpoints along the way. Progress goes out as `TrainEvent`s.
+//! A training run on disk: resume from the newest intact checkpoint in the
+//! output folder that its route allows (`plan::resume`), iterate to the
+//! budget, evaluate for the learning curve and write checkpoints along the
+//! way, jumping ahead over stretches whose end it already has. Progress goes
+//! out as `TrainEvent`s.
 use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering;
 
 use super::checkpoint::{self, CheckpointError};
 use super::config::ConfigError;
 use super::dqn::{CurvePoint, Trainer};
+use crate::plan::resume::{self, Route};
 use crate::sim::{self, Env, EnvError, Outcome, SimError};
 
 /// What to train: `xfer train`'s arguments and a sweep's job file are both one.
@@ -123,14 +126,15 @@ pub fn write_curve(path: &Path, curve: &[CurvePoint]) -> Result<(), TrainError> 
     std::fs::write(&tmp, bytes).and_then(|_| std::fs::rename(&tmp, path)).map_err(|source| TrainError::Io { path: path.to_owned(), source })
 }
 
-/// The checkpoint a run resumes from: the newest at or below the budget, or
-/// below the first checkpoint other jobs need that is missing (a spec edit
-/// may ask for one a finished run never wrote): training is
-/// prefix-consistent, so it is made again, exactly.
-pub fn resume_from(req: &TrainRequest) -> Option<(u64, PathBuf)> {
-    let missing = req.extra_checkpoints.iter().copied().filter(|&it| it <= req.iterations && !checkpoint_path(&req.out, it).exists()).min();
-    let limit = missing.map_or(req.iterations, |m| m.min(req.iterations));
-    checkpoints(&req.out).into_iter().rfind(|(it, _)| *it <= limit)
+/// The checkpoints a run loads, and when (`plan::resume`): the newest one
+/// that verifies at or below the first checkpoint it must make (one other
+/// jobs need that is missing or damaged, else its final one), and after
+/// making each, the newest intact one at or below the next. Training is
+/// prefix-consistent, so what it makes again is made exactly, and what it
+/// has is neither trained through again nor rewritten.
+pub fn route(req: &TrainRequest) -> Route {
+    let on_disk: Vec<u64> = checkpoints(&req.out).into_iter().map(|(it, _)| it).collect();
+    resume::route(req.iterations, &req.extra_checkpoints, &on_disk, |it| checkpoint::verify(&checkpoint_path(&req.out, it)).is_ok())
 }
 
 /// Checks what a run reads before anything opens a simulator: the settings,
@@ -144,9 +148,9 @@ pub fn check_inputs(req: &TrainRequest) -> Result<(), TrainError> {
     Ok(())
 }
 
-/// Trains to `req.iterations`, resuming from the newest checkpoint at or
-/// below the budget. The weights at iteration N do not depend on where the
-/// run was stopped and resumed, nor on the evaluations in between.
+/// Trains to `req.iterations`, resuming and jumping ahead as `route` says.
+/// The weights at iteration N do not depend on where the run was stopped
+/// and resumed, nor on the evaluations in between.
 pub fn train(req: &TrainRequest, env: &mut dyn Env, mut on_event: impl FnMut(TrainEvent)) -> Result<Trainer, TrainError> {
     req.config.validate()?;
     let init = match &req.init {
@@ -156,21 +160,22 @@ pub fn train(req: &TrainRequest, env: &mut dyn Env, mut on_event: impl FnMut(Tra
         }
         None => None,
     };
-    let resume = resume_from(req);
-    let mut t = match resume {
-        Some((_, path)) => {
-            let (t, _) = checkpoint::load(&path)?;
-            let dir = &req.out;
-            check_same(dir, "task", t.task.clone(), req.task.key())?;
-            check_same(dir, "seed", t.seed.to_string(), req.seed.to_string())?;
-            check_same_settings(dir, "simulation parameters", &t.sim, &req.sim)?;
-            check_same_settings(dir, "DQN settings", &t.config, &req.config)?;
-            let wanted_init = init.as_ref().map(|i| i.1.clone()).unwrap_or_else(|| "none".into());
-            check_same(dir, "initial weights", t.init.clone().unwrap_or_else(|| "none".into()), wanted_init)?;
-            tch::set_num_threads(t.config.threads);
-            on_event(TrainEvent::Resumed { iteration: t.iteration });
-            t
-        }
+    let route = route(req);
+    let wanted_init = init.as_ref().map(|i| i.1.clone()).unwrap_or_else(|| "none".into());
+    let resume = |iteration: u64, on_event: &mut dyn FnMut(TrainEvent)| -> Result<Trainer, TrainError> {
+        let (t, _) = checkpoint::load(&checkpoint_path(&req.out, iteration))?;
+        let dir = &req.out;
+        check_same(dir, "task", t.task.clone(), req.task.key())?;
+        check_same(dir, "seed", t.seed.to_string(), req.seed.to_string())?;
+        check_same_settings(dir, "simulation parameters", &t.sim, &req.sim)?;
+        check_same_settings(dir, "DQN settings", &t.config, &req.config)?;
+        check_same(dir, "initial weights", t.init.clone().unwrap_or_else(|| "none".into()), wanted_init.clone())?;
+        tch::set_num_threads(t.config.threads);
+        on_event(TrainEvent::Resumed { iteration: t.iteration });
+        Ok(t)
+    };
+    let mut t = match route.jumps.first().filter(|j| j.after.is_none()) {
+        Some(j) => resume(j.load, &mut on_event)?,
         None => {
             let mut t = Trainer::new(req.task.key(), req.sim.clone(), req.config.clone(), req.seed);
             if let Some((weights, hash, path)) = &init {
@@ -204,10 +209,15 @@ pub fn train(req: &TrainRequest, env: &mut dyn Env, mut on_event: impl FnMut(Tra
     if t.iteration == 0 && t.config.evaluates_at(0) && t.curve.is_empty() {
         record(&mut t, env, &mut on_event)?;
     }
+    // `curve.csv` is the curve of the newest checkpoint: not rewritten while
+    // the run makes one below a checkpoint it will jump to.
+    let last_jump = route.jumps.last().map_or(0, |j| j.load);
     let save = |t: &Trainer, on_event: &mut dyn FnMut(TrainEvent)| -> Result<(), TrainError> {
         let path = checkpoint_path(&req.out, t.iteration);
         let sha256 = checkpoint::save(t, &path)?;
-        write_curve(&curve_path, &t.curve)?;
+        if t.iteration >= last_jump {
+            write_curve(&curve_path, &t.curve)?;
+        }
         on_event(TrainEvent::Checkpoint { iteration: t.iteration, path, sha256 });
         Ok(())
     };
@@ -224,6 +234,11 @@ pub fn train(req: &TrainRequest, env: &mut dyn Env, mut on_event: impl FnMut(Tra
         }
         if stopping {
             return Err(TrainError::Interrupted { iteration: t.iteration });
+        }
+        // Made a checkpoint it lacked: on from the newest one it has below the next.
+        if let Some(next) = route.after(t.iteration).filter(|&n| n > t.iteration) {
+            t = resume(next, &mut on_event)?;
+            write_curve(&curve_path, &t.curve)?;
         }
     }
     if !checkpoint_path(&req.out, t.iteration).exists() {

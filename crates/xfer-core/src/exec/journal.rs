@@ -76,6 +76,24 @@ pub fn last_signature(dir: &Path) -> Option<String> {
     })
 }
 
+/// The numeric signature the checkpoint of the job in `dir` that `this`
+/// picks (by iteration and hash) was written under: its own journal entry's
+/// (the last, if it was written more than once), else, for a file on disk
+/// without an entry, the last attempt's (see `Entry::Started`).
+pub fn signature_of(dir: &Path, this: impl Fn(u64, &str) -> bool) -> Option<String> {
+    let entries = read(dir, 0).ok()?.entries;
+    let own = entries.iter().rev().find_map(|e| match e {
+        Entry::Checkpoint { iteration, sha256, numerics: Some(n), .. } if this(*iteration, sha256) => Some(n.clone()),
+        _ => None,
+    });
+    own.or_else(|| {
+        entries.into_iter().rev().find_map(|e| match e {
+            Entry::Started { numerics } => Some(numerics),
+            _ => None,
+        })
+    })
+}
+
 /// The journal of the job whose folder is `dir`.
 pub fn path(dir: &Path) -> PathBuf {
     dir.join(FILE)
@@ -200,6 +218,27 @@ mod tests {
 
     fn curve(i: u64) -> Entry {
         Entry::Curve(CurveEntry { task: "right".into(), iteration: i, episodes: 10, successes: 9, collisions: 1, timeouts: 0, mean_time_to_cross: None })
+    }
+
+    #[test]
+    fn a_checkpoint_has_the_signature_of_its_own_entry_else_of_the_last_attempt() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut w = Writer::open(dir.path()).unwrap();
+        let ckpt = |iteration: u64, sha: &str, n: &str| Entry::Checkpoint {
+            iteration,
+            path: PathBuf::from(format!("iter-{iteration}.ckpt")),
+            sha256: sha.into(),
+            numerics: Some(n.into()),
+        };
+        for e in
+            [Entry::Started { numerics: "A".into() }, ckpt(10, "aa", "A"), Entry::Started { numerics: "B".into() }, ckpt(20, "bb", "B"), ckpt(10, "cc", "B")]
+        {
+            w.append(&e).unwrap();
+        }
+        assert_eq!(signature_of(dir.path(), |_, sha| sha == "aa").as_deref(), Some("A"), "by hash: the first file at 10");
+        assert_eq!(signature_of(dir.path(), |i, _| i == 10).as_deref(), Some("B"), "by iteration: the last file written there");
+        assert_eq!(signature_of(dir.path(), |i, _| i == 30).as_deref(), Some("B"), "never journaled: the last attempt's");
+        assert_eq!(signature_of(&dir.path().join("none"), |_, _| true), None, "no journal, nothing to compare");
     }
 
     #[test]

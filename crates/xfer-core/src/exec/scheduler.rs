@@ -2,8 +2,10 @@
 //! that run, with each edge saying which checkpoint of the upstream run the
 //! downstream job needs. A job is ready when all its in-edges are satisfied
 //! (counted, not rescanned): an edge is satisfied when the upstream's journal
-//! shows that checkpoint, or when the upstream finishes. So a fine-tune
-//! starts as soon as the 10k checkpoint of its source run exists.
+//! shows that checkpoint (or names it as the final one when it finishes).
+//! So a fine-tune starts as soon as the 10k checkpoint of its source run
+//! exists. A job whose checkpoint the upstream finished without writing is
+//! failed at once with why, never started on a file that is not there.
 //!
 //! Among ready jobs the one with the longest expected chain of work ahead of
 //! it (its own cost plus the costliest path of jobs that wait on it) goes
@@ -309,6 +311,11 @@ impl Walk {
         self.ready.push(((self.chain[n.index()] * 1000.0) as u64, Reverse(graph[n].id.clone()), n.index()));
     }
 
+    /// The out-edges of `n` not satisfied yet: their targets and what they need.
+    fn unmet(&self, graph: &JobGraph, n: NodeIndex) -> Vec<(NodeIndex, Needs)> {
+        graph.edges_directed(n, Direction::Outgoing).filter(|e| !self.satisfied[e.id().index()]).map(|e| (e.target(), *e.weight())).collect()
+    }
+
     /// Satisfies the out-edges of `n` that `holds` accepts.
     fn satisfy(&mut self, graph: &JobGraph, n: NodeIndex, holds: impl Fn(Needs) -> bool) {
         let edges: Vec<(EdgeIndex, NodeIndex, Needs)> = graph.edges_directed(n, Direction::Outgoing).map(|e| (e.id(), e.target(), *e.weight())).collect();
@@ -322,6 +329,16 @@ impl Walk {
             }
         }
     }
+}
+
+/// Why a job fails that needs a checkpoint its upstream run finished
+/// without writing (a worker on a job file from before the spec asked for
+/// it: one that outlived its orchestrator, or a reattached cluster job).
+fn never_written(upstream: &str, needs: Needs) -> String {
+    format!(
+        "needs the checkpoint at iteration {} of {upstream}, which finished without writing it\n  (hint: run `xfer run` again: it sees the checkpoint missing and makes it again from the newest checkpoint below it)",
+        needs.iteration
+    )
 }
 
 /// Where jobs run: worker processes on this machine, or cluster jobs. A
@@ -463,7 +480,17 @@ pub fn walk(graph: JobGraph, backend: &mut dyn Backend, mut on_event: impl FnMut
                         for entry in &batch.entries {
                             match entry {
                                 Entry::Checkpoint { iteration, .. } => walk.satisfy(&graph, n, |needs| needs.iteration == *iteration),
-                                Entry::Finished { .. } => walk.satisfy(&graph, n, |_| true),
+                                Entry::Finished { checkpoint } => {
+                                    let last = checkpoint.as_ref().map(|c| c.0);
+                                    walk.satisfy(&graph, n, |needs| Some(needs.iteration) == last);
+                                    // What it finished without writing can never come: those jobs fail now, saying why.
+                                    for (to, needs) in walk.unmet(&graph, n) {
+                                        if !started[to.index()] {
+                                            started[to.index()] = true;
+                                            outcome.failed.push((graph[to].id.clone(), never_written(&graph[n].label, needs)));
+                                        }
+                                    }
+                                }
                                 _ => {}
                             }
                         }
@@ -602,6 +629,65 @@ mod tests {
         let [(job, error)] = &outcome.failed[..] else { panic!("{:?}", outcome.failed) };
         assert_eq!(job, &JobId::new("a"));
         assert!(error.contains("it stalled 3 time(s) in this run") && error.contains("stall_timeout"), "{error}");
+    }
+
+    /// A backend whose jobs journal the given entries, then finish.
+    struct Journaling(HashMap<String, Vec<Entry>>, Vec<String>);
+
+    impl Backend for Journaling {
+        fn slots(&self) -> usize {
+            1
+        }
+
+        fn launch(&mut self, item: WorkItem, slot: usize, tx: &Sender<Msg>, _: &mut dyn FnMut(&JobEvent) -> bool) {
+            self.1.push(item.id.to_string());
+            let job = item.id.clone();
+            let entries = self.0.get(job.as_str()).cloned().unwrap_or_default();
+            let batch = journal::Batch { from: 0, to: 1, entries };
+            for e in [
+                JobEvent::Started { job: job.clone(), worker: slot, label: item.label.clone() },
+                JobEvent::Journal { job: job.clone(), batch },
+                JobEvent::Exited { job, exit: Exit::Done, seconds: 1.0, stderr: String::new() },
+            ] {
+                tx.send(Msg::Event(e)).unwrap();
+            }
+        }
+
+        fn interrupt(&mut self, _: u32) -> bool {
+            false
+        }
+    }
+
+    #[test]
+    fn a_job_whose_checkpoint_the_upstream_finished_without_is_failed_with_why_not_started() {
+        let mut g = JobGraph::new();
+        let run = g.add_node(item("run", 10.0));
+        let early = g.add_node(item("early", 1.0));
+        let late = g.add_node(item("late", 1.0));
+        g.add_edge(run, early, Needs { iteration: 10 });
+        g.add_edge(run, late, Needs { iteration: 40 });
+        let ckpt = |iteration: u64| Entry::Checkpoint { iteration, path: PathBuf::new(), sha256: String::new(), numerics: None };
+        // A stale job file: checkpoints at 20 and 40, never at 10.
+        let run_says = vec![ckpt(20), ckpt(40), Entry::Finished { checkpoint: Some((40, String::new())) }];
+        let mut backend = Journaling([("run".to_owned(), run_says)].into(), Vec::new());
+        let outcome = walk(g, &mut backend, |_| true);
+        assert_eq!(backend.1, ["run", "late"], "`early` is never started");
+        assert_eq!(outcome.done, [JobId::new("run"), JobId::new("late")]);
+        let [(job, error)] = &outcome.failed[..] else { panic!("{:?}", outcome.failed) };
+        assert_eq!(job, &JobId::new("early"));
+        assert!(
+            error.starts_with("needs the checkpoint at iteration 10 of run, which finished without writing it") && error.contains("run `xfer run` again"),
+            "{error}"
+        );
+        assert!(outcome.blocked.is_empty());
+        // The final checkpoint named by `finished` satisfies its edge even when not journaled again (a run that was complete).
+        let mut g = JobGraph::new();
+        let run = g.add_node(item("run", 10.0));
+        let eval = g.add_node(item("eval", 1.0));
+        g.add_edge(run, eval, Needs { iteration: 40 });
+        let mut backend = Journaling([("run".to_owned(), vec![Entry::Finished { checkpoint: Some((40, String::new())) }])].into(), Vec::new());
+        let outcome = walk(g, &mut backend, |_| true);
+        assert_eq!((backend.1, outcome.failed.len()), (vec!["run".to_owned(), "eval".to_owned()], 0));
     }
 
     fn pop(w: &mut Walk, g: &JobGraph) -> Vec<String> {

@@ -93,9 +93,60 @@ pub fn comparable(signature: &str, mode: Numerics) -> &str {
     }
 }
 
+/// What a training attempt does with a checkpoint it builds on (one it
+/// resumes from, or the `init` weights of a fine-tune) that was written
+/// under another signature than its own.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mixing {
+    /// The same arithmetic (as far as `mode` compares): go on.
+    Same,
+    /// Different, and `XFER_ALLOW_MIXED_NUMERICS=1`: go on, and say so.
+    Allowed,
+    /// Different: refuse, naming both signatures.
+    Refused,
+}
+
+/// Judges a checkpoint written under `recorded` used by a run of `mode`
+/// under `own`; `allow` is whether `XFER_ALLOW_MIXED_NUMERICS=1` is set.
+/// A resume and a fine-tune's initial weights are judged alike: either way
+/// the run's numbers would come from two kinds of arithmetic. (An
+/// evaluation is not judged: its decisions are xfer's own kernels, the same
+/// bits under any signature.)
+pub fn judge(recorded: &str, own: &str, mode: Numerics, allow: bool) -> Mixing {
+    if comparable(recorded, mode) == comparable(own, mode) {
+        Mixing::Same
+    } else if allow {
+        Mixing::Allowed
+    } else {
+        Mixing::Refused
+    }
+}
+
+/// Whether this process's environment allows mixing (`XFER_ALLOW_MIXED_NUMERICS=1`).
+pub fn mixing_allowed() -> bool {
+    std::env::var(ALLOW_MIXED_ENV).ok().as_deref() == Some("1")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_checkpoint_of_other_arithmetic_is_refused_unless_allowed_and_portable_runs_ignore_the_cpu() {
+        let native = "torch 2.13.0, aten avx2, onednn avx2, mkl auto, cpu AMD EPYC";
+        let pinned = "torch 2.13.0, aten avx2, onednn avx2, mkl avx2, cpu AMD EPYC";
+        assert_eq!(judge(native, native, Numerics::Native, false), Mixing::Same);
+        assert_eq!(judge(native, pinned, Numerics::Native, false), Mixing::Refused);
+        assert_eq!(judge(native, pinned, Numerics::Native, true), Mixing::Allowed);
+        let (a, b) = (
+            "torch 2.13.0, aten default, onednn sse41, mkl compatible, cpu AMD EPYC",
+            "torch 2.13.0, aten default, onednn sse41, mkl compatible, cpu Intel Xeon",
+        );
+        assert_eq!(judge(a, b, Numerics::Portable, false), Mixing::Same);
+        assert_eq!(judge(a, b, Numerics::Native, false), Mixing::Refused);
+        // A portable run on a native run's weights: other instruction sets, whatever the CPU.
+        assert_eq!(judge(native, a, Numerics::Portable, false), Mixing::Refused);
+    }
 
     #[test]
     fn portable_signatures_compare_without_the_cpu() {
