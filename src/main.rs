@@ -561,6 +561,11 @@ fn train(args: TrainArgs) -> Result<(), Error> {
     }
     let (task, seed, iterations) = (req.task.clone(), req.seed, req.iterations);
     rl::train::check_inputs(&req)?;
+    // By hand, a damaged checkpoint in --out is the user's to look at: refused (exit 2), not
+    // trained past. A sweep's worker remakes its own from the newest that verifies.
+    if let Some((_, path)) = rl::train::checkpoints(&req.out).into_iter().rfind(|(it, _)| *it <= req.iterations) {
+        rl::checkpoint::verify(&path).map_err(rl::train::TrainError::from)?;
+    }
     let mut env = xfer::sim::open(&task, req.sim.clone())?;
     let mut progress = TrainProgress::new(format!("{task} seed {seed}"), iterations);
     let result = rl::train::train(&req, env.as_mut(), |e| progress.show(&e));
