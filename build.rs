@@ -4,18 +4,35 @@
 use std::process::Command;
 
 fn python_says(python: &str, code: &str) -> String {
-    let out =
-        Command::new(python).args(["-c", code]).output().unwrap_or_else(|e| panic!("cannot run {python}: {e} (run ./test.sh or ./xfer, which install .venv)"));
-    assert!(out.status.success(), "{python} failed: {}", String::from_utf8_lossy(&out.stderr));
-    String::from_utf8(out.stdout).expect("utf-8").trim().to_owned()
+    let out = Command::new(python)
+        .args(["-c", code])
+        .output()
+        .unwrap_or_else(|e| {
+            panic!("cannot run {python}: {e} (run ./test.sh or ./xfer, which install .venv)")
+        });
+    assert!(
+        out.status.success(),
+        "{python} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout)
+        .expect("utf-8")
+        .trim()
+        .to_owned()
 }
 
 fn main() {
     println!("cargo:rerun-if-env-changed=PYO3_PYTHON");
     println!("cargo:rerun-if-env-changed=DEP_TCH_LIBTORCH_LIB");
     let python = std::env::var("PYO3_PYTHON").unwrap_or_else(|_| "python3".into());
-    let libdir = python_says(&python, "import sysconfig; print(sysconfig.get_config_var('LIBDIR'))");
-    let site = python_says(&python, "import sysconfig; print(sysconfig.get_paths()['purelib'])");
+    let libdir = python_says(
+        &python,
+        "import sysconfig; print(sysconfig.get_config_var('LIBDIR'))",
+    );
+    let site = python_says(
+        &python,
+        "import sysconfig; print(sysconfig.get_paths()['purelib'])",
+    );
     println!("cargo:rustc-link-arg=-Wl,-rpath,{libdir}");
     if let Ok(torch_lib) = std::env::var("DEP_TCH_LIBTORCH_LIB") {
         println!("cargo:rustc-link-arg=-Wl,-rpath,{torch_lib}");

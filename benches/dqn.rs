@@ -64,9 +64,19 @@ print(median(decide, 5000), median(step, 600))
 
 /// Runs `EAGER` in the project's Python environment: (decision µs, step µs).
 fn pytorch_eager() -> (f64, f64) {
-    let python = std::env::var("VIRTUAL_ENV").map(|v| format!("{v}/bin/python")).unwrap_or_else(|_| format!("{}/.venv/bin/python", env!("CARGO_MANIFEST_DIR")));
-    let out = Command::new(&python).args(["-c", EAGER]).env("OMP_NUM_THREADS", "1").output().expect("run python");
-    assert!(out.status.success(), "PyTorch eager: {}", String::from_utf8_lossy(&out.stderr));
+    let python = std::env::var("VIRTUAL_ENV")
+        .map(|v| format!("{v}/bin/python"))
+        .unwrap_or_else(|_| format!("{}/.venv/bin/python", env!("CARGO_MANIFEST_DIR")));
+    let out = Command::new(&python)
+        .args(["-c", EAGER])
+        .env("OMP_NUM_THREADS", "1")
+        .output()
+        .expect("run python");
+    assert!(
+        out.status.success(),
+        "PyTorch eager: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let text = String::from_utf8(out.stdout).unwrap();
     let mut it = text.split_whitespace().map(|x| x.parse::<f64>().unwrap());
     (it.next().unwrap(), it.next().unwrap())
@@ -88,13 +98,21 @@ fn peak_rss_mb() -> f64 {
 }
 
 fn config(backend: Backend) -> DqnConfig {
-    DqnConfig { backend, ..DqnConfig::default() }
+    DqnConfig {
+        backend,
+        ..DqnConfig::default()
+    }
 }
 
 /// Child mode: train `iterations` on right and print "it/s rss_mb".
 fn child(iterations: u64) {
     let mut env = Intersection::new(SumoTask::Right, SimParams::default()).unwrap();
-    let mut t = Trainer::new(xfer::sim::Task::Sumo(SumoTask::Right).key(), SimParams::default(), DqnConfig::default(), 1);
+    let mut t = Trainer::new(
+        xfer::sim::Task::Sumo(SumoTask::Right).key(),
+        SimParams::default(),
+        DqnConfig::default(),
+        1,
+    );
     for _ in 0..200 {
         t.iterate(&mut env).unwrap();
     }
@@ -102,13 +120,24 @@ fn child(iterations: u64) {
     for _ in 0..iterations {
         t.iterate(&mut env).unwrap();
     }
-    println!("{} {}", iterations as f64 / start.elapsed().as_secs_f64(), peak_rss_mb());
+    println!(
+        "{} {}",
+        iterations as f64 / start.elapsed().as_secs_f64(),
+        peak_rss_mb()
+    );
 }
 
 fn spawn_children(n: usize, iterations: u64) -> Vec<(f64, f64)> {
     let me = std::env::current_exe().unwrap();
-    let kids: Vec<_> =
-        (0..n).map(|_| Command::new(&me).env("XFER_BENCH_CHILD", iterations.to_string()).stdout(std::process::Stdio::piped()).spawn().unwrap()).collect();
+    let kids: Vec<_> = (0..n)
+        .map(|_| {
+            Command::new(&me)
+                .env("XFER_BENCH_CHILD", iterations.to_string())
+                .stdout(std::process::Stdio::piped())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
     kids.into_iter()
         .map(|k| {
             let out = String::from_utf8(k.wait_with_output().unwrap().stdout).unwrap();
@@ -125,7 +154,12 @@ fn main() {
     tch::set_num_threads(1);
     let eager_before = pytorch_eager();
     let mut env = Intersection::new(SumoTask::Right, SimParams::default()).unwrap();
-    let mut t = Trainer::new(xfer::sim::Task::Sumo(SumoTask::Right).key(), SimParams::default(), DqnConfig::default(), 1);
+    let mut t = Trainer::new(
+        xfer::sim::Task::Sumo(SumoTask::Right).key(),
+        SimParams::default(),
+        DqnConfig::default(),
+        1,
+    );
     while t.replay.len() < 5000 {
         t.iterate(&mut env).unwrap();
     }
@@ -133,14 +167,26 @@ fn main() {
     // Gradient step: xfer's on each backend (sampling + forward + backward
     // + RMSProp, from the same replay and weights) and a bare tch loop
     // (fixed batch, tch's RMSprop) on the same network shape.
-    let mut tt = Trainer::new(t.task.clone(), SimParams::default(), config(Backend::Tch), 1);
+    let mut tt = Trainer::new(
+        t.task.clone(),
+        SimParams::default(),
+        config(Backend::Tch),
+        1,
+    );
     tt.replay = t.replay.clone();
     tt.net.import(&t.net.export()).unwrap();
     let bare_net = TchNet::new(2, tch::Device::Cpu);
-    let mut opt = nn::RmsProp { alpha: 0.95, eps: 0.01, ..Default::default() }.build(bare_net.var_store(), 5e-4).unwrap();
+    let mut opt = nn::RmsProp {
+        alpha: 0.95,
+        eps: 0.01,
+        ..Default::default()
+    }
+    .build(bare_net.var_store(), 5e-4)
+    .unwrap();
     let mut sampler = xfer::rng::Rng::new(3);
     let (obs, actions, targets) = TchNet::batch(&t.replay.sample(&mut sampler, 60));
-    let (mut rust_us, mut tch_us, mut bare_us, mut sample_us, mut refresh_us) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut rust_us, mut tch_us, mut bare_us, mut sample_us, mut refresh_us) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for _ in 0..600 {
         let s = Instant::now();
         t.gradient_step();
@@ -160,24 +206,34 @@ fn main() {
         std::hint::black_box(t.replay.sample(&mut sampler, 60));
         sample_us.push(s.elapsed().as_secs_f64() * 1e6);
     }
-    let (x, xt, b, smp, refresh) = (median(rust_us), median(tch_us), median(bare_us), median(sample_us), median(refresh_us));
+    let (x, xt, b, smp, refresh) = (
+        median(rust_us),
+        median(tch_us),
+        median(bare_us),
+        median(sample_us),
+        median(refresh_us),
+    );
 
     // The rust backend's gradient alone, per compiled variant (same bits).
     let batch = t.replay.sample(&mut sampler, 60);
     let mut backprop = xfer::rl::backprop::Backprop::new();
     let mut grads = xfer::rl::arch::Params::zeros();
-    let isa_us: Vec<(&str, f64)> = [("widest the CPU has", Isa::Best), ("AVX2", Isa::Avx2), ("baseline x86-64", Isa::Baseline)]
-        .into_iter()
-        .map(|(name, isa)| {
-            let mut v = Vec::new();
-            for _ in 0..300 {
-                let s = Instant::now();
-                backprop.gradient_on_isa(&mut t.net.inference(), &batch, &mut grads, isa);
-                v.push(s.elapsed().as_secs_f64() * 1e6);
-            }
-            (name, median(v))
-        })
-        .collect();
+    let isa_us: Vec<(&str, f64)> = [
+        ("widest the CPU has", Isa::Best),
+        ("AVX2", Isa::Avx2),
+        ("baseline x86-64", Isa::Baseline),
+    ]
+    .into_iter()
+    .map(|(name, isa)| {
+        let mut v = Vec::new();
+        for _ in 0..300 {
+            let s = Instant::now();
+            backprop.gradient_on_isa(&mut t.net.inference(), &batch, &mut grads, isa);
+            v.push(s.elapsed().as_secs_f64() * 1e6);
+        }
+        (name, median(v))
+    })
+    .collect();
 
     // One greedy decision on each of the observations of 300 random
     // episodes on right (3–4 cars in range), by the batch-1 path and by tch.
@@ -186,7 +242,9 @@ fn main() {
     for e in 0..300 {
         grids.push(env.reset(1000 + e).unwrap());
         loop {
-            let s = env.step(xfer::sim::Action::ALL[rng.below(5) as usize]).unwrap();
+            let s = env
+                .step(xfer::sim::Action::ALL[rng.below(5) as usize])
+                .unwrap();
             if s.outcome.is_some() {
                 break;
             }
@@ -226,7 +284,10 @@ fn main() {
     println!("| xfer tch / bare | {:.3} |", xt / b);
     println!("| xfer rust / PyTorch eager | {:.3} |", x / eager_step);
     println!("| xfer tch / PyTorch eager | {:.3} |", xt / eager_step);
-    println!("| greedy decision, batch-1 path ({} grids of right) | {fast:.1} µs |", grids.len());
+    println!(
+        "| greedy decision, batch-1 path ({} grids of right) | {fast:.1} µs |",
+        grids.len()
+    );
     println!("| greedy decision, tch (same grids) | {tch_fwd:.1} µs |");
     println!("| greedy decision, PyTorch eager from Python | {eager_fwd:.1} µs (before {:.1}, after {:.1}) |", eager_before.0, eager_after.0);
     println!("| batch-1 path / PyTorch eager | {:.3} |", fast / eager_fwd);
@@ -241,7 +302,12 @@ fn main() {
         env = Intersection::new(task, SimParams::default()).unwrap();
         let mut rates = Vec::new();
         for backend in [Backend::Rust, Backend::Tch] {
-            let mut tt = Trainer::new(xfer::sim::Task::Sumo(task).key(), SimParams::default(), config(backend), 1);
+            let mut tt = Trainer::new(
+                xfer::sim::Task::Sumo(task).key(),
+                SimParams::default(),
+                config(backend),
+                1,
+            );
             for _ in 0..300 {
                 tt.iterate(&mut env).unwrap();
             }
@@ -261,6 +327,11 @@ fn main() {
     let pair: f64 = two.iter().map(|r| r.0).sum();
     let rss = one.iter().chain(&two).map(|r| r.1).fold(0.0, f64::max);
     println!("| one training process on right, iterations/s | {single:.0} |");
-    println!("| two side by side, iterations/s together | {pair:.0} ({:.2}×) |", pair / single);
-    println!("| peak RSS of a training process (3200 iterations, replay up to 100k) | {rss:.0} MB |");
+    println!(
+        "| two side by side, iterations/s together | {pair:.0} ({:.2}×) |",
+        pair / single
+    );
+    println!(
+        "| peak RSS of a training process (3200 iterations, replay up to 100k) | {rss:.0} MB |"
+    );
 }

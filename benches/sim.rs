@@ -55,14 +55,21 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
 }
 
 fn main() {
-    let decisions_per_task: usize = std::env::var("XFER_BENCH_DECISIONS").ok().and_then(|s| s.parse().ok()).unwrap_or(20_000);
+    let decisions_per_task: usize = std::env::var("XFER_BENCH_DECISIONS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(20_000);
     println!("| task | decisions/s (incl. resets) | median µs/decision | p90 µs/decision | mean µs/decision | mean µs/reset | steps/s | cars in range (mean) | trace digest |");
     println!("|---|---|---|---|---|---|---|---|---|");
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     let mut tasks = Task::all_sumo();
     for name in ["train", "test"] {
         let file = root.join(format!("recordings/synthetic-left/{name}.yaml"));
-        tasks.push(Task::recording(&format!("recording {name}"), &file).unwrap().0);
+        tasks.push(
+            Task::recording(&format!("recording {name}"), &file)
+                .unwrap()
+                .0,
+        );
     }
     // XFER_BENCH_TASKS=left2,challenge restricts the run (for profiling).
     if let Ok(only) = std::env::var("XFER_BENCH_TASKS") {

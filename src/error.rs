@@ -47,7 +47,10 @@ pub enum Error {
     #[error("failed to write the report")]
     Report(#[from] ReportError),
     #[error("failed to write {path}")]
-    Write { path: std::path::PathBuf, source: std::io::Error },
+    Write {
+        path: std::path::PathBuf,
+        source: std::io::Error,
+    },
     #[error("failed to import the map")]
     Import(#[from] ImportError),
     #[error("failed to read the command line")]
@@ -77,8 +80,17 @@ impl Error {
     pub fn exit_code(&self) -> i32 {
         use crate::exit::{BAD_INPUT, BUSY, FAILED, INTERRUPTED};
         match self {
-            Error::Task(_) | Error::Params(_) | Error::Settings(_) | Error::Config(_) | Error::Usage(_) => BAD_INPUT,
-            Error::Train(TrainError::Config(_) | TrainError::CurveTask { .. } | TrainError::Init { .. } | TrainError::Mismatch { .. }) => BAD_INPUT,
+            Error::Task(_)
+            | Error::Params(_)
+            | Error::Settings(_)
+            | Error::Config(_)
+            | Error::Usage(_) => BAD_INPUT,
+            Error::Train(
+                TrainError::Config(_)
+                | TrainError::CurveTask { .. }
+                | TrainError::Init { .. }
+                | TrainError::Mismatch { .. },
+            ) => BAD_INPUT,
             Error::Train(TrainError::Checkpoint(c)) if c.is_bad_input() => BAD_INPUT,
             Error::Train(TrainError::Sim(e)) if e.is_bad_input() => BAD_INPUT,
             Error::Train(_) => FAILED,

@@ -18,7 +18,11 @@ use xfer::store::{Location, Store};
 use xfer::sweep;
 
 #[derive(Parser)]
-#[command(name = "xfer", version, about = "Transfer experiments for RL at unsignalled intersections")]
+#[command(
+    name = "xfer",
+    version,
+    about = "Transfer experiments for RL at unsignalled intersections"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -95,7 +99,10 @@ struct SlurmArgs {
 }
 
 fn parse_stall_timeout(s: &str) -> Result<f64, String> {
-    let x: f64 = s.trim().parse().map_err(|_| format!("`{s}` is not a number of seconds"))?;
+    let x: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{s}` is not a number of seconds"))?;
     xfer::spec::validate::check_stall_timeout(x)
 }
 
@@ -237,12 +244,16 @@ fn import_cmd(source: ImportSource) -> Result<(), Error> {
     let ImportSource::Interaction(a) = source;
     // Every flag is checked before the map is read.
     if a.out.is_none() {
-        let given: Vec<&str> =
-            [("--approach", a.approach.is_some()), ("--tracks", !a.tracks.is_empty()), ("--split", a.split.is_some()), ("--spec", a.spec.is_some())]
-                .iter()
-                .filter(|(_, on)| *on)
-                .map(|(f, _)| *f)
-                .collect();
+        let given: Vec<&str> = [
+            ("--approach", a.approach.is_some()),
+            ("--tracks", !a.tracks.is_empty()),
+            ("--split", a.split.is_some()),
+            ("--spec", a.spec.is_some()),
+        ]
+        .iter()
+        .filter(|(_, on)| *on)
+        .map(|(f, _)| *f)
+        .collect();
         if !given.is_empty() {
             return Err(xfer::import::ImportError::NeedsOut(given.join(", ")).into());
         }
@@ -259,16 +270,27 @@ fn import_cmd(source: ImportSource) -> Result<(), Error> {
     }
     let candidates = map.candidates();
     if candidates.is_empty() {
-        return Err(xfer::import::ImportError::Derive { map: a.map.clone(), source: xfer::sim::lane_map::LaneMapError::NoApproach }.into());
+        return Err(xfer::import::ImportError::Derive {
+            map: a.map.clone(),
+            source: xfer::sim::lane_map::LaneMapError::NoApproach,
+        }
+        .into());
     }
-    println!("{}: {} lanelets; the controlled approaches and their manoeuvres:\n", a.map.display(), map.lanelets.len());
+    println!(
+        "{}: {} lanelets; the controlled approaches and their manoeuvres:\n",
+        a.map.display(),
+        map.lanelets.len()
+    );
     print!("{}", xfer::import::describe(&candidates));
     if let Some(dir) = &a.pictures {
         println!();
         for (id, drawn) in xfer::import::pictures(&map, &candidates, dir)? {
             match drawn {
                 Ok(path) => println!("{id}: {}", path.display()),
-                Err(e) => println!("{id}: cannot be imported: {}", e.to_string().lines().next().unwrap_or_default()),
+                Err(e) => println!(
+                    "{id}: cannot be imported: {}",
+                    e.to_string().lines().next().unwrap_or_default()
+                ),
             }
         }
     }
@@ -276,17 +298,35 @@ fn import_cmd(source: ImportSource) -> Result<(), Error> {
         println!("\nimport one with: xfer import interaction {} --approach {} --tracks TRACKS.csv --out DIR", a.map.display(), candidates[0].id);
         return Ok(());
     };
-    let Some(given) = a.approach else { return Err(xfer::import::ImportError::NoChoice { example: candidates[0].id.clone() }.into()) };
+    let Some(given) = a.approach else {
+        return Err(xfer::import::ImportError::NoChoice {
+            example: candidates[0].id.clone(),
+        }
+        .into());
+    };
     if a.tracks.is_empty() {
         return Err(xfer::import::ImportError::NoTracks.into());
     }
-    let c = map.choose(&given).map_err(|source| xfer::import::ImportError::Derive { map: a.map.clone(), source })?;
+    let c = map
+        .choose(&given)
+        .map_err(|source| xfer::import::ImportError::Derive {
+            map: a.map.clone(),
+            source,
+        })?;
     let written = xfer::import::write(&a.map, &map, &c, &a.tracks, &out, a.split)?;
     if let (Some(spec), [train, test, ..]) = (&a.spec, written.as_slice()) {
         let source = format!("{} from {}", c.id, a.map.display());
         let text = xfer::import::section5_spec(spec, &train.yaml, &test.yaml, c.turn, &source);
-        std::fs::write(spec, text).map_err(|source| Error::Write { path: spec.clone(), source })?;
-        println!("wrote {}: the paper's Section 5 on {} and {}", spec.display(), train.yaml.display(), test.yaml.display());
+        std::fs::write(spec, text).map_err(|source| Error::Write {
+            path: spec.clone(),
+            source,
+        })?;
+        println!(
+            "wrote {}: the paper's Section 5 on {} and {}",
+            spec.display(),
+            train.yaml.display(),
+            test.yaml.display()
+        );
     }
     for done in written {
         let r = &done.recording;
@@ -300,7 +340,10 @@ fn import_cmd(source: ImportSource) -> Result<(), Error> {
             r.end - r.start
         );
         if done.files.len() > 1 {
-            let more: Vec<String> = done.files[1..].iter().map(|f| f.display().to_string()).collect();
+            let more: Vec<String> = done.files[1..]
+                .iter()
+                .map(|f| f.display().to_string())
+                .collect();
             println!("  with {}", more.join(", "));
         }
         if !r.masked.is_empty() {
@@ -457,14 +500,33 @@ enum Command {
 }
 
 fn pct(r: &Rate) -> String {
-    format!("{:6.2}%  [{:6.2}%, {:6.2}%]  ({}/{})", 100.0 * r.estimate, 100.0 * r.low, 100.0 * r.high, r.successes, r.trials)
+    format!(
+        "{:6.2}%  [{:6.2}%, {:6.2}%]  ({}/{})",
+        100.0 * r.estimate,
+        100.0 * r.low,
+        100.0 * r.high,
+        r.successes,
+        r.trials
+    )
 }
 
 fn sim(args: SimArgs) -> Result<(), Error> {
-    let SimArgs { task, policy, episodes, seed, ttc_threshold, set, render: render_to, render_tracks } = args;
+    let SimArgs {
+        task,
+        policy,
+        episodes,
+        seed,
+        ttc_threshold,
+        set,
+        render: render_to,
+        render_tracks,
+    } = args;
     let task = Task::from_cli(&task)?;
     if render_tracks.is_some() && task.sumo().is_some() {
-        return Err(UsageError::TracksOfSumoTask { task: task.to_string() }.into());
+        return Err(UsageError::TracksOfSumoTask {
+            task: task.to_string(),
+        }
+        .into());
     }
     let params = SimParams::default().with_overrides(set.iter().map(String::as_str))?;
     params.validate()?;
@@ -477,8 +539,14 @@ fn sim(args: SimArgs) -> Result<(), Error> {
             let t0 = recorded.time();
             let t1 = t0 + params.max_steps as f64 * params.step_length;
             tracks = Some(match span {
-                TrackSpan::Episode => (recorded.track_lines(t0, t1), format!("over episode 0 ({t0:.1} s to {t1:.1} s)")),
-                TrackSpan::All => (recorded.track_lines(f64::NEG_INFINITY, f64::INFINITY), "over the whole recording".to_owned()),
+                TrackSpan::Episode => (
+                    recorded.track_lines(t0, t1),
+                    format!("over episode 0 ({t0:.1} s to {t1:.1} s)"),
+                ),
+                TrackSpan::All => (
+                    recorded.track_lines(f64::NEG_INFINITY, f64::INFINITY),
+                    "over the whole recording".to_owned(),
+                ),
             });
             Box::new(recorded)
         }
@@ -487,24 +555,45 @@ fn sim(args: SimArgs) -> Result<(), Error> {
     if let Some(path) = render_to {
         env.reset(derive_seed(seed, 0))?;
         let title = match task.sumo() {
-            Some(t) => format!("{task}: {} lane(s) each way, seed {seed}, first decision", params.lanes.unwrap_or(t.default_lanes())),
+            Some(t) => format!(
+                "{task}: {} lane(s) each way, seed {seed}, first decision",
+                params.lanes.unwrap_or(t.default_lanes())
+            ),
             None => format!("recording {task}: seed {seed}, first decision"),
         };
-        let overlay = tracks.as_ref().map(|(lines, span)| render::Tracks { lines, span });
-        let text = render::svg(&title, env.layout(), env.scene(), params.speed_limit, overlay.as_ref());
-        std::fs::write(&path, text).map_err(|source| Error::Write { path: path.clone(), source })?;
+        let overlay = tracks
+            .as_ref()
+            .map(|(lines, span)| render::Tracks { lines, span });
+        let text = render::svg(
+            &title,
+            env.layout(),
+            env.scene(),
+            params.speed_limit,
+            overlay.as_ref(),
+        );
+        std::fs::write(&path, text).map_err(|source| Error::Write {
+            path: path.clone(),
+            source,
+        })?;
         println!("wrote {}", path.display());
     }
     if episodes == 0 {
         return Ok(());
     }
     let mut policy: Box<dyn Policy> = match policy {
-        PolicyName::Ttc => Box::new(Ttc { threshold: ttc_threshold }),
+        PolicyName::Ttc => Box::new(Ttc {
+            threshold: ttc_threshold,
+        }),
         PolicyName::Go => Box::new(Go),
-        PolicyName::Random => Box::new(Random { rng: Rng::new(derive_seed(seed, u64::MAX)) }),
+        PolicyName::Random => Box::new(Random {
+            rng: Rng::new(derive_seed(seed, u64::MAX)),
+        }),
     };
     let summary = rollout::run(env.as_mut(), policy.as_mut(), episodes, seed)?;
-    println!("task {task}, {episodes} episodes, seed {seed}, rates with {}", summary.success().method());
+    println!(
+        "task {task}, {episodes} episodes, seed {seed}, rates with {}",
+        summary.success().method()
+    );
     print_summary(&summary);
     Ok(())
 }
@@ -514,10 +603,16 @@ fn print_summary(summary: &rollout::Summary) {
     println!("  collision  {}", pct(&summary.collision()));
     println!("  timeout    {}", pct(&summary.timeout()));
     match summary.mean_time_to_cross() {
-        Some(t) => println!("  mean time to cross  {t:.2} s over {} successes", summary.crossing_times.len()),
+        Some(t) => println!(
+            "  mean time to cross  {t:.2} s over {} successes",
+            summary.crossing_times.len()
+        ),
         None => println!("  mean time to cross  n/a (no successes)"),
     }
-    println!("  decisions per episode  {:.2}", summary.decisions as f64 / summary.episodes.max(1) as f64);
+    println!(
+        "  decisions per episode  {:.2}",
+        summary.decisions as f64 / summary.episodes.max(1) as f64
+    );
 }
 
 impl TrainArgs {
@@ -525,10 +620,18 @@ impl TrainArgs {
     /// worker builds from a spec's job.
     fn request(self) -> Result<TrainRequest, Error> {
         let task = Task::from_cli(&self.task)?;
-        let curve_on = self.curve_on.iter().map(|t| Task::from_cli(t)).collect::<Result<Vec<_>, _>>()?;
+        let curve_on = self
+            .curve_on
+            .iter()
+            .map(|t| Task::from_cli(t))
+            .collect::<Result<Vec<_>, _>>()?;
         let sim = SimParams::default().with_overrides(self.set.iter().map(String::as_str))?;
         sim.validate()?;
-        let config = DqnConfig { eval_every: self.eval_every.unwrap_or(1000), eval_episodes: self.eval_episodes, ..DqnConfig::default() };
+        let config = DqnConfig {
+            eval_every: self.eval_every.unwrap_or(1000),
+            eval_episodes: self.eval_episodes,
+            ..DqnConfig::default()
+        };
         let mut config = overrides::apply(config, self.dqn.iter().map(String::as_str))?;
         if !config.eval_at.is_empty() && self.eval_every.is_none() {
             config.eval_every = 0; // eval_at replaces the default schedule
@@ -556,14 +659,23 @@ fn train(args: TrainArgs) -> Result<(), Error> {
         // Portable numerics: pin the instruction sets before libtorch loads.
         use std::os::unix::process::CommandExt;
         let exe = std::env::current_exe().unwrap_or_else(|_| PathBuf::from("xfer"));
-        let err = std::process::Command::new(exe).args(std::env::args_os().skip(1)).envs(rl::numerics::PORTABLE_ENV).exec();
-        return Err(Error::Write { path: PathBuf::from("(re-exec with portable numerics)"), source: err });
+        let err = std::process::Command::new(exe)
+            .args(std::env::args_os().skip(1))
+            .envs(rl::numerics::PORTABLE_ENV)
+            .exec();
+        return Err(Error::Write {
+            path: PathBuf::from("(re-exec with portable numerics)"),
+            source: err,
+        });
     }
     let (task, seed, iterations) = (req.task.clone(), req.seed, req.iterations);
     rl::train::check_inputs(&req)?;
     // By hand, a damaged checkpoint in --out is the user's to look at: refused (exit 2), not
     // trained past. A sweep's worker remakes its own from the newest that verifies.
-    if let Some((_, path)) = rl::train::checkpoints(&req.out).into_iter().rfind(|(it, _)| *it <= req.iterations) {
+    if let Some((_, path)) = rl::train::checkpoints(&req.out)
+        .into_iter()
+        .rfind(|(it, _)| *it <= req.iterations)
+    {
         rl::checkpoint::verify(&path).map_err(rl::train::TrainError::from)?;
     }
     let mut env = xfer::sim::open(&task, req.sim.clone())?;
@@ -571,11 +683,22 @@ fn train(args: TrainArgs) -> Result<(), Error> {
     let result = rl::train::train(&req, env.as_mut(), |e| progress.show(&e));
     progress.finish();
     let t = result?;
-    println!("trained {task} for {} iterations ({} decisions); checkpoints in {}", t.iteration, t.decisions, req.out.display());
+    println!(
+        "trained {task} for {} iterations ({} decisions); checkpoints in {}",
+        t.iteration,
+        t.decisions,
+        req.out.display()
+    );
     let last = t.curve.last().map(|p| p.iteration);
     for p in t.curve.iter().filter(|p| Some(p.iteration) == last) {
         let n = p.episodes.max(1) as f64;
-        println!("last evaluation (iteration {}, on {}): success {:.1}% over {} episodes", p.iteration, p.task, 100.0 * p.successes as f64 / n, p.episodes);
+        println!(
+            "last evaluation (iteration {}, on {}): success {:.1}% over {} episodes",
+            p.iteration,
+            p.task,
+            100.0 * p.successes as f64 / n,
+            p.episodes
+        );
     }
     Ok(())
 }
@@ -585,14 +708,27 @@ fn eval(checkpoint: PathBuf, task: &str, episodes: u64, seed: u64) -> Result<(),
     let (t, hash) = rl::checkpoint::load(&checkpoint).map_err(rl::train::TrainError::from)?;
     let mut env = xfer::sim::open(&task, t.sim.clone())?;
     let summary = rl::dqn::evaluate(&t.net, env.as_mut(), episodes, seed)?;
-    println!("checkpoint {} ({} on {}, iteration {}, sha256 {}…)", checkpoint.display(), t.task, t.seed, t.iteration, &hash[..12]);
-    println!("greedy on {task}, {episodes} episodes, seed {seed}, rates with {}", summary.success().method());
+    println!(
+        "checkpoint {} ({} on {}, iteration {}, sha256 {}…)",
+        checkpoint.display(),
+        t.task,
+        t.seed,
+        t.iteration,
+        &hash[..12]
+    );
+    println!(
+        "greedy on {task}, {episodes} episodes, seed {seed}, rates with {}",
+        summary.success().method()
+    );
     print_summary(&summary);
     Ok(())
 }
 
 fn record_cmd(args: RecordArgs) -> Result<(), Error> {
-    let task: SumoTask = args.task.parse().map_err(xfer::sim::task::TaskError::from)?;
+    let task: SumoTask = args
+        .task
+        .parse()
+        .map_err(xfer::sim::task::TaskError::from)?;
     let params = SimParams::default().with_overrides(args.set.iter().map(String::as_str))?;
     let opts = RecordOptions {
         task,
@@ -608,15 +744,28 @@ fn record_cmd(args: RecordArgs) -> Result<(), Error> {
     };
     let out = args.out;
     let r = synthetic::record(&opts, params, &out)?;
-    println!("wrote SYNTHETIC recording {} and {}", r.yaml.display(), r.csv.display());
-    println!("  {} tracks, {} rows ({} dropped by simulated dropouts)", r.tracks, r.rows, r.dropped_rows);
+    println!(
+        "wrote SYNTHETIC recording {} and {}",
+        r.yaml.display(),
+        r.csv.display()
+    );
+    println!(
+        "  {} tracks, {} rows ({} dropped by simulated dropouts)",
+        r.tracks, r.rows, r.dropped_rows
+    );
     if let Some(f) = r.safe_fraction {
         println!("  safe to go at {:.1}% of the labelled frames", 100.0 * f);
     }
     Ok(())
 }
 
-fn run(file: &std::path::Path, db: &Location, seeds: Option<&[u64]>, workers: Option<usize>, flags: &SlurmArgs) -> Result<(), Error> {
+fn run(
+    file: &std::path::Path,
+    db: &Location,
+    seeds: Option<&[u64]>,
+    workers: Option<usize>,
+    flags: &SlurmArgs,
+) -> Result<(), Error> {
     let mut progress = SweepProgress::new();
     let result = sweep::run(
         file,
@@ -633,7 +782,10 @@ fn run(file: &std::path::Path, db: &Location, seeds: Option<&[u64]>, workers: Op
     );
     progress.finish();
     let outcome = result?;
-    println!("sweep done: {} job(s) ran; results in {db}", outcome.done.len());
+    println!(
+        "sweep done: {} job(s) ran; results in {db}",
+        outcome.done.len()
+    );
     Ok(())
 }
 
@@ -642,12 +794,24 @@ fn cancel(file: &std::path::Path, db: &Location) -> Result<(), Error> {
     println!(
         "cancelled {} Slurm job(s){}",
         ids.len(),
-        if ids.is_empty() { String::new() } else { format!(": {}", ids.iter().map(u64::to_string).collect::<Vec<_>>().join(" ")) }
+        if ids.is_empty() {
+            String::new()
+        } else {
+            format!(
+                ": {}",
+                ids.iter().map(u64::to_string).collect::<Vec<_>>().join(" ")
+            )
+        }
     );
     Ok(())
 }
 
-fn plan(file: &std::path::Path, db: &Location, seeds: Option<&[u64]>, dot: bool) -> Result<(), Error> {
+fn plan(
+    file: &std::path::Path,
+    db: &Location,
+    seeds: Option<&[u64]>,
+    dot: bool,
+) -> Result<(), Error> {
     let planned = sweep::prepare(file, seeds)?;
     if dot {
         print!("{}", planned.plan.dot());
@@ -659,7 +823,10 @@ fn plan(file: &std::path::Path, db: &Location, seeds: Option<&[u64]>, dot: bool)
             println!("{line}");
         }
         for p in &r.discarded {
-            eprintln!("warning: {} failed verification and was moved aside", p.display());
+            eprintln!(
+                "warning: {} failed verification and was moved aside",
+                p.display()
+            );
         }
     }
     let decisions = planned.decide(store.as_ref().map(|(s, _)| s))?;
@@ -671,19 +838,53 @@ fn plan(file: &std::path::Path, db: &Location, seeds: Option<&[u64]>, dot: bool)
         planned.plan.evals.len()
     );
     for stage in &planned.spec.stages {
-        let entries: Vec<_> = planned.plan.entries.iter().filter(|e| e.stage == stage.name).collect();
+        let entries: Vec<_> = planned
+            .plan
+            .entries
+            .iter()
+            .filter(|e| e.stage == stage.name)
+            .collect();
         let jobs: std::collections::BTreeSet<_> = entries.iter().map(|e| &e.job).collect();
-        let shared = jobs.iter().filter(|j| planned.plan.entries.iter().any(|e| &&e.job == *j && e.stage != stage.name)).count();
-        let note = if shared > 0 { format!(" ({shared} served by jobs of other stages)") } else { String::new() };
-        let width = planned.spec.stages.iter().map(|s| s.name.len()).max().unwrap_or(0).max(12);
-        println!("  {:<width$} {:>4} entries, {:>4} distinct jobs{note}", stage.name, entries.len(), jobs.len());
+        let shared = jobs
+            .iter()
+            .filter(|j| {
+                planned
+                    .plan
+                    .entries
+                    .iter()
+                    .any(|e| &&e.job == *j && e.stage != stage.name)
+            })
+            .count();
+        let note = if shared > 0 {
+            format!(" ({shared} served by jobs of other stages)")
+        } else {
+            String::new()
+        };
+        let width = planned
+            .spec
+            .stages
+            .iter()
+            .map(|s| s.name.len())
+            .max()
+            .unwrap_or(0)
+            .max(12);
+        println!(
+            "  {:<width$} {:>4} entries, {:>4} distinct jobs{note}",
+            stage.name,
+            entries.len(),
+            jobs.len()
+        );
     }
     let done = decisions.iter().filter(|(_, r)| r.is_none()).count();
     println!("done: {done}");
     println!("to run: {}", decisions.len() - done);
     for (unit, reason) in &decisions {
         if let Some(r) = reason {
-            println!("  {:<48} {} ({r})", planned.label(*unit), planned.plan.unit_id(*unit));
+            println!(
+                "  {:<48} {} ({r})",
+                planned.label(*unit),
+                planned.plan.unit_id(*unit)
+            );
         }
     }
     Ok(())
@@ -695,24 +896,53 @@ fn status(file: &std::path::Path, db: &Location) -> Result<(), Error> {
         return Err(xfer::store::StoreError::Missing(db.display_name()).into());
     };
     let mut stages = store.stage_progress(&planned.spec_file)?;
-    let order = |name: &str| planned.spec.stages.iter().position(|s| s.name == name).unwrap_or(usize::MAX);
+    let order = |name: &str| {
+        planned
+            .spec
+            .stages
+            .iter()
+            .position(|s| s.name == name)
+            .unwrap_or(usize::MAX)
+    };
     stages.sort_by_key(|s| order(&s.stage));
     let t = xfer::store::Table {
-        columns: ["stage", "entries", "done", "running", "failed"].map(String::from).to_vec(),
+        columns: ["stage", "entries", "done", "running", "failed"]
+            .map(String::from)
+            .to_vec(),
         rows: stages
             .iter()
             .map(|s| {
-                vec![Some(s.stage.clone()), Some(s.entries.to_string()), Some(s.done.to_string()), Some(s.running.to_string()), Some(s.failed.to_string())]
+                vec![
+                    Some(s.stage.clone()),
+                    Some(s.entries.to_string()),
+                    Some(s.done.to_string()),
+                    Some(s.running.to_string()),
+                    Some(s.failed.to_string()),
+                ]
             })
             .collect(),
     };
-    print!("{}", xfer::store::db::render(&t, xfer::store::db::Format::Text));
-    let jobs: std::collections::HashSet<&xfer::plan::JobId> = planned.plan.entries.iter().map(|e| &e.job).collect();
-    let open: Vec<_> = store.open_submissions()?.into_iter().filter(|s| jobs.contains(&s.job)).collect();
+    print!(
+        "{}",
+        xfer::store::db::render(&t, xfer::store::db::Format::Text)
+    );
+    let jobs: std::collections::HashSet<&xfer::plan::JobId> =
+        planned.plan.entries.iter().map(|e| &e.job).collect();
+    let open: Vec<_> = store
+        .open_submissions()?
+        .into_iter()
+        .filter(|s| jobs.contains(&s.job))
+        .collect();
     if !open.is_empty() {
         println!("\nSlurm jobs submitted and not seen to end ({}; `xfer run` reattaches, `xfer cancel` stops them):", open.len());
         for s in open {
-            println!("  {:>10}  {}", s.slurm_id.map(|i| i.to_string()).unwrap_or_else(|| "?".into()), s.name);
+            println!(
+                "  {:>10}  {}",
+                s.slurm_id
+                    .map(|i| i.to_string())
+                    .unwrap_or_else(|| "?".into()),
+                s.name
+            );
         }
     }
     Ok(())
@@ -734,7 +964,12 @@ fn sql(query: &str, db: &Location, csv: bool, json: bool) -> Result<(), Error> {
 
 fn report(db: &Location, out: &std::path::Path) -> Result<(), Error> {
     let w = xfer::report::page::write(db, out)?;
-    println!("wrote {} and {} ({} figure files)", w.html.display(), w.markdown.display(), w.figures.len());
+    println!(
+        "wrote {} and {} ({} figure files)",
+        w.html.display(),
+        w.markdown.display(),
+        w.figures.len()
+    );
     for m in &w.missing {
         println!("  not in this database: {m}");
     }
@@ -755,14 +990,35 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Sim(args) => sim(args),
         Command::Train(args) => train(args),
-        Command::Eval { checkpoint, task, episodes, seed } => eval(checkpoint, &task, episodes, seed),
+        Command::Eval {
+            checkpoint,
+            task,
+            episodes,
+            seed,
+        } => eval(checkpoint, &task, episodes, seed),
         Command::Record(args) => record_cmd(args),
         Command::Import(source) => import_cmd(source),
-        Command::Run { file, db, seeds, workers, slurm } => run(&file, &db.db, seeds.as_deref(), workers, &slurm),
+        Command::Run {
+            file,
+            db,
+            seeds,
+            workers,
+            slurm,
+        } => run(&file, &db.db, seeds.as_deref(), workers, &slurm),
         Command::Cancel { file, db } => cancel(&file, &db.db),
-        Command::Plan { file, db, seeds, dot } => plan(&file, &db.db, seeds.as_deref(), dot),
+        Command::Plan {
+            file,
+            db,
+            seeds,
+            dot,
+        } => plan(&file, &db.db, seeds.as_deref(), dot),
         Command::Status { file, db } => status(&file, &db.db),
-        Command::Sql { query, db, csv, json } => sql(&query, &db.db, csv, json),
+        Command::Sql {
+            query,
+            db,
+            csv,
+            json,
+        } => sql(&query, &db.db, csv, json),
         Command::Report { db, out } => report(&db.db, &out),
         Command::Worker { file } => return ExitCode::from(xfer::worker::main(&file) as u8),
     };

@@ -25,12 +25,24 @@ impl TrainProgress {
     pub fn new(label: String, total: u64) -> TrainProgress {
         let bar = std::io::stderr().is_terminal().then(|| {
             let bar = ProgressBar::new(total);
-            bar.set_style(ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} it  {msg}  ETA {eta}").expect("template").progress_chars("=> "));
+            bar.set_style(
+                ProgressStyle::with_template(
+                    "{prefix} [{bar:30}] {pos}/{len} it  {msg}  ETA {eta}",
+                )
+                .expect("template")
+                .progress_chars("=> "),
+            );
             bar.set_prefix(label.clone());
             bar.enable_steady_tick(Duration::from_millis(250));
             bar
         });
-        TrainProgress { bar, label, last_line: Instant::now(), started: Instant::now(), start_iteration: 0 }
+        TrainProgress {
+            bar,
+            label,
+            last_line: Instant::now(),
+            started: Instant::now(),
+            start_iteration: 0,
+        }
     }
 
     /// Shows one event.
@@ -38,13 +50,20 @@ impl TrainProgress {
         match event {
             TrainEvent::Resumed { iteration } => {
                 self.start_iteration = *iteration;
-                self.line(format!("resuming from the checkpoint at iteration {iteration}"));
+                self.line(format!(
+                    "resuming from the checkpoint at iteration {iteration}"
+                ));
                 if let Some(b) = &self.bar {
                     b.set_position(*iteration);
                     b.reset_eta();
                 }
             }
-            TrainEvent::Iteration { iteration, total, recent_success, .. } => {
+            TrainEvent::Iteration {
+                iteration,
+                total,
+                recent_success,
+                ..
+            } => {
                 let msg = match recent_success {
                     Some(s) => format!("recent success {:5.1}%", 100.0 * s),
                     None => String::new(),
@@ -54,7 +73,9 @@ impl TrainProgress {
                         b.set_position(*iteration);
                         b.set_message(msg);
                     }
-                    None if self.last_line.elapsed() >= Duration::from_secs(5) || iteration == total => {
+                    None if self.last_line.elapsed() >= Duration::from_secs(5)
+                        || iteration == total =>
+                    {
                         let done = iteration - self.start_iteration;
                         let rate = done as f64 / self.started.elapsed().as_secs_f64().max(1e-9);
                         let eta = (total - iteration) as f64 / rate.max(1e-9);
@@ -76,7 +97,9 @@ impl TrainProgress {
                     p.episodes
                 ));
             }
-            TrainEvent::Checkpoint { iteration, path, .. } => {
+            TrainEvent::Checkpoint {
+                iteration, path, ..
+            } => {
                 self.line(format!("checkpoint at {iteration}: {}", path.display()));
             }
         }
@@ -154,7 +177,10 @@ impl SweepProgress {
             bar.enable_steady_tick(Duration::from_millis(500));
             self.overall = Some(bar);
         } else {
-            eprintln!("sweep: {} job(s) to run, about {:.0} s of work for one worker", self.total, self.total_cost);
+            eprintln!(
+                "sweep: {} job(s) to run, about {:.0} s of work for one worker",
+                self.total, self.total_cost
+            );
         }
     }
 
@@ -164,7 +190,10 @@ impl SweepProgress {
             self.line(line);
         }
         for p in &r.discarded {
-            self.line(format!("warning: {} failed verification and was moved aside", p.display()));
+            self.line(format!(
+                "warning: {} failed verification and was moved aside",
+                p.display()
+            ));
         }
     }
 
@@ -189,7 +218,12 @@ impl SweepProgress {
         } else if self.last_line.elapsed() >= Duration::from_secs(30) && work > 0.0 {
             let elapsed = self.started.elapsed().as_secs_f64();
             let eta = (self.total_cost - work) * elapsed / work;
-            eprintln!("sweep: {:.0}% of the expected work, {}/{} jobs, ETA {eta:.0} s", 100.0 * work / self.total_cost.max(1e-9), self.done, self.total);
+            eprintln!(
+                "sweep: {:.0}% of the expected work, {}/{} jobs, ETA {eta:.0} s",
+                100.0 * work / self.total_cost.max(1e-9),
+                self.done,
+                self.total
+            );
             self.last_line = Instant::now();
         }
     }
@@ -201,20 +235,36 @@ impl SweepProgress {
             E::Started { job, worker, label } => {
                 if let Some(m) = &self.multi {
                     let bar = m.add(ProgressBar::new_spinner());
-                    bar.set_style(ProgressStyle::with_template("  worker {prefix}: {msg}").expect("template"));
-                    bar.set_prefix(if *worker == usize::MAX { "-".to_owned() } else { worker.to_string() });
+                    bar.set_style(
+                        ProgressStyle::with_template("  worker {prefix}: {msg}").expect("template"),
+                    );
+                    bar.set_prefix(if *worker == usize::MAX {
+                        "-".to_owned()
+                    } else {
+                        worker.to_string()
+                    });
                     bar.set_message(label.clone());
                     self.workers.insert(job.clone(), bar);
                 } else {
                     eprintln!("started  {label} (worker {worker})");
                 }
             }
-            E::Progress { job, iteration, total, recent_success } => {
-                let Some(planned) = self.jobs.get(job) else { return };
+            E::Progress {
+                job,
+                iteration,
+                total,
+                recent_success,
+            } => {
+                let Some(planned) = self.jobs.get(job) else {
+                    return;
+                };
                 let span = total.saturating_sub(planned.start).max(1) as f64;
                 let fraction = (iteration.saturating_sub(planned.start) as f64 / span).min(1.0);
-                self.running_cost.insert(job.clone(), fraction * planned.cost);
-                let rate = recent_success.map(|s| format!(", recent success {:.0}%", 100.0 * s)).unwrap_or_default();
+                self.running_cost
+                    .insert(job.clone(), fraction * planned.cost);
+                let rate = recent_success
+                    .map(|s| format!(", recent success {:.0}%", 100.0 * s))
+                    .unwrap_or_default();
                 let msg = format!("{}: iteration {iteration}/{total}{rate}", planned.label);
                 if let Some(bar) = self.workers.get(job) {
                     bar.set_message(msg);
@@ -222,14 +272,28 @@ impl SweepProgress {
                 self.update_overall();
             }
             E::Journal { .. } => {}
-            E::Submitted { job, name, slurm_id: Some(id) } => {
-                let label = self.jobs.get(job).map(|j| j.label.clone()).unwrap_or_else(|| job.to_string());
+            E::Submitted {
+                job,
+                name,
+                slurm_id: Some(id),
+            } => {
+                let label = self
+                    .jobs
+                    .get(job)
+                    .map(|j| j.label.clone())
+                    .unwrap_or_else(|| job.to_string());
                 self.line(format!("submitted {label} as Slurm job {id} ({name})"));
             }
             E::Submitted { .. } => {}
-            E::Exited { job, exit, seconds, .. } => {
+            E::Exited {
+                job, exit, seconds, ..
+            } => {
                 self.running_cost.remove(job);
-                let label = self.jobs.get(job).map(|j| j.label.clone()).unwrap_or_else(|| job.to_string());
+                let label = self
+                    .jobs
+                    .get(job)
+                    .map(|j| j.label.clone())
+                    .unwrap_or_else(|| job.to_string());
                 if let Some(bar) = self.workers.remove(job) {
                     bar.finish_and_clear();
                 }
@@ -237,14 +301,21 @@ impl SweepProgress {
                     Exit::Done => {
                         self.done += 1;
                         self.finished_cost += self.jobs.get(job).map_or(0.0, |j| j.cost);
-                        self.line(format!("done     {label} in {seconds:.1} s ({}/{})", self.done, self.total));
+                        self.line(format!(
+                            "done     {label} in {seconds:.1} s ({}/{})",
+                            self.done, self.total
+                        ));
                     }
                     Exit::Failed(error) => self.line(format!("FAILED   {label}: {error}")),
                     Exit::Interrupted => self.line(format!("stopped  {label} (checkpointed)")),
-                    Exit::Stalled { retried: true, .. } => {
-                        self.line(format!("STALLED  {label}: {}; it resumes from its last checkpoint", exit.error().unwrap_or_default()))
-                    }
-                    Exit::Stalled { retried: false, .. } => self.line(format!("STALLED  {label}: {}", exit.error().unwrap_or_default())),
+                    Exit::Stalled { retried: true, .. } => self.line(format!(
+                        "STALLED  {label}: {}; it resumes from its last checkpoint",
+                        exit.error().unwrap_or_default()
+                    )),
+                    Exit::Stalled { retried: false, .. } => self.line(format!(
+                        "STALLED  {label}: {}",
+                        exit.error().unwrap_or_default()
+                    )),
                 }
                 self.update_overall();
             }

@@ -54,12 +54,36 @@ impl fmt::Display for Reason {
             Reason::BudgetRaised => f.write_str("budget raised"),
             Reason::FailedBefore => f.write_str("failed before"),
             Reason::Interrupted => f.write_str("interrupted"),
-            Reason::CheckpointChanged { iteration } => write!(f, "final checkpoint @{iteration} is not the one on record: recorded as it is"),
+            Reason::CheckpointChanged { iteration } => write!(
+                f,
+                "final checkpoint @{iteration} is not the one on record: recorded as it is"
+            ),
             Reason::Remake(r) => {
-                let each: Vec<String> =
-                    r.missing.iter().map(|(it, damaged, by)| format!("@{it} {by} {}", if *damaged { "does not verify" } else { "is not on disk" })).collect();
-                let from = if r.from == 0 { "from scratch".to_owned() } else { format!("from @{}", r.from) };
-                write!(f, "checkpoint {}: made again in {} iteration(s) {from}", each.join(", "), r.trains)
+                let each: Vec<String> = r
+                    .missing
+                    .iter()
+                    .map(|(it, damaged, by)| {
+                        format!(
+                            "@{it} {by} {}",
+                            if *damaged {
+                                "does not verify"
+                            } else {
+                                "is not on disk"
+                            }
+                        )
+                    })
+                    .collect();
+                let from = if r.from == 0 {
+                    "from scratch".to_owned()
+                } else {
+                    format!("from @{}", r.from)
+                };
+                write!(
+                    f,
+                    "checkpoint {}: made again in {} iteration(s) {from}",
+                    each.join(", "),
+                    r.trains
+                )
             }
         }
     }
@@ -79,7 +103,11 @@ pub enum SweepError {
     #[error("interrupted; completed work is stored, and running `xfer run` again carries on")]
     Interrupted,
     #[error("a filesystem is full, so the sweep stopped starting jobs ({failed} failed, {blocked} not started): {error}\n  (hint: free space on the filesystem named above (the checkpoint folder, `checkpoints:` in the spec, or the database's), or point `checkpoints:` at a larger one; then run `xfer run` again: finished jobs and verified checkpoints are kept, the stopped jobs resume from their last checkpoint)")]
-    DiskFull { error: String, failed: usize, blocked: usize },
+    DiskFull {
+        error: String,
+        failed: usize,
+        blocked: usize,
+    },
     #[error(
         "detached: {0} job(s) keep running on the cluster\n  (hint: `xfer status FILE` shows them, `xfer run FILE` reattaches, `xfer cancel FILE` stops them)"
     )]
@@ -168,8 +196,16 @@ pub fn prepare(file: &Path, seeds: Option<&[u64]>) -> Result<Planned, SweepError
     let text = std::fs::read(file).unwrap_or_default();
     let sha = hex::encode(Sha256::digest(&text));
     let plan = Plan::build(&spec);
-    let checkpoints = std::env::current_dir().map(|d| d.join(&spec.checkpoints)).unwrap_or_else(|_| spec.checkpoints.clone());
-    Ok(Planned { spec_file: file.display().to_string(), spec_sha256: sha, plan, spec, checkpoints })
+    let checkpoints = std::env::current_dir()
+        .map(|d| d.join(&spec.checkpoints))
+        .unwrap_or_else(|_| spec.checkpoints.clone());
+    Ok(Planned {
+        spec_file: file.display().to_string(),
+        spec_sha256: sha,
+        plan,
+        spec,
+        checkpoints,
+    })
 }
 
 /// The seeds of `--seeds`, each once.
@@ -193,8 +229,16 @@ impl Planned {
         match entries.next() {
             Some(e) => {
                 let more = entries.count();
-                let b = if e.bindings.is_empty() { String::new() } else { format!("[{}]", e.bindings) };
-                let extra = if more > 0 { format!(" (+{more} more)") } else { String::new() };
+                let b = if e.bindings.is_empty() {
+                    String::new()
+                } else {
+                    format!("[{}]", e.bindings)
+                };
+                let extra = if more > 0 {
+                    format!(" (+{more} more)")
+                } else {
+                    String::new()
+                };
                 format!("{}{b} seed {}{extra}", e.stage, e.seed)
             }
             None => id.to_string(),
@@ -217,14 +261,20 @@ impl Planned {
         for unit in self.plan.order() {
             let id = self.plan.unit_id(unit);
             let dir = self.job_dir(id);
-            let Some(state) = store.job_state(id)? else { continue };
+            let Some(state) = store.job_state(id)? else {
+                continue;
+            };
             // A journal being rewritten by a new worker can read torn once; read again.
             let batch = match journal::read(&dir, state.journal_offset) {
                 Err(JournalError::Corrupt { .. }) => journal::read(&dir, state.journal_offset)?,
                 other => other?,
             };
             let missing = !journal::path(&dir).exists();
-            let batch = if missing && state.journal_offset > 0 { journal::Batch::default() } else { batch };
+            let batch = if missing && state.journal_offset > 0 {
+                journal::Batch::default()
+            } else {
+                batch
+            };
             if batch.from != state.journal_offset || batch.to != state.journal_offset {
                 store.ingest(id, &batch)?;
                 r.ingested += 1;
@@ -238,7 +288,13 @@ impl Planned {
                 match checkpoint::verify(&path) {
                     Ok(sha) => {
                         // Written by the last attempt the journal names (see `journal::Entry::Started`).
-                        store.adopt_checkpoint(id, iteration, &path, &sha, journal::last_signature(&dir).as_deref())?;
+                        store.adopt_checkpoint(
+                            id,
+                            iteration,
+                            &path,
+                            &sha,
+                            journal::last_signature(&dir).as_deref(),
+                        )?;
                         recorded.insert(iteration, sha);
                         r.adopted += 1;
                     }
@@ -254,7 +310,11 @@ impl Planned {
             let state = store.job_state(id)?.expect("known job");
             if state.status != JobStatus::Done || (state.progress as u64) < budget {
                 if let Some(sha) = recorded.get(&budget) {
-                    if checkpoint::verify(&checkpoint_path(&dir, budget)).ok().as_ref() == Some(sha) {
+                    if checkpoint::verify(&checkpoint_path(&dir, budget))
+                        .ok()
+                        .as_ref()
+                        == Some(sha)
+                    {
                         store.mark_done(id, budget, sha)?;
                         r.completed += 1;
                     }
@@ -278,11 +338,20 @@ impl Planned {
                 (None, _) => {
                     let mut changed = false;
                     for e in self.plan.entries.iter().filter(|e| e.job == id) {
-                        if let Some(prev) = store.previous_entry_job(&self.spec_file, &e.stage, &e.bindings, e.seed)? {
+                        if let Some(prev) = store.previous_entry_job(
+                            &self.spec_file,
+                            &e.stage,
+                            &e.bindings,
+                            e.seed,
+                        )? {
                             changed |= prev != id;
                         }
                     }
-                    Some(if changed { Reason::ParametersChanged } else { Reason::New })
+                    Some(if changed {
+                        Reason::ParametersChanged
+                    } else {
+                        Reason::New
+                    })
                 }
                 (Some(s), Unit::Run(i)) if s.status == JobStatus::Done => {
                     let run = &self.plan.runs[i];
@@ -292,7 +361,10 @@ impl Planned {
                         Some(Reason::BudgetRaised)
                     } else {
                         // What the next attempt would make, and from where: the worker takes the same route.
-                        let files: Vec<u64> = train::checkpoints(&dir).into_iter().map(|(it, _)| it).collect();
+                        let files: Vec<u64> = train::checkpoints(&dir)
+                            .into_iter()
+                            .map(|(it, _)| it)
+                            .collect();
                         let route = resume::route(run.iterations, &run.needed, &files, |it| {
                             if it == run.iterations {
                                 on_disk.is_some()
@@ -301,10 +373,20 @@ impl Planned {
                             }
                         });
                         if !route.missing.is_empty() {
-                            let missing = route.missing.iter().map(|&it| (it, files.contains(&it), self.needed_by(unit, it))).collect();
-                            Some(Reason::Remake(Remake { missing, from: route.start(), trains: route.trains }))
+                            let missing = route
+                                .missing
+                                .iter()
+                                .map(|&it| (it, files.contains(&it), self.needed_by(unit, it)))
+                                .collect();
+                            Some(Reason::Remake(Remake {
+                                missing,
+                                from: route.start(),
+                                trains: route.trains,
+                            }))
                         } else if on_disk != store.checkpoint_sha(&id, run.iterations)? {
-                            Some(Reason::CheckpointChanged { iteration: run.iterations })
+                            Some(Reason::CheckpointChanged {
+                                iteration: run.iterations,
+                            })
                         } else {
                             None
                         }
@@ -312,7 +394,9 @@ impl Planned {
                 }
                 (Some(s), Unit::Eval(_)) if s.status == JobStatus::Done => None,
                 (Some(s), _) if s.status == JobStatus::Failed => Some(Reason::FailedBefore),
-                (Some(s), _) if matches!(s.status, JobStatus::Interrupted | JobStatus::Running) => Some(Reason::Interrupted),
+                (Some(s), _) if matches!(s.status, JobStatus::Interrupted | JobStatus::Running) => {
+                    Some(Reason::Interrupted)
+                }
                 (Some(_), _) => Some(Reason::New),
             };
             out.push((unit, reason));
@@ -337,11 +421,25 @@ impl Planned {
                 let (up, _) = self.plan.graph.edge_endpoints(e).expect("edge");
                 self.plan.graph[up] == unit && self.plan.graph[e].iteration == iteration
             })
-            .map(|e| self.label(self.plan.graph[self.plan.graph.edge_endpoints(e).expect("edge").1]))
-            .chain(self.plan.entries.iter().filter(|e| &e.job == id && e.iteration == Some(iteration) && Some(iteration) != budget).map(|e| {
-                let b = if e.bindings.is_empty() { String::new() } else { format!("[{}]", e.bindings) };
-                format!("{}{b} seed {}", e.stage, e.seed)
-            }))
+            .map(|e| {
+                self.label(self.plan.graph[self.plan.graph.edge_endpoints(e).expect("edge").1])
+            })
+            .chain(
+                self.plan
+                    .entries
+                    .iter()
+                    .filter(|e| {
+                        &e.job == id && e.iteration == Some(iteration) && Some(iteration) != budget
+                    })
+                    .map(|e| {
+                        let b = if e.bindings.is_empty() {
+                            String::new()
+                        } else {
+                            format!("[{}]", e.bindings)
+                        };
+                        format!("{}{b} seed {}", e.stage, e.seed)
+                    }),
+            )
             .collect();
         match users.len() {
             0 => "(final)".to_owned(),
@@ -353,14 +451,22 @@ impl Planned {
     /// A unit's work item, the iteration it starts from (for a run) and the
     /// needed checkpoints it will make again (`train::route`: the worker
     /// takes the same route).
-    fn work_item(&self, unit: Unit, store: &Store) -> Result<(WorkItem, u64, Vec<u64>), StoreError> {
+    fn work_item(
+        &self,
+        unit: Unit,
+        store: &Store,
+    ) -> Result<(WorkItem, u64, Vec<u64>), StoreError> {
         let id = self.plan.unit_id(unit).clone();
         let state = store.job_state(&id)?;
         let offset = state.as_ref().map_or(0, |s| s.journal_offset);
         let (job, start, left, remade) = match unit {
             Unit::Run(i) => {
                 let r = &self.plan.runs[i];
-                let init = r.spec.init.as_ref().map(|m| checkpoint_path(&self.job_dir(&m.run), m.iteration));
+                let init = r
+                    .spec
+                    .init
+                    .as_ref()
+                    .map(|m| checkpoint_path(&self.job_dir(&m.run), m.iteration));
                 let req = TrainRequest {
                     task: r.spec.task.clone(),
                     curve_on: r.spec.curve_on.clone(),
@@ -375,12 +481,20 @@ impl Planned {
                     stop: None,
                 };
                 let route = train::route(&req);
-                (WorkerJob::Train(req), route.start(), route.trains, route.missing)
+                (
+                    WorkerJob::Train(req),
+                    route.start(),
+                    route.trains,
+                    route.missing,
+                )
             }
             Unit::Eval(i) => {
                 let e = &self.plan.evals[i];
                 let job = WorkerJob::Evaluate {
-                    checkpoint: checkpoint_path(&self.job_dir(&e.spec.model.run), e.spec.model.iteration),
+                    checkpoint: checkpoint_path(
+                        &self.job_dir(&e.spec.model.run),
+                        e.spec.model.iteration,
+                    ),
                     task: e.spec.task.clone(),
                     sim: e.spec.sim.clone(),
                     episodes: e.spec.episodes,
@@ -395,7 +509,19 @@ impl Planned {
             Unit::Eval(_) => 0,
         };
         let cost = cost::unit_s(&self.plan, unit, done);
-        Ok((WorkItem { dir: self.job_dir(&id), id, label: self.label(unit), job, offset, cost, stall: self.stall_rule(unit) }, start, remade))
+        Ok((
+            WorkItem {
+                dir: self.job_dir(&id),
+                id,
+                label: self.label(unit),
+                job,
+                offset,
+                cost,
+                stall: self.stall_rule(unit),
+            },
+            start,
+            remade,
+        ))
     }
 
     /// When a unit counts as stalled: the spec's (or `--stall-timeout`'s)
@@ -406,28 +532,46 @@ impl Planned {
             Some(s) => std::time::Duration::from_secs_f64(s),
             None => exec::stall::default_limit(cost::progress_gap_s(&self.plan, unit)),
         };
-        StallRule { limit, retries: self.spec.stall.retries }
+        StallRule {
+            limit,
+            retries: self.spec.stall.retries,
+        }
     }
 
     /// The plan's graph restricted to the jobs in `todo`, without the edges
     /// whose checkpoint is already recorded and on disk, and not about to
     /// be made again (it does not verify).
-    fn job_graph(&self, todo: &HashSet<Unit>, store: &Store) -> Result<(JobGraph, Vec<PlannedJob>), StoreError> {
+    fn job_graph(
+        &self,
+        todo: &HashSet<Unit>,
+        store: &Store,
+    ) -> Result<(JobGraph, Vec<PlannedJob>), StoreError> {
         let mut items = HashMap::new();
         let mut planned = Vec::new();
         let mut remade: HashSet<(JobId, u64)> = HashSet::new();
         for &u in todo {
             let (item, start, remakes) = self.work_item(u, store)?;
-            planned.push(PlannedJob { id: item.id.clone(), label: item.label.clone(), cost: item.cost, start });
+            planned.push(PlannedJob {
+                id: item.id.clone(),
+                label: item.label.clone(),
+                cost: item.cost,
+                start,
+            });
             remade.extend(remakes.into_iter().map(|it| (item.id.clone(), it)));
             items.insert(u, item);
         }
-        let mut graph = self.plan.graph.filter_map(|_, u| items.remove(u), |_, n| Some(*n));
+        let mut graph = self
+            .plan
+            .graph
+            .filter_map(|_, u| items.remove(u), |_, n| Some(*n));
         let mut have = HashSet::new();
         for e in graph.edge_indices() {
             let (up, _) = graph.edge_endpoints(e).expect("edge");
             let (id, needs) = (&graph[up].id, graph[e].iteration);
-            if store.checkpoint_sha(id, needs)?.is_some() && checkpoint_path(&self.job_dir(id), needs).exists() && !remade.contains(&(id.clone(), needs)) {
+            if store.checkpoint_sha(id, needs)?.is_some()
+                && checkpoint_path(&self.job_dir(id), needs).exists()
+                && !remade.contains(&(id.clone(), needs))
+            {
                 have.insert(e);
             }
         }
@@ -440,7 +584,10 @@ impl Planned {
 /// Opens the store for `xfer plan` and `xfer status`, reconciled with the
 /// job folders when no `xfer run` holds it (one that does keeps it in line
 /// itself); `None` when there is no database yet.
-pub fn open_reconciled(planned: &Planned, db: &Location) -> Result<Option<(Store, Reconciled)>, SweepError> {
+pub fn open_reconciled(
+    planned: &Planned,
+    db: &Location,
+) -> Result<Option<(Store, Reconciled)>, SweepError> {
     if !Store::exists(db)? {
         return Ok(None);
     }
@@ -450,7 +597,9 @@ pub fn open_reconciled(planned: &Planned, db: &Location) -> Result<Option<(Store
             Ok(Some((store, r)))
         }
         // A running `xfer run` keeps the store in line; a read-only role cannot.
-        Err(StoreError::Busy { .. } | StoreError::NoWriteAccess { .. }) => Ok(Some((Store::open_reader(db)?, Reconciled::default()))),
+        Err(StoreError::Busy { .. } | StoreError::NoWriteAccess { .. }) => {
+            Ok(Some((Store::open_reader(db)?, Reconciled::default())))
+        }
         Err(e) => Err(e.into()),
     }
 }
@@ -459,7 +608,11 @@ pub fn open_reconciled(planned: &Planned, db: &Location) -> Result<Option<(Store
 /// the file's absolute path, or the server URL without its password.
 fn db_tag(db: &Location) -> String {
     let name = match db {
-        Location::Sqlite(p) => p.canonicalize().unwrap_or_else(|_| p.to_owned()).to_string_lossy().into_owned(),
+        Location::Sqlite(p) => p
+            .canonicalize()
+            .unwrap_or_else(|_| p.to_owned())
+            .to_string_lossy()
+            .into_owned(),
         Location::Postgres(_) => db.display_name(),
     };
     hex::encode(&Sha256::digest(name.as_bytes())[..3])
@@ -474,8 +627,18 @@ pub fn cancel(file: &Path, db: &Location) -> Result<Vec<u64>, SweepError> {
         Err(StoreError::Busy { .. }) => (Store::open_reader(db)?, false),
         Err(e) => return Err(e.into()),
     };
-    let jobs: HashSet<&JobId> = planned.plan.runs.iter().map(|r| &r.id).chain(planned.plan.evals.iter().map(|e| &e.id)).collect();
-    let open: Vec<_> = store.open_submissions()?.into_iter().filter(|s| jobs.contains(&s.job)).collect();
+    let jobs: HashSet<&JobId> = planned
+        .plan
+        .runs
+        .iter()
+        .map(|r| &r.id)
+        .chain(planned.plan.evals.iter().map(|e| &e.id))
+        .collect();
+    let open: Vec<_> = store
+        .open_submissions()?
+        .into_iter()
+        .filter(|s| jobs.contains(&s.job))
+        .collect();
     let (cancelled, ended) = exec::slurm::cancel(&open).map_err(SweepError::Slurm)?;
     if writer {
         store.end_submissions(&ended)?;
@@ -504,7 +667,9 @@ pub fn run(
     }
     let executor = &executor(planned.spec.executor.as_ref());
     if matches!(executor, Executor::Slurm(_)) && !planned.spec.checkpoints.is_absolute() {
-        return Err(SweepError::RelativeCheckpoints(planned.spec.checkpoints.clone()));
+        return Err(SweepError::RelativeCheckpoints(
+            planned.spec.checkpoints.clone(),
+        ));
     }
     let mut store = Store::open_writer(db)?;
     let recordings: Vec<RecordingRow> = planned
@@ -527,20 +692,37 @@ pub fn run(
     let reconciled = planned.reconcile(&mut store)?;
     observe(&planned, Observed::Reconciled(&reconciled));
     let decisions = planned.decide(Some(&store))?;
-    let todo: HashSet<Unit> = decisions.iter().filter(|(_, r)| r.is_some()).map(|(u, _)| *u).collect();
+    let todo: HashSet<Unit> = decisions
+        .iter()
+        .filter(|(_, r)| r.is_some())
+        .map(|(u, _)| *u)
+        .collect();
     let (graph, jobs) = planned.job_graph(&todo, &store)?;
     observe(&planned, Observed::Planned(&jobs));
-    let workers = workers.or(planned.spec.workers).unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
+    let workers = workers.or(planned.spec.workers).unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    });
     let mut store_error = None;
     let exe = exec::scheduler::worker_exe();
     let mut backend: Box<dyn exec::Backend> = match executor {
         Executor::Local => Box::new(exec::Local::new(workers, &exe)),
         Executor::Slurm(opts) => {
             let mut slurm = Slurm::new(opts.clone(), &exe, &db_tag(db), store.submission_counts()?);
-            let items: HashMap<JobId, WorkItem> = graph.node_weights().map(|w| (w.id.clone(), w.clone())).collect();
-            let (found, gone) = slurm.reattach(&store.open_submissions()?, &items).map_err(SweepError::Slurm)?;
+            let items: HashMap<JobId, WorkItem> = graph
+                .node_weights()
+                .map(|w| (w.id.clone(), w.clone()))
+                .collect();
+            let (found, gone) = slurm
+                .reattach(&store.open_submissions()?, &items)
+                .map_err(SweepError::Slurm)?;
             for s in found {
-                store.apply(&JobEvent::Submitted { job: s.job, name: s.name, slurm_id: s.slurm_id })?;
+                store.apply(&JobEvent::Submitted {
+                    job: s.job,
+                    name: s.name,
+                    slurm_id: s.slurm_id,
+                })?;
             }
             store.end_submissions(&gone.iter().map(|s| s.name.clone()).collect::<Vec<_>>())?;
             Box::new(slurm)
@@ -572,11 +754,29 @@ pub fn run(
     };
     store.finish_sweep(status)?;
     if let Some((_, error)) = &outcome.disk_full {
-        return Err(SweepError::DiskFull { error: error.clone(), failed: outcome.failed.len(), blocked: outcome.blocked.len() });
+        return Err(SweepError::DiskFull {
+            error: error.clone(),
+            failed: outcome.failed.len(),
+            blocked: outcome.blocked.len(),
+        });
     }
     if !outcome.failed.is_empty() {
-        let labels: BTreeMap<&JobId, String> = decisions.iter().map(|(u, _)| (planned.plan.unit_id(*u), planned.label(*u))).collect();
-        return Err(SweepError::Failed(outcome.failed.iter().map(|(j, e)| (labels.get(j).cloned().unwrap_or_else(|| j.to_string()), e.clone())).collect()));
+        let labels: BTreeMap<&JobId, String> = decisions
+            .iter()
+            .map(|(u, _)| (planned.plan.unit_id(*u), planned.label(*u)))
+            .collect();
+        return Err(SweepError::Failed(
+            outcome
+                .failed
+                .iter()
+                .map(|(j, e)| {
+                    (
+                        labels.get(j).cloned().unwrap_or_else(|| j.to_string()),
+                        e.clone(),
+                    )
+                })
+                .collect(),
+        ));
     }
     if outcome.interrupted {
         return Err(SweepError::Interrupted);

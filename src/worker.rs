@@ -26,7 +26,11 @@ const MAX_JOB_FILE: u64 = 1 << 20;
 
 fn send(msg: &WorkerMessage) {
     let mut out = std::io::stdout().lock();
-    let _ = writeln!(out, "{}", serde_json::to_string(msg).expect("message serialises"));
+    let _ = writeln!(
+        out,
+        "{}",
+        serde_json::to_string(msg).expect("message serialises")
+    );
     let _ = out.flush();
 }
 
@@ -49,7 +53,9 @@ impl Journal {
     }
 
     fn fail(&mut self, error: String) -> i32 {
-        let _ = self.0.append(&Entry::Failed { error: error.clone() });
+        let _ = self.0.append(&Entry::Failed {
+            error: error.clone(),
+        });
         fail(error)
     }
 }
@@ -58,22 +64,34 @@ impl Journal {
 fn lock(dir: &Path) -> Result<std::fs::File, String> {
     use std::os::fd::AsRawFd;
     let path = dir.join("lock");
-    let f = std::fs::OpenOptions::new().create(true).truncate(false).write(true).open(&path).map_err(|e| format!("cannot open {}: {e}", path.display()))?;
+    let f = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&path)
+        .map_err(|e| format!("cannot open {}: {e}", path.display()))?;
     // SAFETY: flock on a descriptor we own.
     if unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
         eprintln!("another worker holds {}; waiting for it", path.display());
         // SAFETY: as above, blocking.
         if unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX) } != 0 {
-            return Err(format!("cannot lock {}: {}", path.display(), std::io::Error::last_os_error()));
+            return Err(format!(
+                "cannot lock {}: {}",
+                path.display(),
+                std::io::Error::last_os_error()
+            ));
         }
     }
     Ok(f)
 }
 
 fn read_job(file: &Path) -> Result<WorkerJob, String> {
-    let f = std::fs::File::open(file).map_err(|e| format!("cannot read the job file {}: {e}", file.display()))?;
+    let f = std::fs::File::open(file)
+        .map_err(|e| format!("cannot read the job file {}: {e}", file.display()))?;
     let mut text = String::new();
-    f.take(MAX_JOB_FILE).read_to_string(&mut text).map_err(|e| format!("cannot read the job file {}: {e}", file.display()))?;
+    f.take(MAX_JOB_FILE)
+        .read_to_string(&mut text)
+        .map_err(|e| format!("cannot read the job file {}: {e}", file.display()))?;
     serde_json::from_str(&text).map_err(|e| format!("malformed job file {}: {e}", file.display()))
 }
 
@@ -95,8 +113,14 @@ pub fn main(file: &Path) -> i32 {
         if !req.config.numerics.environment_is_set() {
             use std::os::unix::process::CommandExt;
             let exe = std::env::current_exe().unwrap_or_else(|_| PathBuf::from("xfer"));
-            let err = std::process::Command::new(exe).arg("worker").arg(file).envs(numerics::PORTABLE_ENV).exec();
-            return fail(format!("cannot restart the worker with portable numerics: {err}"));
+            let err = std::process::Command::new(exe)
+                .arg("worker")
+                .arg(file)
+                .envs(numerics::PORTABLE_ENV)
+                .exec();
+            return fail(format!(
+                "cannot restart the worker with portable numerics: {err}"
+            ));
         }
     }
     let dir: PathBuf = file.parent().map(Path::to_owned).unwrap_or_default();
@@ -123,13 +147,24 @@ pub fn main(file: &Path) -> i32 {
             if let Err(e) = same_numerics(&dir, &req, &signature) {
                 return journal.fail(e);
             }
-            journal.append(Entry::Started { numerics: signature.clone() });
+            journal.append(Entry::Started {
+                numerics: signature.clone(),
+            });
             let mut last_progress = std::time::Instant::now();
             let result = train::train(&req, env.as_mut(), |e| match e {
-                TrainEvent::Iteration { iteration, total, recent_success, .. } => {
+                TrainEvent::Iteration {
+                    iteration,
+                    total,
+                    recent_success,
+                    ..
+                } => {
                     if last_progress.elapsed().as_millis() >= 200 || iteration == total {
                         last_progress = std::time::Instant::now();
-                        send(&WorkerMessage::Progress { iteration, total, recent_success });
+                        send(&WorkerMessage::Progress {
+                            iteration,
+                            total,
+                            recent_success,
+                        });
                     }
                 }
                 TrainEvent::Curve(p) => journal.append(Entry::Curve(CurveEntry {
@@ -141,9 +176,16 @@ pub fn main(file: &Path) -> i32 {
                     timeouts: p.timeouts,
                     mean_time_to_cross: p.mean_time_to_cross,
                 })),
-                TrainEvent::Checkpoint { iteration, path, sha256 } => {
-                    journal.append(Entry::Checkpoint { iteration, path, sha256, numerics: Some(signature.clone()) })
-                }
+                TrainEvent::Checkpoint {
+                    iteration,
+                    path,
+                    sha256,
+                } => journal.append(Entry::Checkpoint {
+                    iteration,
+                    path,
+                    sha256,
+                    numerics: Some(signature.clone()),
+                }),
                 TrainEvent::Resumed { .. } => {}
             });
             match result {
@@ -151,17 +193,27 @@ pub fn main(file: &Path) -> i32 {
                     let last = checkpoint_path(&req.out, req.iterations);
                     match checkpoint::verify(&last) {
                         Ok(sha) => {
-                            journal.append(Entry::Finished { checkpoint: Some((req.iterations, sha)) });
+                            journal.append(Entry::Finished {
+                                checkpoint: Some((req.iterations, sha)),
+                            });
                             crate::exit::OK
                         }
-                        Err(e) => journal.fail(format!("the final checkpoint does not verify: {e}")),
+                        Err(e) => {
+                            journal.fail(format!("the final checkpoint does not verify: {e}"))
+                        }
                     }
                 }
                 Err(TrainError::Interrupted { .. }) => EXIT_INTERRUPTED,
                 Err(e) => journal.fail(report(&e)),
             }
         }
-        WorkerJob::Evaluate { checkpoint, task, sim, episodes, seed } => {
+        WorkerJob::Evaluate {
+            checkpoint,
+            task,
+            sim,
+            episodes,
+            seed,
+        } => {
             let (trainer, _) = match checkpoint::load(&checkpoint) {
                 Ok(t) => t,
                 Err(e) => return journal.fail(e.to_string()),
@@ -203,7 +255,9 @@ fn same_numerics(dir: &Path, req: &TrainRequest, signature: &str) -> Result<(), 
     let allow = numerics::mixing_allowed();
     for jump in train::route(req).jumps {
         let iteration = jump.load;
-        let Some(recorded) = journal::signature_of(dir, |i, _| i == iteration) else { continue };
+        let Some(recorded) = journal::signature_of(dir, |i, _| i == iteration) else {
+            continue;
+        };
         match numerics::judge(&recorded, signature, mode, allow) {
             Mixing::Same => {}
             Mixing::Allowed => eprintln!(
@@ -218,9 +272,13 @@ fn same_numerics(dir: &Path, req: &TrainRequest, signature: &str) -> Result<(), 
     }
     let Some(init) = &req.init else { return Ok(()) };
     // The weights a fine-tune starts from: that checkpoint's own entry in its run's journal.
-    let Some(source) = init.parent() else { return Ok(()) };
+    let Some(source) = init.parent() else {
+        return Ok(());
+    };
     let sha = checkpoint::verify(init).map_err(|e| e.to_string())?;
-    let Some(recorded) = journal::signature_of(source, |_, s| s == sha) else { return Ok(()) };
+    let Some(recorded) = journal::signature_of(source, |_, s| s == sha) else {
+        return Ok(());
+    };
     match numerics::judge(&recorded, signature, mode, allow) {
         Mixing::Same => Ok(()),
         Mixing::Allowed => {

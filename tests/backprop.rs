@@ -19,7 +19,15 @@ use xfer::sim::{SimParams, SumoTask, Task};
 /// observations and its weights have moved from their initial values.
 fn trained(task: &Task, backend: Backend, iterations: u64) -> Trainer {
     let mut env = xfer::sim::open(task, SimParams::default()).unwrap();
-    let mut t = Trainer::new(task.key(), SimParams::default(), DqnConfig { backend, ..DqnConfig::default() }, 3);
+    let mut t = Trainer::new(
+        task.key(),
+        SimParams::default(),
+        DqnConfig {
+            backend,
+            ..DqnConfig::default()
+        },
+        3,
+    );
     for _ in 0..iterations {
         t.iterate(env.as_mut()).unwrap();
     }
@@ -33,7 +41,10 @@ fn relative_errors(a: &Params<Tch>, b: &Params<Tch>) -> Vec<(String, f32, f32)> 
         .zip(a.tensors().iter().zip(b.tensors()))
         .map(|(n, (x, y))| {
             let scale = y.iter().fold(0.0f32, |m, v| m.max(v.abs()));
-            let worst = x.iter().zip(y).fold(0.0f32, |m, (p, q)| m.max((p - q).abs()));
+            let worst = x
+                .iter()
+                .zip(y)
+                .fold(0.0f32, |m, (p, q)| m.max((p - q).abs()));
             (n.to_string(), worst / scale.max(1e-12), scale)
         })
         .collect()
@@ -50,15 +61,25 @@ fn compare_on(t: &Trainer, batches: usize, what: &str) {
     f64_ref.double();
     for i in 0..batches {
         let batch = t.replay.sample(&mut rng, 60);
-        let (mut ours, mut tch32, mut exact) = (Params::<Own>::zeros(), Params::zeros(), Params::zeros());
+        let (mut ours, mut tch32, mut exact) =
+            (Params::<Own>::zeros(), Params::zeros(), Params::zeros());
         let loss = backprop.gradient(&mut t.net.inference(), &batch, &mut ours);
         let ours = layout::to_tch(&ours);
         let weights = t.net.tch_params();
         f32_ref.gradient(&weights, &TchNet::batch(&batch), &mut tch32);
         let exact_loss = f64_ref.gradient(&weights, &TchNet::batch(&batch), &mut exact);
-        assert!((loss - exact_loss).abs() <= 1e-5 * exact_loss.abs().max(1e-3), "{what}, batch {i}: loss {loss} vs {exact_loss}");
-        for ((name, err, scale), (_, tch_err, _)) in relative_errors(&ours, &exact).into_iter().zip(relative_errors(&tch32, &exact)) {
-            assert!(scale > 0.0, "{what}, batch {i}: the gradient of {name} is zero");
+        assert!(
+            (loss - exact_loss).abs() <= 1e-5 * exact_loss.abs().max(1e-3),
+            "{what}, batch {i}: loss {loss} vs {exact_loss}"
+        );
+        for ((name, err, scale), (_, tch_err, _)) in relative_errors(&ours, &exact)
+            .into_iter()
+            .zip(relative_errors(&tch32, &exact))
+        {
+            assert!(
+                scale > 0.0,
+                "{what}, batch {i}: the gradient of {name} is zero"
+            );
             assert!(
                 err <= 1e-4 && err <= (2.0 * tch_err).max(2e-5),
                 "{what}, batch {i}: {name} is {err:e} (of its largest value {scale:e}) from f64; tch's f32 is {tch_err:e}"
@@ -71,11 +92,19 @@ fn compare_on(t: &Trainer, batches: usize, what: &str) {
 fn the_gradient_equals_tch_autograd_on_real_batches() {
     for task in [SumoTask::Right, SumoTask::Challenge] {
         let t = trained(&Task::Sumo(task), Backend::Rust, 150);
-        assert!(t.replay.len() >= 200, "{task}: only {} transitions", t.replay.len());
+        assert!(
+            t.replay.len() >= 200,
+            "{task}: only {} transitions",
+            t.replay.len()
+        );
         compare_on(&t, 20, &format!("{task} after 150 iterations"));
     }
     // A fresh network (all weights at their initial values) on a recording.
-    let rec = Task::from_cli(concat!(env!("CARGO_MANIFEST_DIR"), "/recordings/synthetic-left/train.yaml")).unwrap();
+    let rec = Task::from_cli(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/recordings/synthetic-left/train.yaml"
+    ))
+    .unwrap();
     let mut t = trained(&rec, Backend::Rust, 100);
     compare_on(&t, 10, "recording after 100 iterations");
     t.net.import(&QNetwork::new(5).export()).unwrap();
@@ -85,9 +114,21 @@ fn the_gradient_equals_tch_autograd_on_real_batches() {
 /// A run of `iterations` on `task` with `backend`, and the replay index of
 /// its first decision taken after a gradient step (with weights the backend
 /// has changed).
-fn trained_noting_the_first_step(task: &Task, backend: Backend, iterations: u64) -> (Trainer, usize) {
+fn trained_noting_the_first_step(
+    task: &Task,
+    backend: Backend,
+    iterations: u64,
+) -> (Trainer, usize) {
     let mut env = xfer::sim::open(task, SimParams::default()).unwrap();
-    let mut t = Trainer::new(task.key(), SimParams::default(), DqnConfig { backend, ..DqnConfig::default() }, 3);
+    let mut t = Trainer::new(
+        task.key(),
+        SimParams::default(),
+        DqnConfig {
+            backend,
+            ..DqnConfig::default()
+        },
+        3,
+    );
     let mut first = None;
     for _ in 0..iterations {
         t.iterate(env.as_mut()).unwrap();
@@ -107,7 +148,11 @@ fn both_backends_learn_and_differ_only_by_rounding_at_first() {
     // Same seeds, same episodes while the weights are within rounding,
     // including the decisions taken after the backends' gradient steps.
     let (items, tch_items) = (&rust.replay.items, &tch.replay.items);
-    let differ = items.iter().zip(tch_items).position(|(a, b)| a != b).or((items.len() != tch_items.len()).then(|| items.len().min(tch_items.len())));
+    let differ = items
+        .iter()
+        .zip(tch_items)
+        .position(|(a, b)| a != b)
+        .or((items.len() != tch_items.len()).then(|| items.len().min(tch_items.len())));
     assert_eq!(
         differ,
         None,
@@ -115,12 +160,26 @@ fn both_backends_learn_and_differ_only_by_rounding_at_first() {
         items.len(),
         tch_items.len()
     );
-    eprintln!("{} decisions alike, {} of them after the first gradient step", items.len(), items.len() - first);
-    assert!(items.len() - first >= 100, "only {} decisions after the first gradient step", items.len() - first);
+    eprintln!(
+        "{} decisions alike, {} of them after the first gradient step",
+        items.len(),
+        items.len() - first
+    );
+    assert!(
+        items.len() - first >= 100,
+        "only {} decisions after the first gradient step",
+        items.len() - first
+    );
     let (a, b) = (rust.net.export(), tch.net.export());
     for ((name, _, x), (_, _, y)) in a.iter().zip(&b) {
-        let worst = x.iter().zip(y).fold(0.0f32, |m, (p, q)| m.max((p - q).abs()));
-        assert!(worst < 1e-3, "{name}: the two backends' weights drifted by {worst} in 100 iterations");
+        let worst = x
+            .iter()
+            .zip(y)
+            .fold(0.0f32, |m, (p, q)| m.max((p - q).abs()));
+        assert!(
+            worst < 1e-3,
+            "{name}: the two backends' weights drifted by {worst} in 100 iterations"
+        );
     }
     assert_ne!(a, QNetwork::new(3).export(), "the weights did not move");
 }
@@ -135,7 +194,11 @@ fn the_tch_step_equals_out_of_place_tensor_arithmetic_to_the_bit() {
     let mut t = trained(&Task::Sumo(SumoTask::Left2), Backend::Tch, 40);
     for _ in 0..3 {
         let reference = TchNet::with_params(&t.net.tch_params(), Device::Cpu);
-        let mut square_avg: Vec<Tensor> = layout::to_tch(&t.opt.square_avg).tensors().iter().map(|v| Tensor::from_slice(v)).collect();
+        let mut square_avg: Vec<Tensor> = layout::to_tch(&t.opt.square_avg)
+            .tensors()
+            .iter()
+            .map(|v| Tensor::from_slice(v))
+            .collect();
         let batch = t.replay.sample(&mut t.sampler.clone(), t.config.batch_size);
         let (obs, actions, targets) = TchNet::batch(&batch);
         let q = reference.forward(&obs).gather(1, &actions, false);
@@ -154,13 +217,21 @@ fn the_tch_step_equals_out_of_place_tensor_arithmetic_to_the_bit() {
         let want_loss = loss.double_value(&[]);
         let got_loss = t.gradient_step();
         assert_eq!(got_loss.to_bits(), want_loss.to_bits());
-        assert_eq!(t.net.tch_params().bits(), reference.params().bits(), "weights");
+        assert_eq!(
+            t.net.tch_params().bits(),
+            reference.params().bits(),
+            "weights"
+        );
         let mut want_sq = Params::<Tch>::zeros();
         for (sq, dst) in square_avg.iter().zip(want_sq.tensors_mut()) {
             let n = dst.len();
             sq.copy_data(dst, n);
         }
-        assert_eq!(layout::to_tch(&t.opt.square_avg).bits(), want_sq.bits(), "RMSProp state");
+        assert_eq!(
+            layout::to_tch(&t.opt.square_avg).bits(),
+            want_sq.bits(),
+            "RMSProp state"
+        );
     }
 }
 
@@ -194,16 +265,34 @@ fn rmsprop_equals_torch_rmsprop_to_the_bit_where_defined_and_to_ulps_elsewhere()
     let grads: Vec<Params<Own>> = (0..STEPS)
         .map(|_| {
             let mut g = Params::zeros();
-            backprop.gradient(&mut t.net.inference(), &t.replay.sample(&mut rng, 60), &mut g);
+            backprop.gradient(
+                &mut t.net.inference(),
+                &t.replay.sample(&mut rng, 60),
+                &mut g,
+            );
             g
         })
         .collect();
-    let write = |name: &str, p: &Params<Tch>| std::fs::write(dir.path().join(name), p.values().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>()).unwrap();
+    let write = |name: &str, p: &Params<Tch>| {
+        std::fs::write(
+            dir.path().join(name),
+            p.values()
+                .flat_map(|v| v.to_le_bytes())
+                .collect::<Vec<u8>>(),
+        )
+        .unwrap()
+    };
     write("weights.f32", &t.net.tch_params());
     for (k, g) in grads.iter().enumerate() {
         write(&format!("grad-{k}.f32"), &layout::to_tch(g));
     }
-    let shapes: Vec<Vec<i64>> = t.net.tch_params().named().into_iter().map(|(_, s, _)| s).collect();
+    let shapes: Vec<Vec<i64>> = t
+        .net
+        .tch_params()
+        .named()
+        .into_iter()
+        .map(|(_, s, _)| s)
+        .collect();
     let script = format!(
         r#"
 import sys, numpy as np, torch
@@ -228,13 +317,33 @@ for foreach in (False, True):
         eps = config.rms_eps,
     );
     let python = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
-    let out = std::process::Command::new(&python).args(["-c", &script]).arg(dir.path()).env("OMP_NUM_THREADS", "1").output().unwrap();
-    assert!(out.status.success(), "{}: {}", python.display(), String::from_utf8_lossy(&out.stderr));
+    let out = std::process::Command::new(&python)
+        .args(["-c", &script])
+        .arg(dir.path())
+        .env("OMP_NUM_THREADS", "1")
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}: {}",
+        python.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
     let read = |name: String| -> Vec<f32> {
-        std::fs::read(dir.path().join(name)).unwrap().chunks_exact(4).map(|b| f32::from_le_bytes(b.try_into().unwrap())).collect()
+        std::fs::read(dir.path().join(name))
+            .unwrap()
+            .chunks_exact(4)
+            .map(|b| f32::from_le_bytes(b.try_into().unwrap()))
+            .collect()
     };
     // Distance in units in the last place (adjacent floats are 1 apart), and one ulp of |x|.
-    let ordered = |x: f32| if x.is_sign_negative() { -((x.to_bits() & 0x7fff_ffff) as i64) } else { x.to_bits() as i64 };
+    let ordered = |x: f32| {
+        if x.is_sign_negative() {
+            -((x.to_bits() & 0x7fff_ffff) as i64)
+        } else {
+            x.to_bits() as i64
+        }
+    };
     let ulp = |x: f32| f32::from_bits(x.abs().to_bits() + 1) as f64 - x.abs() as f64;
     let mut weights = t.net.params().clone();
     let mut opt = RmsProp::new(config.learning_rate, config.rms_alpha, config.rms_eps);
@@ -245,14 +354,28 @@ for foreach in (False, True):
         opt.step(&mut weights, g);
         let ours_w: Vec<f32> = layout::to_tch(&weights).values().copied().collect();
         let ours_sq: Vec<f32> = layout::to_tch(&opt.square_avg).values().copied().collect();
-        let (torch_w, torch_sq) = (read(format!("torch-False-weights-{k}.f32")), read(format!("torch-False-square_avg-{k}.f32")));
-        assert_eq!(read(format!("torch-True-weights-{k}.f32")), torch_w, "torch's foreach path, step {step}");
-        assert_eq!(read(format!("torch-True-square_avg-{k}.f32")), torch_sq, "torch's foreach path, step {step}");
+        let (torch_w, torch_sq) = (
+            read(format!("torch-False-weights-{k}.f32")),
+            read(format!("torch-False-square_avg-{k}.f32")),
+        );
+        assert_eq!(
+            read(format!("torch-True-weights-{k}.f32")),
+            torch_w,
+            "torch's foreach path, step {step}"
+        );
+        assert_eq!(
+            read(format!("torch-True-square_avg-{k}.f32")),
+            torch_sq,
+            "torch's foreach path, step {step}"
+        );
         // Averages: the same bits after the first step, then within 2 ulp more per step.
         let (mut sq_worst, mut sq_n) = (0, 0);
         for (i, (x, y)) in ours_sq.iter().zip(&torch_sq).enumerate() {
             let d = (ordered(*x) - ordered(*y)).unsigned_abs();
-            assert!(d <= 2 * k as u64, "step {step}: square average {i} is {x:e}, torch's {y:e}: {d} ulp apart");
+            assert!(
+                d <= 2 * k as u64,
+                "step {step}: square average {i} is {x:e}, torch's {y:e}: {d} ulp apart"
+            );
             (sq_worst, sq_n) = (sq_worst.max(d), sq_n + (d != 0) as usize);
         }
         // Weights: within the rounding of each step's update, summed over the

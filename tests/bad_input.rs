@@ -56,7 +56,10 @@ fn xfer_with(dir: &Path, args: &[&str], limit: u64, envs: &[(&str, &str)]) -> Ru
     // SAFETY: setrlimit is async-signal-safe; nothing else runs between fork and exec.
     unsafe {
         cmd.pre_exec(move || {
-            let r = libc::rlimit { rlim_cur: limit, rlim_max: limit };
+            let r = libc::rlimit {
+                rlim_cur: limit,
+                rlim_max: limit,
+            };
             if libc::setrlimit(libc::RLIMIT_AS, &r) != 0 {
                 return Err(std::io::Error::last_os_error());
             }
@@ -79,7 +82,11 @@ fn xfer_with(dir: &Path, args: &[&str], limit: u64, envs: &[(&str, &str)]) -> Ru
     let elapsed = start.elapsed();
     let stderr = std::fs::read_to_string(&err).unwrap_or_default();
     std::fs::remove_file(&err).unwrap();
-    Run { code: status.and_then(|s| s.code()), stderr, elapsed }
+    Run {
+        code: status.and_then(|s| s.code()),
+        stderr,
+        elapsed,
+    }
 }
 
 /// Every file under `dir` with its size and content hash (regular files only).
@@ -96,7 +103,11 @@ fn listing(dir: &Path) -> BTreeMap<PathBuf, (u64, Vec<u8>)> {
             } else if t.is_file() && p.file_name().is_some_and(|n| n != ".stderr") {
                 let len = e.metadata().unwrap().len();
                 // Sparse "huge" fixtures are not hashed.
-                let hash = if len < (64 << 20) { Sha256::digest(std::fs::read(&p).unwrap()).to_vec() } else { Vec::new() };
+                let hash = if len < (64 << 20) {
+                    Sha256::digest(std::fs::read(&p).unwrap()).to_vec()
+                } else {
+                    Vec::new()
+                };
                 out.insert(p, (len, hash));
             } else {
                 out.insert(p, (0, Vec::new()));
@@ -117,7 +128,13 @@ struct Expect<'a> {
 }
 
 /// Checks one run; returns what is wrong with it, if anything.
-fn judge(name: &str, run: &Run, e: &Expect<'_>, before: &BTreeMap<PathBuf, (u64, Vec<u8>)>, after: &BTreeMap<PathBuf, (u64, Vec<u8>)>) -> Option<String> {
+fn judge(
+    name: &str,
+    run: &Run,
+    e: &Expect<'_>,
+    before: &BTreeMap<PathBuf, (u64, Vec<u8>)>,
+    after: &BTreeMap<PathBuf, (u64, Vec<u8>)>,
+) -> Option<String> {
     let mut bad = Vec::new();
     if run.code != Some(2) {
         bad.push(format!("exit code {:?}, expected 2", run.code));
@@ -129,7 +146,10 @@ fn judge(name: &str, run: &Run, e: &Expect<'_>, before: &BTreeMap<PathBuf, (u64,
         bad.push(format!("it took {:?}", run.elapsed));
     }
     if before != after {
-        let new: Vec<_> = after.keys().filter(|k| before.get(*k) != after.get(*k)).collect();
+        let new: Vec<_> = after
+            .keys()
+            .filter(|k| before.get(*k) != after.get(*k))
+            .collect();
         bad.push(format!("it wrote {new:?}"));
     }
     let located = |l: &str| match e.at {
@@ -137,7 +157,11 @@ fn judge(name: &str, run: &Run, e: &Expect<'_>, before: &BTreeMap<PathBuf, (u64,
         None => true,
     };
     if !run.stderr.lines().any(|l| located(l) && l.contains(e.says)) {
-        bad.push(format!("no line with {} and `{}`", e.at.map_or("(any place)".to_owned(), |(f, l)| format!("`{f}:{l}:`")), e.says));
+        bad.push(format!(
+            "no line with {} and `{}`",
+            e.at.map_or("(any place)".to_owned(), |(f, l)| format!("`{f}:{l}:`")),
+            e.says
+        ));
     }
     for a in e.absent {
         if run.stderr.contains(a) {
@@ -147,7 +171,13 @@ fn judge(name: &str, run: &Run, e: &Expect<'_>, before: &BTreeMap<PathBuf, (u64,
     if run.stderr.len() > 20_000 {
         bad.push(format!("{} bytes of stderr", run.stderr.len()));
     }
-    (!bad.is_empty()).then(|| format!("{name}: {}\n--- stderr ---\n{}", bad.join("; "), truncate(&run.stderr)))
+    (!bad.is_empty()).then(|| {
+        format!(
+            "{name}: {}\n--- stderr ---\n{}",
+            bad.join("; "),
+            truncate(&run.stderr)
+        )
+    })
 }
 
 fn truncate(s: &str) -> &str {
@@ -156,8 +186,19 @@ fn truncate(s: &str) -> &str {
 
 fn report(kind: &str, failures: Vec<String>, times: &[(String, Duration)]) {
     let slowest = times.iter().max_by_key(|(_, t)| *t).unwrap();
-    eprintln!("{kind}: {} cases, slowest {} in {:?}", times.len(), slowest.0, slowest.1);
-    assert!(failures.is_empty(), "{} of {} {kind} cases failed:\n\n{}", failures.len(), times.len(), failures.join("\n\n"));
+    eprintln!(
+        "{kind}: {} cases, slowest {} in {:?}",
+        times.len(),
+        slowest.0,
+        slowest.1
+    );
+    assert!(
+        failures.is_empty(),
+        "{} of {} {kind} cases failed:\n\n{}",
+        failures.len(),
+        times.len(),
+        failures.join("\n\n")
+    );
 }
 
 // ---------------------------------------------------------------- recordings
@@ -181,7 +222,11 @@ const HEADER: &str = "track_id,frame_id,timestamp_ms,agent_type,x,y,vx,vy,psi_ra
 fn tracks() -> String {
     let mut s = format!("{HEADER}\n");
     for i in 1..=300 {
-        s.push_str(&format!("1,{i},{},car,{:.1},1.6,10,0,0,4.5,1.8\n", i * 100, -90.0 + i as f64 * 0.5));
+        s.push_str(&format!(
+            "1,{i},{},car,{:.1},1.6,10,0,0,4.5,1.8\n",
+            i * 100,
+            -90.0 + i as f64 * 0.5
+        ));
     }
     s
 }
@@ -199,7 +244,12 @@ fn spec_using(recording: &str) -> String {
 }
 
 /// A recording case: its name, its files, where the problem is, what the message says.
-type RecordingCase = (&'static str, Files, Option<(&'static str, usize)>, &'static str);
+type RecordingCase = (
+    &'static str,
+    Files,
+    Option<(&'static str, usize)>,
+    &'static str,
+);
 
 /// What a recording case puts in its folder.
 enum Files {
@@ -220,7 +270,11 @@ fn the_valid_fixtures_are_valid() {
     std::fs::write(dir.path().join("rec.csv"), tracks()).unwrap();
     std::fs::write(dir.path().join("spec.yaml"), spec_using("rec.yaml")).unwrap();
     // A byte-order mark directly followed by a key is accepted.
-    std::fs::write(dir.path().join("bom.yaml"), format!("\u{feff}{}", spec_using("rec.yaml"))).unwrap();
+    std::fs::write(
+        dir.path().join("bom.yaml"),
+        format!("\u{feff}{}", spec_using("rec.yaml")),
+    )
+    .unwrap();
     for f in ["spec.yaml", "bom.yaml"] {
         let r = xfer(dir.path(), &["plan", f, "--db", "x.sqlite"], LIMIT);
         assert_eq!(r.code, Some(0), "{f}: {}", r.stderr);
@@ -242,7 +296,14 @@ fn bad_recordings_are_refused_with_their_line() {
     let inter = INTERSECTION;
     let bad_utf8_csv = {
         let mut b = base.clone().into_bytes();
-        let at = b.iter().enumerate().filter(|(_, c)| **c == b'\n').nth(2).unwrap().0 + 3; // line 4, byte column 3
+        let at = b
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| **c == b'\n')
+            .nth(2)
+            .unwrap()
+            .0
+            + 3; // line 4, byte column 3
         b[at] = 0xff;
         b
     };
@@ -291,7 +352,10 @@ fn bad_recordings_are_refused_with_their_line() {
             Files::Csv(c) => (inter.as_bytes().to_vec(), c.into_bytes()),
             Files::Both(y, c) => (y.into_bytes(), c),
             Files::RawYaml(y) => (y, base.clone().into_bytes()),
-            Files::Special(make) => (with_line(inter, 1, &format!("tracks: {}", make(d).display())).into_bytes(), Vec::new()),
+            Files::Special(make) => (
+                with_line(inter, 1, &format!("tracks: {}", make(d).display())).into_bytes(),
+                Vec::new(),
+            ),
         };
         std::fs::write(d.join("rec.yaml"), &yaml).unwrap();
         if !csv.is_empty() || name == "an empty tracks file" {
@@ -301,17 +365,34 @@ fn bad_recordings_are_refused_with_their_line() {
         let before = listing(d);
         let run = xfer(d, &["run", "spec.yaml", "--db", "db/x.sqlite"], LIMIT);
         let after = listing(d);
-        let expect = Expect { at, says, absent: &["unknown task"] };
+        let expect = Expect {
+            at,
+            says,
+            absent: &["unknown task"],
+        };
         failures.extend(judge(name, &run, &expect, &before, &after));
         times.push((name.to_owned(), run.elapsed));
     }
     // `xfer sim` reads an intersection file named on the command line the same way.
-    for (name, path) in [("sim on /dev/zero", "/dev/zero"), ("sim on a directory", "/tmp")] {
+    for (name, path) in [
+        ("sim on /dev/zero", "/dev/zero"),
+        ("sim on a directory", "/tmp"),
+    ] {
         let dir = tempfile::tempdir().unwrap();
         let before = listing(dir.path());
         let run = xfer(dir.path(), &["sim", path, "--episodes", "1"], LIMIT);
         let after = listing(dir.path());
-        failures.extend(judge(name, &run, &Expect { at: None, says: "not a regular file", absent: &[] }, &before, &after));
+        failures.extend(judge(
+            name,
+            &run,
+            &Expect {
+                at: None,
+                says: "not a regular file",
+                absent: &[],
+            },
+            &before,
+            &after,
+        ));
         times.push((name.to_owned(), run.elapsed));
     }
     report("recording", failures, &times);
@@ -324,13 +405,20 @@ const OK_STAGE: &str = "  ok:\n    train: { task: right, iterations: 5 }\n";
 
 #[test]
 fn bad_specs_are_refused_with_their_line() {
-    let many_stages: String = (0..3000).map(|i| format!("  s{i}:\n    train: {{ task: right, iterations: 5 }}\n")).collect();
-    let many_bad: String = (0..3000).map(|i| format!("  s{i}:\n    train: {{ task: rihgt, iterations: 5 }}\n")).collect();
+    let many_stages: String = (0..3000)
+        .map(|i| format!("  s{i}:\n    train: {{ task: right, iterations: 5 }}\n"))
+        .collect();
+    let many_bad: String = (0..3000)
+        .map(|i| format!("  s{i}:\n    train: {{ task: rihgt, iterations: 5 }}\n"))
+        .collect();
     let deep = format!("stages: {}{}\n", "[".repeat(5000), "]".repeat(5000));
     let laughs = {
         let mut s = String::from("a0: &a0 [x, x, x, x, x, x, x, x, x, x]\n");
         for i in 1..12 {
-            s.push_str(&format!("a{i}: &a{i} [{}]\n", vec![format!("*a{}", i - 1); 10].join(", ")));
+            s.push_str(&format!(
+                "a{i}: &a{i} [{}]\n",
+                vec![format!("*a{}", i - 1); 10].join(", ")
+            ));
         }
         s + "stages: *a11\n"
     };
@@ -469,13 +557,29 @@ fn bad_specs_are_refused_with_their_line() {
             "a missing recording used three times" => &["unknown task", "\n    spec.yaml:3"],
             _ => &["panicked"],
         };
-        let at = if name == "an alias bomb" { None } else { Some(("spec.yaml", line)) };
-        failures.extend(judge(name, &run, &Expect { at, says, absent }, &before, &after));
+        let at = if name == "an alias bomb" {
+            None
+        } else {
+            Some(("spec.yaml", line))
+        };
+        failures.extend(judge(
+            name,
+            &run,
+            &Expect { at, says, absent },
+            &before,
+            &after,
+        ));
         if name == "a hint over 3000 stages" && !run.stderr.contains("… and 2993 more") {
-            failures.push(format!("{name}: the hint is not cut to a few names:\n{}", truncate(&run.stderr)));
+            failures.push(format!(
+                "{name}: the hint is not cut to a few names:\n{}",
+                truncate(&run.stderr)
+            ));
         }
         if name == "3000 bad stages" && !run.stderr.contains("… and 2950 more problems") {
-            failures.push(format!("{name}: the problems are not cut to a few:\n{}", truncate(&run.stderr)));
+            failures.push(format!(
+                "{name}: the problems are not cut to a few:\n{}",
+                truncate(&run.stderr)
+            ));
         }
         times.push((name.to_owned(), run.elapsed));
     }
@@ -486,17 +590,47 @@ fn bad_specs_are_refused_with_their_line() {
     std::fs::create_dir(d.join("dir.yaml")).unwrap();
     sparse(&d.join("huge.yaml"), 10 << 30);
     for (name, path, says) in [
-        ("spec /dev/zero", "/dev/zero", "it is a character device, not a regular file"),
-        ("spec FIFO", "fifo.yaml", "it is a FIFO (named pipe), not a regular file"),
-        ("spec directory", "dir.yaml", "it is a directory, not a regular file"),
-        ("spec of 10 GiB", "huge.yaml", "the spec is 10737418240 bytes, over the limit of 8388608 bytes"),
-        ("spec missing", "nowhere.yaml", "cannot read the spec: No such file"),
+        (
+            "spec /dev/zero",
+            "/dev/zero",
+            "it is a character device, not a regular file",
+        ),
+        (
+            "spec FIFO",
+            "fifo.yaml",
+            "it is a FIFO (named pipe), not a regular file",
+        ),
+        (
+            "spec directory",
+            "dir.yaml",
+            "it is a directory, not a regular file",
+        ),
+        (
+            "spec of 10 GiB",
+            "huge.yaml",
+            "the spec is 10737418240 bytes, over the limit of 8388608 bytes",
+        ),
+        (
+            "spec missing",
+            "nowhere.yaml",
+            "cannot read the spec: No such file",
+        ),
     ] {
         let before = listing(d);
         for cmd in ["run", "plan", "status"] {
             let run = xfer(d, &[cmd, path, "--db", "db/x.sqlite"], LIMIT);
             let after = listing(d);
-            failures.extend(judge(&format!("{name} ({cmd})"), &run, &Expect { at: Some((path, 1)), says, absent: &[] }, &before, &after));
+            failures.extend(judge(
+                &format!("{name} ({cmd})"),
+                &run,
+                &Expect {
+                    at: Some((path, 1)),
+                    says,
+                    absent: &[],
+                },
+                &before,
+                &after,
+            ));
             times.push((format!("{name} ({cmd})"), run.elapsed));
         }
     }
@@ -567,7 +701,17 @@ fn layout(body: &[u8]) -> Layout {
         }
         at += 7 + 10 * cells;
     }
-    Layout { meta, weights, optimizer, rngs, capacity, next, first_transition, first_cell, recent: at }
+    Layout {
+        meta,
+        weights,
+        optimizer,
+        rngs,
+        capacity,
+        next,
+        first_transition,
+        first_cell,
+        recent: at,
+    }
 }
 
 /// A checkpoint file of `body`, with a correct header and hash.
@@ -601,16 +745,38 @@ fn bad_checkpoints_are_refused_with_what_is_wrong() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let made = Command::new(env!("CARGO_BIN_EXE_xfer"))
-        .args(["train", "right", "--iterations", "3", "--checkpoint-every", "3", "--eval-every", "0", "--out"])
+        .args([
+            "train",
+            "right",
+            "--iterations",
+            "3",
+            "--checkpoint-every",
+            "3",
+            "--eval-every",
+            "0",
+            "--out",
+        ])
         .arg(d.join("run"))
         .output()
         .unwrap();
-    assert!(made.status.success(), "{}", String::from_utf8_lossy(&made.stderr));
+    assert!(
+        made.status.success(),
+        "{}",
+        String::from_utf8_lossy(&made.stderr)
+    );
     let good = std::fs::read(d.join("run/iter-000000003.ckpt")).unwrap();
     let body = good[52..].to_vec();
     let l = layout(&body);
-    assert_eq!(seal(&body), good, "the test's idea of the format is out of date");
-    assert_eq!(l.recent + 8 + 3 + 8, body.len(), "the test's idea of the body layout is out of date");
+    assert_eq!(
+        seal(&body),
+        good,
+        "the test's idea of the format is out of date"
+    );
+    assert_eq!(
+        l.recent + 8 + 3 + 8,
+        body.len(),
+        "the test's idea of the body layout is out of date"
+    );
     let first_cell = l.first_cell.expect("a transition with cells");
 
     let mut flipped_version = good.clone();
@@ -621,7 +787,13 @@ fn bad_checkpoints_are_refused_with_what_is_wrong() {
     flipped_body[52 + body.len() / 2] ^= 0x01;
     let mut bad_magic = good.clone();
     bad_magic[0] = b'Y';
-    let conv1 = |tensors: &[(String, usize, usize)]| tensors.iter().find(|t| t.0 == "conv1.weight").expect("conv1.weight").1;
+    let conv1 = |tensors: &[(String, usize, usize)]| {
+        tensors
+            .iter()
+            .find(|t| t.0 == "conv1.weight")
+            .expect("conv1.weight")
+            .1
+    };
     let swapped_shape = |tensors: &[(String, usize, usize)]| {
         // conv1.weight [32, 3, 6, 6] → [3, 32, 6, 6]: the same number of values.
         let dims = conv1(tensors);
@@ -702,11 +874,23 @@ fn bad_checkpoints_are_refused_with_what_is_wrong() {
         let huge = d.join("huge.ckpt");
         sparse(&huge, 600 << 20);
         vec![
-            ("/dev/zero", PathBuf::from("/dev/zero"), "is a character device, not a regular file"),
+            (
+                "/dev/zero",
+                PathBuf::from("/dev/zero"),
+                "is a character device, not a regular file",
+            ),
             ("a FIFO", fifo, "is a FIFO (named pipe), not a regular file"),
             ("a directory", folder, "is a directory, not a regular file"),
-            ("600 MiB", huge, "over the 536870912-byte limit for a checkpoint"),
-            ("a missing file", d.join("nowhere.ckpt"), "cannot read checkpoint"),
+            (
+                "600 MiB",
+                huge,
+                "over the 536870912-byte limit for a checkpoint",
+            ),
+            (
+                "a missing file",
+                d.join("nowhere.ckpt"),
+                "cannot read checkpoint",
+            ),
         ]
     };
     let mut failures = Vec::new();
@@ -724,25 +908,92 @@ fn bad_checkpoints_are_refused_with_what_is_wrong() {
         // Consumer 1: evaluation (reads the checkpoint before starting SUMO).
         let before = listing(d);
         let run = xfer(d, &["eval", p, "right", "--episodes", "1"], LIMIT);
-        failures.extend(judge(&format!("{name} (eval)"), &run, &Expect { at: None, says, absent: &[] }, &before, &listing(d)));
+        failures.extend(judge(
+            &format!("{name} (eval)"),
+            &run,
+            &Expect {
+                at: None,
+                says,
+                absent: &[],
+            },
+            &before,
+            &listing(d),
+        ));
         times.push((format!("{name} (eval)"), run.elapsed));
         // Consumer 2: fine-tuning from it (starts SUMO first: the larger limit).
         // Under the limit that SUMO cannot start in: the checkpoint is read and refused before any simulator opens.
-        let run = xfer(d, &["train", "right", "--iterations", "3", "--checkpoint-every", "3", "--eval-every", "0", "--out", "out", "--init", p], LIMIT);
+        let run = xfer(
+            d,
+            &[
+                "train",
+                "right",
+                "--iterations",
+                "3",
+                "--checkpoint-every",
+                "3",
+                "--eval-every",
+                "0",
+                "--out",
+                "out",
+                "--init",
+                p,
+            ],
+            LIMIT,
+        );
         let _ = std::fs::remove_dir(d.join("out")); // an empty folder may be made; a checkpoint in it would fail the listing
-        failures.extend(judge(&format!("{name} (train --init)"), &run, &Expect { at: None, says, absent: &[] }, &before, &listing(d)));
+        failures.extend(judge(
+            &format!("{name} (train --init)"),
+            &run,
+            &Expect {
+                at: None,
+                says,
+                absent: &[],
+            },
+            &before,
+            &listing(d),
+        ));
         times.push((format!("{name} (train --init)"), run.elapsed));
     }
     // Consumer 3: resuming a run whose newest checkpoint is bad.
-    for (name, path, says) in
-        all.iter().filter(|(n, ..)| ["trailing garbage", "replay index beyond its length", "optimizer tensor of the wrong shape"].contains(&n.as_str()))
-    {
+    for (name, path, says) in all.iter().filter(|(n, ..)| {
+        [
+            "trailing garbage",
+            "replay index beyond its length",
+            "optimizer tensor of the wrong shape",
+        ]
+        .contains(&n.as_str())
+    }) {
         let out = d.join("resume");
         std::fs::create_dir_all(&out).unwrap();
         std::fs::copy(path, out.join("iter-000000003.ckpt")).unwrap();
         let before = listing(d);
-        let run = xfer(d, &["train", "right", "--iterations", "6", "--checkpoint-every", "3", "--eval-every", "0", "--out", "resume"], LIMIT_SUMO);
-        failures.extend(judge(&format!("{name} (resume)"), &run, &Expect { at: None, says, absent: &[] }, &before, &listing(d)));
+        let run = xfer(
+            d,
+            &[
+                "train",
+                "right",
+                "--iterations",
+                "6",
+                "--checkpoint-every",
+                "3",
+                "--eval-every",
+                "0",
+                "--out",
+                "resume",
+            ],
+            LIMIT_SUMO,
+        );
+        failures.extend(judge(
+            &format!("{name} (resume)"),
+            &run,
+            &Expect {
+                at: None,
+                says,
+                absent: &[],
+            },
+            &before,
+            &listing(d),
+        ));
         times.push((format!("{name} (resume)"), run.elapsed));
         std::fs::remove_dir_all(&out).unwrap();
     }
@@ -755,14 +1006,28 @@ fn each_cause_is_printed_once() {
     let dir = tempfile::tempdir().unwrap();
     let run = xfer(dir.path(), &["eval", "nowhere.ckpt", "right"], LIMIT);
     assert_eq!(run.code, Some(2), "{}", run.stderr);
-    assert_eq!(run.stderr.matches("No such file or directory").count(), 1, "{}", run.stderr);
+    assert_eq!(
+        run.stderr.matches("No such file or directory").count(),
+        1,
+        "{}",
+        run.stderr
+    );
     let mut f = std::fs::File::create(dir.path().join("r.yaml")).unwrap();
     writeln!(f, "tracks: nowhere.csv").unwrap();
     let run = xfer(dir.path(), &["sim", "r.yaml"], LIMIT);
     assert_eq!(run.code, Some(2), "{}", run.stderr);
-    assert!(run.stderr.matches("missing field").count() <= 1, "{}", run.stderr);
+    assert!(
+        run.stderr.matches("missing field").count() <= 1,
+        "{}",
+        run.stderr
+    );
     for line in run.stderr.lines().filter(|l| l.contains("caused by")) {
-        assert_eq!(run.stderr.matches(line.trim_start_matches(' ')).count(), 1, "{}", run.stderr);
+        assert_eq!(
+            run.stderr.matches(line.trim_start_matches(' ')).count(),
+            1,
+            "{}",
+            run.stderr
+        );
     }
 }
 
@@ -773,20 +1038,38 @@ fn size_caps_are_overridable() {
     std::fs::write(d.join("rec.yaml"), INTERSECTION).unwrap();
     std::fs::write(d.join("rec.csv"), tracks()).unwrap();
     std::fs::write(d.join("spec.yaml"), spec_using("rec.yaml")).unwrap();
-    let plan = |envs: &[(&str, &str)]| xfer_with(d, &["plan", "spec.yaml", "--db", "x.sqlite"], LIMIT, envs);
+    let plan = |envs: &[(&str, &str)]| {
+        xfer_with(d, &["plan", "spec.yaml", "--db", "x.sqlite"], LIMIT, envs)
+    };
     let r = plan(&[("XFER_MAX_SPEC_BYTES", "20")]);
     assert_eq!(r.code, Some(2), "{}", r.stderr);
     assert!(
-        r.stderr.contains("spec.yaml:1:1: the spec is") && r.stderr.contains("over the limit of 20 bytes") && r.stderr.contains("set XFER_MAX_SPEC_BYTES"),
+        r.stderr.contains("spec.yaml:1:1: the spec is")
+            && r.stderr.contains("over the limit of 20 bytes")
+            && r.stderr.contains("set XFER_MAX_SPEC_BYTES"),
         "{}",
         r.stderr
     );
     let r = plan(&[("XFER_MAX_RECORDING_BYTES", "1000")]);
     assert_eq!(r.code, Some(2), "{}", r.stderr);
-    assert!(r.stderr.contains("over the 1000-byte limit for a recording") && r.stderr.contains("set XFER_MAX_RECORDING_BYTES"), "{}", r.stderr);
-    let r = plan(&[("XFER_MAX_SPEC_BYTES", "100000"), ("XFER_MAX_RECORDING_BYTES", "100000")]);
+    assert!(
+        r.stderr
+            .contains("over the 1000-byte limit for a recording")
+            && r.stderr.contains("set XFER_MAX_RECORDING_BYTES"),
+        "{}",
+        r.stderr
+    );
+    let r = plan(&[
+        ("XFER_MAX_SPEC_BYTES", "100000"),
+        ("XFER_MAX_RECORDING_BYTES", "100000"),
+    ]);
     assert_eq!(r.code, Some(0), "{}", r.stderr);
-    let r = xfer_with(d, &["eval", "/dev/null", "right"], LIMIT, &[("XFER_MAX_CHECKPOINT_BYTES", "0")]);
+    let r = xfer_with(
+        d,
+        &["eval", "/dev/null", "right"],
+        LIMIT,
+        &[("XFER_MAX_CHECKPOINT_BYTES", "0")],
+    );
     assert_eq!(r.code, Some(2), "{}", r.stderr);
     assert!(r.stderr.contains("is a character device"), "{}", r.stderr);
 }

@@ -2,8 +2,15 @@
 use std::process::Command;
 
 fn xfer(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_xfer")).args(args).output().unwrap();
-    (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned())
+    let out = Command::new(env!("CARGO_BIN_EXE_xfer"))
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
 }
 
 #[test]
@@ -15,7 +22,16 @@ fn unknown_task_lists_the_valid_ones() {
 
 #[test]
 fn invalid_parameters_are_all_reported_with_a_nonzero_exit() {
-    let (code, _, err) = xfer(&["sim", "right", "--set", "arrival_probability=-0.1", "--set", "lanes=0", "--set", "step_length=0"]);
+    let (code, _, err) = xfer(&[
+        "sim",
+        "right",
+        "--set",
+        "arrival_probability=-0.1",
+        "--set",
+        "lanes=0",
+        "--set",
+        "step_length=0",
+    ]);
     assert_eq!(code, 2);
     insta::assert_snapshot!(err);
 }
@@ -29,9 +45,24 @@ fn unknown_parameter_names_the_valid_keys() {
 
 #[test]
 fn sim_prints_rates_with_wilson_intervals_and_time_to_cross() {
-    let (code, out, err) = xfer(&["sim", "forward", "--policy", "ttc", "--episodes", "20", "--seed", "3"]);
+    let (code, out, err) = xfer(&[
+        "sim",
+        "forward",
+        "--policy",
+        "ttc",
+        "--episodes",
+        "20",
+        "--seed",
+        "3",
+    ]);
     assert_eq!(code, 0, "{err}");
-    for needle in ["success", "collision", "timeout", "95% Wilson", "mean time to cross"] {
+    for needle in [
+        "success",
+        "collision",
+        "timeout",
+        "95% Wilson",
+        "mean time to cross",
+    ] {
         assert!(out.contains(needle), "{needle} missing from:\n{out}");
     }
 }
@@ -40,27 +71,51 @@ fn sim_prints_rates_with_wilson_intervals_and_time_to_cross() {
 fn render_writes_an_svg_with_the_ego_and_traffic() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("left.svg");
-    let (code, _, err) = xfer(&["sim", "left", "--episodes", "0", "--render", path.to_str().unwrap()]);
+    let (code, _, err) = xfer(&[
+        "sim",
+        "left",
+        "--episodes",
+        "0",
+        "--render",
+        path.to_str().unwrap(),
+    ]);
     assert_eq!(code, 0, "{err}");
     let svg = std::fs::read_to_string(&path).unwrap();
-    assert!(svg.starts_with("<svg") && svg.contains("#1f6fd6") && svg.matches("<rect").count() >= 3);
+    assert!(
+        svg.starts_with("<svg") && svg.contains("#1f6fd6") && svg.matches("<rect").count() >= 3
+    );
 }
 
 #[test]
 fn run_on_a_missing_spec_says_which_file() {
     let (code, _, err) = xfer(&["run", "no/such/spec.yaml", "--db", "/nonexistent/x.sqlite"]);
     assert_eq!(code, 2);
-    assert!(err.contains("no/such/spec.yaml:1:1: cannot read the spec"), "{err}");
+    assert!(
+        err.contains("no/such/spec.yaml:1:1: cannot read the spec"),
+        "{err}"
+    );
 }
 
 #[test]
 fn a_stall_timeout_flag_must_be_a_positive_finite_number_of_seconds() {
-    for (given, says) in
-        [("0", "must be a positive number of seconds"), ("inf", "must be a finite number"), ("-1", "must be a positive"), ("5m", "is not a number of seconds")]
-    {
-        let (code, _, err) = xfer(&["run", "no/such/spec.yaml", "--db", "/nonexistent/x.sqlite", &format!("--stall-timeout={given}")]);
+    for (given, says) in [
+        ("0", "must be a positive number of seconds"),
+        ("inf", "must be a finite number"),
+        ("-1", "must be a positive"),
+        ("5m", "is not a number of seconds"),
+    ] {
+        let (code, _, err) = xfer(&[
+            "run",
+            "no/such/spec.yaml",
+            "--db",
+            "/nonexistent/x.sqlite",
+            &format!("--stall-timeout={given}"),
+        ]);
         assert_eq!(code, 2, "{given}: {err}");
-        assert!(err.contains("--stall-timeout") && err.contains(says), "{given}: {err}");
+        assert!(
+            err.contains("--stall-timeout") && err.contains(says),
+            "{given}: {err}"
+        );
     }
 }
 
@@ -68,7 +123,10 @@ fn a_stall_timeout_flag_must_be_a_positive_finite_number_of_seconds() {
 fn sql_without_a_database_gives_a_hint() {
     let (code, _, err) = xfer(&["sql", "SELECT 1", "--db", "/nonexistent/x.sqlite"]);
     assert_eq!(code, 1);
-    assert!(err.contains("no database at /nonexistent/x.sqlite") && err.contains("xfer run"), "{err}");
+    assert!(
+        err.contains("no database at /nonexistent/x.sqlite") && err.contains("xfer run"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -76,11 +134,34 @@ fn train_evaluates_at_the_points_of_eval_at_and_refuses_them_out_of_order() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
     let out = out.to_str().unwrap();
-    let (code, _, err) = xfer(&["train", "right", "--iterations", "10", "--out", out, "--dqn", "eval_at=[0, 5, 3]"]);
+    let (code, _, err) = xfer(&[
+        "train",
+        "right",
+        "--iterations",
+        "10",
+        "--out",
+        out,
+        "--dqn",
+        "eval_at=[0, 5, 3]",
+    ]);
     assert_eq!(code, 2, "{err}");
-    assert!(err.contains("iteration 3 comes after 5") && err.contains("increasing order"), "{err}");
+    assert!(
+        err.contains("iteration 3 comes after 5") && err.contains("increasing order"),
+        "{err}"
+    );
     // eval_at replaces the default schedule (every 1000 from 0) unless --eval-every is given too.
-    let (code, _, err) = xfer(&["train", "right", "--iterations", "10", "--out", out, "--eval-every", "5", "--dqn", "eval_at=[0, 3]"]);
+    let (code, _, err) = xfer(&[
+        "train",
+        "right",
+        "--iterations",
+        "10",
+        "--out",
+        out,
+        "--eval-every",
+        "5",
+        "--dqn",
+        "eval_at=[0, 3]",
+    ]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("cannot be combined with eval_every"), "{err}");
     let (code, _, err) = xfer(&[
@@ -101,6 +182,10 @@ fn train_evaluates_at_the_points_of_eval_at_and_refuses_them_out_of_order() {
     ]);
     assert_eq!(code, 0, "{err}");
     let curve = std::fs::read_to_string(dir.path().join("run/curve.csv")).unwrap();
-    let at: Vec<&str> = curve.lines().skip(1).map(|l| l.split(',').nth(1).unwrap()).collect();
+    let at: Vec<&str> = curve
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(1).unwrap())
+        .collect();
     assert_eq!(at, ["0", "3", "10"], "{curve}");
 }

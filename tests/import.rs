@@ -12,11 +12,20 @@ use xfer::sim::geometry::{length, point_at, project, Vec2};
 use xfer::sim::recording::IntersectionFile;
 
 fn xfer(dir: &Path, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_xfer")).current_dir(dir).env("XFER_CACHE", dir.join("cache")).args(args).output().expect("run xfer")
+    Command::new(env!("CARGO_BIN_EXE_xfer"))
+        .current_dir(dir)
+        .env("XFER_CACHE", dir.join("cache"))
+        .args(args)
+        .output()
+        .expect("run xfer")
 }
 
 fn text(o: &Output) -> String {
-    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
 }
 
 fn python() -> PathBuf {
@@ -25,13 +34,31 @@ fn python() -> PathBuf {
 
 /// Records `left` (which builds its SUMO network into dir/cache) and writes that network as a lanelet2 map.
 fn left_map(dir: &Path, extra: &[&str]) -> (IntersectionFile, PathBuf) {
-    let o = xfer(dir, &["record", "--out", "truth/left.yaml", "--seed", "1", "--seconds", "50"]);
+    let o = xfer(
+        dir,
+        &[
+            "record",
+            "--out",
+            "truth/left.yaml",
+            "--seed",
+            "1",
+            "--seconds",
+            "50",
+        ],
+    );
     assert!(o.status.success(), "{}", text(&o));
-    let truth: IntersectionFile = serde_yaml::from_str(&std::fs::read_to_string(dir.join("truth/left.yaml")).unwrap()).unwrap();
-    let nets: Vec<PathBuf> = std::fs::read_dir(dir.join("cache/nets")).unwrap().map(|e| e.unwrap().path().join("net.net.xml")).filter(|p| p.exists()).collect();
+    let truth: IntersectionFile =
+        serde_yaml::from_str(&std::fs::read_to_string(dir.join("truth/left.yaml")).unwrap())
+            .unwrap();
+    let nets: Vec<PathBuf> = std::fs::read_dir(dir.join("cache/nets"))
+        .unwrap()
+        .map(|e| e.unwrap().path().join("net.net.xml"))
+        .filter(|p| p.exists())
+        .collect();
     assert_eq!(nets.len(), 1, "{nets:?}");
     let map = dir.join("left.osm");
-    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/sumo_to_lanelet2.py");
+    let script =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/sumo_to_lanelet2.py");
     let mut args = vec![
         script.to_string_lossy().into_owned(),
         nets[0].to_string_lossy().into_owned(),
@@ -52,23 +79,35 @@ fn line(v: &[[f64; 2]]) -> Vec<Vec2> {
 /// The largest distance from points of `a` (every 0.5 m) to the polyline `b`.
 fn one_way(a: &[Vec2], b: &[Vec2]) -> f64 {
     let n = (length(a) / 0.5) as usize;
-    (0..=n).map(|i| project(b, point_at(a, i as f64 * 0.5)).0).fold(0.0, f64::max)
+    (0..=n)
+        .map(|i| project(b, point_at(a, i as f64 * 0.5)).0)
+        .fold(0.0, f64::max)
 }
 
 /// Where `path` leaves `zone` for the last time, as arc length.
 fn zone_exit(path: &[Vec2], zone: &[Vec2]) -> f64 {
     let n = (length(path) / 0.1) as usize;
-    (0..=n).map(|i| i as f64 * 0.1).filter(|s| xfer::sim::geometry::inside(zone, point_at(path, *s))).fold(0.0, f64::max)
+    (0..=n)
+        .map(|i| i as f64 * 0.1)
+        .filter(|s| xfer::sim::geometry::inside(zone, point_at(path, *s)))
+        .fold(0.0, f64::max)
 }
 
 /// "success 93.0% …" rates of `xfer sim`'s output: (success, collision).
 fn rates(o: &Output) -> (f64, f64) {
     let s = text(o);
     let pct = |word: &str| -> f64 {
-        let i = s.find(word).unwrap_or_else(|| panic!("no `{word}` in:\n{s}"));
+        let i = s
+            .find(word)
+            .unwrap_or_else(|| panic!("no `{word}` in:\n{s}"));
         let rest = &s[i + word.len()..];
-        let num: String = rest.trim_start_matches([' ', ':']).chars().take_while(|c| c.is_ascii_digit() || *c == '.').collect();
-        num.parse().unwrap_or_else(|_| panic!("no rate after `{word}` in:\n{s}"))
+        let num: String = rest
+            .trim_start_matches([' ', ':'])
+            .chars()
+            .take_while(|c| c.is_ascii_digit() || *c == '.')
+            .collect();
+        num.parse()
+            .unwrap_or_else(|_| panic!("no rate after `{word}` in:\n{s}"))
     };
     (pct("success"), pct("collision"))
 }
@@ -85,24 +124,60 @@ fn a_sumo_task_written_as_a_lanelet2_map_imports_back_as_its_geometry() {
     assert!(o.status.success(), "{}", text(&o));
     let listing = text(&o);
     for turn in ["-left ", "-straight ", "-right "] {
-        assert!(listing.contains(turn) && listing.contains("yield (right of way)"), "{listing}");
+        assert!(
+            listing.contains(turn) && listing.contains("yield (right of way)"),
+            "{listing}"
+        );
     }
     // With a picture of each: its path, zone and crossing lanes.
     let o = xfer(d, &["import", "interaction", &map, "--pictures", "pics"]);
     assert!(o.status.success(), "{}", text(&o));
     for turn in ["left", "straight", "right"] {
-        let svg = std::fs::read_to_string(d.join(format!("pics/1057-{turn}.svg"))).unwrap_or_else(|e| panic!("{turn}: {e}\n{}", text(&o)));
-        assert!(svg.contains("conflict-zone") && svg.contains(&format!("1057-{turn}: {turn} from lanelet 1057")), "{svg}");
+        let svg = std::fs::read_to_string(d.join(format!("pics/1057-{turn}.svg")))
+            .unwrap_or_else(|e| panic!("{turn}: {e}\n{}", text(&o)));
+        assert!(
+            svg.contains("conflict-zone")
+                && svg.contains(&format!("1057-{turn}: {turn} from lanelet 1057")),
+            "{svg}"
+        );
     }
 
-    let o = xfer(d, &["import", "interaction", &map, "--approach", "left", "--tracks", "truth/left.csv", "--out", "imported"]);
+    let o = xfer(
+        d,
+        &[
+            "import",
+            "interaction",
+            &map,
+            "--approach",
+            "left",
+            "--tracks",
+            "truth/left.csv",
+            "--out",
+            "imported",
+        ],
+    );
     assert!(o.status.success(), "{}", text(&o));
-    let got: IntersectionFile = serde_yaml::from_str(&std::fs::read_to_string(d.join("imported/left.yaml")).unwrap()).unwrap();
+    let got: IntersectionFile =
+        serde_yaml::from_str(&std::fs::read_to_string(d.join("imported/left.yaml")).unwrap())
+            .unwrap();
 
     // The stop line and the heading there.
-    let (dx, dy) = (got.stop_line.x - truth.stop_line.x, got.stop_line.y - truth.stop_line.y);
-    assert!(dx.hypot(dy) < 0.05, "stop line {:?} vs {:?}", got.stop_line, truth.stop_line);
-    assert!((got.stop_line.psi_rad - truth.stop_line.psi_rad).abs() < 0.01, "heading {:?} vs {:?}", got.stop_line, truth.stop_line);
+    let (dx, dy) = (
+        got.stop_line.x - truth.stop_line.x,
+        got.stop_line.y - truth.stop_line.y,
+    );
+    assert!(
+        dx.hypot(dy) < 0.05,
+        "stop line {:?} vs {:?}",
+        got.stop_line,
+        truth.stop_line
+    );
+    assert!(
+        (got.stop_line.psi_rad - truth.stop_line.psi_rad).abs() < 0.01,
+        "heading {:?} vs {:?}",
+        got.stop_line,
+        truth.stop_line
+    );
     // The path through the junction, both ways over the truth's length.
     let (gp, tp) = (line(&got.ego_path), line(&truth.ego_path));
     let tp_len = length(&tp);
@@ -110,16 +185,34 @@ fn a_sumo_task_written_as_a_lanelet2_map_imports_back_as_its_geometry() {
         let n = (tp_len.min(length(&gp)) / 0.5) as usize;
         (0..=n).map(|i| point_at(&gp, i as f64 * 0.5)).collect()
     };
-    assert!(one_way(&gp_cut, &tp) < 0.1 && one_way(&tp, &gp) < 0.1, "paths differ: {:?} vs {:?}", got.ego_path, truth.ego_path);
+    assert!(
+        one_way(&gp_cut, &tp) < 0.1 && one_way(&tp, &gp) < 0.1,
+        "paths differ: {:?} vs {:?}",
+        got.ego_path,
+        truth.ego_path
+    );
     // Every lane of crossing traffic is there, near the junction.
     for t in &truth.lanes {
         let near: Vec<Vec2> = line(t).into_iter().filter(|p| p.x.abs() <= 40.0).collect();
-        assert!(got.lanes.iter().any(|g| one_way(&near, &line(g)) < 0.1), "lane {t:?} not among {:?}", got.lanes);
+        assert!(
+            got.lanes.iter().any(|g| one_way(&near, &line(g)) < 0.1),
+            "lane {t:?} not among {:?}",
+            got.lanes
+        );
     }
-    assert_eq!(got.turn_speed, truth.turn_speed, "the turn speed is the junction lane's speed limit");
+    assert_eq!(
+        got.turn_speed, truth.turn_speed,
+        "the turn speed is the junction lane's speed limit"
+    );
     // The zone ends where the task's does along the path, within a metre.
-    let (ge, te) = (zone_exit(&gp, &line(&got.conflict_zone)), zone_exit(&tp, &line(&truth.conflict_zone)));
-    assert!((ge - te).abs() < 1.0, "zone exits at {ge:.2} m vs the task's {te:.2} m");
+    let (ge, te) = (
+        zone_exit(&gp, &line(&got.conflict_zone)),
+        zone_exit(&tp, &line(&truth.conflict_zone)),
+    );
+    assert!(
+        (ge - te).abs() < 1.0,
+        "zone exits at {ge:.2} m vs the task's {te:.2} m"
+    );
     assert!(!got.synthetic && got.labels.is_none() && got.window.is_none());
 
     // A split in time: two files on the same tracks, train first, sharing no traffic.
@@ -146,21 +239,58 @@ fn a_sumo_task_written_as_a_lanelet2_map_imports_back_as_its_geometry() {
     let o = xfer(d, &["plan", "split/section5.yaml", "--db", "plan.sqlite"]);
     assert!(o.status.success(), "{}", text(&o));
     let spec = std::fs::read_to_string(d.join("split/section5.yaml")).unwrap();
-    assert!(spec.contains("real_train: left-train.yaml") && spec.contains("real_test: left-test.yaml") && spec.contains("sim_from_real"), "{spec}");
-    let read = |n: &str| serde_yaml::from_str::<IntersectionFile>(&std::fs::read_to_string(d.join("split").join(n)).unwrap()).unwrap();
+    assert!(
+        spec.contains("real_train: left-train.yaml")
+            && spec.contains("real_test: left-test.yaml")
+            && spec.contains("sim_from_real"),
+        "{spec}"
+    );
+    let read = |n: &str| {
+        serde_yaml::from_str::<IntersectionFile>(
+            &std::fs::read_to_string(d.join("split").join(n)).unwrap(),
+        )
+        .unwrap()
+    };
     let (train, test) = (read("left-train.yaml"), read("left-test.yaml"));
     let ([a, m], [m2, z]) = (train.window.unwrap(), test.window.unwrap());
-    assert!(a < m && m == m2 && m2 < z && z - a > 45_000, "{:?} {:?}", train.window, test.window);
+    assert!(
+        a < m && m == m2 && m2 < z && z - a > 45_000,
+        "{:?} {:?}",
+        train.window,
+        test.window
+    );
     assert_eq!(train.ego_path, got.ego_path);
-    let o = xfer(d, &["import", "interaction", &map, "--approach", "1057-left", "--tracks", "truth/left.csv", "--out", "split2", "--split", "1.5"]);
+    let o = xfer(
+        d,
+        &[
+            "import",
+            "interaction",
+            &map,
+            "--approach",
+            "1057-left",
+            "--tracks",
+            "truth/left.csv",
+            "--out",
+            "split2",
+            "--split",
+            "1.5",
+        ],
+    );
     assert_eq!(o.status.code(), Some(2), "{}", text(&o));
 
     // The mask is the ego's own lane behind the stop line.
-    let (stop, heading) = (Vec2::new(got.stop_line.x, got.stop_line.y), Vec2::new(got.stop_line.psi_rad.cos(), got.stop_line.psi_rad.sin()));
+    let (stop, heading) = (
+        Vec2::new(got.stop_line.x, got.stop_line.y),
+        Vec2::new(got.stop_line.psi_rad.cos(), got.stop_line.psi_rad.sin()),
+    );
     let behind = |m: f64| stop.sub(heading.scale(m));
     assert_eq!(got.mask.len(), 1, "{:?}", got.mask);
     let mask = line(&got.mask[0]);
-    assert!(xfer::sim::geometry::inside(&mask, behind(10.0)) && !xfer::sim::geometry::inside(&mask, stop.add(heading.scale(1.0))), "{mask:?}");
+    assert!(
+        xfer::sim::geometry::inside(&mask, behind(10.0))
+            && !xfer::sim::geometry::inside(&mask, stop.add(heading.scale(1.0))),
+        "{mask:?}"
+    );
 
     // A scene as INTERACTION ships it: vehicle_tracks_000.csv with a car queued on the
     // ego's approach, and pedestrian_tracks_000.csv beside it (no heading or size).
@@ -168,42 +298,140 @@ fn a_sumo_task_written_as_a_lanelet2_map_imports_back_as_its_geometry() {
     let mut csv = std::fs::read_to_string(d.join("truth/left.csv")).unwrap();
     let q = behind(10.0);
     for f in 1..=500u64 {
-        csv.push_str(&format!("9999,{f},{},car,{:.3},{:.3},0,0,{:.4},4.5,1.8\n", f * 100, q.x, q.y, got.stop_line.psi_rad));
+        csv.push_str(&format!(
+            "9999,{f},{},car,{:.3},{:.3},0,0,{:.4},4.5,1.8\n",
+            f * 100,
+            q.x,
+            q.y,
+            got.stop_line.psi_rad
+        ));
     }
     std::fs::write(d.join("scene/vehicle_tracks_000.csv"), csv).unwrap();
     let mut people = String::from("track_id,frame_id,timestamp_ms,agent_type,x,y,vx,vy\n");
     // Walking beside the road, 8 m to the left of the ego's lane.
     let left = Vec2::new(-heading.y, heading.x);
     for f in 1..=100u64 {
-        let p = behind(30.0).add(left.scale(8.0)).add(heading.scale(0.12 * f as f64));
-        people.push_str(&format!("P1,{f},{},pedestrian/bicycle,{:.3},{:.3},{:.3},{:.3}\n", f * 100, p.x, p.y, 1.2 * heading.x, 1.2 * heading.y));
+        let p = behind(30.0)
+            .add(left.scale(8.0))
+            .add(heading.scale(0.12 * f as f64));
+        people.push_str(&format!(
+            "P1,{f},{},pedestrian/bicycle,{:.3},{:.3},{:.3},{:.3}\n",
+            f * 100,
+            p.x,
+            p.y,
+            1.2 * heading.x,
+            1.2 * heading.y
+        ));
     }
     std::fs::write(d.join("scene/pedestrian_tracks_000.csv"), people).unwrap();
-    let o = xfer(d, &["import", "interaction", &map, "--approach", "left", "--tracks", "scene/vehicle_tracks_000.csv", "--out", "scene_out"]);
+    let o = xfer(
+        d,
+        &[
+            "import",
+            "interaction",
+            &map,
+            "--approach",
+            "left",
+            "--tracks",
+            "scene/vehicle_tracks_000.csv",
+            "--out",
+            "scene_out",
+        ],
+    );
     let s = text(&o);
-    assert!(o.status.success() && s.contains("with scene/pedestrian_tracks_000.csv") && s.contains("masked: 1 track(s)"), "{s}");
+    assert!(
+        o.status.success()
+            && s.contains("with scene/pedestrian_tracks_000.csv")
+            && s.contains("masked: 1 track(s)"),
+        "{s}"
+    );
 
-    let scene: IntersectionFile = serde_yaml::from_str(&std::fs::read_to_string(d.join("scene_out/vehicle_tracks_000.yaml")).unwrap()).unwrap();
-    assert_eq!(scene.tracks, [PathBuf::from("../scene/vehicle_tracks_000.csv"), PathBuf::from("../scene/pedestrian_tracks_000.csv")]);
-    let o = xfer(d, &["sim", "scene_out/vehicle_tracks_000.yaml", "--policy", "ttc", "--episodes", "20", "--seed", "0"]);
-    assert!(o.status.success() && text(&o).contains("block-bootstrap intervals over"), "{}", text(&o));
+    let scene: IntersectionFile = serde_yaml::from_str(
+        &std::fs::read_to_string(d.join("scene_out/vehicle_tracks_000.yaml")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(
+        scene.tracks,
+        [
+            PathBuf::from("../scene/vehicle_tracks_000.csv"),
+            PathBuf::from("../scene/pedestrian_tracks_000.csv")
+        ]
+    );
+    let o = xfer(
+        d,
+        &[
+            "sim",
+            "scene_out/vehicle_tracks_000.yaml",
+            "--policy",
+            "ttc",
+            "--episodes",
+            "20",
+            "--seed",
+            "0",
+        ],
+    );
+    assert!(
+        o.status.success() && text(&o).contains("block-bootstrap intervals over"),
+        "{}",
+        text(&o)
+    );
 
     // It runs: the TTC baseline collides less than going blind on the same episodes.
     let file = "imported/left.yaml";
-    let ttc = xfer(d, &["sim", file, "--policy", "ttc", "--episodes", "60", "--seed", "0"]);
-    let go = xfer(d, &["sim", file, "--policy", "go", "--episodes", "60", "--seed", "0"]);
-    assert!(ttc.status.success() && go.status.success(), "{}\n{}", text(&ttc), text(&go));
+    let ttc = xfer(
+        d,
+        &[
+            "sim",
+            file,
+            "--policy",
+            "ttc",
+            "--episodes",
+            "60",
+            "--seed",
+            "0",
+        ],
+    );
+    let go = xfer(
+        d,
+        &[
+            "sim",
+            file,
+            "--policy",
+            "go",
+            "--episodes",
+            "60",
+            "--seed",
+            "0",
+        ],
+    );
+    assert!(
+        ttc.status.success() && go.status.success(),
+        "{}\n{}",
+        text(&ttc),
+        text(&go)
+    );
     let ((ts, tc), (_, gc)) = (rates(&ttc), rates(&go));
-    assert!(tc < gc && ts > 50.0, "ttc {ts}% success / {tc}% collisions vs go {gc}% collisions\n{}\n{}", text(&ttc), text(&go));
+    assert!(
+        tc < gc && ts > 50.0,
+        "ttc {ts}% success / {tc}% collisions vs go {gc}% collisions\n{}\n{}",
+        text(&ttc),
+        text(&go)
+    );
 }
 
 #[test]
 fn an_all_way_stop_is_a_controlled_approach_too() {
     let dir = tempfile::tempdir().unwrap();
     let (_, map) = left_map(dir.path(), &["--all-way-stop"]);
-    let o = xfer(dir.path(), &["import", "interaction", &map.to_string_lossy()]);
+    let o = xfer(
+        dir.path(),
+        &["import", "interaction", &map.to_string_lossy()],
+    );
     let s = text(&o);
-    assert!(o.status.success() && s.contains("all-way stop") && s.contains("-left "), "{s}");
+    assert!(
+        o.status.success() && s.contains("all-way stop") && s.contains("-left "),
+        "{s}"
+    );
 }
 
 #[test]
@@ -216,7 +444,11 @@ fn bad_maps_are_refused_with_what_is_wrong() {
     // OSM, but not lanelet2: nodes and no lanelet relations.
     let plain: String = osm
         .lines()
-        .filter(|l| !l.contains("relation") && !l.trim_start().starts_with("<member") && !l.contains("k=\"type\" v=\"lanelet\""))
+        .filter(|l| {
+            !l.contains("relation")
+                && !l.trim_start().starts_with("<member")
+                && !l.contains("k=\"type\" v=\"lanelet\"")
+        })
         .collect::<Vec<_>>()
         .join("\n");
     cases.push(("plain.osm", plain, "not a lanelet2 map"));
@@ -224,31 +456,81 @@ fn bad_maps_are_refused_with_what_is_wrong() {
     cases.push(("table.osm", "track_id,frame_id\n1,2\n".into(), "osm"));
     // No right-of-way element: the stop line yields to nothing, so there is no controlled approach.
     let no_row = strip_relations(&osm, "right_of_way");
-    cases.push(("no_rule.osm", no_row, "no stop- or yield-controlled approach"));
+    cases.push((
+        "no_rule.osm",
+        no_row,
+        "no stop- or yield-controlled approach",
+    ));
     for (name, body, expect) in cases {
         std::fs::write(d.join(name), body).unwrap();
         let o = xfer(d, &["import", "interaction", name]);
         let s = text(&o);
         assert_eq!(o.status.code(), Some(2), "{name}: {s}");
-        assert!(s.to_lowercase().contains(&expect.to_lowercase()), "{name}: expected `{expect}` in:\n{s}");
+        assert!(
+            s.to_lowercase().contains(&expect.to_lowercase()),
+            "{name}: expected `{expect}` in:\n{s}"
+        );
     }
     // A missing file, and --out without a choice.
     let o = xfer(d, &["import", "interaction", "missing.osm"]);
     assert_eq!(o.status.code(), Some(2), "{}", text(&o));
     assert!(text(&o).contains("no such file"), "{}", text(&o));
-    let o = xfer(d, &["import", "interaction", &map.to_string_lossy(), "--tracks", "truth/left.csv", "--out", "x"]);
+    let o = xfer(
+        d,
+        &[
+            "import",
+            "interaction",
+            &map.to_string_lossy(),
+            "--tracks",
+            "truth/left.csv",
+            "--out",
+            "x",
+        ],
+    );
     assert_eq!(o.status.code(), Some(2), "{}", text(&o));
     assert!(text(&o).contains("--out needs --approach"), "{}", text(&o));
     assert!(!d.join("x").exists(), "nothing written");
     // Flags that only mean something with --out are refused without it.
-    let o = xfer(d, &["import", "interaction", &map.to_string_lossy(), "--split", "0.5"]);
+    let o = xfer(
+        d,
+        &[
+            "import",
+            "interaction",
+            &map.to_string_lossy(),
+            "--split",
+            "0.5",
+        ],
+    );
     assert_eq!(o.status.code(), Some(2), "{}", text(&o));
     assert!(text(&o).contains("--split need --out"), "{}", text(&o));
     // A split whose test part cannot hold one episode: refused, and nothing is left behind.
-    let o = xfer(d, &["import", "interaction", &map.to_string_lossy(), "--approach", "left", "--tracks", "truth/left.csv", "--out", "short", "--split", "0.9"]);
+    let o = xfer(
+        d,
+        &[
+            "import",
+            "interaction",
+            &map.to_string_lossy(),
+            "--approach",
+            "left",
+            "--tracks",
+            "truth/left.csv",
+            "--out",
+            "short",
+            "--split",
+            "0.9",
+        ],
+    );
     assert_eq!(o.status.code(), Some(2), "{}", text(&o));
-    assert!(text(&o).contains("shorter than one episode"), "{}", text(&o));
-    assert!(!d.join("short").exists(), "nothing written: {:?}", std::fs::read_dir(d.join("short")).map(|r| r.count()));
+    assert!(
+        text(&o).contains("shorter than one episode"),
+        "{}",
+        text(&o)
+    );
+    assert!(
+        !d.join("short").exists(),
+        "nothing written: {:?}",
+        std::fs::read_dir(d.join("short")).map(|r| r.count())
+    );
 }
 
 /// The OSM text without the relations whose tags include `subtype` = `which`,
@@ -272,7 +554,11 @@ fn strip_relations(osm: &str, which: &str) -> String {
         if t.starts_with("</relation>") {
             inside = false;
             if block.iter().any(|b| b.contains(&format!("v=\"{which}\""))) {
-                let id = block[0].split("id=\"").nth(1).and_then(|r| r.split('"').next()).expect("relation id");
+                let id = block[0]
+                    .split("id=\"")
+                    .nth(1)
+                    .and_then(|r| r.split('"').next())
+                    .expect("relation id");
                 removed.push(format!("ref=\"{id}\""));
             } else {
                 kept.extend(block.iter().copied());
@@ -280,7 +566,11 @@ fn strip_relations(osm: &str, which: &str) -> String {
         }
     }
     kept.into_iter()
-        .filter(|l| !(l.contains("<member") && l.contains("type=\"relation\"") && removed.iter().any(|r| l.contains(r.as_str()))))
+        .filter(|l| {
+            !(l.contains("<member")
+                && l.contains("type=\"relation\"")
+                && removed.iter().any(|r| l.contains(r.as_str())))
+        })
         .collect::<Vec<_>>()
         .join("\n")
 }

@@ -73,16 +73,34 @@ fn check(net: &QNetwork, grids: &[Grid], what: &str) -> f32 {
         let (fast, tch) = (net.q_values(g), reference.q_values(g));
         for a in 0..5 {
             let d = (fast[a] - tch[a]).abs();
-            assert!(d <= TOLERANCE, "{what}, grid {i}: q[{a}] = {} (batch-1 path) vs {} (tch)", fast[a], tch[a]);
+            assert!(
+                d <= TOLERANCE,
+                "{what}, grid {i}: q[{a}] = {} (batch-1 path) vs {} (tch)",
+                fast[a],
+                tch[a]
+            );
             worst = worst.max(d);
         }
-        assert_eq!(net.greedy(g), argmax(&tch), "{what}, grid {i}: q {fast:?} vs tch {tch:?}");
+        assert_eq!(
+            net.greedy(g),
+            argmax(&tch),
+            "{what}, grid {i}: q {fast:?} vs tch {tch:?}"
+        );
     }
     worst
 }
 
 fn recordings() -> Vec<Task> {
-    ["train", "test"].iter().map(|n| Task::from_cli(&format!("{}/recordings/synthetic-left/{n}.yaml", env!("CARGO_MANIFEST_DIR"))).unwrap()).collect()
+    ["train", "test"]
+        .iter()
+        .map(|n| {
+            Task::from_cli(&format!(
+                "{}/recordings/synthetic-left/{n}.yaml",
+                env!("CARGO_MANIFEST_DIR")
+            ))
+            .unwrap()
+        })
+        .collect()
 }
 
 #[test]
@@ -92,15 +110,27 @@ fn every_grid_of_random_episodes_gets_the_action_and_q_values_of_tch() {
         grids.extend(random_grids(&task, 2000, 5));
     }
     let occupied = |g: &Grid| g.values[..18 * 26].iter().filter(|v| **v != 0.0).count();
-    assert!(grids.len() >= 14_000 && grids.iter().any(|g| occupied(g) >= 8), "too few or too empty grids");
+    assert!(
+        grids.len() >= 14_000 && grids.iter().any(|g| occupied(g) >= 8),
+        "too few or too empty grids"
+    );
     // Fresh networks, and one that has learned for a while (weights far from
     // their initialisation, Q-values spread over the returns' range).
     let mut worst = 0.0f32;
     for seed in 0..3 {
-        worst = worst.max(check(&QNetwork::new(seed), &grids, &format!("fresh network {seed}")));
+        worst = worst.max(check(
+            &QNetwork::new(seed),
+            &grids,
+            &format!("fresh network {seed}"),
+        ));
     }
     let mut env = Intersection::new(SumoTask::Left2, SimParams::default()).unwrap();
-    let mut t = Trainer::new("left2".into(), SimParams::default(), DqnConfig::default(), 4);
+    let mut t = Trainer::new(
+        "left2".into(),
+        SimParams::default(),
+        DqnConfig::default(),
+        4,
+    );
     for _ in 0..400 {
         t.iterate(&mut env).unwrap();
     }
@@ -116,12 +146,20 @@ fn every_grid_of_random_episodes_gets_the_action_and_q_values_of_tch() {
 fn every_decision_of_training_runs_gets_the_action_of_tch() {
     for task in [SumoTask::Right, SumoTask::Challenge] {
         let mut env = Intersection::new(task, SimParams::default()).unwrap();
-        let mut t = Trainer::new(task.name().into(), SimParams::default(), DqnConfig::default(), 9);
+        let mut t = Trainer::new(
+            task.name().into(),
+            SimParams::default(),
+            DqnConfig::default(),
+            9,
+        );
         let mut reference = QNetwork::new(0);
         let mut decisions = 0;
         for i in 0..300 {
             let before = t.net.export();
-            let mut rec = Recorder { env: &mut env, grids: Vec::new() };
+            let mut rec = Recorder {
+                env: &mut env,
+                grids: Vec::new(),
+            };
             t.iterate(&mut rec).unwrap();
             reference.import(&before).unwrap();
             decisions += rec.grids.len();
@@ -139,7 +177,10 @@ fn a_stale_copy_is_never_used_after_import_or_a_gradient_step() {
     let before: Vec<[f32; 5]> = grids.iter().map(|g| net.q_values(g)).collect();
     net.import(&QNetwork::new(2).export()).unwrap();
     check(&net, &grids, "after import");
-    assert!(grids.iter().zip(&before).any(|(g, b)| net.q_values(g) != *b));
+    assert!(grids
+        .iter()
+        .zip(&before)
+        .any(|(g, b)| net.q_values(g) != *b));
     let mut env = Intersection::new(SumoTask::Left, SimParams::default()).unwrap();
     let mut t = Trainer::new("left".into(), SimParams::default(), DqnConfig::default(), 3);
     while t.replay.len() < 60 {

@@ -41,7 +41,9 @@ fn fixture() -> &'static Fixture {
             t.iterate(env.as_mut()).unwrap();
         }
         let mut rng = Rng::new(2);
-        let batches = (0..5).map(|_| t.replay.sample(&mut rng, 60).into_iter().cloned().collect()).collect();
+        let batches = (0..5)
+            .map(|_| t.replay.sample(&mut rng, 60).into_iter().cloned().collect())
+            .collect();
         let weights = t.net.params().clone();
         Fixture { weights, batches }
     })
@@ -52,18 +54,33 @@ fn fixture() -> &'static Fixture {
 fn trial(name: &'static str, variant: Variant, kernel: fn(Variant) -> Vec<u32>) -> Trial {
     Trial::ignorable_test(format!("{name}::{}", variant.name()), move || {
         if !variant.available() {
-            return Ok(Completion::ignored_with(format!("this CPU lacks {}", variant.feature().unwrap_or("?"))));
+            return Ok(Completion::ignored_with(format!(
+                "this CPU lacks {}",
+                variant.feature().unwrap_or("?")
+            )));
         }
         if variant.isa().variant() != variant {
-            return Err(Failed::from(format!("asking for {variant:?} runs {:?}", variant.isa().variant())));
+            return Err(Failed::from(format!(
+                "asking for {variant:?} runs {:?}",
+                variant.isa().variant()
+            )));
         }
         let (got, want) = (kernel(variant), kernel(Variant::Baseline));
         if got.is_empty() || got.len() != want.len() {
-            return Err(Failed::from(format!("{} values against the baseline's {}", got.len(), want.len())));
+            return Err(Failed::from(format!(
+                "{} values against the baseline's {}",
+                got.len(),
+                want.len()
+            )));
         }
         match got.iter().zip(&want).position(|(a, b)| a != b) {
             None => Ok(Completion::Completed),
-            Some(i) => Err(Failed::from(format!("value {i} of {}: {:#010x}, the baseline's {:#010x}", got.len(), got[i], want[i]))),
+            Some(i) => Err(Failed::from(format!(
+                "value {i} of {}: {:#010x}, the baseline's {:#010x}",
+                got.len(),
+                got[i],
+                want[i]
+            ))),
         }
     })
 }
@@ -96,8 +113,16 @@ fn decision_path(variant: Variant) -> Vec<u32> {
     }
     let mut net = Inference::with_weights(f.weights.clone());
     net.refresh_on_isa(variant.isa());
-    let mut bits: Vec<u32> = net.constant_fields().iter().flat_map(|v| v.iter().map(|x| x.to_bits())).collect();
-    bits.extend(grids.iter().flat_map(|g| net.q_values_on_isa(g, variant.isa()).map(f32::to_bits)));
+    let mut bits: Vec<u32> = net
+        .constant_fields()
+        .iter()
+        .flat_map(|v| v.iter().map(|x| x.to_bits()))
+        .collect();
+    bits.extend(
+        grids
+            .iter()
+            .flat_map(|g| net.q_values_on_isa(g, variant.isa()).map(f32::to_bits)),
+    );
     bits
 }
 
@@ -139,7 +164,20 @@ fn rmsprop(variant: Variant) -> Vec<u32> {
 
 fn main() {
     let args = Arguments::from_args();
-    let ran: Vec<String> = Variant::ALL.iter().map(|v| format!("{} {}", v.name(), if v.available() { "runs" } else { "cannot run (ignored)" })).collect();
+    let ran: Vec<String> = Variant::ALL
+        .iter()
+        .map(|v| {
+            format!(
+                "{} {}",
+                v.name(),
+                if v.available() {
+                    "runs"
+                } else {
+                    "cannot run (ignored)"
+                }
+            )
+        })
+        .collect();
     eprintln!("instruction-set variants on this CPU: {}", ran.join(", "));
     let mut trials = Vec::new();
     for variant in [Variant::Avx512, Variant::Avx2] {

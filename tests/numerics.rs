@@ -6,8 +6,17 @@ use std::path::Path;
 use std::process::{Command, Output};
 
 /// What a newer node, or a user's shell, might set: AVX2 everywhere.
-const PINNED: [(&str, &str); 3] = [("ATEN_CPU_CAPABILITY", "avx2"), ("ONEDNN_MAX_CPU_ISA", "AVX2"), ("MKL_CBWR", "AVX2")];
-const CLEAN: [&str; 4] = ["ATEN_CPU_CAPABILITY", "ONEDNN_MAX_CPU_ISA", "MKL_CBWR", "XFER_ALLOW_MIXED_NUMERICS"];
+const PINNED: [(&str, &str); 3] = [
+    ("ATEN_CPU_CAPABILITY", "avx2"),
+    ("ONEDNN_MAX_CPU_ISA", "AVX2"),
+    ("MKL_CBWR", "AVX2"),
+];
+const CLEAN: [&str; 4] = [
+    "ATEN_CPU_CAPABILITY",
+    "ONEDNN_MAX_CPU_ISA",
+    "MKL_CBWR",
+    "XFER_ALLOW_MIXED_NUMERICS",
+];
 
 fn spec(iterations: u64, numerics: &str) -> String {
     format!("tasks: [right]\ndefaults:\n  dqn: {{ eval_every: 0, replay_capacity: 1000, numerics: {numerics} }}\n  train: {{ checkpoint_every: 50 }}\nstages:\n  scratch:\n    train: {{ task: right, iterations: {iterations} }}\n")
@@ -15,7 +24,8 @@ fn spec(iterations: u64, numerics: &str) -> String {
 
 fn run(dir: &Path, env: &[(&str, &str)]) -> Output {
     let mut c = Command::new(env!("CARGO_BIN_EXE_xfer"));
-    c.current_dir(dir).args(["run", "spec.yaml", "--db", "x.sqlite"]);
+    c.current_dir(dir)
+        .args(["run", "spec.yaml", "--db", "x.sqlite"]);
     for k in CLEAN {
         c.env_remove(k);
     }
@@ -24,8 +34,16 @@ fn run(dir: &Path, env: &[(&str, &str)]) -> Output {
 }
 
 fn sql(dir: &Path, q: &str) -> String {
-    let out = Command::new(env!("CARGO_BIN_EXE_xfer")).current_dir(dir).args(["sql", q, "--db", "x.sqlite", "--csv"]).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = Command::new(env!("CARGO_BIN_EXE_xfer"))
+        .current_dir(dir)
+        .args(["sql", q, "--db", "x.sqlite", "--csv"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     String::from_utf8(out.stdout).unwrap()
 }
 
@@ -34,17 +52,45 @@ fn a_run_started_natively_and_resumed_under_pinned_instruction_sets_is_refused_u
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join("spec.yaml"), spec(50, "native")).unwrap();
     let out = run(dir.path(), &[]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     // The budget is raised; the run resumes from its 50 checkpoint on "another node".
     std::fs::write(dir.path().join("spec.yaml"), spec(100, "native")).unwrap();
     let out = run(dir.path(), &PINNED);
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{err}");
-    assert!(err.contains("was written under") && err.contains("aten avx2") && err.contains("numerics: portable"), "{err}");
-    let out = run(dir.path(), &[PINNED[0], PINNED[1], PINNED[2], ("XFER_ALLOW_MIXED_NUMERICS", "1")]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let sigs = sql(dir.path(), "SELECT COUNT(DISTINCT numerics) FROM checkpoints");
-    assert_eq!(sigs.lines().nth(1), Some("2"), "each checkpoint keeps its own signature: {sigs}");
+    assert!(
+        err.contains("was written under")
+            && err.contains("aten avx2")
+            && err.contains("numerics: portable"),
+        "{err}"
+    );
+    let out = run(
+        dir.path(),
+        &[
+            PINNED[0],
+            PINNED[1],
+            PINNED[2],
+            ("XFER_ALLOW_MIXED_NUMERICS", "1"),
+        ],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let sigs = sql(
+        dir.path(),
+        "SELECT COUNT(DISTINCT numerics) FROM checkpoints",
+    );
+    assert_eq!(
+        sigs.lines().nth(1),
+        Some("2"),
+        "each checkpoint keeps its own signature: {sigs}"
+    );
 }
 
 #[test]
@@ -55,9 +101,17 @@ fn a_portable_run_is_bit_identical_whatever_the_callers_environment_sets() {
         let dir = tempfile::tempdir().unwrap();
         std::fs::write(dir.path().join("spec.yaml"), spec(100, "portable")).unwrap();
         let out = run(dir.path(), env);
-        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         got.push(sql(dir.path(), q));
     }
     assert_eq!(got[0], got[1]);
-    assert!(got[0].contains("aten default, onednn sse41, mkl compatible"), "{}", got[0]);
+    assert!(
+        got[0].contains("aten default, onednn sse41, mkl compatible"),
+        "{}",
+        got[0]
+    );
 }

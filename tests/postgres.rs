@@ -20,24 +20,48 @@ struct Server {
 impl Server {
     fn start() -> Server {
         let dir = tempfile::tempdir().unwrap();
-        let out = Command::new(root().join("scripts/postgres_server.sh")).arg("start").arg(dir.path().join("pg")).output().unwrap();
-        assert!(out.status.success(), "postgres_server.sh start: {}", String::from_utf8_lossy(&out.stderr));
+        let out = Command::new(root().join("scripts/postgres_server.sh"))
+            .arg("start")
+            .arg(dir.path().join("pg"))
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "postgres_server.sh start: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         let stdout = String::from_utf8(out.stdout).unwrap();
-        let url = stdout.trim().strip_prefix("export DATABASE_URL=").unwrap_or_else(|| panic!("unexpected output: {stdout}")).to_owned();
+        let url = stdout
+            .trim()
+            .strip_prefix("export DATABASE_URL=")
+            .unwrap_or_else(|| panic!("unexpected output: {stdout}"))
+            .to_owned();
         Server { dir, url }
     }
 }
 
 impl Drop for Server {
     fn drop(&mut self) {
-        let _ = Command::new(root().join("scripts/postgres_server.sh")).arg("stop").arg(self.dir.path().join("pg")).status();
+        let _ = Command::new(root().join("scripts/postgres_server.sh"))
+            .arg("stop")
+            .arg(self.dir.path().join("pg"))
+            .status();
     }
 }
 
 fn xfer(dir: &Path, args: &[&str]) -> (i32, String, String) {
     // DATABASE_URL must not leak in from the caller: every call names --db.
-    let out = Command::new(env!("CARGO_BIN_EXE_xfer")).current_dir(dir).args(args).env_remove("DATABASE_URL").output().unwrap();
-    (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned())
+    let out = Command::new(env!("CARGO_BIN_EXE_xfer"))
+        .current_dir(dir)
+        .args(args)
+        .env_remove("DATABASE_URL")
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
 }
 
 fn sql(dir: &Path, db: &str, q: &str) -> String {
@@ -48,7 +72,12 @@ fn sql(dir: &Path, db: &str, q: &str) -> String {
 
 /// The smoke spec in `dir`, its recordings resolved from the repository.
 fn smoke(dir: &Path) {
-    let text = std::fs::read_to_string(root().join("experiments/smoke.yaml")).unwrap().replace("../recordings/", &format!("{}/recordings/", root().display()));
+    let text = std::fs::read_to_string(root().join("experiments/smoke.yaml"))
+        .unwrap()
+        .replace(
+            "../recordings/",
+            &format!("{}/recordings/", root().display()),
+        );
     std::fs::write(dir.join("smoke.yaml"), text).unwrap();
 }
 
@@ -58,8 +87,14 @@ fn workspace() -> tempfile::TempDir {
     smoke(dir.path());
     let real = std::fs::read_to_string(root().join("experiments/real.yaml"))
         .unwrap()
-        .replace("../recordings/", &format!("{}/recordings/", root().display()))
-        .replace("eval_every: 250, eval_episodes: 100", "eval_every: 20, eval_episodes: 20, replay_capacity: 2000")
+        .replace(
+            "../recordings/",
+            &format!("{}/recordings/", root().display()),
+        )
+        .replace(
+            "eval_every: 250, eval_episodes: 100",
+            "eval_every: 20, eval_episodes: 20, replay_capacity: 2000",
+        )
         .replace("checkpoint_every: 1000", "checkpoint_every: 20")
         .replace("iterations: 10000", "iterations: 40")
         .replace("iterations: 5000", "iterations: 60")
@@ -83,12 +118,19 @@ fn contents(dir: &Path, db: &str, views: &[String]) -> Vec<(String, String)> {
         "SELECT job_id, status, error FROM attempts ORDER BY job_id, id",
         "SELECT spec_file, spec_sha256, status FROM sweeps ORDER BY id",
     ];
-    let mut out: Vec<(String, String)> = tables.iter().map(|q| (q.to_string(), sql(dir, db, q))).collect();
+    let mut out: Vec<(String, String)> = tables
+        .iter()
+        .map(|q| (q.to_string(), sql(dir, db, q)))
+        .collect();
     for v in views {
         // Views have no order of their own: sort the rows.
         let csv = sql(dir, db, &format!("SELECT * FROM {v}"));
         let mut lines: Vec<&str> = csv.lines().collect();
-        let header = if lines.is_empty() { "" } else { lines.remove(0) };
+        let header = if lines.is_empty() {
+            ""
+        } else {
+            lines.remove(0)
+        };
         lines.sort_unstable();
         out.push((v.clone(), format!("{header}\n{}", lines.join("\n"))));
     }
@@ -107,7 +149,9 @@ fn same_csv(x: &str, y: &str) -> bool {
                 && ca.iter().zip(&cb).all(|(p, q)| {
                     p == q
                         || match (p.parse::<f64>(), q.parse::<f64>()) {
-                            (Ok(u), Ok(v)) => (u - v).abs() <= 1e-12 * u.abs().max(v.abs()).max(1.0),
+                            (Ok(u), Ok(v)) => {
+                                (u - v).abs() <= 1e-12 * u.abs().max(v.abs()).max(1.0)
+                            }
                             _ => false,
                         }
                 })
@@ -126,18 +170,32 @@ fn sweeps_into_postgres_store_the_rows_sqlite_stores_and_report_the_same() {
         assert!(out.contains(&pg.url), "the run names its database: {out}");
     }
     // The same views on both sides.
-    let lite_views = sql(lite.path(), "x.sqlite", "SELECT name FROM sqlite_master WHERE type = 'view' ORDER BY name");
+    let lite_views = sql(
+        lite.path(),
+        "x.sqlite",
+        "SELECT name FROM sqlite_master WHERE type = 'view' ORDER BY name",
+    );
     let pg_views = sql(post.path(), &pg.url, "SELECT table_name AS name FROM information_schema.views WHERE table_schema = 'public' ORDER BY name");
     assert_eq!(lite_views, pg_views);
     let views: Vec<String> = lite_views.lines().skip(1).map(str::to_owned).collect();
     assert!(views.len() >= 10, "{views:?}");
-    let (a, b) = (contents(lite.path(), "x.sqlite", &views), contents(post.path(), &pg.url, &views));
+    let (a, b) = (
+        contents(lite.path(), "x.sqlite", &views),
+        contents(post.path(), &pg.url, &views),
+    );
     for ((what, x), (_, y)) in a.iter().zip(&b) {
-        assert!(same_csv(x, y), "{what} differs between SQLite and PostgreSQL:\n{x}\n---\n{y}");
+        assert!(
+            same_csv(x, y),
+            "{what} differs between SQLite and PostgreSQL:\n{x}\n---\n{y}"
+        );
     }
     // Something was compared: curves, evaluations, sim-to-real, transfer metrics.
     for (what, rows) in &a {
-        if what.contains("curve_points") || what == "transfer_metrics" || what == "sim_to_real_curves" || what.contains("FROM evaluations") {
+        if what.contains("curve_points")
+            || what == "transfer_metrics"
+            || what == "sim_to_real_curves"
+            || what.contains("FROM evaluations")
+        {
             assert!(rows.lines().count() > 2, "{what} is empty");
         }
     }
@@ -150,7 +208,12 @@ fn sweeps_into_postgres_store_the_rows_sqlite_stores_and_report_the_same() {
     assert_eq!(code, 0, "{err}");
     let (_, status_lite, _) = xfer(lite.path(), &["status", "smoke.yaml", "--db", "x.sqlite"]);
     assert_eq!(status_pg, status_lite);
-    assert!(status_pg.starts_with("stage") && status_pg.contains("scratch") && status_pg.find("scratch") < status_pg.find("reverse"), "{status_pg}");
+    assert!(
+        status_pg.starts_with("stage")
+            && status_pg.contains("scratch")
+            && status_pg.find("scratch") < status_pg.find("reverse"),
+        "{status_pg}"
+    );
     let (code, out, err) = xfer(post.path(), &["plan", "smoke.yaml", "--db", &pg.url]);
     assert_eq!(code, 0, "{err}");
     assert!(out.contains("to run: 0"), "{out}");
@@ -162,7 +225,10 @@ fn sweeps_into_postgres_store_the_rows_sqlite_stores_and_report_the_same() {
     }
     let md = |dir: &Path| {
         let text = std::fs::read_to_string(dir.join("rep/report.md")).unwrap();
-        text.lines().filter(|l| !l.starts_with("Database:")).collect::<Vec<_>>().join("\n")
+        text.lines()
+            .filter(|l| !l.starts_with("Database:"))
+            .collect::<Vec<_>>()
+            .join("\n")
     };
     assert_eq!(md(lite.path()), md(post.path()));
     assert!(md(post.path()).contains("Sim-to-real"));
@@ -176,14 +242,19 @@ fn xfer_sql_on_postgres_refuses_writes_and_one_run_holds_the_lock() {
     let writer = xfer::store::Store::open_writer(&db).unwrap();
     // A second writer (another `xfer run`) is refused, naming the holder.
     match xfer::store::Store::open_writer(&db) {
-        Err(e @ xfer::store::StoreError::Busy { .. }) => assert!(e.to_string().contains("xfer run (pid"), "{e}"),
+        Err(e @ xfer::store::StoreError::Busy { .. }) => {
+            assert!(e.to_string().contains("xfer run (pid"), "{e}")
+        }
         Err(e) => panic!("expected Busy, got {e}"),
         Ok(_) => panic!("two writers held the run lock"),
     }
     smoke(dir.path());
     let (code, _, err) = xfer(dir.path(), &["run", "smoke.yaml", "--db", &pg.url]);
     assert_eq!(code, 4, "a locked store exits 4: {err}");
-    assert!(err.contains("another `xfer run` is using postgres://xfer@localhost/xfer?host="), "{err}");
+    assert!(
+        err.contains("another `xfer run` is using postgres://xfer@localhost/xfer?host="),
+        "{err}"
+    );
     // A writer whose connection is lost (a killed backend, a server restart)
     // loses the lock with it. Its next write connects again and takes the lock
     // again when it is free; when another writer took it meanwhile, it fails
@@ -192,11 +263,21 @@ fn xfer_sql_on_postgres_refuses_writes_and_one_run_holds_the_lock() {
     let admin = xfer::store::Store::open_reader(&db).unwrap();
     let kill = "SELECT pg_terminate_backend(pid) FROM pg_stat_activity WHERE application_name LIKE 'xfer run%'";
     admin.query(kill).unwrap();
-    writer.begin_sweep("x.yaml", "0").expect("connected again, with the lock");
-    assert!(matches!(xfer::store::Store::open_writer(&db), Err(xfer::store::StoreError::Busy { .. })), "the lock was taken again");
+    writer
+        .begin_sweep("x.yaml", "0")
+        .expect("connected again, with the lock");
+    assert!(
+        matches!(
+            xfer::store::Store::open_writer(&db),
+            Err(xfer::store::StoreError::Busy { .. })
+        ),
+        "the lock was taken again"
+    );
     admin.query(kill).unwrap();
     let mut next = xfer::store::Store::open_writer(&db).expect("the lock is free again");
-    let e = writer.begin_sweep("x.yaml", "0").expect_err("a write went through beside the next writer");
+    let e = writer
+        .begin_sweep("x.yaml", "0")
+        .expect_err("a write went through beside the next writer");
     assert!(matches!(e, xfer::store::StoreError::Busy { .. }), "{e}");
     next.begin_sweep("x.yaml", "0").unwrap();
     drop((writer, next));
@@ -241,15 +322,42 @@ fn xfer_sql_on_postgres_refuses_writes_and_one_run_holds_the_lock() {
         assert!(err.contains("read-only") || err.contains("invalid SQL"), "{write}: {err}");
     }
     // Two statements are refused as one (the extended protocol takes one).
-    let (code, _, err) = xfer(dir.path(), &["sql", "SELECT 1; COMMIT; DELETE FROM jobs", "--db", &pg.url]);
+    let (code, _, err) = xfer(
+        dir.path(),
+        &["sql", "SELECT 1; COMMIT; DELETE FROM jobs", "--db", &pg.url],
+    );
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("one statement"), "{err}");
-    assert_eq!(sql(dir.path(), &pg.url, "SELECT COUNT(*) AS n FROM jobs"), before);
-    assert_eq!(sql(dir.path(), &pg.url, "SELECT COUNT(*) AS n FROM information_schema.tables WHERE table_name = 't'"), "n\n0\n");
-    assert_eq!(sql(dir.path(), &pg.url, "SELECT COUNT(*) AS n FROM pg_replication_slots"), "n\n0\n");
+    assert_eq!(
+        sql(dir.path(), &pg.url, "SELECT COUNT(*) AS n FROM jobs"),
+        before
+    );
+    assert_eq!(
+        sql(
+            dir.path(),
+            &pg.url,
+            "SELECT COUNT(*) AS n FROM information_schema.tables WHERE table_name = 't'"
+        ),
+        "n\n0\n"
+    );
+    assert_eq!(
+        sql(
+            dir.path(),
+            &pg.url,
+            "SELECT COUNT(*) AS n FROM pg_replication_slots"
+        ),
+        "n\n0\n"
+    );
     assert!(!Path::new("/tmp/xfer-copied.txt").exists() && !Path::new("/tmp/xfer-ran").exists());
     // Reading through comments, parentheses, WITH and EXPLAIN works.
-    assert_eq!(sql(dir.path(), &pg.url, "/* how many */ (SELECT COUNT(*) AS n FROM jobs) -- all of them"), before);
+    assert_eq!(
+        sql(
+            dir.path(),
+            &pg.url,
+            "/* how many */ (SELECT COUNT(*) AS n FROM jobs) -- all of them"
+        ),
+        before
+    );
     assert!(sql(dir.path(), &pg.url, "EXPLAIN SELECT * FROM curves").starts_with("QUERY PLAN\n"));
 
     // Reading works, and PostgreSQL's own types print as SQLite's would.
@@ -259,7 +367,10 @@ fn xfer_sql_on_postgres_refuses_writes_and_one_run_holds_the_lock() {
     );
     let (code, _, err) = xfer(dir.path(), &["sql", "SELECT now() AS t", "--db", &pg.url]);
     assert_eq!(code, 2, "{err}");
-    assert!(err.contains("CAST(t AS TEXT)"), "an unprintable type says how to print it: {err}");
+    assert!(
+        err.contains("CAST(t AS TEXT)"),
+        "an unprintable type says how to print it: {err}"
+    );
     let (code, _, err) = xfer(dir.path(), &["sql", "SELEC 1", "--db", &pg.url]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("refused: SELEC 1"), "{err}");
@@ -275,24 +386,44 @@ fn a_missing_or_unreachable_postgres_store_says_so_without_the_password() {
     // The server is up but no run has made the schema yet.
     let (code, _, err) = xfer(dir.path(), &["sql", "SELECT 1", "--db", &pg.url]);
     assert_ne!(code, 0);
-    assert!(err.contains("no database at postgres://xfer@localhost/xfer?host="), "{err}");
+    assert!(
+        err.contains("no database at postgres://xfer@localhost/xfer?host="),
+        "{err}"
+    );
     let socket_dir = pg.dir.path().join("pg");
     drop(pg);
     for url in [
-        format!("postgres://xfer:secret@localhost/xfer?host={}", socket_dir.display()),
-        format!("postgres://xfer@localhost/xfer?host={}&password=secret", socket_dir.display()),
+        format!(
+            "postgres://xfer:secret@localhost/xfer?host={}",
+            socket_dir.display()
+        ),
+        format!(
+            "postgres://xfer@localhost/xfer?host={}&password=secret",
+            socket_dir.display()
+        ),
     ] {
         let (code, _, err) = xfer(dir.path(), &["sql", "SELECT 1", "--db", &url]);
         assert_ne!(code, 0);
-        assert!(err.contains("cannot open the database postgres://xfer@localhost/xfer") && !err.contains("secret"), "{err}");
+        assert!(
+            err.contains("cannot open the database postgres://xfer@localhost/xfer")
+                && !err.contains("secret"),
+            "{err}"
+        );
     }
     let (code, _, err) = xfer(dir.path(), &["sql", "SELECT 1", "--db", "mysql://x@y/z"]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("unsupported database URL scheme"), "{err}");
     // --help names DATABASE_URL but never shows its value.
-    let out = Command::new(env!("CARGO_BIN_EXE_xfer")).args(["sql", "--help"]).env("DATABASE_URL", "postgres://me:hunter2@h/x").output().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_xfer"))
+        .args(["sql", "--help"])
+        .env("DATABASE_URL", "postgres://me:hunter2@h/x")
+        .output()
+        .unwrap();
     let help = String::from_utf8_lossy(&out.stdout);
-    assert!(help.contains("DATABASE_URL") && !help.contains("hunter2"), "{help}");
+    assert!(
+        help.contains("DATABASE_URL") && !help.contains("hunter2"),
+        "{help}"
+    );
 }
 
 #[test]
@@ -316,23 +447,56 @@ fn a_server_restart_during_a_sweep_is_waited_out_and_the_results_are_an_uninterr
     let script = root().join("scripts/postgres_server.sh");
     let server = pg.dir.path().join("pg");
     wait_for("started");
-    assert!(Command::new(&script).arg("stop").arg(&server).status().unwrap().success());
+    assert!(Command::new(&script)
+        .arg("stop")
+        .arg(&server)
+        .status()
+        .unwrap()
+        .success());
     // The sweep's next write finds the server gone; it says so and keeps trying.
     wait_for("lost the connection to");
-    assert!(sweep.try_wait().unwrap().is_none(), "the sweep must wait, not exit:\n{}", said.text());
-    let out = Command::new(&script).arg("start").arg(&server).output().unwrap();
-    assert!(out.status.success(), "restart: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        sweep.try_wait().unwrap().is_none(),
+        "the sweep must wait, not exit:\n{}",
+        said.text()
+    );
+    let out = Command::new(&script)
+        .arg("start")
+        .arg(&server)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "restart: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let status = sweep.wait().unwrap();
     let text = said.finish();
-    assert!(status.success() && text.contains("took the run lock again"), "{text}");
+    assert!(
+        status.success() && text.contains("took the run lock again"),
+        "{text}"
+    );
     // Every result equals the uninterrupted SQLite run's.
-    let views: Vec<String> =
-        sql(lite.path(), "x.sqlite", "SELECT name FROM sqlite_master WHERE type = 'view' ORDER BY name").lines().skip(1).map(str::to_owned).collect();
-    let (a, b) = (contents(lite.path(), "x.sqlite", &views), contents(post.path(), &pg.url, &views));
+    let views: Vec<String> = sql(
+        lite.path(),
+        "x.sqlite",
+        "SELECT name FROM sqlite_master WHERE type = 'view' ORDER BY name",
+    )
+    .lines()
+    .skip(1)
+    .map(str::to_owned)
+    .collect();
+    let (a, b) = (
+        contents(lite.path(), "x.sqlite", &views),
+        contents(post.path(), &pg.url, &views),
+    );
     for ((what, x), (_, y)) in a.iter().zip(&b) {
         if what.contains("FROM attempts") || what.contains("FROM sweeps") {
             continue; // when and how often it was run, not what it found
         }
-        assert!(same_csv(x, y), "{what} differs after the restart:\n{x}\n---\n{y}");
+        assert!(
+            same_csv(x, y),
+            "{what} differs after the restart:\n{x}\n---\n{y}"
+        );
     }
 }

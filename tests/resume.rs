@@ -63,11 +63,19 @@ fn workspace_with(spec: &str) -> tempfile::TempDir {
 }
 
 fn run(dir: &Path) -> Output {
-    xfer(dir).args(["run", "spec.yaml", "--db", "x.sqlite"]).output().unwrap()
+    xfer(dir)
+        .args(["run", "spec.yaml", "--db", "x.sqlite"])
+        .output()
+        .unwrap()
 }
 
 fn start(dir: &Path) -> Child {
-    xfer(dir).args(["run", "spec.yaml", "--db", "x.sqlite"]).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap()
+    xfer(dir)
+        .args(["run", "spec.yaml", "--db", "x.sqlite"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap()
 }
 
 fn kill9(child: &mut Child) {
@@ -76,7 +84,13 @@ fn kill9(child: &mut Child) {
 }
 
 /// Columns that record when or how often, not what: left out of the comparison.
-const VOLATILE: [&str; 5] = ["updated_at", "started_at", "finished_at", "journal_offset", "path"];
+const VOLATILE: [&str; 5] = [
+    "updated_at",
+    "started_at",
+    "finished_at",
+    "journal_offset",
+    "path",
+];
 
 /// Every table and view of the database except the sweep and attempt logs,
 /// as sorted text rows without the volatile columns.
@@ -87,11 +101,18 @@ fn contents(dir: &Path) -> BTreeMap<String, Vec<String>> {
     for row in names.rows {
         let name = row[0].clone().unwrap();
         let t = store.query(&format!("SELECT * FROM \"{name}\"")).unwrap();
-        let keep: Vec<usize> = (0..t.columns.len()).filter(|&i| !VOLATILE.contains(&t.columns[i].as_str())).collect();
+        let keep: Vec<usize> = (0..t.columns.len())
+            .filter(|&i| !VOLATILE.contains(&t.columns[i].as_str()))
+            .collect();
         let mut rows: Vec<String> = t
             .rows
             .iter()
-            .map(|r| keep.iter().map(|&i| format!("{}={}", t.columns[i], r[i].as_deref().unwrap_or("NULL"))).collect::<Vec<_>>().join(" "))
+            .map(|r| {
+                keep.iter()
+                    .map(|&i| format!("{}={}", t.columns[i], r[i].as_deref().unwrap_or("NULL")))
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            })
             .collect();
         rows.sort();
         out.insert(name, rows);
@@ -99,17 +120,36 @@ fn contents(dir: &Path) -> BTreeMap<String, Vec<String>> {
     out
 }
 
-fn assert_same(got: &BTreeMap<String, Vec<String>>, want: &BTreeMap<String, Vec<String>>, what: &str) {
-    assert_eq!(got.keys().collect::<Vec<_>>(), want.keys().collect::<Vec<_>>(), "{what}: tables differ");
+fn assert_same(
+    got: &BTreeMap<String, Vec<String>>,
+    want: &BTreeMap<String, Vec<String>>,
+    what: &str,
+) {
+    assert_eq!(
+        got.keys().collect::<Vec<_>>(),
+        want.keys().collect::<Vec<_>>(),
+        "{what}: tables differ"
+    );
     for (name, rows) in want {
-        assert_eq!(&got[name], rows, "{what}: `{name}` differs from the uninterrupted run");
+        assert_eq!(
+            &got[name], rows,
+            "{what}: `{name}` differs from the uninterrupted run"
+        );
     }
 }
 
 fn files(dir: &Path, pred: impl Fn(&Path) -> bool) -> Vec<PathBuf> {
     let mut out = Vec::new();
-    for job in std::fs::read_dir(dir.join("ck")).into_iter().flatten().flatten() {
-        for f in std::fs::read_dir(job.path()).into_iter().flatten().flatten() {
+    for job in std::fs::read_dir(dir.join("ck"))
+        .into_iter()
+        .flatten()
+        .flatten()
+    {
+        for f in std::fs::read_dir(job.path())
+            .into_iter()
+            .flatten()
+            .flatten()
+        {
             if pred(&f.path()) {
                 out.push(f.path());
             }
@@ -124,12 +164,19 @@ fn is_checkpoint(p: &Path) -> bool {
 
 /// Total bytes in the journals: grows with every journaled event.
 fn journal_bytes(dir: &Path) -> u64 {
-    files(dir, |p| p.file_name().is_some_and(|n| n == "events.jsonl")).iter().map(|p| std::fs::metadata(p).map(|m| m.len()).unwrap_or(0)).sum()
+    files(dir, |p| p.file_name().is_some_and(|n| n == "events.jsonl"))
+        .iter()
+        .map(|p| std::fs::metadata(p).map(|m| m.len()).unwrap_or(0))
+        .sum()
 }
 
 fn children(pid: u32) -> Vec<u32> {
     let mut out = Vec::new();
-    for task in std::fs::read_dir(format!("/proc/{pid}/task")).into_iter().flatten().flatten() {
+    for task in std::fs::read_dir(format!("/proc/{pid}/task"))
+        .into_iter()
+        .flatten()
+        .flatten()
+    {
         if let Ok(s) = std::fs::read_to_string(task.path().join("children")) {
             out.extend(s.split_whitespace().filter_map(|p| p.parse::<u32>().ok()));
         }
@@ -185,9 +232,16 @@ fn a_sweep_killed_at_27_points_resumes_identically_with_one_rerun() {
     let t0 = Instant::now();
     let out = run(clean.path());
     let clean_s = t0.elapsed();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let want = contents(clean.path());
-    assert!(want["curve_points"].len() >= 12 && want["evaluations"].len() == 6, "{want:#?}");
+    assert!(
+        want["curve_points"].len() >= 12 && want["evaluations"].len() == 6,
+        "{want:#?}"
+    );
     let total_checkpoints = files(clean.path(), is_checkpoint).len();
     assert_eq!(total_checkpoints, 8);
 
@@ -195,7 +249,9 @@ fn a_sweep_killed_at_27_points_resumes_identically_with_one_rerun() {
     let mut x: u64 = 0x9e3779b97f4a7c15;
     let mut points: Vec<KillAt> = (0..6)
         .map(|_| {
-            x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             KillAt::Time(clean_s.mul_f64(0.9 * (x >> 11) as f64 / (1u64 << 53) as f64))
         })
         .collect();
@@ -217,7 +273,16 @@ fn a_sweep_killed_at_27_points_resumes_identically_with_one_rerun() {
                 poll(|| files(dir.path(), is_checkpoint).len() >= n, limit);
             }
             KillAt::Final(n) => {
-                poll(|| files(dir.path(), |p| p.to_string_lossy().ends_with("iter-000000040.ckpt")).len() >= n, limit);
+                poll(
+                    || {
+                        files(dir.path(), |p| {
+                            p.to_string_lossy().ends_with("iter-000000040.ckpt")
+                        })
+                        .len()
+                            >= n
+                    },
+                    limit,
+                );
             }
             KillAt::Journal(n) => {
                 let (mut seen, mut last) = (0, 0);
@@ -245,23 +310,44 @@ fn a_sweep_killed_at_27_points_resumes_identically_with_one_rerun() {
         } else {
             kill9(&mut child);
             // The workers die with the orchestrator (parent-death signal).
-            assert!(poll(|| workers_in(dir.path()).is_empty(), Duration::from_secs(5)), "{at:?}: workers outlived the orchestrator");
+            assert!(
+                poll(|| workers_in(dir.path()).is_empty(), Duration::from_secs(5)),
+                "{at:?}: workers outlived the orchestrator"
+            );
         }
         let out = run(dir.path());
-        assert!(out.status.success(), "{at:?}: the rerun failed: {}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            out.status.success(),
+            "{at:?}: the rerun failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         if !String::from_utf8_lossy(&out.stdout).contains(" 0 job(s) ran") {
             interrupted += 1;
         }
         assert_same(&contents(dir.path()), &want, &format!("{at:?}"));
-        let plan = xfer(dir.path()).args(["plan", "spec.yaml", "--db", "x.sqlite"]).output().unwrap();
+        let plan = xfer(dir.path())
+            .args(["plan", "spec.yaml", "--db", "x.sqlite"])
+            .output()
+            .unwrap();
         let plan = String::from_utf8_lossy(&plan.stdout);
         assert!(plan.contains("to run: 0"), "{at:?}: {plan}");
-        let check = xfer(dir.path()).args(["sql", "PRAGMA integrity_check", "--db", "x.sqlite", "--csv"]).output().unwrap();
-        assert_eq!(String::from_utf8_lossy(&check.stdout), "integrity_check\nok\n", "{at:?}");
+        let check = xfer(dir.path())
+            .args(["sql", "PRAGMA integrity_check", "--db", "x.sqlite", "--csv"])
+            .output()
+            .unwrap();
+        assert_eq!(
+            String::from_utf8_lossy(&check.stdout),
+            "integrity_check\nok\n",
+            "{at:?}"
+        );
     }
     // The kills landed mid-sweep: most reruns had work left (a kill can land
     // just as the last evaluations finish, so not every one).
-    assert!(interrupted >= points.len() * 3 / 4, "only {interrupted} of {} kills left work to do", points.len());
+    assert!(
+        interrupted >= points.len() * 3 / 4,
+        "only {interrupted} of {} kills left work to do",
+        points.len()
+    );
 }
 
 #[test]
@@ -272,27 +358,57 @@ fn workers_that_finish_after_the_orchestrator_died_are_ingested_and_nothing_reru
 
     let dir = workspace();
     let mut child = start(dir.path());
-    assert!(poll(|| files(dir.path(), is_checkpoint).len() >= 3, Duration::from_secs(120)));
+    assert!(poll(
+        || files(dir.path(), is_checkpoint).len() >= 3,
+        Duration::from_secs(120)
+    ));
     kill9(&mut child);
-    assert!(poll(|| workers_in(dir.path()).is_empty(), Duration::from_secs(5)));
+    assert!(poll(
+        || workers_in(dir.path()).is_empty(),
+        Duration::from_secs(5)
+    ));
     // Finish every started job by hand, as a worker that outlived its
     // orchestrator (or a cluster job) would, then plan and run again.
-    let mut started = files(dir.path(), |p| p.file_name().is_some_and(|n| n == "job.json"));
+    let mut started = files(dir.path(), |p| {
+        p.file_name().is_some_and(|n| n == "job.json")
+    });
     started.sort();
     assert!(!started.is_empty());
     for job in &started {
         let out = xfer(dir.path()).arg("worker").arg(job).output().unwrap();
-        assert!(out.status.success(), "{}: {}", job.display(), String::from_utf8_lossy(&out.stderr));
+        assert!(
+            out.status.success(),
+            "{}: {}",
+            job.display(),
+            String::from_utf8_lossy(&out.stderr)
+        );
     }
     let rerun = run(dir.path());
-    assert!(rerun.status.success(), "{}", String::from_utf8_lossy(&rerun.stderr));
+    assert!(
+        rerun.status.success(),
+        "{}",
+        String::from_utf8_lossy(&rerun.stderr)
+    );
     let stderr = String::from_utf8_lossy(&rerun.stderr);
-    assert!(stderr.contains("recovered from the job folders"), "{stderr}");
+    assert!(
+        stderr.contains("recovered from the job folders"),
+        "{stderr}"
+    );
     // The hand-run jobs are not run again: one attempt each (the killed one).
     let store = xfer::store::Store::open_reader(&dir.path().join("x.sqlite").into()).unwrap();
     for job in &started {
-        let id = job.parent().unwrap().file_name().unwrap().to_string_lossy().into_owned();
-        let n = store.query(&format!("SELECT COUNT(*) FROM attempts WHERE job_id = '{id}'")).unwrap();
+        let id = job
+            .parent()
+            .unwrap()
+            .file_name()
+            .unwrap()
+            .to_string_lossy()
+            .into_owned();
+        let n = store
+            .query(&format!(
+                "SELECT COUNT(*) FROM attempts WHERE job_id = '{id}'"
+            ))
+            .unwrap();
         assert_eq!(n.rows[0][0].as_deref(), Some("1"), "{id} ran again");
     }
     assert_same(&contents(dir.path()), &want, "orphaned workers");
@@ -322,7 +438,10 @@ stages:
 /// The folder of the job a worker process runs (its job file's parent).
 fn job_of(pid: u32) -> Option<PathBuf> {
     let cmd = std::fs::read(format!("/proc/{pid}/cmdline")).ok()?;
-    let args: Vec<String> = cmd.split(|&b| b == 0).map(|a| String::from_utf8_lossy(a).into_owned()).collect();
+    let args: Vec<String> = cmd
+        .split(|&b| b == 0)
+        .map(|a| String::from_utf8_lossy(a).into_owned())
+        .collect();
     let file = args.iter().skip_while(|a| *a != "worker").nth(1)?;
     Path::new(file).parent().map(Path::to_owned)
 }
@@ -335,16 +454,29 @@ fn journal_of(job: &Path) -> String {
 fn a_stopped_worker_is_killed_as_stalled_retried_and_the_run_equals_an_uninterrupted_one() {
     let clean = workspace_with(STALL_SPEC);
     let out = run(clean.path());
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let want = contents(clean.path());
 
     let dir = workspace_with(&format!("{STALL_SPEC}executor: {{ stall_timeout: 5 }}\n"));
-    let mut child = xfer(dir.path()).args(["run", "spec.yaml", "--db", "x.sqlite"]).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+    let mut child = xfer(dir.path())
+        .args(["run", "spec.yaml", "--db", "x.sqlite"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
     // The first worker to journal that it started: stop it, as a hung simulation would stop.
     let mut victim = None;
     let found = poll(
         || {
-            victim = workers_in(dir.path()).into_iter().find_map(|pid| job_of(pid).filter(|job| journal_of(job).contains('\n')).map(|job| (pid, job)));
+            victim = workers_in(dir.path()).into_iter().find_map(|pid| {
+                job_of(pid)
+                    .filter(|job| journal_of(job).contains('\n'))
+                    .map(|job| (pid, job))
+            });
             victim.is_some()
         },
         Duration::from_secs(120),
@@ -352,35 +484,76 @@ fn a_stopped_worker_is_killed_as_stalled_retried_and_the_run_equals_an_uninterru
     assert!(found, "no worker journaled its start");
     let (pid, job) = victim.unwrap();
     unsafe { libc::kill(pid as i32, libc::SIGSTOP) };
-    assert!(!journal_of(&job).contains("\"finished\""), "the job finished before it could be stopped: {}", journal_of(&job));
+    assert!(
+        !journal_of(&job).contains("\"finished\""),
+        "the job finished before it could be stopped: {}",
+        journal_of(&job)
+    );
 
-    if !poll(|| child.try_wait().unwrap().is_some(), Duration::from_secs(300)) {
+    if !poll(
+        || child.try_wait().unwrap().is_some(),
+        Duration::from_secs(300),
+    ) {
         kill9(&mut child);
         panic!("the run still waits on the stopped worker after 300 s");
     }
     let out = child.wait_with_output().unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "the run did not get past the stall: {stderr}");
-    assert!(!Path::new(&format!("/proc/{pid}")).exists(), "the stopped worker is still there");
+    assert!(
+        out.status.success(),
+        "the run did not get past the stall: {stderr}"
+    );
+    assert!(
+        !Path::new(&format!("/proc/{pid}")).exists(),
+        "the stopped worker is still there"
+    );
     // One clear line when it happened, naming the fault.
     let said: Vec<&str> = stderr.lines().filter(|l| l.contains("STALLED")).collect();
     assert_eq!(said.len(), 1, "{stderr}");
-    assert!(said[0].contains("scratch[task=") && said[0].contains("(limit 5 s); killed and retried") && said[0].contains("last checkpoint"), "{stderr}");
+    assert!(
+        said[0].contains("scratch[task=")
+            && said[0].contains("(limit 5 s); killed and retried")
+            && said[0].contains("last checkpoint"),
+        "{stderr}"
+    );
     // Recorded: one stalled attempt for that job, then the one that finished it.
     let id = job.file_name().unwrap().to_string_lossy().into_owned();
     let store = xfer::store::Store::open_reader(&dir.path().join("x.sqlite").into()).unwrap();
-    let attempts = store.query("SELECT job_id, status, error FROM attempts WHERE status <> 'done' ORDER BY id").unwrap();
+    let attempts = store
+        .query("SELECT job_id, status, error FROM attempts WHERE status <> 'done' ORDER BY id")
+        .unwrap();
     assert_eq!(attempts.rows.len(), 1, "{:?}", attempts.rows);
     let row = &attempts.rows[0];
-    assert_eq!((row[0].as_deref(), row[1].as_deref()), (Some(id.as_str()), Some("stalled")));
+    assert_eq!(
+        (row[0].as_deref(), row[1].as_deref()),
+        (Some(id.as_str()), Some("stalled"))
+    );
     let error = row[2].clone().unwrap_or_default();
-    assert!(error.starts_with("no progress for ") && error.ends_with(" s (limit 5 s); killed and retried"), "{error}");
-    let theirs = store.query(&format!("SELECT status FROM attempts WHERE job_id = '{id}' ORDER BY id")).unwrap();
-    assert_eq!(theirs.rows, [[Some("stalled".to_owned())], [Some("done".to_owned())]]);
+    assert!(
+        error.starts_with("no progress for ")
+            && error.ends_with(" s (limit 5 s); killed and retried"),
+        "{error}"
+    );
+    let theirs = store
+        .query(&format!(
+            "SELECT status FROM attempts WHERE job_id = '{id}' ORDER BY id"
+        ))
+        .unwrap();
+    assert_eq!(
+        theirs.rows,
+        [[Some("stalled".to_owned())], [Some("done".to_owned())]]
+    );
     // Nothing lost or doubled: every table and view as in the uninterrupted run.
     assert_same(&contents(dir.path()), &want, "a stalled worker");
-    let plan = xfer(dir.path()).args(["plan", "spec.yaml", "--db", "x.sqlite"]).output().unwrap();
-    assert!(String::from_utf8_lossy(&plan.stdout).contains("to run: 0"), "{}", String::from_utf8_lossy(&plan.stdout));
+    let plan = xfer(dir.path())
+        .args(["plan", "spec.yaml", "--db", "x.sqlite"])
+        .output()
+        .unwrap();
+    assert!(
+        String::from_utf8_lossy(&plan.stdout).contains("to run: 0"),
+        "{}",
+        String::from_utf8_lossy(&plan.stdout)
+    );
 }
 
 /// What every edge-case test below starts from: one run with checkpoints at
@@ -404,14 +577,21 @@ stages:
 /// @30 fine-tuned from (the run is the same run: its id leaves out its
 /// checkpoint cadence).
 fn edge_spec_asking_for_10_and_30() -> String {
-    let edited = EDGE_SPEC.replace("train: { task: right, iterations: 40 }", "train: { task: right, iterations: 40, checkpoint_every: 10 }");
+    let edited = EDGE_SPEC.replace(
+        "train: { task: right, iterations: 40 }",
+        "train: { task: right, iterations: 40, checkpoint_every: 10 }",
+    );
     assert_ne!(edited, EDGE_SPEC);
     format!("{edited}  early:\n    evaluate: {{ model: scratch@10, task: right }}\n  tuned:\n    train: {{ task: left, iterations: 20, init: scratch@30 }}\n")
 }
 
 /// Every result stored before is still there, unchanged (jobs' states and
 /// the views over them move on; what was measured must not).
-fn assert_kept(before: &BTreeMap<String, Vec<String>>, after: &BTreeMap<String, Vec<String>>, what: &str) {
+fn assert_kept(
+    before: &BTreeMap<String, Vec<String>>,
+    after: &BTreeMap<String, Vec<String>>,
+    what: &str,
+) {
     for name in ["checkpoints", "curve_points", "evaluations"] {
         for row in &before[name] {
             assert!(after[name].contains(row), "{what}: `{name}` lost `{row}`");
@@ -421,15 +601,27 @@ fn assert_kept(before: &BTreeMap<String, Vec<String>>, after: &BTreeMap<String, 
 
 /// `xfer plan`'s line for the job labelled `label` (with its reason in parentheses).
 fn plan_line(dir: &Path, label: &str) -> String {
-    let plan = xfer(dir).args(["plan", "spec.yaml", "--db", "x.sqlite"]).output().unwrap();
+    let plan = xfer(dir)
+        .args(["plan", "spec.yaml", "--db", "x.sqlite"])
+        .output()
+        .unwrap();
     let text = String::from_utf8_lossy(&plan.stdout).into_owned();
-    assert!(plan.status.success(), "{text}{}", String::from_utf8_lossy(&plan.stderr));
-    text.lines().find(|l| l.trim_start().starts_with(label)).unwrap_or_else(|| panic!("no `{label}` in the plan:\n{text}")).to_owned()
+    assert!(
+        plan.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&plan.stderr)
+    );
+    text.lines()
+        .find(|l| l.trim_start().starts_with(label))
+        .unwrap_or_else(|| panic!("no `{label}` in the plan:\n{text}"))
+        .to_owned()
 }
 
 /// The run's folder (the only job folder holding an iteration-40 checkpoint).
 fn scratch_dir(dir: &Path) -> PathBuf {
-    let found = files(dir, |p| p.to_string_lossy().ends_with("iter-000000040.ckpt"));
+    let found = files(dir, |p| {
+        p.to_string_lossy().ends_with("iter-000000040.ckpt")
+    });
     assert_eq!(found.len(), 1, "{found:?}");
     found[0].parent().unwrap().to_owned()
 }
@@ -449,8 +641,16 @@ fn a_spec_edit_asking_for_checkpoints_a_finished_run_never_wrote_makes_only_thos
     assert!(run(dir.path()).status.success());
     let before = contents(dir.path());
     let run_dir = scratch_dir(dir.path());
-    let kept: Vec<(PathBuf, u64)> = [20, 40].map(|i| run_dir.join(format!("iter-{i:09}.ckpt"))).into_iter().map(|p| (p.clone(), inode(&p))).collect();
-    std::fs::write(dir.path().join("spec.yaml"), edge_spec_asking_for_10_and_30()).unwrap();
+    let kept: Vec<(PathBuf, u64)> = [20, 40]
+        .map(|i| run_dir.join(format!("iter-{i:09}.ckpt")))
+        .into_iter()
+        .map(|p| (p.clone(), inode(&p)))
+        .collect();
+    std::fs::write(
+        dir.path().join("spec.yaml"),
+        edge_spec_asking_for_10_and_30(),
+    )
+    .unwrap();
     // Why the finished run runs again, and what it will do: 0→10, then 20→30, then nothing.
     let line = plan_line(dir.path(), "scratch seed 0");
     assert!(
@@ -458,14 +658,21 @@ fn a_spec_edit_asking_for_checkpoints_a_finished_run_never_wrote_makes_only_thos
         "{line}"
     );
     let out = run(dir.path());
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     // It jumped over what it had: the checkpoints others were made from are the same files.
     for (p, ino) in &kept {
         assert_eq!(inode(p), *ino, "{} was rewritten", p.display());
     }
     assert_kept(&before, &contents(dir.path()), "edited spec");
     assert_same(&contents(dir.path()), &want, "edited spec");
-    assert_eq!(std::fs::read(run_dir.join("curve.csv")).unwrap(), std::fs::read(scratch_dir(clean.path()).join("curve.csv")).unwrap());
+    assert_eq!(
+        std::fs::read(run_dir.join("curve.csv")).unwrap(),
+        std::fs::read(scratch_dir(clean.path()).join("curve.csv")).unwrap()
+    );
     assert!(plan_line(dir.path(), "to run:").ends_with("to run: 0"));
 }
 
@@ -477,16 +684,36 @@ fn a_spec_edit_asking_for_a_checkpoint_below_where_a_killed_run_got_makes_it_and
 
     let dir = workspace_with(EDGE_SPEC);
     let mut child = start(dir.path());
-    assert!(poll(|| !files(dir.path(), |p| p.to_string_lossy().ends_with("iter-000000020.ckpt")).is_empty(), Duration::from_secs(120)));
+    assert!(poll(
+        || !files(dir.path(), |p| p
+            .to_string_lossy()
+            .ends_with("iter-000000020.ckpt"))
+        .is_empty(),
+        Duration::from_secs(120)
+    ));
     kill9(&mut child);
-    assert!(poll(|| workers_in(dir.path()).is_empty(), Duration::from_secs(5)));
+    assert!(poll(
+        || workers_in(dir.path()).is_empty(),
+        Duration::from_secs(5)
+    ));
     let before = contents(dir.path());
-    std::fs::write(dir.path().join("spec.yaml"), edge_spec_asking_for_10_and_30()).unwrap();
+    std::fs::write(
+        dir.path().join("spec.yaml"),
+        edge_spec_asking_for_10_and_30(),
+    )
+    .unwrap();
     // Killed past 20 (maybe finished): from scratch to 10, on from 20.
     let line = plan_line(dir.path(), "scratch seed 0");
-    assert!(line.ends_with("(interrupted)") || line.contains("@10 for early seed 0 is not on disk"), "{line}");
+    assert!(
+        line.ends_with("(interrupted)") || line.contains("@10 for early seed 0 is not on disk"),
+        "{line}"
+    );
     let out = run(dir.path());
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert_kept(&before, &contents(dir.path()), "killed, then edited");
     assert_same(&contents(dir.path()), &want, "killed, then edited");
 }
@@ -501,12 +728,17 @@ fn damage(p: &Path) {
 
 #[test]
 fn a_damaged_checkpoint_on_record_is_made_again_from_the_newest_one_that_verifies() {
-    let spec = format!("{EDGE_SPEC}  tuned:\n    train: {{ task: left, iterations: 20, init: scratch@20 }}\n");
+    let spec = format!(
+        "{EDGE_SPEC}  tuned:\n    train: {{ task: left, iterations: 20, init: scratch@20 }}\n"
+    );
     let dir = workspace_with(&spec);
     assert!(run(dir.path()).status.success());
     let want = contents(dir.path());
     let run_dir = scratch_dir(dir.path());
-    let (at20, at40) = (run_dir.join("iter-000000020.ckpt"), run_dir.join("iter-000000040.ckpt"));
+    let (at20, at40) = (
+        run_dir.join("iter-000000020.ckpt"),
+        run_dir.join("iter-000000040.ckpt"),
+    );
 
     // The final checkpoint: before, the rerun resumed from it and failed on every run.
     damage(&at40);
@@ -514,8 +746,16 @@ fn a_damaged_checkpoint_on_record_is_made_again_from_the_newest_one_that_verifie
     assert!(line.ends_with("(checkpoint @40 for direct seed 0 does not verify: made again in 20 iteration(s) from @20)"), "{line}");
     let ino20 = inode(&at20);
     let out = run(dir.path());
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    assert!(String::from_utf8_lossy(&out.stdout).contains("1 job(s) ran"), "only the run: {}", String::from_utf8_lossy(&out.stdout));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        String::from_utf8_lossy(&out.stdout).contains("1 job(s) ran"),
+        "only the run: {}",
+        String::from_utf8_lossy(&out.stdout)
+    );
     assert_eq!(inode(&at20), ino20, "what it resumed from is untouched");
     assert_same(&contents(dir.path()), &want, "a damaged final checkpoint");
 
@@ -525,27 +765,48 @@ fn a_damaged_checkpoint_on_record_is_made_again_from_the_newest_one_that_verifie
     assert!(line.ends_with("(checkpoint @20 for tuned seed 0 does not verify: made again in 20 iteration(s) from scratch)"), "{line}");
     let ino40 = inode(&at40);
     let out = run(dir.path());
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    assert_eq!(inode(&at40), ino40, "the intact final checkpoint is not rewritten");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(
+        inode(&at40),
+        ino40,
+        "the intact final checkpoint is not rewritten"
+    );
     assert_same(&contents(dir.path()), &want, "a damaged needed checkpoint");
     assert!(plan_line(dir.path(), "to run:").ends_with("to run: 0"));
 }
 
 /// What a newer node, or a user's shell, might set (as in tests/numerics.rs):
 /// another numeric signature than this machine's own.
-const PINNED: [(&str, &str); 3] = [("ATEN_CPU_CAPABILITY", "avx2"), ("ONEDNN_MAX_CPU_ISA", "AVX2"), ("MKL_CBWR", "AVX2")];
+const PINNED: [(&str, &str); 3] = [
+    ("ATEN_CPU_CAPABILITY", "avx2"),
+    ("ONEDNN_MAX_CPU_ISA", "AVX2"),
+    ("MKL_CBWR", "AVX2"),
+];
 
 fn run_under(dir: &Path, env: &[(&str, &str)]) -> Output {
     let mut c = xfer(dir);
     c.args(["run", "spec.yaml", "--db", "x.sqlite"]);
-    for k in ["ATEN_CPU_CAPABILITY", "ONEDNN_MAX_CPU_ISA", "MKL_CBWR", "XFER_ALLOW_MIXED_NUMERICS"] {
+    for k in [
+        "ATEN_CPU_CAPABILITY",
+        "ONEDNN_MAX_CPU_ISA",
+        "MKL_CBWR",
+        "XFER_ALLOW_MIXED_NUMERICS",
+    ] {
         c.env_remove(k);
     }
     c.envs(env.iter().copied()).output().unwrap()
 }
 
 fn query(dir: &Path, q: &str) -> Vec<Vec<Option<String>>> {
-    xfer::store::Store::open_reader(&dir.join("x.sqlite").into()).unwrap().query(q).unwrap().rows
+    xfer::store::Store::open_reader(&dir.join("x.sqlite").into())
+        .unwrap()
+        .query(q)
+        .unwrap()
+        .rows
 }
 
 /// `EDGE_SPEC` with a fine-tune from the run's 20 checkpoint and an
@@ -564,36 +825,81 @@ fn a_prefix_made_under_another_numeric_signature_is_refused_to_a_fine_tune_unles
     let dir = workspace_with(EDGE_SPEC);
     assert!(run_under(dir.path(), &[]).status.success());
     let before = contents(dir.path());
-    let native = query(dir.path(), "SELECT DISTINCT numerics FROM checkpoints")[0][0].clone().unwrap();
+    let native = query(dir.path(), "SELECT DISTINCT numerics FROM checkpoints")[0][0]
+        .clone()
+        .unwrap();
     std::fs::write(dir.path().join("spec.yaml"), edge_spec_with_prefixes()).unwrap();
     let out = run_under(dir.path(), &PINNED);
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{err}");
-    let (torch, cpu) = (native.split(", aten ").next().unwrap(), native.split(", cpu ").nth(1).unwrap());
+    let (torch, cpu) = (
+        native.split(", aten ").next().unwrap(),
+        native.split(", cpu ").nth(1).unwrap(),
+    );
     let pinned = format!("{torch}, aten avx2, onednn avx2, mkl avx2, cpu {cpu}");
     assert_ne!(pinned, native);
-    assert!(err.contains("1 job(s) failed") && err.contains("tuned seed 0: the initial weights "), "{err}");
-    assert!(err.contains(&format!("iter-000000020.ckpt were written under `{native}`; this worker runs under `{pinned}`")), "{err}");
-    assert!(err.contains("numerics: portable") && err.contains("XFER_ALLOW_MIXED_NUMERICS=1"), "{err}");
+    assert!(
+        err.contains("1 job(s) failed") && err.contains("tuned seed 0: the initial weights "),
+        "{err}"
+    );
+    assert!(
+        err.contains(&format!(
+            "iter-000000020.ckpt were written under `{native}`; this worker runs under `{pinned}`"
+        )),
+        "{err}"
+    );
+    assert!(
+        err.contains("numerics: portable") && err.contains("XFER_ALLOW_MIXED_NUMERICS=1"),
+        "{err}"
+    );
     // The evaluation of the same checkpoint ran: its decisions are xfer's own arithmetic, the same bits under any signature.
     let after = contents(dir.path());
     assert_kept(&before, &after, "a refused prefix");
-    assert_eq!(after["evaluations"], want["evaluations"], "the evaluation under the other signature equals the one made here");
+    assert_eq!(
+        after["evaluations"], want["evaluations"],
+        "the evaluation under the other signature equals the one made here"
+    );
     assert!(query(dir.path(), "SELECT COUNT(*) FROM checkpoints WHERE numerics <> (SELECT MIN(numerics) FROM checkpoints)")[0][0].as_deref() == Some("0"));
     // Here again, it runs and the sweep equals an uninterrupted one of the edited spec.
     let out = run_under(dir.path(), &[]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    assert_same(&contents(dir.path()), &want, "a refused prefix, then run where it was made");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_same(
+        &contents(dir.path()),
+        &want,
+        "a refused prefix, then run where it was made",
+    );
 
     // Allowed: it goes on, says so in the attempt's stderr, and each checkpoint keeps its signature.
     let allowed = workspace_with(EDGE_SPEC);
     assert!(run_under(allowed.path(), &[]).status.success());
     std::fs::write(allowed.path().join("spec.yaml"), edge_spec_with_prefixes()).unwrap();
-    let out = run_under(allowed.path(), &[PINNED[0], PINNED[1], PINNED[2], ("XFER_ALLOW_MIXED_NUMERICS", "1")]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let said = query(allowed.path(), "SELECT stderr FROM attempts WHERE stderr LIKE '%though it was written under%'");
+    let out = run_under(
+        allowed.path(),
+        &[
+            PINNED[0],
+            PINNED[1],
+            PINNED[2],
+            ("XFER_ALLOW_MIXED_NUMERICS", "1"),
+        ],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let said = query(
+        allowed.path(),
+        "SELECT stderr FROM attempts WHERE stderr LIKE '%though it was written under%'",
+    );
     assert_eq!(said.len(), 1, "{said:?}");
-    let sigs = query(allowed.path(), "SELECT DISTINCT numerics FROM checkpoints ORDER BY numerics");
+    let sigs = query(
+        allowed.path(),
+        "SELECT DISTINCT numerics FROM checkpoints ORDER BY numerics",
+    );
     let mut both = [native, pinned];
     both.sort();
     assert_eq!(sigs, both.map(|s| [Some(s)]));

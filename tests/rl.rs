@@ -15,7 +15,12 @@ fn request(dir: &Path, iterations: u64, eval_every: u64) -> TrainRequest {
         task: Task::Sumo(SumoTask::Right),
         curve_on: Vec::new(),
         sim: SimParams::default(),
-        config: DqnConfig { eval_every, eval_episodes: 5, replay_capacity: 500, ..DqnConfig::default() },
+        config: DqnConfig {
+            eval_every,
+            eval_episodes: 5,
+            replay_capacity: 500,
+            ..DqnConfig::default()
+        },
         seed: 11,
         iterations,
         out: dir.to_owned(),
@@ -33,7 +38,16 @@ fn run(req: &TrainRequest) -> Trainer {
 
 #[test]
 fn actions_map_to_the_five_q_outputs() {
-    assert_eq!(Action::ALL, [Action::Go, Action::Wait(1), Action::Wait(2), Action::Wait(4), Action::Wait(8)]);
+    assert_eq!(
+        Action::ALL,
+        [
+            Action::Go,
+            Action::Wait(1),
+            Action::Wait(2),
+            Action::Wait(4),
+            Action::Wait(8)
+        ]
+    );
     for (i, a) in Action::ALL.iter().enumerate() {
         assert_eq!(Action::from_index(i), Some(*a));
         assert_eq!(a.index(), Some(i));
@@ -43,16 +57,27 @@ fn actions_map_to_the_five_q_outputs() {
 
 #[test]
 fn resumed_training_equals_a_straight_run_bit_for_bit() {
-    let (a, b, c) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let (a, b, c) = (
+        tempfile::tempdir().unwrap(),
+        tempfile::tempdir().unwrap(),
+        tempfile::tempdir().unwrap(),
+    );
     let straight = run(&request(a.path(), 40, 20));
     // Stop at 20, then the same command to 40 resumes from the checkpoint.
     run(&request(b.path(), 20, 20));
     let resumed = run(&request(b.path(), 40, 20));
-    assert!(straight.same_state(&resumed), "resume diverged from the straight run");
+    assert!(
+        straight.same_state(&resumed),
+        "resume diverged from the straight run"
+    );
     assert_eq!(straight.curve, resumed.curve);
     // Evaluations draw from streams of their own: a run without them ends the same.
     let quiet = run(&request(c.path(), 40, 0));
-    assert_eq!(straight.net.export(), quiet.net.export(), "evaluation disturbed training");
+    assert_eq!(
+        straight.net.export(),
+        quiet.net.export(),
+        "evaluation disturbed training"
+    );
     assert!(straight.replay == quiet.replay && straight.sampler == quiet.sampler);
     // The 20-iteration checkpoint of the 40-iteration run is the 20-iteration run.
     let (at20, _) = checkpoint::load(&train::checkpoint_path(a.path(), 20)).unwrap();
@@ -68,9 +93,20 @@ fn a_run_with_eval_at_resumed_between_points_gives_identical_curves_and_weights(
         r.config.eval_at = EvalAt::from_points(&[0, 3, 7, 13, 25, 40]).unwrap();
         r
     };
-    let (a, b, c) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let (a, b, c) = (
+        tempfile::tempdir().unwrap(),
+        tempfile::tempdir().unwrap(),
+        tempfile::tempdir().unwrap(),
+    );
     let straight = run(&with_points(a.path(), 40));
-    assert_eq!(straight.curve.iter().map(|p| p.iteration).collect::<Vec<_>>(), [0, 3, 7, 13, 25, 40]);
+    assert_eq!(
+        straight
+            .curve
+            .iter()
+            .map(|p| p.iteration)
+            .collect::<Vec<_>>(),
+        [0, 3, 7, 13, 25, 40]
+    );
     // Interrupted at 20 (between two points, after a checkpoint at 20) and resumed.
     let mut stopped = with_points(b.path(), 40);
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
@@ -85,9 +121,15 @@ fn a_run_with_eval_at_resumed_between_points_gives_identical_curves_and_weights(
         })
         .unwrap_err()
     };
-    assert!(matches!(e, train::TrainError::Interrupted { iteration: 17 }), "{e}");
+    assert!(
+        matches!(e, train::TrainError::Interrupted { iteration: 17 }),
+        "{e}"
+    );
     let resumed = run(&with_points(b.path(), 40));
-    assert!(straight.same_state(&resumed), "resume diverged from the straight run");
+    assert!(
+        straight.same_state(&resumed),
+        "resume diverged from the straight run"
+    );
     assert_eq!(straight.curve, resumed.curve);
     // The evaluation points do not disturb training: the same weights as a run without a curve.
     let quiet = run(&request(c.path(), 40, 0));
@@ -108,7 +150,10 @@ fn corrupt_truncated_and_foreign_checkpoints_are_refused() {
     let i = flipped.len() / 2;
     flipped[i] ^= 0x40;
     std::fs::write(&corrupt, &flipped).unwrap();
-    assert!(matches!(checkpoint::load(&corrupt), Err(CheckpointError::Corrupt { .. })));
+    assert!(matches!(
+        checkpoint::load(&corrupt),
+        Err(CheckpointError::Corrupt { .. })
+    ));
 
     let truncated = dir.path().join("truncated.ckpt");
     std::fs::write(&truncated, &bytes[..bytes.len() - 100]).unwrap();
@@ -118,7 +163,10 @@ fn corrupt_truncated_and_foreign_checkpoints_are_refused() {
 
     let foreign = dir.path().join("foreign.ckpt");
     std::fs::write(&foreign, b"not a checkpoint at all").unwrap();
-    assert!(matches!(checkpoint::load(&foreign), Err(CheckpointError::NotACheckpoint { .. })));
+    assert!(matches!(
+        checkpoint::load(&foreign),
+        Err(CheckpointError::NotACheckpoint { .. })
+    ));
 }
 
 #[test]
@@ -131,8 +179,16 @@ fn init_really_starts_from_the_given_weights() {
     req.init = Some(train::checkpoint_path(src.path(), 10));
     let started = run(&req);
     assert_eq!(started.net.export(), source.net.export());
-    assert_ne!(Trainer::new("left".into(), SimParams::default(), req.config.clone(), 99).net.export(), source.net.export());
-    assert!(started.replay.is_empty(), "fine-tuning starts with an empty replay buffer");
+    assert_ne!(
+        Trainer::new("left".into(), SimParams::default(), req.config.clone(), 99)
+            .net
+            .export(),
+        source.net.export()
+    );
+    assert!(
+        started.replay.is_empty(),
+        "fine-tuning starts with an empty replay buffer"
+    );
     assert!(started.init.is_some());
 }
 
@@ -146,7 +202,12 @@ fn a_few_hundred_iterations_beat_a_random_policy_on_right() {
     let mut env = Intersection::new(SumoTask::Right, SimParams::default()).unwrap();
     let learned = evaluate(&t.net, &mut env, 200, 5).unwrap();
     let random = rollout::run(&mut env, &mut Random { rng: Rng::new(1) }, 200, 5).unwrap();
-    assert!(learned.successes > random.successes + 10, "learned {:?} vs random {:?}", learned.success(), random.success());
+    assert!(
+        learned.successes > random.successes + 10,
+        "learned {:?} vs random {:?}",
+        learned.success(),
+        random.success()
+    );
 }
 
 #[test]
@@ -156,7 +217,9 @@ fn a_different_run_in_the_same_folder_is_refused() {
     let mut other = request(dir.path(), 20, 0);
     other.seed = 12;
     let mut env = Intersection::new(SumoTask::Right, SimParams::default()).unwrap();
-    let e = train::train(&other, &mut env, |_| {}).unwrap_err().to_string();
+    let e = train::train(&other, &mut env, |_| {})
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("different run") && e.contains("seed"), "{e}");
 }
 
@@ -169,7 +232,10 @@ fn a_format_2_checkpoint_resumes_as_the_tch_run_it_was() {
     use xfer::rl::config::Backend;
     let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
     let tch = |dir: &Path, iterations| TrainRequest {
-        config: DqnConfig { backend: Backend::Tch, ..request(dir, iterations, 0).config },
+        config: DqnConfig {
+            backend: Backend::Tch,
+            ..request(dir, iterations, 0).config
+        },
         ..request(dir, iterations, 0)
     };
     let straight = run(&tch(a.path(), 80));
@@ -198,11 +264,19 @@ fn a_format_2_checkpoint_resumes_as_the_tch_run_it_was() {
     assert_eq!(loaded.config.backend, Backend::Tch);
     // The default (rust) settings do not match it; tch's resume it exactly.
     let mut env = xfer::sim::open(&Task::Sumo(SumoTask::Right), SimParams::default()).unwrap();
-    let refused = train::train(&request(b.path(), 80, 0), env.as_mut(), |_| {}).unwrap_err().to_string();
+    let refused = train::train(&request(b.path(), 80, 0), env.as_mut(), |_| {})
+        .unwrap_err()
+        .to_string();
     drop(env); // libsumo runs one simulation per process
-    assert!(refused.contains("`backend: tch`") && refused.contains("--dqn backend=tch"), "{refused}");
+    assert!(
+        refused.contains("`backend: tch`") && refused.contains("--dqn backend=tch"),
+        "{refused}"
+    );
     let resumed = run(&tch(b.path(), 80));
-    assert!(straight.same_state(&resumed), "the format-2 run did not resume exactly");
+    assert!(
+        straight.same_state(&resumed),
+        "the format-2 run did not resume exactly"
+    );
 }
 
 /// `src/rl/` imports one way: each module only from those before it in
@@ -210,26 +284,62 @@ fn a_format_2_checkpoint_resumes_as_the_tch_run_it_was() {
 /// is the leaf. `config`, `numerics` and `schedule` are the core crate's.
 #[test]
 fn rl_modules_import_only_from_those_below_them() {
-    const ORDER: [&str; 13] =
-        ["arch", "isa", "replay", "layout", "inference", "rmsprop", "tch_net", "backprop", "network", "backend", "dqn", "checkpoint", "train"];
+    const ORDER: [&str; 13] = [
+        "arch",
+        "isa",
+        "replay",
+        "layout",
+        "inference",
+        "rmsprop",
+        "tch_net",
+        "backprop",
+        "network",
+        "backend",
+        "dqn",
+        "checkpoint",
+        "train",
+    ];
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("src/rl");
-    let mut files: Vec<String> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    let mut files: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
     files.sort();
     let mut edges = 0;
     for file in files.iter().filter(|f| *f != "mod.rs") {
         let module = file.strip_suffix(".rs").unwrap();
-        let rank = ORDER.iter().position(|m| *m == module).unwrap_or_else(|| panic!("src/rl/{file} is not in ORDER"));
+        let rank = ORDER
+            .iter()
+            .position(|m| *m == module)
+            .unwrap_or_else(|| panic!("src/rl/{file} is not in ORDER"));
         let text = std::fs::read_to_string(dir.join(file)).unwrap();
         for line in text.lines() {
-            let Some(path) = line.trim().strip_prefix("use super::").or_else(|| line.trim().strip_prefix("use crate::rl::")) else { continue };
-            let target = path.split(|c: char| !(c.is_alphanumeric() || c == '_')).next().unwrap();
+            let Some(path) = line
+                .trim()
+                .strip_prefix("use super::")
+                .or_else(|| line.trim().strip_prefix("use crate::rl::"))
+            else {
+                continue;
+            };
+            let target = path
+                .split(|c: char| !(c.is_alphanumeric() || c == '_'))
+                .next()
+                .unwrap();
             if target.is_empty() || ["config", "numerics", "schedule"].contains(&target) {
                 continue;
             }
-            let to = ORDER.iter().position(|m| *m == target).unwrap_or_else(|| panic!("src/rl/{file} imports `{target}`, which is not in ORDER"));
-            assert!(to < rank, "src/rl/{file} imports `{target}`, which comes after it: `{line}`");
+            let to = ORDER.iter().position(|m| *m == target).unwrap_or_else(|| {
+                panic!("src/rl/{file} imports `{target}`, which is not in ORDER")
+            });
+            assert!(
+                to < rank,
+                "src/rl/{file} imports `{target}`, which comes after it: `{line}`"
+            );
             edges += 1;
         }
     }
-    assert!(edges > 20, "only {edges} imports found: is the parsing broken?");
+    assert!(
+        edges > 20,
+        "only {edges} imports found: is the parsing broken?"
+    );
 }

@@ -6,7 +6,9 @@
 use std::path::PathBuf;
 use std::process::Command;
 
-use xfer_core::report::rliable::{bootstrap, bootstrap_pair, iqm, probability_of_improvement, Interval};
+use xfer_core::report::rliable::{
+    bootstrap, bootstrap_pair, iqm, probability_of_improvement, Interval,
+};
 
 /// Both sides use 10 000 resamples. The Monte Carlo standard error of a
 /// bootstrap's 2.5th percentile is then about 0.03 σ, σ the statistic's
@@ -17,7 +19,11 @@ const REPS: usize = 10_000;
 
 fn python() -> PathBuf {
     let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
-    assert!(p.exists(), "{} is missing: run ./test.sh, which installs the environment with rliable", p.display());
+    assert!(
+        p.exists(),
+        "{} is missing: run ./test.sh, which installs the environment with rliable",
+        p.display()
+    );
     p
 }
 
@@ -48,7 +54,14 @@ fn tables() -> Vec<(Table, Table)> {
 /// rliable's numbers for one pair of tables: [iqm_a, iqm_b, poi, iqm_a_lo, iqm_a_hi, poi_lo, poi_hi].
 fn reference(a: &[Vec<f64>], b: &[Vec<f64>]) -> Vec<f64> {
     // rliable wants runs × tasks; xfer holds tasks × runs.
-    let rows = |t: &[Vec<f64>]| format!("{:?}", (0..t[0].len()).map(|r| t.iter().map(|c| c[r]).collect::<Vec<f64>>()).collect::<Vec<_>>());
+    let rows = |t: &[Vec<f64>]| {
+        format!(
+            "{:?}",
+            (0..t[0].len())
+                .map(|r| t.iter().map(|c| c[r]).collect::<Vec<f64>>())
+                .collect::<Vec<_>>()
+        )
+    };
     let script = format!(
         r#"
 import numpy as np
@@ -68,9 +81,20 @@ print(" ".join(repr(float(v)) for v in vals))
         a = rows(a),
         b = rows(b)
     );
-    let out = Command::new(python()).args(["-c", &script]).output().expect("run python");
-    assert!(out.status.success(), "rliable failed (is scripts/requirements-test.txt installed? ./test.sh does it):\n{}", String::from_utf8_lossy(&out.stderr));
-    String::from_utf8(out.stdout).unwrap().split_whitespace().map(|v| v.parse().unwrap()).collect()
+    let out = Command::new(python())
+        .args(["-c", &script])
+        .output()
+        .expect("run python");
+    assert!(
+        out.status.success(),
+        "rliable failed (is scripts/requirements-test.txt installed? ./test.sh does it):\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout)
+        .unwrap()
+        .split_whitespace()
+        .map(|v| v.parse().unwrap())
+        .collect()
 }
 
 #[test]
@@ -78,14 +102,30 @@ fn the_second_analysis_matches_rliable() {
     for (a, b) in tables() {
         let r = reference(&a, &b);
         let (ia, ib, p) = (iqm(&a), iqm(&b), probability_of_improvement(&a, &b));
-        assert!((ia - r[0]).abs() < 1e-9 && (ib - r[1]).abs() < 1e-9, "IQM {ia} {ib} vs rliable {} {}", r[0], r[1]);
+        assert!(
+            (ia - r[0]).abs() < 1e-9 && (ib - r[1]).abs() < 1e-9,
+            "IQM {ia} {ib} vs rliable {} {}",
+            r[0],
+            r[1]
+        );
         assert!((p - r[2]).abs() < 1e-9, "P(a > b) {p} vs rliable {}", r[2]);
         let close = |mine: Interval, lo: f64, hi: f64, what: &str| {
-            assert!((mine.low - lo).abs() < CI_TOLERANCE && (mine.high - hi).abs() < CI_TOLERANCE, "{what}: xfer {mine:?} vs rliable [{lo}, {hi}]");
+            assert!(
+                (mine.low - lo).abs() < CI_TOLERANCE && (mine.high - hi).abs() < CI_TOLERANCE,
+                "{what}: xfer {mine:?} vs rliable [{lo}, {hi}]"
+            );
             // And the interval is not degenerate: the tolerance is far below its width.
-            assert!(hi - lo > 2.0 * CI_TOLERANCE, "{what}: [{lo}, {hi}] is too narrow to check anything");
+            assert!(
+                hi - lo > 2.0 * CI_TOLERANCE,
+                "{what}: [{lo}, {hi}] is too narrow to check anything"
+            );
         };
         close(bootstrap(&a, iqm, REPS, 3), r[3], r[4], "IQM interval");
-        close(bootstrap_pair(&a, &b, probability_of_improvement, REPS, 4), r[5], r[6], "P(a > b) interval");
+        close(
+            bootstrap_pair(&a, &b, probability_of_improvement, REPS, 4),
+            r[5],
+            r[6],
+            "P(a > b) interval",
+        );
     }
 }

@@ -15,19 +15,31 @@ fn workspace(spec: &str) -> (tempfile::TempDir, PathBuf) {
     let dir = tempfile::tempdir().unwrap();
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     // The spec's recordings are relative to experiments/.
-    let text = std::fs::read_to_string(root.join(spec)).unwrap().replace("../recordings/", &format!("{}/recordings/", root.display()));
+    let text = std::fs::read_to_string(root.join(spec))
+        .unwrap()
+        .replace("../recordings/", &format!("{}/recordings/", root.display()));
     let file = dir.path().join("spec.yaml");
     std::fs::write(&file, text).unwrap();
     (dir, file)
 }
 
 fn run(dir: &Path, db: &str) -> Output {
-    xfer(dir).args(["run", "spec.yaml", "--db", db]).output().unwrap()
+    xfer(dir)
+        .args(["run", "spec.yaml", "--db", db])
+        .output()
+        .unwrap()
 }
 
 fn sql(dir: &Path, db: &str, q: &str) -> String {
-    let out = xfer(dir).args(["sql", q, "--db", db, "--csv"]).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = xfer(dir)
+        .args(["sql", q, "--db", db, "--csv"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     String::from_utf8(out.stdout).unwrap()
 }
 
@@ -56,7 +68,11 @@ fn wait_for(mut cond: impl FnMut() -> bool, limit: Duration) {
 
 fn children(pid: u32) -> Vec<u32> {
     let mut out = Vec::new();
-    for task in std::fs::read_dir(format!("/proc/{pid}/task")).into_iter().flatten().flatten() {
+    for task in std::fs::read_dir(format!("/proc/{pid}/task"))
+        .into_iter()
+        .flatten()
+        .flatten()
+    {
         if let Ok(s) = std::fs::read_to_string(task.path().join("children")) {
             out.extend(s.split_whitespace().filter_map(|p| p.parse::<u32>().ok()));
         }
@@ -78,67 +94,163 @@ const SMOKE_JOBS: usize = 30;
 fn smoke_sweep_runs_and_a_second_run_does_nothing() {
     let (dir, _) = workspace("experiments/smoke.yaml");
     let out = run(dir.path(), "db/x.sqlite");
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    assert!(String::from_utf8_lossy(&out.stdout).contains(&format!("{SMOKE_JOBS} job(s) ran")), "{}", String::from_utf8_lossy(&out.stdout));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        String::from_utf8_lossy(&out.stdout).contains(&format!("{SMOKE_JOBS} job(s) ran")),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
     let again = run(dir.path(), "db/x.sqlite");
     assert!(again.status.success());
-    assert!(String::from_utf8_lossy(&again.stdout).contains("0 job(s) ran"), "{}", String::from_utf8_lossy(&again.stdout));
-    let direct = sql(dir.path(), "db/x.sqlite", "SELECT COUNT(*) FROM direct_copy");
+    assert!(
+        String::from_utf8_lossy(&again.stdout).contains("0 job(s) ran"),
+        "{}",
+        String::from_utf8_lossy(&again.stdout)
+    );
+    let direct = sql(
+        dir.path(),
+        "db/x.sqlite",
+        "SELECT COUNT(*) FROM direct_copy",
+    );
     // 4 pairs × 2 seeds, and the view also holds the recording-only net on left (the report keeps it apart).
     assert_eq!(direct.lines().nth(1), Some("10"));
     let attempts = sql(dir.path(), "db/x.sqlite", "SELECT COUNT(*) FROM attempts");
-    assert_eq!(attempts.lines().nth(1), Some(SMOKE_JOBS.to_string().as_str()));
+    assert_eq!(
+        attempts.lines().nth(1),
+        Some(SMOKE_JOBS.to_string().as_str())
+    );
     // The curves are evaluated at the spec's eval_at points, and only there.
-    let points = sql(dir.path(), "db/x.sqlite", "SELECT DISTINCT iteration FROM curve_points ORDER BY iteration");
+    let points = sql(
+        dir.path(),
+        "db/x.sqlite",
+        "SELECT DISTINCT iteration FROM curve_points ORDER BY iteration",
+    );
     assert_eq!(points, "iteration\n0\n5\n10\n20\n40\n60\n");
     transfer_metrics_view_matches_the_library(dir.path(), "db/x.sqlite");
     report_is_written_from_the_database(dir.path(), "db/x.sqlite");
 }
 
 fn report_is_written_from_the_database(dir: &Path, db: &str) {
-    let out = xfer(dir).args(["report", "--db", db, "--out", "rep"]).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = xfer(dir)
+        .args(["report", "--db", db, "--out", "rep"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let html = std::fs::read_to_string(dir.join("rep/report.html")).unwrap();
-    let figures = ["direct_copy", "finetune_right", "finetune_left", "transfer_bars", "sim_to_real_real_train", "real_to_sim_left"];
+    let figures = [
+        "direct_copy",
+        "finetune_right",
+        "finetune_left",
+        "transfer_bars",
+        "sim_to_real_real_train",
+        "real_to_sim_left",
+    ];
     for fig in figures {
-        assert!(html.contains(&format!("<figure id=\"{fig}\">")), "{fig} missing from the page");
+        assert!(
+            html.contains(&format!("<figure id=\"{fig}\">")),
+            "{fig} missing from the page"
+        );
         for ext in ["svg", "png"] {
             let f = dir.join(format!("rep/{fig}.{ext}"));
-            assert!(std::fs::metadata(&f).map(|m| m.len() > 500).unwrap_or(false), "{} missing or empty", f.display());
+            assert!(
+                std::fs::metadata(&f)
+                    .map(|m| m.len() > 500)
+                    .unwrap_or(false),
+                "{} missing or empty",
+                f.display()
+            );
         }
     }
     // The simulated matrix shows the SUMO tasks only.
-    for (fig, shows) in [("direct_copy", ">right<"), ("transfer_bars", ">right<"), ("finetune_left", ">from right<")] {
+    for (fig, shows) in [
+        ("direct_copy", ">right<"),
+        ("transfer_bars", ">right<"),
+        ("finetune_left", ">from right<"),
+    ] {
         let svg = std::fs::read_to_string(dir.join(format!("rep/{fig}.svg"))).unwrap();
-        assert!(svg.contains(shows) && !svg.contains("real_train"), "{fig} must show the SUMO matrix only");
+        assert!(
+            svg.contains(shows) && !svg.contains("real_train"),
+            "{fig} must show the SUMO matrix only"
+        );
     }
     common::report_renders_in_headless_chromium(&dir.join("rep"), &figures);
     let md = std::fs::read_to_string(dir.join("rep/report.md")).unwrap();
-    assert!(md.contains("Seeds: 0, 1 (2 seeds)") && !md.contains("One seed only"), "{md}");
+    assert!(
+        md.contains("Seeds: 0, 1 (2 seeds)") && !md.contains("One seed only"),
+        "{md}"
+    );
     // The paper-vs-xfer table: every finding with the paper's words, numbers with intervals, seeds and episodes, a verdict.
-    let table: Vec<&str> = md.split("## Paper vs xfer").nth(1).unwrap().lines().skip(4).take_while(|l| l.starts_with('|')).collect();
+    let table: Vec<&str> = md
+        .split("## Paper vs xfer")
+        .nth(1)
+        .unwrap()
+        .lines()
+        .skip(4)
+        .take_while(|l| l.starts_with('|'))
+        .collect();
     assert_eq!(table.len(), 9, "{md}");
     for row in &table {
-        assert!(row.contains("2 seeds; ") && row.contains(" episodes per evaluation"), "{row}");
-        assert!(row.contains(" [") && (row.contains("| supported |") || row.contains("**not supported**")), "{row}");
+        assert!(
+            row.contains("2 seeds; ") && row.contains(" episodes per evaluation"),
+            "{row}"
+        );
+        assert!(
+            row.contains(" [")
+                && (row.contains("| supported |") || row.contains("**not supported**")),
+            "{row}"
+        );
     }
     assert!(md.contains("\"a network trained on one type of intersection generally is not able to generalize to other intersections\""), "{md}");
-    assert!(md.contains("consistently timed out") && md.contains("95% Student t interval"), "{md}");
+    assert!(
+        md.contains("consistently timed out") && md.contains("95% Student t interval"),
+        "{md}"
+    );
     // The 2 simulated pairs in the Fig. 3 table, the pairs with a recording apart.
-    let fig3 = md.split("## Fine-tuning (Fig. 3)").nth(1).unwrap().split("\n## ").next().unwrap();
-    assert!(fig3.contains("| right → left |") && fig3.contains("| left → right |") && !fig3.contains("real_train"), "{fig3}");
-    let apart = md.split("### Transfer metrics of the pairs with a recording").nth(1).unwrap();
-    assert!(apart.contains("| real_train → left |") && apart.contains("| left → real_train |"), "{apart}");
-    assert!(md.contains("### Real-to-sim: direct application") && md.contains("timeout"), "{md}");
+    let fig3 = md
+        .split("## Fine-tuning (Fig. 3)")
+        .nth(1)
+        .unwrap()
+        .split("\n## ")
+        .next()
+        .unwrap();
+    assert!(
+        fig3.contains("| right → left |")
+            && fig3.contains("| left → right |")
+            && !fig3.contains("real_train"),
+        "{fig3}"
+    );
+    let apart = md
+        .split("### Transfer metrics of the pairs with a recording")
+        .nth(1)
+        .unwrap();
+    assert!(
+        apart.contains("| real_train → left |") && apart.contains("| left → real_train |"),
+        "{apart}"
+    );
+    assert!(
+        md.contains("### Real-to-sim: direct application") && md.contains("timeout"),
+        "{md}"
+    );
 }
 
 /// The SQL view and `report::metrics` agree on the stored curves.
 fn transfer_metrics_view_matches_the_library(dir: &Path, db: &str) {
     let curves = sql(dir, db, "SELECT source, target, seed, iteration, success_rate FROM finetune_curves ORDER BY source, target, seed, iteration");
-    let mut by: std::collections::BTreeMap<(String, String, String), Vec<(u64, f64)>> = Default::default();
+    let mut by: std::collections::BTreeMap<(String, String, String), Vec<(u64, f64)>> =
+        Default::default();
     for line in curves.lines().skip(1) {
         let f: Vec<&str> = line.split(',').collect();
-        by.entry((f[0].to_owned(), f[1].to_owned(), f[2].to_owned())).or_default().push((f[3].parse().unwrap(), f[4].parse().unwrap()));
+        by.entry((f[0].to_owned(), f[1].to_owned(), f[2].to_owned()))
+            .or_default()
+            .push((f[3].parse().unwrap(), f[4].parse().unwrap()));
     }
     let view = sql(dir, db, "SELECT source, target, seed, jumpstart, asymptotic_gain, area_ratio, transfer_to_threshold, scratch_to_threshold FROM transfer_metrics ORDER BY source, target, seed");
     let rows: Vec<&str> = view.lines().skip(1).collect();
@@ -150,8 +262,14 @@ fn transfer_metrics_view_matches_the_library(dir: &Path, db: &str) {
         let sc = &by[&("scratch".to_owned(), f[1].to_owned(), f[2].to_owned())];
         let m = xfer::report::metrics::transfer_metrics(ft, sc, 0.9, 1).unwrap();
         let num = |s: &str| s.parse::<f64>().ok();
-        assert!((num(f[3]).unwrap() - m.jumpstart).abs() < 1e-9, "{row} vs {m:?}");
-        assert!((num(f[4]).unwrap() - m.asymptotic_gain).abs() < 1e-9, "{row} vs {m:?}");
+        assert!(
+            (num(f[3]).unwrap() - m.jumpstart).abs() < 1e-9,
+            "{row} vs {m:?}"
+        );
+        assert!(
+            (num(f[4]).unwrap() - m.asymptotic_gain).abs() < 1e-9,
+            "{row} vs {m:?}"
+        );
         match (num(f[5]), m.area_ratio) {
             (Some(a), Some(b)) => assert!((a - b).abs() < 1e-9, "{row} vs {m:?}"),
             (a, b) => assert_eq!(a.is_some(), b.is_some(), "{row} vs {m:?}"),
@@ -165,29 +283,77 @@ fn transfer_metrics_view_matches_the_library(dir: &Path, db: &str) {
 fn fewer_seeds_first_then_all_reuses_every_finished_job() {
     let (dir, _) = workspace("experiments/smoke.yaml");
     let d = dir.path();
-    let out = xfer(d).args(["run", "spec.yaml", "--db", "x.sqlite", "--seeds", "0"]).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    assert!(String::from_utf8_lossy(&out.stdout).contains(&format!("{} job(s) ran", SMOKE_JOBS / 2)), "{}", String::from_utf8_lossy(&out.stdout));
-    let seed0 = sql(d, "x.sqlite", "SELECT id, checkpoint_sha256 FROM jobs WHERE seed = 0 ORDER BY id");
-    assert_eq!(sql(d, "x.sqlite", "SELECT DISTINCT seed FROM jobs"), "seed\n0\n");
+    let out = xfer(d)
+        .args(["run", "spec.yaml", "--db", "x.sqlite", "--seeds", "0"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        String::from_utf8_lossy(&out.stdout).contains(&format!("{} job(s) ran", SMOKE_JOBS / 2)),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    let seed0 = sql(
+        d,
+        "x.sqlite",
+        "SELECT id, checkpoint_sha256 FROM jobs WHERE seed = 0 ORDER BY id",
+    );
+    assert_eq!(
+        sql(d, "x.sqlite", "SELECT DISTINCT seed FROM jobs"),
+        "seed\n0\n"
+    );
     // The spec's own seeds: seed 0's jobs are done, seed 1's run.
-    let plan = xfer(d).args(["plan", "spec.yaml", "--db", "x.sqlite"]).output().unwrap();
+    let plan = xfer(d)
+        .args(["plan", "spec.yaml", "--db", "x.sqlite"])
+        .output()
+        .unwrap();
     let plan = String::from_utf8_lossy(&plan.stdout);
     assert!(
-        plan.contains(&format!("done: {}", SMOKE_JOBS / 2)) && plan.contains(&format!("to run: {}", SMOKE_JOBS / 2)) && !plan.contains(" seed 0 "),
+        plan.contains(&format!("done: {}", SMOKE_JOBS / 2))
+            && plan.contains(&format!("to run: {}", SMOKE_JOBS / 2))
+            && !plan.contains(" seed 0 "),
         "{plan}"
     );
     let out = run(d, "x.sqlite");
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    assert!(String::from_utf8_lossy(&out.stdout).contains(&format!("{} job(s) ran", SMOKE_JOBS / 2)), "{}", String::from_utf8_lossy(&out.stdout));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        String::from_utf8_lossy(&out.stdout).contains(&format!("{} job(s) ran", SMOKE_JOBS / 2)),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
     // Nothing of seed 0 ran again or changed.
-    assert_eq!(sql(d, "x.sqlite", "SELECT id, checkpoint_sha256 FROM jobs WHERE seed = 0 ORDER BY id"), seed0);
+    assert_eq!(
+        sql(
+            d,
+            "x.sqlite",
+            "SELECT id, checkpoint_sha256 FROM jobs WHERE seed = 0 ORDER BY id"
+        ),
+        seed0
+    );
     assert_eq!(sql(d, "x.sqlite", "SELECT COUNT(*) AS n FROM (SELECT job_id FROM attempts GROUP BY job_id HAVING COUNT(*) > 1) AS twice"), "n\n0\n");
-    assert_eq!(sql(d, "x.sqlite", "SELECT COUNT(*) AS n FROM jobs"), format!("n\n{SMOKE_JOBS}\n"));
+    assert_eq!(
+        sql(d, "x.sqlite", "SELECT COUNT(*) AS n FROM jobs"),
+        format!("n\n{SMOKE_JOBS}\n")
+    );
     // A seed given twice is bad input.
-    let twice = xfer(d).args(["run", "spec.yaml", "--db", "x.sqlite", "--seeds", "1,1"]).output().unwrap();
+    let twice = xfer(d)
+        .args(["run", "spec.yaml", "--db", "x.sqlite", "--seeds", "1,1"])
+        .output()
+        .unwrap();
     assert_eq!(twice.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&twice.stderr).contains("seed 1 is given twice"), "{}", String::from_utf8_lossy(&twice.stderr));
+    assert!(
+        String::from_utf8_lossy(&twice.stderr).contains("seed 1 is given twice"),
+        "{}",
+        String::from_utf8_lossy(&twice.stderr)
+    );
 }
 
 #[test]
@@ -196,15 +362,37 @@ fn resume_after_kill_9_of_the_orchestrator_equals_an_uninterrupted_run() {
     assert!(run(clean.path(), "db/x.sqlite").status.success());
 
     let (dir, _) = workspace("experiments/smoke.yaml");
-    let mut child = xfer(dir.path()).args(["run", "spec.yaml", "--db", "db/x.sqlite"]).stderr(std::process::Stdio::null()).spawn().unwrap();
+    let mut child = xfer(dir.path())
+        .args(["run", "spec.yaml", "--db", "db/x.sqlite"])
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
     // Kill it once some checkpoints exist, mid-sweep.
-    wait_for(|| std::fs::read_dir(dir.path().join("checkpoints/smoke")).map(|d| d.count() >= 2).unwrap_or(false), Duration::from_secs(60));
+    wait_for(
+        || {
+            std::fs::read_dir(dir.path().join("checkpoints/smoke"))
+                .map(|d| d.count() >= 2)
+                .unwrap_or(false)
+        },
+        Duration::from_secs(60),
+    );
     std::thread::sleep(Duration::from_millis(700));
     kill9(&mut child);
     let out = run(dir.path(), "db/x.sqlite");
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    assert_eq!(results(dir.path(), "db/x.sqlite"), results(clean.path(), "db/x.sqlite"));
-    let stale = sql(dir.path(), "db/x.sqlite", "SELECT COUNT(*) FROM attempts WHERE status = 'running'");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(
+        results(dir.path(), "db/x.sqlite"),
+        results(clean.path(), "db/x.sqlite")
+    );
+    let stale = sql(
+        dir.path(),
+        "db/x.sqlite",
+        "SELECT COUNT(*) FROM attempts WHERE status = 'running'",
+    );
     assert_eq!(stale.lines().nth(1), Some("0"));
 }
 
@@ -216,27 +404,54 @@ fn a_crashed_worker_is_recorded_as_failed_and_independent_jobs_finish() {
         "tasks: [right, left]\nworkers: 2\ndefaults:\n  dqn: { eval_every: 0, replay_capacity: 2000 }\n  train: { checkpoint_every: 100 }\nstages:\n  scratch:\n    for_each: { task: tasks }\n    train: { task: task, iterations: 400 }\n",
     )
     .unwrap();
-    let child = xfer(dir.path()).args(["run", "spec.yaml", "--db", "x.sqlite"]).stderr(std::process::Stdio::piped()).spawn().unwrap();
+    let child = xfer(dir.path())
+        .args(["run", "spec.yaml", "--db", "x.sqlite"])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
     let pid = child.id();
     wait_for(|| children(pid).len() >= 2, Duration::from_secs(60));
     std::thread::sleep(Duration::from_millis(300));
     let victim = children(pid)[0];
     unsafe { libc::kill(victim as i32, libc::SIGKILL) };
     let out = child.wait_with_output().unwrap();
-    assert_eq!(out.status.code(), Some(1), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("1 job(s) failed") && err.contains("killed by a signal"), "{err}");
-    let states = sql(dir.path(), "x.sqlite", "SELECT status, COUNT(*) FROM jobs GROUP BY status ORDER BY status");
+    assert!(
+        err.contains("1 job(s) failed") && err.contains("killed by a signal"),
+        "{err}"
+    );
+    let states = sql(
+        dir.path(),
+        "x.sqlite",
+        "SELECT status, COUNT(*) FROM jobs GROUP BY status ORDER BY status",
+    );
     assert_eq!(states, "status,COUNT(*)\ndone,1\nfailed,1\n");
-    let attempt = sql(dir.path(), "x.sqlite", "SELECT error FROM attempts WHERE status = 'failed'");
+    let attempt = sql(
+        dir.path(),
+        "x.sqlite",
+        "SELECT error FROM attempts WHERE status = 'failed'",
+    );
     assert!(attempt.contains("killed by a signal"), "{attempt}");
 }
 
 #[test]
 fn a_second_run_on_the_same_database_is_refused() {
     let (dir, _) = workspace("experiments/smoke.yaml");
-    let mut first = xfer(dir.path()).args(["run", "spec.yaml", "--db", "db/x.sqlite"]).stderr(std::process::Stdio::null()).spawn().unwrap();
-    wait_for(|| dir.path().join("db/x.sqlite.lock").exists() && !children(first.id()).is_empty(), Duration::from_secs(60));
+    let mut first = xfer(dir.path())
+        .args(["run", "spec.yaml", "--db", "db/x.sqlite"])
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    wait_for(
+        || dir.path().join("db/x.sqlite.lock").exists() && !children(first.id()).is_empty(),
+        Duration::from_secs(60),
+    );
     let second = run(dir.path(), "db/x.sqlite");
     kill9(&mut first);
     assert_eq!(second.status.code(), Some(4));
@@ -255,23 +470,37 @@ fn editing_one_parameter_reruns_only_the_jobs_it_affects() {
     );
     assert_ne!(text, edited);
     std::fs::write(&file, edited).unwrap();
-    let plan = xfer(dir.path()).args(["plan", "spec.yaml", "--db", "db/x.sqlite"]).output().unwrap();
+    let plan = xfer(dir.path())
+        .args(["plan", "spec.yaml", "--db", "db/x.sqlite"])
+        .output()
+        .unwrap();
     let plan = String::from_utf8_lossy(&plan.stdout);
     // 2 fine-tunes and their 2 reverse evaluations, on each of 2 seeds.
     assert!(plan.contains("to run: 8"), "{plan}");
     assert!(plan.contains("parameters changed"), "{plan}");
     let out = run(dir.path(), "db/x.sqlite");
-    assert!(String::from_utf8_lossy(&out.stdout).contains("8 job(s) ran"), "{}", String::from_utf8_lossy(&out.stdout));
+    assert!(
+        String::from_utf8_lossy(&out.stdout).contains("8 job(s) ran"),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
 }
 
 #[test]
 fn an_invalid_spec_runs_nothing_and_writes_nothing() {
     let dir = tempfile::tempdir().unwrap();
-    std::fs::copy(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/bad.yaml"), dir.path().join("spec.yaml")).unwrap();
+    std::fs::copy(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/bad.yaml"),
+        dir.path().join("spec.yaml"),
+    )
+    .unwrap();
     let out = run(dir.path(), "db/x.sqlite");
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("spec.yaml:1:16: unknown task `lefty`"));
-    assert!(!dir.path().join("db").exists(), "nothing is written for an invalid spec");
+    assert!(
+        !dir.path().join("db").exists(),
+        "nothing is written for an invalid spec"
+    );
 }
 
 #[test]
@@ -282,31 +511,57 @@ fn ctrl_c_checkpoints_and_the_rerun_finishes_identically() {
         std::fs::write(d.path().join("spec.yaml"), spec).unwrap();
     }
     assert!(run(clean.path(), "x.sqlite").status.success());
-    let child = xfer(stopped.path()).args(["run", "spec.yaml", "--db", "x.sqlite"]).stderr(std::process::Stdio::piped()).spawn().unwrap();
+    let child = xfer(stopped.path())
+        .args(["run", "spec.yaml", "--db", "x.sqlite"])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
     let pid = child.id();
     wait_for(|| children(pid).len() >= 2, Duration::from_secs(60));
     std::thread::sleep(Duration::from_millis(1500));
     unsafe { libc::kill(pid as i32, libc::SIGINT) };
     let out = child.wait_with_output().unwrap();
-    assert_eq!(out.status.code(), Some(130), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(
+        out.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     // Both runs checkpointed where they stopped, before their 600-iteration budget.
-    let early = sql(stopped.path(), "x.sqlite", "SELECT COUNT(*) FROM checkpoints WHERE iteration < 600");
+    let early = sql(
+        stopped.path(),
+        "x.sqlite",
+        "SELECT COUNT(*) FROM checkpoints WHERE iteration < 600",
+    );
     assert_eq!(early.lines().nth(1), Some("2"), "{early}");
     assert!(run(stopped.path(), "x.sqlite").status.success());
-    let q = "SELECT job_id, iteration, sha256 FROM checkpoints WHERE iteration = 600 ORDER BY job_id";
-    assert_eq!(sql(stopped.path(), "x.sqlite", q), sql(clean.path(), "x.sqlite", q));
+    let q =
+        "SELECT job_id, iteration, sha256 FROM checkpoints WHERE iteration = 600 ORDER BY job_id";
+    assert_eq!(
+        sql(stopped.path(), "x.sqlite", q),
+        sql(clean.path(), "x.sqlite", q)
+    );
     let curves = "SELECT job_id, eval_task, iteration, successes, collisions FROM curve_points ORDER BY job_id, eval_task, iteration";
-    assert_eq!(sql(stopped.path(), "x.sqlite", curves), sql(clean.path(), "x.sqlite", curves));
+    assert_eq!(
+        sql(stopped.path(), "x.sqlite", curves),
+        sql(clean.path(), "x.sqlite", curves)
+    );
 }
 
 #[test]
 fn report_on_an_empty_database_says_what_is_missing() {
     let dir = tempfile::tempdir().unwrap();
     drop(xfer::store::Store::open_writer(&dir.path().join("empty.sqlite").into()).unwrap());
-    let out = xfer(dir.path()).args(["report", "--db", "empty.sqlite", "--out", "rep"]).output().unwrap();
+    let out = xfer(dir.path())
+        .args(["report", "--db", "empty.sqlite", "--out", "rep"])
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(1));
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("holds no results yet") && err.contains("xfer run"), "{err}");
+    assert!(
+        err.contains("holds no results yet") && err.contains("xfer run"),
+        "{err}"
+    );
     assert!(!dir.path().join("rep").exists());
 }
 
@@ -319,13 +574,33 @@ fn stages_in_reverse_dependency_order_plan_and_run() {
         "tasks: [right]\ndefaults:\n  dqn: { eval_every: 0, replay_capacity: 500 }\n  train: { checkpoint_every: 10 }\n  evaluate: { episodes: 5 }\nstages:\n  check:\n    evaluate: { model: tuned, task: right }\n  tuned:\n    train: { task: right, iterations: 20, init: base@10 }\n  base:\n    train: { task: right, iterations: 20 }\n",
     )
     .unwrap();
-    let plan = xfer(dir.path()).args(["plan", "spec.yaml", "--db", "x.sqlite"]).output().unwrap();
-    assert!(plan.status.success(), "{}", String::from_utf8_lossy(&plan.stderr));
-    assert!(String::from_utf8_lossy(&plan.stdout).contains("to run: 3"), "{}", String::from_utf8_lossy(&plan.stdout));
+    let plan = xfer(dir.path())
+        .args(["plan", "spec.yaml", "--db", "x.sqlite"])
+        .output()
+        .unwrap();
+    assert!(
+        plan.status.success(),
+        "{}",
+        String::from_utf8_lossy(&plan.stderr)
+    );
+    assert!(
+        String::from_utf8_lossy(&plan.stdout).contains("to run: 3"),
+        "{}",
+        String::from_utf8_lossy(&plan.stdout)
+    );
     let out = run(dir.path(), "x.sqlite");
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert!(String::from_utf8_lossy(&out.stdout).contains("3 job(s) ran"));
-    assert_eq!(sql(dir.path(), "x.sqlite", "SELECT COUNT(*) FROM evaluations").lines().nth(1), Some("1"));
+    assert_eq!(
+        sql(dir.path(), "x.sqlite", "SELECT COUNT(*) FROM evaluations")
+            .lines()
+            .nth(1),
+        Some("1")
+    );
 }
 
 #[test]
@@ -337,18 +612,38 @@ fn sigterm_to_a_worker_checkpoints_it_like_ctrl_c_and_the_rerun_finishes_identic
         std::fs::write(d.path().join("spec.yaml"), spec).unwrap();
     }
     assert!(run(clean.path(), "x.sqlite").status.success());
-    let child = xfer(stopped.path()).args(["run", "spec.yaml", "--db", "x.sqlite"]).stderr(std::process::Stdio::piped()).spawn().unwrap();
+    let child = xfer(stopped.path())
+        .args(["run", "spec.yaml", "--db", "x.sqlite"])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
     let pid = child.id();
     wait_for(|| !children(pid).is_empty(), Duration::from_secs(60));
     std::thread::sleep(Duration::from_millis(1500));
     unsafe { libc::kill(children(pid)[0] as i32, libc::SIGTERM) };
     let out = child.wait_with_output().unwrap();
-    assert_eq!(out.status.code(), Some(130), "{}", String::from_utf8_lossy(&out.stderr));
-    let early = sql(stopped.path(), "x.sqlite", "SELECT COUNT(*) FROM checkpoints WHERE iteration < 600");
-    assert_eq!(early.lines().nth(1), Some("1"), "the worker checkpointed where it stopped: {early}");
+    assert_eq!(
+        out.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let early = sql(
+        stopped.path(),
+        "x.sqlite",
+        "SELECT COUNT(*) FROM checkpoints WHERE iteration < 600",
+    );
+    assert_eq!(
+        early.lines().nth(1),
+        Some("1"),
+        "the worker checkpointed where it stopped: {early}"
+    );
     assert!(run(stopped.path(), "x.sqlite").status.success());
     let q = "SELECT job_id, iteration, sha256 FROM checkpoints WHERE iteration = 600";
-    assert_eq!(sql(stopped.path(), "x.sqlite", q), sql(clean.path(), "x.sqlite", q));
+    assert_eq!(
+        sql(stopped.path(), "x.sqlite", q),
+        sql(clean.path(), "x.sqlite", q)
+    );
 }
 
 #[test]
@@ -359,11 +654,22 @@ fn a_deleted_checkpoint_that_other_jobs_need_is_made_again_exactly() {
     assert!(run(dir.path(), "db/x.sqlite").status.success());
     // The 20-iteration checkpoints of the scratch runs serve `pretrain`.
     let q = "SELECT DISTINCT init_job FROM jobs WHERE init_iteration = 20 ORDER BY init_job";
-    let sources: Vec<String> = sql(dir.path(), "db/x.sqlite", q).lines().skip(1).map(str::to_owned).collect();
+    let sources: Vec<String> = sql(dir.path(), "db/x.sqlite", q)
+        .lines()
+        .skip(1)
+        .map(str::to_owned)
+        .collect();
     assert_eq!(sources.len(), 4, "the scratch runs of 2 tasks × 2 seeds");
-    let gone = dir.path().join("checkpoints/smoke").join(&sources[0]).join("iter-000000020.ckpt");
+    let gone = dir
+        .path()
+        .join("checkpoints/smoke")
+        .join(&sources[0])
+        .join("iter-000000020.ckpt");
     std::fs::remove_file(&gone).unwrap();
-    let plan = xfer(dir.path()).args(["plan", "spec.yaml", "--db", "db/x.sqlite"]).output().unwrap();
+    let plan = xfer(dir.path())
+        .args(["plan", "spec.yaml", "--db", "db/x.sqlite"])
+        .output()
+        .unwrap();
     let plan = String::from_utf8_lossy(&plan.stdout);
     assert!(
         plan.contains("to run: 1")
@@ -372,9 +678,16 @@ fn a_deleted_checkpoint_that_other_jobs_need_is_made_again_exactly() {
         "{plan}"
     );
     let out = run(dir.path(), "db/x.sqlite");
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert!(gone.exists());
-    assert_eq!(results(dir.path(), "db/x.sqlite"), results(clean.path(), "db/x.sqlite"));
+    assert_eq!(
+        results(dir.path(), "db/x.sqlite"),
+        results(clean.path(), "db/x.sqlite")
+    );
 }
 
 /// Holds `db` the way a user's sqlite3 session or notebook would: a read
@@ -407,14 +720,23 @@ fn a_database_held_by_a_reader_and_then_locked_by_another_process_is_waited_for(
 
     let (dir, _) = workspace("experiments/smoke.yaml");
     let d = dir.path();
-    let mut sweep = xfer(d).args(["run", "spec.yaml", "--db", "db.sqlite"]).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+    let mut sweep = xfer(d)
+        .args(["run", "spec.yaml", "--db", "db.sqlite"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
     let said = common::Said::collect(&mut sweep);
     let has = |needle: &str| said.has(needle);
     // Once a job has started, the database and its tables are there.
     wait_for(|| has("started"), Duration::from_secs(120));
     let python = Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
-    let mut holder =
-        Command::new(python).args(["-c", HOLDER, &d.join("db.sqlite").to_string_lossy()]).stdin(Stdio::piped()).stdout(Stdio::piped()).spawn().unwrap();
+    let mut holder = Command::new(python)
+        .args(["-c", HOLDER, &d.join("db.sqlite").to_string_lossy()])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
     let mut to_holder = holder.stdin.take().unwrap();
     let mut from_holder = BufReader::new(holder.stdout.take().unwrap()).lines();
     let mut expect = |what: &str| assert_eq!(from_holder.next().unwrap().unwrap(), what);
@@ -422,8 +744,15 @@ fn a_database_held_by_a_reader_and_then_locked_by_another_process_is_waited_for(
     writeln!(to_holder).unwrap();
     expect("locked");
     // The sweep meets the lock at its next write: it says so and waits.
-    wait_for(|| has("is locked by another process"), Duration::from_secs(300));
-    assert!(sweep.try_wait().unwrap().is_none(), "the sweep must wait, not exit:\n{}", said.text());
+    wait_for(
+        || has("is locked by another process"),
+        Duration::from_secs(300),
+    );
+    assert!(
+        sweep.try_wait().unwrap().is_none(),
+        "the sweep must wait, not exit:\n{}",
+        said.text()
+    );
     writeln!(to_holder).unwrap();
     expect("released");
     let status = sweep.wait().unwrap();
@@ -441,16 +770,31 @@ struct Tmpfs(PathBuf);
 impl Tmpfs {
     fn mount(at: &Path, size: &str) -> Result<Tmpfs, String> {
         std::fs::create_dir_all(at).map_err(|e| e.to_string())?;
-        let out = Command::new("mount").args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"]).arg(at).output().map_err(|e| format!("mount: {e}"))?;
+        let out = Command::new("mount")
+            .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
+            .arg(at)
+            .output()
+            .map_err(|e| format!("mount: {e}"))?;
         if !out.status.success() {
-            return Err(format!("mount -t tmpfs refused: {}", String::from_utf8_lossy(&out.stderr).trim()));
+            return Err(format!(
+                "mount -t tmpfs refused: {}",
+                String::from_utf8_lossy(&out.stderr).trim()
+            ));
         }
         Ok(Tmpfs(at.to_owned()))
     }
 
     fn resize(&self, size: &str) {
-        let out = Command::new("mount").args(["-o", &format!("remount,size={size}")]).arg(&self.0).output().unwrap();
-        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let out = Command::new("mount")
+            .args(["-o", &format!("remount,size={size}")])
+            .arg(&self.0)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
     }
 }
 
@@ -465,7 +809,11 @@ impl Drop for Tmpfs {
 fn skipped(test: &str, why: &str) {
     use std::io::Write;
     let path = Path::new(env!("CARGO_TARGET_TMPDIR")).join("skipped-faults.txt");
-    let mut f = std::fs::OpenOptions::new().create(true).append(true).open(path).unwrap();
+    let mut f = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)
+        .unwrap();
     writeln!(f, "{test}: {why}").unwrap();
     eprintln!("SKIPPED {test}: {why}");
 }
@@ -480,15 +828,35 @@ fn a_full_checkpoint_filesystem_stops_the_sweep_naming_it_and_the_rerun_finishes
         Err(why) => return skipped("a_full_checkpoint_filesystem", &why),
     };
     let out = run(d, "db.sqlite");
-    let said = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    let said = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert_eq!(out.status.code(), Some(1), "{said}");
-    assert!(said.contains("a filesystem is full") && said.contains("No space left on device") && said.contains("checkpoints"), "{said}");
-    let attempts = || -> u64 { sql(d, "db.sqlite", "SELECT count(*) FROM attempts").lines().last().unwrap().parse().unwrap() };
+    assert!(
+        said.contains("a filesystem is full")
+            && said.contains("No space left on device")
+            && said.contains("checkpoints"),
+        "{said}"
+    );
+    let attempts = || -> u64 {
+        sql(d, "db.sqlite", "SELECT count(*) FROM attempts")
+            .lines()
+            .last()
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
     let before = attempts();
     // Room again: one run finishes, and everything equals an uninterrupted run's.
     fs.resize("512m");
     let out = run(d, "db.sqlite");
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let (clean, _) = workspace("experiments/smoke.yaml");
     assert!(run(clean.path(), "db.sqlite").status.success());
     assert_eq!(results(d, "db.sqlite"), results(clean.path(), "db.sqlite"));

@@ -21,8 +21,16 @@ impl Cluster {
     fn start() -> Cluster {
         let dir = tempfile::tempdir().unwrap();
         let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/slurm_cluster.sh");
-        let out = Command::new(&script).arg("start").arg(dir.path()).output().unwrap();
-        assert!(out.status.success(), "the test cluster did not start: {}", String::from_utf8_lossy(&out.stderr));
+        let out = Command::new(&script)
+            .arg("start")
+            .arg(dir.path())
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "the test cluster did not start: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         let conf = dir.path().join("slurm.conf");
         Cluster { dir, conf }
     }
@@ -37,7 +45,10 @@ impl Cluster {
 impl Drop for Cluster {
     fn drop(&mut self) {
         let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/slurm_cluster.sh");
-        let _ = Command::new(script).arg("stop").arg(self.dir.path()).status();
+        let _ = Command::new(script)
+            .arg("stop")
+            .arg(self.dir.path())
+            .status();
     }
 }
 
@@ -77,28 +88,57 @@ fn xfer(c: &Cluster, dir: &Path) -> Command {
 const SLURM: [&str; 4] = ["--executor", "slurm", "--poll", "1"];
 
 fn run_slurm(c: &Cluster, dir: &Path) -> Output {
-    xfer(c, dir).args(["run", "spec.yaml", "--db", "x.sqlite"]).args(SLURM).output().unwrap()
+    xfer(c, dir)
+        .args(["run", "spec.yaml", "--db", "x.sqlite"])
+        .args(SLURM)
+        .output()
+        .unwrap()
 }
 
 fn start_slurm(c: &Cluster, dir: &Path) -> Child {
-    xfer(c, dir).args(["run", "spec.yaml", "--db", "x.sqlite"]).args(SLURM).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap()
+    xfer(c, dir)
+        .args(["run", "spec.yaml", "--db", "x.sqlite"])
+        .args(SLURM)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
 }
 
 fn sql(c: &Cluster, dir: &Path, q: &str) -> String {
-    let out = xfer(c, dir).args(["sql", q, "--db", "x.sqlite", "--csv"]).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = xfer(c, dir)
+        .args(["sql", q, "--db", "x.sqlite", "--csv"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     String::from_utf8(out.stdout).unwrap()
 }
 
 /// The results, without paths or times.
 fn results(c: &Cluster, dir: &Path) -> BTreeMap<&'static str, String> {
     [
-        ("checkpoints", "SELECT job_id, iteration, sha256 FROM checkpoints ORDER BY 1, 2"),
-        ("curve_points", "SELECT * FROM curve_points ORDER BY 1, 2, 3"),
+        (
+            "checkpoints",
+            "SELECT job_id, iteration, sha256 FROM checkpoints ORDER BY 1, 2",
+        ),
+        (
+            "curve_points",
+            "SELECT * FROM curve_points ORDER BY 1, 2, 3",
+        ),
         ("evaluations", "SELECT * FROM evaluations ORDER BY 1"),
         ("direct_copy", "SELECT * FROM direct_copy ORDER BY 1, 2, 3"),
-        ("transfer_metrics", "SELECT * FROM transfer_metrics ORDER BY 1, 2, 3"),
-        ("jobs", "SELECT id, status, progress, checkpoint_sha256 FROM jobs ORDER BY 1"),
+        (
+            "transfer_metrics",
+            "SELECT * FROM transfer_metrics ORDER BY 1, 2, 3",
+        ),
+        (
+            "jobs",
+            "SELECT id, status, progress, checkpoint_sha256 FROM jobs ORDER BY 1",
+        ),
     ]
     .into_iter()
     .map(|(k, q)| (k, sql(c, dir, q)))
@@ -107,8 +147,15 @@ fn results(c: &Cluster, dir: &Path) -> BTreeMap<&'static str, String> {
 
 fn local_results(c: &Cluster) -> BTreeMap<&'static str, String> {
     let dir = workspace(SPEC);
-    let out = xfer(c, dir.path()).args(["run", "spec.yaml", "--db", "x.sqlite"]).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = xfer(c, dir.path())
+        .args(["run", "spec.yaml", "--db", "x.sqlite"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     results(c, dir.path())
 }
 
@@ -125,8 +172,15 @@ fn poll(mut cond: impl FnMut() -> bool, limit: Duration) -> bool {
 
 /// Slurm ids of this sweep's jobs in a state, from `squeue`.
 fn squeue(c: &Cluster, state: &str) -> Vec<u64> {
-    let out = c.cmd("squeue").args(["-h", "-t", state, "-o", "%i"]).output().unwrap();
-    String::from_utf8_lossy(&out.stdout).lines().filter_map(|l| l.trim().parse().ok()).collect()
+    let out = c
+        .cmd("squeue")
+        .args(["-h", "-t", state, "-o", "%i"])
+        .output()
+        .unwrap();
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .filter_map(|l| l.trim().parse().ok())
+        .collect()
 }
 
 /// `xfer worker` processes whose command line mentions `needle`.
@@ -137,7 +191,10 @@ fn workers_in(needle: &str) -> Vec<u32> {
         .flatten()
         .filter_map(|e| e.file_name().to_str()?.parse::<u32>().ok())
         .filter(|pid| {
-            let cmd = String::from_utf8_lossy(&std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default()).into_owned();
+            let cmd = String::from_utf8_lossy(
+                &std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default(),
+            )
+            .into_owned();
             cmd.contains("\0worker\0") && cmd.contains(needle)
         })
         .collect()
@@ -145,7 +202,11 @@ fn workers_in(needle: &str) -> Vec<u32> {
 
 /// Each job was submitted exactly once.
 fn submitted_once(c: &Cluster, dir: &Path) {
-    let twice = sql(c, dir, "SELECT job_id, COUNT(*) FROM submissions GROUP BY job_id HAVING COUNT(*) > 1");
+    let twice = sql(
+        c,
+        dir,
+        "SELECT job_id, COUNT(*) FROM submissions GROUP BY job_id HAVING COUNT(*) > 1",
+    );
     assert_eq!(twice.lines().count(), 1, "submitted twice: {twice}");
 }
 
@@ -156,28 +217,61 @@ fn a_sweep_through_slurm_equals_the_local_one_and_a_killed_orchestrator_reattach
 
     let dir = workspace(SPEC);
     let out = run_slurm(&c, dir.path());
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert_eq!(results(&c, dir.path()), want);
-    let nodes = c.cmd("squeue").args(["-h", "-t", "all", "-o", "%N"]).output().unwrap();
+    let nodes = c
+        .cmd("squeue")
+        .args(["-h", "-t", "all", "-o", "%N"])
+        .output()
+        .unwrap();
     let nodes = String::from_utf8_lossy(&nodes.stdout);
-    assert!(nodes.contains("n1") && nodes.contains("n2"), "both simulated nodes ran jobs: {nodes}");
+    assert!(
+        nodes.contains("n1") && nodes.contains("n2"),
+        "both simulated nodes ran jobs: {nodes}"
+    );
     submitted_once(&c, dir.path());
 
     // kill -9 the orchestrator while cluster jobs run, then run again; this
     // time the spec's `executor` section chooses Slurm.
-    let dir = workspace(&SPEC.replace("defaults:", "executor: { kind: slurm, poll: 1 }\ndefaults:"));
-    let mut child = xfer(&c, dir.path()).args(["run", "spec.yaml", "--db", "x.sqlite"]).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
-    assert!(poll(|| !squeue(&c, "running").is_empty(), Duration::from_secs(60)), "no job started");
+    let dir =
+        workspace(&SPEC.replace("defaults:", "executor: { kind: slurm, poll: 1 }\ndefaults:"));
+    let mut child = xfer(&c, dir.path())
+        .args(["run", "spec.yaml", "--db", "x.sqlite"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    assert!(
+        poll(
+            || !squeue(&c, "running").is_empty(),
+            Duration::from_secs(60)
+        ),
+        "no job started"
+    );
     std::thread::sleep(Duration::from_millis(500));
     let _ = child.kill();
     let _ = child.wait();
     let alive = squeue(&c, "pending,running");
-    assert!(!alive.is_empty(), "the cluster jobs outlive the orchestrator");
+    assert!(
+        !alive.is_empty(),
+        "the cluster jobs outlive the orchestrator"
+    );
     let out = run_slurm(&c, dir.path());
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     submitted_once(&c, dir.path());
     assert_eq!(results(&c, dir.path()), want);
-    let plan = xfer(&c, dir.path()).args(["plan", "spec.yaml", "--db", "x.sqlite"]).output().unwrap();
+    let plan = xfer(&c, dir.path())
+        .args(["plan", "spec.yaml", "--db", "x.sqlite"])
+        .output()
+        .unwrap();
     assert!(String::from_utf8_lossy(&plan.stdout).contains("to run: 0"));
 }
 
@@ -186,25 +280,64 @@ fn a_job_warned_of_its_time_limit_checkpoints_requeues_and_finishes_identically(
     let c = Cluster::start();
     let spec = "tasks: [right]\ncheckpoints: CK\ndefaults:\n  dqn: { eval_every: 100, eval_episodes: 5, replay_capacity: 2000 }\n  train: { checkpoint_every: 10000 }\nstages:\n  scratch:\n    train: { task: right, iterations: 5000 }\n";
     let clean = workspace(spec);
-    assert!(xfer(&c, clean.path()).args(["run", "spec.yaml", "--db", "x.sqlite"]).output().unwrap().status.success());
+    assert!(xfer(&c, clean.path())
+        .args(["run", "spec.yaml", "--db", "x.sqlite"])
+        .output()
+        .unwrap()
+        .status
+        .success());
     let want = results(&c, clean.path());
 
     let dir = workspace(spec);
     let child = start_slurm(&c, dir.path());
-    assert!(poll(|| !squeue(&c, "running").is_empty(), Duration::from_secs(60)));
+    assert!(poll(
+        || !squeue(&c, "running").is_empty(),
+        Duration::from_secs(60)
+    ));
     let id = squeue(&c, "running")[0];
     // What Slurm sends `--signal=B:USR2@N` before the limit, sent now.
     std::thread::sleep(Duration::from_millis(1500));
-    assert!(c.cmd("scancel").args(["-b", "-s", "USR2", &id.to_string()]).status().unwrap().success());
+    assert!(c
+        .cmd("scancel")
+        .args(["-b", "-s", "USR2", &id.to_string()])
+        .status()
+        .unwrap()
+        .success());
     let out = child.wait_with_output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let log =
-        std::fs::read_to_string(std::fs::read_dir(dir.path().join("ck")).unwrap().flatten().next().unwrap().path().join(format!("slurm-{id}.out"))).unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let log = std::fs::read_to_string(
+        std::fs::read_dir(dir.path().join("ck"))
+            .unwrap()
+            .flatten()
+            .next()
+            .unwrap()
+            .path()
+            .join(format!("slurm-{id}.out")),
+    )
+    .unwrap();
     assert!(log.contains("requeueing"), "{log}");
-    let early = sql(&c, dir.path(), "SELECT COUNT(*) FROM checkpoints WHERE iteration < 5000");
-    assert_eq!(early.lines().nth(1), Some("1"), "it checkpointed where it was warned: {early}");
+    let early = sql(
+        &c,
+        dir.path(),
+        "SELECT COUNT(*) FROM checkpoints WHERE iteration < 5000",
+    );
+    assert_eq!(
+        early.lines().nth(1),
+        Some("1"),
+        "it checkpointed where it was warned: {early}"
+    );
     submitted_once(&c, dir.path());
-    assert_eq!(sql(&c, dir.path(), "SELECT slurm_id FROM submissions").lines().nth(1), Some(id.to_string().as_str()), "requeued under the same id");
+    assert_eq!(
+        sql(&c, dir.path(), "SELECT slurm_id FROM submissions")
+            .lines()
+            .nth(1),
+        Some(id.to_string().as_str()),
+        "requeued under the same id"
+    );
     let mut got = results(&c, dir.path());
     let mut want = want;
     // The warned run has one checkpoint more (where it stopped); the rest is identical.
@@ -222,20 +355,55 @@ fn a_cancelled_job_is_interrupted_and_rerun_and_a_failed_jobs_dependants_are_blo
     let spec = "tasks: [right]\ncheckpoints: CK\ndefaults:\n  dqn: { eval_every: 0, replay_capacity: 2000 }\n  train: { checkpoint_every: 100 }\n  evaluate: { episodes: 5 }\nstages:\n  scratch:\n    train: { task: right, iterations: 3000 }\n  check:\n    evaluate: { model: scratch, task: right }\n";
     let dir = workspace(spec);
     let child = start_slurm(&c, dir.path());
-    assert!(poll(|| !squeue(&c, "running").is_empty(), Duration::from_secs(60)));
+    assert!(poll(
+        || !squeue(&c, "running").is_empty(),
+        Duration::from_secs(60)
+    ));
     std::thread::sleep(Duration::from_millis(1000));
-    let out = xfer(&c, dir.path()).args(["cancel", "spec.yaml", "--db", "x.sqlite"]).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = xfer(&c, dir.path())
+        .args(["cancel", "spec.yaml", "--db", "x.sqlite"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert!(String::from_utf8_lossy(&out.stdout).contains("cancelled 1 Slurm job(s)"));
     let out = child.wait_with_output().unwrap();
-    assert_eq!(out.status.code(), Some(130), "{}", String::from_utf8_lossy(&out.stderr));
-    let states = sql(&c, dir.path(), "SELECT kind, status FROM jobs ORDER BY kind");
+    assert_eq!(
+        out.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let states = sql(
+        &c,
+        dir.path(),
+        "SELECT kind, status FROM jobs ORDER BY kind",
+    );
     assert_eq!(states, "kind,status\nevaluate,pending\ntrain,interrupted\n");
-    let plan = xfer(&c, dir.path()).args(["plan", "spec.yaml", "--db", "x.sqlite"]).output().unwrap();
-    assert!(String::from_utf8_lossy(&plan.stdout).contains("(interrupted)"), "{}", String::from_utf8_lossy(&plan.stdout));
+    let plan = xfer(&c, dir.path())
+        .args(["plan", "spec.yaml", "--db", "x.sqlite"])
+        .output()
+        .unwrap();
+    assert!(
+        String::from_utf8_lossy(&plan.stdout).contains("(interrupted)"),
+        "{}",
+        String::from_utf8_lossy(&plan.stdout)
+    );
     let out = run_slurm(&c, dir.path());
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    assert_eq!(sql(&c, dir.path(), "SELECT COUNT(*) FROM evaluations").lines().nth(1), Some("1"));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(
+        sql(&c, dir.path(), "SELECT COUNT(*) FROM evaluations")
+            .lines()
+            .nth(1),
+        Some("1")
+    );
 
     // A job that fails: its dependant is blocked, not left pending on the cluster.
     // (The worker crashes: killed by SIGKILL, as by the OOM killer.)
@@ -255,9 +423,21 @@ fn a_cancelled_job_is_interrupted_and_rerun_and_a_failed_jobs_dependants_are_blo
     let out = child.wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{err}");
-    assert!(err.contains("1 job(s) failed") && err.contains("ended FAILED"), "{err}");
-    assert!(squeue(&c, "pending").is_empty(), "nothing is left pending on the cluster");
-    assert_eq!(sql(&c, bad.path(), "SELECT COUNT(*) FROM submissions").lines().nth(1), Some("1"), "the dependant was never submitted");
+    assert!(
+        err.contains("1 job(s) failed") && err.contains("ended FAILED"),
+        "{err}"
+    );
+    assert!(
+        squeue(&c, "pending").is_empty(),
+        "nothing is left pending on the cluster"
+    );
+    assert_eq!(
+        sql(&c, bad.path(), "SELECT COUNT(*) FROM submissions")
+            .lines()
+            .nth(1),
+        Some("1"),
+        "the dependant was never submitted"
+    );
 }
 
 #[test]
@@ -266,7 +446,12 @@ fn a_stopped_cluster_job_is_killed_as_stalled_submitted_again_and_finishes_ident
     // Long enough (~10 s) to be stopped after its first journal line.
     let spec = "tasks: [right]\ncheckpoints: CK\ndefaults:\n  dqn: { eval_every: 500, eval_episodes: 5, replay_capacity: 2000 }\n  train: { checkpoint_every: 500 }\nstages:\n  scratch:\n    train: { task: right, iterations: 1500 }\n";
     let clean = workspace(spec);
-    assert!(xfer(&c, clean.path()).args(["run", "spec.yaml", "--db", "x.sqlite"]).output().unwrap().status.success());
+    assert!(xfer(&c, clean.path())
+        .args(["run", "spec.yaml", "--db", "x.sqlite"])
+        .output()
+        .unwrap()
+        .status
+        .success());
     let want = results(&c, clean.path());
 
     let dir = workspace(&format!("{spec}executor: {{ stall_timeout: 5 }}\n"));
@@ -277,12 +462,18 @@ fn a_stopped_cluster_job_is_killed_as_stalled_submitted_again_and_finishes_ident
             .into_iter()
             .flatten()
             .flatten()
-            .any(|j| std::fs::read_to_string(j.path().join("events.jsonl")).is_ok_and(|t| t.contains('\n')))
+            .any(|j| {
+                std::fs::read_to_string(j.path().join("events.jsonl"))
+                    .is_ok_and(|t| t.contains('\n'))
+            })
     };
     let mut worker = None;
     assert!(poll(
         || {
-            worker = workers_in(&needle).first().copied().filter(|_| journaled(dir.path()));
+            worker = workers_in(&needle)
+                .first()
+                .copied()
+                .filter(|_| journaled(dir.path()));
             worker.is_some()
         },
         Duration::from_secs(60)
@@ -290,16 +481,34 @@ fn a_stopped_cluster_job_is_killed_as_stalled_submitted_again_and_finishes_ident
     let pid = worker.unwrap();
     // As a simulation that never returns: alive, silent.
     unsafe { libc::kill(pid as i32, libc::SIGSTOP) };
-    if !poll(|| child.try_wait().unwrap().is_some(), Duration::from_secs(300)) {
+    if !poll(
+        || child.try_wait().unwrap().is_some(),
+        Duration::from_secs(300),
+    ) {
         let _ = child.kill();
         panic!("the run still waits on the stopped cluster job after 300 s");
     }
     let out = child.wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{err}");
-    assert!(err.contains("STALLED") && err.contains("(limit 6 s); killed and retried"), "the limit is 5 s plus the 1 s poll: {err}");
-    assert!(!Path::new(&format!("/proc/{pid}")).exists(), "the stopped worker is still there");
-    assert_eq!(sql(&c, dir.path(), "SELECT status FROM attempts ORDER BY id"), "status\nstalled\ndone\n");
-    assert_eq!(sql(&c, dir.path(), "SELECT COUNT(*) FROM submissions").lines().nth(1), Some("2"), "submitted again under a new name");
+    assert!(
+        err.contains("STALLED") && err.contains("(limit 6 s); killed and retried"),
+        "the limit is 5 s plus the 1 s poll: {err}"
+    );
+    assert!(
+        !Path::new(&format!("/proc/{pid}")).exists(),
+        "the stopped worker is still there"
+    );
+    assert_eq!(
+        sql(&c, dir.path(), "SELECT status FROM attempts ORDER BY id"),
+        "status\nstalled\ndone\n"
+    );
+    assert_eq!(
+        sql(&c, dir.path(), "SELECT COUNT(*) FROM submissions")
+            .lines()
+            .nth(1),
+        Some("2"),
+        "submitted again under a new name"
+    );
     assert_eq!(results(&c, dir.path()), want);
 }

@@ -9,7 +9,11 @@ fn errors(file: &str) -> String {
 
 #[test]
 fn the_shipped_experiments_are_valid() {
-    for (f, stages) in [("experiments/full.yaml", 10), ("experiments/smoke.yaml", 10), ("experiments/real.yaml", 3)] {
+    for (f, stages) in [
+        ("experiments/full.yaml", 10),
+        ("experiments/smoke.yaml", 10),
+        ("experiments/real.yaml", 3),
+    ] {
         let s = spec::load(Path::new(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
         assert_eq!(s.stages.len(), stages, "{f}");
     }
@@ -41,8 +45,13 @@ fn the_full_plan_has_the_paper_shape_with_pretrains_served_by_scratch_runs() {
     let mut s = spec::load(Path::new("experiments/full.yaml")).unwrap();
     assert_eq!(s.seeds, [0, 1, 2]);
     // Learning curves at chosen points, dense early, on every simulated run.
-    let xfer::spec::model::StageJob::Train(scratch) = &s.stage("scratch").unwrap().job else { panic!("scratch trains") };
-    assert_eq!((scratch.dqn.eval_every, &scratch.dqn.eval_at.points()[..7]), (0, &[0, 100, 200, 300, 500, 700, 1000][..]));
+    let xfer::spec::model::StageJob::Train(scratch) = &s.stage("scratch").unwrap().job else {
+        panic!("scratch trains")
+    };
+    assert_eq!(
+        (scratch.dqn.eval_every, &scratch.dqn.eval_at.points()[..7]),
+        (0, &[0, 100, 200, 300, 500, 700, 1000][..])
+    );
     assert_eq!(scratch.dqn.eval_at.points().last(), Some(&25_000));
     let all_seeds = xfer::plan::Plan::build(&s);
     s.seeds = vec![0];
@@ -57,8 +66,16 @@ fn the_full_plan_has_the_paper_shape_with_pretrains_served_by_scratch_runs() {
     assert_eq!(all_seeds.evals.len(), 3 * 47);
     // 5 + 5 + 20 + 25 + 20 + 1 + 1 + 1 + 1 + 1 stage entries.
     assert_eq!(plan.entries.len(), 80);
-    let pre: Vec<_> = plan.entries.iter().filter(|e| e.stage == "pretrain").collect();
-    let scratch: Vec<_> = plan.entries.iter().filter(|e| e.stage == "scratch").collect();
+    let pre: Vec<_> = plan
+        .entries
+        .iter()
+        .filter(|e| e.stage == "pretrain")
+        .collect();
+    let scratch: Vec<_> = plan
+        .entries
+        .iter()
+        .filter(|e| e.stage == "scratch")
+        .collect();
     for (p, s) in pre.iter().zip(&scratch) {
         assert_eq!(p.job, s.job, "pretrain is served by the scratch run");
         assert_eq!((p.iteration, s.iteration), (Some(10_000), Some(25_000)));
@@ -66,14 +83,44 @@ fn the_full_plan_has_the_paper_shape_with_pretrains_served_by_scratch_runs() {
     let order = plan.order();
     assert_eq!(order.len(), 75);
     // Every fine-tune waits for its source's run; the sim-to-real one starts from left's 10k checkpoint.
-    let finetunes = plan.runs.iter().enumerate().filter(|(_, r)| r.spec.init.is_some()).count();
+    let finetunes = plan
+        .runs
+        .iter()
+        .enumerate()
+        .filter(|(_, r)| r.spec.init.is_some())
+        .count();
     assert_eq!(finetunes, 22);
-    let real = plan.runs.iter().find(|r| r.spec.task.name() == "real_train" && r.spec.init.is_some()).unwrap();
-    let left = plan.entries.iter().find(|e| e.stage == "pretrain" && e.bindings == "task=left").unwrap();
-    assert_eq!(real.spec.init.as_ref().map(|m| (&m.run, m.iteration)), Some((&left.job, 10_000)));
+    let real = plan
+        .runs
+        .iter()
+        .find(|r| r.spec.task.name() == "real_train" && r.spec.init.is_some())
+        .unwrap();
+    let left = plan
+        .entries
+        .iter()
+        .find(|e| e.stage == "pretrain" && e.bindings == "task=left")
+        .unwrap();
+    assert_eq!(
+        real.spec.init.as_ref().map(|m| (&m.run, m.iteration)),
+        Some((&left.job, 10_000))
+    );
     // The real-to-sim run on left starts from the final net trained on the recording from scratch.
-    let real_scratch = plan.entries.iter().find(|e| e.stage == "real_scratch").unwrap();
-    let r2s = plan.runs.iter().find(|r| r.spec.task.name() == "left" && r.spec.init.as_ref().is_some_and(|m| m.run == real_scratch.job)).unwrap();
+    let real_scratch = plan
+        .entries
+        .iter()
+        .find(|e| e.stage == "real_scratch")
+        .unwrap();
+    let r2s = plan
+        .runs
+        .iter()
+        .find(|r| {
+            r.spec.task.name() == "left"
+                && r.spec
+                    .init
+                    .as_ref()
+                    .is_some_and(|m| m.run == real_scratch.job)
+        })
+        .unwrap();
     assert_eq!(r2s.spec.init.as_ref().map(|m| m.iteration), Some(5000));
     assert!(plan.dot().starts_with("digraph"));
 }
@@ -85,7 +132,11 @@ fn fewer_seeds_plan_a_subset_of_the_same_jobs() {
     s.seeds = vec![0];
     let one = xfer::plan::Plan::build(&s);
     let ids = |p: &xfer::plan::Plan| -> std::collections::BTreeSet<String> {
-        p.runs.iter().map(|r| r.id.to_string()).chain(p.evals.iter().map(|e| e.id.to_string())).collect()
+        p.runs
+            .iter()
+            .map(|r| r.id.to_string())
+            .chain(p.evals.iter().map(|e| e.id.to_string()))
+            .collect()
     };
     assert!(ids(&one).is_subset(&ids(&all)));
     assert_eq!(ids(&all).len(), 3 * ids(&one).len());

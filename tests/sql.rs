@@ -13,7 +13,10 @@ fn xfer(dir: &Path) -> Command {
     // SAFETY: setrlimit in the child before exec: a 1 GB address space.
     unsafe {
         c.pre_exec(|| {
-            let lim = libc::rlimit { rlim_cur: 1 << 30, rlim_max: 1 << 30 };
+            let lim = libc::rlimit {
+                rlim_cur: 1 << 30,
+                rlim_max: 1 << 30,
+            };
             if libc::setrlimit(libc::RLIMIT_AS, &lim) != 0 {
                 return Err(std::io::Error::last_os_error());
             }
@@ -45,7 +48,10 @@ fn snapshot(dir: &Path) -> Vec<(String, u64)> {
 
 fn sql(dir: &Path, q: &str) -> (Output, Duration) {
     let t = Instant::now();
-    let out = xfer(dir).args(["sql", q, "--db", "x.sqlite"]).output().unwrap();
+    let out = xfer(dir)
+        .args(["sql", q, "--db", "x.sqlite"])
+        .output()
+        .unwrap();
     (out, t.elapsed())
 }
 
@@ -76,14 +82,20 @@ fn statements_that_would_write_are_refused_and_nothing_changes() {
     let dir = tempfile::tempdir().unwrap();
     drop(xfer::store::Store::open_writer(&dir.path().join("x.sqlite").into()).unwrap());
     std::fs::remove_file(dir.path().join("x.sqlite.lock")).unwrap();
-    assert!(sql(dir.path(), "SELECT COUNT(*) FROM jobs").0.status.success());
+    assert!(sql(dir.path(), "SELECT COUNT(*) FROM jobs")
+        .0
+        .status
+        .success());
     let before = snapshot(dir.path());
     for (q, why) in WRITES {
         let (out, took) = sql(dir.path(), q);
         let err = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(2), "{q}: {err}");
         assert!(!err.contains("panicked"), "{q}: {err}");
-        assert!(err.contains("read-only statements only") && err.contains(why), "{q}: {err}");
+        assert!(
+            err.contains("read-only statements only") && err.contains(why),
+            "{q}: {err}"
+        );
         assert!(took < Duration::from_secs(10), "{q} took {took:?}");
         assert_eq!(snapshot(dir.path()), before, "{q} changed the folder");
     }
@@ -102,26 +114,50 @@ fn reading_statements_and_reading_pragmas_run() {
         "EXPLAIN SELECT * FROM jobs",
     ] {
         let (out, _) = sql(dir.path(), q);
-        assert!(out.status.success(), "{q}: {}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            out.status.success(),
+            "{q}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
     }
     let (bad, _) = sql(dir.path(), "SELEC 1");
     assert_eq!(bad.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&bad.stderr).contains("invalid SQL: near \"SELEC\": syntax error"));
+    assert!(
+        String::from_utf8_lossy(&bad.stderr).contains("invalid SQL: near \"SELEC\": syntax error")
+    );
 }
 
 #[test]
 fn a_closed_stdout_ends_quietly() {
     // Regression: `xfer plan … | head` panicked on the broken pipe.
     let dir = tempfile::tempdir().unwrap();
-    std::fs::copy(Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments/full.yaml"), dir.path().join("full.yaml")).unwrap();
+    std::fs::copy(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments/full.yaml"),
+        dir.path().join("full.yaml"),
+    )
+    .unwrap();
     std::fs::create_dir(dir.path().join("recordings")).ok();
-    let spec = std::fs::read_to_string(dir.path().join("full.yaml")).unwrap().replace("../recordings", &format!("{}/recordings", env!("CARGO_MANIFEST_DIR")));
+    let spec = std::fs::read_to_string(dir.path().join("full.yaml"))
+        .unwrap()
+        .replace(
+            "../recordings",
+            &format!("{}/recordings", env!("CARGO_MANIFEST_DIR")),
+        );
     std::fs::write(dir.path().join("full.yaml"), spec).unwrap();
-    let mut child = xfer(dir.path()).args(["plan", "full.yaml", "--db", "none.sqlite"]).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+    let mut child = xfer(dir.path())
+        .args(["plan", "full.yaml", "--db", "none.sqlite"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
     drop(child.stdout.take()); // the reader goes away at once
     let out = child.wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.is_empty(), "{err}");
     use std::os::unix::process::ExitStatusExt;
-    assert!(out.status.success() || out.status.signal() == Some(libc::SIGPIPE), "{:?}", out.status);
+    assert!(
+        out.status.success() || out.status.signal() == Some(libc::SIGPIPE),
+        "{:?}",
+        out.status
+    );
 }

@@ -17,7 +17,10 @@ fn an_older_database_keeps_its_curves_when_migrated() {
         std::fs::copy(root.join(f), old.join(f)).unwrap();
     }
     let db = dir.path().join("x.sqlite");
-    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
     rt.block_on(async {
         let pool = SqlitePoolOptions::new()
             .connect_with(SqliteConnectOptions::new().filename(&db).create_if_missing(true))
@@ -44,18 +47,30 @@ fn an_older_database_keeps_its_curves_when_migrated() {
         }
         pool.close().await;
     });
-    let before = Store::open_reader(&db.clone().into()).unwrap().query("SELECT * FROM transfer_metrics").unwrap();
+    let before = Store::open_reader(&db.clone().into())
+        .unwrap()
+        .query("SELECT * FROM transfer_metrics")
+        .unwrap();
     drop(Store::open_writer(&db.clone().into()).unwrap());
     let store = Store::open_reader(&db.clone().into()).unwrap();
     let curves = store.query("SELECT job_id, eval_task, iteration, successes FROM curve_points ORDER BY job_id, iteration").unwrap();
-    let rows: Vec<Vec<String>> = curves.rows.iter().map(|r| r.iter().map(|c| c.clone().unwrap_or_default()).collect()).collect();
+    let rows: Vec<Vec<String>> = curves
+        .rows
+        .iter()
+        .map(|r| r.iter().map(|c| c.clone().unwrap_or_default()).collect())
+        .collect();
     assert_eq!(rows.len(), 6);
     assert_eq!(rows[0], ["f", "right", "0", "3"]);
     assert_eq!(rows[5], ["s", "left", "20", "9"]);
     let after = store.query("SELECT * FROM transfer_metrics").unwrap();
-    assert_eq!(after.rows, before.rows, "the transfer metrics of old results must not change");
+    assert_eq!(
+        after.rows, before.rows,
+        "the transfer metrics of old results must not change"
+    );
     assert_eq!(after.rows.len(), 1);
-    let recorded = store.query("SELECT COUNT(*) FROM curves WHERE recorded").unwrap();
+    let recorded = store
+        .query("SELECT COUNT(*) FROM curves WHERE recorded")
+        .unwrap();
     assert_eq!(recorded.rows[0][0].as_deref(), Some("0"));
 }
 
@@ -68,14 +83,21 @@ fn attempts_survive_the_migration_that_allows_stalled() {
     let old = dir.path().join("old-migrations");
     std::fs::create_dir(&old).unwrap();
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("migrations");
-    let mut files: Vec<_> = std::fs::read_dir(&root).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).filter(|f| f.as_str() < "0007").collect();
+    let mut files: Vec<_> = std::fs::read_dir(&root)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .filter(|f| f.as_str() < "0007")
+        .collect();
     files.sort();
     assert_eq!(files.len(), 6, "{files:?}");
     for f in &files {
         std::fs::copy(root.join(f), old.join(f)).unwrap();
     }
     let db = dir.path().join("x.sqlite");
-    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
     rt.block_on(async {
         let pool = SqlitePoolOptions::new()
             .connect_with(SqliteConnectOptions::new().filename(&db).create_if_missing(true).foreign_keys(true))
@@ -93,11 +115,18 @@ fn attempts_survive_the_migration_that_allows_stalled() {
         assert!(sqlx::query("INSERT INTO attempts (job_id, sweep_id, started_at, status) VALUES ('j', 1, '5', 'stalled')").execute(&pool).await.is_err());
         pool.close().await;
     });
-    let before = Store::open_reader(&db.clone().into()).unwrap().query("SELECT * FROM attempts ORDER BY id").unwrap();
+    let before = Store::open_reader(&db.clone().into())
+        .unwrap()
+        .query("SELECT * FROM attempts ORDER BY id")
+        .unwrap();
     drop(Store::open_writer(&db.clone().into()).unwrap());
     let store = Store::open_reader(&db.clone().into()).unwrap();
     let after = store.query("SELECT * FROM attempts ORDER BY id").unwrap();
-    assert_eq!((&after.columns, &after.rows), (&before.columns, &before.rows), "the attempts must come through unchanged");
+    assert_eq!(
+        (&after.columns, &after.rows),
+        (&before.columns, &before.rows),
+        "the attempts must come through unchanged"
+    );
     assert_eq!(after.rows.len(), 2);
     let check = store.query("PRAGMA integrity_check").unwrap();
     assert_eq!(check.rows[0][0].as_deref(), Some("ok"));

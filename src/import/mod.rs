@@ -44,11 +44,17 @@ pub enum ImportError {
     NoChoice { example: String },
     #[error("--out needs at least one --tracks file (INTERACTION's vehicle_tracks_*.csv)")]
     NoTracks,
-    #[error("--split {0}: the train fraction must lie strictly between 0 and 1 (e.g. --split 0.5)")]
+    #[error(
+        "--split {0}: the train fraction must lie strictly between 0 and 1 (e.g. --split 0.5)"
+    )]
     Split(f64),
-    #[error("--spec needs --split: the Section 5 spec runs on a train/test pair (e.g. --split 0.5)")]
+    #[error(
+        "--spec needs --split: the Section 5 spec runs on a train/test pair (e.g. --split 0.5)"
+    )]
     SpecNeedsSplit,
-    #[error("{0} need --out: without it, import only lists the manoeuvres\n  (hint: add --out DIR)")]
+    #[error(
+        "{0} need --out: without it, import only lists the manoeuvres\n  (hint: add --out DIR)"
+    )]
     NeedsOut(String),
     #[error("two tracks files are named {0}: their intersection files would overwrite each other\n  (hint: import them into different --out folders)")]
     SameName(String),
@@ -63,13 +69,19 @@ pub enum ImportError {
     #[error("the written intersection file does not pass the recording checks")]
     Check(#[source] RecordingError),
     #[error("cannot write {path}: {source}")]
-    Write { path: PathBuf, source: std::io::Error },
+    Write {
+        path: PathBuf,
+        source: std::io::Error,
+    },
 }
 
 impl ImportError {
     /// Bad input (exit 2) unless Python itself failed, the reader and xfer disagree, or a file could not be written.
     pub fn is_bad_input(&self) -> bool {
-        !matches!(self, ImportError::Python(_) | ImportError::Schema(_) | ImportError::Write { .. })
+        !matches!(
+            self,
+            ImportError::Python(_) | ImportError::Schema(_) | ImportError::Write { .. }
+        )
     }
 }
 
@@ -85,8 +97,12 @@ pub fn read_map(map: &Path) -> Result<LaneMap, ImportError> {
         };
         python::import(py, "lanelet2").map_err(|e| ImportError::Python(e.to_string()))?;
         let code = CString::new(READER).expect("no NUL in the reader");
-        let module = PyModule::from_code(py, &code, c"lanelet2_map.py", c"xfer_lanelet2_map").map_err(py_err)?;
-        let out = module.getattr("load").and_then(|f| f.call1((map.to_string_lossy().into_owned(),))).map_err(py_err)?;
+        let module = PyModule::from_code(py, &code, c"lanelet2_map.py", c"xfer_lanelet2_map")
+            .map_err(py_err)?;
+        let out = module
+            .getattr("load")
+            .and_then(|f| f.call1((map.to_string_lossy().into_owned(),)))
+            .map_err(py_err)?;
         out.extract::<String>().map_err(py_err)
     })?;
     let m: LaneMap = serde_json::from_str(&json).map_err(|e| ImportError::Schema(e.to_string()))?;
@@ -107,8 +123,13 @@ pub fn read_map(map: &Path) -> Result<LaneMap, ImportError> {
 fn track_points(files: &[PathBuf]) -> Result<(Vec<Vec2>, Bounds, [u64; 2]), ImportError> {
     let mut rows = Vec::new();
     for path in files {
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| ImportError::Tracks { path: path.to_owned(), source: RecordingError::Read { path: path.to_owned(), source } })?;
+        let text = std::fs::read_to_string(path).map_err(|source| ImportError::Tracks {
+            path: path.to_owned(),
+            source: RecordingError::Read {
+                path: path.to_owned(),
+                source,
+            },
+        })?;
         // No bounds yet: the real bounds come from the map and these rows.
         rows.extend(recording::parse_tracks(path, &text, None).map_err(|problems| ImportError::Tracks {
             path: path.to_owned(),
@@ -120,11 +141,31 @@ fn track_points(files: &[PathBuf]) -> Result<(Vec<Vec2>, Bounds, [u64; 2]), Impo
         })?);
     }
     let all: Vec<Vec2> = rows.iter().map(|r| Vec2::new(r.x, r.y)).collect();
-    let fold = |f: fn(&Vec2) -> f64| all.iter().map(f).fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)));
+    let fold = |f: fn(&Vec2) -> f64| {
+        all.iter()
+            .map(f)
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+                (lo.min(v), hi.max(v))
+            })
+    };
     let (x, y) = (fold(|p| p.x), fold(|p| p.y));
-    let times = [rows.iter().map(|r| r.timestamp_ms).min().unwrap_or(0), rows.iter().map(|r| r.timestamp_ms).max().unwrap_or(0)];
-    let vehicles = rows.iter().filter(|r| !is_person(&r.agent_type)).map(|r| Vec2::new(r.x, r.y)).collect();
-    Ok((vehicles, Bounds { x: [x.0, x.1], y: [y.0, y.1] }, times))
+    let times = [
+        rows.iter().map(|r| r.timestamp_ms).min().unwrap_or(0),
+        rows.iter().map(|r| r.timestamp_ms).max().unwrap_or(0),
+    ];
+    let vehicles = rows
+        .iter()
+        .filter(|r| !is_person(&r.agent_type))
+        .map(|r| Vec2::new(r.x, r.y))
+        .collect();
+    Ok((
+        vehicles,
+        Bounds {
+            x: [x.0, x.1],
+            y: [y.0, y.1],
+        },
+        times,
+    ))
 }
 
 /// Whether an `agent_type` is a pedestrian or cyclist (INTERACTION writes `pedestrian/bicycle`).
@@ -140,19 +181,27 @@ fn is_person(agent_type: &str) -> bool {
 pub fn scenes(tracks: &[PathBuf]) -> Vec<Vec<PathBuf>> {
     let number = |p: &Path, prefix: &str| -> Option<String> {
         let name = p.file_name()?.to_str()?;
-        name.strip_prefix(prefix)?.strip_suffix(".csv").map(str::to_owned)
+        name.strip_prefix(prefix)?
+            .strip_suffix(".csv")
+            .map(str::to_owned)
     };
     let mut out: Vec<Vec<PathBuf>> = Vec::new();
     for t in tracks {
         if let Some(n) = number(t, "pedestrian_tracks_") {
             // Joins the vehicle file of its number, if that was given too.
-            if tracks.iter().any(|v| number(v, "vehicle_tracks_").as_ref() == Some(&n)) {
+            if tracks
+                .iter()
+                .any(|v| number(v, "vehicle_tracks_").as_ref() == Some(&n))
+            {
                 continue;
             }
         }
         let mut scene = vec![t.clone()];
         if let Some(n) = number(t, "vehicle_tracks_") {
-            let given = tracks.iter().find(|p| number(p, "pedestrian_tracks_").as_ref() == Some(&n)).cloned();
+            let given = tracks
+                .iter()
+                .find(|p| number(p, "pedestrian_tracks_").as_ref() == Some(&n))
+                .cloned();
             let beside = t.with_file_name(format!("pedestrian_tracks_{n}.csv"));
             scene.extend(given.or_else(|| beside.is_file().then_some(beside)));
         }
@@ -168,20 +217,39 @@ pub type Picture = (String, Result<PathBuf, LaneMapError>);
 /// decision (the ego path, the conflict zone, the crossing lanes, in the ego
 /// frame, no traffic) into `dir/<id>.svg`; a manoeuvre that cannot be
 /// derived gets the reason instead.
-pub fn pictures(m: &LaneMap, candidates: &[Candidate], dir: &Path) -> Result<Vec<Picture>, ImportError> {
-    std::fs::create_dir_all(dir).map_err(|source| ImportError::Write { path: dir.to_owned(), source })?;
+pub fn pictures(
+    m: &LaneMap,
+    candidates: &[Candidate],
+    dir: &Path,
+) -> Result<Vec<Picture>, ImportError> {
+    std::fs::create_dir_all(dir).map_err(|source| ImportError::Write {
+        path: dir.to_owned(),
+        source,
+    })?;
     let params = SimParams::default();
     let mut out = Vec::new();
     for c in candidates {
-        let drawn = m.derive(c, &[], None, params.clear_margin, String::new()).map(|d| {
-            let layout = crate::sim::recorded::intersection::layout(&d.file, &params);
-            let title = format!("{}: {} from lanelet {} ({}), {:.0}°", c.id, c.turn.name(), c.approach, c.control, c.angle_deg);
-            render::svg(&title, &layout, &Scene::default(), params.speed_limit, None)
-        });
+        let drawn = m
+            .derive(c, &[], None, params.clear_margin, String::new())
+            .map(|d| {
+                let layout = crate::sim::recorded::intersection::layout(&d.file, &params);
+                let title = format!(
+                    "{}: {} from lanelet {} ({}), {:.0}°",
+                    c.id,
+                    c.turn.name(),
+                    c.approach,
+                    c.control,
+                    c.angle_deg
+                );
+                render::svg(&title, &layout, &Scene::default(), params.speed_limit, None)
+            });
         match drawn {
             Ok(svg) => {
                 let path = dir.join(format!("{}.svg", c.id));
-                std::fs::write(&path, svg).map_err(|source| ImportError::Write { path: path.clone(), source })?;
+                std::fs::write(&path, svg).map_err(|source| ImportError::Write {
+                    path: path.clone(),
+                    source,
+                })?;
                 out.push((c.id.clone(), Ok(path)));
             }
             Err(e) => out.push((c.id.clone(), Err(e))),
@@ -192,10 +260,20 @@ pub fn pictures(m: &LaneMap, candidates: &[Candidate], dir: &Path) -> Result<Vec
 
 /// The candidates as a table for the terminal.
 pub fn describe(candidates: &[Candidate]) -> String {
-    let mut s = format!("{:<18} {:<9} {:<21} {:>7}  lanelets\n", "manoeuvre", "approach", "control", "turn");
+    let mut s = format!(
+        "{:<18} {:<9} {:<21} {:>7}  lanelets\n",
+        "manoeuvre", "approach", "control", "turn"
+    );
     for c in candidates {
         let ids: Vec<String> = c.lanelets.iter().map(i64::to_string).collect();
-        s.push_str(&format!("{:<18} {:<9} {:<21} {:>6.0}°  {}\n", c.id, c.approach, c.control, c.angle_deg, ids.join(" → ")));
+        s.push_str(&format!(
+            "{:<18} {:<9} {:<21} {:>6.0}°  {}\n",
+            c.id,
+            c.approach,
+            c.control,
+            c.angle_deg,
+            ids.join(" → ")
+        ));
     }
     s
 }
@@ -204,7 +282,9 @@ pub fn describe(candidates: &[Candidate]) -> String {
 fn relative_to(target: &Path, from_dir: &Path) -> PathBuf {
     // Canonical paths: `..` in either must not be kept as a component.
     let full = |p: &Path| std::fs::canonicalize(p).or_else(|_| std::path::absolute(p));
-    let (Ok(t), Ok(f)) = (full(target), full(from_dir)) else { return target.to_owned() };
+    let (Ok(t), Ok(f)) = (full(target), full(from_dir)) else {
+        return target.to_owned();
+    };
     let (tc, fc): (Vec<_>, Vec<_>) = (t.components().collect(), f.components().collect());
     let common = tc.iter().zip(&fc).take_while(|(a, b)| a == b).count();
     let mut out = PathBuf::new();
@@ -234,7 +314,10 @@ const SIM_POINTS: &str = "[0, 100, 200, 300, 500, 700, 1000, 1500, 2000, 3000, 5
 /// The paper's Section 5 on an imported train/test pair, as `experiments/full.yaml` runs it
 /// on the shipped recordings: sim-to-real (Fig. 5) and both real-to-sim findings.
 pub fn section5_spec(spec: &Path, train: &Path, test: &Path, turn: Turn, source: &str) -> String {
-    let dir = spec.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let dir = spec
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
     let (train, test) = (relative_to(train, dir), relative_to(test, dir));
     let task = sim_task(turn);
     format!(
@@ -280,27 +363,45 @@ pub struct Imported {
 /// both). Every file is written under a temporary name, read back through
 /// the recording checks and checked to hold one episode; only when all pass
 /// are they renamed into place, so a failure leaves nothing behind.
-pub fn write(map_path: &Path, m: &LaneMap, c: &Candidate, tracks: &[PathBuf], out: &Path, split: Option<f64>) -> Result<Vec<Imported>, ImportError> {
+pub fn write(
+    map_path: &Path,
+    m: &LaneMap,
+    c: &Candidate,
+    tracks: &[PathBuf],
+    out: &Path,
+    split: Option<f64>,
+) -> Result<Vec<Imported>, ImportError> {
     let mut stems = std::collections::BTreeSet::new();
     for scene in scenes(tracks) {
-        let stem = scene[0].file_stem().map_or_else(|| "tracks".into(), |s| s.to_string_lossy().into_owned());
+        let stem = scene[0]
+            .file_stem()
+            .map_or_else(|| "tracks".into(), |s| s.to_string_lossy().into_owned());
         if !stems.insert(stem.clone()) {
             return Err(ImportError::SameName(stem));
         }
     }
     let created = !out.exists();
-    std::fs::create_dir_all(out).map_err(|source| ImportError::Write { path: out.to_owned(), source })?;
+    std::fs::create_dir_all(out).map_err(|source| ImportError::Write {
+        path: out.to_owned(),
+        source,
+    })?;
     let mut pending: Vec<(PathBuf, PathBuf)> = Vec::new();
     let result = write_all(map_path, m, c, tracks, out, split, &mut pending);
     match result {
         Ok(done) => {
             for (tmp, path) in &pending {
-                std::fs::rename(tmp, path).map_err(|source| ImportError::Write { path: path.clone(), source })?;
+                std::fs::rename(tmp, path).map_err(|source| ImportError::Write {
+                    path: path.clone(),
+                    source,
+                })?;
             }
             Ok(done
                 .into_iter()
                 .map(|mut d| {
-                    d.yaml = pending.iter().find(|(tmp, _)| *tmp == d.yaml).map_or(d.yaml.clone(), |(_, p)| p.clone());
+                    d.yaml = pending
+                        .iter()
+                        .find(|(tmp, _)| *tmp == d.yaml)
+                        .map_or(d.yaml.clone(), |(_, p)| p.clone());
                     d
                 })
                 .collect())
@@ -332,7 +433,15 @@ fn write_all(
     for scene in scenes(tracks) {
         let t = &scene[0];
         let (points, extent, [t0, t1]) = track_points(&scene)?;
-        let names: Vec<String> = scene.iter().map(|t| t.file_name().map_or_else(|| t.display().to_string(), |n| n.to_string_lossy().into_owned())).collect();
+        let names: Vec<String> = scene
+            .iter()
+            .map(|t| {
+                t.file_name().map_or_else(
+                    || t.display().to_string(),
+                    |n| n.to_string_lossy().into_owned(),
+                )
+            })
+            .collect();
         let source = format!(
             "INTERACTION map {} with the tracks {}: {} from approach lanelet {} ({}), imported by `xfer import interaction`; outcomes from geometry (no labels)",
             map_path.file_name().map_or_else(|| map_path.display().to_string(), |n| n.to_string_lossy().into_owned()),
@@ -342,9 +451,23 @@ fn write_all(
             c.control
         );
         let derived = m
-            .derive(c, &scene.iter().map(|t| relative_to(t, out)).collect::<Vec<_>>(), Some(&extent), clear_margin, source)
-            .map_err(|source| ImportError::Derive { map: map_path.to_owned(), source })?;
-        let stem = t.file_stem().map_or_else(|| "tracks".into(), |s| s.to_string_lossy().into_owned());
+            .derive(
+                c,
+                &scene
+                    .iter()
+                    .map(|t| relative_to(t, out))
+                    .collect::<Vec<_>>(),
+                Some(&extent),
+                clear_margin,
+                source,
+            )
+            .map_err(|source| ImportError::Derive {
+                map: map_path.to_owned(),
+                source,
+            })?;
+        let stem = t
+            .file_stem()
+            .map_or_else(|| "tracks".into(), |s| s.to_string_lossy().into_owned());
         let header = format!(
             "# Imported from the lanelet2 map {} by `xfer import interaction --approach {}`.\n# Re-run the import rather than editing: every value is derived from the map.\n",
             map_path.display(),
@@ -354,18 +477,37 @@ fn write_all(
             None => vec![(stem.clone(), None)],
             Some(f) => {
                 let mid = t0 + ((t1 - t0) as f64 * f).round() as u64;
-                vec![(format!("{stem}-train"), Some([t0, mid])), (format!("{stem}-test"), Some([mid, t1]))]
+                vec![
+                    (format!("{stem}-train"), Some([t0, mid])),
+                    (format!("{stem}-test"), Some([mid, t1])),
+                ]
             }
         };
         for (name, window) in parts {
             let mut part = derived.clone();
             part.file.window = window;
-            let (yaml, tmp) = (out.join(format!("{name}.yaml")), out.join(format!(".{name}.yaml.tmp")));
-            std::fs::write(&tmp, format!("{header}{}", part.file.to_yaml())).map_err(|source| ImportError::Write { path: tmp.clone(), source })?;
+            let (yaml, tmp) = (
+                out.join(format!("{name}.yaml")),
+                out.join(format!(".{name}.yaml.tmp")),
+            );
+            std::fs::write(&tmp, format!("{header}{}", part.file.to_yaml())).map_err(|source| {
+                ImportError::Write {
+                    path: tmp.clone(),
+                    source,
+                }
+            })?;
             pending.push((tmp.clone(), yaml));
             let recording = Recording::load(&tmp).map_err(ImportError::Check)?;
-            recording.fits(&SimParams::default()).map_err(|e| ImportError::Short(format!("{name}.yaml: {e}")))?;
-            done.push(Imported { yaml: tmp, fit: m.fit(&points), derived: part, recording, files: scene.clone() });
+            recording
+                .fits(&SimParams::default())
+                .map_err(|e| ImportError::Short(format!("{name}.yaml: {e}")))?;
+            done.push(Imported {
+                yaml: tmp,
+                fit: m.fit(&points),
+                derived: part,
+                recording,
+                files: scene.clone(),
+            });
         }
     }
     Ok(done)

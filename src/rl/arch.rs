@@ -71,7 +71,13 @@ pub struct Conv {
 
 impl Conv {
     const fn new(in_rows: usize, in_cols: usize, kernel: usize, stride: usize) -> Conv {
-        Conv { kernel, stride, in_cols, rows: (in_rows - kernel) / stride + 1, cols: (in_cols - kernel) / stride + 1 }
+        Conv {
+            kernel,
+            stride,
+            in_cols,
+            rows: (in_rows - kernel) / stride + 1,
+            cols: (in_cols - kernel) / stride + 1,
+        }
     }
 
     /// The outputs whose window holds input position `input`, row by row:
@@ -83,10 +89,25 @@ impl Conv {
         let (y, x) = (input / self.in_cols, input % self.in_cols);
         // Outputs o with stride·o ≤ y < stride·o + kernel, within the output.
         let (s, k) = (self.stride, self.kernel);
-        let (oy, oy_end) = ((y + s).saturating_sub(k) / s, (y / s).min(self.rows - 1) + 1);
-        let (ox0, ox_end) = ((x + s).saturating_sub(k) / s, (x / s).min(self.cols - 1) + 1);
+        let (oy, oy_end) = (
+            (y + s).saturating_sub(k) / s,
+            (y / s).min(self.rows - 1) + 1,
+        );
+        let (ox0, ox_end) = (
+            (x + s).saturating_sub(k) / s,
+            (x / s).min(self.cols - 1) + 1,
+        );
         let oy_end = if ox0 < ox_end { oy_end } else { oy };
-        Windows { conv: self, y, x, oy, oy_end, ox0, ox: ox0, ox_end }
+        Windows {
+            conv: self,
+            y,
+            x,
+            oy,
+            oy_end,
+            ox0,
+            ox: ox0,
+            ox_end,
+        }
     }
 
     /// The input position at offset (`ky`, `kx`) of output `output`'s window.
@@ -119,7 +140,11 @@ impl Iterator for Windows {
             return None;
         }
         let s = self.conv.stride;
-        let item = (self.oy * self.conv.cols + self.ox, self.y - s * self.oy, self.x - s * self.ox);
+        let item = (
+            self.oy * self.conv.cols + self.ox,
+            self.y - s * self.oy,
+            self.x - s * self.ox,
+        );
         self.ox += 1;
         if self.ox == self.ox_end {
             self.ox = self.ox0;
@@ -131,10 +156,28 @@ impl Iterator for Windows {
 
 /// The parameter tensors, sorted by name: the order of `Params`, of the
 /// optimizer state and of checkpoints.
-pub const NAMES: [&str; 8] = ["conv1.bias", "conv1.weight", "conv2.bias", "conv2.weight", "fc.bias", "fc.weight", "out.bias", "out.weight"];
+pub const NAMES: [&str; 8] = [
+    "conv1.bias",
+    "conv1.weight",
+    "conv2.bias",
+    "conv2.weight",
+    "fc.bias",
+    "fc.weight",
+    "out.bias",
+    "out.weight",
+];
 
 /// Their shapes, in tch's layout (`[out][in][ky][kx]`, `[out][in]`).
-pub const SHAPES: [&[usize]; 8] = [&[C1], &[C1, CHANNELS, K1, K1], &[C2], &[C2, C1, K2, K2], &[H], &[H, FC_IN], &[A], &[A, H]];
+pub const SHAPES: [&[usize]; 8] = [
+    &[C1],
+    &[C1, CHANNELS, K1, K1],
+    &[C2],
+    &[C2, C1, K2, K2],
+    &[H],
+    &[H, FC_IN],
+    &[A],
+    &[A, H],
+];
 
 /// `SHAPES` as tch and checkpoints write them.
 pub fn shapes() -> [Vec<i64>; 8] {
@@ -167,7 +210,10 @@ pub struct Params<L: Layout> {
 impl<L: Layout> Params<L> {
     /// All zeros.
     pub fn zeros() -> Params<L> {
-        Params { tensors: SHAPES.map(|s| vec![0.0; s.iter().product()]), layout: PhantomData }
+        Params {
+            tensors: SHAPES.map(|s| vec![0.0; s.iter().product()]),
+            layout: PhantomData,
+        }
     }
 
     /// The tensors' values, in `NAMES` order.
@@ -203,7 +249,12 @@ impl<L: Layout> Params<L> {
     /// Swaps tensor `index`'s values with `values`, which must have its
     /// length (a buffer handed over without a copy).
     pub fn swap_tensor(&mut self, index: usize, values: &mut Vec<f32>) {
-        assert_eq!(values.len(), self.tensors[index].len(), "values of the wrong size for `{}`", NAMES[index]);
+        assert_eq!(
+            values.len(),
+            self.tensors[index].len(),
+            "values of the wrong size for `{}`",
+            NAMES[index]
+        );
         std::mem::swap(&mut self.tensors[index], values);
     }
 
@@ -237,18 +288,34 @@ impl Params<Tch> {
     /// (name, shape, values) per tensor, in `NAMES` order: what exports and
     /// checkpoints hold.
     pub fn named(&self) -> Vec<(String, Vec<i64>, Vec<f32>)> {
-        NAMES.iter().zip(shapes()).zip(&self.tensors).map(|((n, s), v)| (n.to_string(), s, v.clone())).collect()
+        NAMES
+            .iter()
+            .zip(shapes())
+            .zip(&self.tensors)
+            .map(|((n, s), v)| (n.to_string(), s, v.clone()))
+            .collect()
     }
 
     /// From (name, shape, values) per tensor; names and shapes must be the network's.
     pub fn from_named(tensors: &[(String, Vec<i64>, Vec<f32>)]) -> Result<Params<Tch>, String> {
         if tensors.len() != NAMES.len() {
-            return Err(format!("expected {} weight tensors, found {}", NAMES.len(), tensors.len()));
+            return Err(format!(
+                "expected {} weight tensors, found {}",
+                NAMES.len(),
+                tensors.len()
+            ));
         }
         let mut out = Params::zeros();
-        for (((name, shape), (tname, tshape, values)), dst) in NAMES.iter().zip(shapes()).zip(tensors).zip(out.tensors.iter_mut()) {
+        for (((name, shape), (tname, tshape, values)), dst) in NAMES
+            .iter()
+            .zip(shapes())
+            .zip(tensors)
+            .zip(out.tensors.iter_mut())
+        {
             if name != tname || shape != *tshape || values.len() != dst.len() {
-                return Err(format!("weight `{tname}` {tshape:?} does not fit `{name}` {shape:?}"));
+                return Err(format!(
+                    "weight `{tname}` {tshape:?} does not fit `{name}` {shape:?}"
+                ));
             }
             dst.copy_from_slice(values);
         }
@@ -282,7 +349,11 @@ mod tests {
                     }
                 }
                 assert!(!want.is_empty(), "{conv:?}: input {input} is in no window");
-                assert_eq!(conv.windows_holding(input).collect::<Vec<_>>(), want, "{conv:?}, input {input}");
+                assert_eq!(
+                    conv.windows_holding(input).collect::<Vec<_>>(),
+                    want,
+                    "{conv:?}, input {input}"
+                );
             }
         }
     }

@@ -18,7 +18,10 @@ use super::tch_net::TchNet;
 /// no parameter-sized memory.
 pub enum BackendStep {
     /// `backend: rust`: the gradient's buffers, and the gradient (own layout).
-    Rust { backprop: Box<Backprop>, grads: Box<Params<Own>> },
+    Rust {
+        backprop: Box<Backprop>,
+        grads: Box<Params<Own>>,
+    },
     /// `backend: tch`.
     Tch(Box<TchStep>),
 }
@@ -26,7 +29,10 @@ pub enum BackendStep {
 impl BackendStep {
     pub fn new(backend: Backend) -> BackendStep {
         match backend {
-            Backend::Rust => BackendStep::Rust { backprop: Box::default(), grads: Box::new(Params::zeros()) },
+            Backend::Rust => BackendStep::Rust {
+                backprop: Box::default(),
+                grads: Box::new(Params::zeros()),
+            },
             Backend::Tch => BackendStep::Tch(Box::new(TchStep::new(Device::Cpu))),
         }
     }
@@ -66,8 +72,17 @@ pub struct TchStep {
 impl TchStep {
     pub fn new(device: Device) -> TchStep {
         let net = TchNet::new(0, device);
-        let scratch = net.variables().iter().map(|p| [p.zeros_like(), p.zeros_like()]).collect();
-        TchStep { net, square_avg: Vec::new(), scratch, synced: None }
+        let scratch = net
+            .variables()
+            .iter()
+            .map(|p| [p.zeros_like(), p.zeros_like()])
+            .collect();
+        TchStep {
+            net,
+            square_avg: Vec::new(),
+            scratch,
+            synced: None,
+        }
     }
 
     /// One step on `batch`; returns the loss.
@@ -76,11 +91,19 @@ impl TchStep {
         if self.synced != Some(net.version()) {
             self.net.load(&net.tch_params());
             let square_avg = layout::to_tch(&opt.square_avg);
-            self.square_avg =
-                self.net.variables().iter().zip(square_avg.tensors()).map(|(p, sq)| Tensor::from_slice(sq).reshape(p.size()).to_device(device)).collect();
+            self.square_avg = self
+                .net
+                .variables()
+                .iter()
+                .zip(square_avg.tensors())
+                .map(|(p, sq)| Tensor::from_slice(sq).reshape(p.size()).to_device(device))
+                .collect();
         }
         let (obs, actions, targets) = TchNet::batch(batch);
-        let q = self.net.forward(&obs.to_device(device)).gather(1, &actions.to_device(device), false);
+        let q =
+            self.net
+                .forward(&obs.to_device(device))
+                .gather(1, &actions.to_device(device), false);
         let loss = (q - targets.to_device(device)).square().mean(Kind::Float);
         loss.backward();
         let variables = self.net.variables();
@@ -88,7 +111,12 @@ impl TchStep {
             // sq·α + (g·(1−α))·g, then p − g / (√sq + ε) · lr: the same
             // operations in the same order as out-of-place tensor
             // arithmetic, each written into a scratch tensor instead.
-            for ((mut p, sq), [a, b]) in variables.iter().map(Tensor::shallow_clone).zip(self.square_avg.iter_mut()).zip(self.scratch.iter_mut()) {
+            for ((mut p, sq), [a, b]) in variables
+                .iter()
+                .map(Tensor::shallow_clone)
+                .zip(self.square_avg.iter_mut())
+                .zip(self.scratch.iter_mut())
+            {
                 let g = p.grad();
                 let _ = sq.g_mul_scalar_(opt.alpha);
                 a.copy_(&g);

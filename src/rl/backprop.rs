@@ -137,12 +137,23 @@ impl Backprop {
     /// The gradient of the loss over `batch` at the weights of `inf` (the
     /// decision path, up to date with them: `QNetwork::inference`), into
     /// `grads` (own layout); returns the loss.
-    pub fn gradient(&mut self, inf: &mut Inference, batch: &[&Transition], grads: &mut Params<Own>) -> f64 {
+    pub fn gradient(
+        &mut self,
+        inf: &mut Inference,
+        batch: &[&Transition],
+        grads: &mut Params<Own>,
+    ) -> f64 {
         self.gradient_on_isa(inf, batch, grads, Isa::Best)
     }
 
     /// `gradient`, on the instruction sets `isa` allows.
-    pub fn gradient_on_isa(&mut self, inf: &mut Inference, batch: &[&Transition], grads: &mut Params<Own>, isa: Isa) -> f64 {
+    pub fn gradient_on_isa(
+        &mut self,
+        inf: &mut Inference,
+        batch: &[&Transition],
+        grads: &mut Params<Own>,
+        isa: Isa,
+    ) -> f64 {
         assert!(!batch.is_empty(), "an empty batch has no gradient");
         self.gradient_with(inf, batch, grads, isa)
     }
@@ -151,14 +162,22 @@ impl Backprop {
 
     /// The whole step, inlined into each instruction-set variant.
     #[inline(always)]
-    fn gradient_on(&mut self, inf: &mut Inference, batch: &[&Transition], grads: &mut Params<Own>) -> f64 {
+    fn gradient_on(
+        &mut self,
+        inf: &mut Inference,
+        batch: &[&Transition],
+        grads: &mut Params<Own>,
+    ) -> f64 {
         self.start(inf);
         let scale = 2.0 / batch.len() as f32;
         let mut inputs = std::mem::take(&mut self.inputs);
         let mut loss = 0.0f64;
         for t in batch {
             inputs.clear();
-            inputs.extend(t.cells.iter().map(|c| Input { index: c.index, v: [1.0, c.speed, c.heading] }));
+            inputs.extend(t.cells.iter().map(|c| Input {
+                index: c.index,
+                v: [1.0, c.speed, c.heading],
+            }));
             let q = inf.forward(&inputs);
             let a = t.action as usize;
             let err = q[a] - t.ret;
@@ -174,10 +193,22 @@ impl Backprop {
     #[inline(always)]
     fn start(&mut self, inf: &Inference) {
         for k in 0..K2 * K2 {
-            transpose(&inf.w.conv2_w()[k * C1 * C2..(k + 1) * C1 * C2], C1, C2, |j| j, &mut self.w2_back[k * C1 * C2..(k + 1) * C1 * C2]);
+            transpose(
+                &inf.w.conv2_w()[k * C1 * C2..(k + 1) * C1 * C2],
+                C1,
+                C2,
+                |j| j,
+                &mut self.w2_back[k * C1 * C2..(k + 1) * C1 * C2],
+            );
         }
         for q in 0..P2 {
-            transpose(&inf.w.fc_w()[q * C2 * H..(q + 1) * C2 * H], C2, H, |j| j, &mut self.w3_back[q * C2 * H..(q + 1) * C2 * H]);
+            transpose(
+                &inf.w.fc_w()[q * C2 * H..(q + 1) * C2 * H],
+                C2,
+                H,
+                |j| j,
+                &mut self.w3_back[q * C2 * H..(q + 1) * C2 * H],
+            );
         }
         for v in [&mut self.g1, &mut self.g2, &mut self.g3, &mut self.g4] {
             v.fill(0.0);
@@ -289,7 +320,11 @@ impl Backprop {
                     continue;
                 }
                 for (p, ky, kx) in CONV1.windows_holding(input.index as usize) {
-                    axpy(row_mut::<C1>(&mut self.g1, (ic * K1 + ky) * K1 + kx), v, &self.dh1[p]);
+                    axpy(
+                        row_mut::<C1>(&mut self.g1, (ic * K1 + ky) * K1 + kx),
+                        v,
+                        &self.dh1[p],
+                    );
                 }
             }
         }
@@ -321,15 +356,29 @@ impl Backprop {
             }
         }
         for k in 0..K2 * K2 {
-            outer::<C1, C2>(&mut self.g2[k * C1 * C2..(k + 1) * C1 * C2], &self.pairs2[k], &self.h1s, &self.dz2s);
+            outer::<C1, C2>(
+                &mut self.g2[k * C1 * C2..(k + 1) * C1 * C2],
+                &self.pairs2[k],
+                &self.h1s,
+                &self.dz2s,
+            );
         }
         for q in 0..P2 {
-            outer::<C2, H>(&mut self.g3[q * C2 * H..(q + 1) * C2 * H], &self.pairs3[q], &self.h2s, &self.dz3s);
+            outer::<C2, H>(
+                &mut self.g3[q * C2 * H..(q + 1) * C2 * H],
+                &self.pairs3[q],
+                &self.h2s,
+                &self.dz3s,
+            );
         }
         // conv2 weights over untouched conv1 positions, where h1 = h1_base.
         for k in 0..K2 * K2 {
             for c in 0..C1 {
-                axpy(row_mut::<C2>(&mut self.g2, k * C1 + c), inf.h1_base[c], &self.u2[k]);
+                axpy(
+                    row_mut::<C2>(&mut self.g2, k * C1 + c),
+                    inf.h1_base[c],
+                    &self.u2[k],
+                );
             }
         }
         // conv1 bias over untouched positions: there z1 = b1, and Σ dh1 is
@@ -346,12 +395,21 @@ impl Backprop {
         // fc weights over unmoved conv2 outputs, where h2 = h2_base.
         for q in 0..P2 {
             for c in 0..C2 {
-                axpy(row_mut::<H>(&mut self.g3, q * C2 + c), inf.h2_base[c], &self.u3[q]);
+                axpy(
+                    row_mut::<H>(&mut self.g3, q * C2 + c),
+                    inf.h2_base[c],
+                    &self.u3[q],
+                );
             }
         }
 
         // Hand the accumulators over; `start` zeroes what comes back.
-        for (index, acc) in [(1, &mut self.g1), (3, &mut self.g2), (5, &mut self.g3), (7, &mut self.g4)] {
+        for (index, acc) in [
+            (1, &mut self.g1),
+            (3, &mut self.g2),
+            (5, &mut self.g3),
+            (7, &mut self.g4),
+        ] {
             grads.swap_tensor(index, acc);
         }
         let [conv1_b, _, conv2_b, _, fc_b, _, out_b, _] = grads.tensors_mut();
@@ -366,7 +424,12 @@ impl Backprop {
 /// rows of `N`: the batch's outer products, four rows of `g` at a time held
 /// in registers while the pairs stream past.
 #[inline(always)]
-fn outer<const R: usize, const N: usize>(g: &mut [f32], pairs: &[(u32, u32)], a: &[[f32; R]], b: &[[f32; N]]) {
+fn outer<const R: usize, const N: usize>(
+    g: &mut [f32],
+    pairs: &[(u32, u32)],
+    a: &[[f32; R]],
+    b: &[[f32; N]],
+) {
     const BLOCK: usize = 4;
     const { assert!(R % BLOCK == 0) };
     for r0 in (0..R).step_by(BLOCK) {

@@ -44,9 +44,15 @@ const HEADER: usize = 8 + 4 + 8 + 32;
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
     #[error("cannot read checkpoint {path}: {source}")]
-    Read { path: PathBuf, source: std::io::Error },
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("cannot write checkpoint {path}: {source}")]
-    Write { path: PathBuf, source: std::io::Error },
+    Write {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("{path} is not an xfer checkpoint (bad magic bytes)")]
     NotACheckpoint { path: PathBuf },
     #[error("{path} has checkpoint format {found}, an older format than this xfer's {FORMAT}\n  (hint: retrain, or use the xfer version that wrote it)")]
@@ -54,13 +60,29 @@ pub enum CheckpointError {
     #[error("{path} has an unknown checkpoint format version {found} (this xfer reads format {FORMAT})\n  (hint: the header is damaged, or a newer xfer wrote it; use an earlier checkpoint or retrain)")]
     UnknownVersion { path: PathBuf, found: u32 },
     #[error("{path} is truncated: the body should be {expected} bytes, the file holds {found}\n  (hint: the write was interrupted; use an earlier checkpoint or retrain)")]
-    Truncated { path: PathBuf, expected: u64, found: u64 },
+    Truncated {
+        path: PathBuf,
+        expected: u64,
+        found: u64,
+    },
     #[error("{path} has {extra} bytes of trailing data after its {expected}-byte body\n  (hint: something was appended to the file; use an earlier checkpoint or retrain)")]
-    TrailingData { path: PathBuf, expected: u64, extra: u64 },
+    TrailingData {
+        path: PathBuf,
+        expected: u64,
+        extra: u64,
+    },
     #[error("{path} has a damaged length field: the header gives {expected} bytes, the body that matches the hash is {found}\n  (hint: the header was damaged after writing; use an earlier checkpoint or retrain)")]
-    LengthField { path: PathBuf, expected: u64, found: u64 },
+    LengthField {
+        path: PathBuf,
+        expected: u64,
+        found: u64,
+    },
     #[error("{path} has a length mismatch: the header gives a body of {expected} bytes, the file holds {found}, and neither matches the hash\n  (hint: the file was damaged after writing; use an earlier checkpoint or retrain)")]
-    LengthMismatch { path: PathBuf, expected: u64, found: u64 },
+    LengthMismatch {
+        path: PathBuf,
+        expected: u64,
+        found: u64,
+    },
     #[error("{path} is corrupt: its content hash does not match\n  (hint: the file was damaged after writing; use an earlier checkpoint or retrain)")]
     Corrupt { path: PathBuf },
     #[error(
@@ -144,7 +166,11 @@ type NamedTensor = (String, Vec<i64>, Vec<f32>);
 
 impl<'a> Dec<'a> {
     fn take(&mut self, n: usize) -> Result<&'a [u8], String> {
-        let end = self.at.checked_add(n).filter(|e| *e <= self.buf.len()).ok_or("unexpected end of body")?;
+        let end = self
+            .at
+            .checked_add(n)
+            .filter(|e| *e <= self.buf.len())
+            .ok_or("unexpected end of body")?;
         let s = &self.buf[self.at..end];
         self.at = end;
         Ok(s)
@@ -182,20 +208,34 @@ impl<'a> Dec<'a> {
             let name = String::from_utf8(self.bytes()?.to_vec()).map_err(|e| e.to_string())?;
             let dims = self.len("dimension")?;
             let shape = (0..dims)
-                .map(|_| self.u64().and_then(|d| i64::try_from(d).map_err(|_| format!("tensor `{name}` has a dimension of {d}"))))
+                .map(|_| {
+                    self.u64().and_then(|d| {
+                        i64::try_from(d)
+                            .map_err(|_| format!("tensor `{name}` has a dimension of {d}"))
+                    })
+                })
                 .collect::<Result<Vec<_>, _>>()?;
             let count = self.len("value")?;
             let size = shape.iter().try_fold(1u64, |n, d| n.checked_mul(*d as u64));
             if size != Some(count as u64) {
-                return Err(format!("tensor `{name}` has {count} values for shape {shape:?}"));
+                return Err(format!(
+                    "tensor `{name}` has {count} values for shape {shape:?}"
+                ));
             }
-            let values = (0..count).map(|_| self.f32()).collect::<Result<Vec<_>, _>>()?;
+            let values = (0..count)
+                .map(|_| self.f32())
+                .collect::<Result<Vec<_>, _>>()?;
             out.push((name, shape, values));
         }
         Ok(out)
     }
     fn rng(&mut self) -> Result<Rng, String> {
-        Ok(Rng::from_state([self.u64()?, self.u64()?, self.u64()?, self.u64()?]))
+        Ok(Rng::from_state([
+            self.u64()?,
+            self.u64()?,
+            self.u64()?,
+            self.u64()?,
+        ]))
     }
 }
 
@@ -219,7 +259,11 @@ fn encode(t: &Trainer) -> Vec<u8> {
         episodes: t.episodes,
         decisions: t.decisions,
     };
-    e.bytes(serde_yaml::to_string(&meta).expect("meta serialises").as_bytes());
+    e.bytes(
+        serde_yaml::to_string(&meta)
+            .expect("meta serialises")
+            .as_bytes(),
+    );
     e.tensors(&t.net.export());
     e.tensors(&layout::to_tch(&t.opt.square_avg).named());
     for r in [&t.explore, &t.sampler] {
@@ -240,11 +284,22 @@ fn encode(t: &Trainer) -> Vec<u8> {
             e.f32(c.heading);
         }
     }
-    e.bytes(&t.recent.iter().map(|o| outcome_code(*o)).collect::<Vec<_>>());
+    e.bytes(
+        &t.recent
+            .iter()
+            .map(|o| outcome_code(*o))
+            .collect::<Vec<_>>(),
+    );
     e.u64(t.curve.len() as u64);
     for p in &t.curve {
         e.bytes(p.task.as_bytes());
-        for v in [p.iteration, p.episodes, p.successes, p.collisions, p.timeouts] {
+        for v in [
+            p.iteration,
+            p.episodes,
+            p.successes,
+            p.collisions,
+            p.timeouts,
+        ] {
             e.u64(v);
         }
         // NaN for none, as every checkpoint format has stored it.
@@ -272,7 +327,8 @@ fn finite(values: &[f32]) -> bool {
 fn decode(body: &[u8], version: u32) -> Result<Trainer, Bad> {
     let bad = |s: String| Err(Bad::Inconsistent(s));
     let mut d = Dec { buf: body, at: 0 };
-    let mut meta: Meta = serde_yaml::from_slice(d.bytes()?).map_err(|e| format!("metadata: {e}"))?;
+    let mut meta: Meta =
+        serde_yaml::from_slice(d.bytes()?).map_err(|e| format!("metadata: {e}"))?;
     if version == 2 {
         // Before format 3 every run took its gradient steps on tch.
         meta.config.backend = Backend::Tch;
@@ -282,7 +338,10 @@ fn decode(body: &[u8], version: u32) -> Result<Trainer, Bad> {
         return bad(format!("its DQN settings are invalid: {e}"));
     }
     if let Err(e) = meta.sim.validate() {
-        return bad(format!("its simulation parameters are invalid: {}", e.to_string().replace('\n', " ")));
+        return bad(format!(
+            "its simulation parameters are invalid: {}",
+            e.to_string().replace('\n', " ")
+        ));
     }
     if meta.task.is_empty() {
         return bad("its task is empty".into());
@@ -305,7 +364,15 @@ fn decode(body: &[u8], version: u32) -> Result<Trainer, Bad> {
         let action = d.u8()?;
         let ret = d.f32()?;
         let k = d.u16()? as usize;
-        let cells = (0..k).map(|_| Ok(Cell { index: d.u16()?, speed: d.f32()?, heading: d.f32()? })).collect::<Result<Vec<_>, String>>()?;
+        let cells = (0..k)
+            .map(|_| {
+                Ok(Cell {
+                    index: d.u16()?,
+                    speed: d.f32()?,
+                    heading: d.f32()?,
+                })
+            })
+            .collect::<Result<Vec<_>, String>>()?;
         items.push(Transition { cells, action, ret });
     }
     let recent = d
@@ -321,7 +388,8 @@ fn decode(body: &[u8], version: u32) -> Result<Trainer, Bad> {
     let points = d.len("curve point")?;
     let mut curve = Vec::with_capacity(points);
     for _ in 0..points {
-        let task = String::from_utf8(d.bytes()?.to_vec()).map_err(|_| "curve task name is not UTF-8".to_string())?;
+        let task = String::from_utf8(d.bytes()?.to_vec())
+            .map_err(|_| "curve task name is not UTF-8".to_string())?;
         curve.push(CurvePoint {
             task,
             iteration: d.u64()?,
@@ -333,7 +401,10 @@ fn decode(body: &[u8], version: u32) -> Result<Trainer, Bad> {
         });
     }
     if d.at != body.len() {
-        return Err(Bad::Malformed(format!("{} bytes left over after the last field", body.len() - d.at)));
+        return Err(Bad::Malformed(format!(
+            "{} bytes left over after the last field",
+            body.len() - d.at
+        )));
     }
 
     // The decoded state against the settings and itself, then the network.
@@ -341,38 +412,68 @@ fn decode(body: &[u8], version: u32) -> Result<Trainer, Bad> {
         return bad("a random-number generator state is all zeros".into());
     }
     if capacity != meta.config.replay_capacity as u64 {
-        return bad(format!("its replay capacity {capacity} differs from its `replay_capacity` setting {}", meta.config.replay_capacity));
+        return bad(format!(
+            "its replay capacity {capacity} differs from its `replay_capacity` setting {}",
+            meta.config.replay_capacity
+        ));
     }
     let len = items.len() as u64;
     if len > capacity {
-        return bad(format!("its replay holds {len} transitions, over its capacity {capacity}"));
+        return bad(format!(
+            "its replay holds {len} transitions, over its capacity {capacity}"
+        ));
     }
     if (len < capacity && next != 0) || (len == capacity && next >= capacity) {
-        return bad(format!("its replay's next index {next} is beyond its {len} transitions (capacity {capacity})"));
+        return bad(format!(
+            "its replay's next index {next} is beyond its {len} transitions (capacity {capacity})"
+        ));
     }
     if len > meta.decisions {
-        return bad(format!("its replay holds {len} transitions, more than the {} decisions taken", meta.decisions));
+        return bad(format!(
+            "its replay holds {len} transitions, more than the {} decisions taken",
+            meta.decisions
+        ));
     }
     let cells = (ROWS * COLS) as u16;
     for (i, tr) in items.iter().enumerate() {
         if tr.action as usize >= Action::ALL.len() {
-            return bad(format!("replay transition {i} has action {}, there are {}", tr.action, Action::ALL.len()));
+            return bad(format!(
+                "replay transition {i} has action {}, there are {}",
+                tr.action,
+                Action::ALL.len()
+            ));
         }
         if !tr.ret.is_finite() {
-            return bad(format!("replay transition {i} has a return that is not finite"));
+            return bad(format!(
+                "replay transition {i} has a return that is not finite"
+            ));
         }
         if tr.cells.len() > cells as usize {
-            return bad(format!("replay transition {i} has {} cells, the grid has {cells}", tr.cells.len()));
+            return bad(format!(
+                "replay transition {i} has {} cells, the grid has {cells}",
+                tr.cells.len()
+            ));
         }
-        if let Some(c) = tr.cells.iter().find(|c| c.index >= cells || !c.speed.is_finite() || !c.heading.is_finite()) {
+        if let Some(c) = tr
+            .cells
+            .iter()
+            .find(|c| c.index >= cells || !c.speed.is_finite() || !c.heading.is_finite())
+        {
             return bad(format!("replay transition {i} has a cell {} outside the {cells}-cell grid or with values that are not finite", c.index));
         }
     }
     if recent.len() > RECENT || recent.len() as u64 > meta.episodes {
-        return bad(format!("it keeps {} recent outcomes, more than {RECENT} or than its {} episodes", recent.len(), meta.episodes));
+        return bad(format!(
+            "it keeps {} recent outcomes, more than {RECENT} or than its {} episodes",
+            recent.len(),
+            meta.episodes
+        ));
     }
     for (i, p) in curve.iter().enumerate() {
-        let counted = p.successes.checked_add(p.collisions).and_then(|n| n.checked_add(p.timeouts));
+        let counted = p
+            .successes
+            .checked_add(p.collisions)
+            .and_then(|n| n.checked_add(p.timeouts));
         if p.task.is_empty()
             || p.iteration > meta.iteration
             || p.episodes == 0
@@ -387,20 +488,29 @@ fn decode(body: &[u8], version: u32) -> Result<Trainer, Bad> {
     }
 
     let mut t = Trainer::new(meta.task, meta.sim, meta.config, meta.seed);
-    let params: Vec<(String, Vec<i64>)> = NAMES.iter().map(|n| n.to_string()).zip(shapes()).collect();
+    let params: Vec<(String, Vec<i64>)> =
+        NAMES.iter().map(|n| n.to_string()).zip(shapes()).collect();
     for (what, tensors) in [("weight", &weights), ("optimizer", &sq)] {
         if tensors.len() != params.len() {
-            return bad(format!("{} {what} tensors, the network has {} parameters", tensors.len(), params.len()));
+            return bad(format!(
+                "{} {what} tensors, the network has {} parameters",
+                tensors.len(),
+                params.len()
+            ));
         }
         for ((name, shape), (tname, tshape, values)) in params.iter().zip(tensors.iter()) {
             if name != tname || shape != tshape {
                 return bad(format!("{what} tensor `{tname}` {tshape:?} does not fit the network's `{name}` {shape:?}"));
             }
             if !finite(values) {
-                return bad(format!("{what} tensor `{tname}` holds values that are not finite"));
+                return bad(format!(
+                    "{what} tensor `{tname}` holds values that are not finite"
+                ));
             }
             if what == "optimizer" && values.iter().any(|v| *v < 0.0) {
-                return bad(format!("optimizer tensor `{tname}` holds negative squared-gradient averages"));
+                return bad(format!(
+                    "optimizer tensor `{tname}` holds negative squared-gradient averages"
+                ));
             }
         }
     }
@@ -409,10 +519,15 @@ fn decode(body: &[u8], version: u32) -> Result<Trainer, Bad> {
     t.episodes = meta.episodes;
     t.decisions = meta.decisions;
     t.net.import(&weights).map_err(Bad::Inconsistent)?;
-    t.opt.square_avg = layout::from_tch(&Params::<Tch>::from_named(&sq).map_err(Bad::Inconsistent)?);
+    t.opt.square_avg =
+        layout::from_tch(&Params::<Tch>::from_named(&sq).map_err(Bad::Inconsistent)?);
     t.explore = explore;
     t.sampler = sampler;
-    t.replay = ReplayBuffer { capacity: capacity as usize, items, next: next as usize };
+    t.replay = ReplayBuffer {
+        capacity: capacity as usize,
+        items,
+        next: next as usize,
+    };
     t.recent = recent;
     t.curve = curve;
     Ok(t)
@@ -422,15 +537,26 @@ fn decode(body: &[u8], version: u32) -> Result<Trainer, Bad> {
 pub fn save(t: &Trainer, path: &Path) -> Result<String, CheckpointError> {
     let body = encode(t);
     let hash = Sha256::digest(&body);
-    let werr = |source| CheckpointError::Write { path: path.to_owned(), source };
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let werr = |source| CheckpointError::Write {
+        path: path.to_owned(),
+        source,
+    };
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
     std::fs::create_dir_all(dir).map_err(werr)?;
-    let tmp = dir.join(format!(".{}.tmp{}", path.file_name().unwrap_or_default().to_string_lossy(), std::process::id()));
+    let tmp = dir.join(format!(
+        ".{}.tmp{}",
+        path.file_name().unwrap_or_default().to_string_lossy(),
+        std::process::id()
+    ));
     {
         let mut f = std::fs::File::create(&tmp).map_err(werr)?;
         f.write_all(MAGIC).map_err(werr)?;
         f.write_all(&FORMAT.to_le_bytes()).map_err(werr)?;
-        f.write_all(&(body.len() as u64).to_le_bytes()).map_err(werr)?;
+        f.write_all(&(body.len() as u64).to_le_bytes())
+            .map_err(werr)?;
         f.write_all(&hash).map_err(werr)?;
         f.write_all(&body).map_err(werr)?;
         f.sync_all().map_err(werr)?;
@@ -445,7 +571,10 @@ pub fn save(t: &Trainer, path: &Path) -> Result<String, CheckpointError> {
 /// Reads a checkpoint file: a regular file of at most `input::file::CHECKPOINT` bytes.
 fn read(path: &Path) -> Result<Vec<u8>, CheckpointError> {
     file::read(path, file::CHECKPOINT).map_err(|e| match e {
-        FileError::Io { source, .. } => CheckpointError::Read { path: path.to_owned(), source },
+        FileError::Io { source, .. } => CheckpointError::Read {
+            path: path.to_owned(),
+            source,
+        },
         other => CheckpointError::File(other),
     })
 }
@@ -462,27 +591,46 @@ pub fn load(path: &Path) -> Result<(Trainer, String), CheckpointError> {
     let bytes = read(path)?;
     let (body, hash, version) = verified_body(path, &bytes)?;
     let t = decode(body, version).map_err(|b| match b {
-        Bad::Malformed(what) => CheckpointError::Malformed { path: path.to_owned(), what },
-        Bad::Inconsistent(what) => CheckpointError::Inconsistent { path: path.to_owned(), what },
+        Bad::Malformed(what) => CheckpointError::Malformed {
+            path: path.to_owned(),
+            what,
+        },
+        Bad::Inconsistent(what) => CheckpointError::Inconsistent {
+            path: path.to_owned(),
+            what,
+        },
     })?;
     Ok((t, hash))
 }
 
 /// The body, its hash and its format version.
-fn verified_body<'a>(path: &Path, bytes: &'a [u8]) -> Result<(&'a [u8], String, u32), CheckpointError> {
+fn verified_body<'a>(
+    path: &Path,
+    bytes: &'a [u8],
+) -> Result<(&'a [u8], String, u32), CheckpointError> {
     let p = || path.to_owned();
     if bytes.len() < 8 || &bytes[..8] != MAGIC {
         return Err(CheckpointError::NotACheckpoint { path: p() });
     }
     if bytes.len() < HEADER {
-        return Err(CheckpointError::Truncated { path: p(), expected: HEADER as u64, found: bytes.len() as u64 });
+        return Err(CheckpointError::Truncated {
+            path: p(),
+            expected: HEADER as u64,
+            found: bytes.len() as u64,
+        });
     }
     let version = u32::from_le_bytes(bytes[8..12].try_into().unwrap());
     if version == 0 || version > FORMAT {
-        return Err(CheckpointError::UnknownVersion { path: p(), found: version });
+        return Err(CheckpointError::UnknownVersion {
+            path: p(),
+            found: version,
+        });
     }
     if version < OLDEST {
-        return Err(CheckpointError::Version { path: p(), found: version });
+        return Err(CheckpointError::Version {
+            path: p(),
+            found: version,
+        });
     }
     let len = u64::from_le_bytes(bytes[12..20].try_into().unwrap());
     let stored = &bytes[20..52];
@@ -491,13 +639,29 @@ fn verified_body<'a>(path: &Path, bytes: &'a [u8]) -> Result<(&'a [u8], String, 
     if found != len {
         let matches = |b: &[u8]| Sha256::digest(b).as_slice() == stored;
         return Err(if found > len && matches(&body[..len as usize]) {
-            CheckpointError::TrailingData { path: p(), expected: len, extra: found - len }
+            CheckpointError::TrailingData {
+                path: p(),
+                expected: len,
+                extra: found - len,
+            }
         } else if matches(body) {
-            CheckpointError::LengthField { path: p(), expected: len, found }
+            CheckpointError::LengthField {
+                path: p(),
+                expected: len,
+                found,
+            }
         } else if found < len {
-            CheckpointError::Truncated { path: p(), expected: len, found }
+            CheckpointError::Truncated {
+                path: p(),
+                expected: len,
+                found,
+            }
         } else {
-            CheckpointError::LengthMismatch { path: p(), expected: len, found }
+            CheckpointError::LengthMismatch {
+                path: p(),
+                expected: len,
+                found,
+            }
         });
     }
     let hash = Sha256::digest(body);

@@ -78,7 +78,12 @@ impl Policy for Greedy<'_> {
 }
 
 /// Plays `episodes` greedy episodes on the seeds of `eval_seed`.
-pub fn evaluate(net: &QNetwork, env: &mut dyn Env, episodes: u64, eval_seed: u64) -> Result<Summary, EnvError> {
+pub fn evaluate(
+    net: &QNetwork,
+    env: &mut dyn Env,
+    episodes: u64,
+    eval_seed: u64,
+) -> Result<Summary, EnvError> {
     rollout::run(env, &mut Greedy(net), episodes, eval_seed)
 }
 
@@ -87,7 +92,12 @@ pub fn returns(decisions: &[(f64, u32)], gamma: f64) -> Vec<f64> {
     let mut out = vec![0.0; decisions.len()];
     let mut next = 0.0;
     for (i, &(reward, steps)) in decisions.iter().enumerate().rev() {
-        next = reward + if i + 1 < decisions.len() { gamma.powi(steps as i32) * next } else { 0.0 };
+        next = reward
+            + if i + 1 < decisions.len() {
+                gamma.powi(steps as i32) * next
+            } else {
+                0.0
+            };
         out[i] = next;
     }
     out
@@ -161,7 +171,13 @@ impl Trainer {
 
     /// Success rate over the recent training episodes.
     pub fn recent_success(&self) -> Option<f64> {
-        (!self.recent.is_empty()).then(|| self.recent.iter().filter(|o| **o == Outcome::Success).count() as f64 / self.recent.len() as f64)
+        (!self.recent.is_empty()).then(|| {
+            self.recent
+                .iter()
+                .filter(|o| **o == Outcome::Success)
+                .count() as f64
+                / self.recent.len() as f64
+        })
     }
 
     fn behaviour_action(&mut self, obs: &Grid) -> usize {
@@ -189,7 +205,11 @@ impl Trainer {
             }
         };
         for ((cells, action), g) in taken.into_iter().zip(returns(&rewards, self.config.gamma)) {
-            self.replay.push(Transition { cells, action, ret: g as f32 });
+            self.replay.push(Transition {
+                cells,
+                action,
+                ret: g as f32,
+            });
         }
         self.decisions += rewards.len() as u64;
         self.episodes += 1;
@@ -206,14 +226,25 @@ impl Trainer {
 
     /// One RMSProp step on a sampled batch; returns the loss.
     pub fn gradient_step(&mut self) -> f64 {
-        let batch = self.replay.sample(&mut self.sampler, self.config.batch_size);
+        let batch = self
+            .replay
+            .sample(&mut self.sampler, self.config.batch_size);
         self.backend.step(&mut self.net, &mut self.opt, &batch)
     }
 
     /// Evaluates greedily on `env` (the task named `task`) and appends the
     /// point to the learning curve.
-    pub fn record_curve_point(&mut self, task: &str, env: &mut dyn Env) -> Result<CurvePoint, EnvError> {
-        let s = evaluate(&self.net, env, self.config.eval_episodes, self.config.eval_seed)?;
+    pub fn record_curve_point(
+        &mut self,
+        task: &str,
+        env: &mut dyn Env,
+    ) -> Result<CurvePoint, EnvError> {
+        let s = evaluate(
+            &self.net,
+            env,
+            self.config.eval_episodes,
+            self.config.eval_seed,
+        )?;
         let p = CurvePoint::from_summary(task, self.iteration, &s);
         self.curve.push(p.clone());
         Ok(p)
@@ -224,7 +255,11 @@ impl Trainer {
     /// squared-gradient averages and its stored returns belong to another
     /// task, and a fine-tuned run should be comparable to a scratch run that
     /// differs only in its initial weights.
-    pub fn init_from(&mut self, weights: &[(String, Vec<i64>, Vec<f32>)], hash: String) -> Result<(), String> {
+    pub fn init_from(
+        &mut self,
+        weights: &[(String, Vec<i64>, Vec<f32>)],
+        hash: String,
+    ) -> Result<(), String> {
         self.net.import(weights)?;
         self.init = Some(hash);
         Ok(())
@@ -237,7 +272,8 @@ impl Trainer {
             && self.replay == t.replay
             && self.explore == t.explore
             && self.sampler == t.sampler
-            && (self.iteration, self.episodes, self.decisions) == (t.iteration, t.episodes, t.decisions)
+            && (self.iteration, self.episodes, self.decisions)
+                == (t.iteration, t.episodes, t.decisions)
     }
 }
 

@@ -50,7 +50,13 @@ pub(super) fn row<const N: usize>(flat: &[f32], i: usize) -> &[f32; N] {
 /// `dst[dst_row(j)][i] = src[i][j]` for `src` of `rows × cols`: a
 /// transpose with its rows permuted, in blocks of 8 source rows so that
 /// both sides stream through memory.
-pub(super) fn transpose(src: &[f32], rows: usize, cols: usize, dst_row: impl Fn(usize) -> usize, dst: &mut [f32]) {
+pub(super) fn transpose(
+    src: &[f32],
+    rows: usize,
+    cols: usize,
+    dst_row: impl Fn(usize) -> usize,
+    dst: &mut [f32],
+) {
     const B: usize = 8;
     for i0 in (0..rows).step_by(B) {
         let n = B.min(rows - i0);
@@ -225,7 +231,11 @@ impl Inference {
                         self.touched[p] = true;
                         self.z1[p] = self.w.conv1_b().try_into().unwrap();
                     }
-                    axpy(&mut self.z1[p], v, row(self.w.conv1_w(), (ic * K1 + ky) * K1 + kx));
+                    axpy(
+                        &mut self.z1[p],
+                        v,
+                        row(self.w.conv1_w(), (ic * K1 + ky) * K1 + kx),
+                    );
                 }
             }
         }
@@ -314,7 +324,8 @@ mod tests {
                         for ky in 0..K1 {
                             for kx in 0..K1 {
                                 s += w.conv1_w()[((oc * CHANNELS + ic) * K1 + ky) * K1 + kx] as f64
-                                    * x[(ic * ROWS + STRIDE * oy + ky) * COLS + STRIDE * ox + kx] as f64;
+                                    * x[(ic * ROWS + STRIDE * oy + ky) * COLS + STRIDE * ox + kx]
+                                        as f64;
                             }
                         }
                     }
@@ -330,7 +341,8 @@ mod tests {
                     for ic in 0..C1 {
                         for ky in 0..K2 {
                             for kx in 0..K2 {
-                                s += w.conv2_w()[((oc * C1 + ic) * K2 + ky) * K2 + kx] as f64 * h1[ic * P1 + (STRIDE * qy + ky) * W1 + STRIDE * qx + kx];
+                                s += w.conv2_w()[((oc * C1 + ic) * K2 + ky) * K2 + kx] as f64
+                                    * h1[ic * P1 + (STRIDE * qy + ky) * W1 + STRIDE * qx + kx];
                             }
                         }
                     }
@@ -338,16 +350,28 @@ mod tests {
                 }
             }
         }
-        let h3: Vec<f64> = (0..H).map(|o| lk(w.fc_b()[o] as f64 + (0..FC_IN).map(|i| w.fc_w()[o * FC_IN + i] as f64 * h2[i]).sum::<f64>())).collect();
+        let h3: Vec<f64> = (0..H)
+            .map(|o| {
+                lk(w.fc_b()[o] as f64
+                    + (0..FC_IN)
+                        .map(|i| w.fc_w()[o * FC_IN + i] as f64 * h2[i])
+                        .sum::<f64>())
+            })
+            .collect();
         let mut q = [0.0; A];
         for (a, v) in q.iter_mut().enumerate() {
-            *v = w.out_b()[a] as f64 + (0..H).map(|j| w.out_w()[a * H + j] as f64 * h3[j]).sum::<f64>();
+            *v = w.out_b()[a] as f64
+                + (0..H)
+                    .map(|j| w.out_w()[a * H + j] as f64 * h3[j])
+                    .sum::<f64>();
         }
         q
     }
 
     fn uniform(rng: &mut Rng, n: usize, scale: f32) -> Vec<f32> {
-        (0..n).map(|_| (rng.below(2001) as f32 / 1000.0 - 1.0) * scale).collect()
+        (0..n)
+            .map(|_| (rng.below(2001) as f32 / 1000.0 - 1.0) * scale)
+            .collect()
     }
 
     /// Weights in tch's layout at roughly tch's default init scales (1/sqrt(fan_in)).
@@ -389,7 +413,12 @@ mod tests {
             let want = reference(&w, g);
             let got = net.q_values(g);
             for a in 0..A {
-                assert!((got[a] as f64 - want[a]).abs() < 1e-5, "action {a}: {} vs {}", got[a], want[a]);
+                assert!(
+                    (got[a] as f64 - want[a]).abs() < 1e-5,
+                    "action {a}: {} vs {}",
+                    got[a],
+                    want[a]
+                );
             }
         }
     }

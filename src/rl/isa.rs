@@ -78,7 +78,11 @@ impl Isa {
             Isa::Avx2 => &Variant::ALL[1..],
             Isa::Baseline => &Variant::ALL[2..],
         };
-        allowed.iter().copied().find(|v| v.available()).unwrap_or(Variant::Baseline)
+        allowed
+            .iter()
+            .copied()
+            .find(|v| v.available())
+            .unwrap_or(Variant::Baseline)
     }
 }
 

@@ -30,7 +30,11 @@ pub fn from_tch(tch: &Params<Tch>) -> Params<Own> {
 /// `from_tch` into `own`'s vectors.
 pub fn from_tch_into(tch: &Params<Tch>, own: &mut Params<Own>) {
     for (i, shape) in shapes().iter().enumerate() {
-        copy_own(i, &Tensor::from_slice(&tch.tensors()[i]).reshape(shape), own);
+        copy_own(
+            i,
+            &Tensor::from_slice(&tch.tensors()[i]).reshape(shape),
+            own,
+        );
     }
 }
 
@@ -75,12 +79,25 @@ pub fn copy_own(index: usize, t: &Tensor, own: &mut Params<Own>) {
 /// Runs `f` on a CPU tensor of `shape` over `values` itself (for copying
 /// into them), which lives only as long as the call.
 fn with_blob(values: &mut [f32], shape: &[i64], f: impl FnOnce(&mut Tensor)) {
-    assert_eq!(shape.iter().product::<i64>() as usize, values.len(), "a tensor of {shape:?} over {} values", values.len());
+    assert_eq!(
+        shape.iter().product::<i64>() as usize,
+        values.len(),
+        "a tensor of {shape:?} over {} values",
+        values.len()
+    );
     // SAFETY: the tensor does not own the memory and is dropped before
     // this function returns, while `values` is mutably borrowed by it. `f`
     // gets it by reference; the views the callers in this file make of it
     // are dropped inside `f`.
-    let mut t = unsafe { Tensor::from_blob(values.as_mut_ptr() as *const u8, shape, &[], Kind::Float, Device::Cpu) };
+    let mut t = unsafe {
+        Tensor::from_blob(
+            values.as_mut_ptr() as *const u8,
+            shape,
+            &[],
+            Kind::Float,
+            Device::Cpu,
+        )
+    };
     f(&mut t);
 }
 
@@ -102,9 +119,15 @@ mod tests {
         let own = from_tch(&tch);
         let (o, t) = (own.tensors(), tch.tensors());
         let (ic, ky, kx, oc) = (2, 5, 1, 17);
-        assert_eq!(o[1][((ic * K1 + ky) * K1 + kx) * C1 + oc], t[1][((oc * CHANNELS + ic) * K1 + ky) * K1 + kx]);
+        assert_eq!(
+            o[1][((ic * K1 + ky) * K1 + kx) * C1 + oc],
+            t[1][((oc * CHANNELS + ic) * K1 + ky) * K1 + kx]
+        );
         let (k, ic, oc) = (7, 30, 41);
-        assert_eq!(o[3][(k * C1 + ic) * C2 + oc], t[3][(oc * C1 + ic) * K2 * K2 + k]);
+        assert_eq!(
+            o[3][(k * C1 + ic) * C2 + oc],
+            t[3][(oc * C1 + ic) * K2 * K2 + k]
+        );
         let (q, oc, h) = (11, 63, 99);
         assert_eq!(o[5][(q * C2 + oc) * H + h], t[5][h * C2 * P2 + oc * P2 + q]);
         assert_eq!(o[7], t[7]);

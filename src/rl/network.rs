@@ -31,12 +31,20 @@ impl QNetwork {
     /// A freshly initialised network; `seed` fixes the initial weights
     /// (tch's default initialisation, drawn from torch's generator).
     pub fn new(seed: u64) -> QNetwork {
-        QNetwork::from_params(layout::from_tch(&TchNet::new(seed, tch::Device::Cpu).params()))
+        QNetwork::from_params(layout::from_tch(
+            &TchNet::new(seed, tch::Device::Cpu).params(),
+        ))
     }
 
     /// A network with these weights (own layout).
     pub fn from_params(params: Params<Own>) -> QNetwork {
-        QNetwork { version: 0, decision: RefCell::new(Decision { net: Box::new(Inference::with_weights(params)), stale: false }) }
+        QNetwork {
+            version: 0,
+            decision: RefCell::new(Decision {
+                net: Box::new(Inference::with_weights(params)),
+                stale: false,
+            }),
+        }
     }
 
     /// The weights (own layout).
@@ -111,7 +119,8 @@ mod tests {
     #[test]
     fn shapes_follow_the_paper() {
         let net = QNetwork::new(0);
-        let shapes: Vec<(String, Vec<i64>)> = net.export().into_iter().map(|(n, s, _)| (n, s)).collect();
+        let shapes: Vec<(String, Vec<i64>)> =
+            net.export().into_iter().map(|(n, s, _)| (n, s)).collect();
         assert!(shapes.contains(&("conv1.weight".into(), vec![32, 3, 6, 6])));
         assert!(shapes.contains(&("conv2.weight".into(), vec![64, 32, 3, 3])));
         assert!(shapes.contains(&("fc.weight".into(), vec![100, 64 * 3 * 5])));

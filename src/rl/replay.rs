@@ -27,7 +27,11 @@ pub struct Transition {
 pub fn sparse(grid: &Grid) -> Vec<Cell> {
     (0..ROWS * COLS)
         .filter(|&i| grid.values[i] != 0.0)
-        .map(|i| Cell { index: i as u16, speed: grid.values[ROWS * COLS + i], heading: grid.values[2 * ROWS * COLS + i] })
+        .map(|i| Cell {
+            index: i as u16,
+            speed: grid.values[ROWS * COLS + i],
+            heading: grid.values[2 * ROWS * COLS + i],
+        })
         .collect()
 }
 
@@ -52,7 +56,11 @@ pub struct ReplayBuffer {
 
 impl ReplayBuffer {
     pub fn new(capacity: usize) -> ReplayBuffer {
-        ReplayBuffer { capacity, items: Vec::new(), next: 0 }
+        ReplayBuffer {
+            capacity,
+            items: Vec::new(),
+            next: 0,
+        }
     }
 
     pub fn len(&self) -> usize {
@@ -74,7 +82,9 @@ impl ReplayBuffer {
 
     /// A uniform batch of `n` (with replacement): one draw from `rng` per item.
     pub fn sample(&self, rng: &mut Rng, n: usize) -> Vec<&Transition> {
-        (0..n).map(|_| &self.items[rng.below(self.items.len() as u64) as usize]).collect()
+        (0..n)
+            .map(|_| &self.items[rng.below(self.items.len() as u64) as usize])
+            .collect()
     }
 }
 
@@ -87,8 +97,20 @@ mod tests {
     #[test]
     fn sparse_cells_round_trip_to_the_dense_grid() {
         let cars = [
-            Car { id: String::new(), pos: Vec2::new(-50.0, 3.0), speed: 18.0, heading_deg: 90.0, size: None },
-            Car { id: String::new(), pos: Vec2::new(40.0, 7.0), speed: 12.0, heading_deg: -90.0, size: None },
+            Car {
+                id: String::new(),
+                pos: Vec2::new(-50.0, 3.0),
+                speed: 18.0,
+                heading_deg: 90.0,
+                size: None,
+            },
+            Car {
+                id: String::new(),
+                pos: Vec2::new(40.0, 7.0),
+                speed: 12.0,
+                heading_deg: -90.0,
+                size: None,
+            },
         ];
         let g = Grid::from_cars(&cars, 20.0);
         let cells = sparse(&g);
@@ -102,8 +124,15 @@ mod tests {
     fn ring_overwrites_oldest_first() {
         let mut r = ReplayBuffer::new(2);
         for i in 0..3 {
-            r.push(Transition { cells: vec![], action: i, ret: i as f32 });
+            r.push(Transition {
+                cells: vec![],
+                action: i,
+                ret: i as f32,
+            });
         }
-        assert_eq!(r.items.iter().map(|t| t.action).collect::<Vec<_>>(), vec![2, 1]);
+        assert_eq!(
+            r.items.iter().map(|t| t.action).collect::<Vec<_>>(),
+            vec![2, 1]
+        );
     }
 }

@@ -26,7 +26,12 @@ pub struct RmsProp {
 impl RmsProp {
     /// Fresh state (zeros).
     pub fn new(lr: f64, alpha: f64, eps: f64) -> RmsProp {
-        RmsProp { lr, alpha, eps, square_avg: Params::zeros() }
+        RmsProp {
+            lr,
+            alpha,
+            eps,
+            square_avg: Params::zeros(),
+        }
     }
 
     /// One update of `params` from `grads`, on the widest vectors the CPU
@@ -43,8 +48,18 @@ impl RmsProp {
 
     #[inline(always)]
     fn step_on(&mut self, params: &mut Params<Own>, grads: &Params<Own>) {
-        let (alpha, keep, eps, lr) = (self.alpha as f32, (1.0 - self.alpha) as f32, self.eps as f32, self.lr as f32);
-        for ((p, g), sq) in params.tensors_mut().into_iter().zip(grads.tensors()).zip(self.square_avg.tensors_mut()) {
+        let (alpha, keep, eps, lr) = (
+            self.alpha as f32,
+            (1.0 - self.alpha) as f32,
+            self.eps as f32,
+            self.lr as f32,
+        );
+        for ((p, g), sq) in params
+            .tensors_mut()
+            .into_iter()
+            .zip(grads.tensors())
+            .zip(self.square_avg.tensors_mut())
+        {
             for ((p, &g), sq) in p.iter_mut().zip(g).zip(sq.iter_mut()) {
                 let s = *sq * alpha + (g * keep) * g;
                 *sq = s;

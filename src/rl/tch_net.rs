@@ -29,13 +29,31 @@ impl TchNet {
         tch::manual_seed(seed as i64);
         let vs = nn::VarStore::new(device);
         let root = vs.root();
-        let stride = nn::ConvConfig { stride: STRIDE as i64, ..Default::default() };
-        let conv1 = nn::conv2d(&root / "conv1", CHANNELS as i64, C1 as i64, K1 as i64, stride);
+        let stride = nn::ConvConfig {
+            stride: STRIDE as i64,
+            ..Default::default()
+        };
+        let conv1 = nn::conv2d(
+            &root / "conv1",
+            CHANNELS as i64,
+            C1 as i64,
+            K1 as i64,
+            stride,
+        );
         let conv2 = nn::conv2d(&root / "conv2", C1 as i64, C2 as i64, K2 as i64, stride);
         let fc = nn::linear(&root / "fc", FC_IN as i64, H as i64, Default::default());
         let out = nn::linear(&root / "out", H as i64, A as i64, Default::default());
-        let net = TchNet { vs, conv1, conv2, fc, out };
-        debug_assert!(net.variables().iter().map(Tensor::size).eq(shapes()), "the tch module's shapes are `arch::SHAPES`");
+        let net = TchNet {
+            vs,
+            conv1,
+            conv2,
+            fc,
+            out,
+        };
+        debug_assert!(
+            net.variables().iter().map(Tensor::size).eq(shapes()),
+            "the tch module's shapes are `arch::SHAPES`"
+        );
         net
     }
 
@@ -69,7 +87,9 @@ impl TchNet {
         let device = self.vs.device();
         tch::no_grad(|| {
             for (mut t, values) in self.variables().into_iter().zip(params.tensors()) {
-                let src = Tensor::from_slice(values).reshape(t.size()).to_device(device);
+                let src = Tensor::from_slice(values)
+                    .reshape(t.size())
+                    .to_device(device);
                 t.copy_(&src);
             }
         });
@@ -95,7 +115,9 @@ impl TchNet {
 
     /// Q-values of one observation.
     pub fn q_values(&self, grid: &Grid) -> [f32; A] {
-        let x = Tensor::from_slice(&grid.values).reshape([1, CHANNELS as i64, ROWS as i64, COLS as i64]).to_device(self.vs.device());
+        let x = Tensor::from_slice(&grid.values)
+            .reshape([1, CHANNELS as i64, ROWS as i64, COLS as i64])
+            .to_device(self.vs.device());
         let q = tch::no_grad(|| self.forward(&x)).to_device(Device::Cpu);
         let mut out = [0.0; A];
         q.reshape([A as i64]).copy_data(&mut out, A);
@@ -122,11 +144,19 @@ impl TchNet {
     /// The gradient of `mean((Q(s, a) − G)²)` over the batch (observations
     /// `[B, 3, 18, 26]`, actions `[B, 1]` int64, returns `[B, 1]`) at
     /// `params`, into `grads`; returns the loss.
-    pub fn gradient(&mut self, params: &Params<Tch>, batch: &(Tensor, Tensor, Tensor), grads: &mut Params<Tch>) -> f64 {
+    pub fn gradient(
+        &mut self,
+        params: &Params<Tch>,
+        batch: &(Tensor, Tensor, Tensor),
+        grads: &mut Params<Tch>,
+    ) -> f64 {
         let loss = self.gradient_only(params, batch);
         for (mut t, dst) in self.variables().into_iter().zip(grads.tensors_mut()) {
             let n = dst.len();
-            t.grad().to_device(Device::Cpu).to_kind(Kind::Float).copy_data(dst, n);
+            t.grad()
+                .to_device(Device::Cpu)
+                .to_kind(Kind::Float)
+                .copy_data(dst, n);
             t.zero_grad();
         }
         loss
@@ -137,7 +167,11 @@ impl TchNet {
         self.load(params);
         let device = self.vs.device();
         let kind = self.variables()[0].kind();
-        let (obs, actions, targets) = (batch.0.to_device(device).to_kind(kind), batch.1.to_device(device), batch.2.to_device(device).to_kind(kind));
+        let (obs, actions, targets) = (
+            batch.0.to_device(device).to_kind(kind),
+            batch.1.to_device(device),
+            batch.2.to_device(device).to_kind(kind),
+        );
         let q = self.forward(&obs).gather(1, &actions, false);
         let loss = (q - targets).square().mean(kind);
         loss.backward();

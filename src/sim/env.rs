@@ -20,7 +20,13 @@ pub enum Action {
 impl Action {
     /// The five actions of the paper, in Q-network output order:
     /// go, wait 1, wait 2, wait 4, wait 8.
-    pub const ALL: [Action; 5] = [Action::Go, Action::Wait(1), Action::Wait(2), Action::Wait(4), Action::Wait(8)];
+    pub const ALL: [Action; 5] = [
+        Action::Go,
+        Action::Wait(1),
+        Action::Wait(2),
+        Action::Wait(4),
+        Action::Wait(8),
+    ];
 
     /// The action at a Q-network output index.
     pub fn from_index(i: usize) -> Option<Action> {

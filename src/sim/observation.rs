@@ -82,7 +82,9 @@ impl Grid {
         let mut values = vec![0.0f32; CHANNELS * ROWS * COLS];
         let mut nearest = vec![f64::INFINITY; ROWS * COLS];
         for car in cars {
-            let Some((row, col)) = cell_of(car.pos) else { continue };
+            let Some((row, col)) = cell_of(car.pos) else {
+                continue;
+            };
             let d = car.pos.norm();
             if d >= nearest[row * COLS + col] {
                 continue;
@@ -111,8 +113,20 @@ mod tests {
 
     #[test]
     fn nearer_car_wins_a_shared_cell() {
-        let far = Car { id: String::new(), pos: Vec2::new(-95.0, 10.5), speed: 10.0, heading_deg: 90.0, size: None };
-        let near = Car { id: String::new(), pos: Vec2::new(-93.0, 10.5), speed: 20.0, heading_deg: 90.0, size: None };
+        let far = Car {
+            id: String::new(),
+            pos: Vec2::new(-95.0, 10.5),
+            speed: 10.0,
+            heading_deg: 90.0,
+            size: None,
+        };
+        let near = Car {
+            id: String::new(),
+            pos: Vec2::new(-93.0, 10.5),
+            speed: 20.0,
+            heading_deg: 90.0,
+            size: None,
+        };
         let g = Grid::from_cars(&[far, near], 20.0);
         let (r, c) = cell_of(Vec2::new(-93.0, 10.5)).unwrap();
         assert_eq!(g.at(1, r, c), 1.0);

@@ -31,7 +31,10 @@ impl SimError {
     pub fn is_bad_input(&self) -> bool {
         match self {
             SimError::Recording(RecordingError::Write { .. }) => false,
-            SimError::Params(_) | SimError::Recording(_) | SimError::Recorded(_) | SimError::Intersection(IntersectionError::Params(_)) => true,
+            SimError::Params(_)
+            | SimError::Recording(_)
+            | SimError::Recorded(_)
+            | SimError::Intersection(IntersectionError::Params(_)) => true,
             SimError::Intersection(_) | SimError::Env(_) => false,
         }
     }
@@ -46,6 +49,12 @@ pub fn open(task: &Task, params: SimParams) -> Result<Box<dyn Env>, SimError> {
 }
 
 /// Opens a recorded task as itself, for what only a recording has (its tracks).
-pub fn open_recorded(task: &RecordedTask, params: SimParams) -> Result<RecordedIntersection, SimError> {
-    Ok(RecordedIntersection::new(&Recording::load_expecting(&task.file, &task.sha256)?, params)?)
+pub fn open_recorded(
+    task: &RecordedTask,
+    params: SimParams,
+) -> Result<RecordedIntersection, SimError> {
+    Ok(RecordedIntersection::new(
+        &Recording::load_expecting(&task.file, &task.sha256)?,
+        params,
+    )?)
 }

@@ -99,7 +99,10 @@ mod tests {
     fn layout() -> Layout {
         Layout {
             ego_path: vec![Vec2::new(0.0, 0.0), Vec2::new(0.0, 30.0)],
-            lanes: vec![LaneShape { id: "we_in_0".into(), shape: vec![Vec2::new(-300.0, 5.0), Vec2::new(100.0, 5.0)] }],
+            lanes: vec![LaneShape {
+                id: "we_in_0".into(),
+                shape: vec![Vec2::new(-300.0, 5.0), Vec2::new(100.0, 5.0)],
+            }],
             conflicts: vec![Conflict {
                 lane: 0,
                 point: Vec2::new(0.0, 5.0),
@@ -115,7 +118,16 @@ mod tests {
     }
 
     fn scene(x: f64, speed: f64) -> Scene {
-        Scene { cars: vec![Car { id: String::new(), pos: Vec2::new(x, 5.0), speed, heading_deg: 90.0, size: None }], step: 0 }
+        Scene {
+            cars: vec![Car {
+                id: String::new(),
+                pos: Vec2::new(x, 5.0),
+                speed,
+                heading_deg: 90.0,
+                size: None,
+            }],
+            step: 0,
+        }
     }
 
     #[test]
@@ -127,7 +139,10 @@ mod tests {
         // On the point: passes (5 + 3.2) m later, 0.41 s, before the ego enters at 1 s.
         assert!((Ttc::min_margin(&scene(0.0, 20.0), &layout()) - (1.0 - 8.2 / 20.0)).abs() < 1e-9);
         // Well past it: no threat.
-        assert_eq!(Ttc::min_margin(&scene(20.0, 20.0), &layout()), f64::INFINITY);
+        assert_eq!(
+            Ttc::min_margin(&scene(20.0, 20.0), &layout()),
+            f64::INFINITY
+        );
     }
 
     #[test]
@@ -138,10 +153,26 @@ mod tests {
         // after the ego clears at 2.5 s. Measured along its heading alone it
         // would not count at all.
         let mut l = layout();
-        l.lanes[0].shape = vec![Vec2::new(-20.0, -30.0), Vec2::new(-20.0, 5.0), Vec2::new(100.0, 5.0)];
+        l.lanes[0].shape = vec![
+            Vec2::new(-20.0, -30.0),
+            Vec2::new(-20.0, 5.0),
+            Vec2::new(100.0, 5.0),
+        ];
         l.conflicts[0].lane_distance = 35.0 + 20.0;
-        let car = Car { id: String::new(), pos: Vec2::new(-20.0, -10.0), speed: 10.0, heading_deg: 0.0, size: None };
-        let m = Ttc::min_margin(&Scene { cars: vec![car], step: 0 }, &l);
+        let car = Car {
+            id: String::new(),
+            pos: Vec2::new(-20.0, -10.0),
+            speed: 10.0,
+            heading_deg: 0.0,
+            size: None,
+        };
+        let m = Ttc::min_margin(
+            &Scene {
+                cars: vec![car],
+                step: 0,
+            },
+            &l,
+        );
         assert!((m - 1.0).abs() < 1e-9, "{m}");
     }
 

@@ -23,7 +23,11 @@ pub struct Episode {
 }
 
 /// Plays one episode from `episode_seed` to its end.
-pub fn play(env: &mut dyn Env, policy: &mut dyn Policy, episode_seed: u64) -> Result<Episode, EnvError> {
+pub fn play(
+    env: &mut dyn Env,
+    policy: &mut dyn Policy,
+    episode_seed: u64,
+) -> Result<Episode, EnvError> {
     let mut obs = env.reset(episode_seed)?;
     let block = env.traffic_block();
     let (mut decisions, mut steps, mut reward) = (0u32, 0u32, 0.0);
@@ -35,7 +39,14 @@ pub fn play(env: &mut dyn Env, policy: &mut dyn Policy, episode_seed: u64) -> Re
         reward += step.reward;
         obs = step.obs;
         if let Some(outcome) = step.outcome {
-            return Ok(Episode { outcome, decisions, steps, reward, time_to_cross: env.time_to_cross(), block });
+            return Ok(Episode {
+                outcome,
+                decisions,
+                steps,
+                reward,
+                time_to_cross: env.time_to_cross(),
+                block,
+            });
         }
     }
 }
@@ -81,7 +92,13 @@ impl Summary {
         if self.blocks.is_empty() {
             wilson(hits, self.episodes)
         } else {
-            block_bootstrap(&self.blocks.values().map(|c| (c[column], c[0])).collect::<Vec<_>>())
+            block_bootstrap(
+                &self
+                    .blocks
+                    .values()
+                    .map(|c| (c[column], c[0]))
+                    .collect::<Vec<_>>(),
+            )
         }
     }
     pub fn success(&self) -> Rate {
@@ -95,13 +112,19 @@ impl Summary {
     }
     /// Mean time to cross over successful episodes, s.
     pub fn mean_time_to_cross(&self) -> Option<f64> {
-        (!self.crossing_times.is_empty()).then(|| self.crossing_times.iter().sum::<f64>() / self.crossing_times.len() as f64)
+        (!self.crossing_times.is_empty())
+            .then(|| self.crossing_times.iter().sum::<f64>() / self.crossing_times.len() as f64)
     }
 }
 
 /// Plays episodes `0..episodes`; episode `i` draws its traffic from
 /// `derive_seed(seed, i)`, so every policy meets the same traffic.
-pub fn run(env: &mut dyn Env, policy: &mut dyn Policy, episodes: u64, seed: u64) -> Result<Summary, EnvError> {
+pub fn run(
+    env: &mut dyn Env,
+    policy: &mut dyn Policy,
+    episodes: u64,
+    seed: u64,
+) -> Result<Summary, EnvError> {
     let mut summary = Summary::default();
     for i in 0..episodes {
         summary.add(&play(env, policy, derive_seed(seed, i))?);

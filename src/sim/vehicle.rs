@@ -23,21 +23,33 @@ pub fn time_to_travel(distance: f64, accel: f64, cap: f64) -> f64 {
 /// Where the ego's path meets each lane, ordered along the path, with the
 /// times its fixed profile (accelerating at `accel` up to `turn_speed`)
 /// enters and clears each lane.
-pub fn conflicts(ego_path: &[Vec2], lanes: &[LaneShape], lane_width: f64, accel: f64, turn_speed: f64) -> Vec<Conflict> {
+pub fn conflicts(
+    ego_path: &[Vec2],
+    lanes: &[LaneShape],
+    lane_width: f64,
+    accel: f64,
+    turn_speed: f64,
+) -> Vec<Conflict> {
     let half = lane_width / 2.0 + EGO_HALF_WIDTH;
     let mut out: Vec<Conflict> = lanes
         .iter()
         .enumerate()
         .filter_map(|(lane, l)| {
-            first_contact(ego_path, &l.shape, half, 0.25).map(|(path_distance, point, direction)| Conflict {
-                lane,
-                point,
-                direction,
-                lane_distance: closest(&l.shape, point).s,
-                path_distance,
-                ego_enter_time: time_to_travel(path_distance, accel, turn_speed),
-                ego_clear_time: time_to_travel(path_distance + 2.0 * half + EGO_LENGTH, accel, turn_speed),
-            })
+            first_contact(ego_path, &l.shape, half, 0.25).map(
+                |(path_distance, point, direction)| Conflict {
+                    lane,
+                    point,
+                    direction,
+                    lane_distance: closest(&l.shape, point).s,
+                    path_distance,
+                    ego_enter_time: time_to_travel(path_distance, accel, turn_speed),
+                    ego_clear_time: time_to_travel(
+                        path_distance + 2.0 * half + EGO_LENGTH,
+                        accel,
+                        turn_speed,
+                    ),
+                },
+            )
         })
         .collect();
     out.sort_by(|a, b| a.path_distance.total_cmp(&b.path_distance));

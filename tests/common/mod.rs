@@ -10,7 +10,9 @@ use std::process::Command;
 /// lists the rendered figures and logs a marker, so the check cannot pass
 /// with console logging broken.
 pub fn report_renders_in_headless_chromium(rep: &Path, figures: &[&str]) {
-    let chromium = ["/usr/bin/chromium", "/usr/bin/chromium-browser"].into_iter().find(|p| Path::new(p).exists());
+    let chromium = ["/usr/bin/chromium", "/usr/bin/chromium-browser"]
+        .into_iter()
+        .find(|p| Path::new(p).exists());
     let chromium =
         chromium.expect("headless Chromium is needed for the report test: run ./test.sh, which installs Debian's `chromium`, or `apt-get install chromium`");
     let html = std::fs::read_to_string(rep.join("report.html")).unwrap();
@@ -39,18 +41,45 @@ console.log("xfer-probe-done");
             "--dump-dom",
         ])
         .arg(format!("--user-data-dir={}", profile.path().display()))
-        .arg(format!("file://{}", rep.join("probe.html").canonicalize().unwrap().display()))
+        .arg(format!(
+            "file://{}",
+            rep.join("probe.html").canonicalize().unwrap().display()
+        ))
         .output()
         .unwrap();
-    assert!(out.status.success(), "chromium failed: {}", String::from_utf8_lossy(&out.stderr));
-    let (dom, log) = (String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "chromium failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let (dom, log) = (
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr),
+    );
     let console: Vec<&str> = log.lines().filter(|l| l.contains(":CONSOLE")).collect();
-    assert!(console.iter().any(|l| l.contains("xfer-probe-done")), "the probe never ran:\n{log}");
-    let errors: Vec<&&str> = console.iter().filter(|l| !l.contains("xfer-probe-done")).collect();
-    assert!(errors.is_empty(), "the report logged to the console: {errors:#?}");
-    let rendered = dom.split("data-rendered=\"").nth(1).and_then(|s| s.split('"').next()).unwrap_or_default().to_owned();
+    assert!(
+        console.iter().any(|l| l.contains("xfer-probe-done")),
+        "the probe never ran:\n{log}"
+    );
+    let errors: Vec<&&str> = console
+        .iter()
+        .filter(|l| !l.contains("xfer-probe-done"))
+        .collect();
+    assert!(
+        errors.is_empty(),
+        "the report logged to the console: {errors:#?}"
+    );
+    let rendered = dom
+        .split("data-rendered=\"")
+        .nth(1)
+        .and_then(|s| s.split('"').next())
+        .unwrap_or_default()
+        .to_owned();
     for f in figures {
-        assert!(rendered.split(' ').any(|r| r == *f), "figure {f} is not rendered (rendered: {rendered})");
+        assert!(
+            rendered.split(' ').any(|r| r == *f),
+            "figure {f} is not rendered (rendered: {rendered})"
+        );
     }
 }
 
@@ -66,8 +95,10 @@ impl Said {
     pub fn collect(child: &mut std::process::Child) -> Said {
         use std::io::BufRead;
         let text = std::sync::Arc::new(std::sync::Mutex::new(String::new()));
-        let pipes: [Box<dyn std::io::Read + Send>; 2] =
-            [Box::new(child.stdout.take().expect("piped stdout")), Box::new(child.stderr.take().expect("piped stderr"))];
+        let pipes: [Box<dyn std::io::Read + Send>; 2] = [
+            Box::new(child.stdout.take().expect("piped stdout")),
+            Box::new(child.stderr.take().expect("piped stderr")),
+        ];
         let readers = pipes
             .into_iter()
             .map(|pipe| {
@@ -96,7 +127,11 @@ impl Said {
     pub fn wait_for(&self, needle: &str, limit: std::time::Duration) {
         let start = std::time::Instant::now();
         while !self.has(needle) {
-            assert!(start.elapsed() < limit, "no `{needle}` within {limit:?} in:\n{}", self.text());
+            assert!(
+                start.elapsed() < limit,
+                "no `{needle}` within {limit:?} in:\n{}",
+                self.text()
+            );
             std::thread::sleep(std::time::Duration::from_millis(50));
         }
     }

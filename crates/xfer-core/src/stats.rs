@@ -24,7 +24,10 @@ impl Rate {
     pub fn method(&self) -> String {
         match self.blocks {
             None => "95% Wilson intervals".into(),
-            Some(b) => format!("95% block-bootstrap intervals over {b} independent stretch{} of the recording", if b == 1 { "" } else { "es" }),
+            Some(b) => format!(
+                "95% block-bootstrap intervals over {b} independent stretch{} of the recording",
+                if b == 1 { "" } else { "es" }
+            ),
         }
     }
 }
@@ -44,16 +47,29 @@ pub const BOOTSTRAP_SEED: u64 = 2017;
 /// the interval is [0, 1].
 pub fn block_bootstrap(blocks: &[(u64, u64)]) -> Rate {
     let (hits, trials) = blocks.iter().fold((0, 0), |(h, n), b| (h + b.0, n + b.1));
-    let estimate = if trials == 0 { f64::NAN } else { hits as f64 / trials as f64 };
+    let estimate = if trials == 0 {
+        f64::NAN
+    } else {
+        hits as f64 / trials as f64
+    };
     let b = blocks.len() as u64;
-    let mut rate = Rate { successes: hits, trials, estimate, low: 0.0, high: 1.0, blocks: Some(b) };
+    let mut rate = Rate {
+        successes: hits,
+        trials,
+        estimate,
+        low: 0.0,
+        high: 1.0,
+        blocks: Some(b),
+    };
     if blocks.len() < 2 {
         return rate;
     }
     let mut rng = Rng::new(BOOTSTRAP_SEED);
     let mut draws: Vec<f64> = (0..BOOTSTRAP_REPS)
         .map(|_| {
-            let (h, n) = (0..blocks.len()).map(|_| blocks[rng.below(b) as usize]).fold((0, 0), |(h, n), x| (h + x.0, n + x.1));
+            let (h, n) = (0..blocks.len())
+                .map(|_| blocks[rng.below(b) as usize])
+                .fold((0, 0), |(h, n), x| (h + x.0, n + x.1));
             h as f64 / n.max(1) as f64
         })
         .collect();
@@ -72,7 +88,14 @@ pub fn block_bootstrap(blocks: &[(u64, u64)]) -> Rate {
 /// The 95% Wilson score interval for `successes` out of `trials`.
 pub fn wilson(successes: u64, trials: u64) -> Rate {
     if trials == 0 {
-        return Rate { successes, trials, estimate: f64::NAN, low: 0.0, high: 1.0, blocks: None };
+        return Rate {
+            successes,
+            trials,
+            estimate: f64::NAN,
+            low: 0.0,
+            high: 1.0,
+            blocks: None,
+        };
     }
     let n = trials as f64;
     let p = successes as f64 / n;
@@ -80,7 +103,14 @@ pub fn wilson(successes: u64, trials: u64) -> Rate {
     let denom = 1.0 + z2 / n;
     let centre = (p + z2 / (2.0 * n)) / denom;
     let half = Z95 * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt() / denom;
-    Rate { successes, trials, estimate: p, low: (centre - half).max(0.0), high: (centre + half).min(1.0), blocks: None }
+    Rate {
+        successes,
+        trials,
+        estimate: p,
+        low: (centre - half).max(0.0),
+        high: (centre + half).min(1.0),
+        blocks: None,
+    }
 }
 
 #[cfg(test)]
@@ -91,7 +121,10 @@ mod tests {
     fn matches_known_values() {
         // 8 of 10: Wilson 95% interval (0.4902, 0.9433).
         let r = wilson(8, 10);
-        assert!((r.low - 0.4902).abs() < 1e-4 && (r.high - 0.9433).abs() < 1e-4, "{r:?}");
+        assert!(
+            (r.low - 0.4902).abs() < 1e-4 && (r.high - 0.9433).abs() < 1e-4,
+            "{r:?}"
+        );
         let all = wilson(50, 50);
         assert_eq!(all.high, 1.0);
         assert!((all.low - 0.9287).abs() < 1e-4, "{all:?}");
@@ -108,11 +141,17 @@ mod tests {
         // As wide as 12 of 20 independent trials (Wilson 0.39–0.78), far wider than 120 of 200.
         let w = wilson(120, 200);
         assert!(r.high - r.low > 2.5 * (w.high - w.low), "{r:?} vs {w:?}");
-        assert!(r.low > 0.3 && r.low < 0.45 && r.high > 0.75 && r.high < 0.9, "{r:?}");
+        assert!(
+            r.low > 0.3 && r.low < 0.45 && r.high > 0.75 && r.high < 0.9,
+            "{r:?}"
+        );
         // Independent trials in many small blocks: close to Wilson.
         let many: Vec<(u64, u64)> = (0..200).map(|i| (u64::from(i % 5 < 3), 1)).collect();
         let m = block_bootstrap(&many);
-        assert!((m.low - w.low).abs() < 0.02 && (m.high - w.high).abs() < 0.02, "{m:?} vs {w:?}");
+        assert!(
+            (m.low - w.low).abs() < 0.02 && (m.high - w.high).abs() < 0.02,
+            "{m:?} vs {w:?}"
+        );
         // The same blocks, the same interval.
         assert_eq!(block_bootstrap(&blocks), r);
         // One block: nothing is known of the spread.

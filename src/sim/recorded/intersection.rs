@@ -19,7 +19,9 @@
 //!   car. Collisions bridge dropouts: a car does not vanish because its track did.
 use crate::rng::Rng;
 use crate::sim::env::{Action, Env, EnvError, EpisodeOver, LaneShape, Layout, Scene, Step};
-use crate::sim::geometry::{inside, length, point_at, sumo_angle_from_yaw, wrap_deg, Footprint, Frame, Vec2};
+use crate::sim::geometry::{
+    inside, length, point_at, sumo_angle_from_yaw, wrap_deg, Footprint, Frame, Vec2,
+};
 use crate::sim::observation::{Car, Grid};
 use crate::sim::outcome::Outcome;
 use crate::sim::params::{ParamsError, SimParams};
@@ -57,7 +59,11 @@ struct LocalTrack {
 
 /// Interpolates between two samples at `t` (angles the short way round).
 fn lerp(a: &Sample, b: &Sample, t: f64) -> Sample {
-    let u = if b.t > a.t { ((t - a.t) / (b.t - a.t)).clamp(0.0, 1.0) } else { 0.0 };
+    let u = if b.t > a.t {
+        ((t - a.t) / (b.t - a.t)).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
     Sample {
         t,
         pos: a.pos.add(b.pos.sub(a.pos).scale(u)),
@@ -87,10 +93,16 @@ impl LocalTrack {
 
 /// For each second from `start`, the tracks whose span touches it, in track order.
 fn alive_index(tracks: &[LocalTrack], start: f64) -> Vec<Vec<usize>> {
-    let end = tracks.iter().map(|t| t.samples[t.samples.len() - 1].t).fold(start, f64::max);
+    let end = tracks
+        .iter()
+        .map(|t| t.samples[t.samples.len() - 1].t)
+        .fold(start, f64::max);
     let mut alive = vec![Vec::new(); (end - start) as usize + 1];
     for (i, tr) in tracks.iter().enumerate() {
-        let (a, z) = (tr.samples[0].t - start, tr.samples[tr.samples.len() - 1].t - start);
+        let (a, z) = (
+            tr.samples[0].t - start,
+            tr.samples[tr.samples.len() - 1].t - start,
+        );
         for bucket in alive.iter_mut().take(z as usize + 1).skip(a as usize) {
             bucket.push(i);
         }
@@ -100,7 +112,10 @@ fn alive_index(tracks: &[LocalTrack], start: f64) -> Vec<Vec<usize>> {
 
 /// The ego frame of an intersection file: origin at the stop line, +y along the ego's heading.
 fn ego_frame(info: &IntersectionFile) -> Frame {
-    Frame { origin: Vec2::new(info.stop_line.x, info.stop_line.y), heading_deg: sumo_angle_from_yaw(info.stop_line.psi_rad) }
+    Frame {
+        origin: Vec2::new(info.stop_line.x, info.stop_line.y),
+        heading_deg: sumo_angle_from_yaw(info.stop_line.psi_rad),
+    }
 }
 
 /// An intersection file's fixed geometry in the ego frame: what the replay
@@ -112,10 +127,27 @@ pub fn layout(info: &IntersectionFile, params: &SimParams) -> Layout {
     if ego_path[0].norm() > 0.5 {
         ego_path.insert(0, Vec2::new(0.0, 0.0));
     }
-    let turn_speed = info.turn_speed.unwrap_or(params.ego_max_speed).min(params.ego_max_speed);
-    let lanes: Vec<LaneShape> = info.lanes().into_iter().enumerate().map(|(i, l)| LaneShape { id: format!("lane{i}"), shape: local(l) }).collect();
+    let turn_speed = info
+        .turn_speed
+        .unwrap_or(params.ego_max_speed)
+        .min(params.ego_max_speed);
+    let lanes: Vec<LaneShape> = info
+        .lanes()
+        .into_iter()
+        .enumerate()
+        .map(|(i, l)| LaneShape {
+            id: format!("lane{i}"),
+            shape: local(l),
+        })
+        .collect();
     Layout {
-        conflicts: conflicts(&ego_path, &lanes, params.lane_width, params.ego_accel, turn_speed),
+        conflicts: conflicts(
+            &ego_path,
+            &lanes,
+            params.lane_width,
+            params.ego_accel,
+            turn_speed,
+        ),
         ego_path,
         lanes,
         lane_width: params.lane_width,
@@ -156,7 +188,10 @@ pub struct RecordedIntersection {
 
 impl RecordedIntersection {
     /// Prepares `recording` for replay under `params`.
-    pub fn new(recording: &Recording, params: SimParams) -> Result<RecordedIntersection, RecordedError> {
+    pub fn new(
+        recording: &Recording,
+        params: SimParams,
+    ) -> Result<RecordedIntersection, RecordedError> {
         params.validate()?;
         recording.fits(&params)?;
         let info = &recording.info;
@@ -164,12 +199,23 @@ impl RecordedIntersection {
         let layout = layout(info, &params);
         let (ego_path, zone) = (&layout.ego_path, &layout.junction);
         let total = length(ego_path);
-        let samples: Vec<f64> = (0..=(total * 20.0) as usize).map(|i| i as f64 / 20.0).collect();
-        let in_zone: Vec<f64> = samples.iter().copied().filter(|s| inside(zone, point_at(ego_path, *s))).collect();
+        let samples: Vec<f64> = (0..=(total * 20.0) as usize)
+            .map(|i| i as f64 / 20.0)
+            .collect();
+        let in_zone: Vec<f64> = samples
+            .iter()
+            .copied()
+            .filter(|s| inside(zone, point_at(ego_path, *s)))
+            .collect();
         let (Some(&zone_entry), Some(&zone_exit)) = (in_zone.first(), in_zone.last()) else {
-            return Err(RecordedError::NoConflict { file: recording.file.clone() });
+            return Err(RecordedError::NoConflict {
+                file: recording.file.clone(),
+            });
         };
-        let turn_speed = info.turn_speed.unwrap_or(params.ego_max_speed).min(params.ego_max_speed);
+        let turn_speed = info
+            .turn_speed
+            .unwrap_or(params.ego_max_speed)
+            .min(params.ego_max_speed);
         let tracks: Vec<LocalTrack> = recording
             .tracks
             .iter()
@@ -180,7 +226,12 @@ impl RecordedIntersection {
                 samples: t
                     .samples
                     .iter()
-                    .map(|s| Sample { t: s.t, pos: frame.to_local(s.pos), speed: s.speed, heading_deg: frame.to_local_angle(s.heading_deg) })
+                    .map(|s| Sample {
+                        t: s.t,
+                        pos: frame.to_local(s.pos),
+                        speed: s.speed,
+                        heading_deg: frame.to_local_angle(s.heading_deg),
+                    })
                     .collect(),
             })
             .collect();
@@ -189,7 +240,11 @@ impl RecordedIntersection {
         let lead_in = EGO_LENGTH + 1.0;
         let mut body_path = vec![Vec2::new(0.0, -lead_in)];
         body_path.extend(ego_path.iter().copied());
-        let labels = info.labels.as_ref().map(|l| l.iter().map(|[a, z]| (*a as f64 / 1000.0, *z as f64 / 1000.0)).collect());
+        let labels = info.labels.as_ref().map(|l| {
+            l.iter()
+                .map(|[a, z]| (*a as f64 / 1000.0, *z as f64 / 1000.0))
+                .collect()
+        });
         Ok(RecordedIntersection {
             name: recording.name.clone(),
             tracks,
@@ -237,7 +292,13 @@ impl RecordedIntersection {
     pub fn track_lines(&self, t0: f64, t1: f64) -> Vec<Vec<Vec2>> {
         self.tracks
             .iter()
-            .map(|tr| tr.samples.iter().filter(|s| (t0..=t1).contains(&s.t)).map(|s| s.pos).collect::<Vec<_>>())
+            .map(|tr| {
+                tr.samples
+                    .iter()
+                    .filter(|s| (t0..=t1).contains(&s.t))
+                    .map(|s| s.pos)
+                    .collect::<Vec<_>>()
+            })
             .filter(|line| line.len() > 1)
             .collect()
     }
@@ -245,7 +306,11 @@ impl RecordedIntersection {
     /// The tracks that may be alive at `t`.
     fn near(&self, t: f64) -> impl Iterator<Item = &LocalTrack> {
         let bucket = ((t - self.start).max(0.0) as usize).min(self.alive.len().saturating_sub(1));
-        self.alive.get(bucket).into_iter().flatten().map(|&i| &self.tracks[i])
+        self.alive
+            .get(bucket)
+            .into_iter()
+            .flatten()
+            .map(|&i| &self.tracks[i])
     }
 
     fn observe(&mut self) {
@@ -263,21 +328,34 @@ impl RecordedIntersection {
             })
             .collect();
         self.obs = Grid::from_cars(&cars, self.params.speed_limit);
-        self.scene = Scene { cars, step: self.step };
+        self.scene = Scene {
+            cars,
+            step: self.step,
+        };
     }
 
     /// The ego's footprint with its front bumper `s` m along its path.
     fn ego_footprint(&self, s: f64) -> Footprint {
         let c = s + self.lead_in - EGO_LENGTH / 2.0;
         let dir = point_at(&self.body_path, c + 0.5).sub(point_at(&self.body_path, c - 0.5));
-        Footprint { centre: point_at(&self.body_path, c), heading_deg: dir.angle_deg(), length: EGO_LENGTH, width: 2.0 * EGO_HALF_WIDTH }
+        Footprint {
+            centre: point_at(&self.body_path, c),
+            heading_deg: dir.angle_deg(),
+            length: EGO_LENGTH,
+            width: 2.0 * EGO_HALF_WIDTH,
+        }
     }
 
     fn collides(&self, t: f64, s: f64) -> bool {
         let ego = self.ego_footprint(s);
         self.near(t).any(|tr| {
             tr.at(t, None).is_some_and(|x| {
-                let car = Footprint { centre: x.pos, heading_deg: x.heading_deg, length: tr.length, width: tr.width };
+                let car = Footprint {
+                    centre: x.pos,
+                    heading_deg: x.heading_deg,
+                    length: tr.length,
+                    width: tr.width,
+                };
                 car.centre.sub(ego.centre).norm() < 12.0 && ego.overlaps(&car)
             })
         })
@@ -285,7 +363,9 @@ impl RecordedIntersection {
 
     /// Whether the labels call going at `t` safe (`None` without labels).
     fn labelled_safe(&self, t: f64) -> Option<bool> {
-        self.labels.as_ref().map(|l| l.iter().any(|(a, z)| *a <= t && t <= *z))
+        self.labels
+            .as_ref()
+            .map(|l| l.iter().any(|(a, z)| *a <= t && t <= *z))
     }
 
     /// Drives from a go at the recording time `t_go`, with `steps_left`
@@ -294,10 +374,18 @@ impl RecordedIntersection {
     fn drive_from(&self, t_go: f64, steps_left: u32, by_geometry: bool) -> (Outcome, u32) {
         let p = &self.params;
         let dt = p.step_length;
-        let safe = if by_geometry { None } else { self.labelled_safe(t_go) };
+        let safe = if by_geometry {
+            None
+        } else {
+            self.labelled_safe(t_go)
+        };
         let (mut speed, mut odometer) = (0.0f64, 0.0f64);
         for step in 1..=steps_left {
-            let cap = if odometer < self.zone_exit { self.turn_speed } else { p.ego_max_speed };
+            let cap = if odometer < self.zone_exit {
+                self.turn_speed
+            } else {
+                p.ego_max_speed
+            };
             speed = (speed + p.ego_accel * dt).min(cap);
             let before = odometer;
             odometer += speed * dt;
@@ -335,7 +423,12 @@ impl RecordedIntersection {
             let go = self.go_step.unwrap_or(self.step);
             self.crossed_in = Some((self.step - go) as f64 * self.params.step_length);
         }
-        Step { obs: self.obs.clone(), reward: reward + terminal, steps, outcome: Some(outcome) }
+        Step {
+            obs: self.obs.clone(),
+            reward: reward + terminal,
+            steps,
+            outcome: Some(outcome),
+        }
     }
 }
 
@@ -372,7 +465,12 @@ impl Env for RecordedIntersection {
                 if self.step >= max {
                     return Ok(self.finish(Outcome::Timeout, reward, steps));
                 }
-                Ok(Step { obs: self.obs.clone(), reward, steps, outcome: None })
+                Ok(Step {
+                    obs: self.obs.clone(),
+                    reward,
+                    steps,
+                    outcome: None,
+                })
             }
         }
     }
@@ -410,10 +508,17 @@ mod tests {
             tracks: vec!["t.csv".into()],
             synthetic: true,
             source: String::new(),
-            stop_line: Pose { x: 0.0, y: -8.0, psi_rad: std::f64::consts::FRAC_PI_2 },
+            stop_line: Pose {
+                x: 0.0,
+                y: -8.0,
+                psi_rad: std::f64::consts::FRAC_PI_2,
+            },
             ego_path: vec![[0.0, -8.0], [0.0, 40.0]],
             conflict_zone: vec![[-4.0, -4.0], [4.0, -4.0], [4.0, 4.0], [-4.0, 4.0]],
-            bounds: Bounds { x: [-200.0, 200.0], y: [-200.0, 200.0] },
+            bounds: Bounds {
+                x: [-200.0, 200.0],
+                y: [-200.0, 200.0],
+            },
             turn_speed: None,
             lanes: vec![vec![[-100.0, 0.0], [100.0, 0.0]]],
             labels,
@@ -450,7 +555,9 @@ mod tests {
 
     #[test]
     fn labels_decide_when_given() {
-        let r = RecordedIntersection::new(&recording(Some(vec![[3000, 4000]])), SimParams::default()).unwrap();
+        let r =
+            RecordedIntersection::new(&recording(Some(vec![[3000, 4000]])), SimParams::default())
+                .unwrap();
         assert_eq!(r.drive_from(3.5, 100, false).0, Outcome::Success);
         assert_eq!(r.drive_from(7.5, 100, false).0, Outcome::Collision);
         assert_eq!(r.drive_from(3.5, 100, true).0, Outcome::Collision);
@@ -495,13 +602,35 @@ mod tests {
                 })
             })
             .collect();
-        let rec = Recording::from_rows("t".into(), "t.yaml".into(), "x".into(), base.info.clone(), &rows);
-        let r = RecordedIntersection::new(&rec, SimParams { max_steps: 20, ..SimParams::default() }).unwrap();
+        let rec = Recording::from_rows(
+            "t".into(),
+            "t.yaml".into(),
+            "x".into(),
+            base.info.clone(),
+            &rows,
+        );
+        let r = RecordedIntersection::new(
+            &rec,
+            SimParams {
+                max_steps: 20,
+                ..SimParams::default()
+            },
+        )
+        .unwrap();
         assert_eq!(r.tracks.len(), 10);
         for i in 0..300 {
             let t = i as f64 * 0.0937;
-            let all: Vec<&str> = r.tracks.iter().filter(|tr| tr.at(t, None).is_some()).map(|tr| tr.id.as_str()).collect();
-            let near: Vec<&str> = r.near(t).filter(|tr| tr.at(t, None).is_some()).map(|tr| tr.id.as_str()).collect();
+            let all: Vec<&str> = r
+                .tracks
+                .iter()
+                .filter(|tr| tr.at(t, None).is_some())
+                .map(|tr| tr.id.as_str())
+                .collect();
+            let near: Vec<&str> = r
+                .near(t)
+                .filter(|tr| tr.at(t, None).is_some())
+                .map(|tr| tr.id.as_str())
+                .collect();
             assert_eq!(all, near, "at {t}");
             assert!(r.near(t).count() <= 5, "the index should narrow the search");
         }
@@ -509,7 +638,10 @@ mod tests {
 
     #[test]
     fn waiting_runs_into_the_cap() {
-        let p = SimParams { max_steps: 10, ..SimParams::default() };
+        let p = SimParams {
+            max_steps: 10,
+            ..SimParams::default()
+        };
         let mut r = RecordedIntersection::new(&recording(None), p).unwrap();
         r.reset(1).unwrap();
         let s = r.step(Action::Wait(8)).unwrap();

@@ -68,9 +68,18 @@ impl RecordOptions {
     /// Checks every option, reporting all problems together.
     pub fn validate(&self) -> Result<(), ParamsError> {
         let mut errors = Vec::new();
-        let mut check = |ok: bool, field: &'static str, value: f64, problem: &'static str, hint: &'static str| {
+        let mut check = |ok: bool,
+                         field: &'static str,
+                         value: f64,
+                         problem: &'static str,
+                         hint: &'static str| {
             if !ok {
-                errors.push(ParamError { field, value: value.to_string(), problem, hint });
+                errors.push(ParamError {
+                    field,
+                    value: value.to_string(),
+                    problem,
+                    hint,
+                });
             }
         };
         let nonneg = |x: f64| x.is_finite() && x >= 0.0;
@@ -81,11 +90,41 @@ impl RecordOptions {
             "must be between 1 and 3600",
             "about a minute is enough for the shipped recordings",
         );
-        check((10..=1000).contains(&self.frame_ms), "frame_ms", self.frame_ms as f64, "must be between 10 and 1000 ms", "INTERACTION uses 100");
-        check(nonneg(self.position_noise), "position_noise", self.position_noise, "must be zero or more metres", "the default is 0.15");
-        check(nonneg(self.speed_noise), "speed_noise", self.speed_noise, "must be zero or more m/s", "the default is 0.3");
-        check(nonneg(self.heading_noise), "heading_noise", self.heading_noise, "must be zero or more radians", "the default is 0.03");
-        check((0.0..1.0).contains(&self.dropout_rate), "dropout", self.dropout_rate, "must be a probability in [0, 1)", "the default is 0.01");
+        check(
+            (10..=1000).contains(&self.frame_ms),
+            "frame_ms",
+            self.frame_ms as f64,
+            "must be between 10 and 1000 ms",
+            "INTERACTION uses 100",
+        );
+        check(
+            nonneg(self.position_noise),
+            "position_noise",
+            self.position_noise,
+            "must be zero or more metres",
+            "the default is 0.15",
+        );
+        check(
+            nonneg(self.speed_noise),
+            "speed_noise",
+            self.speed_noise,
+            "must be zero or more m/s",
+            "the default is 0.3",
+        );
+        check(
+            nonneg(self.heading_noise),
+            "heading_noise",
+            self.heading_noise,
+            "must be zero or more radians",
+            "the default is 0.03",
+        );
+        check(
+            (0.0..1.0).contains(&self.dropout_rate),
+            "dropout",
+            self.dropout_rate,
+            "must be a probability in [0, 1)",
+            "the default is 0.01",
+        );
         check(
             self.dropout_frames.is_finite() && self.dropout_frames >= 1.0,
             "dropout_frames",
@@ -114,7 +153,10 @@ pub struct Recorded {
 }
 
 fn world(frame: &crate::sim::geometry::Frame, pts: &[Vec2]) -> Vec<[f64; 2]> {
-    pts.iter().map(|p| frame.to_world(*p)).map(|p| [round(p.x, 2), round(p.y, 2)]).collect()
+    pts.iter()
+        .map(|p| frame.to_world(*p))
+        .map(|p| [round(p.x, 2), round(p.y, 2)])
+        .collect()
 }
 
 fn round(x: f64, digits: i32) -> f64 {
@@ -128,7 +170,11 @@ pub fn record(opts: &RecordOptions, params: SimParams, out: &Path) -> Result<Rec
     opts.validate()?;
     let dt = opts.frame_ms as f64 / 1000.0;
     let frames = (opts.seconds / dt).round() as u32;
-    let params = SimParams { step_length: dt, max_steps: frames + 1, ..params };
+    let params = SimParams {
+        step_length: dt,
+        max_steps: frames + 1,
+        ..params
+    };
     params.validate()?;
     let mut env = Intersection::new(opts.task, params.clone())?;
     env.reset(opts.seed)?;
@@ -163,7 +209,12 @@ pub fn record(opts: &RecordOptions, params: SimParams, out: &Path) -> Result<Rec
         }
     }
     // By track number (not its text), then frame.
-    truth.sort_by_key(|r| (r.track_id.parse::<u64>().expect("numbered above"), r.frame_id));
+    truth.sort_by_key(|r| {
+        (
+            r.track_id.parse::<u64>().expect("numbered above"),
+            r.frame_id,
+        )
+    });
 
     let layout = env.layout().clone();
     let mut all: Vec<Vec2> = layout.ego_path.clone();
@@ -172,7 +223,11 @@ pub fn record(opts: &RecordOptions, params: SimParams, out: &Path) -> Result<Rec
     let lo = |f: fn(&Vec2) -> f64| all.iter().map(f).fold(f64::INFINITY, f64::min);
     let hi = |f: fn(&Vec2) -> f64| all.iter().map(f).fold(f64::NEG_INFINITY, f64::max);
     let margin = 20.0;
-    let stem = out.file_stem().unwrap_or_default().to_string_lossy().into_owned();
+    let stem = out
+        .file_stem()
+        .unwrap_or_default()
+        .to_string_lossy()
+        .into_owned();
     let mut info = IntersectionFile {
         tracks: vec![PathBuf::from(format!("{stem}.csv"))],
         synthetic: true,
@@ -197,10 +252,27 @@ pub fn record(opts: &RecordOptions, params: SimParams, out: &Path) -> Result<Rec
     // Labels from the noise-free tracks.
     let mut safe_fraction = None;
     if opts.labels {
-        let exact = Recording::from_rows(stem.clone(), out.to_owned(), String::new(), info.clone(), &truth);
-        let judge = RecordedIntersection::new(&exact, SimParams { max_steps: 1, ..params.clone() })?;
+        let exact = Recording::from_rows(
+            stem.clone(),
+            out.to_owned(),
+            String::new(),
+            info.clone(),
+            &truth,
+        );
+        let judge = RecordedIntersection::new(
+            &exact,
+            SimParams {
+                max_steps: 1,
+                ..params.clone()
+            },
+        )?;
         let last = exact.end - LABEL_HORIZON_S;
-        let (mut intervals, mut open, mut judged, mut safe): (Vec<[u64; 2]>, Option<[u64; 2]>, u64, u64) = (Vec::new(), None, 0, 0);
+        let (mut intervals, mut open, mut judged, mut safe): (
+            Vec<[u64; 2]>,
+            Option<[u64; 2]>,
+            u64,
+            u64,
+        ) = (Vec::new(), None, 0, 0);
         for k in 1..=frames as u64 {
             let ms = k * opts.frame_ms;
             let t = ms as f64 / 1000.0;

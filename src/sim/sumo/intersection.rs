@@ -140,7 +140,10 @@ impl Intersection {
         let approach_shape: Vec<Vec2> = sumo.lane_shape(approach)?.into_iter().map(v2).collect();
         let stop = *approach_shape.last().expect("lane shape");
         let before = approach_shape[approach_shape.len() - 2];
-        let frame = Frame { origin: stop, heading_deg: stop.sub(before).angle_deg() };
+        let frame = Frame {
+            origin: stop,
+            heading_deg: stop.sub(before).angle_deg(),
+        };
         let ego_depart_pos = sumo.lane_length(approach)? - 0.01;
 
         let (ego_route, exit_lane) = match task.manoeuvre() {
@@ -164,7 +167,11 @@ impl Intersection {
                 let lvia = sumo.via_lane(&lin, &lout)?;
                 let mut shape: Vec<Vec2> = Vec::new();
                 for l in [&lin, &lvia, &lout] {
-                    shape.extend(sumo.lane_shape(l)?.into_iter().map(|p| frame.to_local(v2(p))));
+                    shape.extend(
+                        sumo.lane_shape(l)?
+                            .into_iter()
+                            .map(|p| frame.to_local(v2(p))),
+                    );
                 }
                 streams.push(Stream {
                     route,
@@ -177,11 +184,28 @@ impl Intersection {
                 lane_shapes.push(LaneShape { id: lin, shape });
             }
         }
-        let conflicts = conflicts(&ego_path, &lane_shapes, params.lane_width, params.ego_accel, junction_speed);
-        let junction = sumo.junction_shape("C")?.into_iter().map(|p| frame.to_local(v2(p))).collect();
-        let range = (HALF_WIDTH.powi(2) + AHEAD.max(BEHIND).powi(2)).sqrt() + stop.norm() + CAR_LENGTH;
+        let conflicts = conflicts(
+            &ego_path,
+            &lane_shapes,
+            params.lane_width,
+            params.ego_accel,
+            junction_speed,
+        );
+        let junction = sumo
+            .junction_shape("C")?
+            .into_iter()
+            .map(|p| frame.to_local(v2(p)))
+            .collect();
+        let range =
+            (HALF_WIDTH.powi(2) + AHEAD.max(BEHIND).powi(2)).sqrt() + stop.norm() + CAR_LENGTH;
         let start_time = sumo.time()?;
-        let layout = Layout { ego_path, lanes: lane_shapes, conflicts, lane_width: params.lane_width, junction };
+        let layout = Layout {
+            ego_path,
+            lanes: lane_shapes,
+            conflicts,
+            lane_width: params.lane_width,
+            junction,
+        };
         Ok(Intersection {
             sumo,
             task,
@@ -230,11 +254,24 @@ impl Intersection {
     /// westbound (`ew`) stream, driving at a constant `speed` that ignores
     /// other vehicles; it appears at the next step. For building exact
     /// scenes, e.g. in tests.
-    pub fn place_car(&mut self, direction: &str, index: u32, pos: f64, speed: f64) -> Result<String, IntersectionError> {
+    pub fn place_car(
+        &mut self,
+        direction: &str,
+        index: u32,
+        pos: f64,
+        speed: f64,
+    ) -> Result<String, IntersectionError> {
         let route = if direction == "we" { "we" } else { "ew" };
         let id = format!("placed{}", self.next_car);
         self.next_car += 1;
-        self.sumo.add_vehicle(&id, route, "car", index, &format!("{pos:.3}"), &format!("{speed:.3}"))?;
+        self.sumo.add_vehicle(
+            &id,
+            route,
+            "car",
+            index,
+            &format!("{pos:.3}"),
+            &format!("{speed:.3}"),
+        )?;
         self.sumo.set_speed_mode(&id, 0)?;
         self.sumo.set_speed(&id, speed)?;
         self.cars.push((id.clone(), 1.0));
@@ -251,10 +288,17 @@ impl Intersection {
         self.frame
     }
 
-    fn add_car(&mut self, route: &str, lane: u32, pos: &str, factor: f64) -> Result<(), IntersectionError> {
+    fn add_car(
+        &mut self,
+        route: &str,
+        lane: u32,
+        pos: &str,
+        factor: f64,
+    ) -> Result<(), IntersectionError> {
         let id = format!("t{}", self.next_car);
         self.next_car += 1;
-        self.sumo.add_vehicle(&id, route, "car", lane, pos, "desired")?;
+        self.sumo
+            .add_vehicle(&id, route, "car", lane, pos, "desired")?;
         self.sumo.set_speed_factor(&id, factor)?;
         self.cars.push((id, factor));
         Ok(())
@@ -302,18 +346,29 @@ impl Intersection {
     fn observe(&mut self) -> Result<(), IntersectionError> {
         let dt = self.params.step_length;
         let now = self.start_time + self.total_steps as f64 * dt;
-        let vehicles = self.sumo.vehicles_near("C", self.range, now - dt / 2.0, now + dt / 2.0)?;
+        let vehicles = self
+            .sumo
+            .vehicles_near("C", self.range, now - dt / 2.0, now + dt / 2.0)?;
         let cars: Vec<Car> = vehicles
             .into_iter()
             .filter(|v| v.id != EGO)
             .map(|v| {
                 let dir = Vec2::from_angle_deg(v.angle_deg);
                 let centre = Vec2::new(v.x, v.y).sub(dir.scale(CAR_LENGTH / 2.0));
-                Car { id: v.id, pos: self.frame.to_local(centre), speed: v.speed, heading_deg: self.frame.to_local_angle(v.angle_deg), size: None }
+                Car {
+                    id: v.id,
+                    pos: self.frame.to_local(centre),
+                    speed: v.speed,
+                    heading_deg: self.frame.to_local_angle(v.angle_deg),
+                    size: None,
+                }
             })
             .collect();
         self.obs = Grid::from_cars(&cars, self.params.speed_limit);
-        self.scene = Scene { cars, step: self.step };
+        self.scene = Scene {
+            cars,
+            step: self.step,
+        };
         Ok(())
     }
 
@@ -324,7 +379,12 @@ impl Intersection {
             let go = self.go_step.unwrap_or(self.step);
             self.crossed_in = Some((self.step - go) as f64 * self.params.step_length);
         }
-        Step { obs: self.obs.clone(), reward: reward + terminal, steps, outcome: Some(outcome) }
+        Step {
+            obs: self.obs.clone(),
+            reward: reward + terminal,
+            steps,
+            outcome: Some(outcome),
+        }
     }
 
     fn drive(&mut self) -> Result<Step, IntersectionError> {
@@ -338,7 +398,11 @@ impl Intersection {
                 let r = steps as f64 * self.params.reward_step;
                 return Ok(self.finish(Outcome::Timeout, r, steps));
             }
-            let cap = if odometer < self.junction_exit { self.junction_speed } else { self.params.ego_max_speed };
+            let cap = if odometer < self.junction_exit {
+                self.junction_speed
+            } else {
+                self.params.ego_max_speed
+            };
             self.ego_speed = (self.ego_speed + self.params.ego_accel * dt).min(cap);
             self.sumo.set_speed(EGO, self.ego_speed)?;
             self.advance()?;
@@ -363,7 +427,11 @@ impl Env for Intersection {
         // Removes what is left of the previous episode (cars that have
         // driven off are gone already).
         let known = self.known_vehicles()?;
-        for id in std::mem::take(&mut self.cars).into_iter().map(|(id, _)| id).chain([EGO.to_owned()]) {
+        for id in std::mem::take(&mut self.cars)
+            .into_iter()
+            .map(|(id, _)| id)
+            .chain([EGO.to_owned()])
+        {
             if known.contains(&id) {
                 self.sumo.remove(&id)?;
             }
@@ -377,7 +445,13 @@ impl Env for Intersection {
         self.done = false;
 
         let p = &self.params;
-        let (p_step, dt, v, dev, tau) = (p.arrival_per_step(), p.step_length, p.speed_limit, p.speed_dev, p.headway);
+        let (p_step, dt, v, dev, tau) = (
+            p.arrival_per_step(),
+            p.step_length,
+            p.speed_limit,
+            p.speed_dev,
+            p.headway,
+        );
         for s in self.streams.clone() {
             let route_length = s.in_length + s.via_length + s.out_length;
             for car in traffic::warm_layout(&mut self.rng, p_step, dt, v, dev, tau, route_length) {
@@ -389,7 +463,14 @@ impl Env for Intersection {
                 }
             }
         }
-        self.sumo.add_vehicle(EGO, self.ego_route, "ego", 0, &format!("{:.2}", self.ego_depart_pos), "0")?;
+        self.sumo.add_vehicle(
+            EGO,
+            self.ego_route,
+            "ego",
+            0,
+            &format!("{:.2}", self.ego_depart_pos),
+            "0",
+        )?;
         self.sumo.set_speed_mode(EGO, 0)?;
         self.sumo.set_speed(EGO, 0.0)?;
         for _ in 0..self.params.warmup_steps.max(1) {
@@ -418,7 +499,12 @@ impl Env for Intersection {
                     return Ok(self.finish(Outcome::Timeout, reward, steps));
                 }
                 self.observe()?;
-                Ok(Step { obs: self.obs.clone(), reward, steps, outcome: None })
+                Ok(Step {
+                    obs: self.obs.clone(),
+                    reward,
+                    steps,
+                    outcome: None,
+                })
             }
         }
     }

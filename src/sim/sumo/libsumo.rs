@@ -70,14 +70,19 @@ struct Funcs {
 }
 
 fn err(call: &'static str) -> impl Fn(PyErr) -> SumoError {
-    move |e| SumoError { call, message: e.to_string() }
+    move |e| SumoError {
+        call,
+        message: e.to_string(),
+    }
 }
 
 impl Sumo {
     /// Starts (first time in the process) or reloads libsumo with `args`
     /// (SUMO command-line options, without the program name).
     pub fn open(args: &[String]) -> Result<Sumo, SumoError> {
-        let mut held = SIMULATION.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+        let mut held = SIMULATION
+            .lock()
+            .unwrap_or_else(|poisoned| poisoned.into_inner());
         let f = Python::attach(|py| -> PyResult<Funcs> {
             let lib = python::import(py, "libsumo")?;
             let raw = python::import(py, "libsumo._libsumo")?;
@@ -87,7 +92,8 @@ impl Sumo {
                 cmd.extend_from_slice(args);
                 lib.getattr("start")?.call1((PyList::new(py, &cmd)?,))?;
             } else {
-                raw.getattr("simulation_load")?.call1((PyList::new(py, args)?,))?;
+                raw.getattr("simulation_load")?
+                    .call1((PyList::new(py, args)?,))?;
             }
             Ok(Funcs {
                 step: get("simulation_step")?,
@@ -120,7 +126,8 @@ impl Sumo {
 
     /// Reloads the simulation with new options (new network or seed).
     pub fn reload(&mut self, args: &[String]) -> Result<(), SumoError> {
-        Python::attach(|py| self.f.load.call1(py, (PyList::new(py, args)?,)).map(drop)).map_err(err("simulation.load"))
+        Python::attach(|py| self.f.load.call1(py, (PyList::new(py, args)?,)).map(drop))
+            .map_err(err("simulation.load"))
     }
 
     /// Advances one step.
@@ -131,12 +138,14 @@ impl Sumo {
     /// Saves the full simulation state (RNGs included when started with
     /// `--save-state.rng true`).
     pub fn save_state(&mut self, path: &str) -> Result<(), SumoError> {
-        Python::attach(|py| self.f.save_state.call1(py, (path,)).map(drop)).map_err(err("simulation.saveState"))
+        Python::attach(|py| self.f.save_state.call1(py, (path,)).map(drop))
+            .map_err(err("simulation.saveState"))
     }
 
     /// Restores a state saved by `save_state`.
     pub fn load_state(&mut self, path: &str) -> Result<(), SumoError> {
-        Python::attach(|py| self.f.load_state.call1(py, (path,)).map(drop)).map_err(err("simulation.loadState"))
+        Python::attach(|py| self.f.load_state.call1(py, (path,)).map(drop))
+            .map_err(err("simulation.loadState"))
     }
 
     /// Whether `id` took part in a collision in the last step.
@@ -154,11 +163,27 @@ impl Sumo {
 
     /// Adds a vehicle, inserted at the next step.
     #[allow(clippy::too_many_arguments)]
-    pub fn add_vehicle(&mut self, id: &str, route: &str, vtype: &str, depart_lane: u32, depart_pos: &str, depart_speed: &str) -> Result<(), SumoError> {
+    pub fn add_vehicle(
+        &mut self,
+        id: &str,
+        route: &str,
+        vtype: &str,
+        depart_lane: u32,
+        depart_pos: &str,
+        depart_speed: &str,
+    ) -> Result<(), SumoError> {
         Python::attach(|py| {
             let args = PyTuple::new(
                 py,
-                [id.to_owned(), route.to_owned(), vtype.to_owned(), "now".to_owned(), depart_lane.to_string(), depart_pos.to_owned(), depart_speed.to_owned()],
+                [
+                    id.to_owned(),
+                    route.to_owned(),
+                    vtype.to_owned(),
+                    "now".to_owned(),
+                    depart_lane.to_string(),
+                    depart_pos.to_owned(),
+                    depart_speed.to_owned(),
+                ],
             )?;
             self.f.vehicle_add.call1(py, args).map(drop)
         })
@@ -167,7 +192,8 @@ impl Sumo {
 
     /// Sets a vehicle's speed for the next step (-1 hands control back).
     pub fn set_speed(&mut self, id: &str, speed: f64) -> Result<(), SumoError> {
-        Python::attach(|py| self.f.set_speed.call1(py, (id, speed)).map(drop)).map_err(err("vehicle.setSpeed"))
+        Python::attach(|py| self.f.set_speed.call1(py, (id, speed)).map(drop))
+            .map_err(err("vehicle.setSpeed"))
     }
 
     /// Removes a vehicle; `Ok(false)` when it was not there.
@@ -182,27 +208,32 @@ impl Sumo {
 
     /// A lane's speed limit, m/s.
     pub fn lane_max_speed(&mut self, lane: &str) -> Result<f64, SumoError> {
-        Python::attach(|py| self.f.lane_max_speed.call1(py, (lane,))?.extract::<f64>(py)).map_err(err("lane.getMaxSpeed"))
+        Python::attach(|py| self.f.lane_max_speed.call1(py, (lane,))?.extract::<f64>(py))
+            .map_err(err("lane.getMaxSpeed"))
     }
 
     /// Sets a vehicle's speed mode bitset (0: no checks at all).
     pub fn set_speed_mode(&mut self, id: &str, mode: i32) -> Result<(), SumoError> {
-        Python::attach(|py| self.f.set_speed_mode.call1(py, (id, mode)).map(drop)).map_err(err("vehicle.setSpeedMode"))
+        Python::attach(|py| self.f.set_speed_mode.call1(py, (id, mode)).map(drop))
+            .map_err(err("vehicle.setSpeedMode"))
     }
 
     /// Sets a vehicle's desired-speed factor.
     pub fn set_speed_factor(&mut self, id: &str, factor: f64) -> Result<(), SumoError> {
-        Python::attach(|py| self.f.set_speed_factor.call1(py, (id, factor)).map(drop)).map_err(err("vehicle.setSpeedFactor"))
+        Python::attach(|py| self.f.set_speed_factor.call1(py, (id, factor)).map(drop))
+            .map_err(err("vehicle.setSpeedFactor"))
     }
 
     /// Distance a vehicle has driven since insertion, m.
     pub fn distance(&mut self, id: &str) -> Result<f64, SumoError> {
-        Python::attach(|py| self.f.distance.call1(py, (id,))?.extract::<f64>(py)).map_err(err("vehicle.getDistance"))
+        Python::attach(|py| self.f.distance.call1(py, (id,))?.extract::<f64>(py))
+            .map_err(err("vehicle.getDistance"))
     }
 
     /// IDs of the vehicles in the network.
     pub fn vehicle_ids(&mut self) -> Result<Vec<String>, SumoError> {
-        Python::attach(|py| self.f.vehicle_ids.call0(py)?.extract::<Vec<String>>(py)).map_err(err("vehicle.getIDList"))
+        Python::attach(|py| self.f.vehicle_ids.call0(py)?.extract::<Vec<String>>(py))
+            .map_err(err("vehicle.getIDList"))
     }
 
     /// IDs of every vehicle SUMO knows: those in the network and those added
@@ -210,12 +241,14 @@ impl Sumo {
     /// id (`set_speed_factor`, `remove`) accept; asking first is much cheaper
     /// than the exception libsumo raises for a vehicle that has left.
     pub fn loaded_vehicle_ids(&mut self) -> Result<Vec<String>, SumoError> {
-        Python::attach(|py| self.f.loaded_ids.call0(py)?.extract::<Vec<String>>(py)).map_err(err("vehicle.getLoadedIDList"))
+        Python::attach(|py| self.f.loaded_ids.call0(py)?.extract::<Vec<String>>(py))
+            .map_err(err("vehicle.getLoadedIDList"))
     }
 
     /// Simulation time, s.
     pub fn time(&mut self) -> Result<f64, SumoError> {
-        Python::attach(|py| self.f.time.call0(py)?.extract::<f64>(py)).map_err(err("simulation.getTime"))
+        Python::attach(|py| self.f.time.call0(py)?.extract::<f64>(py))
+            .map_err(err("simulation.getTime"))
     }
 
     /// Position, speed and angle of every vehicle within `range` metres of
@@ -223,20 +256,51 @@ impl Sumo {
     /// expires at `expires` (simulation seconds): libsumo answers it at once
     /// and SUMO never evaluates it again, so steps without an observation
     /// pay nothing for it.
-    pub fn vehicles_near(&mut self, junction: &str, range: f64, now: f64, expires: f64) -> Result<Vec<VehicleState>, SumoError> {
+    pub fn vehicles_near(
+        &mut self,
+        junction: &str,
+        range: f64,
+        now: f64,
+        expires: f64,
+    ) -> Result<Vec<VehicleState>, SumoError> {
         Python::attach(|py| -> PyResult<Vec<VehicleState>> {
             let vars = PyList::new(py, [VAR_POSITION, VAR_SPEED, VAR_ANGLE])?;
-            self.f.subscribe_context.call1(py, (junction, CMD_GET_VEHICLE_VARIABLE, range, vars, now, expires))?;
+            self.f.subscribe_context.call1(
+                py,
+                (
+                    junction,
+                    CMD_GET_VEHICLE_VARIABLE,
+                    range,
+                    vars,
+                    now,
+                    expires,
+                ),
+            )?;
             let res = self.f.context_results.call1(py, (junction,))?;
             let res = res.bind(py).cast::<PyDict>()?.clone();
             let mut out = Vec::with_capacity(res.len());
             for (k, v) in res.iter() {
                 let vars = v.cast::<PyDict>()?;
-                let pos = vars.get_item(VAR_POSITION)?.map(|p| p.extract::<(f64, f64)>()).transpose()?;
-                let speed = vars.get_item(VAR_SPEED)?.map(|s| s.extract::<f64>()).transpose()?;
-                let angle = vars.get_item(VAR_ANGLE)?.map(|a| a.extract::<f64>()).transpose()?;
+                let pos = vars
+                    .get_item(VAR_POSITION)?
+                    .map(|p| p.extract::<(f64, f64)>())
+                    .transpose()?;
+                let speed = vars
+                    .get_item(VAR_SPEED)?
+                    .map(|s| s.extract::<f64>())
+                    .transpose()?;
+                let angle = vars
+                    .get_item(VAR_ANGLE)?
+                    .map(|a| a.extract::<f64>())
+                    .transpose()?;
                 if let (Some((x, y)), Some(speed), Some(angle_deg)) = (pos, speed, angle) {
-                    out.push(VehicleState { id: k.extract()?, x, y, speed, angle_deg });
+                    out.push(VehicleState {
+                        id: k.extract()?,
+                        x,
+                        y,
+                        speed,
+                        angle_deg,
+                    });
                 }
             }
             out.sort_by(|a, b| a.id.cmp(&b.id));
@@ -247,17 +311,30 @@ impl Sumo {
 
     /// A lane's centre line.
     pub fn lane_shape(&mut self, lane: &str) -> Result<Vec<(f64, f64)>, SumoError> {
-        Python::attach(|py| self.f.lane_shape.call1(py, (lane,))?.extract::<Vec<(f64, f64)>>(py)).map_err(err("lane.getShape"))
+        Python::attach(|py| {
+            self.f
+                .lane_shape
+                .call1(py, (lane,))?
+                .extract::<Vec<(f64, f64)>>(py)
+        })
+        .map_err(err("lane.getShape"))
     }
 
     /// A junction's outline.
     pub fn junction_shape(&mut self, junction: &str) -> Result<Vec<(f64, f64)>, SumoError> {
-        Python::attach(|py| self.f.junction_shape.call1(py, (junction,))?.extract::<Vec<(f64, f64)>>(py)).map_err(err("junction.getShape"))
+        Python::attach(|py| {
+            self.f
+                .junction_shape
+                .call1(py, (junction,))?
+                .extract::<Vec<(f64, f64)>>(py)
+        })
+        .map_err(err("junction.getShape"))
     }
 
     /// A lane's length, m.
     pub fn lane_length(&mut self, lane: &str) -> Result<f64, SumoError> {
-        Python::attach(|py| self.f.lane_length.call1(py, (lane,))?.extract::<f64>(py)).map_err(err("lane.getLength"))
+        Python::attach(|py| self.f.lane_length.call1(py, (lane,))?.extract::<f64>(py))
+            .map_err(err("lane.getLength"))
     }
 
     /// The internal (junction) lane that connects `from_lane` to `to_lane`.
@@ -271,7 +348,9 @@ impl Sumo {
                     return link.get_item(4)?.extract();
                 }
             }
-            Err(pyo3::exceptions::PyLookupError::new_err(format!("no link from {from_lane} to {to_lane}")))
+            Err(pyo3::exceptions::PyLookupError::new_err(format!(
+                "no link from {from_lane} to {to_lane}"
+            )))
         })
         .map_err(err("lane.getLinks"))
     }

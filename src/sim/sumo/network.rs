@@ -22,11 +22,17 @@ pub const EGO_ARM_LENGTH: f64 = 50.0;
 #[derive(Debug, thiserror::Error)]
 pub enum NetworkError {
     #[error("cannot run netconvert at {path}: {source}\n  (hint: the eclipse-sumo wheel ships it; run ./test.sh or ./xfer to install .venv)")]
-    Spawn { path: PathBuf, source: std::io::Error },
+    Spawn {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("netconvert failed on {dir}:\n{stderr}")]
     Failed { dir: PathBuf, stderr: String },
     #[error("cannot write scenario files in {path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
 }
 
 /// Built scenario files for one lane count and parameter set.
@@ -83,11 +89,15 @@ fn edges_xml(p: &SimParams, lanes: u32) -> String {
     let v = p.speed_limit;
     let w = p.lane_width;
     let edge = |id: &str, from: &str, to: &str, n: u32, prio: u32, lane_attrs: &str| {
-        let head = format!(r#"    <edge id="{id}" from="{from}" to="{to}" numLanes="{n}" speed="{v}" width="{w}" priority="{prio}""#);
+        let head = format!(
+            r#"    <edge id="{id}" from="{from}" to="{to}" numLanes="{n}" speed="{v}" width="{w}" priority="{prio}""#
+        );
         if n == 1 || lane_attrs.is_empty() {
             return format!("{head}/>");
         }
-        let lanes: String = (0..n).map(|i| format!("\n        <lane index=\"{i}\" {lane_attrs}/>")).collect();
+        let lanes: String = (0..n)
+            .map(|i| format!("\n        <lane index=\"{i}\" {lane_attrs}/>"))
+            .collect();
         format!("{head}>{lanes}\n    </edge>")
     };
     [
@@ -111,7 +121,10 @@ fn connections_xml(lanes: u32) -> String {
     }
     out.push(r#"    <connection from="s_in" to="we_out" fromLane="0" toLane="0"/>"#.to_owned());
     out.push(r#"    <connection from="s_in" to="sn_out" fromLane="0" toLane="0"/>"#.to_owned());
-    out.push(format!(r#"    <connection from="s_in" to="ew_out" fromLane="0" toLane="{}"/>"#, lanes - 1));
+    out.push(format!(
+        r#"    <connection from="s_in" to="ew_out" fromLane="0" toLane="{}"/>"#,
+        lanes - 1
+    ));
     out.push("</connections>\n".to_owned());
     out.join("\n")
 }
@@ -144,8 +157,15 @@ fn routes_xml(p: &SimParams) -> String {
 
 fn hash_hex(text: &str) -> String {
     // FNV-1a, 64 bit, twice with different offsets: a cache key, not security.
-    let fnv = |offset: u64| text.bytes().fold(offset, |h, b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3));
-    format!("{:016x}{:016x}", fnv(0xcbf2_9ce4_8422_2325), fnv(0x8422_2325_cbf2_9ce4))
+    let fnv = |offset: u64| {
+        text.bytes()
+            .fold(offset, |h, b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3))
+    };
+    format!(
+        "{:016x}{:016x}",
+        fnv(0xcbf2_9ce4_8422_2325),
+        fnv(0x8422_2325_cbf2_9ce4)
+    )
 }
 
 /// Where built networks are cached: `$XFER_CACHE/nets`, else `~/.cache/xfer/nets`.
@@ -160,7 +180,10 @@ fn cache_root() -> PathBuf {
 }
 
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> NetworkError + '_ {
-    move |source| NetworkError::Io { path: path.to_owned(), source }
+    move |source| NetworkError::Io {
+        path: path.to_owned(),
+        source,
+    }
 }
 
 /// Builds (or finds in the cache) the network for `lanes` lanes each way.
@@ -171,9 +194,16 @@ pub fn build(p: &SimParams, lanes: u32) -> Result<Network, NetworkError> {
     let routes = routes_xml(p);
     let netconvert = sumo_home().join("bin/netconvert");
     // The version of SUMO is pinned by the environment, whose path is in the key.
-    let key = hash_hex(&format!("{nodes}{edges}{cons}{routes}{}", netconvert.display()));
+    let key = hash_hex(&format!(
+        "{nodes}{edges}{cons}{routes}{}",
+        netconvert.display()
+    ));
     let dir = cache_root().join(&key);
-    let net = Network { net_file: dir.join("net.net.xml"), routes_file: dir.join("routes.rou.xml"), lanes };
+    let net = Network {
+        net_file: dir.join("net.net.xml"),
+        routes_file: dir.join("routes.rou.xml"),
+        lanes,
+    };
     if net.net_file.exists() && net.routes_file.exists() {
         return Ok(net);
     }
@@ -181,7 +211,12 @@ pub fn build(p: &SimParams, lanes: u32) -> Result<Network, NetworkError> {
     std::fs::create_dir_all(&root).map_err(io_err(&root))?;
     let tmp = root.join(format!(".{key}.{}", std::process::id()));
     std::fs::create_dir_all(&tmp).map_err(io_err(&tmp))?;
-    for (name, text) in [("net.nod.xml", &nodes), ("net.edg.xml", &edges), ("net.con.xml", &cons), ("routes.rou.xml", &routes)] {
+    for (name, text) in [
+        ("net.nod.xml", &nodes),
+        ("net.edg.xml", &edges),
+        ("net.con.xml", &cons),
+        ("routes.rou.xml", &routes),
+    ] {
         let path = tmp.join(name);
         std::fs::write(&path, text).map_err(io_err(&path))?;
     }
@@ -207,16 +242,28 @@ pub fn build(p: &SimParams, lanes: u32) -> Result<Network, NetworkError> {
             "true",
         ])
         .output()
-        .map_err(|source| NetworkError::Spawn { path: netconvert.clone(), source })?;
+        .map_err(|source| NetworkError::Spawn {
+            path: netconvert.clone(),
+            source,
+        })?;
     if !out.status.success() {
-        return Err(NetworkError::Failed { dir: tmp, stderr: String::from_utf8_lossy(&out.stderr).into_owned() });
+        return Err(NetworkError::Failed {
+            dir: tmp,
+            stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
+        });
     }
     // Publish atomically; a concurrent builder may have won the race, which is fine.
     if std::fs::rename(&tmp, &dir).is_err() {
         let _ = std::fs::remove_dir_all(&tmp);
     }
     if !net.net_file.exists() {
-        return Err(NetworkError::Io { path: net.net_file.clone(), source: std::io::Error::new(std::io::ErrorKind::NotFound, "network missing after build") });
+        return Err(NetworkError::Io {
+            path: net.net_file.clone(),
+            source: std::io::Error::new(
+                std::io::ErrorKind::NotFound,
+                "network missing after build",
+            ),
+        });
     }
     Ok(net)
 }
@@ -235,7 +282,10 @@ mod tests {
     #[test]
     fn cache_key_depends_on_parameters() {
         let a = SimParams::default();
-        let b = SimParams { sigma: 0.3, ..SimParams::default() };
+        let b = SimParams {
+            sigma: 0.3,
+            ..SimParams::default()
+        };
         assert_ne!(hash_hex(&routes_xml(&a)), hash_hex(&routes_xml(&b)));
     }
 }

@@ -7,7 +7,9 @@ use pyo3::prelude::*;
 /// The Python environment's site-packages: `XFER_SITE_PACKAGES` at run time
 /// if set, else the one the binary was built against.
 pub fn site_packages() -> PathBuf {
-    std::env::var_os("XFER_SITE_PACKAGES").map(PathBuf::from).unwrap_or_else(|| PathBuf::from(env!("XFER_SITE_PACKAGES")))
+    std::env::var_os("XFER_SITE_PACKAGES")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("XFER_SITE_PACKAGES")))
 }
 
 /// Imports a module from the project's environment, initialising the
@@ -24,7 +26,10 @@ pub fn import<'py>(py: Python<'py>, module: &str) -> PyResult<Bound<'py, PyModul
         }
         let environ = py.import("os")?.getattr("environ")?;
         if !environ.contains("SUMO_HOME")? {
-            environ.set_item("SUMO_HOME", site.join("sumo").to_string_lossy().into_owned())?;
+            environ.set_item(
+                "SUMO_HOME",
+                site.join("sumo").to_string_lossy().into_owned(),
+            )?;
         }
         let _ = PREPARED.set(());
     }

@@ -40,7 +40,15 @@ pub struct Placed {
 /// is `k · dt · factor · v` along the route, unless it has caught up with
 /// the car ahead, in which case it follows at the IDM equilibrium gap.
 /// Returned front-first.
-pub fn warm_layout(rng: &mut Rng, p_step: f64, dt: f64, speed_limit: f64, speed_dev: f64, headway: f64, route_length: f64) -> Vec<Placed> {
+pub fn warm_layout(
+    rng: &mut Rng,
+    p_step: f64,
+    dt: f64,
+    speed_limit: f64,
+    speed_dev: f64,
+    headway: f64,
+    route_length: f64,
+) -> Vec<Placed> {
     let slowest = (1.0 - 2.0 * speed_dev).max(0.1) * speed_limit;
     let max_age_steps = (route_length / (slowest * dt)).ceil() as u64;
     // Draw newest first (k = 1 is the last step), so that the stream is
@@ -56,7 +64,8 @@ pub fn warm_layout(rng: &mut Rng, p_step: f64, dt: f64, speed_limit: f64, speed_
         let free = k as f64 * dt * factor * speed_limit;
         let pos = match out.last() {
             Some(ahead) => {
-                let gap = CAR_LENGTH + CAR_MIN_GAP + headway * factor.min(ahead.factor) * speed_limit;
+                let gap =
+                    CAR_LENGTH + CAR_MIN_GAP + headway * factor.min(ahead.factor) * speed_limit;
                 free.min(ahead.pos - gap)
             }
             None => free,
@@ -84,12 +93,17 @@ mod tests {
         let (mut cars, runs) = (0usize, 2000);
         for _ in 0..runs {
             let lay = warm_layout(&mut rng, p, 0.2, 20.0, 0.1, 1.0, 400.0);
-            assert!(lay.windows(2).all(|w| w[0].pos - w[1].pos >= CAR_LENGTH + CAR_MIN_GAP));
+            assert!(lay
+                .windows(2)
+                .all(|w| w[0].pos - w[1].pos >= CAR_LENGTH + CAR_MIN_GAP));
             cars += lay.len();
         }
         let per_100m = cars as f64 / runs as f64 / 4.0;
         let expected = -0.8f64.ln() * 100.0 / 20.0; // Poisson rate per second × seconds per 100 m
-        assert!((per_100m - expected).abs() < 0.1, "{per_100m} vs {expected}");
+        assert!(
+            (per_100m - expected).abs() < 0.1,
+            "{per_100m} vs {expected}"
+        );
     }
 
     #[test]

@@ -27,7 +27,11 @@ pub enum Exit {
     /// It made no progress for `silent_s` seconds, at least its limit
     /// (`limit_s`), and was killed (see `stall`); `retried` when the
     /// scheduler runs it again at once.
-    Stalled { silent_s: f64, limit_s: f64, retried: bool },
+    Stalled {
+        silent_s: f64,
+        limit_s: f64,
+        retried: bool,
+    },
 }
 
 impl Exit {
@@ -36,7 +40,11 @@ impl Exit {
         match self {
             Exit::Done | Exit::Interrupted => None,
             Exit::Failed(e) => Some(e.clone()),
-            Exit::Stalled { silent_s, limit_s, retried } => Some(super::stall::attempt_error(*silent_s, *limit_s, *retried)),
+            Exit::Stalled {
+                silent_s,
+                limit_s,
+                retried,
+            } => Some(super::stall::attempt_error(*silent_s, *limit_s, *retried)),
         }
     }
 }
@@ -46,7 +54,13 @@ impl Exit {
 /// disk is full". Retrying a job into a full filesystem only fails again, so
 /// the scheduler stops starting jobs when it sees one.
 pub fn disk_full(error: &str) -> bool {
-    ["(os error 28)", "(os error 122)", "database or disk is full"].iter().any(|m| error.contains(m))
+    [
+        "(os error 28)",
+        "(os error 122)",
+        "database or disk is full",
+    ]
+    .iter()
+    .any(|m| error.contains(m))
 }
 
 /// Something that happened to a job.
@@ -54,16 +68,34 @@ pub fn disk_full(error: &str) -> bool {
 pub enum JobEvent {
     /// A cluster submission: first with no id (about to be submitted, so a
     /// crash during `sbatch` leaves its name to look up), then with its id.
-    Submitted { job: JobId, name: String, slurm_id: Option<u64> },
+    Submitted {
+        job: JobId,
+        name: String,
+        slurm_id: Option<u64>,
+    },
     /// A worker took the job.
-    Started { job: JobId, worker: usize, label: String },
+    Started {
+        job: JobId,
+        worker: usize,
+        label: String,
+    },
     /// A training job advanced (liveness; not stored as a result).
-    Progress { job: JobId, iteration: u64, total: u64, recent_success: Option<f64> },
+    Progress {
+        job: JobId,
+        iteration: u64,
+        total: u64,
+        recent_success: Option<f64>,
+    },
     /// Complete lines read from the job's journal since the last batch: the
     /// job's results. The store applies a batch once, with its end offset.
     Journal { job: JobId, batch: Batch },
     /// The worker process ended; `stderr` is what it printed there.
-    Exited { job: JobId, exit: Exit, seconds: f64, stderr: String },
+    Exited {
+        job: JobId,
+        exit: Exit,
+        seconds: f64,
+        stderr: String,
+    },
 }
 
 impl JobEvent {
@@ -85,10 +117,20 @@ mod tests {
     #[test]
     fn a_full_filesystem_is_told_from_other_failures() {
         let enospc = std::io::Error::from_raw_os_error(28);
-        assert!(disk_full(&format!("cannot write checkpoints/x/iter-20.ckpt.tmp: {enospc}")));
-        assert!(disk_full(&format!("{}", std::io::Error::from_raw_os_error(122))));
-        assert!(disk_full("error returned from database: (code: 13) database or disk is full"));
-        assert!(!disk_full(&format!("cannot open x: {}", std::io::Error::from_raw_os_error(2))));
+        assert!(disk_full(&format!(
+            "cannot write checkpoints/x/iter-20.ckpt.tmp: {enospc}"
+        )));
+        assert!(disk_full(&format!(
+            "{}",
+            std::io::Error::from_raw_os_error(122)
+        )));
+        assert!(disk_full(
+            "error returned from database: (code: 13) database or disk is full"
+        ));
+        assert!(!disk_full(&format!(
+            "cannot open x: {}",
+            std::io::Error::from_raw_os_error(2)
+        )));
         assert!(!disk_full("the worker was killed by signal 9"));
     }
 }

@@ -63,17 +63,29 @@ pub enum Entry {
 #[derive(Debug, thiserror::Error)]
 pub enum JournalError {
     #[error("cannot use the journal {path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("the journal {path} is corrupt at byte {offset}: {message}\n  (hint: it is written only by `xfer worker`; move the job's folder aside to rerun the job)")]
-    Corrupt { path: PathBuf, offset: u64, message: String },
+    Corrupt {
+        path: PathBuf,
+        offset: u64,
+        message: String,
+    },
 }
 
 /// The numeric signature of the last attempt journaled in `dir`, if any.
 pub fn last_signature(dir: &Path) -> Option<String> {
-    read(dir, 0).ok()?.entries.into_iter().rev().find_map(|e| match e {
-        Entry::Started { numerics } => Some(numerics),
-        _ => None,
-    })
+    read(dir, 0)
+        .ok()?
+        .entries
+        .into_iter()
+        .rev()
+        .find_map(|e| match e {
+            Entry::Started { numerics } => Some(numerics),
+            _ => None,
+        })
 }
 
 /// The numeric signature the checkpoint of the job in `dir` that `this`
@@ -83,7 +95,12 @@ pub fn last_signature(dir: &Path) -> Option<String> {
 pub fn signature_of(dir: &Path, this: impl Fn(u64, &str) -> bool) -> Option<String> {
     let entries = read(dir, 0).ok()?.entries;
     let own = entries.iter().rev().find_map(|e| match e {
-        Entry::Checkpoint { iteration, sha256, numerics: Some(n), .. } if this(*iteration, sha256) => Some(n.clone()),
+        Entry::Checkpoint {
+            iteration,
+            sha256,
+            numerics: Some(n),
+            ..
+        } if this(*iteration, sha256) => Some(n.clone()),
         _ => None,
     });
     own.or_else(|| {
@@ -112,15 +129,28 @@ pub struct Batch {
 /// Reads the complete lines after byte `offset`. A missing journal is empty.
 pub fn read(dir: &Path, offset: u64) -> Result<Batch, JournalError> {
     let path = path(dir);
-    let io = |source| JournalError::Io { path: path.clone(), source };
+    let io = |source| JournalError::Io {
+        path: path.clone(),
+        source,
+    };
     let mut file = match File::open(&path) {
         Ok(f) => f,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Batch { from: offset, to: offset, entries: vec![] }),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            return Ok(Batch {
+                from: offset,
+                to: offset,
+                entries: vec![],
+            })
+        }
         Err(e) => return Err(io(e)),
     };
     let meta = file.metadata().map_err(io)?;
     if !meta.is_file() {
-        return Err(JournalError::Corrupt { path, offset: 0, message: "not a regular file".into() });
+        return Err(JournalError::Corrupt {
+            path,
+            offset: 0,
+            message: "not a regular file".into(),
+        });
     }
     // An offset past the end, or not just after a newline, belongs to a
     // journal since replaced: read this one whole (its rows are upserts).
@@ -142,12 +172,20 @@ pub fn read(dir: &Path, offset: u64) -> Result<Batch, JournalError> {
     for line in bytes[..complete].split_inclusive(|&b| b == b'\n') {
         let text = &line[..line.len() - 1];
         if !text.iter().all(u8::is_ascii_whitespace) {
-            let entry = serde_json::from_slice(text).map_err(|e| JournalError::Corrupt { path: path.clone(), offset: at, message: e.to_string() })?;
+            let entry = serde_json::from_slice(text).map_err(|e| JournalError::Corrupt {
+                path: path.clone(),
+                offset: at,
+                message: e.to_string(),
+            })?;
             entries.push(entry);
         }
         at += line.len() as u64;
     }
-    Ok(Batch { from, to: from + complete as u64, entries })
+    Ok(Batch {
+        from,
+        to: from + complete as u64,
+        entries,
+    })
 }
 
 /// A journal open for appending, by the one worker that holds the job.
@@ -160,9 +198,18 @@ impl Writer {
     /// Opens (creating) the journal in `dir`, cutting off a torn last line.
     pub fn open(dir: &Path) -> Result<Writer, JournalError> {
         let path = path(dir);
-        let io = |source| JournalError::Io { path: path.clone(), source };
+        let io = |source| JournalError::Io {
+            path: path.clone(),
+            source,
+        };
         std::fs::create_dir_all(dir).map_err(io)?;
-        let mut file = OpenOptions::new().read(true).write(true).create(true).truncate(false).open(&path).map_err(io)?;
+        let mut file = OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(&path)
+            .map_err(io)?;
         let len = file.metadata().map_err(io)?.len();
         // Find the end of the last complete line, reading backwards in blocks.
         let mut end = len;
@@ -197,7 +244,10 @@ impl Writer {
     pub fn append(&mut self, entry: &Entry) -> Result<(), JournalError> {
         let mut line = serde_json::to_vec(entry).expect("journal entries serialise");
         line.push(b'\n');
-        let io = |source| JournalError::Io { path: self.path.clone(), source };
+        let io = |source| JournalError::Io {
+            path: self.path.clone(),
+            source,
+        };
         self.file.write_all(&line).map_err(io)?;
         self.file.sync_data().map_err(io)
     }
@@ -217,7 +267,15 @@ mod tests {
     use super::*;
 
     fn curve(i: u64) -> Entry {
-        Entry::Curve(CurveEntry { task: "right".into(), iteration: i, episodes: 10, successes: 9, collisions: 1, timeouts: 0, mean_time_to_cross: None })
+        Entry::Curve(CurveEntry {
+            task: "right".into(),
+            iteration: i,
+            episodes: 10,
+            successes: 9,
+            collisions: 1,
+            timeouts: 0,
+            mean_time_to_cross: None,
+        })
     }
 
     #[test]
@@ -230,15 +288,39 @@ mod tests {
             sha256: sha.into(),
             numerics: Some(n.into()),
         };
-        for e in
-            [Entry::Started { numerics: "A".into() }, ckpt(10, "aa", "A"), Entry::Started { numerics: "B".into() }, ckpt(20, "bb", "B"), ckpt(10, "cc", "B")]
-        {
+        for e in [
+            Entry::Started {
+                numerics: "A".into(),
+            },
+            ckpt(10, "aa", "A"),
+            Entry::Started {
+                numerics: "B".into(),
+            },
+            ckpt(20, "bb", "B"),
+            ckpt(10, "cc", "B"),
+        ] {
             w.append(&e).unwrap();
         }
-        assert_eq!(signature_of(dir.path(), |_, sha| sha == "aa").as_deref(), Some("A"), "by hash: the first file at 10");
-        assert_eq!(signature_of(dir.path(), |i, _| i == 10).as_deref(), Some("B"), "by iteration: the last file written there");
-        assert_eq!(signature_of(dir.path(), |i, _| i == 30).as_deref(), Some("B"), "never journaled: the last attempt's");
-        assert_eq!(signature_of(&dir.path().join("none"), |_, _| true), None, "no journal, nothing to compare");
+        assert_eq!(
+            signature_of(dir.path(), |_, sha| sha == "aa").as_deref(),
+            Some("A"),
+            "by hash: the first file at 10"
+        );
+        assert_eq!(
+            signature_of(dir.path(), |i, _| i == 10).as_deref(),
+            Some("B"),
+            "by iteration: the last file written there"
+        );
+        assert_eq!(
+            signature_of(dir.path(), |i, _| i == 30).as_deref(),
+            Some("B"),
+            "never journaled: the last attempt's"
+        );
+        assert_eq!(
+            signature_of(&dir.path().join("none"), |_, _| true),
+            None,
+            "no journal, nothing to compare"
+        );
     }
 
     #[test]
@@ -250,7 +332,10 @@ mod tests {
         let whole = w.len();
         drop(w);
         // A kill in the middle of the third line.
-        let mut f = OpenOptions::new().append(true).open(path(dir.path())).unwrap();
+        let mut f = OpenOptions::new()
+            .append(true)
+            .open(path(dir.path()))
+            .unwrap();
         f.write_all(b"{\"curve\":{\"task\":\"ri").unwrap();
         let b = read(dir.path(), 0).unwrap();
         assert_eq!(b.entries, vec![curve(0), curve(20)]);
@@ -290,7 +375,10 @@ mod tests {
         w.append(&curve(0)).unwrap();
         let at = w.len();
         drop(w);
-        let mut f = OpenOptions::new().append(true).open(path(dir.path())).unwrap();
+        let mut f = OpenOptions::new()
+            .append(true)
+            .open(path(dir.path()))
+            .unwrap();
         f.write_all(b"not json\n").unwrap();
         match read(dir.path(), 0) {
             Err(JournalError::Corrupt { offset, .. }) => assert_eq!(offset, at),

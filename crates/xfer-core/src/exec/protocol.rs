@@ -56,7 +56,13 @@ pub struct TrainRequest {
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum WorkerJob {
     Train(TrainRequest),
-    Evaluate { checkpoint: PathBuf, task: Task, sim: SimParams, episodes: u64, seed: u64 },
+    Evaluate {
+        checkpoint: PathBuf,
+        task: Task,
+        sim: SimParams,
+        episodes: u64,
+        seed: u64,
+    },
 }
 
 /// A line on the worker's stdout.
@@ -64,7 +70,11 @@ pub enum WorkerJob {
 #[serde(rename_all = "snake_case")]
 pub enum WorkerMessage {
     /// A training iteration finished (at most every 200 ms).
-    Progress { iteration: u64, total: u64, recent_success: Option<f64> },
+    Progress {
+        iteration: u64,
+        total: u64,
+        recent_success: Option<f64>,
+    },
     /// The journal now holds `len` bytes, all synced to disk.
     Journal { len: u64 },
 }
@@ -91,9 +101,19 @@ mod tests {
         };
         let text = serde_json::to_string(&WorkerJob::Train(req)).unwrap();
         assert!(text.starts_with(r#"{"kind":"train","task":"#), "{text}");
-        assert!(text.contains(r#""dqn":{"#) && text.contains(r#""needed":[30]"#) && !text.contains("stop"), "{text}");
-        let WorkerJob::Train(back) = serde_json::from_str(&text).unwrap() else { panic!("not a train job") };
-        assert_eq!((back.seed, back.iterations, back.extra_checkpoints.len()), (2, 100, 1));
+        assert!(
+            text.contains(r#""dqn":{"#)
+                && text.contains(r#""needed":[30]"#)
+                && !text.contains("stop"),
+            "{text}"
+        );
+        let WorkerJob::Train(back) = serde_json::from_str(&text).unwrap() else {
+            panic!("not a train job")
+        };
+        assert_eq!(
+            (back.seed, back.iterations, back.extra_checkpoints.len()),
+            (2, 100, 1)
+        );
         assert!(back.stop.is_none());
     }
 }

@@ -96,7 +96,11 @@ pub fn write_job_file(dir: &Path, job: &WorkerJob) -> std::io::Result<PathBuf> {
     let path = dir.join(JOB_FILE);
     let tmp = dir.join(format!("{JOB_FILE}.tmp"));
     let mut f = std::fs::File::create(&tmp)?;
-    f.write_all(serde_json::to_string_pretty(job).expect("job serialises").as_bytes())?;
+    f.write_all(
+        serde_json::to_string_pretty(job)
+            .expect("job serialises")
+            .as_bytes(),
+    )?;
     f.sync_all()?;
     std::fs::rename(&tmp, &path)?;
     Ok(path)
@@ -111,7 +115,12 @@ struct Said {
 }
 
 /// Reads the rest of a job's journal into an event.
-fn ingest(item: &WorkItem, offset: &mut u64, said: &mut Said, event: &impl Fn(JobEvent)) -> Result<(), String> {
+fn ingest(
+    item: &WorkItem,
+    offset: &mut u64,
+    said: &mut Said,
+    event: &impl Fn(JobEvent),
+) -> Result<(), String> {
     let batch = journal::read(&item.dir, *offset).map_err(|e| e.to_string())?;
     if batch.to == *offset && batch.from == *offset {
         return Ok(());
@@ -124,7 +133,10 @@ fn ingest(item: &WorkItem, offset: &mut u64, said: &mut Said, event: &impl Fn(Jo
         }
     }
     *offset = batch.to;
-    event(JobEvent::Journal { job: item.id.clone(), batch });
+    event(JobEvent::Journal {
+        job: item.id.clone(),
+        batch,
+    });
     Ok(())
 }
 
@@ -143,23 +155,52 @@ fn kill_group(pid: u32) {
     }
 }
 
-fn drive(item: WorkItem, worker: usize, exe: PathBuf, tx: Sender<Msg>, pids: Arc<Mutex<HashMap<JobId, u32>>>) {
+fn drive(
+    item: WorkItem,
+    worker: usize,
+    exe: PathBuf,
+    tx: Sender<Msg>,
+    pids: Arc<Mutex<HashMap<JobId, u32>>>,
+) {
     let id = item.id.clone();
     let event = |e: JobEvent| {
         let _ = tx.send(Msg::Event(e));
     };
-    event(JobEvent::Started { job: id.clone(), worker, label: item.label.clone() });
+    event(JobEvent::Started {
+        job: id.clone(),
+        worker,
+        label: item.label.clone(),
+    });
     let start = Instant::now();
-    let exited = |exit: Exit, stderr: String| event(JobEvent::Exited { job: id.clone(), exit, seconds: start.elapsed().as_secs_f64(), stderr });
+    let exited = |exit: Exit, stderr: String| {
+        event(JobEvent::Exited {
+            job: id.clone(),
+            exit,
+            seconds: start.elapsed().as_secs_f64(),
+            stderr,
+        })
+    };
     let file = match write_job_file(&item.dir, &item.job) {
         Ok(f) => f,
-        Err(e) => return exited(Exit::Failed(format!("cannot write the job file in {}: {e}", item.dir.display())), String::new()),
+        Err(e) => {
+            return exited(
+                Exit::Failed(format!(
+                    "cannot write the job file in {}: {e}",
+                    item.dir.display()
+                )),
+                String::new(),
+            )
+        }
     };
     let parent = std::process::id() as i32;
     let mut cmd = Command::new(&exe);
     // Workers never touch the store; its URL (maybe with a password) stays here.
     cmd.env_remove("DATABASE_URL");
-    cmd.arg("worker").arg(&file).stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::piped());
+    cmd.arg("worker")
+        .arg(&file)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
     // Its own process group, so that a stalled worker is killed together
     // with anything it started (netconvert). Signals from the terminal reach
     // this process only, which forwards them (`Local::interrupt`).
@@ -173,7 +214,8 @@ fn drive(item: WorkItem, worker: usize, exe: PathBuf, tx: Sender<Msg>, pids: Arc
     // `execute`.
     unsafe {
         cmd.pre_exec(move || {
-            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL) != 0 || libc::getppid() != parent {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL) != 0 || libc::getppid() != parent
+            {
                 return Err(std::io::Error::from_raw_os_error(libc::ESRCH));
             }
             Ok(())
@@ -181,9 +223,16 @@ fn drive(item: WorkItem, worker: usize, exe: PathBuf, tx: Sender<Msg>, pids: Arc
     }
     let mut child = match cmd.spawn() {
         Ok(c) => c,
-        Err(e) => return exited(Exit::Failed(format!("cannot start {}: {e}", exe.display())), String::new()),
+        Err(e) => {
+            return exited(
+                Exit::Failed(format!("cannot start {}: {e}", exe.display())),
+                String::new(),
+            )
+        }
     };
-    pids.lock().unwrap_or_else(|p| p.into_inner()).insert(id.clone(), child.id());
+    pids.lock()
+        .unwrap_or_else(|p| p.into_inner())
+        .insert(id.clone(), child.id());
     let mut stderr_pipe = child.stderr.take().expect("piped stderr");
     let stderr = std::thread::spawn(move || {
         let mut s = String::new();
@@ -208,8 +257,11 @@ fn drive(item: WorkItem, worker: usize, exe: PathBuf, tx: Sender<Msg>, pids: Arc
     loop {
         // Once killed, only the end of its output is awaited.
         let due = watch.last_progress + watch.limit;
-        let next =
-            if stalled.is_some() { lines.recv().map_err(|_| RecvTimeoutError::Disconnected) } else { lines.recv_timeout(watch.remaining(Instant::now())) };
+        let next = if stalled.is_some() {
+            lines.recv().map_err(|_| RecvTimeoutError::Disconnected)
+        } else {
+            lines.recv_timeout(watch.remaining(Instant::now()))
+        };
         let line = match next {
             Ok(line) => line,
             Err(RecvTimeoutError::Disconnected) => break,
@@ -227,7 +279,16 @@ fn drive(item: WorkItem, worker: usize, exe: PathBuf, tx: Sender<Msg>, pids: Arc
         };
         watch.progress(Instant::now());
         match serde_json::from_str::<WorkerMessage>(&line) {
-            Ok(WorkerMessage::Progress { iteration, total, recent_success }) => event(JobEvent::Progress { job: id.clone(), iteration, total, recent_success }),
+            Ok(WorkerMessage::Progress {
+                iteration,
+                total,
+                recent_success,
+            }) => event(JobEvent::Progress {
+                job: id.clone(),
+                iteration,
+                total,
+                recent_success,
+            }),
             Ok(WorkerMessage::Journal { .. }) => {
                 if let Err(e) = ingest(&item, &mut offset, &mut said, &event) {
                     problem.get_or_insert(e);
@@ -249,10 +310,16 @@ fn drive(item: WorkItem, worker: usize, exe: PathBuf, tx: Sender<Msg>, pids: Arc
     let exit = match (status, problem, stalled) {
         // Killed for its silence, unless its journal says it had finished.
         (_, None, Some(_)) if finished => Exit::Done,
-        (_, _, Some(silent)) => Exit::Stalled { silent_s: silent.as_secs_f64(), limit_s: watch.limit.as_secs_f64(), retried: false },
+        (_, _, Some(silent)) => Exit::Stalled {
+            silent_s: silent.as_secs_f64(),
+            limit_s: watch.limit.as_secs_f64(),
+            retried: false,
+        },
         (_, Some(p), None) => Exit::Failed(p),
         (Ok(s), None, None) if s.success() && finished => Exit::Done,
-        (Ok(s), None, None) if s.success() => Exit::Failed("the worker exited without journaling that the job finished".into()),
+        (Ok(s), None, None) if s.success() => {
+            Exit::Failed("the worker exited without journaling that the job finished".into())
+        }
         (Ok(s), None, None) if s.code() == Some(EXIT_INTERRUPTED) => Exit::Interrupted,
         (Ok(s), None, None) => Exit::Failed(match (s.code(), said.failed) {
             (Some(_), Some(error)) => error,
@@ -282,7 +349,10 @@ fn critical_path(graph: &JobGraph) -> Vec<f64> {
     let order = petgraph::algo::toposort(graph, None).expect("the plan's graph is acyclic");
     let mut chain = vec![0.0; graph.node_count()];
     for &n in order.iter().rev() {
-        let after = graph.neighbors_directed(n, Direction::Outgoing).map(|m| chain[m.index()]).fold(0.0, f64::max);
+        let after = graph
+            .neighbors_directed(n, Direction::Outgoing)
+            .map(|m| chain[m.index()])
+            .fold(0.0, f64::max);
         chain[n.index()] = graph[n].cost.max(0.0) + after;
     }
     chain
@@ -299,8 +369,16 @@ struct Walk {
 impl Walk {
     fn new(graph: &JobGraph) -> Walk {
         let chain = critical_path(graph);
-        let waiting_on: Vec<usize> = graph.node_indices().map(|n| graph.edges_directed(n, Direction::Incoming).count()).collect();
-        let mut w = Walk { waiting_on, satisfied: vec![false; graph.edge_count()], ready: BinaryHeap::new(), chain };
+        let waiting_on: Vec<usize> = graph
+            .node_indices()
+            .map(|n| graph.edges_directed(n, Direction::Incoming).count())
+            .collect();
+        let mut w = Walk {
+            waiting_on,
+            satisfied: vec![false; graph.edge_count()],
+            ready: BinaryHeap::new(),
+            chain,
+        };
         for n in graph.node_indices() {
             if w.waiting_on[n.index()] == 0 {
                 w.push(graph, n);
@@ -311,17 +389,28 @@ impl Walk {
 
     fn push(&mut self, graph: &JobGraph, n: NodeIndex) {
         // Milliseconds of expected chain: an integer key, ties broken by id.
-        self.ready.push(((self.chain[n.index()] * 1000.0) as u64, Reverse(graph[n].id.clone()), n.index()));
+        self.ready.push((
+            (self.chain[n.index()] * 1000.0) as u64,
+            Reverse(graph[n].id.clone()),
+            n.index(),
+        ));
     }
 
     /// The out-edges of `n` not satisfied yet: their targets and what they need.
     fn unmet(&self, graph: &JobGraph, n: NodeIndex) -> Vec<(NodeIndex, Needs)> {
-        graph.edges_directed(n, Direction::Outgoing).filter(|e| !self.satisfied[e.id().index()]).map(|e| (e.target(), *e.weight())).collect()
+        graph
+            .edges_directed(n, Direction::Outgoing)
+            .filter(|e| !self.satisfied[e.id().index()])
+            .map(|e| (e.target(), *e.weight()))
+            .collect()
     }
 
     /// Satisfies the out-edges of `n` that `holds` accepts.
     fn satisfy(&mut self, graph: &JobGraph, n: NodeIndex, holds: impl Fn(Needs) -> bool) {
-        let edges: Vec<(EdgeIndex, NodeIndex, Needs)> = graph.edges_directed(n, Direction::Outgoing).map(|e| (e.id(), e.target(), *e.weight())).collect();
+        let edges: Vec<(EdgeIndex, NodeIndex, Needs)> = graph
+            .edges_directed(n, Direction::Outgoing)
+            .map(|e| (e.id(), e.target(), *e.weight()))
+            .collect();
         for (e, to, needs) in edges {
             if !self.satisfied[e.index()] && holds(needs) {
                 self.satisfied[e.index()] = true;
@@ -360,7 +449,13 @@ pub trait Backend {
     /// scheduler's consumer, called synchronously (for what must be stored
     /// before it can be lost, e.g. a cluster submission); `false` means it
     /// could not record the event, and the job must not start.
-    fn launch(&mut self, item: WorkItem, slot: usize, tx: &Sender<Msg>, on_event: &mut dyn FnMut(&JobEvent) -> bool);
+    fn launch(
+        &mut self,
+        item: WorkItem,
+        slot: usize,
+        tx: &Sender<Msg>,
+        on_event: &mut dyn FnMut(&JobEvent) -> bool,
+    );
     /// The `n`-th SIGINT or SIGTERM arrived. `true`: stop waiting now and
     /// leave running jobs alone (detach); `false`: wait for them to end.
     fn interrupt(&mut self, n: u32) -> bool;
@@ -378,8 +473,16 @@ pub struct Local {
 impl Local {
     pub fn new(workers: usize, exe: &Path) -> Local {
         let workers = workers.max(1);
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(workers).build().expect("thread pool");
-        Local { pool, workers, exe: exe.to_owned(), pids: Arc::default() }
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(workers)
+            .build()
+            .expect("thread pool");
+        Local {
+            pool,
+            workers,
+            exe: exe.to_owned(),
+            pids: Arc::default(),
+        }
     }
 }
 
@@ -388,21 +491,35 @@ impl Backend for Local {
         self.workers
     }
 
-    fn launch(&mut self, item: WorkItem, slot: usize, tx: &Sender<Msg>, _: &mut dyn FnMut(&JobEvent) -> bool) {
+    fn launch(
+        &mut self,
+        item: WorkItem,
+        slot: usize,
+        tx: &Sender<Msg>,
+        _: &mut dyn FnMut(&JobEvent) -> bool,
+    ) {
         let (tx, pids, exe) = (tx.clone(), Arc::clone(&self.pids), self.exe.clone());
         self.pool.spawn(move || drive(item, slot, exe, tx, pids));
     }
 
     /// The first asks every worker to checkpoint and exit; a second kills them.
     fn interrupt(&mut self, n: u32) -> bool {
-        signal_all(&self.pids, if n == 1 { libc::SIGINT } else { libc::SIGKILL });
+        signal_all(
+            &self.pids,
+            if n == 1 { libc::SIGINT } else { libc::SIGKILL },
+        );
         false
     }
 }
 
 /// Runs the jobs of `graph` on `workers` parallel worker processes of `exe`,
 /// calling `on_event` on this thread for every event, in arrival order.
-pub fn execute(graph: JobGraph, workers: usize, exe: &Path, on_event: impl FnMut(&JobEvent) -> bool) -> WalkResult {
+pub fn execute(
+    graph: JobGraph,
+    workers: usize,
+    exe: &Path,
+    on_event: impl FnMut(&JobEvent) -> bool,
+) -> WalkResult {
     let mut local = Local::new(workers, exe);
     walk(graph, &mut local, on_event)
 }
@@ -410,10 +527,19 @@ pub fn execute(graph: JobGraph, workers: usize, exe: &Path, on_event: impl FnMut
 /// Walks `graph` on `backend`, calling `on_event` on this thread for every
 /// event, in arrival order. When `on_event` returns `false` (it could not
 /// record an event) nothing more is started, as after a first Ctrl-C.
-pub fn walk(graph: JobGraph, backend: &mut dyn Backend, mut on_event: impl FnMut(&JobEvent) -> bool) -> WalkResult {
+pub fn walk(
+    graph: JobGraph,
+    backend: &mut dyn Backend,
+    mut on_event: impl FnMut(&JobEvent) -> bool,
+) -> WalkResult {
     let (tx, rx) = channel::<Msg>();
     // Ctrl-C and SIGTERM become messages on the same channel.
-    let handle = signal_hook::iterator::Signals::new([signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM]).ok().map(|mut sig| {
+    let handle = signal_hook::iterator::Signals::new([
+        signal_hook::consts::SIGINT,
+        signal_hook::consts::SIGTERM,
+    ])
+    .ok()
+    .map(|mut sig| {
         let handle = sig.handle();
         let tx = tx.clone();
         std::thread::spawn(move || {
@@ -427,7 +553,10 @@ pub fn walk(graph: JobGraph, backend: &mut dyn Backend, mut on_event: impl FnMut
     });
 
     backend.begin(&tx);
-    let index: HashMap<JobId, NodeIndex> = graph.node_indices().map(|n| (graph[n].id.clone(), n)).collect();
+    let index: HashMap<JobId, NodeIndex> = graph
+        .node_indices()
+        .map(|n| (graph[n].id.clone(), n))
+        .collect();
     let mut walk = Walk::new(&graph);
     let mut started = vec![false; graph.node_count()];
     let mut free: Vec<usize> = (0..backend.slots().max(1)).rev().collect();
@@ -446,7 +575,9 @@ pub fn walk(graph: JobGraph, backend: &mut dyn Backend, mut on_event: impl FnMut
     let mut stalls: HashMap<JobId, u32> = HashMap::new();
     loop {
         while stopping == 0 && !free.is_empty() {
-            let Some((_, _, n)) = walk.ready.pop() else { break };
+            let Some((_, _, n)) = walk.ready.pop() else {
+                break;
+            };
             let n = NodeIndex::new(n);
             if started[n.index()] {
                 continue; // reattached, or already running
@@ -462,7 +593,12 @@ pub fn walk(graph: JobGraph, backend: &mut dyn Backend, mut on_event: impl FnMut
         match rx.recv() {
             Ok(Msg::Event(mut e)) => {
                 // A stalled job is retried while its budget lasts and the run goes on.
-                if let JobEvent::Exited { job, exit: Exit::Stalled { retried, .. }, .. } = &mut e {
+                if let JobEvent::Exited {
+                    job,
+                    exit: Exit::Stalled { retried, .. },
+                    ..
+                } = &mut e
+                {
                     let n = stalls.entry(job.clone()).or_insert(0);
                     *n += 1;
                     let budget = index.get(job).map_or(0, |&i| graph[i].stall.retries);
@@ -482,7 +618,9 @@ pub fn walk(graph: JobGraph, backend: &mut dyn Backend, mut on_event: impl FnMut
                         let Some(&n) = index.get(&job) else { continue };
                         for entry in &batch.entries {
                             match entry {
-                                Entry::Checkpoint { iteration, .. } => walk.satisfy(&graph, n, |needs| needs.iteration == *iteration),
+                                Entry::Checkpoint { iteration, .. } => {
+                                    walk.satisfy(&graph, n, |needs| needs.iteration == *iteration)
+                                }
                                 Entry::Finished { checkpoint } => {
                                     let last = checkpoint.as_ref().map(|c| c.0);
                                     walk.satisfy(&graph, n, |needs| Some(needs.iteration) == last);
@@ -490,7 +628,10 @@ pub fn walk(graph: JobGraph, backend: &mut dyn Backend, mut on_event: impl FnMut
                                     for (to, needs) in walk.unmet(&graph, n) {
                                         if !started[to.index()] {
                                             started[to.index()] = true;
-                                            outcome.failed.push((graph[to].id.clone(), never_written(&graph[n].label, needs)));
+                                            outcome.failed.push((
+                                                graph[to].id.clone(),
+                                                never_written(&graph[n].label, needs),
+                                            ));
                                         }
                                     }
                                 }
@@ -499,7 +640,9 @@ pub fn walk(graph: JobGraph, backend: &mut dyn Backend, mut on_event: impl FnMut
                         }
                     }
                     JobEvent::Exited { job, exit, .. } => {
-                        if let (Exit::Stalled { retried: true, .. }, 0, Some(&n)) = (&exit, stopping, index.get(&job)) {
+                        if let (Exit::Stalled { retried: true, .. }, 0, Some(&n)) =
+                            (&exit, stopping, index.get(&job))
+                        {
                             // Again, on the same slot, from where its journal was read to.
                             let mut item = graph[n].clone();
                             item.offset = offsets.get(&job).copied().unwrap_or(item.offset);
@@ -525,9 +668,13 @@ pub fn walk(graph: JobGraph, backend: &mut dyn Backend, mut on_event: impl FnMut
                             Exit::Interrupted => outcome.interrupted = true,
                             // Killed while the run was being stopped: as if interrupted.
                             Exit::Stalled { .. } if stopping > 0 => outcome.interrupted = true,
-                            Exit::Stalled { silent_s, limit_s, .. } => {
+                            Exit::Stalled {
+                                silent_s, limit_s, ..
+                            } => {
                                 let n = stalls.get(&job).copied().unwrap_or(1);
-                                outcome.failed.push((job, stall::gave_up(silent_s, limit_s, n)));
+                                outcome
+                                    .failed
+                                    .push((job, stall::gave_up(silent_s, limit_s, n)));
                             }
                         }
                     }
@@ -545,7 +692,11 @@ pub fn walk(graph: JobGraph, backend: &mut dyn Backend, mut on_event: impl FnMut
             Err(_) => break,
         }
     }
-    outcome.blocked = graph.node_indices().filter(|n| !started[n.index()]).map(|n| graph[n].id.clone()).collect();
+    outcome.blocked = graph
+        .node_indices()
+        .filter(|n| !started[n.index()])
+        .map(|n| graph[n].id.clone())
+        .collect();
     if let Some(h) = handle {
         h.close();
     }
@@ -562,11 +713,20 @@ mod tests {
         WorkItem {
             id: JobId::new(id),
             label: id.into(),
-            job: WorkerJob::Evaluate { checkpoint: PathBuf::new(), task: Task::Sumo(SumoTask::Right), sim: SimParams::default(), episodes: 1, seed: 0 },
+            job: WorkerJob::Evaluate {
+                checkpoint: PathBuf::new(),
+                task: Task::Sumo(SumoTask::Right),
+                sim: SimParams::default(),
+                episodes: 1,
+                seed: 0,
+            },
             dir: PathBuf::new(),
             offset: 0,
             cost,
-            stall: StallRule { limit: Duration::from_secs(3), retries: 2 },
+            stall: StallRule {
+                limit: Duration::from_secs(3),
+                retries: 2,
+            },
         }
     }
 
@@ -584,15 +744,45 @@ mod tests {
             1
         }
 
-        fn launch(&mut self, item: WorkItem, slot: usize, tx: &Sender<Msg>, _: &mut dyn FnMut(&JobEvent) -> bool) {
+        fn launch(
+            &mut self,
+            item: WorkItem,
+            slot: usize,
+            tx: &Sender<Msg>,
+            _: &mut dyn FnMut(&JobEvent) -> bool,
+        ) {
             self.launches.push((item.id.to_string(), item.offset, slot));
             let job = item.id.clone();
-            let batch = journal::Batch { from: item.offset, to: item.offset + 10, entries: Vec::new() };
-            let exit = if self.launches.len() as u32 <= self.stalls { Exit::Stalled { silent_s: 3.2, limit_s: 3.0, retried: false } } else { Exit::Done };
+            let batch = journal::Batch {
+                from: item.offset,
+                to: item.offset + 10,
+                entries: Vec::new(),
+            };
+            let exit = if self.launches.len() as u32 <= self.stalls {
+                Exit::Stalled {
+                    silent_s: 3.2,
+                    limit_s: 3.0,
+                    retried: false,
+                }
+            } else {
+                Exit::Done
+            };
             for e in [
-                JobEvent::Started { job: job.clone(), worker: slot, label: item.label.clone() },
-                JobEvent::Journal { job: job.clone(), batch },
-                JobEvent::Exited { job, exit, seconds: 1.0, stderr: String::new() },
+                JobEvent::Started {
+                    job: job.clone(),
+                    worker: slot,
+                    label: item.label.clone(),
+                },
+                JobEvent::Journal {
+                    job: job.clone(),
+                    batch,
+                },
+                JobEvent::Exited {
+                    job,
+                    exit,
+                    seconds: 1.0,
+                    stderr: String::new(),
+                },
             ] {
                 tx.send(Msg::Event(e)).unwrap();
             }
@@ -619,26 +809,60 @@ mod tests {
 
     #[test]
     fn a_stalled_job_is_retried_at_once_from_where_its_journal_was_read() {
-        let mut backend = Stalling { stalls: 1, ..Stalling::default() };
+        let mut backend = Stalling {
+            stalls: 1,
+            ..Stalling::default()
+        };
         let (outcome, exits) = walk_one(&mut backend);
-        assert_eq!(exits, [Exit::Stalled { silent_s: 3.2, limit_s: 3.0, retried: true }, Exit::Done]);
-        assert_eq!(backend.launches, [("a".to_owned(), 0, 0), ("a".to_owned(), 10, 0)], "the retry goes on from byte 10, on the same slot");
+        assert_eq!(
+            exits,
+            [
+                Exit::Stalled {
+                    silent_s: 3.2,
+                    limit_s: 3.0,
+                    retried: true
+                },
+                Exit::Done
+            ]
+        );
+        assert_eq!(
+            backend.launches,
+            [("a".to_owned(), 0, 0), ("a".to_owned(), 10, 0)],
+            "the retry goes on from byte 10, on the same slot"
+        );
         assert_eq!(outcome.done, [JobId::new("a")]);
         assert!(outcome.failed.is_empty() && outcome.blocked.is_empty() && !outcome.interrupted);
     }
 
     #[test]
     fn a_job_that_stalls_past_its_retries_fails_with_what_to_do() {
-        let mut backend = Stalling { stalls: 10, ..Stalling::default() };
+        let mut backend = Stalling {
+            stalls: 10,
+            ..Stalling::default()
+        };
         let (outcome, exits) = walk_one(&mut backend);
-        let retried: Vec<bool> = exits.iter().map(|e| matches!(e, Exit::Stalled { retried: true, .. })).collect();
+        let retried: Vec<bool> = exits
+            .iter()
+            .map(|e| matches!(e, Exit::Stalled { retried: true, .. }))
+            .collect();
         assert_eq!(retried, [true, true, false], "2 retries, then given up");
-        assert_eq!(backend.launches.iter().map(|l| l.1).collect::<Vec<_>>(), [0, 10, 20]);
-        assert_eq!(exits[2].error().unwrap(), "no progress for 3 s (limit 3 s); killed; no retries left");
+        assert_eq!(
+            backend.launches.iter().map(|l| l.1).collect::<Vec<_>>(),
+            [0, 10, 20]
+        );
+        assert_eq!(
+            exits[2].error().unwrap(),
+            "no progress for 3 s (limit 3 s); killed; no retries left"
+        );
         assert!(outcome.done.is_empty());
-        let [(job, error)] = &outcome.failed[..] else { panic!("{:?}", outcome.failed) };
+        let [(job, error)] = &outcome.failed[..] else {
+            panic!("{:?}", outcome.failed)
+        };
         assert_eq!(job, &JobId::new("a"));
-        assert!(error.contains("it stalled 3 time(s) in this run") && error.contains("stall_timeout"), "{error}");
+        assert!(
+            error.contains("it stalled 3 time(s) in this run") && error.contains("stall_timeout"),
+            "{error}"
+        );
     }
 
     /// A backend whose jobs journal the given entries, then finish.
@@ -649,15 +873,37 @@ mod tests {
             1
         }
 
-        fn launch(&mut self, item: WorkItem, slot: usize, tx: &Sender<Msg>, _: &mut dyn FnMut(&JobEvent) -> bool) {
+        fn launch(
+            &mut self,
+            item: WorkItem,
+            slot: usize,
+            tx: &Sender<Msg>,
+            _: &mut dyn FnMut(&JobEvent) -> bool,
+        ) {
             self.1.push(item.id.to_string());
             let job = item.id.clone();
             let entries = self.0.get(job.as_str()).cloned().unwrap_or_default();
-            let batch = journal::Batch { from: 0, to: 1, entries };
+            let batch = journal::Batch {
+                from: 0,
+                to: 1,
+                entries,
+            };
             for e in [
-                JobEvent::Started { job: job.clone(), worker: slot, label: item.label.clone() },
-                JobEvent::Journal { job: job.clone(), batch },
-                JobEvent::Exited { job, exit: Exit::Done, seconds: 1.0, stderr: String::new() },
+                JobEvent::Started {
+                    job: job.clone(),
+                    worker: slot,
+                    label: item.label.clone(),
+                },
+                JobEvent::Journal {
+                    job: job.clone(),
+                    batch,
+                },
+                JobEvent::Exited {
+                    job,
+                    exit: Exit::Done,
+                    seconds: 1.0,
+                    stderr: String::new(),
+                },
             ] {
                 tx.send(Msg::Event(e)).unwrap();
             }
@@ -676,17 +922,32 @@ mod tests {
         let late = g.add_node(item("late", 1.0));
         g.add_edge(run, early, Needs { iteration: 10 });
         g.add_edge(run, late, Needs { iteration: 40 });
-        let ckpt = |iteration: u64| Entry::Checkpoint { iteration, path: PathBuf::new(), sha256: String::new(), numerics: None };
+        let ckpt = |iteration: u64| Entry::Checkpoint {
+            iteration,
+            path: PathBuf::new(),
+            sha256: String::new(),
+            numerics: None,
+        };
         // A stale job file: checkpoints at 20 and 40, never at 10.
-        let run_says = vec![ckpt(20), ckpt(40), Entry::Finished { checkpoint: Some((40, String::new())) }];
+        let run_says = vec![
+            ckpt(20),
+            ckpt(40),
+            Entry::Finished {
+                checkpoint: Some((40, String::new())),
+            },
+        ];
         let mut backend = Journaling([("run".to_owned(), run_says)].into(), Vec::new());
         let outcome = walk(g, &mut backend, |_| true);
         assert_eq!(backend.1, ["run", "late"], "`early` is never started");
         assert_eq!(outcome.done, [JobId::new("run"), JobId::new("late")]);
-        let [(job, error)] = &outcome.failed[..] else { panic!("{:?}", outcome.failed) };
+        let [(job, error)] = &outcome.failed[..] else {
+            panic!("{:?}", outcome.failed)
+        };
         assert_eq!(job, &JobId::new("early"));
         assert!(
-            error.starts_with("needs the checkpoint at iteration 10 of run, which finished without writing it") && error.contains("run `xfer run` again"),
+            error.starts_with(
+                "needs the checkpoint at iteration 10 of run, which finished without writing it"
+            ) && error.contains("run `xfer run` again"),
             "{error}"
         );
         assert!(outcome.blocked.is_empty());
@@ -695,13 +956,27 @@ mod tests {
         let run = g.add_node(item("run", 10.0));
         let eval = g.add_node(item("eval", 1.0));
         g.add_edge(run, eval, Needs { iteration: 40 });
-        let mut backend = Journaling([("run".to_owned(), vec![Entry::Finished { checkpoint: Some((40, String::new())) }])].into(), Vec::new());
+        let mut backend = Journaling(
+            [(
+                "run".to_owned(),
+                vec![Entry::Finished {
+                    checkpoint: Some((40, String::new())),
+                }],
+            )]
+            .into(),
+            Vec::new(),
+        );
         let outcome = walk(g, &mut backend, |_| true);
-        assert_eq!((backend.1, outcome.failed.len()), (vec!["run".to_owned(), "eval".to_owned()], 0));
+        assert_eq!(
+            (backend.1, outcome.failed.len()),
+            (vec!["run".to_owned(), "eval".to_owned()], 0)
+        );
     }
 
     fn pop(w: &mut Walk, g: &JobGraph) -> Vec<String> {
-        std::iter::from_fn(|| w.ready.pop()).map(|(_, _, n)| g[NodeIndex::new(n)].id.to_string()).collect()
+        std::iter::from_fn(|| w.ready.pop())
+            .map(|(_, _, n)| g[NodeIndex::new(n)].id.to_string())
+            .collect()
     }
 
     #[test]
@@ -715,11 +990,19 @@ mod tests {
         g.add_edge(scratch, finetune, Needs { iteration: 10 });
         g.add_edge(scratch, eval, Needs { iteration: 25 });
         let mut w = Walk::new(&g);
-        assert_eq!(pop(&mut w, &g), ["scratch", "short"], "the run with 150 s of chain ahead goes before the 10 s one");
+        assert_eq!(
+            pop(&mut w, &g),
+            ["scratch", "short"],
+            "the run with 150 s of chain ahead goes before the 10 s one"
+        );
         w.satisfy(&g, scratch, |n| n.iteration == 5);
         assert!(w.ready.is_empty());
         w.satisfy(&g, scratch, |n| n.iteration == 10);
-        assert_eq!(pop(&mut w, &g), ["finetune"], "the fine-tune needs only the 10 checkpoint");
+        assert_eq!(
+            pop(&mut w, &g),
+            ["finetune"],
+            "the fine-tune needs only the 10 checkpoint"
+        );
         w.satisfy(&g, scratch, |_| true);
         assert_eq!(pop(&mut w, &g), ["eval"]);
         w.satisfy(&g, scratch, |_| true);

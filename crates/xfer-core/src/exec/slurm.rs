@@ -82,7 +82,19 @@ struct Tracked {
 
 impl Tracked {
     fn new(item: WorkItem, name: String, slot: usize, slurm_id: u64) -> Tracked {
-        Tracked { item, name, slot, slurm_id, running: false, finished: false, missing: 0, since: Instant::now(), watch: None, output_len: 0, stalled: None }
+        Tracked {
+            item,
+            name,
+            slot,
+            slurm_id,
+            running: false,
+            finished: false,
+            missing: 0,
+            since: Instant::now(),
+            watch: None,
+            output_len: 0,
+            stalled: None,
+        }
     }
 }
 
@@ -100,11 +112,17 @@ fn slurm(cmd: &str, args: &[String]) -> Result<String, String> {
         .args(args)
         .env_remove("DATABASE_URL")
         .output()
-        .map_err(|e| format!("cannot run `{cmd}`: {e} (hint: is Slurm's client installed and on PATH?)"))?;
+        .map_err(|e| {
+            format!("cannot run `{cmd}`: {e} (hint: is Slurm's client installed and on PATH?)")
+        })?;
     if out.status.success() {
         Ok(String::from_utf8_lossy(&out.stdout).into_owned())
     } else {
-        Err(format!("`{cmd} {}` failed: {}", args.join(" "), String::from_utf8_lossy(&out.stderr).trim()))
+        Err(format!(
+            "`{cmd} {}` failed: {}",
+            args.join(" "),
+            String::from_utf8_lossy(&out.stderr).trim()
+        ))
     }
 }
 
@@ -114,7 +132,15 @@ fn squeue(ids: &[u64]) -> Result<HashMap<u64, Seen>, String> {
         return Ok(HashMap::new());
     }
     let list = ids.iter().map(u64::to_string).collect::<Vec<_>>().join(",");
-    let args = vec!["-h".into(), "-t".into(), "all".into(), "-j".into(), list, "-o".into(), "%i|%j|%T".into()];
+    let args = vec![
+        "-h".into(),
+        "-t".into(),
+        "all".into(),
+        "-j".into(),
+        list,
+        "-o".into(),
+        "%i|%j|%T".into(),
+    ];
     let text = match slurm("squeue", &args) {
         Ok(t) => t,
         // `squeue -j` fails when none of the ids is known any more.
@@ -129,21 +155,48 @@ fn parse_squeue(text: &str) -> HashMap<u64, Seen> {
         .filter_map(|l| {
             let mut f = l.trim().splitn(3, '|');
             let id = f.next()?.parse().ok()?;
-            Some((id, Seen { name: f.next()?.to_owned(), state: f.next()?.trim().to_owned() }))
+            Some((
+                id,
+                Seen {
+                    name: f.next()?.to_owned(),
+                    state: f.next()?.trim().to_owned(),
+                },
+            ))
         })
         .collect()
 }
 
 /// Ids of live jobs with this name.
 fn by_name(name: &str) -> Result<Vec<u64>, String> {
-    let text = slurm("squeue", &["-h".into(), "-t".into(), "all".into(), "-n".into(), name.into(), "-o".into(), "%i".into()])?;
+    let text = slurm(
+        "squeue",
+        &[
+            "-h".into(),
+            "-t".into(),
+            "all".into(),
+            "-n".into(),
+            name.into(),
+            "-o".into(),
+            "%i".into(),
+        ],
+    )?;
     Ok(text.lines().filter_map(|l| l.trim().parse().ok()).collect())
 }
 
 fn terminal(state: &str) -> bool {
     matches!(
         state,
-        "COMPLETED" | "CANCELLED" | "FAILED" | "TIMEOUT" | "NODE_FAIL" | "PREEMPTED" | "BOOT_FAIL" | "DEADLINE" | "OUT_OF_MEMORY" | "SPECIAL_EXIT" | "REVOKED"
+        "COMPLETED"
+            | "CANCELLED"
+            | "FAILED"
+            | "TIMEOUT"
+            | "NODE_FAIL"
+            | "PREEMPTED"
+            | "BOOT_FAIL"
+            | "DEADLINE"
+            | "OUT_OF_MEMORY"
+            | "SPECIAL_EXIT"
+            | "REVOKED"
     )
 }
 
@@ -188,13 +241,18 @@ exit $rc
 
 /// The last few kilobytes of a job's Slurm output file.
 fn output_tail(dir: &Path, id: u64) -> String {
-    let Ok(mut f) = std::fs::File::open(dir.join(format!("slurm-{id}.out"))) else { return String::new() };
+    let Ok(mut f) = std::fs::File::open(dir.join(format!("slurm-{id}.out"))) else {
+        return String::new();
+    };
     let len = f.metadata().map(|m| m.len()).unwrap_or(0);
     let _ = f.seek(SeekFrom::Start(len.saturating_sub(8192)));
     let mut s = String::new();
     let _ = f.take(8192).read_to_string(&mut s);
     // Progress lines are for liveness; keep what a person would read.
-    s.lines().filter(|l| !l.starts_with('{')).collect::<Vec<_>>().join("\n")
+    s.lines()
+        .filter(|l| !l.starts_with('{'))
+        .collect::<Vec<_>>()
+        .join("\n")
 }
 
 /// The Slurm backend.
@@ -212,7 +270,12 @@ pub struct Slurm {
 }
 
 impl Slurm {
-    pub fn new(opts: SlurmOptions, exe: &Path, tag: &str, previous: HashMap<JobId, usize>) -> Slurm {
+    pub fn new(
+        opts: SlurmOptions,
+        exe: &Path,
+        tag: &str,
+        previous: HashMap<JobId, usize>,
+    ) -> Slurm {
         Slurm {
             opts,
             exe: exe.to_owned(),
@@ -229,7 +292,11 @@ impl Slurm {
     /// is looked up by name; a recorded one is checked against its name
     /// (ids are reused). Returns the updates to store (ids found by name) and
     /// the submissions that are gone.
-    pub fn reattach(&mut self, open: &[OpenSubmission], items: &HashMap<JobId, WorkItem>) -> Result<(Vec<OpenSubmission>, Vec<OpenSubmission>), String> {
+    pub fn reattach(
+        &mut self,
+        open: &[OpenSubmission],
+        items: &HashMap<JobId, WorkItem>,
+    ) -> Result<(Vec<OpenSubmission>, Vec<OpenSubmission>), String> {
         let mut found = Vec::new();
         let mut gone = Vec::new();
         let mut alive = Vec::new();
@@ -240,7 +307,10 @@ impl Slurm {
                     let ids = by_name(&s.name)?;
                     let id = ids.into_iter().max();
                     if let Some(id) = id {
-                        found.push(OpenSubmission { slurm_id: Some(id), ..s.clone() });
+                        found.push(OpenSubmission {
+                            slurm_id: Some(id),
+                            ..s.clone()
+                        });
                     }
                     id
                 }
@@ -253,26 +323,39 @@ impl Slurm {
         let seen = squeue(&alive.iter().map(|(_, id)| *id).collect::<Vec<_>>())?;
         let mut tracked = self.tracked.lock().unwrap_or_else(|p| p.into_inner());
         for (s, id) in alive {
-            let ours = seen.get(&id).filter(|v| v.name == s.name && !terminal(&v.state));
+            let ours = seen
+                .get(&id)
+                .filter(|v| v.name == s.name && !terminal(&v.state));
             match (ours, items.get(&s.job)) {
                 (Some(v), Some(item)) if !tracked.contains_key(&s.job) => {
                     let _ = v;
                     // `running: false`, so the poller records the attempt when it sees it run.
-                    tracked.insert(s.job.clone(), Tracked::new(item.clone(), s.name.clone(), usize::MAX, id));
+                    tracked.insert(
+                        s.job.clone(),
+                        Tracked::new(item.clone(), s.name.clone(), usize::MAX, id),
+                    );
                     self.attached.push(s.job.clone());
                 }
                 // Alive but not wanted by this plan (e.g. already done): leave it running.
                 (Some(_), None) => {}
-                _ => gone.push(OpenSubmission { slurm_id: Some(id), ..s }),
+                _ => gone.push(OpenSubmission {
+                    slurm_id: Some(id),
+                    ..s
+                }),
             }
         }
         Ok((found, gone))
     }
 
     fn submit(&self, item: &WorkItem, name: &str) -> Result<u64, String> {
-        let file = write_job_file(&item.dir, &item.job).map_err(|e| format!("cannot write the job file in {}: {e}", item.dir.display()))?;
+        let file = write_job_file(&item.dir, &item.job)
+            .map_err(|e| format!("cannot write the job file in {}: {e}", item.dir.display()))?;
         let script = item.dir.join("slurm.sh");
-        std::fs::write(&script, wrapper(&self.exe, &file, &item.dir, self.opts.max_requeues)).map_err(|e| format!("cannot write {}: {e}", script.display()))?;
+        std::fs::write(
+            &script,
+            wrapper(&self.exe, &file, &item.dir, self.opts.max_requeues),
+        )
+        .map_err(|e| format!("cannot write {}: {e}", script.display()))?;
         let o = &self.opts;
         let mut args: Vec<String> = vec![
             "--parsable".into(),
@@ -284,7 +367,12 @@ impl Slurm {
             format!("--signal=B:USR2@{}", o.signal_s),
             format!("--cpus-per-task={}", o.cpus),
         ];
-        for (flag, v) in [("--partition", &o.partition), ("--time", &o.time), ("--mem", &o.mem), ("--account", &o.account)] {
+        for (flag, v) in [
+            ("--partition", &o.partition),
+            ("--time", &o.time),
+            ("--mem", &o.mem),
+            ("--account", &o.account),
+        ] {
             if let Some(v) = v {
                 args.push(format!("{flag}={v}"));
             }
@@ -292,9 +380,17 @@ impl Slurm {
         args.extend(o.extra.iter().cloned());
         args.push(script.display().to_string());
         match slurm("sbatch", &args) {
-            Ok(out) => out.trim().split(';').next().and_then(|s| s.parse().ok()).ok_or_else(|| format!("sbatch printed no job id: `{}`", out.trim())),
+            Ok(out) => out
+                .trim()
+                .split(';')
+                .next()
+                .and_then(|s| s.parse().ok())
+                .ok_or_else(|| format!("sbatch printed no job id: `{}`", out.trim())),
             // sbatch may report a failure for a job it did submit ("Socket timed out").
-            Err(e) => by_name(name).ok().and_then(|ids| ids.into_iter().max()).ok_or(e),
+            Err(e) => by_name(name)
+                .ok()
+                .and_then(|ids| ids.into_iter().max())
+                .ok_or(e),
         }
     }
 
@@ -302,7 +398,12 @@ impl Slurm {
         if self.poller.is_some() {
             return;
         }
-        let (tracked, stop, tx, every) = (Arc::clone(&self.tracked), Arc::clone(&self.stop), tx.clone(), Duration::from_secs_f64(self.opts.poll_s.max(1.0)));
+        let (tracked, stop, tx, every) = (
+            Arc::clone(&self.tracked),
+            Arc::clone(&self.stop),
+            tx.clone(),
+            Duration::from_secs_f64(self.opts.poll_s.max(1.0)),
+        );
         self.poller = Some(std::thread::spawn(move || {
             let mut last = Instant::now() - every;
             while !stop.load(Ordering::SeqCst) {
@@ -311,7 +412,12 @@ impl Slurm {
                     continue;
                 }
                 last = Instant::now();
-                let ids: Vec<u64> = tracked.lock().unwrap_or_else(|p| p.into_inner()).values().map(|t| t.slurm_id).collect();
+                let ids: Vec<u64> = tracked
+                    .lock()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .values()
+                    .map(|t| t.slurm_id)
+                    .collect();
                 let seen = match squeue(&ids) {
                     Ok(s) => s,
                     Err(e) => {
@@ -326,20 +432,32 @@ impl Slurm {
                     let mut progressed = false;
                     match journal::read(&t.item.dir, t.item.offset) {
                         Ok(batch) if batch.to != t.item.offset || batch.from != t.item.offset => {
-                            t.finished |= batch.entries.iter().any(|e| matches!(e, Entry::Finished { .. }));
+                            t.finished |= batch
+                                .entries
+                                .iter()
+                                .any(|e| matches!(e, Entry::Finished { .. }));
                             t.item.offset = batch.to;
-                            events.push(JobEvent::Journal { job: job.clone(), batch });
+                            events.push(JobEvent::Journal {
+                                job: job.clone(),
+                                batch,
+                            });
                             progressed = true;
                         }
                         Ok(_) => {}
                         Err(e) => eprintln!("xfer: {e}"),
                     }
-                    let output_len = std::fs::metadata(t.item.dir.join(format!("slurm-{}.out", t.slurm_id))).map_or(0, |m| m.len());
+                    let output_len =
+                        std::fs::metadata(t.item.dir.join(format!("slurm-{}.out", t.slurm_id)))
+                            .map_or(0, |m| m.len());
                     progressed |= output_len != t.output_len;
                     t.output_len = output_len;
                     // The wrapper's exit file, when there is one, says how it ended;
                     // else Slurm's state, for a job that still has our name.
-                    let exit = std::fs::read_to_string(t.item.dir.join(format!("slurm-{}.exit", t.slurm_id))).ok().map(|s| s.trim().to_owned());
+                    let exit = std::fs::read_to_string(
+                        t.item.dir.join(format!("slurm-{}.exit", t.slurm_id)),
+                    )
+                    .ok()
+                    .map(|s| s.trim().to_owned());
                     let state = match (exit, seen.get(&t.slurm_id).filter(|v| v.name == t.name)) {
                         (Some(rc), _) if rc == "0" => Some("COMPLETED".to_owned()),
                         (Some(rc), _) if rc == "130" || rc == "143" => Some("CANCELLED".to_owned()),
@@ -355,24 +473,39 @@ impl Slurm {
                         }
                     };
                     let Some(state) = state else { continue };
-                    if (state == "RUNNING" || state == "COMPLETING" || terminal(&state)) && !t.running {
+                    if (state == "RUNNING" || state == "COMPLETING" || terminal(&state))
+                        && !t.running
+                    {
                         t.running = true;
-                        events.push(JobEvent::Started { job: job.clone(), worker: t.slot, label: t.item.label.clone() });
+                        events.push(JobEvent::Started {
+                            job: job.clone(),
+                            worker: t.slot,
+                            label: t.item.label.clone(),
+                        });
                     }
                     // The stall clock runs only while the job runs (not pending, requeued or suspended).
                     let now = Instant::now();
                     match (&mut t.watch, state.as_str()) {
-                        (None, "RUNNING") => t.watch = Some(Watch::start(t.item.stall.limit + every, now)),
+                        (None, "RUNNING") => {
+                            t.watch = Some(Watch::start(t.item.stall.limit + every, now))
+                        }
                         (Some(w), "RUNNING") if progressed => w.progress(now),
                         (Some(_), "RUNNING") => {}
                         _ => t.watch = None,
                     }
                     if let (Some(w), None) = (&t.watch, t.stalled) {
                         if let Some(silent) = w.stalled(now) {
-                            let args = vec!["--signal=KILL".to_owned(), "--batch".to_owned(), t.slurm_id.to_string()];
+                            let args = vec![
+                                "--signal=KILL".to_owned(),
+                                "--batch".to_owned(),
+                                t.slurm_id.to_string(),
+                            ];
                             match slurm("scancel", &args) {
                                 Ok(_) => t.stalled = Some((silent, w.limit)),
-                                Err(e) => eprintln!("xfer: cannot kill stalled Slurm job {} (will retry): {e}", t.slurm_id),
+                                Err(e) => eprintln!(
+                                    "xfer: cannot kill stalled Slurm job {} (will retry): {e}",
+                                    t.slurm_id
+                                ),
                             }
                         }
                     }
@@ -380,22 +513,43 @@ impl Slurm {
                         // Whatever it journaled last.
                         if let Ok(batch) = journal::read(&t.item.dir, t.item.offset) {
                             if batch.to != t.item.offset || batch.from != t.item.offset {
-                                t.finished |= batch.entries.iter().any(|e| matches!(e, Entry::Finished { .. }));
+                                t.finished |= batch
+                                    .entries
+                                    .iter()
+                                    .any(|e| matches!(e, Entry::Finished { .. }));
                                 t.item.offset = batch.to;
-                                events.push(JobEvent::Journal { job: job.clone(), batch });
+                                events.push(JobEvent::Journal {
+                                    job: job.clone(),
+                                    batch,
+                                });
                             }
                         }
                         let exit = if t.finished {
                             Exit::Done
                         } else if let Some((silent, limit)) = t.stalled {
-                            Exit::Stalled { silent_s: silent.as_secs_f64(), limit_s: limit.as_secs_f64(), retried: false }
-                        } else if matches!(state.as_str(), "CANCELLED" | "PREEMPTED" | "TIMEOUT" | "DEADLINE") {
+                            Exit::Stalled {
+                                silent_s: silent.as_secs_f64(),
+                                limit_s: limit.as_secs_f64(),
+                                retried: false,
+                            }
+                        } else if matches!(
+                            state.as_str(),
+                            "CANCELLED" | "PREEMPTED" | "TIMEOUT" | "DEADLINE"
+                        ) {
                             Exit::Interrupted
                         } else {
-                            Exit::Failed(format!("Slurm job {} ended {state} without finishing", t.slurm_id))
+                            Exit::Failed(format!(
+                                "Slurm job {} ended {state} without finishing",
+                                t.slurm_id
+                            ))
                         };
                         let stderr = output_tail(&t.item.dir, t.slurm_id);
-                        events.push(JobEvent::Exited { job: job.clone(), exit, seconds: t.since.elapsed().as_secs_f64(), stderr });
+                        events.push(JobEvent::Exited {
+                            job: job.clone(),
+                            exit,
+                            seconds: t.since.elapsed().as_secs_f64(),
+                            stderr,
+                        });
                         ended.push(job.clone());
                     }
                 }
@@ -435,23 +589,52 @@ impl Backend for Slurm {
         self.start_poller(tx);
     }
 
-    fn launch(&mut self, item: WorkItem, slot: usize, tx: &Sender<Msg>, on_event: &mut dyn FnMut(&JobEvent) -> bool) {
+    fn launch(
+        &mut self,
+        item: WorkItem,
+        slot: usize,
+        tx: &Sender<Msg>,
+        on_event: &mut dyn FnMut(&JobEvent) -> bool,
+    ) {
         let n = self.previous.entry(item.id.clone()).or_insert(0);
         let name = format!("xfer-{}-{}-{}", item.id, self.tag, *n);
         *n += 1;
-        if !on_event(&JobEvent::Submitted { job: item.id.clone(), name: name.clone(), slurm_id: None }) {
-            let error = "the submission could not be recorded in the database; nothing was submitted".to_owned();
-            let _ = tx.send(Msg::Event(JobEvent::Exited { job: item.id, exit: Exit::Failed(error), seconds: 0.0, stderr: String::new() }));
+        if !on_event(&JobEvent::Submitted {
+            job: item.id.clone(),
+            name: name.clone(),
+            slurm_id: None,
+        }) {
+            let error =
+                "the submission could not be recorded in the database; nothing was submitted"
+                    .to_owned();
+            let _ = tx.send(Msg::Event(JobEvent::Exited {
+                job: item.id,
+                exit: Exit::Failed(error),
+                seconds: 0.0,
+                stderr: String::new(),
+            }));
             return;
         }
         match self.submit(&item, &name) {
             Ok(id) => {
-                on_event(&JobEvent::Submitted { job: item.id.clone(), name: name.clone(), slurm_id: Some(id) });
+                on_event(&JobEvent::Submitted {
+                    job: item.id.clone(),
+                    name: name.clone(),
+                    slurm_id: Some(id),
+                });
                 let t = Tracked::new(item.clone(), name, slot, id);
-                self.tracked.lock().unwrap_or_else(|p| p.into_inner()).insert(item.id.clone(), t);
+                self.tracked
+                    .lock()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .insert(item.id.clone(), t);
             }
             Err(e) => {
-                let _ = tx.send(Msg::Event(JobEvent::Exited { job: item.id, exit: Exit::Failed(e), seconds: 0.0, stderr: String::new() }));
+                let _ = tx.send(Msg::Event(JobEvent::Exited {
+                    job: item.id,
+                    exit: Exit::Failed(e),
+                    seconds: 0.0,
+                    stderr: String::new(),
+                }));
             }
         }
     }
@@ -476,15 +659,32 @@ pub fn cancel(open: &[OpenSubmission]) -> Result<(Vec<u64>, Vec<String>), String
         }
     }
     let seen = squeue(&with_ids.iter().map(|(_, id)| *id).collect::<Vec<_>>())?;
-    let mine: Vec<(&OpenSubmission, u64)> =
-        with_ids.iter().filter(|(s, id)| seen.get(id).is_some_and(|v| v.name == s.name && !terminal(&v.state))).copied().collect();
+    let mine: Vec<(&OpenSubmission, u64)> = with_ids
+        .iter()
+        .filter(|(s, id)| {
+            seen.get(id)
+                .is_some_and(|v| v.name == s.name && !terminal(&v.state))
+        })
+        .copied()
+        .collect();
     if !mine.is_empty() {
-        slurm("scancel", &mine.iter().map(|(_, id)| id.to_string()).collect::<Vec<_>>())?;
+        slurm(
+            "scancel",
+            &mine
+                .iter()
+                .map(|(_, id)| id.to_string())
+                .collect::<Vec<_>>(),
+        )?;
     }
     let alive: Vec<&str> = mine.iter().map(|(s, _)| s.name.as_str()).collect();
     // Cancelled ones end when the running sweep (or the next) sees them go;
     // the rest are gone already.
-    let ended = open.iter().filter(|s| !alive.contains(&s.name.as_str())).map(|s| s.name.clone()).chain(alive.iter().map(|n| n.to_string())).collect();
+    let ended = open
+        .iter()
+        .filter(|s| !alive.contains(&s.name.as_str()))
+        .map(|s| s.name.clone())
+        .chain(alive.iter().map(|n| n.to_string()))
+        .collect();
     Ok((mine.iter().map(|(_, id)| *id).collect(), ended))
 }
 
@@ -496,13 +696,29 @@ mod tests {
     fn squeue_lines_parse_and_terminal_states_are_known() {
         let seen = parse_squeue("12|xfer-ab-1-0|RUNNING\n13|other|COMPLETED\n\ngarbage\n");
         assert_eq!(seen.len(), 2);
-        assert_eq!(seen[&12], Seen { name: "xfer-ab-1-0".into(), state: "RUNNING".into() });
-        assert!(terminal("COMPLETED") && terminal("CANCELLED") && !terminal("PENDING") && !terminal("COMPLETING"));
+        assert_eq!(
+            seen[&12],
+            Seen {
+                name: "xfer-ab-1-0".into(),
+                state: "RUNNING".into()
+            }
+        );
+        assert!(
+            terminal("COMPLETED")
+                && terminal("CANCELLED")
+                && !terminal("PENDING")
+                && !terminal("COMPLETING")
+        );
     }
 
     #[test]
     fn the_wrapper_quotes_paths_and_bounds_requeues() {
-        let w = wrapper(Path::new("/opt/x fer/xfer"), Path::new("/s/it's/job.json"), Path::new("/s/it's"), 2);
+        let w = wrapper(
+            Path::new("/opt/x fer/xfer"),
+            Path::new("/s/it's/job.json"),
+            Path::new("/s/it's"),
+            2,
+        );
         assert!(w.contains("exe='/opt/x fer/xfer'"));
         assert!(w.contains("job='/s/it'\\''s/job.json'"));
         assert!(w.contains("-lt 2 ]"));

@@ -26,7 +26,11 @@ pub const DEFAULT_RETRIES: u32 = 2;
 /// The default limit for a job whose progress notifications are expected
 /// at most `gap_s` seconds apart.
 pub fn default_limit(gap_s: f64) -> Duration {
-    let gap = if gap_s.is_finite() { gap_s.max(0.0) } else { 0.0 };
+    let gap = if gap_s.is_finite() {
+        gap_s.max(0.0)
+    } else {
+        0.0
+    };
     Duration::from_secs_f64((STALL_FACTOR * gap).max(STALL_FLOOR_S))
 }
 
@@ -40,7 +44,10 @@ pub struct StallRule {
 
 impl Default for StallRule {
     fn default() -> Self {
-        StallRule { limit: default_limit(0.0), retries: DEFAULT_RETRIES }
+        StallRule {
+            limit: default_limit(0.0),
+            retries: DEFAULT_RETRIES,
+        }
     }
 }
 
@@ -61,7 +68,10 @@ pub struct Watch {
 impl Watch {
     /// Starts the clock: the job has made no progress yet.
     pub fn start(limit: Duration, now: Instant) -> Watch {
-        Watch { last_progress: now, limit }
+        Watch {
+            last_progress: now,
+            limit,
+        }
     }
 
     /// The job made progress at `now`.
@@ -87,8 +97,16 @@ fn secs(d: f64) -> u64 {
 
 /// What a stalled attempt's record says.
 pub fn attempt_error(silent_s: f64, limit_s: f64, retried: bool) -> String {
-    let what = if retried { "killed and retried" } else { "killed; no retries left" };
-    format!("no progress for {} s (limit {} s); {what}", secs(silent_s), secs(limit_s))
+    let what = if retried {
+        "killed and retried"
+    } else {
+        "killed; no retries left"
+    };
+    format!(
+        "no progress for {} s (limit {} s); {what}",
+        secs(silent_s),
+        secs(limit_s)
+    )
 }
 
 /// Why a job that stalled `stalls` times is given up in this run, and what to do.
@@ -110,8 +128,15 @@ mod tests {
         let limit = Duration::from_secs(60);
         assert_eq!(stalled(t0, t0, limit), None);
         assert_eq!(stalled(t0, t0 + Duration::from_millis(59_999), limit), None);
-        assert_eq!(stalled(t0, t0 + limit, limit), Some(limit), "the limit itself is a stall");
-        assert_eq!(stalled(t0, t0 + Duration::from_secs(61), limit), Some(Duration::from_secs(61)));
+        assert_eq!(
+            stalled(t0, t0 + limit, limit),
+            Some(limit),
+            "the limit itself is a stall"
+        );
+        assert_eq!(
+            stalled(t0, t0 + Duration::from_secs(61), limit),
+            Some(Duration::from_secs(61))
+        );
         // A clock read before the last progress is no stall.
         assert_eq!(stalled(t0 + Duration::from_secs(5), t0, limit), None);
     }
@@ -120,11 +145,20 @@ mod tests {
     fn progress_restarts_the_clock() {
         let t0 = Instant::now();
         let mut w = Watch::start(Duration::from_secs(3), t0);
-        assert_eq!(w.remaining(t0 + Duration::from_secs(1)), Duration::from_secs(2));
+        assert_eq!(
+            w.remaining(t0 + Duration::from_secs(1)),
+            Duration::from_secs(2)
+        );
         w.progress(t0 + Duration::from_secs(2));
         assert_eq!(w.stalled(t0 + Duration::from_secs(4)), None);
-        assert_eq!(w.remaining(t0 + Duration::from_secs(4)), Duration::from_secs(1));
-        assert_eq!(w.stalled(t0 + Duration::from_secs(5)), Some(Duration::from_secs(3)));
+        assert_eq!(
+            w.remaining(t0 + Duration::from_secs(4)),
+            Duration::from_secs(1)
+        );
+        assert_eq!(
+            w.stalled(t0 + Duration::from_secs(5)),
+            Some(Duration::from_secs(3))
+        );
         assert_eq!(w.remaining(t0 + Duration::from_secs(9)), Duration::ZERO);
         // Progress reported out of order never moves the clock back.
         w.progress(t0);
@@ -133,21 +167,45 @@ mod tests {
 
     #[test]
     fn the_default_limit_is_ten_gaps_and_at_least_a_minute() {
-        assert_eq!(default_limit(0.2), Duration::from_secs(60), "a training run reporting every 200 ms gets the floor");
+        assert_eq!(
+            default_limit(0.2),
+            Duration::from_secs(60),
+            "a training run reporting every 200 ms gets the floor"
+        );
         assert_eq!(default_limit(6.0), Duration::from_secs(60));
         assert_eq!(default_limit(6.5), Duration::from_secs(65));
         assert_eq!(default_limit(120.0), Duration::from_secs(1200));
         assert_eq!(default_limit(f64::NAN), Duration::from_secs(60));
         assert_eq!(default_limit(-1.0), Duration::from_secs(60));
-        assert_eq!(StallRule::default(), StallRule { limit: Duration::from_secs(60), retries: 2 });
+        assert_eq!(
+            StallRule::default(),
+            StallRule {
+                limit: Duration::from_secs(60),
+                retries: 2
+            }
+        );
     }
 
     #[test]
     fn the_messages_name_the_stall_and_what_to_do() {
-        assert_eq!(attempt_error(60.4, 60.0, true), "no progress for 60 s (limit 60 s); killed and retried");
-        assert_eq!(attempt_error(3.0, 3.0, false), "no progress for 3 s (limit 3 s); killed; no retries left");
+        assert_eq!(
+            attempt_error(60.4, 60.0, true),
+            "no progress for 60 s (limit 60 s); killed and retried"
+        );
+        assert_eq!(
+            attempt_error(3.0, 3.0, false),
+            "no progress for 3 s (limit 3 s); killed; no retries left"
+        );
         let m = gave_up(61.0, 60.0, 3);
-        assert!(m.starts_with("no progress for 61 s (limit 60 s); killed; it stalled 3 time(s)"), "{m}");
-        assert!(m.contains("executor.stall_timeout") && m.contains("--stall-timeout") && m.contains("`xfer run` again"), "{m}");
+        assert!(
+            m.starts_with("no progress for 61 s (limit 60 s); killed; it stalled 3 time(s)"),
+            "{m}"
+        );
+        assert!(
+            m.contains("executor.stall_timeout")
+                && m.contains("--stall-timeout")
+                && m.contains("`xfer run` again"),
+            "{m}"
+        );
     }
 }

@@ -36,8 +36,13 @@ pub struct Spans {
 }
 
 enum Frame {
-    Map { key: Option<String>, seen: HashMap<String, Location> },
-    Seq { index: usize },
+    Map {
+        key: Option<String>,
+        seen: HashMap<String, Location>,
+    },
+    Seq {
+        index: usize,
+    },
 }
 
 fn join(stack: &[Frame]) -> String {
@@ -60,7 +65,10 @@ impl Spans {
         let mut stack: Vec<Frame> = Vec::new();
         for item in Parser::new_from_str(text) {
             let Ok((event, span)) = item else { break };
-            let at = Location { line: span.start.line(), col: span.start.col() + 1 };
+            let at = Location {
+                line: span.start.line(),
+                col: span.start.col() + 1,
+            };
             // Is this event a mapping key?
             let is_key = matches!(stack.last(), Some(Frame::Map { key: None, .. }));
             match event {
@@ -69,14 +77,22 @@ impl Spans {
                     let path = join(&stack);
                     if let Some(Frame::Map { key, seen }) = stack.last_mut() {
                         match seen.get(value.as_ref()) {
-                            Some(&first) => spans.duplicates.push(Duplicate { path, key: value.to_string(), first, again: at }),
+                            Some(&first) => spans.duplicates.push(Duplicate {
+                                path,
+                                key: value.to_string(),
+                                first,
+                                again: at,
+                            }),
                             None => {
                                 seen.insert(value.to_string(), at);
                             }
                         }
                         *key = Some(value.to_string());
                     }
-                    spans.map.entry(format!("{}#key", join(&stack))).or_insert(at);
+                    spans
+                        .map
+                        .entry(format!("{}#key", join(&stack)))
+                        .or_insert(at);
                 }
                 Event::Scalar(..) | Event::Alias(..) => {
                     spans.map.entry(join(&stack)).or_insert(at);
@@ -84,7 +100,14 @@ impl Spans {
                 }
                 Event::MappingStart(..) | Event::SequenceStart(..) => {
                     spans.map.entry(join(&stack)).or_insert(at);
-                    stack.push(if matches!(event, Event::MappingStart(..)) { Frame::Map { key: None, seen: HashMap::new() } } else { Frame::Seq { index: 0 } });
+                    stack.push(if matches!(event, Event::MappingStart(..)) {
+                        Frame::Map {
+                            key: None,
+                            seen: HashMap::new(),
+                        }
+                    } else {
+                        Frame::Seq { index: 0 }
+                    });
                 }
                 Event::MappingEnd | Event::SequenceEnd => {
                     stack.pop();
@@ -113,14 +136,23 @@ impl Spans {
             }
             match p.rfind('.') {
                 Some(i) => p.truncate(i),
-                None => return self.map.get("").copied().unwrap_or(Location { line: 1, col: 1 }),
+                None => {
+                    return self
+                        .map
+                        .get("")
+                        .copied()
+                        .unwrap_or(Location { line: 1, col: 1 })
+                }
             }
         }
     }
 
     /// The location of the key that names `path`, else of its value.
     pub fn key(&self, path: &str) -> Location {
-        self.map.get(&format!("{path}#key")).copied().unwrap_or_else(|| self.value(path))
+        self.map
+            .get(&format!("{path}#key"))
+            .copied()
+            .unwrap_or_else(|| self.value(path))
     }
 }
 
@@ -134,8 +166,14 @@ mod tests {
         let s = Spans::index(text);
         assert_eq!(s.value("tasks.1"), Location { line: 1, col: 16 });
         assert_eq!(s.key("stages.a"), Location { line: 3, col: 3 });
-        assert_eq!(s.value("stages.a.train.iterations"), Location { line: 5, col: 19 });
-        assert_eq!(s.value("stages.a.train.missing"), Location { line: 5, col: 7 });
+        assert_eq!(
+            s.value("stages.a.train.iterations"),
+            Location { line: 5, col: 19 }
+        );
+        assert_eq!(
+            s.value("stages.a.train.missing"),
+            Location { line: 5, col: 7 }
+        );
     }
 
     #[test]
@@ -143,7 +181,12 @@ mod tests {
         let s = Spans::index("seeds: [0]\nstages:\n  a: {}\n  a: {}\n---\nx: 1\n");
         assert_eq!(
             s.duplicates,
-            vec![Duplicate { path: "stages".into(), key: "a".into(), first: Location { line: 3, col: 3 }, again: Location { line: 4, col: 3 } }]
+            vec![Duplicate {
+                path: "stages".into(),
+                key: "a".into(),
+                first: Location { line: 3, col: 3 },
+                again: Location { line: 4, col: 3 }
+            }]
         );
         assert_eq!(s.documents.len(), 2);
         assert_eq!(s.documents[1].line, 5);

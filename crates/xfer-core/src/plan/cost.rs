@@ -44,8 +44,14 @@ pub fn unit_s(plan: &Plan, unit: Unit, done: u64) -> f64 {
             let r = &plan.runs[i];
             let left = r.iterations.saturating_sub(done);
             let curve_points = r.spec.dqn.evaluations_between(done, r.iterations);
-            let curve_tasks: f64 = if r.spec.curve_on.is_empty() { episode_s(&r.spec.task) } else { r.spec.curve_on.iter().map(episode_s).sum() };
-            STARTUP_S + left as f64 * iteration_s(&r.spec.task) + curve_points as f64 * r.spec.dqn.eval_episodes as f64 * curve_tasks
+            let curve_tasks: f64 = if r.spec.curve_on.is_empty() {
+                episode_s(&r.spec.task)
+            } else {
+                r.spec.curve_on.iter().map(episode_s).sum()
+            };
+            STARTUP_S
+                + left as f64 * iteration_s(&r.spec.task)
+                + curve_points as f64 * r.spec.dqn.eval_episodes as f64 * curve_tasks
         }
         Unit::Eval(i) => {
             let e = &plan.evals[i];
@@ -69,7 +75,11 @@ pub fn progress_gap_s(plan: &Plan, unit: Unit) -> f64 {
             let curve = if r.spec.dqn.evaluations_between(0, r.iterations) == 0 {
                 0.0
             } else {
-                let tasks: f64 = if r.spec.curve_on.is_empty() { episode_s(&r.spec.task) } else { r.spec.curve_on.iter().map(episode_s).sum() };
+                let tasks: f64 = if r.spec.curve_on.is_empty() {
+                    episode_s(&r.spec.task)
+                } else {
+                    r.spec.curve_on.iter().map(episode_s).sum()
+                };
                 r.spec.dqn.eval_episodes as f64 * tasks
             };
             STARTUP_S + PROGRESS_EVERY_S + iteration_s(&r.spec.task) + curve
@@ -96,17 +106,39 @@ mod tests {
 ";
         let spec = crate::spec::validate::parse(text, std::path::Path::new("s.yaml")).unwrap();
         let plan = Plan::build(&spec);
-        let run = |task: SumoTask| (0..plan.runs.len()).find(|&i| plan.runs[i].spec.task == Task::Sumo(task)).map(Unit::Run).unwrap();
+        let run = |task: SumoTask| {
+            (0..plan.runs.len())
+                .find(|&i| plan.runs[i].spec.task == Task::Sumo(task))
+                .map(Unit::Run)
+                .unwrap()
+        };
         let quiet = progress_gap_s(&plan, run(SumoTask::Right));
-        assert!((quiet - (STARTUP_S + PROGRESS_EVERY_S + 1.0 / 157.0)).abs() < 1e-12, "{quiet}");
+        assert!(
+            (quiet - (STARTUP_S + PROGRESS_EVERY_S + 1.0 / 157.0)).abs() < 1e-12,
+            "{quiet}"
+        );
         let curve = progress_gap_s(&plan, run(SumoTask::Challenge));
-        assert!((curve - (STARTUP_S + PROGRESS_EVERY_S + 1.0 / 70.0 + 1000.0 * (1.0 / 70.0 - 0.0045))).abs() < 1e-9, "{curve}");
+        assert!(
+            (curve - (STARTUP_S + PROGRESS_EVERY_S + 1.0 / 70.0 + 1000.0 * (1.0 / 70.0 - 0.0045)))
+                .abs()
+                < 1e-9,
+            "{curve}"
+        );
         let long = progress_gap_s(&plan, Unit::Eval(0));
-        assert!((long - unit_s(&plan, Unit::Eval(0), 0)).abs() < 1e-12 && long > 100.0, "{long}");
+        assert!(
+            (long - unit_s(&plan, Unit::Eval(0), 0)).abs() < 1e-12 && long > 100.0,
+            "{long}"
+        );
         // The default limits: the floor for the runs, ten gaps for the long evaluation.
         assert_eq!(default_limit(quiet), Duration::from_secs(60));
-        assert_eq!(default_limit(curve), Duration::from_secs_f64(10.0 * curve).max(Duration::from_secs(60)));
-        assert!(default_limit(curve) > Duration::from_secs(60), "1000 curve episodes of challenge take ~10 s");
+        assert_eq!(
+            default_limit(curve),
+            Duration::from_secs_f64(10.0 * curve).max(Duration::from_secs(60))
+        );
+        assert!(
+            default_limit(curve) > Duration::from_secs(60),
+            "1000 curve episodes of challenge take ~10 s"
+        );
         assert_eq!(default_limit(long), Duration::from_secs_f64(10.0 * long));
     }
 }

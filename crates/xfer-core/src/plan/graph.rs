@@ -73,7 +73,12 @@ pub struct Plan {
 /// (file order otherwise), so a stage may refer to one defined further down.
 /// Validation has ruled out cycles and missing references.
 fn stage_order(spec: &Spec) -> Vec<&crate::spec::model::Stage> {
-    let index: HashMap<&str, usize> = spec.stages.iter().enumerate().map(|(i, s)| (s.name.as_str(), i)).collect();
+    let index: HashMap<&str, usize> = spec
+        .stages
+        .iter()
+        .enumerate()
+        .map(|(i, s)| (s.name.as_str(), i))
+        .collect();
     let mut graph = DiGraph::<usize, ()>::new();
     let nodes: Vec<NodeIndex> = (0..spec.stages.len()).map(|i| graph.add_node(i)).collect();
     for (i, stage) in spec.stages.iter().enumerate() {
@@ -86,7 +91,14 @@ fn stage_order(spec: &Spec) -> Vec<&crate::spec::model::Stage> {
         }
     }
     // Kahn's algorithm, taking the earliest stage in the file among the ready ones.
-    let mut indegree: Vec<usize> = nodes.iter().map(|&n| graph.neighbors_directed(n, petgraph::Direction::Incoming).count()).collect();
+    let mut indegree: Vec<usize> = nodes
+        .iter()
+        .map(|&n| {
+            graph
+                .neighbors_directed(n, petgraph::Direction::Incoming)
+                .count()
+        })
+        .collect();
     let mut ready: BTreeSet<usize> = (0..nodes.len()).filter(|&i| indegree[i] == 0).collect();
     let mut out = Vec::new();
     while let Some(i) = ready.pop_first() {
@@ -98,12 +110,19 @@ fn stage_order(spec: &Spec) -> Vec<&crate::spec::model::Stage> {
             }
         }
     }
-    assert_eq!(out.len(), spec.stages.len(), "validation rules out cycles between stages");
+    assert_eq!(
+        out.len(),
+        spec.stages.len(),
+        "validation rules out cycles between stages"
+    );
     out
 }
 
 fn binding_text(axes: &[(String, Vec<Task>)], b: &BTreeMap<String, Task>) -> String {
-    axes.iter().map(|(v, _)| format!("{v}={}", b[v])).collect::<Vec<_>>().join(",")
+    axes.iter()
+        .map(|(v, _)| format!("{v}={}", b[v]))
+        .collect::<Vec<_>>()
+        .join(",")
 }
 
 impl Plan {
@@ -118,10 +137,19 @@ impl Plan {
         let mut models: HashMap<(String, Vec<Task>, u64), ModelRef> = HashMap::new();
         let mut edges: Vec<(Unit, ModelRef)> = Vec::new();
 
-        let resolve = |models: &HashMap<(String, Vec<Task>, u64), ModelRef>, r: &Ref, b: &BTreeMap<String, Task>, seed: u64| {
+        let resolve = |models: &HashMap<(String, Vec<Task>, u64), ModelRef>,
+                       r: &Ref,
+                       b: &BTreeMap<String, Task>,
+                       seed: u64| {
             let key: Vec<Task> = r.vars.iter().map(|v| b[v].clone()).collect();
-            let m = models.get(&(r.stage.clone(), key, seed)).expect("validated reference").clone();
-            ModelRef { run: m.run, iteration: r.iteration.unwrap_or(m.iteration) }
+            let m = models
+                .get(&(r.stage.clone(), key, seed))
+                .expect("validated reference")
+                .clone();
+            ModelRef {
+                run: m.run,
+                iteration: r.iteration.unwrap_or(m.iteration),
+            }
         };
 
         let stages = stage_order(spec);
@@ -134,11 +162,28 @@ impl Plan {
                         StageJob::Train(t) => {
                             let init = t.init.as_ref().map(|r| resolve(&models, r, &b, seed));
                             let task = task_of(&t.task, &b);
-                            let curve_on = if t.curve_on.is_empty() { vec![task.clone()] } else { t.curve_on.iter().map(|e| task_of(e, &b)).collect() };
-                            let rs = RunSpec { task, curve_on, sim: t.sim.clone(), dqn: t.dqn.clone(), seed, init: init.clone() };
+                            let curve_on = if t.curve_on.is_empty() {
+                                vec![task.clone()]
+                            } else {
+                                t.curve_on.iter().map(|e| task_of(e, &b)).collect()
+                            };
+                            let rs = RunSpec {
+                                task,
+                                curve_on,
+                                sim: t.sim.clone(),
+                                dqn: t.dqn.clone(),
+                                seed,
+                                init: init.clone(),
+                            };
                             let id = rs.id();
                             let i = *run_index.entry(id.clone()).or_insert_with(|| {
-                                runs.push(Run { id: id.clone(), spec: rs, iterations: 0, checkpoint_every: u64::MAX, needed: BTreeSet::new() });
+                                runs.push(Run {
+                                    id: id.clone(),
+                                    spec: rs,
+                                    iterations: 0,
+                                    checkpoint_every: u64::MAX,
+                                    needed: BTreeSet::new(),
+                                });
                                 runs.len() - 1
                             });
                             let run = &mut runs[i];
@@ -150,21 +195,48 @@ impl Plan {
                                 runs[j].needed.insert(m.iteration);
                                 edges.push((Unit::Run(i), m));
                             }
-                            models.insert((stage.name.clone(), key, seed), ModelRef { run: id.clone(), iteration: t.iterations });
-                            entries.push(Entry { stage: stage.name.clone(), bindings: text, seed, job: id, iteration: Some(t.iterations) });
+                            models.insert(
+                                (stage.name.clone(), key, seed),
+                                ModelRef {
+                                    run: id.clone(),
+                                    iteration: t.iterations,
+                                },
+                            );
+                            entries.push(Entry {
+                                stage: stage.name.clone(),
+                                bindings: text,
+                                seed,
+                                job: id,
+                                iteration: Some(t.iterations),
+                            });
                         }
                         StageJob::Evaluate(e) => {
                             let model = resolve(&models, &e.model, &b, seed);
                             let j = run_index[&model.run];
                             runs[j].needed.insert(model.iteration);
-                            let es = EvalSpec { model, task: task_of(&e.task, &b), sim: e.sim.clone(), episodes: e.episodes, seed: e.seed };
+                            let es = EvalSpec {
+                                model,
+                                task: task_of(&e.task, &b),
+                                sim: e.sim.clone(),
+                                episodes: e.episodes,
+                                seed: e.seed,
+                            };
                             let id = es.id();
                             let i = *eval_index.entry(id.clone()).or_insert_with(|| {
-                                evals.push(Evaluation { id: id.clone(), spec: es.clone() });
+                                evals.push(Evaluation {
+                                    id: id.clone(),
+                                    spec: es.clone(),
+                                });
                                 evals.len() - 1
                             });
                             edges.push((Unit::Eval(i), es.model.clone()));
-                            entries.push(Entry { stage: stage.name.clone(), bindings: text, seed, job: id, iteration: None });
+                            entries.push(Entry {
+                                stage: stage.name.clone(),
+                                bindings: text,
+                                seed,
+                                job: id,
+                                iteration: None,
+                            });
                         }
                     }
                 }
@@ -182,20 +254,39 @@ impl Plan {
         for (unit, model) in edges {
             let up = nodes[&Unit::Run(run_index[&model.run])];
             if seen.insert((up, nodes[&unit])) {
-                graph.add_edge(up, nodes[&unit], Needs { iteration: model.iteration });
+                graph.add_edge(
+                    up,
+                    nodes[&unit],
+                    Needs {
+                        iteration: model.iteration,
+                    },
+                );
             }
         }
-        Plan { runs, evals, entries, graph, nodes }
+        Plan {
+            runs,
+            evals,
+            entries,
+            graph,
+            nodes,
+        }
     }
 
     /// The units in an order where every unit comes after what it needs.
     pub fn order(&self) -> Vec<Unit> {
-        toposort(&self.graph, None).expect("the spec's stage graph is acyclic").into_iter().map(|n| self.graph[n]).collect()
+        toposort(&self.graph, None)
+            .expect("the spec's stage graph is acyclic")
+            .into_iter()
+            .map(|n| self.graph[n])
+            .collect()
     }
 
     /// What `unit` waits for.
     pub fn upstream(&self, unit: Unit) -> Vec<Unit> {
-        self.graph.neighbors_directed(self.nodes[&unit], petgraph::Direction::Incoming).map(|n| self.graph[n]).collect()
+        self.graph
+            .neighbors_directed(self.nodes[&unit], petgraph::Direction::Incoming)
+            .map(|n| self.graph[n])
+            .collect()
     }
 
     pub fn unit_id(&self, unit: Unit) -> &JobId {
@@ -212,19 +303,34 @@ impl Plan {
             let label = match self.graph[n] {
                 Unit::Run(i) => {
                     let r = &self.runs[i];
-                    format!("train {} seed {}\\n{} it\\n{}", r.spec.task, r.spec.seed, r.iterations, r.id)
+                    format!(
+                        "train {} seed {}\\n{} it\\n{}",
+                        r.spec.task, r.spec.seed, r.iterations, r.id
+                    )
                 }
                 Unit::Eval(i) => {
                     let e = &self.evals[i];
                     format!("eval on {}\\n{}", e.spec.task, e.id)
                 }
             };
-            let shape = if matches!(self.graph[n], Unit::Run(_)) { "box" } else { "ellipse" };
-            s.push_str(&format!("  n{} [label=\"{label}\", shape={shape}];\n", n.index()));
+            let shape = if matches!(self.graph[n], Unit::Run(_)) {
+                "box"
+            } else {
+                "ellipse"
+            };
+            s.push_str(&format!(
+                "  n{} [label=\"{label}\", shape={shape}];\n",
+                n.index()
+            ));
         }
         for e in self.graph.edge_indices() {
             let (a, b) = self.graph.edge_endpoints(e).expect("edge");
-            s.push_str(&format!("  n{} -> n{} [label=\"@{}\"];\n", a.index(), b.index(), self.graph[e].iteration));
+            s.push_str(&format!(
+                "  n{} -> n{} [label=\"@{}\"];\n",
+                a.index(),
+                b.index(),
+                self.graph[e].iteration
+            ));
         }
         s.push_str("}\n");
         s

@@ -19,7 +19,9 @@ pub const FORMAT_VERSION: u32 = 5;
 
 /// A content hash naming a run or an evaluation (16 hex digits); also the
 /// name of the job's folder under `checkpoints/`.
-#[derive(Clone, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Clone, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize,
+)]
 #[serde(transparent)]
 pub struct JobId(String);
 
@@ -74,7 +76,15 @@ impl JobStatus {
 
     /// Reads a stored status.
     pub fn parse(s: &str) -> Option<JobStatus> {
-        [JobStatus::Pending, JobStatus::Running, JobStatus::Done, JobStatus::Failed, JobStatus::Interrupted].into_iter().find(|j| j.as_str() == s)
+        [
+            JobStatus::Pending,
+            JobStatus::Running,
+            JobStatus::Done,
+            JobStatus::Failed,
+            JobStatus::Interrupted,
+        ]
+        .into_iter()
+        .find(|j| j.as_str() == s)
     }
 }
 
@@ -181,7 +191,10 @@ pub struct EvalSpec {
 impl EvalSpec {
     /// Every setting, as text for the store.
     pub fn params_text(&self) -> String {
-        format!("sim:\n{}", indent(&serde_yaml::to_string(&self.sim).unwrap_or_default()))
+        format!(
+            "sim:\n{}",
+            indent(&serde_yaml::to_string(&self.sim).unwrap_or_default())
+        )
     }
 
     pub fn id(&self) -> JobId {
@@ -203,7 +216,14 @@ mod tests {
 
     fn run(seed: u64) -> RunSpec {
         let task = Task::Sumo(SumoTask::Left);
-        RunSpec { curve_on: vec![task.clone()], task, sim: SimParams::default(), dqn: DqnConfig::default(), seed, init: None }
+        RunSpec {
+            curve_on: vec![task.clone()],
+            task,
+            sim: SimParams::default(),
+            dqn: DqnConfig::default(),
+            seed,
+            init: None,
+        }
     }
 
     #[test]
@@ -214,7 +234,10 @@ mod tests {
         other.sim.sigma = 0.4;
         assert_ne!(run(1).id(), other.id());
         let mut init = run(1);
-        init.init = Some(ModelRef { run: run(3).id(), iteration: 10 });
+        init.init = Some(ModelRef {
+            run: run(3).id(),
+            iteration: 10,
+        });
         assert_ne!(run(1).id(), init.id());
         assert_eq!(run(1).id().as_str().len(), 16);
     }
@@ -224,8 +247,19 @@ mod tests {
     #[test]
     fn a_known_run_and_evaluation_keep_their_ids() {
         let r = run(0);
-        let e =
-            EvalSpec { model: ModelRef { run: r.id(), iteration: 1000 }, task: Task::Sumo(SumoTask::Right), sim: SimParams::default(), episodes: 100, seed: 7 };
-        assert_eq!((r.id().as_str(), e.id().as_str()), ("67e49cf40642844f", "670cef7a536c5aae"));
+        let e = EvalSpec {
+            model: ModelRef {
+                run: r.id(),
+                iteration: 1000,
+            },
+            task: Task::Sumo(SumoTask::Right),
+            sim: SimParams::default(),
+            episodes: 100,
+            seed: 7,
+        };
+        assert_eq!(
+            (r.id().as_str(), e.id().as_str()),
+            ("67e49cf40642844f", "670cef7a536c5aae")
+        );
     }
 }

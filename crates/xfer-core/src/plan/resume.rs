@@ -39,12 +39,18 @@ pub struct Route {
 impl Route {
     /// The iteration the attempt starts from (0: from scratch).
     pub fn start(&self) -> u64 {
-        self.jumps.first().filter(|j| j.after.is_none()).map_or(0, |j| j.load)
+        self.jumps
+            .first()
+            .filter(|j| j.after.is_none())
+            .map_or(0, |j| j.load)
     }
 
     /// The checkpoint to load once the checkpoint at `made` is written, if any.
     pub fn after(&self, made: u64) -> Option<u64> {
-        self.jumps.iter().find(|j| j.after == Some(made)).map(|j| j.load)
+        self.jumps
+            .iter()
+            .find(|j| j.after == Some(made))
+            .map(|j| j.load)
     }
 }
 
@@ -53,20 +59,46 @@ impl Route {
 /// iterations of the checkpoint files in its folder (`on_disk`, any order)
 /// and a test of whether one verifies (`intact`; called at most once per
 /// file, only for files the route might use).
-pub fn route(budget: u64, needed: &BTreeSet<u64>, on_disk: &[u64], mut intact: impl FnMut(u64) -> bool) -> Route {
-    let mut files: Vec<u64> = on_disk.iter().copied().filter(|&i| i > 0 && i <= budget).collect();
+pub fn route(
+    budget: u64,
+    needed: &BTreeSet<u64>,
+    on_disk: &[u64],
+    mut intact: impl FnMut(u64) -> bool,
+) -> Route {
+    let mut files: Vec<u64> = on_disk
+        .iter()
+        .copied()
+        .filter(|&i| i > 0 && i <= budget)
+        .collect();
     files.sort_unstable();
     files.dedup();
     let mut known: Vec<Option<bool>> = vec![None; files.len()];
     let mut check = |k: usize| *known[k].get_or_insert_with(|| intact(files[k]));
-    let missing: Vec<u64> = needed.iter().copied().filter(|&n| n > 0 && n <= budget).filter(|n| files.binary_search(n).map_or(true, |k| !check(k))).collect();
-    let mut r = Route { missing: missing.clone(), jumps: Vec::new(), trains: 0 };
+    let missing: Vec<u64> = needed
+        .iter()
+        .copied()
+        .filter(|&n| n > 0 && n <= budget)
+        .filter(|n| files.binary_search(n).map_or(true, |k| !check(k)))
+        .collect();
+    let mut r = Route {
+        missing: missing.clone(),
+        jumps: Vec::new(),
+        trains: 0,
+    };
     let mut at: Option<u64> = None;
     loop {
         let position = at.unwrap_or(0);
-        let target = missing.iter().copied().find(|&m| m > position).unwrap_or(budget);
+        let target = missing
+            .iter()
+            .copied()
+            .find(|&m| m > position)
+            .unwrap_or(budget);
         // The newest intact file after where the run stands and at or below its target.
-        let from = (0..files.len()).rev().filter(|&k| files[k] > position && files[k] <= target).find(|&k| check(k)).map(|k| files[k]);
+        let from = (0..files.len())
+            .rev()
+            .filter(|&k| files[k] > position && files[k] <= target)
+            .find(|&k| check(k))
+            .map(|k| files[k]);
         if let Some(load) = from {
             r.jumps.push(Jump { after: at, load });
         }
@@ -93,9 +125,20 @@ mod tests {
     #[test]
     fn a_plain_resume_continues_from_the_newest_checkpoint_at_or_below_the_budget() {
         let r = route(40, &needed(&[20, 40]), &[20, 30], |_| true);
-        assert_eq!((r.missing.clone(), jumps(&r), r.trains, r.start()), (vec![40], vec![(None, 30)], 10, 30));
+        assert_eq!(
+            (r.missing.clone(), jumps(&r), r.trains, r.start()),
+            (vec![40], vec![(None, 30)], 10, 30)
+        );
         let fresh = route(40, &needed(&[20, 40]), &[], |_| true);
-        assert_eq!((fresh.missing.clone(), jumps(&fresh), fresh.trains, fresh.start()), (vec![20, 40], vec![], 40, 0));
+        assert_eq!(
+            (
+                fresh.missing.clone(),
+                jumps(&fresh),
+                fresh.trains,
+                fresh.start()
+            ),
+            (vec![20, 40], vec![], 40, 0)
+        );
         // Files past the budget (a budget lowered since) are not candidates.
         let r = route(40, &needed(&[40]), &[20, 60], |_| true);
         assert_eq!(jumps(&r), [(None, 20)]);
@@ -106,8 +149,15 @@ mod tests {
         // Checkpoints every 20 of 40; an edited spec asks for @10 and @30.
         let r = route(40, &needed(&[10, 30, 40]), &[20, 40], |_| true);
         assert_eq!(r.missing, [10, 30]);
-        assert_eq!(jumps(&r), [(Some(10), 20), (Some(30), 40)], "from scratch to 10, then 20 to 30, then the final one as it is");
-        assert_eq!((r.trains, r.start(), r.after(10), r.after(30), r.after(20)), (20, 0, Some(20), Some(40), None));
+        assert_eq!(
+            jumps(&r),
+            [(Some(10), 20), (Some(30), 40)],
+            "from scratch to 10, then 20 to 30, then the final one as it is"
+        );
+        assert_eq!(
+            (r.trains, r.start(), r.after(10), r.after(30), r.after(20)),
+            (20, 0, Some(20), Some(40), None)
+        );
         // A run that was interrupted past the new point: from below it, then back to where it was.
         let r = route(40, &needed(&[10, 40]), &[20, 30], |_| true);
         assert_eq!((jumps(&r), r.trains), (vec![(Some(10), 30)], 20));
@@ -117,13 +167,19 @@ mod tests {
     fn a_checkpoint_that_does_not_verify_is_made_again_from_the_newest_one_that_does() {
         // The final checkpoint on record is corrupt.
         let r = route(40, &needed(&[20, 40]), &[20, 40], |i| i != 40);
-        assert_eq!((r.missing.clone(), jumps(&r), r.trains), (vec![40], vec![(None, 20)], 20));
+        assert_eq!(
+            (r.missing.clone(), jumps(&r), r.trains),
+            (vec![40], vec![(None, 20)], 20)
+        );
         // Two damaged files in a row: back to the newest intact one.
         let r = route(60, &needed(&[60]), &[20, 40, 60], |i| i == 20);
         assert_eq!((jumps(&r), r.trains), (vec![(None, 20)], 40));
         // A damaged needed checkpoint is made again, and the intact final one kept.
         let r = route(40, &needed(&[20, 40]), &[10, 20, 40], |i| i != 20);
-        assert_eq!((r.missing.clone(), jumps(&r), r.trains), (vec![20], vec![(None, 10), (Some(20), 40)], 10));
+        assert_eq!(
+            (r.missing.clone(), jumps(&r), r.trains),
+            (vec![20], vec![(None, 10), (Some(20), 40)], 10)
+        );
         // Nothing verifies: from scratch.
         let r = route(40, &needed(&[40]), &[20, 40], |_| false);
         assert_eq!((jumps(&r), r.trains), (Vec::new(), 40));
@@ -132,17 +188,29 @@ mod tests {
     #[test]
     fn a_complete_run_routes_straight_to_its_final_checkpoint() {
         let r = route(40, &needed(&[20, 40]), &[20, 40], |_| true);
-        assert_eq!((r.missing.clone(), jumps(&r), r.trains), (vec![], vec![(None, 40)], 0));
+        assert_eq!(
+            (r.missing.clone(), jumps(&r), r.trains),
+            (vec![], vec![(None, 40)], 0)
+        );
     }
 
     #[test]
     fn each_file_is_verified_at_most_once_and_only_where_the_route_may_go() {
         let mut asked = Vec::new();
-        let r = route(100, &needed(&[50, 100]), &[10, 20, 30, 40, 50, 60, 70, 80, 90, 100], |i| {
-            asked.push(i);
-            i != 100
-        });
+        let r = route(
+            100,
+            &needed(&[50, 100]),
+            &[10, 20, 30, 40, 50, 60, 70, 80, 90, 100],
+            |i| {
+                asked.push(i);
+                i != 100
+            },
+        );
         assert_eq!(jumps(&r), [(None, 90)]);
-        assert_eq!(asked, [50, 100, 90], "the needed files, then the newest candidate below the budget");
+        assert_eq!(
+            asked,
+            [50, 100, 90],
+            "the needed files, then the newest candidate below the budget"
+        );
     }
 }

@@ -106,7 +106,11 @@ pub struct Experiment {
 /// Orders task names: the five SUMO tasks in the paper's order, then the rest by name.
 pub fn order(names: impl IntoIterator<Item = String>) -> Vec<String> {
     let set: BTreeSet<String> = names.into_iter().collect();
-    let mut v: Vec<String> = SumoTask::ALL.iter().map(|t| t.name().to_owned()).filter(|n| set.contains(n)).collect();
+    let mut v: Vec<String> = SumoTask::ALL
+        .iter()
+        .map(|t| t.name().to_owned())
+        .filter(|n| set.contains(n))
+        .collect();
     v.extend(set.into_iter().filter(|n| !simulated(n)));
     v
 }
@@ -114,12 +118,23 @@ pub fn order(names: impl IntoIterator<Item = String>) -> Vec<String> {
 impl Experiment {
     /// Reads and sorts the store's evaluations and curves.
     pub fn read(store: &Store) -> Result<Experiment, StoreError> {
-        Ok(Experiment::sort(store.evaluation_rows()?, store.curve_rows()?, store.recording_rows()?))
+        Ok(Experiment::sort(
+            store.evaluation_rows()?,
+            store.curve_rows()?,
+            store.recording_rows()?,
+        ))
     }
 
     /// Sorts typed rows (no database needed).
-    pub fn sort(evaluations: Vec<EvaluationRow>, curves: Vec<CurveRow>, recordings: Vec<RecordingRow>) -> Experiment {
-        let mut x = Experiment { recordings, ..Experiment::default() };
+    pub fn sort(
+        evaluations: Vec<EvaluationRow>,
+        curves: Vec<CurveRow>,
+        recordings: Vec<RecordingRow>,
+    ) -> Experiment {
+        let mut x = Experiment {
+            recordings,
+            ..Experiment::default()
+        };
         for e in evaluations {
             let counts = Counts {
                 episodes: e.episodes.max(0) as u64,
@@ -127,11 +142,26 @@ impl Experiment {
                 collisions: e.collisions.max(0) as u64,
                 timeouts: e.timeouts.max(0) as u64,
             };
-            let all_sim = simulated(&e.task) && simulated(&e.model_task) && e.model_source.as_deref().is_none_or(simulated);
+            let all_sim = simulated(&e.task)
+                && simulated(&e.model_task)
+                && e.model_source.as_deref().is_none_or(simulated);
             let slot = match &e.model_source {
-                None if all_sim => x.direct.entry((e.model_task.clone(), e.task.clone())).or_default(),
-                Some(src) if all_sim && *src == e.task => x.reverse.entry((src.clone(), e.model_task.clone())).or_default(),
-                src => x.cross.entry((src.clone().unwrap_or_else(|| SCRATCH.into()), e.model_task.clone(), e.task.clone())).or_default(),
+                None if all_sim => x
+                    .direct
+                    .entry((e.model_task.clone(), e.task.clone()))
+                    .or_default(),
+                Some(src) if all_sim && *src == e.task => x
+                    .reverse
+                    .entry((src.clone(), e.model_task.clone()))
+                    .or_default(),
+                src => x
+                    .cross
+                    .entry((
+                        src.clone().unwrap_or_else(|| SCRATCH.into()),
+                        e.model_task.clone(),
+                        e.task.clone(),
+                    ))
+                    .or_default(),
             };
             if slot.contains_key(&e.seed) {
                 x.shadowed += 1;
@@ -144,8 +174,14 @@ impl Experiment {
         let mut owner: BTreeMap<(CurveKey, Seed), String> = BTreeMap::new();
         let mut shadowed_jobs: BTreeSet<String> = BTreeSet::new();
         for c in curves {
-            let key = CurveKey { source: c.source.clone().unwrap_or_else(|| SCRATCH.into()), task: c.task.clone(), eval: c.eval_task.clone() };
-            let job = owner.entry((key.clone(), c.seed)).or_insert_with(|| c.job_id.clone());
+            let key = CurveKey {
+                source: c.source.clone().unwrap_or_else(|| SCRATCH.into()),
+                task: c.task.clone(),
+                eval: c.eval_task.clone(),
+            };
+            let job = owner
+                .entry((key.clone(), c.seed))
+                .or_insert_with(|| c.job_id.clone());
             if *job != c.job_id {
                 shadowed_jobs.insert(c.job_id);
                 continue;
@@ -156,7 +192,13 @@ impl Experiment {
                 collisions: c.collisions.max(0) as u64,
                 timeouts: c.timeouts.max(0) as u64,
             };
-            x.curves.entry(key).or_default().entry(c.seed).or_default().0.push((c.iteration.max(0) as u64, counts));
+            x.curves
+                .entry(key)
+                .or_default()
+                .entry(c.seed)
+                .or_default()
+                .0
+                .push((c.iteration.max(0) as u64, counts));
             x.seeds.insert(c.seed);
         }
         x.shadowed += shadowed_jobs.len();
@@ -170,14 +212,23 @@ impl Experiment {
             .keys()
             .chain(x.reverse.keys())
             .flat_map(|(a, b)| [a.clone(), b.clone()])
-            .chain(x.curves.keys().filter(|k| simulated(&k.task)).map(|k| k.task.clone()));
+            .chain(
+                x.curves
+                    .keys()
+                    .filter(|k| simulated(&k.task))
+                    .map(|k| k.task.clone()),
+            );
         x.tasks = order(names).into_iter().filter(|t| simulated(t)).collect();
         x
     }
 
     /// The curve of `source` (a task or `scratch`) trained and evaluated on `task`, per seed.
     pub fn training_curve(&self, source: &str, task: &str) -> Option<&BTreeMap<Seed, Curve>> {
-        self.curves.get(&CurveKey { source: source.into(), task: task.into(), eval: task.into() })
+        self.curves.get(&CurveKey {
+            source: source.into(),
+            task: task.into(),
+            eval: task.into(),
+        })
     }
 
     /// Ordered pairs (source, target) with fine-tuning curves on the target
@@ -192,8 +243,15 @@ impl Experiment {
             .filter(|k| self.training_curve(SCRATCH, &k.task).is_some())
             .map(|k| (k.source.clone(), k.task.clone()))
             .collect();
-        let rank = |t: &str| SumoTask::ALL.iter().position(|s| s.name() == t).unwrap_or(usize::MAX);
-        out.sort_by(|a, b| (rank(&a.1), &a.1, rank(&a.0), &a.0).cmp(&(rank(&b.1), &b.1, rank(&b.0), &b.0)));
+        let rank = |t: &str| {
+            SumoTask::ALL
+                .iter()
+                .position(|s| s.name() == t)
+                .unwrap_or(usize::MAX)
+        };
+        out.sort_by(|a, b| {
+            (rank(&a.1), &a.1, rank(&a.0), &a.0).cmp(&(rank(&b.1), &b.1, rank(&b.0), &b.0))
+        });
         out.dedup();
         out
     }
@@ -231,7 +289,13 @@ pub fn mean_series(name: String, seeds: &BTreeMap<Seed, Curve>) -> Series {
 mod tests {
     use super::*;
 
-    fn eval(task: &str, model: &str, source: Option<&str>, seed: i64, successes: i64) -> EvaluationRow {
+    fn eval(
+        task: &str,
+        model: &str,
+        source: Option<&str>,
+        seed: i64,
+        successes: i64,
+    ) -> EvaluationRow {
         EvaluationRow {
             task: task.into(),
             seed,
@@ -245,7 +309,14 @@ mod tests {
         }
     }
 
-    fn point(job: &str, task: &str, source: Option<&str>, eval: &str, seed: i64, iteration: i64) -> CurveRow {
+    fn point(
+        job: &str,
+        task: &str,
+        source: Option<&str>,
+        eval: &str,
+        seed: i64,
+        iteration: i64,
+    ) -> CurveRow {
         CurveRow {
             job_id: job.into(),
             task: task.into(),
@@ -283,11 +354,32 @@ mod tests {
             ],
             Vec::new(),
         );
-        assert_eq!(x.direct.keys().cloned().collect::<Vec<_>>(), [("right".to_owned(), "left".to_owned()), ("right".to_owned(), "right".to_owned())]);
-        assert_eq!(x.reverse.keys().cloned().collect::<Vec<_>>(), [("right".to_owned(), "left".to_owned())]);
+        assert_eq!(
+            x.direct.keys().cloned().collect::<Vec<_>>(),
+            [
+                ("right".to_owned(), "left".to_owned()),
+                ("right".to_owned(), "right".to_owned())
+            ]
+        );
+        assert_eq!(
+            x.reverse.keys().cloned().collect::<Vec<_>>(),
+            [("right".to_owned(), "left".to_owned())]
+        );
         assert_eq!(x.cross.len(), 2);
-        assert_eq!(x.transfer_pairs(true), [("right".to_owned(), "left".to_owned())]);
-        assert_eq!(x.transfer_pairs(false), [("real_train".to_owned(), "left".to_owned()), ("left".to_owned(), "real_train".to_owned())]);
-        assert_eq!((x.tasks.clone(), x.shadowed), (vec!["right".to_owned(), "left".to_owned()], 1));
+        assert_eq!(
+            x.transfer_pairs(true),
+            [("right".to_owned(), "left".to_owned())]
+        );
+        assert_eq!(
+            x.transfer_pairs(false),
+            [
+                ("real_train".to_owned(), "left".to_owned()),
+                ("left".to_owned(), "real_train".to_owned())
+            ]
+        );
+        assert_eq!(
+            (x.tasks.clone(), x.shadowed),
+            (vec!["right".to_owned(), "left".to_owned()], 1)
+        );
     }
 }

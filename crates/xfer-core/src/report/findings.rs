@@ -12,7 +12,10 @@ use std::collections::BTreeMap;
 use super::experiment::{simulated, Counts, Curve, Experiment, Seed, SCRATCH};
 use super::metrics::{to_threshold, transfer_metrics, TransferMetrics};
 use super::rliable::{self, Robust};
-use super::verdict::{all_of, at_least, decide, seeds_needed, speedup, t_interval, Decision, Estimate, SeedsNeeded, Verdict};
+use super::verdict::{
+    all_of, at_least, decide, seeds_needed, speedup, t_interval, Decision, Estimate, SeedsNeeded,
+    Verdict,
+};
 
 /// Success rate counted as "reached" (the paper's 90%).
 pub const THRESHOLD: f64 = 0.9;
@@ -48,11 +51,23 @@ pub struct Comparison {
 }
 
 impl Comparison {
-    pub fn new(label: impl Into<String>, pairs: BTreeMap<Seed, (f64, f64)>, episodes: String) -> Comparison {
+    pub fn new(
+        label: impl Into<String>,
+        pairs: BTreeMap<Seed, (f64, f64)>,
+        episodes: String,
+    ) -> Comparison {
         let a: Vec<f64> = pairs.values().map(|p| p.0).collect();
         let b: Vec<f64> = pairs.values().map(|p| p.1).collect();
         let diffs: Vec<f64> = pairs.values().map(|p| p.0 - p.1).collect();
-        Comparison { label: label.into(), a: t_interval(&a), b: t_interval(&b), decision: decide(&diffs), pairs, episodes, note: None }
+        Comparison {
+            label: label.into(),
+            a: t_interval(&a),
+            b: t_interval(&b),
+            decision: decide(&diffs),
+            pairs,
+            episodes,
+            note: None,
+        }
     }
 
     pub fn seeds(&self) -> usize {
@@ -65,12 +80,20 @@ pub fn pool(label: &str, parts: &[Comparison]) -> Option<Comparison> {
     if parts.is_empty() {
         return None;
     }
-    let seeds: Vec<Seed> = parts[0].pairs.keys().copied().filter(|s| parts.iter().all(|p| p.pairs.contains_key(s))).collect();
+    let seeds: Vec<Seed> = parts[0]
+        .pairs
+        .keys()
+        .copied()
+        .filter(|s| parts.iter().all(|p| p.pairs.contains_key(s)))
+        .collect();
     let n = parts.len() as f64;
     let pairs: BTreeMap<Seed, (f64, f64)> = seeds
         .iter()
         .map(|s| {
-            let (a, b) = parts.iter().map(|p| p.pairs[s]).fold((0.0, 0.0), |acc, x| (acc.0 + x.0, acc.1 + x.1));
+            let (a, b) = parts
+                .iter()
+                .map(|p| p.pairs[s])
+                .fold((0.0, 0.0), |acc, x| (acc.0 + x.0, acc.1 + x.1));
             (*s, (a / n, b / n))
         })
         .collect();
@@ -135,7 +158,12 @@ impl Finding {
     /// Whether the data leave the finding open (not supported without being
     /// contradicted, or one seed).
     pub fn undecided(&self) -> bool {
-        matches!(self.verdict, Verdict::NotSupported { contradicted: false } | Verdict::OneSeed { .. })
+        matches!(
+            self.verdict,
+            Verdict::NotSupported {
+                contradicted: false
+            } | Verdict::OneSeed { .. }
+        )
     }
 
     /// For an undecided finding, the seeds its observed per-seed spread would
@@ -146,19 +174,36 @@ impl Finding {
         if !self.undecided() {
             return None;
         }
-        let mut parts: Vec<SeedsNeeded> = self.parts.iter().map(|c| seeds_needed(&c.decision.diffs)).collect();
+        let mut parts: Vec<SeedsNeeded> = self
+            .parts
+            .iter()
+            .map(|c| seeds_needed(&c.decision.diffs))
+            .collect();
         parts.sort_by_key(need_rank);
         match self.combine {
-            Combine::Pooled => self.overall.as_ref().map(|o| seeds_needed(&o.decision.diffs)),
+            Combine::Pooled => self
+                .overall
+                .as_ref()
+                .map(|o| seeds_needed(&o.decision.diffs)),
             Combine::AllOf => parts.last().copied(),
             // Fewer parts than needed: no number of seeds can make k of them supported.
-            Combine::AtLeast(k) => Some(parts.get(k.saturating_sub(1)).copied().unwrap_or(SeedsNeeded::NoEffect)),
+            Combine::AtLeast(k) => Some(
+                parts
+                    .get(k.saturating_sub(1))
+                    .copied()
+                    .unwrap_or(SeedsNeeded::NoEffect),
+            ),
         }
     }
 
     /// The second analysis (`rliable`): each part is a task, its seeds the runs.
     pub fn robust(&self) -> Option<Robust> {
-        let side = |pick: fn(&(f64, f64)) -> f64| self.parts.iter().map(|c| c.pairs.values().map(pick).collect()).collect::<Vec<Vec<f64>>>();
+        let side = |pick: fn(&(f64, f64)) -> f64| {
+            self.parts
+                .iter()
+                .map(|c| c.pairs.values().map(pick).collect())
+                .collect::<Vec<Vec<f64>>>()
+        };
         rliable::analyse(&side(|p| p.0), &side(|p| p.1))
     }
 }
@@ -171,22 +216,39 @@ fn mean(v: &[f64]) -> f64 {
 pub fn direct_copy(x: &Experiment) -> Finding {
     let mut parts = Vec::new();
     for t in &x.tasks {
-        let Some(single) = x.direct.get(&(t.clone(), t.clone())) else { continue };
-        let copies: Vec<&BTreeMap<Seed, Counts>> = x.tasks.iter().filter(|u| *u != t).filter_map(|u| x.direct.get(&(u.clone(), t.clone()))).collect();
+        let Some(single) = x.direct.get(&(t.clone(), t.clone())) else {
+            continue;
+        };
+        let copies: Vec<&BTreeMap<Seed, Counts>> = x
+            .tasks
+            .iter()
+            .filter(|u| *u != t)
+            .filter_map(|u| x.direct.get(&(u.clone(), t.clone())))
+            .collect();
         let mut pairs = BTreeMap::new();
         for (seed, c) in single {
-            let rates: Vec<f64> = copies.iter().filter_map(|m| m.get(seed)).map(|c| c.success()).collect();
+            let rates: Vec<f64> = copies
+                .iter()
+                .filter_map(|m| m.get(seed))
+                .map(|c| c.success())
+                .collect();
             if !rates.is_empty() {
                 pairs.insert(*seed, (c.success(), mean(&rates)));
             }
         }
         if !pairs.is_empty() {
-            let episodes = Experiment::episodes(single.values().chain(copies.iter().flat_map(|m| m.values())));
+            let episodes = Experiment::episodes(
+                single
+                    .values()
+                    .chain(copies.iter().flat_map(|m| m.values())),
+            );
             parts.push(Comparison::new(t.clone(), pairs, episodes));
         }
     }
     let overall = pool("all targets", &parts);
-    let verdict = overall.as_ref().map_or(Verdict::NoData, |o| o.decision.verdict);
+    let verdict = overall
+        .as_ref()
+        .map_or(Verdict::NoData, |o| o.decision.verdict);
     Finding {
         name: "Direct copy",
         paper: "a network trained on one type of intersection generally is not able to generalize to other intersections",
@@ -203,8 +265,17 @@ pub fn direct_copy(x: &Experiment) -> Finding {
 }
 
 /// The Taylor & Stone metrics of `source` fine-tuned on `task` against scratch on `task`, per seed.
-pub fn pair_metrics(x: &Experiment, source: &str, task: &str) -> BTreeMap<Seed, (TransferMetrics, Curve, Curve)> {
-    let (Some(ft), Some(sc)) = (x.training_curve(source, task), x.training_curve(SCRATCH, task)) else { return BTreeMap::new() };
+pub fn pair_metrics(
+    x: &Experiment,
+    source: &str,
+    task: &str,
+) -> BTreeMap<Seed, (TransferMetrics, Curve, Curve)> {
+    let (Some(ft), Some(sc)) = (
+        x.training_curve(source, task),
+        x.training_curve(SCRATCH, task),
+    ) else {
+        return BTreeMap::new();
+    };
     ft.iter()
         .filter_map(|(seed, f)| {
             let s = sc.get(seed)?;
@@ -215,17 +286,34 @@ pub fn pair_metrics(x: &Experiment, source: &str, task: &str) -> BTreeMap<Seed, 
 }
 
 fn curve_episodes(x: &Experiment, source: &str, task: &str) -> String {
-    let curves = [x.training_curve(source, task), x.training_curve(SCRATCH, task)];
-    Experiment::episodes(curves.iter().flatten().flat_map(|m| m.values()).flat_map(|c| c.0.iter().map(|p| &p.1)))
+    let curves = [
+        x.training_curve(source, task),
+        x.training_curve(SCRATCH, task),
+    ];
+    Experiment::episodes(
+        curves
+            .iter()
+            .flatten()
+            .flat_map(|m| m.values())
+            .flat_map(|c| c.0.iter().map(|p| &p.1)),
+    )
 }
 
 /// A per-pair comparison from the metrics: `side` picks (a, b) from (metrics, fine-tuned curve, scratch curve).
-fn metric_parts(x: &Experiment, pairs: &[(String, String)], side: impl Fn(&TransferMetrics, &Curve, &Curve) -> Option<(f64, f64)>) -> Vec<Comparison> {
+fn metric_parts(
+    x: &Experiment,
+    pairs: &[(String, String)],
+    side: impl Fn(&TransferMetrics, &Curve, &Curve) -> Option<(f64, f64)>,
+) -> Vec<Comparison> {
     pairs
         .iter()
         .filter_map(|(s, t)| {
-            let per: BTreeMap<Seed, (f64, f64)> = pair_metrics(x, s, t).iter().filter_map(|(seed, (m, f, c))| Some((*seed, side(m, f, c)?))).collect();
-            (!per.is_empty()).then(|| Comparison::new(format!("{s} → {t}"), per, curve_episodes(x, s, t)))
+            let per: BTreeMap<Seed, (f64, f64)> = pair_metrics(x, s, t)
+                .iter()
+                .filter_map(|(seed, (m, f, c))| Some((*seed, side(m, f, c)?)))
+                .collect();
+            (!per.is_empty())
+                .then(|| Comparison::new(format!("{s} → {t}"), per, curve_episodes(x, s, t)))
         })
         .collect()
 }
@@ -249,7 +337,8 @@ pub fn fine_tuning(x: &Experiment) -> Vec<Finding> {
         let span_mean = |c: &Curve, other: &Curve| {
             let end = c.last_iteration()?.min(other.last_iteration()?);
             let start = c.0.first()?.0.max(other.0.first()?.0);
-            (end > start).then(|| super::metrics::area(&c.success(), start, end) / (end - start) as f64)
+            (end > start)
+                .then(|| super::metrics::area(&c.success(), start, end) / (end - start) as f64)
         };
         let sc = span_mean(s, f)?;
         Some((sc + g, sc))
@@ -257,7 +346,9 @@ pub fn fine_tuning(x: &Experiment) -> Vec<Finding> {
     let asym = metric_parts(x, &pairs, |_, f, s| Some((last_rate(f), last_rate(s))));
     let decided = |parts: Vec<Comparison>, name, test: &str, rule: &str| {
         let overall = pool("all pairs", &parts);
-        let verdict = overall.as_ref().map_or(Verdict::NoData, |o| o.decision.verdict);
+        let verdict = overall
+            .as_ref()
+            .map_or(Verdict::NoData, |o| o.decision.verdict);
         Finding {
             name,
             paper,
@@ -317,8 +408,14 @@ pub fn reverse_transfer(x: &Experiment) -> Vec<Finding> {
             let (mut rev, mut copy) = (Vec::new(), Vec::new());
             let mut all_rev = Vec::new();
             for t in &others {
-                let r = x.reverse.get(&(u.clone(), (*t).clone())).and_then(|m| m.get(seed));
-                let c = x.direct.get(&((*t).clone(), u.clone())).and_then(|m| m.get(seed));
+                let r = x
+                    .reverse
+                    .get(&(u.clone(), (*t).clone()))
+                    .and_then(|m| m.get(seed));
+                let c = x
+                    .direct
+                    .get(&((*t).clone(), u.clone()))
+                    .and_then(|m| m.get(seed));
                 if let Some(r) = r {
                     all_rev.push(r.success());
                     used.push(*r);
@@ -348,7 +445,9 @@ pub fn reverse_transfer(x: &Experiment) -> Vec<Finding> {
     let paper = "This network also retains knowledge of the prior task, even though some forgetting occurs.";
     let make = |parts: Vec<Comparison>, name, test: &str, sides| {
         let overall = pool("all tasks", &parts);
-        let verdict = overall.as_ref().map_or(Verdict::NoData, |o| o.decision.verdict);
+        let verdict = overall
+            .as_ref()
+            .map_or(Verdict::NoData, |o| o.decision.verdict);
         Finding {
             name,
             paper,
@@ -387,14 +486,23 @@ fn speedup_part(x: &Experiment, source: &str, task: &str) -> Option<Comparison> 
     for (seed, (m, f, s)) in &per {
         censored_sc += usize::from(m.scratch_to_threshold.is_none());
         censored_ft += usize::from(m.transfer_to_threshold.is_none());
-        let d = speedup(m.transfer_to_threshold, f.last_iteration(), m.scratch_to_threshold, s.last_iteration())?;
+        let d = speedup(
+            m.transfer_to_threshold,
+            f.last_iteration(),
+            m.scratch_to_threshold,
+            s.last_iteration(),
+        )?;
         let p = m.transfer_to_threshold.or(f.last_iteration())? as f64;
         pairs.insert(*seed, (p + d, p));
     }
     if pairs.is_empty() {
         return None;
     }
-    let mut c = Comparison::new(format!("{source} → {task}"), pairs, curve_episodes(x, source, task));
+    let mut c = Comparison::new(
+        format!("{source} → {task}"),
+        pairs,
+        curve_episodes(x, source, task),
+    );
     let mut notes = Vec::new();
     if censored_sc > 0 {
         notes.push(format!("{source} → {task}: scratch never reached 90% on {censored_sc} seed(s), counted at its last evaluation (a lower bound)"));
@@ -409,19 +517,40 @@ fn speedup_part(x: &Experiment, source: &str, task: &str) -> Option<Comparison> 
 /// Section 5: sim-to-real (pretrained in simulation, fine-tuned on a recording) and real-to-sim.
 pub fn real_data(x: &Experiment) -> Vec<Finding> {
     let pairs = x.transfer_pairs(false);
-    let s2r: Vec<Comparison> = pairs.iter().filter(|(s, t)| simulated(s) && !simulated(t)).filter_map(|(s, t)| speedup_part(x, s, t)).collect();
-    let r2s: Vec<Comparison> = pairs.iter().filter(|(s, t)| !simulated(s) && simulated(t)).filter_map(|(s, t)| speedup_part(x, s, t)).collect();
+    let s2r: Vec<Comparison> = pairs
+        .iter()
+        .filter(|(s, t)| simulated(s) && !simulated(t))
+        .filter_map(|(s, t)| speedup_part(x, s, t))
+        .collect();
+    let r2s: Vec<Comparison> = pairs
+        .iter()
+        .filter(|(s, t)| !simulated(s) && simulated(t))
+        .filter_map(|(s, t)| speedup_part(x, s, t))
+        .collect();
     // The net fine-tuned on a recording, evaluated directly on its simulated source task.
     let mut direct = Vec::new();
     for ((source, model, task), seeds) in &x.cross {
         if simulated(source) && !simulated(model) && source == task {
-            let pairs: BTreeMap<Seed, (f64, f64)> = seeds.iter().map(|(s, c)| (*s, (c.timeout(), TIMEOUT_MAJORITY))).collect();
-            direct.push(Comparison::new(format!("{source} → {model}, on {task}"), pairs, Experiment::episodes(seeds.values())));
+            let pairs: BTreeMap<Seed, (f64, f64)> = seeds
+                .iter()
+                .map(|(s, c)| (*s, (c.timeout(), TIMEOUT_MAJORITY)))
+                .collect();
+            direct.push(Comparison::new(
+                format!("{source} → {model}, on {task}"),
+                pairs,
+                Experiment::episodes(seeds.values()),
+            ));
         }
     }
     let synthetic = x.recordings.iter().any(|r| r.synthetic);
-    let on = if synthetic { " (on synthetic recordings)" } else { "" };
-    let all = |parts: &[Comparison]| all_of(&parts.iter().map(|c| c.decision.verdict).collect::<Vec<_>>());
+    let on = if synthetic {
+        " (on synthetic recordings)"
+    } else {
+        ""
+    };
+    let all = |parts: &[Comparison]| {
+        all_of(&parts.iter().map(|c| c.decision.verdict).collect::<Vec<_>>())
+    };
     vec![
         Finding {
             name: "Sim-to-real",
@@ -491,7 +620,14 @@ mod tests {
     use super::*;
     use crate::store::{CurveRow, EvaluationRow};
 
-    fn eval(task: &str, model: &str, source: Option<&str>, seed: i64, successes: i64, timeouts: i64) -> EvaluationRow {
+    fn eval(
+        task: &str,
+        model: &str,
+        source: Option<&str>,
+        seed: i64,
+        successes: i64,
+        timeouts: i64,
+    ) -> EvaluationRow {
         EvaluationRow {
             task: task.into(),
             seed,
@@ -534,17 +670,31 @@ mod tests {
         // On seed 2 the copy onto right beats single-task training there: pooled, the interval includes 0.
         let rows = matrix(&[0, 1, 2], &[40, 45, 100]);
         let f = direct_copy(&Experiment::sort(rows, Vec::new(), Vec::new()));
-        assert!(matches!(f.verdict, Verdict::NotSupported { .. }), "{:?}", f.verdict);
+        assert!(
+            matches!(f.verdict, Verdict::NotSupported { .. }),
+            "{:?}",
+            f.verdict
+        );
     }
 
     #[test]
     fn one_seed_gives_the_point_comparison_only() {
-        let f = direct_copy(&Experiment::sort(matrix(&[0], &[40]), Vec::new(), Vec::new()));
+        let f = direct_copy(&Experiment::sort(
+            matrix(&[0], &[40]),
+            Vec::new(),
+            Vec::new(),
+        ));
         assert_eq!(f.verdict, Verdict::OneSeed { agrees: true });
         assert_eq!(f.overall.unwrap().decision.estimate.unwrap().interval, None);
     }
 
-    fn curve(job: &str, task: &str, source: Option<&str>, seed: i64, points: &[(i64, i64)]) -> Vec<CurveRow> {
+    fn curve(
+        job: &str,
+        task: &str,
+        source: Option<&str>,
+        seed: i64,
+        points: &[(i64, i64)],
+    ) -> Vec<CurveRow> {
         points
             .iter()
             .map(|&(iteration, successes)| CurveRow {
@@ -566,10 +716,24 @@ mod tests {
     fn real_to_sim_speedup_and_timeouts_are_decided_per_seed() {
         let mut rows = Vec::new();
         for s in 0..3 {
-            rows.extend(curve(&format!("sc{s}"), "left", None, s, &[(0, 0), (100, 30), (300, 80), (1000, 95)]));
-            rows.extend(curve(&format!("ft{s}"), "left", Some("real_train"), s, &[(0, 20), (100, 91), (300, 95), (1000, 96)]));
+            rows.extend(curve(
+                &format!("sc{s}"),
+                "left",
+                None,
+                s,
+                &[(0, 0), (100, 30), (300, 80), (1000, 95)],
+            ));
+            rows.extend(curve(
+                &format!("ft{s}"),
+                "left",
+                Some("real_train"),
+                s,
+                &[(0, 20), (100, 91), (300, 95), (1000, 96)],
+            ));
         }
-        let evals: Vec<EvaluationRow> = (0..3).map(|s| eval("left", "real_train", Some("left"), s, 5, 90 + s)).collect();
+        let evals: Vec<EvaluationRow> = (0..3)
+            .map(|s| eval("left", "real_train", Some("left"), s, 5, 90 + s))
+            .collect();
         let x = Experiment::sort(evals, rows, Vec::new());
         let f = real_data(&x);
         assert_eq!(f[0].verdict, Verdict::NoData, "no sim-to-real curves here");

@@ -32,7 +32,11 @@ pub struct TransferMetrics {
 
 /// Trapezoidal area under a curve between iterations `from` and `to` (points inside only).
 pub fn area(curve: &Curve, from: u64, to: u64) -> f64 {
-    curve.windows(2).filter(|w| w[0].0 >= from && w[1].0 <= to).map(|w| (w[1].0 - w[0].0) as f64 * (w[0].1 + w[1].1) / 2.0).sum()
+    curve
+        .windows(2)
+        .filter(|w| w[0].0 >= from && w[1].0 <= to)
+        .map(|w| (w[1].0 - w[0].0) as f64 * (w[0].1 + w[1].1) / 2.0)
+        .sum()
 }
 
 /// First iteration at which the curve reaches `threshold`.
@@ -46,7 +50,12 @@ fn tail_mean(curve: &Curve, tail: usize) -> f64 {
 }
 
 /// The metrics of `transfer` against `scratch`; `None` if either curve is empty.
-pub fn transfer_metrics(transfer: &Curve, scratch: &Curve, threshold: f64, tail: usize) -> Option<TransferMetrics> {
+pub fn transfer_metrics(
+    transfer: &Curve,
+    scratch: &Curve,
+    threshold: f64,
+    tail: usize,
+) -> Option<TransferMetrics> {
     let (t0, s0) = (transfer.first()?, scratch.first()?);
     let end = transfer.last()?.0.min(scratch.last()?.0);
     let start = t0.0.max(s0.0);
@@ -76,7 +85,10 @@ mod tests {
         // AUC scratch: 10·0.25 + 10·0.7 + 10·0.9 = 18.5; transfer: 6 + 8.75 + 9.75 = 24.5
         assert!((m.area_ratio.unwrap() - (24.5 - 18.5) / 18.5).abs() < 1e-12);
         assert!((m.mean_gain.unwrap() - (24.5 - 18.5) / 30.0).abs() < 1e-12);
-        assert_eq!((m.transfer_to_threshold, m.scratch_to_threshold), (Some(20), Some(20)));
+        assert_eq!(
+            (m.transfer_to_threshold, m.scratch_to_threshold),
+            (Some(20), Some(20))
+        );
         let never = transfer_metrics(&[(0, 0.1), (10, 0.2)], &scratch, 0.9, 1).unwrap();
         assert_eq!(never.transfer_to_threshold, None);
         assert!(transfer_metrics(&[], &scratch, 0.9, 1).is_none());
@@ -86,13 +98,30 @@ mod tests {
     fn uneven_points_are_integrated_by_the_trapezoid_rule_not_counted() {
         // The same straight line sampled at 0, 1000 and at 0, 100, 200, 300, 500, 700, 1000: the same area.
         let coarse = [(0, 0.0), (1000, 1.0)];
-        let fine: Vec<(u64, f64)> = [0, 100, 200, 300, 500, 700, 1000].iter().map(|&i| (i, i as f64 / 1000.0)).collect();
+        let fine: Vec<(u64, f64)> = [0, 100, 200, 300, 500, 700, 1000]
+            .iter()
+            .map(|&i| (i, i as f64 / 1000.0))
+            .collect();
         assert!((area(&coarse, 0, 1000) - 500.0).abs() < 1e-9);
         assert!((area(&fine, 0, 1000) - 500.0).abs() < 1e-9);
         // A curve that jumps to 1 at 100 has almost twice that area; the fine grid sees it.
-        let fast = [(0, 0.0), (100, 1.0), (200, 1.0), (300, 1.0), (500, 1.0), (700, 1.0), (1000, 1.0)];
+        let fast = [
+            (0, 0.0),
+            (100, 1.0),
+            (200, 1.0),
+            (300, 1.0),
+            (500, 1.0),
+            (700, 1.0),
+            (1000, 1.0),
+        ];
         let m = transfer_metrics(&fast, &fine, 0.9, 1).unwrap();
-        assert!((m.mean_gain.unwrap() - (950.0 - 500.0) / 1000.0).abs() < 1e-9, "{m:?}");
-        assert_eq!((m.transfer_to_threshold, m.scratch_to_threshold), (Some(100), Some(1000)));
+        assert!(
+            (m.mean_gain.unwrap() - (950.0 - 500.0) / 1000.0).abs() < 1e-9,
+            "{m:?}"
+        );
+        assert_eq!(
+            (m.transfer_to_threshold, m.scratch_to_threshold),
+            (Some(100), Some(1000))
+        );
     }
 }

@@ -27,7 +27,10 @@ pub enum ReportError {
     )]
     Empty(String),
     #[error("cannot write {path}: {source}")]
-    Write { path: PathBuf, source: std::io::Error },
+    Write {
+        path: PathBuf,
+        source: std::io::Error,
+    },
 }
 
 /// What was written.
@@ -77,12 +80,23 @@ fn estimate(scale: Scale, e: &Estimate, difference: bool) -> String {
     };
     if difference {
         match e.interval {
-            Some((lo, hi)) => format!("{} [{}, {}] {}", signed(scale, e.mean), signed(scale, clamp(lo)), signed(scale, clamp(hi)), unit(scale)),
+            Some((lo, hi)) => format!(
+                "{} [{}, {}] {}",
+                signed(scale, e.mean),
+                signed(scale, clamp(lo)),
+                signed(scale, clamp(hi)),
+                unit(scale)
+            ),
             None => format!("{} {}", signed(scale, e.mean), unit(scale)),
         }
     } else {
         match e.interval {
-            Some((lo, hi)) => format!("{} [{}, {}]", value(scale, e.mean), value(scale, clamp(lo)), value(scale, clamp(hi))),
+            Some((lo, hi)) => format!(
+                "{} [{}, {}]",
+                value(scale, e.mean),
+                value(scale, clamp(lo)),
+                value(scale, clamp(hi))
+            ),
             None => value(scale, e.mean),
         }
     }
@@ -90,11 +104,19 @@ fn estimate(scale: Scale, e: &Estimate, difference: bool) -> String {
 
 /// "single-task 95.0% vs direct copy 60.1%: +34.9 pts [+20.3, +49.5]".
 fn comparison(f: &Finding, c: &Comparison) -> String {
-    let (Some(a), Some(b), Some(d)) = (&c.a, &c.b, &c.decision.estimate) else { return "–".into() };
+    let (Some(a), Some(b), Some(d)) = (&c.a, &c.b, &c.decision.estimate) else {
+        return "–".into();
+    };
     let sides = if f.sides.1 == "50%" {
         format!("{} {}", f.sides.0, value(f.scale, a.mean))
     } else {
-        format!("{} {} vs {} {}", f.sides.0, value(f.scale, a.mean), f.sides.1, value(f.scale, b.mean))
+        format!(
+            "{} {} vs {} {}",
+            f.sides.0,
+            value(f.scale, a.mean),
+            f.sides.1,
+            value(f.scale, b.mean)
+        )
     };
     format!("{sides}: {}", estimate(f.scale, d, true))
 }
@@ -106,7 +128,10 @@ fn seeds_text(n: usize) -> String {
 /// The fewest and most seeds any of `groups` has (a sweep still running
 /// has more seeds for some comparisons than for others).
 fn seed_range<'a>(groups: impl IntoIterator<Item = &'a BTreeMap<Seed, Counts>>) -> (usize, usize) {
-    groups.into_iter().map(BTreeMap::len).fold((usize::MAX, 0), |(lo, hi), n| (lo.min(n), hi.max(n)))
+    groups
+        .into_iter()
+        .map(BTreeMap::len)
+        .fold((usize::MAX, 0), |(lo, hi), n| (lo.min(n), hi.max(n)))
 }
 
 /// "3 seeds", or "1–3 seeds" when the groups differ.
@@ -141,7 +166,10 @@ fn rate_summary(groups: &[&BTreeMap<Seed, Counts>]) -> Option<(f64, f64, f64)> {
             total = total + *c;
         }
     }
-    let means: Vec<f64> = per_seed.values().map(|v| v.iter().sum::<f64>() / v.len() as f64).collect();
+    let means: Vec<f64> = per_seed
+        .values()
+        .map(|v| v.iter().sum::<f64>() / v.len() as f64)
+        .collect();
     let e = t_interval(&means)?;
     Some(match e.interval {
         Some((lo, hi)) => (e.mean, lo.max(0.0), hi.min(1.0)),
@@ -176,10 +204,19 @@ fn metrics_table(md: &mut String, x: &Experiment, pairs: &[(String, String)]) {
             let v: Vec<f64> = ms.iter().filter_map(|m| f(m)).map(|v| v as f64).collect();
             match t_interval(&v) {
                 None => format!("never (0 of {})", ms.len()),
-                Some(e) => format!("{} ({} of {})", estimate(Scale::Iterations, &e, false), v.len(), ms.len()),
+                Some(e) => format!(
+                    "{} ({} of {})",
+                    estimate(Scale::Iterations, &e, false),
+                    v.len(),
+                    ms.len()
+                ),
             }
         };
-        let episodes = Experiment::episodes(per.values().flat_map(|v| v.1 .0.iter().chain(v.2 .0.iter())).map(|p| &p.1));
+        let episodes = Experiment::episodes(
+            per.values()
+                .flat_map(|v| v.1 .0.iter().chain(v.2 .0.iter()))
+                .map(|p| &p.1),
+        );
         let _ = writeln!(
             md,
             "| {s} → {t} | {} | {episodes} | {} | {} | {} | {ratio} | {} / {} |",
@@ -205,10 +242,29 @@ fn parts_table(md: &mut String, f: &Finding, what: &str) {
         f.sides.0, f.sides.1
     );
     for c in f.parts.iter().chain(f.overall.iter()) {
-        let side = |e: &Option<Estimate>| e.as_ref().map_or("–".into(), |e| estimate(f.scale, e, false));
-        let d = c.decision.estimate.as_ref().map_or("–".into(), |e| estimate(f.scale, e, true));
-        let label = if f.overall.as_ref().is_some_and(|o| std::ptr::eq(o, c)) { format!("**{}**", c.label) } else { c.label.clone() };
-        let _ = writeln!(md, "| {label} | {} | {} | {} | {} | {d} | {} |", c.seeds(), c.episodes, side(&c.a), side(&c.b), c.decision.verdict.short());
+        let side = |e: &Option<Estimate>| {
+            e.as_ref()
+                .map_or("–".into(), |e| estimate(f.scale, e, false))
+        };
+        let d = c
+            .decision
+            .estimate
+            .as_ref()
+            .map_or("–".into(), |e| estimate(f.scale, e, true));
+        let label = if f.overall.as_ref().is_some_and(|o| std::ptr::eq(o, c)) {
+            format!("**{}**", c.label)
+        } else {
+            c.label.clone()
+        };
+        let _ = writeln!(
+            md,
+            "| {label} | {} | {} | {} | {} | {d} | {} |",
+            c.seeds(),
+            c.episodes,
+            side(&c.a),
+            side(&c.b),
+            c.decision.verdict.short()
+        );
     }
     let notes: Vec<&String> = f.parts.iter().filter_map(|c| c.note.as_ref()).collect();
     for n in notes {
@@ -219,21 +275,54 @@ fn parts_table(md: &mut String, f: &Finding, what: &str) {
 /// The xfer column of the paper-vs-xfer table.
 fn numbers(f: &Finding) -> String {
     // With several seeds, how many parts are supported on their own; with one, how many point the paper's way.
-    let one_seed = f.parts.iter().any(|c| matches!(c.decision.verdict, Verdict::OneSeed { .. }));
-    let count = f.parts.iter().filter(|c| matches!(c.decision.verdict, Verdict::Supported | Verdict::OneSeed { agrees: true })).count();
-    let alone = |n: usize| if one_seed { format!("the paper's way on {count} of {n}") } else { format!("supported alone on {count} of {n}") };
+    let one_seed = f
+        .parts
+        .iter()
+        .any(|c| matches!(c.decision.verdict, Verdict::OneSeed { .. }));
+    let count = f
+        .parts
+        .iter()
+        .filter(|c| {
+            matches!(
+                c.decision.verdict,
+                Verdict::Supported | Verdict::OneSeed { agrees: true }
+            )
+        })
+        .count();
+    let alone = |n: usize| {
+        if one_seed {
+            format!("the paper's way on {count} of {n}")
+        } else {
+            format!("supported alone on {count} of {n}")
+        }
+    };
     match (&f.overall, f.parts.len()) {
         (_, 0) => "no data".into(),
         (Some(o), n) if f.rule.contains("pooled") => format!("{} ({})", comparison(f, o), alone(n)),
-        (_, n) if n > 3 => format!("{}; pooled: {}", alone(n), f.overall.as_ref().map_or("–".into(), |o| comparison(f, o))),
-        _ => f.parts.iter().map(|c| format!("{}: {}", c.label, comparison(f, c))).collect::<Vec<_>>().join("; "),
+        (_, n) if n > 3 => format!(
+            "{}; pooled: {}",
+            alone(n),
+            f.overall.as_ref().map_or("–".into(), |o| comparison(f, o))
+        ),
+        _ => f
+            .parts
+            .iter()
+            .map(|c| format!("{}: {}", c.label, comparison(f, c)))
+            .collect::<Vec<_>>()
+            .join("; "),
     }
 }
 
 /// Seeds and episodes behind a finding's numbers.
 fn behind(f: &Finding) -> String {
     let c = f.overall.as_ref().or(f.parts.first());
-    c.map_or("–".into(), |c| format!("{}; {} episodes per evaluation", seeds_text(c.seeds()), c.episodes))
+    c.map_or("–".into(), |c| {
+        format!(
+            "{}; {} episodes per evaluation",
+            seeds_text(c.seeds()),
+            c.episodes
+        )
+    })
 }
 
 /// For each undecided finding, the seeds its observed spread would need (docs/report.md).
@@ -252,20 +341,37 @@ fn seeds_needed(md: &mut String, findings: &[Finding]) {
          | finding | verdict | seeds now | seeds needed at the observed effect and spread |\n|---|---|---|---|\n",
     );
     for f in open {
-        let now = f.overall.as_ref().or(f.parts.first()).map_or(0, Comparison::seeds);
+        let now = f
+            .overall
+            .as_ref()
+            .or(f.parts.first())
+            .map_or(0, Comparison::seeds);
         let need = f.seeds_needed().map_or("–".into(), |n| n.to_string());
-        let _ = writeln!(md, "| {} | {} | {now} | {need} |", f.name, f.verdict.short());
+        let _ = writeln!(
+            md,
+            "| {} | {} | {now} | {need} |",
+            f.name,
+            f.verdict.short()
+        );
     }
 }
 
 /// A point estimate with its bootstrap interval on a finding's scale.
 fn interval(scale: Scale, i: &rliable::Interval) -> String {
-    format!("{} [{}, {}]", value(scale, i.point), value(scale, i.low), value(scale, i.high))
+    format!(
+        "{} [{}, {}]",
+        value(scale, i.point),
+        value(scale, i.low),
+        value(scale, i.high)
+    )
 }
 
 /// Agarwal et al.'s estimators beside the primary rule, never deciding a verdict.
 fn second_analysis(md: &mut String, findings: &[Finding]) {
-    let rows: Vec<(&Finding, rliable::Robust)> = findings.iter().filter_map(|f| Some((f, f.robust()?))).collect();
+    let rows: Vec<(&Finding, rliable::Robust)> = findings
+        .iter()
+        .filter_map(|f| Some((f, f.robust()?)))
+        .collect();
     if rows.is_empty() {
         return;
     }
@@ -280,7 +386,11 @@ fn second_analysis(md: &mut String, findings: &[Finding]) {
          | finding | runs per task | IQM of side a [95% CI] | IQM of side b [95% CI] | P(a > b), over tasks [95% CI] | P(a > b) per task, lowest–highest |\n|---|---|---|---|---|---|\n",
     );
     for (f, r) in rows {
-        let runs = if r.runs.0 == r.runs.1 { r.runs.0.to_string() } else { format!("{}–{}", r.runs.0, r.runs.1) };
+        let runs = if r.runs.0 == r.runs.1 {
+            r.runs.0.to_string()
+        } else {
+            format!("{}–{}", r.runs.0, r.runs.1)
+        };
         let lo = r.per_task.iter().copied().fold(f64::INFINITY, f64::min);
         let hi = r.per_task.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         let p = &r.improvement;
@@ -324,7 +434,10 @@ pub fn write(db: &Location, out: &Path) -> Result<Written, ReportError> {
         Ok(()) => Ok(path),
         Err(source) => Err(ReportError::Write { path, source }),
     };
-    std::fs::create_dir_all(out).map_err(|source| ReportError::Write { path: out.to_owned(), source })?;
+    std::fs::create_dir_all(out).map_err(|source| ReportError::Write {
+        path: out.to_owned(),
+        source,
+    })?;
     let mut figures_written = Vec::new();
     for (name, _, svg) in &svgs {
         figures_written.push(write(out.join(format!("{name}.svg")), svg.as_bytes())?);
@@ -335,7 +448,12 @@ pub fn write(db: &Location, out: &Path) -> Result<Written, ReportError> {
     }
     let html = write(out.join("report.html"), html.as_bytes())?;
     let markdown = write(out.join("report.md"), md.as_bytes())?;
-    Ok(Written { html, markdown, figures: figures_written, missing })
+    Ok(Written {
+        html,
+        markdown,
+        figures: figures_written,
+        missing,
+    })
 }
 
 /// A figure: its file name, its caption and the SVG.
@@ -352,13 +470,37 @@ struct PerTask {
 impl PerTask {
     fn of(x: &Experiment) -> PerTask {
         let tasks = &x.tasks;
-        let single: Vec<Option<(f64, f64, f64)>> = tasks.iter().map(|t| x.direct.get(&(t.clone(), t.clone())).and_then(|m| rate_summary(&[m]))).collect();
+        let single: Vec<Option<(f64, f64, f64)>> = tasks
+            .iter()
+            .map(|t| {
+                x.direct
+                    .get(&(t.clone(), t.clone()))
+                    .and_then(|m| rate_summary(&[m]))
+            })
+            .collect();
         let copy: Vec<Option<(f64, f64, f64)>> = tasks
             .iter()
-            .map(|t| rate_summary(&tasks.iter().filter(|u| *u != t).filter_map(|u| x.direct.get(&(u.clone(), t.clone()))).collect::<Vec<_>>()))
+            .map(|t| {
+                rate_summary(
+                    &tasks
+                        .iter()
+                        .filter(|u| *u != t)
+                        .filter_map(|u| x.direct.get(&(u.clone(), t.clone())))
+                        .collect::<Vec<_>>(),
+                )
+            })
             .collect();
-        let back: Vec<Option<(f64, f64, f64)>> =
-            tasks.iter().map(|t| rate_summary(&tasks.iter().filter_map(|u| x.reverse.get(&(t.clone(), u.clone()))).collect::<Vec<_>>())).collect();
+        let back: Vec<Option<(f64, f64, f64)>> = tasks
+            .iter()
+            .map(|t| {
+                rate_summary(
+                    &tasks
+                        .iter()
+                        .filter_map(|u| x.reverse.get(&(t.clone(), u.clone())))
+                        .collect::<Vec<_>>(),
+                )
+            })
+            .collect();
         PerTask { single, copy, back }
     }
 }
@@ -373,7 +515,14 @@ fn sim_figures(x: &Experiment, per_task: &PerTask, missing: &mut Vec<String>) ->
         let values: Vec<Vec<Option<f64>>> = tasks
             .iter()
             .map(|s| {
-                tasks.iter().map(|t| x.direct.get(&(s.clone(), t.clone())).map(|m| m.values().map(|c| c.success()).sum::<f64>() / m.len() as f64)).collect()
+                tasks
+                    .iter()
+                    .map(|t| {
+                        x.direct
+                            .get(&(s.clone(), t.clone()))
+                            .map(|m| m.values().map(|c| c.success()).sum::<f64>() / m.len() as f64)
+                    })
+                    .collect()
             })
             .collect();
         svgs.push((
@@ -395,8 +544,11 @@ fn sim_figures(x: &Experiment, per_task: &PerTask, missing: &mut Vec<String>) ->
     // Fig. 3: fine-tuning curves per simulated target, means over seeds with 95% t bands.
     let sim_pairs = x.transfer_pairs(true);
     for target in tasks {
-        let mut series: Vec<figures::Series> =
-            sim_pairs.iter().filter(|(_, t)| t == target).filter_map(|(s, t)| Some(mean_series(format!("from {s}"), x.training_curve(s, t)?))).collect();
+        let mut series: Vec<figures::Series> = sim_pairs
+            .iter()
+            .filter(|(_, t)| t == target)
+            .filter_map(|(s, t)| Some(mean_series(format!("from {s}"), x.training_curve(s, t)?)))
+            .collect();
         if series.is_empty() {
             continue;
         }
@@ -406,7 +558,10 @@ fn sim_figures(x: &Experiment, per_task: &PerTask, missing: &mut Vec<String>) ->
         svgs.push((
             format!("finetune_{target}"),
             format!("Fine-tuning on {target}"),
-            figures::curves(&format!("Fine-tuning on {target}: greedy success during training"), &series),
+            figures::curves(
+                &format!("Fine-tuning on {target}: greedy success during training"),
+                &series,
+            ),
         ));
     }
     if sim_pairs.is_empty() {
@@ -414,7 +569,9 @@ fn sim_figures(x: &Experiment, per_task: &PerTask, missing: &mut Vec<String>) ->
     }
 
     if x.reverse.is_empty() {
-        missing.push("reverse-transfer evaluations (fine-tuned models evaluated on their source)".to_owned());
+        missing.push(
+            "reverse-transfer evaluations (fine-tuned models evaluated on their source)".to_owned(),
+        );
     }
     if !x.direct.is_empty() {
         svgs.push((
@@ -436,12 +593,29 @@ fn sim_figures(x: &Experiment, per_task: &PerTask, missing: &mut Vec<String>) ->
 }
 
 /// The report's Markdown: the findings table, then each figure's numbers.
-fn markdown(x: &Experiment, db: &Location, findings: &[Finding], per_task: &PerTask, real: Option<&sim_to_real::RealData>, missing: &[String]) -> String {
+fn markdown(
+    x: &Experiment,
+    db: &Location,
+    findings: &[Finding],
+    per_task: &PerTask,
+    real: Option<&sim_to_real::RealData>,
+    missing: &[String],
+) -> String {
     let tasks = &x.tasks;
     let sim_pairs = x.transfer_pairs(true);
     let n = x.seeds.len();
     let mut md = String::from("# xfer report\n\n");
-    let _ = writeln!(md, "Database: `{}`. Seeds: {} ({}).", db, x.seeds.iter().map(i64::to_string).collect::<Vec<_>>().join(", "), seeds_text(n));
+    let _ = writeln!(
+        md,
+        "Database: `{}`. Seeds: {} ({}).",
+        db,
+        x.seeds
+            .iter()
+            .map(i64::to_string)
+            .collect::<Vec<_>>()
+            .join(", "),
+        seeds_text(n)
+    );
     if n <= 1 {
         md.push_str("\nOne seed only: no finding can be tested, because one seed cannot tell the method from the seed. Each finding shows its point comparison; intervals in the per-task tables are the evaluation episodes' 95% Wilson intervals and say nothing about seed-to-seed spread. Run more seeds (`xfer run FILE --seeds 0,1,2`) to test them.\n");
     }
@@ -456,8 +630,20 @@ fn markdown(x: &Experiment, db: &Location, findings: &[Finding], per_task: &PerT
     }
     md.push_str("\n## Paper vs xfer\n\n| finding | the paper | xfer's test | xfer's numbers: mean over seeds [95% t] | seeds and episodes | verdict |\n|---|---|---|---|---|---|\n");
     for f in findings {
-        let paper = if f.quoted { format!("\"{}\"", f.paper) } else { f.paper.to_owned() };
-        let _ = writeln!(md, "| {} | {paper} | {} | {} | {} | {} |", f.name, f.test, numbers(f), behind(f), f.verdict.label());
+        let paper = if f.quoted {
+            format!("\"{}\"", f.paper)
+        } else {
+            f.paper.to_owned()
+        };
+        let _ = writeln!(
+            md,
+            "| {} | {paper} | {} | {} | {} | {} |",
+            f.name,
+            f.test,
+            numbers(f),
+            behind(f),
+            f.verdict.label()
+        );
     }
 
     seeds_needed(&mut md, findings);
@@ -471,11 +657,22 @@ fn markdown(x: &Experiment, db: &Location, findings: &[Finding], per_task: &PerT
             seed_range_text(seed_range(x.direct.values())),
             Experiment::episodes(x.direct.values().flat_map(|m| m.values()))
         );
-        let _ = writeln!(md, "| trained on \\ evaluated on | {} |\n|---|{}", tasks.join(" | "), "---|".repeat(tasks.len()));
+        let _ = writeln!(
+            md,
+            "| trained on \\ evaluated on | {} |\n|---|{}",
+            tasks.join(" | "),
+            "---|".repeat(tasks.len())
+        );
         for s in tasks {
             let cells: Vec<String> = tasks
                 .iter()
-                .map(|t| x.direct.get(&(s.clone(), t.clone())).map_or("–".into(), |m| pct(m.values().map(|c| c.success()).sum::<f64>() / m.len() as f64)))
+                .map(|t| {
+                    x.direct
+                        .get(&(s.clone(), t.clone()))
+                        .map_or("–".into(), |m| {
+                            pct(m.values().map(|c| c.success()).sum::<f64>() / m.len() as f64)
+                        })
+                })
                 .collect();
             let _ = writeln!(md, "| {s} | {} |", cells.join(" | "));
         }
@@ -486,24 +683,49 @@ fn markdown(x: &Experiment, db: &Location, findings: &[Finding], per_task: &PerT
     if !sim_pairs.is_empty() {
         let _ = writeln!(md, "\n## Fine-tuning (Fig. 3): transfer metrics of the simulated pairs\n\nTaylor & Stone (2009), per ordered pair, on the curves' actual evaluation points (trapezoid areas): jumpstart (first evaluation), mean gain over the run (area difference / iterations), asymptotic gain (last evaluation), area ratio, and iterations to 90% (mean over the seeds reaching it, and how many did). Mean over seeds [95% t].\n");
         metrics_table(&mut md, x, &sim_pairs);
-        for name in ["Fine-tuning: jumpstart", "Fine-tuning: over the whole run", "Fine-tuning: asymptote"] {
+        for name in [
+            "Fine-tuning: jumpstart",
+            "Fine-tuning: over the whole run",
+            "Fine-tuning: asymptote",
+        ] {
             if let Some(f) = by_name(name) {
                 parts_table(&mut md, f, "pair");
             }
         }
     }
-    let with_data: Vec<usize> =
-        (0..tasks.len()).filter(|&i| per_task.single[i].is_some() || per_task.copy[i].is_some() || per_task.back[i].is_some()).collect();
+    let with_data: Vec<usize> = (0..tasks.len())
+        .filter(|&i| {
+            per_task.single[i].is_some() || per_task.copy[i].is_some() || per_task.back[i].is_some()
+        })
+        .collect();
     if !with_data.is_empty() {
         let range = seed_range(x.direct.values().chain(x.reverse.values()));
         let interval = interval_text(range);
-        let episodes = Experiment::episodes(x.direct.values().chain(x.reverse.values()).flat_map(|m| m.values()));
+        let episodes = Experiment::episodes(
+            x.direct
+                .values()
+                .chain(x.reverse.values())
+                .flat_map(|m| m.values()),
+        );
         let _ = writeln!(md, "\n## Reverse transfer (Fig. 4): per task\n\nMean over {} [{interval}]; {episodes} episodes per evaluation.\n\n| task | single-task | mean direct copy | mean reverse transfer |\n|---|---|---|---|", seed_range_text(range));
-        let show = |v: &Option<(f64, f64, f64)>| v.map(|(m, lo, hi)| format!("{} [{}, {}]", pct(m), pct(lo), pct(hi))).unwrap_or_else(|| "–".into());
+        let show = |v: &Option<(f64, f64, f64)>| {
+            v.map(|(m, lo, hi)| format!("{} [{}, {}]", pct(m), pct(lo), pct(hi)))
+                .unwrap_or_else(|| "–".into())
+        };
         for i in with_data {
-            let _ = writeln!(md, "| {} | {} | {} | {} |", tasks[i], show(&per_task.single[i]), show(&per_task.copy[i]), show(&per_task.back[i]));
+            let _ = writeln!(
+                md,
+                "| {} | {} | {} | {} |",
+                tasks[i],
+                show(&per_task.single[i]),
+                show(&per_task.copy[i]),
+                show(&per_task.back[i])
+            );
         }
-        for name in ["Reverse transfer: knowledge retained", "Reverse transfer: some forgetting"] {
+        for name in [
+            "Reverse transfer: knowledge retained",
+            "Reverse transfer: some forgetting",
+        ] {
             if let Some(f) = by_name(name) {
                 parts_table(&mut md, f, "task");
             }
@@ -516,7 +738,11 @@ fn markdown(x: &Experiment, db: &Location, findings: &[Finding], per_task: &PerT
             md.push_str("\n### Transfer metrics of the pairs with a recording\n\nKept apart from the simulated pairs above; same definitions.\n\n");
             metrics_table(&mut md, x, &real_pairs);
         }
-        for name in ["Sim-to-real", "Real-to-sim: fine-tuning", "Real-to-sim: direct application"] {
+        for name in [
+            "Sim-to-real",
+            "Real-to-sim: fine-tuning",
+            "Real-to-sim: direct application",
+        ] {
             if let Some(f) = by_name(name) {
                 parts_table(&mut md, f, "networks");
             }
@@ -537,7 +763,10 @@ fn page(md: &str, svgs: &[Figure]) -> String {
     html.push_str(&markdown_to_html(md));
     html.push('\n');
     for (name, title, svg) in svgs {
-        let _ = writeln!(html, "<figure id=\"{name}\"><figcaption><b>{title}</b></figcaption>\n{svg}</figure>");
+        let _ = writeln!(
+            html,
+            "<figure id=\"{name}\"><figcaption><b>{title}</b></figcaption>\n{svg}</figure>"
+        );
     }
     html.push_str("</body></html>\n");
     html
@@ -562,12 +791,20 @@ mod tests {
 
     #[test]
     fn markdown_becomes_html_and_raw_html_stays_text() {
-        let html = markdown_to_html("## Direct copy\n\n| a | b |\n|---|---|\n| **1** | <script>x</script> |\n\n- one\n");
+        let html = markdown_to_html(
+            "## Direct copy\n\n| a | b |\n|---|---|\n| **1** | <script>x</script> |\n\n- one\n",
+        );
         assert!(
-            html.contains("<h2>Direct copy</h2>") && html.contains("<table>") && html.contains("<strong>1</strong>") && html.contains("<li>one</li>"),
+            html.contains("<h2>Direct copy</h2>")
+                && html.contains("<table>")
+                && html.contains("<strong>1</strong>")
+                && html.contains("<li>one</li>"),
             "{html}"
         );
-        assert!(html.contains("&lt;script&gt;") && !html.contains("<script>"), "{html}");
+        assert!(
+            html.contains("&lt;script&gt;") && !html.contains("<script>"),
+            "{html}"
+        );
     }
 
     fn group(seeds: &[Seed]) -> BTreeMap<Seed, Counts> {
@@ -584,7 +821,10 @@ mod tests {
         assert_eq!(seed_range_text(seed_range([&all, &all])), "3 seeds");
         assert_eq!(seed_range_text(seed_range([&first])), "1 seed");
         assert_eq!(interval_text(seed_range([&all])), "95% t over seeds");
-        assert_eq!(interval_text(seed_range([&first])), "95% Wilson over the episodes");
+        assert_eq!(
+            interval_text(seed_range([&first])),
+            "95% Wilson over the episodes"
+        );
         assert!(interval_text(seed_range([&all, &first])).contains("else 95% Wilson"));
     }
 }

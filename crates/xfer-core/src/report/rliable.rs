@@ -81,7 +81,11 @@ pub fn probability_of_improvement(x: &[Vec<f64>], y: &[Vec<f64>]) -> f64 {
     if x.is_empty() {
         return f64::NAN;
     }
-    x.iter().zip(y).map(|(a, b)| improvement_on_task(a, b)).sum::<f64>() / x.len() as f64
+    x.iter()
+        .zip(y)
+        .map(|(a, b)| improvement_on_task(a, b))
+        .sum::<f64>()
+        / x.len() as f64
 }
 
 /// The `q`-th percentile (0–100) of sorted values, interpolated linearly as NumPy's default.
@@ -110,11 +114,20 @@ fn resample_into(rng: &mut Rng, columns: &[Vec<f64>], out: &mut [Vec<f64>]) {
 fn interval_of(point: f64, mut stats: Vec<f64>) -> Interval {
     stats.retain(|v| !v.is_nan());
     stats.sort_by(f64::total_cmp);
-    Interval { point, low: percentile(&stats, 2.5), high: percentile(&stats, 97.5) }
+    Interval {
+        point,
+        low: percentile(&stats, 2.5),
+        high: percentile(&stats, 97.5),
+    }
 }
 
 /// `stat` of `columns` with its 95% stratified-bootstrap interval (`reps` resamples from `seed`).
-pub fn bootstrap(columns: &[Vec<f64>], stat: impl Fn(&[Vec<f64>]) -> f64, reps: usize, seed: u64) -> Interval {
+pub fn bootstrap(
+    columns: &[Vec<f64>],
+    stat: impl Fn(&[Vec<f64>]) -> f64,
+    reps: usize,
+    seed: u64,
+) -> Interval {
     let columns: Vec<Vec<f64>> = columns.iter().filter(|c| !c.is_empty()).cloned().collect();
     let mut rng = Rng::new(seed);
     let mut buf = columns.clone();
@@ -128,7 +141,13 @@ pub fn bootstrap(columns: &[Vec<f64>], stat: impl Fn(&[Vec<f64>]) -> f64, reps: 
 }
 
 /// `stat(x, y)` with its 95% interval, `x` and `y` resampled independently, each stratified by task.
-pub fn bootstrap_pair(x: &[Vec<f64>], y: &[Vec<f64>], stat: impl Fn(&[Vec<f64>], &[Vec<f64>]) -> f64, reps: usize, seed: u64) -> Interval {
+pub fn bootstrap_pair(
+    x: &[Vec<f64>],
+    y: &[Vec<f64>],
+    stat: impl Fn(&[Vec<f64>], &[Vec<f64>]) -> f64,
+    reps: usize,
+    seed: u64,
+) -> Interval {
     let mut rng = Rng::new(seed);
     let (mut bx, mut by) = (x.to_vec(), y.to_vec());
     let stats = (0..reps)
@@ -163,7 +182,9 @@ pub fn analyse(a: &[Vec<f64>], b: &[Vec<f64>]) -> Option<Robust> {
     if a.iter().chain(b).flatten().any(|v| v.is_nan()) {
         return None;
     }
-    let keep: Vec<usize> = (0..a.len()).filter(|&i| !a[i].is_empty() && !b[i].is_empty()).collect();
+    let keep: Vec<usize> = (0..a.len())
+        .filter(|&i| !a[i].is_empty() && !b[i].is_empty())
+        .collect();
     if keep.is_empty() {
         return None;
     }
@@ -175,7 +196,11 @@ pub fn analyse(a: &[Vec<f64>], b: &[Vec<f64>]) -> Option<Robust> {
         iqm_a: bootstrap(&a, iqm, REPS, SEED),
         iqm_b: bootstrap(&b, iqm, REPS, SEED ^ 1),
         improvement: bootstrap_pair(&a, &b, probability_of_improvement, REPS, SEED ^ 2),
-        per_task: a.iter().zip(&b).map(|(x, y)| improvement_on_task(x, y)).collect(),
+        per_task: a
+            .iter()
+            .zip(&b)
+            .map(|(x, y)| improvement_on_task(x, y))
+            .collect(),
         runs,
     })
 }
@@ -187,7 +212,10 @@ mod tests {
     #[test]
     fn the_iqm_drops_a_quarter_from_each_end_as_scipy_does() {
         // 8 scores: drop 2 from each end, mean of 3, 4, 5, 6.
-        assert_eq!(iqm(&[vec![1.0, 8.0, 3.0, 4.0], vec![100.0, 6.0, 5.0, -50.0]]), 4.5);
+        assert_eq!(
+            iqm(&[vec![1.0, 8.0, 3.0, 4.0], vec![100.0, 6.0, 5.0, -50.0]]),
+            4.5
+        );
         // 5 scores: ⌊5/4⌋ = 1 from each end.
         assert_eq!(iqm(&[vec![0.0, 1.0, 2.0, 3.0, 10.0]]), 2.0);
         // 3 scores: nothing dropped (a plain mean).
@@ -201,7 +229,13 @@ mod tests {
         // 3 > 2 wins, 3 vs 3 ties, 1 loses to both: (1 + 0.5) / 4.
         assert_eq!(improvement_on_task(&[3.0, 1.0], &[2.0, 3.0]), 0.375);
         assert_eq!(improvement_on_task(&[1.0, 1.0], &[1.0, 1.0]), 0.5);
-        assert_eq!(probability_of_improvement(&[vec![3.0, 4.0], vec![1.0, 2.0]], &[vec![1.0, 2.0], vec![3.0, 4.0]]), 0.5);
+        assert_eq!(
+            probability_of_improvement(
+                &[vec![3.0, 4.0], vec![1.0, 2.0]],
+                &[vec![1.0, 2.0], vec![3.0, 4.0]]
+            ),
+            0.5
+        );
     }
 
     #[test]
@@ -215,7 +249,10 @@ mod tests {
 
     #[test]
     fn bootstrap_intervals_hold_the_point_and_are_reproducible() {
-        let a = vec![vec![0.9, 0.8, 0.95, 0.7, 0.85], vec![0.5, 0.6, 0.4, 0.55, 0.65]];
+        let a = vec![
+            vec![0.9, 0.8, 0.95, 0.7, 0.85],
+            vec![0.5, 0.6, 0.4, 0.55, 0.65],
+        ];
         let i = bootstrap(&a, iqm, 2000, 7);
         assert!(i.low <= i.point && i.point <= i.high, "{i:?}");
         assert!(i.high - i.low > 0.01);
@@ -235,6 +272,9 @@ mod tests {
         assert_eq!(r.runs, (3, 3));
         assert!(r.iqm_a.point > r.iqm_b.point);
         assert!(analyse(&[vec![]], &[vec![1.0]]).is_none());
-        assert!(analyse(&[vec![f64::NAN, 1.0]], &[vec![0.5, 2.0]]).is_none(), "NaN is not ranked");
+        assert!(
+            analyse(&[vec![f64::NAN, 1.0]], &[vec![0.5, 2.0]]).is_none(),
+            "NaN is not ranked"
+        );
     }
 }

@@ -31,13 +31,26 @@ fn pct(v: f64) -> String {
 
 /// "1200 [800, 1600] (3 of 3 seeds)": iterations to 90% over the seeds that reached it.
 fn to_ninety(seeds: &BTreeMap<Seed, Curve>) -> String {
-    let reached: Vec<f64> = seeds.values().filter_map(reached).map(|v| v as f64).collect();
+    let reached: Vec<f64> = seeds
+        .values()
+        .filter_map(reached)
+        .map(|v| v as f64)
+        .collect();
     let n = seeds.len();
     match t_interval(&reached) {
         None => format!("never (0 of {n} seeds)"),
         Some(e) => match e.interval {
-            Some((lo, hi)) => format!("{:.0} [{lo:.0}, {hi:.0}] ({} of {n} seeds)", e.mean, reached.len()),
-            None => format!("{:.0} ({} of {n} seed{})", e.mean, reached.len(), if n == 1 { "" } else { "s" }),
+            Some((lo, hi)) => format!(
+                "{:.0} [{lo:.0}, {hi:.0}] ({} of {n} seeds)",
+                e.mean,
+                reached.len()
+            ),
+            None => format!(
+                "{:.0} ({} of {n} seed{})",
+                e.mean,
+                reached.len(),
+                if n == 1 { "" } else { "s" }
+            ),
         },
     }
 }
@@ -57,7 +70,13 @@ fn plateau(seeds: &BTreeMap<Seed, Curve>, stretches: Option<u64>) -> String {
     let n = stretches.map_or(total.episodes, |b| b.min(total.episodes));
     let p = total.successes as f64 / total.episodes.max(1) as f64;
     let w = wilson((p * n as f64).round() as u64, n);
-    format!("{} [{}, {}] ({} episodes, {n} independent)", pct(p), pct(w.low), pct(w.high), total.episodes)
+    format!(
+        "{} [{}, {}] ({} episodes, {n} independent)",
+        pct(p),
+        pct(w.low),
+        pct(w.high),
+        total.episodes
+    )
 }
 
 /// How many independent stretches of one episode's span (`max_steps ×
@@ -67,7 +86,10 @@ fn stretches(x: &Experiment, name: &str) -> Option<u64> {
         let p = crate::sim::SimParams::default();
         p.max_steps as f64 * p.step_length
     };
-    x.recordings.iter().find(|r| r.name == name).map(|r| ((r.duration_s / span).floor() as u64).max(1))
+    x.recordings
+        .iter()
+        .find(|r| r.name == name)
+        .map(|r| ((r.duration_s / span).floor() as u64).max(1))
 }
 
 /// One training recording's curves that the paper's Fig. 5 gives numbers for.
@@ -80,7 +102,11 @@ struct Beside<'a> {
 
 /// Mean iterations to 90% over the seeds that reached it.
 fn mean_reached(seeds: &BTreeMap<Seed, Curve>) -> Option<f64> {
-    let v: Vec<f64> = seeds.values().filter_map(reached).map(|v| v as f64).collect();
+    let v: Vec<f64> = seeds
+        .values()
+        .filter_map(reached)
+        .map(|v| v as f64)
+        .collect();
     (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
 }
 
@@ -90,8 +116,14 @@ fn mean_reached(seeds: &BTreeMap<Seed, Curve>) -> Option<f64> {
 fn paper_beside(md: &mut String, x: &Experiment, besides: &[(String, Beside)]) {
     md.push_str("\n#### Beside the paper's Fig. 5\n\nThe paper's values are read off its Fig. 5 and its text, so they are approximate.\n\n| trained on | quantity | the paper (read off the paper's figure) | xfer |\n|---|---|---|---|\n");
     for (train, b) in besides {
-        let ratio = match (b.pretrained.and_then(mean_reached), b.scratch.and_then(mean_reached)) {
-            (Some(p), Some(s)) if s > 0.0 => format!("{:.2} ({p:.0} / {s:.0}; means over the seeds reaching 90%)", p / s),
+        let ratio = match (
+            b.pretrained.and_then(mean_reached),
+            b.scratch.and_then(mean_reached),
+        ) {
+            (Some(p), Some(s)) if s > 0.0 => format!(
+                "{:.2} ({p:.0} / {s:.0}; means over the seeds reaching 90%)",
+                p / s
+            ),
             _ => "– (a network never reached 90%)".into(),
         };
         let _ = writeln!(md, "| {train} | iterations to 90% on the training recording, pretrained ÷ scratch | about 0.5 | {ratio} |");
@@ -107,10 +139,23 @@ fn paper_beside(md: &mut String, x: &Experiment, besides: &[(String, Beside)]) {
 
 /// Builds the section, or `None` when nothing involves a recording.
 pub fn build(x: &Experiment) -> Option<RealData> {
-    let recorded_runs: BTreeSet<String> = x.curves.keys().filter(|k| !simulated(&k.task)).map(|k| k.task.clone()).collect();
-    let real_sources: BTreeSet<(String, String)> =
-        x.curves.keys().filter(|k| !simulated(&k.source) && k.source != SCRATCH && simulated(&k.task)).map(|k| (k.source.clone(), k.task.clone())).collect();
-    let direct: Vec<_> = x.cross.iter().filter(|((_, model, task), _)| !simulated(model) && simulated(task)).collect();
+    let recorded_runs: BTreeSet<String> = x
+        .curves
+        .keys()
+        .filter(|k| !simulated(&k.task))
+        .map(|k| k.task.clone())
+        .collect();
+    let real_sources: BTreeSet<(String, String)> = x
+        .curves
+        .keys()
+        .filter(|k| !simulated(&k.source) && k.source != SCRATCH && simulated(&k.task))
+        .map(|k| (k.source.clone(), k.task.clone()))
+        .collect();
+    let direct: Vec<_> = x
+        .cross
+        .iter()
+        .filter(|((_, model, task), _)| !simulated(model) && simulated(task))
+        .collect();
     if recorded_runs.is_empty() && real_sources.is_empty() && direct.is_empty() {
         return None;
     }
@@ -123,10 +168,19 @@ pub fn build(x: &Experiment) -> Option<RealData> {
             r.tracks,
             r.rows,
             r.duration_s,
-            if r.synthetic { " — **synthetic** (made by `xfer record` from SUMO)" } else { "" }
+            if r.synthetic {
+                " — **synthetic** (made by `xfer record` from SUMO)"
+            } else {
+                ""
+            }
         );
     }
-    let synthetic: Vec<&str> = x.recordings.iter().filter(|r| r.synthetic).map(|r| r.name.as_str()).collect();
+    let synthetic: Vec<&str> = x
+        .recordings
+        .iter()
+        .filter(|r| r.synthetic)
+        .map(|r| r.name.as_str())
+        .collect();
     if !synthetic.is_empty() {
         let _ = writeln!(
             md,
@@ -145,15 +199,28 @@ pub fn build(x: &Experiment) -> Option<RealData> {
             let mut series = Vec::new();
             let mut tests = BTreeSet::new();
             for (k, seeds) in x.curves.iter().filter(|(k, _)| &k.task == train) {
-                let network = if k.source == SCRATCH { "scratch".to_owned() } else { format!("pretrained on {}", k.source) };
+                let network = if k.source == SCRATCH {
+                    "scratch".to_owned()
+                } else {
+                    format!("pretrained on {}", k.source)
+                };
                 let role = if k.eval == k.task { "train" } else { "test" };
                 if role == "test" {
                     tests.insert(k.eval.clone());
                 }
-                let short = if k.source == SCRATCH { "scratch".to_owned() } else { format!("from {}", k.source) };
+                let short = if k.source == SCRATCH {
+                    "scratch".to_owned()
+                } else {
+                    format!("from {}", k.source)
+                };
                 series.push(mean_series(format!("{short}, {role}"), seeds));
-                let episodes = Experiment::episodes(seeds.values().flat_map(|c| c.0.iter().map(|p| &p.1)));
-                let iters = if role == "train" { to_ninety(seeds) } else { "–".into() };
+                let episodes =
+                    Experiment::episodes(seeds.values().flat_map(|c| c.0.iter().map(|p| &p.1)));
+                let iters = if role == "train" {
+                    to_ninety(seeds)
+                } else {
+                    "–".into()
+                };
                 let _ = writeln!(
                     md,
                     "| {train} | {network} | {} ({role}) | {} | {episodes} | {iters} | {} |",
@@ -173,7 +240,10 @@ pub fn build(x: &Experiment) -> Option<RealData> {
             figs.push((
                 format!("sim_to_real_{train}"),
                 format!("Sim-to-real on {train}"),
-                figures::curves(&format!("Sim-to-real on {train} (test: {})", tests.join(", ")), &series),
+                figures::curves(
+                    &format!("Sim-to-real on {train} (test: {})", tests.join(", ")),
+                    &series,
+                ),
             ));
         }
         paper_beside(&mut md, x, &besides);
@@ -197,20 +267,35 @@ pub fn build(x: &Experiment) -> Option<RealData> {
                 rows.push(("scratch".into(), seeds));
             }
             for (name, seeds) in rows {
-                let episodes = Experiment::episodes(seeds.values().flat_map(|c| c.0.iter().map(|p| &p.1)));
+                let episodes =
+                    Experiment::episodes(seeds.values().flat_map(|c| c.0.iter().map(|p| &p.1)));
                 let at = |last: bool| {
-                    let v: Vec<f64> = seeds.values().filter_map(|c| if last { c.0.last() } else { c.0.first() }).map(|p| p.1.success()).collect();
+                    let v: Vec<f64> = seeds
+                        .values()
+                        .filter_map(|c| if last { c.0.last() } else { c.0.first() })
+                        .map(|p| p.1.success())
+                        .collect();
                     t_interval(&v).map_or("–".into(), |e| match e.interval {
                         Some((lo, hi)) => format!("{} [{}, {}]", pct(e.mean), pct(lo), pct(hi)),
                         None => pct(e.mean),
                     })
                 };
-                let _ = writeln!(md, "| {name} | {target} | {} | {episodes} | {} | {} | {} |", seeds.len(), to_ninety(seeds), at(false), at(true));
+                let _ = writeln!(
+                    md,
+                    "| {name} | {target} | {} | {episodes} | {} | {} | {} |",
+                    seeds.len(),
+                    to_ninety(seeds),
+                    at(false),
+                    at(true)
+                );
             }
             figs.push((
                 format!("real_to_sim_{target}"),
                 format!("Real-to-sim on {target}"),
-                figures::curves(&format!("Real-to-sim: training on {target} from a recording's net vs scratch"), &series),
+                figures::curves(
+                    &format!("Real-to-sim: training on {target} from a recording's net vs scratch"),
+                    &series,
+                ),
             ));
         }
     }
@@ -219,12 +304,29 @@ pub fn build(x: &Experiment) -> Option<RealData> {
     if !direct.is_empty() {
         md.push_str("\n### Real-to-sim: direct application in simulation\n\n| network | evaluated on | seed | episodes | success [95% Wilson] | collision | timeout |\n|---|---|---|---|---|---|---|\n");
         for ((source, model, task), seeds) in direct {
-            let network = if source == SCRATCH { format!("trained on {model} from scratch") } else { format!("pretrained on {source}, fine-tuned on {model}") };
+            let network = if source == SCRATCH {
+                format!("trained on {model} from scratch")
+            } else {
+                format!("pretrained on {source}, fine-tuned on {model}")
+            };
             let mut total = Counts::default();
             let row = |md: &mut String, seed: &str, c: Counts| {
-                let (s, k, t) = (wilson(c.successes, c.episodes), wilson(c.collisions, c.episodes), wilson(c.timeouts, c.episodes));
-                let f = |r: crate::stats::Rate| format!("{} [{}, {}]", pct(r.estimate), pct(r.low), pct(r.high));
-                let _ = writeln!(md, "| {network} | {task} | {seed} | {} | {} | {} | {} |", c.episodes, f(s), f(k), f(t));
+                let (s, k, t) = (
+                    wilson(c.successes, c.episodes),
+                    wilson(c.collisions, c.episodes),
+                    wilson(c.timeouts, c.episodes),
+                );
+                let f = |r: crate::stats::Rate| {
+                    format!("{} [{}, {}]", pct(r.estimate), pct(r.low), pct(r.high))
+                };
+                let _ = writeln!(
+                    md,
+                    "| {network} | {task} | {seed} | {} | {} | {} | {} |",
+                    c.episodes,
+                    f(s),
+                    f(k),
+                    f(t)
+                );
             };
             for (seed, c) in seeds {
                 total = total + *c;
@@ -235,7 +337,10 @@ pub fn build(x: &Experiment) -> Option<RealData> {
             }
         }
     }
-    Some(RealData { figures: figs, markdown: md })
+    Some(RealData {
+        figures: figs,
+        markdown: md,
+    })
 }
 
 #[cfg(test)]
@@ -244,12 +349,26 @@ mod tests {
 
     #[test]
     fn a_plateau_on_a_recording_counts_its_stretches_not_its_episodes() {
-        let c = Counts { episodes: 100, successes: 80, collisions: 20, timeouts: 0 };
-        let seeds: BTreeMap<Seed, Curve> = (0..3).map(|s| (s, Curve(vec![(1000, c), (2000, c), (3000, c)]))).collect();
+        let c = Counts {
+            episodes: 100,
+            successes: 80,
+            collisions: 20,
+            timeouts: 0,
+        };
+        let seeds: BTreeMap<Seed, Curve> = (0..3)
+            .map(|s| (s, Curve(vec![(1000, c), (2000, c), (3000, c)])))
+            .collect();
         // 900 episodes, but a 150 s recording holds 7 stretches of 20 s.
         let few = plateau(&seeds, Some(7));
         let w = wilson(6, 7);
-        assert_eq!(few, format!("80.0% [{}, {}] (900 episodes, 7 independent)", pct(w.low), pct(w.high)));
+        assert_eq!(
+            few,
+            format!(
+                "80.0% [{}, {}] (900 episodes, 7 independent)",
+                pct(w.low),
+                pct(w.high)
+            )
+        );
         let all = plateau(&seeds, None);
         assert!(all.ends_with("(900 episodes, 900 independent)"), "{all}");
     }

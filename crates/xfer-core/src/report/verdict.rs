@@ -40,9 +40,10 @@ const Z95: f64 = 1.959_963_984_540_054;
 
 /// t(0.975, ν) for ν = 1..=30 degrees of freedom.
 const T975: [f64; 30] = [
-    12.706_205, 4.302_653, 3.182_446, 2.776_445, 2.570_582, 2.446_912, 2.364_624, 2.306_004, 2.262_157, 2.228_139, 2.200_985, 2.178_813, 2.160_369, 2.144_787,
-    2.131_450, 2.119_905, 2.109_816, 2.100_922, 2.093_024, 2.085_963, 2.079_614, 2.073_873, 2.068_658, 2.063_899, 2.059_539, 2.055_529, 2.051_831, 2.048_407,
-    2.045_230, 2.042_272,
+    12.706_205, 4.302_653, 3.182_446, 2.776_445, 2.570_582, 2.446_912, 2.364_624, 2.306_004,
+    2.262_157, 2.228_139, 2.200_985, 2.178_813, 2.160_369, 2.144_787, 2.131_450, 2.119_905,
+    2.109_816, 2.100_922, 2.093_024, 2.085_963, 2.079_614, 2.073_873, 2.068_658, 2.063_899,
+    2.059_539, 2.055_529, 2.051_831, 2.048_407, 2.045_230, 2.042_272,
 ];
 
 /// The 0.975 quantile of Student's t with `df` degrees of freedom (`df` ≥ 1):
@@ -57,7 +58,10 @@ pub fn t975(df: usize) -> f64 {
     let g1 = (z.powi(3) + z) / 4.0;
     let g2 = (5.0 * z.powi(5) + 16.0 * z.powi(3) + 3.0 * z) / 96.0;
     let g3 = (3.0 * z.powi(7) + 19.0 * z.powi(5) + 17.0 * z.powi(3) - 15.0 * z) / 384.0;
-    let g4 = (79.0 * z.powi(9) + 776.0 * z.powi(7) + 1482.0 * z.powi(5) - 1920.0 * z.powi(3) - 945.0 * z) / 92160.0;
+    let g4 = (79.0 * z.powi(9) + 776.0 * z.powi(7) + 1482.0 * z.powi(5)
+        - 1920.0 * z.powi(3)
+        - 945.0 * z)
+        / 92160.0;
     z + g1 / v + g2 / v.powi(2) + g3 / v.powi(3) + g4 / v.powi(4)
 }
 
@@ -78,11 +82,19 @@ pub fn t_interval(values: &[f64]) -> Option<Estimate> {
     }
     let mean = values.iter().sum::<f64>() / n as f64;
     if n == 1 {
-        return Some(Estimate { mean, interval: None, n });
+        return Some(Estimate {
+            mean,
+            interval: None,
+            n,
+        });
     }
     let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
     let half = t975(n - 1) * (var / n as f64).sqrt();
-    Some(Estimate { mean, interval: Some((mean - half, mean + half)), n })
+    Some(Estimate {
+        mean,
+        interval: Some((mean - half, mean + half)),
+        n,
+    })
 }
 
 /// What the data say about a claim.
@@ -103,10 +115,18 @@ impl Verdict {
     pub fn label(self) -> &'static str {
         match self {
             Verdict::Supported => "supported",
-            Verdict::NotSupported { contradicted: false } => "**not supported** (the 95% interval includes zero)",
-            Verdict::NotSupported { contradicted: true } => "**not supported** (contradicted: the interval lies on the other side)",
-            Verdict::OneSeed { agrees: true } => "not testable with one seed (the point comparison goes the paper's way)",
-            Verdict::OneSeed { agrees: false } => "not testable with one seed (the point comparison goes against the paper)",
+            Verdict::NotSupported {
+                contradicted: false,
+            } => "**not supported** (the 95% interval includes zero)",
+            Verdict::NotSupported { contradicted: true } => {
+                "**not supported** (contradicted: the interval lies on the other side)"
+            }
+            Verdict::OneSeed { agrees: true } => {
+                "not testable with one seed (the point comparison goes the paper's way)"
+            }
+            Verdict::OneSeed { agrees: false } => {
+                "not testable with one seed (the point comparison goes against the paper)"
+            }
             Verdict::NoData => "not testable (data missing)",
         }
     }
@@ -115,7 +135,9 @@ impl Verdict {
     pub fn short(self) -> &'static str {
         match self {
             Verdict::Supported => "supported",
-            Verdict::NotSupported { contradicted: false } => "**not supported**",
+            Verdict::NotSupported {
+                contradicted: false,
+            } => "**not supported**",
             Verdict::NotSupported { contradicted: true } => "**not supported** (contradicted)",
             Verdict::OneSeed { .. } => "not testable with one seed",
             Verdict::NoData => "no data",
@@ -144,16 +166,29 @@ pub fn decide(diffs: &[f64]) -> Decision {
     let estimate = t_interval(diffs);
     let verdict = match estimate {
         None => Verdict::NoData,
-        Some(Estimate { mean, interval: None, .. }) => Verdict::OneSeed { agrees: mean > 0.0 },
-        Some(Estimate { interval: Some((low, high)), .. }) => {
+        Some(Estimate {
+            mean,
+            interval: None,
+            ..
+        }) => Verdict::OneSeed { agrees: mean > 0.0 },
+        Some(Estimate {
+            interval: Some((low, high)),
+            ..
+        }) => {
             if low > 0.0 {
                 Verdict::Supported
             } else {
-                Verdict::NotSupported { contradicted: high < 0.0 }
+                Verdict::NotSupported {
+                    contradicted: high < 0.0,
+                }
             }
         }
     };
-    Decision { diffs: diffs.to_vec(), estimate, verdict }
+    Decision {
+        diffs: diffs.to_vec(),
+        estimate,
+        verdict,
+    }
 }
 
 /// A finding that holds only if every one of its comparisons does: supported
@@ -163,12 +198,27 @@ pub fn all_of(verdicts: &[Verdict]) -> Verdict {
     if verdicts.is_empty() || verdicts.iter().all(|v| *v == Verdict::NoData) {
         return Verdict::NoData;
     }
-    let known: Vec<Verdict> = verdicts.iter().copied().filter(|v| *v != Verdict::NoData).collect();
-    if known.iter().any(|v| matches!(v, Verdict::NotSupported { .. })) {
-        return Verdict::NotSupported { contradicted: known.iter().any(|v| matches!(v, Verdict::NotSupported { contradicted: true })) };
+    let known: Vec<Verdict> = verdicts
+        .iter()
+        .copied()
+        .filter(|v| *v != Verdict::NoData)
+        .collect();
+    if known
+        .iter()
+        .any(|v| matches!(v, Verdict::NotSupported { .. }))
+    {
+        return Verdict::NotSupported {
+            contradicted: known
+                .iter()
+                .any(|v| matches!(v, Verdict::NotSupported { contradicted: true })),
+        };
     }
     if known.iter().any(|v| matches!(v, Verdict::OneSeed { .. })) {
-        return Verdict::OneSeed { agrees: known.iter().all(|v| matches!(v, Verdict::Supported | Verdict::OneSeed { agrees: true })) };
+        return Verdict::OneSeed {
+            agrees: known
+                .iter()
+                .all(|v| matches!(v, Verdict::Supported | Verdict::OneSeed { agrees: true })),
+        };
     }
     Verdict::Supported
 }
@@ -177,17 +227,29 @@ pub fn all_of(verdicts: &[Verdict]) -> Verdict {
 /// pairs"): supported when `k` are; with one seed, not testable, agreeing when
 /// `k` point comparisons do; otherwise not supported.
 pub fn at_least(k: usize, verdicts: &[Verdict]) -> Verdict {
-    let known: Vec<Verdict> = verdicts.iter().copied().filter(|v| *v != Verdict::NoData).collect();
+    let known: Vec<Verdict> = verdicts
+        .iter()
+        .copied()
+        .filter(|v| *v != Verdict::NoData)
+        .collect();
     if known.is_empty() {
         return Verdict::NoData;
     }
     if known.iter().any(|v| matches!(v, Verdict::OneSeed { .. })) {
-        return Verdict::OneSeed { agrees: known.iter().filter(|v| matches!(v, Verdict::Supported | Verdict::OneSeed { agrees: true })).count() >= k };
+        return Verdict::OneSeed {
+            agrees: known
+                .iter()
+                .filter(|v| matches!(v, Verdict::Supported | Verdict::OneSeed { agrees: true }))
+                .count()
+                >= k,
+        };
     }
     if known.iter().filter(|v| **v == Verdict::Supported).count() >= k {
         Verdict::Supported
     } else {
-        Verdict::NotSupported { contradicted: false }
+        Verdict::NotSupported {
+            contradicted: false,
+        }
     }
 }
 
@@ -215,7 +277,9 @@ impl fmt::Display for SeedsNeeded {
         match self {
             SeedsNeeded::Seeds(n) => write!(f, "{n} seeds"),
             SeedsNeeded::MoreThan(n) => write!(f, "more than {n} seeds"),
-            SeedsNeeded::NoEffect => f.write_str("none would do: the observed difference is not in the claimed direction"),
+            SeedsNeeded::NoEffect => f.write_str(
+                "none would do: the observed difference is not in the claimed direction",
+            ),
             SeedsNeeded::NoSpread => f.write_str("unknown: one seed has no spread to plan from"),
         }
     }
@@ -236,7 +300,9 @@ pub fn seeds_needed(diffs: &[f64]) -> SeedsNeeded {
         return SeedsNeeded::NoEffect;
     }
     let sd = (diffs.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt();
-    (2..=MAX_SEEDS).find(|&k| t975(k - 1) * sd / (k as f64).sqrt() < mean).map_or(SeedsNeeded::MoreThan(MAX_SEEDS), SeedsNeeded::Seeds)
+    (2..=MAX_SEEDS)
+        .find(|&k| t975(k - 1) * sd / (k as f64).sqrt() < mean)
+        .map_or(SeedsNeeded::MoreThan(MAX_SEEDS), SeedsNeeded::Seeds)
 }
 
 /// Iterations to a threshold with censoring: a curve that never reaches it
@@ -245,7 +311,12 @@ pub fn seeds_needed(diffs: &[f64]) -> SeedsNeeded {
 /// faster) is then conservative whenever the scratch curve is censored, and
 /// at most 0 when the pretrained one is (the seed cannot support the claim).
 /// `None` when either curve is empty.
-pub fn speedup(pretrained: Option<u64>, pretrained_last: Option<u64>, scratch: Option<u64>, scratch_last: Option<u64>) -> Option<f64> {
+pub fn speedup(
+    pretrained: Option<u64>,
+    pretrained_last: Option<u64>,
+    scratch: Option<u64>,
+    scratch_last: Option<u64>,
+) -> Option<f64> {
     let p = pretrained.or(pretrained_last)?;
     let s = scratch.or(scratch_last)?;
     Some(s as f64 - p as f64)
@@ -257,9 +328,16 @@ mod tests {
 
     #[test]
     fn t_quantiles_match_the_tables() {
-        for (df, t) in
-            [(1, 12.706_205), (2, 4.302_653), (10, 2.228_139), (30, 2.042_272), (40, 2.021_075), (60, 2.000_298), (100, 1.983_972), (1000, 1.962_339)]
-        {
+        for (df, t) in [
+            (1, 12.706_205),
+            (2, 4.302_653),
+            (10, 2.228_139),
+            (30, 2.042_272),
+            (40, 2.021_075),
+            (60, 2.000_298),
+            (100, 1.983_972),
+            (1000, 1.962_339),
+        ] {
             assert!((t975(df) - t).abs() < 2e-6, "df {df}: {} vs {t}", t975(df));
         }
     }
@@ -270,9 +348,21 @@ mod tests {
         let e = t_interval(&[0.09, 0.10, 0.11]).unwrap();
         let half = 4.302_653 * 0.01 / 3f64.sqrt();
         let (lo, hi) = e.interval.unwrap();
-        assert!((e.mean - 0.1).abs() < 1e-12 && (lo - (0.1 - half)).abs() < 1e-9 && (hi - (0.1 + half)).abs() < 1e-9, "{e:?}");
+        assert!(
+            (e.mean - 0.1).abs() < 1e-12
+                && (lo - (0.1 - half)).abs() < 1e-9
+                && (hi - (0.1 + half)).abs() < 1e-9,
+            "{e:?}"
+        );
         assert_eq!(e.n, 3);
-        assert_eq!(t_interval(&[0.4]), Some(Estimate { mean: 0.4, interval: None, n: 1 }));
+        assert_eq!(
+            t_interval(&[0.4]),
+            Some(Estimate {
+                mean: 0.4,
+                interval: None,
+                n: 1
+            })
+        );
         assert_eq!(t_interval(&[]), None);
     }
 
@@ -289,14 +379,27 @@ mod tests {
         // Positive on average, but one seed goes the other way: t(2) makes the interval wide.
         let d = decide(&[0.10, -0.05, 0.20]);
         assert!(d.estimate.unwrap().mean > 0.0);
-        assert_eq!(d.verdict, Verdict::NotSupported { contradicted: false });
+        assert_eq!(
+            d.verdict,
+            Verdict::NotSupported {
+                contradicted: false
+            }
+        );
         // Even three positive seeds are not enough when they scatter widely.
-        assert_eq!(decide(&[0.01, 0.30, 0.02]).verdict, Verdict::NotSupported { contradicted: false });
+        assert_eq!(
+            decide(&[0.01, 0.30, 0.02]).verdict,
+            Verdict::NotSupported {
+                contradicted: false
+            }
+        );
     }
 
     #[test]
     fn a_difference_the_other_way_contradicts_the_claim() {
-        assert_eq!(decide(&[-0.10, -0.12, -0.09]).verdict, Verdict::NotSupported { contradicted: true });
+        assert_eq!(
+            decide(&[-0.10, -0.12, -0.09]).verdict,
+            Verdict::NotSupported { contradicted: true }
+        );
     }
 
     #[test]
@@ -306,20 +409,43 @@ mod tests {
         assert_eq!(d.estimate.unwrap().interval, None);
         assert_eq!(decide(&[-0.25]).verdict, Verdict::OneSeed { agrees: false });
         assert_eq!(decide(&[]).verdict, Verdict::NoData);
-        assert!(Verdict::OneSeed { agrees: true }.label().contains("not testable with one seed"));
+        assert!(Verdict::OneSeed { agrees: true }
+            .label()
+            .contains("not testable with one seed"));
     }
 
     #[test]
     fn findings_of_several_comparisons_combine_their_verdicts() {
-        let (yes, no, against) = (Verdict::Supported, Verdict::NotSupported { contradicted: false }, Verdict::NotSupported { contradicted: true });
+        let (yes, no, against) = (
+            Verdict::Supported,
+            Verdict::NotSupported {
+                contradicted: false,
+            },
+            Verdict::NotSupported { contradicted: true },
+        );
         assert_eq!(all_of(&[yes, yes, Verdict::NoData]), yes);
         assert_eq!(all_of(&[yes, no]), no);
         assert_eq!(all_of(&[yes, no, against]), against);
         assert_eq!(all_of(&[]), Verdict::NoData);
-        assert_eq!(all_of(&[Verdict::OneSeed { agrees: true }, Verdict::OneSeed { agrees: false }]), Verdict::OneSeed { agrees: false });
+        assert_eq!(
+            all_of(&[
+                Verdict::OneSeed { agrees: true },
+                Verdict::OneSeed { agrees: false }
+            ]),
+            Verdict::OneSeed { agrees: false }
+        );
         assert_eq!(at_least(2, &[yes, no, yes, no]), yes);
         assert_eq!(at_least(2, &[yes, no, against]), no);
-        assert_eq!(at_least(2, &[Verdict::OneSeed { agrees: true }, Verdict::OneSeed { agrees: true }]), Verdict::OneSeed { agrees: true });
+        assert_eq!(
+            at_least(
+                2,
+                &[
+                    Verdict::OneSeed { agrees: true },
+                    Verdict::OneSeed { agrees: true }
+                ]
+            ),
+            Verdict::OneSeed { agrees: true }
+        );
         assert_eq!(at_least(1, &[Verdict::NoData]), Verdict::NoData);
     }
 
@@ -337,7 +463,10 @@ mod tests {
         assert!(matches!(seeds_needed(&[0.05, -0.3, 0.45]), SeedsNeeded::Seeds(n) if n > 100));
         assert_eq!(seeds_needed(&[0.1, -0.2, 0.05]), SeedsNeeded::NoEffect);
         assert_eq!(seeds_needed(&[0.1]), SeedsNeeded::NoSpread);
-        assert_eq!(seeds_needed(&[1e-6, -1.0, 1.0]), SeedsNeeded::MoreThan(MAX_SEEDS));
+        assert_eq!(
+            seeds_needed(&[1e-6, -1.0, 1.0]),
+            SeedsNeeded::MoreThan(MAX_SEEDS)
+        );
         // A supported comparison needs no more than it has.
         let ok = [0.31, 0.28, 0.33];
         assert_eq!(decide(&ok).verdict, Verdict::Supported);
@@ -347,9 +476,15 @@ mod tests {
     #[test]
     fn censored_times_to_threshold_are_conservative() {
         // Both reach 90%: scratch 1500, pretrained 500.
-        assert_eq!(speedup(Some(500), Some(5000), Some(1500), Some(5000)), Some(1000.0));
+        assert_eq!(
+            speedup(Some(500), Some(5000), Some(1500), Some(5000)),
+            Some(1000.0)
+        );
         // Scratch never does: counted at its last evaluation, a lower bound.
-        assert_eq!(speedup(Some(500), Some(5000), None, Some(5000)), Some(4500.0));
+        assert_eq!(
+            speedup(Some(500), Some(5000), None, Some(5000)),
+            Some(4500.0)
+        );
         // Pretrained never does: the seed cannot support the claim.
         assert!(speedup(None, Some(5000), Some(1500), Some(5000)).unwrap() <= 0.0);
         assert_eq!(speedup(None, None, Some(1), Some(1)), None);

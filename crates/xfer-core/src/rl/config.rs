@@ -107,9 +107,19 @@ pub struct ConfigError {
 impl DqnConfig {
     /// Checks the settings, reporting the first problem.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let bad = |field, value: String, problem| Err(ConfigError { field, value, problem });
+        let bad = |field, value: String, problem| {
+            Err(ConfigError {
+                field,
+                value,
+                problem,
+            })
+        };
         if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
-            return bad("learning_rate", self.learning_rate.to_string(), "must be positive");
+            return bad(
+                "learning_rate",
+                self.learning_rate.to_string(),
+                "must be positive",
+            );
         }
         if !(self.gamma > 0.0 && self.gamma <= 1.0) {
             return bad("gamma", self.gamma.to_string(), "must be in (0, 1]");
@@ -118,13 +128,25 @@ impl DqnConfig {
             return bad("epsilon", self.epsilon.to_string(), "must be in [0, 1]");
         }
         if self.batch_size == 0 || self.batch_size > MAX_BATCH_SIZE {
-            return bad("batch_size", self.batch_size.to_string(), "must be from 1 to 10000");
+            return bad(
+                "batch_size",
+                self.batch_size.to_string(),
+                "must be from 1 to 10000",
+            );
         }
         if self.replay_capacity < self.batch_size {
-            return bad("replay_capacity", self.replay_capacity.to_string(), "must hold at least one batch");
+            return bad(
+                "replay_capacity",
+                self.replay_capacity.to_string(),
+                "must hold at least one batch",
+            );
         }
         if self.replay_capacity > MAX_REPLAY_CAPACITY {
-            return bad("replay_capacity", self.replay_capacity.to_string(), "must be at most 10000000");
+            return bad(
+                "replay_capacity",
+                self.replay_capacity.to_string(),
+                "must be at most 10000000",
+            );
         }
         if !(0.0..1.0).contains(&self.rms_alpha) {
             return bad("rms_alpha", self.rms_alpha.to_string(), "must be in [0, 1)");
@@ -143,10 +165,18 @@ impl DqnConfig {
             return bad("eval_episodes", "0".into(), "must be at least 1 when eval_every is set (or set eval_every: 0 for no learning curve)");
         }
         if !self.eval_at.is_empty() && self.eval_episodes == 0 {
-            return bad("eval_episodes", "0".into(), "must be at least 1 when eval_at lists evaluation points");
+            return bad(
+                "eval_episodes",
+                "0".into(),
+                "must be at least 1 when eval_at lists evaluation points",
+            );
         }
         if self.eval_episodes > MAX_EVAL_EPISODES {
-            return bad("eval_episodes", self.eval_episodes.to_string(), "must be at most 1000000");
+            return bad(
+                "eval_episodes",
+                self.eval_episodes.to_string(),
+                "must be at most 1000000",
+            );
         }
         if !(1..=MAX_THREADS).contains(&self.threads) {
             return bad("threads", self.threads.to_string(), "must be from 1 to 256");
@@ -179,7 +209,10 @@ impl DqnConfig {
         if !self.eval_at.is_empty() {
             self.eval_at.points().iter().filter(|p| counts(**p)).count() as u64
         } else {
-            match (to.checked_div(self.eval_every), done.checked_div(self.eval_every)) {
+            match (
+                to.checked_div(self.eval_every),
+                done.checked_div(self.eval_every),
+            ) {
                 (Some(upto), Some(before)) => upto - before + u64::from(done == 0),
                 _ => 0,
             }
@@ -194,29 +227,93 @@ mod tests {
     #[test]
     fn defaults_validate_and_bad_values_are_named() {
         DqnConfig::default().validate().unwrap();
-        let e = DqnConfig { gamma: 0.0, ..Default::default() }.validate().unwrap_err();
+        let e = DqnConfig {
+            gamma: 0.0,
+            ..Default::default()
+        }
+        .validate()
+        .unwrap_err();
         assert_eq!(e.field, "gamma");
-        let both = DqnConfig { eval_at: EvalAt::from_points(&[0, 10]).unwrap(), ..Default::default() };
+        let both = DqnConfig {
+            eval_at: EvalAt::from_points(&[0, 10]).unwrap(),
+            ..Default::default()
+        };
         assert_eq!(both.validate().unwrap_err().field, "eval_at");
         // Each RMSProp setting is named for itself.
-        assert_eq!(DqnConfig { rms_eps: 0.0, ..Default::default() }.validate().unwrap_err().field, "rms_eps");
-        assert_eq!(DqnConfig { rms_eps: f64::NAN, ..Default::default() }.validate().unwrap_err().field, "rms_eps");
-        assert_eq!(DqnConfig { rms_alpha: 1.0, ..Default::default() }.validate().unwrap_err().field, "rms_alpha");
+        assert_eq!(
+            DqnConfig {
+                rms_eps: 0.0,
+                ..Default::default()
+            }
+            .validate()
+            .unwrap_err()
+            .field,
+            "rms_eps"
+        );
+        assert_eq!(
+            DqnConfig {
+                rms_eps: f64::NAN,
+                ..Default::default()
+            }
+            .validate()
+            .unwrap_err()
+            .field,
+            "rms_eps"
+        );
+        assert_eq!(
+            DqnConfig {
+                rms_alpha: 1.0,
+                ..Default::default()
+            }
+            .validate()
+            .unwrap_err()
+            .field,
+            "rms_alpha"
+        );
     }
 
     #[test]
     fn the_curve_is_evaluated_every_eval_every_or_at_eval_at() {
-        let every = DqnConfig { eval_every: 100, ..Default::default() };
+        let every = DqnConfig {
+            eval_every: 100,
+            ..Default::default()
+        };
         assert!(every.evaluates_at(0) && every.evaluates_at(300) && !every.evaluates_at(150));
-        assert_eq!((every.evaluations_between(0, 1000), every.evaluations_between(250, 1000)), (11, 8));
-        let at = DqnConfig { eval_every: 0, eval_at: EvalAt::from_points(&[0, 10, 30, 100, 1000]).unwrap(), ..Default::default() };
-        assert!(at.evaluates_at(0) && at.evaluates_at(30) && !at.evaluates_at(20) && !at.evaluates_at(200));
-        assert_eq!((at.evaluations_between(0, 100), at.evaluations_between(10, 2000)), (4, 3));
-        let never = DqnConfig { eval_every: 0, ..Default::default() };
+        assert_eq!(
+            (
+                every.evaluations_between(0, 1000),
+                every.evaluations_between(250, 1000)
+            ),
+            (11, 8)
+        );
+        let at = DqnConfig {
+            eval_every: 0,
+            eval_at: EvalAt::from_points(&[0, 10, 30, 100, 1000]).unwrap(),
+            ..Default::default()
+        };
+        assert!(
+            at.evaluates_at(0)
+                && at.evaluates_at(30)
+                && !at.evaluates_at(20)
+                && !at.evaluates_at(200)
+        );
+        assert_eq!(
+            (
+                at.evaluations_between(0, 100),
+                at.evaluations_between(10, 2000)
+            ),
+            (4, 3)
+        );
+        let never = DqnConfig {
+            eval_every: 0,
+            ..Default::default()
+        };
         assert!(!never.evaluates_at(0));
         assert_eq!(never.evaluations_between(0, 100), 0);
         // Runs without eval_at serialise as before (their ids do not change).
         assert!(!serde_yaml::to_string(&every).unwrap().contains("eval_at"));
-        assert!(serde_yaml::to_string(&at).unwrap().contains("eval_at:\n- 0\n- 10"));
+        assert!(serde_yaml::to_string(&at)
+            .unwrap()
+            .contains("eval_at:\n- 0\n- 10"));
     }
 }

@@ -14,7 +14,11 @@ use serde::{Deserialize, Serialize};
 pub const TORCH_VERSION: &str = "2.13.0";
 
 /// The environment that pins libtorch's instruction sets in portable mode.
-pub const PORTABLE_ENV: [(&str, &str); 3] = [("ATEN_CPU_CAPABILITY", "default"), ("ONEDNN_MAX_CPU_ISA", "SSE41"), ("MKL_CBWR", "COMPATIBLE")];
+pub const PORTABLE_ENV: [(&str, &str); 3] = [
+    ("ATEN_CPU_CAPABILITY", "default"),
+    ("ONEDNN_MAX_CPU_ISA", "SSE41"),
+    ("MKL_CBWR", "COMPATIBLE"),
+];
 
 /// Set to 1 to resume a run under a different signature anyway (recorded).
 pub const ALLOW_MIXED_ENV: &str = "XFER_ALLOW_MIXED_NUMERICS";
@@ -39,15 +43,29 @@ impl Numerics {
     pub fn environment_is_set(self) -> bool {
         match self {
             Numerics::Native => true,
-            Numerics::Portable => PORTABLE_ENV.iter().all(|(k, v)| std::env::var(k).ok().as_deref() == Some(*v)),
+            Numerics::Portable => PORTABLE_ENV
+                .iter()
+                .all(|(k, v)| std::env::var(k).ok().as_deref() == Some(*v)),
         }
     }
 }
 
 fn cpu_flags_and_model() -> (Vec<String>, String) {
     let info = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
-    let field = |name: &str| info.lines().find(|l| l.starts_with(name)).and_then(|l| l.split(':').nth(1)).map(|s| s.trim().to_owned()).unwrap_or_default();
-    (field("flags").split_whitespace().map(str::to_owned).collect(), field("model name"))
+    let field = |name: &str| {
+        info.lines()
+            .find(|l| l.starts_with(name))
+            .and_then(|l| l.split(':').nth(1))
+            .map(|s| s.trim().to_owned())
+            .unwrap_or_default()
+    };
+    (
+        field("flags")
+            .split_whitespace()
+            .map(str::to_owned)
+            .collect(),
+        field("model name"),
+    )
 }
 
 /// This process's signature, e.g.
@@ -57,9 +75,16 @@ fn cpu_flags_and_model() -> (Vec<String>, String) {
 pub fn signature() -> String {
     let (flags, model) = cpu_flags_and_model();
     let has = |f: &str| flags.iter().any(|x| x == f);
-    let avx512 = ["avx512f", "avx512bw", "avx512vl", "avx512dq"].iter().all(|f| has(f));
+    let avx512 = ["avx512f", "avx512bw", "avx512vl", "avx512dq"]
+        .iter()
+        .all(|f| has(f));
     let avx2 = has("avx2") && has("fma");
-    let env = |k: &str| std::env::var(k).ok().filter(|v| !v.is_empty()).map(|v| v.to_ascii_lowercase());
+    let env = |k: &str| {
+        std::env::var(k)
+            .ok()
+            .filter(|v| !v.is_empty())
+            .map(|v| v.to_ascii_lowercase())
+    };
     let aten = env("ATEN_CPU_CAPABILITY").unwrap_or_else(|| {
         (if avx512 {
             "avx512"
@@ -132,12 +157,19 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_checkpoint_of_other_arithmetic_is_refused_unless_allowed_and_portable_runs_ignore_the_cpu() {
+    fn a_checkpoint_of_other_arithmetic_is_refused_unless_allowed_and_portable_runs_ignore_the_cpu()
+    {
         let native = "torch 2.13.0, aten avx2, onednn avx2, mkl auto, cpu AMD EPYC";
         let pinned = "torch 2.13.0, aten avx2, onednn avx2, mkl avx2, cpu AMD EPYC";
         assert_eq!(judge(native, native, Numerics::Native, false), Mixing::Same);
-        assert_eq!(judge(native, pinned, Numerics::Native, false), Mixing::Refused);
-        assert_eq!(judge(native, pinned, Numerics::Native, true), Mixing::Allowed);
+        assert_eq!(
+            judge(native, pinned, Numerics::Native, false),
+            Mixing::Refused
+        );
+        assert_eq!(
+            judge(native, pinned, Numerics::Native, true),
+            Mixing::Allowed
+        );
         let (a, b) = (
             "torch 2.13.0, aten default, onednn sse41, mkl compatible, cpu AMD EPYC",
             "torch 2.13.0, aten default, onednn sse41, mkl compatible, cpu Intel Xeon",
@@ -152,8 +184,14 @@ mod tests {
     fn portable_signatures_compare_without_the_cpu() {
         let a = "torch 2.13.0, aten default, onednn sse41, mkl compatible, cpu AMD EPYC";
         let b = "torch 2.13.0, aten default, onednn sse41, mkl compatible, cpu Intel Xeon";
-        assert_eq!(comparable(a, Numerics::Portable), comparable(b, Numerics::Portable));
-        assert_ne!(comparable(a, Numerics::Native), comparable(b, Numerics::Native));
+        assert_eq!(
+            comparable(a, Numerics::Portable),
+            comparable(b, Numerics::Portable)
+        );
+        assert_ne!(
+            comparable(a, Numerics::Native),
+            comparable(b, Numerics::Native)
+        );
         assert!(signature().starts_with("torch 2.13.0, aten "));
     }
 }

@@ -53,7 +53,12 @@ pub struct Parsed {
 }
 
 fn err(at: Vec<String>, message: String, hint: Option<&str>) -> ScheduleError {
-    ScheduleError { at, message, hint: hint.map(str::to_owned), first: None }
+    ScheduleError {
+        at,
+        message,
+        hint: hint.map(str::to_owned),
+        first: None,
+    }
 }
 
 const FORM_HINT: &str =
@@ -93,25 +98,49 @@ fn iteration(v: &Value, at: Vec<String>, what: &str) -> Result<u64, ScheduleErro
         Value::Number(n) if n.as_u64().is_some() => {
             let i = n.as_u64().unwrap_or(0);
             if i > MAX_ITERATION {
-                Err(err(at, format!("{what} {i} is beyond the largest training budget"), Some("iterations go up to 100000000")))
+                Err(err(
+                    at,
+                    format!("{what} {i} is beyond the largest training budget"),
+                    Some("iterations go up to 100000000"),
+                ))
             } else {
                 Ok(i)
             }
         }
-        Value::Number(n) if n.as_i64().is_some() => Err(err(at, format!("{what} {n} is negative"), Some("iterations count from 0"))),
+        Value::Number(n) if n.as_i64().is_some() => Err(err(
+            at,
+            format!("{what} {n} is negative"),
+            Some("iterations count from 0"),
+        )),
         other => {
-            let shown = serde_yaml::to_string(other).unwrap_or_default().trim().to_owned();
-            Err(err(at, format!("{what} must be a whole number of iterations, found `{shown}`"), Some(FORM_HINT)))
+            let shown = serde_yaml::to_string(other)
+                .unwrap_or_default()
+                .trim()
+                .to_owned();
+            Err(err(
+                at,
+                format!("{what} must be a whole number of iterations, found `{shown}`"),
+                Some(FORM_HINT),
+            ))
         }
     }
 }
 
 /// A log-spaced span `{ from, to, per_decade }` at `at`.
-fn span(m: &serde_yaml::Mapping, at: &[String], errors: &mut Vec<ScheduleError>) -> Option<Vec<u64>> {
+fn span(
+    m: &serde_yaml::Mapping,
+    at: &[String],
+    errors: &mut Vec<ScheduleError>,
+) -> Option<Vec<u64>> {
     let here = |k: &str| at.iter().cloned().chain([k.to_owned()]).collect::<Vec<_>>();
     let before = errors.len();
     for k in m.keys() {
-        let name = k.as_str().map(str::to_owned).unwrap_or_else(|| serde_yaml::to_string(k).unwrap_or_default().trim().to_owned());
+        let name = k.as_str().map(str::to_owned).unwrap_or_else(|| {
+            serde_yaml::to_string(k)
+                .unwrap_or_default()
+                .trim()
+                .to_owned()
+        });
         if !SPAN_KEYS.contains(&name.as_str()) {
             errors.push(err(
                 here(&name),
@@ -121,13 +150,23 @@ fn span(m: &serde_yaml::Mapping, at: &[String], errors: &mut Vec<ScheduleError>)
         }
     }
     let get = |k: &str, errors: &mut Vec<ScheduleError>| match m.get(k) {
-        Some(v) => iteration(v, here(k), &format!("`{k}`")).map_err(|e| errors.push(e)).ok(),
+        Some(v) => iteration(v, here(k), &format!("`{k}`"))
+            .map_err(|e| errors.push(e))
+            .ok(),
         None => {
-            errors.push(err(at.to_vec(), format!("a log-spaced span needs `{k}`"), Some("e.g. { from: 100, to: 25000, per_decade: 4 }")));
+            errors.push(err(
+                at.to_vec(),
+                format!("a log-spaced span needs `{k}`"),
+                Some("e.g. { from: 100, to: 25000, per_decade: 4 }"),
+            ));
             None
         }
     };
-    let (from, to, per) = (get("from", errors), get("to", errors), get("per_decade", errors));
+    let (from, to, per) = (
+        get("from", errors),
+        get("to", errors),
+        get("per_decade", errors),
+    );
     if let Some(0) = from {
         errors.push(err(
             here("from"),
@@ -137,12 +176,20 @@ fn span(m: &serde_yaml::Mapping, at: &[String], errors: &mut Vec<ScheduleError>)
     }
     if let (Some(f), Some(t)) = (from, to) {
         if t <= f {
-            errors.push(err(here("to"), format!("`to` = {t} must be above `from` = {f}"), None));
+            errors.push(err(
+                here("to"),
+                format!("`to` = {t} must be above `from` = {f}"),
+                None,
+            ));
         }
     }
     if let Some(p) = per {
         if !(1..=MAX_PER_DECADE).contains(&p) {
-            errors.push(err(here("per_decade"), format!("`per_decade` = {p} is out of range"), Some("use a whole number from 1 to 100")));
+            errors.push(err(
+                here("per_decade"),
+                format!("`per_decade` = {p} is out of range"),
+                Some("use a whole number from 1 to 100"),
+            ));
         }
     }
     if errors.len() > before {
@@ -180,7 +227,11 @@ pub fn parse(v: &Value) -> Result<Parsed, Vec<ScheduleError>> {
             }
         }
         Value::Null => {}
-        _ => errors.push(err(Vec::new(), "`eval_at` must be a list of iterations or a log-spaced span".into(), Some(FORM_HINT))),
+        _ => errors.push(err(
+            Vec::new(),
+            "`eval_at` must be a list of iterations or a log-spaced span".into(),
+            Some(FORM_HINT),
+        )),
     }
     // Increasing, each point once.
     let mut points: Vec<u64> = Vec::new();
@@ -190,7 +241,11 @@ pub fn parse(v: &Value) -> Result<Parsed, Vec<ScheduleError>> {
         if let Some(&last) = points.last() {
             if first == last || points.binary_search(&first).is_ok() {
                 let j = origin[points.binary_search(&first).unwrap_or(points.len() - 1)];
-                let mut e = err(at.clone(), format!("iteration {first} is listed twice"), Some("list each evaluation point once"));
+                let mut e = err(
+                    at.clone(),
+                    format!("iteration {first} is listed twice"),
+                    Some("list each evaluation point once"),
+                );
                 e.first = Some(j);
                 errors.push(e);
                 continue;
@@ -210,15 +265,24 @@ pub fn parse(v: &Value) -> Result<Parsed, Vec<ScheduleError>> {
     if points.len() > MAX_POINTS {
         errors.push(err(
             Vec::new(),
-            format!("`eval_at` gives {} evaluation points, more than {MAX_POINTS}", points.len()),
+            format!(
+                "`eval_at` gives {} evaluation points, more than {MAX_POINTS}",
+                points.len()
+            ),
             Some("use fewer points or a smaller per_decade"),
         ));
     }
     if !errors.is_empty() {
         return Err(errors);
     }
-    let items = items.into_iter().filter_map(|(at, pts)| Some((at, *pts.last()?))).collect();
-    Ok(Parsed { points: EvalAt(points), items })
+    let items = items
+        .into_iter()
+        .filter_map(|(at, pts)| Some((at, *pts.last()?)))
+        .collect();
+    Ok(Parsed {
+        points: EvalAt(points),
+        items,
+    })
 }
 
 impl EvalAt {
@@ -246,9 +310,20 @@ pub fn describe(errors: &[ScheduleError]) -> String {
     errors
         .iter()
         .map(|e| {
-            let at = if e.at.is_empty() { String::new() } else { format!("eval_at.{}: ", e.at.join(".")) };
-            let first = e.first.map(|j| format!(", first as item {j}")).unwrap_or_default();
-            let hint = e.hint.as_ref().map(|h| format!(" (hint: {h})")).unwrap_or_default();
+            let at = if e.at.is_empty() {
+                String::new()
+            } else {
+                format!("eval_at.{}: ", e.at.join("."))
+            };
+            let first = e
+                .first
+                .map(|j| format!(", first as item {j}"))
+                .unwrap_or_default();
+            let hint = e
+                .hint
+                .as_ref()
+                .map(|h| format!(" (hint: {h})"))
+                .unwrap_or_default();
             format!("{at}{}{first}{hint}", e.message)
         })
         .collect::<Vec<_>>()
@@ -264,7 +339,9 @@ impl Serialize for EvalAt {
 impl<'de> Deserialize<'de> for EvalAt {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<EvalAt, D::Error> {
         let v = Value::deserialize(d)?;
-        parse(&v).map(|p| p.points).map_err(|e| serde::de::Error::custom(describe(&e)))
+        parse(&v)
+            .map(|p| p.points)
+            .map_err(|e| serde::de::Error::custom(describe(&e)))
     }
 }
 
@@ -281,8 +358,14 @@ mod tests {
         let p = parse(&yaml("[0, 100, 200, 300, 500, 700, 1000]")).unwrap();
         assert_eq!(p.points.points(), &[0, 100, 200, 300, 500, 700, 1000]);
         let p = parse(&yaml("[0, { from: 100, to: 25000, per_decade: 4 }]")).unwrap();
-        assert_eq!(p.points.points(), &[0, 100, 180, 320, 560, 1000, 1800, 3200, 5600, 10000, 18000, 25000]);
-        assert_eq!(p.items, vec![(vec!["0".to_owned()], 0), (vec!["1".to_owned()], 25000)]);
+        assert_eq!(
+            p.points.points(),
+            &[0, 100, 180, 320, 560, 1000, 1800, 3200, 5600, 10000, 18000, 25000]
+        );
+        assert_eq!(
+            p.items,
+            vec![(vec!["0".to_owned()], 0), (vec!["1".to_owned()], 25000)]
+        );
         let p = parse(&yaml("{ from: 1, to: 10, per_decade: 4 }")).unwrap();
         assert_eq!(p.points.points(), &[1, 2, 3, 6, 10]);
         assert!(parse(&yaml("[]")).unwrap().points.is_empty());
@@ -293,14 +376,28 @@ mod tests {
         let e = parse(&yaml("[0, 500, 300, 300, -5, 1.5, x]")).unwrap_err();
         let at: Vec<String> = e.iter().map(|e| e.at.join(".")).collect();
         assert_eq!(at, ["4", "5", "6", "2", "3"], "{e:?}");
-        assert!(e[0].message.contains("negative") && e[3].message.contains("increasing order"), "{e:?}");
+        assert!(
+            e[0].message.contains("negative") && e[3].message.contains("increasing order"),
+            "{e:?}"
+        );
         let e = parse(&yaml("[0, 100, 100]")).unwrap_err();
-        assert_eq!((e[0].at.clone(), e[0].first), (vec!["2".to_owned()], Some(1)));
+        assert_eq!(
+            (e[0].at.clone(), e[0].first),
+            (vec!["2".to_owned()], Some(1))
+        );
         let e = parse(&yaml("[{ from: 0, to: 10, per_decade: 0, step: 2 }]")).unwrap_err();
         let at: Vec<String> = e.iter().map(|e| e.at.join(".")).collect();
         assert_eq!(at, ["0.step", "0.from", "0.per_decade"], "{e:?}");
-        assert!(parse(&yaml("{ from: 10, to: 5 , per_decade: 3 }")).unwrap_err()[0].message.contains("above `from`"));
-        assert!(parse(&yaml("[{ from: 10, per_decade: 3 }]")).unwrap_err()[0].message.contains("needs `to`"));
+        assert!(
+            parse(&yaml("{ from: 10, to: 5 , per_decade: 3 }")).unwrap_err()[0]
+                .message
+                .contains("above `from`")
+        );
+        assert!(
+            parse(&yaml("[{ from: 10, per_decade: 3 }]")).unwrap_err()[0]
+                .message
+                .contains("needs `to`")
+        );
         assert!(parse(&yaml("7")).is_err());
     }
 
@@ -312,7 +409,9 @@ mod tests {
         assert_eq!(text, "[0,10,32,100]");
         let back: EvalAt = serde_json::from_str(&text).unwrap();
         assert_eq!(back, a);
-        let bad = serde_yaml::from_str::<EvalAt>("[5, 1]").unwrap_err().to_string();
+        let bad = serde_yaml::from_str::<EvalAt>("[5, 1]")
+            .unwrap_err()
+            .to_string();
         assert!(bad.contains("increasing order"), "{bad}");
     }
 }

@@ -126,7 +126,10 @@ impl Footprint {
             (l.dot(axis)).abs() * f.length / 2.0 + (w.dot(axis)).abs() * f.width / 2.0
         };
         let d = other.centre.sub(self.centre);
-        axes(self).into_iter().chain(axes(other)).all(|axis| d.dot(axis).abs() <= radius(self, axis) + radius(other, axis))
+        axes(self)
+            .into_iter()
+            .chain(axes(other))
+            .all(|axis| d.dot(axis).abs() <= radius(self, axis) + radius(other, axis))
     }
 }
 
@@ -184,7 +187,12 @@ pub struct Station {
 /// The closest point of a polyline to `p`, with its arc length along the
 /// line: how far along a lane a car is, not only how far from it.
 pub fn closest(line: &[Vec2], p: Vec2) -> Station {
-    let mut best = Station { s: 0.0, distance: f64::INFINITY, point: line[0], direction: Vec2::new(0.0, 1.0) };
+    let mut best = Station {
+        s: 0.0,
+        distance: f64::INFINITY,
+        point: line[0],
+        direction: Vec2::new(0.0, 1.0),
+    };
     let mut start = 0.0;
     for w in line.windows(2) {
         let seg = w[1].sub(w[0]);
@@ -197,7 +205,12 @@ pub fn closest(line: &[Vec2], p: Vec2) -> Station {
         let d = p.sub(q).norm();
         let l = l2.sqrt();
         if d < best.distance {
-            best = Station { s: start + t * l, distance: d, point: q, direction: seg.scale(1.0 / l) };
+            best = Station {
+                s: start + t * l,
+                distance: d,
+                point: q,
+                direction: seg.scale(1.0 / l),
+            };
         }
         start += l;
     }
@@ -207,7 +220,12 @@ pub fn closest(line: &[Vec2], p: Vec2) -> Station {
 /// The first point along `path` (sampled every `step` m) that comes within
 /// `half_width` of `lane`'s centre line, as (arc length on path, point on the
 /// lane, lane direction there). `None` when the path never meets the lane.
-pub fn first_contact(path: &[Vec2], lane: &[Vec2], half_width: f64, step: f64) -> Option<(f64, Vec2, Vec2)> {
+pub fn first_contact(
+    path: &[Vec2],
+    lane: &[Vec2],
+    half_width: f64,
+    step: f64,
+) -> Option<(f64, Vec2, Vec2)> {
     let total = length(path);
     let mut s = 0.0;
     while s <= total {
@@ -226,18 +244,30 @@ mod tests {
 
     #[test]
     fn frame_maps_ahead_to_plus_y_and_right_to_plus_x() {
-        let f = Frame { origin: Vec2::new(10.0, 5.0), heading_deg: 90.0 }; // facing east
+        let f = Frame {
+            origin: Vec2::new(10.0, 5.0),
+            heading_deg: 90.0,
+        }; // facing east
         let ahead = f.to_local(Vec2::new(15.0, 5.0));
-        assert!((ahead.x).abs() < 1e-9 && (ahead.y - 5.0).abs() < 1e-9, "{ahead:?}");
+        assert!(
+            (ahead.x).abs() < 1e-9 && (ahead.y - 5.0).abs() < 1e-9,
+            "{ahead:?}"
+        );
         let right = f.to_local(Vec2::new(10.0, 2.0)); // south is right when facing east
-        assert!((right.x - 3.0).abs() < 1e-9 && right.y.abs() < 1e-9, "{right:?}");
+        assert!(
+            (right.x - 3.0).abs() < 1e-9 && right.y.abs() < 1e-9,
+            "{right:?}"
+        );
         assert_eq!(f.to_local_angle(0.0), -90.0);
         assert_eq!(wrap_deg(270.0), -90.0);
     }
 
     #[test]
     fn world_and_local_frames_are_inverse() {
-        let f = Frame { origin: Vec2::new(10.0, 5.0), heading_deg: 37.0 };
+        let f = Frame {
+            origin: Vec2::new(10.0, 5.0),
+            heading_deg: 37.0,
+        };
         let p = Vec2::new(-3.0, 8.5);
         let back = f.to_local(f.to_world(p));
         assert!(back.sub(p).norm() < 1e-9);
@@ -248,8 +278,18 @@ mod tests {
 
     #[test]
     fn footprints_overlap_only_when_touching() {
-        let a = Footprint { centre: Vec2::new(0.0, 0.0), heading_deg: 0.0, length: 5.0, width: 1.8 };
-        let side = |x: f64, h: f64| Footprint { centre: Vec2::new(x, 0.0), heading_deg: h, length: 5.0, width: 1.8 };
+        let a = Footprint {
+            centre: Vec2::new(0.0, 0.0),
+            heading_deg: 0.0,
+            length: 5.0,
+            width: 1.8,
+        };
+        let side = |x: f64, h: f64| Footprint {
+            centre: Vec2::new(x, 0.0),
+            heading_deg: h,
+            length: 5.0,
+            width: 1.8,
+        };
         assert!(a.overlaps(&side(1.7, 0.0)));
         assert!(!a.overlaps(&side(1.9, 0.0)));
         // Crossing at right angles: half width + half length apart touch.
@@ -262,7 +302,12 @@ mod tests {
 
     #[test]
     fn points_inside_a_polygon() {
-        let sq = [Vec2::new(0.0, 0.0), Vec2::new(4.0, 0.0), Vec2::new(4.0, 4.0), Vec2::new(0.0, 4.0)];
+        let sq = [
+            Vec2::new(0.0, 0.0),
+            Vec2::new(4.0, 0.0),
+            Vec2::new(4.0, 4.0),
+            Vec2::new(0.0, 4.0),
+        ];
         assert!(inside(&sq, Vec2::new(2.0, 2.0)));
         assert!(!inside(&sq, Vec2::new(5.0, 2.0)));
         assert!(!inside(&sq, Vec2::new(2.0, -0.1)));
@@ -271,13 +316,27 @@ mod tests {
     #[test]
     fn closest_gives_the_arc_length_along_a_bent_line() {
         // Along +x for 10 m, then up +y.
-        let line = [Vec2::new(0.0, 0.0), Vec2::new(10.0, 0.0), Vec2::new(10.0, 0.0), Vec2::new(10.0, 20.0)];
+        let line = [
+            Vec2::new(0.0, 0.0),
+            Vec2::new(10.0, 0.0),
+            Vec2::new(10.0, 0.0),
+            Vec2::new(10.0, 20.0),
+        ];
         let c = closest(&line, Vec2::new(11.0, 5.0));
-        assert!((c.s - 15.0).abs() < 1e-12 && (c.distance - 1.0).abs() < 1e-12, "{c:?}");
+        assert!(
+            (c.s - 15.0).abs() < 1e-12 && (c.distance - 1.0).abs() < 1e-12,
+            "{c:?}"
+        );
         assert!((c.direction.y - 1.0).abs() < 1e-12);
         let c = closest(&line, Vec2::new(4.0, -2.0));
-        assert!((c.s - 4.0).abs() < 1e-12 && (c.distance - 2.0).abs() < 1e-12, "{c:?}");
-        assert_eq!(project(&line, Vec2::new(4.0, -2.0)), (c.distance, c.point, c.direction));
+        assert!(
+            (c.s - 4.0).abs() < 1e-12 && (c.distance - 2.0).abs() < 1e-12,
+            "{c:?}"
+        );
+        assert_eq!(
+            project(&line, Vec2::new(4.0, -2.0)),
+            (c.distance, c.point, c.direction)
+        );
     }
 
     #[test]
@@ -288,6 +347,12 @@ mod tests {
         assert!((s - 6.5).abs() < 0.11, "{s}");
         assert!((q.y - 8.0).abs() < 1e-9 && q.x.abs() < 1e-9);
         assert!((dir.x - 1.0).abs() < 1e-9);
-        assert!(first_contact(&path, &[Vec2::new(-50.0, 30.0), Vec2::new(50.0, 30.0)], 1.6, 0.1).is_none());
+        assert!(first_contact(
+            &path,
+            &[Vec2::new(-50.0, 30.0), Vec2::new(50.0, 30.0)],
+            1.6,
+            0.1
+        )
+        .is_none());
     }
 }

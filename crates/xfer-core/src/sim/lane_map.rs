@@ -132,7 +132,12 @@ pub enum LaneMapError {
     #[error("the path of {id} never overlaps a conflicting lanelet: there is nothing to wait for on this manoeuvre\n  (hint: choose another manoeuvre)")]
     NoConflict { id: String },
     #[error("on {id}, the next stop line lies {next_stop:.1} m along the path, so the ego ({needed:.1} m with its length and the clear margin) cannot be clear of the first crossing traffic ({first_clear:.1} m along) before that queue\n  (hint: choose another manoeuvre; xfer's fixed go profile cannot stop between the two)")]
-    QueueTooClose { id: String, next_stop: f64, first_clear: f64, needed: f64 },
+    QueueTooClose {
+        id: String,
+        next_stop: f64,
+        first_clear: f64,
+        needed: f64,
+    },
     #[error("lanelet {0} has fewer than two centreline points")]
     Degenerate(i64),
 }
@@ -179,7 +184,10 @@ fn crossing_at(path: &[Vec2], stop: &[Vec2]) -> Option<f64> {
 
 /// The direction of `path` at arc length `s`.
 fn direction_at(path: &[Vec2], s: f64) -> Vec2 {
-    let (a, b) = (point_at(path, (s - 0.5).max(0.0)), point_at(path, (s + 0.5).min(length(path))));
+    let (a, b) = (
+        point_at(path, (s - 0.5).max(0.0)),
+        point_at(path, (s + 0.5).min(length(path))),
+    );
     let d = b - a;
     d.scale(1.0 / d.norm().max(1e-9))
 }
@@ -211,7 +219,10 @@ fn signed_angle_deg(a: Vec2, b: Vec2) -> f64 {
 }
 
 fn round(p: Vec2) -> [f64; 2] {
-    [(p.x * 1000.0).round() / 1000.0, (p.y * 1000.0).round() / 1000.0]
+    [
+        (p.x * 1000.0).round() / 1000.0,
+        (p.y * 1000.0).round() / 1000.0,
+    ]
 }
 
 impl LaneMap {
@@ -239,26 +250,40 @@ impl LaneMap {
     /// Where the approach's stop line crosses its centreline, as arc length (the first crossing stop line).
     fn stop_at(l: &Lane) -> Option<f64> {
         let c = line(&l.centerline);
-        l.stop_lines.iter().filter_map(|s| crossing_at(&c, &line(s))).reduce(f64::min).or_else(|| {
-            // A stop line drawn short of the centreline: its point nearest the end of the lane.
-            let first = l.stop_lines.first()?;
-            let mid = point_at(&line(first), length(&line(first)) / 2.0);
-            Some(closest(&c, mid).s)
-        })
+        l.stop_lines
+            .iter()
+            .filter_map(|s| crossing_at(&c, &line(s)))
+            .reduce(f64::min)
+            .or_else(|| {
+                // A stop line drawn short of the centreline: its point nearest the end of the lane.
+                let first = l.stop_lines.first()?;
+                let mid = point_at(&line(first), length(&line(first)) / 2.0);
+                Some(closest(&c, mid).s)
+            })
     }
 
     /// Every manoeuvre from every controlled approach, in a stable order.
     pub fn candidates(&self) -> Vec<Candidate> {
         let mut out = Vec::new();
-        for a in self.lanelets.iter().filter(|l| (l.yields || l.all_way_stop) && !l.stop_lines.is_empty() && l.centerline.len() >= 2) {
-            let Some(s_stop) = Self::stop_at(a) else { continue };
+        for a in self.lanelets.iter().filter(|l| {
+            (l.yields || l.all_way_stop) && !l.stop_lines.is_empty() && l.centerline.len() >= 2
+        }) {
+            let Some(s_stop) = Self::stop_at(a) else {
+                continue;
+            };
             let c = line(&a.centerline);
             let heading = direction_at(&c, s_stop);
-            let control = if a.all_way_stop { "all-way stop" } else { "yield (right of way)" };
+            let control = if a.all_way_stop {
+                "all-way stop"
+            } else {
+                "yield (right of way)"
+            };
             let mut found: Vec<(Turn, f64, Vec<i64>)> = Vec::new();
             self.walk(vec![a.id], !a.conflicting.is_empty(), &mut |chain| {
                 let exit = self.lane(*chain.last().expect("chain"));
-                let Some(exit) = exit.filter(|e| e.centerline.len() >= 2) else { return };
+                let Some(exit) = exit.filter(|e| e.centerline.len() >= 2) else {
+                    return;
+                };
                 let e = line(&exit.centerline);
                 let angle = signed_angle_deg(heading, direction_at(&e, length(&e).min(2.0)));
                 let turn = if angle.abs() > U_TURN_DEG {
@@ -277,8 +302,19 @@ impl LaneMap {
             for (turn, angle, lanelets) in found {
                 let n = seen.entry(turn).or_default();
                 *n += 1;
-                let id = if *n == 1 { format!("{}-{}", a.id, turn.name()) } else { format!("{}-{}-{n}", a.id, turn.name()) };
-                out.push(Candidate { id, approach: a.id, control, turn, angle_deg: angle, lanelets });
+                let id = if *n == 1 {
+                    format!("{}-{}", a.id, turn.name())
+                } else {
+                    format!("{}-{}-{n}", a.id, turn.name())
+                };
+                out.push(Candidate {
+                    id,
+                    approach: a.id,
+                    control,
+                    turn,
+                    angle_deg: angle,
+                    lanelets,
+                });
             }
         }
         out
@@ -290,7 +326,9 @@ impl LaneMap {
         if chain.len() > 8 {
             return;
         }
-        let last = self.lane(*chain.last().expect("chain")).expect("lanelets in the chain exist");
+        let last = self
+            .lane(*chain.last().expect("chain"))
+            .expect("lanelets in the chain exist");
         for next in &last.following {
             if chain.contains(next) {
                 continue;
@@ -318,8 +356,22 @@ impl LaneMap {
         let by_turn: Vec<&Candidate> = all.iter().filter(|c| c.turn.name() == given).collect();
         match by_turn.as_slice() {
             [one] => Ok((*one).clone()),
-            [] => Err(LaneMapError::UnknownCandidate { given: given.into(), offered: all.iter().map(|c| c.id.clone()).collect::<Vec<_>>().join(", ") }),
-            many => Err(LaneMapError::Ambiguous { given: given.into(), matches: many.iter().map(|c| c.id.clone()).collect::<Vec<_>>().join(", ") }),
+            [] => Err(LaneMapError::UnknownCandidate {
+                given: given.into(),
+                offered: all
+                    .iter()
+                    .map(|c| c.id.clone())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            }),
+            many => Err(LaneMapError::Ambiguous {
+                given: given.into(),
+                matches: many
+                    .iter()
+                    .map(|c| c.id.clone())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            }),
         }
     }
 
@@ -333,7 +385,11 @@ impl LaneMap {
         clear_margin: f64,
         source: String,
     ) -> Result<Derived, LaneMapError> {
-        let lanes: Vec<&Lane> = c.lanelets.iter().map(|id| self.lane(*id).expect("candidate lanelets exist")).collect();
+        let lanes: Vec<&Lane> = c
+            .lanelets
+            .iter()
+            .map(|id| self.lane(*id).expect("candidate lanelets exist"))
+            .collect();
         for l in &lanes {
             if l.centerline.len() < 2 {
                 return Err(LaneMapError::Degenerate(l.id));
@@ -373,16 +429,25 @@ impl LaneMap {
             .chain(std::iter::once(approach))
             .flat_map(|l| l.following.iter().copied())
             .collect();
-        let conflicting: BTreeSet<i64> =
-            lanes.iter().flat_map(|l| l.conflicting.iter().copied()).filter(|id| !on_path.contains(id) && !siblings.contains(id)).collect();
-        let areas: Vec<Vec<Vec2>> = conflicting.iter().filter_map(|id| self.lane(*id)).map(Self::area).collect();
+        let conflicting: BTreeSet<i64> = lanes
+            .iter()
+            .flat_map(|l| l.conflicting.iter().copied())
+            .filter(|id| !on_path.contains(id) && !siblings.contains(id))
+            .collect();
+        let areas: Vec<Vec<Vec2>> = conflicting
+            .iter()
+            .filter_map(|id| self.lane(*id))
+            .map(Self::area)
+            .collect();
         let total = length(&path);
         let overlaps = |s: f64| {
             let p = point_at(&path, s);
             let d = direction_at(&path, s);
             // The ego's own body (its half width either side), not its lane, is what meets other traffic.
             let n = Vec2::new(-d.y, d.x).scale(EGO_HALF_WIDTH);
-            areas.iter().any(|a| inside(a, p) || inside(a, p + n) || inside(a, p - n))
+            areas
+                .iter()
+                .any(|a| inside(a, p) || inside(a, p + n) || inside(a, p - n))
         };
         let mut s_last = None;
         // Where the ego's body leaves the first crossing it overlaps.
@@ -396,14 +461,22 @@ impl LaneMap {
             }
             s += STEP;
         }
-        let Some(mut s_end) = s_last else { return Err(LaneMapError::NoConflict { id: c.id.clone() }) };
+        let Some(mut s_end) = s_last else {
+            return Err(LaneMapError::NoConflict { id: c.id.clone() });
+        };
         let mut notes = Vec::new();
         let needed = EGO_LENGTH + clear_margin;
         // Extend the path through following lanelets until the ego can clear the zone, plus some slack.
         let mut last = *lanes.last().expect("lanelets");
         let mut visited: BTreeSet<i64> = c.lanelets.iter().copied().collect();
         while length(&path) < s_end + needed + PATH_SLACK {
-            match last.following.iter().filter(|id| !visited.contains(id)).filter_map(|id| self.lane(*id)).find(|l| l.centerline.len() >= 2) {
+            match last
+                .following
+                .iter()
+                .filter(|id| !visited.contains(id))
+                .filter_map(|id| self.lane(*id))
+                .find(|l| l.centerline.len() >= 2)
+            {
                 Some(next) => {
                     push_line(&mut path, &line(&next.centerline));
                     visited.insert(next.id);
@@ -413,15 +486,25 @@ impl LaneMap {
             }
         }
         // Cut back before the next stop line on the (extended) path, so that "clear" is not inside its queue.
-        let next_stop =
-            self.lanelets.iter().flat_map(|l| l.stop_lines.iter()).filter_map(|sl| crossing_at(&path, &line(sl))).filter(|s| *s > 1.0).reduce(f64::min);
+        let next_stop = self
+            .lanelets
+            .iter()
+            .flat_map(|l| l.stop_lines.iter())
+            .filter_map(|sl| crossing_at(&path, &line(sl)))
+            .filter(|s| *s > 1.0)
+            .reduce(f64::min);
         if let Some(ns) = next_stop {
             if s_end + needed > ns {
                 let cut = (ns - needed).max(STEP);
                 // Cut back into the first crossing, "clear" would leave the ego standing in traffic.
                 let first = first_clear.unwrap_or(s_end);
                 if cut < first {
-                    return Err(LaneMapError::QueueTooClose { id: c.id.clone(), next_stop: ns, first_clear: first, needed });
+                    return Err(LaneMapError::QueueTooClose {
+                        id: c.id.clone(),
+                        next_stop: ns,
+                        first_clear: first,
+                        needed,
+                    });
                 }
                 notes.push(format!("the conflict zone is cut back from {s_end:.1} m to {cut:.1} m along the path, so that the ego is clear before the next stop line ({ns:.1} m on)"));
                 s_end = cut.min(s_end);
@@ -429,7 +512,11 @@ impl LaneMap {
         }
         let after = length(&path) - s_end;
         if after < needed {
-            return Err(LaneMapError::PathTooShort { id: c.id.clone(), after, needed });
+            return Err(LaneMapError::PathTooShort {
+                id: c.id.clone(),
+                after,
+                needed,
+            });
         }
         // The zone: the ego's corridor from the stop line to s_end.
         let zone = corridor(&path, 0.0, s_end, half);
@@ -438,7 +525,13 @@ impl LaneMap {
         let mut first = approach.id;
         let mut seen = BTreeSet::from([first]);
         while length(&behind) < LANE_BACK + MASK_GAP && seen.len() < 12 {
-            let Some(p) = preds.get(&first).and_then(|v| v.iter().find(|p| !seen.contains(p))).and_then(|p| self.lane(*p)) else { break };
+            let Some(p) = preds
+                .get(&first)
+                .and_then(|v| v.iter().find(|p| !seen.contains(p)))
+                .and_then(|p| self.lane(*p))
+            else {
+                break;
+            };
             let mut back = line(&p.centerline);
             push_line(&mut back, &behind);
             behind = back;
@@ -446,7 +539,14 @@ impl LaneMap {
             seen.insert(first);
         }
         let to = length(&behind) - MASK_GAP;
-        let mask = if to > 1.0 { vec![corridor(&behind, (to - LANE_BACK).max(0.0), to, half).into_iter().map(round).collect()] } else { Vec::new() };
+        let mask = if to > 1.0 {
+            vec![corridor(&behind, (to - LANE_BACK).max(0.0), to, half)
+                .into_iter()
+                .map(round)
+                .collect()]
+        } else {
+            Vec::new()
+        };
 
         // Crossing lanes: each conflicting lanelet chained back and on.
         let mut crossing_lanes = Vec::new();
@@ -454,11 +554,20 @@ impl LaneMap {
             let mut chain = vec![*id];
             let mut back = 0.0;
             while back < LANE_BACK && chain.len() < 12 {
-                let Some(p) = preds.get(&chain[0]).and_then(|v| v.iter().find(|p| !chain.contains(p))) else { break };
+                let Some(p) = preds
+                    .get(&chain[0])
+                    .and_then(|v| v.iter().find(|p| !chain.contains(p)))
+                else {
+                    break;
+                };
                 back += self.lane(*p).map_or(0.0, |l| length(&line(&l.centerline)));
                 chain.insert(0, *p);
             }
-            if let Some(next) = self.lane(*id).and_then(|l| l.following.first()).filter(|n| !chain.contains(n)) {
+            if let Some(next) = self
+                .lane(*id)
+                .and_then(|l| l.following.first())
+                .filter(|n| !chain.contains(n))
+            {
                 chain.push(*next);
             }
             let mut pts = Vec::new();
@@ -476,7 +585,10 @@ impl LaneMap {
             b.x = [b.x[0].min(e.x[0]), b.x[1].max(e.x[1])];
             b.y = [b.y[0].min(e.y[0]), b.y[1].max(e.y[1])];
         }
-        let bounds = Bounds { x: [(b.x[0] - 5.0).floor(), (b.x[1] + 5.0).ceil()], y: [(b.y[0] - 5.0).floor(), (b.y[1] + 5.0).ceil()] };
+        let bounds = Bounds {
+            x: [(b.x[0] - 5.0).floor(), (b.x[1] + 5.0).ceil()],
+            y: [(b.y[0] - 5.0).floor(), (b.y[1] + 5.0).ceil()],
+        };
 
         // The turn speed: the lowest speed limit the map states on the junction lanelets.
         let turn_speed = lanes[1..]
@@ -494,7 +606,11 @@ impl LaneMap {
                 tracks: tracks.to_vec(),
                 synthetic: false,
                 source,
-                stop_line: Pose { x: round(stop)[0], y: round(stop)[1], psi_rad: (psi * 1e6).round() / 1e6 },
+                stop_line: Pose {
+                    x: round(stop)[0],
+                    y: round(stop)[1],
+                    psi_rad: (psi * 1e6).round() / 1e6,
+                },
                 ego_path: path.iter().copied().map(round).collect(),
                 conflict_zone: zone.iter().copied().map(round).collect(),
                 bounds,
@@ -512,11 +628,24 @@ impl LaneMap {
 
     /// How far recorded positions sit from the nearest lane centreline: (median, 90th percentile), m.
     pub fn fit(&self, points: &[Vec2]) -> Option<(f64, f64)> {
-        let lines: Vec<Vec<Vec2>> = self.lanelets.iter().filter(|l| l.centerline.len() >= 2).map(|l| line(&l.centerline)).collect();
+        let lines: Vec<Vec<Vec2>> = self
+            .lanelets
+            .iter()
+            .filter(|l| l.centerline.len() >= 2)
+            .map(|l| line(&l.centerline))
+            .collect();
         if lines.is_empty() || points.is_empty() {
             return None;
         }
-        let mut d: Vec<f64> = points.iter().map(|p| lines.iter().map(|l| project(l, *p).0).fold(f64::INFINITY, f64::min)).collect();
+        let mut d: Vec<f64> = points
+            .iter()
+            .map(|p| {
+                lines
+                    .iter()
+                    .map(|l| project(l, *p).0)
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .collect();
         d.sort_by(f64::total_cmp);
         Some((d[d.len() / 2], d[(d.len() * 9 / 10).min(d.len() - 1)]))
     }
@@ -594,7 +723,10 @@ mod tests {
                 lane(11, [-7.2, -1.6], [7.2, -1.6], &[12], &[2, 3]),
                 lane(12, [7.2, -1.6], [60.0, -1.6], &[], &[]),
             ],
-            bounds: Bounds { x: [-60.0, 60.0], y: [-50.0, 50.0] },
+            bounds: Bounds {
+                x: [-60.0, 60.0],
+                y: [-50.0, 50.0],
+            },
             errors: Vec::new(),
             warnings: Vec::new(),
         }
@@ -609,22 +741,35 @@ mod tests {
         assert_eq!(c[0].lanelets, [1, 3, 5]);
         assert!((c[0].angle_deg - 90.0).abs() < 1.0, "{}", c[0].angle_deg);
         assert_eq!(m.choose("left").unwrap().id, "1-left");
-        assert!(matches!(m.choose("right"), Err(LaneMapError::UnknownCandidate { .. })));
+        assert!(matches!(
+            m.choose("right"),
+            Err(LaneMapError::UnknownCandidate { .. })
+        ));
     }
 
     #[test]
     fn the_derived_file_has_the_stop_line_the_path_and_a_zone_over_the_crossing() {
         let m = junction();
         let c = m.choose("1-straight").unwrap();
-        let d = m.derive(&c, &["t.csv".into()], None, 1.0, String::new()).unwrap();
+        let d = m
+            .derive(&c, &["t.csv".into()], None, 1.0, String::new())
+            .unwrap();
         let f = &d.file;
         assert_eq!((f.stop_line.x, f.stop_line.y), (1.6, -7.2));
         assert!((f.stop_line.psi_rad - std::f64::consts::FRAC_PI_2).abs() < 1e-6);
         assert_eq!(f.ego_path[0], [1.6, -7.2]);
         // The crossing lane covers y in [-3.2, 0]: the ego's centre leaves it 7.2 m past the stop line.
-        assert!((d.zone_end - 7.2).abs() < 0.3, "zone ends at {}", d.zone_end);
+        assert!(
+            (d.zone_end - 7.2).abs() < 0.3,
+            "zone ends at {}",
+            d.zone_end
+        );
         assert_eq!(f.ego_path[1], [1.6, 7.2], "no repeated points");
-        assert_eq!(d.conflicting, [11], "the approach's other successor is not a conflict");
+        assert_eq!(
+            d.conflicting,
+            [11],
+            "the approach's other successor is not a conflict"
+        );
         assert_eq!(f.lanes.len(), 1);
         assert_eq!(f.lanes[0][0], [-60.0, -1.6]);
         assert_eq!(f.turn_speed, Some(8.0));
@@ -636,8 +781,14 @@ mod tests {
         assert_eq!(f.mask.len(), 1);
         let mask = line(&f.mask[0]);
         assert!(inside(&mask, Vec2::new(1.6, -10.0)) && inside(&mask, Vec2::new(1.6, -45.0)));
-        assert!(!inside(&mask, Vec2::new(1.6, -7.0)), "nothing past the stop line");
-        assert!(!inside(&mask, Vec2::new(-1.6, -10.0)), "nor the lane beside it");
+        assert!(
+            !inside(&mask, Vec2::new(1.6, -7.0)),
+            "nothing past the stop line"
+        );
+        assert!(
+            !inside(&mask, Vec2::new(-1.6, -10.0)),
+            "nor the lane beside it"
+        );
     }
 
     #[test]
@@ -645,15 +796,23 @@ mod tests {
         let mut m = junction();
         // A second road crossing at y = 20, and a stop line at y = 22, 29.2 m from the ego's: the
         // zone over both crossings is cut back, to past the first one.
-        m.lanelets.push(lane(13, [7.2, 20.0], [-7.2, 20.0], &[], &[4]));
+        m.lanelets
+            .push(lane(13, [7.2, 20.0], [-7.2, 20.0], &[], &[4]));
         m.lanelets[3].conflicting.push(13);
         m.lanelets[3].following.push(14);
-        m.lanelets.push(lane(14, [1.6, 50.0], [1.6, 90.0], &[], &[]));
+        m.lanelets
+            .push(lane(14, [1.6, 50.0], [1.6, 90.0], &[], &[]));
         m.bounds.y = [-50.0, 100.0];
         m.lanelets[3].stop_lines = vec![vec![[0.0, 22.0], [3.2, 22.0]]];
         let c = m.choose("1-straight").unwrap();
-        let d = m.derive(&c, &["t.csv".into()], None, 1.0, String::new()).unwrap();
-        assert!(d.zone_end + EGO_LENGTH + 1.0 <= 29.2 + 1e-9 && d.zone_end > 7.25, "{}", d.zone_end);
+        let d = m
+            .derive(&c, &["t.csv".into()], None, 1.0, String::new())
+            .unwrap();
+        assert!(
+            d.zone_end + EGO_LENGTH + 1.0 <= 29.2 + 1e-9 && d.zone_end > 7.25,
+            "{}",
+            d.zone_end
+        );
         assert!(d.notes.iter().any(|n| n.contains("cut back")));
     }
 
@@ -663,7 +822,9 @@ mod tests {
         // A stop line 2 m past the ego's: the ego cannot even clear the crossing lane (y up to 0) before it.
         m.lanelets[1].stop_lines = vec![vec![[0.0, -5.2], [3.2, -5.2]]];
         let c = m.choose("1-straight").unwrap();
-        let e = m.derive(&c, &["t.csv".into()], None, 1.0, String::new()).unwrap_err();
+        let e = m
+            .derive(&c, &["t.csv".into()], None, 1.0, String::new())
+            .unwrap_err();
         assert!(matches!(e, LaneMapError::QueueTooClose { .. }), "{e}");
     }
 
@@ -674,7 +835,9 @@ mod tests {
         m.lanelets[1] = lane(2, [1.6, -7.2], [1.6, 1.0], &[4], &[3, 11]);
         m.lanelets[3] = lane(4, [1.6, 1.0], [1.6, 2.0], &[], &[]);
         let c = m.choose("1-straight").unwrap();
-        let e = m.derive(&c, &["t.csv".into()], None, 1.0, String::new()).unwrap_err();
+        let e = m
+            .derive(&c, &["t.csv".into()], None, 1.0, String::new())
+            .unwrap_err();
         assert!(matches!(e, LaneMapError::PathTooShort { .. }), "{e}");
     }
 
@@ -683,11 +846,16 @@ mod tests {
         let mut m = junction();
         // From the junction back south, beside the approach.
         m.lanelets[0].following.push(20);
-        m.lanelets.push(lane(20, [1.6, -7.2], [-1.6, -7.2], &[21], &[11]));
-        m.lanelets.push(lane(21, [-1.6, -7.2], [-1.6, -50.0], &[], &[]));
+        m.lanelets
+            .push(lane(20, [1.6, -7.2], [-1.6, -7.2], &[21], &[11]));
+        m.lanelets
+            .push(lane(21, [-1.6, -7.2], [-1.6, -50.0], &[], &[]));
         let ids: Vec<String> = m.candidates().into_iter().map(|c| c.id).collect();
         assert_eq!(ids, ["1-left", "1-straight", "1-u-turn"]);
-        assert!(matches!(m.choose("right"), Err(LaneMapError::UnknownCandidate { .. })));
+        assert!(matches!(
+            m.choose("right"),
+            Err(LaneMapError::UnknownCandidate { .. })
+        ));
     }
 
     #[test]
@@ -699,9 +867,18 @@ mod tests {
         m.lanelets[1].yields = true;
         m.lanelets[1].stop_lines = vec![vec![[3.2, -7.0], [0.0, -7.0]]];
         let c = m.candidates();
-        assert_eq!(c.iter().map(|c| c.id.as_str()).collect::<Vec<_>>(), ["2-straight"]);
-        let d = m.derive(&c[0], &["t.csv".into()], None, 1.0, String::new()).unwrap();
-        assert_eq!(d.conflicting, [11], "lanelet 3 leaves the same approach: an alternative, not a conflict");
+        assert_eq!(
+            c.iter().map(|c| c.id.as_str()).collect::<Vec<_>>(),
+            ["2-straight"]
+        );
+        let d = m
+            .derive(&c[0], &["t.csv".into()], None, 1.0, String::new())
+            .unwrap();
+        assert_eq!(
+            d.conflicting,
+            [11],
+            "lanelet 3 leaves the same approach: an alternative, not a conflict"
+        );
     }
 
     #[test]

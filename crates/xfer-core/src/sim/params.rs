@@ -103,27 +103,61 @@ pub enum ParamsError {
 }
 
 fn list(errors: &[ParamError]) -> String {
-    errors.iter().map(|e| format!("  - {e}")).collect::<Vec<_>>().join("\n")
+    errors
+        .iter()
+        .map(|e| format!("  - {e}"))
+        .collect::<Vec<_>>()
+        .join("\n")
 }
 
 impl SimParams {
     /// Applies `key=value` overrides; values are YAML scalars.
-    pub fn with_overrides<'a>(self, pairs: impl IntoIterator<Item = &'a str>) -> Result<SimParams, ParamsError> {
+    pub fn with_overrides<'a>(
+        self,
+        pairs: impl IntoIterator<Item = &'a str>,
+    ) -> Result<SimParams, ParamsError> {
         Ok(overrides::apply(self, pairs)?)
     }
 
     /// Checks every parameter and reports all problems together.
     pub fn validate(&self) -> Result<(), ParamsError> {
         let mut errors = Vec::new();
-        let mut check = |ok: bool, field: &'static str, value: String, problem: &'static str, hint: &'static str| {
+        let mut check = |ok: bool,
+                         field: &'static str,
+                         value: String,
+                         problem: &'static str,
+                         hint: &'static str| {
             if !ok {
-                errors.push(ParamError { field, value, problem, hint });
+                errors.push(ParamError {
+                    field,
+                    value,
+                    problem,
+                    hint,
+                });
             }
         };
         let finite_pos = |x: f64| x.is_finite() && x > 0.0;
-        check(finite_pos(self.step_length), "step_length", self.step_length.to_string(), "must be a positive number of seconds", "the paper uses 0.2");
-        check(self.max_steps > 0, "max_steps", self.max_steps.to_string(), "must be at least 1", "the paper caps episodes at 100 steps");
-        check(finite_pos(self.speed_limit), "speed_limit", self.speed_limit.to_string(), "must be a positive speed in m/s", "the paper uses 20");
+        check(
+            finite_pos(self.step_length),
+            "step_length",
+            self.step_length.to_string(),
+            "must be a positive number of seconds",
+            "the paper uses 0.2",
+        );
+        check(
+            self.max_steps > 0,
+            "max_steps",
+            self.max_steps.to_string(),
+            "must be at least 1",
+            "the paper caps episodes at 100 steps",
+        );
+        check(
+            finite_pos(self.speed_limit),
+            "speed_limit",
+            self.speed_limit.to_string(),
+            "must be a positive speed in m/s",
+            "the paper uses 20",
+        );
         check(
             (0.0..=1.0).contains(&self.arrival_probability),
             "arrival_probability",
@@ -132,7 +166,13 @@ impl SimParams {
             "the paper uses 0.2 per second",
         );
         if let Some(l) = self.lanes {
-            check((1..=4).contains(&l), "lanes", l.to_string(), "must be between 1 and 4 lanes each way", "leave it unset to use the task's own");
+            check(
+                (1..=4).contains(&l),
+                "lanes",
+                l.to_string(),
+                "must be between 1 and 4 lanes each way",
+                "leave it unset to use the task's own",
+            );
         }
         check(
             self.lane_width.is_finite() && self.lane_width >= 2.0 && self.lane_width <= 6.0,
@@ -149,13 +189,21 @@ impl SimParams {
             "the default is 110, just beyond the observation grid",
         );
         check(
-            self.exit_length.is_finite() && self.exit_length >= 20.0 && self.exit_length <= self.road_length.max(20.0),
+            self.exit_length.is_finite()
+                && self.exit_length >= 20.0
+                && self.exit_length <= self.road_length.max(20.0),
             "exit_length",
             self.exit_length.to_string(),
             "must be between 20 m and road_length",
             "the default is 40",
         );
-        check((0.0..=1.0).contains(&self.sigma), "sigma", self.sigma.to_string(), "must be in [0, 1]", "SUMO's driver imperfection; the default is 0.5");
+        check(
+            (0.0..=1.0).contains(&self.sigma),
+            "sigma",
+            self.sigma.to_string(),
+            "must be in [0, 1]",
+            "SUMO's driver imperfection; the default is 0.5",
+        );
         check(
             self.speed_dev.is_finite() && (0.0..=0.5).contains(&self.speed_dev),
             "speed_dev",
@@ -163,10 +211,34 @@ impl SimParams {
             "must be in [0, 0.5]",
             "the default is 0.1",
         );
-        check(finite_pos(self.headway), "headway", self.headway.to_string(), "must be a positive time in seconds", "the default is 1.0");
-        check(self.warmup_steps <= 10_000, "warmup_steps", self.warmup_steps.to_string(), "must be at most 10000", "the default is 5");
-        check(finite_pos(self.ego_accel), "ego_accel", self.ego_accel.to_string(), "must be a positive acceleration in m/s²", "the default is 2.5");
-        check(finite_pos(self.ego_max_speed), "ego_max_speed", self.ego_max_speed.to_string(), "must be a positive speed in m/s", "the default is 15");
+        check(
+            finite_pos(self.headway),
+            "headway",
+            self.headway.to_string(),
+            "must be a positive time in seconds",
+            "the default is 1.0",
+        );
+        check(
+            self.warmup_steps <= 10_000,
+            "warmup_steps",
+            self.warmup_steps.to_string(),
+            "must be at most 10000",
+            "the default is 5",
+        );
+        check(
+            finite_pos(self.ego_accel),
+            "ego_accel",
+            self.ego_accel.to_string(),
+            "must be a positive acceleration in m/s²",
+            "the default is 2.5",
+        );
+        check(
+            finite_pos(self.ego_max_speed),
+            "ego_max_speed",
+            self.ego_max_speed.to_string(),
+            "must be a positive speed in m/s",
+            "the default is 15",
+        );
         check(
             self.clear_margin.is_finite() && self.clear_margin >= 0.0,
             "clear_margin",
@@ -180,7 +252,13 @@ impl SimParams {
             ("reward_timeout", self.reward_timeout),
             ("reward_step", self.reward_step),
         ] {
-            check(v.is_finite(), field, v.to_string(), "must be a finite number", "the defaults are 1, -1, 0 and -0.01");
+            check(
+                v.is_finite(),
+                field,
+                v.to_string(),
+                "must be a finite number",
+                "the defaults are 1, -1, 0 and -0.01",
+            );
         }
         if errors.is_empty() {
             Ok(())
@@ -215,7 +293,9 @@ mod tests {
 
     #[test]
     fn all_problems_are_reported_together() {
-        let p = SimParams::default().with_overrides(["arrival_probability=-0.1", "lanes=0", "step_length=0"]).unwrap();
+        let p = SimParams::default()
+            .with_overrides(["arrival_probability=-0.1", "lanes=0", "step_length=0"])
+            .unwrap();
         let msg = p.validate().unwrap_err().to_string();
         for field in ["arrival_probability", "lanes", "step_length"] {
             assert!(msg.contains(field), "{msg}");
@@ -224,8 +304,14 @@ mod tests {
 
     #[test]
     fn unknown_key_lists_valid_keys() {
-        let e = SimParams::default().with_overrides(["arrival=0.3"]).unwrap_err().to_string();
-        assert!(e.contains("arrival") && e.contains("arrival_probability"), "{e}");
+        let e = SimParams::default()
+            .with_overrides(["arrival=0.3"])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("arrival") && e.contains("arrival_probability"),
+            "{e}"
+        );
     }
 
     #[test]

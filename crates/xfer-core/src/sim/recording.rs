@@ -58,7 +58,19 @@ use crate::input::file::{self, FileError};
 use crate::input::spans::Spans;
 
 /// The columns every tracks file must have.
-pub const COLUMNS: [&str; 11] = ["track_id", "frame_id", "timestamp_ms", "agent_type", "x", "y", "vx", "vy", "psi_rad", "length", "width"];
+pub const COLUMNS: [&str; 11] = [
+    "track_id",
+    "frame_id",
+    "timestamp_ms",
+    "agent_type",
+    "x",
+    "y",
+    "vx",
+    "vy",
+    "psi_rad",
+    "length",
+    "width",
+];
 /// The columns a file of pedestrians and cyclists may leave out (INTERACTION's
 /// `pedestrian_tracks_*.csv` has none of them).
 const BODY_COLUMNS: [&str; 3] = ["psi_rad", "length", "width"];
@@ -240,7 +252,14 @@ pub struct Problem {
 impl fmt::Display for Problem {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self.col {
-            Some(c) => write!(f, "{}:{}:{}: {}", self.file.display(), self.line, c, self.message),
+            Some(c) => write!(
+                f,
+                "{}:{}:{}: {}",
+                self.file.display(),
+                self.line,
+                c,
+                self.message
+            ),
             None => write!(f, "{}:{}: {}", self.file.display(), self.line, self.message),
         }
     }
@@ -250,9 +269,18 @@ impl fmt::Display for Problem {
 #[derive(Debug, thiserror::Error)]
 pub enum TooShort {
     #[error("the recording {file} spans {span:.1} s, shorter than one episode ({needed:.1} s = max_steps × step_length)\n  (hint: use a longer recording, or lower `max_steps`)")]
-    Time { file: PathBuf, span: f64, needed: f64 },
+    Time {
+        file: PathBuf,
+        span: f64,
+        needed: f64,
+    },
     #[error("in the recording {file}, the ego path ends {after:.1} m after the conflict zone, so the ego can never clear it: it needs {needed:.1} m (its length {len} m plus clear_margin {margin} m)\n  (hint: extend ego_path past the zone, or lower `clear_margin`)", len = super::EGO_LENGTH)]
-    Path { file: PathBuf, after: f64, needed: f64, margin: f64 },
+    Path {
+        file: PathBuf,
+        after: f64,
+        needed: f64,
+        margin: f64,
+    },
 }
 
 /// Why a recording cannot be used.
@@ -261,13 +289,27 @@ pub enum RecordingError {
     #[error(
         "cannot read {path}: {source}\n  (hint: a recording is an intersection YAML file next to its tracks CSV; see the README, \"Your own recordings\")"
     )]
-    Read { path: PathBuf, source: std::io::Error },
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("invalid recording {file}: {} problem{}{}\n  (hint: {hint})", .problems.len(), if .problems.len() == 1 { "" } else { "s" }, list(.problems))]
-    Invalid { file: PathBuf, problems: Vec<Problem>, hint: &'static str },
+    Invalid {
+        file: PathBuf,
+        problems: Vec<Problem>,
+        hint: &'static str,
+    },
     #[error("the recording {file} changed since it was planned (sha256 {found}, expected {expected})\n  (hint: rerun `xfer run` so that the plan picks up the new recording)")]
-    Changed { file: PathBuf, found: String, expected: String },
+    Changed {
+        file: PathBuf,
+        found: String,
+        expected: String,
+    },
     #[error("cannot write {path}: {source}")]
-    Write { path: PathBuf, source: std::io::Error },
+    Write {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error(transparent)]
     File(FileError),
 }
@@ -282,8 +324,13 @@ const YAML_HINT: &str = "the intersection file's format is in the README, \"Your
 /// Reads one of a recording's files: a regular file under `input::file::RECORDING`, in UTF-8.
 fn read(path: &Path) -> Result<String, RecordingError> {
     file::read_text(path, file::RECORDING).map_err(|e| match e {
-        FileError::Io { source, .. } => RecordingError::Read { path: path.to_owned(), source },
-        FileError::NotUtf8 { line, col, byte, .. } => RecordingError::Invalid {
+        FileError::Io { source, .. } => RecordingError::Read {
+            path: path.to_owned(),
+            source,
+        },
+        FileError::NotUtf8 {
+            line, col, byte, ..
+        } => RecordingError::Invalid {
             file: path.to_owned(),
             problems: vec![Problem {
                 file: path.to_owned(),
@@ -327,7 +374,10 @@ impl IntersectionFile {
     pub fn room_after_zone(&self) -> Option<f64> {
         let (path, zone) = (self.ego_path(), self.conflict_zone());
         let total = length(&path);
-        let last_in = (0..=(total * 10.0) as usize).rev().map(|i| i as f64 / 10.0).find(|s| inside(&zone, point_at(&path, *s)))?;
+        let last_in = (0..=(total * 10.0) as usize)
+            .rev()
+            .map(|i| i as f64 / 10.0)
+            .find(|s| inside(&zone, point_at(&path, *s)))?;
         Some(total - last_in)
     }
 
@@ -337,14 +387,31 @@ impl IntersectionFile {
         let mut out = Vec::new();
         let bad = |out: &mut Vec<Problem>, path: &str, message: String| {
             let at = spans.value(path);
-            out.push(Problem { file: file.to_owned(), line: at.line, col: Some(at.col), message });
+            out.push(Problem {
+                file: file.to_owned(),
+                line: at.line,
+                col: Some(at.col),
+                message,
+            });
         };
         let near = |x: f64| x.is_finite() && x.abs() <= MAX_COORDINATE_M;
         // The first point of a shape that is not finite or lies too far out.
         let far = |v: &[[f64; 2]]| v.iter().position(|p| !(near(p[0]) && near(p[1])));
-        let shape = |out: &mut Vec<Problem>, path: &str, what: &str, v: &[[f64; 2]], min: usize| -> bool {
+        let shape = |out: &mut Vec<Problem>,
+                     path: &str,
+                     what: &str,
+                     v: &[[f64; 2]],
+                     min: usize|
+         -> bool {
             if v.len() < min || v.len() > MAX_SHAPE_POINTS {
-                bad(out, path, format!("{what} needs {min} to {MAX_SHAPE_POINTS} [x, y] points, found {}", v.len()));
+                bad(
+                    out,
+                    path,
+                    format!(
+                        "{what} needs {min} to {MAX_SHAPE_POINTS} [x, y] points, found {}",
+                        v.len()
+                    ),
+                );
                 false
             } else if let Some(i) = far(v) {
                 bad(out, &format!("{path}.{i}"), format!("{what} point {i} {:?} is not a finite coordinate within ±{MAX_COORDINATE_M} m", v[i]));
@@ -367,7 +434,13 @@ impl IntersectionFile {
                 );
             }
         }
-        shape(&mut out, "conflict_zone", "`conflict_zone`", &self.conflict_zone, 3);
+        shape(
+            &mut out,
+            "conflict_zone",
+            "`conflict_zone`",
+            &self.conflict_zone,
+            3,
+        );
         let b = &self.bounds;
         if !(b.x[0] < b.x[1] && b.y[0] < b.y[1] && [b.x, b.y].iter().flatten().all(|v| near(*v))) {
             bad(
@@ -382,7 +455,11 @@ impl IntersectionFile {
             }
         }
         if self.lanes.len() > MAX_LANES {
-            bad(&mut out, &format!("lanes.{MAX_LANES}"), format!("{} lanes, over the limit of {MAX_LANES}", self.lanes.len()));
+            bad(
+                &mut out,
+                &format!("lanes.{MAX_LANES}"),
+                format!("{} lanes, over the limit of {MAX_LANES}", self.lanes.len()),
+            );
         }
         for (i, l) in self.lanes.iter().enumerate().take(MAX_LANES) {
             shape(&mut out, &format!("lanes.{i}"), &format!("lane {i}"), l, 2);
@@ -396,7 +473,13 @@ impl IntersectionFile {
                         format!("label interval {i} ends at {z} ms, after the latest timestamp allowed, {MAX_TIMESTAMP_MS} ms"),
                     );
                 } else if a >= z {
-                    bad(&mut out, &format!("labels.{i}"), format!("label interval {i} is [{a}, {z}]: its start must come before its end"));
+                    bad(
+                        &mut out,
+                        &format!("labels.{i}"),
+                        format!(
+                            "label interval {i} is [{a}, {z}]: its start must come before its end"
+                        ),
+                    );
                 } else if i > 0 && labels[i - 1][1] > *a {
                     bad(
                         &mut out,
@@ -407,22 +490,50 @@ impl IntersectionFile {
             }
         }
         if self.tracks.is_empty() || self.tracks.len() > MAX_TRACK_FILES {
-            bad(&mut out, "tracks", format!("`tracks` names 1 to {MAX_TRACK_FILES} files, found {}", self.tracks.len()));
+            bad(
+                &mut out,
+                "tracks",
+                format!(
+                    "`tracks` names 1 to {MAX_TRACK_FILES} files, found {}",
+                    self.tracks.len()
+                ),
+            );
         }
         if self.mask.len() > MAX_LANES {
-            bad(&mut out, &format!("mask.{MAX_LANES}"), format!("{} mask polygons, over the limit of {MAX_LANES}", self.mask.len()));
+            bad(
+                &mut out,
+                &format!("mask.{MAX_LANES}"),
+                format!(
+                    "{} mask polygons, over the limit of {MAX_LANES}",
+                    self.mask.len()
+                ),
+            );
         }
         for (i, m) in self.mask.iter().enumerate().take(MAX_LANES) {
-            shape(&mut out, &format!("mask.{i}"), &format!("mask polygon {i}"), m, 3);
+            shape(
+                &mut out,
+                &format!("mask.{i}"),
+                &format!("mask polygon {i}"),
+                m,
+                3,
+            );
         }
         if let Some([a, z]) = self.window {
             if a >= z {
-                bad(&mut out, "window", format!("window is [{a}, {z}] ms: its start must come before its end"));
+                bad(
+                    &mut out,
+                    "window",
+                    format!("window is [{a}, {z}] ms: its start must come before its end"),
+                );
             }
         }
         if out.is_empty() {
             match self.room_after_zone() {
-                None => bad(&mut out, "conflict_zone", "the ego path never enters the conflict zone".into()),
+                None => bad(
+                    &mut out,
+                    "conflict_zone",
+                    "the ego path never enters the conflict zone".into(),
+                ),
                 Some(after) => {
                     // The ego must be able to clear the zone: its rear `clear_margin` past the zone's last point on the path.
                     let margin = SimParams::default().clear_margin;
@@ -439,9 +550,19 @@ impl IntersectionFile {
                     }
                 }
             }
-            for (name, points) in [("ego_path", &self.ego_path), ("conflict_zone", &self.conflict_zone)] {
+            for (name, points) in [
+                ("ego_path", &self.ego_path),
+                ("conflict_zone", &self.conflict_zone),
+            ] {
                 if let Some(i) = points.iter().position(|q| !self.contains(q[0], q[1])) {
-                    bad(&mut out, &format!("{name}.{i}"), format!("{name} point {i} {:?} lies outside the map bounds", points[i]));
+                    bad(
+                        &mut out,
+                        &format!("{name}.{i}"),
+                        format!(
+                            "{name} point {i} {:?} lies outside the map bounds",
+                            points[i]
+                        ),
+                    );
                 }
             }
         }
@@ -457,17 +578,37 @@ fn points_yaml(v: &[[f64; 2]]) -> String {
 impl IntersectionFile {
     /// The file as YAML, points written inline.
     pub fn to_yaml(&self) -> String {
-        let files: Vec<String> = self.tracks.iter().map(|p| p.display().to_string()).collect();
-        let files = if files.len() == 1 { files[0].clone() } else { format!("[{}]", files.join(", ")) };
+        let files: Vec<String> = self
+            .tracks
+            .iter()
+            .map(|p| p.display().to_string())
+            .collect();
+        let files = if files.len() == 1 {
+            files[0].clone()
+        } else {
+            format!("[{}]", files.join(", "))
+        };
         let mut s = format!("tracks: {files}\nsynthetic: {}\n", self.synthetic);
         if !self.source.is_empty() {
-            s.push_str(&format!("source: {}", serde_yaml::to_string(&self.source).expect("string serialises")));
+            s.push_str(&format!(
+                "source: {}",
+                serde_yaml::to_string(&self.source).expect("string serialises")
+            ));
         }
         let p = self.stop_line;
-        s.push_str(&format!("stop_line: {{ x: {}, y: {}, psi_rad: {} }}\n", p.x, p.y, p.psi_rad));
+        s.push_str(&format!(
+            "stop_line: {{ x: {}, y: {}, psi_rad: {} }}\n",
+            p.x, p.y, p.psi_rad
+        ));
         s.push_str(&format!("ego_path: {}\n", points_yaml(&self.ego_path)));
-        s.push_str(&format!("conflict_zone: {}\n", points_yaml(&self.conflict_zone)));
-        s.push_str(&format!("bounds: {{ x: [{}, {}], y: [{}, {}] }}\n", self.bounds.x[0], self.bounds.x[1], self.bounds.y[0], self.bounds.y[1]));
+        s.push_str(&format!(
+            "conflict_zone: {}\n",
+            points_yaml(&self.conflict_zone)
+        ));
+        s.push_str(&format!(
+            "bounds: {{ x: [{}, {}], y: [{}, {}] }}\n",
+            self.bounds.x[0], self.bounds.x[1], self.bounds.y[0], self.bounds.y[1]
+        ));
         if let Some(v) = self.turn_speed {
             s.push_str(&format!("turn_speed: {v}\n"));
         }
@@ -496,12 +637,21 @@ impl IntersectionFile {
 
 /// Parses a tracks file; all problems, up to `MAX_PROBLEMS`, by line. With
 /// `bounds`, every row must lie inside them.
-pub fn parse_tracks(file: &Path, text: &str, bounds: Option<&Bounds>) -> Result<Vec<Row>, Vec<Problem>> {
+pub fn parse_tracks(
+    file: &Path,
+    text: &str,
+    bounds: Option<&Bounds>,
+) -> Result<Vec<Row>, Vec<Problem>> {
     let mut problems = Vec::new();
     let mut more = 0usize;
     let mut push = |problems: &mut Vec<Problem>, line: usize, message: String| {
         if problems.len() < MAX_PROBLEMS {
-            problems.push(Problem { file: file.to_owned(), line, col: None, message });
+            problems.push(Problem {
+                file: file.to_owned(),
+                line,
+                col: None,
+                message,
+            });
         } else {
             more += 1;
         }
@@ -509,16 +659,40 @@ pub fn parse_tracks(file: &Path, text: &str, bounds: Option<&Bounds>) -> Result<
     let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     // Quoted fields, blank lines and surrounding spaces as CSV has them;
     // extra columns are allowed (and ignored).
-    let reader = csv::ReaderBuilder::new().has_headers(false).flexible(true).trim(csv::Trim::All).from_reader(text.as_bytes());
+    let reader = csv::ReaderBuilder::new()
+        .has_headers(false)
+        .flexible(true)
+        .trim(csv::Trim::All)
+        .from_reader(text.as_bytes());
     let blank = |r: &csv::StringRecord| r.iter().all(str::is_empty);
     let mut records = reader.into_records().map(|r| {
-        let line = r.as_ref().map_or_else(|e| e.position().map(|p| p.line()), |r| r.position().map(|p| p.line())).unwrap_or(1) as usize;
+        let line = r
+            .as_ref()
+            .map_or_else(
+                |e| e.position().map(|p| p.line()),
+                |r| r.position().map(|p| p.line()),
+            )
+            .unwrap_or(1) as usize;
         (line, r)
     });
     let header = loop {
         match records.next() {
-            None => return Err(vec![Problem { file: file.to_owned(), line: 1, col: None, message: "the file is empty: no header and no rows".into() }]),
-            Some((line, Err(e))) => return Err(vec![Problem { file: file.to_owned(), line, col: None, message: format!("the header is not CSV: {e}") }]),
+            None => {
+                return Err(vec![Problem {
+                    file: file.to_owned(),
+                    line: 1,
+                    col: None,
+                    message: "the file is empty: no header and no rows".into(),
+                }])
+            }
+            Some((line, Err(e))) => {
+                return Err(vec![Problem {
+                    file: file.to_owned(),
+                    line,
+                    col: None,
+                    message: format!("the header is not CSV: {e}"),
+                }])
+            }
             Some((_, Ok(r))) if blank(&r) => continue,
             Some((_, Ok(r))) => break r,
         }
@@ -533,7 +707,11 @@ pub fn parse_tracks(file: &Path, text: &str, bounds: Option<&Bounds>) -> Result<
         }]);
     }
     let names: Vec<&str> = header.iter().collect();
-    let mut missing: Vec<&str> = COLUMNS.iter().copied().filter(|c| !names.contains(c)).collect();
+    let mut missing: Vec<&str> = COLUMNS
+        .iter()
+        .copied()
+        .filter(|c| !names.contains(c))
+        .collect();
     // Exactly the three body columns missing: a file of pedestrians and cyclists.
     let people = missing == BODY_COLUMNS;
     if people {
@@ -544,11 +722,19 @@ pub fn parse_tracks(file: &Path, text: &str, bounds: Option<&Bounds>) -> Result<
             file: file.to_owned(),
             line: 1,
             col: None,
-            message: format!("missing column{} `{}` in the header `{}`", if missing.len() == 1 { "" } else { "s" }, missing.join("`, `"), names.join(",")),
+            message: format!(
+                "missing column{} `{}` in the header `{}`",
+                if missing.len() == 1 { "" } else { "s" },
+                missing.join("`, `"),
+                names.join(",")
+            ),
         }]);
     }
     // Column of each of COLUMNS; a person file's body columns point at column 0 and are not read.
-    let col: Vec<usize> = COLUMNS.iter().map(|c| names.iter().position(|n| n == c).unwrap_or(0)).collect();
+    let col: Vec<usize> = COLUMNS
+        .iter()
+        .map(|c| names.iter().position(|n| n == c).unwrap_or(0))
+        .collect();
     let mut rows = Vec::new();
     // Per track: its last timestamp, the line of it, and its last heading.
     let mut last: HashMap<String, (u64, usize, f64)> = HashMap::new();
@@ -566,18 +752,34 @@ pub fn parse_tracks(file: &Path, text: &str, bounds: Option<&Bounds>) -> Result<
         };
         seen_rows += 1;
         if seen_rows > MAX_ROWS {
-            push(&mut problems, line, format!("more than {MAX_ROWS} rows, the limit for one recording"));
+            push(
+                &mut problems,
+                line,
+                format!("more than {MAX_ROWS} rows, the limit for one recording"),
+            );
             break;
         }
         if fields.len() < names.len() {
-            push(&mut problems, line, format!("{} fields where the header has {}", fields.len(), names.len()));
+            push(
+                &mut problems,
+                line,
+                format!(
+                    "{} fields where the header has {}",
+                    fields.len(),
+                    names.len()
+                ),
+            );
             continue;
         }
         let get = |i: usize| &fields[col[i]];
         let mut bad_field = None;
         let int = |i: usize, bad: &mut Option<String>| -> u64 {
             get(i).parse::<u64>().unwrap_or_else(|_| {
-                bad.get_or_insert(format!("`{}` = `{}` is not a whole number ≥ 0", COLUMNS[i], get(i)));
+                bad.get_or_insert(format!(
+                    "`{}` = `{}` is not a whole number ≥ 0",
+                    COLUMNS[i],
+                    get(i)
+                ));
                 0
             })
         };
@@ -585,16 +787,28 @@ pub fn parse_tracks(file: &Path, text: &str, bounds: Option<&Bounds>) -> Result<
             match get(i).parse::<f64>() {
                 Ok(v) if v.is_finite() => v,
                 _ => {
-                    bad.get_or_insert(format!("`{}` = `{}` is not a finite number", COLUMNS[i], get(i)));
+                    bad.get_or_insert(format!(
+                        "`{}` = `{}` is not a finite number",
+                        COLUMNS[i],
+                        get(i)
+                    ));
                     0.0
                 }
             }
         };
         let id = get(0);
         if id.is_empty() || id.len() > MAX_ID_BYTES {
-            bad_field.get_or_insert(format!("`track_id` = `{id}` must be 1 to {MAX_ID_BYTES} bytes of text"));
+            bad_field.get_or_insert(format!(
+                "`track_id` = `{id}` must be 1 to {MAX_ID_BYTES} bytes of text"
+            ));
         }
-        let body = |i: usize, default: f64, bad: &mut Option<String>| if people { default } else { num(i, bad) };
+        let body = |i: usize, default: f64, bad: &mut Option<String>| {
+            if people {
+                default
+            } else {
+                num(i, bad)
+            }
+        };
         let mut row = Row {
             track_id: id.to_owned(),
             frame_id: int(1, &mut bad_field),
@@ -610,13 +824,21 @@ pub fn parse_tracks(file: &Path, text: &str, bounds: Option<&Bounds>) -> Result<
         };
         if people {
             // Heading along the velocity; standing, the last one.
-            row.psi_rad = if row.vx.hypot(row.vy) >= STANDING_MS { row.vy.atan2(row.vx) } else { last.get(&row.track_id).map_or(0.0, |l| l.2) };
+            row.psi_rad = if row.vx.hypot(row.vy) >= STANDING_MS {
+                row.vy.atan2(row.vx)
+            } else {
+                last.get(&row.track_id).map_or(0.0, |l| l.2)
+            };
         }
         if let Some(m) = bad_field {
             push(&mut problems, line, m);
             continue;
         }
-        if !(row.length > 0.0 && row.width > 0.0 && row.length <= MAX_CAR_SIZE_M && row.width <= MAX_CAR_SIZE_M) {
+        if !(row.length > 0.0
+            && row.width > 0.0
+            && row.length <= MAX_CAR_SIZE_M
+            && row.width <= MAX_CAR_SIZE_M)
+        {
             push(
                 &mut problems,
                 line,
@@ -636,7 +858,9 @@ pub fn parse_tracks(file: &Path, text: &str, bounds: Option<&Bounds>) -> Result<
             push(&mut problems, line, format!("`timestamp_ms` = {} is after the latest timestamp allowed, {MAX_TIMESTAMP_MS} ms", row.timestamp_ms));
             continue;
         }
-        let (lo, hi) = span.map_or((row.timestamp_ms, row.timestamp_ms), |(lo, hi)| (lo.min(row.timestamp_ms), hi.max(row.timestamp_ms)));
+        let (lo, hi) = span.map_or((row.timestamp_ms, row.timestamp_ms), |(lo, hi)| {
+            (lo.min(row.timestamp_ms), hi.max(row.timestamp_ms))
+        });
         if hi - lo > MAX_DURATION_S * 1000 {
             push(
                 &mut problems,
@@ -650,7 +874,14 @@ pub fn parse_tracks(file: &Path, text: &str, bounds: Option<&Bounds>) -> Result<
             continue;
         }
         if !last.contains_key(&row.track_id) && last.len() >= MAX_TRACKS {
-            push(&mut problems, line, format!("track {} is one more than the limit of {MAX_TRACKS} tracks", row.track_id));
+            push(
+                &mut problems,
+                line,
+                format!(
+                    "track {} is one more than the limit of {MAX_TRACKS} tracks",
+                    row.track_id
+                ),
+            );
             break;
         }
         if let Some(b) = bounds.filter(|b| !b.contains(row.x, row.y)) {
@@ -679,8 +910,12 @@ pub fn parse_tracks(file: &Path, text: &str, bounds: Option<&Bounds>) -> Result<
         push(&mut problems, 1, "the file has a header but no rows".into());
     }
     if more > 0 {
-        problems
-            .push(Problem { file: file.to_owned(), line: problems.last().map_or(1, |p| p.line), col: None, message: format!("…and {more} more problems") });
+        problems.push(Problem {
+            file: file.to_owned(),
+            line: problems.last().map_or(1, |p| p.line),
+            col: None,
+            message: format!("…and {more} more problems"),
+        });
     }
     if problems.is_empty() {
         Ok(rows)
@@ -705,11 +940,20 @@ impl Recording {
         let needed = params.max_steps as f64 * params.step_length;
         let span = self.end - self.start;
         if span.is_nan() || span < needed {
-            return Err(TooShort::Time { file: self.file.clone(), span, needed });
+            return Err(TooShort::Time {
+                file: self.file.clone(),
+                span,
+                needed,
+            });
         }
         let needed = super::EGO_LENGTH + params.clear_margin;
         match self.info.room_after_zone() {
-            Some(after) if after < needed => Err(TooShort::Path { file: self.file.clone(), after, needed, margin: params.clear_margin }),
+            Some(after) if after < needed => Err(TooShort::Path {
+                file: self.file.clone(),
+                after,
+                needed,
+                margin: params.clear_margin,
+            }),
             _ => Ok(()),
         }
     }
@@ -717,11 +961,30 @@ impl Recording {
     /// Loads and checks the intersection file at `path` and its tracks.
     pub fn load(path: &Path) -> Result<Recording, RecordingError> {
         let text = read(path)?;
-        let invalid = |problems, hint| RecordingError::Invalid { file: path.to_owned(), problems, hint };
+        let invalid = |problems, hint| RecordingError::Invalid {
+            file: path.to_owned(),
+            problems,
+            hint,
+        };
         let info: IntersectionFile = serde_yaml::from_str(&text).map_err(|e| {
-            let (line, col) = e.location().map_or((1, None), |l| (l.line(), Some(l.column())));
-            let message = e.to_string().split(" at line ").next().unwrap_or_default().to_owned();
-            invalid(vec![Problem { file: path.to_owned(), line, col, message }], YAML_HINT)
+            let (line, col) = e
+                .location()
+                .map_or((1, None), |l| (l.line(), Some(l.column())));
+            let message = e
+                .to_string()
+                .split(" at line ")
+                .next()
+                .unwrap_or_default()
+                .to_owned();
+            invalid(
+                vec![Problem {
+                    file: path.to_owned(),
+                    line,
+                    col,
+                    message,
+                }],
+                YAML_HINT,
+            )
         })?;
         let problems = info.check(path, &text);
         if !problems.is_empty() {
@@ -736,7 +999,8 @@ impl Recording {
         for (i, name) in info.tracks.iter().enumerate() {
             let tracks_path = path.parent().unwrap_or(Path::new(".")).join(name);
             let csv = read(&tracks_path)?;
-            let more = parse_tracks(&tracks_path, &csv, Some(&info.bounds)).map_err(|p| invalid(p, CSV_HINT))?;
+            let more = parse_tracks(&tracks_path, &csv, Some(&info.bounds))
+                .map_err(|p| invalid(p, CSV_HINT))?;
             let mut clashes: Vec<(usize, &str)> = Vec::new();
             for r in &more {
                 match owner.get(&r.track_id) {
@@ -758,22 +1022,52 @@ impl Recording {
                     if ids.len() == 1 { "" } else { "s" },
                     ids.join("`, `")
                 );
-                return Err(invalid(vec![Problem { file: path.to_owned(), line: at.line, col: Some(at.col), message }], YAML_HINT));
+                return Err(invalid(
+                    vec![Problem {
+                        file: path.to_owned(),
+                        line: at.line,
+                        col: Some(at.col),
+                        message,
+                    }],
+                    YAML_HINT,
+                ));
             }
             hash.update(csv.as_bytes());
             rows.extend(more);
         }
-        let name = path.file_stem().unwrap_or_default().to_string_lossy().into_owned();
-        Ok(Recording::from_rows(name, path.to_owned(), hex::encode(hash.finalize()), info, &rows))
+        let name = path
+            .file_stem()
+            .unwrap_or_default()
+            .to_string_lossy()
+            .into_owned();
+        Ok(Recording::from_rows(
+            name,
+            path.to_owned(),
+            hex::encode(hash.finalize()),
+            info,
+            &rows,
+        ))
     }
 
     /// A recording from rows already checked (or generated).
-    pub fn from_rows(name: String, file: PathBuf, sha256: String, info: IntersectionFile, rows: &[Row]) -> Recording {
+    pub fn from_rows(
+        name: String,
+        file: PathBuf,
+        sha256: String,
+        info: IntersectionFile,
+        rows: &[Row],
+    ) -> Recording {
         let mut by_id: HashMap<&str, usize> = HashMap::new();
         let mut tracks: Vec<Track> = Vec::new();
         for r in rows {
             let i = *by_id.entry(&r.track_id).or_insert_with(|| {
-                tracks.push(Track { id: r.track_id.clone(), agent_type: r.agent_type.clone(), length: r.length, width: r.width, samples: Vec::new() });
+                tracks.push(Track {
+                    id: r.track_id.clone(),
+                    agent_type: r.agent_type.clone(),
+                    length: r.length,
+                    width: r.width,
+                    samples: Vec::new(),
+                });
                 tracks.len() - 1
             });
             tracks[i].samples.push(Sample {
@@ -784,25 +1078,52 @@ impl Recording {
             });
         }
         let mask = info.mask();
-        let (tracks, masked): (Vec<Track>, Vec<Track>) = tracks.into_iter().partition(|t| !t.samples.iter().any(|s| mask.iter().any(|m| inside(m, s.pos))));
+        let (tracks, masked): (Vec<Track>, Vec<Track>) = tracks.into_iter().partition(|t| {
+            !t.samples
+                .iter()
+                .any(|s| mask.iter().any(|m| inside(m, s.pos)))
+        });
         let masked = masked.into_iter().map(|t| t.id).collect();
-        let gaps = tracks.iter().flat_map(|t| t.samples.windows(2).map(|w| w[1].t - w[0].t)).collect();
+        let gaps = tracks
+            .iter()
+            .flat_map(|t| t.samples.windows(2).map(|w| w[1].t - w[0].t))
+            .collect();
         let frame_interval = median(gaps).unwrap_or(0.1);
-        let mut start = tracks.iter().map(|t| t.samples[0].t).fold(f64::INFINITY, f64::min);
-        let mut end = tracks.iter().map(|t| t.samples[t.samples.len() - 1].t).fold(f64::NEG_INFINITY, f64::max);
+        let mut start = tracks
+            .iter()
+            .map(|t| t.samples[0].t)
+            .fold(f64::INFINITY, f64::min);
+        let mut end = tracks
+            .iter()
+            .map(|t| t.samples[t.samples.len() - 1].t)
+            .fold(f64::NEG_INFINITY, f64::max);
         // A window replays only its part; one beyond the data leaves too short a span, which `fits` reports.
         if let Some([a, z]) = info.window {
             start = start.max(a as f64 / 1000.0);
             end = end.min(z as f64 / 1000.0);
         }
-        Recording { name, file, sha256, info, tracks, masked, frame_interval, start, end }
+        Recording {
+            name,
+            file,
+            sha256,
+            info,
+            tracks,
+            masked,
+            frame_interval,
+            start,
+            end,
+        }
     }
 
     /// Loads `path` and checks it is the recording that was planned.
     pub fn load_expecting(path: &Path, sha256: &str) -> Result<Recording, RecordingError> {
         let r = Recording::load(path)?;
         if r.sha256 != sha256 {
-            return Err(RecordingError::Changed { file: path.to_owned(), found: r.sha256, expected: sha256.to_owned() });
+            return Err(RecordingError::Changed {
+                file: path.to_owned(),
+                found: r.sha256,
+                expected: sha256.to_owned(),
+            });
         }
         Ok(r)
     }
@@ -814,8 +1135,14 @@ impl Recording {
 }
 
 fn write_atomic(path: &Path, text: &str) -> Result<PathBuf, RecordingError> {
-    let err = |source| RecordingError::Write { path: path.to_owned(), source };
-    let tmp = path.with_extension(format!("{}.tmp", path.extension().unwrap_or_default().to_string_lossy()));
+    let err = |source| RecordingError::Write {
+        path: path.to_owned(),
+        source,
+    };
+    let tmp = path.with_extension(format!(
+        "{}.tmp",
+        path.extension().unwrap_or_default().to_string_lossy()
+    ));
     let mut f = std::fs::File::create(&tmp).map_err(err)?;
     f.write_all(text.as_bytes()).map_err(err)?;
     f.sync_all().map_err(err)?;
@@ -849,17 +1176,35 @@ pub fn tracks_csv(rows: &[Row]) -> String {
 /// Writes `yaml_path` and the tracks file it names, both or neither: each is
 /// written to a temporary file first, and the intersection file — the one a
 /// user points xfer at — is renamed into place last.
-pub fn write(yaml_path: &Path, header: &str, info: &IntersectionFile, rows: &[Row]) -> Result<(), RecordingError> {
-    assert_eq!(info.tracks.len(), 1, "a recording is written with one tracks file");
-    let csv_path = yaml_path.parent().unwrap_or(Path::new(".")).join(&info.tracks[0]);
+pub fn write(
+    yaml_path: &Path,
+    header: &str,
+    info: &IntersectionFile,
+    rows: &[Row],
+) -> Result<(), RecordingError> {
+    assert_eq!(
+        info.tracks.len(),
+        1,
+        "a recording is written with one tracks file"
+    );
+    let csv_path = yaml_path
+        .parent()
+        .unwrap_or(Path::new("."))
+        .join(&info.tracks[0]);
     if let Some(dir) = yaml_path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|source| RecordingError::Write { path: dir.to_owned(), source })?;
+        std::fs::create_dir_all(dir).map_err(|source| RecordingError::Write {
+            path: dir.to_owned(),
+            source,
+        })?;
     }
     let yaml = format!("{header}{}", info.to_yaml());
     let csv_tmp = write_atomic(&csv_path, &tracks_csv(rows))?;
     let yaml_tmp = write_atomic(yaml_path, &yaml)?;
     for (tmp, path) in [(csv_tmp, &csv_path), (yaml_tmp, &yaml_path.to_owned())] {
-        std::fs::rename(&tmp, path).map_err(|source| RecordingError::Write { path: path.clone(), source })?;
+        std::fs::rename(&tmp, path).map_err(|source| RecordingError::Write {
+            path: path.clone(),
+            source,
+        })?;
     }
     Ok(())
 }
@@ -873,10 +1218,17 @@ mod tests {
             tracks: vec!["t.csv".into()],
             synthetic: true,
             source: String::new(),
-            stop_line: Pose { x: 0.0, y: -8.0, psi_rad: std::f64::consts::FRAC_PI_2 },
+            stop_line: Pose {
+                x: 0.0,
+                y: -8.0,
+                psi_rad: std::f64::consts::FRAC_PI_2,
+            },
             ego_path: vec![[0.0, -8.0], [0.0, 20.0]],
             conflict_zone: vec![[-5.0, -5.0], [5.0, -5.0], [5.0, 5.0], [-5.0, 5.0]],
-            bounds: Bounds { x: [-100.0, 100.0], y: [-100.0, 100.0] },
+            bounds: Bounds {
+                x: [-100.0, 100.0],
+                y: [-100.0, 100.0],
+            },
             turn_speed: None,
             lanes: vec![],
             labels: None,
@@ -885,10 +1237,15 @@ mod tests {
         }
     }
 
-    const HEADER: &str = "track_id,frame_id,timestamp_ms,agent_type,x,y,vx,vy,psi_rad,length,width\n";
+    const HEADER: &str =
+        "track_id,frame_id,timestamp_ms,agent_type,x,y,vx,vy,psi_rad,length,width\n";
 
     fn parse(body: &str) -> Result<Vec<Row>, Vec<Problem>> {
-        parse_tracks(Path::new("t.csv"), &format!("{HEADER}{body}"), Some(&info().bounds))
+        parse_tracks(
+            Path::new("t.csv"),
+            &format!("{HEADER}{body}"),
+            Some(&info().bounds),
+        )
     }
 
     #[test]
@@ -906,46 +1263,104 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let yaml = dir.path().join("r.yaml");
         let rows = parse("1,1,100,car,-50,1.6,10,0,0,4.5,1.8\n").unwrap();
-        write(&yaml, "", &IntersectionFile { tracks: vec!["r.csv".into()], ..info() }, &rows).unwrap();
+        write(
+            &yaml,
+            "",
+            &IntersectionFile {
+                tracks: vec!["r.csv".into()],
+                ..info()
+            },
+            &rows,
+        )
+        .unwrap();
         let planned = Recording::load(&yaml).unwrap();
-        assert_eq!(Recording::load_expecting(&yaml, &planned.sha256).unwrap(), planned);
-        std::fs::write(dir.path().join("r.csv"), format!("{HEADER}1,1,100,car,-49,1.6,10,0,0,4.5,1.8\n")).unwrap();
-        let e = Recording::load_expecting(&yaml, &planned.sha256).unwrap_err().to_string();
+        assert_eq!(
+            Recording::load_expecting(&yaml, &planned.sha256).unwrap(),
+            planned
+        );
+        std::fs::write(
+            dir.path().join("r.csv"),
+            format!("{HEADER}1,1,100,car,-49,1.6,10,0,0,4.5,1.8\n"),
+        )
+        .unwrap();
+        let e = Recording::load_expecting(&yaml, &planned.sha256)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("changed since it was planned"), "{e}");
     }
 
     #[test]
     fn quoted_fields_blank_lines_and_extra_columns_read_as_csv_has_them() {
         let rows = parse("\n1,1,100,\"car, small\",-50, 1.6 ,10,0,0,4.5,1.8,extra\n\n2,1,100,\"van \"\"x\"\"\",50,-1.6,-10,0,3.14,4.5,1.8\n").unwrap();
-        assert_eq!(rows.iter().map(|r| r.agent_type.as_str()).collect::<Vec<_>>(), ["car, small", "van \"x\""]);
+        assert_eq!(
+            rows.iter()
+                .map(|r| r.agent_type.as_str())
+                .collect::<Vec<_>>(),
+            ["car, small", "van \"x\""]
+        );
         assert_eq!(rows[0].y, 1.6);
         // What `tracks_csv` writes reads back as the same rows.
         let text = tracks_csv(&rows);
         assert!(text.contains("\"car, small\""), "{text}");
-        assert_eq!(parse_tracks(Path::new("t.csv"), &text, Some(&info().bounds)).unwrap(), rows);
+        assert_eq!(
+            parse_tracks(Path::new("t.csv"), &text, Some(&info().bounds)).unwrap(),
+            rows
+        );
         let e = parse("1,1,100,car,-50\n").unwrap_err();
-        assert!(e[0].line == 2 && e[0].message.contains("5 fields where the header has 11"), "{}", e[0]);
+        assert!(
+            e[0].line == 2 && e[0].message.contains("5 fields where the header has 11"),
+            "{}",
+            e[0]
+        );
     }
 
     #[test]
     fn windows_line_endings_and_a_byte_order_mark_are_accepted() {
-        let text = format!("\u{feff}{}", format!("{HEADER}1,1,100,car,-50,1.6,10,0,0,4.5,1.8\n").replace('\n', "\r\n"));
-        assert_eq!(parse_tracks(Path::new("t.csv"), &text, Some(&info().bounds)).unwrap().len(), 1);
+        let text = format!(
+            "\u{feff}{}",
+            format!("{HEADER}1,1,100,car,-50,1.6,10,0,0,4.5,1.8\n").replace('\n', "\r\n")
+        );
+        assert_eq!(
+            parse_tracks(Path::new("t.csv"), &text, Some(&info().bounds))
+                .unwrap()
+                .len(),
+            1
+        );
     }
 
     #[test]
     fn each_bad_input_is_named_with_its_line() {
         let e = parse_tracks(Path::new("t.csv"), "", Some(&info().bounds)).unwrap_err();
         assert!(e[0].message.contains("empty"), "{:?}", e);
-        let e = parse_tracks(Path::new("t.csv"), "track_id,frame_id,x,y\n", Some(&info().bounds)).unwrap_err();
-        assert!(e[0].to_string().starts_with("t.csv:1:") && e[0].message.contains("`timestamp_ms`") && e[0].message.contains("`psi_rad`"), "{}", e[0]);
+        let e = parse_tracks(
+            Path::new("t.csv"),
+            "track_id,frame_id,x,y\n",
+            Some(&info().bounds),
+        )
+        .unwrap_err();
+        assert!(
+            e[0].to_string().starts_with("t.csv:1:")
+                && e[0].message.contains("`timestamp_ms`")
+                && e[0].message.contains("`psi_rad`"),
+            "{}",
+            e[0]
+        );
         assert!(parse("").unwrap_err()[0].message.contains("no rows"));
         let e = parse("1,1,100,car,-50,1.6,NaN,0,0,4.5,1.8\n").unwrap_err();
         assert_eq!(e[0].line, 2);
-        assert!(e[0].message.contains("`vx`") && e[0].message.contains("finite"), "{}", e[0]);
-        let e = parse("1,1,200,car,-50,1.6,10,0,0,4.5,1.8\n1,2,100,car,-49,1.6,10,0,0,4.5,1.8\n").unwrap_err();
+        assert!(
+            e[0].message.contains("`vx`") && e[0].message.contains("finite"),
+            "{}",
+            e[0]
+        );
+        let e = parse("1,1,200,car,-50,1.6,10,0,0,4.5,1.8\n1,2,100,car,-49,1.6,10,0,0,4.5,1.8\n")
+            .unwrap_err();
         assert_eq!(e[0].line, 3);
-        assert!(e[0].message.contains("backwards") && e[0].message.contains("line 2"), "{}", e[0]);
+        assert!(
+            e[0].message.contains("backwards") && e[0].message.contains("line 2"),
+            "{}",
+            e[0]
+        );
         let e = parse("1,1,100,car,-500,1.6,10,0,0,4.5,1.8\n").unwrap_err();
         assert!(e[0].message.contains("outside the map bounds"), "{}", e[0]);
     }
@@ -957,12 +1372,22 @@ mod tests {
         let text = i.to_yaml();
         assert_eq!(serde_yaml::from_str::<IntersectionFile>(&text).unwrap(), i);
         let p = i.check(Path::new("x.yaml"), &text);
-        assert!(p.len() == 1 && p[0].message.contains("label interval 0") && p[0].line == text.lines().count(), "{p:?}");
+        assert!(
+            p.len() == 1
+                && p[0].message.contains("label interval 0")
+                && p[0].line == text.lines().count(),
+            "{p:?}"
+        );
         let mut i = info();
         i.ego_path = vec![[50.0, 50.0], [60.0, 60.0]];
         let text = i.to_yaml();
         let p = i.check(Path::new("x.yaml"), &text);
-        assert!(p.len() == 1 && p[0].message.contains("never enters the conflict zone") && p[0].line == 5, "{p:?}");
+        assert!(
+            p.len() == 1
+                && p[0].message.contains("never enters the conflict zone")
+                && p[0].line == 5,
+            "{p:?}"
+        );
         assert_eq!(info().check(Path::new("x.yaml"), &info().to_yaml()), vec![]);
     }
 
@@ -985,27 +1410,52 @@ mod tests {
             .collect();
         let whole = Recording::from_rows("r".into(), "r.yaml".into(), String::new(), info(), &rows);
         assert_eq!((whole.start, whole.end), (0.0, 10.0));
-        let part = Recording::from_rows("r".into(), "r.yaml".into(), String::new(), IntersectionFile { window: Some([2000, 7500]), ..info() }, &rows);
+        let part = Recording::from_rows(
+            "r".into(),
+            "r.yaml".into(),
+            String::new(),
+            IntersectionFile {
+                window: Some([2000, 7500]),
+                ..info()
+            },
+            &rows,
+        );
         assert_eq!((part.start, part.end), (2.0, 7.5));
         let mut bad = info();
         bad.window = Some([5000, 5000]);
         let text = bad.to_yaml();
         let p = bad.check(Path::new("x.yaml"), &text);
-        assert!(p.len() == 1 && p[0].message.contains("window is [5000, 5000]") && p[0].line == text.lines().count(), "{p:?}");
+        assert!(
+            p.len() == 1
+                && p[0].message.contains("window is [5000, 5000]")
+                && p[0].line == text.lines().count(),
+            "{p:?}"
+        );
     }
 
     #[test]
     fn a_path_that_cannot_clear_the_zone_is_refused_with_its_line() {
         // Ending inside the zone, and ending 2 m past it (the ego needs 6 m).
-        let zone_end = info().conflict_zone.iter().map(|p| p[1]).fold(f64::NEG_INFINITY, f64::max);
+        let zone_end = info()
+            .conflict_zone
+            .iter()
+            .map(|p| p[1])
+            .fold(f64::NEG_INFINITY, f64::max);
         for end in [zone_end - 1.0, zone_end + 2.0] {
             let mut i = info();
             let start = i.ego_path[0];
             i.ego_path = vec![start, [start[0], end]];
             let text = i.to_yaml();
             let p = i.check(Path::new("x.yaml"), &text);
-            let line = text.lines().position(|l| l.starts_with("ego_path")).unwrap() + 1;
-            assert!(p.len() == 1 && p[0].message.contains("can never clear it") && p[0].line == line, "{end}: {p:?}");
+            let line = text
+                .lines()
+                .position(|l| l.starts_with("ego_path"))
+                .unwrap()
+                + 1;
+            assert!(
+                p.len() == 1 && p[0].message.contains("can never clear it") && p[0].line == line,
+                "{end}: {p:?}"
+            );
         }
     }
 
@@ -1014,11 +1464,20 @@ mod tests {
         let text = "track_id,frame_id,timestamp_ms,agent_type,x,y,vx,vy\nP1,1,100,pedestrian/bicycle,1,2,0,1.2\nP1,2,200,pedestrian/bicycle,1,2.1,0,0\n";
         let rows = parse_tracks(Path::new("p.csv"), text, Some(&info().bounds)).unwrap();
         assert_eq!(rows[0].track_id, "P1");
-        assert!((rows[0].psi_rad - std::f64::consts::FRAC_PI_2).abs() < 1e-12 && rows[0].length == PERSON_SIZE_M && rows[0].width == PERSON_SIZE_M);
+        assert!(
+            (rows[0].psi_rad - std::f64::consts::FRAC_PI_2).abs() < 1e-12
+                && rows[0].length == PERSON_SIZE_M
+                && rows[0].width == PERSON_SIZE_M
+        );
         // Standing: the last heading is kept.
         assert_eq!(rows[1].psi_rad, rows[0].psi_rad);
         // One body column alone is not a pedestrian file.
-        let e = parse_tracks(Path::new("p.csv"), "track_id,frame_id,timestamp_ms,agent_type,x,y,vx,vy,length\n", None).unwrap_err();
+        let e = parse_tracks(
+            Path::new("p.csv"),
+            "track_id,frame_id,timestamp_ms,agent_type,x,y,vx,vy,length\n",
+            None,
+        )
+        .unwrap_err();
         assert!(e[0].message.contains("`psi_rad`, `width`"), "{}", e[0]);
     }
 
@@ -1032,13 +1491,19 @@ mod tests {
         assert_eq!(serde_yaml::from_str::<IntersectionFile>(&text).unwrap(), i);
         assert_eq!(i.check(Path::new("x.yaml"), &text), vec![]);
         let r = Recording::from_rows("t".into(), "t.yaml".into(), String::new(), i, &rows);
-        assert_eq!(r.tracks.iter().map(|t| t.id.as_str()).collect::<Vec<_>>(), ["2"]);
+        assert_eq!(
+            r.tracks.iter().map(|t| t.id.as_str()).collect::<Vec<_>>(),
+            ["2"]
+        );
         assert_eq!(r.masked, ["1"]);
         let mut bad = info();
         bad.mask = vec![vec![[0.0, 0.0], [1.0, 1.0]]];
         let text = bad.to_yaml();
         let p = bad.check(Path::new("x.yaml"), &text);
-        assert!(p.len() == 1 && p[0].message.contains("mask polygon 0 needs 3"), "{p:?}");
+        assert!(
+            p.len() == 1 && p[0].message.contains("mask polygon 0 needs 3"),
+            "{p:?}"
+        );
     }
 
     #[test]
@@ -1049,23 +1514,43 @@ mod tests {
         let yaml = dir.path().join("r.yaml");
         std::fs::write(&yaml, i.to_yaml()).unwrap();
         assert!(i.to_yaml().starts_with("tracks: [cars.csv, people.csv]\n"));
-        std::fs::write(dir.path().join("cars.csv"), format!("{HEADER}1,1,100,car,-50,1.6,10,0,0,4.5,1.8\n1,2,200,car,-49,1.6,10,0,0,4.5,1.8\n")).unwrap();
+        std::fs::write(
+            dir.path().join("cars.csv"),
+            format!(
+                "{HEADER}1,1,100,car,-50,1.6,10,0,0,4.5,1.8\n1,2,200,car,-49,1.6,10,0,0,4.5,1.8\n"
+            ),
+        )
+        .unwrap();
         std::fs::write(dir.path().join("people.csv"), "track_id,frame_id,timestamp_ms,agent_type,x,y,vx,vy\nP1,1,100,pedestrian/bicycle,3,3,1,0\n").unwrap();
         let r = Recording::load(&yaml).unwrap();
         assert_eq!(r.tracks.len(), 2);
         assert_eq!(r.tracks[1].agent_type, "pedestrian/bicycle");
         std::fs::write(dir.path().join("people.csv"), "track_id,frame_id,timestamp_ms,agent_type,x,y,vx,vy\n1,1,100,pedestrian/bicycle,3,3,1,0\n").unwrap();
         let e = Recording::load(&yaml).unwrap_err().to_string();
-        assert!(e.contains("r.yaml:1:") && e.contains("cars.csv and people.csv share track id `1`"), "{e}");
+        assert!(
+            e.contains("r.yaml:1:") && e.contains("cars.csv and people.csv share track id `1`"),
+            "{e}"
+        );
     }
 
     #[test]
     fn a_clear_margin_the_path_has_no_room_for_does_not_fit() {
-        let rows = parse("1,1,100,car,-50,1.6,10,0,0,4.5,1.8\n1,2,30000,car,-49,1.6,10,0,0,4.5,1.8\n").unwrap();
+        let rows =
+            parse("1,1,100,car,-50,1.6,10,0,0,4.5,1.8\n1,2,30000,car,-49,1.6,10,0,0,4.5,1.8\n")
+                .unwrap();
         let r = Recording::from_rows("t".into(), "t.yaml".into(), String::new(), info(), &rows);
         // The path runs 15 m past the zone: enough for the default margin, not for 12 m.
         assert!(r.fits(&SimParams::default()).is_ok());
-        let e = r.fits(&SimParams { clear_margin: 12.0, ..SimParams::default() }).unwrap_err().to_string();
-        assert!(e.contains("can never clear it") && e.contains("clear_margin 12 m"), "{e}");
+        let e = r
+            .fits(&SimParams {
+                clear_margin: 12.0,
+                ..SimParams::default()
+            })
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("can never clear it") && e.contains("clear_margin 12 m"),
+            "{e}"
+        );
     }
 }

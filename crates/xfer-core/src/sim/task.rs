@@ -34,7 +34,13 @@ pub enum SumoTask {
 
 impl SumoTask {
     /// All tasks, in the paper's order.
-    pub const ALL: [SumoTask; 5] = [SumoTask::Right, SumoTask::Left, SumoTask::Left2, SumoTask::Forward, SumoTask::Challenge];
+    pub const ALL: [SumoTask; 5] = [
+        SumoTask::Right,
+        SumoTask::Left,
+        SumoTask::Left2,
+        SumoTask::Forward,
+        SumoTask::Challenge,
+    ];
 
     /// The task's name as written in specs and on the command line.
     pub fn name(self) -> &'static str {
@@ -67,7 +73,11 @@ impl SumoTask {
 
     /// All valid names, comma-separated, for error messages.
     pub fn valid_names() -> String {
-        SumoTask::ALL.iter().map(|t| t.name()).collect::<Vec<_>>().join(", ")
+        SumoTask::ALL
+            .iter()
+            .map(|t| t.name())
+            .collect::<Vec<_>>()
+            .join(", ")
     }
 }
 
@@ -87,7 +97,10 @@ pub struct UnknownTask {
 impl FromStr for SumoTask {
     type Err = UnknownTask;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        SumoTask::ALL.into_iter().find(|t| t.name() == s).ok_or_else(|| UnknownTask { name: s.to_owned() })
+        SumoTask::ALL
+            .into_iter()
+            .find(|t| t.name() == s)
+            .ok_or_else(|| UnknownTask { name: s.to_owned() })
     }
 }
 
@@ -159,7 +172,11 @@ impl Task {
     /// Loads the recording at `file` (checking all of it) as a task called `name`.
     pub fn recording(name: &str, file: &Path) -> Result<(Task, Recording), RecordingError> {
         let r = Recording::load(file)?;
-        let task = Task::Recorded(RecordedTask { name: name.to_owned(), file: file.to_owned(), sha256: r.sha256.clone() });
+        let task = Task::Recorded(RecordedTask {
+            name: name.to_owned(),
+            file: file.to_owned(),
+            sha256: r.sha256.clone(),
+        });
         Ok((task, r))
     }
 
@@ -171,7 +188,11 @@ impl Task {
         }
         let path = Path::new(s);
         if path.exists() || s.ends_with(".yaml") || s.ends_with(".yml") {
-            let name = path.file_stem().unwrap_or_default().to_string_lossy().into_owned();
+            let name = path
+                .file_stem()
+                .unwrap_or_default()
+                .to_string_lossy()
+                .into_owned();
             return Ok(Task::recording(&name, path)?.0);
         }
         Err(UnknownTask { name: s.to_owned() }.into())
@@ -198,6 +219,9 @@ mod tests {
     #[test]
     fn unknown_task_lists_valid_ones() {
         let e = "lefty".parse::<SumoTask>().unwrap_err().to_string();
-        assert!(e.contains("lefty") && e.contains("right, left, left2, forward, challenge"), "{e}");
+        assert!(
+            e.contains("lefty") && e.contains("right, left, left2, forward, challenge"),
+            "{e}"
+        );
     }
 }

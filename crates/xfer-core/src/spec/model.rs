@@ -109,7 +109,10 @@ pub struct StallSettings {
 
 impl Default for StallSettings {
     fn default() -> Self {
-        StallSettings { timeout_s: None, retries: crate::exec::stall::DEFAULT_RETRIES }
+        StallSettings {
+            timeout_s: None,
+            retries: crate::exec::stall::DEFAULT_RETRIES,
+        }
     }
 }
 

@@ -55,7 +55,10 @@ use petgraph::graph::DiGraph;
 use serde_yaml::{Mapping, Value};
 
 use super::hint::{did_you_mean, listing};
-use super::model::{EvaluateStage, Filter, Ref, SlurmOptions, Spec, Stage, StageJob, StallSettings, TaskExpr, TrainStage};
+use super::model::{
+    EvaluateStage, Filter, Ref, SlurmOptions, Spec, Stage, StageJob, StallSettings, TaskExpr,
+    TrainStage,
+};
 use crate::input::file::{self, FileError};
 use crate::input::spans::{Location, Spans};
 use crate::overrides;
@@ -76,7 +79,14 @@ pub struct SpecError {
 
 impl fmt::Display for SpecError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}:{}:{}: {}", self.file.display(), self.at.line, self.at.col, self.message)?;
+        write!(
+            f,
+            "{}:{}:{}: {}",
+            self.file.display(),
+            self.at.line,
+            self.at.col,
+            self.message
+        )?;
         if let Some(h) = &self.hint {
             write!(f, "\n    (hint: {h})")?;
         }
@@ -94,23 +104,60 @@ pub struct SpecErrors(pub Vec<SpecError>);
 impl fmt::Display for SpecErrors {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let n = self.0.len();
-        write!(f, "invalid spec: {n} problem{}", if n == 1 { "" } else { "s" })?;
+        write!(
+            f,
+            "invalid spec: {n} problem{}",
+            if n == 1 { "" } else { "s" }
+        )?;
         for e in self.0.iter().take(MAX_SHOWN) {
             write!(f, "\n  {e}")?;
         }
         if n > MAX_SHOWN {
-            write!(f, "\n  … and {} more problems (fix these first)", n - MAX_SHOWN)?;
+            write!(
+                f,
+                "\n  … and {} more problems (fix these first)",
+                n - MAX_SHOWN
+            )?;
         }
         Ok(())
     }
 }
 
-const TOP_KEYS: &[&str] = &["recordings", "tasks", "seeds", "workers", "checkpoints", "executor", "defaults", "stages"];
-const EXECUTOR_KEYS: &[&str] =
-    &["kind", "partition", "time", "cpus", "mem", "account", "sbatch_args", "signal_before", "max_requeues", "poll", "stall_timeout", "stall_retries"];
+const TOP_KEYS: &[&str] = &[
+    "recordings",
+    "tasks",
+    "seeds",
+    "workers",
+    "checkpoints",
+    "executor",
+    "defaults",
+    "stages",
+];
+const EXECUTOR_KEYS: &[&str] = &[
+    "kind",
+    "partition",
+    "time",
+    "cpus",
+    "mem",
+    "account",
+    "sbatch_args",
+    "signal_before",
+    "max_requeues",
+    "poll",
+    "stall_timeout",
+    "stall_retries",
+];
 const DEFAULT_KEYS: &[&str] = &["sim", "dqn", "train", "evaluate"];
 const STAGE_KEYS: &[&str] = &["for_each", "where", "train", "evaluate"];
-const TRAIN_KEYS: &[&str] = &["task", "iterations", "init", "sim", "dqn", "checkpoint_every", "curve_on"];
+const TRAIN_KEYS: &[&str] = &[
+    "task",
+    "iterations",
+    "init",
+    "sim",
+    "dqn",
+    "checkpoint_every",
+    "curve_on",
+];
 const TRAIN_DEFAULT_KEYS: &[&str] = &["checkpoint_every"];
 const EVALUATE_KEYS: &[&str] = &["model", "task", "sim", "episodes", "seed"];
 const EVALUATE_DEFAULT_KEYS: &[&str] = &["episodes", "seed"];
@@ -141,13 +188,21 @@ fn child(path: &str, key: &str) -> String {
 fn key_str(k: &Value) -> String {
     match k {
         Value::String(s) => s.clone(),
-        other => serde_yaml::to_string(other).unwrap_or_default().trim().to_owned(),
+        other => serde_yaml::to_string(other)
+            .unwrap_or_default()
+            .trim()
+            .to_owned(),
     }
 }
 
 impl Checker<'_> {
     fn error(&mut self, at: Location, message: impl Into<String>, hint: Option<String>) {
-        self.errors.push(SpecError { file: self.file.clone(), at, message: message.into(), hint });
+        self.errors.push(SpecError {
+            file: self.file.clone(),
+            at,
+            message: message.into(),
+            hint,
+        });
     }
     fn at_value(&mut self, path: &str, message: impl Into<String>, hint: Option<String>) {
         let at = self.spans.value(path);
@@ -174,7 +229,10 @@ impl Checker<'_> {
             let k = key_str(k);
             if !allowed.contains(&k.as_str()) {
                 let hint = match did_you_mean(&k, allowed.iter().copied()) {
-                    Some(s) => format!("did you mean `{s}`? valid keys here: {}", allowed.join(", ")),
+                    Some(s) => format!(
+                        "did you mean `{s}`? valid keys here: {}",
+                        allowed.join(", ")
+                    ),
                     None => format!("valid keys here: {}", allowed.join(", ")),
                 };
                 self.at_key(&child(path, &k), format!("unknown key `{k}`"), Some(hint));
@@ -186,11 +244,19 @@ impl Checker<'_> {
         match v.as_u64() {
             Some(n) if (min..=max).contains(&n) => Some(n),
             Some(n) => {
-                self.at_value(path, format!("`{path}` = {n} is out of range"), Some(format!("use a whole number from {min} to {max}")));
+                self.at_value(
+                    path,
+                    format!("`{path}` = {n} is out of range"),
+                    Some(format!("use a whole number from {min} to {max}")),
+                );
                 None
             }
             None => {
-                self.at_value(path, format!("`{path}` must be a whole number, found {}", show(v)), Some(format!("use a whole number from {min} to {max}")));
+                self.at_value(
+                    path,
+                    format!("`{path}` must be a whole number, found {}", show(v)),
+                    Some(format!("use a whole number from {min} to {max}")),
+                );
                 None
             }
         }
@@ -206,7 +272,11 @@ impl Checker<'_> {
 
     /// Every valid task name, for hints.
     fn task_names(&self) -> Vec<String> {
-        SumoTask::ALL.iter().map(|t| t.name().to_owned()).chain(self.recordings.keys().cloned()).collect()
+        SumoTask::ALL
+            .iter()
+            .map(|t| t.name().to_owned())
+            .chain(self.recordings.keys().cloned())
+            .collect()
     }
 
     fn task(&mut self, name: &str, path: &str) -> Option<Task> {
@@ -219,7 +289,10 @@ impl Checker<'_> {
         let names = self.task_names();
         let hint = match did_you_mean(name, names.iter().map(String::as_str)) {
             Some(s) => format!("did you mean `{s}`? valid tasks are {}", listing(&names)),
-            None => format!("valid tasks are {} (recordings are declared under `recordings:`)", listing(&names)),
+            None => format!(
+                "valid tasks are {} (recordings are declared under `recordings:`)",
+                listing(&names)
+            ),
         };
         self.at_value(path, format!("unknown task `{name}`"), Some(hint));
         None
@@ -227,9 +300,16 @@ impl Checker<'_> {
 
     /// Applies a mapping of settings on top of `base`, one key at a time, so
     /// every bad key or value is reported at its own place.
-    fn settings<T: serde::Serialize + serde::de::DeserializeOwned + Clone>(&mut self, base: T, v: Option<&Value>, path: &str) -> T {
+    fn settings<T: serde::Serialize + serde::de::DeserializeOwned + Clone>(
+        &mut self,
+        base: T,
+        v: Option<&Value>,
+        path: &str,
+    ) -> T {
         let Some(v) = v else { return base };
-        let Some(m) = self.mapping(v, path, "settings") else { return base };
+        let Some(m) = self.mapping(v, path, "settings") else {
+            return base;
+        };
         let valid = overrides::keys(&base);
         let mut out = base;
         for (k, val) in m {
@@ -263,8 +343,15 @@ impl Checker<'_> {
     /// replacing each other: a mapping that sets `eval_every` drops an
     /// inherited `eval_at`, one that sets `eval_at` sets `eval_every` to 0.
     /// Returns the settings and, when this mapping gives `eval_at`, its items.
-    fn dqn_settings(&mut self, base: DqnConfig, v: Option<&Value>, path: &str) -> (DqnConfig, Option<EvalAtItems>) {
-        let Some(Value::Mapping(m)) = v else { return (self.settings(base, v, path), None) };
+    fn dqn_settings(
+        &mut self,
+        base: DqnConfig,
+        v: Option<&Value>,
+        path: &str,
+    ) -> (DqnConfig, Option<EvalAtItems>) {
+        let Some(Value::Mapping(m)) = v else {
+            return (self.settings(base, v, path), None);
+        };
         let mut rest = m.clone();
         let eval_at = rest.remove("eval_at");
         let sets_every = rest.contains_key("eval_every");
@@ -292,13 +379,21 @@ impl Checker<'_> {
             }
             Err(errors) => {
                 for e in errors {
-                    let here = if e.at.is_empty() { p.clone() } else { format!("{p}.{}", e.at.join(".")) };
+                    let here = if e.at.is_empty() {
+                        p.clone()
+                    } else {
+                        format!("{p}.{}", e.at.join("."))
+                    };
                     let mut message = format!("`{here}`: {}", e.message);
                     if let Some(j) = e.first {
                         let line = self.spans.value(&format!("{p}.{j}")).line;
                         message.push_str(&format!(", first on line {line}"));
                     }
-                    if e.at.last().is_some_and(|k| !k.chars().all(|c| c.is_ascii_digit())) && e.message.starts_with("unknown key") {
+                    if e.at
+                        .last()
+                        .is_some_and(|k| !k.chars().all(|c| c.is_ascii_digit()))
+                        && e.message.starts_with("unknown key")
+                    {
                         self.at_key(&here, message, e.hint);
                     } else {
                         self.at_value(&here, message, e.hint);
@@ -310,13 +405,27 @@ impl Checker<'_> {
     }
 
     /// Points of `eval_at` (items as `dqn_settings` returns them) beyond `iterations`.
-    fn eval_at_within(&mut self, items: &[(Vec<String>, u64)], path: &str, iterations: u64, why: &str) {
+    fn eval_at_within(
+        &mut self,
+        items: &[(Vec<String>, u64)],
+        path: &str,
+        iterations: u64,
+        why: &str,
+    ) {
         if let Some((at, last)) = items.iter().find(|(_, last)| *last > iterations) {
-            let here = if at.is_empty() { path.to_owned() } else { format!("{path}.{}", at.join(".")) };
+            let here = if at.is_empty() {
+                path.to_owned()
+            } else {
+                format!("{path}.{}", at.join("."))
+            };
             self.at_value(
                 &here,
-                format!("`{path}` asks for iteration {last}, beyond {why} ({iterations} iterations)"),
-                Some(format!("evaluate at most at iteration {iterations}, or raise `iterations`")),
+                format!(
+                    "`{path}` asks for iteration {last}, beyond {why} ({iterations} iterations)"
+                ),
+                Some(format!(
+                    "evaluate at most at iteration {iterations}, or raise `iterations`"
+                )),
             );
         }
     }
@@ -333,7 +442,11 @@ impl Checker<'_> {
                     continue;
                 }
                 let p = child(path, e.field);
-                self.at_value(&p, format!("`{p}` = {}: {}", e.value, e.problem), Some(e.hint.to_owned()));
+                self.at_value(
+                    &p,
+                    format!("`{p}` = {}: {}", e.value, e.problem),
+                    Some(e.hint.to_owned()),
+                );
             }
         }
     }
@@ -357,12 +470,20 @@ impl Checker<'_> {
         for (i, v) in items.iter().enumerate() {
             let p = format!("{path}.{i}");
             let Some(name) = v.as_str() else {
-                self.at_value(&p, format!("a task must be a name, found `{}`", show(v)), Some(format!("valid tasks are {}", listing(&self.task_names()))));
+                self.at_value(
+                    &p,
+                    format!("a task must be a name, found `{}`", show(v)),
+                    Some(format!("valid tasks are {}", listing(&self.task_names()))),
+                );
                 continue;
             };
             if let Some(&j) = first.get(name) {
                 let line = self.spans.value(&format!("{path}.{j}")).line;
-                self.at_value(&p, format!("task `{name}` is listed twice in {what}, first on line {line}"), Some("list each task once".into()));
+                self.at_value(
+                    &p,
+                    format!("task `{name}` is listed twice in {what}, first on line {line}"),
+                    Some("list each task once".into()),
+                );
                 continue;
             }
             first.insert(name.to_owned(), i);
@@ -373,11 +494,19 @@ impl Checker<'_> {
 
     fn task_expr(&mut self, v: Option<&Value>, path: &str, vars: &[String]) -> Option<TaskExpr> {
         let Some(v) = v else {
-            self.at_value(path, format!("`{path}` is missing"), Some("name a task, or a for_each variable such as `task`".into()));
+            self.at_value(
+                path,
+                format!("`{path}` is missing"),
+                Some("name a task, or a for_each variable such as `task`".into()),
+            );
             return None;
         };
         let Some(s) = v.as_str() else {
-            self.at_value(path, format!("`{path}` must be a task name or a for_each variable"), None);
+            self.at_value(
+                path,
+                format!("`{path}` must be a task name or a for_each variable"),
+                None,
+            );
             return None;
         };
         if vars.iter().any(|x| x == s) {
@@ -392,8 +521,14 @@ impl Checker<'_> {
         let tasks = listing(&self.task_names());
         let mut names = self.task_names();
         names.extend(vars.iter().cloned());
-        let choices =
-            if vars.is_empty() { format!("use a task ({tasks})") } else { format!("use a for_each variable ({}) or a task ({tasks})", listing(vars)) };
+        let choices = if vars.is_empty() {
+            format!("use a task ({tasks})")
+        } else {
+            format!(
+                "use a for_each variable ({}) or a task ({tasks})",
+                listing(vars)
+            )
+        };
         let hint = match did_you_mean(s, names.iter().map(String::as_str)) {
             Some(x) => format!("did you mean `{x}`? {choices}"),
             None => choices,
@@ -405,7 +540,11 @@ impl Checker<'_> {
     fn reference(&mut self, v: Option<&Value>, path: &str) -> Option<Ref> {
         let v = v?;
         let Some(s) = v.as_str() else {
-            self.at_value(path, format!("`{path}` must be a reference like \"pretrain[source]\""), None);
+            self.at_value(
+                path,
+                format!("`{path}` must be a reference like \"pretrain[source]\""),
+                None,
+            );
             return None;
         };
         match parse_ref(s) {
@@ -430,19 +569,33 @@ impl Checker<'_> {
     /// `recordings`: each name's intersection file, loaded.
     fn recordings(&mut self, top: &Mapping, base: &Path) {
         if let Some(v) = top.get("recordings") {
-            for (name, path) in self.mapping(v, "recordings", "names to intersection files").cloned().unwrap_or_default() {
+            for (name, path) in self
+                .mapping(v, "recordings", "names to intersection files")
+                .cloned()
+                .unwrap_or_default()
+            {
                 let name = key_str(&name);
                 let p = format!("recordings.{name}");
-                if name.parse::<SumoTask>().is_ok() || name.is_empty() || name.contains(['[', ']', ',', '@', ' ']) {
+                if name.parse::<SumoTask>().is_ok()
+                    || name.is_empty()
+                    || name.contains(['[', ']', ',', '@', ' '])
+                {
                     self.at_key(
                         &p,
                         format!("`{name}` cannot name a recording"),
-                        Some(format!("use a plain name that is not one of the SUMO tasks ({})", SumoTask::valid_names())),
+                        Some(format!(
+                            "use a plain name that is not one of the SUMO tasks ({})",
+                            SumoTask::valid_names()
+                        )),
                     );
                     continue;
                 }
                 let Some(rel) = path.as_str() else {
-                    self.at_value(&p, format!("`{p}` must be the path of an intersection .yaml file"), None);
+                    self.at_value(
+                        &p,
+                        format!("`{p}` must be the path of an intersection .yaml file"),
+                        None,
+                    );
                     continue;
                 };
                 let file = base.join(rel);
@@ -453,7 +606,14 @@ impl Checker<'_> {
                         self.loaded.push((task, recording));
                     }
                     Err(e) => {
-                        self.at_value(&p, format!("recording `{name}` cannot be used: {}", e.to_string().replace('\n', "\n      ")), None);
+                        self.at_value(
+                            &p,
+                            format!(
+                                "recording `{name}` cannot be used: {}",
+                                e.to_string().replace('\n', "\n      ")
+                            ),
+                            None,
+                        );
                         self.broken.insert(name);
                     }
                 }
@@ -471,7 +631,11 @@ impl Checker<'_> {
                 tasks_short = tasks.len() < items.len();
             }
             None => {}
-            _ => self.at_value("tasks", "`tasks` must be a list of task names", Some(format!("e.g. tasks: [{}]", SumoTask::valid_names()))),
+            _ => self.at_value(
+                "tasks",
+                "`tasks` must be a list of task names",
+                Some(format!("e.g. tasks: [{}]", SumoTask::valid_names())),
+            ),
         }
         (tasks, tasks_short)
     }
@@ -484,7 +648,9 @@ impl Checker<'_> {
                 let mut first: HashMap<u64, usize> = HashMap::new();
                 for (i, v) in items.iter().enumerate() {
                     let p = format!("seeds.{i}");
-                    let Some(n) = self.uint(v, &p, 0, u64::MAX) else { continue };
+                    let Some(n) = self.uint(v, &p, 0, u64::MAX) else {
+                        continue;
+                    };
                     if let Some(&j) = first.get(&n) {
                         let line = self.spans.value(&format!("seeds.{j}")).line;
                         self.at_value(
@@ -499,7 +665,11 @@ impl Checker<'_> {
                 }
             }
             None => seeds.push(0),
-            _ => self.at_value("seeds", "`seeds` must be a non-empty list of whole numbers", Some("e.g. seeds: [0, 1, 2]".into())),
+            _ => self.at_value(
+                "seeds",
+                "`seeds` must be a non-empty list of whole numbers",
+                Some("e.g. seeds: [0, 1, 2]".into()),
+            ),
         }
         seeds
     }
@@ -518,11 +688,20 @@ impl Checker<'_> {
 
     /// A stage's `for_each`: each variable's tasks, and whether an axis lost
     /// tasks to errors reported elsewhere (a broken recording).
-    fn for_each(&mut self, body: &Mapping, path: &str, name: &str, tasks: &Tasks) -> (Vec<(String, Vec<Task>)>, bool) {
+    fn for_each(
+        &mut self,
+        body: &Mapping,
+        path: &str,
+        name: &str,
+        tasks: &Tasks,
+    ) -> (Vec<(String, Vec<Task>)>, bool) {
         let mut axes = Vec::new();
         let mut short_axis = false;
         if let Some(fe) = body.get("for_each") {
-            if let Some(m) = self.mapping(fe, &format!("{path}.for_each"), "variables").cloned() {
+            if let Some(m) = self
+                .mapping(fe, &format!("{path}.for_each"), "variables")
+                .cloned()
+            {
                 for (var, range) in &m {
                     let var = key_str(var);
                     let p = format!("{path}.for_each.{var}");
@@ -558,7 +737,11 @@ impl Checker<'_> {
                             list
                         }
                         _ => {
-                            self.at_value(&p, format!("`{var}` must range over `tasks` or a list of task names"), None);
+                            self.at_value(
+                                &p,
+                                format!("`{var}` must range over `tasks` or a list of task names"),
+                                None,
+                            );
                             Vec::new()
                         }
                     };
@@ -578,44 +761,86 @@ impl Checker<'_> {
                 Some(f) => {
                     for side in [&f.left, &f.right] {
                         if !vars.contains(side) {
-                            self.at_value(&p, format!("`{side}` is not a for_each variable of this stage"), Some(variables_here(vars)));
+                            self.at_value(
+                                &p,
+                                format!("`{side}` is not a for_each variable of this stage"),
+                                Some(variables_here(vars)),
+                            );
                         }
                     }
                     filters.push(f);
                 }
-                None => self.at_value(&p, "cannot read this condition", Some("write `a != b` or `a == b` over for_each variables".into())),
+                None => self.at_value(
+                    &p,
+                    "cannot read this condition",
+                    Some("write `a != b` or `a == b` over for_each variables".into()),
+                ),
             }
         }
         filters
     }
 
     /// A stage's `train` job.
-    fn train_job(&mut self, t: &Value, path: &str, vars: &[String], defaults: &mut Defaults) -> Option<StageJob> {
+    fn train_job(
+        &mut self,
+        t: &Value,
+        path: &str,
+        vars: &[String],
+        defaults: &mut Defaults,
+    ) -> Option<StageJob> {
         let p = format!("{path}.train");
-        let m = self.mapping(t, &p, "train settings").cloned().unwrap_or_default();
+        let m = self
+            .mapping(t, &p, "train settings")
+            .cloned()
+            .unwrap_or_default();
         self.keys(&m, &p, TRAIN_KEYS);
         let task = self.task_expr(m.get("task"), &format!("{p}.task"), vars);
         let iterations = match m.get("iterations") {
             Some(v) => self.uint(v, &format!("{p}.iterations"), 1, 100_000_000),
             None => {
-                self.at_value(&p, format!("`{p}.iterations` is missing"), Some("e.g. iterations: 25000".into()));
+                self.at_value(
+                    &p,
+                    format!("`{p}.iterations` is missing"),
+                    Some("e.g. iterations: 25000".into()),
+                );
                 None
             }
         };
         let init = self.reference(m.get("init"), &format!("{p}.init"));
         let sim = self.settings(defaults.sim.clone(), m.get("sim"), &format!("{p}.sim"));
-        self.sim_ranges(&sim, &format!("{p}.sim"), Some(m.get("sim").unwrap_or(&Value::Null)));
-        let (dqn, own_eval_at) = self.dqn_settings(defaults.dqn.clone(), m.get("dqn"), &format!("{p}.dqn"));
-        let sets_schedule = m.get("dqn").and_then(Value::as_mapping).is_some_and(|d| d.contains_key("eval_at") || d.contains_key("eval_every"));
+        self.sim_ranges(
+            &sim,
+            &format!("{p}.sim"),
+            Some(m.get("sim").unwrap_or(&Value::Null)),
+        );
+        let (dqn, own_eval_at) =
+            self.dqn_settings(defaults.dqn.clone(), m.get("dqn"), &format!("{p}.dqn"));
+        let sets_schedule = m
+            .get("dqn")
+            .and_then(Value::as_mapping)
+            .is_some_and(|d| d.contains_key("eval_at") || d.contains_key("eval_every"));
         if let Some(n) = iterations {
             match &own_eval_at {
-                Some(items) => self.eval_at_within(items, &format!("{p}.dqn.eval_at"), n, "this stage's training"),
-                None if !sets_schedule => defaults.longest_inheriting = defaults.longest_inheriting.max(Some(n)),
+                Some(items) => self.eval_at_within(
+                    items,
+                    &format!("{p}.dqn.eval_at"),
+                    n,
+                    "this stage's training",
+                ),
+                None if !sets_schedule => {
+                    defaults.longest_inheriting = defaults.longest_inheriting.max(Some(n))
+                }
                 None => {}
             }
         }
-        self.dqn_ranges(&dqn, &format!("{p}.dqn"), Some(m.get("dqn").unwrap_or(&Value::Null)));
-        let own_every = m.get("checkpoint_every").and_then(|v| self.uint(v, &format!("{p}.checkpoint_every"), 1, u64::MAX));
+        self.dqn_ranges(
+            &dqn,
+            &format!("{p}.dqn"),
+            Some(m.get("dqn").unwrap_or(&Value::Null)),
+        );
+        let own_every = m
+            .get("checkpoint_every")
+            .and_then(|v| self.uint(v, &format!("{p}.checkpoint_every"), 1, u64::MAX));
         if let (Some(every), Some(n)) = (own_every, iterations) {
             if every > n {
                 self.at_value(
@@ -631,7 +856,11 @@ impl Checker<'_> {
             None => {}
             Some(Value::Sequence(items)) if !items.is_empty() => {
                 for i in 0..items.len() {
-                    curve_on.extend(self.task_expr(items.get(i), &format!("{p}.curve_on.{i}"), vars));
+                    curve_on.extend(self.task_expr(
+                        items.get(i),
+                        &format!("{p}.curve_on.{i}"),
+                        vars,
+                    ));
                 }
             }
             Some(_) => self.at_value(
@@ -641,58 +870,132 @@ impl Checker<'_> {
             ),
         }
         match (task, iterations) {
-            (Some(task), Some(iterations)) => Some(StageJob::Train(TrainStage { task, iterations, init, sim, dqn, checkpoint_every, curve_on })),
+            (Some(task), Some(iterations)) => Some(StageJob::Train(TrainStage {
+                task,
+                iterations,
+                init,
+                sim,
+                dqn,
+                checkpoint_every,
+                curve_on,
+            })),
             _ => None,
         }
     }
 
     /// A stage's `evaluate` job.
-    fn evaluate_job(&mut self, e: &Value, path: &str, vars: &[String], defaults: &Defaults) -> Option<StageJob> {
+    fn evaluate_job(
+        &mut self,
+        e: &Value,
+        path: &str,
+        vars: &[String],
+        defaults: &Defaults,
+    ) -> Option<StageJob> {
         let p = format!("{path}.evaluate");
-        let m = self.mapping(e, &p, "evaluate settings").cloned().unwrap_or_default();
+        let m = self
+            .mapping(e, &p, "evaluate settings")
+            .cloned()
+            .unwrap_or_default();
         self.keys(&m, &p, EVALUATE_KEYS);
         let model = match m.get("model") {
             Some(v) => self.reference(Some(v), &format!("{p}.model")),
             None => {
-                self.at_value(&p, format!("`{p}.model` is missing"), Some("name the trained model, e.g. model: \"scratch[source]\"".into()));
+                self.at_value(
+                    &p,
+                    format!("`{p}.model` is missing"),
+                    Some("name the trained model, e.g. model: \"scratch[source]\"".into()),
+                );
                 None
             }
         };
         let task = self.task_expr(m.get("task"), &format!("{p}.task"), vars);
         let sim = self.settings(defaults.sim.clone(), m.get("sim"), &format!("{p}.sim"));
-        self.sim_ranges(&sim, &format!("{p}.sim"), Some(m.get("sim").unwrap_or(&Value::Null)));
-        let episodes = m.get("episodes").and_then(|v| self.uint(v, &format!("{p}.episodes"), 1, 1_000_000)).unwrap_or(defaults.episodes);
-        let seed = m.get("seed").and_then(|v| self.uint(v, &format!("{p}.seed"), 0, u64::MAX)).unwrap_or(defaults.eval_seed);
+        self.sim_ranges(
+            &sim,
+            &format!("{p}.sim"),
+            Some(m.get("sim").unwrap_or(&Value::Null)),
+        );
+        let episodes = m
+            .get("episodes")
+            .and_then(|v| self.uint(v, &format!("{p}.episodes"), 1, 1_000_000))
+            .unwrap_or(defaults.episodes);
+        let seed = m
+            .get("seed")
+            .and_then(|v| self.uint(v, &format!("{p}.seed"), 0, u64::MAX))
+            .unwrap_or(defaults.eval_seed);
         match (model, task) {
-            (Some(model), Some(task)) => Some(StageJob::Evaluate(EvaluateStage { model, task, sim, episodes, seed })),
+            (Some(model), Some(task)) => Some(StageJob::Evaluate(EvaluateStage {
+                model,
+                task,
+                sim,
+                episodes,
+                seed,
+            })),
             _ => None,
         }
     }
 
     /// `defaults`, as every stage inherits them.
     fn defaults(&mut self, top: &Mapping) -> Defaults {
-        let defaults = top.get("defaults").and_then(|v| self.mapping(v, "defaults", "sim, dqn, train and evaluate")).cloned().unwrap_or_default();
+        let defaults = top
+            .get("defaults")
+            .and_then(|v| self.mapping(v, "defaults", "sim, dqn, train and evaluate"))
+            .cloned()
+            .unwrap_or_default();
         self.keys(&defaults, "defaults", DEFAULT_KEYS);
         let sim = self.settings(SimParams::default(), defaults.get("sim"), "defaults.sim");
-        let (dqn, eval_at) = self.dqn_settings(DqnConfig::default(), defaults.get("dqn"), "defaults.dqn");
+        let (dqn, eval_at) =
+            self.dqn_settings(DqnConfig::default(), defaults.get("dqn"), "defaults.dqn");
         self.sim_ranges(&sim, "defaults.sim", None);
         self.dqn_ranges(&dqn, "defaults.dqn", None);
-        let train = defaults.get("train").and_then(|v| self.mapping(v, "defaults.train", "train settings")).cloned().unwrap_or_default();
+        let train = defaults
+            .get("train")
+            .and_then(|v| self.mapping(v, "defaults.train", "train settings"))
+            .cloned()
+            .unwrap_or_default();
         self.keys(&train, "defaults.train", TRAIN_DEFAULT_KEYS);
-        let checkpoint_every = train.get("checkpoint_every").and_then(|v| self.uint(v, "defaults.train.checkpoint_every", 1, u64::MAX)).unwrap_or(5000);
-        let eval = defaults.get("evaluate").and_then(|v| self.mapping(v, "defaults.evaluate", "evaluate settings")).cloned().unwrap_or_default();
+        let checkpoint_every = train
+            .get("checkpoint_every")
+            .and_then(|v| self.uint(v, "defaults.train.checkpoint_every", 1, u64::MAX))
+            .unwrap_or(5000);
+        let eval = defaults
+            .get("evaluate")
+            .and_then(|v| self.mapping(v, "defaults.evaluate", "evaluate settings"))
+            .cloned()
+            .unwrap_or_default();
         self.keys(&eval, "defaults.evaluate", EVALUATE_DEFAULT_KEYS);
-        let episodes = eval.get("episodes").and_then(|v| self.uint(v, "defaults.evaluate.episodes", 1, 1_000_000)).unwrap_or(200);
-        let eval_seed = eval.get("seed").and_then(|v| self.uint(v, "defaults.evaluate.seed", 0, u64::MAX)).unwrap_or(0);
-        Defaults { sim, dqn, eval_at, longest_inheriting: None, checkpoint_every, episodes, eval_seed }
+        let episodes = eval
+            .get("episodes")
+            .and_then(|v| self.uint(v, "defaults.evaluate.episodes", 1, 1_000_000))
+            .unwrap_or(200);
+        let eval_seed = eval
+            .get("seed")
+            .and_then(|v| self.uint(v, "defaults.evaluate.seed", 0, u64::MAX))
+            .unwrap_or(0);
+        Defaults {
+            sim,
+            dqn,
+            eval_at,
+            longest_inheriting: None,
+            checkpoint_every,
+            episodes,
+            eval_seed,
+        }
     }
 
     /// `stages` (empty, with the error said, when missing or empty).
     fn stage_map(&mut self, top: &Mapping) -> Mapping {
         let stages = match top.get("stages") {
-            Some(v) => self.mapping(v, "stages", "named stages").cloned().unwrap_or_default(),
+            Some(v) => self
+                .mapping(v, "stages", "named stages")
+                .cloned()
+                .unwrap_or_default(),
             None => {
-                self.at_value("", "the spec has no `stages`", Some("add stages: with at least one train stage".into()));
+                self.at_value(
+                    "",
+                    "the spec has no `stages`",
+                    Some("add stages: with at least one train stage".into()),
+                );
                 Mapping::new()
             }
         };
@@ -707,11 +1010,24 @@ impl Checker<'_> {
     }
 
     /// One stage; `None` when it cannot be built (the errors are recorded).
-    fn stage(&mut self, name: &str, body: &Value, tasks: &Tasks, defaults: &mut Defaults) -> Option<Stage> {
+    fn stage(
+        &mut self,
+        name: &str,
+        body: &Value,
+        tasks: &Tasks,
+        defaults: &mut Defaults,
+    ) -> Option<Stage> {
         let errors_before = self.errors.len();
         let path = format!("stages.{name}");
-        let Some(body) = self.mapping(body, &path, "for_each, where and train or evaluate").cloned() else {
-            self.at_key(&path, format!("stage `{name}` is empty"), Some("give it a train: or evaluate: job".into()));
+        let Some(body) = self
+            .mapping(body, &path, "for_each, where and train or evaluate")
+            .cloned()
+        else {
+            self.at_key(
+                &path,
+                format!("stage `{name}` is empty"),
+                Some("give it a train: or evaluate: job".into()),
+            );
             return None;
         };
         self.keys(&body, &path, STAGE_KEYS);
@@ -722,7 +1038,11 @@ impl Checker<'_> {
             (Some(t), None) => self.train_job(t, &path, &vars, defaults),
             (None, Some(e)) => self.evaluate_job(e, &path, &vars, defaults),
             (Some(_), Some(_)) => {
-                self.at_key(&path, format!("stage `{name}` has both train and evaluate"), Some("split it into two stages".into()));
+                self.at_key(
+                    &path,
+                    format!("stage `{name}` has both train and evaluate"),
+                    Some("split it into two stages".into()),
+                );
                 None
             }
             (None, None) => {
@@ -734,7 +1054,12 @@ impl Checker<'_> {
                 None
             }
         }?;
-        let stage = Stage { name: name.to_owned(), axes, filters, job };
+        let stage = Stage {
+            name: name.to_owned(),
+            axes,
+            filters,
+            job,
+        };
         if self.errors.len() == errors_before && !short_axis && bindings(&stage).is_empty() {
             match stage.axes.iter().find(|(_, tasks)| tasks.is_empty()) {
                 Some((var, _)) => self.at_value(
@@ -795,11 +1120,17 @@ fn stall_settings(c: &mut Checker<'_>, v: &Value) -> StallSettings {
                 Ok(x) => out.timeout_s = Some(x),
                 Err(e) => c.at_value(p, format!("`{p}` = {e}"), hint()),
             },
-            None => c.at_value(p, format!("`{p}` must be a number of seconds, found {}", show(v)), hint()),
+            None => c.at_value(
+                p,
+                format!("`{p}` must be a number of seconds, found {}", show(v)),
+                hint(),
+            ),
         }
     }
     if let Some(v) = m.get("stall_retries") {
-        out.retries = c.uint(v, "executor.stall_retries", 0, 100).unwrap_or(out.retries as u64) as u32;
+        out.retries = c
+            .uint(v, "executor.stall_retries", 0, 100)
+            .unwrap_or(out.retries as u64) as u32;
     }
     out
 }
@@ -815,7 +1146,11 @@ fn executor(c: &mut Checker<'_>, v: &Value) -> Option<SlurmOptions> {
             Value::String(s) => Some(s.clone()),
             Value::Number(n) => Some(n.to_string()),
             _ => {
-                c.at_value(&format!("executor.{k}"), format!("`executor.{k}` must be text, found {}", show(v)), None);
+                c.at_value(
+                    &format!("executor.{k}"),
+                    format!("`executor.{k}` must be text, found {}", show(v)),
+                    None,
+                );
                 None
             }
         }
@@ -824,7 +1159,11 @@ fn executor(c: &mut Checker<'_>, v: &Value) -> Option<SlurmOptions> {
         None | Some("local") => false,
         Some("slurm") => true,
         Some(other) => {
-            c.at_value("executor.kind", format!("unknown executor `{other}`"), Some("use local or slurm".into()));
+            c.at_value(
+                "executor.kind",
+                format!("unknown executor `{other}`"),
+                Some("use local or slurm".into()),
+            );
             false
         }
     };
@@ -836,7 +1175,9 @@ fn executor(c: &mut Checker<'_>, v: &Value) -> Option<SlurmOptions> {
         o.cpus = c.uint(v, "executor.cpus", 1, 1024).unwrap_or(1) as u32;
     }
     if let Some(v) = m.get("signal_before") {
-        o.signal_s = c.uint(v, "executor.signal_before", 0, 86_400).unwrap_or(300) as u32;
+        o.signal_s = c
+            .uint(v, "executor.signal_before", 0, 86_400)
+            .unwrap_or(300) as u32;
     }
     if let Some(v) = m.get("max_requeues") {
         o.max_requeues = c.uint(v, "executor.max_requeues", 0, 100).unwrap_or(3) as u32;
@@ -846,7 +1187,12 @@ fn executor(c: &mut Checker<'_>, v: &Value) -> Option<SlurmOptions> {
     }
     if let Some(v) = m.get("sbatch_args") {
         match v.as_sequence() {
-            Some(list) if list.iter().all(|a| a.is_string()) => o.extra = list.iter().filter_map(|a| a.as_str().map(str::to_owned)).collect(),
+            Some(list) if list.iter().all(|a| a.is_string()) => {
+                o.extra = list
+                    .iter()
+                    .filter_map(|a| a.as_str().map(str::to_owned))
+                    .collect()
+            }
             _ => c.at_value(
                 "executor.sbatch_args",
                 "`executor.sbatch_args` must be a list of sbatch arguments",
@@ -858,7 +1204,10 @@ fn executor(c: &mut Checker<'_>, v: &Value) -> Option<SlurmOptions> {
 }
 
 fn show(v: &Value) -> String {
-    serde_yaml::to_string(v).unwrap_or_default().trim().to_owned()
+    serde_yaml::to_string(v)
+        .unwrap_or_default()
+        .trim()
+        .to_owned()
 }
 
 /// Parses `stage[v1,v2]@N`.
@@ -869,7 +1218,12 @@ pub fn parse_ref(s: &str) -> Option<Ref> {
     };
     let (stage, vars) = match body.split_once('[') {
         Some((stage, rest)) => {
-            let vars: Vec<String> = rest.strip_suffix(']')?.split(',').map(|v| v.trim().to_owned()).filter(|v| !v.is_empty()).collect();
+            let vars: Vec<String> = rest
+                .strip_suffix(']')?
+                .split(',')
+                .map(|v| v.trim().to_owned())
+                .filter(|v| !v.is_empty())
+                .collect();
             if vars.is_empty() {
                 return None;
             }
@@ -878,10 +1232,18 @@ pub fn parse_ref(s: &str) -> Option<Ref> {
         // A stage without for_each variables is named alone.
         None => (body, Vec::new()),
     };
-    if stage.is_empty() || !stage.chars().all(|c| c.is_alphanumeric() || c == '_' || c == '-') {
+    if stage.is_empty()
+        || !stage
+            .chars()
+            .all(|c| c.is_alphanumeric() || c == '_' || c == '-')
+    {
         return None;
     }
-    Some(Ref { stage: stage.to_owned(), vars, iteration })
+    Some(Ref {
+        stage: stage.to_owned(),
+        vars,
+        iteration,
+    })
 }
 
 /// Parses `a != b` / `a == b`.
@@ -895,7 +1257,11 @@ fn parse_filter(s: &str) -> Option<Filter> {
     };
     let (l, r) = s.split_once(op)?;
     let (l, r) = (l.trim(), r.trim());
-    (!l.is_empty() && !r.is_empty()).then(|| Filter { left: l.to_owned(), right: r.to_owned(), equal })
+    (!l.is_empty() && !r.is_empty()).then(|| Filter {
+        left: l.to_owned(),
+        right: r.to_owned(),
+        equal,
+    })
 }
 
 /// Every binding of a stage's axes that passes its filters, as var → task.
@@ -913,14 +1279,26 @@ pub fn bindings(stage: &Stage) -> Vec<BTreeMap<String, Task>> {
             })
             .collect();
     }
-    out.retain(|b| stage.filters.iter().all(|f| (b.get(&f.left) == b.get(&f.right)) == f.equal));
+    out.retain(|b| {
+        stage
+            .filters
+            .iter()
+            .all(|f| (b.get(&f.left) == b.get(&f.right)) == f.equal)
+    });
     out
 }
 
 /// Reads and validates a spec file: a regular file of at most
 /// `file::SPEC` bytes (see `input::file`), in UTF-8.
 pub fn load(path: &Path) -> Result<Spec, SpecErrors> {
-    let one = |at: Location, message: String, hint: Option<String>| SpecErrors(vec![SpecError { file: path.to_owned(), at, message, hint }]);
+    let one = |at: Location, message: String, hint: Option<String>| {
+        SpecErrors(vec![SpecError {
+            file: path.to_owned(),
+            at,
+            message,
+            hint,
+        }])
+    };
     let top = Location { line: 1, col: 1 };
     match file::read_text(path, file::SPEC) {
         Ok(text) => parse(&text, path),
@@ -944,16 +1322,28 @@ pub fn load(path: &Path) -> Result<Spec, SpecErrors> {
 /// The spec's YAML as one document of unique keys, or why it is not.
 fn read_yaml(text: &str, file: &Path) -> Result<(Value, Spans), SpecErrors> {
     let spans = Spans::index(text);
-    let located = |at: Location, message: String, hint: Option<String>| SpecError { file: file.to_owned(), at, message, hint };
+    let located = |at: Location, message: String, hint: Option<String>| SpecError {
+        file: file.to_owned(),
+        at,
+        message,
+        hint,
+    };
     if !spans.duplicates.is_empty() {
         let errors = spans
             .duplicates
             .iter()
             .map(|d| {
-                let within = if d.path.is_empty() { "at the top level".to_owned() } else { format!("in `{}`", d.path) };
+                let within = if d.path.is_empty() {
+                    "at the top level".to_owned()
+                } else {
+                    format!("in `{}`", d.path)
+                };
                 located(
                     d.again,
-                    format!("duplicate key `{}` {within}, first given on line {}", d.key, d.first.line),
+                    format!(
+                        "duplicate key `{}` {within}, first given on line {}",
+                        d.key, d.first.line
+                    ),
                     Some("give each key once; remove or rename one of them".into()),
                 )
             })
@@ -970,8 +1360,19 @@ fn read_yaml(text: &str, file: &Path) -> Result<(Value, Spans), SpecErrors> {
     let root: Value = match serde_yaml::from_str(text) {
         Ok(v) => v,
         Err(e) => {
-            let at = e.location().map(|l| Location { line: l.line(), col: l.column() }).unwrap_or(Location { line: 1, col: 1 });
-            return Err(SpecErrors(vec![SpecError { file: file.to_owned(), at, message: format!("not valid YAML: {e}"), hint: None }]));
+            let at = e
+                .location()
+                .map(|l| Location {
+                    line: l.line(),
+                    col: l.column(),
+                })
+                .unwrap_or(Location { line: 1, col: 1 });
+            return Err(SpecErrors(vec![SpecError {
+                file: file.to_owned(),
+                at,
+                message: format!("not valid YAML: {e}"),
+                hint: None,
+            }]));
         }
     };
     Ok((root, spans))
@@ -1002,28 +1403,62 @@ pub fn parse(text: &str, file: &Path) -> Result<Spec, SpecErrors> {
     // A byte-order mark is not part of the YAML (and would hide the first key).
     let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let (root, spans) = read_yaml(text, file)?;
-    let mut c = Checker { file: file.to_owned(), spans: &spans, errors: Vec::new(), recordings: BTreeMap::new(), loaded: Vec::new(), broken: BTreeSet::new() };
+    let mut c = Checker {
+        file: file.to_owned(),
+        spans: &spans,
+        errors: Vec::new(),
+        recordings: BTreeMap::new(),
+        loaded: Vec::new(),
+        broken: BTreeSet::new(),
+    };
     let empty = Mapping::new();
-    let top = c.mapping(&root, "", "tasks, seeds, defaults and stages").unwrap_or(&empty).clone();
+    let top = c
+        .mapping(&root, "", "tasks, seeds, defaults and stages")
+        .unwrap_or(&empty)
+        .clone();
     c.keys(&top, "", TOP_KEYS);
     c.recordings(&top, file.parent().unwrap_or(Path::new(".")));
     let (list, short) = c.tasks(&top);
     let tasks = Tasks { list, short };
     let seeds = c.seeds(&top);
-    let workers = top.get("workers").and_then(|v| c.uint(v, "workers", 1, 256)).map(|n| n as usize);
+    let workers = top
+        .get("workers")
+        .and_then(|v| c.uint(v, "workers", 1, 256))
+        .map(|n| n as usize);
     let checkpoints = c.checkpoints(&top);
     let executor = top.get("executor").and_then(|v| executor(&mut c, v));
-    let stall = top.get("executor").map(|v| stall_settings(&mut c, v)).unwrap_or_default();
+    let stall = top
+        .get("executor")
+        .map(|v| stall_settings(&mut c, v))
+        .unwrap_or_default();
     let mut defaults = c.defaults(&top);
     let stage_map = c.stage_map(&top);
-    let stages: Vec<Stage> = stage_map.iter().filter_map(|(name, body)| c.stage(&key_str(name), body, &tasks, &mut defaults)).collect();
+    let stages: Vec<Stage> = stage_map
+        .iter()
+        .filter_map(|(name, body)| c.stage(&key_str(name), body, &tasks, &mut defaults))
+        .collect();
     if let (Some(items), Some(longest)) = (&defaults.eval_at, defaults.longest_inheriting) {
-        c.eval_at_within(items, "defaults.dqn.eval_at", longest, "the longest training run that uses it");
+        c.eval_at_within(
+            items,
+            "defaults.dqn.eval_at",
+            longest,
+            "the longest training run that uses it",
+        );
     }
     let declared: Vec<String> = stage_map.keys().map(key_str).collect();
     check_references(&mut c, &stages, &declared);
     if c.errors.is_empty() {
-        Ok(Spec { file: file.to_owned(), recordings: c.loaded, tasks: tasks.list, seeds, workers, checkpoints, executor, stall, stages })
+        Ok(Spec {
+            file: file.to_owned(),
+            recordings: c.loaded,
+            tasks: tasks.list,
+            seeds,
+            workers,
+            checkpoints,
+            executor,
+            stall,
+            stages,
+        })
     } else {
         let mut errors = c.errors;
         errors.sort_by_key(|e| e.at);
@@ -1033,7 +1468,9 @@ pub fn parse(text: &str, file: &Path) -> Result<Spec, SpecErrors> {
 }
 
 fn check_curve_tasks(c: &mut Checker<'_>, stage: &Stage) {
-    let StageJob::Train(t) = &stage.job else { return };
+    let StageJob::Train(t) = &stage.job else {
+        return;
+    };
     for b in bindings(stage) {
         let own = resolve(&t.task, &b);
         for (i, expr) in t.curve_on.iter().enumerate() {
@@ -1056,10 +1493,18 @@ fn check_recording_spans(c: &mut Checker<'_>, stage: &Stage) {
     let (uses, sim): (Vec<(String, &TaskExpr)>, &SimParams) = match &stage.job {
         StageJob::Train(t) => {
             let mut uses = vec![(format!("stages.{}.train.task", stage.name), &t.task)];
-            uses.extend(t.curve_on.iter().enumerate().map(|(i, e)| (format!("stages.{}.train.curve_on.{i}", stage.name), e)));
+            uses.extend(
+                t.curve_on
+                    .iter()
+                    .enumerate()
+                    .map(|(i, e)| (format!("stages.{}.train.curve_on.{i}", stage.name), e)),
+            );
             (uses, &t.sim)
         }
-        StageJob::Evaluate(e) => (vec![(format!("stages.{}.evaluate.task", stage.name), &e.task)], &e.sim),
+        StageJob::Evaluate(e) => (
+            vec![(format!("stages.{}.evaluate.task", stage.name), &e.task)],
+            &e.sim,
+        ),
     };
     if sim.validate().is_err() {
         return; // reported where the parameters are
@@ -1068,10 +1513,16 @@ fn check_recording_spans(c: &mut Checker<'_>, stage: &Stage) {
     for b in bindings(stage) {
         for (path, expr) in &uses {
             let task = resolve(expr, &b);
-            let Some((_, recording)) = c.loaded.iter().find(|(t, _)| *t == task) else { continue };
+            let Some((_, recording)) = c.loaded.iter().find(|(t, _)| *t == task) else {
+                continue;
+            };
             if let Err(e) = recording.fits(sim) {
                 if reported.insert(task.name().to_owned()) {
-                    let message = format!("recording `{}` cannot be replayed here: {}", task.name(), e.to_string().replace('\n', "\n      "));
+                    let message = format!(
+                        "recording `{}` cannot be replayed here: {}",
+                        task.name(),
+                        e.to_string().replace('\n', "\n      ")
+                    );
                     c.at_value(path, message, None);
                 }
             }
@@ -1088,7 +1539,11 @@ pub fn resolve(expr: &TaskExpr, b: &BTreeMap<String, Task>) -> Task {
 }
 
 fn check_references(c: &mut Checker<'_>, stages: &[Stage], declared: &[String]) {
-    let index: HashMap<&str, usize> = stages.iter().enumerate().map(|(i, s)| (s.name.as_str(), i)).collect();
+    let index: HashMap<&str, usize> = stages
+        .iter()
+        .enumerate()
+        .map(|(i, s)| (s.name.as_str(), i))
+        .collect();
     let mut graph = DiGraph::<usize, ()>::new();
     let nodes: Vec<_> = (0..stages.len()).map(|i| graph.add_node(i)).collect();
     for (i, stage) in stages.iter().enumerate() {
@@ -1113,20 +1568,48 @@ fn check_references(c: &mut Checker<'_>, stages: &[Stage], declared: &[String]) 
         graph.add_edge(nodes[i], nodes[j], ());
         let target = &stages[j];
         let StageJob::Train(tt) = &target.job else {
-            c.at_value(&path, format!("`{}` is an evaluate stage; only train stages have models", r.stage), None);
+            c.at_value(
+                &path,
+                format!(
+                    "`{}` is an evaluate stage; only train stages have models",
+                    r.stage
+                ),
+                None,
+            );
             continue;
         };
         if r.vars.len() != target.axes.len() {
             c.at_value(
                 &path,
-                format!("`{}` has {} for_each variable(s), the reference gives {}", r.stage, target.axes.len(), r.vars.len()),
-                Some(format!("write {}[{}]", r.stage, target.axes.iter().map(|(v, _)| v.as_str()).collect::<Vec<_>>().join(","))),
+                format!(
+                    "`{}` has {} for_each variable(s), the reference gives {}",
+                    r.stage,
+                    target.axes.len(),
+                    r.vars.len()
+                ),
+                Some(format!(
+                    "write {}[{}]",
+                    r.stage,
+                    target
+                        .axes
+                        .iter()
+                        .map(|(v, _)| v.as_str())
+                        .collect::<Vec<_>>()
+                        .join(",")
+                )),
             );
             continue;
         }
         let vars: Vec<&str> = stage.axes.iter().map(|(v, _)| v.as_str()).collect();
         if let Some(bad) = r.vars.iter().find(|v| !vars.contains(&v.as_str())) {
-            c.at_value(&path, format!("`{bad}` is not a for_each variable of stage `{}`", stage.name), Some(variables_here(&vars)));
+            c.at_value(
+                &path,
+                format!(
+                    "`{bad}` is not a for_each variable of stage `{}`",
+                    stage.name
+                ),
+                Some(variables_here(&vars)),
+            );
             continue;
         }
         if let Some(n) = r.iteration {
@@ -1147,13 +1630,27 @@ fn check_references(c: &mut Checker<'_>, stages: &[Stage], declared: &[String]) 
         let there = bindings(target);
         for b in bindings(stage) {
             let wanted: Vec<Task> = r.vars.iter().map(|v| b[v].clone()).collect();
-            let found = there.iter().any(|tb| target.axes.iter().zip(&wanted).all(|((var, _), t)| tb[var] == *t));
+            let found = there.iter().any(|tb| {
+                target
+                    .axes
+                    .iter()
+                    .zip(&wanted)
+                    .all(|((var, _), t)| tb[var] == *t)
+            });
             if !found {
-                let shown: Vec<String> = target.axes.iter().zip(&wanted).map(|((v, _), t)| format!("{v}={t}")).collect();
+                let shown: Vec<String> = target
+                    .axes
+                    .iter()
+                    .zip(&wanted)
+                    .map(|((v, _), t)| format!("{v}={t}"))
+                    .collect();
                 c.at_value(
                     &path,
                     format!("`{}` has no job for {}", r.stage, shown.join(", ")),
-                    Some(format!("widen `{}`'s for_each, or narrow this stage's", r.stage)),
+                    Some(format!(
+                        "widen `{}`'s for_each, or narrow this stage's",
+                        r.stage
+                    )),
                 );
                 break;
             }
@@ -1162,12 +1659,18 @@ fn check_references(c: &mut Checker<'_>, stages: &[Stage], declared: &[String]) 
     for scc in kosaraju_scc(&graph) {
         let cyclic = scc.len() > 1 || graph.contains_edge(scc[0], scc[0]);
         if cyclic {
-            let mut names: Vec<&str> = scc.iter().map(|n| stages[graph[*n]].name.as_str()).collect();
+            let mut names: Vec<&str> = scc
+                .iter()
+                .map(|n| stages[graph[*n]].name.as_str())
+                .collect();
             names.sort();
             let first = names[0];
             c.at_key(
                 &format!("stages.{first}"),
-                format!("stages depend on each other in a cycle: {}", names.join(" → ")),
+                format!(
+                    "stages depend on each other in a cycle: {}",
+                    names.join(" → ")
+                ),
                 Some("a stage can only use models of stages that do not depend on it".into()),
             );
         }
@@ -1185,18 +1688,36 @@ mod tests {
     #[test]
     fn stall_settings_apply_to_either_executor_and_default_to_the_cost_model() {
         let s = spec("{ kind: local }").unwrap();
-        assert_eq!(s.stall, StallSettings { timeout_s: None, retries: 2 });
+        assert_eq!(
+            s.stall,
+            StallSettings {
+                timeout_s: None,
+                retries: 2
+            }
+        );
         assert!(s.executor.is_none());
         let s = spec("{ stall_timeout: 2.5, stall_retries: 0 }").unwrap();
-        assert_eq!(s.stall, StallSettings { timeout_s: Some(2.5), retries: 0 });
+        assert_eq!(
+            s.stall,
+            StallSettings {
+                timeout_s: Some(2.5),
+                retries: 0
+            }
+        );
         let s = spec("{ kind: slurm, stall_timeout: 600 }").unwrap();
-        assert_eq!((s.stall.timeout_s, s.executor.is_some()), (Some(600.0), true));
+        assert_eq!(
+            (s.stall.timeout_s, s.executor.is_some()),
+            (Some(600.0), true)
+        );
     }
 
     #[test]
     fn a_stall_timeout_must_be_a_positive_finite_number_of_seconds() {
         for (given, says) in [
-            ("0", "`executor.stall_timeout` = 0: must be a positive number of seconds"),
+            (
+                "0",
+                "`executor.stall_timeout` = 0: must be a positive number of seconds",
+            ),
             ("-3", "= -3: must be a positive"),
             (".inf", "= inf: must be a finite number of seconds"),
             (".nan", "= NaN: must be a finite number"),
@@ -1204,13 +1725,25 @@ mod tests {
             ("soon", "must be a number of seconds, found soon"),
             ("[5]", "must be a number of seconds"),
         ] {
-            let errors = spec(&format!("{{ stall_timeout: {given} }}")).unwrap_err().0;
+            let errors = spec(&format!("{{ stall_timeout: {given} }}"))
+                .unwrap_err()
+                .0;
             assert_eq!(errors.len(), 1, "{given}: {errors:?}");
             let text = errors[0].to_string();
-            assert!(text.starts_with("s.yaml:1:28: ") && text.contains(says) && text.contains("hint: give the seconds"), "{given}: {text}");
+            assert!(
+                text.starts_with("s.yaml:1:28: ")
+                    && text.contains(says)
+                    && text.contains("hint: give the seconds"),
+                "{given}: {text}"
+            );
         }
         let errors = spec("{ stall_retries: -1 }").unwrap_err().0;
-        assert!(errors[0].to_string().contains("`executor.stall_retries` must be a whole number"), "{errors:?}");
+        assert!(
+            errors[0]
+                .to_string()
+                .contains("`executor.stall_retries` must be a whole number"),
+            "{errors:?}"
+        );
         assert_eq!(check_stall_timeout(0.5), Ok(0.5));
     }
 }

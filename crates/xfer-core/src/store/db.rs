@@ -41,7 +41,10 @@ pub enum StoreError {
     #[error("cannot open the database {db}: {source}")]
     Open { db: String, source: sqlx::Error },
     #[error("cannot migrate the database {db}: {source}")]
-    Migrate { db: String, source: sqlx::migrate::MigrateError },
+    Migrate {
+        db: String,
+        source: sqlx::migrate::MigrateError,
+    },
     #[error("database error: {0}")]
     Sql(sqlx::Error),
     #[error("the database stayed locked by another process for {minutes} min: {0}\n  (hint: end the other session's transaction (a sqlite3 shell, a notebook, a DB browser); `xfer run` then carries on where it stopped, nothing is lost)", minutes = LOCK_WAIT.as_secs() / 60)]
@@ -53,9 +56,15 @@ pub enum StoreError {
     #[error("no database at {0}\n  (hint: run `xfer run SPEC` first, or pass --db PATH or --db postgres://…)")]
     Missing(String),
     #[error("cannot use {path}: {source}")]
-    Io { path: std::path::PathBuf, source: std::io::Error },
+    Io {
+        path: std::path::PathBuf,
+        source: std::io::Error,
+    },
     #[error("`xfer sql` runs read-only statements only; refused: {statement}\n  (hint: {why}; query the tables and views with SELECT, or copy the database to change it)")]
-    NotReadOnly { statement: String, why: &'static str },
+    NotReadOnly {
+        statement: String,
+        why: &'static str,
+    },
     #[error("invalid SQL: {0}")]
     BadSql(String),
     #[error("cannot write to {db}: {why}\n  (hint: `xfer run` needs a role that may create tables there; `xfer sql`, `status` and `report` work with a read-only role)")]
@@ -134,9 +143,14 @@ pub const RECONNECT_WAIT: Duration = Duration::from_secs(10 * 60);
 /// rather than that a statement failed.
 pub fn connection_lost(e: &sqlx::Error) -> bool {
     match e {
-        sqlx::Error::Io(_) | sqlx::Error::Protocol(_) | sqlx::Error::PoolClosed | sqlx::Error::WorkerCrashed => true,
+        sqlx::Error::Io(_)
+        | sqlx::Error::Protocol(_)
+        | sqlx::Error::PoolClosed
+        | sqlx::Error::WorkerCrashed => true,
         // Class 08 (connection exception) and 57P (operator intervention: shutdown, crash, cannot connect now).
-        sqlx::Error::Database(d) => d.code().is_some_and(|c| c.starts_with("08") || c.starts_with("57P")),
+        sqlx::Error::Database(d) => d
+            .code()
+            .is_some_and(|c| c.starts_with("08") || c.starts_with("57P")),
         _ => false,
     }
 }
@@ -188,7 +202,9 @@ pub fn is_locked(e: &sqlx::Error) -> bool {
 fn sqlite_code(e: &sqlx::Error) -> Option<i32> {
     match e {
         sqlx::Error::Database(d) if d.try_downcast_ref::<sqlx::sqlite::SqliteError>().is_some() => {
-            d.code().and_then(|c| c.parse::<i32>().ok()).map(|c| c & 0xff)
+            d.code()
+                .and_then(|c| c.parse::<i32>().ok())
+                .map(|c| c & 0xff)
         }
         _ => None,
     }
@@ -219,7 +235,10 @@ impl LockWait {
 
     fn done(&self, db: &str) {
         if let Some(t) = self.since {
-            eprintln!("xfer: the database {db} is free again after {:.0} s; carrying on", t.elapsed().as_secs_f64());
+            eprintln!(
+                "xfer: the database {db} is free again after {:.0} s; carrying on",
+                t.elapsed().as_secs_f64()
+            );
         }
     }
 }
@@ -248,12 +267,17 @@ macro_rules! put_checkpoint {
 }
 
 fn now() -> String {
-    let t = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap_or_default();
+    let t = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap_or_default();
     format!("{}.{:03}", t.as_secs(), t.subsec_millis())
 }
 
 fn runtime() -> tokio::runtime::Runtime {
-    tokio::runtime::Builder::new_current_thread().enable_all().build().expect("tokio runtime")
+    tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .expect("tokio runtime")
 }
 
 impl Store {
@@ -265,13 +289,24 @@ impl Store {
                 let (pool, lock) = rt.block_on(sqlite::open_writer(path))?;
                 (Pool::Sqlite(pool), Some(lock))
             }
-            Location::Postgres(url) => (Pool::PostgresWriter(RefCell::new(rt.block_on(postgres::open_writer(url))?)), None),
+            Location::Postgres(url) => (
+                Pool::PostgresWriter(RefCell::new(rt.block_on(postgres::open_writer(url))?)),
+                None,
+            ),
         };
         let url = match db {
             Location::Postgres(url) => Some(url.clone()),
             Location::Sqlite(_) => None,
         };
-        Ok(Store { rt, pool, attempts: HashMap::new(), sweep: None, _lock: lock, name: db.to_string(), url })
+        Ok(Store {
+            rt,
+            pool,
+            attempts: HashMap::new(),
+            sweep: None,
+            _lock: lock,
+            name: db.to_string(),
+            url,
+        })
     }
 
     /// Whether a store is there: the file exists, or the server's database
@@ -294,7 +329,15 @@ impl Store {
             Location::Sqlite(path) => Pool::Sqlite(rt.block_on(sqlite::open_reader(path))?),
             Location::Postgres(url) => Pool::Postgres(rt.block_on(postgres::open_reader(url))?),
         };
-        Ok(Store { rt, pool, attempts: HashMap::new(), sweep: None, _lock: None, name: db.to_string(), url: None })
+        Ok(Store {
+            rt,
+            pool,
+            attempts: HashMap::new(),
+            sweep: None,
+            _lock: None,
+            name: db.to_string(),
+            url: None,
+        })
     }
 
     /// After the PostgreSQL writer's connection was lost (`connection_lost`),
@@ -304,7 +347,9 @@ impl Store {
     /// when `e` is not such a loss. Another run that took the lock meanwhile
     /// ends this one (`StoreError::Busy`, exit 4).
     fn reconnect(&self, e: &sqlx::Error) -> Result<bool, StoreError> {
-        let (Pool::PostgresWriter(conn), Some(url)) = (&self.pool, &self.url) else { return Ok(false) };
+        let (Pool::PostgresWriter(conn), Some(url)) = (&self.pool, &self.url) else {
+            return Ok(false);
+        };
         if !connection_lost(e) {
             return Ok(false);
         }
@@ -366,7 +411,12 @@ impl Store {
 
     /// Records the recordings a spec uses, every job and stage entry of
     /// the plan (new jobs as pending).
-    pub fn record_plan(&mut self, spec_file: &str, recordings: &[RecordingRow], plan: &Plan) -> Result<(), StoreError> {
+    pub fn record_plan(
+        &mut self,
+        spec_file: &str,
+        recordings: &[RecordingRow],
+        plan: &Plan,
+    ) -> Result<(), StoreError> {
         let t = now();
         let sha = |task: &Task| match task {
             Task::Recorded(r) => Some(r.sha256.clone()),
@@ -455,9 +505,17 @@ impl Store {
         let row: Option<(String, i64, Option<String>, i64)> = on_pool!(self, pool => {
             sqlx::query_as("SELECT status, progress, checkpoint_sha256, journal_offset FROM jobs WHERE id = $1").bind(id.as_str()).fetch_optional(pool).await
         })?;
-        let Some((status, progress, checkpoint_sha256, offset)) = row else { return Ok(None) };
-        let status = JobStatus::parse(&status).ok_or_else(|| sqlx::Error::Decode(format!("unknown job status `{status}`").into()))?;
-        Ok(Some(JobState { status, progress, checkpoint_sha256, journal_offset: offset as u64 }))
+        let Some((status, progress, checkpoint_sha256, offset)) = row else {
+            return Ok(None);
+        };
+        let status = JobStatus::parse(&status)
+            .ok_or_else(|| sqlx::Error::Decode(format!("unknown job status `{status}`").into()))?;
+        Ok(Some(JobState {
+            status,
+            progress,
+            checkpoint_sha256,
+            journal_offset: offset as u64,
+        }))
     }
 
     /// The stored checkpoints of a run: iteration → SHA-256.
@@ -473,7 +531,14 @@ impl Store {
         let rows: Vec<(String, String, Option<i64>)> = on_pool!(self, pool => {
             sqlx::query_as("SELECT job_id, name, slurm_id FROM submissions WHERE state = 'submitted' ORDER BY submitted_at, name").fetch_all(pool).await
         })?;
-        Ok(rows.into_iter().map(|(job, name, slurm_id)| OpenSubmission { job: JobId::new(job), name, slurm_id: slurm_id.map(|i| i as u64) }).collect())
+        Ok(rows
+            .into_iter()
+            .map(|(job, name, slurm_id)| OpenSubmission {
+                job: JobId::new(job),
+                name,
+                slurm_id: slurm_id.map(|i| i as u64),
+            })
+            .collect())
     }
 
     /// How many submissions each job has had (names count them).
@@ -481,7 +546,10 @@ impl Store {
         let rows: Vec<(String, i64)> = on_pool!(self, pool => {
             sqlx::query_as("SELECT job_id, COUNT(*) FROM submissions GROUP BY job_id").fetch_all(pool).await
         })?;
-        Ok(rows.into_iter().map(|(j, n)| (JobId::new(j), n as usize)).collect())
+        Ok(rows
+            .into_iter()
+            .map(|(j, n)| (JobId::new(j), n as usize))
+            .collect())
     }
 
     /// Marks submissions as ended (gone from the cluster, or cancelled).
@@ -498,7 +566,14 @@ impl Store {
 
     /// Records a checkpoint found on disk without a journal entry (verified
     /// by its own hash by the caller).
-    pub fn adopt_checkpoint(&mut self, job: &JobId, iteration: u64, path: &Path, sha256: &str, numerics: Option<&str>) -> Result<(), StoreError> {
+    pub fn adopt_checkpoint(
+        &mut self,
+        job: &JobId,
+        iteration: u64,
+        path: &Path,
+        sha256: &str,
+        numerics: Option<&str>,
+    ) -> Result<(), StoreError> {
         on_pool!(self, pool => {
             let mut tx = pool.begin().await?;
             put_checkpoint!(tx, job, iteration, path, sha256, numerics);
@@ -509,7 +584,12 @@ impl Store {
 
     /// Marks a run done from its verified final checkpoint (found on disk
     /// when its journal's last word was cut off).
-    pub fn mark_done(&mut self, job: &JobId, iteration: u64, sha256: &str) -> Result<(), StoreError> {
+    pub fn mark_done(
+        &mut self,
+        job: &JobId,
+        iteration: u64,
+        sha256: &str,
+    ) -> Result<(), StoreError> {
         let t = now();
         on_pool!(self, pool => {
             sqlx::query("UPDATE jobs SET status = 'done', checkpoint_sha256 = $2, progress = CASE WHEN progress > $3 THEN progress ELSE $3 END, updated_at = $4 WHERE id = $1")
@@ -525,7 +605,13 @@ impl Store {
     }
 
     /// The job a stage entry was answered by before this plan, if any.
-    pub fn previous_entry_job(&self, spec_file: &str, stage: &str, bindings: &str, seed: u64) -> Result<Option<JobId>, StoreError> {
+    pub fn previous_entry_job(
+        &self,
+        spec_file: &str,
+        stage: &str,
+        bindings: &str,
+        seed: u64,
+    ) -> Result<Option<JobId>, StoreError> {
         let job: Option<String> = on_pool!(self, pool => {
             sqlx::query_scalar("SELECT job_id FROM stage_jobs WHERE spec_file = $1 AND stage = $2 AND bindings = $3 AND seed = $4")
                 .bind(spec_file)
@@ -539,7 +625,11 @@ impl Store {
     }
 
     /// The stored checkpoint hash of a run at an iteration.
-    pub fn checkpoint_sha(&self, job: &JobId, iteration: u64) -> Result<Option<String>, StoreError> {
+    pub fn checkpoint_sha(
+        &self,
+        job: &JobId,
+        iteration: u64,
+    ) -> Result<Option<String>, StoreError> {
         Ok(on_pool!(self, pool => {
             sqlx::query_scalar("SELECT sha256 FROM checkpoints WHERE job_id = $1 AND iteration = $2").bind(job.as_str()).bind(iteration as i64).fetch_optional(pool).await
         })?)
@@ -560,7 +650,16 @@ impl Store {
             .fetch_all(pool)
             .await
         })?;
-        Ok(rows.into_iter().map(|(stage, entries, done, running, failed)| StageProgress { stage, entries, done, running, failed }).collect())
+        Ok(rows
+            .into_iter()
+            .map(|(stage, entries, done, running, failed)| StageProgress {
+                stage,
+                entries,
+                done,
+                running,
+                failed,
+            })
+            .collect())
     }
 
     /// Records one event; each is one transaction, so a crash between two
@@ -598,7 +697,11 @@ impl Store {
                 })?;
             }
             JobEvent::Journal { job, batch } => self.ingest(job, batch)?,
-            JobEvent::Submitted { job, name, slurm_id } => {
+            JobEvent::Submitted {
+                job,
+                name,
+                slurm_id,
+            } => {
                 on_pool!(self, pool => {
                     sqlx::query(
                         "INSERT INTO submissions (name, job_id, slurm_id, submitted_at, state) VALUES ($1, $2, $3, $4, 'submitted')
@@ -613,7 +716,9 @@ impl Store {
                     .map(drop)
                 })?;
             }
-            JobEvent::Exited { job, exit, stderr, .. } => {
+            JobEvent::Exited {
+                job, exit, stderr, ..
+            } => {
                 // A stalled attempt leaves its job failed until a retry starts it again.
                 let (status, attempt) = match exit {
                     Exit::Done => (JobStatus::Done, "done"),
@@ -621,7 +726,14 @@ impl Store {
                     Exit::Failed(_) => (JobStatus::Failed, "failed"),
                     Exit::Stalled { .. } => (JobStatus::Failed, "stalled"),
                 };
-                self.close(job, status, attempt, exit.error().as_deref(), Some(stderr), &t)?
+                self.close(
+                    job,
+                    status,
+                    attempt,
+                    exit.error().as_deref(),
+                    Some(stderr),
+                    &t,
+                )?
             }
         }
         Ok(())
@@ -707,7 +819,15 @@ impl Store {
         Ok(())
     }
 
-    fn close(&mut self, job: &JobId, status: JobStatus, attempt_status: &str, error: Option<&str>, stderr: Option<&str>, t: &str) -> Result<(), StoreError> {
+    fn close(
+        &mut self,
+        job: &JobId,
+        status: JobStatus,
+        attempt_status: &str,
+        error: Option<&str>,
+        stderr: Option<&str>,
+        t: &str,
+    ) -> Result<(), StoreError> {
         let attempt = self.attempts.remove(job);
         on_pool!(self, pool => {
             let mut tx = pool.begin().await?;
@@ -744,8 +864,12 @@ impl Store {
                 self.rt.block_on(sqlite::check_read_only(pool, sql))?;
                 self.query(sql)
             }
-            Pool::Postgres(pool) => self.rt.block_on(async { postgres::query_read_only(&mut *pool.acquire().await?, sql).await }),
-            Pool::PostgresWriter(conn) => self.rt.block_on(postgres::query_read_only(&mut conn.borrow_mut(), sql)),
+            Pool::Postgres(pool) => self.rt.block_on(async {
+                postgres::query_read_only(&mut *pool.acquire().await?, sql).await
+            }),
+            Pool::PostgresWriter(conn) => self
+                .rt
+                .block_on(postgres::query_read_only(&mut conn.borrow_mut(), sql)),
         }
     }
 
@@ -755,7 +879,8 @@ impl Store {
     where
         T: for<'r> sqlx::FromRow<'r, SqliteRow> + for<'r> sqlx::FromRow<'r, PgRow> + Send + Unpin,
     {
-        let rows: Vec<T> = on_pool!(self, pool => sqlx::query_as::<_, T>(sql).fetch_all(pool).await)?;
+        let rows: Vec<T> =
+            on_pool!(self, pool => sqlx::query_as::<_, T>(sql).fetch_all(pool).await)?;
         Ok(rows)
     }
 
@@ -771,7 +896,9 @@ impl Store {
                 postgres::table(&rows)
             }
             Pool::PostgresWriter(conn) => {
-                let rows = self.rt.block_on(sqlx::query(sql).fetch_all(&mut *conn.borrow_mut()))?;
+                let rows = self
+                    .rt
+                    .block_on(sqlx::query(sql).fetch_all(&mut *conn.borrow_mut()))?;
                 postgres::table(&rows)
             }
         }
@@ -781,7 +908,11 @@ impl Store {
 fn sqlite_table(rows: &[SqliteRow]) -> Result<Table, StoreError> {
     let mut table = Table::default();
     if let Some(first) = rows.first() {
-        table.columns = first.columns().iter().map(|c| c.name().to_owned()).collect();
+        table.columns = first
+            .columns()
+            .iter()
+            .map(|c| c.name().to_owned())
+            .collect();
     }
     for row in rows {
         let mut cells = Vec::new();
@@ -822,9 +953,11 @@ pub fn render(t: &Table, format: Format) -> String {
             let mut w = csv::Writer::from_writer(Vec::new());
             w.write_record(&t.columns).expect("writing to memory");
             for r in &t.rows {
-                w.write_record(r.iter().map(|c| c.as_deref().unwrap_or(""))).expect("writing to memory");
+                w.write_record(r.iter().map(|c| c.as_deref().unwrap_or("")))
+                    .expect("writing to memory");
             }
-            String::from_utf8(w.into_inner().expect("writing to memory")).expect("CSV of UTF-8 fields")
+            String::from_utf8(w.into_inner().expect("writing to memory"))
+                .expect("CSV of UTF-8 fields")
         }
         Format::Json => {
             let rows: Vec<serde_json::Value> = t
@@ -853,10 +986,26 @@ pub fn render(t: &Table, format: Format) -> String {
             }
             let cell = |c: &Option<String>| c.clone().unwrap_or_else(|| "NULL".into());
             let widths: Vec<usize> = (0..t.columns.len())
-                .map(|i| t.rows.iter().map(|r| cell(&r[i]).chars().count()).chain([t.columns[i].chars().count()]).max().unwrap_or(0))
+                .map(|i| {
+                    t.rows
+                        .iter()
+                        .map(|r| cell(&r[i]).chars().count())
+                        .chain([t.columns[i].chars().count()])
+                        .max()
+                        .unwrap_or(0)
+                })
                 .collect();
-            let line =
-                |cells: Vec<String>| cells.iter().zip(&widths).map(|(c, w)| format!("{c:<w$}")).collect::<Vec<_>>().join("  ").trim_end().to_owned() + "\n";
+            let line = |cells: Vec<String>| {
+                cells
+                    .iter()
+                    .zip(&widths)
+                    .map(|(c, w)| format!("{c:<w$}"))
+                    .collect::<Vec<_>>()
+                    .join("  ")
+                    .trim_end()
+                    .to_owned()
+                    + "\n"
+            };
             let mut out = line(t.columns.clone());
             out += &line(widths.iter().map(|w| "-".repeat(*w)).collect());
             for r in &t.rows {

@@ -28,11 +28,18 @@ impl Location {
 /// the query (`?password=…`, `sslpassword=…`); a URL that does not parse is
 /// not shown at all.
 fn without_password(url: &str) -> String {
-    let Ok(mut u) = url::Url::parse(url) else { return "postgres://(a URL that does not parse)".into() };
+    let Ok(mut u) = url::Url::parse(url) else {
+        return "postgres://(a URL that does not parse)".into();
+    };
     let _ = u.set_password(None);
-    if u.query_pairs().any(|(k, _)| k == "password" || k == "sslpassword") {
-        let kept: Vec<(String, String)> =
-            u.query_pairs().filter(|(k, _)| k != "password" && k != "sslpassword").map(|(k, v)| (k.into_owned(), v.into_owned())).collect();
+    if u.query_pairs()
+        .any(|(k, _)| k == "password" || k == "sslpassword")
+    {
+        let kept: Vec<(String, String)> = u
+            .query_pairs()
+            .filter(|(k, _)| k != "password" && k != "sslpassword")
+            .map(|(k, v)| (k.into_owned(), v.into_owned()))
+            .collect();
         if kept.is_empty() {
             u.set_query(None);
         } else {
@@ -52,8 +59,13 @@ impl FromStr for Location {
         if s.starts_with("postgres://") || s.starts_with("postgresql://") {
             return Ok(Location::Postgres(s.to_owned()));
         }
-        if let Some(path) = s.strip_prefix("sqlite://").or_else(|| s.strip_prefix("sqlite:")) {
-            return Ok(Location::Sqlite(PathBuf::from(path.split('?').next().unwrap_or(path))));
+        if let Some(path) = s
+            .strip_prefix("sqlite://")
+            .or_else(|| s.strip_prefix("sqlite:"))
+        {
+            return Ok(Location::Sqlite(PathBuf::from(
+                path.split('?').next().unwrap_or(path),
+            )));
         }
         if let Some((scheme, _)) = s.split_once("://") {
             return Err(format!(
@@ -88,22 +100,52 @@ mod tests {
 
     #[test]
     fn parses_paths_and_urls() {
-        assert_eq!("db/x.sqlite".parse(), Ok(Location::Sqlite("db/x.sqlite".into())));
-        assert_eq!("sqlite://db/x.sqlite?mode=rwc".parse(), Ok(Location::Sqlite("db/x.sqlite".into())));
-        assert_eq!("postgres://me@h:5433/x".parse(), Ok(Location::Postgres("postgres://me@h:5433/x".into())));
-        assert!("mysql://me@h/x".parse::<Location>().unwrap_err().contains("unsupported"));
+        assert_eq!(
+            "db/x.sqlite".parse(),
+            Ok(Location::Sqlite("db/x.sqlite".into()))
+        );
+        assert_eq!(
+            "sqlite://db/x.sqlite?mode=rwc".parse(),
+            Ok(Location::Sqlite("db/x.sqlite".into()))
+        );
+        assert_eq!(
+            "postgres://me@h:5433/x".parse(),
+            Ok(Location::Postgres("postgres://me@h:5433/x".into()))
+        );
+        assert!("mysql://me@h/x"
+            .parse::<Location>()
+            .unwrap_err()
+            .contains("unsupported"));
         assert!("".parse::<Location>().is_err());
     }
 
     #[test]
     fn hides_the_password() {
-        assert_eq!(without_password("postgres://me:s3cr:et@h:5433/x?sslmode=disable"), "postgres://me@h:5433/x?sslmode=disable");
+        assert_eq!(
+            without_password("postgres://me:s3cr:et@h:5433/x?sslmode=disable"),
+            "postgres://me@h:5433/x?sslmode=disable"
+        );
         assert_eq!(without_password("postgres://h/x"), "postgres://h/x");
         assert_eq!(without_password("postgresql://me@h"), "postgresql://me@h");
-        assert_eq!(without_password("postgres://me:hun/ter2@h/x"), "postgres://(a URL that does not parse)");
-        assert_eq!(without_password("postgres://me@h/x?password=secret&sslmode=require"), "postgres://me@h/x?sslmode=require");
-        assert_eq!(without_password("postgres://me@h/x?password=secret"), "postgres://me@h/x");
-        assert_eq!(without_password("postgres://me@h/x?host=%2Ftmp%2Fpg&sslpassword=k"), "postgres://me@h/x?host=%2Ftmp%2Fpg");
-        assert_eq!(without_password("postgres://me@localhost/x?host=/tmp/pg"), "postgres://me@localhost/x?host=/tmp/pg");
+        assert_eq!(
+            without_password("postgres://me:hun/ter2@h/x"),
+            "postgres://(a URL that does not parse)"
+        );
+        assert_eq!(
+            without_password("postgres://me@h/x?password=secret&sslmode=require"),
+            "postgres://me@h/x?sslmode=require"
+        );
+        assert_eq!(
+            without_password("postgres://me@h/x?password=secret"),
+            "postgres://me@h/x"
+        );
+        assert_eq!(
+            without_password("postgres://me@h/x?host=%2Ftmp%2Fpg&sslpassword=k"),
+            "postgres://me@h/x?host=%2Ftmp%2Fpg"
+        );
+        assert_eq!(
+            without_password("postgres://me@localhost/x?host=/tmp/pg"),
+            "postgres://me@localhost/x?host=/tmp/pg"
+        );
     }
 }

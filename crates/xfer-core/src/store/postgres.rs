@@ -17,9 +17,16 @@ const RUN_LOCK_KEY: i64 = 0x7866_6572;
 const SQL_TIMEOUT: &str = "300s";
 
 fn options(url: &str, role: &str) -> Result<PgConnectOptions, StoreError> {
-    let opts: PgConnectOptions = url.parse().map_err(|source| StoreError::Open { db: display(url), source })?;
+    let opts: PgConnectOptions = url.parse().map_err(|source| StoreError::Open {
+        db: display(url),
+        source,
+    })?;
     let host = std::fs::read_to_string("/proc/sys/kernel/hostname").unwrap_or_default();
-    let mut name = format!("xfer {role} (pid {} on {})", std::process::id(), host.trim());
+    let mut name = format!(
+        "xfer {role} (pid {} on {})",
+        std::process::id(),
+        host.trim()
+    );
     name.truncate(63); // PostgreSQL's limit; the pid comes first
     Ok(opts.application_name(&name))
 }
@@ -31,14 +38,20 @@ fn display(url: &str) -> String {
 async fn pool(opts: PgConnectOptions, url: &str) -> Result<PgPool, StoreError> {
     // One plain connection first: a pool retries a refused connection until
     // its timeout and then reports only that it timed out.
-    let probe = opts.connect().await.map_err(|source| StoreError::Open { db: display(url), source })?;
+    let probe = opts.connect().await.map_err(|source| StoreError::Open {
+        db: display(url),
+        source,
+    })?;
     probe.close().await?;
     PgPoolOptions::new()
         .max_connections(1)
         .acquire_timeout(Duration::from_secs(30))
         .connect_with(opts)
         .await
-        .map_err(|source| StoreError::Open { db: display(url), source })
+        .map_err(|source| StoreError::Open {
+            db: display(url),
+            source,
+        })
 }
 
 fn permission_denied(e: &sqlx::Error) -> bool {
@@ -50,8 +63,17 @@ fn permission_denied(e: &sqlx::Error) -> bool {
 /// backend, an idle timeout) the lock goes with it and the run's next write
 /// fails, so two runs never write at once.
 pub(super) async fn open_writer(url: &str) -> Result<PgConnection, StoreError> {
-    let mut conn = options(url, "run")?.connect().await.map_err(|source| StoreError::Open { db: display(url), source })?;
-    let got: bool = sqlx::query_scalar("SELECT pg_try_advisory_lock($1)").bind(RUN_LOCK_KEY).fetch_one(&mut conn).await?;
+    let mut conn = options(url, "run")?
+        .connect()
+        .await
+        .map_err(|source| StoreError::Open {
+            db: display(url),
+            source,
+        })?;
+    let got: bool = sqlx::query_scalar("SELECT pg_try_advisory_lock($1)")
+        .bind(RUN_LOCK_KEY)
+        .fetch_one(&mut conn)
+        .await?;
     if !got {
         let holder: Option<String> = sqlx::query_scalar(
             "SELECT a.application_name || ' from ' || COALESCE(host(a.client_addr), 'a local socket')
@@ -63,12 +85,23 @@ pub(super) async fn open_writer(url: &str) -> Result<PgConnection, StoreError> {
         .bind(RUN_LOCK_KEY)
         .fetch_optional(&mut conn)
         .await?;
-        return Err(StoreError::Busy { db: display(url), holder: holder.unwrap_or_else(|| "a session that has just ended".into()) });
+        return Err(StoreError::Busy {
+            db: display(url),
+            holder: holder.unwrap_or_else(|| "a session that has just ended".into()),
+        });
     }
     if let Err(source) = sqlx::migrate!("../../migrations_pg").run(&mut conn).await {
         return Err(match &source {
-            sqlx::migrate::MigrateError::Execute(e) if permission_denied(e) => StoreError::NoWriteAccess { db: display(url), why: e.to_string() },
-            _ => StoreError::Migrate { db: display(url), source },
+            sqlx::migrate::MigrateError::Execute(e) if permission_denied(e) => {
+                StoreError::NoWriteAccess {
+                    db: display(url),
+                    why: e.to_string(),
+                }
+            }
+            _ => StoreError::Migrate {
+                db: display(url),
+                source,
+            },
         });
     }
     Ok(conn)
@@ -77,7 +110,9 @@ pub(super) async fn open_writer(url: &str) -> Result<PgConnection, StoreError> {
 /// Connects for reading; the schema must be there.
 pub(super) async fn open_reader(url: &str) -> Result<PgPool, StoreError> {
     let pool = pool(options(url, "reader")?, url).await?;
-    let has_schema: bool = sqlx::query_scalar("SELECT to_regclass('jobs') IS NOT NULL").fetch_one(&pool).await?;
+    let has_schema: bool = sqlx::query_scalar("SELECT to_regclass('jobs') IS NOT NULL")
+        .fetch_one(&pool)
+        .await?;
     if !has_schema {
         return Err(StoreError::Missing(display(url)));
     }
@@ -101,7 +136,11 @@ fn first_keyword(sql: &str) -> String {
         } else if let Some(r) = t.strip_prefix('(') {
             rest = r;
         } else {
-            return t.chars().take_while(|c| c.is_ascii_alphabetic()).collect::<String>().to_ascii_lowercase();
+            return t
+                .chars()
+                .take_while(|c| c.is_ascii_alphabetic())
+                .collect::<String>()
+                .to_ascii_lowercase();
         }
     }
 }
@@ -115,15 +154,29 @@ fn first_keyword(sql: &str) -> String {
 ///   the role `pg_read_all_data`, which reads every table and view but may
 ///   not call the functions that act on the server (server files, backends,
 ///   replication slots, configuration).
-pub(super) async fn query_read_only(conn: &mut PgConnection, sql: &str) -> Result<Table, StoreError> {
+pub(super) async fn query_read_only(
+    conn: &mut PgConnection,
+    sql: &str,
+) -> Result<Table, StoreError> {
     let kind = first_keyword(sql);
     if !READING_STATEMENTS.contains(&kind.as_str()) {
-        let why = if kind.is_empty() { "it is not a statement" } else { "on PostgreSQL `xfer sql` runs SELECT, WITH, VALUES, TABLE, SHOW and EXPLAIN only" };
-        return Err(StoreError::NotReadOnly { statement: sql.trim().to_owned(), why });
+        let why = if kind.is_empty() {
+            "it is not a statement"
+        } else {
+            "on PostgreSQL `xfer sql` runs SELECT, WITH, VALUES, TABLE, SHOW and EXPLAIN only"
+        };
+        return Err(StoreError::NotReadOnly {
+            statement: sql.trim().to_owned(),
+            why,
+        });
     }
     let mut tx = conn.begin().await?;
-    sqlx::query("SET TRANSACTION READ ONLY").execute(&mut *tx).await?;
-    sqlx::query(&format!("SET LOCAL statement_timeout = '{SQL_TIMEOUT}'")).execute(&mut *tx).await?;
+    sqlx::query("SET TRANSACTION READ ONLY")
+        .execute(&mut *tx)
+        .await?;
+    sqlx::query(&format!("SET LOCAL statement_timeout = '{SQL_TIMEOUT}'"))
+        .execute(&mut *tx)
+        .await?;
     let may_read_all: bool = sqlx::query_scalar(
         "SELECT CASE WHEN EXISTS (SELECT 1 FROM pg_roles WHERE rolname = 'pg_read_all_data')
                      THEN pg_has_role(current_user, 'pg_read_all_data', 'MEMBER') ELSE false END",
@@ -131,24 +184,42 @@ pub(super) async fn query_read_only(conn: &mut PgConnection, sql: &str) -> Resul
     .fetch_one(&mut *tx)
     .await?;
     if may_read_all {
-        sqlx::query("SET LOCAL ROLE pg_read_all_data").execute(&mut *tx).await?;
+        sqlx::query("SET LOCAL ROLE pg_read_all_data")
+            .execute(&mut *tx)
+            .await?;
     }
-    let rows = sqlx::query(sql).fetch_all(&mut *tx).await.map_err(|e| refused(sql, e))?;
+    let rows = sqlx::query(sql)
+        .fetch_all(&mut *tx)
+        .await
+        .map_err(|e| refused(sql, e))?;
     tx.rollback().await?;
     table(&rows)
 }
 
 fn refused(sql: &str, e: sqlx::Error) -> StoreError {
-    let Some(db) = e.as_database_error() else { return e.into() };
+    let Some(db) = e.as_database_error() else {
+        return e.into();
+    };
     match db.code().as_deref() {
         // read_only_sql_transaction, insufficient_privilege
-        Some("25006") => StoreError::NotReadOnly { statement: sql.trim().to_owned(), why: "it would write to the database" },
-        Some("42501") => StoreError::NotReadOnly { statement: sql.trim().to_owned(), why: "it needs a privilege beyond reading" },
-        Some("42601") if db.message().contains("multiple commands") => {
-            StoreError::BadSql("PostgreSQL runs one statement per `xfer sql` (hint: run each statement on its own)".into())
+        Some("25006") => StoreError::NotReadOnly {
+            statement: sql.trim().to_owned(),
+            why: "it would write to the database",
+        },
+        Some("42501") => StoreError::NotReadOnly {
+            statement: sql.trim().to_owned(),
+            why: "it needs a privilege beyond reading",
+        },
+        Some("42601") if db.message().contains("multiple commands") => StoreError::BadSql(
+            "PostgreSQL runs one statement per `xfer sql` (hint: run each statement on its own)"
+                .into(),
+        ),
+        Some("57014") => {
+            StoreError::BadSql(format!("the statement ran past the {SQL_TIMEOUT} limit"))
         }
-        Some("57014") => StoreError::BadSql(format!("the statement ran past the {SQL_TIMEOUT} limit")),
-        Some(c) if c.starts_with("42") || c.starts_with("22") => StoreError::BadSql(db.message().to_owned()),
+        Some(c) if c.starts_with("42") || c.starts_with("22") => {
+            StoreError::BadSql(db.message().to_owned())
+        }
         _ => e.into(),
     }
 }
@@ -160,7 +231,11 @@ fn refused(sql: &str, e: sqlx::Error) -> StoreError {
 pub(super) fn table(rows: &[PgRow]) -> Result<Table, StoreError> {
     let mut table = Table::default();
     if let Some(first) = rows.first() {
-        table.columns = first.columns().iter().map(|c| c.name().to_owned()).collect();
+        table.columns = first
+            .columns()
+            .iter()
+            .map(|c| c.name().to_owned())
+            .collect();
     }
     for row in rows {
         let mut cells = Vec::with_capacity(row.len());
@@ -213,8 +288,16 @@ pub(super) fn table(rows: &[PgRow]) -> Result<Table, StoreError> {
 /// weight, sign, dscale (four big-endian 16-bit words), then ndigits
 /// base-10000 digits, the first worth 10000^weight.
 fn numeric_text(b: &[u8]) -> Option<String> {
-    let word = |i: usize| b.get(2 * i..2 * i + 2).map(|w| u16::from_be_bytes([w[0], w[1]]));
-    let (ndigits, weight, sign, dscale) = (word(0)? as usize, word(1)? as i16 as i64, word(2)?, word(3)? as usize);
+    let word = |i: usize| {
+        b.get(2 * i..2 * i + 2)
+            .map(|w| u16::from_be_bytes([w[0], w[1]]))
+    };
+    let (ndigits, weight, sign, dscale) = (
+        word(0)? as usize,
+        word(1)? as i16 as i64,
+        word(2)?,
+        word(3)? as usize,
+    );
     match sign {
         0x0000 | 0x4000 => {}
         0xC000 => return Some("NaN".into()),
@@ -248,10 +331,16 @@ fn numeric_text(b: &[u8]) -> Option<String> {
         int = "0".into();
     }
     let groups = dscale.div_ceil(4);
-    let mut frac: String = (1..=groups as i64).map(|k| format!("{:04}", group(-k))).collect();
+    let mut frac: String = (1..=groups as i64)
+        .map(|k| format!("{:04}", group(-k)))
+        .collect();
     frac.truncate(dscale);
     let neg = sign == 0x4000 && (int != "0" || frac.bytes().any(|c| c != b'0'));
-    Some(format!("{}{int}{}{frac}", if neg { "-" } else { "" }, if dscale > 0 { "." } else { "" }))
+    Some(format!(
+        "{}{int}{}{frac}",
+        if neg { "-" } else { "" },
+        if dscale > 0 { "." } else { "" }
+    ))
 }
 
 #[cfg(test)]
@@ -269,16 +358,34 @@ mod tests {
     #[test]
     fn decodes_numeric() {
         // 12345.678 = [1, 2345, 6780] weight 1, dscale 3
-        assert_eq!(numeric_text(&numeric(3, 1, 0, 3, &[1, 2345, 6780])).as_deref(), Some("12345.678"));
+        assert_eq!(
+            numeric_text(&numeric(3, 1, 0, 3, &[1, 2345, 6780])).as_deref(),
+            Some("12345.678")
+        );
         // 0.5000000000000000 (AVG of 0 and 1): [5000] weight -1, dscale 16
-        assert_eq!(numeric_text(&numeric(1, -1, 0, 16, &[5000])).as_deref(), Some("0.5000000000000000"));
+        assert_eq!(
+            numeric_text(&numeric(1, -1, 0, 16, &[5000])).as_deref(),
+            Some("0.5000000000000000")
+        );
         // -0.0012: [12] weight -1, dscale 4
-        assert_eq!(numeric_text(&numeric(1, -1, 0x4000, 4, &[12])).as_deref(), Some("-0.0012"));
+        assert_eq!(
+            numeric_text(&numeric(1, -1, 0x4000, 4, &[12])).as_deref(),
+            Some("-0.0012")
+        );
         // 20000 (SUM): [2] weight 1, dscale 0
-        assert_eq!(numeric_text(&numeric(1, 1, 0, 0, &[2])).as_deref(), Some("20000"));
+        assert_eq!(
+            numeric_text(&numeric(1, 1, 0, 0, &[2])).as_deref(),
+            Some("20000")
+        );
         // 0: no digits
-        assert_eq!(numeric_text(&numeric(0, 0, 0, 0, &[])).as_deref(), Some("0"));
-        assert_eq!(numeric_text(&numeric(0, 0, 0xC000, 0, &[])).as_deref(), Some("NaN"));
+        assert_eq!(
+            numeric_text(&numeric(0, 0, 0, 0, &[])).as_deref(),
+            Some("0")
+        );
+        assert_eq!(
+            numeric_text(&numeric(0, 0, 0xC000, 0, &[])).as_deref(),
+            Some("NaN")
+        );
         assert_eq!(numeric_text(&[0, 1]), None);
         assert_eq!(numeric_text(&numeric(1, 0, 0, 0, &[10_000])), None);
     }

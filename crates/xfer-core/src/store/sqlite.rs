@@ -5,22 +5,43 @@ use std::fs::File;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous};
+use sqlx::sqlite::{
+    SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous,
+};
 
 use super::db::StoreError;
 
 /// Takes the exclusive run lock `DB.lock` (released by the OS if we die).
 fn lock(db: &Path) -> Result<File, StoreError> {
     let path = PathBuf::from(format!("{}.lock", db.display()));
-    let io = |source| StoreError::Io { path: path.clone(), source };
-    let mut f = std::fs::OpenOptions::new().read(true).write(true).create(true).truncate(false).open(&path).map_err(io)?;
+    let io = |source| StoreError::Io {
+        path: path.clone(),
+        source,
+    };
+    let mut f = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(&path)
+        .map_err(io)?;
     use std::os::fd::AsRawFd;
     // SAFETY: flock on a file descriptor we own.
     let rc = unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) };
     if rc != 0 {
-        let pid = std::fs::read_to_string(&path).unwrap_or_default().trim().to_owned();
-        let holder = if pid.is_empty() { "pid unknown".to_owned() } else { format!("pid {pid}") };
-        return Err(StoreError::Busy { db: db.display().to_string(), holder });
+        let pid = std::fs::read_to_string(&path)
+            .unwrap_or_default()
+            .trim()
+            .to_owned();
+        let holder = if pid.is_empty() {
+            "pid unknown".to_owned()
+        } else {
+            format!("pid {pid}")
+        };
+        return Err(StoreError::Busy {
+            db: db.display().to_string(),
+            holder,
+        });
     }
     use std::io::{Seek, Write};
     f.set_len(0).map_err(io)?;
@@ -32,7 +53,10 @@ fn lock(db: &Path) -> Result<File, StoreError> {
 /// Opens (creating it if needed) the database for writing, after taking the run lock.
 pub(super) async fn open_writer(path: &Path) -> Result<(SqlitePool, File), StoreError> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|source| StoreError::Io { path: dir.to_owned(), source })?;
+        std::fs::create_dir_all(dir).map_err(|source| StoreError::Io {
+            path: dir.to_owned(),
+            source,
+        })?;
     }
     let lock = lock(path)?;
     let opts = SqliteConnectOptions::new()
@@ -42,9 +66,22 @@ pub(super) async fn open_writer(path: &Path) -> Result<(SqlitePool, File), Store
         .synchronous(SqliteSynchronous::Normal)
         .foreign_keys(true)
         .busy_timeout(Duration::from_secs(10));
-    let open = |source| StoreError::Open { db: path.display().to_string(), source };
-    let pool = SqlitePoolOptions::new().max_connections(1).connect_with(opts).await.map_err(open)?;
-    sqlx::migrate!("../../migrations").run(&pool).await.map_err(|source| StoreError::Migrate { db: path.display().to_string(), source })?;
+    let open = |source| StoreError::Open {
+        db: path.display().to_string(),
+        source,
+    };
+    let pool = SqlitePoolOptions::new()
+        .max_connections(1)
+        .connect_with(opts)
+        .await
+        .map_err(open)?;
+    sqlx::migrate!("../../migrations")
+        .run(&pool)
+        .await
+        .map_err(|source| StoreError::Migrate {
+            db: path.display().to_string(),
+            source,
+        })?;
     Ok((pool, lock))
 }
 
@@ -53,8 +90,18 @@ pub(super) async fn open_reader(path: &Path) -> Result<SqlitePool, StoreError> {
     if !path.exists() {
         return Err(StoreError::Missing(path.display().to_string()));
     }
-    let opts = SqliteConnectOptions::new().filename(path).read_only(true).busy_timeout(Duration::from_secs(10));
-    SqlitePoolOptions::new().max_connections(1).connect_with(opts).await.map_err(|source| StoreError::Open { db: path.display().to_string(), source })
+    let opts = SqliteConnectOptions::new()
+        .filename(path)
+        .read_only(true)
+        .busy_timeout(Duration::from_secs(10));
+    SqlitePoolOptions::new()
+        .max_connections(1)
+        .connect_with(opts)
+        .await
+        .map_err(|source| StoreError::Open {
+            db: path.display().to_string(),
+            source,
+        })
 }
 
 /// Checks that every statement of `sql` is read-only on this pool's connection.
@@ -96,7 +143,9 @@ extern "C" fn authorize(
         ffi::SQLITE_ATTACH | ffi::SQLITE_DETACH => ffi::SQLITE_DENY,
         ffi::SQLITE_PRAGMA if !a2.is_null() => {
             // SAFETY: SQLite passes the pragma's name as a NUL-terminated string.
-            let name = unsafe { std::ffi::CStr::from_ptr(a1) }.to_string_lossy().to_ascii_lowercase();
+            let name = unsafe { std::ffi::CStr::from_ptr(a1) }
+                .to_string_lossy()
+                .to_ascii_lowercase();
             if READING_PRAGMAS.contains(&name.as_str()) {
                 ffi::SQLITE_OK
             } else {
@@ -113,7 +162,8 @@ extern "C" fn authorize(
 /// authorizer. Nothing is executed.
 fn read_only(db: *mut libsqlite3_sys::sqlite3, sql: &str) -> Result<(), StoreError> {
     use libsqlite3_sys as ffi;
-    let text = std::ffi::CString::new(sql).map_err(|_| StoreError::BadSql("the statement contains a NUL byte".into()))?;
+    let text = std::ffi::CString::new(sql)
+        .map_err(|_| StoreError::BadSql("the statement contains a NUL byte".into()))?;
     let start = text.as_ptr();
     let end = start.wrapping_add(sql.len());
     let mut at = start;
@@ -127,22 +177,41 @@ fn read_only(db: *mut libsqlite3_sys::sqlite3, sql: &str) -> Result<(), StoreErr
             }
             let mut stmt = std::ptr::null_mut();
             let mut tail = std::ptr::null();
-            let rc = ffi::sqlite3_prepare_v2(db, at, (end as usize - at as usize) as i32, &mut stmt, &mut tail);
+            let rc = ffi::sqlite3_prepare_v2(
+                db,
+                at,
+                (end as usize - at as usize) as i32,
+                &mut stmt,
+                &mut tail,
+            );
             let this = {
                 let stop = if tail.is_null() { end } else { tail };
-                String::from_utf8_lossy(std::slice::from_raw_parts(at as *const u8, stop as usize - at as usize)).trim().to_owned()
+                String::from_utf8_lossy(std::slice::from_raw_parts(
+                    at as *const u8,
+                    stop as usize - at as usize,
+                ))
+                .trim()
+                .to_owned()
             };
             if rc == ffi::SQLITE_AUTH {
-                break Err(StoreError::NotReadOnly { statement: this, why: "it attaches a database or sets a pragma" });
+                break Err(StoreError::NotReadOnly {
+                    statement: this,
+                    why: "it attaches a database or sets a pragma",
+                });
             }
             if rc != ffi::SQLITE_OK {
-                let msg = std::ffi::CStr::from_ptr(ffi::sqlite3_errmsg(db)).to_string_lossy().into_owned();
+                let msg = std::ffi::CStr::from_ptr(ffi::sqlite3_errmsg(db))
+                    .to_string_lossy()
+                    .into_owned();
                 break Err(StoreError::BadSql(msg));
             }
             let readonly = stmt.is_null() || ffi::sqlite3_stmt_readonly(stmt) != 0;
             ffi::sqlite3_finalize(stmt);
             if !readonly {
-                break Err(StoreError::NotReadOnly { statement: this, why: "it would write a database file" });
+                break Err(StoreError::NotReadOnly {
+                    statement: this,
+                    why: "it would write a database file",
+                });
             }
             if tail.is_null() || tail == at {
                 break Ok(());
