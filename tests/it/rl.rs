@@ -1,5 +1,6 @@
 //! The DQN on real SUMO and real libtorch, with tiny budgets; and the
 //! direction of the imports between `src/rl/`'s modules.
+use crate::common;
 use std::path::Path;
 
 use xfer::rl::checkpoint::{self, CheckpointError};
@@ -299,7 +300,7 @@ fn rl_modules_import_only_from_those_below_them() {
         "checkpoint",
         "train",
     ];
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("src/rl");
+    let dir = common::root().join("src/rl");
     let mut files: Vec<String> = std::fs::read_dir(&dir)
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())

@@ -6,10 +6,11 @@
 //! cancelled job is recorded as interrupted and rerun; a failed job's
 //! dependants are blocked, not left pending; a stopped job is killed as
 //! stalled, submitted again and finishes identically.
+use crate::common;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// A private cluster, stopped (exactly its own daemons) when dropped.
 struct Cluster {
@@ -20,7 +21,7 @@ struct Cluster {
 impl Cluster {
     fn start() -> Cluster {
         let dir = tempfile::tempdir().unwrap();
-        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/slurm_cluster.sh");
+        let script = common::root().join("scripts/slurm_cluster.sh");
         let out = Command::new(&script)
             .arg("start")
             .arg(dir.path())
@@ -44,7 +45,7 @@ impl Cluster {
 
 impl Drop for Cluster {
     fn drop(&mut self) {
-        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/slurm_cluster.sh");
+        let script = common::root().join("scripts/slurm_cluster.sh");
         let _ = Command::new(script)
             .arg("stop")
             .arg(self.dir.path())
@@ -159,17 +160,6 @@ fn local_results(c: &Cluster) -> BTreeMap<&'static str, String> {
     results(c, dir.path())
 }
 
-fn poll(mut cond: impl FnMut() -> bool, limit: Duration) -> bool {
-    let start = Instant::now();
-    while start.elapsed() < limit {
-        if cond() {
-            return true;
-        }
-        std::thread::sleep(Duration::from_millis(100));
-    }
-    false
-}
-
 /// Slurm ids of this sweep's jobs in a state, from `squeue`.
 fn squeue(c: &Cluster, state: &str) -> Vec<u64> {
     let out = c
@@ -180,23 +170,6 @@ fn squeue(c: &Cluster, state: &str) -> Vec<u64> {
     String::from_utf8_lossy(&out.stdout)
         .lines()
         .filter_map(|l| l.trim().parse().ok())
-        .collect()
-}
-
-/// `xfer worker` processes whose command line mentions `needle`.
-fn workers_in(needle: &str) -> Vec<u32> {
-    std::fs::read_dir("/proc")
-        .into_iter()
-        .flatten()
-        .flatten()
-        .filter_map(|e| e.file_name().to_str()?.parse::<u32>().ok())
-        .filter(|pid| {
-            let cmd = String::from_utf8_lossy(
-                &std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default(),
-            )
-            .into_owned();
-            cmd.contains("\0worker\0") && cmd.contains(needle)
-        })
         .collect()
 }
 
@@ -246,7 +219,8 @@ fn a_sweep_through_slurm_equals_the_local_one_and_a_killed_orchestrator_reattach
         .spawn()
         .unwrap();
     assert!(
-        poll(
+        common::poll_every(
+            Duration::from_millis(100),
             || !squeue(&c, "running").is_empty(),
             Duration::from_secs(60)
         ),
@@ -290,7 +264,8 @@ fn a_job_warned_of_its_time_limit_checkpoints_requeues_and_finishes_identically(
 
     let dir = workspace(spec);
     let child = start_slurm(&c, dir.path());
-    assert!(poll(
+    assert!(common::poll_every(
+        Duration::from_millis(100),
         || !squeue(&c, "running").is_empty(),
         Duration::from_secs(60)
     ));
@@ -355,7 +330,8 @@ fn a_cancelled_job_is_interrupted_and_rerun_and_a_failed_jobs_dependants_are_blo
     let spec = "tasks: [right]\ncheckpoints: CK\ndefaults:\n  dqn: { eval_every: 0, replay_capacity: 2000 }\n  train: { checkpoint_every: 100 }\n  evaluate: { episodes: 5 }\nstages:\n  scratch:\n    train: { task: right, iterations: 3000 }\n  check:\n    evaluate: { model: scratch, task: right }\n";
     let dir = workspace(spec);
     let child = start_slurm(&c, dir.path());
-    assert!(poll(
+    assert!(common::poll_every(
+        Duration::from_millis(100),
         || !squeue(&c, "running").is_empty(),
         Duration::from_secs(60)
     ));
@@ -411,9 +387,10 @@ fn a_cancelled_job_is_interrupted_and_rerun_and_a_failed_jobs_dependants_are_blo
     let child = start_slurm(&c, bad.path());
     let needle = bad.path().display().to_string();
     let mut worker = None;
-    assert!(poll(
+    assert!(common::poll_every(
+        Duration::from_millis(100),
         || {
-            worker = workers_in(&needle).first().copied();
+            worker = common::workers_in(&needle).first().copied();
             worker.is_some()
         },
         Duration::from_secs(60)
@@ -468,9 +445,10 @@ fn a_stopped_cluster_job_is_killed_as_stalled_submitted_again_and_finishes_ident
             })
     };
     let mut worker = None;
-    assert!(poll(
+    assert!(common::poll_every(
+        Duration::from_millis(100),
         || {
-            worker = workers_in(&needle)
+            worker = common::workers_in(&needle)
                 .first()
                 .copied()
                 .filter(|_| journaled(dir.path()));
@@ -481,7 +459,8 @@ fn a_stopped_cluster_job_is_killed_as_stalled_submitted_again_and_finishes_ident
     let pid = worker.unwrap();
     // As a simulation that never returns: alive, silent.
     unsafe { libc::kill(pid as i32, libc::SIGSTOP) };
-    if !poll(
+    if !common::poll_every(
+        Duration::from_millis(100),
         || child.try_wait().unwrap().is_some(),
         Duration::from_secs(300),
     ) {

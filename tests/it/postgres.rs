@@ -2,14 +2,9 @@
 //! (scripts/postgres_server.sh): the same sweeps store the same rows as in
 //! SQLite, `xfer report` and `xfer status` work on it, `xfer sql` is
 //! read-only there, and the run lock holds.
-use std::path::{Path, PathBuf};
+use crate::common;
+use std::path::Path;
 use std::process::Command;
-
-mod common;
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
 
 /// A private server for one test, stopped when dropped.
 struct Server {
@@ -20,7 +15,7 @@ struct Server {
 impl Server {
     fn start() -> Server {
         let dir = tempfile::tempdir().unwrap();
-        let out = Command::new(root().join("scripts/postgres_server.sh"))
+        let out = Command::new(common::root().join("scripts/postgres_server.sh"))
             .arg("start")
             .arg(dir.path().join("pg"))
             .output()
@@ -42,41 +37,20 @@ impl Server {
 
 impl Drop for Server {
     fn drop(&mut self) {
-        let _ = Command::new(root().join("scripts/postgres_server.sh"))
+        let _ = Command::new(common::root().join("scripts/postgres_server.sh"))
             .arg("stop")
             .arg(self.dir.path().join("pg"))
             .status();
     }
 }
 
-fn xfer(dir: &Path, args: &[&str]) -> (i32, String, String) {
-    // DATABASE_URL must not leak in from the caller: every call names --db.
-    let out = Command::new(env!("CARGO_BIN_EXE_xfer"))
-        .current_dir(dir)
-        .args(args)
-        .env_remove("DATABASE_URL")
-        .output()
-        .unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
-
-fn sql(dir: &Path, db: &str, q: &str) -> String {
-    let (code, out, err) = xfer(dir, &["sql", q, "--db", db, "--csv"]);
-    assert_eq!(code, 0, "{q}: {err}");
-    out
-}
-
 /// The smoke spec in `dir`, its recordings resolved from the repository.
 fn smoke(dir: &Path) {
-    let text = std::fs::read_to_string(root().join("experiments/smoke.yaml"))
+    let text = std::fs::read_to_string(common::root().join("experiments/smoke.yaml"))
         .unwrap()
         .replace(
             "../recordings/",
-            &format!("{}/recordings/", root().display()),
+            &format!("{}/recordings/", common::root().display()),
         );
     std::fs::write(dir.join("smoke.yaml"), text).unwrap();
 }
@@ -85,11 +59,11 @@ fn smoke(dir: &Path) {
 fn workspace() -> tempfile::TempDir {
     let dir = tempfile::tempdir().unwrap();
     smoke(dir.path());
-    let real = std::fs::read_to_string(root().join("experiments/real.yaml"))
+    let real = std::fs::read_to_string(common::root().join("experiments/real.yaml"))
         .unwrap()
         .replace(
             "../recordings/",
-            &format!("{}/recordings/", root().display()),
+            &format!("{}/recordings/", common::root().display()),
         )
         .replace(
             "eval_every: 250, eval_episodes: 100",
@@ -120,11 +94,11 @@ fn contents(dir: &Path, db: &str, views: &[String]) -> Vec<(String, String)> {
     ];
     let mut out: Vec<(String, String)> = tables
         .iter()
-        .map(|q| (q.to_string(), sql(dir, db, q)))
+        .map(|q| (q.to_string(), common::sql(dir, db, q)))
         .collect();
     for v in views {
         // Views have no order of their own: sort the rows.
-        let csv = sql(dir, db, &format!("SELECT * FROM {v}"));
+        let csv = common::sql(dir, db, &format!("SELECT * FROM {v}"));
         let mut lines: Vec<&str> = csv.lines().collect();
         let header = if lines.is_empty() {
             ""
@@ -163,19 +137,19 @@ fn sweeps_into_postgres_store_the_rows_sqlite_stores_and_report_the_same() {
     let pg = Server::start();
     let (lite, post) = (workspace(), workspace());
     for spec in ["smoke.yaml", "real.yaml"] {
-        let (code, _, err) = xfer(lite.path(), &["run", spec, "--db", "x.sqlite"]);
+        let (code, _, err) = common::call(lite.path(), &["run", spec, "--db", "x.sqlite"]);
         assert_eq!(code, 0, "sqlite {spec}: {err}");
-        let (code, out, err) = xfer(post.path(), &["run", spec, "--db", &pg.url]);
+        let (code, out, err) = common::call(post.path(), &["run", spec, "--db", &pg.url]);
         assert_eq!(code, 0, "postgres {spec}: {err}");
         assert!(out.contains(&pg.url), "the run names its database: {out}");
     }
     // The same views on both sides.
-    let lite_views = sql(
+    let lite_views = common::sql(
         lite.path(),
         "x.sqlite",
         "SELECT name FROM sqlite_master WHERE type = 'view' ORDER BY name",
     );
-    let pg_views = sql(post.path(), &pg.url, "SELECT table_name AS name FROM information_schema.views WHERE table_schema = 'public' ORDER BY name");
+    let pg_views = common::sql(post.path(), &pg.url, "SELECT table_name AS name FROM information_schema.views WHERE table_schema = 'public' ORDER BY name");
     assert_eq!(lite_views, pg_views);
     let views: Vec<String> = lite_views.lines().skip(1).map(str::to_owned).collect();
     assert!(views.len() >= 10, "{views:?}");
@@ -201,12 +175,14 @@ fn sweeps_into_postgres_store_the_rows_sqlite_stores_and_report_the_same() {
     }
 
     // Running again does nothing; status and plan read the server.
-    let (code, out, err) = xfer(post.path(), &["run", "smoke.yaml", "--db", &pg.url]);
+    let (code, out, err) = common::call(post.path(), &["run", "smoke.yaml", "--db", &pg.url]);
     assert_eq!(code, 0, "{err}");
     assert!(out.contains("0 job(s) ran"), "{out}");
-    let (code, status_pg, err) = xfer(post.path(), &["status", "smoke.yaml", "--db", &pg.url]);
+    let (code, status_pg, err) =
+        common::call(post.path(), &["status", "smoke.yaml", "--db", &pg.url]);
     assert_eq!(code, 0, "{err}");
-    let (_, status_lite, _) = xfer(lite.path(), &["status", "smoke.yaml", "--db", "x.sqlite"]);
+    let (_, status_lite, _) =
+        common::call(lite.path(), &["status", "smoke.yaml", "--db", "x.sqlite"]);
     assert_eq!(status_pg, status_lite);
     assert!(
         status_pg.starts_with("stage")
@@ -214,13 +190,13 @@ fn sweeps_into_postgres_store_the_rows_sqlite_stores_and_report_the_same() {
             && status_pg.find("scratch") < status_pg.find("reverse"),
         "{status_pg}"
     );
-    let (code, out, err) = xfer(post.path(), &["plan", "smoke.yaml", "--db", &pg.url]);
+    let (code, out, err) = common::call(post.path(), &["plan", "smoke.yaml", "--db", &pg.url]);
     assert_eq!(code, 0, "{err}");
     assert!(out.contains("to run: 0"), "{out}");
 
     // The report: the same Markdown but for the line naming the database.
     for (dir, db) in [(lite.path(), "x.sqlite"), (post.path(), pg.url.as_str())] {
-        let (code, _, err) = xfer(dir, &["report", "--db", db, "--out", "rep"]);
+        let (code, _, err) = common::call(dir, &["report", "--db", db, "--out", "rep"]);
         assert_eq!(code, 0, "report from {db}: {err}");
     }
     let md = |dir: &Path| {
@@ -249,7 +225,7 @@ fn xfer_sql_on_postgres_refuses_writes_and_one_run_holds_the_lock() {
         Ok(_) => panic!("two writers held the run lock"),
     }
     smoke(dir.path());
-    let (code, _, err) = xfer(dir.path(), &["run", "smoke.yaml", "--db", &pg.url]);
+    let (code, _, err) = common::call(dir.path(), &["run", "smoke.yaml", "--db", &pg.url]);
     assert_eq!(code, 4, "a locked store exits 4: {err}");
     assert!(
         err.contains("another `xfer run` is using postgres://xfer@localhost/xfer?host="),
@@ -282,7 +258,7 @@ fn xfer_sql_on_postgres_refuses_writes_and_one_run_holds_the_lock() {
     next.begin_sweep("x.yaml", "0").unwrap();
     drop((writer, next));
 
-    let before = sql(dir.path(), &pg.url, "SELECT COUNT(*) AS n FROM jobs");
+    let before = common::sql(dir.path(), &pg.url, "SELECT COUNT(*) AS n FROM jobs");
     for write in [
         "INSERT INTO sweeps (spec_file, spec_sha256, started_at, status) VALUES ('x', 'y', 'z', 'done')",
         "UPDATE jobs SET status = 'done'",
@@ -317,23 +293,23 @@ fn xfer_sql_on_postgres_refuses_writes_and_one_run_holds_the_lock() {
         "SELECT pg_reload_conf()",
         "(SELECT pg_switch_wal())",
     ] {
-        let (code, _, err) = xfer(dir.path(), &["sql", write, "--db", &pg.url]);
+        let (code, _, err) = common::call(dir.path(), &["sql", write, "--db", &pg.url]);
         assert_eq!(code, 2, "{write}: {err}");
         assert!(err.contains("read-only") || err.contains("invalid SQL"), "{write}: {err}");
     }
     // Two statements are refused as one (the extended protocol takes one).
-    let (code, _, err) = xfer(
+    let (code, _, err) = common::call(
         dir.path(),
         &["sql", "SELECT 1; COMMIT; DELETE FROM jobs", "--db", &pg.url],
     );
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("one statement"), "{err}");
     assert_eq!(
-        sql(dir.path(), &pg.url, "SELECT COUNT(*) AS n FROM jobs"),
+        common::sql(dir.path(), &pg.url, "SELECT COUNT(*) AS n FROM jobs"),
         before
     );
     assert_eq!(
-        sql(
+        common::sql(
             dir.path(),
             &pg.url,
             "SELECT COUNT(*) AS n FROM information_schema.tables WHERE table_name = 't'"
@@ -341,7 +317,7 @@ fn xfer_sql_on_postgres_refuses_writes_and_one_run_holds_the_lock() {
         "n\n0\n"
     );
     assert_eq!(
-        sql(
+        common::sql(
             dir.path(),
             &pg.url,
             "SELECT COUNT(*) AS n FROM pg_replication_slots"
@@ -351,30 +327,33 @@ fn xfer_sql_on_postgres_refuses_writes_and_one_run_holds_the_lock() {
     assert!(!Path::new("/tmp/xfer-copied.txt").exists() && !Path::new("/tmp/xfer-ran").exists());
     // Reading through comments, parentheses, WITH and EXPLAIN works.
     assert_eq!(
-        sql(
+        common::sql(
             dir.path(),
             &pg.url,
             "/* how many */ (SELECT COUNT(*) AS n FROM jobs) -- all of them"
         ),
         before
     );
-    assert!(sql(dir.path(), &pg.url, "EXPLAIN SELECT * FROM curves").starts_with("QUERY PLAN\n"));
+    assert!(
+        common::sql(dir.path(), &pg.url, "EXPLAIN SELECT * FROM curves")
+            .starts_with("QUERY PLAN\n")
+    );
 
     // Reading works, and PostgreSQL's own types print as SQLite's would.
     assert_eq!(
-        sql(dir.path(), &pg.url, "SELECT 1 AS i, 0.5::float8 AS f, AVG(x) AS a, SUM(x) AS s, 1 < 2 AS b, 'ok'::varchar AS t, CAST(0.1 AS REAL) AS r, SUM(x::bigint * 4503599627370497) AS big FROM (VALUES (1), (2)) v(x)"),
+        common::sql(dir.path(), &pg.url, "SELECT 1 AS i, 0.5::float8 AS f, AVG(x) AS a, SUM(x) AS s, 1 < 2 AS b, 'ok'::varchar AS t, CAST(0.1 AS REAL) AS r, SUM(x::bigint * 4503599627370497) AS big FROM (VALUES (1), (2)) v(x)"),
         "i,f,a,s,b,t,r,big\n1,0.5,1.5,3,1,ok,0.1,13510798882111491\n"
     );
-    let (code, _, err) = xfer(dir.path(), &["sql", "SELECT now() AS t", "--db", &pg.url]);
+    let (code, _, err) = common::call(dir.path(), &["sql", "SELECT now() AS t", "--db", &pg.url]);
     assert_eq!(code, 2, "{err}");
     assert!(
         err.contains("CAST(t AS TEXT)"),
         "an unprintable type says how to print it: {err}"
     );
-    let (code, _, err) = xfer(dir.path(), &["sql", "SELEC 1", "--db", &pg.url]);
+    let (code, _, err) = common::call(dir.path(), &["sql", "SELEC 1", "--db", &pg.url]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("refused: SELEC 1"), "{err}");
-    let (code, _, err) = xfer(dir.path(), &["sql", "SELECT FROM WHERE", "--db", &pg.url]);
+    let (code, _, err) = common::call(dir.path(), &["sql", "SELECT FROM WHERE", "--db", &pg.url]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("invalid SQL: syntax error"), "{err}");
 }
@@ -384,7 +363,7 @@ fn a_missing_or_unreachable_postgres_store_says_so_without_the_password() {
     let dir = tempfile::tempdir().unwrap();
     let pg = Server::start();
     // The server is up but no run has made the schema yet.
-    let (code, _, err) = xfer(dir.path(), &["sql", "SELECT 1", "--db", &pg.url]);
+    let (code, _, err) = common::call(dir.path(), &["sql", "SELECT 1", "--db", &pg.url]);
     assert_ne!(code, 0);
     assert!(
         err.contains("no database at postgres://xfer@localhost/xfer?host="),
@@ -402,7 +381,7 @@ fn a_missing_or_unreachable_postgres_store_says_so_without_the_password() {
             socket_dir.display()
         ),
     ] {
-        let (code, _, err) = xfer(dir.path(), &["sql", "SELECT 1", "--db", &url]);
+        let (code, _, err) = common::call(dir.path(), &["sql", "SELECT 1", "--db", &url]);
         assert_ne!(code, 0);
         assert!(
             err.contains("cannot open the database postgres://xfer@localhost/xfer")
@@ -410,11 +389,11 @@ fn a_missing_or_unreachable_postgres_store_says_so_without_the_password() {
             "{err}"
         );
     }
-    let (code, _, err) = xfer(dir.path(), &["sql", "SELECT 1", "--db", "mysql://x@y/z"]);
+    let (code, _, err) = common::call(dir.path(), &["sql", "SELECT 1", "--db", "mysql://x@y/z"]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("unsupported database URL scheme"), "{err}");
     // --help names DATABASE_URL but never shows its value.
-    let out = Command::new(env!("CARGO_BIN_EXE_xfer"))
+    let out = common::xfer(dir.path())
         .args(["sql", "--help"])
         .env("DATABASE_URL", "postgres://me:hunter2@h/x")
         .output()
@@ -432,19 +411,17 @@ fn a_server_restart_during_a_sweep_is_waited_out_and_the_results_are_an_uninterr
     use std::time::Duration;
     let pg = Server::start();
     let (lite, post) = (workspace(), workspace());
-    let (code, _, err) = xfer(lite.path(), &["run", "smoke.yaml", "--db", "x.sqlite"]);
+    let (code, _, err) = common::call(lite.path(), &["run", "smoke.yaml", "--db", "x.sqlite"]);
     assert_eq!(code, 0, "{err}");
-    let mut sweep = Command::new(env!("CARGO_BIN_EXE_xfer"))
-        .current_dir(post.path())
+    let mut sweep = common::xfer(post.path())
         .args(["run", "smoke.yaml", "--db", &pg.url])
-        .env_remove("DATABASE_URL")
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
     let said = common::Said::collect(&mut sweep);
     let wait_for = |needle: &str| said.wait_for(needle, Duration::from_secs(300));
-    let script = root().join("scripts/postgres_server.sh");
+    let script = common::root().join("scripts/postgres_server.sh");
     let server = pg.dir.path().join("pg");
     wait_for("started");
     assert!(Command::new(&script)
@@ -477,7 +454,7 @@ fn a_server_restart_during_a_sweep_is_waited_out_and_the_results_are_an_uninterr
         "{text}"
     );
     // Every result equals the uninterrupted SQLite run's.
-    let views: Vec<String> = sql(
+    let views: Vec<String> = common::sql(
         lite.path(),
         "x.sqlite",
         "SELECT name FROM sqlite_master WHERE type = 'view' ORDER BY name",

@@ -1,7 +1,7 @@
 //! Schema migrations on a real SQLite file: a database written by an older
 //! xfer (migrations 0001–0002, or 0001–0006) keeps its results and its
 //! attempts when the current schema is applied.
-use std::path::Path;
+use crate::common;
 
 use sqlx::migrate::Migrator;
 use sqlx::sqlite::{SqliteConnectOptions, SqlitePoolOptions};
@@ -12,7 +12,7 @@ fn an_older_database_keeps_its_curves_when_migrated() {
     let dir = tempfile::tempdir().unwrap();
     let old = dir.path().join("old-migrations");
     std::fs::create_dir(&old).unwrap();
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("migrations");
+    let root = common::root().join("migrations");
     for f in ["0001_initial.sql", "0002_transfer_metrics.sql"] {
         std::fs::copy(root.join(f), old.join(f)).unwrap();
     }
@@ -82,7 +82,7 @@ fn attempts_survive_the_migration_that_allows_stalled() {
     let dir = tempfile::tempdir().unwrap();
     let old = dir.path().join("old-migrations");
     std::fs::create_dir(&old).unwrap();
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("migrations");
+    let root = common::root().join("migrations");
     let mut files: Vec<_> = std::fs::read_dir(&root)
         .unwrap()
         .map(|e| e.unwrap().file_name().into_string().unwrap())

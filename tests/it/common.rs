@@ -1,8 +1,134 @@
-//! Helpers shared by the integration tests.
-// Each test binary includes this module and uses only part of it.
-#![allow(dead_code)]
+//! What the integration tests share: the built `xfer` run in a folder, its
+//! store read back as CSV, a child's output waited on line by line, and a
+//! report opened in headless Chromium.
 use std::path::Path;
-use std::process::Command;
+use std::process::{Child, Command, Output};
+use std::time::{Duration, Instant};
+
+/// The repository: specs, recordings and scripts the tests use as shipped.
+pub fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// The built binary, to run in `dir`. `DATABASE_URL` is removed so that no
+/// store leaks in from the caller: every test names its `--db`.
+pub fn xfer(dir: &Path) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_xfer"));
+    c.current_dir(dir).env_remove("DATABASE_URL");
+    c
+}
+
+/// `xfer ARGS` in `dir`, to the end: exit code (-1 for a signal), stdout, stderr.
+pub fn call(dir: &Path, args: &[&str]) -> (i32, String, String) {
+    let out = xfer(dir).args(args).output().expect("run xfer");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// `xfer run spec.yaml --db DB` in `dir`, to the end.
+pub fn run_spec(dir: &Path, db: &str) -> Output {
+    xfer(dir)
+        .args(["run", "spec.yaml", "--db", db])
+        .output()
+        .expect("run xfer")
+}
+
+/// `xfer sql Q --db DB --csv` in `dir`: the CSV; the test fails if the query does.
+pub fn sql(dir: &Path, db: &str, q: &str) -> String {
+    let (code, out, err) = call(dir, &["sql", q, "--db", db, "--csv"]);
+    assert_eq!(code, 0, "{q}: {err}");
+    out
+}
+
+/// The project's Python environment (`./test.sh` installs it).
+pub fn python() -> std::path::PathBuf {
+    let p = root().join(".venv/bin/python");
+    assert!(
+        p.exists(),
+        "{} is missing: run ./test.sh, which installs the environment",
+        p.display()
+    );
+    p
+}
+
+/// Polls `cond` every 10 ms until it holds (true) or `limit` passes (false).
+pub fn poll(cond: impl FnMut() -> bool, limit: Duration) -> bool {
+    poll_every(Duration::from_millis(10), cond, limit)
+}
+
+/// `poll` at another interval: 1 ms to catch a moment, 100 ms for a costly check.
+pub fn poll_every(every: Duration, mut cond: impl FnMut() -> bool, limit: Duration) -> bool {
+    let start = Instant::now();
+    while start.elapsed() < limit {
+        if cond() {
+            return true;
+        }
+        std::thread::sleep(every);
+    }
+    cond()
+}
+
+/// The processes `pid` started, from /proc.
+pub fn children(pid: u32) -> Vec<u32> {
+    let mut out = Vec::new();
+    for task in std::fs::read_dir(format!("/proc/{pid}/task"))
+        .into_iter()
+        .flatten()
+        .flatten()
+    {
+        if let Ok(s) = std::fs::read_to_string(task.path().join("children")) {
+            out.extend(s.split_whitespace().filter_map(|p| p.parse::<u32>().ok()));
+        }
+    }
+    out
+}
+
+/// The `xfer worker` processes whose command line mentions `needle` (a folder).
+pub fn workers_in(needle: &str) -> Vec<u32> {
+    std::fs::read_dir("/proc")
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|e| e.file_name().to_str()?.parse::<u32>().ok())
+        .filter(|pid| {
+            let cmd = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+            let cmd = String::from_utf8_lossy(&cmd);
+            cmd.contains("\0worker\0") && cmd.contains(needle)
+        })
+        .collect()
+}
+
+/// Waits until `cond` holds; fails the test after `limit`.
+pub fn wait_until(cond: impl FnMut() -> bool, limit: Duration) {
+    assert!(poll(cond, limit), "timed out after {limit:?} waiting");
+}
+
+/// SIGKILL, then reaps it.
+pub fn kill9(child: &mut Child) {
+    let _ = child.kill();
+    let _ = child.wait();
+}
+
+/// Caps the child's address space at `bytes` (RLIMIT_AS), set between fork and exec.
+pub fn limit_memory(c: &mut Command, bytes: u64) -> &mut Command {
+    use std::os::unix::process::CommandExt;
+    // SAFETY: setrlimit is async-signal-safe; nothing else runs between fork and exec.
+    unsafe {
+        c.pre_exec(move || {
+            let lim = libc::rlimit {
+                rlim_cur: bytes,
+                rlim_max: bytes,
+            };
+            if libc::setrlimit(libc::RLIMIT_AS, &lim) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        })
+    }
+}
 
 /// Opens the report in Debian's headless Chromium (`./test.sh` installs it):
 /// the page logs no console message of its own, and every figure is laid

@@ -3,7 +3,7 @@
 //! score tables: point estimates to 1e-9; 95% stratified-bootstrap
 //! intervals to `CI_TOLERANCE`, since the two draw their resamples from
 //! different generators (xfer's xoshiro256++, NumPy's Mersenne Twister).
-use std::path::PathBuf;
+use crate::common;
 use std::process::Command;
 
 use xfer_core::report::rliable::{
@@ -16,16 +16,6 @@ use xfer_core::report::rliable::{
 /// difference; P(a > b) also moves in steps of 1/(n_a n_b) per task.
 const CI_TOLERANCE: f64 = 0.025;
 const REPS: usize = 10_000;
-
-fn python() -> PathBuf {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
-    assert!(
-        p.exists(),
-        "{} is missing: run ./test.sh, which installs the environment with rliable",
-        p.display()
-    );
-    p
-}
 
 /// Score tables (runs × tasks) with ties, skew and a constant column, like the report's.
 /// Scores as tasks × runs, one column per task.
@@ -81,7 +71,7 @@ print(" ".join(repr(float(v)) for v in vals))
         a = rows(a),
         b = rows(b)
     );
-    let out = Command::new(python())
+    let out = Command::new(common::python())
         .args(["-c", &script])
         .output()
         .expect("run python");

@@ -2,27 +2,15 @@
 //! attaching databases and setting pragmas are refused with exit 2, and the
 //! database file is left byte for byte as it was. Also: a closed stdout ends
 //! `xfer` quietly. Real binary, real SQLite file.
-use std::os::unix::process::CommandExt;
+use crate::common;
 use std::path::Path;
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-fn xfer(dir: &Path) -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_xfer"));
-    c.current_dir(dir);
-    // SAFETY: setrlimit in the child before exec: a 1 GB address space.
-    unsafe {
-        c.pre_exec(|| {
-            let lim = libc::rlimit {
-                rlim_cur: 1 << 30,
-                rlim_max: 1 << 30,
-            };
-            if libc::setrlimit(libc::RLIMIT_AS, &lim) != 0 {
-                return Err(std::io::Error::last_os_error());
-            }
-            Ok(())
-        });
-    }
+/// The binary in `dir` under a 1 GiB address space.
+fn limited(dir: &Path) -> Command {
+    let mut c = common::xfer(dir);
+    common::limit_memory(&mut c, 1 << 30);
     c
 }
 
@@ -46,9 +34,9 @@ fn snapshot(dir: &Path) -> Vec<(String, u64)> {
     files
 }
 
-fn sql(dir: &Path, q: &str) -> (Output, Duration) {
+fn timed_sql(dir: &Path, q: &str) -> (Output, Duration) {
     let t = Instant::now();
-    let out = xfer(dir)
+    let out = limited(dir)
         .args(["sql", q, "--db", "x.sqlite"])
         .output()
         .unwrap();
@@ -82,13 +70,13 @@ fn statements_that_would_write_are_refused_and_nothing_changes() {
     let dir = tempfile::tempdir().unwrap();
     drop(xfer::store::Store::open_writer(&dir.path().join("x.sqlite").into()).unwrap());
     std::fs::remove_file(dir.path().join("x.sqlite.lock")).unwrap();
-    assert!(sql(dir.path(), "SELECT COUNT(*) FROM jobs")
+    assert!(timed_sql(dir.path(), "SELECT COUNT(*) FROM jobs")
         .0
         .status
         .success());
     let before = snapshot(dir.path());
     for (q, why) in WRITES {
-        let (out, took) = sql(dir.path(), q);
+        let (out, took) = timed_sql(dir.path(), q);
         let err = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(2), "{q}: {err}");
         assert!(!err.contains("panicked"), "{q}: {err}");
@@ -113,14 +101,14 @@ fn reading_statements_and_reading_pragmas_run() {
         "WITH x AS (SELECT 1 AS a) SELECT a FROM x",
         "EXPLAIN SELECT * FROM jobs",
     ] {
-        let (out, _) = sql(dir.path(), q);
+        let (out, _) = timed_sql(dir.path(), q);
         assert!(
             out.status.success(),
             "{q}: {}",
             String::from_utf8_lossy(&out.stderr)
         );
     }
-    let (bad, _) = sql(dir.path(), "SELEC 1");
+    let (bad, _) = timed_sql(dir.path(), "SELEC 1");
     assert_eq!(bad.status.code(), Some(2));
     assert!(
         String::from_utf8_lossy(&bad.stderr).contains("invalid SQL: near \"SELEC\": syntax error")
@@ -132,7 +120,7 @@ fn a_closed_stdout_ends_quietly() {
     // Regression: `xfer plan … | head` panicked on the broken pipe.
     let dir = tempfile::tempdir().unwrap();
     std::fs::copy(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments/full.yaml"),
+        common::root().join("experiments/full.yaml"),
         dir.path().join("full.yaml"),
     )
     .unwrap();
@@ -141,10 +129,10 @@ fn a_closed_stdout_ends_quietly() {
         .unwrap()
         .replace(
             "../recordings",
-            &format!("{}/recordings", env!("CARGO_MANIFEST_DIR")),
+            &format!("{}/recordings", common::root().display()),
         );
     std::fs::write(dir.path().join("full.yaml"), spec).unwrap();
-    let mut child = xfer(dir.path())
+    let mut child = limited(dir.path())
         .args(["plan", "full.yaml", "--db", "none.sqlite"])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())

@@ -1,19 +1,12 @@
 //! `xfer run` end to end on the smoke spec: real workers, SUMO, libtorch and SQLite.
+use crate::common;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output};
-use std::time::{Duration, Instant};
-
-mod common;
-
-fn xfer(dir: &Path) -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_xfer"));
-    c.current_dir(dir);
-    c
-}
+use std::process::Command;
+use std::time::Duration;
 
 fn workspace(spec: &str) -> (tempfile::TempDir, PathBuf) {
     let dir = tempfile::tempdir().unwrap();
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let root = common::root();
     // The spec's recordings are relative to experiments/.
     let text = std::fs::read_to_string(root.join(spec))
         .unwrap()
@@ -21,26 +14,6 @@ fn workspace(spec: &str) -> (tempfile::TempDir, PathBuf) {
     let file = dir.path().join("spec.yaml");
     std::fs::write(&file, text).unwrap();
     (dir, file)
-}
-
-fn run(dir: &Path, db: &str) -> Output {
-    xfer(dir)
-        .args(["run", "spec.yaml", "--db", db])
-        .output()
-        .unwrap()
-}
-
-fn sql(dir: &Path, db: &str, q: &str) -> String {
-    let out = xfer(dir)
-        .args(["sql", q, "--db", db, "--csv"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8(out.stdout).unwrap()
 }
 
 /// Everything a sweep stores as results, in a canonical order.
@@ -53,36 +26,9 @@ fn results(dir: &Path, db: &str) -> String {
         "SELECT * FROM reverse_transfer ORDER BY source, target, seed",
     ]
     .iter()
-    .map(|q| sql(dir, db, q))
+    .map(|q| common::sql(dir, db, q))
     .collect::<Vec<_>>()
     .join("\n")
-}
-
-fn wait_for(mut cond: impl FnMut() -> bool, limit: Duration) {
-    let start = Instant::now();
-    while !cond() {
-        assert!(start.elapsed() < limit, "timed out waiting");
-        std::thread::sleep(Duration::from_millis(50));
-    }
-}
-
-fn children(pid: u32) -> Vec<u32> {
-    let mut out = Vec::new();
-    for task in std::fs::read_dir(format!("/proc/{pid}/task"))
-        .into_iter()
-        .flatten()
-        .flatten()
-    {
-        if let Ok(s) = std::fs::read_to_string(task.path().join("children")) {
-            out.extend(s.split_whitespace().filter_map(|p| p.parse::<u32>().ok()));
-        }
-    }
-    out
-}
-
-fn kill9(child: &mut Child) {
-    unsafe { libc::kill(child.id() as i32, libc::SIGKILL) };
-    let _ = child.wait();
 }
 
 /// Jobs of the smoke spec: per seed 7 runs (2 scratch, 2 fine-tunes, the
@@ -93,7 +39,7 @@ const SMOKE_JOBS: usize = 30;
 #[test]
 fn smoke_sweep_runs_and_a_second_run_does_nothing() {
     let (dir, _) = workspace("experiments/smoke.yaml");
-    let out = run(dir.path(), "db/x.sqlite");
+    let out = common::run_spec(dir.path(), "db/x.sqlite");
     assert!(
         out.status.success(),
         "{}",
@@ -104,27 +50,27 @@ fn smoke_sweep_runs_and_a_second_run_does_nothing() {
         "{}",
         String::from_utf8_lossy(&out.stdout)
     );
-    let again = run(dir.path(), "db/x.sqlite");
+    let again = common::run_spec(dir.path(), "db/x.sqlite");
     assert!(again.status.success());
     assert!(
         String::from_utf8_lossy(&again.stdout).contains("0 job(s) ran"),
         "{}",
         String::from_utf8_lossy(&again.stdout)
     );
-    let direct = sql(
+    let direct = common::sql(
         dir.path(),
         "db/x.sqlite",
         "SELECT COUNT(*) FROM direct_copy",
     );
     // 4 pairs × 2 seeds, and the view also holds the recording-only net on left (the report keeps it apart).
     assert_eq!(direct.lines().nth(1), Some("10"));
-    let attempts = sql(dir.path(), "db/x.sqlite", "SELECT COUNT(*) FROM attempts");
+    let attempts = common::sql(dir.path(), "db/x.sqlite", "SELECT COUNT(*) FROM attempts");
     assert_eq!(
         attempts.lines().nth(1),
         Some(SMOKE_JOBS.to_string().as_str())
     );
     // The curves are evaluated at the spec's eval_at points, and only there.
-    let points = sql(
+    let points = common::sql(
         dir.path(),
         "db/x.sqlite",
         "SELECT DISTINCT iteration FROM curve_points ORDER BY iteration",
@@ -135,7 +81,7 @@ fn smoke_sweep_runs_and_a_second_run_does_nothing() {
 }
 
 fn report_is_written_from_the_database(dir: &Path, db: &str) {
-    let out = xfer(dir)
+    let out = common::xfer(dir)
         .args(["report", "--db", db, "--out", "rep"])
         .output()
         .unwrap();
@@ -243,7 +189,7 @@ fn report_is_written_from_the_database(dir: &Path, db: &str) {
 
 /// The SQL view and `report::metrics` agree on the stored curves.
 fn transfer_metrics_view_matches_the_library(dir: &Path, db: &str) {
-    let curves = sql(dir, db, "SELECT source, target, seed, iteration, success_rate FROM finetune_curves ORDER BY source, target, seed, iteration");
+    let curves = common::sql(dir, db, "SELECT source, target, seed, iteration, success_rate FROM finetune_curves ORDER BY source, target, seed, iteration");
     let mut by: std::collections::BTreeMap<(String, String, String), Vec<(u64, f64)>> =
         Default::default();
     for line in curves.lines().skip(1) {
@@ -252,7 +198,7 @@ fn transfer_metrics_view_matches_the_library(dir: &Path, db: &str) {
             .or_default()
             .push((f[3].parse().unwrap(), f[4].parse().unwrap()));
     }
-    let view = sql(dir, db, "SELECT source, target, seed, jumpstart, asymptotic_gain, area_ratio, transfer_to_threshold, scratch_to_threshold FROM transfer_metrics ORDER BY source, target, seed");
+    let view = common::sql(dir, db, "SELECT source, target, seed, jumpstart, asymptotic_gain, area_ratio, transfer_to_threshold, scratch_to_threshold FROM transfer_metrics ORDER BY source, target, seed");
     let rows: Vec<&str> = view.lines().skip(1).collect();
     // 2 simulated pairs, 1 sim-to-real and 1 real-to-sim pair, 2 seeds each.
     assert_eq!(rows.len(), 8, "{view}");
@@ -283,7 +229,7 @@ fn transfer_metrics_view_matches_the_library(dir: &Path, db: &str) {
 fn fewer_seeds_first_then_all_reuses_every_finished_job() {
     let (dir, _) = workspace("experiments/smoke.yaml");
     let d = dir.path();
-    let out = xfer(d)
+    let out = common::xfer(d)
         .args(["run", "spec.yaml", "--db", "x.sqlite", "--seeds", "0"])
         .output()
         .unwrap();
@@ -297,17 +243,17 @@ fn fewer_seeds_first_then_all_reuses_every_finished_job() {
         "{}",
         String::from_utf8_lossy(&out.stdout)
     );
-    let seed0 = sql(
+    let seed0 = common::sql(
         d,
         "x.sqlite",
         "SELECT id, checkpoint_sha256 FROM jobs WHERE seed = 0 ORDER BY id",
     );
     assert_eq!(
-        sql(d, "x.sqlite", "SELECT DISTINCT seed FROM jobs"),
+        common::sql(d, "x.sqlite", "SELECT DISTINCT seed FROM jobs"),
         "seed\n0\n"
     );
     // The spec's own seeds: seed 0's jobs are done, seed 1's run.
-    let plan = xfer(d)
+    let plan = common::xfer(d)
         .args(["plan", "spec.yaml", "--db", "x.sqlite"])
         .output()
         .unwrap();
@@ -318,7 +264,7 @@ fn fewer_seeds_first_then_all_reuses_every_finished_job() {
             && !plan.contains(" seed 0 "),
         "{plan}"
     );
-    let out = run(d, "x.sqlite");
+    let out = common::run_spec(d, "x.sqlite");
     assert!(
         out.status.success(),
         "{}",
@@ -331,20 +277,20 @@ fn fewer_seeds_first_then_all_reuses_every_finished_job() {
     );
     // Nothing of seed 0 ran again or changed.
     assert_eq!(
-        sql(
+        common::sql(
             d,
             "x.sqlite",
             "SELECT id, checkpoint_sha256 FROM jobs WHERE seed = 0 ORDER BY id"
         ),
         seed0
     );
-    assert_eq!(sql(d, "x.sqlite", "SELECT COUNT(*) AS n FROM (SELECT job_id FROM attempts GROUP BY job_id HAVING COUNT(*) > 1) AS twice"), "n\n0\n");
+    assert_eq!(common::sql(d, "x.sqlite", "SELECT COUNT(*) AS n FROM (SELECT job_id FROM attempts GROUP BY job_id HAVING COUNT(*) > 1) AS twice"), "n\n0\n");
     assert_eq!(
-        sql(d, "x.sqlite", "SELECT COUNT(*) AS n FROM jobs"),
+        common::sql(d, "x.sqlite", "SELECT COUNT(*) AS n FROM jobs"),
         format!("n\n{SMOKE_JOBS}\n")
     );
     // A seed given twice is bad input.
-    let twice = xfer(d)
+    let twice = common::xfer(d)
         .args(["run", "spec.yaml", "--db", "x.sqlite", "--seeds", "1,1"])
         .output()
         .unwrap();
@@ -359,16 +305,18 @@ fn fewer_seeds_first_then_all_reuses_every_finished_job() {
 #[test]
 fn resume_after_kill_9_of_the_orchestrator_equals_an_uninterrupted_run() {
     let (clean, _) = workspace("experiments/smoke.yaml");
-    assert!(run(clean.path(), "db/x.sqlite").status.success());
+    assert!(common::run_spec(clean.path(), "db/x.sqlite")
+        .status
+        .success());
 
     let (dir, _) = workspace("experiments/smoke.yaml");
-    let mut child = xfer(dir.path())
+    let mut child = common::xfer(dir.path())
         .args(["run", "spec.yaml", "--db", "db/x.sqlite"])
         .stderr(std::process::Stdio::null())
         .spawn()
         .unwrap();
     // Kill it once some checkpoints exist, mid-sweep.
-    wait_for(
+    common::wait_until(
         || {
             std::fs::read_dir(dir.path().join("checkpoints/smoke"))
                 .map(|d| d.count() >= 2)
@@ -377,8 +325,8 @@ fn resume_after_kill_9_of_the_orchestrator_equals_an_uninterrupted_run() {
         Duration::from_secs(60),
     );
     std::thread::sleep(Duration::from_millis(700));
-    kill9(&mut child);
-    let out = run(dir.path(), "db/x.sqlite");
+    common::kill9(&mut child);
+    let out = common::run_spec(dir.path(), "db/x.sqlite");
     assert!(
         out.status.success(),
         "{}",
@@ -388,7 +336,7 @@ fn resume_after_kill_9_of_the_orchestrator_equals_an_uninterrupted_run() {
         results(dir.path(), "db/x.sqlite"),
         results(clean.path(), "db/x.sqlite")
     );
-    let stale = sql(
+    let stale = common::sql(
         dir.path(),
         "db/x.sqlite",
         "SELECT COUNT(*) FROM attempts WHERE status = 'running'",
@@ -404,15 +352,15 @@ fn a_crashed_worker_is_recorded_as_failed_and_independent_jobs_finish() {
         "tasks: [right, left]\nworkers: 2\ndefaults:\n  dqn: { eval_every: 0, replay_capacity: 2000 }\n  train: { checkpoint_every: 100 }\nstages:\n  scratch:\n    for_each: { task: tasks }\n    train: { task: task, iterations: 400 }\n",
     )
     .unwrap();
-    let child = xfer(dir.path())
+    let child = common::xfer(dir.path())
         .args(["run", "spec.yaml", "--db", "x.sqlite"])
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
     let pid = child.id();
-    wait_for(|| children(pid).len() >= 2, Duration::from_secs(60));
+    common::wait_until(|| common::children(pid).len() >= 2, Duration::from_secs(60));
     std::thread::sleep(Duration::from_millis(300));
-    let victim = children(pid)[0];
+    let victim = common::children(pid)[0];
     unsafe { libc::kill(victim as i32, libc::SIGKILL) };
     let out = child.wait_with_output().unwrap();
     assert_eq!(
@@ -426,13 +374,13 @@ fn a_crashed_worker_is_recorded_as_failed_and_independent_jobs_finish() {
         err.contains("1 job(s) failed") && err.contains("killed by a signal"),
         "{err}"
     );
-    let states = sql(
+    let states = common::sql(
         dir.path(),
         "x.sqlite",
         "SELECT status, COUNT(*) FROM jobs GROUP BY status ORDER BY status",
     );
     assert_eq!(states, "status,COUNT(*)\ndone,1\nfailed,1\n");
-    let attempt = sql(
+    let attempt = common::sql(
         dir.path(),
         "x.sqlite",
         "SELECT error FROM attempts WHERE status = 'failed'",
@@ -443,17 +391,17 @@ fn a_crashed_worker_is_recorded_as_failed_and_independent_jobs_finish() {
 #[test]
 fn a_second_run_on_the_same_database_is_refused() {
     let (dir, _) = workspace("experiments/smoke.yaml");
-    let mut first = xfer(dir.path())
+    let mut first = common::xfer(dir.path())
         .args(["run", "spec.yaml", "--db", "db/x.sqlite"])
         .stderr(std::process::Stdio::null())
         .spawn()
         .unwrap();
-    wait_for(
-        || dir.path().join("db/x.sqlite.lock").exists() && !children(first.id()).is_empty(),
+    common::wait_until(
+        || dir.path().join("db/x.sqlite.lock").exists() && !common::children(first.id()).is_empty(),
         Duration::from_secs(60),
     );
-    let second = run(dir.path(), "db/x.sqlite");
-    kill9(&mut first);
+    let second = common::run_spec(dir.path(), "db/x.sqlite");
+    common::kill9(&mut first);
     assert_eq!(second.status.code(), Some(4));
     let err = String::from_utf8_lossy(&second.stderr);
     assert!(err.contains("another `xfer run` is using"), "{err}");
@@ -462,7 +410,7 @@ fn a_second_run_on_the_same_database_is_refused() {
 #[test]
 fn editing_one_parameter_reruns_only_the_jobs_it_affects() {
     let (dir, file) = workspace("experiments/smoke.yaml");
-    assert!(run(dir.path(), "db/x.sqlite").status.success());
+    assert!(common::run_spec(dir.path(), "db/x.sqlite").status.success());
     let text = std::fs::read_to_string(&file).unwrap();
     let edited = text.replace(
         "train: { task: target, iterations: 60, init: \"pretrain[source]\" }",
@@ -470,7 +418,7 @@ fn editing_one_parameter_reruns_only_the_jobs_it_affects() {
     );
     assert_ne!(text, edited);
     std::fs::write(&file, edited).unwrap();
-    let plan = xfer(dir.path())
+    let plan = common::xfer(dir.path())
         .args(["plan", "spec.yaml", "--db", "db/x.sqlite"])
         .output()
         .unwrap();
@@ -478,7 +426,7 @@ fn editing_one_parameter_reruns_only_the_jobs_it_affects() {
     // 2 fine-tunes and their 2 reverse evaluations, on each of 2 seeds.
     assert!(plan.contains("to run: 8"), "{plan}");
     assert!(plan.contains("parameters changed"), "{plan}");
-    let out = run(dir.path(), "db/x.sqlite");
+    let out = common::run_spec(dir.path(), "db/x.sqlite");
     assert!(
         String::from_utf8_lossy(&out.stdout).contains("8 job(s) ran"),
         "{}",
@@ -490,11 +438,11 @@ fn editing_one_parameter_reruns_only_the_jobs_it_affects() {
 fn an_invalid_spec_runs_nothing_and_writes_nothing() {
     let dir = tempfile::tempdir().unwrap();
     std::fs::copy(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/bad.yaml"),
+        common::root().join("tests/fixtures/bad.yaml"),
         dir.path().join("spec.yaml"),
     )
     .unwrap();
-    let out = run(dir.path(), "db/x.sqlite");
+    let out = common::run_spec(dir.path(), "db/x.sqlite");
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("spec.yaml:1:16: unknown task `lefty`"));
     assert!(
@@ -510,14 +458,14 @@ fn ctrl_c_checkpoints_and_the_rerun_finishes_identically() {
     for d in [&clean, &stopped] {
         std::fs::write(d.path().join("spec.yaml"), spec).unwrap();
     }
-    assert!(run(clean.path(), "x.sqlite").status.success());
-    let child = xfer(stopped.path())
+    assert!(common::run_spec(clean.path(), "x.sqlite").status.success());
+    let child = common::xfer(stopped.path())
         .args(["run", "spec.yaml", "--db", "x.sqlite"])
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
     let pid = child.id();
-    wait_for(|| children(pid).len() >= 2, Duration::from_secs(60));
+    common::wait_until(|| common::children(pid).len() >= 2, Duration::from_secs(60));
     std::thread::sleep(Duration::from_millis(1500));
     unsafe { libc::kill(pid as i32, libc::SIGINT) };
     let out = child.wait_with_output().unwrap();
@@ -528,23 +476,25 @@ fn ctrl_c_checkpoints_and_the_rerun_finishes_identically() {
         String::from_utf8_lossy(&out.stderr)
     );
     // Both runs checkpointed where they stopped, before their 600-iteration budget.
-    let early = sql(
+    let early = common::sql(
         stopped.path(),
         "x.sqlite",
         "SELECT COUNT(*) FROM checkpoints WHERE iteration < 600",
     );
     assert_eq!(early.lines().nth(1), Some("2"), "{early}");
-    assert!(run(stopped.path(), "x.sqlite").status.success());
+    assert!(common::run_spec(stopped.path(), "x.sqlite")
+        .status
+        .success());
     let q =
         "SELECT job_id, iteration, sha256 FROM checkpoints WHERE iteration = 600 ORDER BY job_id";
     assert_eq!(
-        sql(stopped.path(), "x.sqlite", q),
-        sql(clean.path(), "x.sqlite", q)
+        common::sql(stopped.path(), "x.sqlite", q),
+        common::sql(clean.path(), "x.sqlite", q)
     );
     let curves = "SELECT job_id, eval_task, iteration, successes, collisions FROM curve_points ORDER BY job_id, eval_task, iteration";
     assert_eq!(
-        sql(stopped.path(), "x.sqlite", curves),
-        sql(clean.path(), "x.sqlite", curves)
+        common::sql(stopped.path(), "x.sqlite", curves),
+        common::sql(clean.path(), "x.sqlite", curves)
     );
 }
 
@@ -552,7 +502,7 @@ fn ctrl_c_checkpoints_and_the_rerun_finishes_identically() {
 fn report_on_an_empty_database_says_what_is_missing() {
     let dir = tempfile::tempdir().unwrap();
     drop(xfer::store::Store::open_writer(&dir.path().join("empty.sqlite").into()).unwrap());
-    let out = xfer(dir.path())
+    let out = common::xfer(dir.path())
         .args(["report", "--db", "empty.sqlite", "--out", "rep"])
         .output()
         .unwrap();
@@ -574,7 +524,7 @@ fn stages_in_reverse_dependency_order_plan_and_run() {
         "tasks: [right]\ndefaults:\n  dqn: { eval_every: 0, replay_capacity: 500 }\n  train: { checkpoint_every: 10 }\n  evaluate: { episodes: 5 }\nstages:\n  check:\n    evaluate: { model: tuned, task: right }\n  tuned:\n    train: { task: right, iterations: 20, init: base@10 }\n  base:\n    train: { task: right, iterations: 20 }\n",
     )
     .unwrap();
-    let plan = xfer(dir.path())
+    let plan = common::xfer(dir.path())
         .args(["plan", "spec.yaml", "--db", "x.sqlite"])
         .output()
         .unwrap();
@@ -588,7 +538,7 @@ fn stages_in_reverse_dependency_order_plan_and_run() {
         "{}",
         String::from_utf8_lossy(&plan.stdout)
     );
-    let out = run(dir.path(), "x.sqlite");
+    let out = common::run_spec(dir.path(), "x.sqlite");
     assert!(
         out.status.success(),
         "{}",
@@ -596,7 +546,7 @@ fn stages_in_reverse_dependency_order_plan_and_run() {
     );
     assert!(String::from_utf8_lossy(&out.stdout).contains("3 job(s) ran"));
     assert_eq!(
-        sql(dir.path(), "x.sqlite", "SELECT COUNT(*) FROM evaluations")
+        common::sql(dir.path(), "x.sqlite", "SELECT COUNT(*) FROM evaluations")
             .lines()
             .nth(1),
         Some("1")
@@ -611,16 +561,19 @@ fn sigterm_to_a_worker_checkpoints_it_like_ctrl_c_and_the_rerun_finishes_identic
     for d in [&clean, &stopped] {
         std::fs::write(d.path().join("spec.yaml"), spec).unwrap();
     }
-    assert!(run(clean.path(), "x.sqlite").status.success());
-    let child = xfer(stopped.path())
+    assert!(common::run_spec(clean.path(), "x.sqlite").status.success());
+    let child = common::xfer(stopped.path())
         .args(["run", "spec.yaml", "--db", "x.sqlite"])
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
     let pid = child.id();
-    wait_for(|| !children(pid).is_empty(), Duration::from_secs(60));
+    common::wait_until(
+        || !common::children(pid).is_empty(),
+        Duration::from_secs(60),
+    );
     std::thread::sleep(Duration::from_millis(1500));
-    unsafe { libc::kill(children(pid)[0] as i32, libc::SIGTERM) };
+    unsafe { libc::kill(common::children(pid)[0] as i32, libc::SIGTERM) };
     let out = child.wait_with_output().unwrap();
     assert_eq!(
         out.status.code(),
@@ -628,7 +581,7 @@ fn sigterm_to_a_worker_checkpoints_it_like_ctrl_c_and_the_rerun_finishes_identic
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let early = sql(
+    let early = common::sql(
         stopped.path(),
         "x.sqlite",
         "SELECT COUNT(*) FROM checkpoints WHERE iteration < 600",
@@ -638,23 +591,27 @@ fn sigterm_to_a_worker_checkpoints_it_like_ctrl_c_and_the_rerun_finishes_identic
         Some("1"),
         "the worker checkpointed where it stopped: {early}"
     );
-    assert!(run(stopped.path(), "x.sqlite").status.success());
+    assert!(common::run_spec(stopped.path(), "x.sqlite")
+        .status
+        .success());
     let q = "SELECT job_id, iteration, sha256 FROM checkpoints WHERE iteration = 600";
     assert_eq!(
-        sql(stopped.path(), "x.sqlite", q),
-        sql(clean.path(), "x.sqlite", q)
+        common::sql(stopped.path(), "x.sqlite", q),
+        common::sql(clean.path(), "x.sqlite", q)
     );
 }
 
 #[test]
 fn a_deleted_checkpoint_that_other_jobs_need_is_made_again_exactly() {
     let (clean, _) = workspace("experiments/smoke.yaml");
-    assert!(run(clean.path(), "db/x.sqlite").status.success());
+    assert!(common::run_spec(clean.path(), "db/x.sqlite")
+        .status
+        .success());
     let (dir, _) = workspace("experiments/smoke.yaml");
-    assert!(run(dir.path(), "db/x.sqlite").status.success());
+    assert!(common::run_spec(dir.path(), "db/x.sqlite").status.success());
     // The 20-iteration checkpoints of the scratch runs serve `pretrain`.
     let q = "SELECT DISTINCT init_job FROM jobs WHERE init_iteration = 20 ORDER BY init_job";
-    let sources: Vec<String> = sql(dir.path(), "db/x.sqlite", q)
+    let sources: Vec<String> = common::sql(dir.path(), "db/x.sqlite", q)
         .lines()
         .skip(1)
         .map(str::to_owned)
@@ -666,7 +623,7 @@ fn a_deleted_checkpoint_that_other_jobs_need_is_made_again_exactly() {
         .join(&sources[0])
         .join("iter-000000020.ckpt");
     std::fs::remove_file(&gone).unwrap();
-    let plan = xfer(dir.path())
+    let plan = common::xfer(dir.path())
         .args(["plan", "spec.yaml", "--db", "db/x.sqlite"])
         .output()
         .unwrap();
@@ -677,7 +634,7 @@ fn a_deleted_checkpoint_that_other_jobs_need_is_made_again_exactly() {
             && plan.contains(" is not on disk: made again in 20 iteration(s) from scratch)"),
         "{plan}"
     );
-    let out = run(dir.path(), "db/x.sqlite");
+    let out = common::run_spec(dir.path(), "db/x.sqlite");
     assert!(
         out.status.success(),
         "{}",
@@ -716,11 +673,11 @@ fn a_database_held_by_a_reader_and_then_locked_by_another_process_is_waited_for(
     use std::io::{BufRead, BufReader, Write};
     use std::process::Stdio;
     let (clean, _) = workspace("experiments/smoke.yaml");
-    assert!(run(clean.path(), "db.sqlite").status.success());
+    assert!(common::run_spec(clean.path(), "db.sqlite").status.success());
 
     let (dir, _) = workspace("experiments/smoke.yaml");
     let d = dir.path();
-    let mut sweep = xfer(d)
+    let mut sweep = common::xfer(d)
         .args(["run", "spec.yaml", "--db", "db.sqlite"])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -729,8 +686,8 @@ fn a_database_held_by_a_reader_and_then_locked_by_another_process_is_waited_for(
     let said = common::Said::collect(&mut sweep);
     let has = |needle: &str| said.has(needle);
     // Once a job has started, the database and its tables are there.
-    wait_for(|| has("started"), Duration::from_secs(120));
-    let python = Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
+    common::wait_until(|| has("started"), Duration::from_secs(120));
+    let python = common::root().join(".venv/bin/python");
     let mut holder = Command::new(python)
         .args(["-c", HOLDER, &d.join("db.sqlite").to_string_lossy()])
         .stdin(Stdio::piped())
@@ -744,7 +701,7 @@ fn a_database_held_by_a_reader_and_then_locked_by_another_process_is_waited_for(
     writeln!(to_holder).unwrap();
     expect("locked");
     // The sweep meets the lock at its next write: it says so and waits.
-    wait_for(
+    common::wait_until(
         || has("is locked by another process"),
         Duration::from_secs(300),
     );
@@ -827,7 +784,7 @@ fn a_full_checkpoint_filesystem_stops_the_sweep_naming_it_and_the_rerun_finishes
         Ok(fs) => fs,
         Err(why) => return skipped("a_full_checkpoint_filesystem", &why),
     };
-    let out = run(d, "db.sqlite");
+    let out = common::run_spec(d, "db.sqlite");
     let said = format!(
         "{}{}",
         String::from_utf8_lossy(&out.stdout),
@@ -841,7 +798,7 @@ fn a_full_checkpoint_filesystem_stops_the_sweep_naming_it_and_the_rerun_finishes
         "{said}"
     );
     let attempts = || -> u64 {
-        sql(d, "db.sqlite", "SELECT count(*) FROM attempts")
+        common::sql(d, "db.sqlite", "SELECT count(*) FROM attempts")
             .lines()
             .last()
             .unwrap()
@@ -851,14 +808,14 @@ fn a_full_checkpoint_filesystem_stops_the_sweep_naming_it_and_the_rerun_finishes
     let before = attempts();
     // Room again: one run finishes, and everything equals an uninterrupted run's.
     fs.resize("512m");
-    let out = run(d, "db.sqlite");
+    let out = common::run_spec(d, "db.sqlite");
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
     let (clean, _) = workspace("experiments/smoke.yaml");
-    assert!(run(clean.path(), "db.sqlite").status.success());
+    assert!(common::run_spec(clean.path(), "db.sqlite").status.success());
     assert_eq!(results(d, "db.sqlite"), results(clean.path(), "db.sqlite"));
     assert!(attempts() > before, "the rerun ran the stopped jobs");
 }

@@ -2,8 +2,9 @@
 //! numeric signature it was made under; resuming under another one is
 //! refused unless allowed (and then recorded); a portable run gives the same
 //! bits whatever the caller's environment sets. Real binary, SUMO, libtorch.
+use crate::common;
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Output;
 
 /// What a newer node, or a user's shell, might set: AVX2 everywhere.
 const PINNED: [(&str, &str); 3] = [
@@ -23,28 +24,13 @@ fn spec(iterations: u64, numerics: &str) -> String {
 }
 
 fn run(dir: &Path, env: &[(&str, &str)]) -> Output {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_xfer"));
-    c.current_dir(dir)
-        .args(["run", "spec.yaml", "--db", "x.sqlite"]);
+    let mut c = common::xfer(dir);
+    c.args(["run", "spec.yaml", "--db", "x.sqlite"]);
     for k in CLEAN {
         c.env_remove(k);
     }
     c.envs(env.iter().copied());
     c.output().unwrap()
-}
-
-fn sql(dir: &Path, q: &str) -> String {
-    let out = Command::new(env!("CARGO_BIN_EXE_xfer"))
-        .current_dir(dir)
-        .args(["sql", q, "--db", "x.sqlite", "--csv"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8(out.stdout).unwrap()
 }
 
 #[test]
@@ -82,8 +68,9 @@ fn a_run_started_natively_and_resumed_under_pinned_instruction_sets_is_refused_u
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let sigs = sql(
+    let sigs = common::sql(
         dir.path(),
+        "x.sqlite",
         "SELECT COUNT(DISTINCT numerics) FROM checkpoints",
     );
     assert_eq!(
@@ -106,7 +93,7 @@ fn a_portable_run_is_bit_identical_whatever_the_callers_environment_sets() {
             "{}",
             String::from_utf8_lossy(&out.stderr)
         );
-        got.push(sql(dir.path(), q));
+        got.push(common::sql(dir.path(), "x.sqlite", q));
     }
     assert_eq!(got[0], got[1]);
     assert!(

@@ -1,30 +1,11 @@
 //! Recorded intersections end to end: `xfer record` on real SUMO, the
 //! shipped synthetic recordings replayed, bad files refused with file:line,
 //! and the sim-to-real experiment on real workers, libtorch and SQLite.
+use crate::common;
 use std::path::{Path, PathBuf};
-use std::process::Command;
-
-mod common;
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn xfer(dir: &Path, args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_xfer"))
-        .current_dir(dir)
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
 
 fn shipped(name: &str) -> String {
-    root()
+    common::root()
         .join("recordings/synthetic-left")
         .join(name)
         .display()
@@ -44,7 +25,7 @@ const HEADER: &str = "track_id,frame_id,timestamp_ms,agent_type,x,y,vx,vy,psi_ra
 #[test]
 fn record_writes_a_labelled_synthetic_recording_deterministically() {
     let dir = tempfile::tempdir().unwrap();
-    let (code, out, err) = xfer(
+    let (code, out, err) = common::call(
         dir.path(),
         &[
             "record",
@@ -68,7 +49,7 @@ fn record_writes_a_labelled_synthetic_recording_deterministically() {
     let csv = std::fs::read_to_string(dir.path().join("a/rec.csv")).unwrap();
     assert!(csv.starts_with(HEADER.trim_end()), "{}", &csv[..100]);
     // The same seed gives the same files; nothing temporary is left behind.
-    let (code, _, err) = xfer(
+    let (code, _, err) = common::call(
         dir.path(),
         &[
             "record",
@@ -87,7 +68,7 @@ fn record_writes_a_labelled_synthetic_recording_deterministically() {
     );
     assert_eq!(std::fs::read_dir(dir.path().join("a")).unwrap().count(), 2);
     // Noise and dropouts are applied: the rows differ from a clean recording.
-    let (code, out, _) = xfer(
+    let (code, out, _) = common::call(
         dir.path(),
         &[
             "record",
@@ -114,7 +95,7 @@ fn record_writes_a_labelled_synthetic_recording_deterministically() {
         csv
     );
     // Without labels, replay decides by geometry: blind go collides far more than TTC.
-    let (code, _, err) = xfer(
+    let (code, _, err) = common::call(
         dir.path(),
         &[
             "record",
@@ -132,7 +113,7 @@ fn record_writes_a_labelled_synthetic_recording_deterministically() {
         .unwrap()
         .contains("labels:"));
     let rate = |policy: &str, what: &str| -> f64 {
-        let (code, out, err) = xfer(
+        let (code, out, err) = common::call(
             dir.path(),
             &["sim", "g/rec.yaml", "--policy", policy, "--episodes", "300"],
         );
@@ -151,7 +132,7 @@ fn record_writes_a_labelled_synthetic_recording_deterministically() {
     };
     assert!(rate("go", "collision") > rate("ttc", "collision") + 20.0);
     // Bad options are refused.
-    let (code, _, err) = xfer(
+    let (code, _, err) = common::call(
         dir.path(),
         &["record", "--out", "d/rec.yaml", "--dropout", "1.5"],
     );
@@ -169,7 +150,7 @@ fn the_shipped_recordings_replay_like_a_task() {
             "{name} must say it is synthetic"
         );
     }
-    let (code, ttc, err) = xfer(
+    let (code, ttc, err) = common::call(
         dir.path(),
         &[
             "sim",
@@ -181,7 +162,7 @@ fn the_shipped_recordings_replay_like_a_task() {
         ],
     );
     assert_eq!(code, 0, "{err}");
-    let (_, go, _) = xfer(
+    let (_, go, _) = common::call(
         dir.path(),
         &[
             "sim",
@@ -209,7 +190,7 @@ fn the_shipped_recordings_replay_like_a_task() {
         rate(&ttc) > rate(&go) + 20.0,
         "TTC should beat blind go on the recording:\n{ttc}\n{go}"
     );
-    let (_, again, _) = xfer(
+    let (_, again, _) = common::call(
         dir.path(),
         &[
             "sim",
@@ -221,7 +202,7 @@ fn the_shipped_recordings_replay_like_a_task() {
         ],
     );
     assert_eq!(again, ttc, "same seed, same episodes");
-    let (code, _, err) = xfer(
+    let (code, _, err) = common::call(
         dir.path(),
         &[
             "sim",
@@ -267,7 +248,7 @@ fn render_draws_a_recording_with_its_zone_and_tracks_and_refuses_tracks_for_a_su
     let render = |extra: &[&str], out: &str| -> String {
         let mut args = vec!["sim", "train.yaml", "--episodes", "0", "--render", out];
         args.extend_from_slice(extra);
-        let (code, _, err) = xfer(dir.path(), &args);
+        let (code, _, err) = common::call(dir.path(), &args);
         assert_eq!(code, 0, "{err}");
         std::fs::read_to_string(dir.path().join(out)).unwrap()
     };
@@ -347,7 +328,7 @@ fn render_draws_a_recording_with_its_zone_and_tracks_and_refuses_tracks_for_a_su
         );
     }
     // Tracks are a recording's: a SUMO task refuses them, before starting SUMO, and writes nothing.
-    let (code, _, err) = xfer(
+    let (code, _, err) = common::call(
         dir.path(),
         &[
             "sim",
@@ -367,7 +348,7 @@ fn render_draws_a_recording_with_its_zone_and_tracks_and_refuses_tracks_for_a_su
         "{err}"
     );
     assert!(!dir.path().join("left.svg").exists());
-    let (code, _, err) = xfer(
+    let (code, _, err) = common::call(
         dir.path(),
         &["sim", "train.yaml", "--episodes", "0", "--render-tracks"],
     );
@@ -404,7 +385,7 @@ fn bad_tracks_are_refused_with_file_and_line() {
     for (csv, message, at) in cases {
         let dir = tempfile::tempdir().unwrap();
         let yaml = with_tracks(dir.path(), &csv);
-        let (code, _, err) = xfer(
+        let (code, _, err) = common::call(
             dir.path(),
             &["sim", &yaml.display().to_string(), "--episodes", "1"],
         );
@@ -422,7 +403,7 @@ fn bad_tracks_are_refused_with_file_and_line() {
         .unwrap()
         .replace("turn_speed:", "turn_speed: -1\nunused:");
     std::fs::write(&yaml, text).unwrap();
-    let (code, _, err) = xfer(dir.path(), &["sim", &yaml.display().to_string()]);
+    let (code, _, err) = common::call(dir.path(), &["sim", &yaml.display().to_string()]);
     assert_eq!(code, 2);
     assert!(
         err.contains("train.yaml:") && err.contains("unused"),
@@ -432,11 +413,11 @@ fn bad_tracks_are_refused_with_file_and_line() {
 
 /// The sim-to-real spec with tiny budgets, on the shipped recordings.
 fn tiny_real_spec(dir: &Path) {
-    let text = std::fs::read_to_string(root().join("experiments/real.yaml"))
+    let text = std::fs::read_to_string(common::root().join("experiments/real.yaml"))
         .unwrap()
         .replace(
             "../recordings/",
-            &format!("{}/recordings/", root().display()),
+            &format!("{}/recordings/", common::root().display()),
         )
         .replace(
             "eval_every: 250, eval_episodes: 100",
@@ -452,9 +433,9 @@ fn tiny_real_spec(dir: &Path) {
 fn the_sim_to_real_experiment_stores_four_curves_and_reports_them() {
     let dir = tempfile::tempdir().unwrap();
     tiny_real_spec(dir.path());
-    let (code, _, err) = xfer(dir.path(), &["run", "spec.yaml", "--db", "real.sqlite"]);
+    let (code, _, err) = common::call(dir.path(), &["run", "spec.yaml", "--db", "real.sqlite"]);
     assert_eq!(code, 0, "{err}");
-    let (code, out, err) = xfer(
+    let (code, out, err) = common::call(
         dir.path(),
         &[
             "sql",
@@ -466,7 +447,7 @@ fn the_sim_to_real_experiment_stores_four_curves_and_reports_them() {
     );
     assert_eq!(code, 0, "{err}");
     assert_eq!(out, "source,eval_task,points\nleft,real_test,4\nleft,real_train,4\nscratch,real_test,4\nscratch,real_train,4\n");
-    let (_, out, _) = xfer(
+    let (_, out, _) = common::call(
         dir.path(),
         &[
             "sql",
@@ -481,10 +462,10 @@ fn the_sim_to_real_experiment_stores_four_curves_and_reports_them() {
         "{out}"
     );
     // Running again does nothing.
-    let (code, out, err) = xfer(dir.path(), &["run", "spec.yaml", "--db", "real.sqlite"]);
+    let (code, out, err) = common::call(dir.path(), &["run", "spec.yaml", "--db", "real.sqlite"]);
     assert_eq!(code, 0, "{err}");
     assert!(out.contains("0 job(s) ran"), "{out}");
-    let (code, out, err) = xfer(
+    let (code, out, err) = common::call(
         dir.path(),
         &["report", "--db", "real.sqlite", "--out", "report"],
     );
@@ -549,7 +530,7 @@ fn a_spec_with_a_bad_recording_runs_nothing_and_writes_nothing() {
         yaml.display()
     );
     std::fs::write(dir.path().join("spec.yaml"), spec).unwrap();
-    let (code, _, err) = xfer(dir.path(), &["run", "spec.yaml", "--db", "x.sqlite"]);
+    let (code, _, err) = common::call(dir.path(), &["run", "spec.yaml", "--db", "x.sqlite"]);
     assert_eq!(code, 2, "{err}");
     assert!(
         err.contains("spec.yaml:2:9")
@@ -570,9 +551,12 @@ fn training_on_a_recording_resumes_exactly_with_curves_on_train_and_test() {
     use xfer::rl::train::{self, TrainRequest};
     use xfer::sim::{SimParams, Task};
     let open = |name: &str, file: &str| {
-        Task::recording(name, &root().join("recordings/synthetic-left").join(file))
-            .unwrap()
-            .0
+        Task::recording(
+            name,
+            &common::root().join("recordings/synthetic-left").join(file),
+        )
+        .unwrap()
+        .0
     };
     let (on_train, on_test) = (
         open("real_train", "train.yaml"),
@@ -628,7 +612,7 @@ fn curves_cannot_be_evaluated_on_another_sumo_task_and_recordings_cannot_take_ta
     let spec =
         format!("recordings:\n  left: {}\nstages:\n  s:\n    train: {{ task: right, iterations: 10, curve_on: [right, forward] }}\n", shipped("train.yaml"));
     std::fs::write(dir.path().join("spec.yaml"), spec).unwrap();
-    let (code, _, err) = xfer(dir.path(), &["plan", "spec.yaml"]);
+    let (code, _, err) = common::call(dir.path(), &["plan", "spec.yaml"]);
     assert_eq!(code, 2, "{err}");
     assert!(
         err.contains("spec.yaml:2:3: `left` cannot name a recording"),
@@ -663,7 +647,7 @@ fn xfer_train_on_a_recording_evaluates_its_curve_on_train_and_test() {
         "--dqn",
         "replay_capacity=500",
     ];
-    let (code, out, err) = xfer(dir.path(), &args);
+    let (code, out, err) = common::call(dir.path(), &args);
     assert_eq!(code, 0, "{err}");
     assert!(
         out.contains("(iteration 20, on train)") && out.contains("(iteration 20, on test)"),
@@ -672,7 +656,7 @@ fn xfer_train_on_a_recording_evaluates_its_curve_on_train_and_test() {
     let curve = std::fs::read_to_string(dir.path().join("run/curve.csv")).unwrap();
     assert_eq!(curve.lines().count(), 1 + 3 * 2, "{curve}");
     // Asking a run's curve for another SUMO task is refused before training.
-    let (code, _, err) = xfer(
+    let (code, _, err) = common::call(
         dir.path(),
         &[
             "train",
@@ -699,19 +683,19 @@ fn editing_or_renaming_a_recording_changes_the_runs_that_use_it_and_only_those()
     std::fs::create_dir_all(&rec).unwrap();
     for f in ["train.yaml", "train.csv", "test.yaml", "test.csv"] {
         std::fs::copy(
-            root().join("recordings/synthetic-left").join(f),
+            common::root().join("recordings/synthetic-left").join(f),
             rec.join(f),
         )
         .unwrap();
     }
     std::fs::create_dir(dir.path().join("experiments")).unwrap();
     std::fs::copy(
-        root().join("experiments/real.yaml"),
+        common::root().join("experiments/real.yaml"),
         dir.path().join("experiments/real.yaml"),
     )
     .unwrap();
     let ids = || -> Vec<String> {
-        let (code, out, err) = xfer(
+        let (code, out, err) = common::call(
             dir.path(),
             &["plan", "experiments/real.yaml", "--db", "none.sqlite"],
         );

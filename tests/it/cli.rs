@@ -1,60 +1,54 @@
 //! The `xfer` binary: user-facing messages and exit codes.
-use std::process::Command;
-
-fn xfer(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_xfer"))
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
+use crate::common;
 
 #[test]
 fn unknown_task_lists_the_valid_ones() {
-    let (code, _, err) = xfer(&["sim", "lefty", "--episodes", "1"]);
+    let (code, _, err) = common::call(common::root(), &["sim", "lefty", "--episodes", "1"]);
     assert_eq!(code, 2);
     insta::assert_snapshot!(err);
 }
 
 #[test]
 fn invalid_parameters_are_all_reported_with_a_nonzero_exit() {
-    let (code, _, err) = xfer(&[
-        "sim",
-        "right",
-        "--set",
-        "arrival_probability=-0.1",
-        "--set",
-        "lanes=0",
-        "--set",
-        "step_length=0",
-    ]);
+    let (code, _, err) = common::call(
+        common::root(),
+        &[
+            "sim",
+            "right",
+            "--set",
+            "arrival_probability=-0.1",
+            "--set",
+            "lanes=0",
+            "--set",
+            "step_length=0",
+        ],
+    );
     assert_eq!(code, 2);
     insta::assert_snapshot!(err);
 }
 
 #[test]
 fn unknown_parameter_names_the_valid_keys() {
-    let (code, _, err) = xfer(&["sim", "right", "--set", "arrival=0.3"]);
+    let (code, _, err) = common::call(common::root(), &["sim", "right", "--set", "arrival=0.3"]);
     assert_eq!(code, 2);
     assert!(err.contains("arrival_probability"), "{err}");
 }
 
 #[test]
 fn sim_prints_rates_with_wilson_intervals_and_time_to_cross() {
-    let (code, out, err) = xfer(&[
-        "sim",
-        "forward",
-        "--policy",
-        "ttc",
-        "--episodes",
-        "20",
-        "--seed",
-        "3",
-    ]);
+    let (code, out, err) = common::call(
+        common::root(),
+        &[
+            "sim",
+            "forward",
+            "--policy",
+            "ttc",
+            "--episodes",
+            "20",
+            "--seed",
+            "3",
+        ],
+    );
     assert_eq!(code, 0, "{err}");
     for needle in [
         "success",
@@ -71,14 +65,17 @@ fn sim_prints_rates_with_wilson_intervals_and_time_to_cross() {
 fn render_writes_an_svg_with_the_ego_and_traffic() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("left.svg");
-    let (code, _, err) = xfer(&[
-        "sim",
-        "left",
-        "--episodes",
-        "0",
-        "--render",
-        path.to_str().unwrap(),
-    ]);
+    let (code, _, err) = common::call(
+        common::root(),
+        &[
+            "sim",
+            "left",
+            "--episodes",
+            "0",
+            "--render",
+            path.to_str().unwrap(),
+        ],
+    );
     assert_eq!(code, 0, "{err}");
     let svg = std::fs::read_to_string(&path).unwrap();
     assert!(
@@ -88,7 +85,10 @@ fn render_writes_an_svg_with_the_ego_and_traffic() {
 
 #[test]
 fn run_on_a_missing_spec_says_which_file() {
-    let (code, _, err) = xfer(&["run", "no/such/spec.yaml", "--db", "/nonexistent/x.sqlite"]);
+    let (code, _, err) = common::call(
+        common::root(),
+        &["run", "no/such/spec.yaml", "--db", "/nonexistent/x.sqlite"],
+    );
     assert_eq!(code, 2);
     assert!(
         err.contains("no/such/spec.yaml:1:1: cannot read the spec"),
@@ -104,13 +104,16 @@ fn a_stall_timeout_flag_must_be_a_positive_finite_number_of_seconds() {
         ("-1", "must be a positive"),
         ("5m", "is not a number of seconds"),
     ] {
-        let (code, _, err) = xfer(&[
-            "run",
-            "no/such/spec.yaml",
-            "--db",
-            "/nonexistent/x.sqlite",
-            &format!("--stall-timeout={given}"),
-        ]);
+        let (code, _, err) = common::call(
+            common::root(),
+            &[
+                "run",
+                "no/such/spec.yaml",
+                "--db",
+                "/nonexistent/x.sqlite",
+                &format!("--stall-timeout={given}"),
+            ],
+        );
         assert_eq!(code, 2, "{given}: {err}");
         assert!(
             err.contains("--stall-timeout") && err.contains(says),
@@ -121,7 +124,10 @@ fn a_stall_timeout_flag_must_be_a_positive_finite_number_of_seconds() {
 
 #[test]
 fn sql_without_a_database_gives_a_hint() {
-    let (code, _, err) = xfer(&["sql", "SELECT 1", "--db", "/nonexistent/x.sqlite"]);
+    let (code, _, err) = common::call(
+        common::root(),
+        &["sql", "SELECT 1", "--db", "/nonexistent/x.sqlite"],
+    );
     assert_eq!(code, 1);
     assert!(
         err.contains("no database at /nonexistent/x.sqlite") && err.contains("xfer run"),
@@ -134,52 +140,61 @@ fn train_evaluates_at_the_points_of_eval_at_and_refuses_them_out_of_order() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
     let out = out.to_str().unwrap();
-    let (code, _, err) = xfer(&[
-        "train",
-        "right",
-        "--iterations",
-        "10",
-        "--out",
-        out,
-        "--dqn",
-        "eval_at=[0, 5, 3]",
-    ]);
+    let (code, _, err) = common::call(
+        common::root(),
+        &[
+            "train",
+            "right",
+            "--iterations",
+            "10",
+            "--out",
+            out,
+            "--dqn",
+            "eval_at=[0, 5, 3]",
+        ],
+    );
     assert_eq!(code, 2, "{err}");
     assert!(
         err.contains("iteration 3 comes after 5") && err.contains("increasing order"),
         "{err}"
     );
     // eval_at replaces the default schedule (every 1000 from 0) unless --eval-every is given too.
-    let (code, _, err) = xfer(&[
-        "train",
-        "right",
-        "--iterations",
-        "10",
-        "--out",
-        out,
-        "--eval-every",
-        "5",
-        "--dqn",
-        "eval_at=[0, 3]",
-    ]);
+    let (code, _, err) = common::call(
+        common::root(),
+        &[
+            "train",
+            "right",
+            "--iterations",
+            "10",
+            "--out",
+            out,
+            "--eval-every",
+            "5",
+            "--dqn",
+            "eval_at=[0, 3]",
+        ],
+    );
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("cannot be combined with eval_every"), "{err}");
-    let (code, _, err) = xfer(&[
-        "train",
-        "right",
-        "--iterations",
-        "10",
-        "--out",
-        out,
-        "--checkpoint-every",
-        "10",
-        "--eval-episodes",
-        "2",
-        "--dqn",
-        "eval_at=[0, 3, 10]",
-        "--dqn",
-        "replay_capacity=500",
-    ]);
+    let (code, _, err) = common::call(
+        common::root(),
+        &[
+            "train",
+            "right",
+            "--iterations",
+            "10",
+            "--out",
+            out,
+            "--checkpoint-every",
+            "10",
+            "--eval-episodes",
+            "2",
+            "--dqn",
+            "eval_at=[0, 3, 10]",
+            "--dqn",
+            "replay_capacity=500",
+        ],
+    );
     assert_eq!(code, 0, "{err}");
     let curve = std::fs::read_to_string(dir.path().join("run/curve.csv")).unwrap();
     let at: Vec<&str> = curve

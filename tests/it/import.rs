@@ -4,6 +4,7 @@
 //! lanelets' boundaries drawn against the driving direction), imported
 //! back, and compared with the intersection file `xfer record` derives from
 //! the same network; then simulated. Bad maps get exit 2 and a message.
+use crate::common;
 use std::ops::{Add, Sub};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -11,9 +12,9 @@ use std::process::{Command, Output};
 use xfer::sim::geometry::{length, point_at, project, Vec2};
 use xfer::sim::recording::IntersectionFile;
 
-fn xfer(dir: &Path, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_xfer"))
-        .current_dir(dir)
+/// `xfer ARGS` in `dir`, with its map cache in `dir` too.
+fn cached(dir: &Path, args: &[&str]) -> Output {
+    common::xfer(dir)
         .env("XFER_CACHE", dir.join("cache"))
         .args(args)
         .output()
@@ -28,13 +29,9 @@ fn text(o: &Output) -> String {
     )
 }
 
-fn python() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python")
-}
-
 /// Records `left` (which builds its SUMO network into dir/cache) and writes that network as a lanelet2 map.
 fn left_map(dir: &Path, extra: &[&str]) -> (IntersectionFile, PathBuf) {
-    let o = xfer(
+    let o = cached(
         dir,
         &[
             "record",
@@ -57,8 +54,7 @@ fn left_map(dir: &Path, extra: &[&str]) -> (IntersectionFile, PathBuf) {
         .collect();
     assert_eq!(nets.len(), 1, "{nets:?}");
     let map = dir.join("left.osm");
-    let script =
-        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/sumo_to_lanelet2.py");
+    let script = common::root().join("tests/fixtures/sumo_to_lanelet2.py");
     let mut args = vec![
         script.to_string_lossy().into_owned(),
         nets[0].to_string_lossy().into_owned(),
@@ -67,7 +63,7 @@ fn left_map(dir: &Path, extra: &[&str]) -> (IntersectionFile, PathBuf) {
         "s_in".into(),
     ];
     args.extend(extra.iter().map(|s| s.to_string()));
-    let o = Command::new(python()).args(&args).output().unwrap();
+    let o = Command::new(common::python()).args(&args).output().unwrap();
     assert!(o.status.success(), "{}", text(&o));
     (truth, map)
 }
@@ -120,7 +116,7 @@ fn a_sumo_task_written_as_a_lanelet2_map_imports_back_as_its_geometry() {
     let map = map.to_string_lossy().into_owned();
 
     // Listing finds the three manoeuvres of the yielding approach.
-    let o = xfer(d, &["import", "interaction", &map]);
+    let o = cached(d, &["import", "interaction", &map]);
     assert!(o.status.success(), "{}", text(&o));
     let listing = text(&o);
     for turn in ["-left ", "-straight ", "-right "] {
@@ -130,7 +126,7 @@ fn a_sumo_task_written_as_a_lanelet2_map_imports_back_as_its_geometry() {
         );
     }
     // With a picture of each: its path, zone and crossing lanes.
-    let o = xfer(d, &["import", "interaction", &map, "--pictures", "pics"]);
+    let o = cached(d, &["import", "interaction", &map, "--pictures", "pics"]);
     assert!(o.status.success(), "{}", text(&o));
     for turn in ["left", "straight", "right"] {
         let svg = std::fs::read_to_string(d.join(format!("pics/1057-{turn}.svg")))
@@ -142,7 +138,7 @@ fn a_sumo_task_written_as_a_lanelet2_map_imports_back_as_its_geometry() {
         );
     }
 
-    let o = xfer(
+    let o = cached(
         d,
         &[
             "import",
@@ -216,7 +212,7 @@ fn a_sumo_task_written_as_a_lanelet2_map_imports_back_as_its_geometry() {
     assert!(!got.synthetic && got.labels.is_none() && got.window.is_none());
 
     // A split in time: two files on the same tracks, train first, sharing no traffic.
-    let o = xfer(
+    let o = cached(
         d,
         &[
             "import",
@@ -236,7 +232,7 @@ fn a_sumo_task_written_as_a_lanelet2_map_imports_back_as_its_geometry() {
     );
     assert!(o.status.success(), "{}", text(&o));
     // The Section 5 spec names the pair and plans: 3 seeds of 7 stages, nothing done yet.
-    let o = xfer(d, &["plan", "split/section5.yaml", "--db", "plan.sqlite"]);
+    let o = cached(d, &["plan", "split/section5.yaml", "--db", "plan.sqlite"]);
     assert!(o.status.success(), "{}", text(&o));
     let spec = std::fs::read_to_string(d.join("split/section5.yaml")).unwrap();
     assert!(
@@ -260,7 +256,7 @@ fn a_sumo_task_written_as_a_lanelet2_map_imports_back_as_its_geometry() {
         test.window
     );
     assert_eq!(train.ego_path, got.ego_path);
-    let o = xfer(
+    let o = cached(
         d,
         &[
             "import",
@@ -324,7 +320,7 @@ fn a_sumo_task_written_as_a_lanelet2_map_imports_back_as_its_geometry() {
         ));
     }
     std::fs::write(d.join("scene/pedestrian_tracks_000.csv"), people).unwrap();
-    let o = xfer(
+    let o = cached(
         d,
         &[
             "import",
@@ -357,7 +353,7 @@ fn a_sumo_task_written_as_a_lanelet2_map_imports_back_as_its_geometry() {
             PathBuf::from("../scene/pedestrian_tracks_000.csv")
         ]
     );
-    let o = xfer(
+    let o = cached(
         d,
         &[
             "sim",
@@ -378,7 +374,7 @@ fn a_sumo_task_written_as_a_lanelet2_map_imports_back_as_its_geometry() {
 
     // It runs: the TTC baseline collides less than going blind on the same episodes.
     let file = "imported/left.yaml";
-    let ttc = xfer(
+    let ttc = cached(
         d,
         &[
             "sim",
@@ -391,7 +387,7 @@ fn a_sumo_task_written_as_a_lanelet2_map_imports_back_as_its_geometry() {
             "0",
         ],
     );
-    let go = xfer(
+    let go = cached(
         d,
         &[
             "sim",
@@ -423,7 +419,7 @@ fn a_sumo_task_written_as_a_lanelet2_map_imports_back_as_its_geometry() {
 fn an_all_way_stop_is_a_controlled_approach_too() {
     let dir = tempfile::tempdir().unwrap();
     let (_, map) = left_map(dir.path(), &["--all-way-stop"]);
-    let o = xfer(
+    let o = cached(
         dir.path(),
         &["import", "interaction", &map.to_string_lossy()],
     );
@@ -463,7 +459,7 @@ fn bad_maps_are_refused_with_what_is_wrong() {
     ));
     for (name, body, expect) in cases {
         std::fs::write(d.join(name), body).unwrap();
-        let o = xfer(d, &["import", "interaction", name]);
+        let o = cached(d, &["import", "interaction", name]);
         let s = text(&o);
         assert_eq!(o.status.code(), Some(2), "{name}: {s}");
         assert!(
@@ -472,10 +468,10 @@ fn bad_maps_are_refused_with_what_is_wrong() {
         );
     }
     // A missing file, and --out without a choice.
-    let o = xfer(d, &["import", "interaction", "missing.osm"]);
+    let o = cached(d, &["import", "interaction", "missing.osm"]);
     assert_eq!(o.status.code(), Some(2), "{}", text(&o));
     assert!(text(&o).contains("no such file"), "{}", text(&o));
-    let o = xfer(
+    let o = cached(
         d,
         &[
             "import",
@@ -491,7 +487,7 @@ fn bad_maps_are_refused_with_what_is_wrong() {
     assert!(text(&o).contains("--out needs --approach"), "{}", text(&o));
     assert!(!d.join("x").exists(), "nothing written");
     // Flags that only mean something with --out are refused without it.
-    let o = xfer(
+    let o = cached(
         d,
         &[
             "import",
@@ -504,7 +500,7 @@ fn bad_maps_are_refused_with_what_is_wrong() {
     assert_eq!(o.status.code(), Some(2), "{}", text(&o));
     assert!(text(&o).contains("--split need --out"), "{}", text(&o));
     // A split whose test part cannot hold one episode: refused, and nothing is left behind.
-    let o = xfer(
+    let o = cached(
         d,
         &[
             "import",

@@ -9,9 +9,10 @@
 //! spec edit that asks for checkpoints a finished (or killed) run never
 //! wrote, a damaged checkpoint on record, and a prefix made under another
 //! numeric signature. Real binary, real SUMO, libtorch and SQLite.
+use crate::common;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Child, Output, Stdio};
 use std::time::{Duration, Instant};
 
 /// Ten jobs of the paper's shape (scratch, pretrain served by scratch@20,
@@ -46,12 +47,6 @@ stages:
     evaluate: { model: \"finetune[source,target]\", task: source }
 ";
 
-fn xfer(dir: &Path) -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_xfer"));
-    c.current_dir(dir);
-    c
-}
-
 fn workspace() -> tempfile::TempDir {
     workspace_with(SPEC)
 }
@@ -62,25 +57,13 @@ fn workspace_with(spec: &str) -> tempfile::TempDir {
     dir
 }
 
-fn run(dir: &Path) -> Output {
-    xfer(dir)
-        .args(["run", "spec.yaml", "--db", "x.sqlite"])
-        .output()
-        .unwrap()
-}
-
 fn start(dir: &Path) -> Child {
-    xfer(dir)
+    common::xfer(dir)
         .args(["run", "spec.yaml", "--db", "x.sqlite"])
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
         .unwrap()
-}
-
-fn kill9(child: &mut Child) {
-    let _ = child.kill();
-    let _ = child.wait();
 }
 
 /// Columns that record when or how often, not what: left out of the comparison.
@@ -170,48 +153,6 @@ fn journal_bytes(dir: &Path) -> u64 {
         .sum()
 }
 
-fn children(pid: u32) -> Vec<u32> {
-    let mut out = Vec::new();
-    for task in std::fs::read_dir(format!("/proc/{pid}/task"))
-        .into_iter()
-        .flatten()
-        .flatten()
-    {
-        if let Ok(s) = std::fs::read_to_string(task.path().join("children")) {
-            out.extend(s.split_whitespace().filter_map(|p| p.parse::<u32>().ok()));
-        }
-    }
-    out
-}
-
-/// `xfer worker` processes working in `dir` (by their job file's path).
-fn workers_in(dir: &Path) -> Vec<u32> {
-    let needle = dir.to_string_lossy().into_owned();
-    std::fs::read_dir("/proc")
-        .into_iter()
-        .flatten()
-        .flatten()
-        .filter_map(|e| e.file_name().to_str()?.parse::<u32>().ok())
-        .filter(|pid| {
-            let cmd = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
-            let cmd = String::from_utf8_lossy(&cmd);
-            cmd.contains("\0worker\0") && cmd.contains(&needle)
-        })
-        .collect()
-}
-
-/// Polls `cond` every millisecond; false if `limit` passed first.
-fn poll(mut cond: impl FnMut() -> bool, limit: Duration) -> bool {
-    let start = Instant::now();
-    while start.elapsed() < limit {
-        if cond() {
-            return true;
-        }
-        std::thread::sleep(Duration::from_millis(1));
-    }
-    false
-}
-
 #[derive(Debug, Clone, Copy)]
 enum KillAt {
     /// This long after the start.
@@ -230,7 +171,7 @@ enum KillAt {
 fn a_sweep_killed_at_27_points_resumes_identically_with_one_rerun() {
     let clean = workspace();
     let t0 = Instant::now();
-    let out = run(clean.path());
+    let out = common::run_spec(clean.path(), "x.sqlite");
     let clean_s = t0.elapsed();
     assert!(
         out.status.success(),
@@ -270,10 +211,15 @@ fn a_sweep_killed_at_27_points_resumes_identically_with_one_rerun() {
         match at {
             KillAt::Time(d) => std::thread::sleep(d),
             KillAt::Checkpoint(n) => {
-                poll(|| files(dir.path(), is_checkpoint).len() >= n, limit);
+                common::poll_every(
+                    Duration::from_millis(1),
+                    || files(dir.path(), is_checkpoint).len() >= n,
+                    limit,
+                );
             }
             KillAt::Final(n) => {
-                poll(
+                common::poll_every(
+                    Duration::from_millis(1),
                     || {
                         files(dir.path(), |p| {
                             p.to_string_lossy().ends_with("iter-000000040.ckpt")
@@ -286,7 +232,8 @@ fn a_sweep_killed_at_27_points_resumes_identically_with_one_rerun() {
             }
             KillAt::Journal(n) => {
                 let (mut seen, mut last) = (0, 0);
-                poll(
+                common::poll_every(
+                    Duration::from_millis(1),
                     || {
                         let b = journal_bytes(dir.path());
                         if b != last {
@@ -299,8 +246,12 @@ fn a_sweep_killed_at_27_points_resumes_identically_with_one_rerun() {
                 );
             }
             KillAt::Worker(n) => {
-                poll(|| files(dir.path(), is_checkpoint).len() >= n, limit);
-                if let Some(&w) = children(pid).first() {
+                common::poll_every(
+                    Duration::from_millis(1),
+                    || files(dir.path(), is_checkpoint).len() >= n,
+                    limit,
+                );
+                if let Some(&w) = common::children(pid).first() {
                     unsafe { libc::kill(w as i32, libc::SIGKILL) };
                 }
             }
@@ -308,14 +259,17 @@ fn a_sweep_killed_at_27_points_resumes_identically_with_one_rerun() {
         if matches!(at, KillAt::Worker(_)) {
             let _ = child.wait();
         } else {
-            kill9(&mut child);
+            common::kill9(&mut child);
             // The workers die with the orchestrator (parent-death signal).
             assert!(
-                poll(|| workers_in(dir.path()).is_empty(), Duration::from_secs(5)),
+                common::poll(
+                    || common::workers_in(&dir.path().to_string_lossy()).is_empty(),
+                    Duration::from_secs(5)
+                ),
                 "{at:?}: workers outlived the orchestrator"
             );
         }
-        let out = run(dir.path());
+        let out = common::run_spec(dir.path(), "x.sqlite");
         assert!(
             out.status.success(),
             "{at:?}: the rerun failed: {}",
@@ -325,13 +279,13 @@ fn a_sweep_killed_at_27_points_resumes_identically_with_one_rerun() {
             interrupted += 1;
         }
         assert_same(&contents(dir.path()), &want, &format!("{at:?}"));
-        let plan = xfer(dir.path())
+        let plan = common::xfer(dir.path())
             .args(["plan", "spec.yaml", "--db", "x.sqlite"])
             .output()
             .unwrap();
         let plan = String::from_utf8_lossy(&plan.stdout);
         assert!(plan.contains("to run: 0"), "{at:?}: {plan}");
-        let check = xfer(dir.path())
+        let check = common::xfer(dir.path())
             .args(["sql", "PRAGMA integrity_check", "--db", "x.sqlite", "--csv"])
             .output()
             .unwrap();
@@ -353,18 +307,18 @@ fn a_sweep_killed_at_27_points_resumes_identically_with_one_rerun() {
 #[test]
 fn workers_that_finish_after_the_orchestrator_died_are_ingested_and_nothing_reruns() {
     let clean = workspace();
-    assert!(run(clean.path()).status.success());
+    assert!(common::run_spec(clean.path(), "x.sqlite").status.success());
     let want = contents(clean.path());
 
     let dir = workspace();
     let mut child = start(dir.path());
-    assert!(poll(
+    assert!(common::poll(
         || files(dir.path(), is_checkpoint).len() >= 3,
         Duration::from_secs(120)
     ));
-    kill9(&mut child);
-    assert!(poll(
-        || workers_in(dir.path()).is_empty(),
+    common::kill9(&mut child);
+    assert!(common::poll(
+        || common::workers_in(&dir.path().to_string_lossy()).is_empty(),
         Duration::from_secs(5)
     ));
     // Finish every started job by hand, as a worker that outlived its
@@ -375,7 +329,11 @@ fn workers_that_finish_after_the_orchestrator_died_are_ingested_and_nothing_reru
     started.sort();
     assert!(!started.is_empty());
     for job in &started {
-        let out = xfer(dir.path()).arg("worker").arg(job).output().unwrap();
+        let out = common::xfer(dir.path())
+            .arg("worker")
+            .arg(job)
+            .output()
+            .unwrap();
         assert!(
             out.status.success(),
             "{}: {}",
@@ -383,7 +341,7 @@ fn workers_that_finish_after_the_orchestrator_died_are_ingested_and_nothing_reru
             String::from_utf8_lossy(&out.stderr)
         );
     }
-    let rerun = run(dir.path());
+    let rerun = common::run_spec(dir.path(), "x.sqlite");
     assert!(
         rerun.status.success(),
         "{}",
@@ -453,7 +411,7 @@ fn journal_of(job: &Path) -> String {
 #[test]
 fn a_stopped_worker_is_killed_as_stalled_retried_and_the_run_equals_an_uninterrupted_one() {
     let clean = workspace_with(STALL_SPEC);
-    let out = run(clean.path());
+    let out = common::run_spec(clean.path(), "x.sqlite");
     assert!(
         out.status.success(),
         "{}",
@@ -462,7 +420,7 @@ fn a_stopped_worker_is_killed_as_stalled_retried_and_the_run_equals_an_uninterru
     let want = contents(clean.path());
 
     let dir = workspace_with(&format!("{STALL_SPEC}executor: {{ stall_timeout: 5 }}\n"));
-    let mut child = xfer(dir.path())
+    let mut child = common::xfer(dir.path())
         .args(["run", "spec.yaml", "--db", "x.sqlite"])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -470,13 +428,15 @@ fn a_stopped_worker_is_killed_as_stalled_retried_and_the_run_equals_an_uninterru
         .unwrap();
     // The first worker to journal that it started: stop it, as a hung simulation would stop.
     let mut victim = None;
-    let found = poll(
+    let found = common::poll(
         || {
-            victim = workers_in(dir.path()).into_iter().find_map(|pid| {
-                job_of(pid)
-                    .filter(|job| journal_of(job).contains('\n'))
-                    .map(|job| (pid, job))
-            });
+            victim = common::workers_in(&dir.path().to_string_lossy())
+                .into_iter()
+                .find_map(|pid| {
+                    job_of(pid)
+                        .filter(|job| journal_of(job).contains('\n'))
+                        .map(|job| (pid, job))
+                });
             victim.is_some()
         },
         Duration::from_secs(120),
@@ -490,11 +450,11 @@ fn a_stopped_worker_is_killed_as_stalled_retried_and_the_run_equals_an_uninterru
         journal_of(&job)
     );
 
-    if !poll(
+    if !common::poll(
         || child.try_wait().unwrap().is_some(),
         Duration::from_secs(300),
     ) {
-        kill9(&mut child);
+        common::kill9(&mut child);
         panic!("the run still waits on the stopped worker after 300 s");
     }
     let out = child.wait_with_output().unwrap();
@@ -545,7 +505,7 @@ fn a_stopped_worker_is_killed_as_stalled_retried_and_the_run_equals_an_uninterru
     );
     // Nothing lost or doubled: every table and view as in the uninterrupted run.
     assert_same(&contents(dir.path()), &want, "a stalled worker");
-    let plan = xfer(dir.path())
+    let plan = common::xfer(dir.path())
         .args(["plan", "spec.yaml", "--db", "x.sqlite"])
         .output()
         .unwrap();
@@ -601,7 +561,7 @@ fn assert_kept(
 
 /// `xfer plan`'s line for the job labelled `label` (with its reason in parentheses).
 fn plan_line(dir: &Path, label: &str) -> String {
-    let plan = xfer(dir)
+    let plan = common::xfer(dir)
         .args(["plan", "spec.yaml", "--db", "x.sqlite"])
         .output()
         .unwrap();
@@ -634,11 +594,11 @@ fn inode(p: &Path) -> u64 {
 #[test]
 fn a_spec_edit_asking_for_checkpoints_a_finished_run_never_wrote_makes_only_those_stretches() {
     let clean = workspace_with(&edge_spec_asking_for_10_and_30());
-    assert!(run(clean.path()).status.success());
+    assert!(common::run_spec(clean.path(), "x.sqlite").status.success());
     let want = contents(clean.path());
 
     let dir = workspace_with(EDGE_SPEC);
-    assert!(run(dir.path()).status.success());
+    assert!(common::run_spec(dir.path(), "x.sqlite").status.success());
     let before = contents(dir.path());
     let run_dir = scratch_dir(dir.path());
     let kept: Vec<(PathBuf, u64)> = [20, 40]
@@ -657,7 +617,7 @@ fn a_spec_edit_asking_for_checkpoints_a_finished_run_never_wrote_makes_only_thos
         line.ends_with("(checkpoint @10 for early seed 0 is not on disk, @30 for tuned seed 0 is not on disk: made again in 20 iteration(s) from scratch)"),
         "{line}"
     );
-    let out = run(dir.path());
+    let out = common::run_spec(dir.path(), "x.sqlite");
     assert!(
         out.status.success(),
         "{}",
@@ -679,21 +639,21 @@ fn a_spec_edit_asking_for_checkpoints_a_finished_run_never_wrote_makes_only_thos
 #[test]
 fn a_spec_edit_asking_for_a_checkpoint_below_where_a_killed_run_got_makes_it_and_goes_on() {
     let clean = workspace_with(&edge_spec_asking_for_10_and_30());
-    assert!(run(clean.path()).status.success());
+    assert!(common::run_spec(clean.path(), "x.sqlite").status.success());
     let want = contents(clean.path());
 
     let dir = workspace_with(EDGE_SPEC);
     let mut child = start(dir.path());
-    assert!(poll(
+    assert!(common::poll(
         || !files(dir.path(), |p| p
             .to_string_lossy()
             .ends_with("iter-000000020.ckpt"))
         .is_empty(),
         Duration::from_secs(120)
     ));
-    kill9(&mut child);
-    assert!(poll(
-        || workers_in(dir.path()).is_empty(),
+    common::kill9(&mut child);
+    assert!(common::poll(
+        || common::workers_in(&dir.path().to_string_lossy()).is_empty(),
         Duration::from_secs(5)
     ));
     let before = contents(dir.path());
@@ -708,7 +668,7 @@ fn a_spec_edit_asking_for_a_checkpoint_below_where_a_killed_run_got_makes_it_and
         line.ends_with("(interrupted)") || line.contains("@10 for early seed 0 is not on disk"),
         "{line}"
     );
-    let out = run(dir.path());
+    let out = common::run_spec(dir.path(), "x.sqlite");
     assert!(
         out.status.success(),
         "{}",
@@ -732,7 +692,7 @@ fn a_damaged_checkpoint_on_record_is_made_again_from_the_newest_one_that_verifie
         "{EDGE_SPEC}  tuned:\n    train: {{ task: left, iterations: 20, init: scratch@20 }}\n"
     );
     let dir = workspace_with(&spec);
-    assert!(run(dir.path()).status.success());
+    assert!(common::run_spec(dir.path(), "x.sqlite").status.success());
     let want = contents(dir.path());
     let run_dir = scratch_dir(dir.path());
     let (at20, at40) = (
@@ -745,7 +705,7 @@ fn a_damaged_checkpoint_on_record_is_made_again_from_the_newest_one_that_verifie
     let line = plan_line(dir.path(), "scratch seed 0");
     assert!(line.ends_with("(checkpoint @40 for direct seed 0 does not verify: made again in 20 iteration(s) from @20)"), "{line}");
     let ino20 = inode(&at20);
-    let out = run(dir.path());
+    let out = common::run_spec(dir.path(), "x.sqlite");
     assert!(
         out.status.success(),
         "{}",
@@ -764,7 +724,7 @@ fn a_damaged_checkpoint_on_record_is_made_again_from_the_newest_one_that_verifie
     let line = plan_line(dir.path(), "scratch seed 0");
     assert!(line.ends_with("(checkpoint @20 for tuned seed 0 does not verify: made again in 20 iteration(s) from scratch)"), "{line}");
     let ino40 = inode(&at40);
-    let out = run(dir.path());
+    let out = common::run_spec(dir.path(), "x.sqlite");
     assert!(
         out.status.success(),
         "{}",
@@ -788,7 +748,7 @@ const PINNED: [(&str, &str); 3] = [
 ];
 
 fn run_under(dir: &Path, env: &[(&str, &str)]) -> Output {
-    let mut c = xfer(dir);
+    let mut c = common::xfer(dir);
     c.args(["run", "spec.yaml", "--db", "x.sqlite"]);
     for k in [
         "ATEN_CPU_CAPABILITY",

@@ -11,11 +11,11 @@
 //! must refuse a bad checkpoint before it opens a simulator; 1.5 GiB for the
 //! runs that do start SUMO (libsumo and its embedded Python need about
 //! 1.2 GiB of address space just to start).
+use crate::common;
 use std::collections::BTreeMap;
 use std::io::Write;
-use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::time::{Duration, Instant};
 
 use sha2::{Digest, Sha256};
@@ -36,16 +36,15 @@ struct Run {
 }
 
 /// Runs the binary in `dir` under `limit` bytes of address space, killing it at `DEADLINE`.
-fn xfer(dir: &Path, args: &[&str], limit: u64) -> Run {
-    xfer_with(dir, args, limit, &[])
+fn limited(dir: &Path, args: &[&str], limit: u64) -> Run {
+    limited_with(dir, args, limit, &[])
 }
 
-/// `xfer` with environment variables set.
-fn xfer_with(dir: &Path, args: &[&str], limit: u64, envs: &[(&str, &str)]) -> Run {
+/// `limited` with environment variables set.
+fn limited_with(dir: &Path, args: &[&str], limit: u64, envs: &[(&str, &str)]) -> Run {
     let err = dir.join(".stderr");
-    let mut cmd = Command::new(env!("CARGO_BIN_EXE_xfer"));
+    let mut cmd = common::xfer(dir);
     cmd.args(args)
-        .current_dir(dir)
         .env_remove("XFER_MAX_SPEC_BYTES")
         .env_remove("XFER_MAX_RECORDING_BYTES")
         .env_remove("XFER_MAX_CHECKPOINT_BYTES")
@@ -53,19 +52,7 @@ fn xfer_with(dir: &Path, args: &[&str], limit: u64, envs: &[(&str, &str)]) -> Ru
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(std::fs::File::create(&err).unwrap());
-    // SAFETY: setrlimit is async-signal-safe; nothing else runs between fork and exec.
-    unsafe {
-        cmd.pre_exec(move || {
-            let r = libc::rlimit {
-                rlim_cur: limit,
-                rlim_max: limit,
-            };
-            if libc::setrlimit(libc::RLIMIT_AS, &r) != 0 {
-                return Err(std::io::Error::last_os_error());
-            }
-            Ok(())
-        });
-    }
+    common::limit_memory(&mut cmd, limit);
     let start = Instant::now();
     let mut child = cmd.spawn().unwrap();
     let status = loop {
@@ -276,7 +263,7 @@ fn the_valid_fixtures_are_valid() {
     )
     .unwrap();
     for f in ["spec.yaml", "bom.yaml"] {
-        let r = xfer(dir.path(), &["plan", f, "--db", "x.sqlite"], LIMIT);
+        let r = limited(dir.path(), &["plan", f, "--db", "x.sqlite"], LIMIT);
         assert_eq!(r.code, Some(0), "{f}: {}", r.stderr);
     }
 }
@@ -363,7 +350,7 @@ fn bad_recordings_are_refused_with_their_line() {
         }
         std::fs::write(d.join("spec.yaml"), spec_using("rec.yaml")).unwrap();
         let before = listing(d);
-        let run = xfer(d, &["run", "spec.yaml", "--db", "db/x.sqlite"], LIMIT);
+        let run = limited(d, &["run", "spec.yaml", "--db", "db/x.sqlite"], LIMIT);
         let after = listing(d);
         let expect = Expect {
             at,
@@ -380,7 +367,7 @@ fn bad_recordings_are_refused_with_their_line() {
     ] {
         let dir = tempfile::tempdir().unwrap();
         let before = listing(dir.path());
-        let run = xfer(dir.path(), &["sim", path, "--episodes", "1"], LIMIT);
+        let run = limited(dir.path(), &["sim", path, "--episodes", "1"], LIMIT);
         let after = listing(dir.path());
         failures.extend(judge(
             name,
@@ -550,7 +537,7 @@ fn bad_specs_are_refused_with_their_line() {
             std::fs::write(d.join("spec.yaml"), &yaml).unwrap();
         }
         let before = listing(d);
-        let run = xfer(d, &["run", "spec.yaml", "--db", "db/x.sqlite"], LIMIT);
+        let run = limited(d, &["run", "spec.yaml", "--db", "db/x.sqlite"], LIMIT);
         let after = listing(d);
         let absent: &[&str] = match name {
             "no empty variable hint" => &["for_each variable ()"],
@@ -618,7 +605,7 @@ fn bad_specs_are_refused_with_their_line() {
     ] {
         let before = listing(d);
         for cmd in ["run", "plan", "status"] {
-            let run = xfer(d, &[cmd, path, "--db", "db/x.sqlite"], LIMIT);
+            let run = limited(d, &[cmd, path, "--db", "db/x.sqlite"], LIMIT);
             let after = listing(d);
             failures.extend(judge(
                 &format!("{name} ({cmd})"),
@@ -744,7 +731,7 @@ fn set_u64(mut b: Vec<u8>, at: usize, v: u64) -> Vec<u8> {
 fn bad_checkpoints_are_refused_with_what_is_wrong() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    let made = Command::new(env!("CARGO_BIN_EXE_xfer"))
+    let made = common::xfer(common::root())
         .args([
             "train",
             "right",
@@ -907,7 +894,7 @@ fn bad_checkpoints_are_refused_with_what_is_wrong() {
         let p = path.to_str().unwrap();
         // Consumer 1: evaluation (reads the checkpoint before starting SUMO).
         let before = listing(d);
-        let run = xfer(d, &["eval", p, "right", "--episodes", "1"], LIMIT);
+        let run = limited(d, &["eval", p, "right", "--episodes", "1"], LIMIT);
         failures.extend(judge(
             &format!("{name} (eval)"),
             &run,
@@ -922,7 +909,7 @@ fn bad_checkpoints_are_refused_with_what_is_wrong() {
         times.push((format!("{name} (eval)"), run.elapsed));
         // Consumer 2: fine-tuning from it (starts SUMO first: the larger limit).
         // Under the limit that SUMO cannot start in: the checkpoint is read and refused before any simulator opens.
-        let run = xfer(
+        let run = limited(
             d,
             &[
                 "train",
@@ -967,7 +954,7 @@ fn bad_checkpoints_are_refused_with_what_is_wrong() {
         std::fs::create_dir_all(&out).unwrap();
         std::fs::copy(path, out.join("iter-000000003.ckpt")).unwrap();
         let before = listing(d);
-        let run = xfer(
+        let run = limited(
             d,
             &[
                 "train",
@@ -1004,7 +991,7 @@ fn bad_checkpoints_are_refused_with_what_is_wrong() {
 #[test]
 fn each_cause_is_printed_once() {
     let dir = tempfile::tempdir().unwrap();
-    let run = xfer(dir.path(), &["eval", "nowhere.ckpt", "right"], LIMIT);
+    let run = limited(dir.path(), &["eval", "nowhere.ckpt", "right"], LIMIT);
     assert_eq!(run.code, Some(2), "{}", run.stderr);
     assert_eq!(
         run.stderr.matches("No such file or directory").count(),
@@ -1014,7 +1001,7 @@ fn each_cause_is_printed_once() {
     );
     let mut f = std::fs::File::create(dir.path().join("r.yaml")).unwrap();
     writeln!(f, "tracks: nowhere.csv").unwrap();
-    let run = xfer(dir.path(), &["sim", "r.yaml"], LIMIT);
+    let run = limited(dir.path(), &["sim", "r.yaml"], LIMIT);
     assert_eq!(run.code, Some(2), "{}", run.stderr);
     assert!(
         run.stderr.matches("missing field").count() <= 1,
@@ -1039,7 +1026,7 @@ fn size_caps_are_overridable() {
     std::fs::write(d.join("rec.csv"), tracks()).unwrap();
     std::fs::write(d.join("spec.yaml"), spec_using("rec.yaml")).unwrap();
     let plan = |envs: &[(&str, &str)]| {
-        xfer_with(d, &["plan", "spec.yaml", "--db", "x.sqlite"], LIMIT, envs)
+        limited_with(d, &["plan", "spec.yaml", "--db", "x.sqlite"], LIMIT, envs)
     };
     let r = plan(&[("XFER_MAX_SPEC_BYTES", "20")]);
     assert_eq!(r.code, Some(2), "{}", r.stderr);
@@ -1064,7 +1051,7 @@ fn size_caps_are_overridable() {
         ("XFER_MAX_RECORDING_BYTES", "100000"),
     ]);
     assert_eq!(r.code, Some(0), "{}", r.stderr);
-    let r = xfer_with(
+    let r = limited_with(
         d,
         &["eval", "/dev/null", "right"],
         LIMIT,

@@ -4,6 +4,7 @@
 //! RMSProp (`rl::rmsprop`) against torch's `RMSprop`; the two backends
 //! against each other; and the `tch` backend's step against the tensor
 //! arithmetic it replaced. (The instruction-set variants: `tests/isa.rs`.)
+use crate::common;
 use xfer::rl::arch::{Own, Params, Tch, NAMES};
 use xfer::rl::backprop::Backprop;
 use xfer::rl::config::{Backend, DqnConfig};
@@ -316,7 +317,7 @@ for foreach in (False, True):
         alpha = config.rms_alpha,
         eps = config.rms_eps,
     );
-    let python = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
+    let python = common::root().join(".venv/bin/python");
     let out = std::process::Command::new(&python)
         .args(["-c", &script])
         .arg(dir.path())
