@@ -106,6 +106,29 @@ pub fn wait_until(cond: impl FnMut() -> bool, limit: Duration) {
     assert!(poll(cond, limit), "timed out after {limit:?} waiting");
 }
 
+/// The text of every job journal (`events.jsonl`) under `dir`, at any depth.
+pub fn journals(dir: &Path) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut todo = vec![dir.to_path_buf()];
+    while let Some(d) = todo.pop() {
+        for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                todo.push(p);
+            } else if p.file_name().is_some_and(|n| n == "events.jsonl") {
+                out.push(std::fs::read_to_string(&p).unwrap_or_default());
+            }
+        }
+    }
+    out
+}
+
+/// How many job journals under `dir` have a line with `needle` (an entry
+/// kind, as `"curve"` for a learning-curve point).
+pub fn journals_with(dir: &Path, needle: &str) -> usize {
+    journals(dir).iter().filter(|j| j.contains(needle)).count()
+}
+
 /// SIGKILL, then reaps it.
 pub fn kill9(child: &mut Child) {
     let _ = child.kill();

@@ -324,7 +324,6 @@ fn resume_after_kill_9_of_the_orchestrator_equals_an_uninterrupted_run() {
         },
         Duration::from_secs(60),
     );
-    std::thread::sleep(Duration::from_millis(700));
     common::kill9(&mut child);
     let out = common::run_spec(dir.path(), "db/x.sqlite");
     assert!(
@@ -358,8 +357,11 @@ fn a_crashed_worker_is_recorded_as_failed_and_independent_jobs_finish() {
         .spawn()
         .unwrap();
     let pid = child.id();
-    common::wait_until(|| common::children(pid).len() >= 2, Duration::from_secs(60));
-    std::thread::sleep(Duration::from_millis(300));
+    // Both workers have begun their attempts (journaled `started`).
+    common::wait_until(
+        || common::journals_with(dir.path(), "\"started\"") >= 2,
+        Duration::from_secs(60),
+    );
     let victim = common::children(pid)[0];
     unsafe { libc::kill(victim as i32, libc::SIGKILL) };
     let out = child.wait_with_output().unwrap();
@@ -465,8 +467,12 @@ fn ctrl_c_checkpoints_and_the_rerun_finishes_identically() {
         .spawn()
         .unwrap();
     let pid = child.id();
-    common::wait_until(|| common::children(pid).len() >= 2, Duration::from_secs(60));
-    std::thread::sleep(Duration::from_millis(1500));
+    // Interrupted once both jobs have learned for a while: each has journaled
+    // its first learning-curve point (iteration 100 of 600).
+    common::wait_until(
+        || common::journals_with(stopped.path(), "\"curve\"") >= 2,
+        Duration::from_secs(120),
+    );
     unsafe { libc::kill(pid as i32, libc::SIGINT) };
     let out = child.wait_with_output().unwrap();
     assert_eq!(
@@ -568,11 +574,11 @@ fn sigterm_to_a_worker_checkpoints_it_like_ctrl_c_and_the_rerun_finishes_identic
         .spawn()
         .unwrap();
     let pid = child.id();
+    // The job has journaled its first learning-curve point (of 6).
     common::wait_until(
-        || !common::children(pid).is_empty(),
-        Duration::from_secs(60),
+        || common::journals_with(stopped.path(), "\"curve\"") >= 1,
+        Duration::from_secs(120),
     );
-    std::thread::sleep(Duration::from_millis(1500));
     unsafe { libc::kill(common::children(pid)[0] as i32, libc::SIGTERM) };
     let out = child.wait_with_output().unwrap();
     assert_eq!(
