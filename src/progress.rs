@@ -98,9 +98,16 @@ impl TrainProgress {
                 ));
             }
             TrainEvent::Checkpoint {
-                iteration, path, ..
+                iteration,
+                path,
+                stop,
+                ..
             } => {
-                self.line(format!("checkpoint at {iteration}: {}", path.display()));
+                let why = if *stop { " (where it stopped)" } else { "" };
+                self.line(format!(
+                    "checkpoint at {iteration}{why}: {}",
+                    path.display()
+                ));
             }
         }
     }

@@ -282,7 +282,8 @@ impl Planned {
             let Unit::Run(i) = unit else { continue };
             let mut recorded = store.checkpoints_of(id)?;
             for (iteration, path) in train::checkpoints(&dir) {
-                if recorded.contains_key(&iteration) {
+                // One written where a run was stopped is for resuming only.
+                if recorded.contains_key(&iteration) || !self.plan.runs[i].schedules(iteration) {
                     continue;
                 }
                 match checkpoint::verify(&path) {

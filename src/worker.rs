@@ -180,11 +180,23 @@ pub fn main(file: &Path) -> i32 {
                     iteration,
                     path,
                     sha256,
+                    stop: false,
                 } => journal.append(Entry::Checkpoint {
                     iteration,
                     path,
                     sha256,
                     numerics: Some(signature.clone()),
+                }),
+                TrainEvent::Checkpoint {
+                    iteration,
+                    path,
+                    sha256,
+                    stop: true,
+                } => journal.append(Entry::StopCheckpoint {
+                    iteration,
+                    path,
+                    sha256,
+                    numerics: signature.clone(),
                 }),
                 TrainEvent::Resumed { .. } => {}
             });

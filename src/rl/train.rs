@@ -29,11 +29,13 @@ pub enum TrainEvent {
     },
     /// A learning-curve evaluation finished.
     Curve(CurvePoint),
-    /// A checkpoint was written.
+    /// A checkpoint was written. `stop`: written only because the run was
+    /// asked to stop there, off its schedule (for resuming, not a result).
     Checkpoint {
         iteration: u64,
         path: PathBuf,
         sha256: String,
+        stop: bool,
     },
 }
 
@@ -340,19 +342,21 @@ pub fn train(
     // `curve.csv` is the curve of the newest checkpoint: not rewritten while
     // the run makes one below a checkpoint it will jump to.
     let last_jump = route.jumps.last().map_or(0, |j| j.load);
-    let save = |t: &Trainer, on_event: &mut dyn FnMut(TrainEvent)| -> Result<(), TrainError> {
-        let path = checkpoint_path(&req.out, t.iteration);
-        let sha256 = checkpoint::save(t, &path)?;
-        if t.iteration >= last_jump {
-            write_curve(&curve_path, &t.curve)?;
-        }
-        on_event(TrainEvent::Checkpoint {
-            iteration: t.iteration,
-            path,
-            sha256,
-        });
-        Ok(())
-    };
+    let save =
+        |t: &Trainer, stop: bool, on_event: &mut dyn FnMut(TrainEvent)| -> Result<(), TrainError> {
+            let path = checkpoint_path(&req.out, t.iteration);
+            let sha256 = checkpoint::save(t, &path)?;
+            if t.iteration >= last_jump {
+                write_curve(&curve_path, &t.curve)?;
+            }
+            on_event(TrainEvent::Checkpoint {
+                iteration: t.iteration,
+                path,
+                sha256,
+                stop,
+            });
+            Ok(())
+        };
     while t.iteration < req.iterations {
         let outcome = t.iterate(env)?;
         on_event(TrainEvent::Iteration {
@@ -366,12 +370,11 @@ pub fn train(
         }
         let every = req.checkpoint_every.max(1);
         let stopping = req.stop.as_ref().is_some_and(|s| s.load(Ordering::SeqCst));
-        if t.iteration % every == 0
+        let scheduled = t.iteration % every == 0
             || t.iteration == req.iterations
-            || req.extra_checkpoints.contains(&t.iteration)
-            || stopping
-        {
-            save(&t, &mut on_event)?;
+            || req.extra_checkpoints.contains(&t.iteration);
+        if scheduled || stopping {
+            save(&t, !scheduled, &mut on_event)?;
         }
         if stopping {
             return Err(TrainError::Interrupted {
@@ -385,7 +388,7 @@ pub fn train(
         }
     }
     if !checkpoint_path(&req.out, t.iteration).exists() {
-        save(&t, &mut on_event)?;
+        save(&t, false, &mut on_event)?;
     }
     Ok(t)
 }

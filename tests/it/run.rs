@@ -468,9 +468,9 @@ fn ctrl_c_checkpoints_and_the_rerun_finishes_identically() {
         .unwrap();
     let pid = child.id();
     // Interrupted once both jobs have learned for a while: each has journaled
-    // its first learning-curve point (iteration 100 of 600).
+    // its curve point at iteration 100 (of 600).
     common::wait_until(
-        || common::journals_with(stopped.path(), "\"curve\"") >= 2,
+        || common::journals_with(stopped.path(), "\"iteration\":100,") >= 2,
         Duration::from_secs(120),
     );
     unsafe { libc::kill(pid as i32, libc::SIGINT) };
@@ -481,27 +481,26 @@ fn ctrl_c_checkpoints_and_the_rerun_finishes_identically() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    // Both runs checkpointed where they stopped, before their 600-iteration budget.
-    let early = common::sql(
-        stopped.path(),
-        "x.sqlite",
-        "SELECT COUNT(*) FROM checkpoints WHERE iteration < 600",
-    );
-    assert_eq!(early.lines().nth(1), Some("2"), "{early}");
-    assert!(common::run_spec(stopped.path(), "x.sqlite")
-        .status
-        .success());
-    let q =
-        "SELECT job_id, iteration, sha256 FROM checkpoints WHERE iteration = 600 ORDER BY job_id";
-    assert_eq!(
-        common::sql(stopped.path(), "x.sqlite", q),
-        common::sql(clean.path(), "x.sqlite", q)
-    );
-    let curves = "SELECT job_id, eval_task, iteration, successes, collisions FROM curve_points ORDER BY job_id, eval_task, iteration";
-    assert_eq!(
-        common::sql(stopped.path(), "x.sqlite", curves),
-        common::sql(clean.path(), "x.sqlite", curves)
-    );
+    stopped_then_resumed_equals(clean.path(), stopped.path(), 2);
+}
+
+/// Each of `jobs` runs of `stopped` checkpointed where it was stopped, before
+/// its 600-iteration budget, as a checkpoint of its own kind: journaled
+/// (`stop_checkpoint`), on disk, and not a result (no `checkpoints` row).
+/// The rerun resumes from those files and ends with every result table equal
+/// to the uninterrupted run's in `clean`.
+fn stopped_then_resumed_equals(clean: &Path, stopped: &Path, jobs: usize) {
+    assert_eq!(common::journals_with(stopped, "\"stop_checkpoint\""), jobs);
+    let rows = common::sql(stopped, "x.sqlite", "SELECT COUNT(*) AS n FROM checkpoints");
+    assert_eq!(rows, "n\n0\n", "a stop checkpoint is not a result");
+    assert!(common::run_spec(stopped, "x.sqlite").status.success());
+    for journal in common::journals(stopped) {
+        // The second attempt went on from where the first stopped (iteration
+        // 100 or later), so it never evaluated iteration 100 again.
+        let second = journal.rsplit("\"started\"").next().unwrap();
+        assert!(!second.contains("\"iteration\":100,"), "{journal}");
+    }
+    assert_eq!(results(stopped, "x.sqlite"), results(clean, "x.sqlite"));
 }
 
 #[test]
@@ -574,9 +573,9 @@ fn sigterm_to_a_worker_checkpoints_it_like_ctrl_c_and_the_rerun_finishes_identic
         .spawn()
         .unwrap();
     let pid = child.id();
-    // The job has journaled its first learning-curve point (of 6).
+    // The job has journaled its curve point at iteration 100 (of 600).
     common::wait_until(
-        || common::journals_with(stopped.path(), "\"curve\"") >= 1,
+        || common::journals_with(stopped.path(), "\"iteration\":100,") >= 1,
         Duration::from_secs(120),
     );
     unsafe { libc::kill(common::children(pid)[0] as i32, libc::SIGTERM) };
@@ -587,24 +586,7 @@ fn sigterm_to_a_worker_checkpoints_it_like_ctrl_c_and_the_rerun_finishes_identic
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let early = common::sql(
-        stopped.path(),
-        "x.sqlite",
-        "SELECT COUNT(*) FROM checkpoints WHERE iteration < 600",
-    );
-    assert_eq!(
-        early.lines().nth(1),
-        Some("1"),
-        "the worker checkpointed where it stopped: {early}"
-    );
-    assert!(common::run_spec(stopped.path(), "x.sqlite")
-        .status
-        .success());
-    let q = "SELECT job_id, iteration, sha256 FROM checkpoints WHERE iteration = 600";
-    assert_eq!(
-        common::sql(stopped.path(), "x.sqlite", q),
-        common::sql(clean.path(), "x.sqlite", q)
-    );
+    stopped_then_resumed_equals(clean.path(), stopped.path(), 1);
 }
 
 #[test]

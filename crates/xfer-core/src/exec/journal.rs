@@ -51,6 +51,16 @@ pub enum Entry {
         #[serde(default, skip_serializing_if = "Option::is_none")]
         numerics: Option<String>,
     },
+    /// A checkpoint written off the run's schedule because the run was asked
+    /// to stop there (Ctrl-C, SIGTERM, `scancel`, a requeue): kept to resume
+    /// from, never a result, so the `checkpoints` table stays an
+    /// uninterrupted run's.
+    StopCheckpoint {
+        iteration: u64,
+        path: PathBuf,
+        sha256: String,
+        numerics: String,
+    },
     /// An evaluation's result.
     Evaluated(EvalResult),
     /// The job is complete; for a training run, its final checkpoint.
@@ -99,6 +109,12 @@ pub fn signature_of(dir: &Path, this: impl Fn(u64, &str) -> bool) -> Option<Stri
             iteration,
             sha256,
             numerics: Some(n),
+            ..
+        }
+        | Entry::StopCheckpoint {
+            iteration,
+            sha256,
+            numerics: n,
             ..
         } if this(*iteration, sha256) => Some(n.clone()),
         _ => None,
@@ -298,6 +314,18 @@ mod tests {
             },
             ckpt(20, "bb", "B"),
             ckpt(10, "cc", "B"),
+            Entry::Started {
+                numerics: "C".into(),
+            },
+            Entry::StopCheckpoint {
+                iteration: 25,
+                path: PathBuf::from("iter-25.ckpt"),
+                sha256: "dd".into(),
+                numerics: "C".into(),
+            },
+            Entry::Started {
+                numerics: "D".into(),
+            },
         ] {
             w.append(&e).unwrap();
         }
@@ -312,8 +340,13 @@ mod tests {
             "by iteration: the last file written there"
         );
         assert_eq!(
+            signature_of(dir.path(), |i, _| i == 25).as_deref(),
+            Some("C"),
+            "a stop checkpoint: its own entry's"
+        );
+        assert_eq!(
             signature_of(dir.path(), |i, _| i == 30).as_deref(),
-            Some("B"),
+            Some("D"),
             "never journaled: the last attempt's"
         );
         assert_eq!(

@@ -26,6 +26,17 @@ pub struct Run {
     pub needed: BTreeSet<u64>,
 }
 
+impl Run {
+    /// Whether the run's schedule writes a checkpoint at `iteration`: its
+    /// cadence, its budget and the iterations other jobs use. A checkpoint
+    /// off the schedule was written where a run was stopped.
+    pub fn schedules(&self, iteration: u64) -> bool {
+        iteration % self.checkpoint_every.max(1) == 0
+            || iteration == self.iterations
+            || self.needed.contains(&iteration)
+    }
+}
+
 /// An evaluation job.
 #[derive(Clone, Debug)]
 pub struct Evaluation {
@@ -334,5 +345,33 @@ impl Plan {
         }
         s.push_str("}\n");
         s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_run_schedules_its_cadence_its_budget_and_what_others_need() {
+        use crate::rl::config::DqnConfig;
+        use crate::sim::{SimParams, SumoTask};
+        let task = Task::Sumo(SumoTask::Right);
+        let run = Run {
+            id: JobId::new("r"),
+            spec: RunSpec {
+                curve_on: vec![task.clone()],
+                task,
+                sim: SimParams::default(),
+                dqn: DqnConfig::default(),
+                seed: 0,
+                init: None,
+            },
+            iterations: 450,
+            checkpoint_every: 100,
+            needed: [30].into(),
+        };
+        let on: Vec<u64> = (1..=500).filter(|&i| run.schedules(i)).collect();
+        assert_eq!(on, [30, 100, 200, 300, 400, 450, 500]);
     }
 }

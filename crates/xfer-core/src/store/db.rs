@@ -772,6 +772,8 @@ impl Store {
                     Entry::Checkpoint { iteration, path, sha256, numerics } => {
                         put_checkpoint!(tx, job, *iteration, path, sha256, numerics.as_deref());
                     }
+                    // For resuming only: the results are an uninterrupted run's.
+                    Entry::StopCheckpoint { .. } => {}
                     Entry::Evaluated(result) => {
                         sqlx::query(
                             "INSERT INTO evaluations (job_id, episodes, successes, collisions, timeouts, success_low, success_high, mean_time_to_cross)
