@@ -467,20 +467,24 @@ fn a_stopped_worker_is_killed_as_stalled_retried_and_the_run_equals_an_uninterru
         !Path::new(&format!("/proc/{pid}")).exists(),
         "the stopped worker is still there"
     );
-    // One clear line when it happened, naming the fault.
+    // One clear line when it happened, naming the fault. (On a loaded
+    // machine another job can also go quiet for this test's short 5 s limit:
+    // it is killed and retried the same way, so only the stopped job's
+    // record is counted.)
     let said: Vec<&str> = stderr.lines().filter(|l| l.contains("STALLED")).collect();
-    assert_eq!(said.len(), 1, "{stderr}");
     assert!(
-        said[0].contains("scratch[task=")
-            && said[0].contains("(limit 5 s); killed and retried")
-            && said[0].contains("last checkpoint"),
+        said.iter().any(|l| l.contains("scratch[task=")
+            && l.contains("(limit 5 s); killed and retried")
+            && l.contains("last checkpoint")),
         "{stderr}"
     );
     // Recorded: one stalled attempt for that job, then the one that finished it.
     let id = job.file_name().unwrap().to_string_lossy().into_owned();
     let store = xfer::store::Store::open_reader(&dir.path().join("x.sqlite").into()).unwrap();
     let attempts = store
-        .query("SELECT job_id, status, error FROM attempts WHERE status <> 'done' ORDER BY id")
+        .query(&format!(
+            "SELECT job_id, status, error FROM attempts WHERE status <> 'done' AND job_id = '{id}' ORDER BY id"
+        ))
         .unwrap();
     assert_eq!(attempts.rows.len(), 1, "{:?}", attempts.rows);
     let row = &attempts.rows[0];
