@@ -37,12 +37,22 @@ if cargo tree -p xfer-core -e normal --prefix none | grep -E '^(tch|torch-sys|py
 fi
 # The benches compile here so they cannot rot unseen.
 cargo bench --no-run --quiet
+# Everything the tests run is compiled now, so the cache (scripts/setup.sh)
+# gets every dependency they need.
+cargo test --release --workspace --no-run --quiet
+xfer_keep_build
 # Fault tests that cannot be set up here (no permission to mount a tmpfs,
 # say) are counted in target/tmp/skipped-faults.txt and listed at the end.
 skipped="$here/target/tmp/skipped-faults.txt"
 rm -f "$skipped"
 status=0
-cargo test --release --workspace "$@" || status=$?
+# cargo-nextest (on these machines) runs every test in its own process, all
+# of them sharing the cores, and prints each one's time; cargo test otherwise.
+if cargo nextest --version >/dev/null 2>&1; then
+    cargo nextest run --release --workspace --no-fail-fast "$@" || status=$?
+else
+    cargo test --release --workspace --no-fail-fast "$@" || status=$?
+fi
 if [ -s "$skipped" ]; then
     echo "xfer: $(wc -l < "$skipped") fault test(s) could not be set up on this machine (counted, not passed):" >&2
     sed 's/^/  /' "$skipped" >&2

@@ -45,5 +45,38 @@ if [ "$(readlink "$xfer_root/.venv" 2>/dev/null || true)" != "$venv" ]; then
   ln -s "$venv" "$xfer_root/.venv"
 fi
 
-export VIRTUAL_ENV="$xfer_root/.venv"
+# The environment's own path, not the clone's .venv link: build scripts bake
+# it into their outputs (libtorch's folder, site-packages), so it must be the
+# same for every clone that shares the compiled dependencies below.
+export VIRTUAL_ENV="$venv"
 export PATH="$VIRTUAL_ENV/bin:$PATH"
+
+# Compiled dependencies, like the environment, live in the cache keyed by
+# what they are built from (Cargo.lock, the toolchain, the environment), so a
+# fresh clone compiles only xfer's own crates: target/release starts as a
+# copy of them. Without the cache everything is compiled, as on any machine.
+# `xfer_keep_build` (after a successful build) fills the cache once per key.
+build_key="$( (cat "$xfer_root/Cargo.lock"; rustc -vV 2>/dev/null; echo "$venv") | sha256sum | cut -c1-16)"
+build_cache="$cache/target-$build_key"
+if [ ! -d "$xfer_root/target/release" ] && [ -f "$build_cache/.complete" ]; then
+  echo "xfer setup: starting from the compiled dependencies in $build_cache" >&2
+  mkdir -p "$xfer_root/target"
+  cp -a "$build_cache/release" "$xfer_root/target/release"
+fi
+
+xfer_keep_build() {
+  [ -f "$build_cache/.complete" ] || [ ! -d "$xfer_root/target/release" ] && return 0
+  mkdir -p "$cache" 2>/dev/null && [ -w "$cache" ] || return 0
+  echo "xfer setup: keeping the compiled dependencies in $build_cache for the next clone" >&2
+  local tmp="$build_cache.tmp.$$"
+  rm -rf "$tmp" && mkdir -p "$tmp"
+  cp -a "$xfer_root/target/release" "$tmp/release"
+  # xfer's own crates (and their tests and benches) are compiled in every clone.
+  find "$tmp/release" -maxdepth 2 \( -name 'xfer*' -o -name 'libxfer*' -o -name 'it-*' \
+    -o -name 'isa-*' -o -name 'sim-*' -o -name 'dqn-*' \) -exec rm -rf {} +
+  rm -rf "$tmp/release/incremental" "$tmp/release/examples"
+  touch "$tmp/.complete"
+  # Only the newest key is kept: an older one is never used again.
+  find "$cache" -maxdepth 1 -name 'target-*' ! -name "target-$build_key*" -exec rm -rf {} +
+  mv -T "$tmp" "$build_cache" 2>/dev/null || rm -rf "$tmp"
+}
