@@ -14,7 +14,7 @@ use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
 use crate::exec::event::EvalResult;
-use crate::exec::journal::{self, CurveEntry, Entry};
+use crate::exec::journal::{self, Entry};
 use crate::exec::protocol::{WorkerJob, WorkerMessage, EXIT_INTERRUPTED};
 use crate::rl::dqn::evaluate;
 use crate::rl::numerics::Mixing;
@@ -167,15 +167,7 @@ pub fn main(file: &Path) -> i32 {
                         });
                     }
                 }
-                TrainEvent::Curve(p) => journal.append(Entry::Curve(CurveEntry {
-                    task: p.task,
-                    iteration: p.iteration,
-                    episodes: p.episodes,
-                    successes: p.successes,
-                    collisions: p.collisions,
-                    timeouts: p.timeouts,
-                    mean_time_to_cross: p.mean_time_to_cross,
-                })),
+                TrainEvent::Curve(p) => journal.append(Entry::Curve(p)),
                 TrainEvent::Checkpoint {
                     iteration,
                     path,

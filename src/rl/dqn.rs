@@ -40,31 +40,18 @@ const SAMPLE_STREAM: u64 = 0x7361_6d70_6c65_0001;
 /// Training outcomes kept for the "recent success rate".
 pub const RECENT: usize = 100;
 
-/// One point of a learning curve: a greedy evaluation after `iteration`
-/// iterations, on the task named `task`.
-#[derive(Clone, Debug, PartialEq)]
-pub struct CurvePoint {
-    pub task: String,
-    pub iteration: u64,
-    pub episodes: u64,
-    pub successes: u64,
-    pub collisions: u64,
-    pub timeouts: u64,
-    /// Mean seconds to cross over the successes (none without a success).
-    pub mean_time_to_cross: Option<f64>,
-}
+pub use super::curve::CurvePoint;
 
-impl CurvePoint {
-    fn from_summary(task: &str, iteration: u64, s: &Summary) -> CurvePoint {
-        CurvePoint {
-            task: task.to_owned(),
-            iteration,
-            episodes: s.episodes,
-            successes: s.successes,
-            collisions: s.collisions,
-            timeouts: s.timeouts,
-            mean_time_to_cross: s.mean_time_to_cross(),
-        }
+/// The curve point of an evaluation of `task` after `iteration` iterations.
+fn curve_point(task: &str, iteration: u64, s: &Summary) -> CurvePoint {
+    CurvePoint {
+        task: task.to_owned(),
+        iteration,
+        episodes: s.episodes,
+        successes: s.successes,
+        collisions: s.collisions,
+        timeouts: s.timeouts,
+        mean_time_to_cross: s.mean_time_to_cross(),
     }
 }
 
@@ -245,7 +232,7 @@ impl Trainer {
             self.config.eval_episodes,
             self.config.eval_seed,
         )?;
-        let p = CurvePoint::from_summary(task, self.iteration, &s);
+        let p = curve_point(task, self.iteration, &s);
         self.curve.push(p.clone());
         Ok(p)
     }

@@ -2,7 +2,8 @@
 //! Rust (or on tch), the replay buffer of n-step returns, the DQN loop,
 //! greedy evaluation, RMSProp, checkpoints that resume exactly, and training
 //! runs. The settings — hyperparameters
-//! (`config`), learning-curve schedules (`schedule`) and the numeric
+//! (`config`), learning-curve schedules (`schedule`), a curve point
+//! (`curve`) and the numeric
 //! signature that decides whether two machines compute the same bits
 //! (`numerics`) — are plain data that the spec and the planner read too, so
 //! they are owned by `xfer_core::rl` and re-exported here.
@@ -11,7 +12,7 @@
 //! (sizes, names, the typed layouts), `isa`, `replay`; `layout` (the one
 //! conversion between the layouts); `inference`, `rmsprop`, `tch_net`;
 //! `backprop`; `network`; `backend`; `dqn`; `checkpoint`; `train`.
-pub use xfer_core::rl::{config, numerics, schedule};
+pub use xfer_core::rl::{config, curve, numerics, schedule};
 
 pub mod arch;
 pub mod backend;

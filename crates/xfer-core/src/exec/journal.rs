@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::event::EvalResult;
+pub use crate::rl::curve::CurvePoint;
 
 /// The journal's file name inside a job's folder.
 pub const FILE: &str = "events.jsonl";
@@ -19,18 +20,6 @@ pub const FILE: &str = "events.jsonl";
 /// The most of a journal read at once. A 25k-iteration run journals a few
 /// kilobytes; anything near this is not a journal xfer wrote.
 pub const MAX_READ: u64 = 64 << 20;
-
-/// One learning-curve evaluation, as journaled.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct CurveEntry {
-    pub task: String,
-    pub iteration: u64,
-    pub episodes: u64,
-    pub successes: u64,
-    pub collisions: u64,
-    pub timeouts: u64,
-    pub mean_time_to_cross: Option<f64>,
-}
 
 /// One line of a journal.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -41,7 +30,7 @@ pub enum Entry {
     /// own entry was written under the signature of the last `started`.
     Started { numerics: String },
     /// A learning-curve point (journaled before any checkpoint after it).
-    Curve(CurveEntry),
+    Curve(CurvePoint),
     /// A checkpoint was published (renamed into place) at `path`, by a
     /// process with this numeric signature (`rl::numerics`).
     Checkpoint {
@@ -283,7 +272,7 @@ mod tests {
     use super::*;
 
     fn curve(i: u64) -> Entry {
-        Entry::Curve(CurveEntry {
+        Entry::Curve(CurvePoint {
             task: "right".into(),
             iteration: i,
             episodes: 10,
