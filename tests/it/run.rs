@@ -453,12 +453,25 @@ fn an_invalid_spec_runs_nothing_and_writes_nothing() {
     );
 }
 
-#[test]
-fn ctrl_c_checkpoints_and_the_rerun_finishes_identically() {
-    let spec = "tasks: [right, left]\nworkers: 2\ndefaults:\n  dqn: { eval_every: 100, eval_episodes: 5, replay_capacity: 2000 }\n  train: { checkpoint_every: 1000 }\nstages:\n  scratch:\n    for_each: { task: tasks }\n    train: { task: task, iterations: 600 }\n";
+/// Who a stop signal goes to.
+enum Stop {
+    /// Ctrl-C at the terminal: SIGINT to the orchestrator.
+    CtrlC,
+    /// What scancel, cluster time limits and systemd send: SIGTERM to one worker.
+    TermWorker,
+}
+
+/// Runs the 600-iteration scratch stage of `tasks` once uninterrupted and
+/// once stopped, when every job has journaled its curve point at iteration
+/// 100, by `stop`; then checks the stopped one as `stopped_then_resumed_equals`.
+fn stopped_at_100_then_resumed(tasks: &[&str], stop: Stop) {
+    let spec = format!(
+        "tasks: [{}]\nworkers: 2\ndefaults:\n  dqn: {{ eval_every: 100, eval_episodes: 5, replay_capacity: 2000 }}\n  train: {{ checkpoint_every: 1000 }}\nstages:\n  scratch:\n    for_each: {{ task: tasks }}\n    train: {{ task: task, iterations: 600 }}\n",
+        tasks.join(", ")
+    );
     let (clean, stopped) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
     for d in [&clean, &stopped] {
-        std::fs::write(d.path().join("spec.yaml"), spec).unwrap();
+        std::fs::write(d.path().join("spec.yaml"), &spec).unwrap();
     }
     assert!(common::run_spec(clean.path(), "x.sqlite").status.success());
     let child = common::xfer(stopped.path())
@@ -467,13 +480,15 @@ fn ctrl_c_checkpoints_and_the_rerun_finishes_identically() {
         .spawn()
         .unwrap();
     let pid = child.id();
-    // Interrupted once both jobs have learned for a while: each has journaled
-    // its curve point at iteration 100 (of 600).
     common::wait_until(
-        || common::journals_with(stopped.path(), "\"iteration\":100,") >= 2,
+        || common::journals_with(stopped.path(), "\"iteration\":100,") >= tasks.len(),
         Duration::from_secs(120),
     );
-    unsafe { libc::kill(pid as i32, libc::SIGINT) };
+    let (to, signal) = match stop {
+        Stop::CtrlC => (pid, libc::SIGINT),
+        Stop::TermWorker => (common::children(pid)[0], libc::SIGTERM),
+    };
+    unsafe { libc::kill(to as i32, signal) };
     let out = child.wait_with_output().unwrap();
     assert_eq!(
         out.status.code(),
@@ -481,7 +496,12 @@ fn ctrl_c_checkpoints_and_the_rerun_finishes_identically() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    stopped_then_resumed_equals(clean.path(), stopped.path(), 2);
+    stopped_then_resumed_equals(clean.path(), stopped.path(), tasks.len());
+}
+
+#[test]
+fn ctrl_c_checkpoints_and_the_rerun_finishes_identically() {
+    stopped_at_100_then_resumed(&["right", "left"], Stop::CtrlC);
 }
 
 /// Each of `jobs` runs of `stopped` checkpointed where it was stopped, before
@@ -560,33 +580,7 @@ fn stages_in_reverse_dependency_order_plan_and_run() {
 
 #[test]
 fn sigterm_to_a_worker_checkpoints_it_like_ctrl_c_and_the_rerun_finishes_identically() {
-    // SIGTERM is what scancel, cluster time limits and systemd send.
-    let spec = "tasks: [right]\ndefaults:\n  dqn: { eval_every: 100, eval_episodes: 5, replay_capacity: 2000 }\n  train: { checkpoint_every: 1000 }\nstages:\n  scratch:\n    for_each: { task: tasks }\n    train: { task: task, iterations: 600 }\n";
-    let (clean, stopped) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
-    for d in [&clean, &stopped] {
-        std::fs::write(d.path().join("spec.yaml"), spec).unwrap();
-    }
-    assert!(common::run_spec(clean.path(), "x.sqlite").status.success());
-    let child = common::xfer(stopped.path())
-        .args(["run", "spec.yaml", "--db", "x.sqlite"])
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    let pid = child.id();
-    // The job has journaled its curve point at iteration 100 (of 600).
-    common::wait_until(
-        || common::journals_with(stopped.path(), "\"iteration\":100,") >= 1,
-        Duration::from_secs(120),
-    );
-    unsafe { libc::kill(common::children(pid)[0] as i32, libc::SIGTERM) };
-    let out = child.wait_with_output().unwrap();
-    assert_eq!(
-        out.status.code(),
-        Some(130),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    stopped_then_resumed_equals(clean.path(), stopped.path(), 1);
+    stopped_at_100_then_resumed(&["right"], Stop::TermWorker);
 }
 
 #[test]
