@@ -83,6 +83,9 @@ fn trial(name: &'static str, variant: Variant, kernel: fn(Variant) -> Vec<u32>) 
             ))),
         }
     })
+    // Ignored in the listing too, so that a runner that lists first
+    // (cargo-nextest) shows it as skipped rather than running it as a pass.
+    .with_ignored_flag(!variant.available())
 }
 
 /// The decision path's constant fields and Q-values on the fixture's
