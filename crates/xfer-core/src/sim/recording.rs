@@ -635,6 +635,158 @@ impl IntersectionFile {
     }
 }
 
+/// A tracks file's header: where each of `COLUMNS` is, and whether it is a
+/// file of people (pedestrians and cyclists: no body columns).
+struct Header {
+    /// How many fields a row must have.
+    width: usize,
+    /// The field of each of `COLUMNS`; a person file's body columns point at
+    /// field 0 and are not read.
+    col: Vec<usize>,
+    people: bool,
+}
+
+impl Header {
+    fn read(fields: &csv::StringRecord) -> Result<Header, String> {
+        let columns = fields.len();
+        if columns > MAX_COLUMNS {
+            return Err(format!(
+                "the header has {columns} columns, over the limit of {MAX_COLUMNS}"
+            ));
+        }
+        let names: Vec<&str> = fields.iter().collect();
+        let mut missing: Vec<&str> = COLUMNS
+            .iter()
+            .copied()
+            .filter(|c| !names.contains(c))
+            .collect();
+        // Exactly the three body columns missing: a file of pedestrians and cyclists.
+        let people = missing == BODY_COLUMNS;
+        if people {
+            missing.clear();
+        }
+        if !missing.is_empty() {
+            return Err(format!(
+                "missing column{} `{}` in the header `{}`",
+                if missing.len() == 1 { "" } else { "s" },
+                missing.join("`, `"),
+                names.join(",")
+            ));
+        }
+        let col = COLUMNS
+            .iter()
+            .map(|c| names.iter().position(|n| n == c).unwrap_or(0))
+            .collect();
+        Ok(Header {
+            width: names.len(),
+            col,
+            people,
+        })
+    }
+
+    /// One row, checked on its own: its fields, the sizes and speeds a car
+    /// can have, its time. A person's heading is along its velocity, or
+    /// `last_heading` of its track while it stands.
+    fn row(
+        &self,
+        fields: &csv::StringRecord,
+        last_heading: impl Fn(&str) -> Option<f64>,
+    ) -> Result<Row, String> {
+        if fields.len() < self.width {
+            return Err(format!(
+                "{} fields where the header has {}",
+                fields.len(),
+                self.width
+            ));
+        }
+        let get = |i: usize| &fields[self.col[i]];
+        let mut bad = None;
+        let int = |i: usize, bad: &mut Option<String>| -> u64 {
+            get(i).parse::<u64>().unwrap_or_else(|_| {
+                bad.get_or_insert(format!(
+                    "`{}` = `{}` is not a whole number ≥ 0",
+                    COLUMNS[i],
+                    get(i)
+                ));
+                0
+            })
+        };
+        let num = |i: usize, bad: &mut Option<String>| -> f64 {
+            match get(i).parse::<f64>() {
+                Ok(v) if v.is_finite() => v,
+                _ => {
+                    bad.get_or_insert(format!(
+                        "`{}` = `{}` is not a finite number",
+                        COLUMNS[i],
+                        get(i)
+                    ));
+                    0.0
+                }
+            }
+        };
+        let id = get(0);
+        if id.is_empty() || id.len() > MAX_ID_BYTES {
+            bad.get_or_insert(format!(
+                "`track_id` = `{id}` must be 1 to {MAX_ID_BYTES} bytes of text"
+            ));
+        }
+        let body = |i: usize, default: f64, bad: &mut Option<String>| {
+            if self.people {
+                default
+            } else {
+                num(i, bad)
+            }
+        };
+        let mut row = Row {
+            track_id: id.to_owned(),
+            frame_id: int(1, &mut bad),
+            timestamp_ms: int(2, &mut bad),
+            agent_type: get(3).to_owned(),
+            x: num(4, &mut bad),
+            y: num(5, &mut bad),
+            vx: num(6, &mut bad),
+            vy: num(7, &mut bad),
+            psi_rad: body(8, 0.0, &mut bad),
+            length: body(9, PERSON_SIZE_M, &mut bad),
+            width: body(10, PERSON_SIZE_M, &mut bad),
+        };
+        if let Some(m) = bad {
+            return Err(m);
+        }
+        if self.people {
+            // Heading along the velocity; standing, the last one.
+            row.psi_rad = if row.vx.hypot(row.vy) >= STANDING_MS {
+                row.vy.atan2(row.vx)
+            } else {
+                last_heading(&row.track_id).unwrap_or(0.0)
+            };
+        }
+        if !(row.length > 0.0
+            && row.width > 0.0
+            && row.length <= MAX_CAR_SIZE_M
+            && row.width <= MAX_CAR_SIZE_M)
+        {
+            return Err(format!(
+                "track {}: length {} and width {} must be positive and at most {MAX_CAR_SIZE_M} m",
+                row.track_id, row.length, row.width
+            ));
+        }
+        if !(row.vx.abs() <= MAX_SPEED_MS && row.vy.abs() <= MAX_SPEED_MS) {
+            return Err(format!(
+                "track {}: velocity ({}, {}) m/s is over the limit of {MAX_SPEED_MS} m/s per axis",
+                row.track_id, row.vx, row.vy
+            ));
+        }
+        if row.timestamp_ms > MAX_TIMESTAMP_MS {
+            return Err(format!(
+                "`timestamp_ms` = {} is after the latest timestamp allowed, {MAX_TIMESTAMP_MS} ms",
+                row.timestamp_ms
+            ));
+        }
+        Ok(row)
+    }
+}
+
 /// Parses a tracks file; all problems, up to `MAX_PROBLEMS`, by line. With
 /// `bounds`, every row must lie inside them.
 pub fn parse_tracks(
@@ -697,44 +849,17 @@ pub fn parse_tracks(
             Some((_, Ok(r))) => break r,
         }
     };
-    let columns = header.len();
-    if columns > MAX_COLUMNS {
-        return Err(vec![Problem {
-            file: file.to_owned(),
-            line: 1,
-            col: None,
-            message: format!("the header has {columns} columns, over the limit of {MAX_COLUMNS}"),
-        }]);
-    }
-    let names: Vec<&str> = header.iter().collect();
-    let mut missing: Vec<&str> = COLUMNS
-        .iter()
-        .copied()
-        .filter(|c| !names.contains(c))
-        .collect();
-    // Exactly the three body columns missing: a file of pedestrians and cyclists.
-    let people = missing == BODY_COLUMNS;
-    if people {
-        missing.clear();
-    }
-    if !missing.is_empty() {
-        return Err(vec![Problem {
-            file: file.to_owned(),
-            line: 1,
-            col: None,
-            message: format!(
-                "missing column{} `{}` in the header `{}`",
-                if missing.len() == 1 { "" } else { "s" },
-                missing.join("`, `"),
-                names.join(",")
-            ),
-        }]);
-    }
-    // Column of each of COLUMNS; a person file's body columns point at column 0 and are not read.
-    let col: Vec<usize> = COLUMNS
-        .iter()
-        .map(|c| names.iter().position(|n| n == c).unwrap_or(0))
-        .collect();
+    let header = match Header::read(&header) {
+        Ok(h) => h,
+        Err(message) => {
+            return Err(vec![Problem {
+                file: file.to_owned(),
+                line: 1,
+                col: None,
+                message,
+            }])
+        }
+    };
     let mut rows = Vec::new();
     // Per track: its last timestamp, the line of it, and its last heading.
     let mut last: HashMap<String, (u64, usize, f64)> = HashMap::new();
@@ -759,105 +884,14 @@ pub fn parse_tracks(
             );
             break;
         }
-        if fields.len() < names.len() {
-            push(
-                &mut problems,
-                line,
-                format!(
-                    "{} fields where the header has {}",
-                    fields.len(),
-                    names.len()
-                ),
-            );
-            continue;
-        }
-        let get = |i: usize| &fields[col[i]];
-        let mut bad_field = None;
-        let int = |i: usize, bad: &mut Option<String>| -> u64 {
-            get(i).parse::<u64>().unwrap_or_else(|_| {
-                bad.get_or_insert(format!(
-                    "`{}` = `{}` is not a whole number ≥ 0",
-                    COLUMNS[i],
-                    get(i)
-                ));
-                0
-            })
-        };
-        let num = |i: usize, bad: &mut Option<String>| -> f64 {
-            match get(i).parse::<f64>() {
-                Ok(v) if v.is_finite() => v,
-                _ => {
-                    bad.get_or_insert(format!(
-                        "`{}` = `{}` is not a finite number",
-                        COLUMNS[i],
-                        get(i)
-                    ));
-                    0.0
-                }
+        let heading = |id: &str| last.get(id).map(|l| l.2);
+        let row = match header.row(&fields, heading) {
+            Ok(row) => row,
+            Err(m) => {
+                push(&mut problems, line, m);
+                continue;
             }
         };
-        let id = get(0);
-        if id.is_empty() || id.len() > MAX_ID_BYTES {
-            bad_field.get_or_insert(format!(
-                "`track_id` = `{id}` must be 1 to {MAX_ID_BYTES} bytes of text"
-            ));
-        }
-        let body = |i: usize, default: f64, bad: &mut Option<String>| {
-            if people {
-                default
-            } else {
-                num(i, bad)
-            }
-        };
-        let mut row = Row {
-            track_id: id.to_owned(),
-            frame_id: int(1, &mut bad_field),
-            timestamp_ms: int(2, &mut bad_field),
-            agent_type: get(3).to_owned(),
-            x: num(4, &mut bad_field),
-            y: num(5, &mut bad_field),
-            vx: num(6, &mut bad_field),
-            vy: num(7, &mut bad_field),
-            psi_rad: body(8, 0.0, &mut bad_field),
-            length: body(9, PERSON_SIZE_M, &mut bad_field),
-            width: body(10, PERSON_SIZE_M, &mut bad_field),
-        };
-        if people {
-            // Heading along the velocity; standing, the last one.
-            row.psi_rad = if row.vx.hypot(row.vy) >= STANDING_MS {
-                row.vy.atan2(row.vx)
-            } else {
-                last.get(&row.track_id).map_or(0.0, |l| l.2)
-            };
-        }
-        if let Some(m) = bad_field {
-            push(&mut problems, line, m);
-            continue;
-        }
-        if !(row.length > 0.0
-            && row.width > 0.0
-            && row.length <= MAX_CAR_SIZE_M
-            && row.width <= MAX_CAR_SIZE_M)
-        {
-            push(
-                &mut problems,
-                line,
-                format!("track {}: length {} and width {} must be positive and at most {MAX_CAR_SIZE_M} m", row.track_id, row.length, row.width),
-            );
-            continue;
-        }
-        if !(row.vx.abs() <= MAX_SPEED_MS && row.vy.abs() <= MAX_SPEED_MS) {
-            push(
-                &mut problems,
-                line,
-                format!("track {}: velocity ({}, {}) m/s is over the limit of {MAX_SPEED_MS} m/s per axis", row.track_id, row.vx, row.vy),
-            );
-            continue;
-        }
-        if row.timestamp_ms > MAX_TIMESTAMP_MS {
-            push(&mut problems, line, format!("`timestamp_ms` = {} is after the latest timestamp allowed, {MAX_TIMESTAMP_MS} ms", row.timestamp_ms));
-            continue;
-        }
         let (lo, hi) = span.map_or((row.timestamp_ms, row.timestamp_ms), |(lo, hi)| {
             (lo.min(row.timestamp_ms), hi.max(row.timestamp_ms))
         });
@@ -1212,6 +1246,90 @@ pub fn write(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn record(line: &str) -> csv::StringRecord {
+        line.split(',').collect()
+    }
+
+    #[test]
+    fn a_header_places_the_columns_in_any_order_and_knows_a_file_of_people() {
+        let cars = Header::read(&record(
+            "x,track_id,frame_id,timestamp_ms,agent_type,y,vx,vy,psi_rad,length,width,extra",
+        ))
+        .unwrap();
+        assert!(!cars.people);
+        assert_eq!((cars.width, cars.col[0], cars.col[4]), (12, 1, 0));
+        let people = Header::read(&record(
+            "track_id,frame_id,timestamp_ms,agent_type,x,y,vx,vy",
+        ))
+        .unwrap();
+        assert!(people.people);
+        let err = Header::read(&record(
+            "track_id,frame_id,timestamp_ms,agent_type,x,y,vx,vy,length",
+        ))
+        .err()
+        .unwrap();
+        assert!(err.contains("missing columns `psi_rad`, `width`"), "{err}");
+    }
+
+    #[test]
+    fn a_row_is_checked_on_its_own_and_a_standing_person_keeps_its_heading() {
+        let cars = Header::read(&record(&COLUMNS.join(","))).unwrap();
+        let ok = cars
+            .row(&record("7,1,100,car,1.5,2,3,0,0.5,4.5,1.8"), |_| None)
+            .unwrap();
+        assert_eq!(
+            (ok.track_id.as_str(), ok.timestamp_ms, ok.length),
+            ("7", 100, 4.5)
+        );
+        let cases = [
+            (
+                "7,1,100,car,1.5,2,3,0,0.5,4.5",
+                "10 fields where the header has 11",
+            ),
+            (
+                "7,1,-5,car,1.5,2,3,0,0.5,4.5,1.8",
+                "`timestamp_ms` = `-5` is not a whole number",
+            ),
+            (
+                "7,1,100,car,NaN,2,3,0,0.5,4.5,1.8",
+                "`x` = `NaN` is not a finite number",
+            ),
+            (
+                "7,1,100,car,1.5,2,3,0,0.5,60,1.8",
+                "must be positive and at most 50 m",
+            ),
+            (
+                "7,1,100,car,1.5,2,300,0,0.5,4.5,1.8",
+                "over the limit of 100 m/s",
+            ),
+            (
+                ",1,100,car,1.5,2,3,0,0.5,4.5,1.8",
+                "`track_id` = `` must be 1 to 64 bytes",
+            ),
+        ];
+        for (line, want) in cases {
+            let err = cars.row(&record(line), |_| None).err().unwrap();
+            assert!(err.contains(want), "{line}: {err}");
+        }
+        let people = Header::read(&record(
+            "track_id,frame_id,timestamp_ms,agent_type,x,y,vx,vy",
+        ))
+        .unwrap();
+        let walking = people
+            .row(&record("P1,1,100,pedestrian,0,0,0,1"), |_| None)
+            .unwrap();
+        assert_eq!(walking.psi_rad, std::f64::consts::FRAC_PI_2);
+        assert_eq!(
+            (walking.length, walking.width),
+            (PERSON_SIZE_M, PERSON_SIZE_M)
+        );
+        let standing = people.row(&record("P1,2,200,pedestrian,0,0,0,0.1"), |id| {
+            assert_eq!(id, "P1");
+            Some(1.0)
+        });
+        assert_eq!(standing.unwrap().psi_rad, 1.0);
+    }
 
     fn info() -> IntersectionFile {
         IntersectionFile {
