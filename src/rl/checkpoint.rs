@@ -1,25 +1,17 @@
 //! Checkpoints: the complete state of a training run — weights, optimizer
 //! state, replay buffer, every RNG state, counters and the learning curve —
-//! in one file that is written atomically and verified on load.
-//!
-//! Layout: `XFERCKPT` magic, format version (u32), body length (u64), the
-//! SHA-256 of the body, then the body (little-endian). Writing goes to a
-//! temporary file in the same folder, is fsynced, renamed into place and
-//! the folder fsynced, so a crash leaves either the old file or the new one.
-//! Loading checks the magic, version, length and hash before decoding
-//! anything: a truncated or corrupt file is refused, never half-loaded. A
-//! file is read only if it is a regular file of at most
-//! `input::file::CHECKPOINT` bytes. After decoding, the state is checked
+//! as the body (little-endian) of a checkpoint file. The file's envelope
+//! (magic, version, length, SHA-256), its atomic write, its verification
+//! before any of the body is read, and its name are the core's
+//! (`xfer_core::rl::checkpoint_file`): a truncated or corrupt file is
+//! refused, never half-loaded. After decoding, the state is checked
 //! against itself, the network and its DQN settings (tensor names, shapes and
 //! finiteness, optimizer state, replay ring indices, capacity, actions and
 //! cells, counters, RNG states, curve points), so a file whose hash is intact
 //! but whose content is inconsistent is refused with what is wrong, before
 //! any of it is used. Every refusal is bad input: exit code 2.
 use std::collections::VecDeque;
-use std::io::Write;
-use std::path::{Path, PathBuf};
-
-use sha2::{Digest, Sha256};
+use std::path::Path;
 
 use super::arch::{shapes, Params, Tch, NAMES};
 use super::config::{Backend, DqnConfig};
@@ -27,82 +19,11 @@ use super::dqn::RECENT;
 use super::dqn::{CurvePoint, Trainer};
 use super::layout;
 use super::replay::{Cell, ReplayBuffer, Transition};
-use crate::input::file::{self, FileError};
+use crate::rl::checkpoint_file;
+pub use crate::rl::checkpoint_file::{verify, CheckpointError, FORMAT, OLDEST};
 use crate::rng::Rng;
 use crate::sim::observation::{COLS, ROWS};
 use crate::sim::{Action, Outcome, SimParams};
-
-const MAGIC: &[u8; 8] = b"XFERCKPT";
-/// Format version; bump on any change to the body. 3: the DQN settings
-/// carry `backend`. Format 2 is still read: its runs are `backend: tch`.
-pub const FORMAT: u32 = 3;
-/// The oldest format read.
-const OLDEST: u32 = 2;
-const HEADER: usize = 8 + 4 + 8 + 32;
-
-/// What can go wrong with a checkpoint file.
-#[derive(Debug, thiserror::Error)]
-pub enum CheckpointError {
-    #[error("cannot read checkpoint {path}: {source}")]
-    Read {
-        path: PathBuf,
-        source: std::io::Error,
-    },
-    #[error("cannot write checkpoint {path}: {source}")]
-    Write {
-        path: PathBuf,
-        source: std::io::Error,
-    },
-    #[error("{path} is not an xfer checkpoint (bad magic bytes)")]
-    NotACheckpoint { path: PathBuf },
-    #[error("{path} has checkpoint format {found}, an older format than this xfer's {FORMAT}\n  (hint: retrain, or use the xfer version that wrote it)")]
-    Version { path: PathBuf, found: u32 },
-    #[error("{path} has an unknown checkpoint format version {found} (this xfer reads format {FORMAT})\n  (hint: the header is damaged, or a newer xfer wrote it; use an earlier checkpoint or retrain)")]
-    UnknownVersion { path: PathBuf, found: u32 },
-    #[error("{path} is truncated: the body should be {expected} bytes, the file holds {found}\n  (hint: the write was interrupted; use an earlier checkpoint or retrain)")]
-    Truncated {
-        path: PathBuf,
-        expected: u64,
-        found: u64,
-    },
-    #[error("{path} has {extra} bytes of trailing data after its {expected}-byte body\n  (hint: something was appended to the file; use an earlier checkpoint or retrain)")]
-    TrailingData {
-        path: PathBuf,
-        expected: u64,
-        extra: u64,
-    },
-    #[error("{path} has a damaged length field: the header gives {expected} bytes, the body that matches the hash is {found}\n  (hint: the header was damaged after writing; use an earlier checkpoint or retrain)")]
-    LengthField {
-        path: PathBuf,
-        expected: u64,
-        found: u64,
-    },
-    #[error("{path} has a length mismatch: the header gives a body of {expected} bytes, the file holds {found}, and neither matches the hash\n  (hint: the file was damaged after writing; use an earlier checkpoint or retrain)")]
-    LengthMismatch {
-        path: PathBuf,
-        expected: u64,
-        found: u64,
-    },
-    #[error("{path} is corrupt: its content hash does not match\n  (hint: the file was damaged after writing; use an earlier checkpoint or retrain)")]
-    Corrupt { path: PathBuf },
-    #[error(
-        "{path} is malformed: {what}\n  (hint: its hash is intact, so it was written by a broken or different program; use an earlier checkpoint or retrain)"
-    )]
-    Malformed { path: PathBuf, what: String },
-    #[error(
-        "{path} is inconsistent: {what}\n  (hint: its hash is intact, so it was written wrongly or edited and re-hashed; use an earlier checkpoint or retrain)"
-    )]
-    Inconsistent { path: PathBuf, what: String },
-    #[error(transparent)]
-    File(FileError),
-}
-
-impl CheckpointError {
-    /// Whether the file is at fault (bad input, exit 2), not the writing of one.
-    pub fn is_bad_input(&self) -> bool {
-        !matches!(self, CheckpointError::Write { .. })
-    }
-}
 
 /// Identity and counters, stored as YAML inside the body.
 #[derive(serde::Serialize, serde::Deserialize)]
@@ -535,62 +456,13 @@ fn decode(body: &[u8], version: u32) -> Result<Trainer, Bad> {
 
 /// Writes `t` to `path` atomically; returns the content hash.
 pub fn save(t: &Trainer, path: &Path) -> Result<String, CheckpointError> {
-    let body = encode(t);
-    let hash = Sha256::digest(&body);
-    let werr = |source| CheckpointError::Write {
-        path: path.to_owned(),
-        source,
-    };
-    let dir = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    std::fs::create_dir_all(dir).map_err(werr)?;
-    let tmp = dir.join(format!(
-        ".{}.tmp{}",
-        path.file_name().unwrap_or_default().to_string_lossy(),
-        std::process::id()
-    ));
-    {
-        let mut f = std::fs::File::create(&tmp).map_err(werr)?;
-        f.write_all(MAGIC).map_err(werr)?;
-        f.write_all(&FORMAT.to_le_bytes()).map_err(werr)?;
-        f.write_all(&(body.len() as u64).to_le_bytes())
-            .map_err(werr)?;
-        f.write_all(&hash).map_err(werr)?;
-        f.write_all(&body).map_err(werr)?;
-        f.sync_all().map_err(werr)?;
-    }
-    std::fs::rename(&tmp, path).map_err(werr)?;
-    if let Ok(d) = std::fs::File::open(dir) {
-        let _ = d.sync_all();
-    }
-    Ok(hex::encode(hash))
-}
-
-/// Reads a checkpoint file: a regular file of at most `input::file::CHECKPOINT` bytes.
-fn read(path: &Path) -> Result<Vec<u8>, CheckpointError> {
-    file::read(path, file::CHECKPOINT).map_err(|e| match e {
-        FileError::Io { source, .. } => CheckpointError::Read {
-            path: path.to_owned(),
-            source,
-        },
-        other => CheckpointError::File(other),
-    })
-}
-
-/// Checks a checkpoint file's header, length and hash without decoding it;
-/// returns its content hash.
-pub fn verify(path: &Path) -> Result<String, CheckpointError> {
-    let bytes = read(path)?;
-    verified_body(path, &bytes).map(|(_, hash, _)| hash)
+    checkpoint_file::write(&encode(t), path)
 }
 
 /// Reads and verifies a checkpoint; returns the run and its content hash.
 pub fn load(path: &Path) -> Result<(Trainer, String), CheckpointError> {
-    let bytes = read(path)?;
-    let (body, hash, version) = verified_body(path, &bytes)?;
-    let t = decode(body, version).map_err(|b| match b {
+    let (body, hash, version) = checkpoint_file::read_verified(path)?;
+    let t = decode(&body, version).map_err(|b| match b {
         Bad::Malformed(what) => CheckpointError::Malformed {
             path: path.to_owned(),
             what,
@@ -601,72 +473,4 @@ pub fn load(path: &Path) -> Result<(Trainer, String), CheckpointError> {
         },
     })?;
     Ok((t, hash))
-}
-
-/// The body, its hash and its format version.
-fn verified_body<'a>(
-    path: &Path,
-    bytes: &'a [u8],
-) -> Result<(&'a [u8], String, u32), CheckpointError> {
-    let p = || path.to_owned();
-    if bytes.len() < 8 || &bytes[..8] != MAGIC {
-        return Err(CheckpointError::NotACheckpoint { path: p() });
-    }
-    if bytes.len() < HEADER {
-        return Err(CheckpointError::Truncated {
-            path: p(),
-            expected: HEADER as u64,
-            found: bytes.len() as u64,
-        });
-    }
-    let version = u32::from_le_bytes(bytes[8..12].try_into().unwrap());
-    if version == 0 || version > FORMAT {
-        return Err(CheckpointError::UnknownVersion {
-            path: p(),
-            found: version,
-        });
-    }
-    if version < OLDEST {
-        return Err(CheckpointError::Version {
-            path: p(),
-            found: version,
-        });
-    }
-    let len = u64::from_le_bytes(bytes[12..20].try_into().unwrap());
-    let stored = &bytes[20..52];
-    let body = &bytes[HEADER..];
-    let found = body.len() as u64;
-    if found != len {
-        let matches = |b: &[u8]| Sha256::digest(b).as_slice() == stored;
-        return Err(if found > len && matches(&body[..len as usize]) {
-            CheckpointError::TrailingData {
-                path: p(),
-                expected: len,
-                extra: found - len,
-            }
-        } else if matches(body) {
-            CheckpointError::LengthField {
-                path: p(),
-                expected: len,
-                found,
-            }
-        } else if found < len {
-            CheckpointError::Truncated {
-                path: p(),
-                expected: len,
-                found,
-            }
-        } else {
-            CheckpointError::LengthMismatch {
-                path: p(),
-                expected: len,
-                found,
-            }
-        });
-    }
-    let hash = Sha256::digest(body);
-    if hash.as_slice() != stored {
-        return Err(CheckpointError::Corrupt { path: p() });
-    }
-    Ok((body, hex::encode(hash), version))
 }

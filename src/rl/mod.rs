@@ -12,7 +12,7 @@
 //! (sizes, names, the typed layouts), `isa`, `replay`; `layout` (the one
 //! conversion between the layouts); `inference`, `rmsprop`, `tch_net`;
 //! `backprop`; `network`; `backend`; `dqn`; `checkpoint`; `train`.
-pub use xfer_core::rl::{config, curve, numerics, schedule};
+pub use xfer_core::rl::{checkpoint_file, config, curve, numerics, schedule};
 
 pub mod arch;
 pub mod backend;

@@ -75,30 +75,7 @@ impl From<EnvError> for TrainError {
     }
 }
 
-/// The checkpoint file for `iteration` in `dir`.
-pub fn checkpoint_path(dir: &Path, iteration: u64) -> PathBuf {
-    dir.join(format!("iter-{iteration:09}.ckpt"))
-}
-
-/// Checkpoints in `dir` by iteration, ascending.
-pub fn checkpoints(dir: &Path) -> Vec<(u64, PathBuf)> {
-    let mut out: Vec<(u64, PathBuf)> = std::fs::read_dir(dir)
-        .into_iter()
-        .flatten()
-        .flatten()
-        .filter_map(|e| {
-            let name = e.file_name().to_string_lossy().into_owned();
-            let it = name
-                .strip_prefix("iter-")?
-                .strip_suffix(".ckpt")?
-                .parse()
-                .ok()?;
-            Some((it, e.path()))
-        })
-        .collect();
-    out.sort();
-    out
-}
+pub use crate::rl::checkpoint_file::{list as checkpoints, path as checkpoint_path};
 
 const RESUME_HINT: &str = "use another --out folder, or repeat the original command to resume it";
 
@@ -217,20 +194,10 @@ pub fn write_curve(path: &Path, curve: &[CurvePoint]) -> Result<(), TrainError> 
         })
 }
 
-/// The checkpoints a run loads, and when (`plan::resume`): the newest one
-/// that verifies at or below the first checkpoint it must make (one other
-/// jobs need that is missing or damaged, else its final one), and after
-/// making each, the newest intact one at or below the next. Training is
-/// prefix-consistent, so what it makes again is made exactly, and what it
-/// has is neither trained through again nor rewritten.
+/// The checkpoints a run loads, and when: `plan::resume::route_in` over
+/// the run's folder.
 pub fn route(req: &TrainRequest) -> Route {
-    let on_disk: Vec<u64> = checkpoints(&req.out)
-        .into_iter()
-        .map(|(it, _)| it)
-        .collect();
-    resume::route(req.iterations, &req.extra_checkpoints, &on_disk, |it| {
-        checkpoint::verify(&checkpoint_path(&req.out, it)).is_ok()
-    })
+    resume::route_in(&req.out, req.iterations, &req.extra_checkpoints)
 }
 
 /// Checks what a run reads before anything opens a simulator: the settings,

@@ -13,6 +13,9 @@
 //! through a stretch whose end it already has, and never rewrites an intact
 //! checkpoint that other jobs may have used.
 use std::collections::BTreeSet;
+use std::path::Path;
+
+use crate::rl::checkpoint_file;
 
 /// Which checkpoint to load, and when.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -108,6 +111,23 @@ pub fn route(
         }
         at = Some(target);
     }
+}
+
+
+/// `route` over the checkpoint files in a run's folder `out`: the newest one
+/// that verifies at or below the first checkpoint it must make (one other
+/// jobs need that is missing or damaged, else its final one), and after
+/// making each, the newest intact one at or below the next. Training is
+/// prefix-consistent, so what it makes again is made exactly, and what it
+/// has is neither trained through again nor rewritten.
+pub fn route_in(out: &Path, iterations: u64, needed: &BTreeSet<u64>) -> Route {
+    let on_disk: Vec<u64> = checkpoint_file::list(out)
+        .into_iter()
+        .map(|(it, _)| it)
+        .collect();
+    route(iterations, needed, &on_disk, |it| {
+        checkpoint_file::verify(&checkpoint_file::path(out, it)).is_ok()
+    })
 }
 
 #[cfg(test)]
