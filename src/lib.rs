@@ -10,12 +10,11 @@
 //! store, report, RNG, exit codes, overrides and the shared value types — is
 //! owned by the `xfer_core` crate (crates/xfer-core) and re-exported here
 //! under the same names.
-pub use xfer_core::{exec, exit, input, overrides, plan, report, rng, spec, stats, store};
+pub use xfer_core::{exec, exit, input, overrides, plan, report, rng, spec, stats, store, sweep};
 
 pub mod error;
 pub mod import;
 pub mod progress;
 pub mod rl;
 pub mod sim;
-pub mod sweep;
 pub mod worker;

@@ -7,7 +7,10 @@
 //! exit codes (`exit`), `KEY=VALUE` overrides (`overrides`), and the value
 //! types the engine and the planner share (`sim`: tasks, parameters,
 //! outcomes, geometry, the recording format; `rl`: the DQN settings,
-//! learning-curve schedules, numeric signatures).
+//! learning-curve schedules, numeric signatures, checkpoint files), and
+//! one `xfer run` end to end without the worker (`sweep`: reconcile the
+//! store with the job folders, decide what is done and why the rest runs,
+//! execute, record).
 //!
 //! The engine — the simulators, learning, the worker and the CLI — is the
 //! `xfer` crate on top of this one; nothing here depends on it.
@@ -23,3 +26,4 @@ pub mod sim;
 pub mod spec;
 pub mod stats;
 pub mod store;
+pub mod sweep;

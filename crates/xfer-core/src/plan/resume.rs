@@ -113,7 +113,6 @@ pub fn route(
     }
 }
 
-
 /// `route` over the checkpoint files in a run's folder `out`: the newest one
 /// that verifies at or below the first checkpoint it must make (one other
 /// jobs need that is missing or damaged, else its final one), and after

@@ -13,8 +13,7 @@ use crate::exec::journal::{self, JournalError};
 use crate::exec::protocol::{TrainRequest, WorkerJob};
 use crate::exec::{self, JobEvent, JobGraph, Slurm, SlurmOptions, StallRule, WalkResult, WorkItem};
 use crate::plan::{cost, resume, JobId, JobStatus, Plan, Unit};
-use crate::rl::checkpoint;
-use crate::rl::train::{self, checkpoint_path};
+use crate::rl::checkpoint_file::{self as checkpoint, path as checkpoint_path};
 use crate::spec::{self, Spec, SpecErrors};
 use crate::store::{Location, RecordingRow, Store, StoreError};
 
@@ -281,7 +280,7 @@ impl Planned {
             }
             let Unit::Run(i) = unit else { continue };
             let mut recorded = store.checkpoints_of(id)?;
-            for (iteration, path) in train::checkpoints(&dir) {
+            for (iteration, path) in checkpoint::list(&dir) {
                 // One written where a run was stopped is for resuming only.
                 if recorded.contains_key(&iteration) || !self.plan.runs[i].schedules(iteration) {
                     continue;
@@ -362,7 +361,7 @@ impl Planned {
                         Some(Reason::BudgetRaised)
                     } else {
                         // What the next attempt would make, and from where: the worker takes the same route.
-                        let files: Vec<u64> = train::checkpoints(&dir)
+                        let files: Vec<u64> = checkpoint::list(&dir)
                             .into_iter()
                             .map(|(it, _)| it)
                             .collect();
@@ -450,7 +449,7 @@ impl Planned {
     }
 
     /// A unit's work item, the iteration it starts from (for a run) and the
-    /// needed checkpoints it will make again (`train::route`: the worker
+    /// needed checkpoints it will make again (`plan::resume::route_in`: the worker
     /// takes the same route).
     fn work_item(
         &self,
@@ -481,7 +480,7 @@ impl Planned {
                     out: self.job_dir(&id),
                     stop: None,
                 };
-                let route = train::route(&req);
+                let route = resume::route_in(&req.out, req.iterations, &req.extra_checkpoints);
                 (
                     WorkerJob::Train(req),
                     route.start(),
