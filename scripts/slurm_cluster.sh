@@ -6,6 +6,8 @@
 #   scripts/slurm_cluster.sh install       installs the packages if missing
 #   scripts/slurm_cluster.sh start DIR     prints `export SLURM_CONF=DIR/slurm.conf`
 #   scripts/slurm_cluster.sh stop DIR
+# XFER_SLURMD_TIMEOUT=S sets SlurmdTimeout (default 30): how soon a node
+# whose slurmd is gone is marked down and its jobs requeued.
 set -euo pipefail
 cmd="${1:?install, start or stop}"
 dir="${2:-}"
@@ -63,7 +65,7 @@ ReturnToService=2
 SchedulerParameters=sched_interval=2,bf_interval=1
 AuthInfo=cred_expire=5
 SlurmctldTimeout=30
-SlurmdTimeout=30
+SlurmdTimeout=${XFER_SLURMD_TIMEOUT:-30}
 KillWait=10
 NodeName=n1 NodeHostname=$host NodeAddr=127.0.0.1 Port=$p1 CPUs=$cpus State=UNKNOWN
 NodeName=n2 NodeHostname=$host NodeAddr=127.0.0.1 Port=$p2 CPUs=$cpus State=UNKNOWN

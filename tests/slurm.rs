@@ -5,11 +5,16 @@
 //! checkpoints, requeues under the same id and finishes identically; a
 //! cancelled job is recorded as interrupted and rerun; a failed job's
 //! dependants are blocked, not left pending; a stopped job is killed as
-//! stalled, submitted again and finishes identically.
+//! stalled, submitted again and finishes identically; a controller that
+//! restarts mid-sweep is waited for and nothing is submitted twice; a lost
+//! node's job is requeued, resumes from its last checkpoint, and a job
+//! requeued more than `max_requeues` times is failed saying so.
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
+
+mod common;
 
 /// A private cluster, stopped (exactly its own daemons) when dropped.
 struct Cluster {
@@ -19,11 +24,18 @@ struct Cluster {
 
 impl Cluster {
     fn start() -> Cluster {
+        Cluster::start_with(30)
+    }
+
+    /// With this SlurmdTimeout: how soon a node whose slurmd is gone is
+    /// marked down and its jobs requeued.
+    fn start_with(slurmd_timeout: u32) -> Cluster {
         let dir = tempfile::tempdir().unwrap();
         let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/slurm_cluster.sh");
         let out = Command::new(&script)
             .arg("start")
             .arg(dir.path())
+            .env("XFER_SLURMD_TIMEOUT", slurmd_timeout.to_string())
             .output()
             .unwrap();
         assert!(
@@ -40,6 +52,116 @@ impl Cluster {
         c.env("SLURM_CONF", &self.conf);
         c
     }
+
+    fn pid(&self, daemon: &str) -> i32 {
+        std::fs::read_to_string(self.dir.path().join(format!("{daemon}.pid")))
+            .unwrap()
+            .trim()
+            .parse()
+            .unwrap()
+    }
+
+    /// Stops slurmctld as an administrator's restart does (SIGTERM: it saves
+    /// its state) and waits until it is gone.
+    fn stop_controller(&self) {
+        let pid = self.pid("slurmctld");
+        unsafe { libc::kill(pid, libc::SIGTERM) };
+        assert!(
+            poll(|| !alive(pid as u32), Duration::from_secs(60)),
+            "slurmctld did not stop"
+        );
+    }
+
+    fn start_controller(&self) {
+        assert!(self
+            .cmd("slurmctld")
+            .arg("-f")
+            .arg(&self.conf)
+            .status()
+            .unwrap()
+            .success());
+    }
+
+    /// Loses the node that runs Slurm job `id`, as a power cut would: its
+    /// slurmd, the job's slurmstepd and everything under it, all at once.
+    fn lose_node_of(&self, id: u64) -> String {
+        let out = self
+            .cmd("squeue")
+            .args(["-h", "-j", &id.to_string(), "-o", "%N"])
+            .output()
+            .unwrap();
+        let node = String::from_utf8_lossy(&out.stdout).trim().to_owned();
+        assert!(node == "n1" || node == "n2", "job {id} runs on {node:?}");
+        let slurmd = self.pid(&format!("slurmd-{node}"));
+        let stepd = processes()
+            .into_iter()
+            .find(|(_, cmd)| cmd.contains(&format!("slurmstepd: [{id}.batch]")))
+            .map(|(pid, _)| pid)
+            .expect("the job's slurmstepd");
+        let mut doomed = vec![slurmd as u32];
+        doomed.extend(descendants(stepd));
+        doomed.push(stepd);
+        for sig in [libc::SIGSTOP, libc::SIGKILL] {
+            for &pid in &doomed {
+                unsafe { libc::kill(pid as i32, sig) };
+            }
+        }
+        // `stop` must not signal a pid that may be reused.
+        let _ = std::fs::remove_file(self.dir.path().join(format!("slurmd-{node}.pid")));
+        node
+    }
+
+    /// Starts a lost node's slurmd again (ReturnToService=2 brings it back).
+    fn restore_node(&self, node: &str) {
+        assert!(self
+            .cmd("slurmd")
+            .arg("-f")
+            .arg(&self.conf)
+            .args(["-N", node])
+            .status()
+            .unwrap()
+            .success());
+    }
+}
+
+/// Whether a process is there and not a zombie.
+fn alive(pid: u32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .is_ok_and(|s| !s.rsplit(')').next().unwrap_or("").trim_start().starts_with('Z'))
+}
+
+/// Every process: pid and command line (NULs as spaces).
+fn processes() -> Vec<(u32, String)> {
+    std::fs::read_dir("/proc")
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|e| {
+            let pid = e.file_name().to_str()?.parse::<u32>().ok()?;
+            let cmd = std::fs::read(format!("/proc/{pid}/cmdline")).ok()?;
+            Some((pid, String::from_utf8_lossy(&cmd).replace('\0', " ")))
+        })
+        .collect()
+}
+
+fn descendants(pid: u32) -> Vec<u32> {
+    let mut out = Vec::new();
+    let mut todo = vec![pid];
+    while let Some(p) = todo.pop() {
+        for task in std::fs::read_dir(format!("/proc/{p}/task"))
+            .into_iter()
+            .flatten()
+            .flatten()
+        {
+            if let Ok(s) = std::fs::read_to_string(task.path().join("children")) {
+                for c in s.split_whitespace().filter_map(|c| c.parse::<u32>().ok()) {
+                    out.push(c);
+                    todo.push(c);
+                }
+            }
+        }
+    }
+    out
 }
 
 impl Drop for Cluster {
@@ -511,4 +633,178 @@ fn a_stopped_cluster_job_is_killed_as_stalled_submitted_again_and_finishes_ident
         "submitted again under a new name"
     );
     assert_eq!(results(&c, dir.path()), want);
+}
+
+/// The journal of the only job in `dir`'s checkpoint folder.
+fn only_journal(dir: &Path) -> String {
+    let jobs: Vec<_> = std::fs::read_dir(dir.join("ck"))
+        .into_iter()
+        .flatten()
+        .flatten()
+        .collect();
+    assert!(jobs.len() <= 1, "one job");
+    jobs.first()
+        .and_then(|j| std::fs::read_to_string(j.path().join("events.jsonl")).ok())
+        .unwrap_or_default()
+}
+
+/// Iterations of the checkpoints a journal records, in order.
+fn journaled_checkpoints(journal: &str) -> Vec<u64> {
+    journal
+        .lines()
+        .filter_map(|l| l.strip_prefix("{\"checkpoint\":{\"iteration\":"))
+        .filter_map(|l| l.split(',').next()?.parse().ok())
+        .collect()
+}
+
+#[test]
+fn a_restarted_slurm_controller_is_waited_for_and_nothing_is_submitted_twice() {
+    let c = Cluster::start();
+    let want = local_results(&c);
+
+    let dir = workspace(SPEC);
+    let mut child = xfer(&c, dir.path())
+        .args(["run", "spec.yaml", "--db", "x.sqlite"])
+        .args(SLURM)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let said = common::Said::collect(&mut child);
+    assert!(
+        poll(
+            || !squeue(&c, "running").is_empty(),
+            Duration::from_secs(60)
+        ),
+        "no job started"
+    );
+    // The scratch runs go on without a controller; their 100-iteration
+    // checkpoints make the fine-tunes ready, and those cannot be submitted.
+    c.stop_controller();
+    said.wait_for("cannot poll Slurm", Duration::from_secs(120));
+    said.wait_for(
+        "the Slurm controller does not answer (submitting)",
+        Duration::from_secs(180),
+    );
+    assert!(
+        child.try_wait().unwrap().is_none(),
+        "the run must wait, not end:\n{}",
+        said.text()
+    );
+    c.start_controller();
+    let status = child.wait().unwrap();
+    let err = said.finish();
+    assert!(status.success(), "{err}");
+    assert!(
+        err.contains("answers again after") && !err.contains("job(s) failed"),
+        "{err}"
+    );
+    submitted_once(&c, dir.path());
+    assert_eq!(
+        sql(&c, dir.path(), "SELECT status, COUNT(*) FROM attempts GROUP BY status"),
+        "status,COUNT(*)\ndone,8\n",
+        "no attempt was failed or made twice"
+    );
+    assert_eq!(results(&c, dir.path()), want);
+}
+
+#[test]
+fn a_lost_node_requeues_its_job_which_resumes_from_its_last_checkpoint_and_finishes_identically()
+{
+    // A node whose slurmd is silent for 5 s is marked down, and its jobs requeued.
+    let c = Cluster::start_with(5);
+    let spec = "tasks: [right]\ncheckpoints: CK\ndefaults:\n  dqn: { eval_every: 500, eval_episodes: 5, replay_capacity: 2000 }\n  train: { checkpoint_every: 500 }\nstages:\n  scratch:\n    train: { task: right, iterations: 2000 }\n";
+    let clean = workspace(spec);
+    assert!(xfer(&c, clean.path())
+        .args(["run", "spec.yaml", "--db", "x.sqlite"])
+        .output()
+        .unwrap()
+        .status
+        .success());
+    let want = results(&c, clean.path());
+
+    let dir = workspace(spec);
+    let mut child = xfer(&c, dir.path())
+        .args(["run", "spec.yaml", "--db", "x.sqlite"])
+        .args(SLURM)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let said = common::Said::collect(&mut child);
+    assert!(
+        poll(
+            || !journaled_checkpoints(&only_journal(dir.path())).is_empty(),
+            Duration::from_secs(120)
+        ),
+        "no checkpoint was journaled:\n{}",
+        said.text()
+    );
+    let id = squeue(&c, "running")[0];
+    let lost = c.lose_node_of(id);
+    let before = journaled_checkpoints(&only_journal(dir.path()));
+    let status = child.wait().unwrap();
+    let err = said.finish();
+    assert!(status.success(), "{err}");
+    assert!(
+        err.contains(&format!("Slurm job {id} (scratch")) && err.contains("was requeued by Slurm"),
+        "{err}"
+    );
+    let nodes = c
+        .cmd("squeue")
+        .args(["-h", "-t", "all", "-j", &id.to_string(), "-o", "%N"])
+        .output()
+        .unwrap();
+    let node = String::from_utf8_lossy(&nodes.stdout).trim().to_owned();
+    assert!(!node.is_empty() && node != lost, "it ran again on another node: {node}");
+    // It resumed from its last checkpoint: none of those was written twice.
+    let journal = only_journal(dir.path());
+    assert_eq!(journal.matches("{\"started\":").count(), 2, "{journal}");
+    let after = journaled_checkpoints(&journal);
+    assert_eq!(after[..before.len()], before[..], "{journal}");
+    assert!(
+        after[before.len()..].iter().all(|i| i > before.last().unwrap()),
+        "it resumed after @{}: {after:?}",
+        before.last().unwrap()
+    );
+    assert_eq!(
+        sql(&c, dir.path(), "SELECT COUNT(*) FROM submissions").lines().nth(1),
+        Some("1"),
+        "requeued under the same id, not submitted again"
+    );
+    assert_eq!(results(&c, dir.path()), want);
+
+    // With no requeue allowed, the same loss fails the job, saying why and what to do.
+    c.restore_node(&lost);
+    let strict = workspace(spec);
+    let mut child = xfer(&c, strict.path())
+        .args(["run", "spec.yaml", "--db", "x.sqlite", "--max-requeues", "0"])
+        .args(SLURM)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let said = common::Said::collect(&mut child);
+    assert!(
+        poll(
+            || !journaled_checkpoints(&only_journal(strict.path())).is_empty(),
+            Duration::from_secs(120)
+        ),
+        "no checkpoint was journaled:\n{}",
+        said.text()
+    );
+    let id = squeue(&c, "running")[0];
+    c.lose_node_of(id);
+    let status = child.wait().unwrap();
+    let err = said.finish();
+    assert_eq!(status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("was requeued more than max_requeues (0) times")
+            && err.contains("raise --max-requeues"),
+        "{err}"
+    );
+    // Once allowed, one run resumes it and finishes identically.
+    let out = run_slurm(&c, strict.path());
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(results(&c, strict.path()), want);
 }

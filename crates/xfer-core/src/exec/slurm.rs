@@ -35,6 +35,16 @@
 //! which Slurm kills the rest: a plain `scancel` would send SIGCONT and
 //! SIGTERM first, and a stopped worker would wake and checkpoint where it
 //! hung, leaving a checkpoint an uninterrupted run does not have.
+//!
+//! A controller that does not answer (restarting, or overloaded) is waited
+//! for: `squeue` is polled again with a growing pause (at most 30 s),
+//! journals are still read meanwhile, and a job whose state is unknown is
+//! neither failed nor blamed for silence; `sbatch` is retried for up to
+//! `CONTROLLER_WAIT`, looking the submission up by name before each new try,
+//! so a submission that went through before the error is not made twice.
+//! A lost node: Slurm requeues the job (`--requeue`), which resumes from its
+//! last checkpoint under the same id; the wrapper counts it
+//! (`SLURM_RESTART_COUNT`) against `max_requeues` like a time-limit requeue.
 use std::collections::HashMap;
 use std::io::{Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
@@ -78,6 +88,8 @@ struct Tracked {
     output_len: u64,
     /// How long it had been silent when it was killed for it, and its limit.
     stalled: Option<(Duration, Duration)>,
+    /// Slurm's state at the last poll that answered.
+    state: String,
 }
 
 impl Tracked {
@@ -94,6 +106,7 @@ impl Tracked {
             watch: None,
             output_len: 0,
             stalled: None,
+            state: String::new(),
         }
     }
 }
@@ -123,6 +136,87 @@ fn slurm(cmd: &str, args: &[String]) -> Result<String, String> {
             args.join(" "),
             String::from_utf8_lossy(&out.stderr).trim()
         ))
+    }
+}
+
+/// How long a controller that does not answer is waited for, by `sbatch`
+/// and by reattaching, before the job (or the run) fails saying so.
+pub const CONTROLLER_WAIT: Duration = Duration::from_secs(600);
+
+/// The longest pause between two tries while the controller does not answer.
+const MAX_PAUSE: Duration = Duration::from_secs(30);
+
+/// The exit code of a wrapper that refuses to run a job requeued more than
+/// `max_requeues` times (EX_TEMPFAIL).
+const REQUEUED_TOO_OFTEN: &str = "75";
+
+/// Whether a Slurm client's failure says the controller did not answer
+/// (restarting, down, overloaded) rather than that the request was wrong.
+fn unreachable(error: &str) -> bool {
+    [
+        "Unable to contact slurm controller",
+        "Socket timed out",
+        "Connection refused",
+        "Connection reset",
+        "connect failure",
+        "Communication connection failure",
+        "Zero Bytes were transmitted",
+        "Slurm backup controller in standby mode",
+        "Resource temporarily unavailable",
+        "Slurmctld not responding",
+    ]
+    .iter()
+    .any(|m| error.contains(m))
+}
+
+/// Runs `call` until it succeeds, fails for another reason than an
+/// unreachable controller, `stop` is set, or `CONTROLLER_WAIT` has passed;
+/// says once that it waits and, if it did, when the controller answered.
+fn patiently<T>(
+    what: &str,
+    stop: &AtomicBool,
+    mut call: impl FnMut() -> Result<T, String>,
+) -> Result<T, String> {
+    let start = Instant::now();
+    let mut pause = Duration::from_secs(1);
+    let mut said = false;
+    loop {
+        match call() {
+            Ok(v) => {
+                if said {
+                    eprintln!(
+                        "xfer: the Slurm controller answers again after {:.0} s ({what}); carrying on",
+                        start.elapsed().as_secs_f64()
+                    );
+                }
+                return Ok(v);
+            }
+            Err(e) if !unreachable(&e) => return Err(e),
+            Err(e) => {
+                if start.elapsed() >= CONTROLLER_WAIT {
+                    return Err(format!(
+                        "the Slurm controller did not answer for {} min ({what}): {e}\n  (hint: check `sinfo` and the controller's log; once it answers, `xfer run` again carries on and submits nothing twice)",
+                        CONTROLLER_WAIT.as_secs() / 60
+                    ));
+                }
+                if stop.load(Ordering::SeqCst) {
+                    return Err(format!("interrupted while waiting for the Slurm controller ({what}): {e}"));
+                }
+                if !said {
+                    said = true;
+                    eprintln!(
+                        "xfer: the Slurm controller does not answer ({what}): {e}; waiting, and trying again for up to {} min",
+                        CONTROLLER_WAIT.as_secs() / 60
+                    );
+                }
+                // Sleep in short steps, so a Ctrl-C is not kept waiting.
+                let until = Instant::now() + pause;
+                while Instant::now() < until && !stop.load(Ordering::SeqCst) {
+                    std::thread::sleep(Duration::from_millis(100));
+                }
+                pause = (pause * 2).min(MAX_PAUSE);
+            }
+        }
     }
 }
 
@@ -218,6 +312,12 @@ pid=
 # worker installs its handler; the worker treats both alike).
 trap 'warned=1; [ -n "$pid" ] && kill -TERM $pid 2>/dev/null' USR2
 trap '[ -n "$pid" ] && kill -TERM $pid 2>/dev/null' TERM INT
+# Requeued (a lost node, preemption, a time limit) more often than allowed.
+if [ "${{SLURM_RESTART_COUNT:-0}}" -gt {max} ]; then
+  echo "xfer: Slurm requeued this job ${{SLURM_RESTART_COUNT}} times, more than max_requeues ({max}); not running it again" >&2
+  echo {too_often} > "$dir/slurm-$SLURM_JOB_ID.exit.tmp" && mv "$dir/slurm-$SLURM_JOB_ID.exit.tmp" "$dir/slurm-$SLURM_JOB_ID.exit"
+  exit {too_often}
+fi
 "$exe" worker "$job" &
 pid=$!
 # `wait` returns early when a trapped signal arrives; a zombie still answers
@@ -235,7 +335,8 @@ exit $rc
         job = q(job_file),
         dir = q(dir),
         max = max_requeues,
-        interrupted = crate::exit::INTERRUPTED
+        interrupted = crate::exit::INTERRUPTED,
+        too_often = REQUEUED_TOO_OFTEN,
     )
 }
 
@@ -265,7 +366,10 @@ pub struct Slurm {
     previous: HashMap<JobId, usize>,
     tracked: Arc<Mutex<HashMap<JobId, Tracked>>>,
     attached: Vec<JobId>,
+    /// Set by `interrupt`, and by Ctrl-C or SIGTERM directly, so that a
+    /// wait for an unanswering controller ends at once.
     stop: Arc<AtomicBool>,
+    signals: Vec<signal_hook::SigId>,
     poller: Option<std::thread::JoinHandle<()>>,
 }
 
@@ -276,6 +380,11 @@ impl Slurm {
         tag: &str,
         previous: HashMap<JobId, usize>,
     ) -> Slurm {
+        let stop = Arc::new(AtomicBool::new(false));
+        let signals = [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM]
+            .into_iter()
+            .filter_map(|sig| signal_hook::flag::register(sig, Arc::clone(&stop)).ok())
+            .collect();
         Slurm {
             opts,
             exe: exe.to_owned(),
@@ -283,7 +392,8 @@ impl Slurm {
             previous,
             tracked: Arc::default(),
             attached: Vec::new(),
-            stop: Arc::new(AtomicBool::new(false)),
+            stop,
+            signals,
             poller: None,
         }
     }
@@ -300,11 +410,12 @@ impl Slurm {
         let mut found = Vec::new();
         let mut gone = Vec::new();
         let mut alive = Vec::new();
+        let stop = Arc::clone(&self.stop);
         for s in open {
             let id = match s.slurm_id {
                 Some(id) => Some(id),
                 None => {
-                    let ids = by_name(&s.name)?;
+                    let ids = patiently("looking up a submission", &stop, || by_name(&s.name))?;
                     let id = ids.into_iter().max();
                     if let Some(id) = id {
                         found.push(OpenSubmission {
@@ -320,7 +431,8 @@ impl Slurm {
                 None => gone.push(s.clone()),
             }
         }
-        let seen = squeue(&alive.iter().map(|(_, id)| *id).collect::<Vec<_>>())?;
+        let ids = alive.iter().map(|(_, id)| *id).collect::<Vec<_>>();
+        let seen = patiently("reattaching", &stop, || squeue(&ids))?;
         let mut tracked = self.tracked.lock().unwrap_or_else(|p| p.into_inner());
         for (s, id) in alive {
             let ours = seen
@@ -379,35 +491,50 @@ impl Slurm {
         }
         args.extend(o.extra.iter().cloned());
         args.push(script.display().to_string());
-        match slurm("sbatch", &args) {
-            Ok(out) => out
-                .trim()
-                .split(';')
-                .next()
-                .and_then(|s| s.parse().ok())
-                .ok_or_else(|| format!("sbatch printed no job id: `{}`", out.trim())),
-            // sbatch may report a failure for a job it did submit ("Socket timed out").
-            Err(e) => by_name(name)
-                .ok()
-                .and_then(|ids| ids.into_iter().max())
-                .ok_or(e),
-        }
+        // sbatch may report a failure for a job it did submit ("Socket timed
+        // out"), so after a failure the name is looked up before any new try.
+        let mut tried = false;
+        patiently("submitting", &self.stop, || {
+            if tried {
+                if let Some(id) = by_name(name)?.into_iter().max() {
+                    return Ok(id);
+                }
+            }
+            tried = true;
+            match slurm("sbatch", &args) {
+                Ok(out) => out
+                    .trim()
+                    .split(';')
+                    .next()
+                    .and_then(|s| s.parse().ok())
+                    .ok_or_else(|| format!("sbatch printed no job id: `{}`", out.trim())),
+                Err(e) if unreachable(&e) => Err(e),
+                Err(e) => by_name(name)
+                    .ok()
+                    .and_then(|ids| ids.into_iter().max())
+                    .ok_or(e),
+            }
+        })
     }
 
     fn start_poller(&mut self, tx: &Sender<Msg>) {
         if self.poller.is_some() {
             return;
         }
-        let (tracked, stop, tx, every) = (
+        let (tracked, stop, tx, every, max_requeues) = (
             Arc::clone(&self.tracked),
             Arc::clone(&self.stop),
             tx.clone(),
             Duration::from_secs_f64(self.opts.poll_s.max(1.0)),
+            self.opts.max_requeues,
         );
         self.poller = Some(std::thread::spawn(move || {
             let mut last = Instant::now() - every;
+            // While squeue fails: since when, and the pause before the next try.
+            let mut outage: Option<Instant> = None;
+            let mut pause = every;
             while !stop.load(Ordering::SeqCst) {
-                if last.elapsed() < every {
+                if last.elapsed() < pause {
                     std::thread::sleep(Duration::from_millis(50));
                     continue;
                 }
@@ -418,11 +545,31 @@ impl Slurm {
                     .values()
                     .map(|t| t.slurm_id)
                     .collect();
+                // Unknown while the controller does not answer: journals are
+                // still read, and no job is failed or blamed for silence.
                 let seen = match squeue(&ids) {
-                    Ok(s) => s,
+                    // Nothing asked: says nothing of the controller.
+                    Ok(s) if ids.is_empty() => Some(s),
+                    Ok(s) => {
+                        if let Some(since) = outage.take() {
+                            eprintln!(
+                                "xfer: the Slurm controller answers again after {:.0} s (polling); carrying on",
+                                since.elapsed().as_secs_f64()
+                            );
+                        }
+                        pause = every;
+                        Some(s)
+                    }
                     Err(e) => {
-                        eprintln!("xfer: cannot poll Slurm (will retry): {e}");
-                        continue;
+                        if outage.is_none() {
+                            outage = Some(Instant::now());
+                            eprintln!(
+                                "xfer: cannot poll Slurm: {e}; cluster jobs keep running, and their journals are still read; polling again with a growing pause (at most {} s)",
+                                MAX_PAUSE.as_secs()
+                            );
+                        }
+                        pause = (pause * 2).min(MAX_PAUSE);
+                        None
                     }
                 };
                 let mut events = Vec::new();
@@ -458,9 +605,19 @@ impl Slurm {
                     )
                     .ok()
                     .map(|s| s.trim().to_owned());
-                    let state = match (exit, seen.get(&t.slurm_id).filter(|v| v.name == t.name)) {
+                    if exit.is_none() && seen.is_none() {
+                        // State unknown: the stall clock starts again once it is known.
+                        t.watch = None;
+                        continue;
+                    }
+                    let slurm_says = seen
+                        .as_ref()
+                        .and_then(|s| s.get(&t.slurm_id))
+                        .filter(|v| v.name == t.name);
+                    let state = match (exit, slurm_says) {
                         (Some(rc), _) if rc == "0" => Some("COMPLETED".to_owned()),
                         (Some(rc), _) if rc == "130" || rc == "143" => Some("CANCELLED".to_owned()),
+                        (Some(rc), _) if rc == REQUEUED_TOO_OFTEN => Some("REQUEUED_TOO_OFTEN".to_owned()),
                         (Some(_), _) => Some("FAILED".to_owned()),
                         (None, Some(v)) => {
                             t.missing = 0;
@@ -473,6 +630,14 @@ impl Slurm {
                         }
                     };
                     let Some(state) = state else { continue };
+                    if t.state == "RUNNING" && matches!(state.as_str(), "PENDING" | "REQUEUED" | "REQUEUE_HOLD") {
+                        // Slurm put it back (its node was lost, or it was preempted).
+                        eprintln!(
+                            "xfer: Slurm job {} ({}) was requeued by Slurm (its node was lost, or it was preempted); it resumes from its last checkpoint (at most max_requeues = {max_requeues} times)",
+                            t.slurm_id, t.item.label
+                        );
+                    }
+                    t.state = state.clone();
                     if (state == "RUNNING" || state == "COMPLETING" || terminal(&state))
                         && !t.running
                     {
@@ -509,7 +674,7 @@ impl Slurm {
                             }
                         }
                     }
-                    if terminal(&state) || state == "VANISHED" {
+                    if terminal(&state) || state == "VANISHED" || state == "REQUEUED_TOO_OFTEN" {
                         // Whatever it journaled last.
                         if let Ok(batch) = journal::read(&t.item.dir, t.item.offset) {
                             if batch.to != t.item.offset || batch.from != t.item.offset {
@@ -537,6 +702,16 @@ impl Slurm {
                             "CANCELLED" | "PREEMPTED" | "TIMEOUT" | "DEADLINE"
                         ) {
                             Exit::Interrupted
+                        } else if state == "REQUEUED_TOO_OFTEN" {
+                            Exit::Failed(format!(
+                                "Slurm job {} was requeued more than max_requeues ({max_requeues}) times (a lost node, preemption or a time limit each time), so it was not run again\n  (hint: `xfer run` again submits it anew and it resumes from its last checkpoint; raise --max-requeues to allow more)",
+                                t.slurm_id
+                            ))
+                        } else if state == "NODE_FAIL" {
+                            Exit::Failed(format!(
+                                "Slurm job {} lost its node (NODE_FAIL) and Slurm did not requeue it\n  (hint: `xfer run` again submits it anew and it resumes from its last checkpoint)",
+                                t.slurm_id
+                            ))
                         } else {
                             Exit::Failed(format!(
                                 "Slurm job {} ended {state} without finishing",
@@ -569,6 +744,9 @@ impl Slurm {
 
 impl Drop for Slurm {
     fn drop(&mut self) {
+        for sig in self.signals.drain(..) {
+            signal_hook::low_level::unregister(sig);
+        }
         self.stop.store(true, Ordering::SeqCst);
         if let Some(p) = self.poller.take() {
             let _ = p.join();
@@ -586,6 +764,10 @@ impl Backend for Slurm {
     }
 
     fn begin(&mut self, tx: &Sender<Msg>) {
+        // A Ctrl-C before the walk listened for signals (while reattaching).
+        if self.stop.load(Ordering::SeqCst) {
+            let _ = tx.send(Msg::Signal);
+        }
         self.start_poller(tx);
     }
 
@@ -629,9 +811,15 @@ impl Backend for Slurm {
                     .insert(item.id.clone(), t);
             }
             Err(e) => {
+                // Interrupted while the controller did not answer: not the job's failure.
+                let exit = if self.stop.load(Ordering::SeqCst) {
+                    Exit::Interrupted
+                } else {
+                    Exit::Failed(e)
+                };
                 let _ = tx.send(Msg::Event(JobEvent::Exited {
                     job: item.id,
-                    exit: Exit::Failed(e),
+                    exit,
                     seconds: 0.0,
                     stderr: String::new(),
                 }));
@@ -651,14 +839,20 @@ impl Backend for Slurm {
 /// Returns the ids cancelled and the names now known to have ended
 /// (cancelled, or gone from the cluster).
 pub fn cancel(open: &[OpenSubmission]) -> Result<(Vec<u64>, Vec<String>), String> {
+    let never = AtomicBool::new(false);
     let mut with_ids = Vec::new();
     for s in open {
         match s.slurm_id {
             Some(id) => with_ids.push((s, id)),
-            None => with_ids.extend(by_name(&s.name)?.into_iter().map(|id| (s, id))),
+            None => with_ids.extend(
+                patiently("looking up a submission", &never, || by_name(&s.name))?
+                    .into_iter()
+                    .map(|id| (s, id)),
+            ),
         }
     }
-    let seen = squeue(&with_ids.iter().map(|(_, id)| *id).collect::<Vec<_>>())?;
+    let ids = with_ids.iter().map(|(_, id)| *id).collect::<Vec<_>>();
+    let seen = patiently("listing the sweep's jobs", &never, || squeue(&ids))?;
     let mine: Vec<(&OpenSubmission, u64)> = with_ids
         .iter()
         .filter(|(s, id)| {
