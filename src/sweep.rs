@@ -108,6 +108,12 @@ pub enum SweepError {
         failed: usize,
         blocked: usize,
     },
+    #[error("a folder cannot be written (a read-only filesystem, or no permission), so the sweep stopped starting jobs ({failed} failed, {blocked} not started): {error}\n  (hint: make the folder named above writable (remount its filesystem read-write, or give this user write permission), or point `checkpoints:` in the spec elsewhere; then run `xfer run` again: finished jobs and verified checkpoints are kept, the stopped jobs resume from their last checkpoint)")]
+    Unwritable {
+        error: String,
+        failed: usize,
+        blocked: usize,
+    },
     #[error(
         "detached: {0} job(s) keep running on the cluster\n  (hint: `xfer status FILE` shows them, `xfer run FILE` reattaches, `xfer cancel FILE` stops them)"
     )]
@@ -753,6 +759,17 @@ pub fn run(
         "failed"
     };
     store.finish_sweep(status)?;
+    if let Some((_, error)) = outcome
+        .disk_full
+        .as_ref()
+        .filter(|(_, e)| crate::exec::event::unwritable(e))
+    {
+        return Err(SweepError::Unwritable {
+            error: error.clone(),
+            failed: outcome.failed.len(),
+            blocked: outcome.blocked.len(),
+        });
+    }
     if let Some((_, error)) = &outcome.disk_full {
         return Err(SweepError::DiskFull {
             error: error.clone(),

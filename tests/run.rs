@@ -785,8 +785,13 @@ impl Tmpfs {
     }
 
     fn resize(&self, size: &str) {
+        self.remount(&format!("size={size}"));
+    }
+
+    /// Mounts it again with these options (`ro`, `rw`, `size=…`).
+    fn remount(&self, options: &str) {
         let out = Command::new("mount")
-            .args(["-o", &format!("remount,size={size}")])
+            .args(["-o", &format!("remount,{options}")])
             .arg(&self.0)
             .output()
             .unwrap();
@@ -861,4 +866,225 @@ fn a_full_checkpoint_filesystem_stops_the_sweep_naming_it_and_the_rerun_finishes
     assert!(run(clean.path(), "db.sqlite").status.success());
     assert_eq!(results(d, "db.sqlite"), results(clean.path(), "db.sqlite"));
     assert!(attempts() > before, "the rerun ran the stopped jobs");
+}
+
+/// Rows a sweep stored as results, counted: all zero when nothing was stored.
+fn stored(dir: &Path, db: &str) -> String {
+    sql(
+        dir,
+        db,
+        "SELECT (SELECT count(*) FROM evaluations), (SELECT count(*) FROM curve_points), (SELECT count(*) FROM checkpoints)",
+    )
+    .lines()
+    .last()
+    .unwrap()
+    .to_owned()
+}
+
+#[test]
+fn a_read_only_checkpoint_folder_stops_the_sweep_naming_it_and_the_rerun_finishes_identically() {
+    let (dir, _) = workspace("experiments/smoke.yaml");
+    let d = dir.path();
+    let fs = match Tmpfs::mount(&d.join("checkpoints"), "512m") {
+        Ok(fs) => fs,
+        Err(why) => return skipped("a_read_only_checkpoint_folder", &why),
+    };
+    fs.remount("ro");
+    let out = run(d, "db.sqlite");
+    let said = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(out.status.code(), Some(1), "{said}");
+    let folder = d.join("checkpoints/smoke").display().to_string();
+    assert!(
+        said.contains("a folder cannot be written")
+            && said.contains("Read-only file system")
+            && said.contains(&folder)
+            && said.contains("remount its filesystem read-write"),
+        "{said}"
+    );
+    // Stopped at once: at most one failure per worker, nothing stored.
+    let failed: u64 = sql(d, "db.sqlite", "SELECT count(*) FROM attempts")
+        .lines()
+        .last()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(failed <= 2, "{failed} attempts:\n{said}");
+    assert_eq!(stored(d, "db.sqlite"), "0,0,0");
+    // Writable again: one run finishes, and everything equals an uninterrupted run's.
+    fs.remount("rw");
+    let out = run(d, "db.sqlite");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let (clean, _) = workspace("experiments/smoke.yaml");
+    assert!(run(clean.path(), "db.sqlite").status.success());
+    assert_eq!(results(d, "db.sqlite"), results(clean.path(), "db.sqlite"));
+}
+
+#[test]
+fn a_database_folder_that_cannot_be_written_is_named_and_nothing_runs() {
+    let (dir, _) = workspace("experiments/smoke.yaml");
+    let d = dir.path();
+    let fs = match Tmpfs::mount(&d.join("db"), "64m") {
+        Ok(fs) => fs,
+        Err(why) => return skipped("a_database_folder_that_cannot_be_written", &why),
+    };
+    fs.remount("ro");
+    let out = run(d, "db/x.sqlite");
+    let said = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(out.status.code(), Some(1), "{said}");
+    assert!(
+        said.contains("cannot use db/x.sqlite.lock: Read-only file system")
+            && said.contains("mounted read-write"),
+        "{said}"
+    );
+    assert!(
+        !d.join("checkpoints").exists(),
+        "nothing ran, so no job folder was made"
+    );
+    fs.remount("rw");
+    let out = run(d, "db/x.sqlite");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// One training run (about 10 s, four checkpoints) and an evaluation of it.
+const ONE_RUN: &str = "tasks: [right]\ncheckpoints: ck\ndefaults:\n  dqn: { eval_every: 500, eval_episodes: 5, replay_capacity: 2000 }\n  train: { checkpoint_every: 500 }\n  evaluate: { episodes: 5 }\nstages:\n  scratch:\n    train: { task: right, iterations: 2000 }\n  check:\n    evaluate: { model: scratch, task: right }\n";
+
+fn one_run() -> tempfile::TempDir {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("spec.yaml"), ONE_RUN).unwrap();
+    dir
+}
+
+#[test]
+fn a_job_folder_deleted_while_its_job_runs_fails_that_job_naming_it_and_the_rerun_finishes_identically(
+) {
+    use std::process::Stdio;
+    let clean = one_run();
+    assert!(run(clean.path(), "db.sqlite").status.success());
+
+    let dir = one_run();
+    let d = dir.path();
+    let mut sweep = xfer(d)
+        .args(["run", "spec.yaml", "--db", "db.sqlite"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let said = common::Said::collect(&mut sweep);
+    // The training run's folder, once its first checkpoint is journaled.
+    let mut folder = None;
+    wait_for(
+        || {
+            folder = std::fs::read_dir(d.join("ck"))
+                .into_iter()
+                .flatten()
+                .flatten()
+                .map(|e| e.path())
+                .find(|p| {
+                    std::fs::read_to_string(p.join("events.jsonl"))
+                        .is_ok_and(|j| j.contains("{\"checkpoint\":"))
+                });
+            folder.is_some()
+        },
+        Duration::from_secs(120),
+    );
+    let folder = folder.unwrap();
+    std::fs::remove_dir_all(&folder).unwrap();
+    let status = sweep.wait().unwrap();
+    let out = said.finish();
+    assert_eq!(status.code(), Some(1), "{out}");
+    assert!(
+        out.contains("was deleted or moved while")
+            && out.contains(&folder.display().to_string())
+            && out.contains("run `xfer run` again"),
+        "{out}"
+    );
+    assert!(
+        !folder.exists(),
+        "the worker made no new folder for a checkpoint its journal would not see"
+    );
+    assert_eq!(
+        sql(d, "db.sqlite", "SELECT count(*) FROM evaluations"),
+        "count(*)\n0\n",
+        "the evaluation waiting on it never ran"
+    );
+    let out = run(d, "db.sqlite");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(results(d, "db.sqlite"), results(clean.path(), "db.sqlite"));
+}
+
+/// `PRAGMA integrity_check` by Python's sqlite3 (`xfer sql` runs no PRAGMA).
+fn integrity(db: &Path) -> String {
+    let python = Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
+    let out = Command::new(python)
+        .args([
+            "-c",
+            "import sqlite3, sys; print(sqlite3.connect(sys.argv[1]).execute('PRAGMA integrity_check').fetchone()[0])",
+        ])
+        .arg(db)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8_lossy(&out.stdout).trim().to_owned()
+}
+
+#[test]
+fn a_full_database_filesystem_stops_the_sweep_naming_it_and_the_rerun_finishes_identically() {
+    use std::io::Write;
+    use std::process::Stdio;
+    let (dir, _) = workspace("experiments/smoke.yaml");
+    let d = dir.path();
+    let fs = match Tmpfs::mount(&d.join("db"), "16m") {
+        Ok(fs) => fs,
+        Err(why) => return skipped("a_full_database_filesystem", &why),
+    };
+    let mut sweep = xfer(d)
+        .args(["run", "spec.yaml", "--db", "db/x.sqlite"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let said = common::Said::collect(&mut sweep);
+    // Once a job has started the tables are there; then the filesystem fills up.
+    wait_for(|| said.has("started"), Duration::from_secs(120));
+    let filler = d.join("db/filler");
+    {
+        let mut f = std::fs::File::create(&filler).unwrap();
+        let block = vec![0u8; 64 << 10];
+        while f.write_all(&block).is_ok() {}
+        let _ = f.sync_all();
+    }
+    let status = sweep.wait().unwrap();
+    let out = said.finish();
+    assert_eq!(status.code(), Some(1), "{out}");
+    assert!(
+        out.contains("the database's filesystem is full")
+            && out.contains("db/x.sqlite")
+            && out.contains("free space where the database lives"),
+        "{out}"
+    );
+    assert_eq!(integrity(&d.join("db/x.sqlite")), "ok");
+    // Room again: one run finishes, and everything equals an uninterrupted run's.
+    std::fs::remove_file(&filler).unwrap();
+    let out = run(d, "db/x.sqlite");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let (clean, _) = workspace("experiments/smoke.yaml");
+    assert!(run(clean.path(), "db.sqlite").status.success());
+    assert_eq!(results(d, "db/x.sqlite"), results(clean.path(), "db.sqlite"));
+    drop(fs);
 }

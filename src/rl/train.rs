@@ -63,6 +63,8 @@ pub enum TrainError {
     },
     #[error("the learning curve of a `{task}` run cannot be evaluated on the SUMO task `{other}`\n  (hint: libsumo runs one simulation per process; evaluate it in an evaluate stage)")]
     CurveTask { task: String, other: String },
+    #[error("the run's folder {dir} was deleted or moved while it ran, so its checkpoint at iteration {iteration} was not written\n  (hint: keep the folder in place while the run goes on; run again (`xfer run`, or the same `xfer train`) and it runs again, nothing else touched)")]
+    FolderGone { dir: PathBuf, iteration: u64 },
     #[error("interrupted at iteration {iteration}, after writing its checkpoint")]
     Interrupted { iteration: u64 },
 }
@@ -340,9 +342,19 @@ pub fn train(
     // `curve.csv` is the curve of the newest checkpoint: not rewritten while
     // the run makes one below a checkpoint it will jump to.
     let last_jump = route.jumps.last().map_or(0, |j| j.load);
+    // A folder that was there and is gone was deleted under the run: a
+    // checkpoint must not appear in a new one that its journal never sees.
+    let folder_was_there = std::cell::Cell::new(req.out.is_dir());
     let save = |t: &Trainer, on_event: &mut dyn FnMut(TrainEvent)| -> Result<(), TrainError> {
+        if folder_was_there.get() && !req.out.is_dir() {
+            return Err(TrainError::FolderGone {
+                dir: req.out.clone(),
+                iteration: t.iteration,
+            });
+        }
         let path = checkpoint_path(&req.out, t.iteration);
         let sha256 = checkpoint::save(t, &path)?;
+        folder_was_there.set(true);
         if t.iteration >= last_jump {
             write_curve(&curve_path, &t.curve)?;
         }

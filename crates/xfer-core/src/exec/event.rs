@@ -63,6 +63,15 @@ pub fn disk_full(error: &str) -> bool {
     .any(|m| error.contains(m))
 }
 
+/// Whether an error says a folder cannot be written at all: a read-only
+/// filesystem (EROFS) or no permission (EACCES). Like a full filesystem, it
+/// would fail every job after it, so the scheduler stops starting jobs.
+pub fn unwritable(error: &str) -> bool {
+    ["(os error 30)", "(os error 13)"]
+        .iter()
+        .any(|m| error.contains(m))
+}
+
 /// Something that happened to a job.
 #[derive(Clone, Debug)]
 pub enum JobEvent {
@@ -132,5 +141,11 @@ mod tests {
             std::io::Error::from_raw_os_error(2)
         )));
         assert!(!disk_full("the worker was killed by signal 9"));
+        let erofs = std::io::Error::from_raw_os_error(30);
+        assert!(super::unwritable(&format!("cannot write the job file in x: {erofs}")));
+        assert!(!super::unwritable(&format!(
+            "{}",
+            std::io::Error::from_raw_os_error(28)
+        )));
     }
 }

@@ -67,6 +67,8 @@ pub enum JournalError {
         path: PathBuf,
         source: std::io::Error,
     },
+    #[error("the journal {path} was deleted or moved while its job ran (with its job folder?), so nothing more was written there\n  (hint: keep job folders in place while a sweep runs; run `xfer run` again: this job runs again, and nothing else is touched)")]
+    Gone { path: PathBuf },
     #[error("the journal {path} is corrupt at byte {offset}: {message}\n  (hint: it is written only by `xfer worker`; move the job's folder aside to rerun the job)")]
     Corrupt {
         path: PathBuf,
@@ -240,14 +242,24 @@ impl Writer {
         Ok(Writer { file, path })
     }
 
-    /// Appends one entry and syncs it to disk.
+    /// Appends one entry and syncs it to disk, after checking that the
+    /// journal is still the file at its path: written to a deleted (or
+    /// moved) one, an entry would reach no reader.
     pub fn append(&mut self, entry: &Entry) -> Result<(), JournalError> {
+        use std::os::unix::fs::MetadataExt;
         let mut line = serde_json::to_vec(entry).expect("journal entries serialise");
         line.push(b'\n');
         let io = |source| JournalError::Io {
             path: self.path.clone(),
             source,
         };
+        let open = self.file.metadata().map_err(io)?;
+        let here = std::fs::metadata(&self.path).ok();
+        if here.is_none_or(|m| (m.dev(), m.ino()) != (open.dev(), open.ino())) {
+            return Err(JournalError::Gone {
+                path: self.path.clone(),
+            });
+        }
         self.file.write_all(&line).map_err(io)?;
         self.file.sync_data().map_err(io)
     }

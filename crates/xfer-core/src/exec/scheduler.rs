@@ -74,8 +74,9 @@ pub struct WalkResult {
     pub interrupted: bool,
     /// Jobs left running on the cluster when the orchestrator detached.
     pub detached: Vec<JobId>,
-    /// The first failure that said a filesystem is full (`event::disk_full`):
-    /// no job was started after it.
+    /// The first failure that said a filesystem is full (`event::disk_full`)
+    /// or a folder cannot be written (`event::unwritable`): no job was
+    /// started after it.
     pub disk_full: Option<(JobId, String)>,
 }
 
@@ -323,12 +324,24 @@ fn drive(
         (Ok(s), None, None) if s.code() == Some(EXIT_INTERRUPTED) => Exit::Interrupted,
         (Ok(s), None, None) => Exit::Failed(match (s.code(), said.failed) {
             (Some(_), Some(error)) => error,
-            (Some(c), None) => format!("worker exited with code {c}"),
+            // A worker that could not journal its error (its journal gone) said it here.
+            (Some(c), None) => match last_message(&stderr) {
+                Some(m) => format!("worker exited with code {c}: {m}"),
+                None => format!("worker exited with code {c}"),
+            },
             (None, _) => "worker was killed by a signal".to_owned(),
         }),
         (Err(e), None, None) => Exit::Failed(format!("cannot wait for the worker: {e}")),
     };
     exited(exit, stderr);
+}
+
+/// The last message on a worker's stderr: its last unindented line and the
+/// indented ones after it (a hint, a cause).
+fn last_message(stderr: &str) -> Option<String> {
+    let lines: Vec<&str> = stderr.lines().filter(|l| !l.trim().is_empty()).collect();
+    let start = lines.iter().rposition(|l| !l.starts_with(' '))?;
+    Some(lines[start..].join("\n"))
 }
 
 fn signal_all(pids: &Mutex<HashMap<JobId, u32>>, sig: i32) {
@@ -658,7 +671,9 @@ pub fn walk(
                         match exit {
                             Exit::Done => outcome.done.push(job),
                             Exit::Failed(error) => {
-                                if super::event::disk_full(&error) && outcome.disk_full.is_none() {
+                                let wall = super::event::disk_full(&error)
+                                    || super::event::unwritable(&error);
+                                if wall && outcome.disk_full.is_none() {
                                     // Stop starting jobs; the running ones finish or fail on their own.
                                     stopping = stopping.max(1);
                                     outcome.disk_full = Some((job.clone(), error.clone()));

@@ -55,7 +55,7 @@ pub enum StoreError {
     Busy { db: String, holder: String },
     #[error("no database at {0}\n  (hint: run `xfer run SPEC` first, or pass --db PATH or --db postgres://…)")]
     Missing(String),
-    #[error("cannot use {path}: {source}")]
+    #[error("cannot use {path}: {source}\n  (hint: the database's folder must be on a filesystem mounted read-write and writable by this user: fix that, or pass --db PATH elsewhere; then run again: nothing was written)")]
     Io {
         path: std::path::PathBuf,
         source: std::io::Error,
