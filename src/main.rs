@@ -781,7 +781,7 @@ fn run(
         },
     );
     progress.finish();
-    let outcome = result?;
+    let outcome = result.map_err(|e| e.naming_the_database(db))?;
     println!(
         "sweep done: {} job(s) ran; results in {db}",
         outcome.done.len()

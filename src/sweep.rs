@@ -108,6 +108,13 @@ pub enum SweepError {
         failed: usize,
         blocked: usize,
     },
+    #[error("the filesystem {mount} that holds the database {db} is full")]
+    DatabaseFull {
+        db: String,
+        mount: String,
+        #[source]
+        source: StoreError,
+    },
     #[error("a folder cannot be written (a read-only filesystem, or no permission), so the sweep stopped starting jobs ({failed} failed, {blocked} not started): {error}\n  (hint: make the folder named above writable (remount its filesystem read-write, or give this user write permission), or point `checkpoints:` in the spec elsewhere; then run `xfer run` again: finished jobs and verified checkpoints are kept, the stopped jobs resume from their last checkpoint)")]
     Unwritable {
         error: String,
@@ -799,4 +806,42 @@ pub fn run(
         return Err(SweepError::Interrupted);
     }
     Ok(outcome)
+}
+
+impl SweepError {
+    /// Names the filesystem when the database's is full: SQLite's error
+    /// says only "database or disk is full".
+    pub fn naming_the_database(self, db: &Location) -> SweepError {
+        match (self, db) {
+            (SweepError::Store(source @ StoreError::Full(_)), Location::Sqlite(path)) => {
+                SweepError::DatabaseFull {
+                    db: path.display().to_string(),
+                    mount: mount_point(path).map_or_else(
+                        || "(unknown)".to_owned(),
+                        |m| format!("mounted at {}", m.display()),
+                    ),
+                    source,
+                }
+            }
+            (e, _) => e,
+        }
+    }
+}
+
+/// The mount point of the filesystem that holds `path`: the longest
+/// mount point in /proc/mounts that is a prefix of its absolute folder.
+fn mount_point(path: &Path) -> Option<PathBuf> {
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let dir = dir.canonicalize().ok()?;
+    let mounts = std::fs::read_to_string("/proc/mounts").ok()?;
+    mounts
+        .lines()
+        .filter_map(|l| l.split_whitespace().nth(1))
+        // /proc/mounts writes a space in a mount point as \040.
+        .map(|m| PathBuf::from(m.replace("\\040", " ")))
+        .filter(|m| dir.starts_with(m))
+        .max_by_key(|m| m.as_os_str().len())
 }

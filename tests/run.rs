@@ -1035,7 +1035,11 @@ fn integrity(db: &Path) -> String {
         .arg(db)
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     String::from_utf8_lossy(&out.stdout).trim().to_owned()
 }
 
@@ -1070,11 +1074,15 @@ fn a_full_database_filesystem_stops_the_sweep_naming_it_and_the_rerun_finishes_i
     assert_eq!(status.code(), Some(1), "{out}");
     assert!(
         out.contains("the database's filesystem is full")
-            && out.contains("db/x.sqlite")
+            && out.contains(&format!(
+                "the filesystem mounted at {} that holds the database db/x.sqlite is full",
+                d.join("db").canonicalize().unwrap().display()
+            ))
             && out.contains("free space where the database lives"),
         "{out}"
     );
     assert_eq!(integrity(&d.join("db/x.sqlite")), "ok");
+    let stopped = out.matches("\nstopped ").count();
     // Room again: one run finishes, and everything equals an uninterrupted run's.
     std::fs::remove_file(&filler).unwrap();
     let out = run(d, "db/x.sqlite");
@@ -1085,6 +1093,22 @@ fn a_full_database_filesystem_stops_the_sweep_naming_it_and_the_rerun_finishes_i
     );
     let (clean, _) = workspace("experiments/smoke.yaml");
     assert!(run(clean.path(), "db.sqlite").status.success());
-    assert_eq!(results(d, "db/x.sqlite"), results(clean.path(), "db.sqlite"));
+    // The jobs stopped when the store failed checkpointed where they were
+    // (as after Ctrl-C): those checkpoints are extra; everything else is equal.
+    let want = results(clean.path(), "db.sqlite");
+    let got = results(d, "db/x.sqlite");
+    let extra: Vec<&str> = got
+        .lines()
+        .filter(|l| !want.lines().any(|w| w == *l))
+        .collect();
+    assert!(
+        extra.len() <= stopped
+            && extra
+                .iter()
+                .all(|l| l.split(',').count() == 3 && l.len() > 64),
+        "only the {stopped} stop checkpoint(s) may differ: {extra:?}"
+    );
+    let got: Vec<&str> = got.lines().filter(|l| !extra.contains(l)).collect();
+    assert_eq!(got, want.lines().collect::<Vec<_>>());
     drop(fs);
 }

@@ -126,8 +126,13 @@ impl Cluster {
 
 /// Whether a process is there and not a zombie.
 fn alive(pid: u32) -> bool {
-    std::fs::read_to_string(format!("/proc/{pid}/stat"))
-        .is_ok_and(|s| !s.rsplit(')').next().unwrap_or("").trim_start().starts_with('Z'))
+    std::fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|s| {
+        !s.rsplit(')')
+            .next()
+            .unwrap_or("")
+            .trim_start()
+            .starts_with('Z')
+    })
 }
 
 /// Every process: pid and command line (NULs as spaces).
@@ -701,7 +706,11 @@ fn a_restarted_slurm_controller_is_waited_for_and_nothing_is_submitted_twice() {
     );
     submitted_once(&c, dir.path());
     assert_eq!(
-        sql(&c, dir.path(), "SELECT status, COUNT(*) FROM attempts GROUP BY status"),
+        sql(
+            &c,
+            dir.path(),
+            "SELECT status, COUNT(*) FROM attempts GROUP BY status"
+        ),
         "status,COUNT(*)\ndone,8\n",
         "no attempt was failed or made twice"
     );
@@ -709,8 +718,7 @@ fn a_restarted_slurm_controller_is_waited_for_and_nothing_is_submitted_twice() {
 }
 
 #[test]
-fn a_lost_node_requeues_its_job_which_resumes_from_its_last_checkpoint_and_finishes_identically()
-{
+fn a_lost_node_requeues_its_job_which_resumes_from_its_last_checkpoint_and_finishes_identically() {
     // A node whose slurmd is silent for 5 s is marked down, and its jobs requeued.
     let c = Cluster::start_with(5);
     let spec = "tasks: [right]\ncheckpoints: CK\ndefaults:\n  dqn: { eval_every: 500, eval_episodes: 5, replay_capacity: 2000 }\n  train: { checkpoint_every: 500 }\nstages:\n  scratch:\n    train: { task: right, iterations: 2000 }\n";
@@ -756,19 +764,26 @@ fn a_lost_node_requeues_its_job_which_resumes_from_its_last_checkpoint_and_finis
         .output()
         .unwrap();
     let node = String::from_utf8_lossy(&nodes.stdout).trim().to_owned();
-    assert!(!node.is_empty() && node != lost, "it ran again on another node: {node}");
+    assert!(
+        !node.is_empty() && node != lost,
+        "it ran again on another node: {node}"
+    );
     // It resumed from its last checkpoint: none of those was written twice.
     let journal = only_journal(dir.path());
     assert_eq!(journal.matches("{\"started\":").count(), 2, "{journal}");
     let after = journaled_checkpoints(&journal);
     assert_eq!(after[..before.len()], before[..], "{journal}");
     assert!(
-        after[before.len()..].iter().all(|i| i > before.last().unwrap()),
+        after[before.len()..]
+            .iter()
+            .all(|i| i > before.last().unwrap()),
         "it resumed after @{}: {after:?}",
         before.last().unwrap()
     );
     assert_eq!(
-        sql(&c, dir.path(), "SELECT COUNT(*) FROM submissions").lines().nth(1),
+        sql(&c, dir.path(), "SELECT COUNT(*) FROM submissions")
+            .lines()
+            .nth(1),
         Some("1"),
         "requeued under the same id, not submitted again"
     );
@@ -778,7 +793,14 @@ fn a_lost_node_requeues_its_job_which_resumes_from_its_last_checkpoint_and_finis
     c.restore_node(&lost);
     let strict = workspace(spec);
     let mut child = xfer(&c, strict.path())
-        .args(["run", "spec.yaml", "--db", "x.sqlite", "--max-requeues", "0"])
+        .args([
+            "run",
+            "spec.yaml",
+            "--db",
+            "x.sqlite",
+            "--max-requeues",
+            "0",
+        ])
         .args(SLURM)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -805,6 +827,10 @@ fn a_lost_node_requeues_its_job_which_resumes_from_its_last_checkpoint_and_finis
     );
     // Once allowed, one run resumes it and finishes identically.
     let out = run_slurm(&c, strict.path());
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert_eq!(results(&c, strict.path()), want);
 }

@@ -142,7 +142,9 @@ mod tests {
         )));
         assert!(!disk_full("the worker was killed by signal 9"));
         let erofs = std::io::Error::from_raw_os_error(30);
-        assert!(super::unwritable(&format!("cannot write the job file in x: {erofs}")));
+        assert!(super::unwritable(&format!(
+            "cannot write the job file in x: {erofs}"
+        )));
         assert!(!super::unwritable(&format!(
             "{}",
             std::io::Error::from_raw_os_error(28)

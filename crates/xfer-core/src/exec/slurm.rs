@@ -200,7 +200,9 @@ fn patiently<T>(
                     ));
                 }
                 if stop.load(Ordering::SeqCst) {
-                    return Err(format!("interrupted while waiting for the Slurm controller ({what}): {e}"));
+                    return Err(format!(
+                        "interrupted while waiting for the Slurm controller ({what}): {e}"
+                    ));
                 }
                 if !said {
                     said = true;
@@ -617,7 +619,9 @@ impl Slurm {
                     let state = match (exit, slurm_says) {
                         (Some(rc), _) if rc == "0" => Some("COMPLETED".to_owned()),
                         (Some(rc), _) if rc == "130" || rc == "143" => Some("CANCELLED".to_owned()),
-                        (Some(rc), _) if rc == REQUEUED_TOO_OFTEN => Some("REQUEUED_TOO_OFTEN".to_owned()),
+                        (Some(rc), _) if rc == REQUEUED_TOO_OFTEN => {
+                            Some("REQUEUED_TOO_OFTEN".to_owned())
+                        }
                         (Some(_), _) => Some("FAILED".to_owned()),
                         (None, Some(v)) => {
                             t.missing = 0;
@@ -630,7 +634,9 @@ impl Slurm {
                         }
                     };
                     let Some(state) = state else { continue };
-                    if t.state == "RUNNING" && matches!(state.as_str(), "PENDING" | "REQUEUED" | "REQUEUE_HOLD") {
+                    if t.state == "RUNNING"
+                        && matches!(state.as_str(), "PENDING" | "REQUEUED" | "REQUEUE_HOLD")
+                    {
                         // Slurm put it back (its node was lost, or it was preempted).
                         eprintln!(
                             "xfer: Slurm job {} ({}) was requeued by Slurm (its node was lost, or it was preempted); it resumes from its last checkpoint (at most max_requeues = {max_requeues} times)",
