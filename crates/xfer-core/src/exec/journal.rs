@@ -336,6 +336,28 @@ mod tests {
     }
 
     #[test]
+    fn a_journal_deleted_under_its_writer_is_not_written_to() {
+        let dir = tempfile::tempdir().unwrap();
+        let job = dir.path().join("job");
+        let mut w = Writer::open(&job).unwrap();
+        w.append(&curve(0)).unwrap();
+        std::fs::remove_dir_all(&job).unwrap();
+        let e = w.append(&curve(20)).unwrap_err();
+        assert!(matches!(e, JournalError::Gone { .. }), "{e}");
+        assert!(e
+            .to_string()
+            .contains("was deleted or moved while its job ran"));
+        // A new journal at the same path is not the writer's either.
+        std::fs::create_dir_all(&job).unwrap();
+        std::fs::write(path(&job), b"").unwrap();
+        assert!(matches!(
+            w.append(&curve(20)),
+            Err(JournalError::Gone { .. })
+        ));
+        assert_eq!(std::fs::read(path(&job)).unwrap(), b"");
+    }
+
+    #[test]
     fn a_torn_last_line_is_not_read_and_the_next_writer_cuts_it_off() {
         let dir = tempfile::tempdir().unwrap();
         let mut w = Writer::open(dir.path()).unwrap();

@@ -922,5 +922,30 @@ mod tests {
         assert!(w.contains("exe='/opt/x fer/xfer'"));
         assert!(w.contains("job='/s/it'\\''s/job.json'"));
         assert!(w.contains("-lt 2 ]"));
+        // A job Slurm requeued past the limit (a lost node each time) does not run.
+        assert!(w.contains("-gt 2 ]; then") && w.contains("echo 75 >"));
+    }
+
+    #[test]
+    fn an_unanswering_controller_is_told_from_a_wrong_request() {
+        assert!(unreachable(
+            "`sbatch …` failed: sbatch: error: Batch job submission failed: Unable to contact slurm controller (connect failure)"
+        ));
+        assert!(unreachable(
+            "slurm_load_jobs error: Socket timed out on send/recv operation"
+        ));
+        assert!(!unreachable(
+            "sbatch: error: Batch job submission failed: Invalid partition name specified"
+        ));
+        let stop = AtomicBool::new(false);
+        let mut tries = 0;
+        let r: Result<(), String> = patiently("testing", &stop, || {
+            tries += 1;
+            Err("Invalid job id specified".into())
+        });
+        assert_eq!(
+            (r.unwrap_err().as_str(), tries),
+            ("Invalid job id specified", 1)
+        );
     }
 }
