@@ -1,6 +1,6 @@
 //! Makes the built binaries find libtorch, libpython and the Python packages
-//! by themselves: rpaths for the two shared libraries, and the environment's
-//! site-packages baked in as `XFER_SITE_PACKAGES`.
+//! by themselves: rpaths for the two shared libraries. (The environment's
+//! site-packages is baked in by crates/xfer-sim's build script.)
 use std::process::Command;
 
 fn python_says(python: &str, code: &str) -> String {
@@ -29,13 +29,8 @@ fn main() {
         &python,
         "import sysconfig; print(sysconfig.get_config_var('LIBDIR'))",
     );
-    let site = python_says(
-        &python,
-        "import sysconfig; print(sysconfig.get_paths()['purelib'])",
-    );
     println!("cargo:rustc-link-arg=-Wl,-rpath,{libdir}");
     if let Ok(torch_lib) = std::env::var("DEP_TCH_LIBTORCH_LIB") {
         println!("cargo:rustc-link-arg=-Wl,-rpath,{torch_lib}");
     }
-    println!("cargo:rustc-env=XFER_SITE_PACKAGES={site}");
 }

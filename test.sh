@@ -35,6 +35,12 @@ if cargo tree -p xfer-core -e normal --prefix none | grep -E '^(tch|torch-sys|py
     echo "xfer: xfer-core must not depend on tch, torch-sys or pyo3" >&2
     exit 1
 fi
+# The simulators build without libtorch, so the Gymnasium package (python/)
+# built on them does not link it.
+if cargo tree -p xfer-sim -e normal --prefix none | grep -E '^(tch|torch-sys) '; then
+    echo "xfer: xfer-sim must not depend on tch or torch-sys" >&2
+    exit 1
+fi
 # The benches compile here so they cannot rot unseen.
 cargo bench --no-run --quiet
 # Fault tests that cannot be set up here (no permission to mount a tmpfs,

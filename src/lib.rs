@@ -2,7 +2,8 @@
 //! intersections (Isele & Cosgun 2017), from YAML spec to SQLite results.
 //!
 //! This crate is the engine: the simulators (`sim`: the `Env` contract, SUMO
-//! through pyo3 + libsumo, recorded-track replay), importing lanelet2 maps
+//! through pyo3 + libsumo, recorded-track replay; the `xfer_sim` crate,
+//! crates/xfer-sim, re-exported), importing lanelet2 maps
 //! (`import`, lanelet2 through pyo3), learning on tch (`rl`),
 //! the worker (`worker`), one `xfer run` (`sweep`), its progress display
 //! (`progress`) and the top-level error (`error`). Everything that needs
@@ -12,10 +13,13 @@
 //! under the same names.
 pub use xfer_core::{exec, exit, input, overrides, plan, report, rng, spec, stats, store};
 
+/// The simulators, owned by the `xfer_sim` crate (crates/xfer-sim), which
+/// needs Python but not libtorch.
+pub use xfer_sim as sim;
+
 pub mod error;
 pub mod import;
 pub mod progress;
 pub mod rl;
-pub mod sim;
 pub mod sweep;
 pub mod worker;

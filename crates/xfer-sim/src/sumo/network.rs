@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use super::python::site_packages;
-use crate::sim::params::SimParams;
+use crate::params::SimParams;
 
 /// Length of the ego's approach and exit arms, m.
 pub const EGO_ARM_LENGTH: f64 = 50.0;

@@ -9,7 +9,7 @@
 //! (U uniform in [0, 1), `a` the car's acceleration, 2.6 m/s²), redrawn the
 //! next second.
 use crate::rng::Rng;
-use crate::sim::vehicle::CAR_LENGTH;
+use crate::vehicle::CAR_LENGTH;
 
 /// Traffic acceleration, m/s² (the `car` vType).
 pub const CAR_ACCEL: f64 = 2.6;

@@ -9,15 +9,15 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use super::intersection::RecordedIntersection;
+use crate::env::{Action, Env};
+use crate::geometry::{yaw_from_sumo_angle, Vec2};
+use crate::open::SimError;
+use crate::params::{ParamError, ParamsError, SimParams};
+use crate::recording::{self, Bounds, IntersectionFile, Pose, Recording, Row};
 use crate::rng::{derive_seed, Rng};
-use crate::sim::env::{Action, Env};
-use crate::sim::geometry::{yaw_from_sumo_angle, Vec2};
-use crate::sim::open::SimError;
-use crate::sim::params::{ParamError, ParamsError, SimParams};
-use crate::sim::recording::{self, Bounds, IntersectionFile, Pose, Recording, Row};
-use crate::sim::sumo::Intersection;
-use crate::sim::task::SumoTask;
-use crate::sim::vehicle::{CAR_LENGTH, EGO_HALF_WIDTH};
+use crate::sumo::Intersection;
+use crate::task::SumoTask;
+use crate::vehicle::{CAR_LENGTH, EGO_HALF_WIDTH};
 
 /// Label of the noise RNG stream.
 const NOISE_STREAM: u64 = 0x6e6f_6973_6500_0001;
@@ -152,7 +152,7 @@ pub struct Recorded {
     pub safe_fraction: Option<f64>,
 }
 
-fn world(frame: &crate::sim::geometry::Frame, pts: &[Vec2]) -> Vec<[f64; 2]> {
+fn world(frame: &crate::geometry::Frame, pts: &[Vec2]) -> Vec<[f64; 2]> {
     pts.iter()
         .map(|p| frame.to_world(*p))
         .map(|p| [round(p.x, 2), round(p.y, 2)])

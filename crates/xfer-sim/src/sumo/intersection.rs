@@ -12,14 +12,14 @@
 use super::libsumo::{Sumo, SumoError};
 use super::network::{self, NetworkError};
 use super::traffic;
+use crate::env::{Action, Env, EnvError, EpisodeOver, LaneShape, Layout, Scene, Step};
+use crate::geometry::{Frame, Vec2};
+use crate::observation::{Car, Grid, AHEAD, BEHIND, HALF_WIDTH};
+use crate::outcome::Outcome;
+use crate::params::{ParamsError, SimParams};
 use crate::rng::Rng;
-use crate::sim::env::{Action, Env, EnvError, EpisodeOver, LaneShape, Layout, Scene, Step};
-use crate::sim::geometry::{Frame, Vec2};
-use crate::sim::observation::{Car, Grid, AHEAD, BEHIND, HALF_WIDTH};
-use crate::sim::outcome::Outcome;
-use crate::sim::params::{ParamsError, SimParams};
-use crate::sim::task::{Manoeuvre, SumoTask};
-use crate::sim::vehicle::{conflicts, CAR_LENGTH, EGO_LENGTH};
+use crate::task::{Manoeuvre, SumoTask};
+use crate::vehicle::{conflicts, CAR_LENGTH, EGO_LENGTH};
 use std::ops::Sub;
 
 /// The ego vehicle's id in SUMO.

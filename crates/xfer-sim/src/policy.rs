@@ -93,8 +93,8 @@ impl Policy for Ttc {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::env::{Conflict, LaneShape};
-    use crate::sim::observation::Car;
+    use crate::env::{Conflict, LaneShape};
+    use crate::observation::Car;
 
     fn layout() -> Layout {
         Layout {

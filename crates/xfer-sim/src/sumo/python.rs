@@ -5,11 +5,12 @@ use std::path::PathBuf;
 use pyo3::prelude::*;
 
 /// The Python environment's site-packages: `XFER_SITE_PACKAGES` at run time
-/// if set, else the one the binary was built against.
+/// if set, else the one the binary was built against (crates/xfer-sim's
+/// build script; empty where no Python was found at build time).
 pub fn site_packages() -> PathBuf {
     std::env::var_os("XFER_SITE_PACKAGES")
         .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("XFER_SITE_PACKAGES")))
+        .unwrap_or_else(|| PathBuf::from(option_env!("XFER_SITE_PACKAGES").unwrap_or_default()))
 }
 
 /// Imports a module from the project's environment, initialising the

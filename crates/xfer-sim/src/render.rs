@@ -503,7 +503,7 @@ pub fn svg(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::env::LaneShape;
+    use crate::env::LaneShape;
 
     fn car(x: f64, y: f64, heading_deg: f64, size: Option<(f64, f64)>) -> Car {
         Car {

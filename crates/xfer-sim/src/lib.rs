@@ -5,7 +5,12 @@
 //! (replay of recorded tracks, synthetic recordings). The vocabulary — task
 //! names, parameters, outcomes, geometry and the recording format — is owned
 //! by `xfer_core::sim` and re-exported here.
+//!
+//! This crate needs Python (libsumo through pyo3) but not libtorch: the
+//! engine (`xfer`) re-exports it as `xfer::sim`, and the Gymnasium package
+//! (`python/`) is built on it alone.
 pub use xfer_core::sim::{geometry, lane_map, outcome, params, recording, task};
+use xfer_core::{rng, stats};
 
 pub mod env;
 pub mod observation;

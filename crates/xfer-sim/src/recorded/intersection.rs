@@ -17,16 +17,16 @@
 //! - **What the ego sees** is the tracks as recorded, interpolated between
 //!   consecutive samples; a gap longer than 1.5 frames (a dropout) hides the
 //!   car. Collisions bridge dropouts: a car does not vanish because its track did.
-use crate::rng::Rng;
-use crate::sim::env::{Action, Env, EnvError, EpisodeOver, LaneShape, Layout, Scene, Step};
-use crate::sim::geometry::{
+use crate::env::{Action, Env, EnvError, EpisodeOver, LaneShape, Layout, Scene, Step};
+use crate::geometry::{
     inside, length, point_at, sumo_angle_from_yaw, wrap_deg, Footprint, Frame, Vec2,
 };
-use crate::sim::observation::{Car, Grid};
-use crate::sim::outcome::Outcome;
-use crate::sim::params::{ParamsError, SimParams};
-use crate::sim::recording::{IntersectionFile, Recording, Sample, TooShort};
-use crate::sim::vehicle::{conflicts, EGO_HALF_WIDTH, EGO_LENGTH};
+use crate::observation::{Car, Grid};
+use crate::outcome::Outcome;
+use crate::params::{ParamsError, SimParams};
+use crate::recording::{IntersectionFile, Recording, Sample, TooShort};
+use crate::rng::Rng;
+use crate::vehicle::{conflicts, EGO_HALF_WIDTH, EGO_LENGTH};
 use std::ops::{Add, Sub};
 
 /// Collision checks per step while driving.
@@ -498,7 +498,7 @@ impl Env for RecordedIntersection {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::recording::{Bounds, IntersectionFile, Pose, Row};
+    use crate::recording::{Bounds, IntersectionFile, Pose, Row};
 
     /// The ego waits at (0, -8) facing north; its path crosses an east-west
     /// road at y = 0. One car drives east along y = 0 at 10 m/s from x = -60
