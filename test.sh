@@ -37,10 +37,12 @@ if cargo tree -p xfer-core -e normal --prefix none | grep -E '^(tch|torch-sys|py
 fi
 # The simulators build without libtorch, so the Gymnasium package (python/)
 # built on them does not link it.
-if cargo tree -p xfer-sim -e normal --prefix none | grep -E '^(tch|torch-sys) '; then
-    echo "xfer: xfer-sim must not depend on tch or torch-sys" >&2
-    exit 1
-fi
+for crate in xfer-sim xfer-gym; do
+    if cargo tree -p "$crate" -e normal --prefix none | grep -E '^(tch|torch-sys) '; then
+        echo "xfer: $crate must not depend on tch or torch-sys" >&2
+        exit 1
+    fi
+done
 # The benches compile here so they cannot rot unseen.
 cargo bench --no-run --quiet
 # Fault tests that cannot be set up here (no permission to mount a tmpfs,
@@ -49,6 +51,15 @@ skipped="$here/target/tmp/skipped-faults.txt"
 rm -f "$skipped"
 status=0
 cargo test --release --workspace "$@" || status=$?
+# The Gymnasium package (python/): built by maturin into its own target folder
+# (the extension's pyo3 is configured apart from the engine's, so sharing
+# target/ would rebuild both every time), installed into the environment,
+# then its tests, against the binary built above. Only with no test filter.
+if [ "$#" -eq 0 ]; then
+    CARGO_TARGET_DIR="$here/target/python" "$VIRTUAL_ENV/bin/python" -m pip install --quiet \
+        --disable-pip-version-check --no-build-isolation ./python || status=$?
+    "$VIRTUAL_ENV/bin/python" -m pytest -q -p no:cacheprovider python/tests || status=$?
+fi
 if [ -s "$skipped" ]; then
     echo "xfer: $(wc -l < "$skipped") fault test(s) could not be set up on this machine (counted, not passed):" >&2
     sed 's/^/  /' "$skipped" >&2

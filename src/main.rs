@@ -156,6 +156,10 @@ struct SimArgs {
     /// Draw the first decision of episode 0 to this SVG file.
     #[arg(long)]
     render: Option<PathBuf>,
+    /// Also write one CSV row per episode to this file: episode, episode_seed, outcome,
+    /// decisions, steps, reward, time_to_cross.
+    #[arg(long, value_name = "FILE")]
+    episodes_csv: Option<PathBuf>,
     /// With --render, on a recording: draw its recorded tracks over the picture, those of
     /// episode 0's time span (`episode`, the default) or of the whole recording (`all`).
     #[arg(long, value_enum, value_name = "SPAN", num_args = 0..=1, default_missing_value = "episode", requires = "render")]
@@ -519,6 +523,7 @@ fn sim(args: SimArgs) -> Result<(), Error> {
         ttc_threshold,
         set,
         render: render_to,
+        episodes_csv,
         render_tracks,
     } = args;
     let task = Task::from_cli(&task)?;
@@ -589,7 +594,25 @@ fn sim(args: SimArgs) -> Result<(), Error> {
             rng: Rng::new(derive_seed(seed, u64::MAX)),
         }),
     };
-    let summary = rollout::run(env.as_mut(), policy.as_mut(), episodes, seed)?;
+    let mut rows =
+        String::from("episode,episode_seed,outcome,decisions,steps,reward,time_to_cross\n");
+    let summary = rollout::run_each(env.as_mut(), policy.as_mut(), episodes, seed, |i, e| {
+        if episodes_csv.is_some() {
+            let time = e.time_to_cross.map(|t| t.to_string()).unwrap_or_default();
+            rows += &format!(
+                "{i},{},{},{},{},{},{time}\n",
+                derive_seed(seed, i),
+                e.outcome.name(),
+                e.decisions,
+                e.steps,
+                e.reward
+            );
+        }
+        Ok(())
+    })?;
+    if let Some(path) = episodes_csv {
+        std::fs::write(&path, rows).map_err(|source| Error::Write { path, source })?;
+    }
     println!(
         "task {task}, {episodes} episodes, seed {seed}, rates with {}",
         summary.success().method()

@@ -125,9 +125,23 @@ pub fn run(
     episodes: u64,
     seed: u64,
 ) -> Result<Summary, EnvError> {
+    run_each(env, policy, episodes, seed, |_, _| Ok(()))
+}
+
+/// `run`, handing each finished episode with its index to `each` as it ends
+/// (`xfer sim --episodes-csv`). An error from `each` stops the run.
+pub fn run_each(
+    env: &mut dyn Env,
+    policy: &mut dyn Policy,
+    episodes: u64,
+    seed: u64,
+    mut each: impl FnMut(u64, &Episode) -> Result<(), EnvError>,
+) -> Result<Summary, EnvError> {
     let mut summary = Summary::default();
     for i in 0..episodes {
-        summary.add(&play(env, policy, derive_seed(seed, i))?);
+        let episode = play(env, policy, derive_seed(seed, i))?;
+        each(i, &episode)?;
+        summary.add(&episode);
     }
     Ok(summary)
 }

@@ -1,13 +1,34 @@
-//! The embedded CPython: where the project's Python packages live, and
-//! starting the interpreter with them on `sys.path` and `SUMO_HOME` set.
+//! The CPython that libsumo runs in: where the project's Python packages
+//! live, and importing from them with them on `sys.path` and `SUMO_HOME`
+//! set. In the `xfer` binary that is the embedded interpreter and the
+//! environment it was built against; in the Gymnasium extension (`python/`)
+//! it is the interpreter that imported the extension, and its environment.
 use std::path::PathBuf;
+use std::sync::OnceLock;
 
 use pyo3::prelude::*;
 
-/// The Python environment's site-packages: `XFER_SITE_PACKAGES` at run time
-/// if set, else the one the binary was built against (crates/xfer-sim's
+/// Set by a Python extension module built on this crate (`python/`): the
+/// site-packages of the running interpreter's own environment, where its
+/// `eclipse-sumo` and `libsumo` are installed.
+static HOST_SITE_PACKAGES: OnceLock<PathBuf> = OnceLock::new();
+
+/// Inside a Python extension module: libsumo and SUMO's binaries come from
+/// `site`, the environment of the interpreter that imported the module, not
+/// from the one this crate was built against. Effective before the first
+/// simulation starts; a second call with another path is ignored.
+pub fn use_host_site_packages(site: PathBuf) {
+    let _ = HOST_SITE_PACKAGES.set(site);
+}
+
+/// The Python environment's site-packages: in an extension module, the host
+/// interpreter's (`use_host_site_packages`); else `XFER_SITE_PACKAGES` at run
+/// time if set, else the one the binary was built against (crates/xfer-sim's
 /// build script; empty where no Python was found at build time).
 pub fn site_packages() -> PathBuf {
+    if let Some(site) = HOST_SITE_PACKAGES.get() {
+        return site.clone();
+    }
     std::env::var_os("XFER_SITE_PACKAGES")
         .map(PathBuf::from)
         .unwrap_or_else(|| PathBuf::from(option_env!("XFER_SITE_PACKAGES").unwrap_or_default()))
@@ -16,7 +37,7 @@ pub fn site_packages() -> PathBuf {
 /// Imports a module from the project's environment, initialising the
 /// interpreter on first use.
 pub fn import<'py>(py: Python<'py>, module: &str) -> PyResult<Bound<'py, PyModule>> {
-    static PREPARED: std::sync::OnceLock<()> = std::sync::OnceLock::new();
+    static PREPARED: OnceLock<()> = OnceLock::new();
     if PREPARED.get().is_none() {
         let site = site_packages();
         let sys = py.import("sys")?;
