@@ -10,7 +10,7 @@ import xfer_gym  # noqa: F401  (registers the environments)
 torch = pytest.importorskip("torch")
 sb3 = pytest.importorskip("stable_baselines3")
 
-TRAIN_STEPS = 6000
+TRAIN_STEPS = 3000
 EVAL_EPISODES = 150
 EVAL_SEED = 1_000_003
 
@@ -33,7 +33,7 @@ def test_sb3_dqn_learns_on_right_and_beats_blind_go():
     try:
         model = sb3.DQN(
             "MlpPolicy", env, seed=0, device="cpu", learning_rate=1e-3,
-            buffer_size=TRAIN_STEPS, learning_starts=500, batch_size=64, gamma=0.95,
+            buffer_size=TRAIN_STEPS, learning_starts=300, batch_size=64, gamma=0.95,
             train_freq=1, target_update_interval=250, exploration_fraction=0.3,
             exploration_final_eps=0.05, policy_kwargs={"net_arch": [128, 64]},
         )
