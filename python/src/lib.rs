@@ -242,6 +242,14 @@ impl Simulator {
         self.task.sumo().is_some()
     }
 
+    /// The standard deviation of the traffic's desired-speed factor, which
+    /// is clipped to 1 ± 2 of it: the fastest a SUMO car drives, over the
+    /// speed limit, is 1 + 2 · this.
+    #[getter]
+    fn speed_dev(&self) -> f64 {
+        self.params.speed_dev
+    }
+
     /// The episode cap, SUMO steps.
     #[getter]
     fn max_steps(&self) -> u32 {

@@ -40,13 +40,12 @@ def _setting(key: str, value: Any) -> str:
     return f"{key}={value}"
 
 
-def _observation_space() -> spaces.Box:
-    # Channels: occupancy in [0, 1]; speed over the speed limit, >= 0 (a
-    # recorded car may exceed the limit, so no upper bound); heading relative
-    # to the ego over 180 degrees, in [-1, 1].
+def _observation_space(max_speed: float) -> spaces.Box:
+    # Channels: occupancy in [0, 1]; speed over the speed limit, in [0,
+    # max_speed]; heading relative to the ego over 180 degrees, in [-1, 1].
     low = np.zeros((ROWS, COLS, CHANNELS), dtype=np.float32)
     high = np.ones((ROWS, COLS, CHANNELS), dtype=np.float32)
-    high[:, :, 1] = np.inf
+    high[:, :, 1] = max_speed
     low[:, :, 2] = -1.0
     return spaces.Box(low=low, high=high, dtype=np.float32)
 
@@ -64,7 +63,8 @@ class XferEnv(gymnasium.Env):
 
     Observation: ``Box(18, 26, 3)`` float32, rows x columns x channels of the
     ego-centric grid (docs/tasks.md: occupancy, speed / speed limit, relative
-    heading / 180 degrees). Actions: ``Discrete(5)``: go, wait 1, 2, 4, 8 steps.
+    heading / 180 degrees; the speed channel is bounded by 1.01 (1 + 2
+    speed_dev) on a SUMO task, unbounded on a recording). Actions: ``Discrete(5)``: go, wait 1, 2, 4, 8 steps.
     Reward: the sum over the simulated steps of a decision (-0.01 a step, +1
     success, -1 collision, 0 timeout). ``terminated`` on success or collision,
     ``truncated`` on the step cap (timeout); ``info["outcome"]`` says which
@@ -94,7 +94,11 @@ class XferEnv(gymnasium.Env):
             )
         self._sim = _xfer.Simulator(task, [_setting(k, v) for k, v in settings.items()])
         self.render_mode = render_mode
-        self.observation_space = _observation_space()
+        # On a SUMO task no car drives faster than its desired-speed factor,
+        # clipped to 1 + 2 speed_dev, allows (1% slack for SUMO's rounding);
+        # a recorded car may drive at any speed, so there is no bound there.
+        max_speed = (1.0 + 2.0 * self._sim.speed_dev) * 1.01 if self._sim.is_sumo else np.inf
+        self.observation_space = _observation_space(max_speed)
         self.action_space = spaces.Discrete(len(ACTIONS))
         self.task = self._sim.task
         self.base_seed: int | None = None
