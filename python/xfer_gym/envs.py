@@ -63,8 +63,9 @@ class XferEnv(gymnasium.Env):
 
     Observation: ``Box(18, 26, 3)`` float32, rows x columns x channels of the
     ego-centric grid (docs/tasks.md: occupancy, speed / speed limit, relative
-    heading / 180 degrees; the speed channel is bounded by 1.01 (1 + 2
-    speed_dev) on a SUMO task, unbounded on a recording). Actions: ``Discrete(5)``: go, wait 1, 2, 4, 8 steps.
+    heading / 180 degrees; the speed channel is bounded by
+    1.01 * (1 + 2 * speed_dev) on a SUMO task, unbounded on a recording).
+    Actions: ``Discrete(5)``: go, wait 1, 2, 4, 8 steps.
     Reward: the sum over the simulated steps of a decision (-0.01 a step, +1
     success, -1 collision, 0 timeout). ``terminated`` on success or collision,
     ``truncated`` on the step cap (timeout); ``info["outcome"]`` says which
