@@ -157,15 +157,15 @@ impl Simulator {
                      2 wait 2, 3 wait 4, 4 wait 8)"
                 ))
             })?;
+        let env = self
+            .env
+            .as_mut()
+            .ok_or_else(|| PyRuntimeError::new_err("no episode yet\n  (hint: call reset first)"))?;
         if self.finished {
             return Err(PyRuntimeError::new_err(
                 "step called on a finished episode\n  (hint: call reset first)",
             ));
         }
-        let env = self
-            .env
-            .as_mut()
-            .ok_or_else(|| PyRuntimeError::new_err("no episode yet\n  (hint: call reset first)"))?;
         let step = env.step(a).map_err(env_error)?;
         self.finished = step.outcome.is_some();
         Ok((

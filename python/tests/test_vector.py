@@ -74,3 +74,12 @@ def test_make_without_importing_first(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True,
                          text=True, cwd=tmp_path)
     assert out.stdout.strip() == "(18, 26, 3)"
+
+
+def test_step_before_any_reset_says_to_reset():
+    env = gymnasium.make("xfer/right-v0").unwrapped
+    try:
+        with pytest.raises(RuntimeError, match="no episode yet"):
+            env.step(0)
+    finally:
+        env.close()
