@@ -35,11 +35,26 @@ if cargo tree -p xfer-core -e normal --prefix none | grep -E '^(tch|torch-sys|py
     echo "xfer: xfer-core must not depend on tch, torch-sys or pyo3" >&2
     exit 1
 fi
+# The simulators build without libtorch, so the Gymnasium package (python/)
+# built on them does not link it.
+for crate in xfer-sim xfer-gym; do
+    if cargo tree -p "$crate" -e normal --prefix none | grep -E '^(tch|torch-sys) '; then
+        echo "xfer: $crate must not depend on tch or torch-sys" >&2
+        exit 1
+    fi
+done
 # The benches compile here so they cannot rot unseen.
 cargo bench --no-run --quiet
 # Everything the tests run is compiled now, so the cache (scripts/setup.sh)
 # gets every dependency they need.
 cargo test --release --workspace --no-run --quiet
+# The Gymnasium package (python/): built by maturin into its own target folder
+# (the extension's pyo3 is configured apart from the engine's, so sharing
+# target/ would rebuild both every time) and installed into the environment.
+if [ "$#" -eq 0 ]; then
+    CARGO_TARGET_DIR="$here/target/python" "$VIRTUAL_ENV/bin/python" -m pip install --quiet \
+        --disable-pip-version-check --no-build-isolation ./python
+fi
 xfer_keep_build
 # Fault tests that cannot be set up here (no permission to mount a tmpfs,
 # say) are counted in target/tmp/skipped-faults.txt and listed at the end.
@@ -52,6 +67,11 @@ if cargo nextest --version >/dev/null 2>&1; then
     cargo nextest run --release --workspace --no-fail-fast "$@" || status=$?
 else
     cargo test --release --workspace --no-fail-fast "$@" || status=$?
+fi
+# Then the Gymnasium package's tests, against the binary built above. Only
+# with no test filter.
+if [ "$#" -eq 0 ]; then
+    "$VIRTUAL_ENV/bin/python" -m pytest -q -p no:cacheprovider python/tests || status=$?
 fi
 if [ -s "$skipped" ]; then
     echo "xfer: $(wc -l < "$skipped") fault test(s) could not be set up on this machine (counted, not passed):" >&2

@@ -62,6 +62,9 @@ if [ ! -d "$xfer_root/target/release" ] && [ -f "$build_cache/.complete" ]; then
   echo "xfer setup: starting from the compiled dependencies in $build_cache" >&2
   mkdir -p "$xfer_root/target"
   cp -a "$build_cache/release" "$xfer_root/target/release"
+  if [ -d "$build_cache/python" ] && [ ! -d "$xfer_root/target/python" ]; then
+    cp -a "$build_cache/python" "$xfer_root/target/python"
+  fi
 fi
 
 xfer_keep_build() {
@@ -71,10 +74,15 @@ xfer_keep_build() {
   local tmp="$build_cache.tmp.$$"
   rm -rf "$tmp" && mkdir -p "$tmp"
   cp -a "$xfer_root/target/release" "$tmp/release"
+  # The Gymnasium package's build (its own target folder, see test.sh).
+  if [ -d "$xfer_root/target/python/release" ]; then
+    mkdir -p "$tmp/python" && cp -a "$xfer_root/target/python/release" "$tmp/python/release"
+  fi
   # xfer's own crates (and their tests and benches) are compiled in every clone.
-  find "$tmp/release" -maxdepth 2 \( -name 'xfer*' -o -name 'libxfer*' -o -name 'it-*' \
-    -o -name 'isa-*' -o -name 'sim-*' -o -name 'dqn-*' \) -exec rm -rf {} +
-  rm -rf "$tmp/release/incremental" "$tmp/release/examples"
+  find "$tmp/release" "$tmp/python/release" -maxdepth 2 \( -name 'xfer*' -o -name 'libxfer*' \
+    -o -name 'it-*' -o -name 'isa-*' -o -name 'sim-*' -o -name 'dqn-*' -o -name '_xfer*' \) \
+    -exec rm -rf {} + 2>/dev/null || true
+  rm -rf "$tmp/release/incremental" "$tmp/release/examples" "$tmp/python/release/maturin"
   touch "$tmp/.complete"
   # Only the newest key is kept: an older one is never used again.
   find "$cache" -maxdepth 1 -name 'target-*' ! -name "target-$build_key*" -exec rm -rf {} +
