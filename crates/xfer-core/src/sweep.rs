@@ -845,3 +845,190 @@ fn mount_point(path: &Path) -> Option<PathBuf> {
         .filter(|m| dir.starts_with(m))
         .max_by_key(|m| m.as_os_str().len())
 }
+
+#[cfg(test)]
+mod tests {
+    //! The resume decisions on a real SQLite store and real job folders,
+    //! without a worker: checkpoint files are envelopes around any body
+    //! (`rl::checkpoint_file`), and journals are written as a worker would.
+    use super::*;
+    use crate::exec::journal::{Entry, Writer};
+    use crate::rl::checkpoint_file;
+
+    /// One 20-iteration run checkpointing every 10, and an evaluation of its
+    /// checkpoint at 10: so its schedule is 10 and 20, and 10 is needed.
+    const SPEC: &str = "checkpoints: CK\ntasks: [right]\ndefaults:\n  train: { checkpoint_every: 10 }\nstages:\n  scratch:\n    train: { task: right, iterations: BUDGET }\n  early:\n    evaluate: { model: scratch@10, task: right }\n";
+
+    struct Sweep {
+        dir: tempfile::TempDir,
+        planned: Planned,
+        store: Store,
+    }
+
+    fn sweep(budget: u64) -> Sweep {
+        let dir = tempfile::tempdir().unwrap();
+        let spec = SPEC
+            .replace("BUDGET", &budget.to_string())
+            .replace("CK", &dir.path().join("ck").display().to_string());
+        std::fs::write(dir.path().join("spec.yaml"), spec).unwrap();
+        let planned = prepare(&dir.path().join("spec.yaml"), None).unwrap();
+        let mut store = Store::open_writer(&Location::Sqlite(dir.path().join("x.sqlite"))).unwrap();
+        store
+            .record_plan(&planned.spec_file, &[], &planned.plan)
+            .unwrap();
+        Sweep {
+            dir,
+            planned,
+            store,
+        }
+    }
+
+    impl Sweep {
+        /// The same folder and store under a spec with another budget.
+        fn with_budget(self, budget: u64) -> Sweep {
+            let spec = SPEC
+                .replace("BUDGET", &budget.to_string())
+                .replace("CK", &self.dir.path().join("ck").display().to_string());
+            std::fs::write(self.dir.path().join("spec.yaml"), spec).unwrap();
+            let planned = prepare(&self.dir.path().join("spec.yaml"), None).unwrap();
+            let mut store = self.store;
+            store
+                .record_plan(&planned.spec_file, &[], &planned.plan)
+                .unwrap();
+            Sweep {
+                dir: self.dir,
+                planned,
+                store,
+            }
+        }
+
+        fn run(&self) -> (Unit, PathBuf) {
+            let unit = Unit::Run(0);
+            (unit, self.planned.job_dir(self.planned.plan.unit_id(unit)))
+        }
+
+        /// A checkpoint file at `iteration` in the run's folder; its hash.
+        fn checkpoint(&self, iteration: u64) -> String {
+            let dir = self.run().1;
+            let body = format!("the run's state at {iteration}");
+            checkpoint_file::write(body.as_bytes(), &checkpoint_file::path(&dir, iteration))
+                .unwrap()
+        }
+
+        fn decisions(&self) -> Vec<Option<Reason>> {
+            self.planned
+                .decide(Some(&self.store))
+                .unwrap()
+                .into_iter()
+                .map(|(_, r)| r)
+                .collect()
+        }
+
+        fn recorded(&self) -> Vec<u64> {
+            let id = self.planned.plan.unit_id(self.run().0);
+            self.store.checkpoints_of(id).unwrap().into_keys().collect()
+        }
+    }
+
+    #[test]
+    fn without_a_store_everything_is_new() {
+        let s = sweep(20);
+        let all = s.planned.decide(None).unwrap();
+        assert_eq!(all.len(), 2);
+        assert!(all.iter().all(|(_, r)| *r == Some(Reason::New)));
+    }
+
+    #[test]
+    fn checkpoints_left_without_a_journal_entry_are_adopted_and_a_verified_final_one_completes_the_run(
+    ) {
+        let mut s = sweep(20);
+        s.checkpoint(10);
+        s.checkpoint(20);
+        let r = s.planned.reconcile(&mut s.store).unwrap();
+        assert_eq!((r.adopted, r.completed, r.discarded.len()), (2, 1, 0));
+        assert_eq!(s.recorded(), [10, 20]);
+        // The run is done; the evaluation waiting on it is not.
+        assert_eq!(s.decisions(), [None, Some(Reason::New)]);
+        // Reconciling again finds nothing more to do.
+        let again = s.planned.reconcile(&mut s.store).unwrap();
+        assert_eq!(again, Reconciled::default());
+    }
+
+    #[test]
+    fn a_checkpoint_that_does_not_verify_is_moved_aside_never_adopted() {
+        let mut s = sweep(20);
+        s.checkpoint(10);
+        let dir = s.run().1;
+        std::fs::write(checkpoint_file::path(&dir, 20), b"XFERCKPT torn").unwrap();
+        let r = s.planned.reconcile(&mut s.store).unwrap();
+        assert_eq!((r.adopted, r.completed), (1, 0));
+        assert_eq!(r.discarded, [dir.join("iter-000000020.ckpt.corrupt")]);
+        assert_eq!(s.recorded(), [10]);
+        assert_eq!(s.decisions()[0], Some(Reason::New));
+    }
+
+    #[test]
+    fn a_stop_checkpoint_resumes_a_run_but_is_never_a_result() {
+        let mut s = sweep(20);
+        let dir = s.run().1;
+        s.checkpoint(10);
+        let sha = s.checkpoint(15);
+        let mut journal = Writer::open(&dir).unwrap();
+        journal
+            .append(&Entry::StopCheckpoint {
+                iteration: 15,
+                path: checkpoint_file::path(&dir, 15),
+                sha256: sha,
+                numerics: "n".into(),
+            })
+            .unwrap();
+        let r = s.planned.reconcile(&mut s.store).unwrap();
+        assert_eq!((r.ingested, r.adopted), (1, 1));
+        assert_eq!(s.recorded(), [10], "15 is off the schedule (10, 20)");
+        // The next attempt starts from the stop checkpoint.
+        let route = resume::route_in(&dir, 20, &[10].into());
+        assert_eq!(route.start(), 15);
+    }
+
+    #[test]
+    fn a_finished_run_remakes_a_damaged_final_or_a_deleted_needed_checkpoint_from_what_verifies() {
+        let mut s = sweep(20);
+        s.checkpoint(10);
+        s.checkpoint(20);
+        s.planned.reconcile(&mut s.store).unwrap();
+        let dir = s.run().1;
+        std::fs::write(checkpoint_file::path(&dir, 20), b"damaged").unwrap();
+        let Some(Reason::Remake(m)) = s.decisions()[0].clone() else {
+            panic!("{:?}", s.decisions())
+        };
+        assert_eq!(m.missing, [(20, true, "(final)".to_owned())]);
+        assert_eq!((m.from, m.trains), (10, 10));
+        s.checkpoint(20);
+        std::fs::remove_file(checkpoint_file::path(&dir, 10)).unwrap();
+        let Some(Reason::Remake(m)) = s.decisions()[0].clone() else {
+            panic!("{:?}", s.decisions())
+        };
+        assert_eq!(m.missing.len(), 1);
+        assert_eq!((m.missing[0].0, m.missing[0].1), (10, false));
+        assert!(m.missing[0].2.contains("early"), "{:?}", m.missing);
+        assert_eq!((m.from, m.trains), (0, 10));
+    }
+
+    #[test]
+    fn a_raised_budget_extends_a_finished_run_and_a_replaced_final_checkpoint_is_noticed() {
+        let mut s = sweep(20);
+        s.checkpoint(10);
+        s.checkpoint(20);
+        s.planned.reconcile(&mut s.store).unwrap();
+        // Another file at 20 that verifies but is not the one on record.
+        let dir = s.run().1;
+        checkpoint_file::write(b"another state", &checkpoint_file::path(&dir, 20)).unwrap();
+        assert_eq!(
+            s.decisions()[0],
+            Some(Reason::CheckpointChanged { iteration: 20 })
+        );
+        s.checkpoint(20);
+        let s = s.with_budget(30);
+        assert_eq!(s.decisions()[0], Some(Reason::BudgetRaised));
+    }
+}
