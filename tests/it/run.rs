@@ -1021,7 +1021,6 @@ fn a_full_database_filesystem_stops_the_sweep_naming_it_and_the_rerun_finishes_i
         "{out}"
     );
     assert_eq!(integrity(&d.join("db/x.sqlite")), "ok");
-    let stopped = out.matches("\nstopped ").count();
     // Room again: one run finishes, and everything equals an uninterrupted run's.
     std::fs::remove_file(&filler).unwrap();
     let out = common::run_spec(d, "db/x.sqlite");
@@ -1033,21 +1032,7 @@ fn a_full_database_filesystem_stops_the_sweep_naming_it_and_the_rerun_finishes_i
     let (clean, _) = workspace("experiments/smoke.yaml");
     assert!(common::run_spec(clean.path(), "db.sqlite").status.success());
     // The jobs stopped when the store failed checkpointed where they were
-    // (as after Ctrl-C): those checkpoints are extra; everything else is equal.
-    let want = results(clean.path(), "db.sqlite");
-    let got = results(d, "db/x.sqlite");
-    let extra: Vec<&str> = got
-        .lines()
-        .filter(|l| !want.lines().any(|w| w == *l))
-        .collect();
-    assert!(
-        extra.len() <= stopped
-            && extra
-                .iter()
-                .all(|l| l.split(',').count() == 3 && l.len() > 64),
-        "only the {stopped} stop checkpoint(s) may differ: {extra:?}"
-    );
-    let got: Vec<&str> = got.lines().filter(|l| !extra.contains(l)).collect();
-    assert_eq!(got, want.lines().collect::<Vec<_>>());
+    // (as after Ctrl-C), as stop checkpoints, which are not results.
+    assert_eq!(results(d, "db/x.sqlite"), results(clean.path(), "db.sqlite"));
     drop(fs);
 }
