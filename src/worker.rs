@@ -20,6 +20,7 @@ use crate::rl::dqn::evaluate;
 use crate::rl::numerics::Mixing;
 use crate::rl::train::{self, checkpoint_path, TrainError, TrainEvent, TrainRequest};
 use crate::rl::{checkpoint, numerics};
+use crate::sim::{SimParams, Task};
 
 /// The largest job file read; real ones are a few kilobytes.
 const MAX_JOB_FILE: u64 = 1 << 20;
@@ -128,122 +129,134 @@ pub fn main(file: &Path) -> i32 {
         Ok(l) => l,
         Err(e) => return fail(e),
     };
-    let mut journal = match journal::Writer::open(&dir) {
+    let journal = match journal::Writer::open(&dir) {
         Ok(w) => Journal(w),
         Err(e) => return fail(e),
     };
     match job {
-        WorkerJob::Train(mut req) => {
-            if let Err(e) = train::check_inputs(&req) {
-                return journal.fail(report(&e));
-            }
-            let mut env = match crate::sim::open(&req.task, req.sim.clone()) {
-                Ok(e) => e,
-                Err(e) => return journal.fail(report(&e)),
-            };
-            req.stop = Some(stop);
-            // Never resume under other arithmetic than the checkpoint was made with.
-            let signature = numerics::signature();
-            if let Err(e) = same_numerics(&dir, &req, &signature) {
-                return journal.fail(e);
-            }
-            journal.append(Entry::Started {
-                numerics: signature.clone(),
-            });
-            let mut last_progress = std::time::Instant::now();
-            let result = train::train(&req, env.as_mut(), |e| match e {
-                TrainEvent::Iteration {
-                    iteration,
-                    total,
-                    recent_success,
-                    ..
-                } => {
-                    if last_progress.elapsed().as_millis() >= 200 || iteration == total {
-                        last_progress = std::time::Instant::now();
-                        send(&WorkerMessage::Progress {
-                            iteration,
-                            total,
-                            recent_success,
-                        });
-                    }
-                }
-                TrainEvent::Curve(p) => journal.append(Entry::Curve(p)),
-                TrainEvent::Checkpoint {
-                    iteration,
-                    path,
-                    sha256,
-                    stop: false,
-                } => journal.append(Entry::Checkpoint {
-                    iteration,
-                    path,
-                    sha256,
-                    numerics: Some(signature.clone()),
-                }),
-                TrainEvent::Checkpoint {
-                    iteration,
-                    path,
-                    sha256,
-                    stop: true,
-                } => journal.append(Entry::StopCheckpoint {
-                    iteration,
-                    path,
-                    sha256,
-                    numerics: signature.clone(),
-                }),
-                TrainEvent::Resumed { .. } => {}
-            });
-            match result {
-                Ok(_) => {
-                    let last = checkpoint_path(&req.out, req.iterations);
-                    match checkpoint::verify(&last) {
-                        Ok(sha) => {
-                            journal.append(Entry::Finished {
-                                checkpoint: Some((req.iterations, sha)),
-                            });
-                            crate::exit::OK
-                        }
-                        Err(e) => {
-                            journal.fail(format!("the final checkpoint does not verify: {e}"))
-                        }
-                    }
-                }
-                Err(TrainError::Interrupted { .. }) => EXIT_INTERRUPTED,
-                Err(e) => journal.fail(report(&e)),
-            }
-        }
+        WorkerJob::Train(req) => train(journal, &dir, req, stop),
         WorkerJob::Evaluate {
             checkpoint,
             task,
             sim,
             episodes,
             seed,
+        } => evaluate_checkpoint(journal, &checkpoint, &task, sim, episodes, seed),
+    }
+}
+
+/// A training run: journaled as it goes, interrupted by `stop` at a
+/// checkpoint; returns the exit code.
+fn train(mut journal: Journal, dir: &Path, mut req: TrainRequest, stop: Arc<AtomicBool>) -> i32 {
+    if let Err(e) = train::check_inputs(&req) {
+        return journal.fail(report(&e));
+    }
+    let mut env = match crate::sim::open(&req.task, req.sim.clone()) {
+        Ok(e) => e,
+        Err(e) => return journal.fail(report(&e)),
+    };
+    req.stop = Some(stop);
+    // Never resume under other arithmetic than the checkpoint was made with.
+    let signature = numerics::signature();
+    if let Err(e) = same_numerics(dir, &req, &signature) {
+        return journal.fail(e);
+    }
+    journal.append(Entry::Started {
+        numerics: signature.clone(),
+    });
+    let mut last_progress = std::time::Instant::now();
+    let result = train::train(&req, env.as_mut(), |e| match e {
+        TrainEvent::Iteration {
+            iteration,
+            total,
+            recent_success,
+            ..
         } => {
-            let (trainer, _) = match checkpoint::load(&checkpoint) {
-                Ok(t) => t,
-                Err(e) => return journal.fail(e.to_string()),
-            };
-            let mut env = match crate::sim::open(&task, sim) {
-                Ok(e) => e,
-                Err(e) => return journal.fail(report(&e)),
-            };
-            match evaluate(&trainer.net, env.as_mut(), episodes, seed) {
-                Ok(s) => {
-                    let r = s.success();
-                    journal.append(Entry::Evaluated(EvalResult {
-                        episodes: s.episodes,
-                        successes: s.successes,
-                        collisions: s.collisions,
-                        timeouts: s.timeouts,
-                        success_low: r.low,
-                        success_high: r.high,
-                        mean_time_to_cross: s.mean_time_to_cross(),
-                    }));
-                    journal.append(Entry::Finished { checkpoint: None });
-                    crate::exit::OK
-                }
-                Err(e) => journal.fail(report(&e)),
+            if last_progress.elapsed().as_millis() >= 200 || iteration == total {
+                last_progress = std::time::Instant::now();
+                send(&WorkerMessage::Progress {
+                    iteration,
+                    total,
+                    recent_success,
+                });
             }
         }
+        TrainEvent::Curve(p) => journal.append(Entry::Curve(p)),
+        TrainEvent::Checkpoint {
+            iteration,
+            path,
+            sha256,
+            stop: false,
+        } => journal.append(Entry::Checkpoint {
+            iteration,
+            path,
+            sha256,
+            numerics: Some(signature.clone()),
+        }),
+        TrainEvent::Checkpoint {
+            iteration,
+            path,
+            sha256,
+            stop: true,
+        } => journal.append(Entry::StopCheckpoint {
+            iteration,
+            path,
+            sha256,
+            numerics: signature.clone(),
+        }),
+        TrainEvent::Resumed { .. } => {}
+    });
+    match result {
+        Ok(_) => {
+            let last = checkpoint_path(&req.out, req.iterations);
+            match checkpoint::verify(&last) {
+                Ok(sha) => {
+                    journal.append(Entry::Finished {
+                        checkpoint: Some((req.iterations, sha)),
+                    });
+                    crate::exit::OK
+                }
+                Err(e) => journal.fail(format!("the final checkpoint does not verify: {e}")),
+            }
+        }
+        Err(TrainError::Interrupted { .. }) => EXIT_INTERRUPTED,
+        Err(e) => journal.fail(report(&e)),
+    }
+}
+
+/// One evaluation of a checkpoint; returns the exit code.
+fn evaluate_checkpoint(
+    mut journal: Journal,
+    checkpoint: &Path,
+    task: &Task,
+    sim: SimParams,
+    episodes: u64,
+    seed: u64,
+) -> i32 {
+    let (trainer, _) = match checkpoint::load(checkpoint) {
+        Ok(t) => t,
+        Err(e) => return journal.fail(e.to_string()),
+    };
+    let mut env = match crate::sim::open(task, sim) {
+        Ok(e) => e,
+        Err(e) => return journal.fail(report(&e)),
+    };
+    match evaluate(&trainer.net, env.as_mut(), episodes, seed) {
+        Ok(s) => {
+            let r = s.success();
+            journal.append(Entry::Evaluated(EvalResult {
+                episodes: s.episodes,
+                successes: s.successes,
+                collisions: s.collisions,
+                timeouts: s.timeouts,
+                success_low: r.low,
+                success_high: r.high,
+                mean_time_to_cross: s.mean_time_to_cross(),
+            }));
+            journal.append(Entry::Finished { checkpoint: None });
+            crate::exit::OK
+        }
+        Err(e) => journal.fail(report(&e)),
     }
 }
 

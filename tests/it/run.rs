@@ -1033,6 +1033,9 @@ fn a_full_database_filesystem_stops_the_sweep_naming_it_and_the_rerun_finishes_i
     assert!(common::run_spec(clean.path(), "db.sqlite").status.success());
     // The jobs stopped when the store failed checkpointed where they were
     // (as after Ctrl-C), as stop checkpoints, which are not results.
-    assert_eq!(results(d, "db/x.sqlite"), results(clean.path(), "db.sqlite"));
+    assert_eq!(
+        results(d, "db/x.sqlite"),
+        results(clean.path(), "db.sqlite")
+    );
     drop(fs);
 }
