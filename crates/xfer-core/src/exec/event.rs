@@ -1,19 +1,8 @@
 //! What execution reports: typed events that the store and the progress
 //! display consume. Nothing here knows about either.
 use super::journal::Batch;
+pub use super::journal::EvalResult;
 use crate::plan::JobId;
-
-/// Outcome counts of a finished evaluation.
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct EvalResult {
-    pub episodes: u64,
-    pub successes: u64,
-    pub collisions: u64,
-    pub timeouts: u64,
-    pub success_low: f64,
-    pub success_high: f64,
-    pub mean_time_to_cross: Option<f64>,
-}
 
 /// How a worker process ended.
 #[derive(Clone, Debug, PartialEq)]

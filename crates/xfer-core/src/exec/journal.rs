@@ -11,7 +11,6 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::event::EvalResult;
 pub use crate::rl::curve::CurvePoint;
 
 /// The journal's file name inside a job's folder.
@@ -20,6 +19,18 @@ pub const FILE: &str = "events.jsonl";
 /// The most of a journal read at once. A 25k-iteration run journals a few
 /// kilobytes; anything near this is not a journal xfer wrote.
 pub const MAX_READ: u64 = 64 << 20;
+
+/// Outcome counts of a finished evaluation, as journaled and stored.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EvalResult {
+    pub episodes: u64,
+    pub successes: u64,
+    pub collisions: u64,
+    pub timeouts: u64,
+    pub success_low: f64,
+    pub success_high: f64,
+    pub mean_time_to_cross: Option<f64>,
+}
 
 /// One line of a journal.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

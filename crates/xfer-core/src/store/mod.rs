@@ -2,6 +2,7 @@
 //! (`migrations_pg/`), the single writer, the run lock and the read-only
 //! query path.
 pub mod db;
+mod error;
 pub mod location;
 mod postgres;
 pub mod results;

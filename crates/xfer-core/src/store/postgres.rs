@@ -8,7 +8,7 @@ use std::time::Duration;
 use sqlx::postgres::{PgConnectOptions, PgConnection, PgPool, PgPoolOptions, PgRow, PgValueFormat};
 use sqlx::{Column, ConnectOptions, Connection, Row, TypeInfo, ValueRef};
 
-use super::db::{StoreError, Table};
+use super::error::{StoreError, Table};
 
 /// The advisory-lock key of `xfer run` ("xfer" in ASCII); one store per database.
 const RUN_LOCK_KEY: i64 = 0x7866_6572;

@@ -9,7 +9,7 @@ use sqlx::sqlite::{
     SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous,
 };
 
-use super::db::StoreError;
+use super::error::StoreError;
 
 /// Takes the exclusive run lock `DB.lock` (released by the OS if we die).
 fn lock(db: &Path) -> Result<File, StoreError> {
