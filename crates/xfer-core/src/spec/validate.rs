@@ -47,18 +47,20 @@
 //! only: libsumo runs one simulation per process, so evaluating another
 //! SUMO task belongs in an evaluate stage.
 use std::collections::{BTreeMap, BTreeSet, HashMap};
-use std::fmt;
 use std::path::{Path, PathBuf};
 
 use petgraph::algo::kosaraju_scc;
 use petgraph::graph::DiGraph;
 use serde_yaml::{Mapping, Value};
 
+pub use super::error::{SpecError, SpecErrors, MAX_SHOWN};
 use super::hint::{did_you_mean, listing};
 use super::model::{
     EvaluateStage, Filter, Ref, SlurmOptions, Spec, Stage, StageJob, StallSettings, TaskExpr,
     TrainStage,
 };
+use super::refs::parse_filter;
+pub use super::refs::{bindings, parse_ref, resolve};
 use crate::input::file::{self, FileError};
 use crate::input::spans::{Location, Spans};
 use crate::overrides;
@@ -67,61 +69,6 @@ use crate::rl::schedule::{self, EvalAt};
 use crate::sim::params::ParamsError;
 use crate::sim::recording::Recording;
 use crate::sim::{SimParams, SumoTask, Task};
-
-/// One problem in a spec file.
-#[derive(Clone, Debug, PartialEq)]
-pub struct SpecError {
-    pub file: PathBuf,
-    pub at: Location,
-    pub message: String,
-    pub hint: Option<String>,
-}
-
-impl fmt::Display for SpecError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(
-            f,
-            "{}:{}:{}: {}",
-            self.file.display(),
-            self.at.line,
-            self.at.col,
-            self.message
-        )?;
-        if let Some(h) = &self.hint {
-            write!(f, "\n    (hint: {h})")?;
-        }
-        Ok(())
-    }
-}
-
-/// At most this many problems of one spec are printed; the count says how many there are.
-pub const MAX_SHOWN: usize = 50;
-
-/// All problems of a spec file, in file order.
-#[derive(Debug, thiserror::Error)]
-pub struct SpecErrors(pub Vec<SpecError>);
-
-impl fmt::Display for SpecErrors {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let n = self.0.len();
-        write!(
-            f,
-            "invalid spec: {n} problem{}",
-            if n == 1 { "" } else { "s" }
-        )?;
-        for e in self.0.iter().take(MAX_SHOWN) {
-            write!(f, "\n  {e}")?;
-        }
-        if n > MAX_SHOWN {
-            write!(
-                f,
-                "\n  … and {} more problems (fix these first)",
-                n - MAX_SHOWN
-            )?;
-        }
-        Ok(())
-    }
-}
 
 const TOP_KEYS: &[&str] = &[
     "recordings",
@@ -1210,84 +1157,6 @@ fn show(v: &Value) -> String {
         .to_owned()
 }
 
-/// Parses `stage[v1,v2]@N`.
-pub fn parse_ref(s: &str) -> Option<Ref> {
-    let (body, iteration) = match s.split_once('@') {
-        Some((b, n)) => (b.trim(), Some(n.trim().parse::<u64>().ok()?)),
-        None => (s.trim(), None),
-    };
-    let (stage, vars) = match body.split_once('[') {
-        Some((stage, rest)) => {
-            let vars: Vec<String> = rest
-                .strip_suffix(']')?
-                .split(',')
-                .map(|v| v.trim().to_owned())
-                .filter(|v| !v.is_empty())
-                .collect();
-            if vars.is_empty() {
-                return None;
-            }
-            (stage.trim(), vars)
-        }
-        // A stage without for_each variables is named alone.
-        None => (body, Vec::new()),
-    };
-    if stage.is_empty()
-        || !stage
-            .chars()
-            .all(|c| c.is_alphanumeric() || c == '_' || c == '-')
-    {
-        return None;
-    }
-    Some(Ref {
-        stage: stage.to_owned(),
-        vars,
-        iteration,
-    })
-}
-
-/// Parses `a != b` / `a == b`.
-fn parse_filter(s: &str) -> Option<Filter> {
-    let (op, equal) = if s.contains("!=") {
-        ("!=", false)
-    } else if s.contains("==") {
-        ("==", true)
-    } else {
-        return None;
-    };
-    let (l, r) = s.split_once(op)?;
-    let (l, r) = (l.trim(), r.trim());
-    (!l.is_empty() && !r.is_empty()).then(|| Filter {
-        left: l.to_owned(),
-        right: r.to_owned(),
-        equal,
-    })
-}
-
-/// Every binding of a stage's axes that passes its filters, as var → task.
-pub fn bindings(stage: &Stage) -> Vec<BTreeMap<String, Task>> {
-    let mut out: Vec<BTreeMap<String, Task>> = vec![BTreeMap::new()];
-    for (var, tasks) in &stage.axes {
-        out = out
-            .into_iter()
-            .flat_map(|b| {
-                tasks.iter().map(move |t| {
-                    let mut b = b.clone();
-                    b.insert(var.clone(), t.clone());
-                    b
-                })
-            })
-            .collect();
-    }
-    out.retain(|b| {
-        stage
-            .filters
-            .iter()
-            .all(|f| (b.get(&f.left) == b.get(&f.right)) == f.equal)
-    });
-    out
-}
-
 /// Reads and validates a spec file: a regular file of at most
 /// `file::SPEC` bytes (see `input::file`), in UTF-8.
 pub fn load(path: &Path) -> Result<Spec, SpecErrors> {
@@ -1527,14 +1396,6 @@ fn check_recording_spans(c: &mut Checker<'_>, stage: &Stage) {
                 }
             }
         }
-    }
-}
-
-/// The task an expression names under a binding.
-pub fn resolve(expr: &TaskExpr, b: &BTreeMap<String, Task>) -> Task {
-    match expr {
-        TaskExpr::Fixed(t) => t.clone(),
-        TaskExpr::Var(v) => b[v].clone(),
     }
 }
 
