@@ -230,6 +230,7 @@ fn encode(t: &Trainer) -> Vec<u8> {
 }
 
 /// Why a body cannot be used: it does not decode, or it decodes to an inconsistent state.
+#[derive(Debug)]
 enum Bad {
     Malformed(String),
     Inconsistent(String),
@@ -241,61 +242,59 @@ impl From<String> for Bad {
     }
 }
 
-fn finite(values: &[f32]) -> bool {
-    values.iter().all(|v| v.is_finite())
+/// A body's state after its metadata, read field by field and not yet
+/// checked. The replay's counters stay as stored (`u64`) until checked.
+struct State {
+    weights: Vec<NamedTensor>,
+    square_avg: Vec<NamedTensor>,
+    explore: Rng,
+    sampler: Rng,
+    capacity: u64,
+    next: u64,
+    items: Vec<Transition>,
+    recent: VecDeque<Outcome>,
+    curve: Vec<CurvePoint>,
 }
 
+/// Reads a body, checks it and builds the run it holds. The metadata is
+/// checked before anything is sized or set by it (`Trainer::new` sets the
+/// thread count), the rest after the whole body has been read.
 fn decode(body: &[u8], version: u32) -> Result<Trainer, Bad> {
-    let bad = |s: String| Err(Bad::Inconsistent(s));
     let mut d = Dec { buf: body, at: 0 };
+    let meta = read_meta(&mut d, version)?;
+    check_meta(&meta).map_err(Bad::Inconsistent)?;
+    let state = read_state(&mut d)?;
+    if d.at != body.len() {
+        return Err(Bad::Malformed(format!(
+            "{} bytes left over after the last field",
+            body.len() - d.at
+        )));
+    }
+    check_state(&state, &meta).map_err(Bad::Inconsistent)?;
+    build(meta, state).map_err(Bad::Inconsistent)
+}
+
+fn read_meta(d: &mut Dec, version: u32) -> Result<Meta, String> {
     let mut meta: Meta =
         serde_yaml::from_slice(d.bytes()?).map_err(|e| format!("metadata: {e}"))?;
     if version == 2 {
         // Before format 3 every run took its gradient steps on tch.
         meta.config.backend = Backend::Tch;
     }
-    // Checked before anything is sized or set by them (Trainer::new sets the thread count).
-    if let Err(e) = meta.config.validate() {
-        return bad(format!("its DQN settings are invalid: {e}"));
-    }
-    if let Err(e) = meta.sim.validate() {
-        return bad(format!(
-            "its simulation parameters are invalid: {}",
-            e.to_string().replace('\n', " ")
-        ));
-    }
-    if meta.task.is_empty() {
-        return bad("its task is empty".into());
-    }
-    if meta.episodes != meta.iteration || meta.decisions < meta.episodes {
-        return bad(format!(
-            "its counters disagree: iteration {}, episodes {} (must equal the iteration), decisions {} (at least one per episode)",
-            meta.iteration, meta.episodes, meta.decisions
-        ));
-    }
+    Ok(meta)
+}
+
+fn read_state(d: &mut Dec) -> Result<State, String> {
     let weights = d.tensors()?;
-    let sq = d.tensors()?;
+    let square_avg = d.tensors()?;
     let explore = d.rng()?;
     let sampler = d.rng()?;
     let capacity = d.u64()?;
     let next = d.u64()?;
     let n = d.len("transition")?;
-    let mut items = Vec::with_capacity(n);
-    for _ in 0..n {
-        let action = d.u8()?;
-        let ret = d.f32()?;
-        let k = d.u16()? as usize;
-        let cells = (0..k)
-            .map(|_| {
-                Ok(Cell {
-                    index: d.u16()?,
-                    speed: d.f32()?,
-                    heading: d.f32()?,
-                })
-            })
-            .collect::<Result<Vec<_>, String>>()?;
-        items.push(Transition { cells, action, ret });
-    }
+    let items = (0..n)
+        .map(|_| read_transition(d))
+        .collect::<Result<Vec<_>, _>>()?;
     let recent = d
         .bytes()?
         .iter()
@@ -307,150 +306,229 @@ fn decode(body: &[u8], version: u32) -> Result<Trainer, Bad> {
         })
         .collect::<Result<VecDeque<_>, _>>()?;
     let points = d.len("curve point")?;
-    let mut curve = Vec::with_capacity(points);
-    for _ in 0..points {
-        let task = String::from_utf8(d.bytes()?.to_vec())
-            .map_err(|_| "curve task name is not UTF-8".to_string())?;
-        curve.push(CurvePoint {
-            task,
-            iteration: d.u64()?,
-            episodes: d.u64()?,
-            successes: d.u64()?,
-            collisions: d.u64()?,
-            timeouts: d.u64()?,
-            mean_time_to_cross: Some(d.f64()?).filter(|v| !v.is_nan()),
-        });
-    }
-    if d.at != body.len() {
-        return Err(Bad::Malformed(format!(
-            "{} bytes left over after the last field",
-            body.len() - d.at
-        )));
-    }
+    let curve = (0..points)
+        .map(|_| read_curve_point(d))
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(State {
+        weights,
+        square_avg,
+        explore,
+        sampler,
+        capacity,
+        next,
+        items,
+        recent,
+        curve,
+    })
+}
 
-    // The decoded state against the settings and itself, then the network.
-    if explore.state() == [0; 4] || sampler.state() == [0; 4] {
-        return bad("a random-number generator state is all zeros".into());
+fn read_transition(d: &mut Dec) -> Result<Transition, String> {
+    let action = d.u8()?;
+    let ret = d.f32()?;
+    let k = d.u16()? as usize;
+    let cells = (0..k)
+        .map(|_| {
+            Ok(Cell {
+                index: d.u16()?,
+                speed: d.f32()?,
+                heading: d.f32()?,
+            })
+        })
+        .collect::<Result<Vec<_>, String>>()?;
+    Ok(Transition { cells, action, ret })
+}
+
+fn read_curve_point(d: &mut Dec) -> Result<CurvePoint, String> {
+    let task = String::from_utf8(d.bytes()?.to_vec())
+        .map_err(|_| "curve task name is not UTF-8".to_string())?;
+    Ok(CurvePoint {
+        task,
+        iteration: d.u64()?,
+        episodes: d.u64()?,
+        successes: d.u64()?,
+        collisions: d.u64()?,
+        timeouts: d.u64()?,
+        mean_time_to_cross: Some(d.f64()?).filter(|v| !v.is_nan()),
+    })
+}
+
+/// The identity and counters: valid settings, a task, and counters that
+/// agree (one episode per iteration, at least one decision per episode).
+fn check_meta(meta: &Meta) -> Result<(), String> {
+    if let Err(e) = meta.config.validate() {
+        return Err(format!("its DQN settings are invalid: {e}"));
     }
+    if let Err(e) = meta.sim.validate() {
+        return Err(format!(
+            "its simulation parameters are invalid: {}",
+            e.to_string().replace('\n', " ")
+        ));
+    }
+    if meta.task.is_empty() {
+        return Err("its task is empty".into());
+    }
+    if meta.episodes != meta.iteration || meta.decisions < meta.episodes {
+        return Err(format!(
+            "its counters disagree: iteration {}, episodes {} (must equal the iteration), decisions {} (at least one per episode)",
+            meta.iteration, meta.episodes, meta.decisions
+        ));
+    }
+    Ok(())
+}
+
+/// The state against the settings and counters in `meta`, and against itself.
+fn check_state(s: &State, meta: &Meta) -> Result<(), String> {
+    if s.explore.state() == [0; 4] || s.sampler.state() == [0; 4] {
+        return Err("a random-number generator state is all zeros".into());
+    }
+    check_replay(s, meta)?;
+    for (i, tr) in s.items.iter().enumerate() {
+        check_transition(i, tr)?;
+    }
+    if s.recent.len() > RECENT || s.recent.len() as u64 > meta.episodes {
+        return Err(format!(
+            "it keeps {} recent outcomes, more than {RECENT} or than its {} episodes",
+            s.recent.len(),
+            meta.episodes
+        ));
+    }
+    check_curve(&s.curve, meta.iteration)?;
+    check_tensors("weight", &s.weights)?;
+    check_tensors("optimizer", &s.square_avg)
+}
+
+/// The replay ring: its capacity is the setting's, it holds no more than
+/// that or than the decisions taken, and its next index is where a ring of
+/// that length puts it.
+fn check_replay(s: &State, meta: &Meta) -> Result<(), String> {
+    let (capacity, next, len) = (s.capacity, s.next, s.items.len() as u64);
     if capacity != meta.config.replay_capacity as u64 {
-        return bad(format!(
+        return Err(format!(
             "its replay capacity {capacity} differs from its `replay_capacity` setting {}",
             meta.config.replay_capacity
         ));
     }
-    let len = items.len() as u64;
     if len > capacity {
-        return bad(format!(
+        return Err(format!(
             "its replay holds {len} transitions, over its capacity {capacity}"
         ));
     }
     if (len < capacity && next != 0) || (len == capacity && next >= capacity) {
-        return bad(format!(
+        return Err(format!(
             "its replay's next index {next} is beyond its {len} transitions (capacity {capacity})"
         ));
     }
     if len > meta.decisions {
-        return bad(format!(
+        return Err(format!(
             "its replay holds {len} transitions, more than the {} decisions taken",
             meta.decisions
         ));
     }
+    Ok(())
+}
+
+/// One stored transition: a known action, a finite return, and cells inside the grid.
+fn check_transition(i: usize, tr: &Transition) -> Result<(), String> {
     let cells = (ROWS * COLS) as u16;
-    for (i, tr) in items.iter().enumerate() {
-        if tr.action as usize >= Action::ALL.len() {
-            return bad(format!(
-                "replay transition {i} has action {}, there are {}",
-                tr.action,
-                Action::ALL.len()
-            ));
-        }
-        if !tr.ret.is_finite() {
-            return bad(format!(
-                "replay transition {i} has a return that is not finite"
-            ));
-        }
-        if tr.cells.len() > cells as usize {
-            return bad(format!(
-                "replay transition {i} has {} cells, the grid has {cells}",
-                tr.cells.len()
-            ));
-        }
-        if let Some(c) = tr
-            .cells
-            .iter()
-            .find(|c| c.index >= cells || !c.speed.is_finite() || !c.heading.is_finite())
-        {
-            return bad(format!("replay transition {i} has a cell {} outside the {cells}-cell grid or with values that are not finite", c.index));
-        }
-    }
-    if recent.len() > RECENT || recent.len() as u64 > meta.episodes {
-        return bad(format!(
-            "it keeps {} recent outcomes, more than {RECENT} or than its {} episodes",
-            recent.len(),
-            meta.episodes
+    if tr.action as usize >= Action::ALL.len() {
+        return Err(format!(
+            "replay transition {i} has action {}, there are {}",
+            tr.action,
+            Action::ALL.len()
         ));
     }
+    if !tr.ret.is_finite() {
+        return Err(format!(
+            "replay transition {i} has a return that is not finite"
+        ));
+    }
+    if tr.cells.len() > cells as usize {
+        return Err(format!(
+            "replay transition {i} has {} cells, the grid has {cells}",
+            tr.cells.len()
+        ));
+    }
+    if let Some(c) = tr
+        .cells
+        .iter()
+        .find(|c| c.index >= cells || !c.speed.is_finite() || !c.heading.is_finite())
+    {
+        return Err(format!("replay transition {i} has a cell {} outside the {cells}-cell grid or with values that are not finite", c.index));
+    }
+    Ok(())
+}
+
+/// Curve points of a run at `iteration`: named, counted, in order, none after it.
+fn check_curve(curve: &[CurvePoint], iteration: u64) -> Result<(), String> {
     for (i, p) in curve.iter().enumerate() {
         let counted = p
             .successes
             .checked_add(p.collisions)
             .and_then(|n| n.checked_add(p.timeouts));
         if p.task.is_empty()
-            || p.iteration > meta.iteration
+            || p.iteration > iteration
             || p.episodes == 0
             || counted != Some(p.episodes)
             || (i > 0 && curve[i - 1].iteration > p.iteration)
         {
-            return bad(format!(
-                "curve point {i} (task `{}`, iteration {}, {} episodes: {} successes, {} collisions, {} timeouts) does not fit a run at iteration {}",
-                p.task, p.iteration, p.episodes, p.successes, p.collisions, p.timeouts, meta.iteration
+            return Err(format!(
+                "curve point {i} (task `{}`, iteration {}, {} episodes: {} successes, {} collisions, {} timeouts) does not fit a run at iteration {iteration}",
+                p.task, p.iteration, p.episodes, p.successes, p.collisions, p.timeouts
             ));
         }
     }
+    Ok(())
+}
 
-    let mut t = Trainer::new(meta.task, meta.sim, meta.config, meta.seed);
-    let params: Vec<(String, Vec<i64>)> =
-        NAMES.iter().map(|n| n.to_string()).zip(shapes()).collect();
-    for (what, tensors) in [("weight", &weights), ("optimizer", &sq)] {
-        if tensors.len() != params.len() {
-            return bad(format!(
-                "{} {what} tensors, the network has {} parameters",
-                tensors.len(),
-                params.len()
+/// Weight or optimizer tensors: the network's names and shapes, in its
+/// order, with finite values (and no negative squared-gradient average).
+fn check_tensors(what: &str, tensors: &[NamedTensor]) -> Result<(), String> {
+    let params: Vec<(&str, Vec<i64>)> = NAMES.iter().copied().zip(shapes()).collect();
+    if tensors.len() != params.len() {
+        return Err(format!(
+            "{} {what} tensors, the network has {} parameters",
+            tensors.len(),
+            params.len()
+        ));
+    }
+    for ((name, shape), (tname, tshape, values)) in params.iter().zip(tensors) {
+        if *name != tname.as_str() || shape != tshape {
+            return Err(format!(
+                "{what} tensor `{tname}` {tshape:?} does not fit the network's `{name}` {shape:?}"
             ));
         }
-        for ((name, shape), (tname, tshape, values)) in params.iter().zip(tensors.iter()) {
-            if name != tname || shape != tshape {
-                return bad(format!("{what} tensor `{tname}` {tshape:?} does not fit the network's `{name}` {shape:?}"));
-            }
-            if !finite(values) {
-                return bad(format!(
-                    "{what} tensor `{tname}` holds values that are not finite"
-                ));
-            }
-            if what == "optimizer" && values.iter().any(|v| *v < 0.0) {
-                return bad(format!(
-                    "optimizer tensor `{tname}` holds negative squared-gradient averages"
-                ));
-            }
+        if !values.iter().all(|v| v.is_finite()) {
+            return Err(format!(
+                "{what} tensor `{tname}` holds values that are not finite"
+            ));
+        }
+        if what == "optimizer" && values.iter().any(|v| *v < 0.0) {
+            return Err(format!(
+                "optimizer tensor `{tname}` holds negative squared-gradient averages"
+            ));
         }
     }
+    Ok(())
+}
+
+/// The run a checked body holds.
+fn build(meta: Meta, s: State) -> Result<Trainer, String> {
+    let mut t = Trainer::new(meta.task, meta.sim, meta.config, meta.seed);
     t.init = meta.init;
     t.iteration = meta.iteration;
     t.episodes = meta.episodes;
     t.decisions = meta.decisions;
-    t.net.import(&weights).map_err(Bad::Inconsistent)?;
-    t.opt.square_avg =
-        layout::from_tch(&Params::<Tch>::from_named(&sq).map_err(Bad::Inconsistent)?);
-    t.explore = explore;
-    t.sampler = sampler;
+    t.net.import(&s.weights)?;
+    t.opt.square_avg = layout::from_tch(&Params::<Tch>::from_named(&s.square_avg)?);
+    t.explore = s.explore;
+    t.sampler = s.sampler;
     t.replay = ReplayBuffer {
-        capacity: capacity as usize,
-        items,
-        next: next as usize,
+        capacity: s.capacity as usize,
+        items: s.items,
+        next: s.next as usize,
     };
-    t.recent = recent;
-    t.curve = curve;
+    t.recent = s.recent;
+    t.curve = s.curve;
     Ok(t)
 }
 
@@ -473,4 +551,180 @@ pub fn load(path: &Path) -> Result<(Trainer, String), CheckpointError> {
         },
     })?;
     Ok((t, hash))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn meta(iteration: u64, decisions: u64) -> Meta {
+        Meta {
+            task: "right".into(),
+            sim: SimParams::default(),
+            config: DqnConfig::default(),
+            seed: 3,
+            init: None,
+            iteration,
+            episodes: iteration,
+            decisions,
+        }
+    }
+
+    fn state(capacity: u64, next: u64, items: usize) -> State {
+        let tr = Transition {
+            cells: vec![],
+            action: 0,
+            ret: 0.5,
+        };
+        State {
+            weights: vec![],
+            square_avg: vec![],
+            explore: Rng::new(1),
+            sampler: Rng::new(2),
+            capacity,
+            next,
+            items: vec![tr; items],
+            recent: VecDeque::new(),
+            curve: vec![],
+        }
+    }
+
+    fn point(iteration: u64, successes: u64, episodes: u64) -> CurvePoint {
+        CurvePoint {
+            task: "right".into(),
+            iteration,
+            episodes,
+            successes,
+            collisions: 0,
+            timeouts: episodes.saturating_sub(successes),
+            mean_time_to_cross: None,
+        }
+    }
+
+    fn fails(r: Result<(), String>, says: &str) {
+        match r {
+            Err(e) => assert!(e.contains(says), "`{e}` should say `{says}`"),
+            Ok(()) => panic!("accepted; should say `{says}`"),
+        }
+    }
+
+    #[test]
+    fn a_fresh_run_decodes_to_the_same_bytes() {
+        let t = Trainer::new("left".into(), SimParams::default(), DqnConfig::default(), 9);
+        let body = encode(&t);
+        let back = decode(&body, FORMAT).expect("decodes");
+        assert_eq!(encode(&back), body);
+    }
+
+    #[test]
+    fn a_short_or_long_body_is_malformed() {
+        let t = Trainer::new("left".into(), SimParams::default(), DqnConfig::default(), 9);
+        let body = encode(&t);
+        match decode(&body[..body.len() - 1], FORMAT) {
+            Err(Bad::Malformed(e)) => assert!(e.contains("unexpected end"), "{e}"),
+            other => panic!("{other:?}"),
+        }
+        let mut long = body.clone();
+        long.push(0);
+        match decode(&long, FORMAT) {
+            Err(Bad::Malformed(e)) => assert_eq!(e, "1 bytes left over after the last field"),
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn counters_that_disagree_are_refused() {
+        assert!(check_meta(&meta(10, 40)).is_ok());
+        fails(check_meta(&meta(10, 9)), "counters disagree");
+        let mut m = meta(10, 40);
+        m.episodes = 11;
+        fails(check_meta(&m), "episodes 11 (must equal the iteration)");
+        m = meta(10, 40);
+        m.task.clear();
+        fails(check_meta(&m), "task is empty");
+    }
+
+    #[test]
+    fn the_replay_ring_must_fit_its_settings_and_counters() {
+        let cap = DqnConfig::default().replay_capacity as u64;
+        let m = meta(10, 40);
+        assert!(check_replay(&state(cap, 0, 5), &m).is_ok());
+        fails(
+            check_replay(&state(cap + 1, 0, 5), &m),
+            "differs from its `replay_capacity`",
+        );
+        fails(
+            check_replay(&state(cap, 1, 5), &m),
+            "next index 1 is beyond its 5",
+        );
+        fails(
+            check_replay(&state(cap, 0, 41), &m),
+            "more than the 40 decisions",
+        );
+    }
+
+    #[test]
+    fn a_transition_outside_the_grid_is_refused() {
+        let mut tr = Transition {
+            cells: vec![Cell {
+                index: 3,
+                speed: 1.0,
+                heading: 0.0,
+            }],
+            action: 1,
+            ret: -0.1,
+        };
+        assert!(check_transition(0, &tr).is_ok());
+        tr.cells[0].index = (ROWS * COLS) as u16;
+        fails(check_transition(4, &tr), "transition 4 has a cell");
+        tr.cells[0].index = 0;
+        tr.action = Action::ALL.len() as u8;
+        fails(check_transition(4, &tr), "has action");
+        tr.action = 0;
+        tr.ret = f32::NAN;
+        fails(check_transition(4, &tr), "not finite");
+    }
+
+    #[test]
+    fn curve_points_must_be_counted_in_order_and_not_ahead() {
+        assert!(check_curve(&[point(0, 3, 10), point(10, 7, 10)], 10).is_ok());
+        fails(
+            check_curve(&[point(10, 7, 10), point(0, 3, 10)], 10),
+            "curve point 1",
+        );
+        fails(check_curve(&[point(20, 7, 10)], 10), "at iteration 10");
+        let mut p = point(5, 7, 10);
+        p.timeouts = 0;
+        fails(check_curve(&[p], 10), "curve point 0");
+    }
+
+    #[test]
+    fn tensors_must_be_the_networks() {
+        let good: Vec<NamedTensor> = NAMES
+            .iter()
+            .zip(shapes())
+            .map(|(n, s)| {
+                let count = s.iter().product::<i64>() as usize;
+                (n.to_string(), s, vec![0.25; count])
+            })
+            .collect();
+        assert!(check_tensors("optimizer", &good).is_ok());
+        fails(check_tensors("weight", &good[1..]), "7 weight tensors");
+        let mut renamed = good.clone();
+        renamed[0].0 = "other".into();
+        fails(
+            check_tensors("weight", &renamed),
+            "does not fit the network's",
+        );
+        let mut negative = good.clone();
+        negative[2].2[0] = -1.0;
+        assert!(check_tensors("weight", &negative).is_ok());
+        fails(
+            check_tensors("optimizer", &negative),
+            "negative squared-gradient",
+        );
+        let mut nan = good;
+        nan[7].2[0] = f32::NAN;
+        fails(check_tensors("weight", &nan), "not finite");
+    }
 }
