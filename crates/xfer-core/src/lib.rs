@@ -10,7 +10,7 @@
 //! learning-curve schedules, numeric signatures, checkpoint files), and
 //! one `xfer run` end to end without the worker (`sweep`: reconcile the
 //! store with the job folders, decide what is done and why the rest runs,
-//! execute, record).
+//! execute, record; `progress`: how a sweep shows its progress).
 //!
 //! The engine — the simulators, learning, the worker and the CLI — is the
 //! `xfer` crate on top of this one; nothing here depends on it.
@@ -19,6 +19,7 @@ pub mod exit;
 pub mod input;
 pub mod overrides;
 pub mod plan;
+pub mod progress;
 pub mod report;
 pub mod rl;
 pub mod rng;
