@@ -67,6 +67,10 @@ AuthInfo=cred_expire=5
 SlurmctldTimeout=30
 SlurmdTimeout=${XFER_SLURMD_TIMEOUT:-30}
 KillWait=10
+# Job ids of their own: two clusters running side by side (tests in parallel)
+# would otherwise both number from 1, and a test that finds a job's processes
+# by id (slurmstepd: [ID.batch]) could find the other cluster's.
+FirstJobId=$(( ctl * 100 ))
 NodeName=n1 NodeHostname=$host NodeAddr=127.0.0.1 Port=$p1 CPUs=$cpus State=UNKNOWN
 NodeName=n2 NodeHostname=$host NodeAddr=127.0.0.1 Port=$p2 CPUs=$cpus State=UNKNOWN
 PartitionName=test Nodes=n1,n2 Default=YES MaxTime=INFINITE State=UP OverSubscribe=NO

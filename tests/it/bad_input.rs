@@ -746,11 +746,7 @@ fn bad_checkpoints_are_refused_with_what_is_wrong() {
         .arg(d.join("run"))
         .output()
         .unwrap();
-    assert!(
-        made.status.success(),
-        "{}",
-        String::from_utf8_lossy(&made.stderr)
-    );
+    common::succeeded(&made);
     let good = std::fs::read(d.join("run/iter-000000003.ckpt")).unwrap();
     let body = good[52..].to_vec();
     let l = layout(&body);

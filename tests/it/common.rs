@@ -36,6 +36,14 @@ pub fn run_spec(dir: &Path, db: &str) -> Output {
         .expect("run xfer")
 }
 
+/// Asserts that a command succeeded, showing what it printed to stderr if
+/// not; returns that text.
+pub fn succeeded(out: &Output) -> String {
+    let said = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(out.status.success(), "{said}");
+    said
+}
+
 /// `xfer sql Q --db DB --csv` in `dir`: the CSV; the test fails if the query does.
 pub fn sql(dir: &Path, db: &str, q: &str) -> String {
     let (code, out, err) = call(dir, &["sql", q, "--db", db, "--csv"]);

@@ -38,11 +38,7 @@ fn a_run_started_natively_and_resumed_under_pinned_instruction_sets_is_refused_u
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join("spec.yaml"), spec(50, "native")).unwrap();
     let out = run(dir.path(), &[]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::succeeded(&out);
     // The budget is raised; the run resumes from its 50 checkpoint on "another node".
     std::fs::write(dir.path().join("spec.yaml"), spec(100, "native")).unwrap();
     let out = run(dir.path(), &PINNED);
@@ -63,11 +59,7 @@ fn a_run_started_natively_and_resumed_under_pinned_instruction_sets_is_refused_u
             ("XFER_ALLOW_MIXED_NUMERICS", "1"),
         ],
     );
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::succeeded(&out);
     let sigs = common::sql(
         dir.path(),
         "x.sqlite",
@@ -88,11 +80,7 @@ fn a_portable_run_is_bit_identical_whatever_the_callers_environment_sets() {
         let dir = tempfile::tempdir().unwrap();
         std::fs::write(dir.path().join("spec.yaml"), spec(100, "portable")).unwrap();
         let out = run(dir.path(), env);
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        common::succeeded(&out);
         got.push(common::sql(dir.path(), "x.sqlite", q));
     }
     assert_eq!(got[0], got[1]);

@@ -173,11 +173,7 @@ fn a_sweep_killed_at_27_points_resumes_identically_with_one_rerun() {
     let t0 = Instant::now();
     let out = common::run_spec(clean.path(), "x.sqlite");
     let clean_s = t0.elapsed();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::succeeded(&out);
     let want = contents(clean.path());
     assert!(
         want["curve_points"].len() >= 12 && want["evaluations"].len() == 6,
@@ -342,11 +338,7 @@ fn workers_that_finish_after_the_orchestrator_died_are_ingested_and_nothing_reru
         );
     }
     let rerun = common::run_spec(dir.path(), "x.sqlite");
-    assert!(
-        rerun.status.success(),
-        "{}",
-        String::from_utf8_lossy(&rerun.stderr)
-    );
+    common::succeeded(&rerun);
     let stderr = String::from_utf8_lossy(&rerun.stderr);
     assert!(
         stderr.contains("recovered from the job folders"),
@@ -412,11 +404,7 @@ fn journal_of(job: &Path) -> String {
 fn a_stopped_worker_is_killed_as_stalled_retried_and_the_run_equals_an_uninterrupted_one() {
     let clean = workspace_with(STALL_SPEC);
     let out = common::run_spec(clean.path(), "x.sqlite");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::succeeded(&out);
     let want = contents(clean.path());
 
     let dir = workspace_with(&format!("{STALL_SPEC}executor: {{ stall_timeout: 5 }}\n"));
@@ -622,11 +610,7 @@ fn a_spec_edit_asking_for_checkpoints_a_finished_run_never_wrote_makes_only_thos
         "{line}"
     );
     let out = common::run_spec(dir.path(), "x.sqlite");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::succeeded(&out);
     // It jumped over what it had: the checkpoints others were made from are the same files.
     for (p, ino) in &kept {
         assert_eq!(inode(p), *ino, "{} was rewritten", p.display());
@@ -673,11 +657,7 @@ fn a_spec_edit_asking_for_a_checkpoint_below_where_a_killed_run_got_makes_it_and
         "{line}"
     );
     let out = common::run_spec(dir.path(), "x.sqlite");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::succeeded(&out);
     assert_kept(&before, &contents(dir.path()), "killed, then edited");
     assert_same(&contents(dir.path()), &want, "killed, then edited");
 }
@@ -710,11 +690,7 @@ fn a_damaged_checkpoint_on_record_is_made_again_from_the_newest_one_that_verifie
     assert!(line.ends_with("(checkpoint @40 for direct seed 0 does not verify: made again in 20 iteration(s) from @20)"), "{line}");
     let ino20 = inode(&at20);
     let out = common::run_spec(dir.path(), "x.sqlite");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::succeeded(&out);
     assert!(
         String::from_utf8_lossy(&out.stdout).contains("1 job(s) ran"),
         "only the run: {}",
@@ -729,11 +705,7 @@ fn a_damaged_checkpoint_on_record_is_made_again_from_the_newest_one_that_verifie
     assert!(line.ends_with("(checkpoint @20 for tuned seed 0 does not verify: made again in 20 iteration(s) from scratch)"), "{line}");
     let ino40 = inode(&at40);
     let out = common::run_spec(dir.path(), "x.sqlite");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::succeeded(&out);
     assert_eq!(
         inode(&at40),
         ino40,
@@ -826,11 +798,7 @@ fn a_prefix_made_under_another_numeric_signature_is_refused_to_a_fine_tune_unles
     assert!(query(dir.path(), "SELECT COUNT(*) FROM checkpoints WHERE numerics <> (SELECT MIN(numerics) FROM checkpoints)")[0][0].as_deref() == Some("0"));
     // Here again, it runs and the sweep equals an uninterrupted one of the edited spec.
     let out = run_under(dir.path(), &[]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::succeeded(&out);
     assert_same(
         &contents(dir.path()),
         &want,
@@ -850,11 +818,7 @@ fn a_prefix_made_under_another_numeric_signature_is_refused_to_a_fine_tune_unles
             ("XFER_ALLOW_MIXED_NUMERICS", "1"),
         ],
     );
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::succeeded(&out);
     let said = query(
         allowed.path(),
         "SELECT stderr FROM attempts WHERE stderr LIKE '%though it was written under%'",

@@ -282,7 +282,8 @@ fn a_format_2_checkpoint_resumes_as_the_tch_run_it_was() {
 
 /// `src/rl/` imports one way: each module only from those before it in
 /// this order (the one `rl/mod.rs` states), so there is no cycle and `arch`
-/// is the leaf. `config`, `numerics` and `schedule` are the core crate's.
+/// is the leaf. What `rl/mod.rs` re-exports from the core crate
+/// (`config`, `checkpoint_file`, …) stands below all of them.
 #[test]
 fn rl_modules_import_only_from_those_below_them() {
     const ORDER: [&str; 13] = [
@@ -301,6 +302,15 @@ fn rl_modules_import_only_from_those_below_them() {
         "train",
     ];
     let dir = common::root().join("src/rl");
+    let root = std::fs::read_to_string(dir.join("mod.rs")).unwrap();
+    let core: Vec<&str> = root
+        .lines()
+        .find_map(|l| l.strip_prefix("pub use xfer_core::rl::{"))
+        .expect("rl/mod.rs re-exports the core's modules")
+        .trim_end_matches("};")
+        .split(", ")
+        .collect();
+    assert!(core.contains(&"config"), "{core:?}");
     let mut files: Vec<String> = std::fs::read_dir(&dir)
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
@@ -326,7 +336,7 @@ fn rl_modules_import_only_from_those_below_them() {
                 .split(|c: char| !(c.is_alphanumeric() || c == '_'))
                 .next()
                 .unwrap();
-            if target.is_empty() || ["config", "numerics", "schedule"].contains(&target) {
+            if target.is_empty() || core.contains(&target) {
                 continue;
             }
             let to = ORDER.iter().position(|m| *m == target).unwrap_or_else(|| {

@@ -40,11 +40,7 @@ const SMOKE_JOBS: usize = 30;
 fn smoke_sweep_runs_and_a_second_run_does_nothing() {
     let (dir, _) = workspace("experiments/smoke.yaml");
     let out = common::run_spec(dir.path(), "db/x.sqlite");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::succeeded(&out);
     assert!(
         String::from_utf8_lossy(&out.stdout).contains(&format!("{SMOKE_JOBS} job(s) ran")),
         "{}",
@@ -85,11 +81,7 @@ fn report_is_written_from_the_database(dir: &Path, db: &str) {
         .args(["report", "--db", db, "--out", "rep"])
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::succeeded(&out);
     let html = std::fs::read_to_string(dir.join("rep/report.html")).unwrap();
     let figures = [
         "direct_copy",
@@ -233,11 +225,7 @@ fn fewer_seeds_first_then_all_reuses_every_finished_job() {
         .args(["run", "spec.yaml", "--db", "x.sqlite", "--seeds", "0"])
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::succeeded(&out);
     assert!(
         String::from_utf8_lossy(&out.stdout).contains(&format!("{} job(s) ran", SMOKE_JOBS / 2)),
         "{}",
@@ -265,11 +253,7 @@ fn fewer_seeds_first_then_all_reuses_every_finished_job() {
         "{plan}"
     );
     let out = common::run_spec(d, "x.sqlite");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::succeeded(&out);
     assert!(
         String::from_utf8_lossy(&out.stdout).contains(&format!("{} job(s) ran", SMOKE_JOBS / 2)),
         "{}",
@@ -326,11 +310,7 @@ fn resume_after_kill_9_of_the_orchestrator_equals_an_uninterrupted_run() {
     );
     common::kill9(&mut child);
     let out = common::run_spec(dir.path(), "db/x.sqlite");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::succeeded(&out);
     assert_eq!(
         results(dir.path(), "db/x.sqlite"),
         results(clean.path(), "db/x.sqlite")
@@ -553,22 +533,14 @@ fn stages_in_reverse_dependency_order_plan_and_run() {
         .args(["plan", "spec.yaml", "--db", "x.sqlite"])
         .output()
         .unwrap();
-    assert!(
-        plan.status.success(),
-        "{}",
-        String::from_utf8_lossy(&plan.stderr)
-    );
+    common::succeeded(&plan);
     assert!(
         String::from_utf8_lossy(&plan.stdout).contains("to run: 3"),
         "{}",
         String::from_utf8_lossy(&plan.stdout)
     );
     let out = common::run_spec(dir.path(), "x.sqlite");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::succeeded(&out);
     assert!(String::from_utf8_lossy(&out.stdout).contains("3 job(s) ran"));
     assert_eq!(
         common::sql(dir.path(), "x.sqlite", "SELECT COUNT(*) FROM evaluations")
@@ -617,11 +589,7 @@ fn a_deleted_checkpoint_that_other_jobs_need_is_made_again_exactly() {
         "{plan}"
     );
     let out = common::run_spec(dir.path(), "db/x.sqlite");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::succeeded(&out);
     assert!(gone.exists());
     assert_eq!(
         results(dir.path(), "db/x.sqlite"),
@@ -734,11 +702,7 @@ impl Tmpfs {
             .arg(&self.0)
             .output()
             .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        common::succeeded(&out);
     }
 }
 
@@ -796,11 +760,7 @@ fn a_full_checkpoint_filesystem_stops_the_sweep_naming_it_and_the_rerun_finishes
     // Room again: one run finishes, and everything equals an uninterrupted run's.
     fs.resize("512m");
     let out = common::run_spec(d, "db.sqlite");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::succeeded(&out);
     let (clean, _) = workspace("experiments/smoke.yaml");
     assert!(common::run_spec(clean.path(), "db.sqlite").status.success());
     assert_eq!(results(d, "db.sqlite"), results(clean.path(), "db.sqlite"));
@@ -852,11 +812,7 @@ fn a_read_only_checkpoint_folder_stops_the_sweep_naming_it_and_the_rerun_finishe
     // Writable again: one run finishes, and everything equals an uninterrupted run's.
     fs.remount("rw");
     let out = common::run_spec(d, "db.sqlite");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::succeeded(&out);
     let (clean, _) = workspace("experiments/smoke.yaml");
     assert!(common::run_spec(clean.path(), "db.sqlite").status.success());
     assert_eq!(results(d, "db.sqlite"), results(clean.path(), "db.sqlite"));
@@ -885,11 +841,7 @@ fn a_database_folder_that_cannot_be_written_is_named_and_nothing_runs() {
     );
     fs.remount("rw");
     let out = common::run_spec(d, "db/x.sqlite");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::succeeded(&out);
 }
 
 /// One training run (about 10 s, four checkpoints) and an evaluation of it.
@@ -955,11 +907,7 @@ fn a_job_folder_deleted_while_its_job_runs_fails_that_job_naming_it_and_the_reru
         "the evaluation waiting on it never ran"
     );
     let out = common::run_spec(d, "db.sqlite");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::succeeded(&out);
     assert_eq!(results(d, "db.sqlite"), results(clean.path(), "db.sqlite"));
 }
 
@@ -974,11 +922,7 @@ fn integrity(db: &Path) -> String {
         .arg(db)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::succeeded(&out);
     String::from_utf8_lossy(&out.stdout).trim().to_owned()
 }
 
@@ -1024,11 +968,7 @@ fn a_full_database_filesystem_stops_the_sweep_naming_it_and_the_rerun_finishes_i
     // Room again: one run finishes, and everything equals an uninterrupted run's.
     std::fs::remove_file(&filler).unwrap();
     let out = common::run_spec(d, "db/x.sqlite");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::succeeded(&out);
     let (clean, _) = workspace("experiments/smoke.yaml");
     assert!(common::run_spec(clean.path(), "db.sqlite").status.success());
     // The jobs stopped when the store failed checkpointed where they were

@@ -240,11 +240,7 @@ fn sql(c: &Cluster, dir: &Path, q: &str) -> String {
         .args(["sql", q, "--db", "x.sqlite", "--csv"])
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::succeeded(&out);
     String::from_utf8(out.stdout).unwrap()
 }
 
@@ -281,11 +277,7 @@ fn local_results(c: &Cluster) -> BTreeMap<&'static str, String> {
         .args(["run", "spec.yaml", "--db", "x.sqlite"])
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::succeeded(&out);
     results(c, dir.path())
 }
 
@@ -319,11 +311,7 @@ fn a_sweep_through_slurm_equals_the_local_one_and_a_killed_orchestrator_reattach
 
     let dir = workspace(SPEC);
     let out = run_slurm(&c, dir.path());
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::succeeded(&out);
     assert_eq!(results(&c, dir.path()), want);
     let nodes = c
         .cmd("squeue")
@@ -355,7 +343,11 @@ fn a_sweep_through_slurm_equals_the_local_one_and_a_killed_orchestrator_reattach
         ),
         "no job started"
     );
-    std::thread::sleep(Duration::from_millis(500));
+    // Killed once a job has begun (its journal says so), well before it ends.
+    common::wait_until(
+        || common::journals_with(dir.path(), "\"started\"") > 0,
+        Duration::from_secs(60),
+    );
     let _ = child.kill();
     let _ = child.wait();
     let alive = squeue(&c, "pending,running");
@@ -364,11 +356,7 @@ fn a_sweep_through_slurm_equals_the_local_one_and_a_killed_orchestrator_reattach
         "the cluster jobs outlive the orchestrator"
     );
     let out = run_slurm(&c, dir.path());
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::succeeded(&out);
     submitted_once(&c, dir.path());
     assert_eq!(results(&c, dir.path()), want);
     let plan = xfer(&c, dir.path())
@@ -399,8 +387,12 @@ fn a_job_warned_of_its_time_limit_checkpoints_requeues_and_finishes_identically(
         Duration::from_secs(60)
     ));
     let id = squeue(&c, "running")[0];
-    // What Slurm sends `--signal=B:USR2@N` before the limit, sent now.
-    std::thread::sleep(Duration::from_millis(1500));
+    // What Slurm sends `--signal=B:USR2@N` before the limit, sent once the
+    // run is 100 of its 5000 iterations in (its first curve point).
+    common::wait_until(
+        || common::journals_with(dir.path(), "\"iteration\":100,") > 0,
+        Duration::from_secs(60),
+    );
     assert!(c
         .cmd("scancel")
         .args(["-b", "-s", "USR2", &id.to_string()])
@@ -408,11 +400,7 @@ fn a_job_warned_of_its_time_limit_checkpoints_requeues_and_finishes_identically(
         .unwrap()
         .success());
     let out = child.wait_with_output().unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::succeeded(&out);
     let log = std::fs::read_to_string(
         std::fs::read_dir(dir.path().join("ck"))
             .unwrap()
@@ -424,15 +412,12 @@ fn a_job_warned_of_its_time_limit_checkpoints_requeues_and_finishes_identically(
     )
     .unwrap();
     assert!(log.contains("requeueing"), "{log}");
-    let early = sql(
-        &c,
-        dir.path(),
-        "SELECT COUNT(*) FROM checkpoints WHERE iteration < 5000",
-    );
+    // It checkpointed where it was warned: a stop checkpoint, journaled as
+    // its own kind, which the results tables do not hold.
     assert_eq!(
-        early.lines().nth(1),
-        Some("1"),
-        "it checkpointed where it was warned: {early}"
+        common::journals_with(dir.path(), "\"stop_checkpoint\""),
+        1,
+        "{log}"
     );
     submitted_once(&c, dir.path());
     assert_eq!(
@@ -442,14 +427,7 @@ fn a_job_warned_of_its_time_limit_checkpoints_requeues_and_finishes_identically(
         Some(id.to_string().as_str()),
         "requeued under the same id"
     );
-    let mut got = results(&c, dir.path());
-    let mut want = want;
-    // The warned run has one checkpoint more (where it stopped); the rest is identical.
-    got.remove("checkpoints");
-    want.remove("checkpoints");
-    assert_eq!(got, want);
-    let last = "SELECT job_id, sha256 FROM checkpoints WHERE iteration = 5000";
-    assert_eq!(sql(&c, dir.path(), last), sql(&c, clean.path(), last));
+    assert_eq!(results(&c, dir.path()), want);
 }
 
 #[test]
@@ -464,16 +442,16 @@ fn a_cancelled_job_is_interrupted_and_rerun_and_a_failed_jobs_dependants_are_blo
         || !squeue(&c, "running").is_empty(),
         Duration::from_secs(60)
     ));
-    std::thread::sleep(Duration::from_millis(1000));
+    // Cancelled once the run has begun and made its first checkpoint.
+    common::wait_until(
+        || common::journals_with(dir.path(), "\"iteration\":100,") > 0,
+        Duration::from_secs(60),
+    );
     let out = xfer(&c, dir.path())
         .args(["cancel", "spec.yaml", "--db", "x.sqlite"])
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::succeeded(&out);
     assert!(String::from_utf8_lossy(&out.stdout).contains("cancelled 1 Slurm job(s)"));
     let out = child.wait_with_output().unwrap();
     assert_eq!(
@@ -498,11 +476,7 @@ fn a_cancelled_job_is_interrupted_and_rerun_and_a_failed_jobs_dependants_are_blo
         String::from_utf8_lossy(&plan.stdout)
     );
     let out = run_slurm(&c, dir.path());
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::succeeded(&out);
     assert_eq!(
         sql(&c, dir.path(), "SELECT COUNT(*) FROM evaluations")
             .lines()
@@ -524,7 +498,10 @@ fn a_cancelled_job_is_interrupted_and_rerun_and_a_failed_jobs_dependants_are_blo
         },
         Duration::from_secs(60)
     ));
-    std::thread::sleep(Duration::from_millis(500));
+    common::wait_until(
+        || common::journals_with(bad.path(), "\"started\"") > 0,
+        Duration::from_secs(60),
+    );
     unsafe { libc::kill(worker.unwrap() as i32, libc::SIGKILL) };
     let out = child.wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
@@ -714,18 +691,37 @@ fn a_lost_node_requeues_its_job_which_resumes_from_its_last_checkpoint_and_finis
     let want = results(&c, clean.path());
 
     let dir = workspace(spec);
+    // The stall limit well above the time Slurm takes to declare the node
+    // lost, so that it is the node's loss this test sees.
     let mut child = xfer(&c, dir.path())
-        .args(["run", "spec.yaml", "--db", "x.sqlite"])
+        .args([
+            "run",
+            "spec.yaml",
+            "--db",
+            "x.sqlite",
+            "--stall-timeout",
+            "600",
+        ])
         .args(SLURM)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
     let said = common::Said::collect(&mut child);
+    // Frozen the moment its first checkpoint is journaled, so that it cannot
+    // finish before the node is lost (a fast machine trains the rest in a second).
+    let needle = dir.path().display().to_string();
     assert!(
-        common::poll_every(
-            Duration::from_millis(100),
-            || !journaled_checkpoints(&only_journal(dir.path())).is_empty(),
+        common::poll(
+            || {
+                let seen = !journaled_checkpoints(&only_journal(dir.path())).is_empty();
+                if seen {
+                    for pid in common::workers_in(&needle) {
+                        unsafe { libc::kill(pid as i32, libc::SIGSTOP) };
+                    }
+                }
+                seen
+            },
             Duration::from_secs(120)
         ),
         "no checkpoint was journaled:\n{}",
@@ -811,10 +807,6 @@ fn a_lost_node_requeues_its_job_which_resumes_from_its_last_checkpoint_and_finis
     );
     // Once allowed, one run resumes it and finishes identically.
     let out = run_slurm(&c, strict.path());
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::succeeded(&out);
     assert_eq!(results(&c, strict.path()), want);
 }
