@@ -61,10 +61,13 @@ xfer_keep_build
 skipped="$here/target/tmp/skipped-faults.txt"
 rm -f "$skipped"
 status=0
-# cargo-nextest (on these machines) runs every test in its own process, all
-# of them sharing the cores, and prints each one's time; cargo test otherwise.
+# cargo-nextest (on these machines) runs every test in its own process and
+# prints each one's time; cargo test otherwise. Busy tests take one slot per
+# core, and the tests that wait on Slurm or PostgreSQL the two slots beyond
+# (.config/nextest.toml).
 if cargo nextest --version >/dev/null 2>&1; then
-    cargo nextest run --release --workspace --no-fail-fast "$@" || status=$?
+    cargo nextest run --release --workspace --no-fail-fast \
+        --test-threads "$(( $(nproc) + 2 ))" "$@" || status=$?
 else
     cargo test --release --workspace --no-fail-fast "$@" || status=$?
 fi

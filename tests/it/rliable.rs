@@ -10,12 +10,13 @@ use xfer_core::report::rliable::{
     bootstrap, bootstrap_pair, iqm, probability_of_improvement, Interval,
 };
 
-/// Both sides use 10 000 resamples. The Monte Carlo standard error of a
-/// bootstrap's 2.5th percentile is then about 0.03 σ, σ the statistic's
-/// spread (0.03–0.1 here), so 0.025 is several standard errors of the
-/// difference; P(a > b) also moves in steps of 1/(n_a n_b) per task.
+/// Both sides use 4 000 resamples. The Monte Carlo standard error of a
+/// bootstrap's 2.5th percentile is then about 0.05 σ, σ the statistic's
+/// spread (0.03–0.1 here), so at most 0.005 on each side and 0.007 for
+/// their difference: 0.025 is more than three and a half of those;
+/// P(a > b) also moves in steps of 1/(n_a n_b) per task.
 const CI_TOLERANCE: f64 = 0.025;
-const REPS: usize = 10_000;
+const REPS: usize = 4_000;
 
 /// Score tables (runs × tasks) with ties, skew and a constant column, like the report's.
 /// Scores as tasks × runs, one column per task.

@@ -31,6 +31,38 @@ fn results(dir: &Path, db: &str) -> String {
     .join("\n")
 }
 
+/// `results` of one uninterrupted run of experiments/smoke.yaml by this
+/// build of xfer, which the fault tests compare against. It is made once per
+/// build and kept in cargo's target tmp folder (a lock file makes parallel tests wait for
+/// the first), since every one of them would otherwise spend half a minute
+/// remaking the same run.
+fn clean_smoke() -> String {
+    use std::hash::{Hash, Hasher};
+    let (dir, file) = workspace("experiments/smoke.yaml");
+    let bin = std::fs::metadata(env!("CARGO_BIN_EXE_xfer")).unwrap();
+    let mut h = std::collections::hash_map::DefaultHasher::new();
+    std::fs::read(&file).unwrap().hash(&mut h);
+    (bin.len(), bin.modified().unwrap()).hash(&mut h);
+    let kept = Path::new(env!("CARGO_TARGET_TMPDIR"));
+    std::fs::create_dir_all(kept).unwrap();
+    let path = kept.join(format!("clean-smoke-{:016x}.txt", h.finish()));
+    let lock = std::fs::File::create(path.with_extension("lock")).unwrap();
+    // SAFETY: flock on a descriptor this function owns; released when `lock` closes.
+    assert_eq!(
+        unsafe { libc::flock(std::os::fd::AsRawFd::as_raw_fd(&lock), libc::LOCK_EX) },
+        0
+    );
+    if let Ok(text) = std::fs::read_to_string(&path) {
+        return text;
+    }
+    common::succeeded(&common::run_spec(dir.path(), "db.sqlite"));
+    let text = results(dir.path(), "db.sqlite");
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, &text).unwrap();
+    std::fs::rename(&tmp, &path).unwrap();
+    text
+}
+
 /// Jobs of the smoke spec: per seed 7 runs (2 scratch, 2 fine-tunes, the
 /// sim-to-real pair, the real-to-sim fine-tune) and 8 evaluations (4 direct
 /// copies, 2 reverse, 2 recording nets on left); two seeds.
@@ -288,10 +320,7 @@ fn fewer_seeds_first_then_all_reuses_every_finished_job() {
 
 #[test]
 fn resume_after_kill_9_of_the_orchestrator_equals_an_uninterrupted_run() {
-    let (clean, _) = workspace("experiments/smoke.yaml");
-    assert!(common::run_spec(clean.path(), "db/x.sqlite")
-        .status
-        .success());
+    let clean = clean_smoke();
 
     let (dir, _) = workspace("experiments/smoke.yaml");
     let mut child = common::xfer(dir.path())
@@ -311,10 +340,7 @@ fn resume_after_kill_9_of_the_orchestrator_equals_an_uninterrupted_run() {
     common::kill9(&mut child);
     let out = common::run_spec(dir.path(), "db/x.sqlite");
     common::succeeded(&out);
-    assert_eq!(
-        results(dir.path(), "db/x.sqlite"),
-        results(clean.path(), "db/x.sqlite")
-    );
+    assert_eq!(results(dir.path(), "db/x.sqlite"), clean);
     let stale = common::sql(
         dir.path(),
         "db/x.sqlite",
@@ -557,10 +583,7 @@ fn sigterm_to_a_worker_checkpoints_it_like_ctrl_c_and_the_rerun_finishes_identic
 
 #[test]
 fn a_deleted_checkpoint_that_other_jobs_need_is_made_again_exactly() {
-    let (clean, _) = workspace("experiments/smoke.yaml");
-    assert!(common::run_spec(clean.path(), "db/x.sqlite")
-        .status
-        .success());
+    let clean = clean_smoke();
     let (dir, _) = workspace("experiments/smoke.yaml");
     assert!(common::run_spec(dir.path(), "db/x.sqlite").status.success());
     // The 20-iteration checkpoints of the scratch runs serve `pretrain`.
@@ -591,10 +614,7 @@ fn a_deleted_checkpoint_that_other_jobs_need_is_made_again_exactly() {
     let out = common::run_spec(dir.path(), "db/x.sqlite");
     common::succeeded(&out);
     assert!(gone.exists());
-    assert_eq!(
-        results(dir.path(), "db/x.sqlite"),
-        results(clean.path(), "db/x.sqlite")
-    );
+    assert_eq!(results(dir.path(), "db/x.sqlite"), clean);
 }
 
 /// Holds `db` the way a user's sqlite3 session or notebook would: a read
@@ -622,8 +642,7 @@ reader.execute("COMMIT")
 fn a_database_held_by_a_reader_and_then_locked_by_another_process_is_waited_for() {
     use std::io::{BufRead, BufReader, Write};
     use std::process::Stdio;
-    let (clean, _) = workspace("experiments/smoke.yaml");
-    assert!(common::run_spec(clean.path(), "db.sqlite").status.success());
+    let clean = clean_smoke();
 
     let (dir, _) = workspace("experiments/smoke.yaml");
     let d = dir.path();
@@ -666,7 +685,7 @@ fn a_database_held_by_a_reader_and_then_locked_by_another_process_is_waited_for(
     let out = said.finish();
     assert!(status.success() && out.contains("is free again"), "{out}");
     // The reader's transaction is still open; the results are an uninterrupted run's.
-    assert_eq!(results(d, "db.sqlite"), results(clean.path(), "db.sqlite"));
+    assert_eq!(results(d, "db.sqlite"), clean);
     writeln!(to_holder).unwrap();
     assert!(holder.wait().unwrap().success());
 }
@@ -761,9 +780,8 @@ fn a_full_checkpoint_filesystem_stops_the_sweep_naming_it_and_the_rerun_finishes
     fs.resize("512m");
     let out = common::run_spec(d, "db.sqlite");
     common::succeeded(&out);
-    let (clean, _) = workspace("experiments/smoke.yaml");
-    assert!(common::run_spec(clean.path(), "db.sqlite").status.success());
-    assert_eq!(results(d, "db.sqlite"), results(clean.path(), "db.sqlite"));
+    let clean = clean_smoke();
+    assert_eq!(results(d, "db.sqlite"), clean);
     assert!(attempts() > before, "the rerun ran the stopped jobs");
 }
 
@@ -813,9 +831,8 @@ fn a_read_only_checkpoint_folder_stops_the_sweep_naming_it_and_the_rerun_finishe
     fs.remount("rw");
     let out = common::run_spec(d, "db.sqlite");
     common::succeeded(&out);
-    let (clean, _) = workspace("experiments/smoke.yaml");
-    assert!(common::run_spec(clean.path(), "db.sqlite").status.success());
-    assert_eq!(results(d, "db.sqlite"), results(clean.path(), "db.sqlite"));
+    let clean = clean_smoke();
+    assert_eq!(results(d, "db.sqlite"), clean);
 }
 
 #[test]
@@ -969,13 +986,9 @@ fn a_full_database_filesystem_stops_the_sweep_naming_it_and_the_rerun_finishes_i
     std::fs::remove_file(&filler).unwrap();
     let out = common::run_spec(d, "db/x.sqlite");
     common::succeeded(&out);
-    let (clean, _) = workspace("experiments/smoke.yaml");
-    assert!(common::run_spec(clean.path(), "db.sqlite").status.success());
+    let clean = clean_smoke();
     // The jobs stopped when the store failed checkpointed where they were
     // (as after Ctrl-C), as stop checkpoints, which are not results.
-    assert_eq!(
-        results(d, "db/x.sqlite"),
-        results(clean.path(), "db.sqlite")
-    );
+    assert_eq!(results(d, "db/x.sqlite"), clean);
     drop(fs);
 }
