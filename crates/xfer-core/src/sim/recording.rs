@@ -787,6 +787,88 @@ impl Header {
     }
 }
 
+/// The header: the first record that is not blank, read as CSV, naming
+/// the columns (`Header::read`). An error is its line and what is wrong.
+fn read_header(
+    records: &mut impl Iterator<Item = (usize, Result<csv::StringRecord, csv::Error>)>,
+) -> Result<Header, (usize, String)> {
+    for (line, record) in records {
+        match record {
+            Err(e) => return Err((line, format!("the header is not CSV: {e}"))),
+            Ok(r) if r.iter().all(str::is_empty) => continue,
+            Ok(r) => return Header::read(&r).map_err(|m| (1, m)),
+        }
+    }
+    Err((1, "the file is empty: no header and no rows".into()))
+}
+
+/// Why a row is refused, and whether reading goes on after it.
+#[derive(Debug, PartialEq)]
+enum Refused {
+    /// The row is left out; the rest is read (to report every problem).
+    Skip(String),
+    /// Nothing after it is read: a limit on the whole file is reached.
+    Stop(String),
+}
+
+/// What the rows read so far allow of the next one: each track's time goes
+/// forward, the whole recording spans at most `MAX_DURATION_S`, it has at
+/// most `MAX_TRACKS` tracks, and every position lies within the map's bounds.
+#[derive(Default)]
+struct Sequence {
+    /// Per track: its last timestamp, the line of it, and its last heading.
+    last: HashMap<String, (u64, usize, f64)>,
+    /// Earliest and latest timestamp so far, ms.
+    span: Option<(u64, u64)>,
+}
+
+impl Sequence {
+    /// A track's last heading: what a person standing still keeps.
+    fn heading(&self, id: &str) -> Option<f64> {
+        self.last.get(id).map(|l| l.2)
+    }
+
+    /// Takes `row` (on `line`) into the sequence, or says why not.
+    fn admit(&mut self, row: &Row, line: usize, bounds: Option<&Bounds>) -> Result<(), Refused> {
+        let (lo, hi) = self
+            .span
+            .map_or((row.timestamp_ms, row.timestamp_ms), |(lo, hi)| {
+                (lo.min(row.timestamp_ms), hi.max(row.timestamp_ms))
+            });
+        if hi - lo > MAX_DURATION_S * 1000 {
+            return Err(Refused::Skip(format!(
+                "`timestamp_ms` = {} makes the recording span {} s, over the limit of {MAX_DURATION_S} s (one day)",
+                row.timestamp_ms,
+                (hi - lo) / 1000
+            )));
+        }
+        if !self.last.contains_key(&row.track_id) && self.last.len() >= MAX_TRACKS {
+            return Err(Refused::Stop(format!(
+                "track {} is one more than the limit of {MAX_TRACKS} tracks",
+                row.track_id
+            )));
+        }
+        if let Some(b) = bounds.filter(|b| !b.contains(row.x, row.y)) {
+            return Err(Refused::Skip(format!(
+                "track {} at ({}, {}) lies outside the map bounds x {:?}, y {:?} of the intersection file",
+                row.track_id, row.x, row.y, b.x, b.y
+            )));
+        }
+        if let Some(&(t, at, _)) = self.last.get(&row.track_id) {
+            if row.timestamp_ms <= t {
+                return Err(Refused::Skip(format!(
+                    "time goes backwards: track {} has timestamp_ms {} here, after {} on line {at}",
+                    row.track_id, row.timestamp_ms, t
+                )));
+            }
+        }
+        self.last
+            .insert(row.track_id.clone(), (row.timestamp_ms, line, row.psi_rad));
+        self.span = Some((lo, hi));
+        Ok(())
+    }
+}
+
 /// Parses a tracks file; all problems, up to `MAX_PROBLEMS`, by line. With
 /// `bounds`, every row must lie inside them.
 pub fn parse_tracks(
@@ -827,44 +909,16 @@ pub fn parse_tracks(
             .unwrap_or(1) as usize;
         (line, r)
     });
-    let header = loop {
-        match records.next() {
-            None => {
-                return Err(vec![Problem {
-                    file: file.to_owned(),
-                    line: 1,
-                    col: None,
-                    message: "the file is empty: no header and no rows".into(),
-                }])
-            }
-            Some((line, Err(e))) => {
-                return Err(vec![Problem {
-                    file: file.to_owned(),
-                    line,
-                    col: None,
-                    message: format!("the header is not CSV: {e}"),
-                }])
-            }
-            Some((_, Ok(r))) if blank(&r) => continue,
-            Some((_, Ok(r))) => break r,
-        }
-    };
-    let header = match Header::read(&header) {
-        Ok(h) => h,
-        Err(message) => {
-            return Err(vec![Problem {
-                file: file.to_owned(),
-                line: 1,
-                col: None,
-                message,
-            }])
-        }
-    };
+    let header = read_header(&mut records).map_err(|(line, message)| {
+        vec![Problem {
+            file: file.to_owned(),
+            line,
+            col: None,
+            message,
+        }]
+    })?;
     let mut rows = Vec::new();
-    // Per track: its last timestamp, the line of it, and its last heading.
-    let mut last: HashMap<String, (u64, usize, f64)> = HashMap::new();
-    // Earliest and latest timestamp so far, ms.
-    let mut span: Option<(u64, u64)> = None;
+    let mut sequence = Sequence::default();
     let mut seen_rows = 0usize;
     for (line, record) in records {
         let fields = match record {
@@ -884,61 +938,21 @@ pub fn parse_tracks(
             );
             break;
         }
-        let heading = |id: &str| last.get(id).map(|l| l.2);
-        let row = match header.row(&fields, heading) {
+        let row = match header.row(&fields, |id| sequence.heading(id)) {
             Ok(row) => row,
             Err(m) => {
                 push(&mut problems, line, m);
                 continue;
             }
         };
-        let (lo, hi) = span.map_or((row.timestamp_ms, row.timestamp_ms), |(lo, hi)| {
-            (lo.min(row.timestamp_ms), hi.max(row.timestamp_ms))
-        });
-        if hi - lo > MAX_DURATION_S * 1000 {
-            push(
-                &mut problems,
-                line,
-                format!(
-                    "`timestamp_ms` = {} makes the recording span {} s, over the limit of {MAX_DURATION_S} s (one day)",
-                    row.timestamp_ms,
-                    (hi - lo) / 1000
-                ),
-            );
-            continue;
-        }
-        if !last.contains_key(&row.track_id) && last.len() >= MAX_TRACKS {
-            push(
-                &mut problems,
-                line,
-                format!(
-                    "track {} is one more than the limit of {MAX_TRACKS} tracks",
-                    row.track_id
-                ),
-            );
-            break;
-        }
-        if let Some(b) = bounds.filter(|b| !b.contains(row.x, row.y)) {
-            push(
-                &mut problems,
-                line,
-                format!("track {} at ({}, {}) lies outside the map bounds x {:?}, y {:?} of the intersection file", row.track_id, row.x, row.y, b.x, b.y),
-            );
-            continue;
-        }
-        if let Some(&(t, at, _)) = last.get(&row.track_id) {
-            if row.timestamp_ms <= t {
-                push(
-                    &mut problems,
-                    line,
-                    format!("time goes backwards: track {} has timestamp_ms {} here, after {} on line {at}", row.track_id, row.timestamp_ms, t),
-                );
-                continue;
+        match sequence.admit(&row, line, bounds) {
+            Ok(()) => rows.push(row),
+            Err(Refused::Skip(m)) => push(&mut problems, line, m),
+            Err(Refused::Stop(m)) => {
+                push(&mut problems, line, m);
+                break;
             }
         }
-        last.insert(row.track_id.clone(), (row.timestamp_ms, line, row.psi_rad));
-        span = Some((lo, hi));
-        rows.push(row);
     }
     if problems.is_empty() && rows.is_empty() {
         push(&mut problems, 1, "the file has a header but no rows".into());
@@ -1249,6 +1263,62 @@ mod tests {
 
     fn record(line: &str) -> csv::StringRecord {
         line.split(',').collect()
+    }
+
+    fn row(track: &str, t: u64, x: f64) -> Row {
+        Row {
+            track_id: track.into(),
+            frame_id: t / 100,
+            timestamp_ms: t,
+            agent_type: "car".into(),
+            x,
+            y: 0.0,
+            vx: 1.0,
+            vy: 0.0,
+            psi_rad: 0.25,
+            length: 4.0,
+            width: 2.0,
+        }
+    }
+
+    #[test]
+    fn a_sequence_keeps_each_tracks_time_going_forward_within_a_day_and_the_bounds() {
+        let bounds = Bounds {
+            x: [-10.0, 10.0],
+            y: [-10.0, 10.0],
+        };
+        let mut s = Sequence::default();
+        assert_eq!(s.admit(&row("1", 100, 0.0), 2, Some(&bounds)), Ok(()));
+        assert_eq!(s.admit(&row("2", 100, 1.0), 3, Some(&bounds)), Ok(()));
+        assert_eq!(s.heading("1"), Some(0.25));
+        match s.admit(&row("1", 100, 0.0), 4, Some(&bounds)) {
+            Err(Refused::Skip(m)) => assert!(m.contains("after 100 on line 2"), "{m}"),
+            other => panic!("{other:?}"),
+        }
+        match s.admit(&row("1", 200, 11.0), 5, Some(&bounds)) {
+            Err(Refused::Skip(m)) => assert!(m.contains("outside the map bounds"), "{m}"),
+            other => panic!("{other:?}"),
+        }
+        // A refused row changes nothing: track 1 is still at 100.
+        assert_eq!(s.admit(&row("1", 200, 1.0), 6, None), Ok(()));
+        let late = 100 + MAX_DURATION_S * 1000 + 1;
+        match s.admit(&row("2", late, 1.0), 7, None) {
+            Err(Refused::Skip(m)) => assert!(m.contains("over the limit of 86400 s"), "{m}"),
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn one_track_more_than_the_limit_stops_the_reading() {
+        let mut s = Sequence::default();
+        for i in 0..MAX_TRACKS {
+            s.last.insert(i.to_string(), (0, 1, 0.0));
+        }
+        assert_eq!(s.admit(&row("0", 100, 0.0), 2, None), Ok(()));
+        match s.admit(&row("new", 100, 0.0), 3, None) {
+            Err(Refused::Stop(m)) => assert!(m.contains("one more than the limit"), "{m}"),
+            other => panic!("{other:?}"),
+        }
     }
 
     #[test]
