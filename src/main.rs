@@ -1,6 +1,5 @@
 //! The `xfer` command line: parsing, dispatch, and printing errors.
 use std::path::PathBuf;
-use std::process::ExitCode;
 
 use clap::{Parser, Subcommand, ValueEnum};
 
@@ -999,7 +998,7 @@ fn report(db: &Location, out: &std::path::Path) -> Result<(), Error> {
     Ok(())
 }
 
-fn main() -> ExitCode {
+fn main() {
     let cli = Cli::parse();
     if !matches!(cli.command, Command::Worker { .. }) {
         // A closed stdout (`xfer plan … | head`) ends the process quietly, as
@@ -1043,13 +1042,31 @@ fn main() -> ExitCode {
             json,
         } => sql(&query, &db.db, csv, json),
         Command::Report { db, out } => report(&db.db, &out),
-        Command::Worker { file } => return ExitCode::from(xfer::worker::main(&file) as u8),
+        Command::Worker { file } => quick_exit(xfer::worker::main(&file)),
     };
     match result {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(()) => quick_exit(0),
         Err(e) => {
             eprintln!("{}", e.report());
-            ExitCode::from(e.exit_code() as u8)
+            quick_exit(e.exit_code())
         }
+    }
+}
+
+/// Ends the process once a command is done and everything it opened has been
+/// dropped (files closed, journals synced, the store's connections closed),
+/// without running libtorch's and SUMO's C++ static destructors, which write
+/// nothing and take about 75 ms of every process (a sweep starts one per
+/// job). C's buffered streams, which SUMO's messages go through, are flushed
+/// first.
+fn quick_exit(code: i32) -> ! {
+    use std::io::Write;
+    let _ = std::io::stdout().flush();
+    let _ = std::io::stderr().flush();
+    // SAFETY: fflush(NULL) flushes every C stream; _exit ends the process
+    // with no further code run in it. No Rust value is left to drop.
+    unsafe {
+        libc::fflush(std::ptr::null_mut());
+        libc::_exit(code)
     }
 }

@@ -195,6 +195,21 @@ fn now() -> String {
     format!("{}.{:03}", t.as_secs(), t.subsec_millis())
 }
 
+/// Closing the pool waits for its connections to close, so that a SQLite
+/// writer's last connection has folded the write-ahead log back into the
+/// database file before the run lock (`_lock`) is let go and the process ends:
+/// the database is then one file, whole, when `xfer` exits.
+impl Drop for Store {
+    fn drop(&mut self) {
+        match &self.pool {
+            Pool::Sqlite(pool) => self.rt.block_on(pool.close()),
+            Pool::Postgres(pool) => self.rt.block_on(pool.close()),
+            // Dropping the connection ends its session (and the run lock).
+            Pool::PostgresWriter(_) => {}
+        }
+    }
+}
+
 fn runtime() -> tokio::runtime::Runtime {
     tokio::runtime::Builder::new_current_thread()
         .enable_all()

@@ -84,13 +84,14 @@ impl Sumo {
             .lock()
             .unwrap_or_else(|poisoned| poisoned.into_inner());
         let f = Python::attach(|py| -> PyResult<Funcs> {
-            let lib = python::import(py, "libsumo")?;
-            let raw = python::import(py, "libsumo._libsumo")?;
+            let raw = python::import_libsumo(py)?;
             let get = |name: &str| -> PyResult<Py<PyAny>> { Ok(raw.getattr(name)?.unbind()) };
             if !*held {
                 let mut cmd = vec!["sumo".to_owned()];
                 cmd.extend_from_slice(args);
-                lib.getattr("start")?.call1((PyList::new(py, &cmd)?,))?;
+                // What `libsumo.start(cmd)` calls.
+                raw.getattr("simulation_start")?
+                    .call1((PyList::new(py, &cmd)?,))?;
             } else {
                 raw.getattr("simulation_load")?
                     .call1((PyList::new(py, args)?,))?;

@@ -57,3 +57,45 @@ pub fn import<'py>(py: Python<'py>, module: &str) -> PyResult<Bound<'py, PyModul
     }
     py.import(module)
 }
+
+/// libsumo's compiled module alone, `libsumo._libsumo`, without running the
+/// `libsumo` package's `__init__`: that imports traci, sumolib and numpy
+/// (about 0.2 s of a process's start, more than most evaluation jobs
+/// simulate), none of which xfer calls. The module is registered under its
+/// own name, so a later `import libsumo` (a Gymnasium user's) gets this
+/// same module. Errors raised by its functions are then `RuntimeError`s
+/// instead of traci's classes, with the same messages.
+pub fn import_libsumo(py: Python<'_>) -> PyResult<Bound<'_, PyModule>> {
+    const NAME: &str = "libsumo._libsumo";
+    // Puts the environment on `sys.path` and sets SUMO_HOME (the one thing
+    // of the package's `__init__` libsumo needs).
+    let sys = import(py, "sys")?;
+    let modules = sys.getattr("modules")?;
+    if let Ok(m) = modules
+        .call_method1("get", (NAME,))?
+        .cast_into::<PyModule>()
+    {
+        return Ok(m);
+    }
+    let util = py.import("importlib.util")?;
+    let package = util.call_method1("find_spec", ("libsumo",))?;
+    if package.is_none() {
+        return Err(pyo3::exceptions::PyImportError::new_err(format!(
+            "No module named 'libsumo' (looked in {} and on sys.path)",
+            site_packages().display()
+        )));
+    }
+    let locations = package.getattr("submodule_search_locations")?;
+    let finder = py.import("importlib.machinery")?.getattr("PathFinder")?;
+    let spec = finder.call_method1("find_spec", (NAME, locations))?;
+    if spec.is_none() {
+        return Err(pyo3::exceptions::PyImportError::new_err(
+            "the libsumo package has no compiled module _libsumo",
+        ));
+    }
+    let module = util.call_method1("module_from_spec", (&spec,))?;
+    spec.getattr("loader")?
+        .call_method1("exec_module", (&module,))?;
+    modules.set_item(NAME, &module)?;
+    Ok(module.cast_into::<PyModule>()?)
+}
