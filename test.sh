@@ -27,7 +27,7 @@ fi
 "$here/scripts/postgres_server.sh" install
 # Formatting (rustfmt.toml) and lints are part of passing, in both crates.
 cargo fmt --all --check
-cargo build --release --bins --quiet
+# Lints cover every target, the benches included (so they cannot rot unseen).
 cargo clippy --release --workspace --all-targets --quiet -- -D warnings
 # The core crate builds without libtorch and Python: nothing in its tree may
 # be tch, torch-sys or pyo3.
@@ -43,10 +43,14 @@ for crate in xfer-sim xfer-gym; do
         exit 1
     fi
 done
-# The benches compile here so they cannot rot unseen.
-cargo bench --no-run --quiet
-# Everything the tests run is compiled now, so the cache (scripts/setup.sh)
-# gets every dependency they need.
+# Everything the tests run, the binary included, is compiled here. The tests'
+# dev-dependencies turn on features of some shared ones (bitflags' `std`),
+# so `./xfer`'s own build (without them) needs a second set of compiled
+# dependencies: made only when the cache (scripts/setup.sh) is about to be
+# filled, so that it holds both.
+if xfer_build_cache_missing; then
+    cargo build --release --bins --quiet
+fi
 cargo test --release --workspace --no-run --quiet
 # The Gymnasium package (python/): built by maturin into its own target folder
 # (the extension's pyo3 is configured apart from the engine's, so sharing

@@ -67,6 +67,11 @@ if [ ! -d "$xfer_root/target/release" ] && [ -f "$build_cache/.complete" ]; then
   fi
 fi
 
+# Whether `xfer_keep_build` would fill the cache (none for this key yet).
+xfer_build_cache_missing() {
+  [ ! -f "$build_cache/.complete" ]
+}
+
 xfer_keep_build() {
   [ -f "$build_cache/.complete" ] || [ ! -d "$xfer_root/target/release" ] && return 0
   mkdir -p "$cache" 2>/dev/null && [ -w "$cache" ] || return 0

@@ -91,6 +91,7 @@ fn compare_on(t: &Trainer, batches: usize, what: &str) {
 
 #[test]
 fn the_gradient_equals_tch_autograd_on_real_batches() {
+    common::one_torch_thread();
     for task in [SumoTask::Right, SumoTask::Challenge] {
         let t = trained(&Task::Sumo(task), Backend::Rust, 150);
         assert!(
@@ -142,6 +143,7 @@ fn trained_noting_the_first_step(
 
 #[test]
 fn both_backends_learn_and_differ_only_by_rounding_at_first() {
+    common::one_torch_thread();
     let task = Task::Sumo(SumoTask::Right);
     let (rust, first) = trained_noting_the_first_step(&task, Backend::Rust, 100);
     let (tch, tch_first) = trained_noting_the_first_step(&task, Backend::Tch, 100);
@@ -191,6 +193,7 @@ fn both_backends_learn_and_differ_only_by_rounding_at_first() {
 /// keep their results.
 #[test]
 fn the_tch_step_equals_out_of_place_tensor_arithmetic_to_the_bit() {
+    common::one_torch_thread();
     use tch::{Device, Kind, Tensor};
     let mut t = trained(&Task::Sumo(SumoTask::Left2), Backend::Tch, 40);
     for _ in 0..3 {
@@ -256,6 +259,7 @@ fn the_tch_step_equals_out_of_place_tensor_arithmetic_to_the_bit() {
 /// prints how many elements differ at all.
 #[test]
 fn rmsprop_equals_torch_rmsprop_to_the_bit_where_defined_and_to_ulps_elsewhere() {
+    common::one_torch_thread();
     const STEPS: usize = 5;
     let dir = tempfile::tempdir().unwrap();
     let t = trained(&Task::Sumo(SumoTask::Right), Backend::Rust, 100);

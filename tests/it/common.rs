@@ -1,6 +1,6 @@
 //! What the integration tests share: the built `xfer` run in a folder, its
 //! store read back as CSV, a child's output waited on line by line, and a
-//! report opened in headless Chromium.
+//! report opened in headless Chromium, and libtorch held to one thread.
 use std::path::Path;
 use std::process::{Child, Command, Output};
 use std::time::{Duration, Instant};
@@ -8,6 +8,14 @@ use std::time::{Duration, Instant};
 /// The repository: specs, recordings and scripts the tests use as shipped.
 pub fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Runs this test's libtorch on one thread, as the product's `threads: 1`
+/// default does. libtorch's own default is a thread per core whose idle
+/// threads spin: on the suite's busy cores that turned a 20-second test into
+/// 170 seconds.
+pub fn one_torch_thread() {
+    tch::set_num_threads(1);
 }
 
 /// The built binary, to run in `dir`. `DATABASE_URL` is removed so that no

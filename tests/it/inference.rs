@@ -2,6 +2,7 @@
 //! copies, on grids from real SUMO episodes and the shipped recordings, and
 //! on every decision of real training runs: the same greedy action every
 //! time, and Q-values within 1e-5.
+use crate::common;
 use xfer::rl::config::DqnConfig;
 use xfer::rl::dqn::Trainer;
 use xfer::rl::inference::argmax;
@@ -105,6 +106,7 @@ fn recordings() -> Vec<Task> {
 
 #[test]
 fn every_grid_of_random_episodes_gets_the_action_and_q_values_of_tch() {
+    common::one_torch_thread();
     let mut grids = Vec::new();
     for task in Task::all_sumo().into_iter().chain(recordings()) {
         grids.extend(random_grids(&task, 2000, 5));
@@ -144,6 +146,7 @@ fn every_grid_of_random_episodes_gets_the_action_and_q_values_of_tch() {
 /// same, bit for bit, as when tch took the decisions.
 #[test]
 fn every_decision_of_training_runs_gets_the_action_of_tch() {
+    common::one_torch_thread();
     for task in [SumoTask::Right, SumoTask::Challenge] {
         let mut env = Intersection::new(task, SimParams::default()).unwrap();
         let mut t = Trainer::new(
@@ -172,6 +175,7 @@ fn every_decision_of_training_runs_gets_the_action_of_tch() {
 
 #[test]
 fn a_stale_copy_is_never_used_after_import_or_a_gradient_step() {
+    common::one_torch_thread();
     let grids = random_grids(&Task::Sumo(SumoTask::Left), 200, 1);
     let mut net = QNetwork::new(1);
     let before: Vec<[f32; 5]> = grids.iter().map(|g| net.q_values(g)).collect();

@@ -281,15 +281,9 @@ fn a_sweep_killed_at_27_points_resumes_identically_with_one_rerun() {
             .unwrap();
         let plan = String::from_utf8_lossy(&plan.stdout);
         assert!(plan.contains("to run: 0"), "{at:?}: {plan}");
-        let check = common::xfer(dir.path())
-            .args(["sql", "PRAGMA integrity_check", "--db", "x.sqlite", "--csv"])
-            .output()
-            .unwrap();
-        assert_eq!(
-            String::from_utf8_lossy(&check.stdout),
-            "integrity_check\nok\n",
-            "{at:?}"
-        );
+        let store = xfer::store::Store::open_reader(&dir.path().join("x.sqlite").into()).unwrap();
+        let check = store.query("PRAGMA integrity_check").unwrap();
+        assert_eq!(check.rows, [[Some("ok".to_owned())]], "{at:?}");
     }
     // The kills landed mid-sweep: most reruns had work left (a kill can land
     // just as the last evaluations finish, so not every one).
