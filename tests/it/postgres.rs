@@ -411,10 +411,14 @@ fn a_server_restart_during_a_sweep_is_waited_out_and_the_results_are_an_uninterr
     use std::time::Duration;
     let pg = Server::start();
     let (lite, post) = (workspace(), workspace());
-    let (code, _, err) = common::call(lite.path(), &["run", "smoke.yaml", "--db", "x.sqlite"]);
+    // One seed: a restart is the same fault whichever seed's jobs it lands in.
+    let (code, _, err) = common::call(
+        lite.path(),
+        &["run", "smoke.yaml", "--db", "x.sqlite", "--seeds", "0"],
+    );
     assert_eq!(code, 0, "{err}");
     let mut sweep = common::xfer(post.path())
-        .args(["run", "smoke.yaml", "--db", &pg.url])
+        .args(["run", "smoke.yaml", "--db", &pg.url, "--seeds", "0"])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()

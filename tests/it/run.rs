@@ -16,6 +16,20 @@ fn workspace(spec: &str) -> (tempfile::TempDir, PathBuf) {
     (dir, file)
 }
 
+/// experiments/smoke.yaml with its first seed only: 15 jobs of every stage
+/// kind, what the fault tests interrupt and compare with `clean_smoke()`. The
+/// second seed would only run each of those jobs once more.
+fn fault_workspace() -> (tempfile::TempDir, PathBuf) {
+    let (dir, file) = workspace("experiments/smoke.yaml");
+    let text = std::fs::read_to_string(&file).unwrap();
+    assert!(
+        text.contains("\nseeds: [0, 1]\n"),
+        "smoke.yaml's seeds changed"
+    );
+    std::fs::write(&file, text.replace("\nseeds: [0, 1]\n", "\nseeds: [0]\n")).unwrap();
+    (dir, file)
+}
+
 /// Everything a sweep stores as results, in a canonical order.
 fn results(dir: &Path, db: &str) -> String {
     [
@@ -31,14 +45,14 @@ fn results(dir: &Path, db: &str) -> String {
     .join("\n")
 }
 
-/// `results` of one uninterrupted run of experiments/smoke.yaml by this
+/// `results` of one uninterrupted run of `fault_workspace()`'s spec by this
 /// build of xfer, which the fault tests compare against. It is made once per
 /// build and kept in cargo's target tmp folder (a lock file makes parallel tests wait for
 /// the first), since every one of them would otherwise spend half a minute
 /// remaking the same run.
 fn clean_smoke() -> String {
     use std::hash::{Hash, Hasher};
-    let (dir, file) = workspace("experiments/smoke.yaml");
+    let (dir, file) = fault_workspace();
     let bin = std::fs::metadata(env!("CARGO_BIN_EXE_xfer")).unwrap();
     let mut h = std::collections::hash_map::DefaultHasher::new();
     std::fs::read(&file).unwrap().hash(&mut h);
@@ -322,7 +336,7 @@ fn fewer_seeds_first_then_all_reuses_every_finished_job() {
 fn resume_after_kill_9_of_the_orchestrator_equals_an_uninterrupted_run() {
     let clean = clean_smoke();
 
-    let (dir, _) = workspace("experiments/smoke.yaml");
+    let (dir, _) = fault_workspace();
     let mut child = common::xfer(dir.path())
         .args(["run", "spec.yaml", "--db", "db/x.sqlite"])
         .stderr(std::process::Stdio::null())
@@ -584,7 +598,7 @@ fn sigterm_to_a_worker_checkpoints_it_like_ctrl_c_and_the_rerun_finishes_identic
 #[test]
 fn a_deleted_checkpoint_that_other_jobs_need_is_made_again_exactly() {
     let clean = clean_smoke();
-    let (dir, _) = workspace("experiments/smoke.yaml");
+    let (dir, _) = fault_workspace();
     assert!(common::run_spec(dir.path(), "db/x.sqlite").status.success());
     // The 20-iteration checkpoints of the scratch runs serve `pretrain`.
     let q = "SELECT DISTINCT init_job FROM jobs WHERE init_iteration = 20 ORDER BY init_job";
@@ -593,7 +607,7 @@ fn a_deleted_checkpoint_that_other_jobs_need_is_made_again_exactly() {
         .skip(1)
         .map(str::to_owned)
         .collect();
-    assert_eq!(sources.len(), 4, "the scratch runs of 2 tasks × 2 seeds");
+    assert_eq!(sources.len(), 2, "the scratch runs of 2 tasks, one seed");
     let gone = dir
         .path()
         .join("checkpoints/smoke")
@@ -644,7 +658,7 @@ fn a_database_held_by_a_reader_and_then_locked_by_another_process_is_waited_for(
     use std::process::Stdio;
     let clean = clean_smoke();
 
-    let (dir, _) = workspace("experiments/smoke.yaml");
+    let (dir, _) = fault_workspace();
     let d = dir.path();
     let mut sweep = common::xfer(d)
         .args(["run", "spec.yaml", "--db", "db.sqlite"])
@@ -747,7 +761,7 @@ fn skipped(test: &str, why: &str) {
 
 #[test]
 fn a_full_checkpoint_filesystem_stops_the_sweep_naming_it_and_the_rerun_finishes_identically() {
-    let (dir, _) = workspace("experiments/smoke.yaml");
+    let (dir, _) = fault_workspace();
     let d = dir.path();
     // Room for about three checkpoints (1.8 MB each) of the sweep's dozens.
     let fs = match Tmpfs::mount(&d.join("checkpoints"), "6m") {
@@ -800,7 +814,7 @@ fn stored(dir: &Path, db: &str) -> String {
 
 #[test]
 fn a_read_only_checkpoint_folder_stops_the_sweep_naming_it_and_the_rerun_finishes_identically() {
-    let (dir, _) = workspace("experiments/smoke.yaml");
+    let (dir, _) = fault_workspace();
     let d = dir.path();
     let fs = match Tmpfs::mount(&d.join("checkpoints"), "512m") {
         Ok(fs) => fs,
@@ -837,7 +851,7 @@ fn a_read_only_checkpoint_folder_stops_the_sweep_naming_it_and_the_rerun_finishe
 
 #[test]
 fn a_database_folder_that_cannot_be_written_is_named_and_nothing_runs() {
-    let (dir, _) = workspace("experiments/smoke.yaml");
+    let (dir, _) = fault_workspace();
     let d = dir.path();
     let fs = match Tmpfs::mount(&d.join("db"), "64m") {
         Ok(fs) => fs,
@@ -947,7 +961,7 @@ fn integrity(db: &Path) -> String {
 fn a_full_database_filesystem_stops_the_sweep_naming_it_and_the_rerun_finishes_identically() {
     use std::io::Write;
     use std::process::Stdio;
-    let (dir, _) = workspace("experiments/smoke.yaml");
+    let (dir, _) = fault_workspace();
     let d = dir.path();
     let fs = match Tmpfs::mount(&d.join("db"), "16m") {
         Ok(fs) => fs,
