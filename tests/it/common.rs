@@ -59,6 +59,18 @@ pub fn sql(dir: &Path, db: &str, q: &str) -> String {
     out
 }
 
+/// SQLite's `PRAGMA integrity_check` of the database file `db`, read in this
+/// process ("ok" when whole).
+pub fn integrity(db: &Path) -> String {
+    let store = xfer::store::Store::open_reader(&db.to_path_buf().into()).unwrap();
+    let t = store.query("PRAGMA integrity_check").unwrap();
+    t.rows
+        .iter()
+        .map(|r| r[0].clone().unwrap_or_default())
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
 /// The project's Python environment (`./test.sh` installs it).
 pub fn python() -> std::path::PathBuf {
     let p = root().join(".venv/bin/python");

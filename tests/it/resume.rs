@@ -281,9 +281,11 @@ fn a_sweep_killed_at_27_points_resumes_identically_with_one_rerun() {
             .unwrap();
         let plan = String::from_utf8_lossy(&plan.stdout);
         assert!(plan.contains("to run: 0"), "{at:?}: {plan}");
-        let store = xfer::store::Store::open_reader(&dir.path().join("x.sqlite").into()).unwrap();
-        let check = store.query("PRAGMA integrity_check").unwrap();
-        assert_eq!(check.rows, [[Some("ok".to_owned())]], "{at:?}");
+        assert_eq!(
+            common::integrity(&dir.path().join("x.sqlite")),
+            "ok",
+            "{at:?}"
+        );
     }
     // The kills landed mid-sweep: most reruns had work left (a kill can land
     // just as the last evaluations finish, so not every one).

@@ -942,21 +942,6 @@ fn a_job_folder_deleted_while_its_job_runs_fails_that_job_naming_it_and_the_reru
     assert_eq!(results(d, "db.sqlite"), results(clean.path(), "db.sqlite"));
 }
 
-/// `PRAGMA integrity_check` by Python's sqlite3 (`xfer sql` runs no PRAGMA).
-fn integrity(db: &Path) -> String {
-    let python = common::python();
-    let out = Command::new(python)
-        .args([
-            "-c",
-            "import sqlite3, sys; print(sqlite3.connect(sys.argv[1]).execute('PRAGMA integrity_check').fetchone()[0])",
-        ])
-        .arg(db)
-        .output()
-        .unwrap();
-    common::succeeded(&out);
-    String::from_utf8_lossy(&out.stdout).trim().to_owned()
-}
-
 #[test]
 fn a_full_database_filesystem_stops_the_sweep_naming_it_and_the_rerun_finishes_identically() {
     use std::io::Write;
@@ -995,7 +980,7 @@ fn a_full_database_filesystem_stops_the_sweep_naming_it_and_the_rerun_finishes_i
             && out.contains("free space where the database lives"),
         "{out}"
     );
-    assert_eq!(integrity(&d.join("db/x.sqlite")), "ok");
+    assert_eq!(common::integrity(&d.join("db/x.sqlite")), "ok");
     // Room again: one run finishes, and everything equals an uninterrupted run's.
     std::fs::remove_file(&filler).unwrap();
     let out = common::run_spec(d, "db/x.sqlite");
