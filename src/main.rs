@@ -241,6 +241,12 @@ struct InteractionArgs {
     /// Draw each manoeuvre listed (its path, conflict zone and crossing lanes, as `xfer sim --render` draws them) into DIR/<id>.svg.
     #[arg(long, value_name = "DIR")]
     pictures: Option<PathBuf>,
+    /// Write tracks that sit far (a median over 10 m) from every lane centreline instead of refusing them.
+    #[arg(long)]
+    force: bool,
+    /// Hand the map to lanelet2 as it is, to diagnose it: no repairs, and the loader's messages as warnings instead of a refusal (lanelet2 may then crash, which xfer reports).
+    #[arg(long)]
+    unchecked: bool,
 }
 
 fn import_cmd(source: ImportSource) -> Result<(), Error> {
@@ -267,7 +273,10 @@ fn import_cmd(source: ImportSource) -> Result<(), Error> {
     if a.spec.is_some() && a.split.is_none() {
         return Err(xfer::import::ImportError::SpecNeedsSplit.into());
     }
-    let map = xfer::import::read_map(&a.map)?;
+    let map = xfer::import::read_map(&a.map, !a.unchecked)?;
+    for r in &map.repairs {
+        println!("{r}");
+    }
     for w in &map.warnings {
         eprintln!("warning: {w}");
     }
@@ -285,6 +294,14 @@ fn import_cmd(source: ImportSource) -> Result<(), Error> {
         map.lanelets.len()
     );
     print!("{}", xfer::import::describe(&candidates));
+    if !map.controlled() {
+        println!("\nnote: the map has no right-of-way or all-way-stop element, so the approaches come from geometry: each lanelet that enters a junction, stopping where it enters; the ego yields to all crossing traffic there (an uncontrolled junction)");
+    } else if candidates
+        .iter()
+        .any(|c| c.control.contains("no stop line"))
+    {
+        println!("\nnote: an approach marked `no stop line` yields but has none drawn: the ego stops where it enters the junction");
+    }
     if let Some(dir) = &a.pictures {
         println!();
         for (id, drawn) in xfer::import::pictures(&map, &candidates, dir)? {
@@ -316,7 +333,7 @@ fn import_cmd(source: ImportSource) -> Result<(), Error> {
             map: a.map.clone(),
             source,
         })?;
-    let written = xfer::import::write(&a.map, &map, &c, &a.tracks, &out, a.split)?;
+    let written = xfer::import::write(&a.map, &map, &c, &a.tracks, &out, a.split, a.force)?;
     if let (Some(spec), [train, test, ..]) = (&a.spec, written.as_slice()) {
         let source = format!("{} from {}", c.id, a.map.display());
         let text = xfer::import::section5_spec(spec, &train.yaml, &test.yaml, c.turn, &source);
@@ -333,13 +350,12 @@ fn import_cmd(source: ImportSource) -> Result<(), Error> {
     }
     for done in written {
         let r = &done.recording;
+        let (tracks, rows) = r.replayed();
         println!(
-            "\nwrote {}: {} from lanelet {}, {} tracks, {} rows, {:.0} s",
+            "\nwrote {}: {} from lanelet {}, {tracks} tracks, {rows} rows, {:.0} s",
             done.yaml.display(),
             c.turn.name(),
             c.approach,
-            r.tracks.len(),
-            r.rows(),
             r.end - r.start
         );
         if done.files.len() > 1 {
@@ -363,6 +379,41 @@ fn import_cmd(source: ImportSource) -> Result<(), Error> {
         );
         for n in &done.derived.notes {
             println!("  note: {n}");
+        }
+        let cov = &done.coverage;
+        println!(
+            "  {} of {} recorded vehicles that enter the conflict zone lie on a crossing lane for the {:.0} s before",
+            cov.on_lane,
+            cov.entering,
+            xfer::sim::coverage::LOOKBACK_S
+        );
+        if cov.share() < xfer::sim::coverage::WARN_BELOW {
+            let missed: Vec<String> = cov
+                .missed
+                .iter()
+                .map(|m| {
+                    let from = map
+                        .nearest(m.from)
+                        .map_or_else(String::new, |l| format!(" from lanelet {l}"));
+                    let off = if m.off_by.is_finite() {
+                        format!("{:.1} m off", m.off_by)
+                    } else {
+                        "against every lane near it".into()
+                    };
+                    format!(
+                        "track {} (enters at {:.1} s{from}, ({:.1}, {:.1}); {off})",
+                        m.track, m.enters_at, m.from.x, m.from.y
+                    )
+                })
+                .collect();
+            eprintln!(
+                "warning: {}: the TTC baseline sees {:.0}% of the vehicles that enter the conflict zone (under {:.0}%); missed: {}\n  (see them: xfer sim {} --episodes 0 --render-tracks all --render tracks.svg)",
+                done.yaml.display(),
+                100.0 * cov.share(),
+                100.0 * xfer::sim::coverage::WARN_BELOW,
+                missed.join(", "),
+                done.yaml.display()
+            );
         }
         if let Some((median, p90)) = done.fit {
             println!("  tracks sit {median:.2} m (median; 90%: {p90:.2} m) from the nearest lane centreline");
@@ -500,6 +551,13 @@ enum Command {
     /// `xfer run` does in each worker process; also by hand, or on a cluster).
     #[command(hide = true)]
     Worker { file: PathBuf },
+    /// Internal: reads a lanelet2 map for `xfer import` in a process of its own (JSON on stdout).
+    #[command(name = "lanelet2-read", hide = true)]
+    Lanelet2Read {
+        map: PathBuf,
+        #[arg(long)]
+        unchecked: bool,
+    },
 }
 
 fn pct(r: &Rate) -> String {
@@ -1043,6 +1101,9 @@ fn main() {
         } => sql(&query, &db.db, csv, json),
         Command::Report { db, out } => report(&db.db, &out),
         Command::Worker { file } => quick_exit(xfer::worker::main(&file)),
+        Command::Lanelet2Read { map, unchecked } => {
+            quick_exit(xfer::import::child_main(&map, !unchecked))
+        }
     };
     match result {
         Ok(()) => quick_exit(0),

@@ -70,12 +70,25 @@ Output (all coordinates [x, y] in metres, in that frame):
         "attributes": {str: str}       all the lanelet's tags
      }, ...],                          sorted by id
      "bounds": {"x": [min, max], "y": [min, max]},  over all points of the map
-     "errors": [str, ...],             lanelet2's loader messages
-     "warnings": [str, ...]}           this module's remarks (map far from the origin)
+     "errors": [str, ...],             lanelet2's loader messages that were not refused (none)
+     "repairs": [str, ...],            what `osm_repair` changed before lanelet2 read the map
+     "warnings": [str, ...]}           remarks: parts left out, loader messages about areas, a map far from the origin
+
+Before lanelet2 reads the map, `xfer_osm_repair.repair` (osm_repair.py) joins
+lanelet borders split into several ways and leaves out areas lanelet2 cannot
+read; what it cannot repair is refused. After the loader, its messages are
+looked at before anything is built on the map: a message about an area (xfer
+uses none) is a warning, any other refuses the map with the primitive's id and
+kind. Only then is the routing graph built. `load(path, progress)` calls
+`progress(stage, messages)` before each step, so that the process running it
+(`xfer lanelet2-read`, a child of `xfer import`) can say what lanelet2 was
+doing if it crashes.
 """
 import json
 import math
 import os
+import re
+import sys
 import tempfile
 import xml.etree.ElementTree as ET
 
@@ -83,6 +96,11 @@ import lanelet2
 import lanelet2.geometry as geo
 from lanelet2.core import AllWayStop, BasicPoint2d, ConstLanelet, RightOfWay, SpeedLimit, TrafficSign
 from lanelet2.traffic_rules import Locations, Participants
+
+try:
+    import xfer_osm_repair  # as `xfer lanelet2-read` registers osm_repair.py
+except ImportError:  # run by hand beside osm_repair.py
+    import osm_repair as xfer_osm_repair
 
 MAX_BYTES = 50 * 1024 * 1024
 # Projected coordinates beyond this are not a map in the INTERACTION frame.
@@ -198,19 +216,64 @@ def _stop_line_near_end(centerline2d, length, stop):
     return s >= length / 2 and length - s <= STOP_NEAR_END
 
 
-def _load_map(path):
+def _load_map(path, text=None):
+    """lanelet2's map and loader messages, of `path` or else of the repaired `text`."""
     projector = lanelet2.projection.UtmProjector(lanelet2.io.Origin(0.0, 0.0))
-    if path.endswith(".osm"):
+    if text is None and path.endswith(".osm"):
         return lanelet2.io.loadRobust(path, projector)
     # lanelet2 picks its parser by the file name's extension
     with tempfile.TemporaryDirectory() as tmp:
-        link = os.path.join(tmp, "map.osm")
-        os.symlink(os.path.abspath(path), link)
-        return lanelet2.io.loadRobust(link, projector)
+        name = os.path.join(tmp, "map.osm")
+        if text is None:
+            os.symlink(os.path.abspath(path), name)
+        else:
+            with open(name, "w", encoding="utf-8") as f:
+                f.write(text)
+        return lanelet2.io.loadRobust(name, projector)
 
 
-def load(path: str) -> str:
-    """The map at `path` as a JSON string (see the module docstring)."""
+PRIMITIVE = re.compile(r"primitive (-?\d+)")
+
+
+def _judge(path, messages, kinds):
+    """lanelet2's loader messages split into warnings (about areas) and refusals (the rest), each named."""
+    warnings, refused = [], []
+    for m in messages:
+        found = PRIMITIVE.search(m)
+        kind = kinds.get(int(found.group(1))) if found else None
+        if kind == "area":
+            warnings.append(f"lanelet2 could not read area {found.group(1)} ({m}): ignored, xfer does not use areas")
+        elif kind is not None:
+            refused.append(f"{kind} {found.group(1)}: {m}")
+        else:
+            refused.append(m)
+    if refused:
+        raise ValueError(
+            f"{path}: lanelet2 reported {len(refused)} problem(s) loading it that xfer cannot repair, "
+            "so its geometry cannot be trusted:\n  - " + "\n  - ".join(refused[:12])
+            + (f"\n  - ... and {len(refused) - 12} more" if len(refused) > 12 else "")
+            + "\n  (hint: a broken or hand-edited map; re-download it, or fix these primitives in JOSM)"
+        )
+    return warnings
+
+
+def _silent(stage, messages):
+    pass
+
+
+def stderr_progress(stage, messages):
+    """Progress for `xfer lanelet2-read`: one line a stage and a message, read by its parent."""
+    for m in messages:
+        sys.stderr.write("xfer-lanelet2 message: " + m.replace("\n", " ") + "\n")
+    sys.stderr.write("xfer-lanelet2 stage: " + stage + "\n")
+    sys.stderr.flush()
+
+
+def load(path: str, progress=_silent, checked=True) -> str:
+    """The map at `path` as a JSON string (see the module docstring). With
+    `checked` false (`xfer import --unchecked`, to diagnose a map) nothing is
+    repaired and the loader's messages are warnings: lanelet2 reads the map as
+    it is, and may crash on it."""
     path = os.fspath(path)
     if not os.path.exists(path):
         raise ValueError(f"{path}: no such file; give the path of an INTERACTION-dataset lanelet2 map (maps/*.osm)")
@@ -222,11 +285,28 @@ def load(path: str) -> str:
             f"{path}: {size / 1e6:.0f} MB, more than {MAX_BYTES // (1024 * 1024)} MB: this does not look like an intersection map "
             "(INTERACTION's maps are well under 1 MB); give the map of one intersection"
         )
+    progress("reading the OSM XML", [])
     _prescan(path)
+    progress("repairing split lanelet borders and unreadable areas", [])
+    fixed = xfer_osm_repair.repair(path) if checked else xfer_osm_repair.Repaired()
+    if fixed.problems:
+        raise ValueError(
+            f"{path}: {len(fixed.problems)} problem(s) that xfer cannot repair, so lanelet2 would misread the map:\n  - "
+            + "\n  - ".join(fixed.problems[:12])
+            + (f"\n  - ... and {len(fixed.problems) - 12} more" if len(fixed.problems) > 12 else "")
+            + "\n  (hint: every lanelet needs one left and one right border; ways of one border must meet end to end: join or fix them in JOSM)"
+        )
+    progress("loading the map with lanelet2.io.loadRobust", fixed.repairs + fixed.warnings)
     try:
-        lmap, errors = _load_map(path)
+        lmap, errors = _load_map(path, fixed.text)
     except RuntimeError as e:
         raise ValueError(f"{path}: lanelet2 cannot read it: {e}") from None
+    messages = _messages(errors)
+    progress("checking the loader's messages", messages)
+    if checked:
+        area_warnings = _judge(path, messages, fixed.kinds)
+    else:
+        area_warnings = [f"unchecked: lanelet2 said: {m}" for m in messages]
 
     lanelets = sorted(lmap.laneletLayer, key=lambda ll: ll.id)
     if not lanelets:
@@ -241,7 +321,7 @@ def load(path: str) -> str:
             f"{path}: its points project to absurd coordinates (beyond {MAX_COORD:.0e} m from lat/lon 0, or not finite); "
             "the map needs WGS84 lat/lon on every node, as INTERACTION's maps have (projected with UTM, origin lat/lon 0)"
         )
-    warnings = []
+    warnings = fixed.warnings + area_warnings
     nearest = min(math.hypot(x, y) for x, y in zip(xs, ys))
     if nearest > FAR_FROM_ORIGIN:
         warnings.append(
@@ -250,7 +330,9 @@ def load(path: str) -> str:
         )
 
     rules = lanelet2.traffic_rules.create(Locations.Germany, Participants.Vehicle)
+    progress("building the routing graph (lanelet2.routing.RoutingGraph)", [])
     graph = lanelet2.routing.RoutingGraph(lmap, rules)
+    progress("reading the regulatory elements, the successors and the conflicts", [])
 
     ids = {ll.id for ll in lanelets}
     yields, aws, row = set(), set(), {}
@@ -338,13 +420,13 @@ def load(path: str) -> str:
     result = {
         "lanelets": out,
         "bounds": {"x": [min(xs), max(xs)], "y": [min(ys), max(ys)]},
-        "errors": _messages(errors),
+        "errors": [],
+        "repairs": fixed.repairs,
         "warnings": warnings,
     }
     return json.dumps(result, allow_nan=False)
 
 
-if __name__ == "__main__":  # for trying it by hand: python lanelet2_map.py MAP.osm
-    import sys
+if __name__ == "__main__":  # for trying it by hand: PYTHONPATH=. python lanelet2_map.py MAP.osm
 
-    print(load(sys.argv[1]))
+    print(load(sys.argv[1], stderr_progress))

@@ -1,35 +1,47 @@
 //! `xfer import interaction`: an INTERACTION lanelet2 map (`.osm`) and its
 //! track files in, ready intersection files out. lanelet2 itself reads the
 //! map (projection, lanelet directions and centrelines, routing graph,
-//! regulatory elements) through the embedded CPython (`lanelet2_map.py`);
-//! `xfer_core::sim::lane_map` derives the intersection file from what it
+//! regulatory elements) through the embedded CPython (`lanelet2_map.py`), in a
+//! child process, after `osm_repair.py` has repaired what real maps contain
+//! (`reader`); `xfer_core::sim::lane_map` derives the intersection file from what it
 //! gives; the written files are then read back through the recording checks
 //! that every run uses.
-use std::ffi::CString;
+mod reader;
+
 use std::path::{Path, PathBuf};
 
-use pyo3::prelude::*;
+pub use reader::{child_main, read_map};
 
+use crate::sim::coverage::{self, Coverage};
 use crate::sim::env::Scene;
 use crate::sim::geometry::Vec2;
 use crate::sim::lane_map::{Candidate, Derived, LaneMap, LaneMapError, Turn};
 use crate::sim::recording::{self, Bounds, Recording, RecordingError};
 use crate::sim::render;
-use crate::sim::sumo::python;
 use crate::sim::SimParams;
-
-/// The reader, run inside the embedded interpreter.
-const READER: &str = include_str!("lanelet2_map.py");
 
 /// Tracks whose median distance to the nearest lane centreline is above this
 /// are reported: a wrong projection or the wrong map (m).
 pub const FIT_WARNING_M: f64 = 1.5;
+/// Tracks whose median distance to the nearest lane centreline is above
+/// this, far beyond any lane's width, are refused (unless `--force`): they
+/// belong to another map or another frame, and nothing can replay them (m).
+pub const FIT_ERROR_M: f64 = 10.0;
 
 /// What can go wrong importing.
 #[derive(Debug, thiserror::Error)]
 pub enum ImportError {
     #[error("{0}")]
     BadMap(String),
+    #[error("lanelet2 {how} while {stage}, reading the map {map}; xfer itself is unharmed and nothing was written{said}\n  (hint: lanelet2 cannot read this map as it is; the messages above are lanelet2's own, and the map's primitives they name are what to look at or fix in JOSM)", map = map.display(), said = if said.is_empty() { String::new() } else { format!("\n  what the reader said before:{said}") })]
+    Crashed {
+        map: PathBuf,
+        /// "crashed with signal 11 (Segmentation fault)".
+        how: String,
+        stage: String,
+        /// The loader's messages and the child's last lines, each on a line "\n  - …".
+        said: String,
+    },
     #[error("lanelet2 failed inside Python: {0}\n  (hint: run ./xfer or ./test.sh, which install lanelet2 into .venv)")]
     Python(String),
     #[error("the map reader gave data xfer cannot read: {0}")]
@@ -66,6 +78,13 @@ pub enum ImportError {
         #[source]
         source: RecordingError,
     },
+    #[error("the tracks {tracks} sit {median:.1} m from the lane centrelines of {map} (median; 90%: {p90:.1} m), far beyond any lane's width: they are not tracks of this map, or not in its frame; nothing was written\n  (hint: INTERACTION's tracks are in lanelet2's UtmProjector frame with origin lat = lon = 0: give the map of the same scenario; --force writes them anyway)", tracks = tracks.display(), map = map.display())]
+    OffMap {
+        tracks: PathBuf,
+        map: PathBuf,
+        median: f64,
+        p90: f64,
+    },
     #[error("the written intersection file does not pass the recording checks")]
     Check(#[source] RecordingError),
     #[error("cannot write {path}: {source}")]
@@ -83,38 +102,6 @@ impl ImportError {
             ImportError::Python(_) | ImportError::Schema(_) | ImportError::Write { .. }
         )
     }
-}
-
-/// Reads `map` through lanelet2.
-pub fn read_map(map: &Path) -> Result<LaneMap, ImportError> {
-    let json = Python::attach(|py| -> Result<String, ImportError> {
-        let py_err = |e: PyErr| {
-            if e.is_instance_of::<pyo3::exceptions::PyValueError>(py) {
-                ImportError::BadMap(e.value(py).to_string())
-            } else {
-                ImportError::Python(e.to_string())
-            }
-        };
-        python::import(py, "lanelet2").map_err(|e| ImportError::Python(e.to_string()))?;
-        let code = CString::new(READER).expect("no NUL in the reader");
-        let module = PyModule::from_code(py, &code, c"lanelet2_map.py", c"xfer_lanelet2_map")
-            .map_err(py_err)?;
-        let out = module
-            .getattr("load")
-            .and_then(|f| f.call1((map.to_string_lossy().into_owned(),)))
-            .map_err(py_err)?;
-        out.extract::<String>().map_err(py_err)
-    })?;
-    let m: LaneMap = serde_json::from_str(&json).map_err(|e| ImportError::Schema(e.to_string()))?;
-    if !m.errors.is_empty() {
-        return Err(ImportError::BadMap(format!(
-            "{}: lanelet2 reported {} problem(s) loading it, so its geometry cannot be trusted:\n  - {}\n  (hint: a broken or hand-edited map; re-download it)",
-            map.display(),
-            m.errors.len(),
-            m.errors.iter().take(8).cloned().collect::<Vec<_>>().join("\n  - ")
-        )));
-    }
-    Ok(m)
 }
 
 /// The rows of a scene's tracks files: the positions of its vehicles (not
@@ -155,7 +142,7 @@ fn track_points(files: &[PathBuf]) -> Result<(Vec<Vec2>, Bounds, [u64; 2]), Impo
     ];
     let vehicles = rows
         .iter()
-        .filter(|r| !is_person(&r.agent_type))
+        .filter(|r| coverage::is_vehicle(&r.agent_type))
         .map(|r| Vec2::new(r.x, r.y))
         .collect();
     Ok((
@@ -166,12 +153,6 @@ fn track_points(files: &[PathBuf]) -> Result<(Vec<Vec2>, Bounds, [u64; 2]), Impo
         },
         times,
     ))
-}
-
-/// Whether an `agent_type` is a pedestrian or cyclist (INTERACTION writes `pedestrian/bicycle`).
-fn is_person(agent_type: &str) -> bool {
-    let t = agent_type.to_ascii_lowercase();
-    t.contains("pedestrian") || t.contains("bicycle") || t.contains("cyclist")
 }
 
 /// The tracks files given, grouped into scenes: INTERACTION's
@@ -261,13 +242,13 @@ pub fn pictures(
 /// The candidates as a table for the terminal.
 pub fn describe(candidates: &[Candidate]) -> String {
     let mut s = format!(
-        "{:<18} {:<9} {:<21} {:>7}  lanelets\n",
+        "{:<18} {:<9} {:<28} {:>7}  lanelets\n",
         "manoeuvre", "approach", "control", "turn"
     );
     for c in candidates {
         let ids: Vec<String> = c.lanelets.iter().map(i64::to_string).collect();
         s.push_str(&format!(
-            "{:<18} {:<9} {:<21} {:>6.0}°  {}\n",
+            "{:<18} {:<9} {:<28} {:>6.0}°  {}\n",
             c.id,
             c.approach,
             c.control,
@@ -354,6 +335,8 @@ pub struct Imported {
     pub recording: Recording,
     /// The tracks files it replays (a vehicle file and its pedestrians).
     pub files: Vec<PathBuf>,
+    /// How many of the vehicles that enter the zone its crossing lanes see.
+    pub coverage: Coverage,
 }
 
 /// Derives and writes `out/<tracks stem>.yaml` for each scene (see `scenes`). With
@@ -370,6 +353,7 @@ pub fn write(
     tracks: &[PathBuf],
     out: &Path,
     split: Option<f64>,
+    force: bool,
 ) -> Result<Vec<Imported>, ImportError> {
     let mut stems = std::collections::BTreeSet::new();
     for scene in scenes(tracks) {
@@ -386,7 +370,7 @@ pub fn write(
         source,
     })?;
     let mut pending: Vec<(PathBuf, PathBuf)> = Vec::new();
-    let result = write_all(map_path, m, c, tracks, out, split, &mut pending);
+    let result = write_all(map_path, m, c, tracks, out, split, force, &mut pending);
     match result {
         Ok(done) => {
             for (tmp, path) in &pending {
@@ -426,13 +410,24 @@ fn write_all(
     tracks: &[PathBuf],
     out: &Path,
     split: Option<f64>,
+    force: bool,
     pending: &mut Vec<(PathBuf, PathBuf)>,
 ) -> Result<Vec<Imported>, ImportError> {
-    let clear_margin = SimParams::default().clear_margin;
+    let params = SimParams::default();
+    let clear_margin = params.clear_margin;
     let mut done = Vec::new();
     for scene in scenes(tracks) {
         let t = &scene[0];
         let (points, extent, [t0, t1]) = track_points(&scene)?;
+        let fit = m.fit(&points);
+        if let Some((median, p90)) = fit.filter(|(median, _)| *median > FIT_ERROR_M && !force) {
+            return Err(ImportError::OffMap {
+                tracks: t.clone(),
+                map: map_path.to_owned(),
+                median,
+                p90,
+            });
+        }
         let names: Vec<String> = scene
             .iter()
             .map(|t| {
@@ -442,8 +437,20 @@ fn write_all(
                 )
             })
             .collect();
+        let repaired = if m.repairs.is_empty() {
+            String::new()
+        } else {
+            format!(
+                "; the map repaired before lanelet2 read it: {}",
+                m.repairs
+                    .iter()
+                    .map(|r| r.trim_start_matches("repaired: "))
+                    .collect::<Vec<_>>()
+                    .join("; ")
+            )
+        };
         let source = format!(
-            "INTERACTION map {} with the tracks {}: {} from approach lanelet {} ({}), imported by `xfer import interaction`; outcomes from geometry (no labels)",
+            "INTERACTION map {} with the tracks {}: {} from approach lanelet {} ({}), imported by `xfer import interaction`; outcomes from geometry (no labels){repaired}",
             map_path.file_name().map_or_else(|| map_path.display().to_string(), |n| n.to_string_lossy().into_owned()),
             names.join(" and "),
             c.turn.name(),
@@ -499,12 +506,13 @@ fn write_all(
             pending.push((tmp.clone(), yaml));
             let recording = Recording::load(&tmp).map_err(ImportError::Check)?;
             recording
-                .fits(&SimParams::default())
+                .fits(&params)
                 .map_err(|e| ImportError::Short(format!("{name}.yaml: {e}")))?;
             done.push(Imported {
                 yaml: tmp,
-                fit: m.fit(&points),
+                fit,
                 derived: part,
+                coverage: coverage::coverage(&recording, params.lane_width),
                 recording,
                 files: scene.clone(),
             });

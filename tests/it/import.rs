@@ -47,13 +47,19 @@ fn left_map(dir: &Path, extra: &[&str]) -> (IntersectionFile, PathBuf) {
     let truth: IntersectionFile =
         serde_yaml::from_str(&std::fs::read_to_string(dir.join("truth/left.yaml")).unwrap())
             .unwrap();
+    (truth, draw(dir, "left.osm", extra))
+}
+
+/// The `left` network recorded into dir/cache (by `left_map`) drawn as the
+/// lanelet2 map dir/NAME, with the fixture writer's `extra` flags.
+fn draw(dir: &Path, name: &str, extra: &[&str]) -> PathBuf {
     let nets: Vec<PathBuf> = std::fs::read_dir(dir.join("cache/nets"))
         .unwrap()
         .map(|e| e.unwrap().path().join("net.net.xml"))
         .filter(|p| p.exists())
         .collect();
     assert_eq!(nets.len(), 1, "{nets:?}");
-    let map = dir.join("left.osm");
+    let map = dir.join(name);
     let script = common::root().join("tests/fixtures/sumo_to_lanelet2.py");
     let mut args = vec![
         script.to_string_lossy().into_owned(),
@@ -65,7 +71,7 @@ fn left_map(dir: &Path, extra: &[&str]) -> (IntersectionFile, PathBuf) {
     args.extend(extra.iter().map(|s| s.to_string()));
     let o = Command::new(common::python()).args(&args).output().unwrap();
     assert!(o.status.success(), "{}", text(&o));
-    (truth, map)
+    map
 }
 
 fn line(v: &[[f64; 2]]) -> Vec<Vec2> {
@@ -450,11 +456,16 @@ fn bad_maps_are_refused_with_what_is_wrong() {
     cases.push(("plain.osm", plain, "not a lanelet2 map"));
     // Not OSM at all.
     cases.push(("table.osm", "track_id,frame_id\n1,2\n".into(), "osm"));
-    // No right-of-way element: the stop line yields to nothing, so there is no controlled approach.
-    let no_row = strip_relations(&osm, "right_of_way");
+    // No right-of-way element and no junction: nothing to yield at.
+    let no_junction = std::fs::read_to_string(draw(
+        d,
+        "no_junction.osm",
+        &["--no-regulatory", "--no-junction"],
+    ))
+    .unwrap();
     cases.push((
         "no_rule.osm",
-        no_row,
+        no_junction,
         "no stop- or yield-controlled approach",
     ));
     for (name, body, expect) in cases {
@@ -569,4 +580,281 @@ fn strip_relations(osm: &str, which: &str) -> String {
         })
         .collect::<Vec<_>>()
         .join("\n")
+}
+
+/// The intersection file `xfer import` writes for `left` on `map` into dir/OUT/left.yaml, and its output.
+fn import_left(dir: &Path, map: &Path, out: &str, extra: &[&str]) -> (IntersectionFile, String) {
+    let map = map.to_string_lossy().into_owned();
+    let mut args = vec![
+        "import",
+        "interaction",
+        &map,
+        "--approach",
+        "left",
+        "--tracks",
+        "truth/left.csv",
+        "--out",
+        out,
+    ];
+    args.extend(extra);
+    let o = cached(dir, &args);
+    assert!(o.status.success(), "{}", text(&o));
+    let file = std::fs::read_to_string(dir.join(out).join("left.yaml")).unwrap();
+    (serde_yaml::from_str(&file).unwrap(), text(&o))
+}
+
+#[test]
+fn borders_split_into_ways_and_unreadable_areas_import_as_the_clean_map_does() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let (_, clean) = left_map(d, &[]);
+    let real = draw(d, "real.osm", &["--split-borders", "--broken-area"]);
+    let drawn = std::fs::read_to_string(&real).unwrap();
+    assert!(
+        drawn.matches("role=\"left\"").count() > drawn.matches("type=\"lanelet\"").count(),
+        "the fixture splits borders"
+    );
+
+    // Listed, with each repair and the area named.
+    let o = cached(d, &["import", "interaction", &real.to_string_lossy()]);
+    let s = text(&o);
+    assert!(o.status.success(), "{s}");
+    let repairs = s
+        .lines()
+        .filter(|l| l.starts_with("repaired: lanelet "))
+        .count();
+    assert!(repairs >= 8, "{s}");
+    for ways in ["from 2 ways", "from 3 ways", "from 4 ways"] {
+        assert!(s.contains(ways), "no `{ways}` in:\n{s}");
+    }
+    assert!(
+        s.contains("warning: area") && s.contains("3 outer rings") && s.contains("left out"),
+        "{s}"
+    );
+    assert!(
+        s.contains("-left ") && s.contains("yield (right of way)"),
+        "{s}"
+    );
+
+    // Imported, it is the clean map's intersection file, and says what was repaired.
+    let (want, _) = import_left(d, &clean, "clean", &[]);
+    let (got, out) = import_left(d, &real, "real", &[]);
+    // The same lines, though the split borders carry extra points (collinear: JOSM's split nodes).
+    let same = |a: &[[f64; 2]], b: &[[f64; 2]]| {
+        one_way(&line(a), &line(b)) < 0.01 && one_way(&line(b), &line(a)) < 0.01
+    };
+    assert_eq!(got.stop_line, want.stop_line);
+    assert!(
+        same(&got.ego_path, &want.ego_path),
+        "{:?}\n{:?}",
+        got.ego_path,
+        want.ego_path
+    );
+    assert!(
+        same(&got.conflict_zone, &want.conflict_zone),
+        "{:?}\n{:?}",
+        got.conflict_zone,
+        want.conflict_zone
+    );
+    assert_eq!(got.lanes.len(), want.lanes.len());
+    for (g, w) in got.lanes.iter().zip(&want.lanes) {
+        assert!(same(g, w), "{g:?}\n{w:?}");
+    }
+    assert_eq!(got.mask.len(), want.mask.len());
+    for (g, w) in got.mask.iter().zip(&want.mask) {
+        assert!(same(g, w), "{g:?}\n{w:?}");
+    }
+    assert!(
+        got.source.contains("repaired before lanelet2 read it"),
+        "{}",
+        got.source
+    );
+    assert!(
+        out.contains("recorded vehicles that enter the conflict zone"),
+        "{out}"
+    );
+}
+
+#[test]
+fn borders_that_cannot_be_repaired_are_refused_by_id_and_a_lanelet2_crash_is_reported() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    left_map(d, &[]);
+    // Ways that leave a gap, and a lanelet with no right border: refused before lanelet2 reads them.
+    for (flag, expect) in [
+        ("--unchained", "do not chain end to end"),
+        ("--no-right-border", "has no right border"),
+    ] {
+        let map = draw(d, &format!("{}.osm", &flag[2..]), &[flag]);
+        let o = cached(d, &["import", "interaction", &map.to_string_lossy()]);
+        let s = text(&o);
+        assert_eq!(o.status.code(), Some(2), "{flag}: {s}");
+        assert!(
+            s.contains(expect) && s.contains("lanelet 1057"),
+            "{flag}: {s}"
+        );
+    }
+    // Without xfer's checks, lanelet2's own routing graph crashes on the lanelet
+    // without a right border: the crash is the reader's process's, and xfer says so.
+    let map = draw(d, "crash.osm", &["--no-right-border"]);
+    let o = cached(
+        d,
+        &[
+            "import",
+            "interaction",
+            &map.to_string_lossy(),
+            "--unchecked",
+        ],
+    );
+    let s = text(&o);
+    assert_eq!(o.status.code(), Some(2), "never a signal: {s}");
+    assert!(
+        s.contains("lanelet2 crashed with signal")
+            && s.contains("routing graph")
+            && s.contains("right border"),
+        "{s}"
+    );
+}
+
+#[test]
+fn an_approach_merging_upstream_is_a_crossing_lane_and_every_vehicle_is_seen() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let (truth, _) = left_map(d, &[]);
+    let merged = draw(d, "merge.osm", &["--merge", MERGE_EDGE]);
+    let (got, out) = import_left(d, &merged, "merged", &[]);
+    // Both branches into the merged lane reach the junction as lanes of their own.
+    assert_eq!(got.lanes.len(), truth.lanes.len() + 1, "{:?}", got.lanes);
+    let line = out
+        .lines()
+        .find(|l| l.contains("recorded vehicles that enter the conflict zone"))
+        .unwrap_or_else(|| panic!("no coverage line in:\n{out}"));
+    let n: Vec<usize> = line
+        .split_whitespace()
+        .filter_map(|w| w.parse().ok())
+        .collect();
+    assert!(n[1] >= 3 && n[0] == n[1], "{line}\n{out}");
+    assert!(!out.contains("warning: "), "{out}");
+}
+
+/// The `left` task's incoming edge from the west, which the ego crosses first.
+const MERGE_EDGE: &str = "we_in";
+
+#[test]
+fn an_uncontrolled_junction_has_its_approaches_from_geometry() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let (_, map) = left_map(d, &[]);
+    // Stop lines kept, every right-of-way element gone (as INTERACTION's VA).
+    let bare = strip_relations(&std::fs::read_to_string(&map).unwrap(), "right_of_way");
+    std::fs::write(d.join("bare.osm"), bare).unwrap();
+    for name in ["bare.osm", "drawn.osm"] {
+        if name == "drawn.osm" {
+            draw(d, name, &["--no-regulatory"]);
+        }
+        let o = cached(d, &["import", "interaction", name]);
+        let s = text(&o);
+        assert!(o.status.success(), "{name}: {s}");
+        assert!(
+            s.contains("uncontrolled (from geometry)")
+                && s.contains("approaches come from geometry"),
+            "{name}: {s}"
+        );
+        // All three arms of the T enter the junction.
+        let approaches: std::collections::BTreeSet<&str> = s
+            .lines()
+            .filter(|l| l.contains("uncontrolled (from geometry)"))
+            .filter_map(|l| l.split_whitespace().nth(1))
+            .collect();
+        assert_eq!(approaches.len(), 3, "{name}: {s}");
+    }
+}
+
+#[test]
+fn tracks_far_off_the_map_are_refused_and_each_half_counts_its_own() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let (_, map) = left_map(d, &[]);
+    let map = map.to_string_lossy().into_owned();
+    // Every x moved 500 m east.
+    let csv = std::fs::read_to_string(d.join("truth/left.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header = lines.next().unwrap();
+    let x = header.split(',').position(|c| c == "x").unwrap();
+    let mut shifted = vec![header.to_owned()];
+    for l in lines {
+        let mut f: Vec<String> = l.split(',').map(str::to_owned).collect();
+        f[x] = format!("{}", f[x].parse::<f64>().unwrap() + 500.0);
+        shifted.push(f.join(","));
+    }
+    std::fs::write(d.join("truth/shifted.csv"), shifted.join("\n") + "\n").unwrap();
+    let args = |out: &'static str| {
+        vec![
+            "import".to_owned(),
+            "interaction".into(),
+            map.clone(),
+            "--approach".into(),
+            "left".into(),
+            "--tracks".into(),
+            "truth/shifted.csv".into(),
+            "--out".into(),
+            out.into(),
+        ]
+    };
+    let a = args("off");
+    let o = cached(d, &a.iter().map(String::as_str).collect::<Vec<_>>());
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(
+        text(&o).contains("far beyond any lane's width"),
+        "{}",
+        text(&o)
+    );
+    assert!(!d.join("off").exists(), "nothing written");
+    let mut a = args("forced");
+    a.push("--force".into());
+    let o = cached(d, &a.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(d.join("forced/shifted.yaml").exists());
+
+    // A split: each half prints its own tracks and rows, which add up to at least the whole.
+    let o = cached(
+        d,
+        &[
+            "import",
+            "interaction",
+            &map,
+            "--approach",
+            "left",
+            "--tracks",
+            "truth/left.csv",
+            "--out",
+            "halves",
+            "--split",
+            "0.5",
+        ],
+    );
+    let s = text(&o);
+    assert!(o.status.success(), "{s}");
+    let counts: Vec<(usize, usize)> = s
+        .lines()
+        .filter(|l| l.starts_with("wrote ") && l.contains(" tracks, "))
+        .map(|l| {
+            let before = |word: &str| -> usize {
+                let head = &l[..l.find(word).unwrap()];
+                head.rsplit(' ').next().unwrap().parse().unwrap()
+            };
+            (before(" tracks, "), before(" rows, "))
+        })
+        .collect();
+    assert_eq!(counts.len(), 2, "{s}");
+    assert_ne!(counts[0], counts[1], "{s}");
+    let whole = std::fs::read_to_string(d.join("truth/left.csv"))
+        .unwrap()
+        .lines()
+        .count()
+        - 1;
+    assert!(
+        counts[0].1 + counts[1].1 >= whole && counts[0].1 < whole,
+        "{counts:?} of {whole}\n{s}"
+    );
 }

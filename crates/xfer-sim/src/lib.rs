@@ -9,7 +9,7 @@
 //! This crate needs Python (libsumo through pyo3) but not libtorch: the
 //! engine (`xfer`) re-exports it as `xfer::sim`, and the Gymnasium package
 //! (`python/`) is built on it alone.
-pub use xfer_core::sim::{geometry, lane_map, outcome, params, recording, task};
+pub use xfer_core::sim::{coverage, geometry, lane_map, outcome, params, recording, task};
 use xfer_core::{rng, stats};
 
 pub mod env;

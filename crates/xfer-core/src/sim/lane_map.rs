@@ -6,8 +6,12 @@
 //! tested without Python.
 //!
 //! The rules, documented in docs/recordings.md:
-//! - an **approach** is a lanelet with a stop line that yields (a
-//!   `right_of_way` yield lanelet or an `all_way_stop` lanelet);
+//! - an **approach** is a lanelet that yields (a `right_of_way` yield
+//!   lanelet or an `all_way_stop` lanelet), stopping at its stop line, or
+//!   where it enters the junction when it has none; on a map with no
+//!   right-of-way or all-way-stop element at all (an uncontrolled junction),
+//!   every lanelet that enters the junction is one, stopping where it enters
+//!   (the approach is then "from geometry");
 //! - a **manoeuvre** follows the routing graph from the approach through the
 //!   lanelets that have conflicting lanelets (the junction) to the first one
 //!   that has none (the exit); it is left, right or straight by the turn
@@ -21,7 +25,10 @@
 //! - the **path** runs on through following lanelets until the ego can clear
 //!   the zone by its length plus the clear margin;
 //! - the **crossing lanes** are each conflicting lanelet chained back through
-//!   its predecessors (up to `LANE_BACK` m) and on through its successors;
+//!   every branch of its predecessors (a tree walked back up to `LANE_BACK`
+//!   m: each root-to-conflict path is one lane, so that two approaches that
+//!   merge upstream are both seen) and on through each of its successors;
+//!   a lane that lies wholly within another is dropped;
 //! - the **mask** is the ego's own lane (its lane's width about the approach
 //!   centreline) from `MASK_GAP` m before the stop line back through its
 //!   predecessors, up to `LANE_BACK` m: recorded cars there queue with the ego
@@ -39,6 +46,8 @@ pub const LANE_BACK: f64 = 100.0;
 /// The mask stops this far before the stop line, m, so that traffic
 /// crossing just beyond the line is never masked.
 pub const MASK_GAP: f64 = 0.5;
+/// At most this many branches back from one conflicting lanelet become crossing lanes.
+pub const MAX_BRANCHES: usize = 16;
 /// How far on past the zone the path runs beyond what clearing needs, m.
 pub const PATH_SLACK: f64 = 10.0;
 /// Sampling step along the path, m.
@@ -82,6 +91,9 @@ pub struct LaneMap {
     pub errors: Vec<String>,
     #[serde(default)]
     pub warnings: Vec<String>,
+    /// What was repaired in the map before lanelet2 read it ("repaired: lanelet 30019's right border from 3 ways ...").
+    #[serde(default)]
+    pub repairs: Vec<String>,
 }
 
 /// Left, right, straight on, or back (a U-turn).
@@ -121,7 +133,7 @@ pub struct Candidate {
 /// What can go wrong deriving an intersection file.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum LaneMapError {
-    #[error("the map has no stop- or yield-controlled approach: no lanelet that yields (a right_of_way yield lanelet or an all_way_stop lanelet) has a stop line\n  (hint: xfer imports unsignalised intersections whose approaches carry a stop_line and a right_of_way or all_way_stop regulatory element)")]
+    #[error("the map has no stop- or yield-controlled approach: no lanelet yields (a right_of_way yield lanelet or an all_way_stop lanelet), and none enters a junction (no lanelet has a conflicting lanelet after it)\n  (hint: xfer imports unsignalised intersections: approaches with a right_of_way or all_way_stop regulatory element, or, on a map without any, lanelets that enter a junction)")]
     NoApproach,
     #[error("no manoeuvre `{given}` here; the map offers: {offered}\n  (hint: pass one of them with --approach)")]
     UnknownCandidate { given: String, offered: String },
@@ -247,9 +259,60 @@ impl LaneMap {
         poly
     }
 
+    /// Whether the map has any right-of-way or all-way-stop element (a lanelet that yields).
+    pub fn controlled(&self) -> bool {
+        self.lanelets.iter().any(|l| l.yields || l.all_way_stop)
+    }
+
+    /// Where a lanelet enters the junction, as arc length: its end when a
+    /// lanelet after it has conflicts and it has none, its start when it has
+    /// conflicts itself.
+    fn entry_at(&self, l: &Lane) -> Option<f64> {
+        if !l.conflicting.is_empty() {
+            return Some(0.0);
+        }
+        l.following
+            .iter()
+            .filter_map(|f| self.lane(*f))
+            .any(|f| !f.conflicting.is_empty())
+            .then(|| length(&line(&l.centerline)))
+    }
+
+    /// Where the ego stops on an approach lanelet (arc length) and how it is
+    /// controlled, or None when the lanelet is no approach (see the module docs).
+    fn stop_of(&self, l: &Lane, controlled: bool) -> Option<(f64, &'static str)> {
+        if l.centerline.len() < 2 {
+            return None;
+        }
+        if !controlled {
+            // Lanelets inside the junction are no approach of an uncontrolled one.
+            return l
+                .conflicting
+                .is_empty()
+                .then(|| self.entry_at(l))
+                .flatten()
+                .map(|s| (s, "uncontrolled (from geometry)"));
+        }
+        if !(l.yields || l.all_way_stop) {
+            return None;
+        }
+        let (lined, unlined) = if l.all_way_stop {
+            ("all-way stop", "all-way stop, no stop line")
+        } else {
+            ("yield (right of way)", "yield, no stop line")
+        };
+        match Self::stop_at(l) {
+            Some(s) => Some((s, lined)),
+            None => self.entry_at(l).map(|s| (s, unlined)),
+        }
+    }
+
     /// Where the approach's stop line crosses its centreline, as arc length (the first crossing stop line).
     fn stop_at(l: &Lane) -> Option<f64> {
         let c = line(&l.centerline);
+        if l.stop_lines.is_empty() {
+            return None;
+        }
         l.stop_lines
             .iter()
             .filter_map(|s| crossing_at(&c, &line(s)))
@@ -265,19 +328,13 @@ impl LaneMap {
     /// Every manoeuvre from every controlled approach, in a stable order.
     pub fn candidates(&self) -> Vec<Candidate> {
         let mut out = Vec::new();
-        for a in self.lanelets.iter().filter(|l| {
-            (l.yields || l.all_way_stop) && !l.stop_lines.is_empty() && l.centerline.len() >= 2
-        }) {
-            let Some(s_stop) = Self::stop_at(a) else {
+        let controlled = self.controlled();
+        for a in &self.lanelets {
+            let Some((s_stop, control)) = self.stop_of(a, controlled) else {
                 continue;
             };
             let c = line(&a.centerline);
             let heading = direction_at(&c, s_stop);
-            let control = if a.all_way_stop {
-                "all-way stop"
-            } else {
-                "yield (right of way)"
-            };
             let mut found: Vec<(Turn, f64, Vec<i64>)> = Vec::new();
             self.walk(vec![a.id], !a.conflicting.is_empty(), &mut |chain| {
                 let exit = self.lane(*chain.last().expect("chain"));
@@ -344,6 +401,39 @@ impl LaneMap {
         }
     }
 
+    /// Every chain of lanelets that ends at `id` and reaches back through
+    /// its predecessors, one per branch, until `LANE_BACK` m lie behind `id`
+    /// or a lanelet has no predecessor (at most `MAX_BRANCHES` of them, the
+    /// branches of lower lanelet ids first).
+    fn branches_back(&self, preds: &BTreeMap<i64, Vec<i64>>, id: i64) -> Vec<Vec<i64>> {
+        let mut done = Vec::new();
+        let mut todo = vec![(vec![id], 0.0)];
+        while let Some((chain, back)) = todo.pop() {
+            let before: Vec<i64> = preds
+                .get(&chain[0])
+                .into_iter()
+                .flatten()
+                .copied()
+                .filter(|p| !chain.contains(p))
+                .collect();
+            if back >= LANE_BACK || chain.len() >= 12 || before.is_empty() {
+                done.push(chain);
+                if done.len() >= MAX_BRANCHES {
+                    break;
+                }
+                continue;
+            }
+            // Reversed onto the stack, so that the lowest id is walked first.
+            for p in before.into_iter().rev() {
+                let len = self.lane(p).map_or(0.0, |l| length(&line(&l.centerline)));
+                let mut c = vec![p];
+                c.extend(&chain);
+                todo.push((c, back + len));
+            }
+        }
+        done
+    }
+
     /// Picks a candidate by full id, or by a turn name when only one has it.
     pub fn choose(&self, given: &str) -> Result<Candidate, LaneMapError> {
         let all = self.candidates();
@@ -396,7 +486,9 @@ impl LaneMap {
             }
         }
         let approach = lanes[0];
-        let s_stop = Self::stop_at(approach).expect("candidates have a stop point");
+        let (s_stop, _) = self
+            .stop_of(approach, self.controlled())
+            .expect("candidates have a stop point");
         let ac = line(&approach.centerline);
         let mut path = slice(&ac, s_stop, length(&ac));
         for l in &lanes[1..] {
@@ -548,27 +640,40 @@ impl LaneMap {
             Vec::new()
         };
 
-        // Crossing lanes: each conflicting lanelet chained back and on.
-        let mut crossing_lanes = Vec::new();
+        // Crossing lanes: each conflicting lanelet chained back through every
+        // branch and on through each successor; a chain inside another is the same lane.
+        let mut chains: Vec<Vec<i64>> = Vec::new();
         for id in &conflicting {
-            let mut chain = vec![*id];
-            let mut back = 0.0;
-            while back < LANE_BACK && chain.len() < 12 {
-                let Some(p) = preds
-                    .get(&chain[0])
-                    .and_then(|v| v.iter().find(|p| !chain.contains(p)))
-                else {
-                    break;
-                };
-                back += self.lane(*p).map_or(0.0, |l| length(&line(&l.centerline)));
-                chain.insert(0, *p);
-            }
-            if let Some(next) = self
+            let ahead: Vec<i64> = self
                 .lane(*id)
-                .and_then(|l| l.following.first())
-                .filter(|n| !chain.contains(n))
-            {
-                chain.push(*next);
+                .map(|l| l.following.clone())
+                .unwrap_or_default();
+            for back in self.branches_back(&preds, *id) {
+                let mut onward: Vec<Vec<i64>> = ahead
+                    .iter()
+                    .filter(|n| !back.contains(n))
+                    .map(|n| {
+                        let mut c = back.clone();
+                        c.push(*n);
+                        c
+                    })
+                    .collect();
+                if onward.is_empty() {
+                    onward.push(back.clone());
+                }
+                chains.extend(onward);
+            }
+        }
+        let mut crossing_lanes = Vec::new();
+        for (i, chain) in chains.iter().enumerate() {
+            let within_another = chains.iter().enumerate().any(|(j, other)| {
+                j != i
+                    && other.len() >= chain.len()
+                    && other.windows(chain.len()).any(|w| w == chain.as_slice())
+                    && (other.len() > chain.len() || j < i)
+            });
+            if within_another {
+                continue;
             }
             let mut pts = Vec::new();
             for l in chain.iter().filter_map(|i| self.lane(*i)) {
@@ -624,6 +729,16 @@ impl LaneMap {
             conflicting: conflicting.into_iter().collect(),
             notes,
         })
+    }
+
+    /// The lanelet whose centreline lies nearest `p`.
+    pub fn nearest(&self, p: Vec2) -> Option<i64> {
+        self.lanelets
+            .iter()
+            .filter(|l| l.centerline.len() >= 2)
+            .map(|l| (l.id, project(&line(&l.centerline), p).0))
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(id, _)| id)
     }
 
     /// How far recorded positions sit from the nearest lane centreline: (median, 90th percentile), m.
@@ -729,6 +844,7 @@ mod tests {
             },
             errors: Vec::new(),
             warnings: Vec::new(),
+            repairs: Vec::new(),
         }
     }
 
@@ -882,11 +998,94 @@ mod tests {
     }
 
     #[test]
-    fn a_map_without_a_controlled_approach_says_so() {
+    fn a_map_without_right_of_way_elements_has_its_approaches_from_geometry() {
         let mut m = junction();
         m.lanelets[0].yields = false;
+        let c = m.candidates();
+        let ids: Vec<&str> = c.iter().map(|c| c.id.as_str()).collect();
+        // Every lanelet that enters the junction, none inside it.
+        assert_eq!(ids, ["1-left", "1-straight", "10-straight"]);
+        assert!(c
+            .iter()
+            .all(|c| c.control == "uncontrolled (from geometry)"));
+        // The approach without a stop line stops where it enters: the end of lanelet 1.
+        let d = m
+            .derive(&c[1], &["t.csv".into()], None, 1.0, String::new())
+            .unwrap();
+        assert_eq!(d.file.ego_path[0], [1.6, -7.2]);
+    }
+
+    #[test]
+    fn a_map_without_a_junction_has_no_approach() {
+        let mut m = junction();
+        m.lanelets[0].yields = false;
+        for l in &mut m.lanelets {
+            l.conflicting.clear();
+        }
         assert!(m.candidates().is_empty());
         assert_eq!(m.choose("left").unwrap_err(), LaneMapError::NoApproach);
+    }
+
+    #[test]
+    fn a_yield_lanelet_without_a_stop_line_stops_where_it_enters() {
+        let mut m = junction();
+        m.lanelets[0].stop_lines.clear();
+        let c = m.candidates();
+        assert_eq!(c.len(), 2);
+        assert_eq!(c[0].control, "yield, no stop line");
+    }
+
+    /// The junction with the eastbound road split 30 m before the junction
+    /// (10 → 13 → 11) and a second approach merging there (14, from the
+    /// south-west), drawn with the lower id as EP0's lanelet 30015 has it.
+    fn merge() -> LaneMap {
+        let mut m = junction();
+        m.lanelets[5] = lane(10, [-60.0, -1.6], [-37.2, -1.6], &[13], &[]);
+        m.lanelets
+            .push(lane(13, [-37.2, -1.6], [-7.2, -1.6], &[11], &[]));
+        m.lanelets
+            .push(lane(9, [-60.0, -25.0], [-37.2, -1.6], &[13], &[]));
+        m.lanelets.sort_by_key(|l| l.id);
+        m
+    }
+
+    #[test]
+    fn every_branch_that_merges_upstream_is_a_crossing_lane() {
+        let m = merge();
+        let c = m.choose("1-straight").unwrap();
+        let d = m
+            .derive(&c, &["t.csv".into()], None, 1.0, String::new())
+            .unwrap();
+        let starts: Vec<[f64; 2]> = d.file.lanes.iter().map(|l| l[0]).collect();
+        // Both the through lane from the west and the merging one, each timed separately.
+        assert_eq!(
+            starts,
+            [[-60.0, -25.0], [-60.0, -1.6]],
+            "{:?}",
+            d.file.lanes
+        );
+        for l in &d.file.lanes {
+            assert_eq!(
+                *l.last().unwrap(),
+                [60.0, -1.6],
+                "each on to the exit: {l:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_crossing_lane_leaving_by_two_successors_is_two_lanes() {
+        let mut m = junction();
+        // The eastbound junction lanelet leaves east (12) or turns north (15).
+        m.lanelets[6].following.push(15);
+        m.lanelets
+            .push(lane(15, [7.2, -1.6], [7.2, 50.0], &[], &[]));
+        let c = m.choose("1-straight").unwrap();
+        let d = m
+            .derive(&c, &["t.csv".into()], None, 1.0, String::new())
+            .unwrap();
+        let ends: Vec<[f64; 2]> = d.file.lanes.iter().map(|l| *l.last().unwrap()).collect();
+        assert_eq!(ends, [[60.0, -1.6], [7.2, 50.0]]);
     }
 
     #[test]

@@ -2,9 +2,11 @@
 //! simulators: what a task is and how it is named (`task`), the simulation
 //! parameters (`params`), how an episode ends (`outcome`), plane geometry
 //! (`geometry`), the recording format (`recording`), which the spec's
-//! validation reads, and intersection files derived from lane maps
-//! (`lane_map`). The simulators themselves are the engine's
+//! validation reads, intersection files derived from lane maps
+//! (`lane_map`), and how much of a recording's crossing traffic those
+//! files' lanes see (`coverage`). The simulators themselves are the engine's
 //! (`xfer::sim`).
+pub mod coverage;
 pub mod geometry;
 pub mod lane_map;
 pub mod outcome;

@@ -1180,6 +1180,19 @@ impl Recording {
     pub fn rows(&self) -> usize {
         self.tracks.iter().map(|t| t.samples.len()).sum()
     }
+
+    /// The tracks and rows the replay uses: those within the window (all of
+    /// them without one). One half of a split replays only its own.
+    pub fn replayed(&self) -> (usize, usize) {
+        let within = |t: &Track| {
+            t.samples
+                .iter()
+                .filter(|s| s.t >= self.start - 1e-9 && s.t <= self.end + 1e-9)
+                .count()
+        };
+        let counts: Vec<usize> = self.tracks.iter().map(within).filter(|n| *n > 0).collect();
+        (counts.len(), counts.iter().sum())
+    }
 }
 
 fn write_atomic(path: &Path, text: &str) -> Result<PathBuf, RecordingError> {
