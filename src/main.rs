@@ -232,10 +232,15 @@ struct InteractionArgs {
     /// Folder for the intersection files (one per tracks file, named after it).
     #[arg(long)]
     out: Option<PathBuf>,
-    /// Also split each tracks file in time: NAME-train.yaml replays the first FRACTION of it, NAME-test.yaml the rest.
+    /// A tracks file to test on (repeatable): imported whole, as NAME.yaml, like --tracks, and the
+    /// Section 5 spec evaluates every net trained on a --tracks recording on it too.
+    #[arg(long = "test-tracks", value_name = "CSV")]
+    test_tracks: Vec<PathBuf>,
+    /// Also split each --tracks file in time: NAME-train.yaml replays the first FRACTION of it, NAME-test.yaml the rest.
     #[arg(long, value_name = "FRACTION")]
     split: Option<f64>,
-    /// With --split: also write a spec that runs the paper's Section 5 on the first tracks file's train/test pair.
+    /// With --split or --test-tracks: also write a spec that runs the paper's Section 5 on every
+    /// train recording (the --tracks files, or their first parts) and every test recording.
     #[arg(long, value_name = "YAML")]
     spec: Option<PathBuf>,
     /// Draw each manoeuvre listed (its path, conflict zone and crossing lanes, as `xfer sim --render` draws them) into DIR/<id>.svg.
@@ -256,6 +261,7 @@ fn import_cmd(source: ImportSource) -> Result<(), Error> {
         let given: Vec<&str> = [
             ("--approach", a.approach.is_some()),
             ("--tracks", !a.tracks.is_empty()),
+            ("--test-tracks", !a.test_tracks.is_empty()),
             ("--split", a.split.is_some()),
             ("--spec", a.spec.is_some()),
         ]
@@ -270,7 +276,7 @@ fn import_cmd(source: ImportSource) -> Result<(), Error> {
     if let Some(f) = a.split.filter(|f| !(*f > 0.0 && *f < 1.0)) {
         return Err(xfer::import::ImportError::Split(f).into());
     }
-    if a.spec.is_some() && a.split.is_none() {
+    if a.spec.is_some() && a.split.is_none() && a.test_tracks.is_empty() {
         return Err(xfer::import::ImportError::SpecNeedsSplit.into());
     }
     let map = xfer::import::read_map(&a.map, !a.unchecked)?;
@@ -333,19 +339,45 @@ fn import_cmd(source: ImportSource) -> Result<(), Error> {
             map: a.map.clone(),
             source,
         })?;
-    let written = xfer::import::write(&a.map, &map, &c, &a.tracks, &out, a.split, a.force)?;
-    if let (Some(spec), [train, test, ..]) = (&a.spec, written.as_slice()) {
+    let files = xfer::import::TrackFiles {
+        tracks: &a.tracks,
+        test: &a.test_tracks,
+        split: a.split,
+        force: a.force,
+    };
+    let written = xfer::import::write(&a.map, &map, &c, &files, &out)?;
+    if let Some(spec) = &a.spec {
+        use xfer::import::Part;
+        let of = |p: Part| -> Vec<PathBuf> {
+            written
+                .iter()
+                .filter(|w| w.part == p)
+                .map(|w| w.yaml.clone())
+                .collect()
+        };
+        let trains = if a.split.is_some() {
+            of(Part::Train)
+        } else {
+            of(Part::Whole)
+        };
+        let tests = of(Part::Test);
         let source = format!("{} from {}", c.id, a.map.display());
-        let text = xfer::import::section5_spec(spec, &train.yaml, &test.yaml, c.turn, &source);
+        let text = xfer::import::section5_spec(spec, &trains, &tests, c.turn, &source);
         std::fs::write(spec, text).map_err(|source| Error::Write {
             path: spec.clone(),
             source,
         })?;
+        let names = |v: &[PathBuf]| {
+            v.iter()
+                .map(|p| p.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
         println!(
-            "wrote {}: the paper's Section 5 on {} and {}",
+            "wrote {}: the paper's Section 5, trained on {} and tested on {}",
             spec.display(),
-            train.yaml.display(),
-            test.yaml.display()
+            names(&trains),
+            names(&tests)
         );
     }
     for done in written {
@@ -593,23 +625,37 @@ fn sim(args: SimArgs) -> Result<(), Error> {
     let params = SimParams::default().with_overrides(set.iter().map(String::as_str))?;
     params.validate()?;
     // The tracks to draw, and in what words: read before the recording becomes an `Env`.
-    let mut tracks: Option<(Vec<Vec<Vec2>>, String)> = None;
+    // (every track's line, the span in words, the missed vehicles' lines)
+    type Drawn = (Vec<Vec<Vec2>>, String, Vec<Vec<Vec2>>);
+    let mut tracks: Option<Drawn> = None;
     let mut env: Box<dyn Env> = match (&task, render_tracks) {
         (Task::Recorded(r), Some(span)) => {
             let mut recorded = xfer::sim::open_recorded(r, params.clone())?;
             recorded.reset(derive_seed(seed, 0))?;
             let t0 = recorded.time();
             let t1 = t0 + params.max_steps as f64 * params.step_length;
-            tracks = Some(match span {
-                TrackSpan::Episode => (
-                    recorded.track_lines(t0, t1),
-                    format!("over episode 0 ({t0:.1} s to {t1:.1} s)"),
-                ),
+            let (t0, t1, span) = match span {
+                TrackSpan::Episode => (t0, t1, format!("over episode 0 ({t0:.1} s to {t1:.1} s)")),
                 TrackSpan::All => (
-                    recorded.track_lines(f64::NEG_INFINITY, f64::INFINITY),
+                    f64::NEG_INFINITY,
+                    f64::INFINITY,
                     "over the whole recording".to_owned(),
                 ),
-            });
+            };
+            // The vehicles the crossing lanes miss, marked (as `xfer import` counts them).
+            let recording = xfer::sim::recording::Recording::load(&r.file)
+                .map_err(xfer::sim::SimError::from)?;
+            let missed: std::collections::BTreeSet<String> =
+                xfer::sim::coverage::coverage(&recording, params.lane_width)
+                    .missed
+                    .into_iter()
+                    .map(|m| m.track)
+                    .collect();
+            tracks = Some((
+                recorded.track_lines(t0, t1),
+                span,
+                recorded.track_lines_where(t0, t1, |id| missed.contains(id)),
+            ));
             Box::new(recorded)
         }
         _ => xfer::sim::open(&task, params.clone())?,
@@ -623,9 +669,11 @@ fn sim(args: SimArgs) -> Result<(), Error> {
             ),
             None => format!("recording {task}: seed {seed}, first decision"),
         };
-        let overlay = tracks
-            .as_ref()
-            .map(|(lines, span)| render::Tracks { lines, span });
+        let overlay = tracks.as_ref().map(|(lines, span, missed)| render::Tracks {
+            lines,
+            span,
+            missed,
+        });
         let text = render::svg(
             &title,
             env.layout(),

@@ -61,7 +61,7 @@ pub enum ImportError {
     )]
     Split(f64),
     #[error(
-        "--spec needs --split: the Section 5 spec runs on a train/test pair (e.g. --split 0.5)"
+        "--spec needs test recordings: the Section 5 spec trains on the --tracks files and tests on others (e.g. --split 0.5, or --test-tracks vehicle_tracks_001.csv)"
     )]
     SpecNeedsSplit,
     #[error(
@@ -292,37 +292,120 @@ pub fn sim_task(turn: Turn) -> &'static str {
 /// Learning-curve points of the simulated runs of the Section 5 spec.
 const SIM_POINTS: &str = "[0, 100, 200, 300, 500, 700, 1000, 1500, 2000, 3000, 5000, 7000, 10000]";
 
-/// The paper's Section 5 on an imported train/test pair, as `experiments/full.yaml` runs it
-/// on the shipped recordings: sim-to-real (Fig. 5) and both real-to-sim findings.
-pub fn section5_spec(spec: &Path, train: &Path, test: &Path, turn: Turn, source: &str) -> String {
+/// The recording names of a Section 5 spec: `real_train` and `real_test` for
+/// one pair, else `real_` and each file's stem without INTERACTION's
+/// `vehicle_tracks_` (lowercase, `_` for anything but letters and digits:
+/// `real_000_train`), so that the report names each recording after its file.
+fn recording_names(files: &[PathBuf], single: &str) -> Vec<String> {
+    if files.len() == 1 {
+        return vec![single.to_owned()];
+    }
+    files
+        .iter()
+        .map(|f| {
+            let stem = f
+                .file_stem()
+                .map_or_else(|| single.to_owned(), |s| s.to_string_lossy().into_owned());
+            let stem = stem.strip_prefix("vehicle_tracks_").unwrap_or(&stem);
+            let plain: String = stem
+                .chars()
+                .map(|c| {
+                    if c.is_ascii_alphanumeric() {
+                        c.to_ascii_lowercase()
+                    } else {
+                        '_'
+                    }
+                })
+                .collect();
+            format!("real_{plain}")
+        })
+        .collect()
+}
+
+/// The paper's Section 5 on imported recordings, as `experiments/full.yaml` runs it on the
+/// shipped ones: sim-to-real (Fig. 5) and both real-to-sim findings. Every net trained on a
+/// train recording is evaluated on it and on every test recording, so the report shows each
+/// (train, test) pair.
+pub fn section5_spec(
+    spec: &Path,
+    trains: &[PathBuf],
+    tests: &[PathBuf],
+    turn: Turn,
+    source: &str,
+) -> String {
     let dir = spec
         .parent()
         .filter(|d| !d.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
-    let (train, test) = (relative_to(train, dir), relative_to(test, dir));
+    let (train_names, test_names) = (
+        recording_names(trains, "real_train"),
+        recording_names(tests, "real_test"),
+    );
+    let mut recordings = String::new();
+    for (name, file) in train_names
+        .iter()
+        .zip(trains)
+        .chain(test_names.iter().zip(tests))
+    {
+        recordings.push_str(&format!("  {name}: {}\n", relative_to(file, dir).display()));
+    }
     let task = sim_task(turn);
+    // One recording trained on: a stage without a variable (the spec the importer has always written).
+    let (over, rec, of) = if train_names.len() == 1 {
+        (String::new(), train_names[0].clone(), String::new())
+    } else {
+        (
+            format!("rec: [{}]", train_names.join(", ")),
+            "rec".to_owned(),
+            ", rec".to_owned(),
+        )
+    };
+    let each = |vars: &str| -> String {
+        let all: Vec<&str> = [vars, over.as_str()]
+            .into_iter()
+            .filter(|v| !v.is_empty())
+            .collect();
+        if all.is_empty() {
+            String::new()
+        } else {
+            format!("    for_each: {{ {} }}\n", all.join(", "))
+        }
+    };
+    let curve_on = std::iter::once(rec.as_str())
+        .chain(test_names.iter().map(String::as_str))
+        .collect::<Vec<_>>()
+        .join(", ");
+    let scratch_ref = if of.is_empty() {
+        "real_scratch".to_owned()
+    } else {
+        "\"real_scratch[rec]\"".to_owned()
+    };
+    let finetune_ref = format!("\"real_finetune[source{of}]\"");
+    let pairs = train_names.len() * test_names.len();
     format!(
         "# The paper's Section 5 (Real Data) on {source}, written by `xfer import interaction --spec`:\n\
-         # the `{task}` net pretrained in simulation, fine-tuned on the train recording against\n\
-         # training there from scratch, both evaluated on train and test (Fig. 5); the\n\
-         # recording-only net fine-tuned on simulated `{task}`, and the recording nets applied\n\
-         # directly to `{task}` (real-to-sim). Three seeds, so that the findings can be decided.\n\
+         # the `{task}` net pretrained in simulation, fine-tuned on each train recording against\n\
+         # training there from scratch, both evaluated on it and on every test recording (Fig. 5:\n\
+         # {pairs} train/test pair(s)); the recording-only nets fine-tuned on simulated `{task}`, and the\n\
+         # recording nets applied directly to `{task}` (real-to-sim). Three seeds, so that the findings\n\
+         # can be decided.\n\
          #   ./xfer run {spec} --db db/section5.sqlite && ./xfer report --db db/section5.sqlite\n\
-         recordings:\n  real_train: {train}\n  real_test: {test}\n\
+         recordings:\n{recordings}\
          seeds: [0, 1, 2]\n\
          defaults:\n  dqn: {{ eval_at: [0, 50, 100, 150, 200, 300, 400, 500, 700, 1000, 1500, 2000, 2500, 3000, 4000, 5000], eval_episodes: 100 }}\n\
          \x20 train: {{ checkpoint_every: 5000 }}\n  evaluate: {{ episodes: 200, seed: 0 }}\n\
          stages:\n\
          \x20 # Trained in simulation from scratch: the pretrained net, and the scratch curve for real-to-sim.\n\
          \x20 scratch:\n    for_each: {{ task: [{task}] }}\n    train: {{ task: task, iterations: 10000, dqn: {{ eval_at: {SIM_POINTS} }} }}\n\
-         \x20 real_finetune:\n    for_each: {{ source: [{task}] }}\n    train: {{ task: real_train, iterations: 5000, init: \"scratch[source]\", curve_on: [real_train, real_test] }}\n\
-         \x20 real_scratch:\n    train: {{ task: real_train, iterations: 5000, curve_on: [real_train, real_test] }}\n\
-         \x20 sim_from_real:\n    for_each: {{ target: [{task}] }}\n    train: {{ task: target, iterations: 10000, init: real_scratch, dqn: {{ eval_at: {SIM_POINTS} }} }}\n\
-         \x20 real_direct:\n    for_each: {{ source: [{task}] }}\n    evaluate: {{ model: \"real_finetune[source]\", task: source }}\n\
-         \x20 real_scratch_direct:\n    evaluate: {{ model: real_scratch, task: {task} }}\n",
+         \x20 real_finetune:\n{fe_source}    train: {{ task: {rec}, iterations: 5000, init: \"scratch[source]\", curve_on: [{curve_on}] }}\n\
+         \x20 real_scratch:\n{fe_rec}    train: {{ task: {rec}, iterations: 5000, curve_on: [{curve_on}] }}\n\
+         \x20 sim_from_real:\n{fe_target}    train: {{ task: target, iterations: 10000, init: {scratch_ref}, dqn: {{ eval_at: {SIM_POINTS} }} }}\n\
+         \x20 real_direct:\n{fe_source}    evaluate: {{ model: {finetune_ref}, task: source }}\n\
+         \x20 real_scratch_direct:\n{fe_rec}    evaluate: {{ model: {scratch_ref}, task: {task} }}\n",
         spec = spec.display(),
-        train = train.display(),
-        test = test.display(),
+        fe_source = each(&format!("source: [{task}]")),
+        fe_target = each(&format!("target: [{task}]")),
+        fe_rec = each(""),
     )
 }
 
@@ -337,6 +420,31 @@ pub struct Imported {
     pub files: Vec<PathBuf>,
     /// How many of the vehicles that enter the zone its crossing lanes see.
     pub coverage: Coverage,
+    /// Which part of a tracks file it replays, and what the Section 5 spec makes of it.
+    pub part: Part,
+}
+
+/// Which part of its tracks file a written intersection file replays.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Part {
+    /// All of a `--tracks` file (trained on by a Section 5 spec with `--test-tracks`).
+    Whole,
+    /// The first part of a `--tracks` file split in time.
+    Train,
+    /// The rest of a split `--tracks` file, or all of a `--test-tracks` file.
+    Test,
+}
+
+/// The tracks files to import and how.
+pub struct TrackFiles<'a> {
+    /// `--tracks`: one intersection file each, or a train/test pair with `split`.
+    pub tracks: &'a [PathBuf],
+    /// `--test-tracks`: one intersection file each, whole, for testing.
+    pub test: &'a [PathBuf],
+    /// The train fraction of a split in time.
+    pub split: Option<f64>,
+    /// Write tracks that sit far off the map (`--force`).
+    pub force: bool,
 }
 
 /// Derives and writes `out/<tracks stem>.yaml` for each scene (see `scenes`). With
@@ -350,13 +458,11 @@ pub fn write(
     map_path: &Path,
     m: &LaneMap,
     c: &Candidate,
-    tracks: &[PathBuf],
+    files: &TrackFiles,
     out: &Path,
-    split: Option<f64>,
-    force: bool,
 ) -> Result<Vec<Imported>, ImportError> {
     let mut stems = std::collections::BTreeSet::new();
-    for scene in scenes(tracks) {
+    for scene in scenes(files.tracks).into_iter().chain(scenes(files.test)) {
         let stem = scene[0]
             .file_stem()
             .map_or_else(|| "tracks".into(), |s| s.to_string_lossy().into_owned());
@@ -370,7 +476,7 @@ pub fn write(
         source,
     })?;
     let mut pending: Vec<(PathBuf, PathBuf)> = Vec::new();
-    let result = write_all(map_path, m, c, tracks, out, split, force, &mut pending);
+    let result = write_all(map_path, m, c, files, out, &mut pending);
     match result {
         Ok(done) => {
             for (tmp, path) in &pending {
@@ -407,16 +513,21 @@ fn write_all(
     map_path: &Path,
     m: &LaneMap,
     c: &Candidate,
-    tracks: &[PathBuf],
+    files: &TrackFiles,
     out: &Path,
-    split: Option<f64>,
-    force: bool,
     pending: &mut Vec<(PathBuf, PathBuf)>,
 ) -> Result<Vec<Imported>, ImportError> {
     let params = SimParams::default();
     let clear_margin = params.clear_margin;
+    let force = files.force;
     let mut done = Vec::new();
-    for scene in scenes(tracks) {
+    let given = scenes(files.tracks)
+        .into_iter()
+        .map(|s| (s, files.split))
+        .chain(scenes(files.test).into_iter().map(|s| (s, None)));
+    let n_train = scenes(files.tracks).len();
+    for (k, (scene, split)) in given.enumerate() {
+        let for_test = k >= n_train;
         let t = &scene[0];
         let (points, extent, [t0, t1]) = track_points(&scene)?;
         let fit = m.fit(&points);
@@ -480,17 +591,21 @@ fn write_all(
             map_path.display(),
             c.id
         );
-        let parts: Vec<(String, Option<[u64; 2]>)> = match split {
-            None => vec![(stem.clone(), None)],
+        let parts: Vec<(String, Option<[u64; 2]>, Part)> = match split {
+            None => vec![(
+                stem.clone(),
+                None,
+                if for_test { Part::Test } else { Part::Whole },
+            )],
             Some(f) => {
                 let mid = t0 + ((t1 - t0) as f64 * f).round() as u64;
                 vec![
-                    (format!("{stem}-train"), Some([t0, mid])),
-                    (format!("{stem}-test"), Some([mid, t1])),
+                    (format!("{stem}-train"), Some([t0, mid]), Part::Train),
+                    (format!("{stem}-test"), Some([mid, t1]), Part::Test),
                 ]
             }
         };
-        for (name, window) in parts {
+        for (name, window, part_of) in parts {
             let mut part = derived.clone();
             part.file.window = window;
             let (yaml, tmp) = (
@@ -515,6 +630,7 @@ fn write_all(
                 coverage: coverage::coverage(&recording, params.lane_width),
                 recording,
                 files: scene.clone(),
+                part: part_of,
             });
         }
     }

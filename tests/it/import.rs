@@ -858,3 +858,82 @@ fn tracks_far_off_the_map_are_refused_and_each_half_counts_its_own() {
         "{counts:?} of {whole}\n{s}"
     );
 }
+
+#[test]
+fn several_tracks_files_train_and_test_and_the_section5_spec_uses_every_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let (_, map) = left_map(d, &[]);
+    for (name, seed) in [("second", "2"), ("third", "3")] {
+        let out = format!("truth/{name}.yaml");
+        let o = cached(
+            d,
+            &["record", "--out", &out, "--seed", seed, "--seconds", "50"],
+        );
+        assert!(o.status.success(), "{}", text(&o));
+    }
+    let o = cached(
+        d,
+        &[
+            "import",
+            "interaction",
+            &map.to_string_lossy(),
+            "--approach",
+            "left",
+            "--tracks",
+            "truth/left.csv",
+            "--tracks",
+            "truth/second.csv",
+            "--test-tracks",
+            "truth/third.csv",
+            "--out",
+            "multi",
+            "--spec",
+            "multi/section5.yaml",
+        ],
+    );
+    let s = text(&o);
+    assert!(o.status.success(), "{s}");
+    for f in ["left", "second", "third"] {
+        assert!(d.join(format!("multi/{f}.yaml")).exists(), "{f}: {s}");
+    }
+    let spec = std::fs::read_to_string(d.join("multi/section5.yaml")).unwrap();
+    for want in [
+        "real_left: left.yaml",
+        "real_second: second.yaml",
+        "real_test: third.yaml",
+        "rec: [real_left, real_second]",
+        "curve_on: [rec, real_test]",
+        "init: \"real_scratch[rec]\"",
+    ] {
+        assert!(spec.contains(want), "no `{want}` in:\n{spec}");
+    }
+    // Every net trained on a recording is evaluated on it and on the test one.
+    let o = cached(d, &["plan", "multi/section5.yaml", "--db", "plan.sqlite"]);
+    let plan = text(&o);
+    assert!(o.status.success(), "{plan}");
+    assert!(
+        plan.contains("real_finetune[source=left,rec=real_second]")
+            && plan.contains("real_scratch_direct[rec=real_left]"),
+        "{plan}"
+    );
+    // --spec with neither a split nor test tracks has nothing to test on.
+    let o = cached(
+        d,
+        &[
+            "import",
+            "interaction",
+            &map.to_string_lossy(),
+            "--approach",
+            "left",
+            "--tracks",
+            "truth/left.csv",
+            "--out",
+            "none",
+            "--spec",
+            "none/s.yaml",
+        ],
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(text(&o).contains("--test-tracks"), "{}", text(&o));
+}

@@ -43,11 +43,17 @@ pub const ZONE_STROKE: &str = "#e07b00";
 /// The recorded tracks' colour.
 pub const TRACK_STROKE: &str = "#7b3fb3";
 
+/// The colour of recorded tracks that the crossing lanes miss.
+pub const MISSED_STROKE: &str = "#d62728";
+
 /// Recorded tracks to draw over the scene: one line per track, ego frame,
-/// and the words the legend uses for which part of the recording they are.
+/// and the words the legend uses for which part of the recording they are;
+/// `missed` are the tracks of vehicles that enter the conflict zone off
+/// every crossing lane (`xfer_core::sim::coverage`), drawn in red.
 pub struct Tracks<'a> {
     pub lines: &'a [Vec<Vec2>],
     pub span: &'a str,
+    pub missed: &'a [Vec<Vec2>],
 }
 
 /// An axis-aligned box in the ego frame, m.
@@ -354,6 +360,13 @@ pub fn svg(
             t.lines.len(),
             t.span
         );
+        if !t.missed.is_empty() {
+            let _ = write!(
+                legend,
+                "; red: {} of them enter the conflict zone off every crossing lane",
+                t.missed.len()
+            );
+        }
     }
     let view = View::new(extent(layout, scene, tracks), title, &legend);
     let (w, h) = (view.width(), view.height());
@@ -433,6 +446,13 @@ pub fn svg(
             let _ = writeln!(
                 s,
                 r##"<polyline class="track" points="{}" fill="none" stroke="{TRACK_STROKE}" stroke-opacity="0.6" stroke-width="1"/>"##,
+                view.points(&thinned(&part))
+            );
+        }
+        for part in t.missed.iter().flat_map(|l| clip_to_disc(l, REACH)) {
+            let _ = writeln!(
+                s,
+                r##"<polyline class="missed-track" points="{}" fill="none" stroke="{MISSED_STROKE}" stroke-opacity="0.9" stroke-width="2"/>"##,
                 view.points(&thinned(&part))
             );
         }
@@ -650,6 +670,7 @@ mod tests {
         let tracks = Tracks {
             lines: &lines,
             span: "over the episode",
+            missed: &lines[..1],
         };
         let text = svg("t & <u>", &layout, &Scene::default(), 20.0, Some(&tracks));
         assert_eq!(text.matches(r#"class="conflict-zone""#).count(), 1);
@@ -658,6 +679,8 @@ mod tests {
                 && text.contains("conflict zone outlined orange")
         );
         assert_eq!(text.matches(r#"class="track""#).count(), 2);
+        assert_eq!(text.matches(r#"class="missed-track""#).count(), 1);
+        assert!(text.contains("red: 1 of them"), "{text}");
         assert!(
             text.contains("2 recorded tracks, over the episode")
                 && text.contains("t &amp; &lt;u&gt;")

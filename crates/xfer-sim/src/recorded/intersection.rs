@@ -290,8 +290,19 @@ impl RecordedIntersection {
     /// in the ego frame: one line per track with two or more samples there,
     /// in track order (what `--render-tracks` draws). Dropouts are bridged.
     pub fn track_lines(&self, t0: f64, t1: f64) -> Vec<Vec<Vec2>> {
+        self.track_lines_where(t0, t1, |_| true)
+    }
+
+    /// `track_lines` of the tracks whose id `keep` accepts.
+    pub fn track_lines_where(
+        &self,
+        t0: f64,
+        t1: f64,
+        keep: impl Fn(&str) -> bool,
+    ) -> Vec<Vec<Vec2>> {
         self.tracks
             .iter()
+            .filter(|tr| keep(&tr.id))
             .map(|tr| {
                 tr.samples
                     .iter()
