@@ -20,7 +20,9 @@ use crate::rl::dqn::evaluate;
 use crate::rl::numerics::Mixing;
 use crate::rl::train::{self, checkpoint_path, TrainError, TrainEvent, TrainRequest};
 use crate::rl::{checkpoint, numerics};
+use crate::sim::policy::{Go, Policy, Ttc};
 use crate::sim::{SimParams, Task};
+use xfer_core::sim::Baseline;
 
 /// The largest job file read; real ones are a few kilobytes.
 const MAX_JOB_FILE: u64 = 1 << 20;
@@ -142,6 +144,13 @@ pub fn main(file: &Path) -> i32 {
             episodes,
             seed,
         } => evaluate_checkpoint(journal, &checkpoint, &task, sim, episodes, seed),
+        WorkerJob::Baseline {
+            policy,
+            task,
+            sim,
+            episodes,
+            seed,
+        } => evaluate_baseline(journal, policy, &task, sim, episodes, seed),
     }
 }
 
@@ -241,7 +250,38 @@ fn evaluate_checkpoint(
         Ok(e) => e,
         Err(e) => return journal.fail(report(&e)),
     };
-    match evaluate(&trainer.net, env.as_mut(), episodes, seed) {
+    evaluated(journal, evaluate(&trainer.net, env.as_mut(), episodes, seed))
+}
+
+/// A baseline policy on the episodes a model evaluation of the same seed plays.
+fn evaluate_baseline(
+    mut journal: Journal,
+    policy: Baseline,
+    task: &Task,
+    sim: SimParams,
+    episodes: u64,
+    seed: u64,
+) -> i32 {
+    let mut env = match crate::sim::open(task, sim) {
+        Ok(e) => e,
+        Err(e) => return journal.fail(report(&e)),
+    };
+    let mut player: Box<dyn Policy> = match policy {
+        Baseline::Go => Box::new(Go),
+        Baseline::Ttc => Box::new(Ttc {
+            threshold: Ttc::DEFAULT_THRESHOLD,
+        }),
+    };
+    let summary = crate::sim::rollout::run(env.as_mut(), player.as_mut(), episodes, seed);
+    evaluated(journal, summary)
+}
+
+/// Journals an evaluation's outcome counts; returns the exit code.
+fn evaluated(
+    mut journal: Journal,
+    summary: Result<crate::sim::rollout::Summary, crate::sim::EnvError>,
+) -> i32 {
+    match summary {
         Ok(s) => {
             let r = s.success();
             journal.append(Entry::Evaluated(EvalResult {

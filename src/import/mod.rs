@@ -387,8 +387,8 @@ pub fn section5_spec(
          # the `{task}` net pretrained in simulation, fine-tuned on each train recording against\n\
          # training there from scratch, both evaluated on it and on every test recording (Fig. 5:\n\
          # {pairs} train/test pair(s)); the recording-only nets fine-tuned on simulated `{task}`, and the\n\
-         # recording nets applied directly to `{task}` (real-to-sim). Three seeds, so that the findings\n\
-         # can be decided.\n\
+         # recording nets applied directly to `{task}` (real-to-sim); blind go and TTC on every recording\n\
+         # (the reference lines of Fig. 5). Three seeds, so that the findings can be decided.\n\
          #   ./xfer run {spec} --db db/section5.sqlite && ./xfer report --db db/section5.sqlite\n\
          recordings:\n{recordings}\
          seeds: [0, 1, 2]\n\
@@ -401,11 +401,20 @@ pub fn section5_spec(
          \x20 real_scratch:\n{fe_rec}    train: {{ task: {rec}, iterations: 5000, curve_on: [{curve_on}] }}\n\
          \x20 sim_from_real:\n{fe_target}    train: {{ task: target, iterations: 10000, init: {scratch_ref}, dqn: {{ eval_at: {SIM_POINTS} }} }}\n\
          \x20 real_direct:\n{fe_source}    evaluate: {{ model: {finetune_ref}, task: source }}\n\
-         \x20 real_scratch_direct:\n{fe_rec}    evaluate: {{ model: {scratch_ref}, task: {task} }}\n",
+         \x20 real_scratch_direct:\n{fe_rec}    evaluate: {{ model: {scratch_ref}, task: {task} }}\n\
+         \x20 # Blind go and TTC on every recording: Fig. 5's reference lines.\n\
+         \x20 real_go:\n    for_each: {{ rec: [{all}] }}\n    evaluate: {{ policy: go, task: rec }}\n\
+         \x20 real_ttc:\n    for_each: {{ rec: [{all}] }}\n    evaluate: {{ policy: ttc, task: rec }}\n",
         spec = spec.display(),
         fe_source = each(&format!("source: [{task}]")),
         fe_target = each(&format!("target: [{task}]")),
         fe_rec = each(""),
+        all = train_names
+            .iter()
+            .chain(&test_names)
+            .map(String::as_str)
+            .collect::<Vec<_>>()
+            .join(", "),
     )
 }
 

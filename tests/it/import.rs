@@ -905,6 +905,8 @@ fn several_tracks_files_train_and_test_and_the_section5_spec_uses_every_one() {
         "rec: [real_left, real_second]",
         "curve_on: [rec, real_test]",
         "init: \"real_scratch[rec]\"",
+        "evaluate: { policy: go, task: rec }",
+        "for_each: { rec: [real_left, real_second, real_test] }",
     ] {
         assert!(spec.contains(want), "no `{want}` in:\n{spec}");
     }
@@ -914,7 +916,9 @@ fn several_tracks_files_train_and_test_and_the_section5_spec_uses_every_one() {
     assert!(o.status.success(), "{plan}");
     assert!(
         plan.contains("real_finetune[source=left,rec=real_second]")
-            && plan.contains("real_scratch_direct[rec=real_left]"),
+            && plan.contains("real_scratch_direct[rec=real_left]")
+            && plan.contains("real_go[rec=real_test]")
+            && plan.contains("real_ttc[rec=real_second]"),
         "{plan}"
     );
     // --spec with neither a split nor test tracks has nothing to test on.

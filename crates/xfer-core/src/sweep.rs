@@ -12,6 +12,7 @@ use sha2::{Digest, Sha256};
 use crate::exec::journal::{self, JournalError};
 use crate::exec::protocol::{TrainRequest, WorkerJob};
 use crate::exec::{self, JobEvent, JobGraph, Slurm, SlurmOptions, StallRule, WalkResult, WorkItem};
+use crate::plan::job::Evaluated;
 use crate::plan::{cost, resume, JobId, JobStatus, Plan, Unit};
 use crate::rl::checkpoint_file::{self as checkpoint, path as checkpoint_path};
 use crate::spec::{self, Spec, SpecErrors};
@@ -503,15 +504,21 @@ impl Planned {
             }
             Unit::Eval(i) => {
                 let e = &self.plan.evals[i];
-                let job = WorkerJob::Evaluate {
-                    checkpoint: checkpoint_path(
-                        &self.job_dir(&e.spec.model.run),
-                        e.spec.model.iteration,
-                    ),
-                    task: e.spec.task.clone(),
-                    sim: e.spec.sim.clone(),
-                    episodes: e.spec.episodes,
-                    seed: e.spec.seed,
+                let job = match &e.spec.of {
+                    Evaluated::Model(model) => WorkerJob::Evaluate {
+                        checkpoint: checkpoint_path(&self.job_dir(&model.run), model.iteration),
+                        task: e.spec.task.clone(),
+                        sim: e.spec.sim.clone(),
+                        episodes: e.spec.episodes,
+                        seed: e.spec.seed,
+                    },
+                    Evaluated::Policy(policy) => WorkerJob::Baseline {
+                        policy: *policy,
+                        task: e.spec.task.clone(),
+                        sim: e.spec.sim.clone(),
+                        episodes: e.spec.episodes,
+                        seed: e.spec.seed,
+                    },
                 };
                 (job, 0, 0, Vec::new())
             }

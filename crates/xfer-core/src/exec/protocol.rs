@@ -63,6 +63,14 @@ pub enum WorkerJob {
         episodes: u64,
         seed: u64,
     },
+    /// A baseline policy played on the episodes an evaluation plays.
+    Baseline {
+        policy: crate::sim::Baseline,
+        task: Task,
+        sim: SimParams,
+        episodes: u64,
+        seed: u64,
+    },
 }
 
 /// A line on the worker's stdout.

@@ -8,9 +8,9 @@ use std::collections::{BTreeMap, BTreeSet, HashMap};
 use petgraph::algo::toposort;
 use petgraph::graph::{DiGraph, NodeIndex};
 
-use super::job::{EvalSpec, JobId, ModelRef, RunSpec};
+use super::job::{EvalSpec, Evaluated, JobId, ModelRef, RunSpec};
 use crate::sim::Task;
-use crate::spec::model::{Ref, Spec, StageJob};
+use crate::spec::model::{Ref, Spec, StageJob, Subject};
 use crate::spec::validate::{bindings, resolve as task_of};
 
 /// A training run and the budget the plan needs from it.
@@ -95,7 +95,7 @@ fn stage_order(spec: &Spec) -> Vec<&crate::spec::model::Stage> {
     for (i, stage) in spec.stages.iter().enumerate() {
         let r = match &stage.job {
             StageJob::Train(t) => t.init.as_ref(),
-            StageJob::Evaluate(e) => Some(&e.model),
+            StageJob::Evaluate(e) => e.subject.model(),
         };
         if let Some(&j) = r.and_then(|r| index.get(r.stage.as_str())) {
             graph.add_edge(nodes[j], nodes[i], ());
@@ -222,11 +222,17 @@ impl Plan {
                             });
                         }
                         StageJob::Evaluate(e) => {
-                            let model = resolve(&models, &e.model, &b, seed);
-                            let j = run_index[&model.run];
-                            runs[j].needed.insert(model.iteration);
+                            let of = match &e.subject {
+                                Subject::Model(r) => {
+                                    let model = resolve(&models, r, &b, seed);
+                                    let j = run_index[&model.run];
+                                    runs[j].needed.insert(model.iteration);
+                                    Evaluated::Model(model)
+                                }
+                                Subject::Policy(p) => Evaluated::Policy(*p),
+                            };
                             let es = EvalSpec {
-                                model,
+                                of,
                                 task: task_of(&e.task, &b),
                                 sim: e.sim.clone(),
                                 episodes: e.episodes,
@@ -240,7 +246,9 @@ impl Plan {
                                 });
                                 evals.len() - 1
                             });
-                            edges.push((Unit::Eval(i), es.model.clone()));
+                            if let Some(m) = es.of.model() {
+                                edges.push((Unit::Eval(i), m.clone()));
+                            }
                             entries.push(Entry {
                                 stage: stage.name.clone(),
                                 bindings: text,

@@ -8,7 +8,7 @@ use sha2::{Digest, Sha256};
 use crate::rl::config::DqnConfig;
 #[cfg(test)]
 use crate::sim::SumoTask;
-use crate::sim::{SimParams, Task};
+use crate::sim::{Baseline, SimParams, Task};
 
 /// Bumped whenever a change to xfer would change a job's results, or its id.
 /// 3: ids hashed from the canonical JSON encoding below.
@@ -131,6 +131,19 @@ struct EvalKey<'a> {
     sim: &'a SimParams,
 }
 
+/// What names a baseline evaluation: its own kind, so that a model
+/// evaluation's key (and id) stays as it was.
+#[derive(serde::Serialize)]
+struct BaselineKey<'a> {
+    kind: &'static str,
+    format: u32,
+    policy: Baseline,
+    task: String,
+    episodes: u64,
+    seed: u64,
+    sim: &'a SimParams,
+}
+
 fn indent(text: &str) -> String {
     text.lines().map(|l| format!("  {l}\n")).collect()
 }
@@ -178,10 +191,27 @@ impl RunSpec {
     }
 }
 
-/// A greedy evaluation of a model on a task.
+/// What an evaluation plays: a model's checkpoint, or a baseline policy.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Evaluated {
+    Model(ModelRef),
+    Policy(Baseline),
+}
+
+impl Evaluated {
+    /// The checkpoint it needs, for a model evaluation.
+    pub fn model(&self) -> Option<&ModelRef> {
+        match self {
+            Evaluated::Model(m) => Some(m),
+            Evaluated::Policy(_) => None,
+        }
+    }
+}
+
+/// A greedy evaluation of a model (or a baseline policy) on a task.
 #[derive(Clone, Debug, PartialEq)]
 pub struct EvalSpec {
-    pub model: ModelRef,
+    pub of: Evaluated,
     pub task: Task,
     pub sim: SimParams,
     pub episodes: u64,
@@ -198,15 +228,26 @@ impl EvalSpec {
     }
 
     pub fn id(&self) -> JobId {
-        hash(&EvalKey {
-            kind: "evaluate",
-            format: FORMAT_VERSION,
-            model: (self.model.run.as_str(), self.model.iteration),
-            task: self.task.key(),
-            episodes: self.episodes,
-            seed: self.seed,
-            sim: &self.sim,
-        })
+        match &self.of {
+            Evaluated::Model(model) => hash(&EvalKey {
+                kind: "evaluate",
+                format: FORMAT_VERSION,
+                model: (model.run.as_str(), model.iteration),
+                task: self.task.key(),
+                episodes: self.episodes,
+                seed: self.seed,
+                sim: &self.sim,
+            }),
+            Evaluated::Policy(policy) => hash(&BaselineKey {
+                kind: "baseline",
+                format: FORMAT_VERSION,
+                policy: *policy,
+                task: self.task.key(),
+                episodes: self.episodes,
+                seed: self.seed,
+                sim: &self.sim,
+            }),
+        }
     }
 }
 
@@ -248,10 +289,10 @@ mod tests {
     fn a_known_run_and_evaluation_keep_their_ids() {
         let r = run(0);
         let e = EvalSpec {
-            model: ModelRef {
+            of: Evaluated::Model(ModelRef {
                 run: r.id(),
                 iteration: 1000,
-            },
+            }),
             task: Task::Sumo(SumoTask::Right),
             sim: SimParams::default(),
             episodes: 100,
@@ -261,5 +302,15 @@ mod tests {
             (r.id().as_str(), e.id().as_str()),
             ("67e49cf40642844f", "670cef7a536c5aae")
         );
+        // A baseline on the same episodes is another job.
+        let go = EvalSpec {
+            of: Evaluated::Policy(Baseline::Go),
+            ..e.clone()
+        };
+        let ttc = EvalSpec {
+            of: Evaluated::Policy(Baseline::Ttc),
+            ..e.clone()
+        };
+        assert!(go.id() != e.id() && go.id() != ttc.id());
     }
 }

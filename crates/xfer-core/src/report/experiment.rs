@@ -97,6 +97,9 @@ pub struct Experiment {
     /// Every learning curve → per seed.
     pub curves: BTreeMap<CurveKey, BTreeMap<Seed, Curve>>,
     pub recordings: Vec<RecordingRow>,
+    /// (baseline policy, task) → its evaluations' outcomes, pooled (a
+    /// baseline has no training seed: one evaluation serves every seed).
+    pub baselines: BTreeMap<(String, String), Counts>,
     pub seeds: BTreeSet<Seed>,
     /// Jobs left out because another job already filled their role and seed
     /// (several spec files with different settings in one database).
@@ -118,11 +121,22 @@ pub fn order(names: impl IntoIterator<Item = String>) -> Vec<String> {
 impl Experiment {
     /// Reads and sorts the store's evaluations and curves.
     pub fn read(store: &Store) -> Result<Experiment, StoreError> {
-        Ok(Experiment::sort(
+        let mut x = Experiment::sort(
             store.evaluation_rows()?,
             store.curve_rows()?,
             store.recording_rows()?,
-        ))
+        );
+        for b in store.baseline_rows()? {
+            let counts = Counts {
+                episodes: b.episodes.max(0) as u64,
+                successes: b.successes.max(0) as u64,
+                collisions: b.collisions.max(0) as u64,
+                timeouts: b.timeouts.max(0) as u64,
+            };
+            let slot = x.baselines.entry((b.policy, b.task)).or_default();
+            *slot = *slot + counts;
+        }
+        Ok(x)
     }
 
     /// Sorts typed rows (no database needed).

@@ -6,6 +6,7 @@
 //! (`lane_map`), and how much of a recording's crossing traffic those
 //! files' lanes see (`coverage`). The simulators themselves are the engine's
 //! (`xfer::sim`).
+pub mod baseline;
 pub mod coverage;
 pub mod geometry;
 pub mod lane_map;
@@ -20,6 +21,7 @@ pub const EGO_LENGTH: f64 = 5.0;
 /// Half the ego's width, m (the `ego` vType).
 pub const EGO_HALF_WIDTH: f64 = 0.9;
 
+pub use baseline::Baseline;
 pub use outcome::Outcome;
 pub use params::SimParams;
 pub use task::{SumoTask, Task};

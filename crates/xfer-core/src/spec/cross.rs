@@ -90,7 +90,10 @@ pub(super) fn check_references(c: &mut Checker<'_>, stages: &[Stage], declared: 
                 Some(r) => (r, format!("stages.{}.train.init", stage.name)),
                 None => continue,
             },
-            StageJob::Evaluate(e) => (&e.model, format!("stages.{}.evaluate.model", stage.name)),
+            StageJob::Evaluate(e) => match e.subject.model() {
+                Some(r) => (r, format!("stages.{}.evaluate.model", stage.name)),
+                None => continue, // a baseline policy needs no stage
+            },
         };
         let Some(&j) = index.get(r.stage.as_str()) else {
             if declared.contains(&r.stage) {

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use crate::rl::config::DqnConfig;
 use crate::sim::recording::Recording;
-use crate::sim::{SimParams, Task};
+use crate::sim::{Baseline, SimParams, Task};
 
 /// A task in a stage: a fixed one, or a `for_each` variable.
 #[derive(Clone, Debug, PartialEq)]
@@ -44,10 +44,28 @@ pub struct TrainStage {
     pub curve_on: Vec<TaskExpr>,
 }
 
+/// What an evaluate stage plays: a trained model (`model:`) or a baseline
+/// policy (`policy:`).
+#[derive(Clone, Debug, PartialEq)]
+pub enum Subject {
+    Model(Ref),
+    Policy(Baseline),
+}
+
+impl Subject {
+    /// The model reference, for a model evaluation.
+    pub fn model(&self) -> Option<&Ref> {
+        match self {
+            Subject::Model(r) => Some(r),
+            Subject::Policy(_) => None,
+        }
+    }
+}
+
 /// What an evaluate stage does for each binding.
 #[derive(Clone, Debug, PartialEq)]
 pub struct EvaluateStage {
-    pub model: Ref,
+    pub subject: Subject,
     pub task: TaskExpr,
     pub sim: SimParams,
     pub episodes: u64,

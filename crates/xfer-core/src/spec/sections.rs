@@ -8,11 +8,12 @@ use serde_yaml::{Mapping, Value};
 
 use super::checker::*;
 use super::cross::{check_curve_tasks, check_recording_spans};
-use super::model::{EvaluateStage, Filter, Stage, StageJob, TrainStage};
+use super::hint::did_you_mean;
+use super::model::{EvaluateStage, Filter, Stage, StageJob, Subject, TrainStage};
 use super::refs::bindings;
 use super::refs::parse_filter;
 use crate::rl::config::DqnConfig;
-use crate::sim::{SimParams, SumoTask, Task};
+use crate::sim::{Baseline, SimParams, SumoTask, Task};
 
 pub(super) const DEFAULT_KEYS: &[&str] = &["sim", "dqn", "train", "evaluate"];
 pub(super) const STAGE_KEYS: &[&str] = &["for_each", "where", "train", "evaluate"];
@@ -26,7 +27,7 @@ pub(super) const TRAIN_KEYS: &[&str] = &[
     "curve_on",
 ];
 pub(super) const TRAIN_DEFAULT_KEYS: &[&str] = &["checkpoint_every"];
-pub(super) const EVALUATE_KEYS: &[&str] = &["model", "task", "sim", "episodes", "seed"];
+pub(super) const EVALUATE_KEYS: &[&str] = &["model", "policy", "task", "sim", "episodes", "seed"];
 pub(super) const EVALUATE_DEFAULT_KEYS: &[&str] = &["episodes", "seed"];
 
 /// The `defaults` section, as stages inherit it.
@@ -381,13 +382,24 @@ impl Checker<'_> {
             .cloned()
             .unwrap_or_default();
         self.keys(&m, &p, EVALUATE_KEYS);
-        let model = match m.get("model") {
-            Some(v) => self.reference(Some(v), &format!("{p}.model")),
-            None => {
+        let model = match (m.get("model"), m.get("policy")) {
+            (Some(v), None) => self
+                .reference(Some(v), &format!("{p}.model"))
+                .map(Subject::Model),
+            (None, Some(v)) => self.baseline(v, &format!("{p}.policy")).map(Subject::Policy),
+            (Some(_), Some(_)) => {
+                self.at_key(
+                    &format!("{p}.policy"),
+                    format!("`{p}` names both a model and a policy"),
+                    Some("an evaluate stage plays one of them: keep model: or policy:, and put the other in a stage of its own".into()),
+                );
+                None
+            }
+            (None, None) => {
                 self.at_value(
                     &p,
                     format!("`{p}.model` is missing"),
-                    Some("name the trained model, e.g. model: \"scratch[source]\"".into()),
+                    Some("name the trained model, e.g. model: \"scratch[source]\", or a baseline policy: policy: go (or ttc)".into()),
                 );
                 None
             }
@@ -408,8 +420,8 @@ impl Checker<'_> {
             .and_then(|v| self.uint(v, &format!("{p}.seed"), 0, u64::MAX))
             .unwrap_or(defaults.eval_seed);
         match (model, task) {
-            (Some(model), Some(task)) => Some(StageJob::Evaluate(EvaluateStage {
-                model,
+            (Some(subject), Some(task)) => Some(StageJob::Evaluate(EvaluateStage {
+                subject,
                 task,
                 sim,
                 episodes,
@@ -417,6 +429,28 @@ impl Checker<'_> {
             })),
             _ => None,
         }
+    }
+
+    /// An evaluate stage's `policy`: a baseline's name.
+    fn baseline(&mut self, v: &Value, path: &str) -> Option<Baseline> {
+        let names: Vec<&str> = Baseline::ALL.iter().map(|b| b.name()).collect();
+        let given = v.as_str().unwrap_or_default();
+        if let Some(b) = Baseline::parse(given) {
+            return Some(b);
+        }
+        let hint = match did_you_mean(given, names.iter().copied()) {
+            Some(s) => format!("did you mean `{s}`? policies: {}", names.join(", ")),
+            None => format!(
+                "policies: {} (go: go at once; ttc: go when every time-to-collision margin is clear)",
+                names.join(", ")
+            ),
+        };
+        let message = match v.as_str() {
+            Some(s) => format!("no baseline policy named `{s}`"),
+            None => format!("`{path}` must be a policy's name"),
+        };
+        self.at_value(path, message, Some(hint));
+        None
     }
 
     /// `defaults`, as every stage inherits them.

@@ -323,6 +323,44 @@ mod tests {
     }
 
     #[test]
+    fn an_evaluate_stage_plays_a_model_or_a_baseline_policy() {
+        use super::super::model::{StageJob, Subject};
+        use crate::sim::Baseline;
+        let base = "stages:\n  base:\n    train: { task: right, iterations: 300 }\n";
+        let s = parse(
+            &format!("{base}  go:\n    evaluate: {{ policy: go, task: right }}\n  ttc:\n    evaluate: {{ policy: ttc, task: left }}\n"),
+            Path::new("s.yaml"),
+        )
+        .unwrap();
+        let policies: Vec<Subject> = s.stages[1..]
+            .iter()
+            .map(|st| match &st.job {
+                StageJob::Evaluate(e) => e.subject.clone(),
+                StageJob::Train(_) => panic!("an evaluate stage"),
+            })
+            .collect();
+        assert_eq!(
+            policies,
+            [Subject::Policy(Baseline::Go), Subject::Policy(Baseline::Ttc)]
+        );
+        let p = problems(&format!(
+            "{base}  go:\n    evaluate: {{ policy: tcc, task: right }}\n"
+        ));
+        assert!(
+            p[0].starts_with("s.yaml:5:25: no baseline policy named `tcc`")
+                && p[0].contains("did you mean `ttc`?"),
+            "{p:?}"
+        );
+        let p = problems(&format!(
+            "{base}  go:\n    evaluate: {{ model: base, policy: go, task: right }}\n"
+        ));
+        assert!(
+            p.len() == 1 && p[0].starts_with("s.yaml:5:30: ") && p[0].contains("both a model and a policy"),
+            "{p:?}"
+        );
+    }
+
+    #[test]
     fn stages_that_need_each_other_are_a_cycle() {
         let p = problems("stages:\n  a:\n    train: { task: right, iterations: 10, init: b }\n  b:\n    train: { task: left, iterations: 10, init: a }\n");
         assert!(

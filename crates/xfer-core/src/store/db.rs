@@ -20,6 +20,7 @@ pub use super::error::{is_locked, StoreError, Table, LOCK_WAIT};
 use super::{postgres, sqlite, Location};
 use crate::exec::journal::{Batch, Entry};
 use crate::exec::{Exit, JobEvent, OpenSubmission};
+use crate::plan::job::Evaluated;
 use crate::plan::{JobId, JobStatus, Plan};
 use crate::sim::Task;
 
@@ -399,22 +400,28 @@ impl Store {
             }
             for e in &plan.evals {
                 let params = e.spec.params_text();
-                let model_seed = plan.runs.iter().find(|r| r.id == e.spec.model.run).map(|r| r.spec.seed).unwrap_or(0);
+                let model = e.spec.of.model();
+                let policy = match &e.spec.of {
+                    Evaluated::Policy(p) => Some(p.name()),
+                    Evaluated::Model(_) => None,
+                };
+                let model_seed = model.and_then(|m| plan.runs.iter().find(|r| r.id == m.run)).map(|r| r.spec.seed).unwrap_or(0);
                 sqlx::query(
-                    "INSERT INTO jobs (id, kind, task, seed, model_job, model_iteration, episodes, eval_seed, params, status, updated_at, recording_sha256)
-                     VALUES ($1, 'evaluate', $2, $3, $4, $5, $6, $7, $8, 'pending', $9, $10)
+                    "INSERT INTO jobs (id, kind, task, seed, model_job, model_iteration, episodes, eval_seed, params, status, updated_at, recording_sha256, policy)
+                     VALUES ($1, 'evaluate', $2, $3, $4, $5, $6, $7, $8, 'pending', $9, $10, $11)
                      ON CONFLICT (id) DO NOTHING",
                 )
                 .bind(e.id.as_str())
                 .bind(e.spec.task.name())
                 .bind(model_seed as i64)
-                .bind(e.spec.model.run.as_str())
-                .bind(e.spec.model.iteration as i64)
+                .bind(model.map(|m| m.run.as_str()))
+                .bind(model.map(|m| m.iteration as i64))
                 .bind(e.spec.episodes as i64)
                 .bind(e.spec.seed as i64)
                 .bind(params)
                 .bind(&t)
                 .bind(sha(&e.spec.task))
+                .bind(policy)
                 .execute(&mut *tx)
                 .await?;
             }
@@ -821,6 +828,21 @@ impl Store {
         let rows: Vec<T> =
             on_pool!(self, pool => sqlx::query_as::<_, T>(sql).fetch_all(pool).await)?;
         Ok(rows)
+    }
+
+    /// Whether `table` has `column`: a database written before a migration
+    /// that added one (read without migrating) lacks it.
+    pub(crate) fn has_column(&self, table: &str, column: &str) -> Result<bool, StoreError> {
+        let sql = match &self.pool {
+            Pool::Sqlite(_) => format!(
+                "SELECT COUNT(*) AS n FROM pragma_table_info('{table}') WHERE name = '{column}'"
+            ),
+            Pool::Postgres(_) | Pool::PostgresWriter(_) => format!(
+                "SELECT COUNT(*) AS n FROM information_schema.columns WHERE table_name = '{table}' AND column_name = '{column}'"
+            ),
+        };
+        let t = self.query(&sql)?;
+        Ok(t.rows.first().and_then(|r| r.first()).is_some_and(|n| n.as_deref().unwrap_or("0") != "0"))
     }
 
     /// Runs SQL on this connection and returns the rows as text.

@@ -10,4 +10,4 @@ mod sqlite;
 
 pub use db::{JobState, RecordingRow, StageProgress, Store, StoreError, Table};
 pub use location::Location;
-pub use results::{CurveRow, EvaluationRow};
+pub use results::{BaselineRow, CurveRow, EvaluationRow};

@@ -24,6 +24,19 @@ pub struct EvaluationRow {
     pub timeouts: i64,
 }
 
+/// One evaluation of a baseline policy (`evaluate: { policy: … }`).
+#[derive(Clone, Debug, PartialEq, sqlx::FromRow)]
+pub struct BaselineRow {
+    /// `go` or `ttc` (`sim::Baseline::name`).
+    pub policy: String,
+    /// The task it was evaluated on.
+    pub task: String,
+    pub episodes: i64,
+    pub successes: i64,
+    pub collisions: i64,
+    pub timeouts: i64,
+}
+
 /// One learning-curve point of a training run.
 #[derive(Clone, Debug, PartialEq, sqlx::FromRow)]
 pub struct CurveRow {
@@ -67,6 +80,22 @@ impl Store {
              LEFT JOIN jobs src ON src.id = m.init_job
              WHERE e.job_id IN (SELECT job_id FROM stage_jobs)
              ORDER BY e.job_id",
+        )
+    }
+
+    /// Every baseline evaluation of the jobs the spec files name.
+    /// None in a database from before baselines (no `jobs.policy`).
+    pub fn baseline_rows(&self) -> Result<Vec<BaselineRow>, StoreError> {
+        if !self.has_column("jobs", "policy")? {
+            return Ok(Vec::new());
+        }
+        self.fetch_as(
+            "SELECT j.policy AS policy, j.task AS task, e.episodes AS episodes, e.successes AS successes,
+                    e.collisions AS collisions, e.timeouts AS timeouts
+             FROM evaluations e
+             JOIN jobs j ON j.id = e.job_id
+             WHERE j.policy IS NOT NULL AND e.job_id IN (SELECT job_id FROM stage_jobs)
+             ORDER BY j.policy, j.task, e.job_id",
         )
     }
 
