@@ -181,29 +181,20 @@ pub fn limit_memory(c: &mut Command, bytes: u64) -> &mut Command {
     }
 }
 
-/// Opens the report in Debian's headless Chromium (`./test.sh` installs it):
-/// the page logs no console message of its own, and every figure is laid
-/// out at a visible size. A probe script, appended to a copy of the page,
-/// lists the rendered figures and logs a marker, so the check cannot pass
-/// with console logging broken.
-pub fn report_renders_in_headless_chromium(rep: &Path, figures: &[&str]) {
-    let chromium = ["/usr/bin/chromium", "/usr/bin/chromium-browser"]
+/// Headless Chromium, as `./test.sh` installs it (Debian's `chromium`).
+fn chromium() -> &'static str {
+    ["/usr/bin/chromium", "/usr/bin/chromium-browser"]
         .into_iter()
-        .find(|p| Path::new(p).exists());
-    let chromium =
-        chromium.expect("headless Chromium is needed for the report test: run ./test.sh, which installs Debian's `chromium`, or `apt-get install chromium`");
-    let html = std::fs::read_to_string(rep.join("report.html")).unwrap();
-    let probe = r#"<script>
-const shown = [...document.querySelectorAll("figure")].filter(f => {
-  const s = f.querySelector("svg"); if (!s) return false;
-  const r = s.getBoundingClientRect(); return r.width > 100 && r.height > 100;
-}).map(f => f.id);
-document.body.setAttribute("data-rendered", shown.join(" "));
-console.log("xfer-probe-done");
-</script></body>"#;
-    std::fs::write(rep.join("probe.html"), html.replacen("</body>", probe, 1)).unwrap();
+        .find(|p| Path::new(p).exists())
+        .expect("headless Chromium is needed for the report test: run ./test.sh, which installs Debian's `chromium`, or `apt-get install chromium`")
+}
+
+/// The screen a reviewer opens the report on.
+pub const SCREEN: (u32, u32) = (1400, 900);
+
+fn chromium_at(page: &Path, extra: &[String]) -> Output {
     let profile = tempfile::tempdir().unwrap();
-    let out = Command::new(chromium)
+    Command::new(chromium())
         .args([
             "--headless",
             "--no-sandbox",
@@ -213,17 +204,44 @@ console.log("xfer-probe-done");
             "--disable-background-networking",
             "--disable-component-update",
             "--disable-sync",
+            "--hide-scrollbars",
             "--enable-logging=stderr",
             "--v=0",
-            "--dump-dom",
         ])
+        .arg(format!("--window-size={},{}", SCREEN.0, SCREEN.1))
+        .args(extra)
         .arg(format!("--user-data-dir={}", profile.path().display()))
-        .arg(format!(
-            "file://{}",
-            rep.join("probe.html").canonicalize().unwrap().display()
-        ))
+        .arg(format!("file://{}", page.canonicalize().unwrap().display()))
         .output()
-        .unwrap();
+        .unwrap()
+}
+
+/// Opens the report in headless Chromium at 1400 × 900, as a reviewer would:
+/// the page logs no console message of its own; the findings' forest plot
+/// and their sentences lie on the first screen; and every figure named is
+/// drawn (an SVG laid out at a visible size, with shapes in it, and the
+/// axis labels or task names it should have). A probe script, appended to a
+/// copy of the page, measures the figures and logs a marker, so the check
+/// cannot pass with console logging broken. The first screen is kept as
+/// `target/tmp/report-screens/<name>.png`, the test's artifact.
+pub fn report_renders_in_headless_chromium(rep: &Path, figures: &[&str]) {
+    let html = std::fs::read_to_string(rep.join("report.html")).unwrap();
+    let probe = r#"<script>
+const seen = [...document.querySelectorAll("figure")].map(f => {
+  const s = f.querySelector("svg"); if (!s) return f.id + ":nosvg";
+  const r = s.getBoundingClientRect();
+  const shapes = s.querySelectorAll("path,polyline,polygon,rect,circle,line").length;
+  const texts = [...s.querySelectorAll("text")].map(t => t.textContent.trim()).filter(t => t).length;
+  const ok = r.width > 100 && r.height > 100 && shapes > 3 && texts >= 3;
+  return f.id + ":" + (ok ? "drawn" : "empty") + ":" + Math.round(r.top + scrollY) + ":" + Math.round(r.bottom + scrollY);
+});
+const v = document.getElementById("verdicts");
+document.body.setAttribute("data-rendered", seen.join(" "));
+document.body.setAttribute("data-screen", innerWidth + "x" + innerHeight + " verdicts:" + (v ? Math.round(v.getBoundingClientRect().bottom) : -1));
+console.log("xfer-probe-done");
+</script></body>"#;
+    std::fs::write(rep.join("probe.html"), html.replacen("</body>", probe, 1)).unwrap();
+    let out = chromium_at(&rep.join("probe.html"), &["--dump-dom".into()]);
     assert!(
         out.status.success(),
         "chromium failed: {}",
@@ -246,18 +264,76 @@ console.log("xfer-probe-done");
         errors.is_empty(),
         "the report logged to the console: {errors:#?}"
     );
-    let rendered = dom
-        .split("data-rendered=\"")
-        .nth(1)
-        .and_then(|s| s.split('"').next())
-        .unwrap_or_default()
-        .to_owned();
-    for f in figures {
+    let attr = |name: &str| {
+        dom.split(&format!("{name}=\""))
+            .nth(1)
+            .and_then(|s| s.split('"').next())
+            .unwrap_or_default()
+            .to_owned()
+    };
+    let (rendered, screen) = (attr("data-rendered"), attr("data-screen"));
+    assert!(
+        screen.starts_with(&format!("{}x{} ", SCREEN.0, SCREEN.1)),
+        "the page was not laid out at {SCREEN:?}: {screen}"
+    );
+    // (id, drawn, top, bottom) of every figure on the page.
+    let seen: Vec<(&str, bool, i64, i64)> = rendered
+        .split(' ')
+        .filter_map(|f| {
+            let p: Vec<&str> = f.split(':').collect();
+            Some((p[0], *p.get(1)? == "drawn", p.get(2)?.parse().ok()?, p.get(3)?.parse().ok()?))
+        })
+        .collect();
+    let forest = seen.iter().find(|f| f.0 == "findings");
+    assert!(
+        forest.is_some_and(|f| f.1 && f.3 <= SCREEN.1 as i64),
+        "the findings' forest plot must be drawn on the first {SCREEN:?} screen: {rendered}"
+    );
+    let verdicts_bottom: i64 = screen
+        .rsplit("verdicts:")
+        .next()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(-1);
+    assert!(
+        (0..=SCREEN.1 as i64).contains(&verdicts_bottom),
+        "the findings' sentences must end on the first screen: {screen}"
+    );
+    for f in figures.iter().chain(["findings"].iter()) {
         assert!(
-            rendered.split(' ').any(|r| r == *f),
-            "figure {f} is not rendered (rendered: {rendered})"
+            seen.iter().any(|s| s.0 == *f && s.1),
+            "figure {f} is not drawn (figures: {rendered})"
         );
+        // Its axis labels or task names, as text in its SVG.
+        let svg = std::fs::read_to_string(rep.join(format!("{f}.svg"))).unwrap();
+        let labels: &[&str] = match *f {
+            "findings" => &["difference"],
+            "direct_copy" => &["trained on (source)", "evaluated on (target)"],
+            "transfer_bars" => &["task", "greedy success rate"],
+            _ => &["training iterations", "greedy success rate"],
+        };
+        for l in labels {
+            assert!(svg.contains(l), "figure {f} has no axis label `{l}`");
+        }
     }
+    // The first screen, kept for a reader of the test run.
+    let shots = Path::new(env!("CARGO_TARGET_TMPDIR")).join("report-screens");
+    std::fs::create_dir_all(&shots).unwrap();
+    let name = rep
+        .parent()
+        .and_then(|p| p.file_name())
+        .map_or("report".into(), |n| n.to_string_lossy().into_owned());
+    let shot = shots.join(format!("{name}.png"));
+    let out = chromium_at(
+        &rep.join("report.html"),
+        &[format!("--screenshot={}", shot.display())],
+    );
+    assert!(
+        out.status.success() && std::fs::metadata(&shot).is_ok_and(|m| m.len() > 10_000),
+        "no screenshot at {}: {}",
+        shot.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    eprintln!("the report's first screen: {}", shot.display());
 }
 
 /// Everything a spawned process prints, stdout and stderr together, collected

@@ -2,9 +2,11 @@
 //! metrics, the findings decided over seeds (paired differences, 95% t
 //! intervals; Wilson intervals for rates are `crate::stats`), the figures, the real-data
 //! section, and the HTML/Markdown report. It only reads the store.
+pub mod doc;
 pub mod experiment;
 pub mod figures;
 pub mod findings;
+pub mod glance;
 pub mod metrics;
 pub mod page;
 pub mod rliable;

@@ -1,14 +1,19 @@
 //! `xfer report`: reads the store (read-only, typed rows), sorts it into the
 //! paper's experiment (`experiment`), decides each of the paper's findings
 //! over seeds (`findings`, `verdict`), and writes a self-contained HTML page,
-//! a Markdown summary and the figures as SVG and PNG. The simulated transfer
-//! matrix and everything involving a recording are kept apart.
+//! a Markdown summary and the figures as SVG and PNG (`doc` writes both
+//! pages from one list of blocks). The findings come first, at a glance
+//! (`glance`); then each experiment's section, its figure before its
+//! numbers. The simulated transfer matrix and everything involving a
+//! recording are kept apart.
 use std::collections::BTreeMap;
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
 
+use super::doc::{self, Block, Doc, Figure};
 use super::experiment::{mean_series, Counts, Experiment, Seed, SCRATCH};
 use super::figures;
+use super::glance;
 use super::findings::{self, pair_metrics, Comparison, Finding, Scale};
 use super::metrics::TransferMetrics;
 use super::rliable;
@@ -421,14 +426,9 @@ pub fn write(db: &Location, out: &Path) -> Result<Written, ReportError> {
     let findings = findings::all(&x);
     let per_task = PerTask::of(&x);
     let mut missing = Vec::new();
-    let mut svgs = sim_figures(&x, &per_task, &mut missing);
-    let real = sim_to_real::build(&x);
-    match &real {
-        Some(r) => svgs.extend(r.figures.iter().cloned()),
-        None => missing.push("the real-data arm (train stages on a recording; see the real_* stages of experiments/full.yaml)".to_owned()),
-    }
-    let md = markdown(&x, db, &findings, &per_task, real.as_ref(), &missing);
-    let html = page(&md, &svgs);
+    let blocks = build(&x, db, &findings, &per_task, &mut missing);
+    let md = doc::markdown(&blocks);
+    let html = doc::html(&blocks);
 
     let write = |path: PathBuf, bytes: &[u8]| match std::fs::write(&path, bytes) {
         Ok(()) => Ok(path),
@@ -439,7 +439,7 @@ pub fn write(db: &Location, out: &Path) -> Result<Written, ReportError> {
         source,
     })?;
     let mut figures_written = Vec::new();
-    for (name, _, svg) in &svgs {
+    for (name, _, svg) in doc::figures(&blocks) {
         figures_written.push(write(out.join(format!("{name}.svg")), svg.as_bytes())?);
         let png = figures::png(svg).unwrap_or_default();
         if !png.is_empty() {
@@ -455,9 +455,6 @@ pub fn write(db: &Location, out: &Path) -> Result<Written, ReportError> {
         missing,
     })
 }
-
-/// A figure: its file name, its caption and the SVG.
-type Figure = (String, String, String);
 
 /// Per task, as (mean, low, high) over seeds: single-task success, the mean
 /// direct copy onto it, and the mean reverse transfer back to it (Fig. 4).
@@ -505,108 +502,138 @@ impl PerTask {
     }
 }
 
-/// Figs. 2–4, the simulated matrix, and what the database lacks for them.
-fn sim_figures(x: &Experiment, per_task: &PerTask, missing: &mut Vec<String>) -> Vec<Figure> {
-    let mut svgs: Vec<Figure> = Vec::new();
+/// Fig. 2: the direct-copy matrix, means over seeds.
+fn direct_copy_figure(x: &Experiment) -> Figure {
     let tasks = &x.tasks;
-
-    // Fig. 2: the direct-copy matrix, means over seeds.
-    if !x.direct.is_empty() {
-        let values: Vec<Vec<Option<f64>>> = tasks
-            .iter()
-            .map(|s| {
-                tasks
-                    .iter()
-                    .map(|t| {
-                        x.direct
-                            .get(&(s.clone(), t.clone()))
-                            .map(|m| m.values().map(|c| c.success()).sum::<f64>() / m.len() as f64)
-                    })
-                    .collect()
-            })
-            .collect();
-        svgs.push((
-            "direct_copy".into(),
-            "Direct copy".into(),
-            figures::heatmap(
-                "Direct copy: greedy success of the net trained on the row task",
-                tasks,
-                tasks,
-                &values,
-                "trained on (source)",
-                "evaluated on (target)",
-            ),
-        ));
-    } else {
-        missing.push("direct-copy evaluations (a stage evaluating scratch models)".to_owned());
-    }
-
-    // Fig. 3: fine-tuning curves per simulated target, means over seeds with 95% t bands.
-    let sim_pairs = x.transfer_pairs(true);
-    for target in tasks {
-        let mut series: Vec<figures::Series> = sim_pairs
-            .iter()
-            .filter(|(_, t)| t == target)
-            .filter_map(|(s, t)| Some(mean_series(format!("from {s}"), x.training_curve(s, t)?)))
-            .collect();
-        if series.is_empty() {
-            continue;
-        }
-        if let Some(sc) = x.training_curve(SCRATCH, target) {
-            series.push(mean_series("scratch".into(), sc));
-        }
-        svgs.push((
-            format!("finetune_{target}"),
-            format!("Fine-tuning on {target}"),
-            figures::curves(
-                &format!("Fine-tuning on {target}: greedy success during training"),
-                &series,
-            ),
-        ));
-    }
-    if sim_pairs.is_empty() {
-        missing.push("fine-tuning learning curves between simulated tasks (train stages with init, and eval_every or eval_at)".to_owned());
-    }
-
-    if x.reverse.is_empty() {
-        missing.push(
-            "reverse-transfer evaluations (fine-tuned models evaluated on their source)".to_owned(),
-        );
-    }
-    if !x.direct.is_empty() {
-        svgs.push((
-            "transfer_bars".into(),
-            "Direct copy and reverse transfer".into(),
-            figures::bars(
-                "Single-task, mean direct copy and mean reverse transfer",
-                tasks,
-                &[
-                    ("single-task".into(), per_task.single.clone()),
-                    ("direct copy".into(), per_task.copy.clone()),
-                    ("reverse transfer".into(), per_task.back.clone()),
-                ],
-            ),
-        ));
-    }
-
-    svgs
+    let values: Vec<Vec<Option<f64>>> = tasks
+        .iter()
+        .map(|s| {
+            tasks
+                .iter()
+                .map(|t| {
+                    x.direct
+                        .get(&(s.clone(), t.clone()))
+                        .map(|m| m.values().map(|c| c.success()).sum::<f64>() / m.len() as f64)
+                })
+                .collect()
+        })
+        .collect();
+    (
+        "direct_copy".into(),
+        "Direct copy".into(),
+        figures::heatmap(
+            "Direct copy: greedy success of the net trained on the row task",
+            tasks,
+            tasks,
+            &values,
+            "trained on (source)",
+            "evaluated on (target)",
+        ),
+    )
 }
 
-/// The report's Markdown: the findings table, then each figure's numbers.
-fn markdown(
+/// Fig. 3: the fine-tuning curves per simulated target, means over seeds
+/// with 95% t bands, as small multiples: one x axis for all, each source
+/// task in its own colour in every panel.
+fn finetune_figures(x: &Experiment) -> Vec<Figure> {
+    let tasks = &x.tasks;
+    let sim_pairs = x.transfer_pairs(true);
+    let colour_of = |name: &str| tasks.iter().position(|t| t == name).unwrap_or(6);
+    let panels: Vec<(&String, Vec<figures::Series>, Vec<usize>)> = tasks
+        .iter()
+        .filter_map(|target| {
+            let mut series = Vec::new();
+            let mut colours = Vec::new();
+            for (s, _) in sim_pairs.iter().filter(|(_, t)| t == target) {
+                if let Some(c) = x.training_curve(s, target) {
+                    series.push(mean_series(format!("from {s}"), c));
+                    colours.push(colour_of(s));
+                }
+            }
+            if series.is_empty() {
+                return None;
+            }
+            if let Some(sc) = x.training_curve(SCRATCH, target) {
+                series.push(mean_series("scratch".into(), sc));
+                colours.push(6);
+            }
+            Some((target, series, colours))
+        })
+        .collect();
+    let axis = figures::XAxis::fitting(panels.iter().flat_map(|p| p.1.iter()));
+    panels
+        .iter()
+        .map(|(target, series, colours)| {
+            (
+                format!("finetune_{target}"),
+                format!("Fine-tuning on {target}"),
+                figures::curves(
+                    &format!("Fine-tuning on {target}: greedy success during training"),
+                    series,
+                    colours,
+                    &[],
+                    Some(axis),
+                ),
+            )
+        })
+        .collect()
+}
+
+/// Fig. 4: single-task, mean direct copy and mean reverse transfer per task.
+fn transfer_bars_figure(x: &Experiment, per_task: &PerTask) -> Figure {
+    (
+        "transfer_bars".into(),
+        "Direct copy and reverse transfer".into(),
+        figures::bars(
+            "Single-task, mean direct copy and mean reverse transfer",
+            &x.tasks,
+            &[
+                ("single-task".into(), per_task.single.clone()),
+                ("direct copy".into(), per_task.copy.clone()),
+                ("reverse transfer".into(), per_task.back.clone()),
+            ],
+        ),
+    )
+}
+
+/// A per-pair table, folded in the page under its finding's pooled number.
+fn folded_parts(d: &mut Doc, f: &Finding, what: &str) {
+    let mut md = String::new();
+    parts_table(&mut md, f, what);
+    let pooled = f
+        .overall
+        .as_ref()
+        .and_then(|o| o.decision.estimate.as_ref())
+        .map_or(String::new(), |e| {
+            format!(": pooled {}", estimate(f.scale, e, true))
+        });
+    d.fold(
+        format!(
+            "**{}**{pooled} — {}; the table of all {} {what}s",
+            f.name,
+            f.verdict.short(),
+            f.parts.len()
+        ),
+        md,
+    );
+}
+
+/// The report as blocks: the findings at a glance first, then each
+/// experiment's section with its figure before its numbers.
+fn build(
     x: &Experiment,
     db: &Location,
     findings: &[Finding],
     per_task: &PerTask,
-    real: Option<&sim_to_real::RealData>,
-    missing: &[String],
-) -> String {
+    missing: &mut Vec<String>,
+) -> Vec<Block> {
     let tasks = &x.tasks;
     let sim_pairs = x.transfer_pairs(true);
     let n = x.seeds.len();
-    let mut md = String::from("# xfer report\n\n");
+    let mut d = Doc::default();
+    d.push_str("# xfer report\n\n");
     let _ = writeln!(
-        md,
+        d,
         "Database: `{}`. Seeds: {} ({}).",
         db,
         x.seeds
@@ -616,27 +643,49 @@ fn markdown(
             .join(", "),
         seeds_text(n)
     );
-    if n <= 1 {
-        md.push_str("\nOne seed only: no finding can be tested, because one seed cannot tell the method from the seed. Each finding shows its point comparison; intervals in the per-task tables are the evaluation episodes' 95% Wilson intervals and say nothing about seed-to-seed spread. Run more seeds (`xfer run FILE --seeds 0,1,2`) to test them.\n");
+
+    let g = glance::of(findings);
+    d.push_str("\n## Findings at a glance\n");
+    if let Some(svg) = glance::forest(&g) {
+        d.figure((
+            "findings".into(),
+            "The paper's findings: each paired difference with its 95% t interval, coloured by verdict".into(),
+            svg,
+        ));
     }
-    md.push_str(
+    if !g.sentences.is_empty() {
+        d.block(Block::Verdicts(g.sentences.clone()));
+    }
+    if let Some(m) = &g.missing {
+        let _ = writeln!(d, "\n{m}");
+    }
+
+    if n <= 1 {
+        d.push_str("\nOne seed only: no finding can be tested, because one seed cannot tell the method from the seed. Each finding shows its point comparison; intervals in the per-task tables are the evaluation episodes' 95% Wilson intervals and say nothing about seed-to-seed spread. Run more seeds (`xfer run FILE --seeds 0,1,2`) to test them.\n");
+    }
+    d.push_str(
         "\nHow a finding is decided: for each seed, the paired difference between the two numbers the paper compares (same training seed, same evaluation episodes); \
          over the seeds, its mean and a 95% Student t interval (t with n−1 degrees of freedom: with 3 seeds the bootstrap has only 10 distinct resamples and covers far less than 95%). \
          **Supported** only when the interval lies on the paper's side of 0; **not supported** when it includes 0 or lies on the other side (contradicted); with one seed, not testable. \
          Rates are greedy success rates; intervals are cut to the possible range; every number states the seeds and evaluation episodes behind it.\n",
     );
     if x.shadowed > 0 {
-        let _ = writeln!(md, "\n{} job(s) were left out because another job fills the same role and seed (several spec files or settings in one database); use one database per spec to compare them.", x.shadowed);
+        let _ = writeln!(d, "\n{} job(s) were left out because another job fills the same role and seed (several spec files or settings in one database); use one database per spec to compare them.", x.shadowed);
     }
-    md.push_str("\n## Paper vs xfer\n\n| finding | the paper | xfer's test | xfer's numbers: mean over seeds [95% t] | seeds and episodes | verdict |\n|---|---|---|---|---|---|\n");
-    for f in findings {
+    d.push_str("\n## Paper vs xfer\n");
+    let mut table = String::from("\n| finding | the paper | xfer's test | xfer's numbers: mean over seeds [95% t] | seeds and episodes | verdict |\n|---|---|---|---|---|---|\n");
+    let with_data: Vec<&Finding> = findings
+        .iter()
+        .filter(|f| f.verdict != Verdict::NoData)
+        .collect();
+    for f in &with_data {
         let paper = if f.quoted {
             format!("\"{}\"", f.paper)
         } else {
             f.paper.to_owned()
         };
         let _ = writeln!(
-            md,
+            table,
             "| {} | {paper} | {} | {} | {} | {} |",
             f.name,
             f.test,
@@ -645,21 +694,33 @@ fn markdown(
             f.verdict.label()
         );
     }
+    if !with_data.is_empty() {
+        d.fold(
+            format!(
+                "The {} finding(s) in full: the paper's words, xfer's test, its numbers, the seeds and episodes behind them",
+                with_data.len()
+            ),
+            table,
+        );
+    }
 
-    seeds_needed(&mut md, findings);
-    second_analysis(&mut md, findings);
+    let mut text = String::new();
+    seeds_needed(&mut text, findings);
+    second_analysis(&mut text, findings);
+    d.push_str(&text);
 
     let by_name = |name: &str| findings.iter().find(|f| f.name == name);
     if !x.direct.is_empty() {
         let _ = writeln!(
-            md,
-            "\n## Direct copy (Fig. 2)\n\nGreedy success of each source's scratch net on each target, mean over {} ({} episodes per evaluation):\n",
+            d,
+            "\n## Direct copy (Fig. 2)\n\nGreedy success of each source's scratch net on each target, mean over {} ({} episodes per evaluation):",
             seed_range_text(seed_range(x.direct.values())),
             Experiment::episodes(x.direct.values().flat_map(|m| m.values()))
         );
+        d.figure(direct_copy_figure(x));
         let _ = writeln!(
-            md,
-            "| trained on \\ evaluated on | {} |\n|---|{}",
+            d,
+            "\n| trained on \\ evaluated on | {} |\n|---|{}",
             tasks.join(" | "),
             "---|".repeat(tasks.len())
         );
@@ -674,24 +735,47 @@ fn markdown(
                         })
                 })
                 .collect();
-            let _ = writeln!(md, "| {s} | {} |", cells.join(" | "));
+            let _ = writeln!(d, "| {s} | {} |", cells.join(" | "));
         }
         if let Some(f) = by_name("Direct copy") {
+            let mut md = String::new();
             parts_table(&mut md, f, "target");
+            d.push_str(&md);
         }
+    } else {
+        missing.push("direct-copy evaluations (a stage evaluating scratch models)".to_owned());
     }
     if !sim_pairs.is_empty() {
-        let _ = writeln!(md, "\n## Fine-tuning (Fig. 3): transfer metrics of the simulated pairs\n\nTaylor & Stone (2009), per ordered pair, on the curves' actual evaluation points (trapezoid areas): jumpstart (first evaluation), mean gain over the run (area difference / iterations), asymptotic gain (last evaluation), area ratio, and iterations to 90% (mean over the seeds reaching it, and how many did). Mean over seeds [95% t].\n");
+        let _ = writeln!(d, "\n## Fine-tuning (Fig. 3): transfer metrics of the simulated pairs\n\nTaylor & Stone (2009), per ordered pair, on the curves' actual evaluation points (trapezoid areas): jumpstart (first evaluation), mean gain over the run (area difference / iterations), asymptotic gain (last evaluation), area ratio, and iterations to 90% (mean over the seeds reaching it, and how many did). Mean over seeds [95% t].");
+        let figs = finetune_figures(x);
+        if !figs.is_empty() {
+            d.block(Block::Row(figs));
+        }
+        let mut md = String::from("\n");
         metrics_table(&mut md, x, &sim_pairs);
+        d.fold(
+            format!(
+                "Transfer metrics of the {} simulated pair(s): the table",
+                sim_pairs.len()
+            ),
+            md,
+        );
         for name in [
             "Fine-tuning: jumpstart",
             "Fine-tuning: over the whole run",
             "Fine-tuning: asymptote",
         ] {
             if let Some(f) = by_name(name) {
-                parts_table(&mut md, f, "pair");
+                folded_parts(&mut d, f, "pair");
             }
         }
+    } else {
+        missing.push("fine-tuning learning curves between simulated tasks (train stages with init, and eval_every or eval_at)".to_owned());
+    }
+    if x.reverse.is_empty() {
+        missing.push(
+            "reverse-transfer evaluations (fine-tuned models evaluated on their source)".to_owned(),
+        );
     }
     let with_data: Vec<usize> = (0..tasks.len())
         .filter(|&i| {
@@ -707,14 +791,22 @@ fn markdown(
                 .chain(x.reverse.values())
                 .flat_map(|m| m.values()),
         );
-        let _ = writeln!(md, "\n## Reverse transfer (Fig. 4): per task\n\nMean over {} [{interval}]; {episodes} episodes per evaluation.\n\n| task | single-task | mean direct copy | mean reverse transfer |\n|---|---|---|---|", seed_range_text(range));
+        let _ = writeln!(
+            d,
+            "\n## Reverse transfer (Fig. 4): per task\n\nMean over {} [{interval}]; {episodes} episodes per evaluation.",
+            seed_range_text(range)
+        );
+        if !x.direct.is_empty() {
+            d.figure(transfer_bars_figure(x, per_task));
+        }
+        d.push_str("\n| task | single-task | mean direct copy | mean reverse transfer |\n|---|---|---|---|\n");
         let show = |v: &Option<(f64, f64, f64)>| {
             v.map(|(m, lo, hi)| format!("{} [{}, {}]", pct(m), pct(lo), pct(hi)))
                 .unwrap_or_else(|| "–".into())
         };
         for i in with_data {
             let _ = writeln!(
-                md,
+                d,
                 "| {} | {} | {} | {} |",
                 tasks[i],
                 show(&per_task.single[i]),
@@ -727,85 +819,54 @@ fn markdown(
             "Reverse transfer: some forgetting",
         ] {
             if let Some(f) = by_name(name) {
+                let mut md = String::new();
                 parts_table(&mut md, f, "task");
+                d.push_str(&md);
             }
         }
     }
-    if let Some(r) = real {
-        md.push_str(&r.markdown);
-        let real_pairs = x.transfer_pairs(false);
-        if !real_pairs.is_empty() {
-            md.push_str("\n### Transfer metrics of the pairs with a recording\n\nKept apart from the simulated pairs above; same definitions.\n\n");
-            metrics_table(&mut md, x, &real_pairs);
-        }
-        for name in [
-            "Sim-to-real",
-            "Real-to-sim: fine-tuning",
-            "Real-to-sim: direct application",
-        ] {
-            if let Some(f) = by_name(name) {
-                parts_table(&mut md, f, "networks");
+    match sim_to_real::build(x) {
+        Some(real) => {
+            d.append(real);
+            let real_pairs = x.transfer_pairs(false);
+            if !real_pairs.is_empty() {
+                d.push_str("\n### Transfer metrics of the pairs with a recording\n\nKept apart from the simulated pairs above; same definitions.\n");
+                let mut md = String::from("\n");
+                metrics_table(&mut md, x, &real_pairs);
+                d.fold(
+                    format!(
+                        "Transfer metrics of the {} pair(s) with a recording: the table",
+                        real_pairs.len()
+                    ),
+                    md,
+                );
+            }
+            for name in [
+                "Sim-to-real",
+                "Real-to-sim: fine-tuning",
+                "Real-to-sim: direct application",
+            ] {
+                if let Some(f) = by_name(name) {
+                    let mut md = String::new();
+                    parts_table(&mut md, f, "networks");
+                    d.push_str(&md);
+                }
             }
         }
+        None => missing.push("the real-data arm (train stages on a recording; see the real_* stages of experiments/full.yaml)".to_owned()),
     }
     if !missing.is_empty() {
-        md.push_str("\n## Not in this database\n\n");
-        for m in missing {
-            let _ = writeln!(md, "- {m}");
+        d.push_str("\n## Not in this database\n\n");
+        for m in missing.iter() {
+            let _ = writeln!(d, "- {m}");
         }
     }
-    md
-}
-
-/// The self-contained page: the Markdown as HTML, then every figure inline.
-fn page(md: &str, svgs: &[Figure]) -> String {
-    let mut html = String::from("<!doctype html>\n<html><head><meta charset=\"utf-8\"><title>xfer report</title><style>body{font-family:sans-serif;max-width:1100px;margin:2em auto}table{border-collapse:collapse;margin:0.5em 0}td,th{border:1px solid #ccc;padding:3px 8px;vertical-align:top}figure{margin:1.5em 0}</style></head><body>\n");
-    html.push_str(&markdown_to_html(md));
-    html.push('\n');
-    for (name, title, svg) in svgs {
-        let _ = writeln!(
-            html,
-            "<figure id=\"{name}\"><figcaption><b>{title}</b></figcaption>\n{svg}</figure>"
-        );
-    }
-    html.push_str("</body></html>\n");
-    html
-}
-
-/// The summary's Markdown as HTML (CommonMark with tables). Raw HTML in it
-/// (from a name in the database, say) is shown as text, never passed on.
-fn markdown_to_html(md: &str) -> String {
-    use pulldown_cmark::{Event, Options, Parser};
-    let events = Parser::new_ext(md, Options::ENABLE_TABLES).map(|e| match e {
-        Event::Html(raw) | Event::InlineHtml(raw) => Event::Text(raw),
-        e => e,
-    });
-    let mut html = String::new();
-    pulldown_cmark::html::push_html(&mut html, events);
-    html
+    d.finish()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn markdown_becomes_html_and_raw_html_stays_text() {
-        let html = markdown_to_html(
-            "## Direct copy\n\n| a | b |\n|---|---|\n| **1** | <script>x</script> |\n\n- one\n",
-        );
-        assert!(
-            html.contains("<h2>Direct copy</h2>")
-                && html.contains("<table>")
-                && html.contains("<strong>1</strong>")
-                && html.contains("<li>one</li>"),
-            "{html}"
-        );
-        assert!(
-            html.contains("&lt;script&gt;") && !html.contains("<script>"),
-            "{html}"
-        );
-    }
 
     fn group(seeds: &[Seed]) -> BTreeMap<Seed, Counts> {
         seeds.iter().map(|&s| (s, Counts::default())).collect()

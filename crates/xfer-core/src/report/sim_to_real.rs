@@ -9,21 +9,15 @@
 use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::Write;
 
+use super::doc::{Block, Doc, Figure};
 use super::experiment::{mean_series, simulated, Counts, Curve, Experiment, Seed, SCRATCH};
-use super::figures;
+use super::figures::{self, Reference};
 use super::findings::reached;
 use super::verdict::t_interval;
 use crate::stats::wilson;
 
 /// Evaluation points averaged for a plateau.
 pub const PLATEAU_POINTS: usize = 3;
-
-/// What the report shows for the recordings.
-pub struct RealData {
-    /// (file name, title, svg).
-    pub figures: Vec<(String, String, String)>,
-    pub markdown: String,
-}
 
 fn pct(v: f64) -> String {
     format!("{:.1}%", 100.0 * v)
@@ -113,7 +107,7 @@ fn mean_reached(seeds: &BTreeMap<Seed, Curve>) -> Option<f64> {
 /// The paper's Fig. 5 numbers (read off its figure and text: pretraining
 /// needs about half the iterations; the pretrained net's test plateau is
 /// about 80%) beside xfer's.
-fn paper_beside(md: &mut String, x: &Experiment, besides: &[(String, Beside)]) {
+fn paper_beside(md: &mut Doc, x: &Experiment, besides: &[(String, Beside)]) {
     md.push_str("\n#### Beside the paper's Fig. 5\n\nThe paper's values are read off its Fig. 5 and its text, so they are approximate.\n\n| trained on | quantity | the paper (read off the paper's figure) | xfer |\n|---|---|---|---|\n");
     for (train, b) in besides {
         let ratio = match (
@@ -137,8 +131,59 @@ fn paper_beside(md: &mut String, x: &Experiment, besides: &[(String, Beside)]) {
     }
 }
 
+/// The baselines' success on `rec` as reference lines: "blind go on real_test: 79.0%".
+fn references(x: &Experiment, recs: &[&String]) -> Vec<Reference> {
+    let mut out = Vec::new();
+    for policy in crate::sim::Baseline::ALL {
+        for rec in recs {
+            if let Some(c) = x.baselines.get(&(policy.name().to_owned(), (*rec).clone())) {
+                out.push(Reference {
+                    name: format!("{} on {rec}: {}", policy.label(), pct(c.success())),
+                    value: c.success(),
+                });
+            }
+        }
+    }
+    out
+}
+
+/// Each baseline evaluation: success [95% Wilson over the recording's
+/// independent stretches, as for a plateau], collision and timeout rates.
+fn baselines_table(md: &mut Doc, x: &Experiment) {
+    if x.baselines.is_empty() {
+        return;
+    }
+    md.push_str("
+### Baselines (drawn as reference lines in Fig. 5)
+
+Blind go goes at the first decision; TTC goes when every car's time-to-collision margin is clear (`xfer sim --policy ttc`). Success [95% Wilson over the recording's independent stretches, or over the episodes on a simulated task].
+
+| policy | evaluated on | episodes | success [95% Wilson] | collision | timeout |
+|---|---|---|---|---|---|
+");
+    for ((policy, task), c) in &x.baselines {
+        let label = crate::sim::Baseline::parse(policy).map_or(policy.as_str(), |b| b.label());
+        let n = if simulated(task) {
+            c.episodes
+        } else {
+            stretches(x, task).map_or(c.episodes, |b| b.min(c.episodes))
+        };
+        let w = wilson((c.success() * n as f64).round() as u64, n);
+        let _ = writeln!(
+            md,
+            "| {label} | {task} | {} | {} [{}, {}] | {} | {} |",
+            c.episodes,
+            pct(c.success()),
+            pct(w.low),
+            pct(w.high),
+            pct(c.collision()),
+            pct(c.timeout())
+        );
+    }
+}
+
 /// Builds the section, or `None` when nothing involves a recording.
-pub fn build(x: &Experiment) -> Option<RealData> {
+pub fn build(x: &Experiment) -> Option<Doc> {
     let recorded_runs: BTreeSet<String> = x
         .curves
         .keys()
@@ -159,7 +204,8 @@ pub fn build(x: &Experiment) -> Option<RealData> {
     if recorded_runs.is_empty() && real_sources.is_empty() && direct.is_empty() {
         return None;
     }
-    let mut md = String::from("\n## Real data (the paper's Section 5)\n\n");
+    let mut md = Doc::default();
+    md.push_str("\n## Real data (the paper's Section 5)\n\n");
     for r in &x.recordings {
         let _ = writeln!(
             md,
@@ -188,11 +234,10 @@ pub fn build(x: &Experiment) -> Option<RealData> {
             synthetic.join(", ")
         );
     }
-    let mut figs = Vec::new();
-
     // Sim-to-real (Fig. 5).
     if !recorded_runs.is_empty() {
-        md.push_str("\n### Sim-to-real (Fig. 5)\n\n| trained on | network | evaluated on | seeds | episodes per evaluation | iterations to 90%: mean over the seeds reaching it [95% t] | plateau: last 3 evaluations of every seed, pooled [95% Wilson over the recording's independent stretches] |\n|---|---|---|---|---|---|---|\n");
+        let mut figs: Vec<Figure> = Vec::new();
+        let mut table = String::from("\n| trained on | network | evaluated on | seeds | episodes per evaluation | iterations to 90%: mean over the seeds reaching it [95% t] | plateau: last 3 evaluations of every seed, pooled [95% Wilson over the recording's independent stretches] |\n|---|---|---|---|---|---|---|\n");
         let mut besides = Vec::new();
         for train in &recorded_runs {
             let mut beside = Beside::default();
@@ -222,7 +267,7 @@ pub fn build(x: &Experiment) -> Option<RealData> {
                     "–".into()
                 };
                 let _ = writeln!(
-                    md,
+                    table,
                     "| {train} | {network} | {} ({role}) | {} | {episodes} | {iters} | {} |",
                     k.eval,
                     seeds.len(),
@@ -237,22 +282,31 @@ pub fn build(x: &Experiment) -> Option<RealData> {
             }
             besides.push((train.clone(), beside));
             let tests: Vec<String> = tests.into_iter().collect();
+            let on: Vec<&String> = std::iter::once(train).chain(&tests).collect();
             figs.push((
                 format!("sim_to_real_{train}"),
                 format!("Sim-to-real on {train}"),
                 figures::curves(
                     &format!("Sim-to-real on {train} (test: {})", tests.join(", ")),
                     &series,
+                    &[],
+                    &references(x, &on),
+                    None,
                 ),
             ));
         }
+        md.push_str("\n### Sim-to-real (Fig. 5)\n");
+        md.block(Block::Row(figs));
+        md.push_str(&table);
         paper_beside(&mut md, x, &besides);
     }
+    baselines_table(&mut md, x);
 
     // Real-to-sim: fine-tuning in simulation from the recording's net.
     let targets: BTreeSet<&String> = real_sources.iter().map(|(_, t)| t).collect();
     if !targets.is_empty() {
-        md.push_str("\n### Real-to-sim: fine-tuning in simulation from a net trained on a recording\n\n| network | trained on | seeds | episodes per evaluation | iterations to 90% [95% t] | first evaluation (iteration 0) | last evaluation |\n|---|---|---|---|---|---|---|\n");
+        let mut figs: Vec<Figure> = Vec::new();
+        let mut table = String::from("\n| network | trained on | seeds | episodes per evaluation | iterations to 90% [95% t] | first evaluation (iteration 0) | last evaluation |\n|---|---|---|---|---|---|---|\n");
         for target in targets {
             let mut series = Vec::new();
             let mut rows = Vec::new();
@@ -281,7 +335,7 @@ pub fn build(x: &Experiment) -> Option<RealData> {
                     })
                 };
                 let _ = writeln!(
-                    md,
+                    table,
                     "| {name} | {target} | {} | {episodes} | {} | {} | {} |",
                     seeds.len(),
                     to_ninety(seeds),
@@ -295,9 +349,15 @@ pub fn build(x: &Experiment) -> Option<RealData> {
                 figures::curves(
                     &format!("Real-to-sim: training on {target} from a recording's net vs scratch"),
                     &series,
+                    &[],
+                    &[],
+                    None,
                 ),
             ));
         }
+        md.push_str("\n### Real-to-sim: fine-tuning in simulation from a net trained on a recording\n");
+        md.block(Block::Row(figs));
+        md.push_str(&table);
     }
 
     // Real-to-sim: the recording-trained nets applied directly in simulation.
@@ -310,7 +370,7 @@ pub fn build(x: &Experiment) -> Option<RealData> {
                 format!("pretrained on {source}, fine-tuned on {model}")
             };
             let mut total = Counts::default();
-            let row = |md: &mut String, seed: &str, c: Counts| {
+            let row = |md: &mut Doc, seed: &str, c: Counts| {
                 let (s, k, t) = (
                     wilson(c.successes, c.episodes),
                     wilson(c.collisions, c.episodes),
@@ -337,10 +397,7 @@ pub fn build(x: &Experiment) -> Option<RealData> {
             }
         }
     }
-    Some(RealData {
-        figures: figs,
-        markdown: md,
-    })
+    Some(md)
 }
 
 #[cfg(test)]
