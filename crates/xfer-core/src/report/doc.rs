@@ -97,7 +97,8 @@ pub fn figures(blocks: &[Block]) -> Vec<&Figure> {
 pub fn markdown(blocks: &[Block]) -> String {
     let mut md = String::new();
     let image = |md: &mut String, (name, title, _): &Figure| {
-        let _ = writeln!(md, "\n![{title}]({name}.svg)");
+        let alt = if title.is_empty() { name } else { title };
+        let _ = writeln!(md, "\n![{alt}]({name}.svg)");
     };
     for b in blocks {
         match b {
@@ -116,12 +117,14 @@ pub fn markdown(blocks: &[Block]) -> String {
     md
 }
 
+/// A figure inline; the caption only where the SVG has no title of its own.
 fn figure_html(html: &mut String, (name, title, svg): &Figure) {
-    let _ = writeln!(
-        html,
-        "<figure id=\"{name}\"><figcaption><b>{}</b></figcaption>\n{svg}</figure>",
-        escape(title)
-    );
+    let caption = if title.is_empty() {
+        String::new()
+    } else {
+        format!("<figcaption><b>{}</b></figcaption>", escape(title))
+    };
+    let _ = writeln!(html, "<figure id=\"{name}\">{caption}\n{svg}</figure>");
 }
 
 fn escape(s: &str) -> String {

@@ -83,12 +83,34 @@ fn svg(w: u32, h: u32, draw: impl FnOnce(&Area) -> Drawn) -> String {
         let _ = draw(&root);
         let _ = root.present();
     }
+    let mut s = tidy(&s);
     s.push('\n');
     s
 }
 
+/// Each `<text>`'s content on its tag's line (the backend writes it between
+/// newlines, which a renderer drops anyway), so the SVG reads `>right</text>`.
+fn tidy(svg: &str) -> String {
+    let mut out = String::with_capacity(svg.len());
+    let mut rest = svg;
+    while let Some(at) = rest.find("<text") {
+        let Some(end) = rest[at..].find('>') else { break };
+        let open = at + end + 1;
+        out.push_str(&rest[..open]);
+        rest = rest[open..].strip_prefix('\n').unwrap_or(&rest[open..]);
+        if let Some(close) = rest.find("</text>") {
+            out.push_str(rest[..close].strip_suffix('\n').unwrap_or(&rest[..close]));
+            rest = &rest[close..];
+        }
+    }
+    out.push_str(rest);
+    out
+}
+
+/// Text of `size` px. The backend sets text at 1/1.24 of the size asked
+/// (its em estimate), so the size asked is scaled up by as much.
 fn font(size: u32) -> TextStyle<'static> {
-    (FONT, size).into_font().color(&BLACK)
+    (FONT, size as f64 * 1.24).into_font().color(&BLACK)
 }
 
 /// A legend in its own area: a swatch (filled, or a dashed line) and a name per entry.
@@ -283,7 +305,7 @@ pub fn curves(
                 format!("{}", x.round())
             })
             .y_label_formatter(&|v| format!("{:.0}%", 100.0 * v))
-            .light_line_style(WHITE)
+            .light_line_style(TRANSPARENT)
             .bold_line_style(RGBColor(0xdd, 0xdd, 0xdd))
             .label_style(font(12))
             .axis_desc_style(font(12))
@@ -350,7 +372,7 @@ pub fn bars(title: &str, categories: &[String], series: &[(String, Vec<Option<Ba
             .y_desc("greedy success rate (95% interval)")
             .x_label_formatter(&|v| categories.get(v.floor() as usize).cloned().unwrap_or_default())
             .y_label_formatter(&|v| format!("{:.0}%", 100.0 * v))
-            .light_line_style(WHITE)
+            .light_line_style(TRANSPARENT)
             .bold_line_style(RGBColor(0xdd, 0xdd, 0xdd))
             .label_style(font(12))
             .axis_desc_style(font(12))
@@ -462,16 +484,19 @@ pub fn forest(title: &str, rows: &[ForestRow]) -> String {
                 [a, b, r.mean]
             })
             .fold((0.0f64, 0.0f64), |(lo, hi), v| (lo.min(v), hi.max(v)));
-        let pad = ((hi - lo) * 0.08).max(if u == Unit::Points { 5.0 } else { 50.0 });
+        // At least this much either side of zero, so that both sides show.
+        let least = if u == Unit::Points { 10.0 } else { 50.0 };
+        let pad = ((hi - lo) * 0.08).max(least / 2.0);
+        let (lo, hi) = ((lo - pad).min(-least), (hi + pad).max(least));
         match u {
-            Unit::Points => ((lo - pad).max(-100.0), (hi + pad).min(100.0)),
-            Unit::Iterations => (lo - pad, hi + pad),
+            Unit::Points => (lo.max(-100.0), hi.min(100.0)),
+            Unit::Iterations => (lo, hi),
         }
     };
     let labels: Vec<String> = rows.iter().map(|r| r.label.clone()).collect();
     svg(FOREST_W, h, |root| {
         let root = root.titled(title, font(16))?;
-        let label_w = 300u32;
+        let label_w = 360u32;
         let panels: Vec<Unit> = [Unit::Points, Unit::Iterations]
             .into_iter()
             .filter(|u| has(*u))
@@ -503,7 +528,7 @@ pub fn forest(title: &str, rows: &[ForestRow]) -> String {
             chart
                 .configure_mesh()
                 .disable_y_mesh()
-                .light_line_style(WHITE)
+                .light_line_style(TRANSPARENT)
                 .bold_line_style(RGBColor(0xe4, 0xe4, 0xe4))
                 .x_labels(7)
                 .x_desc(match u {
@@ -581,7 +606,9 @@ mod tests {
 
     /// The x of the `<text>` element that reads `label`.
     fn x_of(svg: &str, label: &str) -> f64 {
-        let at = svg.find(&format!(">{label}\n</text>")).or_else(|| svg.find(&format!(">{label}</text>"))).unwrap_or_else(|| panic!("no label {label} in {svg}"));
+        let at = svg
+            .find(&format!(">{label}</text>"))
+            .unwrap_or_else(|| panic!("no label {label} in {svg}"));
         let tag = &svg[svg[..at].rfind("<text").unwrap()..at];
         tag.split(" x=\"")
             .nth(1)

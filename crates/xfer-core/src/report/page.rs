@@ -649,7 +649,7 @@ fn build(
     if let Some(svg) = glance::forest(&g) {
         d.figure((
             "findings".into(),
-            "The paper's findings: each paired difference with its 95% t interval, coloured by verdict".into(),
+            String::new(),
             svg,
         ));
     }
