@@ -61,3 +61,10 @@ stages:
     evaluate: { model: "real_finetune[source]", task: source }
   real_scratch_direct:
     evaluate: { model: real_scratch, task: left }
+  # Blind go and TTC on each recording: Fig. 5's reference lines (one job each, shared by the seeds).
+  real_go:
+    for_each: { rec: [real_train, real_test] }
+    evaluate: { policy: go, task: rec }
+  real_ttc:
+    for_each: { rec: [real_train, real_test] }
+    evaluate: { policy: ttc, task: rec }

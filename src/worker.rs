@@ -250,7 +250,10 @@ fn evaluate_checkpoint(
         Ok(e) => e,
         Err(e) => return journal.fail(report(&e)),
     };
-    evaluated(journal, evaluate(&trainer.net, env.as_mut(), episodes, seed))
+    evaluated(
+        journal,
+        evaluate(&trainer.net, env.as_mut(), episodes, seed),
+    )
 }
 
 /// A baseline policy on the episodes a model evaluation of the same seed plays.

@@ -237,7 +237,7 @@ const seen = [...document.querySelectorAll("figure")].map(f => {
 });
 const v = document.getElementById("verdicts");
 document.body.setAttribute("data-rendered", seen.join(" "));
-document.body.setAttribute("data-screen", innerWidth + "x" + innerHeight + " verdicts:" + (v ? Math.round(v.getBoundingClientRect().bottom) : -1));
+document.body.setAttribute("data-screen", innerWidth + "x" + innerHeight + " verdicts:" + (v ? Math.round(v.getBoundingClientRect().bottom + scrollY) : -1));
 console.log("xfer-probe-done");
 </script></body>"#;
     std::fs::write(rep.join("probe.html"), html.replacen("</body>", probe, 1)).unwrap();
@@ -272,16 +272,24 @@ console.log("xfer-probe-done");
             .to_owned()
     };
     let (rendered, screen) = (attr("data-rendered"), attr("data-screen"));
+    // The width sets the layout; what lies above 900 px from the top is the
+    // first screen whatever height the headless window gives the page.
     assert!(
-        screen.starts_with(&format!("{}x{} ", SCREEN.0, SCREEN.1)),
-        "the page was not laid out at {SCREEN:?}: {screen}"
+        screen.starts_with(&format!("{}x", SCREEN.0)),
+        "the page was not laid out {} px wide: {screen}",
+        SCREEN.0
     );
     // (id, drawn, top, bottom) of every figure on the page.
     let seen: Vec<(&str, bool, i64, i64)> = rendered
         .split(' ')
         .filter_map(|f| {
             let p: Vec<&str> = f.split(':').collect();
-            Some((p[0], *p.get(1)? == "drawn", p.get(2)?.parse().ok()?, p.get(3)?.parse().ok()?))
+            Some((
+                p[0],
+                *p.get(1)? == "drawn",
+                p.get(2)?.parse().ok()?,
+                p.get(3)?.parse().ok()?,
+            ))
         })
         .collect();
     let forest = seen.iter().find(|f| f.0 == "findings");
@@ -318,10 +326,10 @@ console.log("xfer-probe-done");
     // The first screen, kept for a reader of the test run.
     let shots = Path::new(env!("CARGO_TARGET_TMPDIR")).join("report-screens");
     std::fs::create_dir_all(&shots).unwrap();
-    let name = rep
-        .parent()
-        .and_then(|p| p.file_name())
-        .map_or("report".into(), |n| n.to_string_lossy().into_owned());
+    // Named after the test (libtest names its thread after it).
+    let name = std::thread::current()
+        .name()
+        .map_or("report".into(), |n| n.replace("::", "-"));
     let shot = shots.join(format!("{name}.png"));
     let out = chromium_at(
         &rep.join("report.html"),

@@ -10,7 +10,7 @@ fn errors(file: &str) -> String {
 #[test]
 fn the_shipped_experiments_are_valid() {
     for (f, stages) in [
-        ("experiments/full.yaml", 10),
+        ("experiments/full.yaml", 12),
         ("experiments/smoke.yaml", 10),
         ("experiments/real.yaml", 3),
     ] {
@@ -61,11 +61,12 @@ fn the_full_plan_has_the_paper_shape_with_pretrains_served_by_scratch_runs() {
     // the real-to-sim fine-tune on left.
     assert_eq!(plan.runs.len(), 28);
     assert_eq!(all_seeds.runs.len(), 3 * 28);
-    // 25 direct-copy + 20 reverse-transfer evaluations, and the two recording nets on left.
-    assert_eq!(plan.evals.len(), 47);
-    assert_eq!(all_seeds.evals.len(), 3 * 47);
-    // 5 + 5 + 20 + 25 + 20 + 1 + 1 + 1 + 1 + 1 stage entries.
-    assert_eq!(plan.entries.len(), 80);
+    // 25 direct-copy + 20 reverse-transfer evaluations, the two recording nets on left, and
+    // blind go and TTC on each recording (one job each, shared by every seed).
+    assert_eq!(plan.evals.len(), 51);
+    assert_eq!(all_seeds.evals.len(), 3 * 47 + 4);
+    // 5 + 5 + 20 + 25 + 20 + 1 + 1 + 1 + 1 + 1 + 2 + 2 stage entries.
+    assert_eq!(plan.entries.len(), 84);
     let pre: Vec<_> = plan
         .entries
         .iter()
@@ -81,7 +82,7 @@ fn the_full_plan_has_the_paper_shape_with_pretrains_served_by_scratch_runs() {
         assert_eq!((p.iteration, s.iteration), (Some(10_000), Some(25_000)));
     }
     let order = plan.order();
-    assert_eq!(order.len(), 75);
+    assert_eq!(order.len(), 79);
     // Every fine-tune waits for its source's run; the sim-to-real one starts from left's 10k checkpoint.
     let finetunes = plan
         .runs

@@ -18,7 +18,10 @@ pub enum Block {
     /// One sentence per finding, each in its verdict's colour.
     Verdicts(Vec<(Tone, String)>),
     /// A long table: its summary line, then the Markdown shown when opened.
-    Fold { summary: String, md: String },
+    Fold {
+        summary: String,
+        md: String,
+    },
 }
 
 /// Blocks, with the Markdown being written into `text` until the next
@@ -41,9 +44,12 @@ impl Doc {
     }
 
     pub fn block(&mut self, b: Block) {
-        if matches!(&b, Block::Row(fs) if fs.is_empty()) {
-            return;
-        }
+        // A row of one figure is that figure, at its own size.
+        let b = match b {
+            Block::Row(fs) if fs.is_empty() => return,
+            Block::Row(mut fs) if fs.len() == 1 => Block::Figure(fs.remove(0)),
+            b => b,
+        };
         self.flush();
         self.blocks.push(b);
     }
@@ -236,7 +242,10 @@ mod tests {
         d.fold("**Jumpstart** per pair", "\n| a |\n|---|\n| 1 |\n".into());
         let blocks = d.finish();
         let (md, page) = (markdown(&blocks), html(&blocks));
-        assert!(md.contains("![F](f.svg)") && md.contains("| 1 |") && !md.contains("details"), "{md}");
+        assert!(
+            md.contains("![F](f.svg)") && md.contains("| 1 |") && !md.contains("details"),
+            "{md}"
+        );
         assert!(
             page.contains("<details><summary><strong>Jumpstart</strong> per pair</summary>")
                 && page.contains("<figure id=\"f\">")

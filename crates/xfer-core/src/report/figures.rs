@@ -94,7 +94,9 @@ fn tidy(svg: &str) -> String {
     let mut out = String::with_capacity(svg.len());
     let mut rest = svg;
     while let Some(at) = rest.find("<text") {
-        let Some(end) = rest[at..].find('>') else { break };
+        let Some(end) = rest[at..].find('>') else {
+            break;
+        };
         let open = at + end + 1;
         out.push_str(&rest[..open]);
         rest = rest[open..].strip_prefix('\n').unwrap_or(&rest[open..]);
@@ -118,14 +120,8 @@ fn legend(area: &Area, entries: &[(String, RGBColor, bool)]) -> Drawn {
     for (i, (name, c, dashed)) in entries.iter().enumerate() {
         let y = 50 + 20 * i as i32;
         if *dashed {
-            area.draw(&PathElement::new(
-                vec![(12, y), (16, y)],
-                c.stroke_width(2),
-            ))?;
-            area.draw(&PathElement::new(
-                vec![(20, y), (26, y)],
-                c.stroke_width(2),
-            ))?;
+            area.draw(&PathElement::new(vec![(12, y), (16, y)], c.stroke_width(2)))?;
+            area.draw(&PathElement::new(vec![(20, y), (26, y)], c.stroke_width(2)))?;
         } else {
             area.draw(&Rectangle::new([(12, y - 5), (26, y + 5)], c.filled()))?;
         }
@@ -161,7 +157,8 @@ pub fn heatmap(
                 ticks(0.0, nc, (0..cols.len()).map(|j| j as f64 + 0.5)),
                 ticks(nr, 0.0, (0..rows.len()).map(|i| i as f64 + 0.5)),
             )?;
-        let name = |names: &[String], v: f64| names.get(v.floor() as usize).cloned().unwrap_or_default();
+        let name =
+            |names: &[String], v: f64| names.get(v.floor() as usize).cloned().unwrap_or_default();
         chart
             .configure_mesh()
             .disable_mesh()
@@ -320,14 +317,19 @@ pub fn curves(
                 .collect();
             if band.len() >= 2 {
                 let upper = band.iter().map(|(x, (_, hi))| (*x, hi.clamp(0.0, 1.0)));
-                let lower = band.iter().rev().map(|(x, (lo, _))| (*x, lo.clamp(0.0, 1.0)));
+                let lower = band
+                    .iter()
+                    .rev()
+                    .map(|(x, (lo, _))| (*x, lo.clamp(0.0, 1.0)));
                 chart.draw_series(std::iter::once(Polygon::new(
                     upper.chain(lower).collect::<Vec<_>>(),
                     c.mix(0.15).filled(),
                 )))?;
             }
             chart.draw_series(LineSeries::new(
-                q.points.iter().map(|(x, y, _)| (fx(*x as f64), y.clamp(0.0, 1.0))),
+                q.points
+                    .iter()
+                    .map(|(x, y, _)| (fx(*x as f64), y.clamp(0.0, 1.0))),
                 c.stroke_width(2),
             ))?;
             entries.push((q.name.clone(), c, false));
@@ -370,7 +372,12 @@ pub fn bars(title: &str, categories: &[String], series: &[(String, Vec<Option<Ba
             .disable_x_mesh()
             .x_desc("task")
             .y_desc("greedy success rate (95% interval)")
-            .x_label_formatter(&|v| categories.get(v.floor() as usize).cloned().unwrap_or_default())
+            .x_label_formatter(&|v| {
+                categories
+                    .get(v.floor() as usize)
+                    .cloned()
+                    .unwrap_or_default()
+            })
             .y_label_formatter(&|v| format!("{:.0}%", 100.0 * v))
             .light_line_style(TRANSPARENT)
             .bold_line_style(RGBColor(0xdd, 0xdd, 0xdd))
@@ -641,7 +648,10 @@ mod tests {
     #[test]
     fn shared_axes_and_reference_lines_are_drawn() {
         let short = series(&[0, 10, 20]);
-        let axis = XAxis { max: 60, log: false };
+        let axis = XAxis {
+            max: 60,
+            log: false,
+        };
         let svg = curves(
             "t",
             &short,
@@ -683,8 +693,15 @@ mod tests {
             "{svg}"
         );
         for tone in [Tone::Supported, Tone::NotSupported] {
-            assert!(svg.contains(&tone.css().to_uppercase()) || svg.contains(&tone.css()), "{}: {svg}", tone.css());
+            assert!(
+                svg.contains(&tone.css().to_uppercase()) || svg.contains(&tone.css()),
+                "{}: {svg}",
+                tone.css()
+            );
         }
-        assert!(svg.contains(&format!("height=\"{}\"", forest_height(2))), "{svg}");
+        assert!(
+            svg.contains(&format!("height=\"{}\"", forest_height(2))),
+            "{svg}"
+        );
     }
 }

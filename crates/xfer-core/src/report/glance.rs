@@ -49,7 +49,9 @@ fn verdict_words(v: Verdict) -> &'static str {
         Verdict::NotSupported { contradicted: true } => {
             "contradicted (the interval lies on the other side of zero)"
         }
-        Verdict::OneSeed { agrees: true } => "not testable with one seed (the point goes the paper's way)",
+        Verdict::OneSeed { agrees: true } => {
+            "not testable with one seed (the point goes the paper's way)"
+        }
         Verdict::OneSeed { agrees: false } => {
             "not testable with one seed (the point goes against the paper)"
         }
@@ -81,7 +83,12 @@ fn difference(scale: Scale, c: &Comparison) -> Option<String> {
         Scale::Iterations => "iterations",
     };
     Some(match e.interval {
-        Some((lo, hi)) => format!("{} {unit} [{}, {}]", fmt(e.mean), fmt(clamp(lo)), fmt(clamp(hi))),
+        Some((lo, hi)) => format!(
+            "{} {unit} [{}, {}]",
+            fmt(e.mean),
+            fmt(clamp(lo)),
+            fmt(clamp(hi))
+        ),
         None => format!("{} {unit}", fmt(e.mean)),
     })
 }

@@ -13,8 +13,8 @@ use std::path::{Path, PathBuf};
 use super::doc::{self, Block, Doc, Figure};
 use super::experiment::{mean_series, Counts, Experiment, Seed, SCRATCH};
 use super::figures;
-use super::glance;
 use super::findings::{self, pair_metrics, Comparison, Finding, Scale};
+use super::glance;
 use super::metrics::TransferMetrics;
 use super::rliable;
 use super::sim_to_real;
@@ -647,11 +647,7 @@ fn build(
     let g = glance::of(findings);
     d.push_str("\n## Findings at a glance\n");
     if let Some(svg) = glance::forest(&g) {
-        d.figure((
-            "findings".into(),
-            String::new(),
-            svg,
-        ));
+        d.figure(("findings".into(), String::new(), svg));
     }
     if !g.sentences.is_empty() {
         d.block(Block::Verdicts(g.sentences.clone()));

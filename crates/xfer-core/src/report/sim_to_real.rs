@@ -355,7 +355,9 @@ pub fn build(x: &Experiment) -> Option<Doc> {
                 ),
             ));
         }
-        md.push_str("\n### Real-to-sim: fine-tuning in simulation from a net trained on a recording\n");
+        md.push_str(
+            "\n### Real-to-sim: fine-tuning in simulation from a net trained on a recording\n",
+        );
         md.block(Block::Row(figs));
         md.push_str(&table);
     }

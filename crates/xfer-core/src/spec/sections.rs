@@ -386,7 +386,9 @@ impl Checker<'_> {
             (Some(v), None) => self
                 .reference(Some(v), &format!("{p}.model"))
                 .map(Subject::Model),
-            (None, Some(v)) => self.baseline(v, &format!("{p}.policy")).map(Subject::Policy),
+            (None, Some(v)) => self
+                .baseline(v, &format!("{p}.policy"))
+                .map(Subject::Policy),
             (Some(_), Some(_)) => {
                 self.at_key(
                     &format!("{p}.policy"),

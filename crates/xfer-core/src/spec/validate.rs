@@ -341,7 +341,10 @@ mod tests {
             .collect();
         assert_eq!(
             policies,
-            [Subject::Policy(Baseline::Go), Subject::Policy(Baseline::Ttc)]
+            [
+                Subject::Policy(Baseline::Go),
+                Subject::Policy(Baseline::Ttc)
+            ]
         );
         let p = problems(&format!(
             "{base}  go:\n    evaluate: {{ policy: tcc, task: right }}\n"
@@ -355,7 +358,9 @@ mod tests {
             "{base}  go:\n    evaluate: {{ model: base, policy: go, task: right }}\n"
         ));
         assert!(
-            p.len() == 1 && p[0].starts_with("s.yaml:5:30: ") && p[0].contains("both a model and a policy"),
+            p.len() == 1
+                && p[0].starts_with("s.yaml:5:30: ")
+                && p[0].contains("both a model and a policy"),
             "{p:?}"
         );
     }

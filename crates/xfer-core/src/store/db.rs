@@ -842,7 +842,10 @@ impl Store {
             ),
         };
         let t = self.query(&sql)?;
-        Ok(t.rows.first().and_then(|r| r.first()).is_some_and(|n| n.as_deref().unwrap_or("0") != "0"))
+        Ok(t.rows
+            .first()
+            .and_then(|r| r.first())
+            .is_some_and(|n| n.as_deref().unwrap_or("0") != "0"))
     }
 
     /// Runs SQL on this connection and returns the rows as text.
