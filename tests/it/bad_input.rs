@@ -464,6 +464,8 @@ fn bad_specs_are_refused_with_their_line() {
         ("checkpoint_every 0", "stages:\n  a:\n    train: { task: right, iterations: 5, checkpoint_every: 0 }\n".into(), 3, "out of range"),
         // Counts of zero and absurd sizes.
         ("evaluation episodes 0", format!("stages:\n{OK_STAGE}  b:\n    evaluate: {{ model: ok, task: left, episodes: 0 }}\n"), 5, "out of range"),
+        ("a baseline policy misspelt", format!("stages:\n{OK_STAGE}  b:\n    evaluate: {{ policy: tcc, task: left }}\n"), 5, "no baseline policy named `tcc`"),
+        ("a model and a baseline policy in one stage", format!("stages:\n{OK_STAGE}  b:\n    evaluate: {{ model: ok, policy: go, task: left }}\n"), 5, "names both a model and a policy"),
         ("default evaluation episodes 0", format!("defaults:\n  evaluate: {{ episodes: 0 }}\nstages:\n{OK_STAGE}"), 2, "out of range"),
         ("curve episodes 0", "stages:\n  a:\n    train:\n      task: right\n      iterations: 5\n      dqn: { eval_every: 5, eval_episodes: 0 }\n".into(), 6, "eval_episodes` = 0: must be at least 1 when eval_every is set"),
         ("default curve episodes 0", format!("defaults:\n  dqn:\n    eval_every: 100\n    eval_episodes: 0\nstages:\n{OK_STAGE}"), 4, "must be at least 1 when eval_every is set"),
