@@ -245,3 +245,31 @@ pub fn forest(g: &Glance) -> Option<String> {
         )
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::report::experiment::Experiment;
+    use crate::report::findings;
+
+    #[test]
+    fn findings_without_data_are_one_line_naming_what_would_give_them() {
+        let all = findings::all(&Experiment::default());
+        let real =
+            |f: &&Finding| f.name.starts_with("Sim-to-real") || f.name.starts_with("Real-to-sim");
+        let sim: Vec<&Finding> = all.iter().filter(|f| !real(f)).collect();
+        assert_eq!(
+            missing_line(&all, &sim).unwrap(),
+            "This database holds the Section 5 stages only; the 6 simulated findings need `experiments/full.yaml`."
+        );
+        let reals: Vec<&Finding> = all.iter().filter(real).collect();
+        assert!(missing_line(&all, &reals)
+            .unwrap()
+            .starts_with("This database holds no real-data stages; the 3 Section 5 findings"));
+        assert_eq!(missing_line(&all, &[]), None);
+        // A database without data has no rows and no sentences, only the line.
+        let g = of(&all);
+        assert!(g.rows.is_empty() && g.sentences.is_empty() && g.missing.is_some());
+        assert!(forest(&g).is_none());
+    }
+}
