@@ -14,8 +14,10 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 const W: u32 = 640;
 const H: u32 = 420;
 /// The legend's width, right of a chart.
-const LEGEND: u32 = 170;
-const FONT: &str = "sans-serif";
+const LEGEND: u32 = 215;
+/// Named families first: resvg (the PNGs) sets no text in a bare generic
+/// family it cannot map to an installed font.
+const FONT: &str = "DejaVu Sans, Liberation Sans, Arial, sans-serif";
 const COLOURS: [RGBColor; 7] = [
     RGBColor(0x1f, 0x77, 0xb4),
     RGBColor(0xff, 0x7f, 0x0e),
@@ -128,7 +130,7 @@ fn legend(area: &Area, entries: &[(String, RGBColor, bool)]) -> Drawn {
         area.draw(&Text::new(
             name.clone(),
             (32, y),
-            font(12).pos(Pos::new(HPos::Left, VPos::Center)),
+            font(11).pos(Pos::new(HPos::Left, VPos::Center)),
         ))?;
     }
     Ok(())
