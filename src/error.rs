@@ -99,7 +99,11 @@ impl Error {
             | Error::Store(StoreError::Busy { .. } | StoreError::Locked(_)) => BUSY,
             Error::Store(StoreError::NotReadOnly { .. } | StoreError::BadSql(_)) => BAD_INPUT,
             Error::Sweep(SweepError::Interrupted | SweepError::Detached(_)) => INTERRUPTED,
-            Error::Sweep(SweepError::RelativeCheckpoints(_) | SweepError::Seeds(_)) => BAD_INPUT,
+            Error::Sweep(
+                SweepError::RelativeCheckpoints(_)
+                | SweepError::Seeds(_)
+                | SweepError::TooLarge { .. },
+            ) => BAD_INPUT,
             Error::Sweep(_) | Error::Store(_) | Error::Report(_) => FAILED,
             Error::Sim(e) if e.is_bad_input() => BAD_INPUT,
             Error::Import(e) if e.is_bad_input() => BAD_INPUT,

@@ -537,6 +537,9 @@ enum Command {
         workers: Option<usize>,
         #[command(flatten)]
         slurm: SlurmArgs,
+        /// Run a plan of more than 10 000 jobs.
+        #[arg(long)]
+        yes: bool,
     },
     /// Cancel the Slurm jobs of a spec's sweep (scancel); `xfer run` reruns them.
     Cancel {
@@ -555,6 +558,9 @@ enum Command {
         /// Print the job graph in Graphviz dot instead.
         #[arg(long)]
         dot: bool,
+        /// Plan more than 10 000 jobs.
+        #[arg(long)]
+        yes: bool,
     },
     /// Show the progress of each stage of a spec.
     Status {
@@ -939,8 +945,10 @@ fn plan(
     db: &Location,
     seeds: Option<&[u64]>,
     dot: bool,
+    yes: bool,
 ) -> Result<(), Error> {
     let planned = sweep::prepare(file, seeds)?;
+    sweep::check_size(&planned, yes)?;
     if dot {
         print!("{}", planned.plan.dot());
         return Ok(());
@@ -996,13 +1004,38 @@ fn plan(
             .max()
             .unwrap_or(0)
             .max(12);
+        // The product: each axis's size, times the seeds, less what `where` leaves out.
+        let product: Vec<String> = stage
+            .axes
+            .iter()
+            .map(|a| format!("{} {}", a.var, a.len()))
+            .chain(std::iter::once(format!(
+                "seeds {}",
+                planned.spec.seeds.len()
+            )))
+            .collect();
         println!(
-            "  {:<width$} {:>4} entries, {:>4} distinct jobs{note}",
+            "  {:<width$} {:>4} entries, {:>4} distinct jobs{note}  ({})",
             stage.name,
             entries.len(),
-            jobs.len()
+            jobs.len(),
+            product.join(" × ")
         );
     }
+    let to_run: Vec<_> = decisions
+        .iter()
+        .filter(|(_, r)| r.is_some())
+        .map(|(u, _)| *u)
+        .collect();
+    let remaining: f64 = to_run
+        .iter()
+        .map(|u| xfer::plan::cost::unit_s(&planned.plan, *u, 0))
+        .sum();
+    println!(
+        "expected: {} of one worker for what runs ({} for the whole plan from nothing)",
+        sweep::hours(remaining),
+        sweep::hours(sweep::expected_s(&planned.plan))
+    );
     let done = decisions.iter().filter(|(_, r)| r.is_none()).count();
     println!("done: {done}");
     println!("to run: {}", decisions.len() - done);
@@ -1132,14 +1165,19 @@ fn main() {
             seeds,
             workers,
             slurm,
-        } => run(&file, &db.db, seeds.as_deref(), workers, &slurm),
+            yes,
+        } => sweep::prepare(&file, seeds.as_deref())
+            .and_then(|p| sweep::check_size(&p, yes))
+            .map_err(Error::from)
+            .and_then(|()| run(&file, &db.db, seeds.as_deref(), workers, &slurm)),
         Command::Cancel { file, db } => cancel(&file, &db.db),
         Command::Plan {
             file,
             db,
             seeds,
             dot,
-        } => plan(&file, &db.db, seeds.as_deref(), dot),
+            yes,
+        } => plan(&file, &db.db, seeds.as_deref(), dot, yes),
         Command::Status { file, db } => status(&file, &db.db),
         Command::Sql {
             query,

@@ -130,6 +130,42 @@ pub enum SweepError {
     Slurm(String),
     #[error("invalid --seeds: {0}\n  (hint: list each seed once, separated by commas, e.g. --seeds 0,1,2)")]
     Seeds(String),
+    #[error("the plan has {jobs} jobs, expected to take {} of one worker: more than {LARGE_PLAN_JOBS}\n  (hint: `xfer plan` shows each stage's product; narrow its axes or seeds, or pass --yes to run it anyway)", hours(*.expected_s))]
+    TooLarge { jobs: usize, expected_s: f64 },
+}
+
+/// Plans with more jobs than this run only with `--yes` (`check_size`).
+pub const LARGE_PLAN_JOBS: usize = 10_000;
+
+/// "3.2 h" or "41 min".
+pub fn hours(seconds: f64) -> String {
+    if seconds >= 5400.0 {
+        format!("{:.1} h", seconds / 3600.0)
+    } else {
+        format!("{:.0} min", (seconds / 60.0).ceil())
+    }
+}
+
+/// The expected time of every job of a plan from nothing, seconds of one worker (`plan::cost`).
+pub fn expected_s(plan: &crate::plan::Plan) -> f64 {
+    plan.order()
+        .into_iter()
+        .map(|u| crate::plan::cost::unit_s(plan, u, 0))
+        .sum()
+}
+
+/// Refuses a plan of more than `LARGE_PLAN_JOBS` jobs unless `yes`: a
+/// matrix of axes grows as their product, and a typo there should not start
+/// a month of work.
+pub fn check_size(planned: &Planned, yes: bool) -> Result<(), SweepError> {
+    let jobs = planned.plan.runs.len() + planned.plan.evals.len();
+    if jobs > LARGE_PLAN_JOBS && !yes {
+        return Err(SweepError::TooLarge {
+            jobs,
+            expected_s: expected_s(&planned.plan),
+        });
+    }
+    Ok(())
 }
 
 /// Where a sweep's jobs run.

@@ -3,14 +3,14 @@
 //! each `stage[bindings], seed` to its job. An edge says which checkpoint
 //! of the upstream run the downstream job needs, so a fine-tune can start as
 //! soon as its 10k checkpoint exists, not when the whole run ends.
-use std::collections::{BTreeMap, BTreeSet, HashMap};
+use std::collections::{BTreeSet, HashMap};
 
 use petgraph::algo::toposort;
 use petgraph::graph::{DiGraph, NodeIndex};
 
 use super::job::{EvalSpec, JobId, ModelRef, RunSpec};
-use crate::sim::Task;
-use crate::spec::model::{Ref, Spec, StageJob};
+use crate::spec::model::{Range, Ref, Spec, StageJob};
+use crate::spec::refs::{apply, binding_text, Binding};
 use crate::spec::validate::{bindings, resolve as task_of};
 
 /// A training run and the budget the plan needs from it.
@@ -55,8 +55,10 @@ pub enum Unit {
 #[derive(Clone, Debug)]
 pub struct Entry {
     pub stage: String,
-    /// `var=task` pairs, comma-separated, in axis order ("" when none).
+    /// `var=value` pairs, comma-separated, in axis order ("" when none).
     pub bindings: String,
+    /// The setting variables' values (`density` → `0.1`), in axis order: what `job_axes` stores.
+    pub axes: Vec<(String, String)>,
     pub seed: u64,
     pub job: JobId,
     /// For train entries: the iteration of the run that answers it.
@@ -129,13 +131,6 @@ fn stage_order(spec: &Spec) -> Vec<&crate::spec::model::Stage> {
     out
 }
 
-fn binding_text(axes: &[(String, Vec<Task>)], b: &BTreeMap<String, Task>) -> String {
-    axes.iter()
-        .map(|(v, _)| format!("{v}={}", b[v]))
-        .collect::<Vec<_>>()
-        .join(",")
-}
-
 impl Plan {
     /// Expands a validated spec. References resolve because validation checked them.
     pub fn build(spec: &Spec) -> Plan {
@@ -144,15 +139,15 @@ impl Plan {
         let mut evals: Vec<Evaluation> = Vec::new();
         let mut eval_index: HashMap<JobId, usize> = HashMap::new();
         let mut entries = Vec::new();
-        // (stage, bindings, seed) → model served by that train entry.
-        let mut models: HashMap<(String, Vec<Task>, u64), ModelRef> = HashMap::new();
+        // (stage, its variables' value keys, seed) → model served by that train entry.
+        let mut models: HashMap<(String, Vec<String>, u64), ModelRef> = HashMap::new();
         let mut edges: Vec<(Unit, ModelRef)> = Vec::new();
 
-        let resolve = |models: &HashMap<(String, Vec<Task>, u64), ModelRef>,
+        let resolve = |models: &HashMap<(String, Vec<String>, u64), ModelRef>,
                        r: &Ref,
-                       b: &BTreeMap<String, Task>,
+                       b: &Binding,
                        seed: u64| {
-            let key: Vec<Task> = r.vars.iter().map(|v| b[v].clone()).collect();
+            let key: Vec<String> = r.vars.iter().map(|v| b[v].key()).collect();
             let m = models
                 .get(&(r.stage.clone(), key, seed))
                 .expect("validated reference")
@@ -167,8 +162,14 @@ impl Plan {
         for &seed in &spec.seeds {
             for &stage in &stages {
                 for b in bindings(stage) {
-                    let text = binding_text(&stage.axes, &b);
-                    let key: Vec<Task> = stage.axes.iter().map(|(v, _)| b[v].clone()).collect();
+                    let text = binding_text(stage, &b);
+                    let key: Vec<String> = stage.axes.iter().map(|a| b[&a.var].key()).collect();
+                    let axes: Vec<(String, String)> = stage
+                        .axes
+                        .iter()
+                        .filter(|a| matches!(a.range, Range::Setting { .. }))
+                        .map(|a| (a.var.clone(), b[&a.var].key()))
+                        .collect();
                     match &stage.job {
                         StageJob::Train(t) => {
                             let init = t.init.as_ref().map(|r| resolve(&models, r, &b, seed));
@@ -178,11 +179,13 @@ impl Plan {
                             } else {
                                 t.curve_on.iter().map(|e| task_of(e, &b)).collect()
                             };
+                            let (sim, dqn, iterations) = apply(&b, &t.sim, &t.dqn, t.iterations)
+                                .expect("validation applied every value");
                             let rs = RunSpec {
                                 task,
                                 curve_on,
-                                sim: t.sim.clone(),
-                                dqn: t.dqn.clone(),
+                                sim,
+                                dqn,
                                 seed,
                                 init: init.clone(),
                             };
@@ -198,9 +201,9 @@ impl Plan {
                                 runs.len() - 1
                             });
                             let run = &mut runs[i];
-                            run.iterations = run.iterations.max(t.iterations);
+                            run.iterations = run.iterations.max(iterations);
                             run.checkpoint_every = run.checkpoint_every.min(t.checkpoint_every);
-                            run.needed.insert(t.iterations);
+                            run.needed.insert(iterations);
                             if let Some(m) = init {
                                 let j = run_index[&m.run];
                                 runs[j].needed.insert(m.iteration);
@@ -210,25 +213,28 @@ impl Plan {
                                 (stage.name.clone(), key, seed),
                                 ModelRef {
                                     run: id.clone(),
-                                    iteration: t.iterations,
+                                    iteration: iterations,
                                 },
                             );
                             entries.push(Entry {
                                 stage: stage.name.clone(),
                                 bindings: text,
+                                axes,
                                 seed,
                                 job: id,
-                                iteration: Some(t.iterations),
+                                iteration: Some(iterations),
                             });
                         }
                         StageJob::Evaluate(e) => {
                             let model = resolve(&models, &e.model, &b, seed);
                             let j = run_index[&model.run];
                             runs[j].needed.insert(model.iteration);
+                            let (sim, _, _) = apply(&b, &e.sim, &Default::default(), 0)
+                                .expect("validation applied every value");
                             let es = EvalSpec {
                                 model,
                                 task: task_of(&e.task, &b),
-                                sim: e.sim.clone(),
+                                sim,
                                 episodes: e.episodes,
                                 seed: e.seed,
                             };
@@ -244,6 +250,7 @@ impl Plan {
                             entries.push(Entry {
                                 stage: stage.name.clone(),
                                 bindings: text,
+                                axes,
                                 seed,
                                 job: id,
                                 iteration: None,
@@ -355,7 +362,7 @@ mod tests {
     #[test]
     fn a_run_schedules_its_cadence_its_budget_and_what_others_need() {
         use crate::rl::config::DqnConfig;
-        use crate::sim::{SimParams, SumoTask};
+        use crate::sim::{SimParams, SumoTask, Task};
         let task = Task::Sumo(SumoTask::Right);
         let run = Run {
             id: JobId::new("r"),

@@ -9,9 +9,9 @@ use petgraph::graph::DiGraph;
 
 use super::checker::*;
 use super::hint::{did_you_mean, listing};
-use super::model::{Stage, StageJob, TaskExpr};
-use super::refs::{bindings, resolve};
-use crate::sim::{SimParams, Task};
+use super::model::{Axis, Range, Stage, StageJob, TaskExpr};
+use super::refs::{apply, bindings, resolve};
+use crate::sim::SimParams;
 
 pub(super) fn check_curve_tasks(c: &mut Checker<'_>, stage: &Stage) {
     let StageJob::Train(t) = &stage.job else {
@@ -62,7 +62,11 @@ pub(super) fn check_recording_spans(c: &mut Checker<'_>, stage: &Stage) {
             let Some((_, recording)) = c.loaded.iter().find(|(t, _)| *t == task) else {
                 continue;
             };
-            if let Err(e) = recording.fits(sim) {
+            // Under this binding's values of the simulation parameters (each checked where it is given).
+            let Ok((sim, _, _)) = apply(&b, sim, &Default::default(), 0) else {
+                continue;
+            };
+            if let Err(e) = recording.fits(&sim) {
                 if reported.insert(task.name().to_owned()) {
                     let message = format!(
                         "recording `{}` cannot be replayed here: {}",
@@ -131,14 +135,14 @@ pub(super) fn check_references(c: &mut Checker<'_>, stages: &[Stage], declared: 
                     target
                         .axes
                         .iter()
-                        .map(|(v, _)| v.as_str())
+                        .map(|a| a.var.as_str())
                         .collect::<Vec<_>>()
                         .join(",")
                 )),
             );
             continue;
         }
-        let vars: Vec<&str> = stage.axes.iter().map(|(v, _)| v.as_str()).collect();
+        let vars: Vec<&str> = stage.axes.iter().map(|a| a.var.as_str()).collect();
         if let Some(bad) = r.vars.iter().find(|v| !vars.contains(&v.as_str())) {
             c.at_value(
                 &path,
@@ -164,23 +168,43 @@ pub(super) fn check_references(c: &mut Checker<'_>, stages: &[Stage], declared: 
                 continue;
             }
         }
+        // A variable passes a task to a task variable there, a setting's value to the same setting's.
+        let kind = |a: &Axis| match &a.range {
+            Range::Tasks(_) => "tasks".to_owned(),
+            Range::Setting { setting, .. } => setting.to_string(),
+        };
+        let mismatch = r.vars.iter().zip(&target.axes).find_map(|(v, there)| {
+            let here = stage.axes.iter().find(|a| a.var == *v)?;
+            (kind(here) != kind(there)).then(|| (v, kind(here), there, kind(there)))
+        });
+        if let Some((v, here, there, wanted)) = mismatch {
+            c.at_value(
+                &path,
+                format!(
+                    "`{v}` ranges over {here}, but `{}`'s variable `{}` in its place ranges over {wanted}",
+                    r.stage, there.var
+                ),
+                Some("pass each variable of the referenced stage a variable of the same kind, in its order".into()),
+            );
+            continue;
+        }
         // Every binding here must find its job there.
         let there = bindings(target);
         for b in bindings(stage) {
-            let wanted: Vec<Task> = r.vars.iter().map(|v| b[v].clone()).collect();
+            let wanted: Vec<String> = r.vars.iter().map(|v| b[v].key()).collect();
             let found = there.iter().any(|tb| {
                 target
                     .axes
                     .iter()
                     .zip(&wanted)
-                    .all(|((var, _), t)| tb[var] == *t)
+                    .all(|(a, t)| tb[&a.var].key() == *t)
             });
             if !found {
                 let shown: Vec<String> = target
                     .axes
                     .iter()
-                    .zip(&wanted)
-                    .map(|((v, _), t)| format!("{v}={t}"))
+                    .zip(r.vars.iter())
+                    .map(|(a, v)| format!("{}={}", a.var, b[v]))
                     .collect();
                 c.at_value(
                     &path,

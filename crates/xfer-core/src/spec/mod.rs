@@ -6,6 +6,7 @@
 //! `executor` (the executor section), `cross` (checks across stages),
 //! `error` (a problem with its place), `refs` (references, filters and what
 //! `for_each` expands to), `hint` (did-you-mean), `model` (the Spec).
+mod axes;
 mod checker;
 mod cross;
 pub mod error;

@@ -60,12 +60,101 @@ pub enum StageJob {
     Evaluate(EvaluateStage),
 }
 
+/// A setting that a `for_each` variable can range over.
+#[derive(Clone, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Setting {
+    /// A simulation parameter, `sim.arrival_probability`.
+    Sim(String),
+    /// A DQN setting, `dqn.learning_rate`.
+    Dqn(String),
+    /// A train stage's `iterations`.
+    Iterations,
+}
+
+impl std::fmt::Display for Setting {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Setting::Sim(k) => write!(f, "sim.{k}"),
+            Setting::Dqn(k) => write!(f, "dqn.{k}"),
+            Setting::Iterations => f.write_str("iterations"),
+        }
+    }
+}
+
+/// One value of a setting axis: as the YAML gave it, and its canonical text
+/// (`0.10` and `0.1` are both `0.1`), which names the jobs, matches
+/// references and is stored in `job_axes`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SettingValue {
+    pub text: String,
+    pub value: serde_yaml::Value,
+}
+
+/// What one `for_each` variable ranges over.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Range {
+    /// Task names (`tasks`, or a list).
+    Tasks(Vec<Task>),
+    /// Values of one setting: `{ sim.arrival_probability: [0.1, 0.2, 0.4] }`.
+    Setting {
+        setting: Setting,
+        values: Vec<SettingValue>,
+    },
+}
+
+/// A `for_each` variable and its range.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Axis {
+    pub var: String,
+    pub range: Range,
+}
+
+impl Axis {
+    /// How many values it takes.
+    pub fn len(&self) -> usize {
+        match &self.range {
+            Range::Tasks(t) => t.len(),
+            Range::Setting { values, .. } => values.len(),
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// A variable's value in one binding of a stage's axes.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Bound {
+    Task(Task),
+    Setting(Setting, SettingValue),
+}
+
+impl Bound {
+    /// What identifies it among its axis's values: the task's key, the value's text.
+    pub fn key(&self) -> String {
+        match self {
+            Bound::Task(t) => t.key(),
+            Bound::Setting(_, v) => v.text.clone(),
+        }
+    }
+}
+
+impl std::fmt::Display for Bound {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Bound::Task(t) => write!(f, "{t}"),
+            Bound::Setting(_, v) => f.write_str(&v.text),
+        }
+    }
+}
+
 /// A named stage, expanded over its `for_each` axes and every seed.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Stage {
     pub name: String,
-    /// Variables and the tasks each ranges over, in file order.
-    pub axes: Vec<(String, Vec<Task>)>,
+    /// Variables and what each ranges over, in file order.
+    pub axes: Vec<Axis>,
     pub filters: Vec<Filter>,
     pub job: StageJob,
 }

@@ -1,10 +1,13 @@
 //! The small languages inside a spec's values: a model reference
-//! (`stage[var,…]@iteration`), a `where:` filter (`a != b`), and what a
-//! stage's `for_each` axes and filters expand to.
+//! (`stage[var,…]@iteration`), a `where:` filter (`a != b`), what a
+//! stage's `for_each` axes and filters expand to, and the settings one
+//! binding gives a job (`apply`).
 use std::collections::BTreeMap;
 
-use super::model::{Filter, Ref, Stage, TaskExpr};
-use crate::sim::Task;
+use super::model::{Bound, Filter, Range, Ref, Setting, Stage, TaskExpr};
+use crate::overrides::{self, OverrideError};
+use crate::rl::config::DqnConfig;
+use crate::sim::{SimParams, Task};
 
 /// Parses `stage[v1,v2]@N`.
 pub fn parse_ref(s: &str) -> Option<Ref> {
@@ -60,16 +63,26 @@ pub fn parse_filter(s: &str) -> Option<Filter> {
     })
 }
 
-/// Every binding of a stage's axes that passes its filters, as var → task.
-pub fn bindings(stage: &Stage) -> Vec<BTreeMap<String, Task>> {
-    let mut out: Vec<BTreeMap<String, Task>> = vec![BTreeMap::new()];
-    for (var, tasks) in &stage.axes {
+/// One binding of a stage's axes: variable → value.
+pub type Binding = BTreeMap<String, Bound>;
+
+/// Every binding of a stage's axes (their product, in file order) that passes its filters.
+pub fn bindings(stage: &Stage) -> Vec<Binding> {
+    let mut out: Vec<Binding> = vec![BTreeMap::new()];
+    for axis in &stage.axes {
+        let values: Vec<Bound> = match &axis.range {
+            Range::Tasks(tasks) => tasks.iter().cloned().map(Bound::Task).collect(),
+            Range::Setting { setting, values } => values
+                .iter()
+                .map(|v| Bound::Setting(setting.clone(), v.clone()))
+                .collect(),
+        };
         out = out
             .into_iter()
             .flat_map(|b| {
-                tasks.iter().map(move |t| {
+                values.iter().map(move |v| {
                     let mut b = b.clone();
-                    b.insert(var.clone(), t.clone());
+                    b.insert(axis.var.clone(), v.clone());
                     b
                 })
             })
@@ -79,16 +92,68 @@ pub fn bindings(stage: &Stage) -> Vec<BTreeMap<String, Task>> {
         stage
             .filters
             .iter()
-            .all(|f| (b.get(&f.left) == b.get(&f.right)) == f.equal)
+            .all(|f| (b.get(&f.left).map(Bound::key) == b.get(&f.right).map(Bound::key)) == f.equal)
     });
     out
 }
 
-/// The task an expression names under a binding.
-pub fn resolve(expr: &TaskExpr, b: &BTreeMap<String, Task>) -> Task {
+/// The task an expression names under a binding (validation lets only task
+/// variables name tasks).
+pub fn resolve(expr: &TaskExpr, b: &Binding) -> Task {
     match expr {
         TaskExpr::Fixed(t) => t.clone(),
-        TaskExpr::Var(v) => b[v].clone(),
+        TaskExpr::Var(v) => match &b[v] {
+            Bound::Task(t) => t.clone(),
+            Bound::Setting(s, _) => panic!("`{v}` ranges over {s}, not tasks (validated)"),
+        },
+    }
+}
+
+/// The settings one binding gives a stage's job: its simulation parameters,
+/// DQN settings and iterations with each setting variable's value in place.
+pub fn apply(
+    b: &Binding,
+    sim: &SimParams,
+    dqn: &DqnConfig,
+    iterations: u64,
+) -> Result<(SimParams, DqnConfig, u64), OverrideError> {
+    let (mut sim, mut dqn, mut iterations) = (sim.clone(), dqn.clone(), iterations);
+    for bound in b.values() {
+        if let Bound::Setting(setting, v) = bound {
+            match setting {
+                Setting::Sim(k) => sim = overrides::set(sim, k, v.value.clone())?,
+                Setting::Dqn(k) => dqn = overrides::set(dqn, k, v.value.clone())?,
+                Setting::Iterations => {
+                    iterations = v.value.as_u64().ok_or_else(|| OverrideError::Invalid {
+                        key: "iterations".into(),
+                        message: format!("`{}` is not a whole number of iterations", v.text),
+                        valid: String::new(),
+                    })?
+                }
+            }
+        }
+    }
+    Ok((sim, dqn, iterations))
+}
+
+/// A binding as text, in the axes' order: `source=right,density=0.1`.
+pub fn binding_text(stage: &Stage, b: &Binding) -> String {
+    stage
+        .axes
+        .iter()
+        .map(|a| format!("{}={}", a.var, b[&a.var]))
+        .collect::<Vec<_>>()
+        .join(",")
+}
+
+/// The canonical text of a setting axis's value.
+pub fn value_text(v: &serde_yaml::Value) -> String {
+    match v {
+        serde_yaml::Value::String(s) => s.clone(),
+        other => serde_yaml::to_string(other)
+            .unwrap_or_default()
+            .trim()
+            .to_owned(),
     }
 }
 

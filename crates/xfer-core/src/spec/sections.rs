@@ -8,7 +8,7 @@ use serde_yaml::{Mapping, Value};
 
 use super::checker::*;
 use super::cross::{check_curve_tasks, check_recording_spans};
-use super::model::{EvaluateStage, Filter, Stage, StageJob, TrainStage};
+use super::model::{Axis, EvaluateStage, Filter, Range, Setting, Stage, StageJob, TrainStage};
 use super::refs::bindings;
 use super::refs::parse_filter;
 use crate::rl::config::DqnConfig;
@@ -178,7 +178,7 @@ impl Checker<'_> {
         path: &str,
         name: &str,
         tasks: &Tasks,
-    ) -> (Vec<(String, Vec<Task>)>, bool) {
+    ) -> (Vec<Axis>, bool) {
         let mut axes = Vec::new();
         let mut short_axis = false;
         if let Some(fe) = body.get("for_each") {
@@ -220,16 +220,36 @@ impl Checker<'_> {
                             short_axis |= list.len() < items.len();
                             list
                         }
+                        Value::Mapping(setting) => {
+                            match self.setting_range(setting, &p, &var) {
+                                Some(range) => {
+                                    if let Range::Setting { values, .. } = &range {
+                                        short_axis |= values.len()
+                                            < setting
+                                                .values()
+                                                .next()
+                                                .and_then(Value::as_sequence)
+                                                .map_or(0, Vec::len);
+                                    }
+                                    axes.push(Axis { var, range });
+                                }
+                                None => short_axis = true,
+                            }
+                            continue;
+                        }
                         _ => {
                             self.at_value(
                                 &p,
-                                format!("`{var}` must range over `tasks` or a list of task names"),
-                                None,
+                                format!("`{var}` must range over `tasks`, a list of task names, or the values of a setting"),
+                                Some("e.g. task: tasks, source: [right, left] or density: { sim.arrival_probability: [0.1, 0.2, 0.4] }".into()),
                             );
                             Vec::new()
                         }
                     };
-                    axes.push((var, list));
+                    axes.push(Axis {
+                        var,
+                        range: Range::Tasks(list),
+                    });
                 }
             }
         }
@@ -270,6 +290,7 @@ impl Checker<'_> {
         t: &Value,
         path: &str,
         vars: &[String],
+        iterations_axis: Option<u64>,
         defaults: &mut Defaults,
     ) -> Option<StageJob> {
         let p = format!("{path}.train");
@@ -279,9 +300,18 @@ impl Checker<'_> {
             .unwrap_or_default();
         self.keys(&m, &p, TRAIN_KEYS);
         let task = self.task_expr(m.get("task"), &format!("{p}.task"), vars);
-        let iterations = match m.get("iterations") {
-            Some(v) => self.uint(v, &format!("{p}.iterations"), 1, 100_000_000),
-            None => {
+        let iterations = match (m.get("iterations"), iterations_axis) {
+            (Some(_), Some(_)) => {
+                self.at_key(
+                    &format!("{p}.iterations"),
+                    "this stage ranges over `iterations` in for_each and sets it here too",
+                    Some("keep one: the for_each values, or train.iterations".into()),
+                );
+                None
+            }
+            (None, Some(longest)) => Some(longest),
+            (Some(v), None) => self.uint(v, &format!("{p}.iterations"), 1, 100_000_000),
+            (None, None) => {
                 self.at_value(
                     &p,
                     format!("`{p}.iterations` is missing"),
@@ -516,11 +546,24 @@ impl Checker<'_> {
         };
         self.keys(&body, &path, STAGE_KEYS);
         let (axes, short_axis) = self.for_each(&body, &path, name, tasks);
-        let vars: Vec<String> = axes.iter().map(|(v, _)| v.clone()).collect();
+        let vars: Vec<String> = axes.iter().map(|a| a.var.clone()).collect();
+        // Only task variables can stand where a task is named.
+        let task_vars: Vec<String> = axes
+            .iter()
+            .filter(|a| matches!(a.range, Range::Tasks(_)))
+            .map(|a| a.var.clone())
+            .collect();
+        let iterations_axis = axes.iter().find_map(|a| match &a.range {
+            Range::Setting {
+                setting: Setting::Iterations,
+                values,
+            } => values.iter().filter_map(|v| v.value.as_u64()).max(),
+            _ => None,
+        });
         let filters = self.filters(&body, &path, &vars);
         let job = match (body.get("train"), body.get("evaluate")) {
-            (Some(t), None) => self.train_job(t, &path, &vars, defaults),
-            (None, Some(e)) => self.evaluate_job(e, &path, &vars, defaults),
+            (Some(t), None) => self.train_job(t, &path, &task_vars, iterations_axis, defaults),
+            (None, Some(e)) => self.evaluate_job(e, &path, &task_vars, defaults),
             (Some(_), Some(_)) => {
                 self.at_key(
                     &path,
@@ -544,11 +587,18 @@ impl Checker<'_> {
             filters,
             job,
         };
+        let own = body
+            .get("train")
+            .or(body.get("evaluate"))
+            .and_then(Value::as_mapping)
+            .cloned()
+            .unwrap_or_default();
+        self.check_setting_values(&stage, &path, &own);
         if self.errors.len() == errors_before && !short_axis && bindings(&stage).is_empty() {
-            match stage.axes.iter().find(|(_, tasks)| tasks.is_empty()) {
-                Some((var, _)) => self.at_value(
-                    &format!("{path}.for_each.{var}"),
-                    format!("`{var}` ranges over no tasks, so stage `{}` has no jobs", stage.name),
+            match stage.axes.iter().find(|a| a.is_empty()) {
+                Some(a) => self.at_value(
+                    &format!("{path}.for_each.{}", a.var),
+                    format!("`{}` ranges over no tasks, so stage `{}` has no jobs", a.var, stage.name),
                     Some("list at least one task".into()),
                 ),
                 None => self.at_value(

@@ -17,6 +17,7 @@ use sqlx::sqlite::{SqlitePool, SqliteRow};
 use sqlx::{Column, Connection, Row, ValueRef};
 
 pub use super::error::{is_locked, StoreError, Table, LOCK_WAIT};
+use super::views;
 use super::{postgres, sqlite, Location};
 use crate::exec::journal::{Batch, Entry};
 use crate::exec::{Exit, JobEvent, OpenSubmission};
@@ -359,6 +360,11 @@ impl Store {
             Task::Recorded(r) => Some(r.sha256.clone()),
             Task::Sumo(_) => None,
         };
+        let dialect = match &self.pool {
+            Pool::Sqlite(_) => views::Dialect::Sqlite,
+            _ => views::Dialect::Postgres,
+        };
+        let has_axes = plan.entries.iter().any(|e| !e.axes.is_empty());
         on_pool!(self, pool => {
             let mut tx = pool.begin().await?;
             for r in recordings {
@@ -431,6 +437,25 @@ impl Store {
                 .bind(en.iteration.map(|i| i as i64))
                 .execute(&mut *tx)
                 .await?;
+                for (axis, value) in &en.axes {
+                    sqlx::query(
+                        "INSERT INTO job_axes (job_id, axis, value) VALUES ($1, $2, $3) ON CONFLICT (job_id, axis) DO NOTHING",
+                    )
+                    .bind(en.job.as_str())
+                    .bind(axis)
+                    .bind(value)
+                    .execute(&mut *tx)
+                    .await?;
+                }
+            }
+            // The views carry every axis the database holds (store/views.rs); without any, the migrations' stand.
+            let names: Vec<String> = sqlx::query_scalar("SELECT DISTINCT axis FROM job_axes ORDER BY axis")
+                .fetch_all(&mut *tx)
+                .await?;
+            if has_axes || !names.is_empty() {
+                for statement in views::statements(dialect, &names) {
+                    sqlx::query(&statement).execute(&mut *tx).await?;
+                }
             }
             tx.commit().await
         })?;

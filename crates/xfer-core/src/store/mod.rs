@@ -7,6 +7,7 @@ pub mod location;
 mod postgres;
 pub mod results;
 mod sqlite;
+pub mod views;
 
 pub use db::{JobState, RecordingRow, StageProgress, Store, StoreError, Table};
 pub use location::Location;

@@ -1,0 +1,241 @@
+//! `for_each` variables over settings: `density: { sim.arrival_probability:
+//! [0.1, 0.2, 0.4] }`, `lr: { dqn.learning_rate: [0.001, 0.0003] }`,
+//! `length: { iterations: [2000, 10000] }`. Which setting a variable names
+//! (`setting_range`), and each of its values checked in the stage as a fixed
+//! value there would be (`check_setting_values`): its type, its range, and
+//! that the stage does not also fix it. In an evaluate stage, which has no
+//! DQN settings or iterations, such a variable only picks the model: it must
+//! be passed in `model`'s reference.
+use std::collections::HashMap;
+
+use serde_yaml::{Mapping, Value};
+
+use super::checker::*;
+use super::hint::did_you_mean;
+use super::model::{Range, Setting, SettingValue, Stage, StageJob};
+use super::refs::value_text;
+use crate::overrides::{self, OverrideError};
+use crate::rl::config::DqnConfig;
+use crate::sim::params::ParamsError;
+use crate::sim::SimParams;
+
+/// DQN settings that are schedules, not values: no axis ranges over them.
+const NOT_AXES: &[&str] = &["eval_at", "eval_every"];
+
+impl Checker<'_> {
+    /// The setting `{ KEY: [values] }` names, and its values (each located, none twice).
+    pub(super) fn setting_range(&mut self, m: &Mapping, path: &str, var: &str) -> Option<Range> {
+        let example = "e.g. density: { sim.arrival_probability: [0.1, 0.2, 0.4] }, lr: { dqn.learning_rate: [0.001, 0.0003] } or length: { iterations: [2000, 10000] }";
+        if m.len() != 1 {
+            self.at_value(
+                path,
+                format!("`{var}` must name one setting and its values"),
+                Some(example.into()),
+            );
+            return None;
+        }
+        if !crate::store::views::column_name_ok(var) {
+            self.at_key(
+                path,
+                format!("`{var}` cannot name a setting axis: it becomes a column of the result views (`SELECT {var}, … FROM transfer_metrics`)"),
+                Some("use a lowercase name of letters, digits and _ that the views do not use already (not seed, source, target, …), e.g. density".into()),
+            );
+            return None;
+        }
+        let (k, items) = m.iter().next().expect("one entry");
+        let key = key_str(k);
+        let p = child(path, &key);
+        let setting = if key == "iterations" {
+            Setting::Iterations
+        } else if let Some(name) = key.strip_prefix("sim.") {
+            self.known(name, &overrides::keys(&SimParams::default()), &p, "sim.")?;
+            Setting::Sim(name.to_owned())
+        } else if let Some(name) = key.strip_prefix("dqn.") {
+            if NOT_AXES.contains(&name) {
+                self.at_key(
+                    &p,
+                    format!("`dqn.{name}` is a learning-curve schedule, not a setting a for_each variable can range over"),
+                    Some("give the schedule in the stage's dqn: settings".into()),
+                );
+                return None;
+            }
+            let valid: Vec<String> = overrides::keys(&DqnConfig::default())
+                .into_iter()
+                .filter(|k| !NOT_AXES.contains(&k.as_str()))
+                .collect();
+            self.known(name, &valid, &p, "dqn.")?;
+            Setting::Dqn(name.to_owned())
+        } else {
+            self.at_key(
+                &p,
+                format!("`{key}` is not a setting a for_each variable can range over"),
+                Some(format!("name a simulation parameter (sim.NAME), a DQN setting (dqn.NAME) or iterations; {example}")),
+            );
+            return None;
+        };
+        let Some(items) = items.as_sequence() else {
+            self.at_value(
+                &p,
+                format!("`{var}` must list the values of `{key}`"),
+                Some(example.into()),
+            );
+            return None;
+        };
+        if items.is_empty() {
+            self.at_value(
+                &p,
+                format!("`{var}` ranges over no values of `{key}`, so the stage has no jobs"),
+                Some("list at least one value".into()),
+            );
+            return None;
+        }
+        let mut values = Vec::new();
+        let mut first: HashMap<String, usize> = HashMap::new();
+        for (i, v) in items.iter().enumerate() {
+            let here = format!("{p}.{i}");
+            if let Some(x) = v.as_f64().filter(|x| !x.is_finite()) {
+                self.at_value(
+                    &here,
+                    format!("`{key}` = {x}: must be a finite number"),
+                    None,
+                );
+                continue;
+            }
+            if matches!(v, Value::Sequence(_) | Value::Mapping(_) | Value::Null) {
+                self.at_value(
+                    &here,
+                    format!(
+                        "a value of `{key}` must be a number, a word or true/false, found `{}`",
+                        show(v)
+                    ),
+                    None,
+                );
+                continue;
+            }
+            let text = value_text(v);
+            if let Some(&j) = first.get(&text) {
+                let line = self.spans.value(&format!("{p}.{j}")).line;
+                self.at_value(
+                    &here,
+                    format!("`{key}` = {text} is listed twice, first on line {line}"),
+                    Some("list each value once".into()),
+                );
+                continue;
+            }
+            first.insert(text.clone(), i);
+            values.push(SettingValue {
+                text,
+                value: v.clone(),
+            });
+        }
+        Some(Range::Setting { setting, values })
+    }
+
+    /// Whether `name` is one of `valid`, said with a did-you-mean where not.
+    fn known(&mut self, name: &str, valid: &[String], path: &str, prefix: &str) -> Option<()> {
+        if valid.iter().any(|v| v == name) {
+            return Some(());
+        }
+        let listed: Vec<String> = valid.iter().map(|v| format!("{prefix}{v}")).collect();
+        let hint = match did_you_mean(name, valid.iter().map(String::as_str)) {
+            Some(s) => format!(
+                "did you mean `{prefix}{s}`? valid here: {}",
+                listed.join(", ")
+            ),
+            None => format!("valid here: {}", listed.join(", ")),
+        };
+        self.at_key(
+            path,
+            format!("unknown setting `{prefix}{name}`"),
+            Some(hint),
+        );
+        None
+    }
+
+    /// Each setting variable's values in `stage`, as the stage's own value
+    /// would be checked: its type and range; and that the stage does not fix
+    /// the setting as well (`own` is the stage's job mapping).
+    pub(super) fn check_setting_values(&mut self, stage: &Stage, path: &str, own: &Mapping) {
+        for axis in &stage.axes {
+            let Range::Setting { setting, values } = &axis.range else {
+                continue;
+            };
+            let key = setting.to_string();
+            let p = child(&format!("{path}.for_each.{}", axis.var), &key);
+            let (kind, sim, dqn) = match &stage.job {
+                StageJob::Train(t) => ("train", &t.sim, Some(&t.dqn)),
+                StageJob::Evaluate(e) => ("evaluate", &e.sim, None),
+            };
+            let fixed = match setting {
+                Setting::Sim(k) => own
+                    .get("sim")
+                    .and_then(Value::as_mapping)
+                    .is_some_and(|m| m.contains_key(k.as_str())),
+                Setting::Dqn(k) => own
+                    .get("dqn")
+                    .and_then(Value::as_mapping)
+                    .is_some_and(|m| m.contains_key(k.as_str())),
+                Setting::Iterations => false, // train_job says so
+            };
+            if fixed {
+                self.at_key(
+                    &p,
+                    format!("stage `{}` sets `{key}` in its {kind} settings and ranges over it in for_each", stage.name),
+                    Some(format!("keep one: the for_each values, or the stage's own {kind}.{key}")),
+                );
+                continue;
+            }
+            for (i, v) in values.iter().enumerate() {
+                let here = format!("{p}.{i}");
+                let problem: Option<(String, Option<String>)> = match (setting, dqn) {
+                    (Setting::Sim(k), _) => match overrides::set(sim.clone(), k, v.value.clone()) {
+                        Err(e) => Some((override_message(&key, e), None)),
+                        Ok(s) => match s.validate() {
+                            Err(ParamsError::Invalid(list)) => list
+                                .into_iter()
+                                .find(|x| x.field == k.as_str())
+                                .map(|x| (format!("`{key}` = {}: {}", x.value, x.problem), Some(x.hint.to_owned()))),
+                            Err(other) => Some((other.to_string(), None)),
+                            Ok(()) => None,
+                        },
+                    },
+                    (Setting::Dqn(k), Some(d)) => match overrides::set(d.clone(), k, v.value.clone()) {
+                        Err(e) => Some((override_message(&key, e), None)),
+                        Ok(d) => d
+                            .validate()
+                            .err()
+                            .map(|e| (format!("`{key}` = {}: {}", e.value, e.problem), None)),
+                    },
+                    (Setting::Iterations, Some(_)) => match v.value.as_u64() {
+                        Some(n) if (1..=100_000_000).contains(&n) => None,
+                        _ => Some((
+                            format!("`iterations` = {}: must be a whole number from 1 to 100000000", v.text),
+                            Some("e.g. length: { iterations: [2000, 10000, 25000] }".into()),
+                        )),
+                    },
+                    // An evaluation has no DQN settings or iterations: the value picks its model.
+                    (_, None) => match &stage.job {
+                        StageJob::Evaluate(e) if e.model.vars.contains(&axis.var) => None,
+                        _ => Some((
+                            format!("`{key}` is not a setting of an evaluation: `{}` can only pick the model, and `model` does not pass it", axis.var),
+                            Some(format!("pass it in the reference, e.g. model: \"scratch[{}, …]\", or range over sim.NAME here", axis.var)),
+                        )),
+                    },
+                };
+                if let Some((message, hint)) = problem {
+                    self.at_value(&here, message, hint);
+                    if dqn.is_none() {
+                        break;
+                    }
+                }
+            }
+        }
+    }
+}
+
+fn override_message(key: &str, e: OverrideError) -> String {
+    match e {
+        OverrideError::Invalid { message, .. } => format!("`{key}`: {message}"),
+        other => other.to_string(),
+    }
+}
