@@ -14,9 +14,11 @@ use pyo3::prelude::*;
 use pyo3::types::PyBytes;
 
 use xfer_core::rng::derive_seed as core_derive_seed;
-use xfer_sim::observation::{Grid, CHANNELS, COLS, ROWS};
+use xfer_sim::observation::{speed_channel_max, Grid, CHANNELS, COLS, ROWS};
 use xfer_sim::policy::{Go, Policy, Ttc};
+use xfer_sim::recorded::intersection::fastest_speed as recorded_fastest_speed;
 use xfer_sim::sumo::python;
+use xfer_sim::sumo::traffic::fastest_speed as sumo_fastest_speed;
 use xfer_sim::{render, Action, Env, SimError, SimParams, Task};
 
 /// Whether a SUMO simulation is running in this process (libsumo holds one
@@ -57,6 +59,8 @@ fn env_error(e: xfer_sim::EnvError) -> PyErr {
 struct Simulator {
     task: Task,
     params: SimParams,
+    /// The bound on the speed channel (`speed_max`).
+    speed_max: f32,
     env: Option<Box<dyn Env>>,
     /// Whether `env` holds this process's SUMO simulation.
     holds_sumo: bool,
@@ -92,15 +96,21 @@ impl Simulator {
     /// --set` takes them, checked here.
     #[new]
     fn new(task: &str, overrides: Vec<String>) -> PyResult<Simulator> {
-        let task = Task::from_cli(task).map_err(|e| PyValueError::new_err(chain(&e)))?;
+        let (task, recording) =
+            Task::from_cli_loaded(task).map_err(|e| PyValueError::new_err(chain(&e)))?;
         let params = SimParams::default()
             .with_overrides(overrides.iter().map(String::as_str))
             .map_err(|e| PyValueError::new_err(chain(&e)))?;
         params
             .validate()
             .map_err(|e| PyValueError::new_err(chain(&e)))?;
+        let fastest = match &recording {
+            Some(r) => recorded_fastest_speed(r),
+            None => sumo_fastest_speed(&params),
+        };
         Ok(Simulator {
             task,
+            speed_max: speed_channel_max(fastest, params.speed_limit),
             params,
             env: None,
             holds_sumo: false,
@@ -248,6 +258,16 @@ impl Simulator {
     #[getter]
     fn speed_dev(&self) -> f64 {
         self.params.speed_dev
+    }
+
+    /// The largest value the observation's speed channel takes: the fastest
+    /// car's speed over the speed limit, rounded up to the next float32. On
+    /// a SUMO task the fastest car is the traffic's fastest desired speed,
+    /// (1 + 2 · `speed_dev`) times the limit, with 1% slack for SUMO's
+    /// rounding; on a recording, its fastest replayed sample.
+    #[getter]
+    fn speed_max(&self) -> f64 {
+        f64::from(self.speed_max)
     }
 
     /// The episode cap, SUMO steps.

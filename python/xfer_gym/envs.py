@@ -64,7 +64,9 @@ class XferEnv(gymnasium.Env):
     Observation: ``Box(18, 26, 3)`` float32, rows x columns x channels of the
     ego-centric grid (docs/tasks.md: occupancy, speed / speed limit, relative
     heading / 180 degrees; the speed channel is bounded by
-    1.01 * (1 + 2 * speed_dev) on a SUMO task, unbounded on a recording).
+    1.01 * (1 + 2 * speed_dev) on a SUMO task, and on a recording by its
+    fastest car's speed over the speed limit, both rounded up to the next
+    float32).
     Actions: ``Discrete(5)``: go, wait 1, 2, 4, 8 steps.
     Reward: the sum over the simulated steps of a decision (-0.01 a step, +1
     success, -1 collision, 0 timeout). ``terminated`` on success or collision,
@@ -95,11 +97,12 @@ class XferEnv(gymnasium.Env):
             )
         self._sim = _xfer.Simulator(task, [_setting(k, v) for k, v in settings.items()])
         self.render_mode = render_mode
-        # On a SUMO task no car drives faster than its desired-speed factor,
-        # clipped to 1 + 2 speed_dev, allows (1% slack for SUMO's rounding);
-        # a recorded car may drive at any speed, so there is no bound there.
-        max_speed = (1.0 + 2.0 * self._sim.speed_dev) * 1.01 if self._sim.is_sumo else np.inf
-        self.observation_space = _observation_space(max_speed)
+        # The speed channel's bound (the extension's `speed_max`): on a SUMO
+        # task, the traffic's fastest desired speed, (1 + 2 speed_dev) times
+        # the limit, with 1% slack for SUMO's rounding; on a recording, its
+        # fastest replayed car, known once it is loaded. Over the speed limit
+        # either way, as the channel is.
+        self.observation_space = _observation_space(self._sim.speed_max)
         self.action_space = spaces.Discrete(len(ACTIONS))
         self.task = self._sim.task
         self.base_seed: int | None = None

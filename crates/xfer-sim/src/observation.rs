@@ -98,9 +98,40 @@ impl Grid {
     }
 }
 
+/// The largest value the speed channel (1) holds when no car drives faster
+/// than `fastest` m/s: `fastest / speed_limit`, rounded up to the next
+/// float32, so that neither the grid's own rounding to float32 nor the last
+/// bit of an interpolation can pass it. What the Gymnasium package's
+/// observation space bounds the channel by.
+pub fn speed_channel_max(fastest: f64, speed_limit: f64) -> f32 {
+    let ratio = (fastest / speed_limit) as f32;
+    f32::from_bits(ratio.to_bits() + 1)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_speed_channel_stays_below_its_bound() {
+        let max = speed_channel_max(23.7, 20.0);
+        assert!(max > 23.7 / 20.0 && max < 1.186);
+        for speed in [0.0, 11.3, 23.7 - 1e-12, 23.7] {
+            let car = Car {
+                id: String::new(),
+                pos: Vec2::new(0.0, 0.0),
+                speed,
+                heading_deg: 90.0,
+                size: None,
+            };
+            let grid = Grid::from_cars(&[car], 20.0);
+            assert!(
+                grid.at(1, 2, 13) <= max,
+                "{speed} m/s gives {}",
+                grid.at(1, 2, 13)
+            );
+        }
+    }
 
     #[test]
     fn cells_cover_the_documented_range() {

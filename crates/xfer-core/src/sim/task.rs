@@ -183,8 +183,14 @@ impl Task {
     /// A task named on the command line: one of the five names, or the path
     /// of a recording's intersection file (named after its stem).
     pub fn from_cli(s: &str) -> Result<Task, TaskError> {
+        Ok(Task::from_cli_loaded(s)?.0)
+    }
+
+    /// As `from_cli`, with the recording it loaded and checked where the
+    /// task is one (what the Gymnasium package bounds its speed channel by).
+    pub fn from_cli_loaded(s: &str) -> Result<(Task, Option<Recording>), TaskError> {
         if let Ok(t) = s.parse::<SumoTask>() {
-            return Ok(Task::Sumo(t));
+            return Ok((Task::Sumo(t), None));
         }
         let path = Path::new(s);
         if path.exists() || s.ends_with(".yaml") || s.ends_with(".yml") {
@@ -193,7 +199,8 @@ impl Task {
                 .unwrap_or_default()
                 .to_string_lossy()
                 .into_owned();
-            return Ok(Task::recording(&name, path)?.0);
+            let (task, recording) = Task::recording(&name, path)?;
+            return Ok((task, Some(recording)));
         }
         Err(UnknownTask { name: s.to_owned() }.into())
     }

@@ -57,6 +57,18 @@ struct LocalTrack {
     samples: Vec<Sample>,
 }
 
+/// The fastest any car of `recording` drives in its replay, m/s: its fastest
+/// sample (masked tracks are not replayed, and the replay interpolates
+/// between samples, never past them).
+pub fn fastest_speed(recording: &Recording) -> f64 {
+    recording
+        .tracks
+        .iter()
+        .flat_map(|t| t.samples.iter())
+        .map(|s| s.speed)
+        .fold(0.0, f64::max)
+}
+
 /// Interpolates between two samples at `t` (angles the short way round).
 fn lerp(a: &Sample, b: &Sample, t: f64) -> Sample {
     let u = if b.t > a.t {
@@ -498,6 +510,7 @@ impl Env for RecordedIntersection {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::observation::{COLS, ROWS};
     use crate::recording::{Bounds, IntersectionFile, Pose, Row};
 
     /// The ego waits at (0, -8) facing north; its path crosses an east-west
@@ -551,6 +564,22 @@ mod tests {
         assert!(!r.safe_by_geometry(3.5));
         assert!(r.safe_by_geometry(7.5));
         assert!(r.safe_by_geometry(0.0));
+    }
+
+    #[test]
+    fn the_speed_channel_stays_below_the_recordings_fastest_speed() {
+        let rec = recording(None);
+        assert_eq!(fastest_speed(&rec), 10.0);
+        let params = SimParams::default();
+        let max = crate::observation::speed_channel_max(fastest_speed(&rec), params.speed_limit);
+        let mut r = RecordedIntersection::new(&rec, params).unwrap();
+        let mut seen = 0.0f32;
+        for seed in 0..20 {
+            let grid = r.reset(seed).unwrap();
+            let speeds = &grid.values[ROWS * COLS..2 * ROWS * COLS];
+            seen = speeds.iter().copied().fold(seen, f32::max);
+        }
+        assert!(seen > 0.0 && seen <= max, "{seen} against {max}");
     }
 
     #[test]

@@ -8,6 +8,7 @@
 //! once a second each car's desired speed is lowered by `sigma · U · a · 1 s`
 //! (U uniform in [0, 1), `a` the car's acceleration, 2.6 m/s²), redrawn the
 //! next second.
+use crate::params::SimParams;
 use crate::rng::Rng;
 use crate::vehicle::CAR_LENGTH;
 
@@ -19,6 +20,13 @@ pub const CAR_MIN_GAP: f64 = 2.5;
 /// A desired-speed factor: N(1, dev²) clipped to 1 ± 2·dev.
 pub fn speed_factor(rng: &mut Rng, dev: f64) -> f64 {
     (1.0 + dev * rng.normal()).clamp(1.0 - 2.0 * dev, 1.0 + 2.0 * dev)
+}
+
+/// The fastest a SUMO car drives under `params`, m/s: its desired-speed
+/// factor's clip, 1 + 2·`speed_dev`, times the speed limit, with 1% slack for
+/// SUMO's rounding.
+pub fn fastest_speed(params: &SimParams) -> f64 {
+    (1.0 + 2.0 * params.speed_dev) * params.speed_limit * 1.01
 }
 
 /// The dawdling multiplier on a car's desired speed for the next second.
