@@ -43,6 +43,23 @@ for crate in xfer-sim xfer-gym; do
         exit 1
     fi
 done
+# The Gymnasium package compiles the simulators and the core's simulation
+# vocabulary only (xfer-core without its `engine` feature): no store, planner,
+# sweep, report or progress bar. maturin selects the package as `-p` does, so
+# its build resolves the same features as this tree.
+engine_only='^(sqlx|tokio|resvg|petgraph|rayon|indicatif) '
+if ! gym_tree="$(cargo tree -p xfer-gym -e normal --prefix none)"; then
+    echo "xfer: cargo tree -p xfer-gym failed" >&2
+    exit 1
+fi
+if grep -E "$engine_only" <<<"$gym_tree" | sort -u; then
+    echo "xfer: xfer-gym must not depend on sqlx, tokio, resvg, petgraph, rayon or indicatif" >&2
+    echo "  (hint: take xfer-core with default-features = false; its feature \`engine\` brings them)" >&2
+    exit 1
+fi
+# And the core builds, lint-free, without that feature, as the simulators
+# take it.
+cargo clippy --release -p xfer-core --no-default-features --all-targets --quiet -- -D warnings
 # Everything the tests run, the binary included, is compiled here. The tests'
 # dev-dependencies turn on features of some shared ones (bitflags' `std`),
 # so `./xfer`'s own build (without them) needs a second set of compiled
@@ -52,12 +69,27 @@ if xfer_build_cache_missing; then
     cargo build --release --bins --quiet
 fi
 cargo test --release --workspace --no-run --quiet
-# The Gymnasium package (python/): built by maturin into its own target folder
-# (the extension's pyo3 is configured apart from the engine's, so sharing
-# target/ would rebuild both every time) and installed into the environment.
+# The Gymnasium package (python/): a wheel built by maturin, compiled in its
+# own target folder (the extension's pyo3 is configured apart from the
+# engine's, so sharing target/ would rebuild both every time), left in
+# target/wheels/ for users to keep (python/README.md), and installed into the
+# environment from there. Then the same wheel goes into a fresh environment
+# with no Rust toolchain on PATH, its dependencies lent from this one.
 if [ "$#" -eq 0 ]; then
-    CARGO_TARGET_DIR="$here/target/python" "$VIRTUAL_ENV/bin/python" -m pip install --quiet \
-        --disable-pip-version-check --no-build-isolation ./python
+    rm -f "$here"/target/wheels/xfer_gym-*.whl
+    if ! CARGO_TARGET_DIR="$here/target/python" maturin build --release --quiet \
+        -m python/Cargo.toml -i "$VIRTUAL_ENV/bin/python" --out "$here/target/wheels" >&2; then
+        echo "xfer: maturin could not build the Gymnasium package's wheel" >&2
+        exit 1
+    fi
+    wheels=("$here"/target/wheels/xfer_gym-*.whl)
+    if [ "${#wheels[@]}" -ne 1 ] || [ ! -f "${wheels[0]}" ]; then
+        echo "xfer: expected one wheel in target/wheels/, found: ${wheels[*]}" >&2
+        exit 1
+    fi
+    "$VIRTUAL_ENV/bin/python" -m pip install --quiet --disable-pip-version-check --no-deps \
+        --force-reinstall "${wheels[0]}"
+    "$here/scripts/check_wheel.sh" "${wheels[0]}"
 fi
 xfer_keep_build
 # Fault tests that cannot be set up here (no permission to mount a tmpfs,
