@@ -115,7 +115,7 @@ mod tests {
     #[test]
     fn the_speed_channel_stays_below_its_bound() {
         let max = speed_channel_max(23.7, 20.0);
-        assert!(max > 23.7 / 20.0 && max < 1.186);
+        assert!(f64::from(max) > 23.7 / 20.0 && max < 1.186);
         for speed in [0.0, 11.3, 23.7 - 1e-12, 23.7] {
             let car = Car {
                 id: String::new(),
