@@ -52,7 +52,7 @@ if ! gym_tree="$(cargo tree -p xfer-gym -e normal --prefix none)"; then
     echo "xfer: cargo tree -p xfer-gym failed" >&2
     exit 1
 fi
-if grep -E "$engine_only" <<<"$gym_tree" | sort -u; then
+if grep -E "$engine_only" <<<"$gym_tree" | awk '{print "  " $1 " " $2}' | sort -u | grep .; then
     echo "xfer: xfer-gym must not depend on sqlx, tokio, resvg, petgraph, rayon or indicatif" >&2
     echo "  (hint: take xfer-core with default-features = false; its feature \`engine\` brings them)" >&2
     exit 1
