@@ -5,6 +5,7 @@
 //! Run one part with `cargo test --release --test it -- run::`.
 mod common;
 
+mod axes;
 mod backprop;
 mod bad_input;
 mod cli;

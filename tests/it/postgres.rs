@@ -208,7 +208,53 @@ fn sweeps_into_postgres_store_the_rows_sqlite_stores_and_report_the_same() {
     };
     assert_eq!(md(lite.path()), md(post.path()));
     assert!(md(post.path()).contains("Sim-to-real"));
+
+    // A matrix over a setting: the same job_axes rows, and the views rewritten with its column alike.
+    for dir in [lite.path(), post.path()] {
+        std::fs::write(dir.join("axes.yaml"), AXES).unwrap();
+    }
+    let (code, _, err) = common::call(lite.path(), &["run", "axes.yaml", "--db", "x.sqlite"]);
+    assert_eq!(code, 0, "sqlite axes: {err}");
+    let (code, _, err) = common::call(post.path(), &["run", "axes.yaml", "--db", &pg.url]);
+    assert_eq!(code, 0, "postgres axes: {err}");
+    let q = "SELECT j.task, j.seed, a.axis, a.value FROM job_axes a JOIN jobs j ON j.id = a.job_id ORDER BY 1, 2, 3, 4";
+    let (x, y) = (
+        common::sql(lite.path(), "x.sqlite", q),
+        common::sql(post.path(), &pg.url, q),
+    );
+    assert!(x.lines().count() == 9 && x == y, "{x}\n---\n{y}");
+    let q = "SELECT density, source, target, seed, jumpstart, area_ratio FROM transfer_metrics WHERE density IS NOT NULL ORDER BY 1, 2, 3, 4";
+    let (x, y) = (
+        common::sql(lite.path(), "x.sqlite", q),
+        common::sql(post.path(), &pg.url, q),
+    );
+    assert!(x.lines().count() == 5 && same_csv(&x, &y), "{x}\n---\n{y}");
+    // Every curve point with its axis column (the smoke spec's runs have none: NULL).
+    let q = "SELECT source, train_task, eval_task, seed, iteration, density, success_rate FROM curves ORDER BY 1, 2, 3, 4, 5, COALESCE(density, '')";
+    let (x, y) = (
+        common::sql(lite.path(), "x.sqlite", q),
+        common::sql(post.path(), &pg.url, q),
+    );
+    assert!(x.contains(",0.3,") && same_csv(&x, &y), "{x}\n---\n{y}");
 }
+
+/// Two densities, two tasks, one seed: scratch runs, their checkpoints as
+/// pretrained nets, and the fine-tunes between the tasks at each density.
+const AXES: &str = "tasks: [right, left]
+seeds: [0]
+checkpoints: checkpoints/axes
+defaults:
+  dqn: { eval_at: [0, 5, 10], eval_episodes: 4, replay_capacity: 500 }
+  train: { checkpoint_every: 5 }
+stages:
+  scratch:
+    for_each: { density: { sim.arrival_probability: [0.1, 0.3] }, task: tasks }
+    train: { task: task, iterations: 10 }
+  finetune:
+    for_each: { density: { sim.arrival_probability: [0.1, 0.3] }, source: tasks, target: tasks }
+    where: source != target
+    train: { task: target, iterations: 10, init: \"scratch[density, source]@5\" }
+";
 
 #[test]
 fn xfer_sql_on_postgres_refuses_writes_and_one_run_holds_the_lock() {

@@ -120,6 +120,55 @@ fn smoke_sweep_runs_and_a_second_run_does_nothing() {
     assert_eq!(points, "iteration\n0\n5\n10\n20\n40\n60\n");
     transfer_metrics_view_matches_the_library(dir.path(), "db/x.sqlite");
     report_is_written_from_the_database(dir.path(), "db/x.sqlite");
+    an_axis_at_the_default_value_reruns_nothing(dir.path(), "db/x.sqlite");
+}
+
+/// smoke.yaml with `scratch` and `direct` over `sim.arrival_probability` at
+/// its default (0.2) only: the same jobs, so nothing is planned or run; the
+/// views then carry the axis, and `transfer_metrics`, now paired by axis
+/// values, still equals the library's metrics.
+fn an_axis_at_the_default_value_reruns_nothing(dir: &Path, db: &str) {
+    let text = std::fs::read_to_string(dir.join("spec.yaml")).unwrap();
+    let axis = "density: { sim.arrival_probability: [0.2] }";
+    let with = text
+        .replace(
+            "  scratch:\n    for_each: { task: tasks }",
+            &format!("  scratch:\n    for_each: {{ {axis}, task: tasks }}"),
+        )
+        .replace(
+            "  direct:\n    for_each: { source: tasks, target: tasks }\n    evaluate: { model: \"scratch[source]\", task: target }",
+            &format!("  direct:\n    for_each: {{ {axis}, source: tasks, target: tasks }}\n    evaluate: {{ model: \"scratch[density, source]\", task: target }}"),
+        );
+    assert_eq!(
+        with.matches(axis).count(),
+        2,
+        "smoke.yaml's stages changed:\n{text}"
+    );
+    std::fs::write(dir.join("axis.yaml"), with).unwrap();
+    let (code, out, err) = common::call(dir, &["plan", "axis.yaml", "--db", db]);
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        out.contains("to run: 0\n") && out.contains("(density 1 × task 2 × seeds 2)"),
+        "{out}"
+    );
+    let (code, out, err) = common::call(dir, &["run", "axis.yaml", "--db", db]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("0 job(s) ran"), "{out}");
+    let rows = common::sql(
+        dir,
+        db,
+        "SELECT axis, value, COUNT(*) FROM job_axes GROUP BY 1, 2",
+    );
+    // 2 scratch runs and 4 direct evaluations per seed.
+    assert_eq!(rows, "axis,value,COUNT(*)\ndensity,0.2,12\n");
+    let direct = common::sql(
+        dir,
+        db,
+        "SELECT density, COUNT(*) FROM direct_copy GROUP BY 1 ORDER BY 1",
+    );
+    // The recording-only net's evaluation has no axis: NULL.
+    assert_eq!(direct, "density,COUNT(*)\n,2\n0.2,8\n");
+    transfer_metrics_view_matches_the_library(dir, db);
 }
 
 fn report_is_written_from_the_database(dir: &Path, db: &str) {

@@ -239,3 +239,138 @@ fn override_message(key: &str, e: OverrideError) -> String {
         other => other.to_string(),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use std::path::Path;
+
+    use crate::plan::Plan;
+    use crate::spec::validate::parse;
+
+    /// Every problem of a spec whose stages are `stages`, one per line.
+    fn problems(stages: &str) -> Vec<String> {
+        parse(
+            &format!("tasks: [right, left]\nstages:\n{stages}"),
+            Path::new("s.yaml"),
+        )
+        .unwrap_err()
+        .0
+        .iter()
+        .map(|e| e.to_string())
+        .collect()
+    }
+
+    fn plan(stages: &str) -> Plan {
+        let spec = parse(
+            &format!("tasks: [right, left]\nseeds: [0, 1]\nstages:\n{stages}"),
+            Path::new("s.yaml"),
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+        Plan::build(&spec)
+    }
+
+    #[test]
+    fn a_setting_axis_is_checked_as_a_fixed_value_is() {
+        let p = problems("  s:\n    for_each: { d: { sim.arrival_probabilty: [0.1] }, task: tasks }\n    train: { task: task, iterations: 10 }\n");
+        assert!(
+            p[0].starts_with("s.yaml:4:22: unknown setting `sim.arrival_probabilty`")
+                && p[0].contains("did you mean `sim.arrival_probability`"),
+            "{p:?}"
+        );
+        let p = problems("  s:\n    for_each: { d: { sim.arrival_probability: [0.1, 1.5, x, 0.10] }, task: tasks }\n    train: { task: task, iterations: 10 }\n");
+        assert_eq!(p.len(), 3, "{p:?}");
+        assert!(
+            p[0].starts_with("s.yaml:4:53: `sim.arrival_probability` = 1.5: must be a probability"),
+            "{p:?}"
+        );
+        assert!(
+            p[1].starts_with("s.yaml:4:58: `sim.arrival_probability`: invalid type"),
+            "{p:?}"
+        );
+        assert!(
+            p[2].starts_with(
+                "s.yaml:4:61: `sim.arrival_probability` = 0.1 is listed twice, first on line 4"
+            ),
+            "{p:?}"
+        );
+        let p = problems("  s:\n    for_each: { d: { dqn.learning_rate: [] } }\n    train: { task: right, iterations: 10 }\n");
+        assert!(
+            p[0].contains("ranges over no values of `dqn.learning_rate`"),
+            "{p:?}"
+        );
+        let p = problems("  s:\n    for_each: { d: { dqn.eval_every: [10] } }\n    train: { task: right, iterations: 10 }\n");
+        assert!(p[0].contains("is a learning-curve schedule"), "{p:?}");
+        let p = problems("  s:\n    for_each: { seeds: { dqn.learning_rate: [0.1] } }\n    train: { task: right, iterations: 10 }\n");
+        assert!(p[0].contains("cannot name a setting axis"), "{p:?}");
+        // A setting variable is no task, and the stage cannot fix what it ranges over.
+        let p = problems("  s:\n    for_each: { d: { sim.arrival_probability: [0.1] } }\n    train: { task: d, iterations: 10 }\n");
+        assert!(
+            p.iter().any(|e| e.contains("unknown task or variable `d`")),
+            "{p:?}"
+        );
+        let p = problems("  s:\n    for_each: { d: { sim.arrival_probability: [0.1] } }\n    train: { task: right, iterations: 10, sim: { arrival_probability: 0.3 } }\n");
+        assert!(
+            p.iter().any(|e| e.contains(
+                "sets `sim.arrival_probability` in its train settings and ranges over it"
+            )),
+            "{p:?}"
+        );
+        let p = problems("  s:\n    for_each: { n: { iterations: [10, 20] } }\n    train: { task: right, iterations: 10 }\n");
+        assert!(
+            p[0].contains("ranges over `iterations` in for_each and sets it here too"),
+            "{p:?}"
+        );
+        // An evaluation has no DQN settings: such a variable must pick the model.
+        let p = problems("  s:\n    for_each: { lr: { dqn.learning_rate: [0.1, 0.01] } }\n    train: { task: right, iterations: 10 }\n  e:\n    for_each: { lr: { dqn.learning_rate: [0.1] } }\n    evaluate: { model: s, task: right }\n");
+        assert!(
+            p.iter().any(|e| e.contains("`lr` can only pick the model")),
+            "{p:?}"
+        );
+        // A reference passes a setting's value to the same setting's variable.
+        let p = problems("  s:\n    for_each: { lr: { dqn.learning_rate: [0.1] } }\n    train: { task: right, iterations: 10 }\n  f:\n    for_each: { d: { sim.arrival_probability: [0.1] } }\n    train: { task: left, iterations: 10, init: \"s[d]\" }\n");
+        assert!(p.iter().any(|e| e.contains("`d` ranges over sim.arrival_probability, but `s`'s variable `lr` in its place ranges over dqn.learning_rate")), "{p:?}");
+    }
+
+    #[test]
+    fn a_value_equal_to_the_default_is_the_job_without_the_axis() {
+        let without = plan(
+            "  s:\n    for_each: { task: tasks }\n    train: { task: task, iterations: 10 }\n",
+        );
+        let with = plan("  s:\n    for_each: { d: { sim.arrival_probability: [0.2, 0.4] }, task: tasks }\n    train: { task: task, iterations: 10 }\n");
+        let ids = |p: &Plan| -> std::collections::BTreeSet<String> {
+            p.runs.iter().map(|r| r.id.to_string()).collect()
+        };
+        assert_eq!(with.runs.len(), 8);
+        assert!(ids(&without).is_subset(&ids(&with)), "0.2 is the default");
+        let at_default: Vec<_> = with
+            .entries
+            .iter()
+            .filter(|e| e.bindings.starts_with("d=0.2,"))
+            .collect();
+        assert_eq!(at_default.len(), 4);
+        assert!(at_default
+            .iter()
+            .all(|e| e.axes == [("d".to_owned(), "0.2".to_owned())]));
+        let at_04 = with
+            .runs
+            .iter()
+            .find(|r| !ids(&without).contains(&r.id.to_string()))
+            .unwrap();
+        assert_eq!(at_04.spec.sim.arrival_probability, 0.4);
+    }
+
+    #[test]
+    fn iteration_values_are_checkpoints_of_one_run_and_a_model_is_picked_by_value() {
+        let p = plan("  scratch:\n    for_each: { task: tasks }\n    train: { task: task, iterations: 250 }\n  pre:\n    for_each: { n: { iterations: [20, 100] }, task: tasks }\n    train: { task: task }\n  copy:\n    for_each: { n: { iterations: [20, 100] }, source: tasks }\n    evaluate: { model: \"pre[n, source]\", task: left }\n");
+        // One run per task and seed: 250 iterations, with the 20 and 100 checkpoints asked for.
+        assert_eq!(p.runs.len(), 4);
+        for r in &p.runs {
+            assert_eq!(r.iterations, 250);
+            assert_eq!(r.needed.iter().copied().collect::<Vec<_>>(), [20, 100, 250]);
+        }
+        let models: std::collections::BTreeSet<u64> =
+            p.evals.iter().map(|e| e.spec.model.iteration).collect();
+        assert_eq!(models.into_iter().collect::<Vec<_>>(), [20, 100]);
+        assert_eq!(p.evals.len(), 8);
+    }
+}

@@ -4,9 +4,11 @@
 //! rewrites the views so that each axis is a column of its own (`SELECT
 //! density, source, target, AVG(jumpstart) FROM transfer_metrics GROUP BY 1,
 //! 2, 3`), and so that `transfer_metrics` pairs each fine-tuned run with the
-//! scratch run of the same target and seed *and the same axis values* (an
-//! axis the scratch run does not have is free: a fine-tune sweep over its
-//! own learning rate compares with the one scratch run). Without axes the
+//! scratch run of the same target, seed and simulation parameters (the
+//! traffic), *whose axis values agree with its own* (an axis only one of them
+//! has is free: a fine-tune sweep over its own learning rate compares with the
+//! one scratch run), the one agreeing on the most axes, and only where exactly
+//! one is that one (else nothing says which). Without axes the
 //! migrations' views stand as they are. The definitions are those of the
 //! migrations (`migrations/0003_recordings.sql`, `migrations_pg/0001_schema.sql`)
 //! with the axis columns added and the pairing done per run.
@@ -72,6 +74,17 @@ fn columns(axes: &[String], job: &str) -> String {
 
 /// The statements that replace the result views for `axes` (each a valid column name).
 pub fn statements(d: Dialect, axes: &[String]) -> Vec<String> {
+    // The `sim:` block of a job's stored settings (`RunSpec::params_text`), of `fj` and `sj`.
+    let (sim_of_f, sim_of_s) = match d {
+        Dialect::Sqlite => (
+            "substr(fj.params, 1, instr(fj.params, 'dqn:'))",
+            "substr(sj.params, 1, instr(sj.params, 'dqn:'))",
+        ),
+        Dialect::Postgres => (
+            "split_part(fj.params, 'dqn:', 1)",
+            "split_part(sj.params, 'dqn:', 1)",
+        ),
+    };
     let (real, recorded, recorded_true, greatest, least, cascade) = match d {
         Dialect::Sqlite => (
             "REAL",
@@ -179,13 +192,23 @@ FROM curves WHERE {recorded_true}"
         "CREATE VIEW transfer_metrics AS
 WITH ft AS (SELECT * FROM finetune_curves WHERE source <> 'scratch'),
      sc AS (SELECT * FROM finetune_curves WHERE source = 'scratch'),
-     pair AS (
-        SELECT f.job_id AS ft_job, MIN(s.job_id) AS sc_job, f.source, f.target, f.seed
+     cand AS (
+        SELECT f.job_id AS ft_job, s.job_id AS sc_job, f.source, f.target, f.seed,
+               (SELECT COUNT(*) FROM job_axes a JOIN job_axes b ON b.axis = a.axis AND b.value = a.value
+                WHERE a.job_id = s.job_id AND b.job_id = f.job_id) AS agree
         FROM (SELECT DISTINCT job_id, source, target, seed FROM ft) f
         JOIN (SELECT DISTINCT job_id, target, seed FROM sc) s ON s.target = f.target AND s.seed = f.seed
-        WHERE NOT EXISTS (SELECT 1 FROM job_axes a WHERE a.job_id = s.job_id AND NOT EXISTS (
-              SELECT 1 FROM job_axes b WHERE b.job_id = f.job_id AND b.axis = a.axis AND b.value = a.value))
-        GROUP BY f.job_id, f.source, f.target, f.seed),
+        JOIN jobs fj ON fj.id = f.job_id
+        JOIN jobs sj ON sj.id = s.job_id
+        WHERE {sim_of_f} = {sim_of_s}
+          AND NOT EXISTS (SELECT 1 FROM job_axes a JOIN job_axes b ON b.axis = a.axis
+                          WHERE a.job_id = s.job_id AND b.job_id = f.job_id AND b.value <> a.value)),
+     best AS (SELECT ft_job, MAX(agree) AS agree FROM cand GROUP BY ft_job),
+     pair AS (
+        SELECT c.ft_job, MIN(c.sc_job) AS sc_job, c.source, c.target, c.seed
+        FROM cand c JOIN best b ON b.ft_job = c.ft_job AND b.agree = c.agree
+        GROUP BY c.ft_job, c.source, c.target, c.seed
+        HAVING COUNT(*) = 1),
      span AS (
         SELECT p.ft_job, p.sc_job, p.source, p.target, p.seed,
                {greatest}(MIN(ft.iteration), (SELECT MIN(iteration) FROM sc WHERE sc.job_id = p.sc_job)) AS first_it,
