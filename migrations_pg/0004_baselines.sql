@@ -1,4 +1,4 @@
--- Evaluations of a baseline policy (the twin of migrations/0008_baselines.sql):
+-- Evaluations of a baseline policy (the twin of migrations/0009_baselines.sql):
 -- an evaluate job with `policy` set and no `model_job`.
 ALTER TABLE jobs ADD COLUMN policy TEXT;
 
