@@ -372,8 +372,12 @@ mod tests {
             assert_eq!(r.iterations, 250);
             assert_eq!(r.needed.iter().copied().collect::<Vec<_>>(), [20, 100, 250]);
         }
-        let models: std::collections::BTreeSet<u64> =
-            p.evals.iter().filter_map(|e| e.spec.of.model()).map(|m| m.iteration).collect();
+        let models: std::collections::BTreeSet<u64> = p
+            .evals
+            .iter()
+            .filter_map(|e| e.spec.of.model())
+            .map(|m| m.iteration)
+            .collect();
         assert_eq!(models.into_iter().collect::<Vec<_>>(), [20, 100]);
         assert_eq!(p.evals.len(), 8);
     }
