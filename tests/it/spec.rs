@@ -140,7 +140,17 @@ fn fewer_seeds_plan_a_subset_of_the_same_jobs() {
             .collect()
     };
     assert!(ids(&one).is_subset(&ids(&all)));
-    assert_eq!(ids(&all).len(), 3 * ids(&one).len());
+    // Every job is per seed but the baselines' (blind go and TTC on a recording), which are one for all seeds.
+    let baselines = one
+        .evals
+        .iter()
+        .filter(|e| matches!(e.spec.of, xfer::plan::job::Evaluated::Policy(_)))
+        .count();
+    assert_eq!(baselines, 4);
+    assert_eq!(
+        ids(&all).len(),
+        3 * (ids(&one).len() - baselines) + baselines
+    );
 }
 
 #[test]
