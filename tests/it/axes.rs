@@ -117,9 +117,80 @@ fn a_matrix_over_settings_runs_and_is_asked_by_value() {
         let got: f64 = f[5].parse().unwrap();
         assert!((got - (ft - sc)).abs() < 1e-9, "{line}: {ft} - {sc}");
     }
-    // The report reads the database.
+    // The report decides each finding within each combination. By hand, the
+    // jumpstart at one (density, lr): per seed, the mean over the two pairs of
+    // fine-tuned minus scratch first success; over the two seeds, its mean and
+    // 95% t interval (t = 12.706 with one degree of freedom).
     let (code, _, err) = common::call(d, &["report", "--db", "db/a.sqlite", "--out", "rep"]);
     assert_eq!(code, 0, "{err}");
+    let md = std::fs::read_to_string(d.join("rep/report.md")).unwrap();
+    assert!(!md.contains("left out"), "each job in its own combination");
+    let at = md
+        .find("(along_fine_tuning_jumpstart.svg)")
+        .expect("a figure of the jumpstart along the axes");
+    assert!(d.join("rep/along_fine_tuning_jumpstart.svg").exists());
+    let table: Vec<&str> = md[at..]
+        .lines()
+        .skip_while(|l| !l.starts_with("| density | lr | seeds |"))
+        .skip(2)
+        .take_while(|l| l.starts_with('|'))
+        .collect();
+    assert_eq!(table.len(), 6, "{}", &md[at..]);
+    let number = |s: &str| -> f64 {
+        s.trim()
+            .trim_start_matches('+')
+            .replace('−', "-")
+            .parse()
+            .unwrap()
+    };
+    for row in table {
+        let f: Vec<&str> = row.split('|').map(str::trim).collect();
+        let (density, lr) = (f[1], f[2]);
+        assert!(
+            md.contains(&format!("\n## density {density} · lr {lr}\n")),
+            "{density} {lr}"
+        );
+        let diffs: Vec<f64> = ["0", "1"]
+            .iter()
+            .map(|seed| {
+                let jump = |s: &str, t: &str| {
+                    let key = |src: &str| {
+                        (
+                            src.to_string(),
+                            t.to_string(),
+                            seed.to_string(),
+                            density.to_string(),
+                            lr.to_string(),
+                        )
+                    };
+                    first[&key(s)] - first[&key("scratch")]
+                };
+                (jump("right", "left") + jump("left", "right")) / 2.0
+            })
+            .collect();
+        let mean = (diffs[0] + diffs[1]) / 2.0;
+        let sd = ((diffs[0] - mean).powi(2) + (diffs[1] - mean).powi(2)).sqrt();
+        let half = 12.706_204_7 * sd / 2f64.sqrt();
+        let (lo, hi) = ((mean - half).max(-1.0), (mean + half).min(1.0));
+        // "+12.5 points [−3.0, +28.0]"
+        let (m, rest) = f[4].split_once(" points [").expect(f[4]);
+        let (l, h) = rest.trim_end_matches(']').split_once(", ").unwrap();
+        for (got, want) in [(m, mean), (l, lo), (h, hi)] {
+            assert!(
+                (number(got) - 100.0 * want).abs() < 0.051,
+                "{row}: {got} vs {}",
+                100.0 * want
+            );
+        }
+        let verdict = if mean - half > 0.0 {
+            "supported"
+        } else if mean + half < 0.0 {
+            "**not supported** (contradicted)"
+        } else {
+            "**not supported**"
+        };
+        assert_eq!(f[5], verdict, "{row}");
+    }
 }
 
 #[test]

@@ -68,10 +68,14 @@ impl Doc {
     }
 
     /// Another document's blocks, after this one's.
-    pub fn append(&mut self, mut other: Doc) {
-        other.flush();
+    pub fn append(&mut self, other: Doc) {
+        self.extend(other.finish());
+    }
+
+    /// Blocks after this document's.
+    pub fn extend(&mut self, blocks: Vec<Block>) {
         self.flush();
-        self.blocks.extend(other.blocks);
+        self.blocks.extend(blocks);
     }
 
     pub fn finish(mut self) -> Vec<Block> {
@@ -85,6 +89,37 @@ impl Write for Doc {
         self.text.push_str(s);
         Ok(())
     }
+}
+
+/// Blocks as a section of a larger page: every heading one level down and
+/// every figure's file name given `-{suffix}`, so that several reports
+/// (one per combination of axis values) share one page and one folder.
+pub fn nested(blocks: Vec<Block>, suffix: &str) -> Vec<Block> {
+    let demote = |md: String| -> String {
+        md.split_inclusive('\n')
+            .map(|line| {
+                if line.starts_with('#') {
+                    format!("#{line}")
+                } else {
+                    line.to_owned()
+                }
+            })
+            .collect()
+    };
+    let rename = |(name, title, svg): Figure| (format!("{name}-{suffix}"), title, svg);
+    blocks
+        .into_iter()
+        .map(|b| match b {
+            Block::Md(s) => Block::Md(demote(s)),
+            Block::Figure(f) => Block::Figure(rename(f)),
+            Block::Row(fs) => Block::Row(fs.into_iter().map(rename).collect()),
+            Block::Fold { summary, md } => Block::Fold {
+                summary,
+                md: demote(md),
+            },
+            b => b,
+        })
+        .collect()
 }
 
 /// Every figure of the blocks, in order.

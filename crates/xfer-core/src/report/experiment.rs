@@ -10,7 +10,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use super::figures::Series;
 use super::verdict::t_interval;
 use crate::sim::SumoTask;
-use crate::store::{CurveRow, EvaluationRow, RecordingRow, Store, StoreError};
+use crate::store::{CurveRow, EvaluationRow, RecordingRow};
 
 /// A training seed.
 pub type Seed = i64;
@@ -119,27 +119,8 @@ pub fn order(names: impl IntoIterator<Item = String>) -> Vec<String> {
 }
 
 impl Experiment {
-    /// Reads and sorts the store's evaluations and curves.
-    pub fn read(store: &Store) -> Result<Experiment, StoreError> {
-        let mut x = Experiment::sort(
-            store.evaluation_rows()?,
-            store.curve_rows()?,
-            store.recording_rows()?,
-        );
-        for b in store.baseline_rows()? {
-            let counts = Counts {
-                episodes: b.episodes.max(0) as u64,
-                successes: b.successes.max(0) as u64,
-                collisions: b.collisions.max(0) as u64,
-                timeouts: b.timeouts.max(0) as u64,
-            };
-            let slot = x.baselines.entry((b.policy, b.task)).or_default();
-            *slot = *slot + counts;
-        }
-        Ok(x)
-    }
-
-    /// Sorts typed rows (no database needed).
+    /// Sorts typed rows (no database needed; `cells::read` reads them, per
+    /// combination of axis values). The first job in a role and seed wins.
     pub fn sort(
         evaluations: Vec<EvaluationRow>,
         curves: Vec<CurveRow>,
@@ -311,6 +292,7 @@ mod tests {
         successes: i64,
     ) -> EvaluationRow {
         EvaluationRow {
+            job_id: format!("{model}-{task}-{seed}"),
             task: task.into(),
             seed,
             model_task: model.into(),

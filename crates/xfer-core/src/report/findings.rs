@@ -629,6 +629,7 @@ mod tests {
         timeouts: i64,
     ) -> EvaluationRow {
         EvaluationRow {
+            job_id: format!("{model}-{task}-{seed}-{source:?}"),
             task: task.into(),
             seed,
             model_task: model.into(),

@@ -93,6 +93,25 @@ fn difference(scale: Scale, c: &Comparison) -> Option<String> {
     })
 }
 
+/// A finding's difference(s) as text: the pooled one, or each part's
+/// ("right→left +3.0 points [−1.2, +7.2]; …"); `None` without a number.
+pub fn differences(f: &Finding) -> Option<String> {
+    let comps: Vec<&Comparison> = shown(f);
+    let several = comps.len() > 1;
+    let parts: Vec<String> = comps
+        .iter()
+        .filter_map(|c| {
+            let d = difference(f.scale, c)?;
+            Some(if several {
+                format!("{} {d}", c.label)
+            } else {
+                d
+            })
+        })
+        .collect();
+    (!parts.is_empty()).then(|| parts.join("; "))
+}
+
 fn seeds(n: usize) -> String {
     format!("{n} seed{}", if n == 1 { "" } else { "s" })
 }
@@ -105,6 +124,47 @@ fn shown(f: &Finding) -> Vec<&Comparison> {
         (Combine::Pooled | Combine::AtLeast(_), Some(o)) => vec![o],
         _ => f.parts.iter().collect(),
     }
+}
+
+/// A finding's rows in a forest plot, labelled `title` (its name on the
+/// first screen, a combination of axis values in a figure along the axes):
+/// the pooled comparison, or each part where the verdict is made of them.
+pub fn forest_rows(f: &Finding, title: &str) -> Vec<ForestRow> {
+    let comps: Vec<&Comparison> = shown(f)
+        .into_iter()
+        .filter(|c| c.decision.estimate.is_some())
+        .collect();
+    if f.verdict == Verdict::NoData {
+        return Vec::new();
+    }
+    let mut rows = Vec::new();
+    let unit = match f.scale {
+        Scale::Rate => Unit::Points,
+        Scale::Iterations => Unit::Iterations,
+    };
+    let several = comps.len() > 1;
+    for c in &comps {
+        let e = c.decision.estimate.as_ref().expect("filtered");
+        let label = if several {
+            format!("{}: {} ({})", title, c.label, seeds(c.seeds()))
+        } else {
+            format!("{} ({})", title, seeds(c.seeds()))
+        };
+        rows.push(ForestRow {
+            label,
+            unit,
+            mean: on_axis(f.scale, e.mean),
+            interval: e
+                .interval
+                .map(|(lo, hi)| (on_axis(f.scale, lo), on_axis(f.scale, hi))),
+            tone: if several {
+                tone(c.decision.verdict)
+            } else {
+                tone(f.verdict)
+            },
+        });
+    }
+    rows
 }
 
 /// What the first screen shows.
@@ -128,32 +188,8 @@ pub fn of(findings: &[Finding]) -> Glance {
             none.push(f);
             continue;
         }
-        let unit = match f.scale {
-            Scale::Rate => Unit::Points,
-            Scale::Iterations => Unit::Iterations,
-        };
         let several = comps.len() > 1;
-        for c in &comps {
-            let e = c.decision.estimate.as_ref().expect("filtered");
-            let label = if several {
-                format!("{}: {} ({})", f.name, c.label, seeds(c.seeds()))
-            } else {
-                format!("{} ({})", f.name, seeds(c.seeds()))
-            };
-            rows.push(ForestRow {
-                label,
-                unit,
-                mean: on_axis(f.scale, e.mean),
-                interval: e
-                    .interval
-                    .map(|(lo, hi)| (on_axis(f.scale, lo), on_axis(f.scale, hi))),
-                tone: if several {
-                    tone(c.decision.verdict)
-                } else {
-                    tone(f.verdict)
-                },
-            });
-        }
+        rows.extend(forest_rows(f, f.name));
         let numbers: Vec<String> = comps
             .iter()
             .filter_map(|c| {

@@ -10,6 +10,7 @@ use std::collections::BTreeMap;
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
 
+use super::cells::{self, Cell};
 use super::doc::{self, Block, Doc, Figure};
 use super::experiment::{mean_series, Counts, Experiment, Seed, SCRATCH};
 use super::figures;
@@ -419,14 +420,23 @@ fn second_analysis(md: &mut String, findings: &[Finding]) {
 /// Builds the report from `db` into `out`.
 pub fn write(db: &Location, out: &Path) -> Result<Written, ReportError> {
     let store = Store::open_reader(db)?;
-    let x = Experiment::read(&store)?;
-    if x.direct.is_empty() && x.reverse.is_empty() && x.curves.is_empty() && x.cross.is_empty() {
+    let cells = cells::read(&store)?;
+    let holds = |x: &Experiment| {
+        !(x.direct.is_empty() && x.reverse.is_empty() && x.curves.is_empty() && x.cross.is_empty())
+    };
+    if !cells.iter().any(|c| holds(&c.experiment)) {
         return Err(ReportError::Empty(db.display_name()));
     }
-    let findings = findings::all(&x);
-    let per_task = PerTask::of(&x);
     let mut missing = Vec::new();
-    let blocks = build(&x, db, &findings, &per_task, &mut missing);
+    let blocks = if let [one] = cells.as_slice() {
+        let x = &one.experiment;
+        let mut d = Doc::default();
+        head(&mut d, db, &x.seeds);
+        d.extend(build(x, &findings::all(x), &mut missing));
+        d.finish()
+    } else {
+        along_axes(db, &cells, &mut missing)
+    };
     let md = doc::markdown(&blocks);
     let html = doc::html(&blocks);
 
@@ -618,32 +628,160 @@ fn folded_parts(d: &mut Doc, f: &Finding, what: &str) {
     );
 }
 
-/// The report as blocks: the findings at a glance first, then each
-/// experiment's section with its figure before its numbers.
-fn build(
-    x: &Experiment,
-    db: &Location,
-    findings: &[Finding],
-    per_task: &PerTask,
-    missing: &mut Vec<String>,
-) -> Vec<Block> {
-    let tasks = &x.tasks;
-    let sim_pairs = x.transfer_pairs(true);
-    let n = x.seeds.len();
-    let mut d = Doc::default();
+/// The page's title and what it was read from.
+fn head(d: &mut Doc, db: &Location, seeds: &std::collections::BTreeSet<Seed>) {
     d.push_str("# xfer report\n\n");
     let _ = writeln!(
         d,
         "Database: `{}`. Seeds: {} ({}).",
         db,
-        x.seeds
+        seeds
             .iter()
             .map(i64::to_string)
             .collect::<Vec<_>>()
             .join(", "),
-        seeds_text(n)
+        seeds_text(seeds.len())
     );
+}
 
+/// A figure's file name for a finding: "along_fine_tuning_jumpstart".
+fn along_name(finding: &str) -> String {
+    let mut out = String::from("along_");
+    for w in finding
+        .split(|c: char| !c.is_ascii_alphanumeric())
+        .filter(|w| !w.is_empty())
+    {
+        if !out.ends_with('_') {
+            out.push('_');
+        }
+        out.push_str(&w.to_ascii_lowercase());
+    }
+    out
+}
+
+/// A database with setting axes: first how each finding moves along them
+/// (one forest figure per finding with numbers at several combinations, and
+/// its table), then each combination's whole report as a section of its own.
+fn along_axes(db: &Location, cells: &[Cell], missing: &mut Vec<String>) -> Vec<Block> {
+    let decided: Vec<Vec<Finding>> = cells.iter().map(|c| findings::all(&c.experiment)).collect();
+    let seeds: std::collections::BTreeSet<Seed> = cells
+        .iter()
+        .flat_map(|c| c.experiment.seeds.iter().copied())
+        .collect();
+    let mut axes: BTreeMap<&String, Vec<&String>> = BTreeMap::new();
+    for c in cells {
+        for (a, v) in &c.values {
+            let vs = axes.entry(a).or_default();
+            if !vs.contains(&v) {
+                vs.push(v);
+            }
+        }
+    }
+    let mut d = Doc::default();
+    head(&mut d, db, &seeds);
+    let _ = writeln!(
+        d,
+        "\nSetting axes: {}. The report has {} combinations of their values, each decided on its own: \
+         a finding's seeds are paired within one combination, never across values. \
+         A run without a value for an axis (a scratch run under a fine-tune's sweep) serves each of its values.",
+        axes.iter()
+            .map(|(a, vs)| format!("{a} ({})", vs.iter().map(|v| v.as_str()).collect::<Vec<_>>().join(", ")))
+            .collect::<Vec<_>>()
+            .join("; "),
+        cells.len()
+    );
+    d.push_str("\n## Findings along the axes\n");
+    let names: Vec<&'static str> = decided
+        .first()
+        .map_or(Vec::new(), |fs| fs.iter().map(|f| f.name).collect());
+    let mut single = Vec::new();
+    for (i, name) in names.iter().enumerate() {
+        let at: Vec<(&Cell, &Finding)> = cells
+            .iter()
+            .zip(&decided)
+            .map(|(c, fs)| (c, &fs[i]))
+            .filter(|(_, f)| !glance::forest_rows(f, "").is_empty())
+            .collect();
+        match at.len() {
+            0 => continue,
+            1 => {
+                single.push(format!("{name} ({})", at[0].0.label()));
+                continue;
+            }
+            _ => {}
+        }
+        let rows: Vec<figures::ForestRow> = at
+            .iter()
+            .flat_map(|(c, f)| glance::forest_rows(f, &c.label()))
+            .collect();
+        d.figure((
+            along_name(name),
+            String::new(),
+            figures::forest(
+                &format!("{name}: paired difference per seed at each combination, mean and 95% t interval"),
+                &rows,
+            ),
+        ));
+        let axis_names: Vec<&&String> = axes.keys().collect();
+        let mut md = format!(
+            "\n| {} | seeds | {} − {}: mean [95% t] | verdict |\n|{}---|---|---|\n",
+            axis_names
+                .iter()
+                .map(|a| a.as_str())
+                .collect::<Vec<_>>()
+                .join(" | "),
+            at[0].1.sides.0,
+            at[0].1.sides.1,
+            "---|".repeat(axis_names.len())
+        );
+        for (c, f) in &at {
+            let n = f.overall.as_ref().map_or_else(
+                || f.parts.iter().map(Comparison::seeds).max().unwrap_or(0),
+                Comparison::seeds,
+            );
+            let _ = writeln!(
+                md,
+                "| {} | {n} | {} | {} |",
+                axis_names
+                    .iter()
+                    .map(|a| c.values.get(**a).map_or("–", String::as_str))
+                    .collect::<Vec<_>>()
+                    .join(" | "),
+                glance::differences(f).unwrap_or_else(|| "–".into()),
+                f.verdict.short()
+            );
+        }
+        d.fold(format!("**{name}** at each combination: the table"), md);
+    }
+    if !single.is_empty() {
+        let _ = writeln!(
+            d,
+            "\nWith numbers at one combination only (in its section below): {}.",
+            single.join(", ")
+        );
+    }
+    for (c, fs) in cells.iter().zip(&decided) {
+        let _ = writeln!(d, "\n## {}\n", c.label());
+        let mut here = Vec::new();
+        let blocks = build(&c.experiment, fs, &mut here);
+        d.extend(doc::nested(blocks, &c.slug()));
+        for m in here {
+            if !missing.contains(&m) {
+                missing.push(m);
+            }
+        }
+    }
+    d.finish()
+}
+
+/// The report as blocks: the findings at a glance first, then each
+/// experiment's section with its figure before its numbers.
+fn build(x: &Experiment, findings: &[Finding], missing: &mut Vec<String>) -> Vec<Block> {
+    let per_task = &PerTask::of(x);
+    let tasks = &x.tasks;
+    let sim_pairs = x.transfer_pairs(true);
+    let n = x.seeds.len();
+    let mut d = Doc::default();
     let g = glance::of(findings);
     d.push_str("\n## Findings at a glance\n");
     if let Some(svg) = glance::forest(&g) {

@@ -3,11 +3,15 @@
 //! jobs left behind by an edited spec are not reported), with the tasks of
 //! the models and runs they came from. Plain SQL over the base tables, the
 //! same on SQLite and PostgreSQL; the report classifies the rows itself.
+use std::collections::BTreeMap;
+
 use super::db::{RecordingRow, Store, StoreError};
 
 /// One greedy evaluation of a model.
 #[derive(Clone, Debug, PartialEq, sqlx::FromRow)]
 pub struct EvaluationRow {
+    /// The evaluation job.
+    pub job_id: String,
     /// The task it was evaluated on.
     pub task: String,
     /// The model's training seed.
@@ -27,6 +31,8 @@ pub struct EvaluationRow {
 /// One evaluation of a baseline policy (`evaluate: { policy: … }`).
 #[derive(Clone, Debug, PartialEq, sqlx::FromRow)]
 pub struct BaselineRow {
+    /// The evaluation job.
+    pub job_id: String,
     /// `go` or `ttc` (`sim::Baseline::name`).
     pub policy: String,
     /// The task it was evaluated on.
@@ -56,6 +62,13 @@ pub struct CurveRow {
 }
 
 #[derive(sqlx::FromRow)]
+struct JobAxis {
+    job_id: String,
+    axis: String,
+    value: String,
+}
+
+#[derive(sqlx::FromRow)]
 struct Recording {
     sha256: String,
     name: String,
@@ -71,7 +84,7 @@ impl Store {
     /// Every evaluation of the jobs the spec files name.
     pub fn evaluation_rows(&self) -> Result<Vec<EvaluationRow>, StoreError> {
         self.fetch_as(
-            "SELECT j.task AS task, j.seed AS seed, m.task AS model_task, COALESCE(j.model_iteration, 0) AS model_iteration,
+            "SELECT e.job_id AS job_id, j.task AS task, j.seed AS seed, m.task AS model_task, COALESCE(j.model_iteration, 0) AS model_iteration,
                     src.task AS model_source, e.episodes AS episodes, e.successes AS successes,
                     e.collisions AS collisions, e.timeouts AS timeouts
              FROM evaluations e
@@ -90,7 +103,7 @@ impl Store {
             return Ok(Vec::new());
         }
         self.fetch_as(
-            "SELECT j.policy AS policy, j.task AS task, e.episodes AS episodes, e.successes AS successes,
+            "SELECT e.job_id AS job_id, j.policy AS policy, j.task AS task, e.episodes AS episodes, e.successes AS successes,
                     e.collisions AS collisions, e.timeouts AS timeouts
              FROM evaluations e
              JOIN jobs j ON j.id = e.job_id
@@ -111,6 +124,21 @@ impl Store {
              WHERE c.job_id IN (SELECT job_id FROM stage_jobs)
              ORDER BY c.job_id, c.eval_task, c.iteration",
         )
+    }
+
+    /// Each job's setting-axis values (`job_axes`): job → axis → value.
+    /// Empty in a database without axes, or from before them (no table).
+    pub fn job_axes(&self) -> Result<BTreeMap<String, BTreeMap<String, String>>, StoreError> {
+        if !self.has_column("job_axes", "axis")? {
+            return Ok(BTreeMap::new());
+        }
+        let rows: Vec<JobAxis> =
+            self.fetch_as("SELECT job_id, axis, value FROM job_axes ORDER BY job_id, axis")?;
+        let mut out: BTreeMap<String, BTreeMap<String, String>> = BTreeMap::new();
+        for r in rows {
+            out.entry(r.job_id).or_default().insert(r.axis, r.value);
+        }
+        Ok(out)
     }
 
     /// The recordings the spec files used, by name.
