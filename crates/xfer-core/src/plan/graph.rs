@@ -3,7 +3,7 @@
 //! each `stage[bindings], seed` to its job. An edge says which checkpoint
 //! of the upstream run the downstream job needs, so a fine-tune can start as
 //! soon as its 10k checkpoint exists, not when the whole run ends.
-use std::collections::{BTreeSet, HashMap};
+use std::collections::{BTreeMap, BTreeSet, HashMap};
 
 use petgraph::algo::toposort;
 use petgraph::graph::{DiGraph, NodeIndex};
@@ -298,6 +298,27 @@ impl Plan {
         }
     }
 
+    /// Each job's setting-axis values, as `job_axes` stores them: those on
+    /// which every entry the job serves agrees. One run can serve several
+    /// entries (a scratch run is also the pretraining lengths' checkpoints,
+    /// `iterations: [2000, 10000]`); a value only some of them have (a
+    /// length) belongs to the checkpoint, not to the run.
+    pub fn job_axes(&self) -> BTreeMap<&JobId, Vec<(String, String)>> {
+        let mut out: BTreeMap<&JobId, Vec<(String, String)>> = BTreeMap::new();
+        for en in &self.entries {
+            match out.entry(&en.job) {
+                std::collections::btree_map::Entry::Vacant(v) => {
+                    v.insert(en.axes.clone());
+                }
+                std::collections::btree_map::Entry::Occupied(mut o) => {
+                    o.get_mut().retain(|a| en.axes.contains(a));
+                }
+            }
+        }
+        out.retain(|_, v| !v.is_empty());
+        out
+    }
+
     /// The units in an order where every unit comes after what it needs.
     pub fn order(&self) -> Vec<Unit> {
         toposort(&self.graph, None)
@@ -388,5 +409,46 @@ mod tests {
         };
         let on: Vec<u64> = (1..=500).filter(|&i| run.schedules(i)).collect();
         assert_eq!(on, [30, 100, 200, 300, 400, 450, 500]);
+    }
+
+    /// A scratch run that is also two pretraining lengths' checkpoints holds
+    /// no length; values every entry shares stay.
+    #[test]
+    fn a_job_holds_the_axis_values_all_its_entries_agree_on() {
+        let entry = |stage: &str, job: &str, axes: &[(&str, &str)]| Entry {
+            stage: stage.into(),
+            bindings: String::new(),
+            axes: axes
+                .iter()
+                .map(|(a, v)| (a.to_string(), v.to_string()))
+                .collect(),
+            seed: 0,
+            job: JobId::new(job),
+            iteration: None,
+        };
+        let plan = Plan {
+            runs: Vec::new(),
+            evals: Vec::new(),
+            entries: vec![
+                entry("scratch", "r", &[("density", "0.1")]),
+                entry("pretrain", "r", &[("density", "0.1"), ("length", "2000")]),
+                entry("pretrain", "r", &[("density", "0.1"), ("length", "10000")]),
+                entry("scratch", "q", &[]),
+                entry("pretrain", "q", &[("length", "2000")]),
+                entry("finetune", "f", &[("length", "2000")]),
+            ],
+            graph: DiGraph::new(),
+            nodes: HashMap::new(),
+        };
+        let axes = plan.job_axes();
+        assert_eq!(
+            axes[&JobId::new("r")],
+            [("density".to_string(), "0.1".to_string())]
+        );
+        assert!(!axes.contains_key(&JobId::new("q")));
+        assert_eq!(
+            axes[&JobId::new("f")],
+            [("length".to_string(), "2000".to_string())]
+        );
     }
 }

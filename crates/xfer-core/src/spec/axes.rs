@@ -5,7 +5,10 @@
 //! value there would be (`check_setting_values`): its type, its range, and
 //! that the stage does not also fix it. In an evaluate stage, which has no
 //! DQN settings or iterations, such a variable only picks the model: it must
-//! be passed in `model`'s reference.
+//! be passed in `model`'s reference. A variable over `STAGE.SETTING`
+//! (`length: { pretrain.iterations: [2000, 10000] }`) is never applied here:
+//! it only passes its values to the reference to STAGE (`spec::cross` checks
+//! that it does, and that STAGE has a job for each).
 use std::collections::HashMap;
 
 use serde_yaml::{Mapping, Value};
@@ -45,6 +48,15 @@ impl Checker<'_> {
         let (k, items) = m.iter().next().expect("one entry");
         let key = key_str(k);
         let p = child(path, &key);
+        // `STAGE.SETTING`: a referenced stage's setting, passed to it only.
+        let own = |k: &str| k == "iterations" || k.starts_with("sim.") || k.starts_with("dqn.");
+        let (of, name) = match key.split_once('.') {
+            Some((stage, rest)) if !own(&key) && own(rest) => {
+                (Some(stage.to_owned()), rest.to_owned())
+            }
+            _ => (None, key.clone()),
+        };
+        let key = name;
         let setting = if key == "iterations" {
             Setting::Iterations
         } else if let Some(name) = key.strip_prefix("sim.") {
@@ -69,7 +81,7 @@ impl Checker<'_> {
             self.at_key(
                 &p,
                 format!("`{key}` is not a setting a for_each variable can range over"),
-                Some(format!("name a simulation parameter (sim.NAME), a DQN setting (dqn.NAME) or iterations; {example}")),
+                Some(format!("name a simulation parameter (sim.NAME), a DQN setting (dqn.NAME) or iterations, or STAGE.iterations (STAGE.sim.NAME, …) to pass values to the stage a reference names; {example}")),
             );
             return None;
         };
@@ -128,7 +140,11 @@ impl Checker<'_> {
                 value: v.clone(),
             });
         }
-        Some(Range::Setting { setting, values })
+        Some(Range::Setting {
+            setting,
+            values,
+            of,
+        })
     }
 
     /// Whether `name` is one of `valid`, said with a did-you-mean where not.
@@ -157,7 +173,13 @@ impl Checker<'_> {
     /// the setting as well (`own` is the stage's job mapping).
     pub(super) fn check_setting_values(&mut self, stage: &Stage, path: &str, own: &Mapping) {
         for axis in &stage.axes {
-            let Range::Setting { setting, values } = &axis.range else {
+            // A passed value is checked where it is applied: the referenced stage must have a job for it.
+            let Range::Setting {
+                setting,
+                values,
+                of: None,
+            } = &axis.range
+            else {
                 continue;
             };
             let key = setting.to_string();
@@ -380,5 +402,38 @@ mod tests {
             .collect();
         assert_eq!(models.into_iter().collect::<Vec<_>>(), [20, 100]);
         assert_eq!(p.evals.len(), 8);
+    }
+
+    /// A fine-tune over its source's pretraining length keeps its own 50
+    /// iterations: `pretrain.iterations` only picks the source checkpoint.
+    #[test]
+    fn a_variable_over_another_stages_setting_only_passes_its_values() {
+        let stages = "  scratch:\n    for_each: { task: tasks }\n    train: { task: task, iterations: 250 }\n  pre:\n    for_each: { n: { iterations: [20, 100] }, task: tasks }\n    train: { task: task }\n  ft:\n    for_each: { n: { pre.iterations: [20, 100] }, source: tasks, target: tasks }\n    where: source != target\n    train: { task: target, iterations: 50, init: \"pre[n, source]\" }\n";
+        let p = plan(stages);
+        let ft: Vec<_> = p.runs.iter().filter(|r| r.spec.init.is_some()).collect();
+        assert_eq!(ft.len(), 8, "2 lengths × 2 pairs × 2 seeds");
+        assert!(ft.iter().all(|r| r.iterations == 50));
+        let from: std::collections::BTreeSet<u64> = ft
+            .iter()
+            .map(|r| r.spec.init.as_ref().unwrap().iteration)
+            .collect();
+        assert_eq!(from.into_iter().collect::<Vec<_>>(), [20, 100]);
+        // The fine-tunes hold their length; the scratch runs, serving both lengths, none.
+        let axes = p.job_axes();
+        assert_eq!(axes.len(), 8);
+        assert!(ft.iter().all(|r| axes[&r.id][0].0 == "n"));
+
+        // Not passed in the reference, or passed to another stage: an error at the variable.
+        let p = problems("  pre:\n    for_each: { task: tasks }\n    train: { task: task, iterations: 100 }\n  ft:\n    for_each: { n: { pre.iterations: [20] }, target: tasks }\n    train: { task: target, iterations: 50, init: \"pre[target]\" }\n");
+        assert!(
+            p.iter().any(|e| e.starts_with("s.yaml:7:17: `n` ranges over `pre.iterations`, values it only passes to `pre`, but stage `ft` does not pass it")),
+            "{p:?}"
+        );
+        // A passed value the stage there does not have.
+        let p = problems("  pre:\n    for_each: { n: { iterations: [20, 100] }, task: tasks }\n    train: { task: task }\n  ft:\n    for_each: { n: { pre.iterations: [30] }, source: tasks }\n    train: { task: left, iterations: 50, init: \"pre[n, source]\" }\n");
+        assert!(
+            p.iter().any(|e| e.contains("`pre` has no job for n=30")),
+            "{p:?}"
+        );
     }
 }

@@ -89,6 +89,34 @@ pub(super) fn check_references(c: &mut Checker<'_>, stages: &[Stage], declared: 
     let mut graph = DiGraph::<usize, ()>::new();
     let nodes: Vec<_> = (0..stages.len()).map(|i| graph.add_node(i)).collect();
     for (i, stage) in stages.iter().enumerate() {
+        // A variable over another stage's setting only passes values: to that stage's reference.
+        let reference = match &stage.job {
+            StageJob::Train(t) => t.init.as_ref(),
+            StageJob::Evaluate(e) => e.subject.model(),
+        };
+        for axis in &stage.axes {
+            let Range::Setting {
+                setting,
+                of: Some(of),
+                ..
+            } = &axis.range
+            else {
+                continue;
+            };
+            if !reference.is_some_and(|r| r.stage == *of && r.vars.contains(&axis.var)) {
+                c.at_key(
+                    &format!("stages.{}.for_each.{}", stage.name, axis.var),
+                    format!(
+                        "`{}` ranges over `{of}.{setting}`, values it only passes to `{of}`, but stage `{}` does not pass it in a reference to `{of}`",
+                        axis.var, stage.name
+                    ),
+                    Some(format!(
+                        "name it in the reference, e.g. init: \"{of}[{}, …]\" (model: in an evaluation), or range over `{setting}` to set this stage's own",
+                        axis.var
+                    )),
+                );
+            }
+        }
         let (r, path) = match &stage.job {
             StageJob::Train(t) => match &t.init {
                 Some(r) => (r, format!("stages.{}.train.init", stage.name)),

@@ -114,9 +114,14 @@ pub enum Range {
     /// Task names (`tasks`, or a list).
     Tasks(Vec<Task>),
     /// Values of one setting: `{ sim.arrival_probability: [0.1, 0.2, 0.4] }`.
+    /// With `of`, the setting of that referenced stage, which the values only
+    /// pass to (`length: { pretrain.iterations: [2000, 10000] }`: a fine-tune
+    /// over its source's pretraining length that keeps its own iterations);
+    /// without, this stage's own, which its jobs take.
     Setting {
         setting: Setting,
         values: Vec<SettingValue>,
+        of: Option<String>,
     },
 }
 
@@ -145,7 +150,10 @@ impl Axis {
 #[derive(Clone, Debug, PartialEq)]
 pub enum Bound {
     Task(Task),
+    /// A value this stage's jobs take.
     Setting(Setting, SettingValue),
+    /// A value only passed to the reference (`Range::Setting` with `of`).
+    Passed(Setting, SettingValue),
 }
 
 impl Bound {
@@ -153,7 +161,7 @@ impl Bound {
     pub fn key(&self) -> String {
         match self {
             Bound::Task(t) => t.key(),
-            Bound::Setting(_, v) => v.text.clone(),
+            Bound::Setting(_, v) | Bound::Passed(_, v) => v.text.clone(),
         }
     }
 }
@@ -162,7 +170,7 @@ impl std::fmt::Display for Bound {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Bound::Task(t) => write!(f, "{t}"),
-            Bound::Setting(_, v) => f.write_str(&v.text),
+            Bound::Setting(_, v) | Bound::Passed(_, v) => f.write_str(&v.text),
         }
     }
 }

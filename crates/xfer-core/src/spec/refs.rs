@@ -72,9 +72,16 @@ pub fn bindings(stage: &Stage) -> Vec<Binding> {
     for axis in &stage.axes {
         let values: Vec<Bound> = match &axis.range {
             Range::Tasks(tasks) => tasks.iter().cloned().map(Bound::Task).collect(),
-            Range::Setting { setting, values } => values
+            Range::Setting {
+                setting,
+                values,
+                of,
+            } => values
                 .iter()
-                .map(|v| Bound::Setting(setting.clone(), v.clone()))
+                .map(|v| match of {
+                    None => Bound::Setting(setting.clone(), v.clone()),
+                    Some(_) => Bound::Passed(setting.clone(), v.clone()),
+                })
                 .collect(),
         };
         out = out
@@ -104,13 +111,16 @@ pub fn resolve(expr: &TaskExpr, b: &Binding) -> Task {
         TaskExpr::Fixed(t) => t.clone(),
         TaskExpr::Var(v) => match &b[v] {
             Bound::Task(t) => t.clone(),
-            Bound::Setting(s, _) => panic!("`{v}` ranges over {s}, not tasks (validated)"),
+            Bound::Setting(s, _) | Bound::Passed(s, _) => {
+                panic!("`{v}` ranges over {s}, not tasks (validated)")
+            }
         },
     }
 }
 
 /// The settings one binding gives a stage's job: its simulation parameters,
-/// DQN settings and iterations with each setting variable's value in place.
+/// DQN settings and iterations with each setting variable's value in place
+/// (a passed value, `Bound::Passed`, is the referenced stage's, not these).
 pub fn apply(
     b: &Binding,
     sim: &SimParams,

@@ -595,6 +595,7 @@ impl Checker<'_> {
             Range::Setting {
                 setting: Setting::Iterations,
                 values,
+                of: None,
             } => values.iter().filter_map(|v| v.value.as_u64()).max(),
             _ => None,
         });

@@ -444,11 +444,13 @@ impl Store {
                 .bind(en.iteration.map(|i| i as i64))
                 .execute(&mut *tx)
                 .await?;
-                for (axis, value) in &en.axes {
+            }
+            for (job, axes) in plan.job_axes() {
+                for (axis, value) in axes {
                     sqlx::query(
                         "INSERT INTO job_axes (job_id, axis, value) VALUES ($1, $2, $3) ON CONFLICT (job_id, axis) DO NOTHING",
                     )
-                    .bind(en.job.as_str())
+                    .bind(job.as_str())
                     .bind(axis)
                     .bind(value)
                     .execute(&mut *tx)
