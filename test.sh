@@ -3,6 +3,14 @@
 #   ./test.sh
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
+# Each phase's wall time is printed as it ends ("xfer test: lints 48 s"), so
+# that a slow suite says where its time went.
+t_start=$SECONDS
+t_phase=$SECONDS
+phase() {
+    echo "xfer test: $1 $((SECONDS - t_phase)) s" >&2
+    t_phase=$SECONDS
+}
 source "$here/scripts/setup.sh"
 cd "$here"
 # The tests' own Python packages (rliable, the reference for the report's
@@ -25,6 +33,7 @@ fi
 "$here/scripts/slurm_cluster.sh" install
 # The store tests start a private PostgreSQL server from Debian's package.
 "$here/scripts/postgres_server.sh" install
+phase "set-up (Python environment, test packages, chromium, Slurm, PostgreSQL)"
 # Formatting (rustfmt.toml) and lints are part of passing, in both crates.
 cargo fmt --all --check
 # Lints cover every target, the benches included (so they cannot rot unseen).
@@ -60,6 +69,7 @@ fi
 # And the core builds, lint-free, without that feature, as the simulators
 # take it.
 cargo clippy --release -p xfer-core --no-default-features --all-targets --quiet -- -D warnings
+phase "formatting, lints and dependency checks"
 # Everything the tests run, the binary included, is compiled here. The tests'
 # dev-dependencies turn on features of some shared ones (bitflags' `std`),
 # so `./xfer`'s own build (without them) needs a second set of compiled
@@ -69,6 +79,7 @@ if xfer_build_cache_missing; then
     cargo build --release --bins --quiet
 fi
 cargo test --release --workspace --no-run --quiet
+phase "build (the binary and the tests)"
 # The Gymnasium package (python/): a wheel built by maturin, compiled in its
 # own target folder (the extension's pyo3 is configured apart from the
 # engine's, so sharing target/ would rebuild both every time), left in
@@ -90,6 +101,7 @@ if [ "$#" -eq 0 ]; then
     "$VIRTUAL_ENV/bin/python" -m pip install --quiet --disable-pip-version-check --no-deps \
         --force-reinstall "${wheels[0]}"
     "$here/scripts/check_wheel.sh" "${wheels[0]}"
+    phase "the Gymnasium wheel (build, install, check in a fresh environment)"
 fi
 xfer_keep_build
 # Fault tests that cannot be set up here (no permission to mount a tmpfs,
@@ -107,11 +119,14 @@ if cargo nextest --version >/dev/null 2>&1; then
 else
     cargo test --release --workspace --no-fail-fast "$@" || status=$?
 fi
+phase "the Rust tests"
 # Then the Gymnasium package's tests, against the binary built above. Only
 # with no test filter.
 if [ "$#" -eq 0 ]; then
     "$VIRTUAL_ENV/bin/python" -m pytest -q -p no:cacheprovider python/tests || status=$?
+    phase "the Gymnasium package's tests"
 fi
+echo "xfer test: all $((SECONDS - t_start)) s" >&2
 if [ -s "$skipped" ]; then
     echo "xfer: $(wc -l < "$skipped") fault test(s) could not be set up on this machine (counted, not passed):" >&2
     sed 's/^/  /' "$skipped" >&2

@@ -9,7 +9,7 @@ use petgraph::algo::toposort;
 use petgraph::graph::{DiGraph, NodeIndex};
 
 use super::job::{EvalSpec, Evaluated, JobId, ModelRef, RunSpec};
-use crate::spec::model::{Range, Ref, Spec, StageJob, Subject};
+use crate::spec::model::{Range, Ref, Setting, Spec, StageJob, Subject};
 use crate::spec::refs::{apply, binding_text, Binding};
 use crate::spec::validate::{bindings, resolve as task_of};
 
@@ -59,6 +59,9 @@ pub struct Entry {
     pub bindings: String,
     /// The setting variables' values (`density` → `0.1`), in axis order: what `job_axes` stores.
     pub axes: Vec<(String, String)>,
+    /// Those of `axes` that pick the run's checkpoint (a train stage's own
+    /// `iterations`) rather than set the run: the run's other entries may not have them.
+    pub picks: Vec<String>,
     pub seed: u64,
     pub job: JobId,
     /// For train entries: the iteration of the run that answers it.
@@ -170,6 +173,22 @@ impl Plan {
                         .filter(|a| matches!(a.range, Range::Setting { .. }))
                         .map(|a| (a.var.clone(), b[&a.var].key()))
                         .collect();
+                    let picks: Vec<String> = stage
+                        .axes
+                        .iter()
+                        .filter(|a| {
+                            matches!(stage.job, StageJob::Train(_))
+                                && matches!(
+                                    a.range,
+                                    Range::Setting {
+                                        setting: Setting::Iterations,
+                                        of: None,
+                                        ..
+                                    }
+                                )
+                        })
+                        .map(|a| a.var.clone())
+                        .collect();
                     match &stage.job {
                         StageJob::Train(t) => {
                             let init = t.init.as_ref().map(|r| resolve(&models, r, &b, seed));
@@ -220,6 +239,7 @@ impl Plan {
                                 stage: stage.name.clone(),
                                 bindings: text,
                                 axes,
+                                picks,
                                 seed,
                                 job: id,
                                 iteration: Some(iterations),
@@ -259,6 +279,7 @@ impl Plan {
                                 stage: stage.name.clone(),
                                 bindings: text,
                                 axes,
+                                picks,
                                 seed,
                                 job: id,
                                 iteration: None,
@@ -298,25 +319,33 @@ impl Plan {
         }
     }
 
-    /// Each job's setting-axis values, as `job_axes` stores them: those on
-    /// which every entry the job serves agrees. One run can serve several
-    /// entries (a scratch run is also the pretraining lengths' checkpoints,
-    /// `iterations: [2000, 10000]`); a value only some of them have (a
-    /// length) belongs to the checkpoint, not to the run.
+    /// Each job's setting-axis values, as `job_axes` stores them. One run
+    /// can serve several stage entries (a scratch run is also the
+    /// pretraining lengths' checkpoints, `length: { iterations: [2000,
+    /// 10000] }`). A setting's value is the run's, whichever entry names it
+    /// (all of them share its settings); a value that picks a checkpoint
+    /// (`Entry::picks`) is the run's only where every entry has it.
     pub fn job_axes(&self) -> BTreeMap<&JobId, Vec<(String, String)>> {
-        let mut out: BTreeMap<&JobId, Vec<(String, String)>> = BTreeMap::new();
+        let mut by_job: BTreeMap<&JobId, Vec<&Entry>> = BTreeMap::new();
         for en in &self.entries {
-            match out.entry(&en.job) {
-                std::collections::btree_map::Entry::Vacant(v) => {
-                    v.insert(en.axes.clone());
-                }
-                std::collections::btree_map::Entry::Occupied(mut o) => {
-                    o.get_mut().retain(|a| en.axes.contains(a));
-                }
-            }
+            by_job.entry(&en.job).or_default().push(en);
         }
-        out.retain(|_, v| !v.is_empty());
-        out
+        by_job
+            .into_iter()
+            .filter_map(|(job, entries)| {
+                let mut axes: Vec<(String, String)> = Vec::new();
+                for en in &entries {
+                    for a in &en.axes {
+                        let pick = en.picks.contains(&a.0);
+                        let keep = !pick || entries.iter().all(|o| o.axes.contains(a));
+                        if keep && !axes.iter().any(|x| x.0 == a.0) {
+                            axes.push(a.clone());
+                        }
+                    }
+                }
+                (!axes.is_empty()).then_some((job, axes))
+            })
+            .collect()
     }
 
     /// The units in an order where every unit comes after what it needs.
@@ -412,12 +441,17 @@ mod tests {
     }
 
     /// A scratch run that is also two pretraining lengths' checkpoints holds
-    /// no length; values every entry shares stay.
+    /// no length; a setting's value is the run's, named by any entry.
     #[test]
     fn a_job_holds_the_axis_values_all_its_entries_agree_on() {
         let entry = |stage: &str, job: &str, axes: &[(&str, &str)]| Entry {
             stage: stage.into(),
             bindings: String::new(),
+            picks: axes
+                .iter()
+                .filter(|(a, _)| *a == "length" && stage == "pretrain")
+                .map(|(a, _)| a.to_string())
+                .collect(),
             axes: axes
                 .iter()
                 .map(|(a, v)| (a.to_string(), v.to_string()))
@@ -435,6 +469,8 @@ mod tests {
                 entry("pretrain", "r", &[("density", "0.1"), ("length", "10000")]),
                 entry("scratch", "q", &[]),
                 entry("pretrain", "q", &[("length", "2000")]),
+                entry("scratch", "s", &[("density", "0.2")]),
+                entry("pretrain", "s", &[]),
                 entry("finetune", "f", &[("length", "2000")]),
             ],
             graph: DiGraph::new(),
@@ -446,6 +482,10 @@ mod tests {
             [("density".to_string(), "0.1".to_string())]
         );
         assert!(!axes.contains_key(&JobId::new("q")));
+        assert_eq!(
+            axes[&JobId::new("s")],
+            [("density".to_string(), "0.2".to_string())]
+        );
         assert_eq!(
             axes[&JobId::new("f")],
             [("length".to_string(), "2000".to_string())]
