@@ -983,13 +983,7 @@ fn plan(
         let jobs: std::collections::BTreeSet<_> = entries.iter().map(|e| &e.job).collect();
         let shared = jobs
             .iter()
-            .filter(|j| {
-                planned
-                    .plan
-                    .entries
-                    .iter()
-                    .any(|e| &&e.job == *j && e.stage != stage.name)
-            })
+            .filter(|j| planned.plan.entries_of(j).any(|e| e.stage != stage.name))
             .count();
         let note = if shared > 0 {
             format!(" ({shared} served by jobs of other stages)")

@@ -274,7 +274,7 @@ impl Planned {
     /// The label of a unit: its first stage entry, e.g. `finetune[source=right,target=left] seed 0`.
     pub fn label(&self, unit: Unit) -> String {
         let id = self.plan.unit_id(unit);
-        let mut entries = self.plan.entries.iter().filter(|e| &e.job == id);
+        let mut entries = self.plan.entries_of(id);
         match entries.next() {
             Some(e) => {
                 let more = entries.count();
@@ -387,7 +387,7 @@ impl Planned {
             let reason = match (&state, unit) {
                 (None, _) => {
                     let mut changed = false;
-                    for e in self.plan.entries.iter().filter(|e| e.job == id) {
+                    for e in self.plan.entries_of(&id) {
                         if let Some(prev) = store.previous_entry_job(
                             &self.spec_file,
                             &e.stage,

@@ -83,6 +83,8 @@ pub struct Plan {
     pub entries: Vec<Entry>,
     pub graph: DiGraph<Unit, Needs>,
     nodes: HashMap<Unit, NodeIndex>,
+    /// Each job's entries (indices into `entries`, in order).
+    by_job: HashMap<JobId, Vec<usize>>,
 }
 
 /// The stages in an order where each comes after the stages it refers to
@@ -310,13 +312,38 @@ impl Plan {
                 );
             }
         }
+        Plan::new(runs, evals, entries, graph, nodes)
+    }
+
+    fn new(
+        runs: Vec<Run>,
+        evals: Vec<Evaluation>,
+        entries: Vec<Entry>,
+        graph: DiGraph<Unit, Needs>,
+        nodes: HashMap<Unit, NodeIndex>,
+    ) -> Plan {
+        let mut by_job: HashMap<JobId, Vec<usize>> = HashMap::new();
+        for (i, e) in entries.iter().enumerate() {
+            by_job.entry(e.job.clone()).or_default().push(i);
+        }
         Plan {
             runs,
             evals,
             entries,
             graph,
             nodes,
+            by_job,
         }
+    }
+
+    /// The stage entries `job` serves, in plan order (a lookup, not a scan:
+    /// a plan of 10 000 jobs labels each one).
+    pub fn entries_of(&self, job: &JobId) -> impl Iterator<Item = &Entry> {
+        self.by_job
+            .get(job)
+            .into_iter()
+            .flatten()
+            .map(|&i| &self.entries[i])
     }
 
     /// Each job's setting-axis values, as `job_axes` stores them. One run
@@ -460,10 +487,10 @@ mod tests {
             job: JobId::new(job),
             iteration: None,
         };
-        let plan = Plan {
-            runs: Vec::new(),
-            evals: Vec::new(),
-            entries: vec![
+        let plan = Plan::new(
+            Vec::new(),
+            Vec::new(),
+            vec![
                 entry("scratch", "r", &[("density", "0.1")]),
                 entry("pretrain", "r", &[("density", "0.1"), ("length", "2000")]),
                 entry("pretrain", "r", &[("density", "0.1"), ("length", "10000")]),
@@ -473,9 +500,9 @@ mod tests {
                 entry("pretrain", "s", &[]),
                 entry("finetune", "f", &[("length", "2000")]),
             ],
-            graph: DiGraph::new(),
-            nodes: HashMap::new(),
-        };
+            DiGraph::new(),
+            HashMap::new(),
+        );
         let axes = plan.job_axes();
         assert_eq!(
             axes[&JobId::new("r")],
