@@ -96,7 +96,10 @@ fn difference(scale: Scale, c: &Comparison) -> Option<String> {
 /// A finding's difference(s) as text: the pooled one, or each part's
 /// ("right→left +3.0 points [−1.2, +7.2]; …"); `None` without a number.
 pub fn differences(f: &Finding) -> Option<String> {
-    let comps: Vec<&Comparison> = shown(f);
+    let comps: Vec<&Comparison> = shown(f)
+        .into_iter()
+        .filter(|c| c.decision.estimate.is_some())
+        .collect();
     let several = comps.len() > 1;
     let parts: Vec<String> = comps
         .iter()
@@ -188,19 +191,8 @@ pub fn of(findings: &[Finding]) -> Glance {
             none.push(f);
             continue;
         }
-        let several = comps.len() > 1;
         rows.extend(forest_rows(f, f.name));
-        let numbers: Vec<String> = comps
-            .iter()
-            .filter_map(|c| {
-                let d = difference(f.scale, c)?;
-                Some(if several {
-                    format!("{} {d}", c.label)
-                } else {
-                    d
-                })
-            })
-            .collect();
+        let numbers = differences(f).unwrap_or_default();
         let n = comps.iter().map(|c| c.seeds()).max().unwrap_or(0);
         let alone = match f.combine {
             Combine::AtLeast(k) => {
@@ -224,7 +216,7 @@ pub fn of(findings: &[Finding]) -> Glance {
             tone(f.verdict),
             format!(
                 "{what}: {}{alone}, {}: **{}**.",
-                numbers.join("; "),
+                numbers,
                 seeds(n),
                 verdict_words(f.verdict)
             ),
