@@ -30,6 +30,12 @@ fn main() {
         "import sysconfig; print(sysconfig.get_config_var('LIBDIR'))",
     );
     println!("cargo:rustc-link-arg=-Wl,-rpath,{libdir}");
+    // `xfer` calls nothing of libtorch (it hands those commands to
+    // `xfer-engine`, src/main.rs), but tch's C++ wrapper is linked into it
+    // all the same, and its inline vtables, exported so that libtorch could
+    // interpose them, would keep it and libtorch alive. Hidden, they are
+    // dropped with the rest of the unused code, and so is libtorch.
+    println!("cargo:rustc-link-arg-bin=xfer=-Wl,--exclude-libs,ALL");
     if let Ok(torch_lib) = std::env::var("DEP_TCH_LIBTORCH_LIB") {
         println!("cargo:rustc-link-arg=-Wl,-rpath,{torch_lib}");
     }

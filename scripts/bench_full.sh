@@ -9,7 +9,7 @@ set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 scale="${1:-1}"
 source "$here/scripts/setup.sh"
-cargo build --release --quiet --manifest-path "$here/Cargo.toml" --bin xfer
+cargo build --release --quiet --manifest-path "$here/Cargo.toml" --bins
 # XFER_BIN runs another build (e.g. an older commit's) through the same measurement.
 xfer="${XFER_BIN:-$here/target/release/xfer}"
 work="$(mktemp -d)"

@@ -8,7 +8,7 @@
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 source "$here/scripts/setup.sh"
-cargo build --release --quiet --manifest-path "$here/Cargo.toml" --bin xfer
+cargo build --release --quiet --manifest-path "$here/Cargo.toml" --bins
 # XFER_BIN runs another build through the same measurement.
 xfer="${XFER_BIN:-$here/target/release/xfer}"
 work="$(mktemp -d)"

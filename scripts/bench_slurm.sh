@@ -8,7 +8,7 @@ set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 n="${1:-100}"
 source "$here/scripts/setup.sh"
-cargo build --release --quiet --manifest-path "$here/Cargo.toml" --bin xfer
+cargo build --release --quiet --manifest-path "$here/Cargo.toml" --bins
 work="$(mktemp -d)"
 trap '"$here/scripts/slurm_cluster.sh" stop "$work/cluster"; rm -rf "$work"' EXIT
 eval "$("$here/scripts/slurm_cluster.sh" start "$work/cluster")"

@@ -9,7 +9,7 @@
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 source "$here/scripts/setup.sh"
-cargo build --release --quiet --manifest-path "$here/Cargo.toml" --bin xfer
+cargo build --release --quiet --manifest-path "$here/Cargo.toml" --bins
 builds=("$here/target/release/xfer")
 [ -n "${XFER_BASE:-}" ] && builds=("$XFER_BASE" "${builds[@]}")
 runs="${1:-5}"

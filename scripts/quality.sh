@@ -11,7 +11,7 @@ if [ -n "${XFER_BIN:-}" ]; then
   xfer="$XFER_BIN"
 else
   source "$here/scripts/setup.sh"
-  cargo build --release --quiet --manifest-path "$here/Cargo.toml" --bin xfer
+  cargo build --release --quiet --manifest-path "$here/Cargo.toml" --bins
   xfer="$here/target/release/xfer"
 fi
 mkdir -p "$out"

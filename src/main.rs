@@ -1,4 +1,10 @@
-//! The `xfer` command line: parsing, dispatch, and printing errors.
+//! The `xfer` command line: parsing, dispatch, and printing errors. Built
+//! twice: as `xfer`, which does not link libtorch, and as `xfer-engine`
+//! (`src/engine.rs`), which does. `xfer` hands the commands that train, load
+//! or play a network (`train`, `eval`, `sim`, `record`, `worker`) over to
+//! `xfer-engine` beside it (the same process, by `exec`), so that `xfer sql`,
+//! `plan`, `status`, `report`, `import` and the orchestrator of `run` start
+//! without libtorch's static initialisers (about 0.3 CPU-s a process).
 use std::path::PathBuf;
 
 use clap::{Parser, Subcommand, ValueEnum};
@@ -1131,7 +1137,46 @@ fn report(db: &Location, out: &std::path::Path) -> Result<(), Error> {
     Ok(())
 }
 
-fn main() {
+/// Whether this build is `xfer-engine` (cargo names the binary at compile time).
+const ENGINE: bool = is_engine(env!("CARGO_BIN_NAME").as_bytes());
+
+const fn is_engine(name: &[u8]) -> bool {
+    let want = b"xfer-engine";
+    if name.len() != want.len() {
+        return false;
+    }
+    let mut i = 0;
+    while i < want.len() {
+        if name[i] != want[i] {
+            return false;
+        }
+        i += 1;
+    }
+    true
+}
+
+/// Runs `f` in `xfer-engine`; in `xfer`, becomes `xfer-engine` with the
+/// same arguments instead (`ENGINE` is a constant, so `xfer` holds no call
+/// to `f` and links none of what it needs).
+fn in_engine(f: impl FnOnce() -> Result<(), Error>) -> Result<(), Error> {
+    if ENGINE {
+        return f();
+    }
+    use std::os::unix::process::CommandExt;
+    let engine = std::env::current_exe()
+        .unwrap_or_else(|_| PathBuf::from("xfer"))
+        .with_file_name("xfer-engine");
+    let e = std::process::Command::new(&engine)
+        .args(std::env::args_os().skip(1))
+        .exec();
+    eprintln!(
+        "error: cannot start {}: {e}\n  (hint: it is built beside xfer: `cargo build --release --bins`, or run ./xfer, which builds both)",
+        engine.display()
+    );
+    quick_exit(xfer::exit::FAILED)
+}
+
+pub(crate) fn main() {
     let cli = Cli::parse();
     if !matches!(cli.command, Command::Worker { .. }) {
         // A closed stdout (`xfer plan … | head`) ends the process quietly, as
@@ -1143,15 +1188,15 @@ fn main() {
         }
     }
     let result = match cli.command {
-        Command::Sim(args) => sim(args),
-        Command::Train(args) => train(args),
+        Command::Sim(args) => in_engine(|| sim(args)),
+        Command::Train(args) => in_engine(|| train(args)),
         Command::Eval {
             checkpoint,
             task,
             episodes,
             seed,
-        } => eval(checkpoint, &task, episodes, seed),
-        Command::Record(args) => record_cmd(args),
+        } => in_engine(|| eval(checkpoint, &task, episodes, seed)),
+        Command::Record(args) => in_engine(|| record_cmd(args)),
         Command::Import(source) => import_cmd(source),
         Command::Run {
             file,
@@ -1180,7 +1225,7 @@ fn main() {
             json,
         } => sql(&query, &db.db, csv, json),
         Command::Report { db, out } => report(&db.db, &out),
-        Command::Worker { file } => quick_exit(xfer::worker::main(&file)),
+        Command::Worker { file } => in_engine(|| quick_exit(xfer::worker::main(&file))),
         Command::Lanelet2Read { map, unchecked } => {
             quick_exit(xfer::import::child_main(&map, !unchecked))
         }
