@@ -275,15 +275,7 @@ mod tests {
 
     /// Every problem of a spec whose stages are `stages`, one per line.
     fn problems(stages: &str) -> Vec<String> {
-        parse(
-            &format!("tasks: [right, left]\nstages:\n{stages}"),
-            Path::new("s.yaml"),
-        )
-        .unwrap_err()
-        .0
-        .iter()
-        .map(|e| e.to_string())
-        .collect()
+        crate::spec::validate::tests::problems(&format!("tasks: [right, left]\nstages:\n{stages}"))
     }
 
     fn plan(stages: &str) -> Plan {

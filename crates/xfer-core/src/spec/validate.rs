@@ -234,11 +234,12 @@ pub fn parse(text: &str, file: &Path) -> Result<Spec, SpecErrors> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     /// Every problem of `text`, one per line, as the user sees them.
-    fn problems(text: &str) -> Vec<String> {
+    /// Every problem of the spec `text` (as `s.yaml`), one per line.
+    pub(crate) fn problems(text: &str) -> Vec<String> {
         parse(text, Path::new("s.yaml"))
             .unwrap_err()
             .0

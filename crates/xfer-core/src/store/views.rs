@@ -72,6 +72,24 @@ fn columns(axes: &[String], job: &str) -> String {
         .collect()
 }
 
+/// The body of `transfer_metrics`' area CTEs: per fine-tuned run
+/// (`span.ft_job`), the trapezoid area under the curve of one side of its
+/// pair (`side`: the `ft` or `sc` CTE; `job`: the span column naming that
+/// side's run) over the pair's common span.
+fn area(side: &str, job: &str) -> String {
+    format!(
+        "
+        SELECT span.ft_job, SUM(step) AS area FROM (
+            SELECT c.job_id, c.iteration,
+                   (c.iteration - LAG(c.iteration) OVER w) * (c.success_rate + LAG(c.success_rate) OVER w) / 2.0 AS step,
+                   LAG(c.iteration) OVER w AS prev
+            FROM {side} c WINDOW w AS (PARTITION BY c.job_id ORDER BY c.iteration)) x
+        JOIN span ON span.{job} = x.job_id
+        WHERE prev IS NOT NULL AND prev >= first_it AND x.iteration <= last_it
+        GROUP BY span.ft_job"
+    )
+}
+
 /// The statements that replace the result views for `axes` (each a valid column name).
 pub fn statements(d: Dialect, axes: &[String]) -> Vec<String> {
     // The `sim:` block of a job's stored settings (`RunSpec::params_text`), of `fj` and `sj`.
@@ -188,6 +206,7 @@ FROM finetune_curves GROUP BY source, target, iteration"
 SELECT source, train_task, eval_task, seed, iteration, success_rate, episodes{plain}
 FROM curves WHERE {recorded_true}"
     ));
+    let (ft_area, sc_area) = (area("ft", "ft_job"), area("sc", "sc_job"));
     out.push(format!(
         "CREATE VIEW transfer_metrics AS
 WITH ft AS (SELECT * FROM finetune_curves WHERE source <> 'scratch'),
@@ -215,24 +234,8 @@ WITH ft AS (SELECT * FROM finetune_curves WHERE source <> 'scratch'),
                {least}(MAX(ft.iteration), (SELECT MAX(iteration) FROM sc WHERE sc.job_id = p.sc_job)) AS last_it
         FROM pair p JOIN ft ON ft.job_id = p.ft_job
         GROUP BY p.ft_job, p.sc_job, p.source, p.target, p.seed),
-     ft_area AS (
-        SELECT x.job_id AS ft_job, SUM(step) AS area FROM (
-            SELECT f.job_id, f.iteration,
-                   (f.iteration - LAG(f.iteration) OVER w) * (f.success_rate + LAG(f.success_rate) OVER w) / 2.0 AS step,
-                   LAG(f.iteration) OVER w AS prev
-            FROM ft f WINDOW w AS (PARTITION BY f.job_id ORDER BY f.iteration)) x
-        JOIN span ON span.ft_job = x.job_id
-        WHERE prev IS NOT NULL AND prev >= first_it AND x.iteration <= last_it
-        GROUP BY x.job_id),
-     sc_area AS (
-        SELECT span.ft_job, SUM(step) AS area FROM (
-            SELECT s.job_id, s.iteration,
-                   (s.iteration - LAG(s.iteration) OVER w) * (s.success_rate + LAG(s.success_rate) OVER w) / 2.0 AS step,
-                   LAG(s.iteration) OVER w AS prev
-            FROM sc s WINDOW w AS (PARTITION BY s.job_id ORDER BY s.iteration)) x
-        JOIN span ON span.sc_job = x.job_id
-        WHERE prev IS NOT NULL AND prev >= first_it AND x.iteration <= last_it
-        GROUP BY span.ft_job)
+     ft_area AS ({ft_area}),
+     sc_area AS ({sc_area})
 SELECT span.source, span.target, span.seed{},
        (SELECT success_rate FROM ft WHERE ft.job_id = span.ft_job ORDER BY iteration LIMIT 1)
      - (SELECT success_rate FROM sc WHERE sc.job_id = span.sc_job ORDER BY iteration LIMIT 1) AS jumpstart,
