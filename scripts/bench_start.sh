@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Per-job fixed cost of a sweep: `xfer run` of benches/start.yaml (ten short
-# jobs, one worker process each) RUNS times, each in a fresh folder; prints
+# jobs on two serving worker processes) RUNS times, each in a fresh folder; prints
 # each run's wall and CPU seconds (the CPU of xfer and all its workers) and
 # the medians. XFER_BASE=path/to/an/older/xfer runs that build too, alternating
 # with this one run by run, and prints the ratio of the medians (one run of

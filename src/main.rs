@@ -591,10 +591,17 @@ enum Command {
         #[arg(long, default_value = "report")]
         out: PathBuf,
     },
-    /// Run one job from its job file, checkpoints/<job id>/job.json (what
-    /// `xfer run` does in each worker process; also by hand, or on a cluster).
+    /// Run one job from its job file, checkpoints/<job id>/job.json (by
+    /// hand, or on a cluster); or, with --serve DIR, the jobs DIR/<id>/job.json
+    /// whose ids arrive on stdin, one after another (what `xfer run` does in
+    /// each worker process).
     #[command(hide = true)]
-    Worker { file: PathBuf },
+    Worker {
+        #[arg(required_unless_present = "serve", conflicts_with = "serve")]
+        file: Option<PathBuf>,
+        #[arg(long, value_name = "DIR")]
+        serve: Option<PathBuf>,
+    },
     /// Internal: reads a lanelet2 map for `xfer import` in a process of its own (JSON on stdout).
     #[command(name = "lanelet2-read", hide = true)]
     Lanelet2Read {
@@ -1225,7 +1232,13 @@ pub(crate) fn main() {
             json,
         } => sql(&query, &db.db, csv, json),
         Command::Report { db, out } => report(&db.db, &out),
-        Command::Worker { file } => in_engine(|| quick_exit(xfer::worker::main(&file))),
+        Command::Worker { file, serve } => in_engine(|| {
+            quick_exit(match (file, serve) {
+                (_, Some(root)) => xfer::worker::serve(&root),
+                (Some(file), None) => xfer::worker::main(&file),
+                (None, None) => unreachable!("clap requires FILE or --serve"),
+            })
+        }),
         Command::Lanelet2Read { map, unchecked } => {
             quick_exit(xfer::import::child_main(&map, !unchecked))
         }

@@ -4,6 +4,14 @@
 //! current iteration and exits 130. One worker at a time holds a job (a
 //! lock file in its folder); a second one waits for the first.
 //!
+//! `xfer worker --serve DIR` runs jobs one after another in one process, so
+//! that a sweep of short jobs pays libtorch's and CPython's start once per
+//! worker rather than once per job: it reads a job id per line on stdin,
+//! runs `DIR/<id>/job.json` as above, and after a job that succeeded ends
+//! its stderr with `protocol::JOB_END` and says `Done` on stdout. Any other
+//! ending (failed, interrupted) ends the process with the one-job exit code,
+//! so that a fresh process runs whatever comes next.
+//!
 //! A worker started by `xfer run` dies with it: the orchestrator sets the
 //! parent-death signal between fork and exec, before anything is loaded
 //! (see `exec::scheduler`). One started by hand, or by a cluster, runs on alone;
@@ -15,7 +23,7 @@ use std::sync::Arc;
 
 use crate::exec::event::EvalResult;
 use crate::exec::journal::{self, Entry};
-use crate::exec::protocol::{WorkerJob, WorkerMessage, EXIT_INTERRUPTED};
+use crate::exec::protocol::{WorkerJob, WorkerMessage, EXIT_INTERRUPTED, JOB_END, JOB_FILE};
 use crate::rl::dqn::evaluate;
 use crate::rl::numerics::Mixing;
 use crate::rl::train::{self, checkpoint_path, TrainError, TrainEvent, TrainRequest};
@@ -98,14 +106,61 @@ fn read_job(file: &Path) -> Result<WorkerJob, String> {
     serde_json::from_str(&text).map_err(|e| format!("malformed job file {}: {e}", file.display()))
 }
 
-/// Runs the worker on a job file; returns its exit code.
-pub fn main(file: &Path) -> i32 {
+/// The flag SIGINT and SIGTERM set.
+fn stop_flag() -> Result<Arc<AtomicBool>, String> {
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        if let Err(e) = signal_hook::flag::register(sig, Arc::clone(&stop)) {
-            return fail(format!("cannot install the signal handler: {e}"));
-        }
+        signal_hook::flag::register(sig, Arc::clone(&stop))
+            .map_err(|e| format!("cannot install the signal handler: {e}"))?;
     }
+    Ok(stop)
+}
+
+/// Runs the worker on a job file; returns its exit code.
+pub fn main(file: &Path) -> i32 {
+    match stop_flag() {
+        Ok(stop) => run(file, stop),
+        Err(e) => fail(e),
+    }
+}
+
+/// Runs the jobs `DIR/<id>/job.json` whose ids arrive on stdin, one per
+/// line, until stdin closes (exit 0) or a job does not succeed (its exit
+/// code). A signal that arrives between jobs ends the process before the next.
+pub fn serve(root: &Path) -> i32 {
+    use std::io::BufRead;
+    let stop = match stop_flag() {
+        Ok(s) => s,
+        Err(e) => return fail(e),
+    };
+    for line in std::io::stdin().lock().lines() {
+        let Ok(id) = line else { break };
+        if stop.load(std::sync::atomic::Ordering::SeqCst) {
+            return EXIT_INTERRUPTED;
+        }
+        let id = id.trim();
+        if id.is_empty() || id.contains('/') || id == "." || id == ".." {
+            return fail(format!(
+                "`{id}` is not a job id (a folder name in {})",
+                root.display()
+            ));
+        }
+        let code = run(&root.join(id).join(JOB_FILE), Arc::clone(&stop));
+        if code != crate::exit::OK {
+            return code;
+        }
+        // This job's stderr ends here; then the orchestrator hears it is done.
+        let mut err = std::io::stderr().lock();
+        let _ = writeln!(err, "{JOB_END}");
+        let _ = err.flush();
+        drop(err);
+        send(&WorkerMessage::Done);
+    }
+    crate::exit::OK
+}
+
+/// Runs one job; returns its exit code.
+fn run(file: &Path, stop: Arc<AtomicBool>) -> i32 {
     let job = match read_job(file) {
         Ok(j) => j,
         Err(e) => return fail(e),

@@ -296,6 +296,40 @@ fn a_sweep_killed_at_27_points_resumes_identically_with_one_rerun() {
     );
 }
 
+/// A local sweep's slot runs its jobs one after another in one serving
+/// worker process; which jobs share a process changes nothing they produce.
+#[test]
+fn one_worker_process_serves_a_slots_jobs_and_sharing_changes_no_result() {
+    let one = workspace();
+    let mut child = common::xfer(one.path())
+        .args(["run", "spec.yaml", "--db", "x.sqlite", "--workers", "1"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let needle = one.path().to_string_lossy().into_owned();
+    let mut seen = std::collections::BTreeSet::new();
+    while child.try_wait().unwrap().is_none() {
+        seen.extend(common::workers_in(&needle));
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let out = child.wait_with_output().unwrap();
+    common::succeeded(&out);
+    assert_eq!(
+        seen.len(),
+        1,
+        "10 jobs on one slot ran in processes {seen:?}"
+    );
+
+    let three = workspace();
+    let out = common::xfer(three.path())
+        .args(["run", "spec.yaml", "--db", "x.sqlite", "--workers", "3"])
+        .output()
+        .unwrap();
+    common::succeeded(&out);
+    assert_same(&contents(three.path()), &contents(one.path()), "3 workers");
+}
+
 #[test]
 fn workers_that_finish_after_the_orchestrator_died_are_ingested_and_nothing_reruns() {
     let clean = workspace();
@@ -381,15 +415,15 @@ stages:
     evaluate: { model: \"scratch[source]\", task: target }
 ";
 
-/// The folder of the job a worker process runs (its job file's parent).
+/// The folder of the job a worker process runs: the one whose lock file it
+/// holds open (a serving worker's command line names only the folder of all jobs).
 fn job_of(pid: u32) -> Option<PathBuf> {
-    let cmd = std::fs::read(format!("/proc/{pid}/cmdline")).ok()?;
-    let args: Vec<String> = cmd
-        .split(|&b| b == 0)
-        .map(|a| String::from_utf8_lossy(a).into_owned())
-        .collect();
-    let file = args.iter().skip_while(|a| *a != "worker").nth(1)?;
-    Path::new(file).parent().map(Path::to_owned)
+    std::fs::read_dir(format!("/proc/{pid}/fd"))
+        .ok()?
+        .flatten()
+        .filter_map(|fd| std::fs::read_link(fd.path()).ok())
+        .find(|target| target.file_name().is_some_and(|n| n == "lock"))
+        .and_then(|lock| lock.parent().map(Path::to_owned))
 }
 
 fn journal_of(job: &Path) -> String {

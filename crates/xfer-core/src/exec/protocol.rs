@@ -4,7 +4,10 @@
 //! `journal`), and on stdout only says how far it got: one `WorkerMessage`
 //! JSON object per line, for liveness and progress. It exits 0 (done),
 //! 130 (stopped by SIGINT or SIGTERM after a checkpoint) or anything else
-//! (failed, reason on stderr and in the journal). Because the job file and
+//! (failed, reason on stderr and in the journal). A serving worker
+//! (`xfer worker --serve DIR`, one per slot of a local sweep) reads job ids
+//! on stdin instead and says `Done` after each job that exited 0; it ends
+//! with the exit code of any job that did not. Because the job file and
 //! the journal are all there is, anyone can run a job (`xfer worker FILE`)
 //! and the next `xfer run` picks up what it wrote.
 use std::collections::BTreeSet;
@@ -22,6 +25,11 @@ pub const EXIT_INTERRUPTED: i32 = crate::exit::INTERRUPTED;
 
 /// The job file's name inside a job's folder.
 pub const JOB_FILE: &str = "job.json";
+
+/// The line a serving worker (`xfer worker --serve`) writes on stderr after
+/// each job that succeeded, before it says `Done`: what it printed before
+/// this line belongs to that job.
+pub const JOB_END: &str = "--- xfer worker: end of job ---";
 
 /// One training run, as `xfer train` asks for it and as a sweep's job file
 /// (`WorkerJob::Train`) holds it.
@@ -85,6 +93,8 @@ pub enum WorkerMessage {
     },
     /// The journal now holds `len` bytes, all synced to disk.
     Journal { len: u64 },
+    /// A serving worker finished its job (exit code 0) and waits for the next.
+    Done,
 }
 
 #[cfg(test)]

@@ -13,11 +13,14 @@
 //! runs that others wait for early and leaves short evaluations to fill the
 //! gaps at the end.
 //!
-//! Ready jobs go to a rayon pool of N threads, each driving one `xfer worker`
-//! process at a time; the calling thread receives every `JobEvent` (it alone
-//! writes anything). A failed job blocks only what waits on it. The first
-//! SIGINT or SIGTERM stops new work and asks workers to checkpoint; a second
-//! one kills them.
+//! Ready jobs go to a rayon pool of N threads, each driving one job at a
+//! time on the `xfer worker --serve` process of its slot, which runs the
+//! slot's jobs one after another (a short job would otherwise spend most of
+//! its time starting libtorch and CPython). A job that does not succeed ends
+//! its process, and the slot's next job starts a fresh one. The calling
+//! thread receives every `JobEvent` (it alone writes anything). A failed
+//! job blocks only what waits on it. The first SIGINT or SIGTERM stops new
+//! work and asks workers to checkpoint; a second one kills them.
 //!
 //! A job that makes no progress for its limit (see `stall`) is killed by its
 //! backend and reported as stalled; the walk runs it again at once, from
@@ -25,11 +28,11 @@
 //! and then counts it as failed.
 use std::cmp::Reverse;
 use std::collections::{BinaryHeap, HashMap};
-use std::io::{BufRead, BufReader, Read, Write};
+use std::io::{BufRead, BufReader, Write};
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
-use std::sync::mpsc::{channel, RecvTimeoutError, Sender};
+use std::process::{Child, ChildStdin, Command, Stdio};
+use std::sync::mpsc::{channel, Receiver, RecvTimeoutError, Sender};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -39,7 +42,7 @@ use petgraph::Direction;
 
 use super::event::{Exit, JobEvent};
 use super::journal::{self, Entry};
-use super::protocol::{WorkerJob, WorkerMessage, EXIT_INTERRUPTED, JOB_FILE};
+use super::protocol::{WorkerJob, WorkerMessage, EXIT_INTERRUPTED, JOB_END, JOB_FILE};
 use super::stall::{self, StallRule, Watch};
 use crate::plan::graph::Needs;
 use crate::plan::JobId;
@@ -156,12 +159,128 @@ fn kill_group(pid: u32) {
     }
 }
 
+/// A slot's serving worker (`xfer worker --serve ROOT`) between jobs: its
+/// stdin, and its stdout and stderr lines as they arrive.
+struct Serving {
+    child: Child,
+    stdin: ChildStdin,
+    lines: Receiver<String>,
+    errs: Receiver<String>,
+    root: PathBuf,
+}
+
+impl Serving {
+    /// Starts `exe worker --serve root`.
+    fn start(exe: &Path, root: &Path) -> std::io::Result<Serving> {
+        let parent = std::process::id() as i32;
+        let mut cmd = Command::new(exe);
+        // Workers never touch the store; its URL (maybe with a password) stays here.
+        cmd.env_remove("DATABASE_URL");
+        cmd.arg("worker")
+            .arg("--serve")
+            .arg(root)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped());
+        // Its own process group, so that a stalled worker is killed together
+        // with anything it started (netconvert). Signals from the terminal reach
+        // this process only, which forwards them (`Local::interrupt`).
+        cmd.process_group(0);
+        // SAFETY: runs in the child between fork and exec and calls only
+        // async-signal-safe functions. The parent-death signal is set before the
+        // worker loads anything (libtorch's and CPython's initialisers run at
+        // exec), then the parent is checked again: if it died before prctl took
+        // effect, the child would otherwise never get the signal. The signal is
+        // tied to the thread that forked, a pool thread that lives as long as
+        // `execute` (and so as long as the `Local` that keeps this process).
+        unsafe {
+            cmd.pre_exec(move || {
+                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL) != 0
+                    || libc::getppid() != parent
+                {
+                    return Err(std::io::Error::from_raw_os_error(libc::ESRCH));
+                }
+                Ok(())
+            });
+        }
+        let mut child = cmd.spawn()?;
+        let stdin = child.stdin.take().expect("piped stdin");
+        // Lines arrive through channels, so that silence can time out.
+        let lines = line_channel(child.stdout.take().expect("piped stdout"));
+        let errs = line_channel(child.stderr.take().expect("piped stderr"));
+        Ok(Serving {
+            child,
+            stdin,
+            lines,
+            errs,
+            root: root.to_owned(),
+        })
+    }
+
+    /// Gives it the job `id` (a folder in its root).
+    fn give(&mut self, id: &std::ffi::OsStr) -> std::io::Result<()> {
+        use std::os::unix::ffi::OsStrExt;
+        self.stdin.write_all(id.as_bytes())?;
+        self.stdin.write_all(b"\n")?;
+        self.stdin.flush()
+    }
+
+    /// Kills an idle one (nothing of a job is in flight) and reaps it.
+    fn end(mut self) {
+        kill_group(self.child.id());
+        let _ = self.child.wait();
+    }
+}
+
+/// A thread that sends each line of `pipe` until it closes (bytes that are
+/// not UTF-8 replaced: the pipe is always drained, so the worker never
+/// blocks on a full one).
+fn line_channel(pipe: impl std::io::Read + Send + 'static) -> Receiver<String> {
+    let (tx, rx) = channel::<String>();
+    std::thread::spawn(move || {
+        let mut pipe = BufReader::new(pipe);
+        let mut buf = Vec::new();
+        loop {
+            buf.clear();
+            match pipe.read_until(b'\n', &mut buf) {
+                Ok(0) | Err(_) => break,
+                Ok(_) => {}
+            }
+            if buf.last() == Some(&b'\n') {
+                buf.pop();
+            }
+            if tx.send(String::from_utf8_lossy(&buf).into_owned()).is_err() {
+                break;
+            }
+        }
+    });
+    rx
+}
+
+/// What a worker printed on stderr: up to `JOB_END` (the job finished and
+/// the process serves on), or all of it (the process has ended).
+fn stderr_of(errs: &Receiver<String>, served: bool) -> String {
+    let mut out = String::new();
+    for line in errs.iter() {
+        if served && line == JOB_END {
+            break;
+        }
+        out.push_str(&line);
+        out.push('\n');
+    }
+    out
+}
+
+/// The slots' serving workers, each present between its jobs.
+type Servers = Arc<Vec<Mutex<Option<Serving>>>>;
+
 fn drive(
     item: WorkItem,
     worker: usize,
     exe: PathBuf,
     tx: Sender<Msg>,
     pids: Arc<Mutex<HashMap<JobId, u32>>>,
+    servers: Servers,
 ) {
     let id = item.id.clone();
     let event = |e: JobEvent| {
@@ -181,80 +300,74 @@ fn drive(
             stderr,
         })
     };
-    let file = match write_job_file(&item.dir, &item.job) {
-        Ok(f) => f,
-        Err(e) => {
-            return exited(
-                Exit::Failed(format!(
-                    "cannot write the job file in {}: {e}",
-                    item.dir.display()
-                )),
-                String::new(),
-            )
-        }
-    };
-    let parent = std::process::id() as i32;
-    let mut cmd = Command::new(&exe);
-    // Workers never touch the store; its URL (maybe with a password) stays here.
-    cmd.env_remove("DATABASE_URL");
-    cmd.arg("worker")
-        .arg(&file)
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped());
-    // Its own process group, so that a stalled worker is killed together
-    // with anything it started (netconvert). Signals from the terminal reach
-    // this process only, which forwards them (`Local::interrupt`).
-    cmd.process_group(0);
-    // SAFETY: runs in the child between fork and exec and calls only
-    // async-signal-safe functions. The parent-death signal is set before the
-    // worker loads anything (libtorch's and CPython's initialisers run at
-    // exec), then the parent is checked again: if it died before prctl took
-    // effect, the child would otherwise never get the signal. The signal is
-    // tied to the thread that forked, a pool thread that lives as long as
-    // `execute`.
-    unsafe {
-        cmd.pre_exec(move || {
-            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL) != 0 || libc::getppid() != parent
-            {
-                return Err(std::io::Error::from_raw_os_error(libc::ESRCH));
-            }
-            Ok(())
-        });
+    if let Err(e) = write_job_file(&item.dir, &item.job) {
+        return exited(
+            Exit::Failed(format!(
+                "cannot write the job file in {}: {e}",
+                item.dir.display()
+            )),
+            String::new(),
+        );
     }
-    let mut child = match cmd.spawn() {
-        Ok(c) => c,
-        Err(e) => {
-            return exited(
-                Exit::Failed(format!("cannot start {}: {e}", exe.display())),
-                String::new(),
-            )
+    let (Some(root), Some(name)) = (item.dir.parent(), item.dir.file_name()) else {
+        return exited(
+            Exit::Failed(format!("{} is not a job folder", item.dir.display())),
+            String::new(),
+        );
+    };
+    let slot = servers.get(worker);
+    let lock = |m: &'_ Mutex<Option<Serving>>| m.lock().unwrap_or_else(|p| p.into_inner()).take();
+    // The slot's worker if it is alive and serves this root; otherwise (or if
+    // it dies as it is given the job) a fresh one.
+    let mut held = slot.and_then(lock);
+    let mut given = None;
+    for _ in 0..2 {
+        let alive = held
+            .as_mut()
+            .is_some_and(|p| p.root == root && matches!(p.child.try_wait(), Ok(None)));
+        let mut p = match held.take() {
+            Some(p) if alive => p,
+            other => {
+                if let Some(p) = other {
+                    p.end();
+                }
+                match Serving::start(&exe, root) {
+                    Ok(p) => p,
+                    Err(e) => {
+                        return exited(
+                            Exit::Failed(format!("cannot start {}: {e}", exe.display())),
+                            String::new(),
+                        )
+                    }
+                }
+            }
+        };
+        match p.give(name) {
+            Ok(()) => {
+                given = Some(p);
+                break;
+            }
+            Err(_) => p.end(),
         }
+    }
+    let Some(mut proc_) = given else {
+        return exited(
+            Exit::Failed(format!(
+                "{} exits as soon as it is given a job",
+                exe.display()
+            )),
+            String::new(),
+        );
     };
     pids.lock()
         .unwrap_or_else(|p| p.into_inner())
-        .insert(id.clone(), child.id());
-    let mut stderr_pipe = child.stderr.take().expect("piped stderr");
-    let stderr = std::thread::spawn(move || {
-        let mut s = String::new();
-        let _ = stderr_pipe.read_to_string(&mut s);
-        s
-    });
-    let stdout = BufReader::new(child.stdout.take().expect("piped stdout"));
-    // Lines arrive through a channel, so that silence can time out.
-    let (line_tx, lines) = channel::<String>();
-    std::thread::spawn(move || {
-        for line in stdout.lines() {
-            let Ok(line) = line else { break };
-            if line_tx.send(line).is_err() {
-                break;
-            }
-        }
-    });
+        .insert(id.clone(), proc_.child.id());
     let (mut offset, mut said) = (item.offset, Said::default());
     let mut problem: Option<String> = None;
     let mut watch = Watch::start(item.stall.limit, Instant::now());
     let mut stalled: Option<Duration> = None;
+    let mut served = false;
+    let lines = &proc_.lines;
     loop {
         // Once killed, only the end of its output is awaited.
         let due = watch.last_progress + watch.limit;
@@ -272,7 +385,7 @@ fn drive(
                 if late > LATE_WAKE {
                     watch.progress(now);
                 } else if let Some(silent) = watch.stalled(now) {
-                    kill_group(child.id());
+                    kill_group(proc_.child.id());
                     stalled = Some(silent);
                 }
                 continue;
@@ -295,19 +408,38 @@ fn drive(
                     problem.get_or_insert(e);
                 }
             }
+            // Once killed, only the end of its output counts.
+            Ok(WorkerMessage::Done) if stalled.is_none() => {
+                served = true;
+                break;
+            }
+            Ok(WorkerMessage::Done) => {}
             Err(e) => {
                 problem.get_or_insert(format!("unreadable worker message `{line}`: {e}"));
             }
         }
     }
-    let status = child.wait();
+    // The exit code (`None`: killed by a signal), 0 for a job served to its end.
+    let status = if served {
+        Ok(Some(0))
+    } else {
+        proc_.child.wait().map(|s| s.code())
+    };
     pids.lock().unwrap_or_else(|p| p.into_inner()).remove(&id);
     // Whatever the worker journaled after its last message, or before it died.
     if let Err(e) = ingest(&item, &mut offset, &mut said, &event) {
         problem.get_or_insert(e);
     }
     let finished = said.finished;
-    let stderr = stderr.join().unwrap_or_default();
+    let stderr = stderr_of(&proc_.errs, served);
+    // A worker that served its job to the end waits for the slot's next one.
+    match slot {
+        Some(m) if served && finished && problem.is_none() => {
+            *m.lock().unwrap_or_else(|p| p.into_inner()) = Some(proc_);
+        }
+        _ if served => proc_.end(),
+        _ => {}
+    }
     let exit = match (status, problem, stalled) {
         // Killed for its silence, unless its journal says it had finished.
         (_, None, Some(_)) if finished => Exit::Done,
@@ -317,12 +449,12 @@ fn drive(
             retried: false,
         },
         (_, Some(p), None) => Exit::Failed(p),
-        (Ok(s), None, None) if s.success() && finished => Exit::Done,
-        (Ok(s), None, None) if s.success() => {
+        (Ok(Some(0)), None, None) if finished => Exit::Done,
+        (Ok(Some(0)), None, None) => {
             Exit::Failed("the worker exited without journaling that the job finished".into())
         }
-        (Ok(s), None, None) if s.code() == Some(EXIT_INTERRUPTED) => Exit::Interrupted,
-        (Ok(s), None, None) => Exit::Failed(match (s.code(), said.failed) {
+        (Ok(Some(EXIT_INTERRUPTED)), None, None) => Exit::Interrupted,
+        (Ok(code), None, None) => Exit::Failed(match (code, said.failed) {
             (Some(_), Some(error)) => error,
             // A worker that could not journal its error (its journal gone) said it here.
             (Some(c), None) => match last_message(&stderr) {
@@ -475,12 +607,25 @@ pub trait Backend {
 }
 
 /// Worker processes on this machine, one per slot, each driven by a thread
-/// of a rayon pool.
+/// of a rayon pool and serving the slot's jobs one after another.
 pub struct Local {
     pool: rayon::ThreadPool,
     workers: usize,
     exe: PathBuf,
     pids: Arc<Mutex<HashMap<JobId, u32>>>,
+    servers: Servers,
+}
+
+/// The idle serving workers end with the walk, before the pool's threads
+/// (their parent-death signal is tied to those).
+impl Drop for Local {
+    fn drop(&mut self) {
+        for m in self.servers.iter() {
+            if let Some(p) = m.lock().unwrap_or_else(|p| p.into_inner()).take() {
+                p.end();
+            }
+        }
+    }
 }
 
 impl Local {
@@ -495,6 +640,7 @@ impl Local {
             workers,
             exe: exe.to_owned(),
             pids: Arc::default(),
+            servers: Arc::new((0..workers).map(|_| Mutex::new(None)).collect()),
         }
     }
 }
@@ -512,7 +658,9 @@ impl Backend for Local {
         _: &mut dyn FnMut(&JobEvent) -> bool,
     ) {
         let (tx, pids, exe) = (tx.clone(), Arc::clone(&self.pids), self.exe.clone());
-        self.pool.spawn(move || drive(item, slot, exe, tx, pids));
+        let servers = Arc::clone(&self.servers);
+        self.pool
+            .spawn(move || drive(item, slot, exe, tx, pids, servers));
     }
 
     /// The first asks every worker to checkpoint and exit; a second kills them.
