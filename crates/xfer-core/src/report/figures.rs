@@ -541,8 +541,8 @@ pub fn forest(title: &str, rows: &[ForestRow]) -> String {
                 .bold_line_style(RGBColor(0xe4, 0xe4, 0xe4))
                 .x_labels(7)
                 .x_desc(match u {
-                    Unit::Points => "difference, points of success rate (paper's side shaded →)",
-                    Unit::Iterations => "difference, training iterations (paper's side shaded →)",
+                    Unit::Points => "points of success rate",
+                    Unit::Iterations => "training iterations",
                 })
                 .x_label_formatter(&|v| format!("{v:+.0}"))
                 .y_label_formatter(&|v| {

@@ -268,7 +268,7 @@ fn missing_line(all: &[Finding], none: &[&Finding]) -> Option<String> {
 pub fn forest(g: &Glance) -> Option<String> {
     (!g.rows.is_empty()).then(|| {
         figures::forest(
-            "The paper's findings: paired difference per seed, mean and 95% t interval",
+            "The paper's findings: paired difference per seed, mean and 95% t interval; paper's side shaded",
             &g.rows,
         )
     })

@@ -718,7 +718,7 @@ fn along_axes(db: &Location, cells: &[Cell], missing: &mut Vec<String>) -> Vec<B
             along_name(name),
             String::new(),
             figures::forest(
-                &format!("{name}: paired difference per seed at each combination, mean and 95% t interval"),
+                &format!("{name}: paired difference at each combination, mean and 95% t interval; paper's side shaded"),
                 &rows,
             ),
         ));
