@@ -35,14 +35,43 @@ use xfer_core::sim::Baseline;
 /// The largest job file read; real ones are a few kilobytes.
 const MAX_JOB_FILE: u64 = 1 << 20;
 
+/// Where `WorkerMessage`s go: the process's stdout as it started, kept apart
+/// from file descriptor 1 (see `protocol_apart`).
+static PROTOCOL: std::sync::OnceLock<std::sync::Mutex<std::fs::File>> = std::sync::OnceLock::new();
+
+/// Keeps stdout for the protocol alone: the orchestrator's pipe moves to a
+/// descriptor of its own, and descriptor 1 becomes stderr, so that what a
+/// library prints on stdout (SUMO, CPython), buffered across a serving
+/// worker's jobs, lands in the job's stderr instead of among its messages.
+fn protocol_apart() {
+    use std::os::fd::FromRawFd;
+    // SAFETY: fcntl and dup2 on the process's own standard descriptors,
+    // before any thread of this process writes to stdout.
+    unsafe {
+        let fd = libc::fcntl(1, libc::F_DUPFD_CLOEXEC, 3);
+        if fd < 0 || libc::dup2(2, 1) < 0 {
+            return;
+        }
+        let _ = PROTOCOL.set(std::sync::Mutex::new(std::fs::File::from_raw_fd(fd)));
+    }
+}
+
 fn send(msg: &WorkerMessage) {
-    let mut out = std::io::stdout().lock();
-    let _ = writeln!(
-        out,
-        "{}",
+    let line = format!(
+        "{}\n",
         serde_json::to_string(msg).expect("message serialises")
     );
-    let _ = out.flush();
+    match PROTOCOL.get() {
+        Some(f) => {
+            let mut f = f.lock().unwrap_or_else(|p| p.into_inner());
+            let _ = f.write_all(line.as_bytes());
+        }
+        None => {
+            let mut out = std::io::stdout().lock();
+            let _ = out.write_all(line.as_bytes());
+            let _ = out.flush();
+        }
+    }
 }
 
 fn fail(message: impl std::fmt::Display) -> i32 {
@@ -118,6 +147,7 @@ fn stop_flag() -> Result<Arc<AtomicBool>, String> {
 
 /// Runs the worker on a job file; returns its exit code.
 pub fn main(file: &Path) -> i32 {
+    protocol_apart();
     match stop_flag() {
         Ok(stop) => run(file, stop),
         Err(e) => fail(e),
@@ -126,19 +156,38 @@ pub fn main(file: &Path) -> i32 {
 
 /// Runs the jobs `DIR/<id>/job.json` whose ids arrive on stdin, one per
 /// line, until stdin closes (exit 0) or a job does not succeed (its exit
-/// code). A signal that arrives between jobs ends the process before the next.
+/// code). SIGINT or SIGTERM while it waits for a job ends it at once (130),
+/// so that a signal meant for the job it ran never stops the next one.
 pub fn serve(root: &Path) -> i32 {
     use std::io::BufRead;
+    protocol_apart();
     let stop = match stop_flag() {
         Ok(s) => s,
         Err(e) => return fail(e),
     };
-    for line in std::io::stdin().lock().lines() {
-        let Ok(id) = line else { break };
+    let mut line = String::new();
+    loop {
+        // The orchestrator sends one id and waits for `Done`, so nothing
+        // sits in stdin's buffer while this waits on the descriptor.
+        let mut ready = libc::pollfd {
+            fd: 0,
+            events: libc::POLLIN,
+            revents: 0,
+        };
+        // SAFETY: poll(2) on one descriptor we pass by reference.
+        let n = unsafe { libc::poll(&mut ready, 1, 200) };
         if stop.load(std::sync::atomic::Ordering::SeqCst) {
             return EXIT_INTERRUPTED;
         }
-        let id = id.trim();
+        if n <= 0 {
+            continue; // timed out, or interrupted by a signal
+        }
+        line.clear();
+        match std::io::stdin().lock().read_line(&mut line) {
+            Ok(0) | Err(_) => break,
+            Ok(_) => {}
+        }
+        let id = line.trim();
         if id.is_empty() || id.contains('/') || id == "." || id == ".." {
             return fail(format!(
                 "`{id}` is not a job id (a folder name in {})",
@@ -171,11 +220,16 @@ fn run(file: &Path, stop: Arc<AtomicBool>) -> i32 {
         if !req.config.numerics.environment_is_set() {
             use std::os::unix::process::CommandExt;
             let exe = std::env::current_exe().unwrap_or_else(|_| PathBuf::from("xfer"));
-            let err = std::process::Command::new(exe)
-                .arg("worker")
-                .arg(file)
-                .envs(numerics::PORTABLE_ENV)
-                .exec();
+            let mut again = std::process::Command::new(exe);
+            again.arg("worker").arg(file).envs(numerics::PORTABLE_ENV);
+            // Its messages go where this process's went.
+            if let Some(Ok(proto)) = PROTOCOL
+                .get()
+                .map(|f| f.lock().unwrap_or_else(|p| p.into_inner()).try_clone())
+            {
+                again.stdout(proto);
+            }
+            let err = again.exec();
             return fail(format!(
                 "cannot restart the worker with portable numerics: {err}"
             ));

@@ -217,9 +217,11 @@ impl Serving {
         })
     }
 
-    /// Gives it the job `id` (a folder in its root).
+    /// Gives it the job `id` (a folder in its root). Whatever it printed
+    /// while idle belongs to no job and is dropped.
     fn give(&mut self, id: &std::ffi::OsStr) -> std::io::Result<()> {
         use std::os::unix::ffi::OsStrExt;
+        while self.errs.try_recv().is_ok() || self.lines.try_recv().is_ok() {}
         self.stdin.write_all(id.as_bytes())?;
         self.stdin.write_all(b"\n")?;
         self.stdin.flush()
@@ -257,18 +259,41 @@ fn line_channel(pipe: impl std::io::Read + Send + 'static) -> Receiver<String> {
     rx
 }
 
+/// How long the end of a served job's stderr may lag its `Done` (it was
+/// written before `Done`; this only bounds a worker that broke the protocol).
+const STDERR_END_WAIT: Duration = Duration::from_secs(10);
+
 /// What a worker printed on stderr: up to `JOB_END` (the job finished and
-/// the process serves on), or all of it (the process has ended).
-fn stderr_of(errs: &Receiver<String>, served: bool) -> String {
+/// the process serves on), or all of it (the process has ended). The flag
+/// says whether a served job's marker came; without it the process must not
+/// serve again.
+fn stderr_of(errs: &Receiver<String>, served: bool) -> (String, bool) {
     let mut out = String::new();
-    for line in errs.iter() {
-        if served && line == JOB_END {
-            break;
+    loop {
+        let line = if served {
+            match errs.recv_timeout(STDERR_END_WAIT) {
+                Ok(l) => l,
+                Err(_) => return (out, false),
+            }
+        } else {
+            match errs.recv() {
+                Ok(l) => l,
+                Err(_) => return (out, false),
+            }
+        };
+        // The marker may end a line the job left unfinished.
+        if served {
+            if let Some(rest) = line.strip_suffix(JOB_END) {
+                if !rest.is_empty() {
+                    out.push_str(rest);
+                    out.push('\n');
+                }
+                return (out, true);
+            }
         }
         out.push_str(&line);
         out.push('\n');
     }
-    out
 }
 
 /// The slots' serving workers, each present between its jobs.
@@ -431,10 +456,10 @@ fn drive(
         problem.get_or_insert(e);
     }
     let finished = said.finished;
-    let stderr = stderr_of(&proc_.errs, served);
+    let (stderr, marked) = stderr_of(&proc_.errs, served);
     // A worker that served its job to the end waits for the slot's next one.
     match slot {
-        Some(m) if served && finished && problem.is_none() => {
+        Some(m) if served && marked && finished && problem.is_none() => {
             *m.lock().unwrap_or_else(|p| p.into_inner()) = Some(proc_);
         }
         _ if served => proc_.end(),
