@@ -330,6 +330,70 @@ fn one_worker_process_serves_a_slots_jobs_and_sharing_changes_no_result() {
     assert_same(&contents(three.path()), &contents(one.path()), "3 workers");
 }
 
+/// A training run beside a baseline evaluation: the second slot's worker
+/// sits idle while the first trains, then both slots take an evaluation.
+const IDLE_SPEC: &str = "\
+tasks: [right, left]
+seeds: [0]
+checkpoints: ck
+defaults:
+  dqn: { eval_at: [0, 3000], eval_episodes: 2, replay_capacity: 1000 }
+  evaluate: { episodes: 5, seed: 0 }
+stages:
+  scratch:
+    train: { task: right, iterations: 3000 }
+  go:
+    evaluate: { policy: go, task: right }
+  copy:
+    for_each: { task: tasks }
+    evaluate: { model: scratch, task: task }
+";
+
+/// SIGTERM to a serving worker between its jobs ends that process; it never
+/// stops the job the slot is given next, which runs in a fresh one.
+#[test]
+fn sigterm_to_an_idle_worker_ends_it_and_never_stops_the_next_job() {
+    let dir = workspace_with(IDLE_SPEC);
+    let mut child = common::xfer(dir.path())
+        .args(["run", "spec.yaml", "--db", "x.sqlite", "--workers", "2"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let said = common::Said::collect(&mut child);
+    let needle = dir.path().to_string_lossy().into_owned();
+    // The baseline is done, the training runs on, and the other worker holds no job.
+    let mut idle = None;
+    common::wait_until(
+        || {
+            let workers = common::workers_in(&needle);
+            let busy: Vec<bool> = workers.iter().map(|&p| job_of(p).is_some()).collect();
+            let baseline_done = common::journals(&dir.path().join("ck"))
+                .iter()
+                .any(|j| j.contains("\"evaluated\""));
+            idle = workers
+                .iter()
+                .zip(&busy)
+                .find(|(_, b)| !**b)
+                .map(|(p, _)| *p);
+            baseline_done && workers.len() == 2 && busy.iter().filter(|b| **b).count() == 1
+        },
+        Duration::from_secs(120),
+    );
+    let idle = idle.unwrap();
+    unsafe { libc::kill(idle as i32, libc::SIGTERM) };
+    let status = child.wait().unwrap();
+    let out = said.finish();
+    assert!(status.success(), "{out}");
+    assert!(out.contains("4 job(s) ran"), "{out}");
+    assert!(
+        !Path::new(&format!("/proc/{idle}")).exists(),
+        "the idle worker is still there"
+    );
+    let c = contents(dir.path());
+    assert_eq!(c["evaluations"].len(), 3, "{:#?}", c["evaluations"]);
+}
+
 #[test]
 fn workers_that_finish_after_the_orchestrator_died_are_ingested_and_nothing_reruns() {
     let clean = workspace();
