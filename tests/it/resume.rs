@@ -296,25 +296,34 @@ fn a_sweep_killed_at_27_points_resumes_identically_with_one_rerun() {
     );
 }
 
+/// `xfer run` on `workers` slots, what it prints collected as it comes.
+fn start_with_workers(dir: &Path, workers: u32) -> (Child, common::Said) {
+    let mut child = common::xfer(dir)
+        .args(["run", "spec.yaml", "--db", "x.sqlite", "--workers"])
+        .arg(workers.to_string())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let said = common::Said::collect(&mut child);
+    (child, said)
+}
+
 /// A local sweep's slot runs its jobs one after another in one serving
 /// worker process; which jobs share a process changes nothing they produce.
 #[test]
 fn one_worker_process_serves_a_slots_jobs_and_sharing_changes_no_result() {
     let one = workspace();
-    let mut child = common::xfer(one.path())
-        .args(["run", "spec.yaml", "--db", "x.sqlite", "--workers", "1"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let (mut child, said) = start_with_workers(one.path(), 1);
     let needle = one.path().to_string_lossy().into_owned();
     let mut seen = std::collections::BTreeSet::new();
     while child.try_wait().unwrap().is_none() {
         seen.extend(common::workers_in(&needle));
         std::thread::sleep(Duration::from_millis(2));
     }
-    let out = child.wait_with_output().unwrap();
-    common::succeeded(&out);
+    let status = child.wait().unwrap();
+    let out = said.finish();
+    assert!(status.success(), "{out}");
     assert_eq!(
         seen.len(),
         1,
@@ -354,13 +363,7 @@ stages:
 #[test]
 fn sigterm_to_an_idle_worker_ends_it_and_never_stops_the_next_job() {
     let dir = workspace_with(IDLE_SPEC);
-    let mut child = common::xfer(dir.path())
-        .args(["run", "spec.yaml", "--db", "x.sqlite", "--workers", "2"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let said = common::Said::collect(&mut child);
+    let (mut child, said) = start_with_workers(dir.path(), 2);
     let needle = dir.path().to_string_lossy().into_owned();
     // The baseline is done, the training runs on, and the other worker holds no job.
     let mut idle = None;
