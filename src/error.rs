@@ -101,6 +101,7 @@ impl Error {
             Error::Sweep(SweepError::Interrupted | SweepError::Detached(_)) => INTERRUPTED,
             Error::Sweep(
                 SweepError::RelativeCheckpoints(_)
+                | SweepError::CheckpointsElsewhere { .. }
                 | SweepError::Seeds(_)
                 | SweepError::TooLarge { .. },
             ) => BAD_INPUT,

@@ -127,6 +127,12 @@ pub enum SweepError {
     Detached(usize),
     #[error("the checkpoint folder `{0}` is not an absolute path; the Slurm executor needs one on a filesystem every node shares\n  (hint: set `checkpoints: /shared/…/checkpoints` in the spec)")]
     RelativeCheckpoints(PathBuf),
+    #[error("the database records this sweep's checkpoints under {}, but `checkpoints:` in the spec is {} from the current directory, and none of the sweep's job folders are there: run as it is, every finished training run would be made again from scratch\n  (hint: run from the directory the sweep ran in, {}, or set `checkpoints: {}` in the spec; to make them again on purpose, use another database (--db))", .recorded.display(), .here.display(), .ran_in.display(), .recorded.display())]
+    CheckpointsElsewhere {
+        recorded: PathBuf,
+        here: PathBuf,
+        ran_in: PathBuf,
+    },
     #[error("cannot use Slurm: {0}")]
     Slurm(String),
     #[error("invalid --seeds: {0}\n  (hint: list each seed once, separated by commas, e.g. --seeds 0,1,2)")]
@@ -299,6 +305,40 @@ impl Planned {
         self.checkpoints.join(job)
     }
 
+    /// Refuses a checkpoint folder that holds none of the plan's job folders
+    /// while the store's checkpoint files of its runs exist elsewhere: a run
+    /// from another directory, with `checkpoints:` relative, would otherwise
+    /// make every finished run again. Reads only; one `stat` when any job
+    /// folder is where the spec says.
+    pub fn check_folder(&self, store: &Store) -> Result<(), SweepError> {
+        let order = self.plan.order();
+        if order
+            .iter()
+            .any(|u| self.job_dir(self.plan.unit_id(*u)).exists())
+        {
+            return Ok(());
+        }
+        let here =
+            std::fs::canonicalize(&self.checkpoints).unwrap_or_else(|_| self.checkpoints.clone());
+        for unit in order {
+            let Unit::Run(_) = unit else { continue };
+            for file in store.checkpoint_paths(self.plan.unit_id(unit))? {
+                // <checkpoints>/<job>/<file>
+                let Some(root) = file.parent().and_then(Path::parent) else {
+                    continue;
+                };
+                if file.is_file() && std::fs::canonicalize(root).map_or(true, |r| r != here) {
+                    return Err(SweepError::CheckpointsElsewhere {
+                        recorded: root.to_owned(),
+                        here: self.checkpoints.clone(),
+                        ran_in: root.parent().unwrap_or(root).to_owned(),
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// Brings the store in line with the job folders: ingests every journal
     /// from its stored offset; records checkpoint files that have no journal
     /// entry (a kill between publishing one and journaling it) once their own
@@ -306,6 +346,7 @@ impl Planned {
     /// whose verified final checkpoint exists as done. Jobs the store does
     /// not know yet are left for `record_plan`.
     pub fn reconcile(&self, store: &mut Store) -> Result<Reconciled, SweepError> {
+        self.check_folder(store)?;
         let mut r = Reconciled::default();
         for unit in self.plan.order() {
             let id = self.plan.unit_id(unit);
@@ -743,6 +784,7 @@ pub fn run(
             duration_s: r.end - r.start,
         })
         .collect();
+    planned.check_folder(&store)?;
     store.record_plan(&planned.spec_file, &recordings, &planned.plan)?;
     store.begin_sweep(&planned.spec_file, &planned.spec_sha256)?;
     let reconciled = planned.reconcile(&mut store)?;
@@ -995,6 +1037,50 @@ mod tests {
         // Reconciling again finds nothing more to do.
         let again = s.planned.reconcile(&mut s.store).unwrap();
         assert_eq!(again, Reconciled::default());
+    }
+
+    #[test]
+    fn a_checkpoint_folder_without_the_sweeps_job_folders_is_refused_while_its_files_are_elsewhere()
+    {
+        let mut s = sweep(20);
+        s.checkpoint(10);
+        s.checkpoint(20);
+        s.planned.reconcile(&mut s.store).unwrap();
+        let ck = s.dir.path().join("ck");
+        // The same spec read from another directory: `checkpoints:` points elsewhere.
+        s.planned.checkpoints = s.dir.path().join("elsewhere");
+        let err = s.planned.reconcile(&mut s.store).unwrap_err();
+        let SweepError::CheckpointsElsewhere {
+            recorded, ran_in, ..
+        } = &err
+        else {
+            panic!("{err}")
+        };
+        assert_eq!(recorded.canonicalize().unwrap(), ck.canonicalize().unwrap());
+        assert_eq!(
+            ran_in.canonicalize().unwrap(),
+            s.dir.path().canonicalize().unwrap()
+        );
+        assert!(err.to_string().contains("set `checkpoints: "), "{err}");
+        // Nothing was changed: the run is still done, with its checkpoints.
+        let id = s.planned.plan.unit_id(s.run().0).clone();
+        assert_eq!(
+            s.store.job_state(&id).unwrap().unwrap().status,
+            JobStatus::Done
+        );
+        assert_eq!(s.recorded(), [10, 20]);
+        // One job folder there is enough: the folder is the sweep's (a run deleted to remake it).
+        std::fs::create_dir_all(s.planned.job_dir(&id)).unwrap();
+        s.planned.reconcile(&mut s.store).unwrap();
+        // And with the recorded files gone too, the runs are made again, as before.
+        std::fs::remove_dir_all(s.planned.job_dir(&id)).unwrap();
+        std::fs::remove_dir_all(&ck).unwrap();
+        s.planned.reconcile(&mut s.store).unwrap();
+        assert!(
+            matches!(s.decisions()[0], Some(Reason::Remake(_))),
+            "{:?}",
+            s.decisions()
+        );
     }
 
     #[test]

@@ -9,7 +9,7 @@
 use std::cell::RefCell;
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use sqlx::postgres::{PgConnection, PgPool, PgRow};
@@ -495,6 +495,14 @@ impl Store {
             sqlx::query_as("SELECT iteration, sha256 FROM checkpoints WHERE job_id = $1").bind(job.as_str()).fetch_all(pool).await
         })?;
         Ok(rows.into_iter().map(|(i, s)| (i as u64, s)).collect())
+    }
+
+    /// The files the store records a run's checkpoints in, as its workers wrote them.
+    pub fn checkpoint_paths(&self, job: &JobId) -> Result<Vec<PathBuf>, StoreError> {
+        let rows: Vec<(String,)> = on_pool!(self, pool => {
+            sqlx::query_as("SELECT path FROM checkpoints WHERE job_id = $1 ORDER BY iteration").bind(job.as_str()).fetch_all(pool).await
+        })?;
+        Ok(rows.into_iter().map(|(p,)| PathBuf::from(p)).collect())
     }
 
     /// Cluster submissions not seen to end, in the order they were made.
