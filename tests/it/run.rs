@@ -934,6 +934,42 @@ fn one_run() -> tempfile::TempDir {
 }
 
 #[test]
+fn a_sweep_run_from_another_directory_is_refused_naming_where_it_ran_and_nothing_is_written() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // A relative folder of two parts: the directory to run from is two levels up.
+    let spec = ONE_RUN.replace("checkpoints: ck", "checkpoints: out/ck");
+    std::fs::write(d.join("spec.yaml"), spec).unwrap();
+    common::succeeded(&common::run_spec(d, "db.sqlite"));
+    let jobs = "SELECT id, status, journal_offset, checkpoint_sha256 FROM jobs ORDER BY id";
+    let before = common::sql(d, "db.sqlite", jobs);
+    let sub = d.join("sub");
+    std::fs::create_dir(&sub).unwrap();
+    let db = d.join("db.sqlite").display().to_string();
+    let ran_in = d.canonicalize().unwrap().display().to_string();
+    for cmd in ["plan", "status", "run"] {
+        let (code, out, err) = common::call(&sub, &[cmd, "../spec.yaml", "--db", &db]);
+        assert_eq!(code, 2, "xfer {cmd}: {out}{err}");
+        assert!(
+            err.contains(&format!(
+                "{ran_in}/out/ck, but `checkpoints: out/ck` in the spec names"
+            )) && err.contains(&format!("run from {ran_in}, where this plan ran")),
+            "xfer {cmd}: {err}"
+        );
+    }
+    assert_eq!(
+        common::sql(d, "db.sqlite", jobs),
+        before,
+        "nothing was written"
+    );
+    assert!(!sub.join("out").exists());
+    // From where it ran, everything is done.
+    let (code, out, err) = common::call(d, &["plan", "spec.yaml", "--db", "db.sqlite"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("to run: 0"), "{out}");
+}
+
+#[test]
 fn a_job_folder_deleted_while_its_job_runs_fails_that_job_naming_it_and_the_rerun_finishes_identically(
 ) {
     use std::process::Stdio;

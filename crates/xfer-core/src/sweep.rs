@@ -127,11 +127,15 @@ pub enum SweepError {
     Detached(usize),
     #[error("the checkpoint folder `{0}` is not an absolute path; the Slurm executor needs one on a filesystem every node shares\n  (hint: set `checkpoints: /shared/…/checkpoints` in the spec)")]
     RelativeCheckpoints(PathBuf),
-    #[error("the database records this sweep's checkpoints under {}, but `checkpoints:` in the spec is {} from the current directory, and none of the sweep's job folders are there: run as it is, every finished training run would be made again from scratch\n  (hint: run from the directory the sweep ran in, {}, or set `checkpoints: {}` in the spec; to make them again on purpose, use another database (--db))", .recorded.display(), .here.display(), .ran_in.display(), .recorded.display())]
+    #[error("{}", elsewhere(.recorded, .spec, .here, .ran_in.as_deref()))]
     CheckpointsElsewhere {
+        /// The folder the store's checkpoint files of this plan's runs are in.
         recorded: PathBuf,
+        /// `checkpoints:` as the spec says it, and the folder it names here.
+        spec: PathBuf,
         here: PathBuf,
-        ran_in: PathBuf,
+        /// Where a relative `checkpoints:` names `recorded`.
+        ran_in: Option<PathBuf>,
     },
     #[error("cannot use Slurm: {0}")]
     Slurm(String),
@@ -143,6 +147,26 @@ pub enum SweepError {
 
 /// Plans with more jobs than this run only with `--yes` (`check_size`).
 pub const LARGE_PLAN_JOBS: usize = 10_000;
+
+/// The message of `SweepError::CheckpointsElsewhere`.
+fn elsewhere(recorded: &Path, spec: &Path, here: &Path, ran_in: Option<&Path>) -> String {
+    let from = if spec.is_relative() {
+        " from the current directory"
+    } else {
+        ""
+    };
+    let run_from = ran_in.map_or(String::new(), |d| {
+        format!("run from {}, where this plan ran, or ", d.display())
+    });
+    format!(
+        "this plan's runs have their checkpoints recorded under {}, but `checkpoints: {}` in the spec names {}{from}, which holds none of its job folders: run as it is, every finished training run would be made again from scratch\n  (hint: {run_from}set `checkpoints: {}` in the spec; to make them again on purpose, create the folder {} first, or use another database (--db))",
+        recorded.display(),
+        spec.display(),
+        here.display(),
+        recorded.display(),
+        here.display(),
+    )
+}
 
 /// "3.2 h" or "41 min".
 pub fn hours(seconds: f64) -> String {
@@ -306,10 +330,11 @@ impl Planned {
     }
 
     /// Refuses a checkpoint folder that holds none of the plan's job folders
-    /// while the store's checkpoint files of its runs exist elsewhere: a run
-    /// from another directory, with `checkpoints:` relative, would otherwise
-    /// make every finished run again. Reads only; one `stat` when any job
-    /// folder is where the spec says.
+    /// while checkpoint files the store records for its runs exist in
+    /// another: a run from another directory, with `checkpoints:` relative,
+    /// would otherwise make every finished run again (and `reconcile` would
+    /// forget where each journal was read to). Reads only: one `stat` when
+    /// a job folder is where the spec says, else one query.
     pub fn check_folder(&self, store: &Store) -> Result<(), SweepError> {
         let order = self.plan.order();
         if order
@@ -318,22 +343,31 @@ impl Planned {
         {
             return Ok(());
         }
+        let recorded = store.a_checkpoint_path_per_job()?;
         let here =
             std::fs::canonicalize(&self.checkpoints).unwrap_or_else(|_| self.checkpoints.clone());
         for unit in order {
-            let Unit::Run(_) = unit else { continue };
-            for file in store.checkpoint_paths(self.plan.unit_id(unit))? {
-                // <checkpoints>/<job>/<file>
-                let Some(root) = file.parent().and_then(Path::parent) else {
-                    continue;
-                };
-                if file.is_file() && std::fs::canonicalize(root).map_or(true, |r| r != here) {
-                    return Err(SweepError::CheckpointsElsewhere {
-                        recorded: root.to_owned(),
-                        here: self.checkpoints.clone(),
-                        ran_in: root.parent().unwrap_or(root).to_owned(),
-                    });
-                }
+            let Some(file) = recorded.get(self.plan.unit_id(unit).as_str()) else {
+                continue;
+            };
+            // <checkpoints>/<job>/<file>
+            let Some(root) = file.parent().and_then(Path::parent) else {
+                continue;
+            };
+            if file.is_file() && std::fs::canonicalize(root).map_or(true, |r| r != here) {
+                let spec = &self.spec.checkpoints;
+                let ran_in = (spec.is_relative() && root.ends_with(spec)).then(|| {
+                    root.ancestors()
+                        .nth(spec.components().count())
+                        .unwrap_or(root)
+                        .to_owned()
+                });
+                return Err(SweepError::CheckpointsElsewhere {
+                    recorded: root.to_owned(),
+                    spec: spec.clone(),
+                    here: self.checkpoints.clone(),
+                    ran_in,
+                });
             }
         }
         Ok(())
@@ -346,7 +380,6 @@ impl Planned {
     /// whose verified final checkpoint exists as done. Jobs the store does
     /// not know yet are left for `record_plan`.
     pub fn reconcile(&self, store: &mut Store) -> Result<Reconciled, SweepError> {
-        self.check_folder(store)?;
         let mut r = Reconciled::default();
         for unit in self.plan.order() {
             let id = self.plan.unit_id(unit);
@@ -690,6 +723,7 @@ pub fn open_reconciled(
     }
     match Store::open_writer(db) {
         Ok(mut store) => {
+            planned.check_folder(&store)?;
             let r = planned.reconcile(&mut store)?;
             Ok(Some((store, r)))
         }
@@ -1047,9 +1081,10 @@ mod tests {
         s.checkpoint(20);
         s.planned.reconcile(&mut s.store).unwrap();
         let ck = s.dir.path().join("ck");
-        // The same spec read from another directory: `checkpoints:` points elsewhere.
+        // The same store with `checkpoints:` naming another folder (the
+        // relative case, from another directory: `run::a_sweep_run_from_another_directory_…`).
         s.planned.checkpoints = s.dir.path().join("elsewhere");
-        let err = s.planned.reconcile(&mut s.store).unwrap_err();
+        let err = s.planned.check_folder(&s.store).unwrap_err();
         let SweepError::CheckpointsElsewhere {
             recorded, ran_in, ..
         } = &err
@@ -1058,23 +1093,23 @@ mod tests {
         };
         assert_eq!(recorded.canonicalize().unwrap(), ck.canonicalize().unwrap());
         assert_eq!(
-            ran_in.canonicalize().unwrap(),
-            s.dir.path().canonicalize().unwrap()
+            *ran_in, None,
+            "an absolute `checkpoints:` is not fixed by a directory"
         );
-        assert!(err.to_string().contains("set `checkpoints: "), "{err}");
-        // Nothing was changed: the run is still done, with its checkpoints.
-        let id = s.planned.plan.unit_id(s.run().0).clone();
-        assert_eq!(
-            s.store.job_state(&id).unwrap().unwrap().status,
-            JobStatus::Done
+        assert!(
+            err.to_string()
+                .contains(&format!("set `checkpoints: {}`", recorded.display()))
+                && !err.to_string().contains("run from"),
+            "{err}"
         );
-        assert_eq!(s.recorded(), [10, 20]);
         // One job folder there is enough: the folder is the sweep's (a run deleted to remake it).
+        let id = s.planned.plan.unit_id(s.run().0).clone();
         std::fs::create_dir_all(s.planned.job_dir(&id)).unwrap();
-        s.planned.reconcile(&mut s.store).unwrap();
+        s.planned.check_folder(&s.store).unwrap();
         // And with the recorded files gone too, the runs are made again, as before.
         std::fs::remove_dir_all(s.planned.job_dir(&id)).unwrap();
         std::fs::remove_dir_all(&ck).unwrap();
+        s.planned.check_folder(&s.store).unwrap();
         s.planned.reconcile(&mut s.store).unwrap();
         assert!(
             matches!(s.decisions()[0], Some(Reason::Remake(_))),

@@ -497,12 +497,16 @@ impl Store {
         Ok(rows.into_iter().map(|(i, s)| (i as u64, s)).collect())
     }
 
-    /// The files the store records a run's checkpoints in, as its workers wrote them.
-    pub fn checkpoint_paths(&self, job: &JobId) -> Result<Vec<PathBuf>, StoreError> {
-        let rows: Vec<(String,)> = on_pool!(self, pool => {
-            sqlx::query_as("SELECT path FROM checkpoints WHERE job_id = $1 ORDER BY iteration").bind(job.as_str()).fetch_all(pool).await
+    /// One checkpoint file the store records for each run that has any
+    /// (job id → path, as its worker wrote it).
+    pub fn a_checkpoint_path_per_job(&self) -> Result<HashMap<String, PathBuf>, StoreError> {
+        let rows: Vec<(String, String)> = on_pool!(self, pool => {
+            sqlx::query_as("SELECT job_id, MIN(path) FROM checkpoints GROUP BY job_id").fetch_all(pool).await
         })?;
-        Ok(rows.into_iter().map(|(p,)| PathBuf::from(p)).collect())
+        Ok(rows
+            .into_iter()
+            .map(|(j, p)| (j, PathBuf::from(p)))
+            .collect())
     }
 
     /// Cluster submissions not seen to end, in the order they were made.
