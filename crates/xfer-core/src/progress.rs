@@ -55,7 +55,8 @@ impl SweepProgress {
     /// What the sweep will run; draws the bar.
     pub fn plan(&mut self, jobs: &[PlannedJob]) {
         self.total = jobs.len();
-        self.total_cost = jobs.iter().map(|j| j.cost).sum();
+        // + 0.0: an empty f64 sum is -0.0, printed "-0".
+        self.total_cost = jobs.iter().map(|j| j.cost).sum::<f64>() + 0.0;
         self.jobs = jobs.iter().map(|j| (j.id.clone(), j.clone())).collect();
         self.started = Instant::now();
         if let Some(m) = &self.multi {

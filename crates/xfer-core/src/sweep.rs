@@ -159,7 +159,7 @@ fn elsewhere(recorded: &Path, spec: &Path, here: &Path, ran_in: Option<&Path>) -
         format!("run from {}, where this plan ran, or ", d.display())
     });
     format!(
-        "this plan's runs have their checkpoints recorded under {}, but `checkpoints: {}` in the spec names {}{from}, which holds none of its job folders: run as it is, every finished training run would be made again from scratch\n  (hint: {run_from}set `checkpoints: {}` in the spec; to make them again on purpose, create the folder {} first, or use another database (--db))",
+        "this plan's runs have their checkpoints recorded under {}, but `checkpoints: {}` in the spec names {}{from}, which holds none of its job folders: run as it is, every finished training run would be made again from scratch\n  (hint: {run_from}set `checkpoints: {}` in the spec, or move that folder to {}; to make the runs again from scratch on purpose, use another database (--db))",
         recorded.display(),
         spec.display(),
         here.display(),
@@ -170,6 +170,8 @@ fn elsewhere(recorded: &Path, spec: &Path, here: &Path, ran_in: Option<&Path>) -
 
 /// "3.2 h" or "41 min".
 pub fn hours(seconds: f64) -> String {
+    // + 0.0: nothing to run sums to -0.0, which would print "-0 min".
+    let seconds = seconds + 0.0;
     if seconds >= 5400.0 {
         format!("{:.1} h", seconds / 3600.0)
     } else {
@@ -1047,6 +1049,16 @@ mod tests {
             let id = self.planned.plan.unit_id(self.run().0);
             self.store.checkpoints_of(id).unwrap().into_keys().collect()
         }
+    }
+
+    #[test]
+    fn nothing_to_run_is_zero_minutes_never_minus_zero() {
+        let nothing: f64 = std::iter::empty::<f64>().sum();
+        assert_eq!(hours(nothing), "0 min");
+        assert_eq!(
+            (hours(59.0), hours(5400.0)),
+            ("1 min".into(), "1.5 h".into())
+        );
     }
 
     #[test]
