@@ -345,9 +345,8 @@ impl Planned {
         {
             return Ok(());
         }
+        // No job folder is here, so a recorded file that exists is in another folder.
         let recorded = store.a_checkpoint_path_per_job()?;
-        let here =
-            std::fs::canonicalize(&self.checkpoints).unwrap_or_else(|_| self.checkpoints.clone());
         for unit in order {
             let Some(file) = recorded.get(self.plan.unit_id(unit).as_str()) else {
                 continue;
@@ -356,7 +355,7 @@ impl Planned {
             let Some(root) = file.parent().and_then(Path::parent) else {
                 continue;
             };
-            if file.is_file() && std::fs::canonicalize(root).map_or(true, |r| r != here) {
+            if file.is_file() {
                 let spec = &self.spec.checkpoints;
                 let ran_in = (spec.is_relative() && root.ends_with(spec)).then(|| {
                     root.ancestors()
